@@ -1,0 +1,211 @@
+# libfm - one GNU Makefile for the runtime, the trainer, the tools and the tests.
+#
+#   make                 build everything into $(BUILD)/
+#   make check           build and run every Check suite (tests/test_*.c)
+#   make check SANITIZE=1  the same with ASan + UBSan
+#   make bench           run the benchmarks (they print the machine they ran on)
+#   make install PREFIX=/usr/local
+#   make V=1             show the commands
+#   make WERROR=1        warnings are errors (CI does this)
+#   make CROSS=aarch64-linux-gnu-   cross-build the runtime and its tests (static)
+#   make FM_NO_SIMD=1    build the runtime with the scalar kernels only
+#
+# Every part is found by wildcard, so adding a file needs no edit here:
+#   src/runtime/**.c      -> libfm.a       (C99, libc + libm only, no allocation)
+#   src/face/*.c          -> libfmface.a   (face-model file, importers, procedural head)
+#   src/trainer/*.c       -> libfmtrain.a  (fitting, regressor training, model writer)
+#   tools/io/*.c          -> libfmio.a     (images, video, V4L2, setup directories)
+#   tools/render/*.c      -> libfmrender.a (OSMesa rendering)
+#   tools/NAME/*.c        -> $(BUILD)/bin/NAME
+#   tests/test_NAME.c     -> $(BUILD)/tests/test_NAME (one Check suite each)
+#   bench/bench_NAME.c    -> $(BUILD)/bench/bench_NAME (run by make bench)
+
+BUILD ?= build
+PREFIX ?= /usr/local
+CROSS ?=
+CC = $(CROSS)gcc
+AR = $(CROSS)ar
+PKG_CONFIG ?= pkg-config
+
+ifeq ($(V),1)
+Q :=
+else
+Q := @
+endif
+
+TARGET_ARCH_NAME := $(shell $(CC) -dumpmachine 2>/dev/null | cut -d- -f1)
+
+# -Wconversion is kept for the runtime, whose integer hot path must not
+# truncate silently; the float-heavy trainer and tools build without it
+# (double->float narrowing there is deliberate and ubiquitous).
+WARN_COMMON = -std=c99 -pedantic -Wall -Wextra -Wshadow -Wstrict-prototypes \
+              -Wmissing-prototypes -Wpointer-arith -Wvla
+WARN_RT = $(WARN_COMMON) -Wconversion -Wno-sign-conversion
+OPT ?= -O2 -g
+ifeq ($(WERROR),1)
+WARN_COMMON += -Werror
+endif
+ifeq ($(SANITIZE),1)
+OPT := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+SAN_LDFLAGS := -fsanitize=address,undefined
+endif
+
+# No -ffast-math anywhere: the SIMD kernels must match the scalar ones bit for
+# bit, and the trainer must be reproducible.
+CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render
+RT_CFLAGS = $(WARN_RT) $(OPT) -Iinclude -Isrc/runtime
+ifeq ($(FM_NO_SIMD),1)
+RT_CFLAGS += -DFM_NO_SIMD=1
+endif
+HOST_CFLAGS = $(WARN_COMMON) $(OPT) $(CPPFLAGS_ALL) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -pthread
+
+# --- sources ---------------------------------------------------------------
+RT_SRC_ALL := $(wildcard src/runtime/*.c src/runtime/*/*.c)
+RT_SRC_X86 := $(wildcard src/runtime/kernels/x86/*.c)
+RT_SRC_ARM := $(wildcard src/runtime/kernels/arm/*.c)
+RT_SRC := $(filter-out $(RT_SRC_X86) $(RT_SRC_ARM),$(RT_SRC_ALL))
+ifneq ($(FM_NO_SIMD),1)
+ifneq ($(filter x86_64 i686 i586 i386,$(TARGET_ARCH_NAME)),)
+RT_SRC += $(RT_SRC_X86)
+endif
+ifneq ($(filter aarch64 arm armv7l,$(TARGET_ARCH_NAME)),)
+RT_SRC += $(RT_SRC_ARM)
+endif
+endif
+FACE_SRC := $(wildcard src/face/*.c)
+TRAIN_SRC := $(wildcard src/trainer/*.c)
+IO_SRC := $(wildcard tools/io/*.c)
+RENDER_SRC := $(wildcard tools/render/*.c)
+TOOL_NAMES := $(notdir $(patsubst %/,%,$(wildcard tools/fm*/)))
+TEST_SRC := $(wildcard tests/test_*.c)
+TEST_NAMES := $(basename $(notdir $(TEST_SRC)))
+BENCH_SRC := $(wildcard bench/bench_*.c)
+BENCH_NAMES := $(basename $(notdir $(BENCH_SRC)))
+
+obj = $(patsubst %.c,$(BUILD)/obj/%.o,$(1))
+
+LIBFM := $(BUILD)/lib/libfm.a
+LIBFACE := $(BUILD)/lib/libfmface.a
+LIBTRAIN := $(BUILD)/lib/libfmtrain.a
+LIBIO := $(BUILD)/lib/libfmio.a
+LIBRENDER := $(BUILD)/lib/libfmrender.a
+
+# --- external packages (tools, trainer and tests only) ---------------------
+PKGS = libjpeg libpng libv4l2 osmesa
+PKG_CFLAGS := $(shell $(PKG_CONFIG) --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS := $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
+CHECK_CFLAGS := $(shell $(PKG_CONFIG) --cflags check 2>/dev/null)
+CHECK_LIBS := $(shell $(PKG_CONFIG) --libs check 2>/dev/null)
+LAPACK_LIBS = -llapack -lblas
+HOST_LIBS = $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM) \
+            $(PKG_LIBS) $(LAPACK_LIBS) -lpthread -lm $(SAN_LDFLAGS)
+
+TOOLS := $(addprefix $(BUILD)/bin/,$(TOOL_NAMES))
+TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
+BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
+
+.PHONY: all lib check bench install clean demo check-cross-aarch64 FORCE
+.SECONDARY:
+
+ifneq ($(CROSS),)
+# Cross builds make the runtime and the runtime's own tests (test_rt_*.c),
+# statically linked, e.g. to run NEON kernels under qemu-aarch64-static.
+RT_TEST_NAMES := $(basename $(notdir $(wildcard tests/test_rt_*.c)))
+all: $(LIBFM) $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES))
+$(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
+	@mkdir -p $(dir $@)
+	@echo "  CCLD    $@"
+	$(Q)$(CC) $(WARN_COMMON) $(OPT) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -static \
+	    -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) -lm -lpthread
+else
+all: $(LIBFM) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(TOOLS) $(TESTS) $(BENCHES)
+endif
+
+lib: $(LIBFM)
+
+# --- runtime ---------------------------------------------------------------
+$(BUILD)/obj/src/runtime/%.o: src/runtime/%.c
+	@mkdir -p $(dir $@)
+	@echo "  CC      $<"
+	$(Q)$(CC) $(RT_CFLAGS) $(RT_ISA_FLAGS) -MMD -MP -c -o $@ $<
+
+# Per-file ISA flags: only the kernel files get them, and the dispatcher
+# decides at run time whether they may be called.
+$(BUILD)/obj/src/runtime/kernels/x86/%_sse2.o: RT_ISA_FLAGS = -msse2
+$(BUILD)/obj/src/runtime/kernels/x86/%_ssse3.o: RT_ISA_FLAGS = -mssse3
+$(BUILD)/obj/src/runtime/kernels/x86/%_sse41.o: RT_ISA_FLAGS = -msse4.1
+ifeq ($(TARGET_ARCH_NAME),arm)
+$(BUILD)/obj/src/runtime/kernels/arm/%_neon.o: RT_ISA_FLAGS = -mfpu=neon
+endif
+
+$(LIBFM): $(call obj,$(RT_SRC))
+	@mkdir -p $(dir $@)
+	@echo "  AR      $@"
+	$(Q)rm -f $@ && $(AR) rcs $@ $^
+
+# --- offline libraries -------------------------------------------------------
+$(BUILD)/obj/%.o: %.c
+	@mkdir -p $(dir $@)
+	@echo "  CC      $<"
+	$(Q)$(CC) $(HOST_CFLAGS) $(PKG_CFLAGS) $(CHECK_CFLAGS) -MMD -MP -c -o $@ $<
+
+$(LIBFACE): $(call obj,$(FACE_SRC))
+$(LIBTRAIN): $(call obj,$(TRAIN_SRC))
+$(LIBIO): $(call obj,$(IO_SRC))
+$(LIBRENDER): $(call obj,$(RENDER_SRC))
+$(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER):
+	@mkdir -p $(dir $@)
+	@echo "  AR      $@"
+	$(Q)rm -f $@ && $(AR) rcs $@ $^ $(if $^,,$(BUILD)/obj/empty.o)
+
+$(BUILD)/obj/empty.o:
+	@mkdir -p $(dir $@)
+	$(Q)echo 'typedef int fm_empty_unit_;' | $(CC) -x c -c -o $@ -
+
+$(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER): | $(BUILD)/obj/empty.o
+
+HOST_LIBDEPS = $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM)
+
+# --- tools, tests, benchmarks -------------------------------------------------
+.SECONDEXPANSION:
+$(BUILD)/bin/%: $$(call obj,$$(wildcard tools/%/*.c)) $(HOST_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(OPT) -pthread -o $@ $(filter %.o,$^) $(HOST_LIBS)
+
+$(BUILD)/tests/%: $(BUILD)/obj/tests/%.o $(HOST_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(OPT) -pthread -o $@ $< $(HOST_LIBS) $(CHECK_LIBS)
+
+$(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(HOST_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(OPT) -pthread -o $@ $< $(HOST_LIBS)
+
+# Tests run from the top of the tree. FM_BUILD points at the build folder (the
+# tools are in $FM_BUILD/bin); FM_TMP is a scratch folder emptied per run.
+check: all
+	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp
+	@failed=0; for t in $(TESTS); do \
+	    echo "== $$t"; \
+	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
+	done; \
+	if [ $$failed -ne 0 ]; then echo "make check: $$failed suite(s) failed"; exit 1; fi; \
+	echo "make check: all $(words $(TESTS)) suites passed"
+
+bench: all
+	@for b in $(BENCHES); do echo "== $$b"; FM_BUILD=$(BUILD) $$b || exit 1; done
+
+install: all
+	install -d $(DESTDIR)$(PREFIX)/include $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin
+	install -m 644 include/fm.h $(DESTDIR)$(PREFIX)/include/fm.h
+	install -m 644 $(LIBFM) $(DESTDIR)$(PREFIX)/lib/libfm.a
+	$(if $(TOOLS),install -m 755 $(TOOLS) $(DESTDIR)$(PREFIX)/bin/)
+	sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@VERSION@|$(shell sed -n 's/^#define FM_VERSION_\(MAJOR\|MINOR\|PATCH\) \([0-9]*\)/\2/p' include/fm.h | paste -sd.)|g' \
+	    fm.pc.in > $(DESTDIR)$(PREFIX)/lib/pkgconfig/fm.pc
+
+clean:
+	rm -rf $(BUILD)
+
+-include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)

@@ -1,0 +1,35 @@
+/*
+ * sample.h - appearance sampling (paper Eq. 6) and histogram normalization
+ * (§3): the pixel hot path, shared bit for bit by the runtime and the trainer
+ * (the trainer calls these very functions, so training features and run-time
+ * features are identical).
+ *
+ * Internal to libfm. The scalar functions (_c) are the specification; SIMD
+ * variants chosen by the dispatcher must give identical bytes.
+ */
+#ifndef FM_SAMPLE_H
+#define FM_SAMPLE_H
+
+#include <stdint.h>
+
+#include "fm.h"
+
+/* Sample coordinates are fixed point with FM_SAMPLE_FRAC_BITS fractional bits. */
+#define FM_SAMPLE_FRAC_BITS 8
+
+/* The fixed-point coordinate of a float pixel coordinate: round to nearest,
+ * saturated to +-(1 << 30). NaN maps to the most negative value (off-image). */
+int32_t fm__to_fixed(float v);
+
+/* Bilinear samples of the luma plane at n points (xy: 2n fixed-point
+ * coordinates, x then y); points outside the image are clamped to the border
+ * pixel. out: n bytes. Requires fm_image_check(img) == FM_OK. */
+void fm__sample_bilinear_c(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
+
+/* Histogram normalization of n samples (n >= 1): each value is replaced by
+ * its mid-rank CDF scaled to 0..255, so any strictly increasing change of the
+ * image intensities (gain, offset, gamma) gives the same output.
+ * in and out may not alias. */
+void fm__hist_normalize_c(const uint8_t *in, int n, uint8_t *out);
+
+#endif /* FM_SAMPLE_H */

@@ -1,0 +1,94 @@
+/*
+ * model.h - the trained regressor as the trainer holds it in memory, before
+ * it is quantized and written as model.bin (docs/model-format.md). This is the
+ * contract between the regressor trainer (regress.c, which fills it) and the
+ * model writer (model_write.c, which serializes it for the runtime).
+ *
+ * Motion vector layout everywhere: dim = n_expr + 7 floats,
+ *   x[0 .. n_expr-1]          expression coefficients in [0, 1]
+ *   x[n_expr .. n_expr+3]     rotation quaternion w, x, y, z
+ *   x[n_expr+4 .. n_expr+6]   translation x, y, z (cm, camera coordinates)
+ * Conventions of fm.h (OpenGL camera, principal point at the image centre).
+ */
+#ifndef FM_TRAINER_MODEL_H
+#define FM_TRAINER_MODEL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fm.h"
+
+#define FMT_NAME_MAX 32
+#define FMT_MAX_FERN_DEPTH 8
+
+static inline int fmt_dim(int n_expr) { return n_expr + 7; }
+
+/* One fern: F pixel-pair features over the stage's appearance vector V (P
+ * histogram-normalized 8-bit samples). Bit f of the bin index is
+ * (V[pair_a[f]] - V[pair_b[f]] > thresh[f]); bit 0 is feature 0. */
+typedef struct fmt_fern {
+    uint16_t pair_a[FMT_MAX_FERN_DEPTH];
+    uint16_t pair_b[FMT_MAX_FERN_DEPTH];
+    int16_t thresh[FMT_MAX_FERN_DEPTH]; /* integer: features are integer differences */
+    float *bins;                         /* (1 << depth) * dim motion deltas (Eq. 7) */
+} fmt_fern;
+
+/* One first-level stage: P index-offset sample points (Eq. 5-6) and K ferns. */
+typedef struct fmt_stage {
+    int32_t n_points;
+    int32_t *point_landmark; /* n_points landmark indices k_p */
+    float *point_offset;     /* n_points * 3: d_p, cm, at the rest pose */
+    int32_t n_ferns;
+    fmt_fern *ferns;
+} fmt_stage;
+
+typedef struct fmt_model {
+    int32_t n_expr;
+    char (*expr_names)[FMT_NAME_MAX];
+    int32_t n_landmarks;
+
+    /* Camera: focal in pixels for training images of image_w x image_h. At run
+     * time a frame of another size scales the focal by its width ratio. */
+    float focal;
+    int32_t image_w, image_h;
+
+    /* The user's blendshapes at the landmark points (Eq. 5, 8):
+     * b0: n_landmarks * 3; deltas: n_expr blocks of n_landmarks * 3. */
+    float *b0;
+    float *deltas;
+
+    /* The fitted setup motion vectors x_i^s (n_setup * dim), for the most
+     * similar setup shape in Algorithm 2. */
+    int32_t n_setup;
+    float *setup_x;
+
+    /* The augmented initial guesses x_ij^c of §2.2 as the runtime needs them:
+     * expression from setup shot aug_expr_src, rotation from setup shot
+     * aug_rot_src, and translation aug_trans (n_aug * 3). */
+    int32_t n_aug;
+    uint16_t *aug_expr_src;
+    uint16_t *aug_rot_src;
+    float *aug_trans;
+
+    /* The regressor. */
+    int32_t fern_depth; /* F */
+    int32_t n_stages;   /* T */
+    fmt_stage *stages;
+    int32_t hist_norm;  /* 1: appearance vectors are histogram-normalized (§3) */
+
+    /* Training statistics kept for reporting (not needed by the runtime). */
+    float translation_sigma;
+} fmt_model;
+
+/* All zero. */
+void fmt_model_init(fmt_model *m);
+/* Free every array and reset. Safe on a zeroed model. */
+void fmt_model_free(fmt_model *m);
+
+/* Write model.bin (quantizing the bins); FM_OK or an error with a one-line
+ * message naming the file in err. */
+fm_status fmt_model_write(const fmt_model *m, const char *path, char *err, size_t err_size);
+/* Serialize into a malloc'd buffer (*out, *out_size); the caller frees it. */
+fm_status fmt_model_serialize(const fmt_model *m, uint8_t **out, size_t *out_size);
+
+#endif /* FM_TRAINER_MODEL_H */
