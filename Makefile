@@ -97,7 +97,8 @@ PKG_LIBS := $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
 CHECK_CFLAGS := $(shell $(PKG_CONFIG) --cflags check 2>/dev/null)
 CHECK_LIBS := $(shell $(PKG_CONFIG) --libs check 2>/dev/null)
 LAPACK_LIBS = -llapack -lblas
-HOST_LIBS = $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM) \
+# A link group, so the offline libraries may call each other in any order.
+HOST_LIBS = -Wl,--start-group $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM) -Wl,--end-group \
             $(PKG_LIBS) $(LAPACK_LIBS) -lpthread -lm $(SAN_LDFLAGS)
 
 TOOLS := $(addprefix $(BUILD)/bin/,$(TOOL_NAMES))
