@@ -190,7 +190,7 @@ check: all
 	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp
 	@failed=0; for t in $(TESTS); do \
 	    echo "== $$t"; \
-	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
+	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
 	done; \
 	if [ $$failed -ne 0 ]; then echo "make check: $$failed suite(s) failed"; exit 1; fi; \
 	echo "make check: all $(words $(TESTS)) suites passed"

@@ -45,9 +45,10 @@ START_TEST(test_readme_example_compiles_and_runs)
     snprintf(exe, sizeof exe, "%s/readme_example", tmp);
     ck_assert_int_gt(extract_example("README.md", src), 5);
     /* Only the public header and libfm.a: proves the runtime needs nothing else. */
+    /* FM_EXTRA_LDFLAGS carries the sanitizer runtime under make check SANITIZE=1. */
     snprintf(cmd, sizeof cmd,
-             "cc -std=c99 -pedantic -Wall -Wextra -Werror -Iinclude -o %s %s %s/lib/libfm.a -lm", exe,
-             src, build);
+             "cc -std=c99 -pedantic -Wall -Wextra -Werror -Iinclude -o %s %s %s/lib/libfm.a -lm %s", exe,
+             src, build, env_or("FM_EXTRA_LDFLAGS", ""));
     ck_assert_msg(system(cmd) == 0, "compiling the README example failed: %s", cmd);
     snprintf(cmd, sizeof cmd, "cd %s && ./readme_example > readme_example.out 2>&1", tmp);
     ck_assert_msg(system(cmd) == 0, "the README example exited non-zero");
