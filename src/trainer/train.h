@@ -1,0 +1,120 @@
+/*
+ * train.h - the regressor trainer of fmtrain (paper §2.2, §2.3, §3):
+ * training-set construction by augmentation and the two-level boosted fern
+ * regressor of Algorithm 1, filling an fmt_model (model.h) for the writer.
+ * Documented in docs/training.md.
+ *
+ * Works on plain arrays: no setup-directory or file I/O here. Deterministic:
+ * the same input, parameters and seed give the same model byte for byte,
+ * whatever the thread count.
+ */
+#ifndef FM_TRAINER_TRAIN_H
+#define FM_TRAINER_TRAIN_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fm.h"
+#include "model.h"
+
+#define FMT_TRAIN_MAX_STAGES 32
+
+/* What the trainer learns from: the setup shots and the setup fit. */
+typedef struct fmt_train_input {
+    int n_shots;                /* >= 2 */
+    const fm_image *images;     /* n_shots gray images, all image_w x image_h */
+    const float *setup_x;       /* n_shots * (n_expr + 7) fitted motions x_i^s (model.h layout) */
+    const int *lighting;        /* n_shots lighting tags (any ints), NULL = all one tag */
+    int n_expr;                 /* 0 .. FM_MAX_EXPR */
+    int n_landmarks;            /* 1 .. FM_MAX_LANDMARKS */
+    const float *b0;            /* n_landmarks * 3: neutral landmark points, cm */
+    const float *deltas;        /* n_expr blocks of n_landmarks * 3 */
+    const char (*expr_names)[FMT_NAME_MAX]; /* n_expr names, NULL = "expr<j>" */
+    float focal;                /* px, for image_w x image_h */
+    int image_w, image_h;
+} fmt_train_input;
+
+/* Called after every fern (and at the end of every stage with fern ==
+ * n_ferns). elapsed and eta in seconds. */
+typedef void (*fmt_train_progress_fn)(void *user, int stage, int n_stages, int fern, int n_ferns,
+                                      double elapsed, double eta);
+
+typedef struct fmt_train_params {
+    int n_stages;    /* T, first-level stages (default 7) */
+    int n_points;    /* P, sample points per stage (default 300, at most 65535) */
+    int n_ferns;     /* K, ferns per stage (default 200) */
+    int fern_depth;  /* F, features per fern (default 5, at most FMT_MAX_FERN_DEPTH) */
+    float beta;      /* shrinkage of Eq. 7 (default 150) */
+
+    /* §2.2 augmentation counts per image (defaults 27, 32, 10). aug_grid is
+     * the number of jittered grid translations, rounded down to a cube
+     * (27 = 3x3x3, 8 = 2x2x2, 1 = the fitted translation only). */
+    int aug_grid;
+    int aug_rot;     /* random translations per other image's rotation */
+    int aug_expr;    /* random translations per other image's expression */
+
+    /* Translation ranges, as fractions of the face size s (the largest
+     * extent of the neutral landmarks b0, ~14 cm for an adult): the grid
+     * spans +-grid_xy * s in x and y and +-grid_z * s in z, each node jittered
+     * by up to a quarter step; random translations are uniform in the same
+     * box. Defaults 0.1 (+-1.4 cm) and 0.3 (+-4.2 cm). */
+    float grid_xy, grid_z;
+    /* Sample-point offsets d_p: uniform in a ball of radius offset_radius * s
+     * around the landmark, at the rest pose (default 0.1, ~1.4 cm). */
+    float offset_radius;
+
+    int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */
+    int threads;     /* worker threads, >= 1 (default 2) */
+    uint64_t seed;   /* default 1 */
+    int verbose;     /* 1: progress and summary on stderr (default 0) */
+    fmt_train_progress_fn progress; /* NULL = none */
+    void *progress_user;
+} fmt_train_params;
+
+/* The defaults above. */
+void fmt_train_params_default(fmt_train_params *p);
+
+/* What training did. err_*[0] is before the first stage, [t] after stage t. */
+typedef struct fmt_train_summary {
+    int n_samples;        /* N training tuples after augmentation */
+    int n_light_tags;     /* distinct lighting tags */
+    int n_stages;
+    double seconds;       /* wall time of fmt_train */
+    long peak_rss_kb;     /* getrusage ru_maxrss at the end */
+    /* Mean landmark error in px between the projections of x^c and x over
+     * (a fixed subset of at most 16384) samples. */
+    float err_px[FMT_TRAIN_MAX_STAGES + 1];
+    /* RMS over samples of |scale(x - x^c)| with the Table 1 scaling. */
+    float err_dx[FMT_TRAIN_MAX_STAGES + 1];
+} fmt_train_summary;
+
+/*
+ * Train. Requires valid input (checked: FM_E_ARG with a message in err
+ * otherwise) and p (NULL = defaults). *out must be zeroed (fmt_model_init);
+ * on success it owns every array (fmt_model_free releases them), on error it
+ * is left zeroed. sum may be NULL. Returns FM_OK, FM_E_ARG or FM_E_NOMEM.
+ */
+fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *p, fmt_model *out,
+                    fmt_train_summary *sum, char *err, size_t err_size);
+
+/*
+ * The appearance vector of Eq. 6 exactly as training builds it: blend the
+ * landmarks with x's coefficients (fm__blend_points), p = R (s_k + d) + T,
+ * project (fm__project; a point behind the camera gets NaN coordinates),
+ * fm__to_fixed, fm__sample_bilinear_c, then fm__hist_normalize_c when
+ * m->hist_norm. work: n_landmarks * 3 floats; xy: 2 * n_points int32;
+ * raw, out: n_points bytes (raw unused if !hist_norm, may be NULL then).
+ */
+void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
+                    float *work, int32_t *xy, uint8_t *raw, uint8_t *out);
+
+/*
+ * The float reference cascade (the inner loop of Algorithm 2 for one initial
+ * guess): x (n_expr + 7, updated in place) passes every stage and fern of m
+ * with float bin outputs; coefficients are clamped to [0, 1] and the
+ * quaternion renormalized after every fern, as in training. Returns FM_OK,
+ * FM_E_ARG or FM_E_NOMEM.
+ */
+fm_status fmt_regress_apply(const fmt_model *m, const fm_image *img, float *x);
+
+#endif /* FM_TRAINER_TRAIN_H */
