@@ -1,0 +1,32 @@
+/* io_internal.h - helpers shared inside libfmio (not for tools). */
+#ifndef FMIO_INTERNAL_H
+#define FMIO_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fm.h"
+
+#if defined(__GNUC__)
+#define FMIO__PRINTF(a, b) __attribute__((format(printf, a, b)))
+#else
+#define FMIO__PRINTF(a, b)
+#endif
+
+/* snprintf into err (if err_size > 0) and return st. */
+fm_status fmio__err(fm_status st, char *err, size_t err_size, const char *fmt, ...)
+    FMIO__PRINTF(4, 5);
+/* Read a whole file into a malloc'd buffer (NUL appended, not counted).
+ * FM_E_IO / FM_E_NOMEM with the path in err. max: largest size accepted. */
+fm_status fmio__read_file(const char *path, size_t max, uint8_t **buf, size_t *len, char *err,
+                          size_t err_size);
+/* malloc(a * b) with overflow check; NULL on overflow or failure. */
+void *fmio__alloc2(size_t a, size_t b);
+/* strdup; NULL on failure. */
+char *fmio__strdup(const char *s);
+/* dir + "/" + name (name returned as-is when absolute). malloc'd. */
+char *fmio__join(const char *dir, const char *name);
+/* Case-insensitive "does name end with ext" (ext with the dot). */
+int fmio__has_ext(const char *name, const char *ext);
+
+#endif /* FMIO_INTERNAL_H */
