@@ -39,6 +39,13 @@ extern "C" {
 /* Limits of the runtime. A model needing more is rejected at load. */
 #define FM_MAX_EXPR 64       /* expression coefficients in a motion vector */
 #define FM_MAX_LANDMARKS 128 /* 2D landmarks in a model */
+#define FM_MAX_STAGES 16     /* first-level stages T */
+#define FM_MAX_POINTS 1024   /* sample points P per stage */
+#define FM_MAX_FERNS 4096    /* ferns K per stage */
+#define FM_MAX_FERN_DEPTH 8  /* features F per fern */
+#define FM_MAX_SETUP 4096    /* setup motion vectors */
+#define FM_MAX_INIT 65535    /* augmented initial (expression, rotation) pairs */
+#define FM_MAX_L 32          /* initializations regressed per frame */
 
 /* The version string of the linked library, e.g. "0.1.0". */
 const char *fm_version(void);
@@ -113,6 +120,139 @@ typedef struct fm_motion {
 
 /* Check an image description; FM_OK or FM_E_IMAGE. */
 fm_status fm_image_check(const fm_image *image);
+
+/* ------------------------------------------------------------------------
+ * Model (model.bin, docs/model-format.md)
+ *
+ * The caller owns the memory: measure, then init in place.
+ *   size_t need; fm_model_measure(data, size, &need);
+ *   void *mem = ...need bytes...;  fm_model *m;
+ *   fm_model_init(mem, need, data, size, &m);
+ * fm_model_init copies and converts everything it needs into mem, so data
+ * may be freed right after. mem needs no particular alignment (the model
+ * aligns its arrays inside mem; the slack is counted in `need`). A model is
+ * read-only after init: any number of trackers (and threads) may share it.
+ * There is nothing to free: the model is released with its memory.
+ * ------------------------------------------------------------------------ */
+typedef struct fm_model fm_model;
+
+/* Validates model.bin completely (magic, version, reserved fields, every
+ * size, index and range, the CRC-32) and gives the bytes fm_model_init needs.
+ * Requires data readable for size bytes (size may be anything; nothing past
+ * data + size is read). Returns FM_OK, FM_E_ARG, or FM_E_MODEL_* /
+ * FM_E_MODEL_LIMIT describing the first problem found. */
+fm_status fm_model_measure(const void *data, size_t size, size_t *needed);
+
+/* Validates as fm_model_measure, then builds the model in mem. On success
+ * *model points into mem. Returns FM_E_SMALL_BUFFER when mem_size is less
+ * than the measured size; on any error *model is NULL and mem is unspecified. */
+fm_status fm_model_init(void *mem, size_t mem_size, const void *data, size_t size,
+                        fm_model **model);
+
+typedef struct fm_model_info {
+    int n_expr;          /* expression coefficients (motion dim = n_expr + 7) */
+    int n_landmarks;     /* 2D landmarks reported per frame */
+    int n_setup;         /* setup motion vectors */
+    int n_init;          /* distinct augmented initial shapes searched by Algorithm 2 */
+    int n_stages;        /* T */
+    int n_points;        /* P (of the first stage) */
+    int n_ferns;         /* K (of the first stage) */
+    int fern_depth;      /* F */
+    int bin_bits;        /* 8 or 16: bin-output quantization in the file */
+    int hist_norm;       /* 1: appearance vectors are histogram-normalized */
+    int image_width;     /* training image size */
+    int image_height;
+    float focal;         /* focal length in pixels at the training size */
+    size_t file_bytes;   /* size of model.bin */
+    size_t memory_bytes; /* what fm_model_measure asked for */
+} fm_model_info;
+
+/* Fills *info. Requires an initialized model. */
+fm_status fm_model_info_get(const fm_model *model, fm_model_info *info);
+/* The name of expression i (0 <= i < n_expr), NUL-terminated; NULL if out of range. */
+const char *fm_model_expr_name(const fm_model *model, int i);
+
+/* Projects the model's landmarks for motion into a width x height frame
+ * (focal scaled by width / training width): xy gets 2 * n_landmarks floats
+ * (x, y pairs); cap is the capacity of xy in floats. Landmarks behind the
+ * camera get NaN. FM_OK, FM_E_ARG or FM_E_SMALL_BUFFER. */
+fm_status fm_model_project(const fm_model *model, const fm_motion *motion, int width, int height,
+                           float *xy, int cap);
+
+/* ------------------------------------------------------------------------
+ * Tracker (paper §2.4, Algorithm 2)
+ *
+ * Lives in caller memory like the model (fm_tracker_size, then
+ * fm_tracker_init); keeps a pointer to the model, which must outlive it.
+ * One tracker per video stream; a tracker is not thread-safe, distinct
+ * trackers are. No function below allocates or does I/O.
+ * ------------------------------------------------------------------------ */
+typedef struct fm_tracker fm_tracker;
+
+typedef struct fm_tracker_config {
+    int n_init;            /* L, initial shapes regressed per frame, 1..FM_MAX_L (default 5) */
+    int force_scalar;      /* 1: scalar kernels only (default 0: best SIMD of this CPU) */
+    int float_reference;   /* 1: evaluate in float (slow reference for tests; default 0) */
+    float lost_spread_px;  /* lost when the L results' landmark spread exceeds this, in
+                              pixels at the frame size (default 12) */
+    float lost_outside;    /* lost when more than this fraction of the landmarks is off
+                              the frame (default 0.5) */
+    int start_passes;      /* regression passes run by fm_tracker_start_* on the start
+                              frame (default 2) */
+} fm_tracker_config;
+
+/* The defaults above. */
+void fm_tracker_config_default(fm_tracker_config *cfg);
+
+/* Bytes for a tracker of model with cfg (NULL: defaults). FM_OK, FM_E_ARG. */
+fm_status fm_tracker_size(const fm_model *model, const fm_tracker_config *cfg, size_t *needed);
+
+/* Builds a tracker in mem (no alignment needed). version must be
+ * FM_VERSION_NUMBER (FM_E_VERSION otherwise: header and library differ).
+ * The kernels are chosen here, once (CPU probe, unless cfg->force_scalar or
+ * a build with FM_NO_SIMD). The tracker starts with no face (FM_E_NOT_STARTED
+ * from fm_track until a start call). */
+fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *model,
+                          const fm_tracker_config *cfg, unsigned version, fm_tracker **tracker);
+
+/* Start (first frame, or after loss) from n 2D landmarks of this frame, in
+ * the model's landmark order (n == n_landmarks; NaN marks a missing one, at
+ * least 6 needed): fits the rigid pose at neutral expression, then runs
+ * cfg.start_passes regression passes on image. FM_OK, FM_E_ARG, FM_E_IMAGE,
+ * FM_E_NUMERIC (pose fit failed) or FM_E_LOST. */
+fm_status fm_tracker_start_landmarks(fm_tracker *tracker, const fm_image *image, const float *xy,
+                                     int n);
+/* Start from a face box (x, y top-left, w x h, pixels; the box spans the face
+ * from brow to chin and ear to ear roughly as the landmarks do): places a
+ * frontal neutral face at the box's depth, then runs the regression passes. */
+fm_status fm_tracker_start_box(fm_tracker *tracker, const fm_image *image, float x, float y,
+                               float w, float h);
+
+typedef enum { FM_STATE_NONE = 0, FM_STATE_TRACKED = 1, FM_STATE_LOST = 2 } fm_track_state;
+
+typedef struct fm_result {
+    fm_track_state state;
+    float confidence;  /* 0..1, from the spread of the L results (1: all agree) */
+    float spread_px;   /* RMS landmark distance of the L results to their median, pixels */
+    fm_motion motion;  /* the median motion (quaternion renormalized) */
+    int n_landmarks;
+    float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected */
+    unsigned long frame; /* frames tracked since init or reset */
+} fm_result;
+
+/* Tracks one frame (Algorithm 2) from the previous result. A frame of another
+ * size than training scales the focal by the width ratio. Returns FM_OK
+ * (state TRACKED), FM_E_LOST (state LOST: the face left the frame or the
+ * regression diverged; start again), FM_E_NOT_STARTED or FM_E_IMAGE. result
+ * may be NULL. Never allocates, no I/O. */
+fm_status fm_track(fm_tracker *tracker, const fm_image *image, fm_result *result);
+
+/* Forget the face (back to FM_STATE_NONE); the frame count restarts. */
+fm_status fm_reset(fm_tracker *tracker);
+
+/* The active kernels, e.g. "sample=ssse3 accumulate=sse2 hist=c" (static
+ * storage inside the tracker). */
+const char *fm_tracker_kernels(const fm_tracker *tracker);
 
 #ifdef __cplusplus
 }

@@ -29,7 +29,8 @@ void fm__sample_bilinear_c(const fm_image *img, const int32_t *xy, int n, uint8_
 /* Histogram normalization of n samples (n >= 1): each value is replaced by
  * its mid-rank CDF scaled to 0..255, so any strictly increasing change of the
  * image intensities (gain, offset, gamma) gives the same output.
- * in and out may not alias. */
+ * Requires 1 <= n <= 65535; in and out may not alias. The exact integer
+ * formula is documented in sample.c. */
 void fm__hist_normalize_c(const uint8_t *in, int n, uint8_t *out);
 
 #endif /* FM_SAMPLE_H */

@@ -1,0 +1,36 @@
+/* model.c - lifetime of the trainer-side regressor struct fmt_model. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "model.h"
+
+void fmt_model_init(fmt_model *m)
+{
+    memset(m, 0, sizeof *m);
+}
+
+void fmt_model_free(fmt_model *m)
+{
+    if (!m)
+        return;
+    free(m->expr_names);
+    free(m->b0);
+    free(m->deltas);
+    free(m->setup_x);
+    free(m->aug_expr_src);
+    free(m->aug_rot_src);
+    free(m->aug_trans);
+    if (m->stages) {
+        for (int t = 0; t < m->n_stages; t++) {
+            fmt_stage *s = &m->stages[t];
+            free(s->point_landmark);
+            free(s->point_offset);
+            if (s->ferns)
+                for (int k = 0; k < s->n_ferns; k++)
+                    free(s->ferns[k].bins);
+            free(s->ferns);
+        }
+    }
+    free(m->stages);
+    memset(m, 0, sizeof *m);
+}
