@@ -55,6 +55,7 @@ typedef struct fmr_lighting {
     fmr_light lights[FMR_MAX_LIGHTS];
     float specular;    /* strength of a Blinn-Phong highlight of the key light (0 = none) */
     int shadows;       /* 1: cast shadows of light 0 on the face (self-shadowing) */
+    float bg_level;    /* brightness of the background before the camera (1 = as drawn) */
     /* The camera, applied in software after readback, in this order:
      * v = 255 * (gain * wb[c] * v/255)^(1/gamma) + N(0, noise_sigma), clamped. */
     float gain;
@@ -118,8 +119,12 @@ fm_status fmr_render(fmr_renderer *r, const fmr_view *view, const fmr_lighting *
 /* The key-colour pass: black background, the face in black (it occludes), and
  * one unlit camera-facing square of size_px pixels per landmark, centred on
  * the landmark surface point, painted in fmr_key_colour(k). No camera effects.
- * Landmarks hidden behind the face are not painted. */
-fm_status fmr_render_keys(fmr_renderer *r, const fmr_view *view, float size_px, uint8_t *rgb);
+ * Landmarks hidden behind the face are not painted; paint (NULL = all) selects
+ * the landmarks to draw (paint[k] != 0), so close ones can go in separate
+ * passes. A square of width n + 0.5 px covers pixels whose centroid is within
+ * 0.25 px of its centre on each axis. */
+fm_status fmr_render_keys(fmr_renderer *r, const fmr_view *view, float size_px,
+                          const uint8_t *paint, uint8_t *rgb);
 /* The unique colour of landmark k (0 <= k < 4096) in the key pass; never black. */
 void fmr_key_colour(int k, uint8_t rgb[3]);
 
