@@ -107,3 +107,94 @@ fm_status fmio__read_file(const char *path, size_t max, uint8_t **buf, size_t *l
     *len = n;
     return FM_OK;
 }
+
+char *fmio__next_line(char **cursor)
+{
+    char *s = *cursor;
+    if (!s || !*s)
+        return NULL;
+    char *e = s;
+    while (*e && *e != '\n')
+        e++;
+    char *next = *e ? e + 1 : e;
+    if (e > s && e[-1] == '\r')
+        e--;
+    *e = '\0';
+    *cursor = next;
+    return s;
+}
+
+fm_status fmio__read_text(const char *path, size_t max, uint8_t **buf, char **text, char *err,
+                          size_t err_size)
+{
+    size_t len;
+    fm_status st = fmio__read_file(path, max, buf, &len, err, err_size);
+    if (st)
+        return st;
+    if (strlen((const char *)*buf) != len) {
+        free(*buf);
+        *buf = NULL;
+        return fmio__err(FM_E_PARSE, err, err_size, "%s: binary data (NUL byte) in a text file",
+                         path);
+    }
+    *text = (char *)*buf;
+    if (len >= 3 && (*buf)[0] == 0xEF && (*buf)[1] == 0xBB && (*buf)[2] == 0xBF)
+        *text += 3;
+    return FM_OK;
+}
+
+char *fmio__trim(char *s)
+{
+    while (*s == ' ' || *s == '\t')
+        s++;
+    size_t n = strlen(s);
+    while (n > 0 && (s[n - 1] == ' ' || s[n - 1] == '\t' || s[n - 1] == '\r'))
+        s[--n] = '\0';
+    return s;
+}
+
+static int only_space(const char *e)
+{
+    while (*e == ' ' || *e == '\t')
+        e++;
+    return *e == '\0';
+}
+
+int fmio__parse_double(const char *s, double *out)
+{
+    char *e;
+    while (*s == ' ' || *s == '\t')
+        s++;
+    if (!*s)
+        return 0;
+    errno = 0;
+    double v = strtod(s, &e);
+    if (e == s || !only_space(e) || errno == ERANGE || !(v == v) || v > 1e300 || v < -1e300)
+        return 0;
+    *out = v;
+    return 1;
+}
+
+int fmio__parse_float(const char *s, float *out)
+{
+    double v;
+    if (!fmio__parse_double(s, &v) || v > 3.0e38 || v < -3.0e38)
+        return 0;
+    *out = (float)v;
+    return 1;
+}
+
+int fmio__parse_long(const char *s, long lo, long hi, long *out)
+{
+    char *e;
+    while (*s == ' ' || *s == '\t')
+        s++;
+    if (!*s)
+        return 0;
+    errno = 0;
+    long v = strtol(s, &e, 10);
+    if (e == s || !only_space(e) || errno == ERANGE || v < lo || v > hi)
+        return 0;
+    *out = v;
+    return 1;
+}
