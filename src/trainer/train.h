@@ -117,4 +117,44 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
  */
 fm_status fmt_regress_apply(const fmt_model *m, const fm_image *img, float *x);
 
+/* ---- internals shared by the trainer's files (not a stable API) ---- */
+
+/* A splitmix64 stream. Every random decision draws from a stream named by
+ * (seed, purpose, index), never from a stream shared across threads. */
+typedef struct fmt__rng {
+    uint64_t s;
+} fmt__rng;
+void fmt__rng_seed(fmt__rng *r, uint64_t seed, uint64_t purpose, uint64_t index);
+uint64_t fmt__rng_u64(fmt__rng *r);
+double fmt__rng_uniform(fmt__rng *r); /* [0, 1) */
+double fmt__rng_normal(fmt__rng *r);  /* N(0, 1) */
+int fmt__rng_int(fmt__rng *r, int n); /* [0, n), n >= 1 */
+
+/* The face size s: the largest axis extent of n points (xyz triples). */
+float fmt__face_size(const float *pts, int n);
+
+/* The training tuples of §2.2: sample j trains on image shot[j] toward
+ * setup_x[shot[j]] from the initial guess (expression of setup shot
+ * expr_src[j], rotation of rot_src[j], translation trans[j]). */
+typedef struct fmt__train_set {
+    int n;
+    uint16_t *shot;
+    uint16_t *expr_src;
+    uint16_t *rot_src;
+    float *trans; /* n * 3, cm, the full translation T_i^s + Delta_ij */
+} fmt__train_set;
+
+/* Build the augmented set (per image: grid, then the other rotations, then
+ * the other expressions). FM_OK or FM_E_NOMEM / FM_E_ARG (set left empty). */
+fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt__train_set *out);
+void fmt__train_set_free(fmt__train_set *s);
+/* Fill x (dim floats) with the initial guess of sample j. */
+void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,
+                           float *x);
+
+/* x += d, then clamp the coefficients to [0, 1] and renormalize the
+ * quaternion (fm__quat_normalize): the update of training and of the
+ * reference cascade alike. */
+void fmt__apply_delta(float *x, const float *d, int n_expr);
+
 #endif /* FM_TRAINER_TRAIN_H */

@@ -1,0 +1,106 @@
+/*
+ * augment.c - training-set construction (paper §2.2). For every setup image i
+ * with fitted x_i^s = (a_i, R_i, T_i), the initial guesses x_ij^c are
+ *   - (a_i,  R_i,  T_i + D) for D on a jittered g x g x g grid (g = 3: 27),
+ *   - (a_i,  R_i', T_i + D) for every other image i', aug_rot random D each,
+ *   - (a_i', R_i,  T_i + D) for every other image i', aug_expr random D each.
+ * The grid spans +-grid_xy * s (x, y) and +-grid_z * s (z), s the face size;
+ * each node is jittered uniformly by up to a quarter of the grid step; random
+ * D are uniform in the same box. Each image draws from its own random stream.
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "train.h"
+
+#define AUG_STREAM 0x61756731u /* "aug1" */
+
+static void random_delta(fmt__rng *r, const float half[3], float d[3])
+{
+    for (int a = 0; a < 3; a++)
+        d[a] = (float)((2.0 * fmt__rng_uniform(r) - 1.0) * half[a]);
+}
+
+static int grid_side(int n)
+{
+    int g = 0;
+    while ((g + 1) * (g + 1) * (g + 1) <= n)
+        g++;
+    return g;
+}
+
+void fmt__train_set_free(fmt__train_set *s)
+{
+    free(s->shot);
+    free(s->expr_src);
+    free(s->rot_src);
+    free(s->trans);
+    memset(s, 0, sizeof *s);
+}
+
+fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt__train_set *out)
+{
+    memset(out, 0, sizeof *out);
+    const int ns = in->n_shots, dim = fmt_dim(in->n_expr);
+    const int g = grid_side(p->aug_grid < 0 ? 0 : p->aug_grid);
+    const int n_rot = p->aug_rot < 0 ? 0 : p->aug_rot, n_ex = p->aug_expr < 0 ? 0 : p->aug_expr;
+    const long per = (long)g * g * g + (long)(ns - 1) * (n_rot + n_ex);
+    if (ns < 1 || ns > 65535 || per < 1 || per * ns > 0x7fffffffL / 16)
+        return FM_E_ARG;
+    const int n = (int)(per * ns);
+    out->shot = malloc((size_t)n * sizeof *out->shot);
+    out->expr_src = malloc((size_t)n * sizeof *out->expr_src);
+    out->rot_src = malloc((size_t)n * sizeof *out->rot_src);
+    out->trans = malloc((size_t)n * 3 * sizeof *out->trans);
+    if (!out->shot || !out->expr_src || !out->rot_src || !out->trans) {
+        fmt__train_set_free(out);
+        return FM_E_NOMEM;
+    }
+    const float s = fmt__face_size(in->b0, in->n_landmarks);
+    const float half[3] = {p->grid_xy * s, p->grid_xy * s, p->grid_z * s};
+    int j = 0;
+    for (int i = 0; i < ns; i++) {
+        fmt__rng r;
+        fmt__rng_seed(&r, p->seed, AUG_STREAM, (uint64_t)i);
+        const float *T = in->setup_x + (size_t)i * dim + in->n_expr + 4;
+        for (int c = 0; c < g * g * g; c++, j++) {
+            const int idx[3] = {c % g, (c / g) % g, c / (g * g)};
+            float *t = out->trans + 3 * (size_t)j;
+            for (int a = 0; a < 3; a++) {
+                /* node in [-half, half]; a 1-node grid is the fitted T. */
+                float step = g > 1 ? 2.0f * half[a] / (float)(g - 1) : 0.0f;
+                float node = g > 1 ? -half[a] + step * (float)idx[a] : 0.0f;
+                float jit = (float)((fmt__rng_uniform(&r) - 0.5) * 0.5) * step;
+                t[a] = T[a] + node + jit;
+            }
+            out->shot[j] = out->expr_src[j] = out->rot_src[j] = (uint16_t)i;
+        }
+        for (int pass = 0; pass < 2; pass++) {
+            const int reps = pass == 0 ? n_rot : n_ex;
+            for (int o = 0; o < ns; o++) {
+                if (o == i)
+                    continue;
+                for (int k = 0; k < reps; k++, j++) {
+                    float d[3];
+                    random_delta(&r, half, d);
+                    for (int a = 0; a < 3; a++)
+                        out->trans[3 * (size_t)j + a] = T[a] + d[a];
+                    out->shot[j] = (uint16_t)i;
+                    out->rot_src[j] = (uint16_t)(pass == 0 ? o : i);
+                    out->expr_src[j] = (uint16_t)(pass == 0 ? i : o);
+                }
+            }
+        }
+    }
+    out->n = j;
+    return FM_OK;
+}
+
+void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,
+                           float *x)
+{
+    const int dim = fmt_dim(n_expr);
+    memcpy(x, setup_x + (size_t)s->expr_src[j] * dim, (size_t)n_expr * sizeof *x);
+    memcpy(x + n_expr, setup_x + (size_t)s->rot_src[j] * dim + n_expr, 4 * sizeof *x);
+    memcpy(x + n_expr + 4, s->trans + 3 * (size_t)j, 3 * sizeof *x);
+}

@@ -1,0 +1,1022 @@
+/*
+ * regress.c - the two-level boosted fern regressor (paper §2.3, Algorithm 1;
+ * §3 histogram normalization), trained on the augmented set of augment.c.
+ *
+ * Per stage t: P index-offset points; the appearance vectors V_i (Eq. 6) of
+ * all N samples from their current x^c; then K ferns of F features, each
+ * feature the pixel pair (a, b) maximizing corr(y, V_a - V_b) for a random
+ * projection y of the scaled delta-x (Table 1), found with the covariance
+ * trick of explicit shape regression:
+ *     corr(y, V_a - V_b) = (cov(y, V_a) - cov(y, V_b))
+ *                          / sqrt(var(y) (var V_a + var V_b - 2 cov(V_a, V_b)))
+ * where cov(V_a, V_b) (P x P, exact integer sums) is computed once per stage,
+ * and cov(y, V_p) = sum_d Y_d C[d][p] with C = cov(scaled delta-x, V) a
+ * dim x P matrix computed at the start of the stage and updated after every
+ * fern from the per-bin sums of V (C changes by -s_d/N sum_b u_bd (S_bp -
+ * n_b m_p)); var(y) is the same for every pair and drops out of the argmax.
+ * The per-fern update is exact except where a coefficient was clamped or a
+ * quaternion renormalized, which the next stage's recomputation absorbs.
+ *
+ * Determinism: work is cut into fixed chunks of samples (independent of the
+ * thread count); each chunk writes its own partial sums, reduced in chunk
+ * order (integer sums are exact anyway); every random decision is drawn by
+ * the main thread from streams named by (seed, purpose, index).
+ */
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <time.h>
+
+#include "geometry.h"
+#include "sample.h"
+#include "train.h"
+
+#define CHUNK 2048     /* samples per work item */
+#define COV_BLOCK 256  /* samples per covariance block (int16 dot products fit int32) */
+#define ERR_SUBSET 16384
+#define VBLK 16        /* appearance rows are padded to a multiple of VBLK bytes */
+
+#define STREAM_POINTS 0x706f696eu /* "poin" */
+#define STREAM_FERN 0x6665726eu   /* "fern" */
+
+void fmt_train_params_default(fmt_train_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->n_stages = 7;
+    p->n_points = 300;
+    p->n_ferns = 200;
+    p->fern_depth = 5;
+    p->beta = 150.0f;
+    p->aug_grid = 27;
+    p->aug_rot = 32;
+    p->aug_expr = 10;
+    p->grid_xy = 0.1f;
+    p->grid_z = 0.3f;
+    p->offset_radius = 0.1f;
+    p->hist_norm = 1;
+    p->threads = 2;
+    p->seed = 1;
+}
+
+/* ---- appearance (Eq. 5-6) and the reference cascade ---------------------- */
+
+/* Blend the landmarks at x's coefficients into work (Eq. 5) and set up the
+ * camera and x's rigid transform. */
+static void posed_setup(const fmt_model *m, const float *x, float *work, fm__camera *cam,
+                        fm__rigid *rg)
+{
+    const int ne = m->n_expr;
+    fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, work);
+    fm__camera_init(cam, m->focal, m->image_w, m->image_h);
+    memcpy(rg->rot, x + ne, sizeof rg->rot);
+    memcpy(rg->trans, x + ne + 4, sizeof rg->trans);
+}
+
+/* uv of R q + T; NaN when behind the camera. */
+static void project_posed(const fm__camera *cam, const fm__rigid *rg, const float q[3], float uv[2])
+{
+    float c[3];
+    fm__rigid_apply(rg, q, c);
+    if (!fm__project(cam, c, uv))
+        uv[0] = uv[1] = (float)NAN;
+}
+
+void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
+                    float *work, int32_t *xy, uint8_t *raw, uint8_t *out)
+{
+    fm__camera cam;
+    fm__rigid rg;
+    posed_setup(m, x, work, &cam, &rg);
+    for (int p = 0; p < st->n_points; p++) {
+        const float *s = work + 3 * st->point_landmark[p];
+        const float *d = st->point_offset + 3 * p;
+        float q[3] = {s[0] + d[0], s[1] + d[1], s[2] + d[2]}, uv[2];
+        project_posed(&cam, &rg, q, uv);
+        xy[2 * p] = fm__to_fixed(uv[0]);
+        xy[2 * p + 1] = fm__to_fixed(uv[1]);
+    }
+    if (m->hist_norm) {
+        fm__sample_bilinear_c(img, xy, st->n_points, raw);
+        fm__hist_normalize_c(raw, st->n_points, out);
+    } else {
+        fm__sample_bilinear_c(img, xy, st->n_points, out);
+    }
+}
+
+static int fern_bin(const fmt_fern *fe, int depth, const uint8_t *v)
+{
+    int b = 0;
+    for (int f = 0; f < depth; f++)
+        b |= ((int)v[fe->pair_a[f]] - (int)v[fe->pair_b[f]] > fe->thresh[f]) << f;
+    return b;
+}
+
+fm_status fmt_regress_apply(const fmt_model *m, const fm_image *img, float *x)
+{
+    if (!m || !img || !x || fm_image_check(img) != FM_OK || m->n_stages < 1)
+        return FM_E_ARG;
+    int maxp = 1;
+    for (int t = 0; t < m->n_stages; t++)
+        maxp = m->stages[t].n_points > maxp ? m->stages[t].n_points : maxp;
+    float *work = malloc((size_t)m->n_landmarks * 3 * sizeof *work);
+    int32_t *xy = malloc((size_t)maxp * 2 * sizeof *xy);
+    uint8_t *raw = malloc((size_t)maxp * 2);
+    if (!work || !xy || !raw) {
+        free(work);
+        free(xy);
+        free(raw);
+        return FM_E_NOMEM;
+    }
+    const int dim = fmt_dim(m->n_expr);
+    for (int t = 0; t < m->n_stages; t++) {
+        const fmt_stage *st = &m->stages[t];
+        uint8_t *v = raw + maxp;
+        fmt_appearance(m, st, img, x, work, xy, raw, v);
+        for (int k = 0; k < st->n_ferns; k++) {
+            const fmt_fern *fe = &st->ferns[k];
+            fmt__apply_delta(x, fe->bins + (size_t)fern_bin(fe, m->fern_depth, v) * dim,
+                             m->n_expr);
+        }
+    }
+    free(work);
+    free(xy);
+    free(raw);
+    return FM_OK;
+}
+
+/* ---- a fixed-partition thread pool -------------------------------------- */
+
+typedef void (*job_fn)(void *ctx, int item, int tid);
+
+typedef struct pool {
+    int n;
+    pthread_t *th;
+    pthread_mutex_t mu;
+    pthread_cond_t cv_go, cv_done;
+    unsigned gen;
+    int pending, quit;
+    job_fn fn;
+    void *ctx;
+    int n_items;
+} pool;
+
+typedef struct pool_arg {
+    pool *p;
+    int tid;
+} pool_arg;
+
+/* Thread tid runs items tid, tid + n, ...: which thread runs an item never
+ * changes a result, since every item writes only its own outputs. */
+static void pool_share(pool *p, int tid)
+{
+    for (int it = tid; it < p->n_items; it += p->n)
+        p->fn(p->ctx, it, tid);
+}
+
+static void *pool_main(void *arg)
+{
+    pool_arg *a = arg;
+    pool *p = a->p;
+    unsigned seen = 0;
+    pthread_mutex_lock(&p->mu);
+    for (;;) {
+        while (p->gen == seen && !p->quit)
+            pthread_cond_wait(&p->cv_go, &p->mu);
+        if (p->quit)
+            break;
+        seen = p->gen;
+        pthread_mutex_unlock(&p->mu);
+        pool_share(p, a->tid);
+        pthread_mutex_lock(&p->mu);
+        if (--p->pending == 0)
+            pthread_cond_signal(&p->cv_done);
+    }
+    pthread_mutex_unlock(&p->mu);
+    return NULL;
+}
+
+static int pool_start(pool *p, int n, pool_arg *args)
+{
+    memset(p, 0, sizeof *p);
+    p->n = n;
+    pthread_mutex_init(&p->mu, NULL);
+    pthread_cond_init(&p->cv_go, NULL);
+    pthread_cond_init(&p->cv_done, NULL);
+    p->th = calloc((size_t)n, sizeof *p->th);
+    if (!p->th)
+        return -1;
+    for (int i = 1; i < n; i++) {
+        args[i].p = p;
+        args[i].tid = i;
+        if (pthread_create(&p->th[i], NULL, pool_main, &args[i]) != 0) {
+            p->n = i; /* run with the threads we have: results do not depend on it */
+            break;
+        }
+    }
+    return 0;
+}
+
+static void pool_run(pool *p, job_fn fn, void *ctx, int n_items)
+{
+    p->fn = fn;
+    p->ctx = ctx;
+    p->n_items = n_items;
+    if (p->n > 1) {
+        pthread_mutex_lock(&p->mu);
+        p->pending = p->n - 1;
+        p->gen++;
+        pthread_cond_broadcast(&p->cv_go);
+        pthread_mutex_unlock(&p->mu);
+    }
+    pool_share(p, 0);
+    if (p->n > 1) {
+        pthread_mutex_lock(&p->mu);
+        while (p->pending > 0)
+            pthread_cond_wait(&p->cv_done, &p->mu);
+        pthread_mutex_unlock(&p->mu);
+    }
+}
+
+static void pool_stop(pool *p)
+{
+    if (p->th) {
+        pthread_mutex_lock(&p->mu);
+        p->quit = 1;
+        pthread_cond_broadcast(&p->cv_go);
+        pthread_mutex_unlock(&p->mu);
+        for (int i = 1; i < p->n; i++)
+            pthread_join(p->th[i], NULL);
+    }
+    free(p->th);
+    pthread_mutex_destroy(&p->mu);
+    pthread_cond_destroy(&p->cv_go);
+    pthread_cond_destroy(&p->cv_done);
+}
+
+/* ---- the trainer state --------------------------------------------------- */
+
+/* Scratch of one worker thread. */
+typedef struct thread_buf {
+    float *work;   /* n_landmarks * 3 */
+    int32_t *xy;   /* 2 * Pp */
+    uint8_t *raw;  /* Pp */
+    int16_t *blk;  /* Pp * COV_BLOCK */
+    uint64_t *pp;  /* Pp * Pp sums of V_a V_b (a <= b) */
+    uint64_t *ps;  /* Pp sums of V_p */
+    float *acc;    /* dim * Pp */
+    float *vf;     /* Pp */
+} thread_buf;
+
+typedef struct trainer {
+    const fmt_train_input *in;
+    const fmt_train_params *prm;
+    fmt_model *m;
+    const fmt__train_set *ts;
+    int N, dim, ne, L, P, Pp, F, nb, nt, n_chunks, n_blocks;
+    float scale[FM_MAX_EXPR + 7];
+    float *xc;        /* N * dim current guesses */
+    uint8_t *V;       /* N * Pp appearance vectors (padding bytes zero) */
+    uint8_t *bin;     /* N */
+    const fmt_stage *st;
+    const fmt_fern *fern;
+    struct thread_buf *tb; /* nt per-thread buffers */
+    /* per stage */
+    double *mean;     /* Pp */
+    double *C;        /* dim * Pp: cov(scaled delta-x_d, V_p) */
+    float *w;         /* Pp * Pp: 1 / sqrt(var(V_a - V_b)), 0 if constant */
+    double *e2;       /* Pp: E[V_p^2] */
+    /* per chunk */
+    double *ch_cs;    /* n_chunks * dim * Pp */
+    double *ch_ds;    /* n_chunks * dim */
+    int *ch_min, *ch_max; /* n_chunks * F */
+    int32_t *ch_cnt;  /* n_chunks * nb */
+    double *ch_dx;    /* n_chunks * nb * dim */
+    uint32_t *ch_vs;  /* n_chunks * nb * Pp */
+    double *ch_err;   /* n_chunks * 3: sum |dx'|^2, sum px error, count */
+    float *gt_uv;     /* n_shots * L * 2 */
+    int err_stride;
+} trainer;
+
+static const float *gt_x(const trainer *tr, int i)
+{
+    return tr->in->setup_x + (size_t)tr->ts->shot[i] * tr->dim;
+}
+
+static void chunk_range(const trainer *tr, int item, int *i0, int *i1)
+{
+    *i0 = item * CHUNK;
+    *i1 = *i0 + CHUNK < tr->N ? *i0 + CHUNK : tr->N;
+}
+
+static void job_appearance(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    for (int i = i0; i < i1; i++)
+        fmt_appearance(tr->m, tr->st, &tr->in->images[tr->ts->shot[i]], tr->xc + (size_t)i * tr->dim,
+                       tr->tb[tid].work, tr->tb[tid].xy, tr->tb[tid].raw, tr->V + (size_t)i * tr->Pp);
+}
+
+/* Sums of V_p and V_a V_b over a block of samples, transposed to int16 so the
+ * dot products vectorize (pmaddwd-style), accumulated per thread in exact
+ * 64-bit integers (so the thread partition cannot change them). */
+static void job_cov(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    const int Pp = tr->Pp, P = tr->P;
+    int16_t *blk = tr->tb[tid].blk;
+    uint64_t *pp = tr->tb[tid].pp, *ps = tr->tb[tid].ps;
+    const int i0 = item * COV_BLOCK;
+    const int n = i0 + COV_BLOCK < tr->N ? COV_BLOCK : tr->N - i0;
+    for (int s = 0; s < COV_BLOCK; s++) {
+        const uint8_t *row = tr->V + (size_t)(i0 + s) * Pp;
+        for (int p = 0; p < P; p++)
+            blk[(size_t)p * COV_BLOCK + s] = s < n ? (int16_t)row[p] : 0;
+    }
+    for (int a = 0; a < P; a++) {
+        const int16_t *x = blk + (size_t)a * COV_BLOCK;
+        int32_t sum = 0;
+        for (int s = 0; s < COV_BLOCK; s++)
+            sum += x[s];
+        ps[a] += (uint64_t)sum;
+        for (int b = a & ~3; b < P; b += 4) {
+            const int16_t *y0 = blk + (size_t)b * COV_BLOCK;
+            const int16_t *y1 = y0 + COV_BLOCK, *y2 = y1 + COV_BLOCK, *y3 = y2 + COV_BLOCK;
+            int32_t s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+            for (int s = 0; s < COV_BLOCK; s++) {
+                int32_t v = x[s];
+                s0 += v * y0[s];
+                s1 += v * y1[s];
+                s2 += v * y2[s];
+                s3 += v * y3[s];
+            }
+            uint64_t *o = pp + (size_t)a * Pp + b;
+            o[0] += (uint64_t)s0;
+            o[1] += (uint64_t)s1;
+            o[2] += (uint64_t)s2;
+            o[3] += (uint64_t)s3;
+        }
+    }
+}
+
+static void scaled_delta(const trainer *tr, int i, float *d)
+{
+    const float *x = gt_x(tr, i), *c = tr->xc + (size_t)i * tr->dim;
+    for (int j = 0; j < tr->dim; j++)
+        d[j] = tr->scale[j] * (x[j] - c[j]);
+}
+
+/* Per chunk: sum_i d'_id V_ip (float within the chunk) and sum_i d'_id. */
+static void job_C(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    const int Pp = tr->Pp, dim = tr->dim;
+    float *acc = tr->tb[tid].acc, *vf = tr->tb[tid].vf;
+    double *ds = tr->ch_ds + (size_t)item * dim;
+    memset(acc, 0, (size_t)dim * Pp * sizeof *acc);
+    for (int d = 0; d < dim; d++)
+        ds[d] = 0;
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    float dx[FM_MAX_EXPR + 7];
+    for (int i = i0; i < i1; i++) {
+        const uint8_t *row = tr->V + (size_t)i * Pp;
+        for (int p0 = 0; p0 < Pp; p0 += VBLK)
+            for (int j = 0; j < VBLK; j++)
+                vf[p0 + j] = (float)row[p0 + j];
+        scaled_delta(tr, i, dx);
+        for (int d = 0; d < dim; d++) {
+            const float a = dx[d];
+            float *ad = acc + (size_t)d * Pp;
+            ds[d] += a;
+            for (int p0 = 0; p0 < Pp; p0 += VBLK)
+                for (int j = 0; j < VBLK; j++)
+                    ad[p0 + j] += a * vf[p0 + j];
+        }
+    }
+    double *cs = tr->ch_cs + (size_t)item * dim * Pp;
+    for (size_t k = 0; k < (size_t)dim * Pp; k++)
+        cs[k] = acc[k];
+}
+
+static void job_minmax(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    (void)tid;
+    const fmt_fern *fe = tr->fern;
+    int *lo = tr->ch_min + (size_t)item * tr->F, *hi = tr->ch_max + (size_t)item * tr->F;
+    for (int f = 0; f < tr->F; f++) {
+        lo[f] = 256;
+        hi[f] = -256;
+    }
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    for (int i = i0; i < i1; i++) {
+        const uint8_t *v = tr->V + (size_t)i * tr->Pp;
+        for (int f = 0; f < tr->F; f++) {
+            int d = (int)v[fe->pair_a[f]] - (int)v[fe->pair_b[f]];
+            lo[f] = d < lo[f] ? d : lo[f];
+            hi[f] = d > hi[f] ? d : hi[f];
+        }
+    }
+}
+
+static void job_bins(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    (void)tid;
+    const int dim = tr->dim, Pp = tr->Pp, nb = tr->nb;
+    int32_t *cnt = tr->ch_cnt + (size_t)item * nb;
+    double *dx = tr->ch_dx + (size_t)item * nb * dim;
+    uint32_t *vs = tr->ch_vs + (size_t)item * nb * Pp;
+    memset(cnt, 0, (size_t)nb * sizeof *cnt);
+    memset(dx, 0, (size_t)nb * dim * sizeof *dx);
+    memset(vs, 0, (size_t)nb * Pp * sizeof *vs);
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    for (int i = i0; i < i1; i++) {
+        const uint8_t *v = tr->V + (size_t)i * Pp;
+        const int b = fern_bin(tr->fern, tr->F, v);
+        tr->bin[i] = (uint8_t)b;
+        cnt[b]++;
+        const float *x = gt_x(tr, i), *c = tr->xc + (size_t)i * dim;
+        double *o = dx + (size_t)b * dim;
+        for (int j = 0; j < dim; j++)
+            o[j] += (double)(x[j] - c[j]);
+        uint32_t *s = vs + (size_t)b * Pp;
+        for (int p0 = 0; p0 < Pp; p0 += VBLK)
+            for (int j = 0; j < VBLK; j++)
+                s[p0 + j] += v[p0 + j];
+    }
+}
+
+static void job_update(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    (void)tid;
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    for (int i = i0; i < i1; i++)
+        fmt__apply_delta(tr->xc + (size_t)i * tr->dim, tr->fern->bins + (size_t)tr->bin[i] * tr->dim,
+                         tr->ne);
+}
+
+/* The projected landmarks of motion x (L * 2); behind-camera points NaN. */
+static void project_landmarks(const fmt_model *m, const float *x, float *work, float *uv)
+{
+    fm__camera cam;
+    fm__rigid rg;
+    posed_setup(m, x, work, &cam, &rg);
+    for (int k = 0; k < m->n_landmarks; k++)
+        project_posed(&cam, &rg, work + 3 * k, uv + 2 * k);
+}
+
+static void job_err(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    double *e = tr->ch_err + 3 * (size_t)item;
+    e[0] = e[1] = e[2] = 0;
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    float dx[FM_MAX_EXPR + 7], uv[2 * FM_MAX_LANDMARKS];
+    for (int i = i0; i < i1; i++) {
+        scaled_delta(tr, i, dx);
+        double s = 0;
+        for (int j = 0; j < tr->dim; j++)
+            s += (double)dx[j] * dx[j];
+        e[0] += s;
+        if (i % tr->err_stride)
+            continue;
+        project_landmarks(tr->m, tr->xc + (size_t)i * tr->dim, tr->tb[tid].work, uv);
+        const float *g = tr->gt_uv + (size_t)tr->ts->shot[i] * tr->L * 2;
+        double sum = 0;
+        int cnt = 0;
+        for (int k = 0; k < tr->L; k++) {
+            float du = uv[2 * k] - g[2 * k], dv = uv[2 * k + 1] - g[2 * k + 1];
+            if (du == du && dv == dv) {
+                sum += sqrt((double)du * du + (double)dv * dv);
+                cnt++;
+            }
+        }
+        if (cnt) {
+            e[1] += sum / cnt;
+            e[2] += 1;
+        }
+    }
+}
+
+static void measure_error(trainer *tr, pool *pl, float *err_px, float *err_dx)
+{
+    pool_run(pl, job_err, tr, tr->n_chunks);
+    double s0 = 0, s1 = 0, s2 = 0;
+    for (int c = 0; c < tr->n_chunks; c++) {
+        s0 += tr->ch_err[3 * c];
+        s1 += tr->ch_err[3 * c + 1];
+        s2 += tr->ch_err[3 * c + 2];
+    }
+    *err_dx = (float)sqrt(s0 / tr->N);
+    *err_px = s2 > 0 ? (float)(s1 / s2) : 0.0f;
+}
+
+/* ---- one stage ------------------------------------------------------------ */
+
+static void draw_points(trainer *tr, fmt_stage *st, int t, float radius)
+{
+    fmt__rng r;
+    fmt__rng_seed(&r, tr->prm->seed, STREAM_POINTS, (uint64_t)t);
+    for (int p = 0; p < tr->P; p++) {
+        st->point_landmark[p] = fmt__rng_int(&r, tr->L);
+        double d[3], n2;
+        do {
+            for (int a = 0; a < 3; a++)
+                d[a] = 2.0 * fmt__rng_uniform(&r) - 1.0;
+            n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        } while (n2 > 1.0);
+        for (int a = 0; a < 3; a++)
+            st->point_offset[3 * p + a] = (float)(d[a] * radius);
+    }
+}
+
+static void stage_statistics(trainer *tr, pool *pl)
+{
+    const int Pp = tr->Pp, P = tr->P, dim = tr->dim;
+    for (int t = 0; t < tr->nt; t++) {
+        memset(tr->tb[t].pp, 0, (size_t)Pp * Pp * sizeof *tr->tb[t].pp);
+        memset(tr->tb[t].ps, 0, (size_t)Pp * sizeof *tr->tb[t].ps);
+    }
+    pool_run(pl, job_cov, tr, tr->n_blocks);
+    const double N = (double)tr->N;
+    for (int a = 0; a < Pp; a++) {
+        uint64_t s = 0;
+        for (int t = 0; t < tr->nt; t++)
+            s += tr->tb[t].ps[a];
+        tr->mean[a] = a < P ? (double)s / N : 0.0;
+    }
+    /* var(V_a - V_b) = E[Va^2] + E[Vb^2] - 2 E[Va Vb] - (m_a - m_b)^2 */
+    double *e2 = tr->e2;
+    for (int a = 0; a < P; a++) {
+        uint64_t s = 0;
+        for (int t = 0; t < tr->nt; t++)
+            s += tr->tb[t].pp[(size_t)a * Pp + a];
+        e2[a] = (double)s / N;
+    }
+    for (int a = 0; a < P; a++) {
+        tr->w[(size_t)a * Pp + a] = 0;
+        for (int b = a + 1; b < P; b++) {
+            uint64_t s = 0;
+            for (int t = 0; t < tr->nt; t++)
+                s += tr->tb[t].pp[(size_t)a * Pp + b];
+            double dm = tr->mean[a] - tr->mean[b];
+            double var = e2[a] + e2[b] - 2.0 * (double)s / N - dm * dm;
+            float w = var > 1e-6 ? (float)(1.0 / sqrt(var)) : 0.0f;
+            tr->w[(size_t)a * Pp + b] = tr->w[(size_t)b * Pp + a] = w;
+        }
+    }
+    pool_run(pl, job_C, tr, tr->n_chunks);
+    for (int d = 0; d < dim; d++) {
+        double sd = 0;
+        for (int c = 0; c < tr->n_chunks; c++)
+            sd += tr->ch_ds[(size_t)c * dim + d];
+        for (int p = 0; p < Pp; p++) {
+            double s = 0;
+            for (int c = 0; c < tr->n_chunks; c++)
+                s += tr->ch_cs[((size_t)c * dim + d) * Pp + p];
+            tr->C[(size_t)d * Pp + p] = p < P ? (s - sd * tr->mean[p]) / N : 0.0;
+        }
+    }
+}
+
+/* The pair (a, b) maximizing corr(Y . delta-x', V_a - V_b). */
+static void best_pair(const trainer *tr, const double *Y, double *c, int *pa, int *pb)
+{
+    const int P = tr->P, Pp = tr->Pp;
+    for (int p = 0; p < P; p++) {
+        double s = 0;
+        for (int d = 0; d < tr->dim; d++)
+            s += Y[d] * tr->C[(size_t)d * Pp + p];
+        c[p] = s;
+    }
+    double best = -1;
+    int ba = 0, bb = 1;
+    for (int a = 0; a < P; a++) {
+        const float *wa = tr->w + (size_t)a * Pp;
+        for (int b = a + 1; b < P; b++) {
+            double v = (c[a] - c[b]) * wa[b];
+            double av = fabs(v);
+            if (av > best) {
+                best = av;
+                ba = v >= 0 ? a : b;
+                bb = v >= 0 ? b : a;
+            }
+        }
+    }
+    *pa = ba;
+    *pb = bb;
+}
+
+static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double *c)
+{
+    const int dim = tr->dim, Pp = tr->Pp, P = tr->P, nb = tr->nb;
+    fmt__rng r;
+    fmt__rng_seed(&r, tr->prm->seed, STREAM_FERN, (uint64_t)t * (uint64_t)tr->prm->n_ferns + (uint64_t)k);
+    double Y[FM_MAX_EXPR + 7];
+    for (int f = 0; f < tr->F; f++) {
+        for (int d = 0; d < dim; d++)
+            Y[d] = fmt__rng_normal(&r);
+        int a, b;
+        best_pair(tr, Y, c, &a, &b);
+        fe->pair_a[f] = (uint16_t)a;
+        fe->pair_b[f] = (uint16_t)b;
+    }
+    tr->fern = fe;
+    pool_run(pl, job_minmax, tr, tr->n_chunks);
+    for (int f = 0; f < tr->F; f++) {
+        int lo = 256, hi = -256;
+        for (int ch = 0; ch < tr->n_chunks; ch++) {
+            lo = tr->ch_min[ch * tr->F + f] < lo ? tr->ch_min[ch * tr->F + f] : lo;
+            hi = tr->ch_max[ch * tr->F + f] > hi ? tr->ch_max[ch * tr->F + f] : hi;
+        }
+        /* thresh in [lo, hi - 1]: both sides of the split are non-empty. */
+        fe->thresh[f] = (int16_t)(hi > lo ? lo + fmt__rng_int(&r, hi - lo) : lo);
+    }
+    pool_run(pl, job_bins, tr, tr->n_chunks);
+    /* Eq. 7: sum / (|Omega_b| + beta) = 1 / (1 + beta/|Omega|) * mean. */
+    double beta = tr->prm->beta;
+    for (int b = 0; b < nb; b++) {
+        long n = 0;
+        for (int ch = 0; ch < tr->n_chunks; ch++)
+            n += tr->ch_cnt[(size_t)ch * nb + b];
+        for (int d = 0; d < dim; d++) {
+            double s = 0;
+            for (int ch = 0; ch < tr->n_chunks; ch++)
+                s += tr->ch_dx[((size_t)ch * nb + b) * dim + d];
+            fe->bins[(size_t)b * dim + d] = n > 0 ? (float)(s / ((double)n + beta)) : 0.0f;
+        }
+        /* C[d][p] -= s_d u_bd (S_bp - n_b m_p) / N */
+        if (n == 0)
+            continue;
+        double *g = c; /* reuse as (S_bp - n_b m_p) / N */
+        for (int p = 0; p < P; p++) {
+            uint64_t s = 0;
+            for (int ch = 0; ch < tr->n_chunks; ch++)
+                s += tr->ch_vs[((size_t)ch * nb + b) * Pp + p];
+            g[p] = ((double)s - (double)n * tr->mean[p]) / (double)tr->N;
+        }
+        for (int d = 0; d < dim; d++) {
+            double u = (double)tr->scale[d] * fe->bins[(size_t)b * dim + d];
+            if (u == 0)
+                continue;
+            double *Cd = tr->C + (size_t)d * Pp;
+            for (int p = 0; p < P; p++)
+                Cd[p] -= u * g[p];
+        }
+    }
+    pool_run(pl, job_update, tr, tr->n_chunks);
+}
+
+/* ---- setup and the main loop ------------------------------------------- */
+
+static int set_err(char *err, size_t n, const char *msg)
+{
+    if (err && n)
+        snprintf(err, n, "%s", msg);
+    return FM_E_ARG;
+}
+
+static fm_status check_input(const fmt_train_input *in, const fmt_train_params *p, char *err,
+                             size_t n)
+{
+    if (!in || in->n_shots < 2 || in->n_shots > 65535 || !in->images || !in->setup_x)
+        return set_err(err, n, "train: need at least 2 shots with images and fitted motions");
+    if (in->n_expr < 0 || in->n_expr > FM_MAX_EXPR || in->n_landmarks < 1 ||
+        in->n_landmarks > FM_MAX_LANDMARKS || !in->b0 || (in->n_expr > 0 && !in->deltas))
+        return set_err(err, n, "train: bad blendshape basis (n_expr, n_landmarks, b0, deltas)");
+    if (!(in->focal > 0) || in->image_w < 2 || in->image_h < 2)
+        return set_err(err, n, "train: bad focal or image size");
+    for (int i = 0; i < in->n_shots; i++) {
+        if (fm_image_check(&in->images[i]) != FM_OK || in->images[i].width != in->image_w ||
+            in->images[i].height != in->image_h) {
+            if (err && n)
+                snprintf(err, n, "train: shot %d: invalid image or not %dx%d", i, in->image_w,
+                         in->image_h);
+            return FM_E_ARG;
+        }
+        const float *x = in->setup_x + (size_t)i * fmt_dim(in->n_expr);
+        for (int j = 0; j < fmt_dim(in->n_expr); j++)
+            if (!isfinite(x[j])) {
+                if (err && n)
+                    snprintf(err, n, "train: shot %d: non-finite motion", i);
+                return FM_E_ARG;
+            }
+    }
+    if (p->n_stages < 1 || p->n_stages > FMT_TRAIN_MAX_STAGES || p->n_points < 2 ||
+        p->n_points > 65535 || p->n_ferns < 1 || p->fern_depth < 1 ||
+        p->fern_depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || p->threads < 1 ||
+        p->threads > 256 || p->aug_grid < 0 || p->aug_rot < 0 || p->aug_expr < 0 ||
+        !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0))
+        return set_err(err, n, "train: parameter out of range");
+    return FM_OK;
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static fm_status fill_model_header(const fmt_train_input *in, const fmt_train_params *p,
+                                   const fmt__train_set *ts, fmt_model *m)
+{
+    const int ne = in->n_expr, L = in->n_landmarks, dim = fmt_dim(ne), ns = in->n_shots;
+    m->n_expr = ne;
+    m->n_landmarks = L;
+    m->focal = in->focal;
+    m->image_w = in->image_w;
+    m->image_h = in->image_h;
+    m->expr_names = calloc((size_t)(ne > 0 ? ne : 1), sizeof *m->expr_names);
+    m->b0 = malloc((size_t)L * 3 * sizeof *m->b0);
+    m->deltas = malloc((size_t)(ne > 0 ? ne : 1) * L * 3 * sizeof *m->deltas);
+    m->n_setup = ns;
+    m->setup_x = malloc((size_t)ns * dim * sizeof *m->setup_x);
+    m->n_aug = ts->n;
+    m->aug_expr_src = malloc((size_t)ts->n * sizeof *m->aug_expr_src);
+    m->aug_rot_src = malloc((size_t)ts->n * sizeof *m->aug_rot_src);
+    m->aug_trans = malloc((size_t)ts->n * 3 * sizeof *m->aug_trans);
+    m->fern_depth = p->fern_depth;
+    m->n_stages = p->n_stages;
+    m->hist_norm = p->hist_norm ? 1 : 0;
+    m->stages = calloc((size_t)p->n_stages, sizeof *m->stages);
+    if (!m->expr_names || !m->b0 || !m->deltas || !m->setup_x || !m->aug_expr_src ||
+        !m->aug_rot_src || !m->aug_trans || !m->stages)
+        return FM_E_NOMEM;
+    for (int j = 0; j < ne; j++) {
+        if (in->expr_names)
+            snprintf(m->expr_names[j], FMT_NAME_MAX, "%s", in->expr_names[j]);
+        else
+            snprintf(m->expr_names[j], FMT_NAME_MAX, "expr%d", j);
+    }
+    memcpy(m->b0, in->b0, (size_t)L * 3 * sizeof *m->b0);
+    if (ne > 0)
+        memcpy(m->deltas, in->deltas, (size_t)ne * L * 3 * sizeof *m->deltas);
+    memcpy(m->setup_x, in->setup_x, (size_t)ns * dim * sizeof *m->setup_x);
+    memcpy(m->aug_expr_src, ts->expr_src, (size_t)ts->n * sizeof *m->aug_expr_src);
+    memcpy(m->aug_rot_src, ts->rot_src, (size_t)ts->n * sizeof *m->aug_rot_src);
+    memcpy(m->aug_trans, ts->trans, (size_t)ts->n * 3 * sizeof *m->aug_trans);
+    const size_t nbins = (size_t)1 << p->fern_depth;
+    for (int t = 0; t < p->n_stages; t++) {
+        fmt_stage *st = &m->stages[t];
+        st->n_points = p->n_points;
+        st->point_landmark = malloc((size_t)p->n_points * sizeof *st->point_landmark);
+        st->point_offset = malloc((size_t)p->n_points * 3 * sizeof *st->point_offset);
+        st->n_ferns = p->n_ferns;
+        st->ferns = calloc((size_t)p->n_ferns, sizeof *st->ferns);
+        if (!st->point_landmark || !st->point_offset || !st->ferns)
+            return FM_E_NOMEM;
+        for (int k = 0; k < p->n_ferns; k++) {
+            st->ferns[k].bins = calloc(nbins * dim, sizeof *st->ferns[k].bins);
+            if (!st->ferns[k].bins)
+                return FM_E_NOMEM;
+        }
+    }
+    return FM_OK;
+}
+
+static void count_lighting(const fmt_train_input *in, int verbose, int *n_tags)
+{
+    int *seen = malloc((size_t)in->n_shots * sizeof *seen);
+    int n = 0;
+    for (int i = 0; i < in->n_shots && seen; i++) {
+        int tag = in->lighting ? in->lighting[i] : 0, k;
+        for (k = 0; k < n && seen[k] != tag; k++)
+            ;
+        if (k < n)
+            continue;
+        seen[n++] = tag;
+        if (verbose) {
+            int cnt = 0;
+            for (int j = 0; j < in->n_shots; j++)
+                cnt += (in->lighting ? in->lighting[j] : 0) == tag;
+            fprintf(stderr, "fmtrain: lighting tag %d: %d shots\n", tag, cnt);
+        }
+    }
+    free(seen);
+    *n_tags = n;
+}
+
+static float translation_sigma(const fmt_train_input *in, const fmt__train_set *ts)
+{
+    const int dim = fmt_dim(in->n_expr);
+    double var = 0;
+    for (int a = 0; a < 3; a++) {
+        double s = 0, s2 = 0;
+        for (int j = 0; j < ts->n; j++) {
+            double d = (double)in->setup_x[(size_t)ts->shot[j] * dim + in->n_expr + 4 + a] -
+                       ts->trans[3 * (size_t)j + a];
+            s += d;
+            s2 += d * d;
+        }
+        double mu = s / ts->n;
+        var += s2 / ts->n - mu * mu;
+    }
+    double sigma = sqrt(var / 3.0);
+    return sigma > 1e-6 ? (float)sigma : 1.0f;
+}
+
+#define T_ALLOC_(arr, count)                                                                      \
+    do {                                                                                         \
+        (arr) = calloc((size_t)(count), sizeof *(arr));                                          \
+        if (!(arr))                                                                              \
+            goto nomem;                                                                          \
+    } while (0)
+
+fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_model *out,
+                    fmt_train_summary *sum, char *err, size_t err_size)
+{
+    fmt_train_params defaults;
+    if (!prm) {
+        fmt_train_params_default(&defaults);
+        prm = &defaults;
+    }
+    if (!out)
+        return set_err(err, err_size, "train: no output model");
+    fm_status st = check_input(in, prm, err, err_size);
+    if (st != FM_OK)
+        return st;
+    const double t_start = now_s();
+    fmt_train_summary local;
+    if (!sum)
+        sum = &local;
+    memset(sum, 0, sizeof *sum);
+
+    fmt__train_set ts;
+    st = fmt__augment(in, prm, &ts);
+    if (st != FM_OK) {
+        set_err(err, err_size, st == FM_E_NOMEM ? "train: out of memory (augmentation)"
+                                                : "train: augmentation counts too large");
+        return st;
+    }
+    trainer tr;
+    memset(&tr, 0, sizeof tr);
+    pool pl;
+    pool_arg *pargs = NULL;
+    double *cbuf = NULL;
+    int pool_ok = 0;
+    tr.in = in;
+    tr.prm = prm;
+    tr.m = out;
+    tr.ts = &ts;
+    tr.N = ts.n;
+    tr.ne = in->n_expr;
+    tr.dim = fmt_dim(in->n_expr);
+    tr.L = in->n_landmarks;
+    tr.P = prm->n_points;
+    tr.Pp = (prm->n_points + VBLK - 1) / VBLK * VBLK;
+    tr.F = prm->fern_depth;
+    tr.nb = 1 << prm->fern_depth;
+    tr.nt = prm->threads;
+    tr.n_chunks = (tr.N + CHUNK - 1) / CHUNK;
+    tr.n_blocks = (tr.N + COV_BLOCK - 1) / COV_BLOCK;
+    tr.err_stride = (tr.N + ERR_SUBSET - 1) / ERR_SUBSET;
+    const size_t Pp = (size_t)tr.Pp, dim = (size_t)tr.dim, nb = (size_t)tr.nb, nch = (size_t)tr.n_chunks;
+
+    st = fill_model_header(in, prm, &ts, out);
+    if (st != FM_OK)
+        goto nomem;
+    out->translation_sigma = translation_sigma(in, &ts);
+    for (int j = 0; j < tr.dim; j++)
+        tr.scale[j] = j < tr.ne ? 4.0f : (j < tr.ne + 4 ? 8.0f : 1.0f / out->translation_sigma);
+    count_lighting(in, prm->verbose, &sum->n_light_tags);
+
+    T_ALLOC_(tr.xc, (size_t)tr.N * dim);
+    T_ALLOC_(tr.V, (size_t)tr.N * Pp);
+    T_ALLOC_(tr.bin, tr.N);
+    T_ALLOC_(tr.tb, tr.nt);
+    for (int t = 0; t < tr.nt; t++) {
+        T_ALLOC_(tr.tb[t].work, (size_t)tr.L * 3);
+        T_ALLOC_(tr.tb[t].xy, 2 * Pp);
+        T_ALLOC_(tr.tb[t].raw, Pp);
+        T_ALLOC_(tr.tb[t].blk, Pp * COV_BLOCK);
+        T_ALLOC_(tr.tb[t].pp, Pp * Pp);
+        T_ALLOC_(tr.tb[t].ps, Pp);
+        T_ALLOC_(tr.tb[t].acc, dim * Pp);
+        T_ALLOC_(tr.tb[t].vf, Pp);
+    }
+    T_ALLOC_(tr.mean, Pp);
+    T_ALLOC_(tr.C, dim * Pp);
+    T_ALLOC_(tr.w, Pp * Pp);
+    T_ALLOC_(tr.ch_cs, nch * dim * Pp);
+    T_ALLOC_(tr.ch_ds, nch * dim);
+    T_ALLOC_(tr.ch_min, nch * (size_t)tr.F);
+    T_ALLOC_(tr.ch_max, nch * (size_t)tr.F);
+    T_ALLOC_(tr.ch_cnt, nch * nb);
+    T_ALLOC_(tr.ch_dx, nch * nb * dim);
+    T_ALLOC_(tr.ch_vs, nch * nb * Pp);
+    T_ALLOC_(tr.ch_err, nch * 3);
+    T_ALLOC_(tr.gt_uv, (size_t)in->n_shots * tr.L * 2);
+    T_ALLOC_(cbuf, Pp);
+    T_ALLOC_(tr.e2, Pp);
+    T_ALLOC_(pargs, tr.nt);
+
+    for (int j = 0; j < tr.N; j++)
+        fmt__train_set_init_x(&ts, in->setup_x, tr.ne, j, tr.xc + (size_t)j * dim);
+    for (int i = 0; i < in->n_shots; i++)
+        project_landmarks(out, in->setup_x + (size_t)i * dim, tr.tb[0].work,
+                          tr.gt_uv + (size_t)i * tr.L * 2);
+
+    if (pool_start(&pl, tr.nt, pargs) != 0)
+        goto nomem;
+    pool_ok = 1;
+    sum->n_samples = tr.N;
+    sum->n_stages = prm->n_stages;
+    measure_error(&tr, &pl, &sum->err_px[0], &sum->err_dx[0]);
+    if (prm->verbose)
+        fprintf(stderr,
+                "fmtrain: %d shots, %d samples, T=%d P=%d K=%d F=%d beta=%g, %d thread(s), "
+                "hist-norm %s, sigma %.3f cm\nfmtrain: initial error %.3f px, |dx'| %.4f\n",
+                in->n_shots, tr.N, prm->n_stages, tr.P, prm->n_ferns, tr.F, (double)prm->beta,
+                pl.n, prm->hist_norm ? "on" : "off", (double)out->translation_sigma,
+                (double)sum->err_px[0], (double)sum->err_dx[0]);
+
+    const float radius = prm->offset_radius * fmt__face_size(in->b0, in->n_landmarks);
+    const double total_ferns = (double)prm->n_stages * prm->n_ferns;
+    double last_print = now_s();
+    for (int t = 0; t < prm->n_stages; t++) {
+        fmt_stage *stg = &out->stages[t];
+        draw_points(&tr, stg, t, radius);
+        tr.st = stg;
+        pool_run(&pl, job_appearance, &tr, tr.n_chunks);
+        stage_statistics(&tr, &pl);
+        for (int k = 0; k < prm->n_ferns; k++) {
+            train_fern(&tr, &pl, &stg->ferns[k], t, k, cbuf);
+            double now = now_s(), el = now - t_start;
+            double done = (double)t * prm->n_ferns + k + 1;
+            double eta = el / done * (total_ferns - done);
+            if (prm->progress)
+                prm->progress(prm->progress_user, t, prm->n_stages, k + 1, prm->n_ferns, el, eta);
+            if (prm->verbose && now - last_print >= 2.0) {
+                fprintf(stderr, "fmtrain: stage %d/%d fern %d/%d  elapsed %.1f s  ETA %.1f s\n",
+                        t + 1, prm->n_stages, k + 1, prm->n_ferns, el, eta);
+                last_print = now;
+            }
+        }
+        measure_error(&tr, &pl, &sum->err_px[t + 1], &sum->err_dx[t + 1]);
+        if (prm->verbose)
+            fprintf(stderr, "fmtrain: stage %d/%d done: error %.3f px, |dx'| %.4f, %.1f s\n",
+                    t + 1, prm->n_stages, (double)sum->err_px[t + 1], (double)sum->err_dx[t + 1],
+                    now_s() - t_start);
+    }
+    st = FM_OK;
+    goto done;
+nomem:
+    st = FM_E_NOMEM;
+    set_err(err, err_size, "train: out of memory");
+    fmt_model_free(out);
+    fmt_model_init(out);
+done:
+    if (pool_ok)
+        pool_stop(&pl);
+    for (int t = 0; tr.tb && t < tr.nt; t++) {
+        thread_buf *b = &tr.tb[t];
+        free(b->work);
+        free(b->xy);
+        free(b->raw);
+        free(b->blk);
+        free(b->pp);
+        free(b->ps);
+        free(b->acc);
+        free(b->vf);
+    }
+    free(tr.tb);
+    free(tr.xc);
+    free(tr.V);
+    free(tr.bin);
+    free(tr.mean);
+    free(tr.C);
+    free(tr.w);
+    free(tr.ch_cs);
+    free(tr.ch_ds);
+    free(tr.ch_min);
+    free(tr.ch_max);
+    free(tr.ch_cnt);
+    free(tr.ch_dx);
+    free(tr.ch_vs);
+    free(tr.ch_err);
+    free(tr.gt_uv);
+    free(pargs);
+    free(cbuf);
+    free(tr.e2);
+    fmt__train_set_free(&ts);
+    sum->seconds = now_s() - t_start;
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) == 0)
+        sum->peak_rss_kb = ru.ru_maxrss;
+    if (st == FM_OK && prm->verbose)
+        fprintf(stderr, "fmtrain: trained %d samples in %.1f s, peak memory %.0f MB\n", tr.N,
+                sum->seconds, (double)sum->peak_rss_kb / 1024.0);
+    return st;
+}

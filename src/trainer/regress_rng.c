@@ -1,0 +1,68 @@
+/* regress_rng.c - the trainer's random streams (splitmix64) and small shared
+ * helpers. A stream is named by (seed, purpose, index), so no random state is
+ * ever shared between threads and the model does not depend on the thread
+ * count. */
+#include <math.h>
+
+#include "geometry.h"
+#include "train.h"
+
+static uint64_t mix64(uint64_t z)
+{
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+void fmt__rng_seed(fmt__rng *r, uint64_t seed, uint64_t purpose, uint64_t index)
+{
+    r->s = mix64(mix64(mix64(seed + 0x9e3779b97f4a7c15ULL) ^ purpose) + index);
+}
+
+uint64_t fmt__rng_u64(fmt__rng *r)
+{
+    r->s += 0x9e3779b97f4a7c15ULL;
+    return mix64(r->s);
+}
+
+double fmt__rng_uniform(fmt__rng *r)
+{
+    return (double)(fmt__rng_u64(r) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+double fmt__rng_normal(fmt__rng *r)
+{
+    /* Box-Muller; 1 - u is in (0, 1], so the log is finite. */
+    double u = 1.0 - fmt__rng_uniform(r), v = fmt__rng_uniform(r);
+    return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v);
+}
+
+int fmt__rng_int(fmt__rng *r, int n)
+{
+    return (int)(fmt__rng_uniform(r) * (double)n);
+}
+
+float fmt__face_size(const float *pts, int n)
+{
+    float s = 0;
+    for (int a = 0; a < 3; a++) {
+        float lo = pts[a], hi = pts[a];
+        for (int k = 1; k < n; k++) {
+            float v = pts[3 * k + a];
+            lo = v < lo ? v : lo;
+            hi = v > hi ? v : hi;
+        }
+        s = hi - lo > s ? hi - lo : s;
+    }
+    return s;
+}
+
+void fmt__apply_delta(float *x, const float *d, int n_expr)
+{
+    const int dim = fmt_dim(n_expr);
+    for (int j = 0; j < dim; j++)
+        x[j] += d[j];
+    for (int j = 0; j < n_expr; j++)
+        x[j] = x[j] < 0.0f ? 0.0f : (x[j] > 1.0f ? 1.0f : x[j]);
+    fm__quat_normalize(x + n_expr);
+}

@@ -1,0 +1,581 @@
+/* Check suite: the regressor trainer (augment.c, regress.c) on synthetic
+ * "blob face" images with exact ground truth, rendered in this file: the
+ * landmarks of a small procedural face model, projected for a motion x and
+ * splatted as soft Gaussian dots of different intensities on a textured
+ * background. Also a float reference of Algorithm 2 (initialization from the
+ * training set, L cascades, median) that tracks a held-out blob video. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm.h"
+#include "geometry.h"
+#include "model.h"
+#include "train.h"
+
+#define W 160
+#define H 120
+#define NL 24
+#define NE 3
+#define DIM (NE + 7)
+#define FOCAL 200.0f
+
+typedef struct blob_face {
+    float b0[NL * 3];
+    float deltas[NE * NL * 3];
+    float amp[NL];
+} blob_face;
+
+static uint32_t lcg(uint32_t *s)
+{
+    *s = *s * 1664525u + 1013904223u;
+    return *s >> 8;
+}
+
+static float frand(uint32_t *s, float lo, float hi)
+{
+    return lo + (hi - lo) * (float)(lcg(s) & 0xffff) / 65535.0f;
+}
+
+static void make_face(blob_face *f)
+{
+    uint32_t s = 12345;
+    for (int k = 0; k < NL; k++) {
+        float a = 6.2831853f * (float)k / NL, r = k % 2 ? 6.0f : 3.5f;
+        float x = r * cosf(a) * 1.05f + frand(&s, -0.6f, 0.6f);
+        float y = r * sinf(a) * 1.15f + frand(&s, -0.6f, 0.6f);
+        f->b0[3 * k] = x;
+        f->b0[3 * k + 1] = y;
+        f->b0[3 * k + 2] = 4.0f * (1.0f - (x * x + y * y) / 60.0f);
+        f->amp[k] = (k % 3 == 0 ? -90.0f : 110.0f) * frand(&s, 0.7f, 1.0f);
+    }
+    for (int e = 0; e < NE; e++)
+        for (int k = 0; k < NL; k++) {
+            float *d = f->deltas + ((size_t)e * NL + k) * 3;
+            float y = f->b0[3 * k + 1];
+            /* 0: mouth open (lower half moves down), 1: smile (x spread), 2: brows up */
+            d[0] = e == 1 ? 0.25f * f->b0[3 * k] * (y < 0) : 0.0f;
+            d[1] = e == 0 ? (y < 0 ? -1.5f : 0.0f) : (e == 2 ? (y > 2 ? 1.2f : 0.0f) : 0.0f);
+            d[2] = 0.0f;
+        }
+}
+
+static void project_lm(const blob_face *f, const float *x, float *uv)
+{
+    float pts[NL * 3];
+    fm__blend_points(f->b0, f->deltas, NE, NL, x, pts);
+    fm__camera cam;
+    fm__camera_init(&cam, FOCAL, W, H);
+    fm__rigid rg;
+    memcpy(rg.rot, x + NE, sizeof rg.rot);
+    memcpy(rg.trans, x + NE + 4, sizeof rg.trans);
+    for (int k = 0; k < NL; k++) {
+        float c[3];
+        fm__rigid_apply(&rg, pts + 3 * k, c);
+        if (!fm__project(&cam, c, uv + 2 * k))
+            uv[2 * k] = uv[2 * k + 1] = -1000;
+    }
+}
+
+/* The blob image of motion x; gain/offset change the "lighting". */
+static void render(const blob_face *f, const float *x, float gain, float offset, uint8_t *img)
+{
+    float uv[NL * 2];
+    project_lm(f, x, uv);
+    float cx = 0, cy = 0;
+    for (int k = 0; k < NL; k++) {
+        cx += uv[2 * k] / NL;
+        cy += uv[2 * k + 1] / NL;
+    }
+    const float depth = -x[NE + 6];
+    const float sig = 0.9f * FOCAL / depth, big = 7.0f * FOCAL / depth;
+    for (int v = 0; v < H; v++)
+        for (int u = 0; u < W; u++) {
+            float val = 70.0f + 18.0f * sinf(0.31f * u) * cosf(0.23f * v) + 10.0f * sinf(0.05f * (u + 2 * v));
+            float dx = u - cx, dy = v - cy;
+            val += 45.0f * expf(-(dx * dx + dy * dy) / (2 * big * big));
+            for (int k = 0; k < NL; k++) {
+                float ex = u - uv[2 * k], ey = v - uv[2 * k + 1];
+                float r2 = ex * ex + ey * ey;
+                if (r2 < 25 * sig * sig)
+                    val += f->amp[k] * expf(-r2 / (2 * sig * sig));
+            }
+            val = gain * val + offset;
+            img[v * W + u] = (uint8_t)(val < 0 ? 0 : (val > 255 ? 255 : val + 0.5f));
+        }
+}
+
+static void random_motion(uint32_t *s, float *x, float max_deg)
+{
+    for (int e = 0; e < NE; e++)
+        x[e] = lcg(s) % 3 == 0 ? 0.0f : frand(s, 0.0f, 1.0f);
+    float axis[3] = {frand(s, -1, 1), frand(s, -1, 1), frand(s, -0.3f, 0.3f)};
+    fm__quat_from_axis_angle(axis, frand(s, 0, max_deg) * 3.14159265f / 180.0f, x + NE);
+    fm__quat_normalize(x + NE);
+    x[NE + 4] = frand(s, -2, 2);
+    x[NE + 5] = frand(s, -2, 2);
+    x[NE + 6] = frand(s, -63, -57);
+}
+
+static float landmark_error(const blob_face *f, const float *x, const float *truth)
+{
+    float a[NL * 2], b[NL * 2];
+    project_lm(f, x, a);
+    project_lm(f, truth, b);
+    double s = 0;
+    for (int k = 0; k < NL; k++)
+        s += hypot(a[2 * k] - b[2 * k], a[2 * k + 1] - b[2 * k + 1]);
+    return (float)(s / NL);
+}
+
+/* ---- the shared training fixture ----------------------------------------- */
+
+#define NS 10
+static blob_face g_face;
+static uint8_t g_pix[NS][W * H];
+static fm_image g_img[NS];
+static float g_x[NS * DIM];
+static int g_light[NS];
+
+static void make_setup(void)
+{
+    make_face(&g_face);
+    uint32_t s = 777;
+    for (int i = 0; i < NS; i++) {
+        random_motion(&s, g_x + i * DIM, 15.0f);
+        g_light[i] = i % 2;
+        render(&g_face, g_x + i * DIM, i % 2 ? 0.7f : 1.0f, i % 2 ? 20.0f : 0.0f, g_pix[i]);
+        g_img[i] = (fm_image){g_pix[i], W, H, W, 1};
+    }
+}
+
+static void small_input(fmt_train_input *in)
+{
+    memset(in, 0, sizeof *in);
+    in->n_shots = NS;
+    in->images = g_img;
+    in->setup_x = g_x;
+    in->lighting = g_light;
+    in->n_expr = NE;
+    in->n_landmarks = NL;
+    in->b0 = g_face.b0;
+    in->deltas = g_face.deltas;
+    in->focal = FOCAL;
+    in->image_w = W;
+    in->image_h = H;
+}
+
+static void small_params(fmt_train_params *p, int threads)
+{
+    fmt_train_params_default(p);
+    p->n_stages = 3;
+    p->n_points = 60;
+    p->n_ferns = 30;
+    p->fern_depth = 4;
+    p->beta = 40;
+    p->aug_grid = 27;
+    p->aug_rot = 4;
+    p->aug_expr = 3;
+    p->threads = threads;
+    p->seed = 42;
+}
+
+static fmt_model g_model;
+static fmt_train_summary g_sum;
+
+static void train_once(void)
+{
+    make_setup();
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    small_params(&p, 2);
+    fmt_model_init(&g_model);
+    char err[256] = "";
+    fm_status st = fmt_train(&in, &p, &g_model, &g_sum, err, sizeof err);
+    ck_assert_msg(st == FM_OK, "fmt_train: %s", err);
+}
+
+static void train_free(void)
+{
+    fmt_model_free(&g_model);
+}
+
+/* ---- tests ----------------------------------------------------------------- */
+
+START_TEST(test_augment_counts)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    fmt_train_params_default(&p);
+    fmt__train_set ts;
+    ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
+    /* 27 grid + 9 * 32 rotations + 9 * 10 expressions per image */
+    ck_assert_int_eq(ts.n, NS * (27 + (NS - 1) * (32 + 10)));
+    const int per = 27 + (NS - 1) * 42;
+    const float s = fmt__face_size(g_face.b0, NL);
+    for (int j = 0; j < ts.n; j++) {
+        int i = j / per, r = j % per;
+        ck_assert_int_eq(ts.shot[j], i);
+        if (r < 27) {
+            ck_assert_int_eq(ts.expr_src[j], i);
+            ck_assert_int_eq(ts.rot_src[j], i);
+        } else if (r < 27 + (NS - 1) * 32) {
+            ck_assert_int_eq(ts.expr_src[j], i);
+            ck_assert_int_ne(ts.rot_src[j], i);
+        } else {
+            ck_assert_int_ne(ts.expr_src[j], i);
+            ck_assert_int_eq(ts.rot_src[j], i);
+        }
+        const float *T = g_x + i * DIM + NE + 4;
+        for (int a = 0; a < 3; a++) {
+            float lim = (a < 2 ? p.grid_xy : p.grid_z) * s * 1.26f;
+            ck_assert_float_le(fabsf(ts.trans[3 * j + a] - T[a]), lim);
+        }
+    }
+    /* The grid covers the corners: min and max z deltas are near +-grid_z*s. */
+    float zmin = 1e9f, zmax = -1e9f;
+    for (int j = 0; j < 27; j++) {
+        float dz = ts.trans[3 * j + 2] - g_x[NE + 6];
+        zmin = fminf(zmin, dz);
+        zmax = fmaxf(zmax, dz);
+    }
+    ck_assert_float_lt(zmin, -0.7f * p.grid_z * s);
+    ck_assert_float_gt(zmax, 0.7f * p.grid_z * s);
+    fmt__train_set_free(&ts);
+    /* Counts are configurable. */
+    p.aug_grid = 8;
+    p.aug_rot = 2;
+    p.aug_expr = 0;
+    ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
+    ck_assert_int_eq(ts.n, NS * (8 + (NS - 1) * 2));
+    fmt__train_set_free(&ts);
+}
+END_TEST
+
+START_TEST(test_error_decreases)
+{
+    ck_assert_int_eq(g_sum.n_samples, NS * (27 + (NS - 1) * 7));
+    ck_assert_int_eq(g_sum.n_light_tags, 2);
+    ck_assert_int_eq(g_sum.n_stages, 3);
+    fprintf(stderr, "test_train: %d samples, error per stage (px):", g_sum.n_samples);
+    for (int t = 0; t <= 3; t++)
+        fprintf(stderr, " %.3f", (double)g_sum.err_px[t]);
+    fprintf(stderr, "\n");
+    for (int t = 0; t < 3; t++) {
+        ck_assert_msg(g_sum.err_px[t + 1] < g_sum.err_px[t], "stage %d: %g px -> %g px", t + 1,
+                      (double)g_sum.err_px[t], (double)g_sum.err_px[t + 1]);
+        ck_assert_msg(g_sum.err_dx[t + 1] < g_sum.err_dx[t], "stage %d: |dx'| %g -> %g", t + 1,
+                      (double)g_sum.err_dx[t], (double)g_sum.err_dx[t + 1]);
+    }
+    ck_assert_msg(g_sum.err_px[3] < 0.7f * g_sum.err_px[0], "error %g px -> %g px",
+                  (double)g_sum.err_px[0], (double)g_sum.err_px[3]);
+    /* The model holds what the runtime needs. */
+    ck_assert_int_eq(g_model.n_stages, 3);
+    ck_assert_int_eq(g_model.fern_depth, 4);
+    ck_assert_int_eq(g_model.n_setup, NS);
+    ck_assert_int_eq(g_model.n_aug, g_sum.n_samples);
+    ck_assert_int_eq(g_model.hist_norm, 1);
+    ck_assert_float_gt(g_model.translation_sigma, 0.1f);
+    for (int t = 0; t < 3; t++) {
+        const fmt_stage *st = &g_model.stages[t];
+        ck_assert_int_eq(st->n_points, 60);
+        ck_assert_int_eq(st->n_ferns, 30);
+        for (int p = 0; p < 60; p++) {
+            ck_assert_int_lt(st->point_landmark[p], NL);
+            ck_assert_int_ge(st->point_landmark[p], 0);
+        }
+        for (int k = 0; k < 30; k++)
+            for (int f = 0; f < 4; f++) {
+                ck_assert_int_lt(st->ferns[k].pair_a[f], 60);
+                ck_assert_int_lt(st->ferns[k].pair_b[f], 60);
+                ck_assert_int_ne(st->ferns[k].pair_a[f], st->ferns[k].pair_b[f]);
+                ck_assert_int_le(abs(st->ferns[k].thresh[f]), 255);
+            }
+    }
+}
+END_TEST
+
+static void assert_models_equal(const fmt_model *a, const fmt_model *b)
+{
+    ck_assert_int_eq(a->n_stages, b->n_stages);
+    ck_assert_int_eq(a->n_aug, b->n_aug);
+    ck_assert(memcmp(a->aug_trans, b->aug_trans, (size_t)a->n_aug * 3 * sizeof(float)) == 0);
+    ck_assert(a->translation_sigma == b->translation_sigma);
+    const int nbins = 1 << a->fern_depth, dim = fmt_dim(a->n_expr);
+    for (int t = 0; t < a->n_stages; t++) {
+        const fmt_stage *sa = &a->stages[t], *sb = &b->stages[t];
+        ck_assert(memcmp(sa->point_landmark, sb->point_landmark, (size_t)sa->n_points * 4) == 0);
+        ck_assert(memcmp(sa->point_offset, sb->point_offset, (size_t)sa->n_points * 12) == 0);
+        for (int k = 0; k < sa->n_ferns; k++) {
+            const fmt_fern *fa = &sa->ferns[k], *fb = &sb->ferns[k];
+            ck_assert(memcmp(fa->pair_a, fb->pair_a, sizeof fa->pair_a) == 0);
+            ck_assert(memcmp(fa->pair_b, fb->pair_b, sizeof fa->pair_b) == 0);
+            ck_assert(memcmp(fa->thresh, fb->thresh, sizeof fa->thresh) == 0);
+            ck_assert_msg(memcmp(fa->bins, fb->bins, (size_t)nbins * dim * sizeof(float)) == 0,
+                          "stage %d fern %d bins differ", t, k);
+        }
+    }
+}
+
+START_TEST(test_threads_identical)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    fmt_model m1, m3;
+    fmt_model_init(&m1);
+    fmt_model_init(&m3);
+    small_params(&p, 1);
+    ck_assert_int_eq(fmt_train(&in, &p, &m1, NULL, NULL, 0), FM_OK);
+    small_params(&p, 3);
+    ck_assert_int_eq(fmt_train(&in, &p, &m3, NULL, NULL, 0), FM_OK);
+    /* g_model was trained with 2 threads. */
+    assert_models_equal(&m1, &g_model);
+    assert_models_equal(&m3, &g_model);
+    fmt_model_free(&m1);
+    fmt_model_free(&m3);
+}
+END_TEST
+
+START_TEST(test_seed_changes_model)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    small_params(&p, 2);
+    p.seed = 43;
+    p.n_stages = 1;
+    p.n_ferns = 2;
+    fmt_model m;
+    fmt_model_init(&m);
+    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, NULL, 0), FM_OK);
+    ck_assert(memcmp(m.stages[0].point_offset, g_model.stages[0].point_offset, 60 * 12) != 0);
+    fmt_model_free(&m);
+}
+END_TEST
+
+/* The cascade reproduces training: applied to a training sample's initial
+ * guess on its image, the float reference lands where training left it, so
+ * its landmark error is on the order of the training error. */
+START_TEST(test_reference_on_training_samples)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    small_params(&p, 2);
+    fmt__train_set ts;
+    ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
+    double e0 = 0, e1 = 0;
+    int n = 0;
+    for (int j = 0; j < ts.n; j += 7, n++) {
+        float x[DIM];
+        fmt__train_set_init_x(&ts, g_x, NE, j, x);
+        const float *truth = g_x + ts.shot[j] * DIM;
+        e0 += landmark_error(&g_face, x, truth);
+        ck_assert_int_eq(fmt_regress_apply(&g_model, &g_img[ts.shot[j]], x), FM_OK);
+        e1 += landmark_error(&g_face, x, truth);
+    }
+    e0 /= n;
+    e1 /= n;
+    ck_assert_msg(fabs(e0 - g_sum.err_px[0]) < 0.25 * g_sum.err_px[0], "initial %g vs %g", e0,
+                  (double)g_sum.err_px[0]);
+    ck_assert_msg(fabs(e1 - g_sum.err_px[3]) < 0.25 * g_sum.err_px[3] + 0.05, "final %g vs %g", e1,
+                  (double)g_sum.err_px[3]);
+    fmt__train_set_free(&ts);
+}
+END_TEST
+
+/* ---- a float reference of Algorithm 2 --------------------------------- */
+
+static void rc(const fmt_model *m, const float *expr, const float *rot, float *out)
+{
+    fm__reconstruct_rotated(m->b0, m->deltas, m->n_expr, m->n_landmarks, expr, rot, out);
+}
+
+static double dist2(const float *a, const float *b, int n)
+{
+    double s = 0;
+    for (int i = 0; i < n; i++)
+        s += ((double)a[i] - b[i]) * ((double)a[i] - b[i]);
+    return s;
+}
+
+static int cmp_float(const void *a, const void *b)
+{
+    float x = *(const float *)a, y = *(const float *)b;
+    return (x > y) - (x < y);
+}
+
+#define ALG2_L 5
+
+/* x' -> x for image img (Algorithm 2 with L initial guesses). */
+static void alg2(const fmt_model *m, const fm_image *img, const float *xp, float *xo)
+{
+    const int ne = m->n_expr, nl = m->n_landmarks, dim = fmt_dim(ne);
+    float S[FM_MAX_LANDMARKS * 3], Si[FM_MAX_LANDMARKS * 3];
+    rc(m, xp, xp + ne, S);
+    int s_best = 0;
+    double d_best = 1e300;
+    for (int i = 0; i < m->n_setup; i++) {
+        const float *xs = m->setup_x + (size_t)i * dim;
+        rc(m, xs, xs + ne, Si);
+        double d = dist2(S, Si, 3 * nl);
+        if (d < d_best) {
+            d_best = d;
+            s_best = i;
+        }
+    }
+    const float *Rs = m->setup_x + (size_t)s_best * dim + ne;
+    float Rpi[4], Rb[4];
+    fm__quat_conj(xp + ne, Rpi);
+    fm__quat_mul(Rs, Rpi, Rb);
+    for (int k = 0; k < nl; k++)
+        fm__quat_rotate(Rb, S + 3 * k, S + 3 * k);
+    int best[ALG2_L];
+    double bd[ALG2_L];
+    for (int l = 0; l < ALG2_L; l++) {
+        best[l] = 0;
+        bd[l] = 1e300;
+    }
+    for (int j = 0; j < m->n_aug; j++) {
+        const float *ea = m->setup_x + (size_t)m->aug_expr_src[j] * dim;
+        const float *ra = m->setup_x + (size_t)m->aug_rot_src[j] * dim + ne;
+        rc(m, ea, ra, Si);
+        double d = dist2(S, Si, 3 * nl);
+        for (int l = 0; l < ALG2_L; l++)
+            if (d < bd[l]) {
+                for (int q = ALG2_L - 1; q > l; q--) {
+                    bd[q] = bd[q - 1];
+                    best[q] = best[q - 1];
+                }
+                bd[l] = d;
+                best[l] = j;
+                break;
+            }
+    }
+    float res[ALG2_L][FM_MAX_EXPR + 7];
+    /* x_l = M_b x_l*: rotation R' R_s^-1 R_l, translation T' (M_b maps the
+     * merged (R_s, T_l) onto x'). */
+    float Rsi[4], Rtmp[4];
+    fm__quat_conj(Rs, Rsi);
+    for (int l = 0; l < ALG2_L; l++) {
+        const int j = best[l];
+        float *x = res[l];
+        memcpy(x, m->setup_x + (size_t)m->aug_expr_src[j] * dim, (size_t)ne * sizeof *x);
+        fm__quat_mul(Rsi, m->setup_x + (size_t)m->aug_rot_src[j] * dim + ne, Rtmp);
+        fm__quat_mul(xp + ne, Rtmp, x + ne);
+        fm__quat_normalize(x + ne);
+        memcpy(x + ne + 4, xp + ne + 4, 3 * sizeof *x);
+        ck_assert_int_eq(fmt_regress_apply(m, img, x), FM_OK);
+    }
+    for (int d = 0; d < dim; d++) {
+        float v[ALG2_L];
+        for (int l = 0; l < ALG2_L; l++)
+            v[l] = res[l][d];
+        qsort(v, ALG2_L, sizeof v[0], cmp_float);
+        xo[d] = v[ALG2_L / 2];
+    }
+    fm__quat_normalize(xo + ne);
+}
+
+/* Held-out frames: the face moves smoothly, from a pose between setup shots. */
+START_TEST(test_reference_tracks_video)
+{
+    const int n_frames = 24;
+    float truth[DIM], prev[DIM], cur[DIM];
+    static uint8_t pix[W * H];
+    fm_image img = {pix, W, H, W, 1};
+    double err_track = 0, err_hold = 0;
+    float x0[DIM];
+    uint32_t s = 4242;
+    random_motion(&s, x0, 8.0f);
+    memcpy(prev, x0, sizeof prev);
+    float start[DIM];
+    memcpy(start, x0, sizeof start);
+    for (int f = 1; f <= n_frames; f++) {
+        float ph = 6.2831853f * (float)f / n_frames;
+        memcpy(truth, x0, sizeof truth);
+        truth[0] = 0.5f + 0.4f * sinf(ph);
+        truth[NE + 4] = x0[NE + 4] + 1.2f * sinf(ph);
+        truth[NE + 5] = x0[NE + 5] + 0.8f * sinf(2 * ph);
+        float axis[3] = {0, 1, 0}, qy[4];
+        fm__quat_from_axis_angle(axis, 0.12f * sinf(ph), qy);
+        fm__quat_mul(qy, x0 + NE, truth + NE);
+        render(&g_face, truth, 0.85f, 10.0f, pix); /* a lighting not in training */
+        alg2(&g_model, &img, prev, cur);
+        err_track += landmark_error(&g_face, cur, truth);
+        err_hold += landmark_error(&g_face, start, truth);
+        memcpy(prev, cur, sizeof prev);
+    }
+    err_track /= n_frames;
+    err_hold /= n_frames;
+    fprintf(stderr, "test_train: blob video: tracking %.2f px, holding the first pose %.2f px\n",
+            err_track, err_hold);
+    ck_assert_msg(err_track < 0.6 * err_hold, "tracking %g px vs holding %g px", err_track,
+                  err_hold);
+    ck_assert_msg(err_track < 3.0, "tracking error %g px", err_track);
+}
+END_TEST
+
+START_TEST(test_bad_input)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    fmt_model m;
+    fmt_model_init(&m);
+    char err[200];
+    small_input(&in);
+    small_params(&p, 1);
+    in.n_shots = 1;
+    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, err, sizeof err), FM_E_ARG);
+    ck_assert_ptr_nonnull(strstr(err, "shots"));
+    small_input(&in);
+    in.image_w = 161;
+    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, err, sizeof err), FM_E_ARG);
+    ck_assert_ptr_nonnull(strstr(err, "shot 0"));
+    small_input(&in);
+    p.fern_depth = 9;
+    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, err, sizeof err), FM_E_ARG);
+    small_params(&p, 1);
+    p.n_points = 1;
+    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, err, sizeof err), FM_E_ARG);
+    small_params(&p, 1);
+    float bad[NS * DIM];
+    memcpy(bad, g_x, sizeof bad);
+    bad[3 * DIM + 2] = NAN;
+    in.setup_x = bad;
+    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, err, sizeof err), FM_E_ARG);
+    ck_assert_ptr_nonnull(strstr(err, "shot 3"));
+    ck_assert_ptr_null(m.stages);
+}
+END_TEST
+
+static Suite *train_suite(void)
+{
+    Suite *s = suite_create("train");
+    TCase *tc = tcase_create("train");
+    tcase_add_unchecked_fixture(tc, train_once, train_free);
+    tcase_set_timeout(tc, 120);
+    tcase_add_test(tc, test_augment_counts);
+    tcase_add_test(tc, test_error_decreases);
+    tcase_add_test(tc, test_threads_identical);
+    tcase_add_test(tc, test_seed_changes_model);
+    tcase_add_test(tc, test_reference_on_training_samples);
+    tcase_add_test(tc, test_reference_tracks_video);
+    tcase_add_test(tc, test_bad_input);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(train_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
