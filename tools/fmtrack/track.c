@@ -1,0 +1,200 @@
+/* track.c - model loading and the per-frame tracking step (see track.h). */
+#include "track.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define FMTK_MAX_MODEL_BYTES ((long)1 << 31)
+
+/* Stopgap while the runtime's tracker is being written: weak references let
+ * fmtrack link against a libfm.a without it, and fmtk_open says so. */
+#ifndef FMTK_RUNTIME_STRONG
+#pragma weak fm_model_measure
+#pragma weak fm_model_init
+#pragma weak fm_model_info_get
+#pragma weak fm_model_expr_name
+#pragma weak fm_model_project
+#pragma weak fm_tracker_size
+#pragma weak fm_tracker_init
+#pragma weak fm_tracker_start_landmarks
+#pragma weak fm_tracker_start_box
+#pragma weak fm_track
+#pragma weak fm_reset
+#endif
+
+static fm_status fmtk_read_all(const char *path, unsigned char **data, size_t *size, char *err,
+                               size_t err_size)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        snprintf(err, err_size, "%s: cannot open model: %s", path, strerror(errno));
+        return FM_E_IO;
+    }
+    long n = -1;
+    if (fseek(f, 0, SEEK_END) == 0)
+        n = ftell(f);
+    if (n < 0 || fseek(f, 0, SEEK_SET) != 0) {
+        snprintf(err, err_size, "%s: cannot read model (not a regular file?)", path);
+        fclose(f);
+        return FM_E_IO;
+    }
+    if (n > FMTK_MAX_MODEL_BYTES) {
+        snprintf(err, err_size, "%s: model file too large (%ld bytes)", path, n);
+        fclose(f);
+        return FM_E_MODEL_LIMIT;
+    }
+    unsigned char *buf = malloc(n > 0 ? (size_t)n : 1);
+    if (!buf) {
+        fclose(f);
+        snprintf(err, err_size, "%s: out of memory", path);
+        return FM_E_NOMEM;
+    }
+    if (fread(buf, 1, (size_t)n, f) != (size_t)n) {
+        snprintf(err, err_size, "%s: read error: %s", path, strerror(errno));
+        free(buf);
+        fclose(f);
+        return FM_E_IO;
+    }
+    fclose(f);
+    *data = buf;
+    *size = (size_t)n;
+    return FM_OK;
+}
+
+fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_config *cfg,
+                    char *err, size_t err_size)
+{
+    memset(t, 0, sizeof *t);
+#ifndef FMTK_RUNTIME_STRONG
+    if (!fm_model_measure || !fm_track) {
+        snprintf(err, err_size, "%s: this libfm build has no tracking runtime yet", model_path);
+        return FM_E_UNSUPPORTED;
+    }
+#endif
+    unsigned char *data = NULL;
+    size_t size = 0, need = 0;
+    fm_status st = fmtk_read_all(model_path, &data, &size, err, err_size);
+    if (st)
+        return st;
+    st = fm_model_measure(data, size, &need);
+    if (st == FM_OK && !(t->model_mem = malloc(need)))
+        st = FM_E_NOMEM;
+    if (st == FM_OK)
+        st = fm_model_init(t->model_mem, need, data, size, &t->model);
+    free(data);
+    if (st == FM_OK)
+        st = fm_model_info_get(t->model, &t->info);
+    if (st) {
+        snprintf(err, err_size, "%s: not a usable model: %s (%s)", model_path, fm_strerror(st),
+                 fm_status_name(st));
+        fmtk_close(t);
+        return st;
+    }
+    st = fm_tracker_size(t->model, cfg, &need);
+    if (st == FM_OK && !(t->tracker_mem = malloc(need)))
+        st = FM_E_NOMEM;
+    if (st == FM_OK)
+        st = fm_tracker_init(t->tracker_mem, need, t->model, cfg, FM_VERSION_NUMBER, &t->tracker);
+    if (st) {
+        snprintf(err, err_size, "%s: cannot create a tracker: %s", model_path, fm_strerror(st));
+        fmtk_close(t);
+        return st;
+    }
+    for (int i = 0; i < t->info.n_expr && i < FM_MAX_EXPR; i++)
+        t->expr_names[i] = fm_model_expr_name(t->model, i);
+    t->last_motion.n_expr = t->info.n_expr;
+    t->last_motion.rot[0] = 1;
+    t->last_motion.trans[2] = -60;
+    return FM_OK;
+}
+
+const char *const *fmtk_expr_names(const fmtk_tracker *t) { return t->expr_names; }
+
+void fmtk_close(fmtk_tracker *t)
+{
+    free(t->tracker_mem);
+    free(t->model_mem);
+    t->tracker_mem = t->model_mem = NULL;
+    t->tracker = NULL;
+    t->model = NULL;
+}
+
+int fmtk_bbox(const float *xy, int n, float box[4])
+{
+    float x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+    int c = 0;
+    for (int i = 0; i < n; i++) {
+        float x = xy[2 * i], y = xy[2 * i + 1];
+        if (!isfinite(x) || !isfinite(y))
+            continue;
+        x0 = fminf(x0, x);
+        x1 = fmaxf(x1, x);
+        y0 = fminf(y0, y);
+        y1 = fmaxf(y1, y);
+        c++;
+    }
+    if (c < 2)
+        return 0;
+    box[0] = x0;
+    box[1] = y0;
+    box[2] = x1 - x0;
+    box[3] = y1 - y0;
+    return box[2] > 0 && box[3] > 0;
+}
+
+/* Try the starts in the order of track.h; FM_OK when one worked. */
+static fm_status fmtk_start(fmtk_tracker *t, const fm_image *image)
+{
+    fm_status st = FM_E_NOT_STARTED;
+    int n = t->info.n_landmarks;
+    if (!t->ever_started && t->have_init_pts)
+        st = fm_tracker_start_landmarks(t->tracker, image, t->init_pts, n);
+    if (st != FM_OK && t->have_last) {
+        st = fm_tracker_start_landmarks(t->tracker, image, t->last_xy, n);
+        if (st != FM_OK)
+            st = fm_tracker_start_box(t->tracker, image, t->last_box[0], t->last_box[1],
+                                      t->last_box[2], t->last_box[3]);
+    }
+    if (st != FM_OK && t->have_init_box)
+        st = fm_tracker_start_box(t->tracker, image, t->init_box[0], t->init_box[1],
+                                  t->init_box[2], t->init_box[3]);
+    return st;
+}
+
+int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res)
+{
+    fm_status st = FM_E_NOT_STARTED;
+    if (!t->started) {
+        if (fmtk_start(t, image) == FM_OK) {
+            if (t->ever_started)
+                t->n_reacquired++;
+            t->started = t->ever_started = 1;
+        }
+    }
+    if (t->started)
+        st = fm_track(t->tracker, image, res);
+    if (st == FM_OK && res->state == FM_STATE_TRACKED) {
+        int n = res->n_landmarks < FM_MAX_LANDMARKS ? res->n_landmarks : FM_MAX_LANDMARKS;
+        memcpy(t->last_xy, res->landmarks, sizeof(float) * 2 * (size_t)n);
+        t->last_motion = res->motion;
+        t->have_last = fmtk_bbox(res->landmarks, n, t->last_box);
+        return 1;
+    }
+    /* Lost (or never started): report the last estimate. */
+    t->started = 0;
+    if (st != FM_E_LOST) { /* fm_track did not fill res */
+        memset(res, 0, sizeof *res);
+        res->motion = t->last_motion;
+        res->n_landmarks = t->info.n_landmarks;
+        if (t->have_last)
+            memcpy(res->landmarks, t->last_xy, sizeof(float) * 2 * (size_t)res->n_landmarks);
+        else
+            for (int i = 0; i < 2 * res->n_landmarks; i++)
+                res->landmarks[i] = NAN;
+    }
+    res->state = FM_STATE_LOST;
+    return 0;
+}

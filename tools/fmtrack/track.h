@@ -1,0 +1,58 @@
+/*
+ * track.h - fmtrack's use of the runtime: load model.bin, own one tracker,
+ * and turn every frame into a result, starting and re-acquiring the face as
+ * needed (the one place fmtrack calls fm_track).
+ *
+ * Starting: the first frame from --init-pts landmarks, else --init-box.
+ * After a loss, each following frame tries, in order: the last tracked
+ * landmarks (rigid fit), their bounding box, then the --init-box, until one
+ * start tracks again. The runtime has no face detector, so without either
+ * option fmtrack cannot start (main() says so before opening the source).
+ */
+#ifndef FM_TRACK_TRACK_H
+#define FM_TRACK_TRACK_H
+
+#include <stddef.h>
+
+#include "fm.h"
+
+typedef struct fmtk_tracker {
+    void *model_mem;
+    fm_model *model;
+    fm_model_info info;
+    void *tracker_mem;
+    fm_tracker *tracker;
+
+    int have_init_pts;
+    float init_pts[2 * FM_MAX_LANDMARKS];
+    int have_init_box;
+    float init_box[4]; /* x, y, w, h */
+
+    int started;   /* the tracker holds a face */
+    int ever_started;
+    int have_last; /* last_* hold the last tracked frame */
+    float last_xy[2 * FM_MAX_LANDMARKS];
+    float last_box[4];
+    fm_motion last_motion;
+    long n_reacquired; /* starts after a loss */
+    const char *expr_names[FM_MAX_EXPR];
+} fmtk_tracker;
+
+/* Read and validate model.bin and build a tracker (cfg NULL: defaults).
+ * FM_OK, or an error with "PATH: problem" in err. */
+fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_config *cfg,
+                    char *err, size_t err_size);
+void fmtk_close(fmtk_tracker *t);
+
+/* Track one frame. Fills *res (state TRACKED or LOST; when lost, motion and
+ * landmarks are the last estimate). Returns 1 when tracked, 0 when lost. */
+int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res);
+
+/* The model's expression names (n_expr pointers into the model). */
+const char *const *fmtk_expr_names(const fmtk_tracker *t);
+
+/* Bounding box (x, y, w, h) of the finite points among n (x, y) pairs;
+ * returns 0 when fewer than 2 are finite. */
+int fmtk_bbox(const float *xy, int n, float box[4]);
+
+#endif /* FM_TRACK_TRACK_H */
