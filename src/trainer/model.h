@@ -88,7 +88,10 @@ void fmt_model_free(fmt_model *m);
 /* Write model.bin (quantizing the bins); FM_OK or an error with a one-line
  * message naming the file in err. */
 fm_status fmt_model_write(const fmt_model *m, const char *path, char *err, size_t err_size);
-/* Serialize into a malloc'd buffer (*out, *out_size); the caller frees it. */
+/* Serialize into a malloc'd buffer (*out, *out_size); the caller frees it.
+ * Bins are quantized to 8 bits (per-dimension scale and per-fern shift). */
 fm_status fmt_model_serialize(const fmt_model *m, uint8_t **out, size_t *out_size);
+/* The same with bin_bits 8 or 16 (int16 with per-dimension scales). */
+fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out, size_t *out_size);
 
 #endif /* FM_TRAINER_MODEL_H */

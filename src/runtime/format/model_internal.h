@@ -1,0 +1,47 @@
+/*
+ * model_internal.h - the loaded model as native, aligned arrays inside the
+ * caller's memory (built once by format/model_read.c after validating
+ * everything, so the tracker's hot loop runs without checks). Internal.
+ */
+#ifndef FM_MODEL_INTERNAL_H
+#define FM_MODEL_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fm.h"
+
+#define FM__SEARCH_LANDMARKS 16 /* landmark subset of the augmented-shape search */
+
+typedef struct fm__stage {
+    int n_points;
+    int n_ferns;
+    const uint16_t *point_lm;  /* n_points landmark indices, < n_landmarks */
+    const float *point_off;    /* n_points * 3, cm at the rest pose */
+    const float *unit;         /* dim_pad: the value of one native bin step per dimension */
+    const uint16_t *pairs;     /* n_ferns * depth * 2: a, b (< n_points) */
+    const int16_t *thresh;     /* n_ferns * depth */
+    const int16_t *bins;       /* n_ferns * 2^depth * dim_pad, rows 16-byte aligned, padding 0 */
+} fm__stage;
+
+struct fm_model {
+    int n_expr, dim, dim_pad;  /* dim = n_expr + 7; dim_pad = dim rounded up to 8 */
+    int n_landmarks, n_setup, n_init;
+    int depth, n_stages, bin_bits, hist_norm;
+    int image_w, image_h;
+    float focal;
+    int max_points, max_ferns;
+    size_t file_bytes, mem_bytes;
+    const char (*names)[32];   /* n_expr NUL-terminated names */
+    const float *b0;           /* n_landmarks * 3 */
+    const float *deltas;       /* n_expr blocks of n_landmarks * 3 */
+    const float *setup_x;      /* n_setup * dim, quaternions normalized */
+    const float *setup_rc;     /* n_setup * n_landmarks * 3: RC(x_s) (Eq. 8) */
+    const uint16_t *init_pairs;/* n_init * 2: expression source, rotation source (< n_setup) */
+    int n_search;              /* landmarks in the search subset */
+    int search_lm[FM__SEARCH_LANDMARKS];
+    const float *init_rc;      /* n_init * n_search * 3: RC of each initial shape, subset */
+    const fm__stage *stages;   /* n_stages */
+};
+
+#endif /* FM_MODEL_INTERNAL_H */

@@ -1,0 +1,385 @@
+/*
+ * model_read.c - validate model.bin (docs/model-format.md) and build the
+ * native model in caller memory. One parser serves both fm_model_measure
+ * (count only) and fm_model_init (count and write): every byte is read
+ * through a bounds-checked cursor, little-endian, byte by byte; every count,
+ * index and float is checked once here so the tracker needs no checks.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "format/model_format.h"
+#include "format/model_internal.h"
+#include "geometry.h"
+
+typedef struct {
+    const uint8_t *p;
+    size_t n, pos;
+    int bad; /* an overrun after the size checks: inconsistent counts */
+} cursor;
+
+static unsigned rd_u8(cursor *c)
+{
+    if (c->pos >= c->n) {
+        c->bad = 1;
+        return 0;
+    }
+    return c->p[c->pos++];
+}
+static unsigned rd_u16(cursor *c)
+{
+    unsigned lo = rd_u8(c);
+    return lo | (rd_u8(c) << 8);
+}
+static uint32_t rd_u32(cursor *c)
+{
+    uint32_t lo = rd_u16(c);
+    return lo | ((uint32_t)rd_u16(c) << 16);
+}
+static float rd_f32(cursor *c)
+{
+    uint32_t u = rd_u32(c);
+    float f;
+    memcpy(&f, &u, 4);
+    return f;
+}
+static uint32_t peek_u32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+}
+
+/* Bump allocator on the caller's memory; with base == NULL it only counts. */
+typedef struct {
+    uint8_t *base;
+    size_t used;
+} arena;
+
+static void *arena_take(arena *a, size_t bytes)
+{
+    a->used = (a->used + 15u) & ~(size_t)15u;
+    void *r = a->base ? a->base + a->used : NULL;
+    a->used += bytes;
+    return r;
+}
+
+static int finite_f(float f)
+{
+    return f == f && f - f == 0.0f;
+}
+
+/* Reads n floats into dst (may be NULL); returns 0 if one is not finite. */
+static int rd_floats(cursor *c, float *dst, size_t n)
+{
+    int ok = 1;
+    for (size_t i = 0; i < n; i++) {
+        float f = rd_f32(c);
+        ok &= finite_f(f);
+        if (dst)
+            dst[i] = f;
+    }
+    return ok;
+}
+
+static void blend_one(const float *b0, const float *deltas, int n_expr, int nl, int k,
+                      const float *coef, float out[3])
+{
+    for (int c = 0; c < 3; c++) {
+        float v = b0[3 * k + c];
+        for (int e = 0; e < n_expr; e++)
+            v += coef[e] * deltas[((size_t)e * (size_t)nl + (size_t)k) * 3 + (size_t)c];
+        out[c] = v;
+    }
+}
+
+/* The whole parse. base == NULL: measure only. */
+static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *needed,
+                       fm_model **out)
+{
+    if (size < 4)
+        return FM_E_MODEL_TRUNCATED;
+    if (memcmp(data, FM_MODEL_MAGIC, 4) != 0)
+        return FM_E_MODEL_MAGIC;
+    if (size < 6)
+        return FM_E_MODEL_TRUNCATED;
+    if ((data[4] | (data[5] << 8)) != FM_MODEL_FORMAT_VERSION)
+        return FM_E_MODEL_VERSION;
+    if (size < FM_MODEL_HEADER_BYTES + FM_MODEL_CRC_BYTES)
+        return FM_E_MODEL_TRUNCATED;
+    uint32_t file_size = peek_u32(data + 8);
+    if (file_size > size)
+        return FM_E_MODEL_TRUNCATED;
+    if (file_size < FM_MODEL_HEADER_BYTES + FM_MODEL_CRC_BYTES)
+        return FM_E_MODEL_CORRUPT;
+    size_t body = file_size - FM_MODEL_CRC_BYTES;
+    if (fm__crc32(0, data, body) != peek_u32(data + body))
+        return FM_E_MODEL_CHECKSUM;
+
+    cursor c = {data, body, 6, 0};
+    unsigned reserved = rd_u16(&c);
+    (void)rd_u32(&c);
+    int n_expr = (int)rd_u16(&c), nl = (int)rd_u16(&c), n_setup = (int)rd_u16(&c);
+    int n_init = (int)rd_u16(&c);
+    int depth = (int)rd_u8(&c), n_stages = (int)rd_u8(&c), bin_bits = (int)rd_u8(&c);
+    int hist_norm = (int)rd_u8(&c);
+    int image_w = (int)rd_u16(&c), image_h = (int)rd_u16(&c);
+    float focal = rd_f32(&c);
+    if (reserved != 0)
+        return FM_E_MODEL_CORRUPT;
+    if (n_expr > FM_MAX_EXPR || nl > FM_MAX_LANDMARKS || n_setup > FM_MAX_SETUP ||
+        n_stages > FM_MAX_STAGES || depth > FM_MAX_FERN_DEPTH)
+        return FM_E_MODEL_LIMIT;
+    if (nl < 1 || n_setup < 1 || n_init < 1 || depth < 1 || (bin_bits != 8 && bin_bits != 16) ||
+        hist_norm > 1 || image_w < 1 || image_h < 1 || !finite_f(focal) || !(focal > 0))
+        return FM_E_MODEL_CORRUPT;
+
+    const int dim = n_expr + 7, dim_pad = (dim + 7) & ~7, nbins = 1 << depth;
+    const size_t nl3 = (size_t)nl * 3;
+    arena a = {base, 0};
+    fm_model *m = arena_take(&a, sizeof *m);
+    if (m)
+        memset(m, 0, sizeof *m);
+
+    char (*names)[32] = arena_take(&a, (size_t)n_expr * 32);
+    for (int e = 0; e < n_expr; e++) {
+        int has_nul = 0;
+        for (int i = 0; i < 32; i++) {
+            unsigned ch = rd_u8(&c);
+            has_nul |= ch == 0;
+            if (names)
+                names[e][i] = (char)ch;
+        }
+        if (!has_nul)
+            return FM_E_MODEL_CORRUPT;
+    }
+    float *b0 = arena_take(&a, nl3 * sizeof(float));
+    float *deltas = arena_take(&a, nl3 * (size_t)n_expr * sizeof(float));
+    float *setup_x = arena_take(&a, (size_t)n_setup * (size_t)dim * sizeof(float));
+    if (!rd_floats(&c, b0, nl3) || !rd_floats(&c, deltas, nl3 * (size_t)n_expr))
+        return c.bad ? FM_E_MODEL_CORRUPT : FM_E_MODEL_CORRUPT;
+    for (int s = 0; s < n_setup; s++) {
+        float x[FM_MAX_EXPR + 7];
+        if (!rd_floats(&c, x, (size_t)dim))
+            return FM_E_MODEL_CORRUPT;
+        float *q = x + n_expr;
+        float norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+        if (!(norm2 > 1e-6f))
+            return FM_E_MODEL_CORRUPT;
+        fm__quat_normalize(q);
+        if (setup_x)
+            memcpy(setup_x + (size_t)s * (size_t)dim, x, (size_t)dim * sizeof(float));
+    }
+    uint16_t *pairs = arena_take(&a, (size_t)n_init * 2 * sizeof(uint16_t));
+    for (int i = 0; i < 2 * n_init; i++) {
+        unsigned v = rd_u16(&c);
+        if ((int)v >= n_setup)
+            return FM_E_MODEL_CORRUPT;
+        if (pairs)
+            pairs[i] = (uint16_t)v;
+    }
+    if (c.bad)
+        return FM_E_MODEL_CORRUPT;
+
+    fm__stage *stages = arena_take(&a, (size_t)n_stages * sizeof(fm__stage));
+    int max_points = 0, max_ferns = 0;
+    for (int t = 0; t < n_stages; t++) {
+        int np = (int)rd_u16(&c), nf = (int)rd_u16(&c);
+        if (c.bad)
+            return FM_E_MODEL_CORRUPT;
+        if (np > FM_MAX_POINTS || nf > FM_MAX_FERNS)
+            return FM_E_MODEL_LIMIT;
+        if (np < 2)
+            return FM_E_MODEL_CORRUPT;
+        /* Check the stage's byte count before touching its arrays. */
+        size_t need = (size_t)np * 14 + (size_t)dim * 4 +
+                      (size_t)nf * fm__model_fern_bytes(depth, dim, bin_bits);
+        if (need > body - c.pos)
+            return FM_E_MODEL_CORRUPT;
+        max_points = np > max_points ? np : max_points;
+        max_ferns = nf > max_ferns ? nf : max_ferns;
+        uint16_t *plm = arena_take(&a, (size_t)np * sizeof(uint16_t));
+        float *poff = arena_take(&a, (size_t)np * 3 * sizeof(float));
+        for (int p = 0; p < np; p++) {
+            unsigned k = rd_u16(&c);
+            if ((int)k >= nl)
+                return FM_E_MODEL_CORRUPT;
+            if (plm)
+                plm[p] = (uint16_t)k;
+            if (!rd_floats(&c, poff ? poff + 3 * p : NULL, 3))
+                return FM_E_MODEL_CORRUPT;
+        }
+        float *unit = arena_take(&a, (size_t)dim_pad * sizeof(float));
+        for (int d = 0; d < dim_pad; d++) {
+            float sc = d < dim ? rd_f32(&c) : 1.0f;
+            if (!finite_f(sc) || !(sc > 0))
+                return FM_E_MODEL_CORRUPT;
+            if (unit)
+                unit[d] = d < dim ? (bin_bits == 8 ? sc / 128.0f : sc) : 0.0f;
+        }
+        uint16_t *fp = arena_take(&a, (size_t)nf * (size_t)depth * 2 * sizeof(uint16_t));
+        int16_t *th = arena_take(&a, (size_t)nf * (size_t)depth * sizeof(int16_t));
+        int16_t *bins = arena_take(&a, (size_t)nf * (size_t)nbins * (size_t)dim_pad * sizeof(int16_t));
+        for (int k = 0; k < nf; k++) {
+            for (int j = 0; j < depth; j++) {
+                unsigned pa = rd_u16(&c), pb = rd_u16(&c), tv = rd_u16(&c);
+                if ((int)pa >= np || (int)pb >= np)
+                    return FM_E_MODEL_CORRUPT;
+                size_t o = (size_t)k * (size_t)depth + (size_t)j;
+                if (fp) {
+                    fp[2 * o] = (uint16_t)pa;
+                    fp[2 * o + 1] = (uint16_t)pb;
+                    th[o] = (int16_t)(tv >= 32768u ? (int)tv - 65536 : (int)tv);
+                }
+            }
+            unsigned shift = rd_u8(&c), res = rd_u8(&c);
+            if (res != 0 || (bin_bits == 8 && shift > 7) || (bin_bits == 16 && shift != 0))
+                return FM_E_MODEL_CORRUPT;
+            for (int i = 0; i < nbins; i++) {
+                int16_t *row = bins ? bins + ((size_t)k * (size_t)nbins + (size_t)i) * (size_t)dim_pad : NULL;
+                for (int d = 0; d < dim; d++) {
+                    int v;
+                    if (bin_bits == 8) {
+                        unsigned u = rd_u8(&c);
+                        v = (u >= 128u ? (int)u - 256 : (int)u) * (1 << (7 - shift));
+                    } else {
+                        unsigned u = rd_u16(&c);
+                        v = u >= 32768u ? (int)u - 65536 : (int)u;
+                    }
+                    if (row)
+                        row[d] = (int16_t)v;
+                }
+                if (row)
+                    for (int d = dim; d < dim_pad; d++)
+                        row[d] = 0;
+            }
+        }
+        if (c.bad)
+            return FM_E_MODEL_CORRUPT;
+        if (stages) {
+            fm__stage *s = &stages[t];
+            s->n_points = np;
+            s->n_ferns = nf;
+            s->point_lm = plm;
+            s->point_off = poff;
+            s->unit = unit;
+            s->pairs = fp;
+            s->thresh = th;
+            s->bins = bins;
+        }
+    }
+    if (c.bad || c.pos != body)
+        return FM_E_MODEL_CORRUPT;
+
+    /* Precomputed shapes for Algorithm 2: RC(x_s) of every setup shot over all
+     * landmarks, and RC of every initial shape over the search subset. */
+    int n_search = nl < FM__SEARCH_LANDMARKS ? nl : FM__SEARCH_LANDMARKS;
+    float *setup_rc = arena_take(&a, (size_t)n_setup * nl3 * sizeof(float));
+    float *init_rc = arena_take(&a, (size_t)n_init * (size_t)n_search * 3 * sizeof(float));
+    if (m) {
+        for (int s = 0; s < n_setup; s++) {
+            const float *x = setup_x + (size_t)s * (size_t)dim;
+            fm__reconstruct_rotated(b0, deltas, n_expr, nl, x, x + n_expr, setup_rc + (size_t)s * nl3);
+        }
+        for (int i = 0; i < n_search; i++)
+            m->search_lm[i] = i * nl / n_search;
+        for (int i = 0; i < n_init; i++) {
+            const float *xe = setup_x + (size_t)pairs[2 * i] * (size_t)dim;
+            const float *xr = setup_x + (size_t)pairs[2 * i + 1] * (size_t)dim;
+            for (int j = 0; j < n_search; j++) {
+                float pt[3];
+                blend_one(b0, deltas, n_expr, nl, m->search_lm[j], xe, pt);
+                fm__quat_rotate(xr + n_expr, pt, init_rc + ((size_t)i * (size_t)n_search + (size_t)j) * 3);
+            }
+        }
+        m->n_expr = n_expr;
+        m->dim = dim;
+        m->dim_pad = dim_pad;
+        m->n_landmarks = nl;
+        m->n_setup = n_setup;
+        m->n_init = n_init;
+        m->depth = depth;
+        m->n_stages = n_stages;
+        m->bin_bits = bin_bits;
+        m->hist_norm = hist_norm;
+        m->image_w = image_w;
+        m->image_h = image_h;
+        m->focal = focal;
+        m->max_points = max_points;
+        m->max_ferns = max_ferns;
+        m->file_bytes = file_size;
+        m->names = (const char(*)[32])names;
+        m->b0 = b0;
+        m->deltas = deltas;
+        m->setup_x = setup_x;
+        m->setup_rc = setup_rc;
+        m->init_pairs = pairs;
+        m->n_search = n_search;
+        m->init_rc = init_rc;
+        m->stages = stages;
+    }
+    *needed = a.used + 16; /* slack for aligning an arbitrary mem */
+    if (m)
+        m->mem_bytes = *needed;
+    if (out)
+        *out = m;
+    return FM_OK;
+}
+
+fm_status fm_model_measure(const void *data, size_t size, size_t *needed)
+{
+    if (!data || !needed)
+        return FM_E_ARG;
+    return parse(data, size, NULL, needed, NULL);
+}
+
+fm_status fm_model_init(void *mem, size_t mem_size, const void *data, size_t size, fm_model **model)
+{
+    if (!model)
+        return FM_E_ARG;
+    *model = NULL;
+    if (!mem || !data)
+        return FM_E_ARG;
+    size_t need;
+    fm_status st = parse(data, size, NULL, &need, NULL);
+    if (st != FM_OK)
+        return st;
+    if (mem_size < need)
+        return FM_E_SMALL_BUFFER;
+    uint8_t *base = (uint8_t *)mem;
+    base += (16u - ((uintptr_t)base & 15u)) & 15u;
+    fm_model *m = NULL;
+    st = parse(data, size, base, &need, &m);
+    if (st != FM_OK)
+        return st;
+    *model = m;
+    return FM_OK;
+}
+
+fm_status fm_model_info_get(const fm_model *m, fm_model_info *info)
+{
+    if (!m || !info)
+        return FM_E_ARG;
+    memset(info, 0, sizeof *info);
+    info->n_expr = m->n_expr;
+    info->n_landmarks = m->n_landmarks;
+    info->n_setup = m->n_setup;
+    info->n_init = m->n_init;
+    info->n_stages = m->n_stages;
+    info->n_points = m->n_stages ? m->stages[0].n_points : 0;
+    info->n_ferns = m->n_stages ? m->stages[0].n_ferns : 0;
+    info->fern_depth = m->depth;
+    info->bin_bits = m->bin_bits;
+    info->hist_norm = m->hist_norm;
+    info->image_width = m->image_w;
+    info->image_height = m->image_h;
+    info->focal = m->focal;
+    info->file_bytes = m->file_bytes;
+    info->memory_bytes = m->mem_bytes;
+    return FM_OK;
+}
+
+const char *fm_model_expr_name(const fm_model *m, int i)
+{
+    if (!m || i < 0 || i >= m->n_expr)
+        return NULL;
+    return m->names[i];
+}

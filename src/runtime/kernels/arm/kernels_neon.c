@@ -1,0 +1,52 @@
+/*
+ * kernels_neon.c - NEON variants (AArch64, where Advanced SIMD is baseline).
+ * Byte-identical to the scalar specification; see x86/kernels_sse2.c for the
+ * approach (gather in scalar, 16-bit-lane bilinear arithmetic for 8 points).
+ */
+#include <arm_neon.h>
+
+#include "kernels/kernels.h"
+
+void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
+{
+    const uint16x8_t one = vdupq_n_u16(256);
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        uint16_t a[8], b[8], c[8], d[8], wx[8], wy[8];
+        fm__gather8(img, xy + 2 * i, a, b, c, d, wx, wy);
+        uint16x8_t fx = vld1q_u16(wx), fy = vld1q_u16(wy);
+        uint16x8_t gx = vsubq_u16(one, fx), gy = vsubq_u16(one, fy);
+        uint16x8_t top = vmlaq_u16(vmulq_u16(vld1q_u16(a), gx), vld1q_u16(b), fx);
+        uint16x8_t bot = vmlaq_u16(vmulq_u16(vld1q_u16(c), gx), vld1q_u16(d), fx);
+        top = vrshrq_n_u16(top, 8); /* (v + 128) >> 8, no overflow: v <= 65280 */
+        bot = vrshrq_n_u16(bot, 8);
+        uint16x8_t r = vrshrq_n_u16(vmlaq_u16(vmulq_u16(top, gy), bot, fy), 8);
+        vst1_u8(out + i, vmovn_u16(r));
+    }
+    if (i < n)
+        fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
+}
+
+void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                         const int32_t *lo, const int32_t *hi)
+{
+    int d = 0;
+    for (; d + 8 <= dim_pad; d += 8) {
+        int16x8_t r = vld1q_s16(row + d);
+        int32x4_t a0 = vaddw_s16(vld1q_s32(acc + d), vget_low_s16(r));
+        int32x4_t a1 = vaddw_s16(vld1q_s32(acc + d + 4), vget_high_s16(r));
+        if (d + 8 <= n_clamp) {
+            a0 = vminq_s32(vmaxq_s32(a0, vld1q_s32(lo + d)), vld1q_s32(hi + d));
+            a1 = vminq_s32(vmaxq_s32(a1, vld1q_s32(lo + d + 4)), vld1q_s32(hi + d + 4));
+        }
+        vst1q_s32(acc + d, a0);
+        vst1q_s32(acc + d + 4, a1);
+    }
+    for (; d < dim_pad; d++)
+        acc[d] += row[d];
+    for (int e = n_clamp & ~7; e < n_clamp; e++) {
+        int32_t v = acc[e];
+        v = v < lo[e] ? lo[e] : v;
+        acc[e] = v > hi[e] ? hi[e] : v;
+    }
+}

@@ -1,0 +1,73 @@
+/*
+ * kernels.h - the pixel and fern hot-path kernels and their dispatch table.
+ * The scalar kernels (_c) are the specification (sample.c, kernels_c.c);
+ * SIMD variants (x86/ *_sse2.c, arm/ *_neon.c) must give identical bytes.
+ * A table is filled once per tracker (defaults, then overrides after a CPU
+ * probe); there is no global state. Internal to libfm.
+ */
+#ifndef FM_KERNELS_H
+#define FM_KERNELS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fm.h"
+#include "sample.h"
+
+/* acc[d] += row[d] for d < dim_pad (a multiple of 8; row 16-byte aligned),
+ * then acc[d] = min(max(acc[d], lo[d]), hi[d]) for d < n_clamp (the
+ * expression coefficients, clamped at every fern update). */
+typedef void (*fm__accumulate_fn)(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                                  const int32_t *lo, const int32_t *hi);
+typedef void (*fm__sample_fn)(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
+typedef void (*fm__hist_fn)(const uint8_t *in, int n, uint8_t *out);
+
+typedef struct fm__kernels {
+    fm__sample_fn sample;
+    fm__hist_fn hist;
+    fm__accumulate_fn accumulate;
+    const char *sample_name, *hist_name, *accumulate_name;
+} fm__kernels;
+
+/* Fill k: scalar defaults, then the best variants this CPU runs unless
+ * force_scalar (or a build with FM_NO_SIMD). */
+void fm__kernels_init(fm__kernels *k, int force_scalar);
+
+void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                      const int32_t *lo, const int32_t *hi);
+
+/* The gather of the SIMD samplers (the part SIMD cannot do): the four
+ * neighbours and the fractions of 8 points, exactly as the scalar spec
+ * computes them (sample.c). */
+static inline void fm__gather8(const fm_image *img, const int32_t *xy, uint16_t a[8], uint16_t b[8],
+                               uint16_t c[8], uint16_t d[8], uint16_t wx[8], uint16_t wy[8])
+{
+    const int32_t xmax = (int32_t)(img->width - 1) << FM_SAMPLE_FRAC_BITS;
+    const int32_t ymax = (int32_t)(img->height - 1) << FM_SAMPLE_FRAC_BITS;
+    const ptrdiff_t step = img->pixel_step, stride = img->stride;
+    for (int j = 0; j < 8; j++) {
+        int32_t x = xy[2 * j], y = xy[2 * j + 1];
+        x = x < 0 ? 0 : (x > xmax ? xmax : x);
+        y = y < 0 ? 0 : (y > ymax ? ymax : y);
+        int32_t x0 = x >> FM_SAMPLE_FRAC_BITS, y0 = y >> FM_SAMPLE_FRAC_BITS;
+        ptrdiff_t dx = x0 < img->width - 1 ? step : 0;
+        ptrdiff_t dy = y0 < img->height - 1 ? stride : 0;
+        const uint8_t *p = img->data + (ptrdiff_t)y0 * stride + (ptrdiff_t)x0 * step;
+        a[j] = p[0];
+        b[j] = p[dx];
+        c[j] = p[dy];
+        d[j] = p[dy + dx];
+        wx[j] = (uint16_t)(x & 255);
+        wy[j] = (uint16_t)(y & 255);
+    }
+}
+
+/* SIMD variants; declared always, defined only where built. */
+void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
+void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                         const int32_t *lo, const int32_t *hi);
+void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
+void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                         const int32_t *lo, const int32_t *hi);
+
+#endif /* FM_KERNELS_H */

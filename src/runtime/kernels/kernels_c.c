@@ -1,0 +1,64 @@
+/* kernels_c.c - scalar reference kernels and the per-instance dispatcher. */
+#include "kernels/kernels.h"
+
+void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                      const int32_t *lo, const int32_t *hi)
+{
+    for (int d = 0; d < dim_pad; d++)
+        acc[d] += row[d];
+    for (int d = 0; d < n_clamp; d++) {
+        int32_t v = acc[d];
+        v = v < lo[d] ? lo[d] : v;
+        acc[d] = v > hi[d] ? hi[d] : v;
+    }
+}
+
+#if !defined(FM_NO_SIMD) && (defined(__x86_64__) || defined(__i386__))
+#define FM_HAVE_X86 1
+#if defined(__GNUC__)
+#include <cpuid.h>
+#endif
+/* CPUID leaf 1, EDX bit 26: SSE2 (always there on x86-64). */
+static int cpu_has_sse2(void)
+{
+#if defined(__x86_64__)
+    return 1;
+#elif defined(__GNUC__)
+    unsigned a, b, c, d;
+    if (!__get_cpuid(1, &a, &b, &c, &d))
+        return 0;
+    return (d >> 26) & 1u;
+#else
+    return 0;
+#endif
+}
+#endif
+
+#if !defined(FM_NO_SIMD) && defined(__aarch64__)
+#define FM_HAVE_NEON 1 /* Advanced SIMD is mandatory on AArch64 */
+#endif
+
+void fm__kernels_init(fm__kernels *k, int force_scalar)
+{
+    k->sample = fm__sample_bilinear_c;
+    k->hist = fm__hist_normalize_c;
+    k->accumulate = fm__accumulate_c;
+    k->sample_name = "c";
+    k->hist_name = "c";
+    k->accumulate_name = "c";
+    if (force_scalar)
+        return;
+#if defined(FM_HAVE_X86)
+    if (cpu_has_sse2()) {
+        k->sample = fm__sample_bilinear_sse2;
+        k->sample_name = "sse2";
+        k->accumulate = fm__accumulate_sse2;
+        k->accumulate_name = "sse2";
+    }
+#elif defined(FM_HAVE_NEON)
+    k->sample = fm__sample_bilinear_neon;
+    k->sample_name = "neon";
+    k->accumulate = fm__accumulate_neon;
+    k->accumulate_name = "neon";
+#endif
+}

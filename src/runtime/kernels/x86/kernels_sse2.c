@@ -1,0 +1,78 @@
+/*
+ * kernels_sse2.c - SSE2 variants (built with -msse2, called only after the
+ * dispatcher's CPU probe). Byte-identical to the scalar specification.
+ *
+ * Sampling: the four neighbours of each point are a gather (scalar loads);
+ * SSE2 does the separable bilinear arithmetic of 8 points at once in 16-bit
+ * lanes (every intermediate of the spec fits in 16 bits). SSSE3's pmaddubsw
+ * does not pay here: the weights 256 - fx reach 256, outside its signed
+ * 8-bit operand, and 7-bit weights would change the specification.
+ */
+#include <emmintrin.h>
+
+#include "kernels/kernels.h"
+
+void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
+{
+    const __m128i one = _mm_set1_epi16(256), half = _mm_set1_epi16(128);
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        uint16_t a[8], b[8], c[8], d[8], wx[8], wy[8];
+        fm__gather8(img, xy + 2 * i, a, b, c, d, wx, wy);
+        __m128i va = _mm_loadu_si128((const __m128i *)(const void *)a);
+        __m128i vb = _mm_loadu_si128((const __m128i *)(const void *)b);
+        __m128i vc = _mm_loadu_si128((const __m128i *)(const void *)c);
+        __m128i vd = _mm_loadu_si128((const __m128i *)(const void *)d);
+        __m128i fx = _mm_loadu_si128((const __m128i *)(const void *)wx);
+        __m128i fy = _mm_loadu_si128((const __m128i *)(const void *)wy);
+        __m128i gx = _mm_sub_epi16(one, fx), gy = _mm_sub_epi16(one, fy);
+        __m128i top = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(va, gx), _mm_mullo_epi16(vb, fx)), half);
+        __m128i bot = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(vc, gx), _mm_mullo_epi16(vd, fx)), half);
+        top = _mm_srli_epi16(top, 8);
+        bot = _mm_srli_epi16(bot, 8);
+        __m128i r = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(top, gy), _mm_mullo_epi16(bot, fy)), half);
+        r = _mm_srli_epi16(r, 8);
+        r = _mm_packus_epi16(r, r);
+        _mm_storel_epi64((__m128i *)(void *)(out + i), r);
+    }
+    if (i < n)
+        fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
+}
+
+static __m128i clamp_epi32(__m128i v, __m128i lo, __m128i hi)
+{
+    __m128i m = _mm_cmplt_epi32(v, lo);
+    v = _mm_or_si128(_mm_and_si128(m, lo), _mm_andnot_si128(m, v));
+    m = _mm_cmpgt_epi32(v, hi);
+    return _mm_or_si128(_mm_and_si128(m, hi), _mm_andnot_si128(m, v));
+}
+
+void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
+                         const int32_t *lo, const int32_t *hi)
+{
+    int d = 0;
+    for (; d + 8 <= dim_pad; d += 8) {
+        __m128i r = _mm_load_si128((const __m128i *)(const void *)(row + d));
+        /* sign-extend 8 int16 to two 4 x int32 */
+        __m128i rl = _mm_srai_epi32(_mm_unpacklo_epi16(r, r), 16);
+        __m128i rh = _mm_srai_epi32(_mm_unpackhi_epi16(r, r), 16);
+        __m128i a0 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d)), rl);
+        __m128i a1 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d + 4)), rh);
+        if (d + 8 <= n_clamp) {
+            a0 = clamp_epi32(a0, _mm_loadu_si128((const __m128i *)(const void *)(lo + d)),
+                             _mm_loadu_si128((const __m128i *)(const void *)(hi + d)));
+            a1 = clamp_epi32(a1, _mm_loadu_si128((const __m128i *)(const void *)(lo + d + 4)),
+                             _mm_loadu_si128((const __m128i *)(const void *)(hi + d + 4)));
+        }
+        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
+        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
+    }
+    for (; d < dim_pad; d++)
+        acc[d] += row[d];
+    /* the block straddling n_clamp, clamped in scalar */
+    for (int e = n_clamp & ~7; e < n_clamp; e++) {
+        int32_t v = acc[e];
+        v = v < lo[e] ? lo[e] : v;
+        acc[e] = v > hi[e] ? hi[e] : v;
+    }
+}

@@ -1,0 +1,740 @@
+/*
+ * track.c - the tracker: Algorithm 2 of the paper (§2.4) with fixed-point
+ * ferns, plus a float reference path, start from landmarks or a box, and
+ * the lost / confidence logic. Everything lives in caller memory; nothing
+ * here allocates or does I/O.
+ *
+ * Per frame, from the previous motion x' = (a', R', T'):
+ *   S' = RC(x') (Eq. 8); x_s = the setup shot with RC(x_s) nearest to S';
+ *   R_b = R_s R'^-1; the L initial shapes (a_e, R_r) whose RC is nearest to
+ *   R_b S' (over a 16-landmark subset, precomputed at load);
+ *   M_l* = merge(R_s, T_l*), M_b = M' (M_l*)^-1, x_l = M_b x_l*, which works
+ *   out to x_l = (a_e, R' R_s^-1 R_r, T'): the augmented translation cancels,
+ *   which is why model.bin does not store it.
+ *   Then T stages of: project the P points (Eq. 6), sample, hist-normalize,
+ *   K ferns accumulated in int32, expression coefficients clamped to [0, 1]
+ *   at every fern update (in the integer domain), and the per-dimension
+ *   median of the L results with the quaternion renormalized.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "format/model_internal.h"
+#include "geometry.h"
+#include "kernels/kernels.h"
+
+#define FM__DIM_MAX (FM_MAX_EXPR + 8)
+
+struct fm_tracker {
+    const fm_model *m;
+    fm_tracker_config cfg;
+    fm__kernels k;
+    char kernel_names[96];
+    fm_track_state state;
+    unsigned long frame;
+    float x[FM__DIM_MAX];          /* the previous frame's motion x' */
+    /* work arrays, inside the tracker's memory */
+    float *xl;                     /* L * dim_pad: the L regressed vectors */
+    int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
+    float *xyf;                    /* 2 * max_points float coordinates (reference path) */
+    uint8_t *v, *vn;               /* max_points samples, normalized samples */
+    float lm3[FM_MAX_LANDMARKS * 3];
+    int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
+    float facc[FM__DIM_MAX];
+};
+
+static size_t align16(size_t n)
+{
+    return (n + 15u) & ~(size_t)15u;
+}
+
+void fm_tracker_config_default(fm_tracker_config *cfg)
+{
+    if (!cfg)
+        return;
+    memset(cfg, 0, sizeof *cfg);
+    cfg->n_init = 5;
+    cfg->force_scalar = 0;
+    cfg->float_reference = 0;
+    cfg->lost_spread_px = 12.0f;
+    cfg->lost_outside = 0.5f;
+    cfg->start_passes = 2;
+}
+
+static int config_ok(const fm_tracker_config *c)
+{
+    return c->n_init >= 1 && c->n_init <= FM_MAX_L && c->lost_spread_px > 0 &&
+           c->lost_outside >= 0 && c->lost_outside <= 1 && c->start_passes >= 0 &&
+           c->start_passes <= 100;
+}
+
+static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
+{
+    size_t n = align16(sizeof(struct fm_tracker));
+    n += align16((size_t)c->n_init * (size_t)m->dim_pad * sizeof(float));
+    n += align16((size_t)m->max_points * 2 * sizeof(int32_t));
+    n += align16((size_t)m->max_points * 2 * sizeof(float));
+    n += 2 * align16((size_t)m->max_points);
+    return n + 16;
+}
+
+fm_status fm_tracker_size(const fm_model *m, const fm_tracker_config *cfg, size_t *needed)
+{
+    fm_tracker_config def;
+    if (!m || !needed)
+        return FM_E_ARG;
+    if (!cfg) {
+        fm_tracker_config_default(&def);
+        cfg = &def;
+    }
+    if (!config_ok(cfg))
+        return FM_E_ARG;
+    *needed = tracker_bytes(m, cfg);
+    return FM_OK;
+}
+
+fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
+                          const fm_tracker_config *cfg, unsigned version, fm_tracker **out)
+{
+    fm_tracker_config def;
+    if (!out)
+        return FM_E_ARG;
+    *out = NULL;
+    if (version != FM_VERSION_NUMBER)
+        return FM_E_VERSION;
+    if (!mem || !m)
+        return FM_E_ARG;
+    if (!cfg) {
+        fm_tracker_config_default(&def);
+        cfg = &def;
+    }
+    if (!config_ok(cfg))
+        return FM_E_ARG;
+    if (mem_size < tracker_bytes(m, cfg))
+        return FM_E_SMALL_BUFFER;
+    uint8_t *p = (uint8_t *)mem;
+    p += (16u - ((uintptr_t)p & 15u)) & 15u;
+    fm_tracker *t = (fm_tracker *)(void *)p;
+    memset(t, 0, sizeof *t);
+    p += align16(sizeof *t);
+    t->m = m;
+    t->cfg = *cfg;
+    t->xl = (float *)(void *)p;
+    p += align16((size_t)cfg->n_init * (size_t)m->dim_pad * sizeof(float));
+    t->xy = (int32_t *)(void *)p;
+    p += align16((size_t)m->max_points * 2 * sizeof(int32_t));
+    t->xyf = (float *)(void *)p;
+    p += align16((size_t)m->max_points * 2 * sizeof(float));
+    t->v = p;
+    p += align16((size_t)m->max_points);
+    t->vn = p;
+    fm__kernels_init(&t->k, cfg->force_scalar);
+    /* "sample=... hist=... accumulate=..." */
+    char *s = t->kernel_names;
+    const char *parts[6] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
+                            " accumulate=", t->k.accumulate_name};
+    size_t len = 0;
+    for (int i = 0; i < 6; i++)
+        for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
+            s[len++] = *c;
+    s[len] = 0;
+    if (cfg->float_reference) {
+        const char *r = " (float reference)";
+        for (const char *c = r; *c && len + 1 < sizeof t->kernel_names; c++)
+            s[len++] = *c;
+        s[len] = 0;
+    }
+    t->state = FM_STATE_NONE;
+    *out = t;
+    return FM_OK;
+}
+
+const char *fm_tracker_kernels(const fm_tracker *t)
+{
+    return t ? t->kernel_names : "";
+}
+
+fm_status fm_reset(fm_tracker *t)
+{
+    if (!t)
+        return FM_E_ARG;
+    t->state = FM_STATE_NONE;
+    t->frame = 0;
+    return FM_OK;
+}
+
+/* ---- geometry helpers ---------------------------------------------------- */
+
+static void frame_camera(const fm_model *m, int width, int height, fm__camera *cam)
+{
+    fm__camera_init(cam, m->focal * (float)width / (float)m->image_w, width, height);
+}
+
+/* Landmarks of x (dim layout) projected into xy (2 * nl); returns the number
+ * of landmarks in front of the camera and inside the frame. */
+static int project_landmarks(const fm_model *m, const float *x, const fm__camera *cam, int width,
+                             int height, float *lm3, float *xy)
+{
+    fm__blend_points(m->b0, m->deltas, m->n_expr, m->n_landmarks, x, lm3);
+    fm__rigid r;
+    memcpy(r.rot, x + m->n_expr, sizeof r.rot);
+    memcpy(r.trans, x + m->n_expr + 4, sizeof r.trans);
+    int inside = 0;
+    for (int k = 0; k < m->n_landmarks; k++) {
+        float p[3], uv[2];
+        fm__rigid_apply(&r, lm3 + 3 * k, p);
+        if (fm__project(cam, p, uv)) {
+            xy[2 * k] = uv[0];
+            xy[2 * k + 1] = uv[1];
+            inside += uv[0] >= -0.5f && uv[1] >= -0.5f && uv[0] <= (float)width - 0.5f &&
+                      uv[1] <= (float)height - 0.5f;
+        } else {
+            xy[2 * k] = xy[2 * k + 1] = NAN;
+        }
+    }
+    return inside;
+}
+
+fm_status fm_model_project(const fm_model *m, const fm_motion *mo, int width, int height,
+                           float *xy, int cap)
+{
+    if (!m || !mo || !xy || width < 1 || height < 1 || mo->n_expr != m->n_expr)
+        return FM_E_ARG;
+    if (cap < 2 * m->n_landmarks)
+        return FM_E_SMALL_BUFFER;
+    float x[FM__DIM_MAX], lm3[FM_MAX_LANDMARKS * 3];
+    memcpy(x, mo->expr, (size_t)m->n_expr * sizeof(float));
+    memcpy(x + m->n_expr, mo->rot, 4 * sizeof(float));
+    memcpy(x + m->n_expr + 4, mo->trans, 3 * sizeof(float));
+    fm__quat_normalize(x + m->n_expr);
+    fm__camera cam;
+    frame_camera(m, width, height, &cam);
+    project_landmarks(m, x, &cam, width, height, lm3, xy);
+    return FM_OK;
+}
+
+/* ---- Algorithm 2 ------------------------------------------------------- */
+
+static float sqdist(const float *a, const float *b, int n)
+{
+    float s = 0;
+    for (int i = 0; i < n; i++) {
+        float d = a[i] - b[i];
+        s += d * d;
+    }
+    return s;
+}
+
+/* The L initial vectors x_l for the previous motion x (Algorithm 2, lines 1-8). */
+static void initial_vectors(fm_tracker *t, const float *x, int L)
+{
+    const fm_model *m = t->m;
+    const int ne = m->n_expr, nl = m->n_landmarks, dim = m->dim;
+    float *S = t->lm3;
+    fm__reconstruct_rotated(m->b0, m->deltas, ne, nl, x, x + ne, S);
+    int s_best = 0;
+    float d_best = INFINITY;
+    for (int s = 0; s < m->n_setup; s++) {
+        float d = sqdist(S, m->setup_rc + (size_t)s * (size_t)nl * 3, nl * 3);
+        if (d < d_best) {
+            d_best = d;
+            s_best = s;
+        }
+    }
+    const float *Rs = m->setup_x + (size_t)s_best * (size_t)dim + ne;
+    float Rp_inv[4], Rb[4], Rs_inv[4], Rpre[4];
+    fm__quat_conj(x + ne, Rp_inv);
+    fm__quat_mul(Rs, Rp_inv, Rb);
+    /* R_b S' on the search subset */
+    float Sb[FM__SEARCH_LANDMARKS * 3];
+    for (int j = 0; j < m->n_search; j++)
+        fm__quat_rotate(Rb, S + 3 * m->search_lm[j], Sb + 3 * j);
+    /* the L nearest initial shapes, by insertion into a sorted list */
+    int idx[FM_MAX_L];
+    float dist[FM_MAX_L];
+    int cnt = 0;
+    const int ns3 = m->n_search * 3;
+    for (int i = 0; i < m->n_init; i++) {
+        float d = sqdist(Sb, m->init_rc + (size_t)i * (size_t)ns3, ns3);
+        if (cnt == L && !(d < dist[L - 1]))
+            continue;
+        int j = cnt < L ? cnt++ : L - 1;
+        while (j > 0 && dist[j - 1] > d) {
+            dist[j] = dist[j - 1];
+            idx[j] = idx[j - 1];
+            j--;
+        }
+        dist[j] = d;
+        idx[j] = i;
+    }
+    /* x_l = M_b x_l*: rotation R' R_s^-1 R_r, translation T' */
+    fm__quat_conj(Rs, Rs_inv);
+    fm__quat_mul(x + ne, Rs_inv, Rpre);
+    for (int l = 0; l < L; l++) {
+        int i = idx[l < cnt ? l : cnt - 1];
+        const float *xe = m->setup_x + (size_t)m->init_pairs[2 * i] * (size_t)dim;
+        const float *xr = m->setup_x + (size_t)m->init_pairs[2 * i + 1] * (size_t)dim;
+        float *xl = t->xl + (size_t)l * (size_t)m->dim_pad;
+        memcpy(xl, xe, (size_t)ne * sizeof(float));
+        fm__quat_mul(Rpre, xr + ne, xl + ne);
+        fm__quat_normalize(xl + ne);
+        memcpy(xl + ne + 4, x + ne + 4, 3 * sizeof(float));
+        for (int d = dim; d < m->dim_pad; d++)
+            xl[d] = 0;
+    }
+}
+
+/* Eq. 6: the stage's P points for motion x, as fixed-point (and, for the
+ * reference path, float) pixel coordinates. Points behind the camera go far
+ * off the image (clamped to the border by the sampler). */
+static void project_points(fm_tracker *t, const fm__stage *st, const float *x, const fm__camera *cam)
+{
+    const fm_model *m = t->m;
+    const int ne = m->n_expr;
+    fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, t->lm3);
+    float R[9];
+    fm__quat_to_mat(x + ne, R);
+    const float *T = x + ne + 4;
+    for (int p = 0; p < st->n_points; p++) {
+        const float *s = t->lm3 + 3 * st->point_lm[p];
+        const float *o = st->point_off + 3 * p;
+        float q0 = s[0] + o[0], q1 = s[1] + o[1], q2 = s[2] + o[2];
+        float X = R[0] * q0 + R[1] * q1 + R[2] * q2 + T[0];
+        float Y = R[3] * q0 + R[4] * q1 + R[5] * q2 + T[1];
+        float Z = R[6] * q0 + R[7] * q1 + R[8] * q2 + T[2];
+        float u = -1e9f, v = -1e9f;
+        if (Z < -1e-6f) {
+            float inv = cam->focal / -Z;
+            u = cam->cx + X * inv;
+            v = cam->cy - Y * inv;
+        }
+        t->xy[2 * p] = fm__to_fixed(u);
+        t->xy[2 * p + 1] = fm__to_fixed(v);
+        t->xyf[2 * p] = u;
+        t->xyf[2 * p + 1] = v;
+    }
+}
+
+/* Float bilinear sampling for the reference path, rounded to 8 bits. */
+static void sample_float(const fm_image *img, const float *xy, int n, uint8_t *out)
+{
+    const float xmax = (float)(img->width - 1), ymax = (float)(img->height - 1);
+    for (int i = 0; i < n; i++) {
+        float x = xy[2 * i], y = xy[2 * i + 1];
+        x = x == x ? x : 0.0f;
+        y = y == y ? y : 0.0f;
+        x = x < 0 ? 0 : (x > xmax ? xmax : x);
+        y = y < 0 ? 0 : (y > ymax ? ymax : y);
+        int x0 = (int)x, y0 = (int)y;
+        float fx = x - (float)x0, fy = y - (float)y0;
+        ptrdiff_t dx = x0 < img->width - 1 ? img->pixel_step : 0;
+        ptrdiff_t dy = y0 < img->height - 1 ? img->stride : 0;
+        const uint8_t *p = img->data + (ptrdiff_t)y0 * img->stride + (ptrdiff_t)x0 * img->pixel_step;
+        float top = (float)p[0] * (1 - fx) + (float)p[dx] * fx;
+        float bot = (float)p[dy] * (1 - fx) + (float)p[dy + dx] * fx;
+        float r = top * (1 - fy) + bot * fy + 0.5f;
+        out[i] = (uint8_t)(r >= 255.0f ? 255 : (r <= 0 ? 0 : (int)r));
+    }
+}
+
+static int fern_bin(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int depth)
+{
+    int b = 0;
+    for (int f = 0; f < depth; f++) {
+        int diff = (int)v[pairs[2 * f]] - (int)v[pairs[2 * f + 1]];
+        b |= (diff > th[f]) << f;
+    }
+    return b;
+}
+
+static int32_t clamp_bound(float v)
+{
+    if (v != v)
+        return 0;
+    if (v > 1073741824.0f)
+        return 1073741824;
+    if (v < -1073741824.0f)
+        return -1073741824;
+    return (int32_t)v;
+}
+
+/* One stage on one vector xl (Algorithm 2, lines 10-17). */
+static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, const fm__camera *cam,
+                      float *xl)
+{
+    const fm_model *m = t->m;
+    const int ne = m->n_expr, dim = m->dim, dim_pad = m->dim_pad, depth = m->depth;
+    const size_t row_len = (size_t)dim_pad, fern_len = ((size_t)1 << depth) * row_len;
+    project_points(t, st, xl, cam);
+    const uint8_t *v = t->v;
+    if (t->cfg.float_reference)
+        sample_float(img, t->xyf, st->n_points, t->v);
+    else
+        t->k.sample(img, t->xy, st->n_points, t->v);
+    if (m->hist_norm) {
+        t->k.hist(t->v, st->n_points, t->vn);
+        v = t->vn;
+    }
+    if (t->cfg.float_reference) {
+        float *a = t->facc;
+        for (int d = 0; d < dim; d++)
+            a[d] = xl[d];
+        for (int k = 0; k < st->n_ferns; k++) {
+            int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
+                             st->thresh + (size_t)k * (size_t)depth, depth);
+            const int16_t *row = st->bins + (size_t)k * fern_len + (size_t)b * row_len;
+            for (int d = 0; d < dim; d++)
+                a[d] += (float)row[d] * st->unit[d];
+            for (int d = 0; d < ne; d++)
+                a[d] = a[d] < 0 ? 0 : (a[d] > 1 ? 1 : a[d]);
+        }
+        for (int d = 0; d < dim; d++)
+            xl[d] = a[d];
+    } else {
+        int32_t *acc = t->acc;
+        for (int d = 0; d < dim_pad; d++)
+            acc[d] = 0;
+        /* expression d stays in [0, 1]: acc in [-x/unit, (1 - x)/unit] */
+        for (int d = 0; d < ne; d++) {
+            t->lo[d] = clamp_bound(ceilf(-xl[d] / st->unit[d]));
+            t->hi[d] = clamp_bound(floorf((1.0f - xl[d]) / st->unit[d]));
+            if (t->hi[d] < t->lo[d])
+                t->hi[d] = t->lo[d];
+        }
+        for (int k = 0; k < st->n_ferns; k++) {
+            int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
+                             st->thresh + (size_t)k * (size_t)depth, depth);
+            t->k.accumulate(acc, st->bins + (size_t)k * fern_len + (size_t)b * row_len, dim_pad,
+                            ne, t->lo, t->hi);
+        }
+        for (int d = 0; d < dim; d++)
+            xl[d] += (float)acc[d] * st->unit[d];
+        for (int d = 0; d < ne; d++)
+            xl[d] = xl[d] < 0 ? 0 : (xl[d] > 1 ? 1 : xl[d]);
+    }
+    fm__quat_normalize(xl + ne);
+}
+
+static float median_of(float *a, int n)
+{
+    for (int i = 1; i < n; i++) { /* insertion sort: n <= FM_MAX_L */
+        float v = a[i];
+        int j = i;
+        while (j > 0 && a[j - 1] > v) {
+            a[j] = a[j - 1];
+            j--;
+        }
+        a[j] = v;
+    }
+    return n & 1 ? a[n / 2] : 0.5f * (a[n / 2 - 1] + a[n / 2]);
+}
+
+static void to_motion(const fm_model *m, const float *x, fm_motion *mo)
+{
+    memset(mo, 0, sizeof *mo);
+    mo->n_expr = m->n_expr;
+    memcpy(mo->expr, x, (size_t)m->n_expr * sizeof(float));
+    memcpy(mo->rot, x + m->n_expr, 4 * sizeof(float));
+    memcpy(mo->trans, x + m->n_expr + 4, 3 * sizeof(float));
+}
+
+static int finite_vec(const float *x, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (!(x[i] - x[i] == 0.0f))
+            return 0;
+    return 1;
+}
+
+/* One regression pass on img from t->x; updates t->x and fills r. */
+static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
+{
+    const fm_model *m = t->m;
+    const int L = t->cfg.n_init, dim = m->dim, ne = m->n_expr, nl = m->n_landmarks;
+    fm__camera cam;
+    frame_camera(m, img->width, img->height, &cam);
+    initial_vectors(t, t->x, L);
+    for (int l = 0; l < L; l++) {
+        float *xl = t->xl + (size_t)l * (size_t)m->dim_pad;
+        for (int s = 0; s < m->n_stages; s++)
+            run_stage(t, &m->stages[s], img, &cam, xl);
+    }
+    float xm[FM__DIM_MAX], col[FM_MAX_L];
+    for (int d = 0; d < dim; d++) {
+        for (int l = 0; l < L; l++)
+            col[l] = t->xl[(size_t)l * (size_t)m->dim_pad + (size_t)d];
+        xm[d] = median_of(col, L);
+    }
+    fm__quat_normalize(xm + ne);
+
+    /* landmarks of the median, and the spread of the L results around them */
+    int inside = project_landmarks(m, xm, &cam, img->width, img->height, t->lm3, r->landmarks);
+    float lm_l[2 * FM_MAX_LANDMARKS], lm3[3 * FM_MAX_LANDMARKS];
+    double ss = 0;
+    int cnt = 0;
+    for (int l = 0; l < L && L > 1; l++) {
+        project_landmarks(m, t->xl + (size_t)l * (size_t)m->dim_pad, &cam, img->width, img->height,
+                          lm3, lm_l);
+        for (int k = 0; k < 2 * nl; k++) {
+            float d = lm_l[k] - r->landmarks[k];
+            if (d == d) {
+                ss += (double)d * d;
+                cnt++;
+            }
+        }
+    }
+    float spread = cnt ? (float)sqrt(2.0 * ss / cnt) : 0.0f;
+    r->n_landmarks = nl;
+    r->spread_px = spread;
+    float rel = spread / (0.25f * t->cfg.lost_spread_px);
+    r->confidence = 1.0f / (1.0f + rel * rel);
+    to_motion(m, xm, &r->motion);
+    int lost = !finite_vec(xm, dim) || !(xm[ne + 6] < -1.0f) || spread > t->cfg.lost_spread_px ||
+               (float)(nl - inside) > t->cfg.lost_outside * (float)nl;
+    if (lost) {
+        r->state = FM_STATE_LOST;
+        t->state = FM_STATE_LOST;
+        return FM_E_LOST;
+    }
+    memcpy(t->x, xm, (size_t)dim * sizeof(float));
+    r->state = FM_STATE_TRACKED;
+    t->state = FM_STATE_TRACKED;
+    return FM_OK;
+}
+
+fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
+{
+    fm_result local;
+    fm_result *r = result ? result : &local;
+    if (!t)
+        return FM_E_ARG;
+    if (fm_image_check(img) != FM_OK)
+        return FM_E_IMAGE;
+    if (t->state != FM_STATE_TRACKED) {
+        memset(r, 0, sizeof *r);
+        r->state = t->state;
+        r->frame = t->frame;
+        return t->state == FM_STATE_LOST ? FM_E_LOST : FM_E_NOT_STARTED;
+    }
+    fm_status st = track_pass(t, img, r);
+    r->frame = ++t->frame;
+    return st;
+}
+
+/* ---- start ---------------------------------------------------------------- */
+
+static fm_status start_passes(fm_tracker *t, const fm_image *img)
+{
+    t->state = FM_STATE_TRACKED;
+    fm_result r;
+    fm_status st = FM_OK;
+    for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
+        st = track_pass(t, img, &r);
+    t->frame = 0;
+    return st;
+}
+
+/* Solve the n x n system A z = b in place (Gaussian elimination with partial
+ * pivoting); returns 0 when singular. */
+static int solve_small(double *A, double *b, int n)
+{
+    for (int c = 0; c < n; c++) {
+        int piv = c;
+        for (int r = c + 1; r < n; r++)
+            if (fabs(A[r * n + c]) > fabs(A[piv * n + c]))
+                piv = r;
+        if (!(fabs(A[piv * n + c]) > 1e-12))
+            return 0;
+        if (piv != c) {
+            for (int k = 0; k < n; k++) {
+                double tmp = A[c * n + k];
+                A[c * n + k] = A[piv * n + k];
+                A[piv * n + k] = tmp;
+            }
+            double tb = b[c];
+            b[c] = b[piv];
+            b[piv] = tb;
+        }
+        for (int r = c + 1; r < n; r++) {
+            double f = A[r * n + c] / A[c * n + c];
+            for (int k = c; k < n; k++)
+                A[r * n + k] -= f * A[c * n + k];
+            b[r] -= f * b[c];
+        }
+    }
+    for (int c = n - 1; c >= 0; c--) {
+        double s = b[c];
+        for (int k = c + 1; k < n; k++)
+            s -= A[c * n + k] * b[k];
+        b[c] = s / A[c * n + c];
+    }
+    return 1;
+}
+
+/* Residuals of the rigid pose (q, T) at neutral expression against xy. */
+static double pose_residual(const fm_model *m, const fm__camera *cam, const float q[4],
+                            const float T[3], const float *xy, double *res)
+{
+    double e = 0;
+    fm__rigid rg;
+    memcpy(rg.rot, q, sizeof rg.rot);
+    memcpy(rg.trans, T, sizeof rg.trans);
+    for (int k = 0; k < m->n_landmarks; k++) {
+        float p[3], uv[2] = {0, 0};
+        double rx = 0, ry = 0;
+        if (xy[2 * k] == xy[2 * k] && xy[2 * k + 1] == xy[2 * k + 1]) {
+            fm__rigid_apply(&rg, m->b0 + 3 * k, p);
+            if (fm__project(cam, p, uv)) {
+                rx = (double)uv[0] - xy[2 * k];
+                ry = (double)uv[1] - xy[2 * k + 1];
+            } else {
+                rx = ry = 1e4;
+            }
+        }
+        res[2 * k] = rx;
+        res[2 * k + 1] = ry;
+        e += rx * rx + ry * ry;
+    }
+    return e;
+}
+
+static void apply_delta(const float q[4], const float T[3], const double *dz, float qo[4], float To[3])
+{
+    float ax[3] = {(float)dz[0], (float)dz[1], (float)dz[2]};
+    float ang = sqrtf(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]), dq[4];
+    fm__quat_from_axis_angle(ax, ang, dq);
+    fm__quat_mul(dq, q, qo);
+    fm__quat_normalize(qo);
+    for (int c = 0; c < 3; c++)
+        To[c] = T[c] + (float)dz[3 + c];
+}
+
+fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const float *xy, int n)
+{
+    if (!t || !xy)
+        return FM_E_ARG;
+    const fm_model *m = t->m;
+    if (n != m->n_landmarks)
+        return FM_E_ARG;
+    if (fm_image_check(img) != FM_OK)
+        return FM_E_IMAGE;
+    int valid = 0;
+    double cu = 0, cv = 0, cx3 = 0, cy3 = 0;
+    for (int k = 0; k < n; k++)
+        if (xy[2 * k] == xy[2 * k] && xy[2 * k + 1] == xy[2 * k + 1]) {
+            if (!(fabsf(xy[2 * k]) < 1e6f && fabsf(xy[2 * k + 1]) < 1e6f))
+                return FM_E_ARG;
+            valid++;
+            cu += xy[2 * k];
+            cv += xy[2 * k + 1];
+            cx3 += m->b0[3 * k];
+            cy3 += m->b0[3 * k + 1];
+        }
+    if (valid < 6)
+        return FM_E_ARG;
+    cu /= valid;
+    cv /= valid;
+    cx3 /= valid;
+    cy3 /= valid;
+    double s2 = 0, s3 = 0;
+    for (int k = 0; k < n; k++)
+        if (xy[2 * k] == xy[2 * k] && xy[2 * k + 1] == xy[2 * k + 1]) {
+            s2 += hypot(xy[2 * k] - cu, xy[2 * k + 1] - cv);
+            s3 += hypot(m->b0[3 * k] - cx3, m->b0[3 * k + 1] - cy3);
+        }
+    if (!(s2 > 1e-3 && s3 > 1e-6))
+        return FM_E_NUMERIC;
+    fm__camera cam;
+    frame_camera(m, img->width, img->height, &cam);
+    float q[4] = {1, 0, 0, 0}, T[3];
+    float Z = (float)(-(double)cam.focal * s3 / s2);
+    T[2] = Z;
+    T[0] = (float)((cu - cam.cx) * -Z / cam.focal - cx3);
+    T[1] = (float)(-(cv - cam.cy) * -Z / cam.focal - cy3);
+    /* Gauss-Newton / Levenberg-Marquardt on the 6 rigid parameters */
+    double res[2 * FM_MAX_LANDMARKS], res2[2 * FM_MAX_LANDMARKS], J[6][2 * FM_MAX_LANDMARKS];
+    double e = pose_residual(m, &cam, q, T, xy, res), lambda = 1e-3;
+    for (int it = 0; it < 30; it++) {
+        for (int j = 0; j < 6; j++) {
+            double dz[6] = {0, 0, 0, 0, 0, 0};
+            double h = j < 3 ? 1e-3 : 1e-2;
+            dz[j] = h;
+            float q2[4], T2[3];
+            apply_delta(q, T, dz, q2, T2);
+            pose_residual(m, &cam, q2, T2, xy, res2);
+            for (int i = 0; i < 2 * n; i++)
+                J[j][i] = (res2[i] - res[i]) / h;
+        }
+        double A[36], g[6];
+        for (int a = 0; a < 6; a++) {
+            g[a] = 0;
+            for (int i = 0; i < 2 * n; i++)
+                g[a] -= J[a][i] * res[i];
+            for (int b = 0; b < 6; b++) {
+                double s = 0;
+                for (int i = 0; i < 2 * n; i++)
+                    s += J[a][i] * J[b][i];
+                A[a * 6 + b] = s;
+            }
+        }
+        for (int a = 0; a < 6; a++)
+            A[a * 6 + a] *= 1.0 + lambda;
+        if (!solve_small(A, g, 6))
+            break;
+        float q2[4], T2[3];
+        apply_delta(q, T, g, q2, T2);
+        double e2 = pose_residual(m, &cam, q2, T2, xy, res2);
+        if (e2 < e) {
+            memcpy(q, q2, sizeof q);
+            memcpy(T, T2, sizeof T);
+            memcpy(res, res2, (size_t)(2 * n) * sizeof(double));
+            double rel = (e - e2) / (e + 1e-12);
+            e = e2;
+            lambda *= 0.3;
+            if (rel < 1e-7)
+                break;
+        } else {
+            lambda *= 10;
+            if (lambda > 1e8)
+                break;
+        }
+    }
+    if (!(e == e) || !(T[2] < -1.0f))
+        return FM_E_NUMERIC;
+    memset(t->x, 0, sizeof t->x);
+    memcpy(t->x + m->n_expr, q, sizeof q);
+    memcpy(t->x + m->n_expr + 4, T, sizeof T);
+    return start_passes(t, img);
+}
+
+fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, float y, float w, float h)
+{
+    if (!t)
+        return FM_E_ARG;
+    if (fm_image_check(img) != FM_OK)
+        return FM_E_IMAGE;
+    if (!(w > 1 && h > 1 && w < 1e6f && h < 1e6f && fabsf(x) < 1e6f && fabsf(y) < 1e6f))
+        return FM_E_ARG;
+    const fm_model *m = t->m;
+    float mn[2] = {INFINITY, INFINITY}, mx[2] = {-INFINITY, -INFINITY};
+    for (int k = 0; k < m->n_landmarks; k++)
+        for (int c = 0; c < 2; c++) {
+            float v = m->b0[3 * k + c];
+            mn[c] = v < mn[c] ? v : mn[c];
+            mx[c] = v > mx[c] ? v : mx[c];
+        }
+    float width_cm = mx[0] - mn[0];
+    if (!(width_cm > 1e-3f))
+        return FM_E_NUMERIC;
+    fm__camera cam;
+    frame_camera(m, img->width, img->height, &cam);
+    float Z = -cam.focal * width_cm / w;
+    float bu = x + 0.5f * w, bv = y + 0.5f * h;
+    memset(t->x, 0, sizeof t->x);
+    float *q = t->x + m->n_expr, *T = q + 4;
+    q[0] = 1;
+    T[2] = Z;
+    T[0] = (bu - cam.cx) * -Z / cam.focal - 0.5f * (mn[0] + mx[0]);
+    T[1] = -(bv - cam.cy) * -Z / cam.focal - 0.5f * (mn[1] + mx[1]);
+    return start_passes(t, img);
+}

@@ -1,0 +1,316 @@
+/*
+ * model_write.c - serialize the trained regressor (fmt_model) as model.bin,
+ * the format of docs/model-format.md, quantizing the fern bin outputs.
+ *
+ * Quantization (per stage, per motion dimension d, per fern k):
+ *   scale[d] = max over the stage's ferns and bins of |bin[d]| / qmax
+ *   8-bit:  shift s_k = the largest s in 0..7 with max_d |bin[d]| / scale[d] * 2^s <= qmax,
+ *           q = round(bin[d] / scale[d] * 2^s_k), value = q * scale[d] * 2^-s_k
+ *   16-bit: s_k = 0, q = round(bin[d] / scale[d]), value = q * scale[d]
+ * with qmax = 127 or 32767. The per-fern shift keeps the late, small ferns
+ * of a stage at full 8-bit precision.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "format/model_format.h"
+#include "model.h"
+
+typedef struct {
+    uint8_t *p;
+    size_t n, cap;
+} wbuf;
+
+static void put_u8(wbuf *b, unsigned v)
+{
+    b->p[b->n++] = (uint8_t)v;
+}
+static void put_u16(wbuf *b, unsigned v)
+{
+    put_u8(b, v & 0xffu);
+    put_u8(b, (v >> 8) & 0xffu);
+}
+static void put_u32(wbuf *b, uint32_t v)
+{
+    put_u16(b, v & 0xffffu);
+    put_u16(b, v >> 16);
+}
+static void put_f32(wbuf *b, float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, 4);
+    put_u32(b, u);
+}
+
+static int finite_all(const float *a, size_t n)
+{
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(a[i]))
+            return 0;
+    return 1;
+}
+
+/* Sanity of the in-memory model; the writer never emits a file the reader rejects. */
+static fm_status check_model(const fmt_model *m)
+{
+    if (!m || m->n_expr < 0 || m->n_expr > FM_MAX_EXPR || m->n_landmarks < 1 ||
+        m->n_landmarks > FM_MAX_LANDMARKS || m->n_setup < 1 || m->n_setup > FM_MAX_SETUP ||
+        m->n_stages < 0 || m->n_stages > FM_MAX_STAGES || m->fern_depth < 1 ||
+        m->fern_depth > FM_MAX_FERN_DEPTH || m->image_w < 1 || m->image_w > 65535 ||
+        m->image_h < 1 || m->image_h > 65535 || !(m->focal > 0) || !isfinite(m->focal))
+        return FM_E_ARG;
+    int dim = fmt_dim(m->n_expr);
+    size_t nl3 = (size_t)m->n_landmarks * 3;
+    if (!m->b0 || (m->n_expr > 0 && (!m->deltas || !m->expr_names)) || !m->setup_x)
+        return FM_E_ARG;
+    if (!finite_all(m->b0, nl3) || !finite_all(m->deltas, nl3 * (size_t)m->n_expr) ||
+        !finite_all(m->setup_x, (size_t)m->n_setup * (size_t)dim))
+        return FM_E_ARG;
+    if (m->n_aug < 0 || (m->n_aug > 0 && (!m->aug_expr_src || !m->aug_rot_src)))
+        return FM_E_ARG;
+    for (int i = 0; i < m->n_aug; i++)
+        if (m->aug_expr_src[i] >= m->n_setup || m->aug_rot_src[i] >= m->n_setup)
+            return FM_E_ARG;
+    if (m->n_stages > 0 && !m->stages)
+        return FM_E_ARG;
+    for (int t = 0; t < m->n_stages; t++) {
+        const fmt_stage *s = &m->stages[t];
+        if (s->n_points < 2 || s->n_points > FM_MAX_POINTS || s->n_ferns < 0 ||
+            s->n_ferns > FM_MAX_FERNS || !s->point_landmark || !s->point_offset ||
+            (s->n_ferns > 0 && !s->ferns))
+            return FM_E_ARG;
+        if (!finite_all(s->point_offset, (size_t)s->n_points * 3))
+            return FM_E_ARG;
+        for (int p = 0; p < s->n_points; p++)
+            if (s->point_landmark[p] < 0 || s->point_landmark[p] >= m->n_landmarks)
+                return FM_E_ARG;
+        for (int k = 0; k < s->n_ferns; k++) {
+            const fmt_fern *f = &s->ferns[k];
+            if (!f->bins || !finite_all(f->bins, ((size_t)1 << m->fern_depth) * (size_t)dim))
+                return FM_E_ARG;
+            for (int j = 0; j < m->fern_depth; j++)
+                if (f->pair_a[j] >= s->n_points || f->pair_b[j] >= s->n_points)
+                    return FM_E_ARG;
+        }
+    }
+    return FM_OK;
+}
+
+/* The distinct (expression source, rotation source) pairs in (expr, rot)
+ * order. The augmented translations are not stored: in Algorithm 2 the
+ * translation of x_l = M_b x_l* is exactly T' whatever T_l* was
+ * (docs/model-format.md), so pairs differing only in translation coincide. */
+static fm_status init_pairs(const fmt_model *m, uint16_t **pairs, int *n_pairs)
+{
+    size_t ns = (size_t)m->n_setup;
+    uint8_t *seen = calloc(ns * ns, 1);
+    if (!seen)
+        return FM_E_NOMEM;
+    if (m->n_aug == 0)
+        for (size_t i = 0; i < ns; i++)
+            seen[i * ns + i] = 1;
+    for (int i = 0; i < m->n_aug; i++)
+        seen[(size_t)m->aug_expr_src[i] * ns + m->aug_rot_src[i]] = 1;
+    size_t cnt = 0;
+    for (size_t i = 0; i < ns * ns; i++)
+        cnt += seen[i];
+    if (cnt > FM_MAX_INIT) {
+        free(seen);
+        return FM_E_MODEL_LIMIT;
+    }
+    uint16_t *pr = malloc(cnt * 2 * sizeof *pr + 1);
+    if (!pr) {
+        free(seen);
+        return FM_E_NOMEM;
+    }
+    size_t j = 0;
+    for (size_t i = 0; i < ns * ns; i++)
+        if (seen[i]) {
+            pr[2 * j] = (uint16_t)(i / ns);
+            pr[2 * j + 1] = (uint16_t)(i % ns);
+            j++;
+        }
+    free(seen);
+    *pairs = pr;
+    *n_pairs = (int)cnt;
+    return FM_OK;
+}
+
+fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out, size_t *out_size)
+{
+    if (!out || !out_size || (bin_bits != 8 && bin_bits != 16))
+        return FM_E_ARG;
+    *out = NULL;
+    *out_size = 0;
+    fm_status st = check_model(m);
+    if (st != FM_OK)
+        return st;
+    uint16_t *pairs = NULL;
+    int n_pairs = 0;
+    if ((st = init_pairs(m, &pairs, &n_pairs)) != FM_OK)
+        return st;
+
+    const int dim = fmt_dim(m->n_expr), depth = m->fern_depth, nbins = 1 << depth;
+    const size_t nl3 = (size_t)m->n_landmarks * 3;
+    size_t size = FM_MODEL_HEADER_BYTES + (size_t)m->n_expr * FM_MODEL_NAME_BYTES +
+                  nl3 * 4 * (1 + (size_t)m->n_expr) + (size_t)m->n_setup * (size_t)dim * 4 +
+                  (size_t)n_pairs * 4;
+    for (int t = 0; t < m->n_stages; t++) {
+        const fmt_stage *s = &m->stages[t];
+        size += 4 + (size_t)s->n_points * 14 + (size_t)dim * 4 +
+                (size_t)s->n_ferns * fm__model_fern_bytes(depth, dim, bin_bits);
+    }
+    size += FM_MODEL_CRC_BYTES;
+    if (size > 0xffffffffu) {
+        free(pairs);
+        return FM_E_MODEL_LIMIT;
+    }
+    wbuf b = {malloc(size), 0, size};
+    float *scale = malloc((size_t)dim * sizeof *scale);
+    if (!b.p || !scale) {
+        free(b.p);
+        free(scale);
+        free(pairs);
+        return FM_E_NOMEM;
+    }
+
+    /* header */
+    memcpy(b.p, FM_MODEL_MAGIC, 4);
+    b.n = 4;
+    put_u16(&b, FM_MODEL_FORMAT_VERSION);
+    put_u16(&b, 0); /* reserved */
+    put_u32(&b, (uint32_t)size);
+    put_u16(&b, (unsigned)m->n_expr);
+    put_u16(&b, (unsigned)m->n_landmarks);
+    put_u16(&b, (unsigned)m->n_setup);
+    put_u16(&b, (unsigned)n_pairs);
+    put_u8(&b, (unsigned)depth);
+    put_u8(&b, (unsigned)m->n_stages);
+    put_u8(&b, (unsigned)bin_bits);
+    put_u8(&b, m->hist_norm ? 1u : 0u);
+    put_u16(&b, (unsigned)m->image_w);
+    put_u16(&b, (unsigned)m->image_h);
+    put_f32(&b, m->focal);
+
+    for (int e = 0; e < m->n_expr; e++) {
+        char name[FM_MODEL_NAME_BYTES];
+        memset(name, 0, sizeof name);
+        size_t len = strnlen(m->expr_names[e], FMT_NAME_MAX);
+        if (len > FM_MODEL_NAME_BYTES - 1)
+            len = FM_MODEL_NAME_BYTES - 1;
+        memcpy(name, m->expr_names[e], len);
+        memcpy(b.p + b.n, name, sizeof name);
+        b.n += sizeof name;
+    }
+    for (size_t i = 0; i < nl3; i++)
+        put_f32(&b, m->b0[i]);
+    for (size_t i = 0; i < nl3 * (size_t)m->n_expr; i++)
+        put_f32(&b, m->deltas[i]);
+    for (size_t i = 0; i < (size_t)m->n_setup * (size_t)dim; i++)
+        put_f32(&b, m->setup_x[i]);
+    for (int i = 0; i < 2 * n_pairs; i++)
+        put_u16(&b, pairs[i]);
+
+    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
+    for (int t = 0; t < m->n_stages; t++) {
+        const fmt_stage *s = &m->stages[t];
+        put_u16(&b, (unsigned)s->n_points);
+        put_u16(&b, (unsigned)s->n_ferns);
+        for (int p = 0; p < s->n_points; p++) {
+            put_u16(&b, (unsigned)s->point_landmark[p]);
+            for (int c = 0; c < 3; c++)
+                put_f32(&b, s->point_offset[3 * p + c]);
+        }
+        for (int d = 0; d < dim; d++) {
+            float mx = 0;
+            for (int k = 0; k < s->n_ferns; k++)
+                for (int i = 0; i < nbins; i++) {
+                    float v = fabsf(s->ferns[k].bins[(size_t)i * (size_t)dim + (size_t)d]);
+                    mx = v > mx ? v : mx;
+                }
+            /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
+            scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
+            put_f32(&b, scale[d]);
+        }
+        for (int k = 0; k < s->n_ferns; k++) {
+            const fmt_fern *f = &s->ferns[k];
+            for (int j = 0; j < depth; j++) {
+                put_u16(&b, f->pair_a[j]);
+                put_u16(&b, f->pair_b[j]);
+                put_u16(&b, (unsigned)(uint16_t)f->thresh[j]);
+            }
+            int shift = 0;
+            if (bin_bits == 8) {
+                float r = 0;
+                for (int i = 0; i < nbins * dim; i++) {
+                    float v = fabsf(f->bins[i]) / scale[i % dim];
+                    r = v > r ? v : r;
+                }
+                while (shift < 7 && r * (float)(2 << shift) <= qmax)
+                    shift++;
+            }
+            put_u8(&b, (unsigned)shift);
+            put_u8(&b, 0); /* reserved */
+            float mul = (float)(1 << shift);
+            for (int i = 0; i < nbins * dim; i++) {
+                float q = roundf(f->bins[i] / scale[i % dim] * mul);
+                q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
+                int qi = (int)q;
+                if (bin_bits == 8)
+                    put_u8(&b, (unsigned)(uint8_t)(int8_t)qi);
+                else
+                    put_u16(&b, (unsigned)(uint16_t)(int16_t)qi);
+            }
+        }
+    }
+    put_u32(&b, fm__crc32(0, b.p, b.n));
+    free(scale);
+    free(pairs);
+    if (b.n != size) { /* cannot happen: sizes computed above */
+        free(b.p);
+        return FM_E_ARG;
+    }
+    *out = b.p;
+    *out_size = b.n;
+    return FM_OK;
+}
+
+fm_status fmt_model_serialize(const fmt_model *m, uint8_t **out, size_t *out_size)
+{
+    return fmt_model_serialize_ex(m, 8, out, out_size);
+}
+
+fm_status fmt_model_write(const fmt_model *m, const char *path, char *err, size_t err_size)
+{
+    uint8_t *buf = NULL;
+    size_t n = 0;
+    if (err && err_size)
+        err[0] = 0;
+    fm_status st = fmt_model_serialize(m, &buf, &n);
+    if (st != FM_OK) {
+        if (err && err_size)
+            snprintf(err, err_size, "%s: cannot serialize the model: %s", path ? path : "(null)",
+                     fm_strerror(st));
+        return st;
+    }
+    FILE *f = path ? fopen(path, "wb") : NULL;
+    if (!f) {
+        if (err && err_size)
+            snprintf(err, err_size, "%s: cannot open for writing", path ? path : "(null)");
+        free(buf);
+        return FM_E_IO;
+    }
+    size_t w = fwrite(buf, 1, n, f);
+    int bad = w != n;
+    bad |= fclose(f) != 0;
+    free(buf);
+    if (bad) {
+        if (err && err_size)
+            snprintf(err, err_size, "%s: write failed (disk full?)", path);
+        remove(path);
+        return FM_E_IO;
+    }
+    return FM_OK;
+}

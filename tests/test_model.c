@@ -1,0 +1,410 @@
+/* Check suite: model.bin writer (src/trainer/model_write.c) and the runtime
+ * reader (src/runtime/format/model_read.c): round trip, quantization bounds,
+ * truncation, corruption, bad magic/version, out-of-range indices. */
+#include <check.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm.h"
+#include "format/model_format.h"
+#include "format/model_internal.h"
+#include "model.h"
+#include "test_model_fixture.h"
+
+static uint8_t *g_mem;
+
+static fm_status load(const uint8_t *buf, size_t n, fm_model **m)
+{
+    size_t need = 0;
+    fm_status st = fm_model_measure(buf, n, &need);
+    if (st != FM_OK)
+        return st;
+    free(g_mem);
+    g_mem = malloc(need);
+    return fm_model_init(g_mem, need, buf, n, m);
+}
+
+static void serialize(const fmt_model *m, int bits, uint8_t **buf, size_t *n)
+{
+    ck_assert_int_eq(fmt_model_serialize_ex(m, bits, buf, n), FM_OK);
+}
+
+static void check_round_trip(int bits)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&fm, &p, 7);
+    uint8_t *buf;
+    size_t n;
+    serialize(&fm, bits, &buf, &n);
+    fm_model *m;
+    ck_assert_int_eq(load(buf, n, &m), FM_OK);
+    fm_model_info info;
+    ck_assert_int_eq(fm_model_info_get(m, &info), FM_OK);
+    ck_assert_int_eq(info.n_expr, p.n_expr);
+    ck_assert_int_eq(info.n_landmarks, p.n_landmarks);
+    ck_assert_int_eq(info.n_setup, p.n_setup);
+    ck_assert_int_eq(info.n_init, p.n_setup * p.n_setup); /* deduplicated pairs */
+    ck_assert_int_eq(info.n_stages, p.n_stages);
+    ck_assert_int_eq(info.n_points, p.n_points);
+    ck_assert_int_eq(info.n_ferns, p.n_ferns);
+    ck_assert_int_eq(info.fern_depth, p.depth);
+    ck_assert_int_eq(info.bin_bits, bits);
+    ck_assert_int_eq(info.hist_norm, 1);
+    ck_assert_int_eq(info.image_width, 320);
+    ck_assert_int_eq(info.image_height, 240);
+    ck_assert_float_eq(info.focal, 600.0f);
+    ck_assert_uint_eq(info.file_bytes, n);
+    ck_assert_str_eq(fm_model_expr_name(m, 2), "expr_2");
+    ck_assert_ptr_null(fm_model_expr_name(m, 3));
+    int nl3 = p.n_landmarks * 3, dim = fmt_dim(p.n_expr);
+    for (int i = 0; i < nl3; i++)
+        ck_assert_float_eq(m->b0[i], fm.b0[i]);
+    for (int i = 0; i < nl3 * p.n_expr; i++)
+        ck_assert_float_eq(m->deltas[i], fm.deltas[i]);
+    for (int i = 0; i < p.n_setup * dim; i++)
+        ck_assert_float_eq_tol(m->setup_x[i], fm.setup_x[i], 1e-6f);
+    for (int t = 0; t < p.n_stages; t++) {
+        const fm__stage *s = &m->stages[t];
+        const fmt_stage *fs = &fm.stages[t];
+        for (int q = 0; q < p.n_points; q++) {
+            ck_assert_int_eq(s->point_lm[q], fs->point_landmark[q]);
+            for (int c = 0; c < 3; c++)
+                ck_assert_float_eq(s->point_off[3 * q + c], fs->point_offset[3 * q + c]);
+        }
+        /* scale[d] = max |bin[d]| / qmax; the error of every bin is at most
+         * half a quantization step, and the step of fern k is
+         * scale * 2^-shift <= its own max / 64 (8-bit) */
+        float qmax = bits == 8 ? 127.0f : 32767.0f;
+        for (int k = 0; k < p.n_ferns; k++) {
+            const fmt_fern *f = &fs->ferns[k];
+            for (int j = 0; j < p.depth; j++) {
+                ck_assert_int_eq(s->pairs[2 * (k * p.depth + j)], f->pair_a[j]);
+                ck_assert_int_eq(s->pairs[2 * (k * p.depth + j) + 1], f->pair_b[j]);
+                ck_assert_int_eq(s->thresh[k * p.depth + j], f->thresh[j]);
+            }
+            for (int b = 0; b < (1 << p.depth); b++)
+                for (int d = 0; d < dim; d++) {
+                    float mx = 0;
+                    for (int kk = 0; kk < p.n_ferns; kk++)
+                        for (int bb = 0; bb < (1 << p.depth); bb++) {
+                            float v = fabsf(fs->ferns[kk].bins[bb * dim + d]);
+                            mx = v > mx ? v : mx;
+                        }
+                    float step = mx / qmax;
+                    float got = (float)s->bins[((size_t)k * (1u << p.depth) + (size_t)b) * (size_t)m->dim_pad + (size_t)d] *
+                                s->unit[d];
+                    float want = f->bins[b * dim + d];
+                    ck_assert_msg(fabsf(got - want) <= 0.5f * step + 1e-7f,
+                                  "stage %d fern %d bin %d dim %d: %g vs %g (step %g)", t, k, b, d,
+                                  (double)got, (double)want, (double)step);
+                }
+        }
+        for (int d = m->dim; d < m->dim_pad; d++) /* padding is zero */
+            ck_assert_int_eq(s->bins[d], 0);
+    }
+    /* the same model gives the same bytes */
+    uint8_t *buf2;
+    size_t n2;
+    serialize(&fm, bits, &buf2, &n2);
+    ck_assert_uint_eq(n, n2);
+    ck_assert_mem_eq(buf, buf2, n);
+    free(buf2);
+    free(buf);
+    fmt_model_free(&fm);
+}
+
+START_TEST(test_round_trip_8)
+{
+    check_round_trip(8);
+}
+END_TEST
+
+START_TEST(test_round_trip_16)
+{
+    check_round_trip(16);
+}
+END_TEST
+
+START_TEST(test_model_measure_init_contract)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&fm, &p, 3);
+    uint8_t *buf;
+    size_t n;
+    serialize(&fm, 8, &buf, &n);
+    size_t need = 0;
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
+    ck_assert(need > 0);
+    /* an unaligned buffer of exactly `need` bytes works; one byte less does not */
+    uint8_t *mem = malloc(need + 1);
+    fm_model *m = (fm_model *)1;
+    ck_assert_int_eq(fm_model_init(mem + 1, need - 1, buf, n, &m), FM_E_SMALL_BUFFER);
+    ck_assert_ptr_null(m);
+    ck_assert_int_eq(fm_model_init(mem + 1, need, buf, n, &m), FM_OK);
+    ck_assert_ptr_nonnull(m);
+    /* data may be freed after init: the model keeps no pointer into it */
+    memset(buf, 0, n);
+    free(buf);
+    ck_assert_str_eq(fm_model_expr_name(m, 0), "expr_0");
+    ck_assert_int_eq(fm_model_measure(NULL, 10, &need), FM_E_ARG);
+    ck_assert_int_eq(fm_model_init(mem, need, NULL, 10, &m), FM_E_ARG);
+    /* a buffer longer than the file is accepted (trailing bytes ignored) */
+    fmt_model_free(&fm);
+    free(mem);
+}
+END_TEST
+
+static uint8_t *small_model(size_t *n)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    p.n_points = 8;
+    p.n_ferns = 2;
+    p.depth = 2;
+    p.n_landmarks = 6;
+    p.n_setup = 2;
+    fx_build(&fm, &p, 11);
+    uint8_t *buf;
+    serialize(&fm, 8, &buf, n);
+    fmt_model_free(&fm);
+    return buf;
+}
+
+START_TEST(test_truncation)
+{
+    size_t n;
+    uint8_t *buf = small_model(&n);
+    fm_model *m;
+    ck_assert_int_eq(load(buf, n, &m), FM_OK);
+    for (size_t len = 0; len < n; len++) {
+        uint8_t *cut = malloc(len + 1);
+        memcpy(cut, buf, len);
+        size_t need;
+        fm_status st = fm_model_measure(cut, len, &need);
+        ck_assert_msg(st == FM_E_MODEL_TRUNCATED, "length %zu of %zu: %s", len, n, fm_status_name(st));
+        free(cut);
+    }
+    free(buf);
+}
+END_TEST
+
+START_TEST(test_flipped_bytes)
+{
+    size_t n;
+    uint8_t *buf = small_model(&n);
+    for (size_t i = 0; i < n; i++) {
+        for (int bit = 0; bit < 8; bit += 3) {
+            buf[i] ^= (uint8_t)(1u << bit);
+            size_t need;
+            fm_status st = fm_model_measure(buf, n, &need);
+            ck_assert_msg(st != FM_OK, "byte %zu bit %d accepted", i, bit);
+            if (i >= FM_MODEL_HEADER_BYTES)
+                ck_assert_msg(st == FM_E_MODEL_CHECKSUM, "byte %zu: %s", i, fm_status_name(st));
+            buf[i] ^= (uint8_t)(1u << bit);
+        }
+    }
+    free(buf);
+}
+END_TEST
+
+static void fix_crc(uint8_t *buf, size_t n)
+{
+    uint32_t c = fm__crc32(0, buf, n - 4);
+    for (int i = 0; i < 4; i++)
+        buf[n - 4 + (size_t)i] = (uint8_t)(c >> (8 * i));
+}
+
+static void put16(uint8_t *p, unsigned v)
+{
+    p[0] = (uint8_t)v;
+    p[1] = (uint8_t)(v >> 8);
+}
+
+START_TEST(test_bad_header)
+{
+    size_t n, need;
+    uint8_t *buf = small_model(&n);
+    buf[0] = 'X';
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_MAGIC);
+    buf[0] = 'F';
+    put16(buf + 4, 2); /* version 2 */
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_VERSION);
+    put16(buf + 4, FM_MODEL_FORMAT_VERSION);
+    put16(buf + 6, 1); /* reserved must be zero */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
+    put16(buf + 6, 0);
+    buf[20] = 9; /* depth 9 > FM_MAX_FERN_DEPTH */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_LIMIT);
+    buf[20] = 2;
+    buf[22] = 12; /* bin_bits */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
+    buf[22] = 8;
+    buf[12] = 200; /* n_expr > FM_MAX_EXPR */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_LIMIT);
+    buf[12] = 2; /* n_expr 3 -> 2: sections no longer add up */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
+    buf[12] = 3;
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
+    free(buf);
+}
+END_TEST
+
+/* Offsets in the small model (n_expr 3, nl 6, n_setup 2, 4 pairs, P 8, K 2, F 2). */
+START_TEST(test_bad_indices)
+{
+    size_t n, need;
+    uint8_t *buf = small_model(&n);
+    const size_t ne = 3, nl = 6, ns = 2, dim = 10;
+    size_t off_pairs = FM_MODEL_HEADER_BYTES + ne * 32 + nl * 3 * 4 * (1 + ne) + ns * dim * 4;
+    size_t off_stage = off_pairs + 4 * 4;
+    size_t off_points = off_stage + 4;
+    size_t off_ferns = off_points + 8 * 14 + dim * 4;
+    uint8_t *b = malloc(n);
+
+    memcpy(b, buf, n);
+    put16(b + off_pairs + 2, 2); /* rotation source 2 >= n_setup */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n);
+    put16(b + off_points + 14 * 3, 6); /* landmark index 6 >= n_landmarks */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n);
+    put16(b + off_ferns + 2, 8); /* pair index 8 >= P */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n);
+    b[off_ferns + 12] = 8; /* shift 8 > 7 */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n);
+    b[off_points + 5] = 0xff; /* an offset float -> NaN */
+    b[off_points + 4] = 0xff;
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n);
+    put16(b + off_stage, 1); /* n_points 1 < 2 */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n);
+    put16(b + off_stage + 2, 60000); /* n_ferns > FM_MAX_FERNS */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_LIMIT);
+
+    memcpy(b, buf, n);
+    put16(b + off_stage + 2, 3); /* one fern more than present */
+    fix_crc(b, n);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_E_MODEL_CORRUPT);
+
+    memcpy(b, buf, n); /* the untouched copy is fine: the offsets above are right */
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_OK);
+    free(b);
+    free(buf);
+}
+END_TEST
+
+START_TEST(test_writer_rejects)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&fm, &p, 5);
+    uint8_t *buf = NULL;
+    size_t n = 0;
+    fm.stages[0].point_landmark[0] = p.n_landmarks; /* out of range */
+    ck_assert_int_eq(fmt_model_serialize(&fm, &buf, &n), FM_E_ARG);
+    ck_assert_ptr_null(buf);
+    fm.stages[0].point_landmark[0] = 0;
+    fm.stages[1].ferns[0].bins[0] = NAN;
+    ck_assert_int_eq(fmt_model_serialize(&fm, &buf, &n), FM_E_ARG);
+    fm.stages[1].ferns[0].bins[0] = 0;
+    ck_assert_int_eq(fmt_model_serialize_ex(&fm, 4, &buf, &n), FM_E_ARG);
+    char err[256];
+    ck_assert_int_eq(fmt_model_write(&fm, "/nonexistent-dir/model.bin", err, sizeof err), FM_E_IO);
+    ck_assert(strstr(err, "/nonexistent-dir/model.bin") != NULL);
+    fmt_model_free(&fm);
+    fmt_model_free(&fm); /* safe twice */
+}
+END_TEST
+
+START_TEST(test_write_file)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&fm, &p, 9);
+    const char *tmp = getenv("FM_TMP");
+    char path[512];
+    snprintf(path, sizeof path, "%s/test_model.bin", tmp ? tmp : "/tmp");
+    char err[256];
+    ck_assert_int_eq(fmt_model_write(&fm, path, err, sizeof err), FM_OK);
+    FILE *f = fopen(path, "rb");
+    ck_assert_ptr_nonnull(f);
+    uint8_t data[65536];
+    size_t n = fread(data, 1, sizeof data, f);
+    fclose(f);
+    uint8_t *buf;
+    size_t n2;
+    serialize(&fm, 8, &buf, &n2);
+    ck_assert_uint_eq(n, n2);
+    ck_assert_mem_eq(data, buf, n);
+    free(buf);
+    remove(path);
+    fmt_model_free(&fm);
+}
+END_TEST
+
+START_TEST(test_crc_known)
+{
+    ck_assert_uint_eq(fm__crc32(0, (const uint8_t *)"123456789", 9), 0xCBF43926u);
+    /* incremental */
+    uint32_t c = fm__crc32(0, (const uint8_t *)"1234", 4);
+    ck_assert_uint_eq(fm__crc32(c, (const uint8_t *)"56789", 5), 0xCBF43926u);
+}
+END_TEST
+
+static Suite *model_suite(void)
+{
+    Suite *s = suite_create("model");
+    TCase *tc = tcase_create("model");
+    tcase_add_test(tc, test_crc_known);
+    tcase_add_test(tc, test_round_trip_8);
+    tcase_add_test(tc, test_round_trip_16);
+    tcase_add_test(tc, test_model_measure_init_contract);
+    tcase_add_test(tc, test_truncation);
+    tcase_add_test(tc, test_flipped_bytes);
+    tcase_add_test(tc, test_bad_header);
+    tcase_add_test(tc, test_bad_indices);
+    tcase_add_test(tc, test_writer_rejects);
+    tcase_add_test(tc, test_write_file);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(model_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    free(g_mem);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}

@@ -1,0 +1,141 @@
+/* Check suite: every dispatched kernel equals the scalar specification byte
+ * for byte on random inputs (runtime only; also run under qemu-aarch64 for
+ * the NEON kernels). */
+#include <check.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm.h"
+#include "kernels/kernels.h"
+#include "sample.h"
+
+static unsigned rng = 99;
+static unsigned rnd(void)
+{
+    rng = rng * 1103515245u + 12345u;
+    return (rng >> 8) & 0xffffffu;
+}
+
+START_TEST(test_dispatch_names)
+{
+    fm__kernels k;
+    fm__kernels_init(&k, 1);
+    ck_assert_str_eq(k.sample_name, "c");
+    ck_assert_str_eq(k.accumulate_name, "c");
+    ck_assert_ptr_eq((void *)k.sample, (void *)fm__sample_bilinear_c);
+    fm__kernels_init(&k, 0);
+#if defined(FM_NO_SIMD)
+    ck_assert_str_eq(k.sample_name, "c");
+#elif defined(__x86_64__)
+    ck_assert_str_eq(k.sample_name, "sse2");
+    ck_assert_str_eq(k.accumulate_name, "sse2");
+#elif defined(__aarch64__)
+    ck_assert_str_eq(k.sample_name, "neon");
+    ck_assert_str_eq(k.accumulate_name, "neon");
+#endif
+}
+END_TEST
+
+START_TEST(test_sample_equal)
+{
+    fm__kernels k;
+    fm__kernels_init(&k, 0);
+    static uint8_t buf[64 * 1024];
+    for (size_t i = 0; i < sizeof buf; i++)
+        buf[i] = (uint8_t)rnd();
+    for (int trial = 0; trial < 300; trial++) {
+        fm_image im;
+        im.data = buf;
+        im.width = 1 + (int)(rnd() % 60);
+        im.height = 1 + (int)(rnd() % 60);
+        im.pixel_step = 1 + (int)(rnd() % 3);
+        im.stride = (ptrdiff_t)((im.width - 1) * im.pixel_step + 1 + (int)(rnd() % 5));
+        ck_assert_int_eq(fm_image_check(&im), FM_OK);
+        ck_assert((size_t)(im.stride * im.height) <= sizeof buf);
+        int n = (int)(rnd() % 41);
+        int32_t xy[2 * 40];
+        for (int i = 0; i < 2 * n; i++) {
+            int lim = ((i & 1) ? im.height : im.width) * 256;
+            unsigned r = rnd() % 8;
+            if (r == 0)
+                xy[i] = -(int32_t)(rnd() % 100000); /* off the top / left */
+            else if (r == 1)
+                xy[i] = lim + (int32_t)(rnd() % 100000); /* off the bottom / right */
+            else if (r == 2)
+                xy[i] = (rnd() & 1) ? (1 << 30) : -(1 << 30);
+            else
+                xy[i] = (int32_t)(rnd() % (unsigned)lim);
+        }
+        uint8_t a[40], b[40];
+        memset(a, 0xAA, sizeof a);
+        memset(b, 0x55, sizeof b);
+        fm__sample_bilinear_c(&im, xy, n, a);
+        k.sample(&im, xy, n, b);
+        ck_assert_msg(memcmp(a, b, (size_t)n) == 0, "trial %d: %s differs from c", trial, k.sample_name);
+    }
+}
+END_TEST
+
+START_TEST(test_accumulate_equal)
+{
+    fm__kernels k;
+    fm__kernels_init(&k, 0);
+    for (int trial = 0; trial < 500; trial++) {
+        int dim_pad = 8 * (1 + (int)(rnd() % 9));
+        int n_clamp = (int)(rnd() % (unsigned)(dim_pad + 1));
+        int16_t row[72] __attribute__((aligned(16)));
+        int32_t a[72], b[72], lo[72], hi[72];
+        for (int d = 0; d < dim_pad; d++) {
+            row[d] = (int16_t)((int)(rnd() & 0xffff) - 32768);
+            a[d] = b[d] = (int32_t)(rnd() % 2000000) - 1000000;
+            lo[d] = (int32_t)(rnd() % 100000) - 200000;
+            hi[d] = lo[d] + (int32_t)(rnd() % 400000);
+            if (rnd() % 10 == 0)
+                hi[d] = lo[d] - 5; /* degenerate bounds: both give hi */
+        }
+        fm__accumulate_c(a, row, dim_pad, n_clamp, lo, hi);
+        k.accumulate(b, row, dim_pad, n_clamp, lo, hi);
+        ck_assert_msg(memcmp(a, b, (size_t)dim_pad * sizeof(int32_t)) == 0,
+                      "trial %d (dim_pad %d, n_clamp %d): %s differs", trial, dim_pad, n_clamp,
+                      k.accumulate_name);
+    }
+}
+END_TEST
+
+START_TEST(test_hist_equal)
+{
+    fm__kernels k;
+    fm__kernels_init(&k, 0);
+    for (int trial = 0; trial < 200; trial++) {
+        int n = 1 + (int)(rnd() % 400);
+        uint8_t in[400], a[400], b[400];
+        int range = 1 + (int)(rnd() % 256);
+        for (int i = 0; i < n; i++)
+            in[i] = (uint8_t)(rnd() % (unsigned)range);
+        fm__hist_normalize_c(in, n, a);
+        k.hist(in, n, b);
+        ck_assert_mem_eq(a, b, (size_t)n);
+    }
+}
+END_TEST
+
+static Suite *kernels_suite(void)
+{
+    Suite *s = suite_create("rt_kernels");
+    TCase *tc = tcase_create("kernels");
+    tcase_add_test(tc, test_dispatch_names);
+    tcase_add_test(tc, test_sample_equal);
+    tcase_add_test(tc, test_accumulate_equal);
+    tcase_add_test(tc, test_hist_equal);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(kernels_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
