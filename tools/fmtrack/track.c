@@ -9,21 +9,6 @@
 
 #define FMTK_MAX_MODEL_BYTES ((long)1 << 31)
 
-/* Stopgap while the runtime's tracker is being written: weak references let
- * fmtrack link against a libfm.a without it, and fmtk_open says so. */
-#ifndef FMTK_RUNTIME_STRONG
-#pragma weak fm_model_measure
-#pragma weak fm_model_init
-#pragma weak fm_model_info_get
-#pragma weak fm_model_expr_name
-#pragma weak fm_model_project
-#pragma weak fm_tracker_size
-#pragma weak fm_tracker_init
-#pragma weak fm_tracker_start_landmarks
-#pragma weak fm_tracker_start_box
-#pragma weak fm_track
-#pragma weak fm_reset
-#endif
 
 static fm_status fmtk_read_all(const char *path, unsigned char **data, size_t *size, char *err,
                                size_t err_size)
@@ -68,12 +53,6 @@ fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_co
                     char *err, size_t err_size)
 {
     memset(t, 0, sizeof *t);
-#ifndef FMTK_RUNTIME_STRONG
-    if (!fm_model_measure || !fm_track) {
-        snprintf(err, err_size, "%s: this libfm build has no tracking runtime yet", model_path);
-        return FM_E_UNSUPPORTED;
-    }
-#endif
     unsigned char *data = NULL;
     size_t size = 0, need = 0;
     fm_status st = fmtk_read_all(model_path, &data, &size, err, err_size);
