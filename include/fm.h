@@ -192,7 +192,8 @@ typedef struct fm_tracker fm_tracker;
 typedef struct fm_tracker_config {
     int n_init;            /* L, initial shapes regressed per frame, 1..FM_MAX_L (default 5) */
     int force_scalar;      /* 1: scalar kernels only (default 0: best SIMD of this CPU) */
-    int float_reference;   /* 1: evaluate in float (slow reference for tests; default 0) */
+    int float_reference;   /* 1: fern outputs and their sums in float instead of int16/int32
+                              (reference for tests; same sampling; default 0) */
     float lost_spread_px;  /* lost when the L results' landmark spread exceeds this, in
                               pixels at the frame size (default 12) */
     float lost_outside;    /* lost when more than this fraction of the landmarks is off

@@ -36,7 +36,6 @@ struct fm_tracker {
     /* work arrays, inside the tracker's memory */
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
-    float *xyf;                    /* 2 * max_points float coordinates (reference path) */
     uint8_t *v, *vn;               /* max_points samples, normalized samples */
     float lm3[FM_MAX_LANDMARKS * 3];
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
@@ -73,7 +72,6 @@ static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
     size_t n = align16(sizeof(struct fm_tracker));
     n += align16((size_t)c->n_init * (size_t)m->dim_pad * sizeof(float));
     n += align16((size_t)m->max_points * 2 * sizeof(int32_t));
-    n += align16((size_t)m->max_points * 2 * sizeof(float));
     n += 2 * align16((size_t)m->max_points);
     return n + 16;
 }
@@ -123,8 +121,6 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     p += align16((size_t)cfg->n_init * (size_t)m->dim_pad * sizeof(float));
     t->xy = (int32_t *)(void *)p;
     p += align16((size_t)m->max_points * 2 * sizeof(int32_t));
-    t->xyf = (float *)(void *)p;
-    p += align16((size_t)m->max_points * 2 * sizeof(float));
     t->v = p;
     p += align16((size_t)m->max_points);
     t->vn = p;
@@ -284,8 +280,7 @@ static void initial_vectors(fm_tracker *t, const float *x, int L)
     }
 }
 
-/* Eq. 6: the stage's P points for motion x, as fixed-point (and, for the
- * reference path, float) pixel coordinates. Points behind the camera go far
+/* Eq. 6: the stage's P points for motion x, as fixed-point pixel coordinates. Points behind the camera go far
  * off the image (clamped to the border by the sampler). */
 static void project_points(fm_tracker *t, const fm__stage *st, const float *x, const fm__camera *cam)
 {
@@ -310,30 +305,6 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
         }
         t->xy[2 * p] = fm__to_fixed(u);
         t->xy[2 * p + 1] = fm__to_fixed(v);
-        t->xyf[2 * p] = u;
-        t->xyf[2 * p + 1] = v;
-    }
-}
-
-/* Float bilinear sampling for the reference path, rounded to 8 bits. */
-static void sample_float(const fm_image *img, const float *xy, int n, uint8_t *out)
-{
-    const float xmax = (float)(img->width - 1), ymax = (float)(img->height - 1);
-    for (int i = 0; i < n; i++) {
-        float x = xy[2 * i], y = xy[2 * i + 1];
-        x = x == x ? x : 0.0f;
-        y = y == y ? y : 0.0f;
-        x = x < 0 ? 0 : (x > xmax ? xmax : x);
-        y = y < 0 ? 0 : (y > ymax ? ymax : y);
-        int x0 = (int)x, y0 = (int)y;
-        float fx = x - (float)x0, fy = y - (float)y0;
-        ptrdiff_t dx = x0 < img->width - 1 ? img->pixel_step : 0;
-        ptrdiff_t dy = y0 < img->height - 1 ? img->stride : 0;
-        const uint8_t *p = img->data + (ptrdiff_t)y0 * img->stride + (ptrdiff_t)x0 * img->pixel_step;
-        float top = (float)p[0] * (1 - fx) + (float)p[dx] * fx;
-        float bot = (float)p[dy] * (1 - fx) + (float)p[dy + dx] * fx;
-        float r = top * (1 - fy) + bot * fy + 0.5f;
-        out[i] = (uint8_t)(r >= 255.0f ? 255 : (r <= 0 ? 0 : (int)r));
     }
 }
 
@@ -367,10 +338,8 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
     const size_t row_len = (size_t)dim_pad, fern_len = ((size_t)1 << depth) * row_len;
     project_points(t, st, xl, cam);
     const uint8_t *v = t->v;
-    if (t->cfg.float_reference)
-        sample_float(img, t->xyf, st->n_points, t->v);
-    else
-        t->k.sample(img, t->xy, st->n_points, t->v);
+    /* Both paths sample with the integer specification the trainer used. */
+    t->k.sample(img, t->xy, st->n_points, t->v);
     if (m->hist_norm) {
         t->k.hist(t->v, st->n_points, t->vn);
         v = t->vn;

@@ -1,0 +1,433 @@
+/* Check suite: the tracker (Algorithm 2) on models built in the test: hand-
+ * constructed ferns whose update is known, image-dependent ferns, fixed point
+ * vs the float reference, SIMD vs scalar, start from landmarks and box, lost
+ * and reset, and the no-allocation property of libfm.a. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm.h"
+#include "geometry.h"
+#include "model.h"
+#include "test_model_fixture.h"
+
+typedef struct {
+    void *model_mem, *tracker_mem;
+    fm_model *model;
+    fm_tracker *tracker;
+} rig;
+
+static void rig_open_bits(rig *r, const fmt_model *fm, const fm_tracker_config *cfg, int bits)
+{
+    uint8_t *buf;
+    size_t n, need;
+    ck_assert_int_eq(fmt_model_serialize_ex(fm, bits, &buf, &n), FM_OK);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
+    r->model_mem = malloc(need);
+    ck_assert_int_eq(fm_model_init(r->model_mem, need, buf, n, &r->model), FM_OK);
+    free(buf);
+    ck_assert_int_eq(fm_tracker_size(r->model, cfg, &need), FM_OK);
+    ck_assert(need <= 64 * 1024);
+    r->tracker_mem = malloc(need);
+    ck_assert_int_eq(fm_tracker_init(r->tracker_mem, need, r->model, cfg, FM_VERSION_NUMBER, &r->tracker),
+                     FM_OK);
+}
+
+static void rig_open(rig *r, const fmt_model *fm, const fm_tracker_config *cfg)
+{
+    rig_open_bits(r, fm, cfg, 8);
+}
+
+static void rig_close(rig *r)
+{
+    free(r->tracker_mem);
+    free(r->model_mem);
+}
+
+/* A hand model: one setup shot, 1-feature ferns whose threshold -300 is below
+ * every feature (bin 1 always), T = 2 stages of 3 ferns. */
+static void hand_model(fmt_model *m)
+{
+    fx_params p;
+    fx_default(&p);
+    p.n_expr = 2;
+    p.n_landmarks = 8;
+    p.n_setup = 1;
+    p.n_stages = 2;
+    p.n_points = 4;
+    p.n_ferns = 3;
+    p.depth = 1;
+    fx_build(m, &p, 21);
+    float *x = m->setup_x;
+    x[0] = 0.2f;
+    x[1] = 0.5f;
+    x[2] = 1;
+    x[3] = x[4] = x[5] = 0;
+    x[6] = 0;
+    x[7] = 0;
+    x[8] = -60;
+    const int dim = 9;
+    for (int t = 0; t < 2; t++)
+        for (int k = 0; k < 3; k++) {
+            fmt_fern *f = &m->stages[t].ferns[k];
+            f->thresh[0] = -300;
+            float *b1 = f->bins + dim;
+            for (int d = 0; d < dim; d++)
+                b1[d] = 0;
+            b1[0] = 0.1f;
+            b1[1] = k < 2 ? 0.4f : -0.3f; /* 0.5 -> 0.9 -> 1 (clamped) -> 0.7 */
+            b1[6] = 0.2f;                /* translation x */
+            for (int d = 0; d < dim; d++)
+                f->bins[d] = -b1[d];      /* bin 0: never taken */
+        }
+}
+
+static uint8_t g_img[480][640];
+
+static fm_image image_of(int w, int h)
+{
+    fm_image im = {&g_img[0][0], w, h, 640, 1};
+    return im;
+}
+
+START_TEST(test_known_update)
+{
+    fmt_model fm;
+    hand_model(&fm);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.n_init = 1;
+    cfg.start_passes = 0;
+    rig r;
+    rig_open(&r, &fm, &cfg);
+    memset(g_img, 128, sizeof g_img);
+    fm_image im = image_of(320, 240);
+    fm_result res;
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_E_NOT_STARTED);
+    ck_assert_int_eq(res.state, FM_STATE_NONE);
+    /* a box around the image centre: frontal, neutral, T = (tx, ty, tz) */
+    ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 100, 60, 120, 120), FM_OK);
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
+    ck_assert_int_eq(res.state, FM_STATE_TRACKED);
+    ck_assert_uint_eq(res.frame, 1);
+    fm_motion first = res.motion;
+    /* x_l = (a_s, R' R_s^-1 R_s = R' = I, T') then 6 fern updates */
+    ck_assert_float_eq_tol(res.motion.expr[0], 0.8f, 2e-3f);
+    ck_assert_float_eq_tol(res.motion.expr[1], 0.7f, 2e-3f); /* clamped at every update */
+    ck_assert_float_eq_tol(res.motion.rot[0], 1.0f, 1e-6f);
+    /* the box start placed the face: ring width 12 cm over 120 px at f = 600 */
+    float tz = -600.0f * 12.0f / 120.0f;
+    ck_assert_float_eq_tol(res.motion.trans[2], tz, 0.05f);
+    /* second frame: translation x grows by another 6 * 0.2 */
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
+    ck_assert_float_eq_tol(res.motion.trans[0] - first.trans[0], 1.2f, 2e-3f);
+    ck_assert_float_eq_tol(res.motion.expr[1], 0.7f, 2e-3f);
+    ck_assert_uint_eq(res.frame, 2);
+    /* landmarks are the projection of the motion */
+    float xy[2 * FM_MAX_LANDMARKS];
+    ck_assert_int_eq(fm_model_project(r.model, &res.motion, 320, 240, xy, 2 * FM_MAX_LANDMARKS), FM_OK);
+    ck_assert_int_eq(res.n_landmarks, 8);
+    for (int k = 0; k < 16; k++)
+        ck_assert_float_eq_tol(res.landmarks[k], xy[k], 1e-3f);
+    ck_assert_float_eq_tol(res.confidence, 1.0f, 1e-6f); /* L = 1: no spread */
+    /* reset */
+    ck_assert_int_eq(fm_reset(r.tracker), FM_OK);
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_E_NOT_STARTED);
+    rig_close(&r);
+    fmt_model_free(&fm);
+}
+END_TEST
+
+/* One fern comparing a point on the face's right (image right) with one on
+ * its left: the brighter side decides the translation update. */
+START_TEST(test_image_decides)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    p.n_expr = 1;
+    p.n_landmarks = 8;
+    p.n_setup = 1;
+    p.n_stages = 1;
+    p.n_points = 2;
+    p.n_ferns = 1;
+    p.depth = 1;
+    fx_build(&fm, &p, 5);
+    float *x = fm.setup_x;
+    memset(x, 0, 8 * sizeof(float));
+    x[1] = 1;
+    x[7] = -60;
+    fmt_stage *s = &fm.stages[0];
+    s->point_landmark[0] = 0; /* angle 0: +X, image right */
+    s->point_landmark[1] = 4; /* angle pi: -X, image left */
+    memset(s->point_offset, 0, 6 * sizeof(float));
+    fmt_fern *f = &s->ferns[0];
+    f->pair_a[0] = 0;
+    f->pair_b[0] = 1;
+    f->thresh[0] = 0;
+    memset(f->bins, 0, 16 * sizeof(float));
+    f->bins[5] = -0.5f;    /* bin 0: right not brighter: trans x -0.5 */
+    f->bins[8 + 5] = 0.5f; /* bin 1: right brighter: +0.5 */
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.n_init = 1;
+    cfg.start_passes = 0;
+    for (int flip = 0; flip < 2; flip++) {
+        for (int y = 0; y < 240; y++)
+            for (int xx = 0; xx < 320; xx++)
+                g_img[y][xx] = (uint8_t)(((xx >= 160) ^ flip) ? 200 : 50);
+        rig r;
+        rig_open(&r, &fm, &cfg);
+        fm_image im = image_of(320, 240);
+        ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 99.5f, 59.5f, 120, 120), FM_OK);
+        fm_result res;
+        ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
+        /* the box start put the ring centre at T x = 0 (box centred, ring symmetric) */
+        float want = flip ? -0.5f : 0.5f;
+        ck_assert_float_eq_tol(res.motion.trans[0], want, 0.02f);
+        rig_close(&r);
+    }
+    fmt_model_free(&fm);
+}
+END_TEST
+
+static void textured_image(unsigned seed)
+{
+    /* smooth random blobs: a sum of a few sinusoids plus a little noise */
+    fx_rng = seed;
+    float a[6], b[6], c[6];
+    for (int i = 0; i < 6; i++) {
+        a[i] = 0.01f + 0.08f * fx_rand();
+        b[i] = 0.01f + 0.08f * fx_rand();
+        c[i] = 6.28f * fx_rand();
+    }
+    for (int y = 0; y < 480; y++)
+        for (int x = 0; x < 640; x++) {
+            float v = 128;
+            for (int i = 0; i < 6; i++)
+                v += 20.0f * sinf(a[i] * (float)x + b[i] * (float)y + c[i]);
+            g_img[y][x] = (uint8_t)(v < 0 ? 0 : (v > 255 ? 255 : v));
+        }
+}
+
+/* The same frames through three trackers: SIMD fixed point, scalar fixed
+ * point (must be identical) and the float reference (within 0.1 px). */
+START_TEST(test_fixed_vs_float_vs_scalar)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    p.n_expr = 4;
+    p.n_landmarks = 16;
+    p.n_setup = 5;
+    p.n_stages = 3;
+    p.n_points = 60;
+    p.n_ferns = 20;
+    p.depth = 4;
+    p.bin_amp = 0.1f;
+    fx_build(&fm, &p, 77);
+    fm_tracker_config cfg[4];
+    rig r[4];
+    for (int i = 0; i < 4; i++) {
+        fm_tracker_config_default(&cfg[i]);
+        cfg[i].force_scalar = i == 1;
+        cfg[i].float_reference = i >= 2;
+        cfg[i].lost_spread_px = 1000;
+        rig_open_bits(&r[i], &fm, &cfg[i], i == 3 ? 16 : 8);
+    }
+    ck_assert(strstr(fm_tracker_kernels(r[1].tracker), "sample=c") != NULL);
+    ck_assert(strstr(fm_tracker_kernels(r[2].tracker), "float reference") != NULL);
+    textured_image(3);
+    fm_image im = image_of(640, 480); /* twice the training size: focal x2 */
+    float worst = 0, worst16 = 0;
+    for (int i = 0; i < 4; i++)
+        ck_assert_int_eq(fm_tracker_start_box(r[i].tracker, &im, 220, 140, 200, 200), FM_OK);
+    for (int frame = 0; frame < 8; frame++) {
+        fm_result res[4];
+        for (int i = 0; i < 4; i++)
+            ck_assert_int_eq(fm_track(r[i].tracker, &im, &res[i]), FM_OK);
+        ck_assert_mem_eq(&res[0].motion, &res[1].motion, sizeof res[0].motion);
+        for (int k = 0; k < 2 * res[0].n_landmarks; k++) {
+            float d = fabsf(res[0].landmarks[k] - res[2].landmarks[k]);
+            worst = d > worst ? d : worst;
+            d = fabsf(res[0].landmarks[k] - res[3].landmarks[k]);
+            worst16 = d > worst16 ? d : worst16;
+        }
+    }
+    fprintf(stderr, "fixed vs float reference: max landmark difference %.4f px; "
+                    "8-bit vs 16-bit bins (float): %.4f px\n", (double)worst, (double)worst16);
+    ck_assert(worst <= 0.1f);
+    for (int i = 0; i < 4; i++)
+        rig_close(&r[i]);
+    fmt_model_free(&fm);
+}
+END_TEST
+
+START_TEST(test_start_landmarks)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    p.n_landmarks = 20;
+    fx_build(&fm, &p, 31);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.start_passes = 0;
+    rig r;
+    rig_open(&r, &fm, &cfg);
+    fm_motion truth;
+    memset(&truth, 0, sizeof truth);
+    truth.n_expr = p.n_expr;
+    float ax[3] = {0.3f, 1.0f, 0.1f};
+    fm__quat_from_axis_angle(ax, 0.35f, truth.rot);
+    truth.trans[0] = 3;
+    truth.trans[1] = -2;
+    truth.trans[2] = -55;
+    float xy[2 * FM_MAX_LANDMARKS];
+    ck_assert_int_eq(fm_model_project(r.model, &truth, 320, 240, xy, 2 * FM_MAX_LANDMARKS), FM_OK);
+    xy[6] = NAN; /* one landmark missing */
+    textured_image(1);
+    fm_image im = image_of(320, 240);
+    ck_assert_int_eq(fm_tracker_start_landmarks(r.tracker, &im, xy, 20), FM_OK);
+    /* start_passes = 0: the first fm_track regresses from the fitted pose;
+     * with zero-mean random ferns the pose moves little, so check the fit
+     * through a model with no stages instead: compare the projections */
+    ck_assert_int_eq(fm_tracker_start_landmarks(r.tracker, &im, xy, 19), FM_E_ARG);
+    float few[2 * FM_MAX_LANDMARKS];
+    for (int k = 0; k < 40; k++)
+        few[k] = k < 10 ? xy[k] : NAN;
+    ck_assert_int_eq(fm_tracker_start_landmarks(r.tracker, &im, few, 20), FM_E_ARG);
+    rig_close(&r);
+
+    /* a model without stages: fm_track returns the initial shape's pose */
+    for (int t = 0; t < fm.n_stages; t++) {
+        free(fm.stages[t].point_landmark);
+        free(fm.stages[t].point_offset);
+        for (int k = 0; k < fm.stages[t].n_ferns; k++)
+            free(fm.stages[t].ferns[k].bins);
+        free(fm.stages[t].ferns);
+    }
+    fm.n_stages = 0;
+    /* one setup shot at neutral expression and identity rotation: x_l = (0, R', T') */
+    fm.n_setup = 1;
+    memset(fm.setup_x, 0, (size_t)fmt_dim(p.n_expr) * sizeof(float));
+    fm.setup_x[p.n_expr] = 1;
+    fm.setup_x[p.n_expr + 6] = -60;
+    fm.n_aug = 0;
+    cfg.n_init = 1;
+    rig_open(&r, &fm, &cfg);
+    ck_assert_int_eq(fm_tracker_start_landmarks(r.tracker, &im, xy, 20), FM_OK);
+    fm_result res;
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
+    float qd[4], qc[4];
+    fm__quat_conj(truth.rot, qc);
+    fm__quat_mul(res.motion.rot, qc, qd);
+    ck_assert_msg(fm__quat_angle(qd) < 2e-3f, "rotation error %g rad", (double)fm__quat_angle(qd));
+    for (int c = 0; c < 3; c++)
+        ck_assert_float_eq_tol(res.motion.trans[c], truth.trans[c], 0.05f);
+    rig_close(&r);
+    fmt_model_free(&fm);
+}
+END_TEST
+
+START_TEST(test_lost_and_args)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&fm, &p, 41);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.start_passes = 0;
+    rig r;
+    rig_open(&r, &fm, &cfg);
+    textured_image(2);
+    fm_image im = image_of(320, 240);
+    /* a face box far off the frame: every landmark outside -> lost */
+    ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 2000, 2000, 100, 100), FM_OK);
+    fm_result res;
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_E_LOST);
+    ck_assert_int_eq(res.state, FM_STATE_LOST);
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_E_LOST); /* stays lost until a start */
+    ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 100, 60, 120, 120), FM_OK);
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
+    /* a tight spread threshold declares divergence */
+    rig r2;
+    cfg.lost_spread_px = 1e-4f;
+    rig_open(&r2, &fm, &cfg);
+    ck_assert_int_eq(fm_tracker_start_box(r2.tracker, &im, 100, 60, 120, 120), FM_OK);
+    ck_assert_int_eq(fm_track(r2.tracker, &im, &res), FM_E_LOST);
+    ck_assert(res.spread_px > 1e-4f && res.confidence < 1.0f);
+    rig_close(&r2);
+    /* bad arguments */
+    fm_image bad = im;
+    bad.stride = 10;
+    ck_assert_int_eq(fm_track(r.tracker, &bad, &res), FM_E_IMAGE);
+    ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 0, 0, 0, 10), FM_E_ARG);
+    ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, NAN, 0, 10, 10), FM_E_ARG);
+    size_t need;
+    fm_tracker_config c2;
+    fm_tracker_config_default(&c2);
+    c2.n_init = FM_MAX_L + 1;
+    ck_assert_int_eq(fm_tracker_size(r.model, &c2, &need), FM_E_ARG);
+    fm_tracker *t2;
+    uint8_t mem[16];
+    ck_assert_int_eq(fm_tracker_init(mem, sizeof mem, r.model, NULL, FM_VERSION_NUMBER + 1, &t2),
+                     FM_E_VERSION);
+    ck_assert_int_eq(fm_tracker_init(mem, sizeof mem, r.model, NULL, FM_VERSION_NUMBER, &t2),
+                     FM_E_SMALL_BUFFER);
+    rig_close(&r);
+    fmt_model_free(&fm);
+}
+END_TEST
+
+/* libfm.a is allocation-free and does no file I/O by construction. */
+START_TEST(test_no_malloc_in_libfm)
+{
+    const char *b = getenv("FM_BUILD");
+    char cmd[600];
+    snprintf(cmd, sizeof cmd, "nm -u %s/lib/libfm.a 2>/dev/null", b ? b : "build");
+    FILE *f = popen(cmd, "r");
+    ck_assert_ptr_nonnull(f);
+    char line[256];
+    int n = 0;
+    static const char *banned[] = {"malloc", "calloc", "realloc", "free", "fopen", "fread",
+                                   "fwrite", "printf", "fprintf", "getenv", "open", "read", "write"};
+    while (fgets(line, sizeof line, f)) {
+        char sym[200];
+        if (sscanf(line, " U %199s", sym) != 1)
+            continue;
+        n++;
+        for (size_t i = 0; i < sizeof banned / sizeof banned[0]; i++)
+            ck_assert_msg(strcmp(sym, banned[i]) != 0, "libfm.a calls %s", sym);
+    }
+    pclose(f);
+    ck_assert_msg(n > 5, "nm listed no undefined symbols (is %s/lib/libfm.a there?)", b ? b : "build");
+}
+END_TEST
+
+static Suite *track_suite(void)
+{
+    Suite *s = suite_create("model_track");
+    TCase *tc = tcase_create("track");
+    tcase_set_timeout(tc, 60);
+    tcase_add_test(tc, test_known_update);
+    tcase_add_test(tc, test_image_decides);
+    tcase_add_test(tc, test_fixed_vs_float_vs_scalar);
+    tcase_add_test(tc, test_start_landmarks);
+    tcase_add_test(tc, test_lost_and_args);
+    tcase_add_test(tc, test_no_malloc_in_libfm);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(track_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
