@@ -1,0 +1,562 @@
+/* Check suite: libfmio frame sources and writers - Y4M mono / 420 / 422 /
+ * 444 (written then read, and hand-made), stdin, MJPEG with a corrupted
+ * middle frame (skipped with an error while frames 1 and 3 decode), the
+ * JPEG frame splitter on stuffed and restart-marked data, image folders
+ * (sorted, bad file skipped), malformed Y4M, and V4L2 error paths. */
+#include <check.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "video.h"
+
+static char g_path[512];
+
+static const char *tmp_path(const char *name)
+{
+    const char *t = getenv("FM_TMP");
+    if (!t || !*t)
+        t = "/tmp";
+    mkdir(t, 0777);
+    snprintf(g_path, sizeof g_path, "%s/io_video_%s", t, name);
+    return g_path;
+}
+
+static void write_bytes(const char *path, const void *buf, size_t n)
+{
+    FILE *f = fopen(path, "wb");
+    ck_assert_ptr_nonnull(f);
+    ck_assert_uint_eq(fwrite(buf, 1, n, f), n);
+    fclose(f);
+}
+
+/* Frame k of a test sequence: a pattern that differs per frame. Colour
+ * frames are flat over 2x2 blocks so that 4:2:0 keeps them. */
+static void make_frame(fmio_image *im, int w, int h, int ch, int k)
+{
+    ck_assert_int_eq(fmio_image_alloc(im, w, h, ch, NULL, 0), FM_OK);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++)
+            for (int c = 0; c < ch; c++) {
+                int bx = ch == 3 ? x / 2 : x, by = ch == 3 ? y / 2 : y;
+                im->data[((size_t)y * w + x) * ch + c] =
+                    (uint8_t)(30 + 7 * bx + 5 * by + 40 * k + 50 * c);
+            }
+}
+
+static void assert_same(const fmio_image *a, const fmio_image *b, int tol)
+{
+    ck_assert_int_eq(a->width, b->width);
+    ck_assert_int_eq(a->height, b->height);
+    ck_assert_int_eq(a->channels, b->channels);
+    size_t n = (size_t)a->width * a->height * a->channels;
+    for (size_t i = 0; i < n; i++)
+        ck_assert_msg(abs((int)a->data[i] - (int)b->data[i]) <= tol, "byte %zu: %d vs %d", i,
+                      a->data[i], b->data[i]);
+}
+
+static fmio_source *open_ok(const char *spec, int want)
+{
+    char err[512];
+    fmio_source_opts o = {want, 0, 0, 0};
+    fmio_source *s = NULL;
+    fm_status st = fmio_source_open(spec, &o, &s, err, sizeof err);
+    ck_assert_msg(st == FM_OK, "open %s: %s", spec, err);
+    return s;
+}
+
+static void expect_eof(fmio_source *s, long index)
+{
+    char err[256];
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.eof, 1);
+    ck_assert_int_eq(f.index, index);
+    ck_assert_ptr_null(f.image.data);
+    /* and again */
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.eof, 1);
+}
+
+START_TEST(test_y4m_mono_round_trip)
+{
+    char err[512];
+    const char *p = tmp_path("mono.y4m");
+    fmio_y4m_writer *w;
+    ck_assert_int_eq(fmio_y4m_writer_open(p, 17, 9, 25, 1, 0, &w, err, sizeof err), FM_OK);
+    fmio_image fr[3];
+    for (int k = 0; k < 3; k++) {
+        make_frame(&fr[k], 17, 9, 1, k);
+        ck_assert_int_eq(fmio_y4m_writer_frame(w, &fr[k], err, sizeof err), FM_OK);
+    }
+    fmio_image wrong;
+    make_frame(&wrong, 16, 9, 1, 0);
+    ck_assert_int_eq(fmio_y4m_writer_frame(w, &wrong, err, sizeof err), FM_E_ARG);
+    fmio_image_free(&wrong);
+    ck_assert_int_eq(fmio_y4m_writer_close(w, err, sizeof err), FM_OK);
+
+    fmio_source *s = open_ok(p, FMIO_GRAY);
+    ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_Y4M);
+    ck_assert(fmio_source_fps(s) == 25.0);
+    int sw, sh;
+    fmio_source_size(s, &sw, &sh);
+    ck_assert_int_eq(sw, 17);
+    ck_assert_int_eq(sh, 9);
+    for (int k = 0; k < 3; k++) {
+        fmio_frame f;
+        ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+        ck_assert_int_eq(f.eof, 0);
+        ck_assert_int_eq(f.index, k);
+        ck_assert_double_eq_tol(f.time_s, k / 25.0, 1e-12);
+        assert_same(&f.image, &fr[k], 0);
+        fmio_image_free(&fr[k]);
+    }
+    expect_eof(s, 3);
+    fmio_source_close(s);
+}
+END_TEST
+
+START_TEST(test_y4m_420_round_trip)
+{
+    char err[512];
+    const char *p = tmp_path("c420.y4m");
+    fmio_y4m_writer *w;
+    ck_assert_int_eq(fmio_y4m_writer_open(p, 12, 8, 30000, 1001, 1, &w, err, sizeof err), FM_OK);
+    fmio_image fr[2];
+    for (int k = 0; k < 2; k++) {
+        make_frame(&fr[k], 12, 8, 3, k);
+        ck_assert_int_eq(fmio_y4m_writer_frame(w, &fr[k], err, sizeof err), FM_OK);
+    }
+    ck_assert_int_eq(fmio_y4m_writer_close(w, err, sizeof err), FM_OK);
+    /* gray: exactly the BT.601 luma of the input */
+    fmio_source *s = open_ok(p, FMIO_GRAY);
+    ck_assert_double_eq_tol(fmio_source_fps(s), 30000.0 / 1001.0, 1e-9);
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    for (int i = 0; i < 12 * 8; i++) {
+        uint8_t y, u, v;
+        const uint8_t *px = fr[0].data + 3 * i;
+        fmio_rgb_to_ycc(px[0], px[1], px[2], &y, &u, &v);
+        ck_assert_int_eq(f.image.data[i], y);
+    }
+    fmio_source_close(s);
+    /* RGB: back within rounding (the pattern is flat over chroma blocks) */
+    s = open_ok(p, FMIO_RGB);
+    for (int k = 0; k < 2; k++) {
+        ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+        ck_assert_int_eq(f.image.channels, 3);
+        assert_same(&f.image, &fr[k], 3);
+        fmio_image_free(&fr[k]);
+    }
+    expect_eof(s, 2);
+    fmio_source_close(s);
+}
+END_TEST
+
+/* Hand-made Y4M in other chroma layouts, with frame parameters. */
+START_TEST(test_y4m_layouts_and_stdin)
+{
+    char err[512];
+    static const struct {
+        const char *cs;
+        int extra; /* chroma bytes of a 4x2 frame */
+    } lay[] = {{"C420jpeg", 4}, {"C420paldv", 4}, {"C420mpeg2", 4}, {"C420", 4},
+               {"C422", 8},     {"C444", 16},     {"Cmono", 0}};
+    for (size_t i = 0; i < sizeof lay / sizeof lay[0]; i++) {
+        char buf[256];
+        int n = snprintf(buf, sizeof buf, "YUV4MPEG2 W4 H2 F10:1 It A1:1 %s XYSCSS=X\n", lay[i].cs);
+        for (int k = 0; k < 2; k++) {
+            n += snprintf(buf + n, sizeof buf - (size_t)n, k ? "FRAME Ixyz\n" : "FRAME\n");
+            for (int j = 0; j < 8; j++)
+                buf[n++] = (char)(10 * k + j);
+            for (int j = 0; j < lay[i].extra; j++)
+                buf[n++] = (char)200;
+        }
+        const char *p = tmp_path("layout.y4m");
+        write_bytes(p, buf, (size_t)n);
+        fmio_source *s = open_ok(p, FMIO_GRAY);
+        for (int k = 0; k < 2; k++) {
+            fmio_frame f;
+            ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+            ck_assert_int_eq(f.image.width, 4);
+            for (int j = 0; j < 8; j++)
+                ck_assert_int_eq(f.image.data[j], 10 * k + j);
+        }
+        expect_eof(s, 2);
+        fmio_source_close(s);
+    }
+    /* "-" reads stdin (Check forks each test, so redirecting is safe). */
+    ck_assert_ptr_nonnull(freopen(tmp_path("layout.y4m"), "rb", stdin));
+    fmio_source *s = open_ok("-", FMIO_GRAY);
+    ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_Y4M);
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.image.data[7], 7);
+    fmio_source_close(s);
+}
+END_TEST
+
+static void expect_open_error(const char *spec, fm_status want, const char *needle)
+{
+    char err[512] = "";
+    fmio_source *s = (fmio_source *)1;
+    fm_status st = fmio_source_open(spec, NULL, &s, err, sizeof err);
+    ck_assert_msg(st == want, "%s: got %d (%s), want %d", spec, st, err, want);
+    ck_assert_ptr_null(s);
+    ck_assert_msg(strstr(err, spec) != NULL, "'%s' does not name %s", err, spec);
+    if (needle)
+        ck_assert_msg(strstr(err, needle) != NULL, "'%s' lacks '%s'", err, needle);
+}
+
+START_TEST(test_y4m_malformed)
+{
+    char err[512];
+    /* truncated frame: an error naming the file, then the end */
+    fmio_source *s = open_ok("fixtures/io/bad/truncated.y4m", FMIO_GRAY);
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_E_PARSE);
+    ck_assert_ptr_nonnull(strstr(err, "fixtures/io/bad/truncated.y4m"));
+    ck_assert_ptr_nonnull(strstr(err, "truncated"));
+    ck_assert_int_eq(f.index, 0);
+    expect_eof(s, 1);
+    fmio_source_close(s);
+    expect_open_error("fixtures/io/bad/huge.y4m", FM_E_PARSE, "too large");
+    const char *p = tmp_path("bad1.y4m");
+    write_bytes(p, "YUV4MPEG2 H4 F25:1\nFRAME\n", 25);
+    expect_open_error(p, FM_E_PARSE, "W or H");
+    p = tmp_path("bad2.y4m");
+    write_bytes(p, "YUV4MPEG2 W4 H4 C420p10\n", 24);
+    expect_open_error(p, FM_E_UNSUPPORTED, "C420p10");
+    p = tmp_path("bad3.y4m");
+    write_bytes(p, "YUV4MPEG2 W4 H4 Fx:1\n", 21);
+    expect_open_error(p, FM_E_PARSE, "frame rate");
+    p = tmp_path("bad4.y4m");
+    write_bytes(p, "YUV4MPEG2 W4 H4 W-3", 19); /* no newline: truncated header */
+    expect_open_error(p, FM_E_PARSE, "header");
+    p = tmp_path("bad5.y4m");
+    write_bytes(p, "YUV4MPEG2 W2 H1 Cmono\nFRAME\nabFRAMX\nab", 38);
+    s = open_ok(p, FMIO_GRAY);
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_E_PARSE);
+    ck_assert_ptr_nonnull(strstr(err, "FRAME"));
+    expect_eof(s, 2);
+    fmio_source_close(s);
+    p = tmp_path("empty.bin");
+    write_bytes(p, "", 0);
+    expect_open_error(p, FM_E_PARSE, "empty");
+    p = tmp_path("text.bin");
+    write_bytes(p, "hello there", 11);
+    expect_open_error(p, FM_E_UNSUPPORTED, NULL);
+    expect_open_error("/nonexistent/file.y4m", FM_E_IO, NULL);
+}
+END_TEST
+
+/* Three JPEG frames; returns their concatenation layout in off/len. */
+static uint8_t *three_jpegs(size_t off[3], size_t len[3], fmio_image fr[3], size_t *total)
+{
+    char err[256];
+    uint8_t *all = NULL;
+    *total = 0;
+    for (int k = 0; k < 3; k++) {
+        make_frame(&fr[k], 24, 16, k == 1 ? 3 : 1, k);
+        uint8_t *b;
+        ck_assert_int_eq(fmio_jpeg_encode(&fr[k], 90, &b, &len[k], err, sizeof err), FM_OK);
+        all = realloc(all, *total + len[k]);
+        memcpy(all + *total, b, len[k]);
+        off[k] = *total;
+        *total += len[k];
+        free(b);
+    }
+    return all;
+}
+
+/* Read the 3-frame stream; frame `bad` (or none when -1) must fail. */
+static void check_mjpeg_skip(const uint8_t *bytes, size_t n, const size_t off[3],
+                             const size_t len[3], int bad)
+{
+    char err[512];
+    const char *p = tmp_path("three.mjpeg");
+    write_bytes(p, bytes, n);
+    fmio_source_opts o = {FMIO_GRAY, 0, 0, 10.0};
+    fmio_source *s;
+    ck_assert_int_eq(fmio_source_open(p, &o, &s, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_MJPEG);
+    for (int k = 0; k < 3; k++) {
+        fmio_frame f;
+        fm_status st = fmio_source_next(s, &f, err, sizeof err);
+        ck_assert_int_eq(f.index, k);
+        if (k == bad) {
+            ck_assert_int_eq(st, FM_E_PARSE);
+            ck_assert_ptr_nonnull(strstr(err, p));
+            ck_assert_ptr_nonnull(strstr(err, "frame 1"));
+            continue;
+        }
+        ck_assert_msg(st == FM_OK, "frame %d: %s", k, err);
+        ck_assert_double_eq_tol(f.time_s, k / 10.0, 1e-12);
+        /* exactly what decoding that frame alone gives */
+        fmio_image ref = {0, 0, 0, NULL};
+        ck_assert_int_eq(fmio_jpeg_decode(bytes + off[k], len[k], FMIO_GRAY, "ref", &ref, err,
+                                          sizeof err),
+                         FM_OK);
+        assert_same(&f.image, &ref, 0);
+        fmio_image_free(&ref);
+    }
+    expect_eof(s, 3);
+    fmio_source_close(s);
+}
+
+START_TEST(test_mjpeg_corrupt_middle_frame)
+{
+    size_t off[3], len[3], n;
+    fmio_image fr[3];
+    uint8_t *all = three_jpegs(off, len, fr, &n);
+    /* intact: all three decode */
+    check_mjpeg_skip(all, n, off, len, -1);
+    for (int k = 0; k < 3; k++)
+        fmio_image_free(&fr[k]);
+    free(all);
+
+    /* (a) the middle frame cut in half: its data runs into frame 3's SOI */
+    all = three_jpegs(off, len, fr, &n);
+    size_t cut = len[1] / 2;
+    memmove(all + off[1] + cut, all + off[2], len[2]);
+    size_t n_a = n - (len[1] - cut);
+    size_t off_a[3] = {off[0], off[1], off[1] + cut};
+    check_mjpeg_skip(all, n_a, off_a, len, 1);
+    free(all);
+    /* (b) the middle frame's SOF height set to 0 (a decoder error) */
+    all = three_jpegs(off, len, fr, &n);
+    for (size_t i = off[1]; i + 9 < off[1] + len[1]; i++)
+        if (all[i] == 0xFF && all[i + 1] == 0xC0) {
+            all[i + 5] = 0;
+            all[i + 6] = 0;
+            break;
+        }
+    check_mjpeg_skip(all, n, off, len, 1);
+    free(all);
+    /* (c) garbage between frames and after the last one */
+    all = three_jpegs(off, len, fr, &n);
+    uint8_t *g = malloc(n + 40);
+    size_t m = 0;
+    memcpy(g + m, all + off[0], len[0]);
+    m += len[0];
+    memcpy(g + m, "\x00\x13\xFF\x00junk", 8);
+    m += 8;
+    size_t off_c[3];
+    off_c[0] = 0;
+    off_c[1] = m;
+    memcpy(g + m, all + off[1], len[1]);
+    g[m + len[1] / 2] ^= 0x5A; /* may or may not break frame 2: not checked */
+    m += len[1];
+    off_c[2] = m;
+    memcpy(g + m, all + off[2], len[2]);
+    m += len[2];
+    memcpy(g + m, "\xFF\xD8\xFF\xE0", 4); /* a cut frame at the end */
+    m += 4;
+    const char *p = tmp_path("garbage.mjpeg");
+    write_bytes(p, g, m);
+    fmio_source *s = open_ok(p, FMIO_GRAY);
+    char err[512];
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    fmio_source_next(s, &f, err, sizeof err); /* frame 1: either way */
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.index, 2);
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_E_PARSE);
+    ck_assert_ptr_nonnull(strstr(err, "truncated"));
+    expect_eof(s, 4);
+    fmio_source_close(s);
+    (void)off_c;
+    free(g);
+    free(all);
+    for (int k = 0; k < 3; k++)
+        fmio_image_free(&fr[k]);
+}
+END_TEST
+
+START_TEST(test_mjpeg_writer_and_colour)
+{
+    char err[512];
+    const char *p = tmp_path("w.mjpeg");
+    fmio_mjpeg_writer *w;
+    ck_assert_int_eq(fmio_mjpeg_writer_open(p, 95, &w, err, sizeof err), FM_OK);
+    fmio_image fr[2];
+    for (int k = 0; k < 2; k++) {
+        make_frame(&fr[k], 32, 16, 3, k);
+        ck_assert_int_eq(fmio_mjpeg_writer_frame(w, &fr[k], err, sizeof err), FM_OK);
+    }
+    ck_assert_int_eq(fmio_mjpeg_writer_close(w, err, sizeof err), FM_OK);
+    fmio_source *s = open_ok(p, FMIO_RGB);
+    for (int k = 0; k < 2; k++) {
+        fmio_frame f;
+        ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+        ck_assert_int_eq(f.image.channels, 3);
+        double sum = 0;
+        for (int i = 0; i < 32 * 16 * 3; i++)
+            sum += abs((int)f.image.data[i] - (int)fr[k].data[i]);
+        ck_assert_msg(sum / (32 * 16 * 3) < 4.0, "frame %d error %g", k, sum / (32 * 16 * 3));
+        fmio_image_free(&fr[k]);
+    }
+    expect_eof(s, 2);
+    fmio_source_close(s);
+    /* MJPEG on stdin */
+    ck_assert_ptr_nonnull(freopen(p, "rb", stdin));
+    s = open_ok("-", FMIO_GRAY);
+    ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_MJPEG);
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.image.channels, 1);
+    fmio_source_close(s);
+}
+END_TEST
+
+START_TEST(test_mjpeg_splitter)
+{
+    /* SOI, APP0 whose payload holds FF D9, SOS, entropy data with stuffing
+     * and restart markers, then EOI. */
+    static const uint8_t j[] = {0xFF, 0xD8,                                     /* SOI */
+                                0xFF, 0xE0, 0x00, 0x06, 0xFF, 0xD9, 0x12, 0x34, /* APP0 */
+                                0xFF, 0xFF,                                     /* fill */
+                                0xFF, 0xDA, 0x00, 0x03, 0x01,                   /* SOS */
+                                0x11, 0xFF, 0x00, 0x22, 0xFF, 0xD3, 0x33, 0xFF, 0xFF, 0x00,
+                                0x44, 0xFF, 0xD9, /* EOI at 28 */
+                                0xAA};
+    size_t start, end;
+    ck_assert_int_eq(fmio_mjpeg_find_frame(j, sizeof j, &start, &end), 1);
+    ck_assert_uint_eq(start, 0);
+    ck_assert_uint_eq(end, 30);
+    /* every prefix is "need more", never a read past the end */
+    for (size_t n = 2; n < 30; n++) {
+        uint8_t *cp = malloc(n); /* exact size: ASan would catch an overread */
+        memcpy(cp, j, n);
+        ck_assert_msg(fmio_mjpeg_find_frame(cp, n, &start, &end) == 0, "prefix %zu", n);
+        ck_assert_uint_eq(start, 0);
+        free(cp);
+    }
+    /* leading garbage is dropped: start moves to the SOI */
+    uint8_t g[40];
+    memset(g, 0x55, 5);
+    memcpy(g + 5, j, 30);
+    ck_assert_int_eq(fmio_mjpeg_find_frame(g, 35, &start, &end), 1);
+    ck_assert_uint_eq(start, 5);
+    ck_assert_uint_eq(end, 35);
+    /* no SOI at all: everything may be dropped except a trailing 0xFF */
+    uint8_t none[4] = {1, 2, 3, 0xFF};
+    ck_assert_int_eq(fmio_mjpeg_find_frame(none, 4, &start, &end), 0);
+    ck_assert_uint_eq(start, 3);
+    /* a segment length below 2 is corrupt: resume after the SOI */
+    uint8_t bad[8] = {0xFF, 0xD8, 0xFF, 0xDB, 0x00, 0x01, 0, 0};
+    ck_assert_int_eq(fmio_mjpeg_find_frame(bad, 8, &start, &end), -1);
+    ck_assert_uint_eq(end, 2);
+}
+END_TEST
+
+START_TEST(test_folder_sorted)
+{
+    char err[512];
+    char dir[512];
+    snprintf(dir, sizeof dir, "%s", tmp_path("folder"));
+    mkdir(dir, 0777);
+    /* widths identify the files; names sort as 10.pgm, a.PNG, b.jpg, c.pgm, d.pgm */
+    const char *names[] = {"b.jpg", "a.PNG", "10.pgm", "c.pgm", "d.pgm"};
+    const int widths[] = {16, 8, 5, 7, 9};
+    for (int i = 0; i < 5; i++) {
+        fmio_image im;
+        make_frame(&im, widths[i], 4, 1, i);
+        char p[700];
+        snprintf(p, sizeof p, "%s/%s", dir, names[i]);
+        if (i == 1) /* the extension case does not matter for listing */
+            ck_assert_int_eq(fmio_image_save_png(p, &im, err, sizeof err), FM_OK);
+        else
+            ck_assert_int_eq(fmio_image_save(p, &im, err, sizeof err), FM_OK);
+        fmio_image_free(&im);
+    }
+    char p[700];
+    snprintf(p, sizeof p, "%s/c.pgm", dir); /* corrupt c.pgm */
+    write_bytes(p, "P5 7 4 255\nshort", 16);
+    snprintf(p, sizeof p, "%s/notes.txt", dir);
+    write_bytes(p, "not an image", 12);
+    fmio_source *s = open_ok(dir, FMIO_GRAY);
+    ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_FOLDER);
+    const int want[] = {5, 8, 16, -1, 9};
+    for (int k = 0; k < 5; k++) {
+        fmio_frame f;
+        fm_status st = fmio_source_next(s, &f, err, sizeof err);
+        ck_assert_int_eq(f.index, k);
+        if (want[k] < 0) {
+            ck_assert_int_eq(st, FM_E_PARSE);
+            ck_assert_ptr_nonnull(strstr(err, "c.pgm"));
+            continue;
+        }
+        ck_assert_msg(st == FM_OK, "%s", err);
+        ck_assert_int_eq(f.image.width, want[k]);
+    }
+    expect_eof(s, 5);
+    fmio_source_close(s);
+    /* a single image is a one-frame source */
+    snprintf(p, sizeof p, "%s/a.PNG", dir);
+    s = open_ok(p, FMIO_GRAY);
+    ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_IMAGE);
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.image.width, 8);
+    expect_eof(s, 1);
+    fmio_source_close(s);
+    /* an empty folder */
+    snprintf(p, sizeof p, "%s/empty", dir);
+    mkdir(p, 0777);
+    expect_open_error(p, FM_E_IO, "no images");
+}
+END_TEST
+
+START_TEST(test_v4l2_error_paths)
+{
+    char err[512];
+    fmio_source *s = (fmio_source *)1;
+    ck_assert_int_eq(fmio_v4l2_open("/dev/nonexistent", NULL, &s, err, sizeof err), FM_E_IO);
+    ck_assert_ptr_null(s);
+    ck_assert_ptr_nonnull(strstr(err, "/dev/nonexistent"));
+    ck_assert_ptr_nonnull(strstr(err, "no such device"));
+    /* a regular file */
+    const char *p = tmp_path("regular");
+    write_bytes(p, "x", 1);
+    ck_assert_int_eq(fmio_v4l2_open(p, NULL, &s, err, sizeof err), FM_E_UNSUPPORTED);
+    ck_assert_ptr_nonnull(strstr(err, "not a V4L2"));
+    ck_assert_ptr_nonnull(strstr(err, p));
+    char spec[600];
+    snprintf(spec, sizeof spec, "v4l2:%s", p);
+    ck_assert_int_eq(fmio_source_open(spec, NULL, &s, err, sizeof err), FM_E_UNSUPPORTED);
+    /* /dev/null: a character device that is no camera */
+    expect_open_error("/dev/null", FM_E_UNSUPPORTED, "not a V4L2 video device");
+    ck_assert_int_eq(fmio_v4l2_open("/dev/null", NULL, &s, err, sizeof err), FM_E_UNSUPPORTED);
+    /* a camera path that does not exist, through the generic open */
+    expect_open_error("/dev/video99", FM_E_IO, "no such device");
+}
+END_TEST
+
+static Suite *video_suite(void)
+{
+    Suite *s = suite_create("io_video");
+    TCase *tc = tcase_create("video");
+    tcase_add_test(tc, test_y4m_mono_round_trip);
+    tcase_add_test(tc, test_y4m_420_round_trip);
+    tcase_add_test(tc, test_y4m_layouts_and_stdin);
+    tcase_add_test(tc, test_y4m_malformed);
+    tcase_add_test(tc, test_mjpeg_corrupt_middle_frame);
+    tcase_add_test(tc, test_mjpeg_writer_and_colour);
+    tcase_add_test(tc, test_mjpeg_splitter);
+    tcase_add_test(tc, test_folder_sorted);
+    tcase_add_test(tc, test_v4l2_error_paths);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(video_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
