@@ -16,8 +16,11 @@
  *   (d) the focal length by golden-section search on the profile energy
  *       (poses re-solved for each candidate focal),
  * repeated until the relative decrease of the energy is below rel_tol or
- * max_iter is reached. Then Eq. 4 per shot with the final blendshapes: joint
- * pose + bounded expressions.
+ * max_iter is reached; then a joint Levenberg-Marquardt polish of all the
+ * unknowns at once (per-shot blocks eliminated by the Schur complement), which
+ * follows the focal / depth / identity valley the alternation crawls along.
+ * Then Eq. 4 per shot with the final blendshapes: joint pose + bounded
+ * expressions.
  *
  * Works on plain arrays (no setup-directory or file I/O here).
  */
@@ -37,8 +40,9 @@ typedef struct fmt_fit_shot {
 } fmt_fit_shot;
 
 typedef struct fmt_fit_params {
-    int max_iter;       /* outer alternations (default 40) */
+    int max_iter;       /* outer alternations (default 20) */
     double rel_tol;     /* stop when (E_prev - E) / E_prev < rel_tol (default 1e-4) */
+    int joint_iter;     /* then joint LM iterations on all unknowns (default 60; 0 = none) */
     double id_prior;    /* px^2 per unit of (w_id / id_sigma)^2, summed over shots (default 4) */
     double expr_prior;  /* px^2 per unit of (a - a*)^2 for known shots (default 50) */
     double expr_ridge;  /* px^2 per unit of a^2 for unknown shots (default 0.5) */

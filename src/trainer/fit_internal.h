@@ -1,0 +1,93 @@
+/*
+ * fit_internal.h - the setup fit's internal state, shared by fit.c and
+ * fit_sil.c (silhouette landmarks). Not an interface: use fit.h.
+ */
+#ifndef FM_TRAINER_FIT_INTERNAL_H
+#define FM_TRAINER_FIT_INTERNAL_H
+
+#include "face.h"
+#include "fm.h"
+
+#define FMT_MAX_EXPR_FIT FM_MAX_EXPR
+#define FMT_FIT_MAXVAR (FMT_MAX_EXPR_FIT + 7)
+
+typedef struct fmt__cam {
+    double f, cx, cy;
+} fmt__cam;
+
+typedef struct fmt__shot {
+    const float *lm2d;  /* L * 2 observed landmarks */
+    int prior_known;
+    double *astar;      /* ne: a* (0 when unknown) */
+    double *a;          /* ne: current expression */
+    double q[4], T[3];  /* current pose */
+    fmf_landmark *lm;   /* L: current surface point of each landmark */
+    double *gneu, *gid, *gex; /* generic bases at those points (see fit.c) */
+    double *ub0;        /* L * 3: user neutral at those points */
+} fmt__shot;
+
+/* Silhouette candidates (fit_sil.c). */
+typedef struct fmt__sil {
+    int n_sil;          /* silhouette landmarks */
+    int *sil_k;         /* n_sil landmark indices */
+    int *cand_off;      /* n_sil + 1: CSR offsets into cand */
+    int *cand;          /* local vertex indices */
+    int n_loc;          /* local vertices (candidates and their triangles' corners) */
+    int *loc_v;         /* n_loc global vertex ids */
+    int n_ltri;
+    int *ltri;          /* n_ltri * 3 local vertex indices */
+    int *vt_off, *vt;   /* CSR: incident local triangles of each local vertex */
+    double *loc_ub0;    /* n_loc * 3: user neutral of the local vertices */
+    double *pos;        /* n_loc * 3: work */
+    unsigned char *front; /* n_ltri: work */
+    int id_version;     /* identity the loc_ub0 was made for */
+} fmt__sil;
+
+typedef struct fmt__ctx {
+    const fmf_face *face;
+    int L, nid, ne, n_shots;
+    fmt__shot *shots;
+    double *wid;        /* nid identity weights */
+    int id_version;     /* bumped when wid changes */
+    double lam_id, lam_e, lam_r;
+    /* work */
+    double *J, *H, *H2, *g, *r, *P, *P2, *qpwork;
+    fmt__sil sil;
+} fmt__ctx;
+
+int fmt__ctx_alloc(fmt__ctx *c, const fmf_face *face, int n_shots);
+void fmt__ctx_free(fmt__ctx *c);
+void fmt__shot_set_point(const fmt__ctx *c, fmt__shot *s, int k, const fmf_landmark *lm);
+void fmt__shot_update_ub0(const fmt__ctx *c, fmt__shot *s);
+double fmt__shot_energy(const fmt__ctx *c, fmt__shot *s, const fmt__cam *cam);
+double fmt__shot_solve(const fmt__ctx *c, fmt__shot *s, const fmt__cam *cam, int do_pose,
+                       int do_expr, int iters);
+void fmt__init_pose(const fmt__cam *cam, int L, const double *P, const float *lm, double q[4],
+                    double T[3]);
+void fmt__quat_to_mat_d(const double q[4], double m[9]);
+void fmt__shot_points(const fmt__shot *s, int L, int ne, const double *a, double *P);
+void fmt__project_d(const fmt__cam *cam, const double c[3], double uv[2], double J[6]);
+void fmt__quat_rotate_by(double q[4], const double om[3]);
+double fmt__shot_data_energy(const fmt__cam *cam, int L, const double *P, const double q[4],
+                             const double T[3], const float *lm, double *res);
+double fmt__shot_prior_energy(const fmt__ctx *c, const fmt__shot *s, const double *a);
+double fmt__total_energy(fmt__ctx *c, const fmt__cam *cam);
+/* Joint Levenberg-Marquardt on every unknown of Eq. 1 at once (identity,
+ * focal when fit_focal, every shot's pose and expression), the per-shot
+ * blocks eliminated by the Schur complement. Returns the energy. */
+double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil, int iters,
+                         double rel_tol, int verbose);
+int fmt__chol_factor(int n, double *A);
+void fmt__chol_solve_factored(int n, const double *A, double *b);
+int fmt__chol_solve(int n, double *A, double *b);
+int fmt__boxqp(int n, const double *H, const double *g, const double *lo, const double *hi,
+               double *x, double *work);
+
+/* Silhouettes: build the candidates (returns the number of silhouette
+ * landmarks with candidates, 0 = sliding unavailable, -1 = out of memory);
+ * re-select a shot's silhouette surface points for its current pose. */
+int fmt__sil_init(fmt__ctx *c, float radius_cm);
+void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam);
+void fmt__sil_free(fmt__sil *sil);
+
+#endif /* FM_TRAINER_FIT_INTERNAL_H */

@@ -1,0 +1,331 @@
+/*
+ * fit_joint.c - the polish after the alternation: one Levenberg-Marquardt on
+ * every unknown of Eq. 1 at once. The alternation (fit.c) moves slowly along
+ * the valley where focal, face depth (identity) and distance trade off; a
+ * joint step follows it directly.
+ *
+ * Unknowns: global g = (w_id, f), local per shot l = (omega, T, a) with a in
+ * [0, 1]. The normal equations are block-arrow shaped; each shot's block is
+ * eliminated (Schur complement), the global system is solved with LAPACK
+ * dposv_, then each shot's step is back-substituted. Expression coefficients
+ * at a bound whose gradient points outward are held for that iteration, the
+ * others are projected onto [0, 1] after the step.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fit_internal.h"
+
+void dposv_(const char *uplo, const int *n, const int *nrhs, double *a, const int *lda, double *b,
+            const int *ldb, int *info);
+
+typedef struct joint_work {
+    int nl, ng, L;
+    double *J;       /* 2L x (nl + ng) */
+    double *Hll;     /* nl x nl */
+    double *Hlg;     /* nl x ng */
+    double *bl;      /* nl */
+    double *Y;       /* n_shots * nl * ng: Hll^-1 Hlg (free rows only) */
+    double *z;       /* n_shots * nl */
+    unsigned char *fixed; /* n_shots * nl */
+    double *S, *rhs; /* ng x ng, ng */
+    double *chol;    /* nl x nl */
+    double *col;     /* nl */
+    /* backups */
+    double *bq, *ba, *bw;
+} joint_work;
+
+static void sigma_of(const fmt__ctx *c, int k, double *sg)
+{
+    double s = c->face->id_sigma ? c->face->id_sigma[k] : 1.0;
+    *sg = s > 0 ? s : 1.0;
+}
+
+/* Build one shot's Jacobian blocks and accumulate its Schur contribution.
+ * Returns -1 when its local block is singular. */
+static int shot_schur(fmt__ctx *c, const fmt__cam *cam, int si, int fit_focal, double mu,
+                      joint_work *w)
+{
+    fmt__shot *s = &c->shots[si];
+    const int L = c->L, ne = c->ne, nid = c->nid, nl = w->nl, ng = w->ng, nc = nl + ng;
+    double R[9];
+    fmt__quat_to_mat_d(s->q, R);
+    fmt__shot_points(s, L, ne, s->a, c->P);
+    double *J = w->J;
+    for (int l = 0; l < L; l++) {
+        const double *p = c->P + 3 * l;
+        double rp[3], cc[3], uv[2], Jp[6];
+        for (int k = 0; k < 3; k++)
+            rp[k] = R[3 * k] * p[0] + R[3 * k + 1] * p[1] + R[3 * k + 2] * p[2];
+        for (int k = 0; k < 3; k++)
+            cc[k] = rp[k] + s->T[k];
+        fmt__project_d(cam, cc, uv, Jp);
+        c->r[2 * l] = uv[0] - s->lm2d[2 * l];
+        c->r[2 * l + 1] = uv[1] - s->lm2d[2 * l + 1];
+        double *j0 = J + (size_t)(2 * l) * nc, *j1 = j0 + nc;
+        double col[3][3] = {{0, -rp[2], rp[1]}, {rp[2], 0, -rp[0]}, {-rp[1], rp[0], 0}};
+        for (int k = 0; k < 3; k++) {
+            j0[k] = Jp[0] * col[k][0] + Jp[1] * col[k][1] + Jp[2] * col[k][2];
+            j1[k] = Jp[3] * col[k][0] + Jp[4] * col[k][1] + Jp[5] * col[k][2];
+            j0[3 + k] = Jp[k];
+            j1[3 + k] = Jp[3 + k];
+        }
+        for (int j = 0; j < ne; j++) {
+            const double *d = s->gex + (size_t)j * L * 3 + 3 * l;
+            double rd[3];
+            for (int k = 0; k < 3; k++)
+                rd[k] = R[3 * k] * d[0] + R[3 * k + 1] * d[1] + R[3 * k + 2] * d[2];
+            j0[6 + j] = Jp[0] * rd[0] + Jp[1] * rd[1] + Jp[2] * rd[2];
+            j1[6 + j] = Jp[3] * rd[0] + Jp[4] * rd[1] + Jp[5] * rd[2];
+        }
+        for (int i = 0; i < nid; i++) {
+            const double *d = s->gid + (size_t)i * L * 3 + 3 * l;
+            double rd[3];
+            for (int k = 0; k < 3; k++)
+                rd[k] = R[3 * k] * d[0] + R[3 * k + 1] * d[1] + R[3 * k + 2] * d[2];
+            j0[nl + i] = Jp[0] * rd[0] + Jp[1] * rd[1] + Jp[2] * rd[2];
+            j1[nl + i] = Jp[3] * rd[0] + Jp[4] * rd[1] + Jp[5] * rd[2];
+        }
+        if (fit_focal) {
+            double zp = -cc[2] > 0.1 ? -cc[2] : 0.1;
+            j0[nl + nid] = cc[0] / zp;
+            j1[nl + nid] = -cc[1] / zp;
+        }
+    }
+    /* Blocks: Hll, Hlg, bl (= -gradient); Hgg and bg go straight into S, rhs. */
+    memset(w->Hll, 0, (size_t)nl * nl * sizeof *w->Hll);
+    memset(w->Hlg, 0, (size_t)nl * ng * sizeof *w->Hlg);
+    memset(w->bl, 0, (size_t)nl * sizeof *w->bl);
+    for (int row = 0; row < 2 * L; row++) {
+        const double *jr = J + (size_t)row * nc;
+        double rv = c->r[row];
+        for (int i = 0; i < nl; i++) {
+            double ji = jr[i];
+            if (ji == 0)
+                continue;
+            w->bl[i] -= ji * rv;
+            for (int j = i; j < nl; j++)
+                w->Hll[i * nl + j] += ji * jr[j];
+            for (int j = 0; j < ng; j++)
+                w->Hlg[i * ng + j] += ji * jr[nl + j];
+        }
+        for (int i = 0; i < ng; i++) {
+            double ji = jr[nl + i];
+            if (ji == 0)
+                continue;
+            w->rhs[i] -= ji * rv;
+            for (int j = i; j < ng; j++)
+                w->S[i * ng + j] += ji * jr[nl + j];
+        }
+    }
+    for (int j = 0; j < ne; j++) {
+        double lam = s->prior_known ? c->lam_e : c->lam_r;
+        double target = s->prior_known ? s->astar[j] : 0.0;
+        w->Hll[(6 + j) * nl + 6 + j] += lam;
+        w->bl[6 + j] -= lam * (s->a[j] - target);
+    }
+    for (int i = 0; i < nl; i++)
+        for (int j = 0; j < i; j++)
+            w->Hll[i * nl + j] = w->Hll[j * nl + i];
+    /* Hold coefficients at a bound whose gradient points outward. */
+    unsigned char *fx = w->fixed + (size_t)si * nl;
+    int idx[FMT_FIT_MAXVAR], nf = 0;
+    for (int i = 0; i < nl; i++) {
+        fx[i] = 0;
+        if (i >= 6) {
+            double a = s->a[i - 6];
+            if ((a <= 1e-12 && w->bl[i] < 0) || (a >= 1 - 1e-12 && w->bl[i] > 0))
+                fx[i] = 1;
+        }
+        if (!fx[i])
+            idx[nf++] = i;
+    }
+    double *A = w->chol;
+    for (int a = 0; a < nf; a++)
+        for (int b = 0; b < nf; b++) {
+            A[a * nf + b] = w->Hll[idx[a] * nl + idx[b]];
+            if (a == b)
+                A[a * nf + b] += mu * (A[a * nf + b] + 1e-9);
+        }
+    if (fmt__chol_factor(nf, A) != 0)
+        return -1;
+    double *Y = w->Y + (size_t)si * nl * ng, *z = w->z + (size_t)si * nl;
+    memset(Y, 0, (size_t)nl * ng * sizeof *Y);
+    memset(z, 0, (size_t)nl * sizeof *z);
+    for (int a = 0; a < nf; a++)
+        w->col[a] = w->bl[idx[a]];
+    fmt__chol_solve_factored(nf, A, w->col);
+    for (int a = 0; a < nf; a++)
+        z[idx[a]] = w->col[a];
+    for (int j = 0; j < ng; j++) {
+        for (int a = 0; a < nf; a++)
+            w->col[a] = w->Hlg[idx[a] * ng + j];
+        fmt__chol_solve_factored(nf, A, w->col);
+        for (int a = 0; a < nf; a++)
+            Y[idx[a] * ng + j] = w->col[a];
+    }
+    /* S -= Hgl Y, rhs -= Hgl z (free rows only; the others are zero in Y, z). */
+    for (int i = 0; i < ng; i++) {
+        for (int a = 0; a < nf; a++) {
+            int r = idx[a];
+            double h = w->Hlg[r * ng + i];
+            if (h == 0)
+                continue;
+            w->rhs[i] -= h * z[r];
+            for (int j = i; j < ng; j++)
+                w->S[i * ng + j] -= h * Y[r * ng + j];
+        }
+    }
+    return 0;
+}
+
+double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil, int iters,
+                         double rel_tol, int verbose)
+{
+    joint_work w;
+    memset(&w, 0, sizeof w);
+    const int ns = c->n_shots, ne = c->ne, nid = c->nid;
+    w.nl = 6 + ne;
+    w.ng = nid + (fit_focal ? 1 : 0);
+    w.L = c->L;
+    const int nl = w.nl, ng = w.ng;
+    double e = fmt__total_energy(c, cam);
+    if (ng == 0)
+        return e;
+    w.J = malloc((size_t)2 * c->L * (nl + ng) * sizeof *w.J);
+    w.Hll = malloc((size_t)nl * nl * sizeof *w.Hll);
+    w.Hlg = malloc((size_t)nl * ng * sizeof *w.Hlg);
+    w.bl = malloc((size_t)nl * sizeof *w.bl);
+    w.Y = malloc((size_t)ns * nl * ng * sizeof *w.Y);
+    w.z = malloc((size_t)ns * nl * sizeof *w.z);
+    w.fixed = malloc((size_t)ns * nl);
+    w.S = malloc((size_t)ng * ng * sizeof *w.S);
+    w.rhs = malloc((size_t)ng * sizeof *w.rhs);
+    w.chol = malloc((size_t)nl * nl * sizeof *w.chol);
+    w.col = malloc((size_t)nl * sizeof *w.col);
+    w.bq = malloc((size_t)ns * 7 * sizeof *w.bq);
+    w.ba = malloc((size_t)(ns * ne + 1) * sizeof *w.ba);
+    w.bw = malloc((size_t)(nid + 1) * sizeof *w.bw);
+    double mu = 1e-3, e_last = e;
+    if (!w.J || !w.Hll || !w.Hlg || !w.bl || !w.Y || !w.z || !w.fixed || !w.S || !w.rhs ||
+        !w.chol || !w.col || !w.bq || !w.ba || !w.bw)
+        goto done;
+    for (int it = 0; it < iters; it++) {
+        if (use_sil) {
+            for (int i = 0; i < ns; i++)
+                fmt__sil_update(c, &c->shots[i], cam);
+            e = fmt__total_energy(c, cam);
+        }
+        int accepted = 0;
+        double e_start = e;
+        for (int tries = 0; tries < 10 && !accepted; tries++) {
+            memset(w.S, 0, (size_t)ng * ng * sizeof *w.S);
+            memset(w.rhs, 0, (size_t)ng * sizeof *w.rhs);
+            int bad = 0;
+            for (int i = 0; i < ns && !bad; i++)
+                bad = shot_schur(c, cam, i, fit_focal, mu, &w) != 0;
+            if (bad) {
+                mu *= 10;
+                continue;
+            }
+            for (int k = 0; k < nid; k++) {
+                double sg;
+                sigma_of(c, k, &sg);
+                w.S[k * ng + k] += c->lam_id / (sg * sg);
+                w.rhs[k] -= c->lam_id * c->wid[k] / (sg * sg);
+            }
+            for (int i = 0; i < ng; i++) {
+                for (int j = 0; j < i; j++)
+                    w.S[i * ng + j] = w.S[j * ng + i];
+                w.S[i * ng + i] += mu * (w.S[i * ng + i] + 1e-9);
+            }
+            int info = 0, one = 1, n = ng;
+            dposv_("U", &n, &one, w.S, &n, w.rhs, &n, &info);
+            if (info != 0) {
+                mu *= 10;
+                continue;
+            }
+            /* Back up, apply, evaluate. */
+            for (int i = 0; i < ns; i++) {
+                memcpy(w.bq + 7 * i, c->shots[i].q, 4 * sizeof(double));
+                memcpy(w.bq + 7 * i + 4, c->shots[i].T, 3 * sizeof(double));
+                memcpy(w.ba + (size_t)i * ne, c->shots[i].a, (size_t)ne * sizeof(double));
+            }
+            memcpy(w.bw, c->wid, (size_t)nid * sizeof(double));
+            double f_old = cam->f;
+            for (int k = 0; k < nid; k++)
+                c->wid[k] += w.rhs[k];
+            if (fit_focal) {
+                double fn = cam->f + w.rhs[nid];
+                cam->f = fn > 0.5 * cam->f ? fn : 0.5 * cam->f;
+            }
+            c->id_version++;
+            for (int i = 0; i < ns; i++) {
+                fmt__shot *s = &c->shots[i];
+                const double *Y = w.Y + (size_t)i * nl * ng, *z = w.z + (size_t)i * nl;
+                const unsigned char *fx = w.fixed + (size_t)i * nl;
+                double d[FMT_FIT_MAXVAR];
+                for (int r = 0; r < nl; r++) {
+                    double v = z[r];
+                    for (int j = 0; j < ng; j++)
+                        v -= Y[r * ng + j] * w.rhs[j];
+                    d[r] = fx[r] ? 0 : v;
+                }
+                fmt__quat_rotate_by(s->q, d);
+                for (int k = 0; k < 3; k++)
+                    s->T[k] += d[3 + k];
+                for (int j = 0; j < ne; j++) {
+                    double v = s->a[j] + d[6 + j];
+                    s->a[j] = v < 0 ? 0 : v > 1 ? 1 : v;
+                }
+                fmt__shot_update_ub0(c, s);
+            }
+            double en = fmt__total_energy(c, cam);
+            if (en < e) {
+                e = en;
+                accepted = 1;
+                mu = mu * 0.2 > 1e-10 ? mu * 0.2 : 1e-10;
+            } else {
+                for (int i = 0; i < ns; i++) {
+                    memcpy(c->shots[i].q, w.bq + 7 * i, 4 * sizeof(double));
+                    memcpy(c->shots[i].T, w.bq + 7 * i + 4, 3 * sizeof(double));
+                    memcpy(c->shots[i].a, w.ba + (size_t)i * ne, (size_t)ne * sizeof(double));
+                }
+                memcpy(c->wid, w.bw, (size_t)nid * sizeof(double));
+                cam->f = f_old;
+                c->id_version++;
+                for (int i = 0; i < ns; i++)
+                    fmt__shot_update_ub0(c, &c->shots[i]);
+                mu *= 10;
+            }
+        }
+        if (verbose)
+            fprintf(stderr, "fit: joint iteration %d: energy %.6g, focal %.2f\n", it + 1, e,
+                    cam->f);
+        if (!accepted)
+            break;
+        /* Converged: no gain over the last iteration (silhouette re-selection
+         * included), or a small relative one. */
+        if (e_start - e <= rel_tol * e_start + 1e-12 * ns * c->L || e >= e_last * (1 - 1e-9))
+            break;
+        e_last = e;
+    }
+done:
+    free(w.J);
+    free(w.Hll);
+    free(w.Hlg);
+    free(w.bl);
+    free(w.Y);
+    free(w.z);
+    free(w.fixed);
+    free(w.S);
+    free(w.rhs);
+    free(w.chol);
+    free(w.col);
+    free(w.bq);
+    free(w.ba);
+    free(w.bw);
+    return e;
+}

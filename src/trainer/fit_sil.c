@@ -1,0 +1,287 @@
+/*
+ * fit_sil.c - sliding silhouette (jaw contour) landmarks.
+ *
+ * In an image a jaw-contour landmark lies on the face's outline, which is a
+ * different surface point for every head pose. For each landmark flagged
+ * `silhouette`, the candidates are the mesh vertices within radius_cm of its
+ * surface point on the generic neutral face. At each pose step of the fit, for
+ * the shot's current expression, identity and pose, a candidate is on the
+ * silhouette when its incident triangles include both front-facing and
+ * back-facing ones; the landmark then uses, among the silhouette candidates and
+ * the model's own surface point, the one whose projection is closest to the 2D
+ * landmark. Including the model's point means a slide never raises that
+ * landmark's error at the current pose. See docs/fitting.md.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fit_internal.h"
+
+void fmt__sil_free(fmt__sil *s)
+{
+    free(s->sil_k);
+    free(s->cand_off);
+    free(s->cand);
+    free(s->loc_v);
+    free(s->ltri);
+    free(s->vt_off);
+    free(s->vt);
+    free(s->loc_ub0);
+    free(s->pos);
+    free(s->front);
+    memset(s, 0, sizeof *s);
+}
+
+int fmt__sil_init(fmt__ctx *c, float radius_cm)
+{
+    const fmf_face *f = c->face;
+    fmt__sil *sl = &c->sil;
+    memset(sl, 0, sizeof *sl);
+    if (f->n_tris <= 0 || !f->tris || !(radius_cm > 0))
+        return 0;
+    int nsil = 0;
+    for (int k = 0; k < f->n_landmarks; k++)
+        nsil += f->landmarks[k].silhouette != 0;
+    if (nsil == 0)
+        return 0;
+    const int nv = f->n_verts;
+    int *g2l = malloc((size_t)nv * sizeof *g2l);
+    unsigned char *iscand = calloc((size_t)nv, 1);
+    sl->sil_k = malloc((size_t)nsil * sizeof *sl->sil_k);
+    sl->cand_off = calloc((size_t)nsil + 1, sizeof *sl->cand_off);
+    if (!g2l || !iscand || !sl->sil_k || !sl->cand_off)
+        goto oom;
+    /* Candidates: vertices near each silhouette landmark (generic neutral). */
+    const double r2 = (double)radius_cm * radius_cm;
+    int ncand = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        int s = 0;
+        ncand = 0;
+        for (int k = 0; k < f->n_landmarks; k++) {
+            const fmf_landmark *lm = &f->landmarks[k];
+            if (!lm->silhouette)
+                continue;
+            double p[3] = {0, 0, 0};
+            for (int t = 0; t < 3; t++)
+                for (int d = 0; d < 3; d++)
+                    p[d] += lm->w[t] * f->neutral[(size_t)lm->v[t] * 3 + d];
+            if (pass == 1) {
+                sl->sil_k[s] = k;
+                sl->cand_off[s] = ncand;
+            }
+            for (int v = 0; v < nv; v++) {
+                const float *q = f->neutral + (size_t)v * 3;
+                double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
+                if (dx * dx + dy * dy + dz * dz <= r2) {
+                    if (pass == 1) {
+                        sl->cand[ncand] = v; /* global for now */
+                        iscand[v] = 1;
+                    }
+                    ncand++;
+                }
+            }
+            s++;
+        }
+        if (pass == 0) {
+            sl->cand = malloc((size_t)(ncand ? ncand : 1) * sizeof *sl->cand);
+            if (!sl->cand)
+                goto oom;
+        } else {
+            sl->cand_off[s] = ncand;
+        }
+    }
+    sl->n_sil = nsil;
+    /* Local triangles: every triangle touching a candidate. */
+    int nlt = 0;
+    for (int t = 0; t < f->n_tris; t++) {
+        const int32_t *tv = f->tris + 3 * t;
+        if (tv[0] < 0 || tv[0] >= nv || tv[1] < 0 || tv[1] >= nv || tv[2] < 0 || tv[2] >= nv)
+            continue;
+        if (iscand[tv[0]] || iscand[tv[1]] || iscand[tv[2]])
+            nlt++;
+    }
+    sl->ltri = malloc((size_t)(nlt ? nlt : 1) * 3 * sizeof *sl->ltri);
+    if (!sl->ltri)
+        goto oom;
+    for (int v = 0; v < nv; v++)
+        g2l[v] = -1;
+    int nloc = 0;
+    sl->loc_v = malloc((size_t)nv * sizeof *sl->loc_v);
+    if (!sl->loc_v)
+        goto oom;
+    for (int v = 0; v < nv; v++)
+        if (iscand[v]) {
+            g2l[v] = nloc;
+            sl->loc_v[nloc++] = v;
+        }
+    nlt = 0;
+    for (int t = 0; t < f->n_tris; t++) {
+        const int32_t *tv = f->tris + 3 * t;
+        if (tv[0] < 0 || tv[0] >= nv || tv[1] < 0 || tv[1] >= nv || tv[2] < 0 || tv[2] >= nv)
+            continue;
+        if (!(iscand[tv[0]] || iscand[tv[1]] || iscand[tv[2]]))
+            continue;
+        for (int j = 0; j < 3; j++) {
+            if (g2l[tv[j]] < 0) {
+                g2l[tv[j]] = nloc;
+                sl->loc_v[nloc++] = tv[j];
+            }
+            sl->ltri[3 * nlt + j] = g2l[tv[j]];
+        }
+        nlt++;
+    }
+    sl->n_ltri = nlt;
+    sl->n_loc = nloc;
+    for (int i = 0; i < ncand; i++)
+        sl->cand[i] = g2l[sl->cand[i]];
+    /* Vertex -> incident triangles (CSR). */
+    sl->vt_off = calloc((size_t)nloc + 1, sizeof *sl->vt_off);
+    sl->vt = malloc((size_t)(nlt ? nlt : 1) * 3 * sizeof *sl->vt);
+    sl->loc_ub0 = malloc((size_t)nloc * 3 * sizeof *sl->loc_ub0);
+    sl->pos = malloc((size_t)nloc * 3 * sizeof *sl->pos);
+    sl->front = malloc((size_t)(nlt ? nlt : 1));
+    if (!sl->vt_off || !sl->vt || !sl->loc_ub0 || !sl->pos || !sl->front)
+        goto oom;
+    for (int t = 0; t < nlt; t++)
+        for (int j = 0; j < 3; j++)
+            sl->vt_off[sl->ltri[3 * t + j] + 1]++;
+    for (int v = 0; v < nloc; v++)
+        sl->vt_off[v + 1] += sl->vt_off[v];
+    int *fill = g2l; /* reuse as a cursor array (nloc <= nv) */
+    for (int v = 0; v < nloc; v++)
+        fill[v] = sl->vt_off[v];
+    for (int t = 0; t < nlt; t++)
+        for (int j = 0; j < 3; j++)
+            sl->vt[fill[sl->ltri[3 * t + j]]++] = t;
+    sl->id_version = -1;
+    free(g2l);
+    free(iscand);
+    return nsil;
+oom:
+    free(g2l);
+    free(iscand);
+    fmt__sil_free(sl);
+    return -1;
+}
+
+void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
+{
+    fmt__sil *sl = &c->sil;
+    const fmf_face *f = c->face;
+    if (sl->n_sil == 0)
+        return;
+    const size_t nv3 = (size_t)f->n_verts * 3;
+    if (sl->id_version != c->id_version) {
+        for (int i = 0; i < sl->n_loc; i++) {
+            size_t o = (size_t)sl->loc_v[i] * 3;
+            for (int d = 0; d < 3; d++) {
+                double v = f->neutral[o + d];
+                for (int k = 0; k < c->nid; k++)
+                    v += c->wid[k] * f->id_basis[k * nv3 + o + d];
+                sl->loc_ub0[3 * i + d] = v;
+            }
+        }
+        sl->id_version = c->id_version;
+    }
+    /* Local vertices in camera space. */
+    double R[9];
+    fmt__quat_to_mat_d(s->q, R);
+    for (int i = 0; i < sl->n_loc; i++) {
+        size_t o = (size_t)sl->loc_v[i] * 3;
+        double p[3] = {sl->loc_ub0[3 * i], sl->loc_ub0[3 * i + 1], sl->loc_ub0[3 * i + 2]};
+        for (int j = 0; j < c->ne; j++) {
+            double a = s->a[j];
+            if (a == 0)
+                continue;
+            const float *d = f->expr_basis + j * nv3 + o;
+            p[0] += a * d[0];
+            p[1] += a * d[1];
+            p[2] += a * d[2];
+        }
+        for (int k = 0; k < 3; k++)
+            sl->pos[3 * i + k] = R[3 * k] * p[0] + R[3 * k + 1] * p[1] + R[3 * k + 2] * p[2] + s->T[k];
+    }
+    /* Facing of the local triangles: the camera is at the origin. */
+    for (int t = 0; t < sl->n_ltri; t++) {
+        const double *p0 = sl->pos + 3 * sl->ltri[3 * t], *p1 = sl->pos + 3 * sl->ltri[3 * t + 1],
+                     *p2 = sl->pos + 3 * sl->ltri[3 * t + 2];
+        double e1[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+        double e2[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
+        double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                       e1[0] * e2[1] - e1[1] * e2[0]};
+        sl->front[t] = (n[0] * p0[0] + n[1] * p0[1] + n[2] * p0[2]) < 0;
+    }
+    for (int si = 0; si < sl->n_sil; si++) {
+        int k = sl->sil_k[si];
+        const float *obs = s->lm2d + 2 * k;
+        /* The model's own surface point first. */
+        const fmf_landmark *orig = &f->landmarks[k];
+        double p[3] = {0, 0, 0};
+        for (int t = 0; t < 3; t++) {
+            if (orig->w[t] == 0)
+                continue;
+            size_t o = (size_t)orig->v[t] * 3;
+            double q[3];
+            for (int d = 0; d < 3; d++) {
+                q[d] = f->neutral[o + d];
+                for (int i = 0; i < c->nid; i++)
+                    q[d] += c->wid[i] * f->id_basis[i * nv3 + o + d];
+                for (int j = 0; j < c->ne; j++)
+                    if (s->a[j] != 0)
+                        q[d] += s->a[j] * f->expr_basis[j * nv3 + o + d];
+                p[d] += orig->w[t] * q[d];
+            }
+        }
+        double cp[3];
+        for (int d = 0; d < 3; d++)
+            cp[d] = R[3 * d] * p[0] + R[3 * d + 1] * p[1] + R[3 * d + 2] * p[2] + s->T[d];
+        double zp = -cp[2] > 0.1 ? -cp[2] : 0.1;
+        double du = cam->cx + cam->f * cp[0] / zp - obs[0];
+        double dv = cam->cy - cam->f * cp[1] / zp - obs[1];
+        double best = du * du + dv * dv;
+        int best_v = -1;
+        for (int ci = sl->cand_off[si]; ci < sl->cand_off[si + 1]; ci++) {
+            int lv = sl->cand[ci];
+            int nf = 0, nb = 0;
+            for (int e = sl->vt_off[lv]; e < sl->vt_off[lv + 1]; e++) {
+                if (sl->front[sl->vt[e]])
+                    nf++;
+                else
+                    nb++;
+            }
+            if (nf == 0 || nb == 0)
+                continue;
+            const double *q = sl->pos + 3 * lv;
+            double z = -q[2] > 0.1 ? -q[2] : 0.1;
+            double u = cam->cx + cam->f * q[0] / z - obs[0];
+            double v = cam->cy - cam->f * q[1] / z - obs[1];
+            double d2 = u * u + v * v;
+            if (d2 < best) {
+                best = d2;
+                best_v = sl->loc_v[lv];
+            }
+        }
+        fmf_landmark nl;
+        if (best_v < 0) {
+            nl = *orig;
+        } else {
+            memset(&nl, 0, sizeof nl);
+            nl.v[0] = nl.v[1] = nl.v[2] = best_v;
+            nl.w[0] = 1;
+            nl.silhouette = 1;
+        }
+        const fmf_landmark *cur = &s->lm[k];
+        if (memcmp(cur->v, nl.v, sizeof nl.v) != 0 || memcmp(cur->w, nl.w, sizeof nl.w) != 0) {
+            fmt__shot_set_point(c, s, k, &nl);
+            /* ub0 at k: gneu + sum w gid. */
+            const int L3 = c->L * 3;
+            for (int d = 0; d < 3; d++) {
+                double v = s->gneu[3 * k + d];
+                for (int i = 0; i < c->nid; i++)
+                    v += c->wid[i] * s->gid[(size_t)i * L3 + 3 * k + d];
+                s->ub0[3 * k + d] = v;
+            }
+        }
+    }
+}

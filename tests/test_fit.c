@@ -1,0 +1,347 @@
+/* Check suite: the setup fit (Eq. 1-4) on synthetic setups projected exactly
+ * from known identity, expressions, poses and focal: noise-free and with 1 px
+ * landmark noise; sliding silhouettes against fixed ones; the box QP. */
+#include <check.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fit.h"
+#include "fit_internal.h"
+#include "fit_testface.h"
+
+typedef struct fit_eval {
+    double focal_err;  /* relative */
+    double mean_res;   /* px, mean over points of |r| */
+    double rms_res;    /* px, per coordinate */
+    double rot_max;    /* degrees, worst shot */
+    double rot_mean;   /* degrees, mean over shots */
+    double expr_mae;   /* over every shot and coefficient */
+    double sil_res;    /* mean residual over silhouette landmarks */
+} fit_eval;
+
+static void run_fit(const fmf_face *f, const tf_setup *s, const fmt_fit_params *p,
+                    fmt_fit_result *r, fit_eval *ev)
+{
+    fmt_fit_shot *shots = calloc((size_t)s->n_shots, sizeof *shots);
+    for (int i = 0; i < s->n_shots; i++) {
+        shots[i].landmarks = s->lm + (size_t)i * s->n_lm * 2;
+        shots[i].prior_known = s->known[i];
+        shots[i].expr_prior = s->prior + (size_t)i * s->n_expr;
+    }
+    char err[256] = "";
+    fm_status st = fmt_fit(f, s->n_shots, shots, s->w, s->h, 0, p, r, err, sizeof err);
+    ck_assert_msg(st == FM_OK, "fit failed: %s", err);
+    free(shots);
+    const int ne = s->n_expr, dim = ne + 7;
+    memset(ev, 0, sizeof *ev);
+    ev->focal_err = fabs(r->focal - s->focal) / s->focal;
+    ev->mean_res = r->mean_res;
+    double ss = 0, sil = 0;
+    int nsil = 0;
+    for (int i = 0; i < s->n_shots; i++) {
+        const float *xt = s->x + (size_t)i * dim, *xf = r->x + (size_t)i * dim;
+        float qi[4], d[4];
+        fm__quat_conj(xt + ne, qi);
+        fm__quat_mul(xf + ne, qi, d);
+        double ang = fm__quat_angle(d) * 180 / M_PI;
+        if (ang > ev->rot_max)
+            ev->rot_max = ang;
+        ev->rot_mean += ang / s->n_shots;
+        for (int j = 0; j < ne; j++)
+            ev->expr_mae += fabs(xt[j] - xf[j]);
+        for (int k = 0; k < s->n_lm; k++) {
+            double rr = r->point_res[(size_t)i * s->n_lm + k];
+            ss += rr * rr;
+            if (f->landmarks[k].silhouette) {
+                sil += rr;
+                nsil++;
+            }
+        }
+    }
+    ev->expr_mae /= (double)s->n_shots * ne;
+    ev->rms_res = sqrt(ss / (2.0 * s->n_shots * s->n_lm));
+    ev->sil_res = nsil ? sil / nsil : 0;
+    fprintf(stderr,
+            "fit: focal %.2f (truth %.2f, %.2f%%), mean residual %.4f px (rms/coord %.4f), "
+            "rotation error mean %.3f worst %.3f deg, expression MAE %.4f, silhouette residual %.3f px, %d "
+            "iterations\n",
+            (double)r->focal, (double)s->focal, 100 * ev->focal_err, ev->mean_res, ev->rms_res,
+            ev->rot_mean, ev->rot_max, ev->expr_mae, ev->sil_res, r->iterations);
+}
+
+START_TEST(test_fit_noise_free)
+{
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 25, 720.0f, 0.0, 0, 11);
+    fmt_fit_result r;
+    fmt_fit_result_init(&r);
+    fit_eval ev;
+    run_fit(&f, &s, NULL, &r, &ev);
+    ck_assert_msg(ev.focal_err < 0.03, "focal error %.2f%%", 100 * ev.focal_err);
+    ck_assert_msg(ev.mean_res < 0.1, "mean residual %.4f px", ev.mean_res);
+    ck_assert_msg(ev.rot_max < 1.0, "rotation error %.3f deg", ev.rot_max);
+    ck_assert_msg(ev.expr_mae < 0.05, "expression MAE %.4f", ev.expr_mae);
+    /* Identity close to the truth, and Eq. 3 outputs consistent. */
+    double idmax = 0;
+    for (int k = 0; k < f.n_id; k++)
+        idmax = fmax(idmax, fabs(r.w_id[k] - s.w_id[k]));
+    ck_assert_msg(idmax < 0.1, "identity error %.4f", idmax);
+    ck_assert_int_eq(r.n_verts, f.n_verts);
+    for (int k = 0; k < f.n_landmarks; k++) {
+        float p[3];
+        fmf_face_landmark_point(&f, k, r.w_id, NULL, p);
+        for (int d = 0; d < 3; d++)
+            ck_assert_float_eq_tol(r.lm_b0[3 * k + d], p[d], 1e-4f);
+    }
+    ck_assert_float_eq_tol(r.lm_deltas[(1 * f.n_landmarks + 33) * 3 + 1],
+                           r.deltas[(size_t)1 * f.n_verts * 3 + (size_t)f.landmarks[33].v[0] * 3 + 1],
+                           1e-6f);
+    /* Unit quaternions with w >= 0. */
+    for (int i = 0; i < s.n_shots; i++) {
+        const float *q = r.x + (size_t)i * (f.n_expr + 7) + f.n_expr;
+        ck_assert_float_eq_tol(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], 1.0f, 1e-5f);
+        ck_assert(q[0] >= 0);
+    }
+    fmt_fit_result_free(&r);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
+START_TEST(test_fit_noise_1px)
+{
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 45, 820.0f, 1.0, 0, 23);
+    fmt_fit_result r;
+    fmt_fit_result_init(&r);
+    fit_eval ev;
+    run_fit(&f, &s, NULL, &r, &ev);
+    ck_assert_msg(ev.focal_err < 0.03, "focal error %.2f%%", 100 * ev.focal_err);
+    /* At the noise level. The noise is sigma = 1 px per coordinate, so the
+     * noise itself has rms 1 px per coordinate and a mean length of
+     * sqrt(pi / 2) = 1.253 px; the fit absorbs a little of it (its dof). */
+    ck_assert_msg(ev.rms_res < 1.0 && ev.rms_res > 0.8, "rms residual %.4f px", ev.rms_res);
+    ck_assert_msg(ev.mean_res < 1.25, "mean residual %.4f px", ev.mean_res);
+    /* Not a bound of the issue, but a sanity check of the noisy poses. */
+    ck_assert_msg(ev.rot_mean < 1.0 && ev.rot_max < 5.0, "rotation error mean %.3f worst %.3f deg",
+                  ev.rot_mean, ev.rot_max);
+    ck_assert_msg(ev.expr_mae < 0.06, "expression MAE %.4f", ev.expr_mae);
+    fmt_fit_result_free(&r);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
+START_TEST(test_fit_known_focal_and_outliers)
+{
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 15, 650.0f, 0.3, 0, 5);
+    /* Mislabel shot 7: shift its mouth points by 12 px. */
+    float *bad = s.lm + (size_t)7 * s.n_lm * 2;
+    for (int k = 32; k < 40; k++)
+        bad[2 * k] += 12;
+    fmt_fit_params p;
+    fmt_fit_params_default(&p);
+    p.fit_focal = 0;
+    fmt_fit_shot *shots = calloc((size_t)s.n_shots, sizeof *shots);
+    for (int i = 0; i < s.n_shots; i++) {
+        shots[i].landmarks = s.lm + (size_t)i * s.n_lm * 2;
+        shots[i].prior_known = 1;
+        shots[i].expr_prior = s.prior + (size_t)i * s.n_expr;
+    }
+    fmt_fit_result r;
+    fmt_fit_result_init(&r);
+    char err[256];
+    ck_assert_int_eq(fmt_fit(&f, s.n_shots, shots, s.w, s.h, 650.0f, &p, &r, err, sizeof err),
+                     FM_OK);
+    ck_assert_float_eq(r.focal, 650.0f);
+    int out[64];
+    int n = fmt_fit_outliers(&r, 3.0f, 2.0f, out);
+    ck_assert_int_eq(n, 1);
+    ck_assert_int_eq(out[0], 7);
+    /* The text dump. */
+    const char *tmp = getenv("FM_TMP");
+    char path[512];
+    snprintf(path, sizeof path, "%s/fit_dump.txt", tmp ? tmp : "/tmp");
+    ck_assert_int_eq(fmt_fit_write_text(&r, &f, NULL, path, err, sizeof err), FM_OK);
+    FILE *fp = fopen(path, "r");
+    ck_assert_ptr_nonnull(fp);
+    char line[4096];
+    int nshot = 0, have_focal = 0;
+    while (fgets(line, sizeof line, fp)) {
+        if (strncmp(line, "shot ", 5) == 0)
+            nshot++;
+        if (strncmp(line, "focal 650.0000", 14) == 0)
+            have_focal = 1;
+    }
+    fclose(fp);
+    ck_assert_int_eq(nshot, s.n_shots);
+    ck_assert(have_focal);
+    ck_assert_int_eq(fmt_fit_write_text(&r, &f, NULL, "/nonexistent-dir/x.txt", err, sizeof err),
+                     FM_E_IO);
+    ck_assert(strstr(err, "/nonexistent-dir/x.txt") != NULL);
+    free(shots);
+    fmt_fit_result_free(&r);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
+START_TEST(test_fit_silhouette_sliding)
+{
+    /* Jaw landmarks observed on the true contour: sliding must do at least as
+     * well as fixed vertices, overall and on the contour points. */
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 15, 760.0f, 0.0, 1, 31);
+    fmt_fit_params p;
+    fmt_fit_params_default(&p);
+    fmt_fit_result rf, rs;
+    fmt_fit_result_init(&rf);
+    fmt_fit_result_init(&rs);
+    fit_eval ef, es;
+    p.silhouette = 0;
+    run_fit(&f, &s, &p, &rf, &ef);
+    p.silhouette = 1;
+    run_fit(&f, &s, &p, &rs, &es);
+    ck_assert_msg(es.sil_res <= ef.sil_res, "silhouette residual sliding %.3f > fixed %.3f",
+                  es.sil_res, ef.sil_res);
+    ck_assert_msg(es.mean_res <= ef.mean_res, "residual sliding %.3f > fixed %.3f", es.mean_res,
+                  ef.mean_res);
+    ck_assert_msg(es.rot_max <= ef.rot_max + 0.1, "rotation sliding %.3f, fixed %.3f", es.rot_max,
+                  ef.rot_max);
+    /* Some jaw landmark did slide. */
+    int slid = 0;
+    for (int i = 0; i < rs.n_shots; i++)
+        for (int k = 0; k < rs.n_landmarks; k++)
+            if (f.landmarks[k].silhouette &&
+                rs.shot_lm[(size_t)i * rs.n_landmarks + k].v[0] != f.landmarks[k].v[0])
+                slid++;
+    ck_assert_int_gt(slid, 0);
+    fmt_fit_result_free(&rf);
+    fmt_fit_result_free(&rs);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
+START_TEST(test_fit_motion_eq4)
+{
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 10, 700.0f, 0.0, 0, 3);
+    const int L = f.n_landmarks, ne = f.n_expr, dim = ne + 7;
+    float *b0 = calloc((size_t)L * 3, sizeof *b0), *dl = calloc((size_t)ne * L * 3, sizeof *dl);
+    for (int k = 0; k < L; k++) {
+        fmf_face_landmark_point(&f, k, s.w_id, NULL, b0 + 3 * k);
+        for (int j = 0; j < ne; j++) {
+            float w[8] = {0}, p[3];
+            w[j] = 1;
+            fmf_face_landmark_point(&f, k, s.w_id, w, p);
+            for (int d = 0; d < 3; d++)
+                dl[((size_t)j * L + k) * 3 + d] = p[d] - b0[3 * k + d];
+        }
+    }
+    int i = 20;
+    float x[15] = {0};
+    float res = fmt_fit_motion(b0, dl, ne, L, s.lm + (size_t)i * L * 2, s.w, s.h, 700.0f, NULL, 0,
+                               x);
+    ck_assert_msg(res >= 0 && res < 0.05, "residual %g", (double)res);
+    const float *xt = s.x + (size_t)i * dim;
+    for (int j = 0; j < ne; j++)
+        ck_assert_float_eq_tol(x[j], xt[j], 0.02f);
+    for (int k = 0; k < 3; k++)
+        ck_assert_float_eq_tol(x[ne + 4 + k], xt[ne + 4 + k], 0.2f);
+    ck_assert_float_eq(fmt_fit_motion(NULL, dl, ne, L, s.lm, s.w, s.h, 700, NULL, 0, x), -1.0f);
+    free(b0);
+    free(dl);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
+START_TEST(test_fit_bad_args)
+{
+    fmf_face f;
+    tf_build_face(&f);
+    fmt_fit_result r;
+    fmt_fit_result_init(&r);
+    char err[256];
+    float lm[80 * 2] = {0};
+    fmt_fit_shot sh = {lm, 0, NULL};
+    ck_assert_int_eq(fmt_fit(&f, 0, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 1, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    lm[5] = NAN;
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    ck_assert(strstr(err, "landmark 2") != NULL);
+    lm[5] = 0;
+    float pr[8] = {0, 2, 0, 0, 0, 0, 0, 0};
+    fmt_fit_shot sh2 = {lm, 1, pr};
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh2, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    f.landmarks[3].v[1] = f.n_verts;
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    ck_assert(strstr(err, "landmark 3") != NULL);
+    fmf_face_free(&f);
+    fmf_face empty;
+    fmf_face_init(&empty);
+    ck_assert_int_eq(fmt_fit(&empty, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    ck_assert_int_eq(fmt_fit(NULL, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
+    /* Degenerate landmarks (all at one pixel) must not crash or loop. */
+    tf_build_face(&f);
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_OK);
+    fmt_fit_result_free(&r);
+    fmf_face_free(&f);
+}
+END_TEST
+
+START_TEST(test_boxqp)
+{
+    /* min 0.5 x'Hx + g'x, H = [[2, 0.5], [0.5, 1]], g = (-4, 1), x in [0, 1]^2:
+     * unconstrained optimum has x1 < 0, so x1 = 0 and x0 = min(1, 2) = 1. */
+    double H[4] = {2, 0.5, 0.5, 1}, g[2] = {-4, 1}, lo[2] = {0, 0}, hi[2] = {1, 1},
+           x[2] = {0.5, 0.5}, work[16];
+    ck_assert_int_eq(fmt__boxqp(2, H, g, lo, hi, x, work), 0);
+    ck_assert_double_eq_tol(x[0], 1.0, 1e-12);
+    ck_assert_double_eq_tol(x[1], 0.0, 1e-12);
+    /* Interior optimum: g = (-1, -0.5) -> x = H^-1 (1, 0.5) = (3/7, 2/7). */
+    double g2[2] = {-1, -0.5};
+    x[0] = x[1] = 0;
+    ck_assert_int_eq(fmt__boxqp(2, H, g2, lo, hi, x, work), 0);
+    ck_assert_double_eq_tol(x[0], 3.0 / 7.0, 1e-12);
+    ck_assert_double_eq_tol(x[1], 2.0 / 7.0, 1e-12);
+}
+END_TEST
+
+static Suite *fit_suite(void)
+{
+    Suite *s = suite_create("fit");
+    TCase *tc = tcase_create("fit");
+    tcase_set_timeout(tc, 120);
+    tcase_add_test(tc, test_boxqp);
+    tcase_add_test(tc, test_fit_bad_args);
+    tcase_add_test(tc, test_fit_motion_eq4);
+    tcase_add_test(tc, test_fit_noise_free);
+    tcase_add_test(tc, test_fit_noise_1px);
+    tcase_add_test(tc, test_fit_known_focal_and_outliers);
+    tcase_add_test(tc, test_fit_silhouette_sliding);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(fit_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
