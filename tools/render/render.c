@@ -278,9 +278,13 @@ static void compute_shadows(fmr_renderer *r, const float L[3])
                     *z = d;
             }
     }
-    float bias = 2.5f * cell + 0.15f;
     for (size_t i = 0; i < nv; i++) {
         const float *p = r->vpos + i * 3;
+        /* Slope-scaled bias: a surface at a grazing angle to the light
+         * changes depth quickly across one cell. */
+        float nd = dot3(r->vnrm + i * 3, L);
+        float tn = nd > 0.2f ? sqrtf(1 - nd * nd) / nd : 4.9f;
+        float bias = 0.15f + cell * (1.5f + 2.0f * tn);
         int cx = (int)floorf((dot3(p, u) - a0) / cell), cy = (int)floorf((dot3(p, w) - b0) / cell);
         float d = dot3(p, L);
         int lit = 0, tot = 0;

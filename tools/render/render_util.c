@@ -219,6 +219,11 @@ void fmr__make_background(uint8_t *rgb, int w, int h, fmr_background_kind kind, 
     float c0[3], c1[3];
     random_colour(&g, 60, 200, c0);
     random_colour(&g, 60, 200, c1);
+    if (kind != FMR_BG_PLAIN) {
+        /* A dark and a light colour, so the texture shows in gray too. */
+        random_colour(&g, 30, 110, c0);
+        random_colour(&g, 140, 235, c1);
+    }
     float scale = (float)(w > h ? w : h);
     uint32_t ns = (uint32_t)fmr_rng_u64(&g);
     for (int y = 0; y < h; y++)
@@ -237,8 +242,10 @@ void fmr__make_background(uint8_t *rgb, int w, int h, fmr_background_kind kind, 
     /* Clutter: shelves (horizontal bands), boxes, discs and thin stripes. */
     int n_shapes = 60;
     for (int i = 0; i < n_shapes; i++) {
-        float col[3];
+        float col[3], grey = 40 + 180 * (float)fmr_rng_uniform(&g);
         random_colour(&g, 10, 245, col);
+        for (int c = 0; c < 3; c++) /* household objects are rarely saturated */
+            col[c] = 0.45f * col[c] + 0.55f * grey;
         int type = (int)(fmr_rng_u64(&g) % 4);
         float cx = (float)fmr_rng_uniform(&g) * (float)w, cy = (float)fmr_rng_uniform(&g) * (float)h;
         float sx = (0.02f + 0.18f * (float)fmr_rng_uniform(&g)) * scale;

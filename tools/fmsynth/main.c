@@ -1,0 +1,619 @@
+/*
+ * fmsynth - rendered setup images and test videos with exact ground truth
+ * (docs/fmsynth.md).
+ *
+ *   fmsynth setup --model M --out DIR [options]
+ *   fmsynth video --model M --out FILE.y4m --gt FILE.csv --frames N [options]
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "face.h"
+#include "image.h"
+#include "motion_csv.h"
+#include "render.h"
+#include "setup.h"
+#include "synth.h"
+#include "video.h"
+
+#define ERR_MAX 512
+#define MAX_LIGHTINGS 16
+
+typedef struct options {
+    const char *cmd;
+    const char *model, *out, *gt;
+    const char *lighting; /* comma-separated */
+    float landmark_noise;
+    uint64_t seed;
+    int width, height;
+    int gray, color;
+    float focal; /* 0 = default */
+    int identity_random;
+    int frames;
+    double fps;
+    int motion;
+    int background;
+    float distance; /* cm, setup shots */
+} options;
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: fmsynth setup --model M --out DIR [options]\n"
+            "       fmsynth video --model M --out FILE.y4m --gt FILE.csv --frames N [options]\n"
+            "\n"
+            "Render a face model (an fmface .fmf file) with OSMesa, with exact ground truth.\n"
+            "\n"
+            "setup: the 60-shot setup protocol (15 neutral head rotations, 15 expressions at\n"
+            "  3 head angles) as a setup directory (setup.ini, manifest.tsv, PNG + .pts per\n"
+            "  shot, a copy of the model as model.fmf) plus the truth: DIR/truth.csv (the\n"
+            "  motion and noise-free landmarks of each manifest row) and DIR/truth.txt\n"
+            "  (focal, size, identity weights).\n"
+            "  --lighting L1,L2,..  render every shot under each lighting (default office)\n"
+            "  --landmark-noise PX  Gaussian noise (sigma, pixels) on the written .pts (0)\n"
+            "  --gray               write gray PNGs (default colour)\n"
+            "  --distance CM        head distance from the camera (55)\n"
+            "\n"
+            "video: a smooth co-articulated performance as Y4M, truth as CSV with columns\n"
+            "  frame,time_s,tx,ty,tz,qw,qx,qy,qz,<expression names>,x0,y0,x1,y1,...\n"
+            "  --frames N           number of frames (required)\n"
+            "  --motion M           talk (default), free or extreme\n"
+            "  --lighting NAME      one lighting preset (default office)\n"
+            "  --background B       plain, textured (default) or cluttered\n"
+            "  --fps F              25 or 30 (default 30)\n"
+            "  --color              C420jpeg colour Y4M (default gray Cmono)\n"
+            "\n"
+            "common:\n"
+            "  --seed S             random seed (default 1); the same seed gives the same bytes\n"
+            "  --size WxH           image size (default 640x480)\n"
+            "  --focal F            focal length in pixels (default 0.95 * width)\n"
+            "  --identity I         random (default) or zero identity weights\n"
+            "\n"
+            "lighting presets: office, outdoor, dim (the paper's setup environments), side,\n"
+            "  backlight, warm_dim, sun_harsh (unseen lightings for tests).\n");
+}
+
+static int parse_num(const char *opt, const char *v, double lo, double hi, double *out)
+{
+    char *end;
+    errno = 0;
+    double d = strtod(v, &end);
+    if (errno || end == v || *end || !(d >= lo && d <= hi)) {
+        fprintf(stderr, "fmsynth: %s: bad value '%s' (want a number in [%g, %g])\n", opt, v, lo, hi);
+        return 0;
+    }
+    *out = d;
+    return 1;
+}
+
+static int parse_args(int argc, char **argv, options *o)
+{
+    memset(o, 0, sizeof *o);
+    o->seed = 1;
+    o->width = 640;
+    o->height = 480;
+    o->identity_random = 1;
+    o->fps = 30;
+    o->motion = SYN_MOTION_TALK;
+    o->background = FMR_BG_TEXTURED;
+    o->distance = 55;
+    o->lighting = "office";
+    if (argc < 2) {
+        usage(stderr);
+        return 0;
+    }
+    o->cmd = argv[1];
+    if (!strcmp(o->cmd, "--help") || !strcmp(o->cmd, "-h")) {
+        usage(stdout);
+        exit(0);
+    }
+    if (strcmp(o->cmd, "setup") && strcmp(o->cmd, "video")) {
+        fprintf(stderr, "fmsynth: unknown command '%s' (want setup or video; see --help)\n", o->cmd);
+        return 0;
+    }
+    for (int i = 2; i < argc; i++) {
+        const char *a = argv[i];
+        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+            usage(stdout);
+            exit(0);
+        }
+        if (!strcmp(a, "--gray")) {
+            o->gray = 1;
+            continue;
+        }
+        if (!strcmp(a, "--color") || !strcmp(a, "--colour")) {
+            o->color = 1;
+            continue;
+        }
+        if (i + 1 >= argc) {
+            fprintf(stderr, "fmsynth: %s needs a value (or is unknown; see --help)\n", a);
+            return 0;
+        }
+        const char *v = argv[++i];
+        double d;
+        if (!strcmp(a, "--model"))
+            o->model = v;
+        else if (!strcmp(a, "--out"))
+            o->out = v;
+        else if (!strcmp(a, "--gt"))
+            o->gt = v;
+        else if (!strcmp(a, "--lighting"))
+            o->lighting = v;
+        else if (!strcmp(a, "--landmark-noise")) {
+            if (!parse_num(a, v, 0, 100, &d))
+                return 0;
+            o->landmark_noise = (float)d;
+        } else if (!strcmp(a, "--seed")) {
+            if (!parse_num(a, v, 0, 4294967295.0, &d) || d != floor(d)) {
+                fprintf(stderr, "fmsynth: --seed: want an integer in [0, 4294967295]\n");
+                return 0;
+            }
+            o->seed = (uint64_t)d;
+        } else if (!strcmp(a, "--size")) {
+            int w, h;
+            char c;
+            if (sscanf(v, "%dx%d%c", &w, &h, &c) != 2 || w < 16 || h < 16 || w > 4096 || h > 4096) {
+                fprintf(stderr, "fmsynth: --size: bad value '%s' (want WxH, 16..4096)\n", v);
+                return 0;
+            }
+            o->width = w;
+            o->height = h;
+        } else if (!strcmp(a, "--focal")) {
+            if (!parse_num(a, v, 1, 1e6, &d))
+                return 0;
+            o->focal = (float)d;
+        } else if (!strcmp(a, "--distance")) {
+            if (!parse_num(a, v, 10, 1000, &d))
+                return 0;
+            o->distance = (float)d;
+        } else if (!strcmp(a, "--identity")) {
+            if (!strcmp(v, "random"))
+                o->identity_random = 1;
+            else if (!strcmp(v, "zero"))
+                o->identity_random = 0;
+            else {
+                fprintf(stderr, "fmsynth: --identity: want random or zero, not '%s'\n", v);
+                return 0;
+            }
+        } else if (!strcmp(a, "--frames")) {
+            if (!parse_num(a, v, 1, 1e7, &d) || d != floor(d)) {
+                fprintf(stderr, "fmsynth: --frames: want an integer >= 1\n");
+                return 0;
+            }
+            o->frames = (int)d;
+        } else if (!strcmp(a, "--fps")) {
+            if (!parse_num(a, v, 1, 240, &d) || d != floor(d))
+                return 0;
+            o->fps = d;
+        } else if (!strcmp(a, "--motion")) {
+            o->motion = syn_motion_parse(v);
+            if (o->motion < 0) {
+                fprintf(stderr, "fmsynth: --motion: want talk, free or extreme, not '%s'\n", v);
+                return 0;
+            }
+        } else if (!strcmp(a, "--background")) {
+            o->background = fmr_background_parse(v);
+            if (o->background < 0) {
+                fprintf(stderr, "fmsynth: --background: want plain, textured or cluttered, not '%s'\n", v);
+                return 0;
+            }
+        } else {
+            fprintf(stderr, "fmsynth: unknown option '%s' (see --help)\n", a);
+            return 0;
+        }
+    }
+    if (!o->model || !o->out) {
+        fprintf(stderr, "fmsynth %s: --model and --out are required (see --help)\n", o->cmd);
+        return 0;
+    }
+    if (!strcmp(o->cmd, "video") && (!o->gt || o->frames <= 0)) {
+        fprintf(stderr, "fmsynth video: --gt FILE.csv and --frames N are required\n");
+        return 0;
+    }
+    if (o->focal <= 0)
+        o->focal = 0.95f * (float)o->width;
+    return 1;
+}
+
+/* Split the comma-separated lighting list into presets. */
+static int parse_lightings(const char *list, fmr_lighting *out, int max)
+{
+    int n = 0;
+    const char *p = list;
+    while (*p) {
+        const char *q = strchr(p, ',');
+        size_t len = q ? (size_t)(q - p) : strlen(p);
+        char name[FMR_NAME_MAX];
+        if (len == 0 || len >= sizeof name) {
+            fprintf(stderr, "fmsynth: --lighting: bad list '%s'\n", list);
+            return 0;
+        }
+        memcpy(name, p, len);
+        name[len] = 0;
+        if (n >= max) {
+            fprintf(stderr, "fmsynth: --lighting: at most %d names\n", max);
+            return 0;
+        }
+        for (int i = 0; i < n; i++)
+            if (!strcmp(out[i].name, name)) {
+                fprintf(stderr, "fmsynth: --lighting: '%s' given twice\n", name);
+                return 0;
+            }
+        if (fmr_lighting_preset(name, &out[n]) != FM_OK) {
+            fprintf(stderr, "fmsynth: --lighting: unknown preset '%s' (known:", name);
+            for (int i = 0; fmr_lighting_names[i]; i++)
+                fprintf(stderr, " %s", fmr_lighting_names[i]);
+            fprintf(stderr, ")\n");
+            return 0;
+        }
+        n++;
+        p += len;
+        if (*p == ',')
+            p++;
+    }
+    if (n == 0)
+        fprintf(stderr, "fmsynth: --lighting: empty list\n");
+    return n;
+}
+
+static int copy_file(const char *src, const char *dst)
+{
+    FILE *in = fopen(src, "rb");
+    if (!in) {
+        fprintf(stderr, "fmsynth: %s: cannot open: %s\n", src, strerror(errno));
+        return 0;
+    }
+    FILE *out = fopen(dst, "wb");
+    if (!out) {
+        fprintf(stderr, "fmsynth: %s: cannot create: %s\n", dst, strerror(errno));
+        fclose(in);
+        return 0;
+    }
+    char buf[1 << 16];
+    size_t n;
+    int ok = 1;
+    while ((n = fread(buf, 1, sizeof buf, in)) > 0)
+        if (fwrite(buf, 1, n, out) != n) {
+            ok = 0;
+            break;
+        }
+    if (ferror(in))
+        ok = 0;
+    fclose(in);
+    if (fclose(out) != 0)
+        ok = 0;
+    if (!ok)
+        fprintf(stderr, "fmsynth: copying %s to %s failed\n", src, dst);
+    return ok;
+}
+
+static void fill_motion(const fmf_face *face, const float *x, fm_motion *m)
+{
+    memset(m, 0, sizeof *m);
+    m->n_expr = face->n_expr;
+    memcpy(m->expr, x, (size_t)face->n_expr * sizeof(float));
+    memcpy(m->rot, x + face->n_expr, 4 * sizeof(float));
+    memcpy(m->trans, x + face->n_expr + 4, 3 * sizeof(float));
+}
+
+static void view_from_motion(const fmf_face *face, const float *x, const float *w_id, float focal,
+                             fmr_view *v)
+{
+    v->focal = focal;
+    v->w_id = w_id;
+    v->w_ex = x;
+    memcpy(v->rot, x + face->n_expr, 4 * sizeof(float));
+    memcpy(v->trans, x + face->n_expr + 4, 3 * sizeof(float));
+}
+
+/* A per-shot jitter of the nominal pose: a real user never hits the angles
+ * exactly. +-2 degrees and +-1 cm, deterministic for (seed, shot). */
+static void shot_motion(const fmf_face *face, const syn_shot_def *d, int shot, uint64_t seed,
+                        float distance, float *x)
+{
+    fmr_rng g;
+    fmr_rng_seed(&g, seed * 1000003ull + (uint64_t)shot);
+    float j[6];
+    for (int i = 0; i < 6; i++)
+        j[i] = (float)(2 * fmr_rng_uniform(&g) - 1);
+    syn_shot_weights(face, d, shot, x);
+    syn_ypr_to_quat(d->yaw + 2 * j[0], d->pitch + 2 * j[1], d->roll + 2 * j[2], x + face->n_expr);
+    x[face->n_expr + 4] = j[3];
+    x[face->n_expr + 5] = 1.5f + j[4]; /* the camera a little below the eyes */
+    x[face->n_expr + 6] = -distance + 2 * j[5];
+}
+
+static int write_truth_txt(const char *path, const options *o, const fmf_face *face,
+                           const float *w_id, int n_rows)
+{
+    FILE *f = fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "fmsynth: %s: cannot create: %s\n", path, strerror(errno));
+        return 0;
+    }
+    fprintf(f, "# fmsynth setup ground truth (docs/fmsynth.md)\n");
+    fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\n", (double)o->focal, o->width,
+            o->height, (unsigned long long)o->seed);
+    fprintf(f, "landmark_noise = %.9g\nrows = %d\nn_id = %d\nidentity =", (double)o->landmark_noise,
+            n_rows, face->n_id);
+    for (int i = 0; i < face->n_id; i++)
+        fprintf(f, " %.9g", (double)w_id[i]);
+    fprintf(f, "\n");
+    int ok = !ferror(f);
+    if (fclose(f) != 0)
+        ok = 0;
+    if (!ok)
+        fprintf(stderr, "fmsynth: %s: write error\n", path);
+    return ok;
+}
+
+static const char **expr_name_list(const fmf_face *face)
+{
+    const char **names = malloc(((size_t)face->n_expr + 1) * sizeof *names);
+    if (names)
+        for (int j = 0; j < face->n_expr; j++)
+            names[j] = face->expr_names[j];
+    return names;
+}
+
+static int cmd_setup(const options *o, const fmf_face *face)
+{
+    char err[ERR_MAX];
+    fmr_lighting lights[MAX_LIGHTINGS];
+    int n_light = parse_lightings(o->lighting, lights, MAX_LIGHTINGS);
+    if (n_light <= 0)
+        return 1;
+    if (mkdir(o->out, 0777) != 0 && errno != EEXIST) {
+        fprintf(stderr, "fmsynth: %s: cannot create directory: %s\n", o->out, strerror(errno));
+        return 1;
+    }
+    int dim = face->n_expr + 7, nl = face->n_landmarks;
+    int n_rows = SYN_SETUP_SHOTS * n_light;
+    const syn_shot_def *proto = syn_setup_protocol();
+    float *w_id = calloc((size_t)face->n_id + 1, sizeof *w_id);
+    float *x = calloc((size_t)SYN_SETUP_SHOTS * (size_t)dim, sizeof *x);
+    float *uv = calloc((size_t)n_rows * (size_t)nl * 2 + 1, sizeof *uv);
+    fmio_shot *shots = calloc((size_t)n_rows, sizeof *shots);
+    char (*names)[64] = calloc((size_t)n_rows, sizeof *names);
+    const char **expr_names = expr_name_list(face);
+    fmio_image im = {0}, gray = {0};
+    fmr_renderer *r = NULL;
+    syn_gt_writer *csv = NULL;
+    int rc = 1;
+    size_t path_len = strlen(o->out) + 96;
+    char *path = malloc(path_len);
+    if (!w_id || !x || !uv || !shots || !names || !expr_names || !path) {
+        fprintf(stderr, "fmsynth: out of memory\n");
+        goto done;
+    }
+    syn_identity(face, o->identity_random, o->seed, w_id);
+    if (fmio_image_alloc(&im, o->width, o->height, 3, err, sizeof err) != FM_OK ||
+        fmr_create(&r, face, o->width, o->height, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    fmr_set_background(r, FMR_BG_PLAIN, (uint32_t)o->seed);
+    if (o->gray && fmio_image_alloc(&gray, o->width, o->height, 1, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    snprintf(path, path_len, "%s/truth.csv", o->out);
+    if (syn_gt_open(path, face->n_expr, expr_names, nl, &csv, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    fmr_rng noise;
+    fmr_rng_seed(&noise, o->seed ^ 0x9075ull);
+    for (int s = 0; s < SYN_SETUP_SHOTS; s++)
+        shot_motion(face, &proto[s], s, o->seed, o->distance, x + (size_t)s * (size_t)dim);
+    for (int li = 0; li < n_light; li++)
+        for (int s = 0; s < SYN_SETUP_SHOTS; s++) {
+            int row = li * SYN_SETUP_SHOTS + s;
+            const float *xs = x + (size_t)s * (size_t)dim;
+            fmr_view v;
+            view_from_motion(face, xs, w_id, o->focal, &v);
+            uint32_t nseed = (uint32_t)(o->seed * 7919u + (uint64_t)row);
+            if (fmr_render(r, &v, &lights[li], nseed, im.data) != FM_OK) {
+                fprintf(stderr, "fmsynth: rendering shot %d failed\n", s);
+                goto done;
+            }
+            snprintf(names[row], sizeof names[row], "shot%02d_%s_%s.png", s, proto[s].label,
+                     lights[li].name);
+            snprintf(path, path_len, "%s/%s", o->out, names[row]);
+            fm_status st;
+            if (o->gray) {
+                fmr_rgb_to_gray(im.data, (size_t)o->width * (size_t)o->height, gray.data);
+                st = fmio_image_save_png(path, &gray, err, sizeof err);
+            } else {
+                st = fmio_image_save_png(path, &im, err, sizeof err);
+            }
+            if (st != FM_OK) {
+                fprintf(stderr, "fmsynth: %s\n", err);
+                goto done;
+            }
+            float *p = uv + (size_t)row * (size_t)nl * 2;
+            fmr_project_landmarks(face, &v, o->width, o->height, p);
+            fm_motion m;
+            fill_motion(face, xs, &m);
+            if (syn_gt_row(csv, row, 0.0, &m, p, err, sizeof err) != FM_OK) {
+                fprintf(stderr, "fmsynth: %s\n", err);
+                goto done;
+            }
+            /* The labelled landmarks: the truth plus labelling noise. */
+            float *lab = malloc((size_t)nl * 2 * sizeof *lab + 1);
+            if (!lab) {
+                fprintf(stderr, "fmsynth: out of memory\n");
+                goto done;
+            }
+            for (int k = 0; k < 2 * nl; k++)
+                lab[k] = p[k] + (o->landmark_noise > 0 ? o->landmark_noise * (float)fmr_rng_normal(&noise) : 0.0f);
+            fmio_shot *sh = &shots[row];
+            sh->image = names[row];
+            sh->landmarks = lab;
+            sh->lighting = lights[li].name;
+            /* The requested expression (what the user was asked to show). */
+            if (proto[s].n_terms == 0) {
+                sh->prior = FMIO_PRIOR_NEUTRAL;
+            } else {
+                sh->prior = FMIO_PRIOR_WEIGHTS;
+                sh->weights = calloc((size_t)face->n_expr, sizeof *sh->weights);
+                if (!sh->weights) {
+                    fprintf(stderr, "fmsynth: out of memory\n");
+                    goto done;
+                }
+                for (int j = 0; j < face->n_expr; j++)
+                    if (xs[j] != 0.0f) {
+                        sh->weights[sh->n_weights].name = face->expr_names[j];
+                        sh->weights[sh->n_weights].weight = xs[j];
+                        sh->n_weights++;
+                    }
+            }
+            if ((row + 1) % 20 == 0 || row + 1 == n_rows)
+                fprintf(stderr, "fmsynth setup: %d/%d shots\n", row + 1, n_rows);
+        }
+    if (syn_gt_close(csv, err, sizeof err) != FM_OK) {
+        csv = NULL;
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    csv = NULL;
+    snprintf(path, path_len, "%s/model.fmf", o->out);
+    if (!copy_file(o->model, path))
+        goto done;
+    fmio_setup su;
+    memset(&su, 0, sizeof su);
+    su.model = (char *)"model.fmf";
+    su.focal = o->focal;
+    su.n_points = nl;
+    su.n_shots = n_rows;
+    su.shots = shots;
+    if (fmio_setup_write(o->out, &su, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    snprintf(path, path_len, "%s/truth.txt", o->out);
+    if (!write_truth_txt(path, o, face, w_id, n_rows))
+        goto done;
+    rc = 0;
+done:
+    if (csv)
+        syn_gt_close(csv, err, sizeof err);
+    if (shots)
+        for (int i = 0; i < n_rows; i++) {
+            free(shots[i].landmarks);
+            free(shots[i].weights);
+        }
+    fmio_image_free(&gray);
+    fmio_image_free(&im);
+    fmr_destroy(r);
+    free(path);
+    free(expr_names);
+    free(names);
+    free(shots);
+    free(uv);
+    free(x);
+    free(w_id);
+    return rc;
+}
+
+static int cmd_video(const options *o, const fmf_face *face)
+{
+    char err[ERR_MAX];
+    fmr_lighting light;
+    if (parse_lightings(o->lighting, &light, 1) != 1)
+        return 1;
+    int dim = face->n_expr + 7, nl = face->n_landmarks;
+    float *w_id = calloc((size_t)face->n_id + 1, sizeof *w_id);
+    float *x = calloc((size_t)o->frames * (size_t)dim, sizeof *x);
+    float *uv = calloc((size_t)nl * 2 + 1, sizeof *uv);
+    const char **expr_names = expr_name_list(face);
+    fmio_image im = {0};
+    fmr_renderer *r = NULL;
+    syn_gt_writer *csv = NULL;
+    fmio_y4m_writer *y4m = NULL;
+    int rc = 1;
+    if (!w_id || !x || !uv || !expr_names) {
+        fprintf(stderr, "fmsynth: out of memory\n");
+        goto done;
+    }
+    syn_identity(face, o->identity_random, o->seed, w_id);
+    syn_video_motion(face, (syn_motion_kind)o->motion, o->seed, o->frames, o->fps, o->width,
+                     o->height, o->focal, x);
+    if (fmio_image_alloc(&im, o->width, o->height, 3, err, sizeof err) != FM_OK ||
+        fmr_create(&r, face, o->width, o->height, err, sizeof err) != FM_OK ||
+        fmio_y4m_writer_open(o->out, o->width, o->height, (int)o->fps, 1, o->color, &y4m, err,
+                             sizeof err) != FM_OK ||
+        syn_gt_open(o->gt, face->n_expr, expr_names, nl, &csv, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    fmr_set_background(r, (fmr_background_kind)o->background, (uint32_t)o->seed);
+    for (int f = 0; f < o->frames; f++) {
+        const float *xf = x + (size_t)f * (size_t)dim;
+        fmr_view v;
+        view_from_motion(face, xf, w_id, o->focal, &v);
+        if (fmr_render(r, &v, &light, (uint32_t)(o->seed * 104729u + (uint64_t)f), im.data) != FM_OK) {
+            fprintf(stderr, "fmsynth: rendering frame %d failed\n", f);
+            goto done;
+        }
+        fmr_project_landmarks(face, &v, o->width, o->height, uv);
+        fm_motion m;
+        fill_motion(face, xf, &m);
+        if (fmio_y4m_writer_frame(y4m, &im, err, sizeof err) != FM_OK ||
+            syn_gt_row(csv, f, f / o->fps, &m, uv, err, sizeof err) != FM_OK) {
+            fprintf(stderr, "fmsynth: %s\n", err);
+            goto done;
+        }
+        if ((f + 1) % 100 == 0 || f + 1 == o->frames)
+            fprintf(stderr, "fmsynth video: %d/%d frames\n", f + 1, o->frames);
+    }
+    rc = 0;
+done:
+    if (y4m && fmio_y4m_writer_close(y4m, err, sizeof err) != FM_OK && rc == 0) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        rc = 1;
+    }
+    if (csv && syn_gt_close(csv, err, sizeof err) != FM_OK && rc == 0) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        rc = 1;
+    }
+    fmio_image_free(&im);
+    fmr_destroy(r);
+    free(expr_names);
+    free(uv);
+    free(x);
+    free(w_id);
+    return rc;
+}
+
+int main(int argc, char **argv)
+{
+    options o;
+    if (!parse_args(argc, argv, &o))
+        return 2;
+    char err[ERR_MAX];
+    fmf_face face;
+    fmf_face_init(&face);
+    if (fmf_face_read(&face, o.model, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        return 1;
+    }
+    if (face.n_tris <= 0) {
+        fprintf(stderr, "fmsynth: %s: the model has no triangle mesh to render\n", o.model);
+        fmf_face_free(&face);
+        return 1;
+    }
+    if (face.n_expr > FM_MAX_EXPR) {
+        fprintf(stderr, "fmsynth: %s: %d expressions, more than the %d a motion vector holds\n",
+                o.model, face.n_expr, FM_MAX_EXPR);
+        fmf_face_free(&face);
+        return 1;
+    }
+    int rc = !strcmp(o.cmd, "setup") ? cmd_setup(&o, &face) : cmd_video(&o, &face);
+    fmf_face_free(&face);
+    return rc;
+}

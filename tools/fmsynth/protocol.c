@@ -1,0 +1,163 @@
+/*
+ * protocol.c - the 60-shot setup protocol of fmsynth (docs/fmsynth.md).
+ *
+ * Following Cao et al. 2013 (the capture the paper builds on): first the
+ * neutral face under a sweep of head rotations, which pins down identity,
+ * focal length and the rigid pose without expression ambiguity; then the
+ * standard expressions, each at three head angles, so that every blendshape
+ * is seen with some depth parallax. Names are ARKit's (the procedural head,
+ * ICT and Face Cap all use them).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "geometry.h"
+#include "synth.h"
+
+#define E0 0, {NULL}, {0}
+#define T1(a, wa) 1, {a}, {wa}
+#define T2(a, wa, b, wb) 2, {a, b}, {wa, wb}
+#define T3(a, wa, b, wb, c, wc) 3, {a, b, c}, {wa, wb, wc}
+
+/* The 15 expressions (each shot at 3 head angles). */
+typedef struct expr_def {
+    const char *label;
+    int n_terms;
+    const char *names[SYN_MAX_TERMS];
+    float weights[SYN_MAX_TERMS];
+} expr_def;
+
+static const expr_def expressions[15] = {
+    {"mouth_open", T1("jawOpen", 1.0f)},
+    {"smile", T2("mouthSmile_L", 1.0f, "mouthSmile_R", 1.0f)},
+    {"laugh", 5, {"mouthSmile_L", "mouthSmile_R", "jawOpen", "cheekSquint_L", "cheekSquint_R"},
+     {0.8f, 0.8f, 0.5f, 0.5f, 0.5f}},
+    {"kiss", T1("mouthPucker", 1.0f)},
+    {"oo", T2("mouthFunnel", 1.0f, "jawOpen", 0.2f)},
+    {"brows_up", T3("browInnerUp", 1.0f, "browOuterUp_L", 1.0f, "browOuterUp_R", 1.0f)},
+    {"brows_down", T2("browDown_L", 1.0f, "browDown_R", 1.0f)},
+    {"eyes_closed", T2("eyeBlink_L", 1.0f, "eyeBlink_R", 1.0f)},
+    {"surprise", 6, {"eyeWide_L", "eyeWide_R", "browInnerUp", "browOuterUp_L", "browOuterUp_R", "jawOpen"},
+     {1.0f, 1.0f, 0.8f, 0.8f, 0.8f, 0.6f}},
+    {"sad", T3("mouthFrown_L", 1.0f, "mouthFrown_R", 1.0f, "browInnerUp", 0.6f)},
+    {"ee", T3("mouthStretch_L", 1.0f, "mouthStretch_R", 1.0f, "jawOpen", 0.15f)},
+    {"cheek_puff", T1("cheekPuff", 1.0f)},
+    {"mouth_left", T2("mouthLeft", 1.0f, "jawLeft", 0.5f)},
+    {"lips_in", T2("mouthRollLower", 1.0f, "mouthRollUpper", 1.0f)},
+    {"wink", T2("eyeBlink_L", 1.0f, "mouthSmile_L", 0.6f)},
+};
+
+/* The neutral rotation sweep: frontal, yaw, pitch, roll, two diagonals. */
+static const float neutral_angles[15][3] = {
+    {0, 0, 0},    {-30, 0, 0}, {-20, 0, 0}, {-10, 0, 0}, {10, 0, 0},
+    {20, 0, 0},   {30, 0, 0},  {0, -20, 0}, {0, -10, 0}, {0, 10, 0},
+    {0, 20, 0},   {0, 0, -15}, {0, 0, 15},  {20, -10, 0}, {-20, 10, 0},
+};
+
+/* The three head angles of the expression shots. */
+static const float expr_angles[3][3] = {{0, 0, 0}, {-20, 5, -3}, {20, -5, 3}};
+
+static syn_shot_def protocol[SYN_SETUP_SHOTS];
+static int protocol_ready;
+
+const syn_shot_def *syn_setup_protocol(void)
+{
+    if (protocol_ready)
+        return protocol;
+    static const syn_shot_def neutral = {"neutral", 0, 0, 0, E0};
+    for (int i = 0; i < 15; i++) {
+        protocol[i] = neutral;
+        protocol[i].yaw = neutral_angles[i][0];
+        protocol[i].pitch = neutral_angles[i][1];
+        protocol[i].roll = neutral_angles[i][2];
+    }
+    for (int a = 0; a < 3; a++)
+        for (int e = 0; e < 15; e++) {
+            syn_shot_def *d = &protocol[15 + a * 15 + e];
+            d->label = expressions[e].label;
+            d->yaw = expr_angles[a][0];
+            d->pitch = expr_angles[a][1];
+            d->roll = expr_angles[a][2];
+            d->n_terms = expressions[e].n_terms;
+            for (int t = 0; t < SYN_MAX_TERMS; t++) {
+                d->names[t] = expressions[e].names[t];
+                d->weights[t] = expressions[e].weights[t];
+            }
+        }
+    protocol_ready = 1;
+    return protocol;
+}
+
+int syn_find_expr(const fmf_face *face, const char *name, int idx[2])
+{
+    idx[0] = fmf_face_find_expr(face, name);
+    if (idx[0] >= 0)
+        return 1;
+    char side[FMF_NAME_MAX + 2];
+    int n = 0;
+    for (int s = 0; s < 2; s++) {
+        snprintf(side, sizeof side, "%s_%c", name, s ? 'R' : 'L');
+        int j = fmf_face_find_expr(face, side);
+        if (j >= 0)
+            idx[n++] = j;
+    }
+    return n;
+}
+
+int syn_shot_weights(const fmf_face *face, const syn_shot_def *d, int fallback_index, float *w_ex)
+{
+    if (face->n_expr <= 0)
+        return 0;
+    memset(w_ex, 0, (size_t)face->n_expr * sizeof *w_ex);
+    if (d->n_terms == 0)
+        return 0;
+    int n = 0;
+    for (int t = 0; t < d->n_terms; t++) {
+        int idx[2], m = syn_find_expr(face, d->names[t], idx);
+        for (int i = 0; i < m; i++)
+            if (w_ex[idx[i]] == 0.0f) {
+                w_ex[idx[i]] = d->weights[t];
+                n++;
+            }
+    }
+    if (n == 0) {
+        int j = fallback_index % face->n_expr;
+        w_ex[j < 0 ? j + face->n_expr : j] = 1.0f;
+        n = 1;
+    }
+    return n;
+}
+
+void syn_ypr_to_quat(float yaw, float pitch, float roll, float q[4])
+{
+    const float d2r = 3.14159265358979f / 180.0f;
+    static const float ax_y[3] = {0, 1, 0}, ax_x[3] = {1, 0, 0}, ax_z[3] = {0, 0, 1};
+    float qy[4], qx[4], qz[4], t[4];
+    fm__quat_from_axis_angle(ax_y, yaw * d2r, qy);
+    fm__quat_from_axis_angle(ax_x, pitch * d2r, qx);
+    fm__quat_from_axis_angle(ax_z, roll * d2r, qz);
+    fm__quat_mul(qy, qx, t);
+    fm__quat_mul(t, qz, q);
+    fm__quat_normalize(q);
+}
+
+void syn_identity(const fmf_face *face, int random, uint64_t seed, float *w_id)
+{
+    if (face->n_id <= 0)
+        return;
+    memset(w_id, 0, (size_t)face->n_id * sizeof *w_id);
+    if (!random)
+        return;
+    fmr_rng g;
+    fmr_rng_seed(&g, seed ^ 0x1D1D1Dull);
+    for (int i = 0; i < face->n_id; i++) {
+        float s = face->id_sigma ? face->id_sigma[i] : 1.0f;
+        float v = (float)fmr_rng_normal(&g);
+        if (v > 2.5f)
+            v = 2.5f;
+        if (v < -2.5f)
+            v = -2.5f;
+        w_id[i] = v * s;
+    }
+}

@@ -1,0 +1,75 @@
+/*
+ * synth.h - the parts of fmsynth (internal to the tool): the setup protocol
+ * (60 predefined shots), the video motion generator, and small helpers.
+ *
+ * Motion vectors use the layout of the whole project (src/trainer/model.h):
+ * dim = n_expr + 7: expr[0..n_expr-1], quat w,x,y,z, trans x,y,z (cm).
+ */
+#ifndef FMSYNTH_SYNTH_H
+#define FMSYNTH_SYNTH_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "face.h"
+#include "render.h"
+
+#define SYN_SETUP_SHOTS 60
+#define SYN_MAX_TERMS 6 /* expression names in one shot */
+
+/* One predefined setup shot: head angles (degrees, the yaw/pitch/roll
+ * convention of tools/io/motion_csv.h) and the requested expression. */
+typedef struct syn_shot_def {
+    const char *label;       /* short description, e.g. "smile" */
+    float yaw, pitch, roll;  /* degrees */
+    int n_terms;
+    const char *names[SYN_MAX_TERMS];
+    float weights[SYN_MAX_TERMS];
+} syn_shot_def;
+
+/* The protocol: SYN_SETUP_SHOTS entries (15 neutral rotations, then 15
+ * expressions at 3 head angles). */
+const syn_shot_def *syn_setup_protocol(void);
+
+/* Expression weights of a shot for this model: names missing from the model
+ * are dropped; when none of the shot's names exist, expression
+ * (fallback_index mod n_expr) at weight 1 is used instead. w_ex: n_expr
+ * floats. Returns the number of non-zero weights. */
+int syn_shot_weights(const fmf_face *face, const syn_shot_def *d, int fallback_index, float *w_ex);
+
+/* The model's expressions for a name: the name itself, else name_L and
+ * name_R (ICT splits browInnerUp and cheekPuff into sides). Returns how many
+ * indices went into idx (0, 1 or 2). */
+int syn_find_expr(const fmf_face *face, const char *name, int idx[2]);
+
+/* R = Ry(yaw) Rx(pitch) Rz(roll), degrees -> unit quaternion (w, x, y, z). */
+void syn_ypr_to_quat(float yaw, float pitch, float roll, float q[4]);
+
+/* Identity weights: zero, or random N(0, sigma_i) clamped to 2.5 sigma. */
+void syn_identity(const fmf_face *face, int random, uint64_t seed, float *w_id);
+
+/* --- video motion ------------------------------------------------------- */
+
+typedef enum { SYN_MOTION_TALK = 0, SYN_MOTION_FREE = 1, SYN_MOTION_EXTREME = 2 } syn_motion_kind;
+/* "talk" / "free" / "extreme", or -1. */
+int syn_motion_parse(const char *name);
+
+/* n_frames motion vectors (n_frames * (n_expr + 7) floats) at fps, for a
+ * width x height camera of focal f: smooth co-articulated head motion and
+ * expressions from sums of smooth random curves, speech-like jaw and lip
+ * cycles, blinks, smiles, brow raises and frowns (see docs/fmsynth.md).
+ * Deterministic for a seed. */
+void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed, int n_frames,
+                      double fps, int width, int height, float focal, float *x);
+
+/* --- ground-truth CSV (the FMIO_CSV_GT layout of tools/io/motion_csv.h) - */
+
+typedef struct syn_gt_writer syn_gt_writer;
+fm_status syn_gt_open(const char *path, int n_expr, const char *const *names, int n_landmarks,
+                      syn_gt_writer **out, char *err, size_t err_size);
+/* landmarks: 2 * n_landmarks floats; NaN is written as an empty cell. */
+fm_status syn_gt_row(syn_gt_writer *w, long frame, double time_s, const fm_motion *m,
+                     const float *landmarks, char *err, size_t err_size);
+fm_status syn_gt_close(syn_gt_writer *w, char *err, size_t err_size);
+
+#endif /* FMSYNTH_SYNTH_H */
