@@ -509,35 +509,30 @@ static fm_status rd_bytes(reader *r, void *dst, size_t n)
     return FM_OK;
 }
 
-static fm_status rd_u32s(reader *r, uint32_t *dst, size_t n)
+/* Read n little-endian 32-bit words into dst: uint32_t values, or float
+ * values (their IEEE-754 bits) when as_float. */
+static fm_status rd_words(reader *r, void *dst, size_t n, int as_float)
 {
+    uint32_t *du = dst;
+    float *df = dst;
     while (n > 0) {
         size_t k = n < sizeof r->buf / 4 ? n : sizeof r->buf / 4;
         fm_status st = rd_bytes(r, r->buf, k * 4);
         if (st != FM_OK)
             return st;
-        for (size_t i = 0; i < k; i++)
-            dst[i] = get32(r->buf + 4 * i);
-        dst += k;
+        for (size_t i = 0; i < k; i++) {
+            uint32_t u = get32(r->buf + 4 * i);
+            if (as_float)
+                *df++ = bits_f32(u);
+            else
+                *du++ = u;
+        }
         n -= k;
     }
     return FM_OK;
 }
 
-static fm_status rd_f32s(reader *r, float *dst, size_t n)
-{
-    while (n > 0) {
-        size_t k = n < sizeof r->buf / 4 ? n : sizeof r->buf / 4;
-        fm_status st = rd_bytes(r, r->buf, k * 4);
-        if (st != FM_OK)
-            return st;
-        for (size_t i = 0; i < k; i++)
-            dst[i] = bits_f32(get32(r->buf + 4 * i));
-        dst += k;
-        n -= k;
-    }
-    return FM_OK;
-}
+static fm_status rd_f32s(reader *r, float *dst, size_t n) { return rd_words(r, dst, n, 1); }
 
 static fm_status rd_u32(reader *r, uint32_t *v)
 {
@@ -693,7 +688,7 @@ static fm_status read_chunk(reader *r, fmf_face *face, const char *tag, uint64_t
         face->n_tris = (int32_t)a;
         ALLOC(face->tris, (size_t)a * 3, sizeof(int32_t));
         /* uint32 -> int32 through the same bits: every value is range-checked below. */
-        TRY(rd_u32s(r, (uint32_t *)(void *)face->tris, (size_t)a * 3));
+        TRY(rd_words(r, face->tris, (size_t)a * 3, 0));
         for (size_t i = 0; i < (size_t)a * 3; i++)
             if ((uint32_t)face->tris[i] >= nv) {
                 fmf_errf(r->err, r->err_size, "%s: triangle %zu: vertex index %lu out of range [0, %llu)",
