@@ -253,15 +253,17 @@ START_TEST(test_y4m_malformed)
 END_TEST
 
 /* Three JPEG frames; returns their concatenation layout in off/len. */
-static uint8_t *three_jpegs(size_t off[3], size_t len[3], fmio_image fr[3], size_t *total)
+static uint8_t *three_jpegs(size_t off[3], size_t len[3], size_t *total)
 {
     char err[256];
     uint8_t *all = NULL;
     *total = 0;
     for (int k = 0; k < 3; k++) {
-        make_frame(&fr[k], 24, 16, k == 1 ? 3 : 1, k);
+        fmio_image fr;
+        make_frame(&fr, 24, 16, k == 1 ? 3 : 1, k);
         uint8_t *b;
-        ck_assert_int_eq(fmio_jpeg_encode(&fr[k], 90, &b, &len[k], err, sizeof err), FM_OK);
+        ck_assert_int_eq(fmio_jpeg_encode(&fr, 90, &b, &len[k], err, sizeof err), FM_OK);
+        fmio_image_free(&fr);
         all = realloc(all, *total + len[k]);
         memcpy(all + *total, b, len[k]);
         off[k] = *total;
@@ -309,16 +311,13 @@ static void check_mjpeg_skip(const uint8_t *bytes, size_t n, const size_t off[3]
 START_TEST(test_mjpeg_corrupt_middle_frame)
 {
     size_t off[3], len[3], n;
-    fmio_image fr[3];
-    uint8_t *all = three_jpegs(off, len, fr, &n);
+    uint8_t *all = three_jpegs(off, len, &n);
     /* intact: all three decode */
     check_mjpeg_skip(all, n, off, len, -1);
-    for (int k = 0; k < 3; k++)
-        fmio_image_free(&fr[k]);
     free(all);
 
     /* (a) the middle frame cut in half: its data runs into frame 3's SOI */
-    all = three_jpegs(off, len, fr, &n);
+    all = three_jpegs(off, len, &n);
     size_t cut = len[1] / 2;
     memmove(all + off[1] + cut, all + off[2], len[2]);
     size_t n_a = n - (len[1] - cut);
@@ -326,7 +325,7 @@ START_TEST(test_mjpeg_corrupt_middle_frame)
     check_mjpeg_skip(all, n_a, off_a, len, 1);
     free(all);
     /* (b) the middle frame's SOF height set to 0 (a decoder error) */
-    all = three_jpegs(off, len, fr, &n);
+    all = three_jpegs(off, len, &n);
     for (size_t i = off[1]; i + 9 < off[1] + len[1]; i++)
         if (all[i] == 0xFF && all[i + 1] == 0xC0) {
             all[i + 5] = 0;
@@ -336,7 +335,7 @@ START_TEST(test_mjpeg_corrupt_middle_frame)
     check_mjpeg_skip(all, n, off, len, 1);
     free(all);
     /* (c) garbage between frames and after the last one */
-    all = three_jpegs(off, len, fr, &n);
+    all = three_jpegs(off, len, &n);
     uint8_t *g = malloc(n + 40);
     size_t m = 0;
     memcpy(g + m, all + off[0], len[0]);
@@ -370,8 +369,6 @@ START_TEST(test_mjpeg_corrupt_middle_frame)
     (void)off_c;
     free(g);
     free(all);
-    for (int k = 0; k < 3; k++)
-        fmio_image_free(&fr[k]);
 }
 END_TEST
 

@@ -1,0 +1,328 @@
+/* motion_csv.c - the motion CSV shared by fmsynth's ground truth and
+ * fmtrack's output: writer, reader by column name, head angles. */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "geometry.h"
+#include "io_internal.h"
+#include "motion_csv.h"
+
+#define RAD2DEG (180.0 / 3.14159265358979323846)
+
+void fmio_quat_to_ypr_deg(const float q[4], float ypr_deg[3])
+{
+    float qn[4] = {q[0], q[1], q[2], q[3]}, m[9];
+    fm__quat_normalize(qn);
+    fm__quat_to_mat(qn, m);
+    /* R = Ry(a) Rx(b) Rz(c): m[5] = -sin b, m[2] = sin a cos b, m[8] = cos a cos b,
+     * m[3] = cos b sin c, m[4] = cos b cos c. */
+    double sb = -(double)m[5];
+    if (sb > 1.0)
+        sb = 1.0;
+    if (sb < -1.0)
+        sb = -1.0;
+    double yaw, pitch = asin(sb), roll;
+    if (fabs(sb) < 0.9999995) {
+        yaw = atan2((double)m[2], (double)m[8]);
+        roll = atan2((double)m[3], (double)m[4]);
+    } else { /* gimbal lock: put it all in yaw (m[0] = cos a, m[1] = sin a sin b) */
+        roll = 0.0;
+        yaw = atan2((double)m[1] * (sb > 0 ? 1.0 : -1.0), (double)m[0]);
+    }
+    ypr_deg[0] = (float)(yaw * RAD2DEG);
+    ypr_deg[1] = (float)(pitch * RAD2DEG);
+    ypr_deg[2] = (float)(roll * RAD2DEG);
+}
+
+void fmio_ypr_deg_to_quat(const float ypr_deg[3], float q[4])
+{
+    static const float ax[3][3] = {{0, 1, 0}, {1, 0, 0}, {0, 0, 1}};
+    float qa[4], qb[4], qc[4], t[4];
+    fm__quat_from_axis_angle(ax[0], (float)(ypr_deg[0] / RAD2DEG), qa);
+    fm__quat_from_axis_angle(ax[1], (float)(ypr_deg[1] / RAD2DEG), qb);
+    fm__quat_from_axis_angle(ax[2], (float)(ypr_deg[2] / RAD2DEG), qc);
+    fm__quat_mul(qb, qc, t);
+    fm__quat_mul(qa, t, q);
+    fm__quat_normalize(q);
+}
+
+/* --- writer ------------------------------------------------------------------ */
+
+struct fmio_csv_writer {
+    FILE *f;
+    int own;
+    fmio_csv_kind kind;
+    int n_expr, n_landmarks;
+    char path[512];
+};
+
+static const char *const k_gt_cols[] = {"frame", "time_s", "tx", "ty", "tz",
+                                        "qw",    "qx",     "qy", "qz"};
+static const char *const k_track_cols[] = {"frame", "time_s", "status", "confidence",
+                                           "tx",    "ty",     "tz",     "qw",
+                                           "qx",    "qy",     "qz",     "yaw_deg",
+                                           "pitch_deg", "roll_deg"};
+
+static int bad_name(const char *s)
+{
+    if (!s || !*s)
+        return 1;
+    for (; *s; s++)
+        if (*s == ',' || *s == '"' || *s == '\n' || *s == '\r')
+            return 1;
+    return 0;
+}
+
+fm_status fmio_csv_writer_open(const char *path, fmio_csv_kind kind, int n_expr,
+                               const char *const *expr_names, int n_landmarks,
+                               fmio_csv_writer **out, char *err, size_t err_size)
+{
+    *out = NULL;
+    if (!path || (kind != FMIO_CSV_GT && kind != FMIO_CSV_TRACK) || n_expr < 0 ||
+        n_expr > FM_MAX_EXPR || (n_expr > 0 && !expr_names) || n_landmarks < 0 ||
+        n_landmarks > 100000)
+        return fmio__err(FM_E_ARG, err, err_size, "%s: bad CSV writer arguments",
+                         path ? path : "(null)");
+    const char *const *fixed = kind == FMIO_CSV_GT ? k_gt_cols : k_track_cols;
+    int n_fixed = kind == FMIO_CSV_GT ? 9 : 14;
+    for (int i = 0; i < n_expr; i++) {
+        if (bad_name(expr_names[i]))
+            return fmio__err(FM_E_ARG, err, err_size,
+                             "%s: expression name %d is empty or holds ',', '\"' or a newline",
+                             path, i);
+        for (int j = 0; j < n_fixed; j++)
+            if (strcmp(expr_names[i], fixed[j]) == 0)
+                return fmio__err(FM_E_ARG, err, err_size,
+                                 "%s: expression name '%s' clashes with a CSV column", path,
+                                 expr_names[i]);
+        for (int j = 0; j < i; j++)
+            if (strcmp(expr_names[i], expr_names[j]) == 0)
+                return fmio__err(FM_E_ARG, err, err_size, "%s: expression name '%s' repeats",
+                                 path, expr_names[i]);
+        const char *e = expr_names[i];
+        if ((e[0] == 'x' || e[0] == 'y') && e[1] >= '0' && e[1] <= '9')
+            return fmio__err(FM_E_ARG, err, err_size,
+                             "%s: expression name '%s' looks like a landmark column", path, e);
+    }
+    fmio_csv_writer *w = calloc(1, sizeof *w);
+    if (!w)
+        return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
+    snprintf(w->path, sizeof w->path, "%s", path);
+    if (strcmp(path, "-") == 0) {
+        w->f = stdout;
+    } else if (!(w->f = fopen(path, "w"))) {
+        free(w);
+        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
+                         strerror(errno));
+    } else {
+        w->own = 1;
+    }
+    w->kind = kind;
+    w->n_expr = n_expr;
+    w->n_landmarks = n_landmarks;
+    for (int j = 0; j < n_fixed; j++)
+        fprintf(w->f, "%s%s", j ? "," : "", fixed[j]);
+    for (int i = 0; i < n_expr; i++)
+        fprintf(w->f, ",%s", expr_names[i]);
+    for (int i = 0; i < n_landmarks; i++)
+        fprintf(w->f, ",x%d,y%d", i, i);
+    fputc('\n', w->f);
+    if (ferror(w->f)) {
+        fmio_csv_writer_close(w, NULL, 0);
+        return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
+    }
+    *out = w;
+    return FM_OK;
+}
+
+fm_status fmio_csv_writer_row(fmio_csv_writer *w, long frame, double time_s, int tracked,
+                              float confidence, const fm_motion *m, const float *landmarks,
+                              char *err, size_t err_size)
+{
+    if (!w || !m || m->n_expr != w->n_expr)
+        return fmio__err(FM_E_ARG, err, err_size, "%s: motion has %d expressions, header %d",
+                         w ? w->path : "(null)", m ? m->n_expr : -1, w ? w->n_expr : -1);
+    FILE *f = w->f;
+    fprintf(f, "%ld,%.6f", frame, time_s);
+    if (w->kind == FMIO_CSV_TRACK)
+        fprintf(f, ",%s,%.9g", tracked ? "tracked" : "lost", (double)confidence);
+    fprintf(f, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g", (double)m->trans[0], (double)m->trans[1],
+            (double)m->trans[2], (double)m->rot[0], (double)m->rot[1], (double)m->rot[2],
+            (double)m->rot[3]);
+    if (w->kind == FMIO_CSV_TRACK) {
+        float ypr[3];
+        fmio_quat_to_ypr_deg(m->rot, ypr);
+        fprintf(f, ",%.9g,%.9g,%.9g", (double)ypr[0], (double)ypr[1], (double)ypr[2]);
+    }
+    for (int i = 0; i < m->n_expr; i++)
+        fprintf(f, ",%.9g", (double)m->expr[i]);
+    for (int i = 0; i < w->n_landmarks; i++) {
+        if (landmarks)
+            fprintf(f, ",%.9g,%.9g", (double)landmarks[2 * i], (double)landmarks[2 * i + 1]);
+        else
+            fputs(",,", f);
+    }
+    fputc('\n', f);
+    if (ferror(f))
+        return fmio__err(FM_E_IO, err, err_size, "%s: write error", w->path);
+    return FM_OK;
+}
+
+fm_status fmio_csv_writer_flush(fmio_csv_writer *w, char *err, size_t err_size)
+{
+    if (w && fflush(w->f) != 0)
+        return fmio__err(FM_E_IO, err, err_size, "%s: write error: %s", w->path,
+                         strerror(errno));
+    return FM_OK;
+}
+
+fm_status fmio_csv_writer_close(fmio_csv_writer *w, char *err, size_t err_size)
+{
+    if (!w)
+        return FM_OK;
+    int bad = fflush(w->f) != 0 || ferror(w->f);
+    if (w->own && fclose(w->f) != 0)
+        bad = 1;
+    fm_status st = FM_OK;
+    if (bad)
+        st = fmio__err(FM_E_IO, err, err_size, "%s: write error", w->path);
+    free(w);
+    return st;
+}
+
+/* --- reader ------------------------------------------------------------------ */
+
+void fmio_csv_table_free(fmio_csv_table *t)
+{
+    if (!t)
+        return;
+    for (int i = 0; i < t->n_cols; i++)
+        free(t->names[i]);
+    free(t->names);
+    free(t->values);
+    memset(t, 0, sizeof *t);
+}
+
+int fmio_csv_col(const fmio_csv_table *t, const char *name)
+{
+    for (int i = 0; i < t->n_cols; i++)
+        if (strcmp(t->names[i], name) == 0)
+            return i;
+    return -1;
+}
+
+double fmio_csv_get(const fmio_csv_table *t, long row, int col)
+{
+    if (row < 0 || row >= t->n_rows || col < 0 || col >= t->n_cols)
+        return NAN;
+    return t->values[row * (long)t->n_cols + col];
+}
+
+static fm_status parse_header(fmio_csv_table *t, char *line, const char *path, char *err,
+                              size_t err_size)
+{
+    int n = 1;
+    for (const char *p = line; *p; p++)
+        n += *p == ',';
+    t->names = calloc((size_t)n, sizeof *t->names);
+    if (!t->names)
+        return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
+    char *p = line;
+    for (int i = 0; i < n; i++) {
+        char *comma = strchr(p, ',');
+        if (comma)
+            *comma = '\0';
+        char *name = fmio__trim(p);
+        if (!*name)
+            return fmio__err(FM_E_PARSE, err, err_size, "%s:1: column %d has no name", path,
+                             i + 1);
+        for (int j = 0; j < t->n_cols; j++)
+            if (strcmp(t->names[j], name) == 0)
+                return fmio__err(FM_E_PARSE, err, err_size, "%s:1: column '%s' appears twice",
+                                 path, name);
+        if (!(t->names[i] = fmio__strdup(name)))
+            return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
+        t->n_cols = i + 1;
+        p = comma ? comma + 1 : p;
+    }
+    return FM_OK;
+}
+
+static fm_status parse_rows(fmio_csv_table *t, char *cur, const char *path, char *err,
+                            size_t err_size)
+{
+    long cap = 0;
+    int ln = 1;
+    char *line;
+    while ((line = fmio__next_line(&cur)) != NULL) {
+        ln++;
+        if (*fmio__trim(line) == '\0')
+            continue;
+        if (t->n_rows == cap) {
+            cap = cap ? cap * 2 : 256;
+            double *nv = fmio__alloc2((size_t)cap, (size_t)t->n_cols * sizeof *nv);
+            if (!nv)
+                return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
+            if (t->values)
+                memcpy(nv, t->values, (size_t)t->n_rows * (size_t)t->n_cols * sizeof *nv);
+            free(t->values);
+            t->values = nv;
+        }
+        double *row = t->values + t->n_rows * (long)t->n_cols;
+        char *p = line;
+        int i = 0;
+        for (;;) {
+            char *comma = strchr(p, ',');
+            if (comma)
+                *comma = '\0';
+            if (i >= t->n_cols)
+                return fmio__err(FM_E_PARSE, err, err_size,
+                                 "%s:%d: more than the header's %d fields", path, ln, t->n_cols);
+            char *cell = fmio__trim(p);
+            if (*cell == '\0')
+                row[i] = NAN;
+            else if (strcmp(cell, "tracked") == 0)
+                row[i] = 1.0;
+            else if (strcmp(cell, "lost") == 0)
+                row[i] = 0.0;
+            else if (!fmio__parse_double(cell, &row[i]))
+                return fmio__err(FM_E_PARSE, err, err_size,
+                                 "%s:%d: column '%s': '%s' is not a number", path, ln,
+                                 t->names[i], cell);
+            i++;
+            if (!comma)
+                break;
+            p = comma + 1;
+        }
+        if (i != t->n_cols)
+            return fmio__err(FM_E_PARSE, err, err_size, "%s:%d: %d fields, the header has %d",
+                             path, ln, i, t->n_cols);
+        t->n_rows++;
+    }
+    return FM_OK;
+}
+
+fm_status fmio_csv_read(const char *path, fmio_csv_table *t, char *err, size_t err_size)
+{
+    memset(t, 0, sizeof *t);
+    uint8_t *buf;
+    char *text;
+    fm_status st = fmio__read_text(path, (size_t)1 << 30, &buf, &text, err, err_size);
+    if (st)
+        return st;
+    char *cur = text;
+    char *header = fmio__next_line(&cur);
+    if (!header || *fmio__trim(header) == '\0')
+        st = fmio__err(FM_E_PARSE, err, err_size, "%s:1: empty file (no header line)", path);
+    if (st == FM_OK)
+        st = parse_header(t, header, path, err, err_size);
+    if (st == FM_OK)
+        st = parse_rows(t, cur, path, err, err_size);
+    free(buf);
+    if (st)
+        fmio_csv_table_free(t);
+    return st;
+}
