@@ -1,0 +1,312 @@
+/*
+ * fmtrain - make a user's model.bin from a setup directory.
+ *
+ *   fmtrain [options] SETUP_DIR MODEL.bin      fit, then train the regressor
+ *   fmtrain --fit-only [options] SETUP_DIR OUT.txt   fit only, dump it as text
+ *
+ * Part 1 (this file): read the setup directory (tools/io/setup.h) and its face
+ * model (fmf_face_read), fit the user's blendshapes, focal length and every
+ * shot's motion (src/trainer/fit.h, paper §2.1), report the residuals and the
+ * shots whose labels look wrong. Part 2, the regressor (src/trainer/train.h,
+ * paper §2.2-2.3), starts from the fmtrain_job filled here: see train_model().
+ */
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "face.h"
+#include "fit.h"
+#include "image.h"
+#include "setup.h"
+
+/* Everything the regressor trainer needs, as the fit leaves it. */
+typedef struct fmtrain_job {
+    const char *setup_dir;
+    const char *out_path;     /* MODEL.bin */
+    fmio_setup setup;         /* the shots (landmarks, priors, lighting tags) */
+    fmf_face face;            /* the generic face model of setup.ini */
+    fmio_image *images;       /* setup.n_shots gray images, all width x height */
+    int width, height;
+    fmt_fit_result fit;       /* focal, identity, x per shot, lm_b0 / lm_deltas */
+    int verbose;
+} fmtrain_job;
+
+static void usage(FILE *fp)
+{
+    fprintf(fp,
+            "usage: fmtrain [options] SETUP_DIR MODEL.bin\n"
+            "       fmtrain --fit-only [options] SETUP_DIR OUT.txt\n"
+            "\n"
+            "Fit the user's blendshapes, the camera focal length and every setup shot's\n"
+            "motion to the landmarks of SETUP_DIR (docs/setup-directory.md, docs/fitting.md),\n"
+            "then train the regressor and write MODEL.bin. The residual of every shot is\n"
+            "printed and shots whose labels look wrong are named.\n"
+            "\n"
+            "options:\n"
+            "  --fit-only        stop after the fit and write it as text to OUT.txt\n"
+            "  --focal F         the focal length in pixels is known: F (default: setup.ini's\n"
+            "                    focal if given, else estimated)\n"
+            "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"
+            "  --iterations N    at most N alternations of the fit (default 20)\n"
+            "  --outlier X       name shots with residual > X times the median (default 3)\n"
+            "  -q, --quiet       no progress on stderr\n"
+            "  -h, --help        this help\n");
+}
+
+static int parse_double(const char *s, double *out)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end)
+        return 0;
+    *out = v;
+    return 1;
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static void job_free(fmtrain_job *job)
+{
+    if (job->images)
+        for (int i = 0; i < job->setup.n_shots; i++)
+            fmio_image_free(&job->images[i]);
+    free(job->images);
+    fmt_fit_result_free(&job->fit);
+    fmf_face_free(&job->face);
+    fmio_setup_free(&job->setup);
+}
+
+/* The expression prior of each shot as the model's coefficient vector. */
+static int build_priors(const fmtrain_job *job, float *priors, fmt_fit_shot *shots)
+{
+    const fmio_setup *s = &job->setup;
+    const int ne = job->face.n_expr;
+    for (int i = 0; i < s->n_shots; i++) {
+        const fmio_shot *sh = &s->shots[i];
+        float *a = priors + (size_t)i * ne;
+        shots[i].landmarks = sh->landmarks;
+        shots[i].prior_known = sh->prior != FMIO_PRIOR_UNKNOWN;
+        shots[i].expr_prior = shots[i].prior_known ? a : NULL;
+        for (int w = 0; w < sh->n_weights; w++) {
+            int j = fmf_face_find_expr(&job->face, sh->weights[w].name);
+            if (j < 0) {
+                fprintf(stderr,
+                        "fmtrain: %s/manifest.tsv: shot %s: expression '%s' is not in the face "
+                        "model %s\n",
+                        s->dir, sh->image, sh->weights[w].name, s->model_path);
+                return 0;
+            }
+            a[j] = sh->weights[w].weight;
+        }
+    }
+    return 1;
+}
+
+static int load_images(fmtrain_job *job)
+{
+    char err[512];
+    const fmio_setup *s = &job->setup;
+    job->images = calloc((size_t)s->n_shots, sizeof *job->images);
+    if (!job->images) {
+        fprintf(stderr, "fmtrain: out of memory\n");
+        return 0;
+    }
+    for (int i = 0; i < s->n_shots; i++) {
+        if (fmio_setup_load_image(s, i, FMIO_GRAY, &job->images[i], err, sizeof err) != FM_OK) {
+            fprintf(stderr, "fmtrain: %s\n", err);
+            return 0;
+        }
+        if (i == 0) {
+            job->width = job->images[0].width;
+            job->height = job->images[0].height;
+        } else if (job->images[i].width != job->width || job->images[i].height != job->height) {
+            fprintf(stderr, "fmtrain: %s: %dx%d, but %s is %dx%d (all setup images must have one "
+                            "size)\n",
+                    s->shots[i].image_path, job->images[i].width, job->images[i].height,
+                    s->shots[0].image_path, job->width, job->height);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Per-shot residuals and the shots whose labels look wrong. */
+static void report(const fmtrain_job *job, double factor, double seconds)
+{
+    const fmt_fit_result *r = &job->fit;
+    printf("# shot residual_px (mean landmark distance)\n");
+    for (int i = 0; i < r->n_shots; i++)
+        printf("%s %.3f\n", job->setup.shots[i].image, (double)r->shot_res[i]);
+    printf("fit: %d shots, focal %.1f px, mean residual %.3f px, %d iterations, %.2f s\n",
+           r->n_shots, (double)r->focal, (double)r->mean_res, r->iterations, seconds);
+    int *bad = malloc((size_t)r->n_shots * sizeof *bad);
+    if (!bad)
+        return;
+    int n = fmt_fit_outliers(r, (float)factor, 2.0f, bad);
+    if (n == 0) {
+        printf("no suspect labels (no shot above %.1f x the median residual and 2 px)\n", factor);
+    } else {
+        printf("suspect labels (residual > %.1f x the median and > 2 px):", factor);
+        for (int k = 0; k < n; k++)
+            printf(" %s (%.2f px)", job->setup.shots[bad[k]].image, (double)r->shot_res[bad[k]]);
+        printf("\n");
+    }
+    free(bad);
+}
+
+/*
+ * Part 2: the regressor (paper §2.2-2.3, src/trainer/train.h) from the fitted
+ * job, written to job->out_path. Not wired in yet: the regressor trainer's
+ * engineer adds the fmt_train call here.
+ */
+static int train_model(fmtrain_job *job)
+{
+    fprintf(stderr, "fmtrain: the regressor trainer is not part of this build yet; "
+                    "use --fit-only to inspect the fit (%s not written)\n",
+            job->out_path);
+    return 1;
+}
+
+int main(int argc, char **argv)
+{
+    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1;
+    double focal = 0, factor = 3.0;
+    const char *pos[2];
+    int npos = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            usage(stdout);
+            return 0;
+        } else if (!strcmp(a, "--fit-only")) {
+            fit_only = 1;
+        } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
+            quiet = 1;
+        } else if (!strcmp(a, "--no-silhouette")) {
+            silhouette = 0;
+        } else if (!strcmp(a, "--focal") || !strcmp(a, "--iterations") ||
+                   !strcmp(a, "--outlier")) {
+            double v;
+            if (i + 1 >= argc || !parse_double(argv[i + 1], &v) || !(v > 0)) {
+                fprintf(stderr, "fmtrain: %s needs a positive number\n", a);
+                return 2;
+            }
+            i++;
+            if (!strcmp(a, "--focal"))
+                focal = v;
+            else if (!strcmp(a, "--outlier"))
+                factor = v;
+            else
+                iterations = (int)v;
+        } else if (a[0] == '-' && a[1]) {
+            fprintf(stderr, "fmtrain: unknown option %s (see --help)\n", a);
+            return 2;
+        } else if (npos < 2) {
+            pos[npos++] = a;
+        } else {
+            fprintf(stderr, "fmtrain: too many arguments (see --help)\n");
+            return 2;
+        }
+    }
+    if (npos != 2) {
+        usage(stderr);
+        return 2;
+    }
+    fmtrain_job job;
+    memset(&job, 0, sizeof job);
+    fmf_face_init(&job.face);
+    fmt_fit_result_init(&job.fit);
+    job.setup_dir = pos[0];
+    job.out_path = pos[1];
+    job.verbose = !quiet;
+    char err[512];
+    int rc = 1;
+    if (fmio_setup_read(job.setup_dir, &job.setup, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        return 1;
+    }
+    if (fmf_face_read(&job.face, job.setup.model_path, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        goto out;
+    }
+    if (job.setup.n_points != job.face.n_landmarks) {
+        fprintf(stderr, "fmtrain: %s: the shots have %d landmarks but the face model %s has %d\n",
+                job.setup_dir, job.setup.n_points, job.setup.model_path,
+                (int)job.face.n_landmarks);
+        goto out;
+    }
+    if (!load_images(&job))
+        goto out;
+    {
+        const int ns = job.setup.n_shots, ne = job.face.n_expr;
+        float *priors = calloc((size_t)ns * (ne ? ne : 1), sizeof *priors);
+        fmt_fit_shot *shots = calloc((size_t)ns, sizeof *shots);
+        if (!priors || !shots) {
+            free(priors);
+            free(shots);
+            fprintf(stderr, "fmtrain: out of memory\n");
+            goto out;
+        }
+        if (!build_priors(&job, priors, shots)) {
+            free(priors);
+            free(shots);
+            goto out;
+        }
+        fmt_fit_params p;
+        fmt_fit_params_default(&p);
+        p.verbose = job.verbose;
+        p.silhouette = silhouette;
+        if (iterations > 0)
+            p.max_iter = iterations;
+        float f0 = (float)(focal > 0 ? focal : job.setup.focal);
+        p.fit_focal = !(f0 > 0);
+        if (job.verbose)
+            fprintf(stderr, "fmtrain: %s: %d shots of %dx%d, model %s (%d landmarks, %d "
+                            "expressions, %d identity modes), focal %s\n",
+                    job.setup_dir, ns, job.width, job.height, job.setup.model_path,
+                    (int)job.face.n_landmarks, ne, (int)job.face.n_id,
+                    p.fit_focal ? "estimated" : "known");
+        double t0 = now_s();
+        fm_status st = fmt_fit(&job.face, ns, shots, job.width, job.height, f0, &p, &job.fit, err,
+                               sizeof err);
+        double t1 = now_s();
+        free(priors);
+        free(shots);
+        if (st != FM_OK) {
+            fprintf(stderr, "fmtrain: %s: %s\n", job.setup_dir, err);
+            goto out;
+        }
+        report(&job, factor, t1 - t0);
+    }
+    if (fit_only) {
+        const char **names = calloc((size_t)job.setup.n_shots, sizeof *names);
+        if (!names) {
+            fprintf(stderr, "fmtrain: out of memory\n");
+            goto out;
+        }
+        for (int i = 0; i < job.setup.n_shots; i++)
+            names[i] = job.setup.shots[i].image;
+        fm_status st = fmt_fit_write_text(&job.fit, &job.face, names, job.out_path, err, sizeof err);
+        free(names);
+        if (st != FM_OK) {
+            fprintf(stderr, "fmtrain: %s\n", err);
+            goto out;
+        }
+        if (job.verbose)
+            fprintf(stderr, "fmtrain: wrote %s\n", job.out_path);
+        rc = 0;
+    } else {
+        rc = train_model(&job);
+    }
+out:
+    job_free(&job);
+    return rc;
+}
