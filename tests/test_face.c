@@ -478,11 +478,57 @@ START_TEST(test_write_rejects_invalid)
 }
 END_TEST
 
+/* Random byte edits with a recomputed checksum reach every decoder path:
+ * the reader must never crash, and must either succeed with a model that
+ * passes fmf_face_check or fail leaving the model empty. */
+START_TEST(test_mutations_fmf)
+{
+    char good[600], bad[600], err[512];
+    size_t n;
+    tmp_path(good, sizeof good, "mgood.fmf");
+    tmp_path(bad, sizeof bad, "mbad.fmf");
+    unsigned char *b = full_bytes(good, &n);
+    unsigned char *c = malloc(n);
+    uint32_t rng = 12345;
+    int n_ok = 0, n_err = 0;
+    for (int it = 0; it < 600; it++) {
+        memcpy(c, b, n);
+        int edits = 1 + it % 3;
+        for (int e = 0; e < edits; e++) {
+            rng = rng * 1664525u + 1013904223u;
+            size_t at = 8 + (rng >> 8) % (n - 12); /* keep the magic, let the rest change */
+            rng = rng * 1664525u + 1013904223u;
+            c[at] = (unsigned char)(rng >> 24);
+        }
+        fix_crc(c, n);
+        spit(bad, c, n);
+        fmf_face g;
+        fm_status st = fmf_face_read(&g, bad, err, sizeof err);
+        if (st == FM_OK) {
+            ck_assert_int_eq(fmf_face_check(&g, bad, err, sizeof err), FM_OK);
+            n_ok++;
+        } else {
+            ck_assert_ptr_null(g.neutral);
+            ck_assert_ptr_null(g.landmarks);
+            ck_assert_msg(strstr(err, bad) != NULL, "%s", err);
+            n_err++;
+        }
+        fmf_face_free(&g);
+    }
+    /* Both outcomes happen (float payload edits are mostly harmless). */
+    ck_assert_int_gt(n_ok, 20);
+    ck_assert_int_gt(n_err, 20);
+    free(b);
+    free(c);
+}
+END_TEST
+
 int main(void)
 {
     setup_tmp();
     Suite *s = suite_create("face");
     TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 60);
     tcase_add_test(tc, test_crc32);
     tcase_add_test(tc, test_init_free_find);
     tcase_add_test(tc, test_eval_and_landmarks);
@@ -490,6 +536,7 @@ int main(void)
     tcase_add_test(tc, test_golden_one_vertex);
     tcase_add_test(tc, test_malformed_fmf);
     tcase_add_test(tc, test_write_rejects_invalid);
+    tcase_add_test(tc, test_mutations_fmf);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);

@@ -541,6 +541,7 @@ int main(void)
         build_dir = "build";
     Suite *s = suite_create("face_import");
     TCase *tc = tcase_create("import");
+    tcase_set_timeout(tc, 60);
     tcase_add_test(tc, test_obj_forms);
     tcase_add_test(tc, test_obj_quads_uvs);
     tcase_add_test(tc, test_obj_malformed);
