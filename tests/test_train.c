@@ -22,11 +22,7 @@
 #define DIM (NE + 7)
 #define FOCAL 200.0f
 
-typedef struct blob_face {
-    float b0[NL * 3];
-    float deltas[NE * NL * 3];
-    float amp[NL];
-} blob_face;
+typedef fmt__blob_face blob_face;
 
 static uint32_t lcg(uint32_t *s)
 {
@@ -37,29 +33,6 @@ static uint32_t lcg(uint32_t *s)
 static float frand(uint32_t *s, float lo, float hi)
 {
     return lo + (hi - lo) * (float)(lcg(s) & 0xffff) / 65535.0f;
-}
-
-static void make_face(blob_face *f)
-{
-    uint32_t s = 12345;
-    for (int k = 0; k < NL; k++) {
-        float a = 6.2831853f * (float)k / NL, r = k % 2 ? 6.0f : 3.5f;
-        float x = r * cosf(a) * 1.05f + frand(&s, -0.6f, 0.6f);
-        float y = r * sinf(a) * 1.15f + frand(&s, -0.6f, 0.6f);
-        f->b0[3 * k] = x;
-        f->b0[3 * k + 1] = y;
-        f->b0[3 * k + 2] = 4.0f * (1.0f - (x * x + y * y) / 60.0f);
-        f->amp[k] = (k % 3 == 0 ? -90.0f : 110.0f) * frand(&s, 0.7f, 1.0f);
-    }
-    for (int e = 0; e < NE; e++)
-        for (int k = 0; k < NL; k++) {
-            float *d = f->deltas + ((size_t)e * NL + k) * 3;
-            float y = f->b0[3 * k + 1];
-            /* 0: mouth open (lower half moves down), 1: smile (x spread), 2: brows up */
-            d[0] = e == 1 ? 0.25f * f->b0[3 * k] * (y < 0) : 0.0f;
-            d[1] = e == 0 ? (y < 0 ? -1.5f : 0.0f) : (e == 2 ? (y > 2 ? 1.2f : 0.0f) : 0.0f);
-            d[2] = 0.0f;
-        }
 }
 
 static void project_lm(const blob_face *f, const float *x, float *uv)
@@ -79,32 +52,9 @@ static void project_lm(const blob_face *f, const float *x, float *uv)
     }
 }
 
-/* The blob image of motion x; gain/offset change the "lighting". */
 static void render(const blob_face *f, const float *x, float gain, float offset, uint8_t *img)
 {
-    float uv[NL * 2];
-    project_lm(f, x, uv);
-    float cx = 0, cy = 0;
-    for (int k = 0; k < NL; k++) {
-        cx += uv[2 * k] / NL;
-        cy += uv[2 * k + 1] / NL;
-    }
-    const float depth = -x[NE + 6];
-    const float sig = 0.9f * FOCAL / depth, big = 7.0f * FOCAL / depth;
-    for (int v = 0; v < H; v++)
-        for (int u = 0; u < W; u++) {
-            float val = 70.0f + 18.0f * sinf(0.31f * u) * cosf(0.23f * v) + 10.0f * sinf(0.05f * (u + 2 * v));
-            float dx = u - cx, dy = v - cy;
-            val += 45.0f * expf(-(dx * dx + dy * dy) / (2 * big * big));
-            for (int k = 0; k < NL; k++) {
-                float ex = u - uv[2 * k], ey = v - uv[2 * k + 1];
-                float r2 = ex * ex + ey * ey;
-                if (r2 < 25 * sig * sig)
-                    val += f->amp[k] * expf(-r2 / (2 * sig * sig));
-            }
-            val = gain * val + offset;
-            img[v * W + u] = (uint8_t)(val < 0 ? 0 : (val > 255 ? 255 : val + 0.5f));
-        }
+    fmt__blob_render(f, x, FOCAL, W, H, gain, offset, img);
 }
 
 static void random_motion(uint32_t *s, float *x, float max_deg)
@@ -141,7 +91,7 @@ static int g_light[NS];
 
 static void make_setup(void)
 {
-    make_face(&g_face);
+    ck_assert_int_eq(fmt__blob_face_make(&g_face, NL, NE, 1), FM_OK);
     uint32_t s = 777;
     for (int i = 0; i < NS; i++) {
         random_motion(&s, g_x + i * DIM, 15.0f);
@@ -201,6 +151,7 @@ static void train_once(void)
 static void train_free(void)
 {
     fmt_model_free(&g_model);
+    fmt__blob_face_free(&g_face);
 }
 
 /* ---- tests ----------------------------------------------------------------- */
@@ -336,6 +287,14 @@ START_TEST(test_threads_identical)
     /* g_model was trained with 2 threads. */
     assert_models_equal(&m1, &g_model);
     assert_models_equal(&m3, &g_model);
+    uint8_t *b1, *b2;
+    size_t n1, n2;
+    ck_assert_int_eq(fmt_model_serialize(&m1, &b1, &n1), FM_OK);
+    ck_assert_int_eq(fmt_model_serialize(&g_model, &b2, &n2), FM_OK);
+    ck_assert_uint_eq(n1, n2);
+    ck_assert(memcmp(b1, b2, n1) == 0);
+    free(b1);
+    free(b2);
     fmt_model_free(&m1);
     fmt_model_free(&m3);
 }
@@ -482,10 +441,24 @@ static void alg2(const fmt_model *m, const fm_image *img, const float *xp, float
     fm__quat_normalize(xo + ne);
 }
 
-/* Held-out frames: the face moves smoothly, from a pose between setup shots. */
+#define N_FRAMES 24
+
+/* Held-out frames: the face moves smoothly from x0 (frame 0) on. */
+static void video_truth(const float *x0, int f, float *truth)
+{
+    float ph = 6.2831853f * (float)f / N_FRAMES;
+    memcpy(truth, x0, DIM * sizeof *truth);
+    truth[0] = 0.5f + 0.4f * sinf(ph);
+    truth[NE + 4] = x0[NE + 4] + 1.2f * sinf(ph);
+    truth[NE + 5] = x0[NE + 5] + 0.8f * sinf(2 * ph);
+    float axis[3] = {0, 1, 0}, qy[4];
+    fm__quat_from_axis_angle(axis, 0.12f * sinf(ph), qy);
+    fm__quat_mul(qy, x0 + NE, truth + NE);
+}
+
 START_TEST(test_reference_tracks_video)
 {
-    const int n_frames = 24;
+    const int n_frames = N_FRAMES;
     float truth[DIM], prev[DIM], cur[DIM];
     static uint8_t pix[W * H];
     fm_image img = {pix, W, H, W, 1};
@@ -497,14 +470,7 @@ START_TEST(test_reference_tracks_video)
     float start[DIM];
     memcpy(start, x0, sizeof start);
     for (int f = 1; f <= n_frames; f++) {
-        float ph = 6.2831853f * (float)f / n_frames;
-        memcpy(truth, x0, sizeof truth);
-        truth[0] = 0.5f + 0.4f * sinf(ph);
-        truth[NE + 4] = x0[NE + 4] + 1.2f * sinf(ph);
-        truth[NE + 5] = x0[NE + 5] + 0.8f * sinf(2 * ph);
-        float axis[3] = {0, 1, 0}, qy[4];
-        fm__quat_from_axis_angle(axis, 0.12f * sinf(ph), qy);
-        fm__quat_mul(qy, x0 + NE, truth + NE);
+        video_truth(x0, f, truth);
         render(&g_face, truth, 0.85f, 10.0f, pix); /* a lighting not in training */
         alg2(&g_model, &img, prev, cur);
         err_track += landmark_error(&g_face, cur, truth);
@@ -518,6 +484,67 @@ START_TEST(test_reference_tracks_video)
     ck_assert_msg(err_track < 0.6 * err_hold, "tracking %g px vs holding %g px", err_track,
                   err_hold);
     ck_assert_msg(err_track < 3.0, "tracking error %g px", err_track);
+}
+END_TEST
+
+/* model.bin round trip: the writer's bytes load in the runtime, which then
+ * tracks the held-out video with the trained regressor (fixed point). */
+START_TEST(test_runtime_tracks_video)
+{
+    uint8_t *buf;
+    size_t n, need;
+    ck_assert_int_eq(fmt_model_serialize(&g_model, &buf, &n), FM_OK);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
+    void *mem = malloc(need);
+    fm_model *rm;
+    ck_assert_int_eq(fm_model_init(mem, need, buf, n, &rm), FM_OK);
+    fm_model_info info;
+    ck_assert_int_eq(fm_model_info_get(rm, &info), FM_OK);
+    ck_assert_int_eq(info.n_expr, NE);
+    ck_assert_int_eq(info.n_landmarks, NL);
+    ck_assert_int_eq(info.n_stages, 3);
+    ck_assert_int_eq(info.n_points, 60);
+    ck_assert_int_eq(info.n_ferns, 30);
+    ck_assert_int_eq(info.fern_depth, 4);
+    ck_assert_int_eq(info.hist_norm, 1);
+    ck_assert_int_eq(info.n_setup, NS);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    ck_assert_int_eq(fm_tracker_size(rm, &cfg, &need), FM_OK);
+    void *tmem = malloc(need);
+    fm_tracker *tk;
+    ck_assert_int_eq(fm_tracker_init(tmem, need, rm, &cfg, FM_VERSION_NUMBER, &tk), FM_OK);
+
+    static uint8_t pix[W * H];
+    fm_image img = {pix, W, H, W, 1};
+    float x0[DIM], truth[DIM], uv[NL * 2];
+    uint32_t s = 4242;
+    random_motion(&s, x0, 8.0f);
+    render(&g_face, x0, 0.85f, 10.0f, pix);
+    project_lm(&g_face, x0, uv);
+    ck_assert_int_eq(fm_tracker_start_landmarks(tk, &img, uv, NL), FM_OK);
+    double err = 0, hold = 0;
+    for (int f = 1; f <= N_FRAMES; f++) {
+        video_truth(x0, f, truth);
+        render(&g_face, truth, 0.85f, 10.0f, pix);
+        fm_result r;
+        ck_assert_int_eq(fm_track(tk, &img, &r), FM_OK);
+        float x[DIM];
+        memcpy(x, r.motion.expr, NE * sizeof *x);
+        memcpy(x + NE, r.motion.rot, 4 * sizeof *x);
+        memcpy(x + NE + 4, r.motion.trans, 3 * sizeof *x);
+        err += landmark_error(&g_face, x, truth);
+        hold += landmark_error(&g_face, x0, truth);
+    }
+    err /= N_FRAMES;
+    hold /= N_FRAMES;
+    fprintf(stderr, "test_train: blob video, runtime fm_track on model.bin (%zu bytes): %.2f px "
+            "(holding the first pose %.2f px)\n", n, err, hold);
+    ck_assert_msg(err < 0.6 * hold, "runtime tracking %g px vs holding %g px", err, hold);
+    ck_assert_msg(err < 3.0, "runtime tracking error %g px", err);
+    free(tmem);
+    free(mem);
+    free(buf);
 }
 END_TEST
 
@@ -566,6 +593,7 @@ static Suite *train_suite(void)
     tcase_add_test(tc, test_seed_changes_model);
     tcase_add_test(tc, test_reference_on_training_samples);
     tcase_add_test(tc, test_reference_tracks_video);
+    tcase_add_test(tc, test_runtime_tracks_video);
     tcase_add_test(tc, test_bad_input);
     suite_add_tcase(s, tc);
     return s;

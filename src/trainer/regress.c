@@ -34,10 +34,19 @@
 #include "sample.h"
 #include "train.h"
 
+/* The hot loops (row adds, axpys, clamps) need the loop vectorizer, which
+ * -O2 only runs with a cost model too cheap for them. O3 does not permit
+ * reassociation of float sums, so results stay exactly reproducible. */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("O3")
+#endif
+
 #define CHUNK 2048     /* samples per work item */
 #define COV_BLOCK 256  /* samples per covariance block (int16 dot products fit int32) */
 #define ERR_SUBSET 16384
 #define VBLK 16        /* appearance rows are padded to a multiple of VBLK bytes */
+#define DBLK 8         /* motion rows are padded to a multiple of DBLK floats */
+#define SUB_BLOCK 256  /* samples per 16-bit bin-sum block (256 * 255 < 65536) */
 
 #define STREAM_POINTS 0x706f696eu /* "poin" */
 #define STREAM_FERN 0x6665726eu   /* "fern" */
@@ -63,40 +72,35 @@ void fmt_train_params_default(fmt_train_params *p)
 
 /* ---- appearance (Eq. 5-6) and the reference cascade ---------------------- */
 
-/* Blend the landmarks at x's coefficients into work (Eq. 5) and set up the
- * camera and x's rigid transform. */
-static void posed_setup(const fmt_model *m, const float *x, float *work, fm__camera *cam,
-                        fm__rigid *rg)
-{
-    const int ne = m->n_expr;
-    fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, work);
-    fm__camera_init(cam, m->focal, m->image_w, m->image_h);
-    memcpy(rg->rot, x + ne, sizeof rg->rot);
-    memcpy(rg->trans, x + ne + 4, sizeof rg->trans);
-}
-
-/* uv of R q + T; NaN when behind the camera. */
-static void project_posed(const fm__camera *cam, const fm__rigid *rg, const float q[3], float uv[2])
-{
-    float c[3];
-    fm__rigid_apply(rg, q, c);
-    if (!fm__project(cam, c, uv))
-        uv[0] = uv[1] = (float)NAN;
-}
-
 void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
                     float *work, int32_t *xy, uint8_t *raw, uint8_t *out)
 {
+    /* The same float operations in the same order as the runtime's
+     * project_points (src/runtime/track/track.c), so training and run-time
+     * sample coordinates are identical: rotation matrix of the quaternion,
+     * row-by-row products, off-image (-1e9) behind the camera. */
+    const int ne = m->n_expr;
+    fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, work);
     fm__camera cam;
-    fm__rigid rg;
-    posed_setup(m, x, work, &cam, &rg);
+    fm__camera_init(&cam, m->focal, m->image_w, m->image_h);
+    float R[9];
+    fm__quat_to_mat(x + ne, R);
+    const float *T = x + ne + 4;
     for (int p = 0; p < st->n_points; p++) {
         const float *s = work + 3 * st->point_landmark[p];
-        const float *d = st->point_offset + 3 * p;
-        float q[3] = {s[0] + d[0], s[1] + d[1], s[2] + d[2]}, uv[2];
-        project_posed(&cam, &rg, q, uv);
-        xy[2 * p] = fm__to_fixed(uv[0]);
-        xy[2 * p + 1] = fm__to_fixed(uv[1]);
+        const float *o = st->point_offset + 3 * p;
+        float q0 = s[0] + o[0], q1 = s[1] + o[1], q2 = s[2] + o[2];
+        float X = R[0] * q0 + R[1] * q1 + R[2] * q2 + T[0];
+        float Y = R[3] * q0 + R[4] * q1 + R[5] * q2 + T[1];
+        float Z = R[6] * q0 + R[7] * q1 + R[8] * q2 + T[2];
+        float u = -1e9f, v = -1e9f;
+        if (Z < -1e-6f) {
+            float inv = cam.focal / -Z;
+            u = cam.cx + X * inv;
+            v = cam.cy - Y * inv;
+        }
+        xy[2 * p] = fm__to_fixed(u);
+        xy[2 * p + 1] = fm__to_fixed(v);
     }
     if (m->hist_norm) {
         fm__sample_bilinear_c(img, xy, st->n_points, raw);
@@ -140,6 +144,7 @@ fm_status fmt_regress_apply(const fmt_model *m, const fm_image *img, float *x)
             fmt__apply_delta(x, fe->bins + (size_t)fern_bin(fe, m->fern_depth, v) * dim,
                              m->n_expr);
         }
+        fm__quat_normalize(x + m->n_expr);
     }
     free(work);
     free(xy);
@@ -268,6 +273,8 @@ typedef struct thread_buf {
     uint64_t *ps;  /* Pp sums of V_p */
     float *acc;    /* dim * Pp */
     float *vf;     /* Pp */
+    float *dxf;    /* nb * dp */
+    uint16_t *v16; /* nb * Pp */
 } thread_buf;
 
 typedef struct trainer {
@@ -275,9 +282,12 @@ typedef struct trainer {
     const fmt_train_params *prm;
     fmt_model *m;
     const fmt__train_set *ts;
-    int N, dim, ne, L, P, Pp, F, nb, nt, n_chunks, n_blocks;
+    int N, dim, dp, ne, L, P, Pp, F, nb, nt, n_chunks, n_blocks;
+    float lo[FM_MAX_EXPR + 7 + DBLK], hi[FM_MAX_EXPR + 7 + DBLK]; /* clamp bounds per entry */
+    float *gtp;       /* n_shots * dp: setup_x padded */
+    float *bins_p;    /* nb * dp: the current fern's outputs, padded */
     float scale[FM_MAX_EXPR + 7];
-    float *xc;        /* N * dim current guesses */
+    float *xc;        /* N * dp current guesses (padding zero) */
     uint8_t *V;       /* N * Pp appearance vectors (padding bytes zero) */
     uint8_t *bin;     /* N */
     const fmt_stage *st;
@@ -293,7 +303,7 @@ typedef struct trainer {
     double *ch_ds;    /* n_chunks * dim */
     int *ch_min, *ch_max; /* n_chunks * F */
     int32_t *ch_cnt;  /* n_chunks * nb */
-    double *ch_dx;    /* n_chunks * nb * dim */
+    double *ch_dx;    /* n_chunks * nb * dp */
     uint32_t *ch_vs;  /* n_chunks * nb * Pp */
     double *ch_err;   /* n_chunks * 3: sum |dx'|^2, sum px error, count */
     float *gt_uv;     /* n_shots * L * 2 */
@@ -302,7 +312,7 @@ typedef struct trainer {
 
 static const float *gt_x(const trainer *tr, int i)
 {
-    return tr->in->setup_x + (size_t)tr->ts->shot[i] * tr->dim;
+    return tr->gtp + (size_t)tr->ts->shot[i] * tr->dp;
 }
 
 static void chunk_range(const trainer *tr, int item, int *i0, int *i1)
@@ -317,7 +327,7 @@ static void job_appearance(void *ctx, int item, int tid)
     int i0, i1;
     chunk_range(tr, item, &i0, &i1);
     for (int i = i0; i < i1; i++)
-        fmt_appearance(tr->m, tr->st, &tr->in->images[tr->ts->shot[i]], tr->xc + (size_t)i * tr->dim,
+        fmt_appearance(tr->m, tr->st, &tr->in->images[tr->ts->shot[i]], tr->xc + (size_t)i * tr->dp,
                        tr->tb[tid].work, tr->tb[tid].xy, tr->tb[tid].raw, tr->V + (size_t)i * tr->Pp);
 }
 
@@ -365,7 +375,7 @@ static void job_cov(void *ctx, int item, int tid)
 
 static void scaled_delta(const trainer *tr, int i, float *d)
 {
-    const float *x = gt_x(tr, i), *c = tr->xc + (size_t)i * tr->dim;
+    const float *x = gt_x(tr, i), *c = tr->xc + (size_t)i * tr->dp;
     for (int j = 0; j < tr->dim; j++)
         d[j] = tr->scale[j] * (x[j] - c[j]);
 }
@@ -375,7 +385,7 @@ static void job_C(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
     const int Pp = tr->Pp, dim = tr->dim;
-    float *acc = tr->tb[tid].acc, *vf = tr->tb[tid].vf;
+    float *restrict acc = tr->tb[tid].acc, *restrict vf = tr->tb[tid].vf;
     double *ds = tr->ch_ds + (size_t)item * dim;
     memset(acc, 0, (size_t)dim * Pp * sizeof *acc);
     for (int d = 0; d < dim; d++)
@@ -384,14 +394,14 @@ static void job_C(void *ctx, int item, int tid)
     chunk_range(tr, item, &i0, &i1);
     float dx[FM_MAX_EXPR + 7];
     for (int i = i0; i < i1; i++) {
-        const uint8_t *row = tr->V + (size_t)i * Pp;
+        const uint8_t *restrict row = tr->V + (size_t)i * Pp;
         for (int p0 = 0; p0 < Pp; p0 += VBLK)
             for (int j = 0; j < VBLK; j++)
                 vf[p0 + j] = (float)row[p0 + j];
         scaled_delta(tr, i, dx);
         for (int d = 0; d < dim; d++) {
             const float a = dx[d];
-            float *ad = acc + (size_t)d * Pp;
+            float *restrict ad = acc + (size_t)d * Pp;
             ds[d] += a;
             for (int p0 = 0; p0 < Pp; p0 += VBLK)
                 for (int j = 0; j < VBLK; j++)
@@ -428,51 +438,91 @@ static void job_minmax(void *ctx, int item, int tid)
 static void job_bins(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
-    (void)tid;
-    const int dim = tr->dim, Pp = tr->Pp, nb = tr->nb;
+    const int dp = tr->dp, Pp = tr->Pp, nb = tr->nb;
     int32_t *cnt = tr->ch_cnt + (size_t)item * nb;
-    double *dx = tr->ch_dx + (size_t)item * nb * dim;
+    double *dx = tr->ch_dx + (size_t)item * nb * dp;
     uint32_t *vs = tr->ch_vs + (size_t)item * nb * Pp;
+    float *df = tr->tb[tid].dxf;
+    uint16_t *v16 = tr->tb[tid].v16;
     memset(cnt, 0, (size_t)nb * sizeof *cnt);
-    memset(dx, 0, (size_t)nb * dim * sizeof *dx);
     memset(vs, 0, (size_t)nb * Pp * sizeof *vs);
+    memset(df, 0, (size_t)nb * dp * sizeof *df);
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    for (int s0 = i0; s0 < i1; s0 += SUB_BLOCK) {
+        const int s1 = s0 + SUB_BLOCK < i1 ? s0 + SUB_BLOCK : i1;
+        memset(v16, 0, (size_t)nb * Pp * sizeof *v16);
+        for (int i = s0; i < s1; i++) {
+            const uint8_t *restrict v = tr->V + (size_t)i * Pp;
+            const int b = fern_bin(tr->fern, tr->F, v);
+            tr->bin[i] = (uint8_t)b;
+            cnt[b]++;
+            const float *restrict x = gt_x(tr, i), *restrict c = tr->xc + (size_t)i * dp;
+            float *restrict o = df + (size_t)b * dp;
+            for (int j0 = 0; j0 < dp; j0 += DBLK)
+                for (int j = 0; j < DBLK; j++)
+                    o[j0 + j] += x[j0 + j] - c[j0 + j];
+            uint16_t *restrict sv = v16 + (size_t)b * Pp;
+            for (int p0 = 0; p0 < Pp; p0 += VBLK)
+                for (int j = 0; j < VBLK; j++)
+                    sv[p0 + j] = (uint16_t)(sv[p0 + j] + v[p0 + j]);
+        }
+        for (size_t k = 0; k < (size_t)nb * Pp; k++)
+            vs[k] += v16[k];
+    }
+    for (size_t k = 0; k < (size_t)nb * dp; k++)
+        dx[k] = df[k];
+}
+
+/* x += bin output, clamp: the same operations as fmt__apply_delta (so the
+ * reference cascade reproduces training bit for bit), on padded rows so the
+ * loops vectorize. Quaternions are renormalized at the end of the stage. */
+static void job_update(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    (void)tid;
+    const int dp = tr->dp;
     int i0, i1;
     chunk_range(tr, item, &i0, &i1);
     for (int i = i0; i < i1; i++) {
-        const uint8_t *v = tr->V + (size_t)i * Pp;
-        const int b = fern_bin(tr->fern, tr->F, v);
-        tr->bin[i] = (uint8_t)b;
-        cnt[b]++;
-        const float *x = gt_x(tr, i), *c = tr->xc + (size_t)i * dim;
-        double *o = dx + (size_t)b * dim;
-        for (int j = 0; j < dim; j++)
-            o[j] += (double)(x[j] - c[j]);
-        uint32_t *s = vs + (size_t)b * Pp;
-        for (int p0 = 0; p0 < Pp; p0 += VBLK)
-            for (int j = 0; j < VBLK; j++)
-                s[p0 + j] += v[p0 + j];
+        float *restrict x = tr->xc + (size_t)i * dp;
+        const float *restrict d = tr->bins_p + (size_t)tr->bin[i] * dp;
+        const float *restrict lob = tr->lo, *restrict hib = tr->hi;
+        for (int j0 = 0; j0 < dp; j0 += DBLK)
+            for (int j = 0; j < DBLK; j++) {
+                float v = x[j0 + j] + d[j0 + j];
+                const float lo = lob[j0 + j], hi = hib[j0 + j];
+                x[j0 + j] = v < lo ? lo : (v > hi ? hi : v);
+            }
     }
 }
 
-static void job_update(void *ctx, int item, int tid)
+static void job_normalize(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
     (void)tid;
     int i0, i1;
     chunk_range(tr, item, &i0, &i1);
     for (int i = i0; i < i1; i++)
-        fmt__apply_delta(tr->xc + (size_t)i * tr->dim, tr->fern->bins + (size_t)tr->bin[i] * tr->dim,
-                         tr->ne);
+        fm__quat_normalize(tr->xc + (size_t)i * tr->dp + tr->ne);
 }
 
 /* The projected landmarks of motion x (L * 2); behind-camera points NaN. */
 static void project_landmarks(const fmt_model *m, const float *x, float *work, float *uv)
 {
+    const int ne = m->n_expr;
+    fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, work);
     fm__camera cam;
+    fm__camera_init(&cam, m->focal, m->image_w, m->image_h);
     fm__rigid rg;
-    posed_setup(m, x, work, &cam, &rg);
-    for (int k = 0; k < m->n_landmarks; k++)
-        project_posed(&cam, &rg, work + 3 * k, uv + 2 * k);
+    memcpy(rg.rot, x + ne, sizeof rg.rot);
+    memcpy(rg.trans, x + ne + 4, sizeof rg.trans);
+    for (int k = 0; k < m->n_landmarks; k++) {
+        float c[3];
+        fm__rigid_apply(&rg, work + 3 * k, c);
+        if (!fm__project(&cam, c, uv + 2 * k))
+            uv[2 * k] = uv[2 * k + 1] = (float)NAN;
+    }
 }
 
 static void job_err(void *ctx, int item, int tid)
@@ -491,7 +541,7 @@ static void job_err(void *ctx, int item, int tid)
         e[0] += s;
         if (i % tr->err_stride)
             continue;
-        project_landmarks(tr->m, tr->xc + (size_t)i * tr->dim, tr->tb[tid].work, uv);
+        project_landmarks(tr->m, tr->xc + (size_t)i * tr->dp, tr->tb[tid].work, uv);
         const float *g = tr->gt_uv + (size_t)tr->ts->shot[i] * tr->L * 2;
         double sum = 0;
         int cnt = 0;
@@ -653,8 +703,9 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
         for (int d = 0; d < dim; d++) {
             double s = 0;
             for (int ch = 0; ch < tr->n_chunks; ch++)
-                s += tr->ch_dx[((size_t)ch * nb + b) * dim + d];
+                s += tr->ch_dx[((size_t)ch * nb + b) * tr->dp + d];
             fe->bins[(size_t)b * dim + d] = n > 0 ? (float)(s / ((double)n + beta)) : 0.0f;
+            tr->bins_p[(size_t)b * tr->dp + d] = fe->bins[(size_t)b * dim + d];
         }
         /* C[d][p] -= s_d u_bd (S_bp - n_b m_p) / N */
         if (n == 0)
@@ -873,6 +924,11 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     tr.N = ts.n;
     tr.ne = in->n_expr;
     tr.dim = fmt_dim(in->n_expr);
+    tr.dp = (tr.dim + DBLK - 1) / DBLK * DBLK;
+    for (int j = 0; j < tr.dp; j++) {
+        tr.lo[j] = j < tr.ne ? 0.0f : -INFINITY;
+        tr.hi[j] = j < tr.ne ? 1.0f : INFINITY;
+    }
     tr.L = in->n_landmarks;
     tr.P = prm->n_points;
     tr.Pp = (prm->n_points + VBLK - 1) / VBLK * VBLK;
@@ -892,7 +948,9 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         tr.scale[j] = j < tr.ne ? 4.0f : (j < tr.ne + 4 ? 8.0f : 1.0f / out->translation_sigma);
     count_lighting(in, prm->verbose, &sum->n_light_tags);
 
-    T_ALLOC_(tr.xc, (size_t)tr.N * dim);
+    T_ALLOC_(tr.xc, (size_t)tr.N * tr.dp);
+    T_ALLOC_(tr.gtp, (size_t)in->n_shots * tr.dp);
+    T_ALLOC_(tr.bins_p, nb * tr.dp);
     T_ALLOC_(tr.V, (size_t)tr.N * Pp);
     T_ALLOC_(tr.bin, tr.N);
     T_ALLOC_(tr.tb, tr.nt);
@@ -905,6 +963,8 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         T_ALLOC_(tr.tb[t].ps, Pp);
         T_ALLOC_(tr.tb[t].acc, dim * Pp);
         T_ALLOC_(tr.tb[t].vf, Pp);
+        T_ALLOC_(tr.tb[t].dxf, nb * tr.dp);
+        T_ALLOC_(tr.tb[t].v16, nb * Pp);
     }
     T_ALLOC_(tr.mean, Pp);
     T_ALLOC_(tr.C, dim * Pp);
@@ -914,7 +974,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     T_ALLOC_(tr.ch_min, nch * (size_t)tr.F);
     T_ALLOC_(tr.ch_max, nch * (size_t)tr.F);
     T_ALLOC_(tr.ch_cnt, nch * nb);
-    T_ALLOC_(tr.ch_dx, nch * nb * dim);
+    T_ALLOC_(tr.ch_dx, nch * nb * tr.dp);
     T_ALLOC_(tr.ch_vs, nch * nb * Pp);
     T_ALLOC_(tr.ch_err, nch * 3);
     T_ALLOC_(tr.gt_uv, (size_t)in->n_shots * tr.L * 2);
@@ -923,7 +983,9 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     T_ALLOC_(pargs, tr.nt);
 
     for (int j = 0; j < tr.N; j++)
-        fmt__train_set_init_x(&ts, in->setup_x, tr.ne, j, tr.xc + (size_t)j * dim);
+        fmt__train_set_init_x(&ts, in->setup_x, tr.ne, j, tr.xc + (size_t)j * tr.dp);
+    for (int i = 0; i < in->n_shots; i++)
+        memcpy(tr.gtp + (size_t)i * tr.dp, in->setup_x + (size_t)i * dim, dim * sizeof(float));
     for (int i = 0; i < in->n_shots; i++)
         project_landmarks(out, in->setup_x + (size_t)i * dim, tr.tb[0].work,
                           tr.gt_uv + (size_t)i * tr.L * 2);
@@ -964,6 +1026,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 last_print = now;
             }
         }
+        pool_run(&pl, job_normalize, &tr, tr.n_chunks);
         measure_error(&tr, &pl, &sum->err_px[t + 1], &sum->err_dx[t + 1]);
         if (prm->verbose)
             fprintf(stderr, "fmtrain: stage %d/%d done: error %.3f px, |dx'| %.4f, %.1f s\n",
@@ -990,9 +1053,13 @@ done:
         free(b->ps);
         free(b->acc);
         free(b->vf);
+        free(b->dxf);
+        free(b->v16);
     }
     free(tr.tb);
     free(tr.xc);
+    free(tr.gtp);
+    free(tr.bins_p);
     free(tr.V);
     free(tr.bin);
     free(tr.mean);

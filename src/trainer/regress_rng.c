@@ -64,5 +64,4 @@ void fmt__apply_delta(float *x, const float *d, int n_expr)
         x[j] += d[j];
     for (int j = 0; j < n_expr; j++)
         x[j] = x[j] < 0.0f ? 0.0f : (x[j] > 1.0f ? 1.0f : x[j]);
-    fm__quat_normalize(x + n_expr);
 }

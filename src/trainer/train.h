@@ -98,9 +98,10 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *p, fmt_mo
                     fmt_train_summary *sum, char *err, size_t err_size);
 
 /*
- * The appearance vector of Eq. 6 exactly as training builds it: blend the
- * landmarks with x's coefficients (fm__blend_points), p = R (s_k + d) + T,
- * project (fm__project; a point behind the camera gets NaN coordinates),
+ * The appearance vector of Eq. 6 exactly as training builds it (and as the
+ * runtime's project_points does): blend the landmarks with x's coefficients
+ * (fm__blend_points), p = R (s_k + d) + T with R = fm__quat_to_mat(q),
+ * u = cx + X * (f / -Z), v = cy - Y * (f / -Z) (u = v = -1e9 when Z >= -1e-6),
  * fm__to_fixed, fm__sample_bilinear_c, then fm__hist_normalize_c when
  * m->hist_norm. work: n_landmarks * 3 floats; xy: 2 * n_points int32;
  * raw, out: n_points bytes (raw unused if !hist_norm, may be NULL then).
@@ -111,8 +112,8 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
 /*
  * The float reference cascade (the inner loop of Algorithm 2 for one initial
  * guess): x (n_expr + 7, updated in place) passes every stage and fern of m
- * with float bin outputs; coefficients are clamped to [0, 1] and the
- * quaternion renormalized after every fern, as in training. Returns FM_OK,
+ * with float bin outputs; coefficients are clamped to [0, 1] after every
+ * fern and the quaternion renormalized after every stage, as in training. Returns FM_OK,
  * FM_E_ARG or FM_E_NOMEM.
  */
 fm_status fmt_regress_apply(const fmt_model *m, const fm_image *img, float *x);
@@ -152,9 +153,25 @@ void fmt__train_set_free(fmt__train_set *s);
 void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,
                            float *x);
 
-/* x += d, then clamp the coefficients to [0, 1] and renormalize the
- * quaternion (fm__quat_normalize): the update of training and of the
- * reference cascade alike. */
+/* x += d, then clamp the coefficients to [0, 1]: the per-fern update of
+ * training and of the reference cascade alike (and of the runtime). The
+ * quaternion is renormalized (fm__quat_normalize) at the end of each stage. */
 void fmt__apply_delta(float *x, const float *d, int n_expr);
+
+/* Blob faces (regress_blob.c): synthetic test images with exact ground
+ * truth, for the trainer's tests and benchmark. */
+typedef struct fmt__blob_face {
+    int n_landmarks, n_expr;
+    float *b0;     /* n_landmarks * 3 */
+    float *deltas; /* n_expr * n_landmarks * 3 */
+    float *amp;    /* n_landmarks dot intensities */
+} fmt__blob_face;
+/* A deterministic blob face for the seed. FM_OK, FM_E_ARG or FM_E_NOMEM. */
+fm_status fmt__blob_face_make(fmt__blob_face *f, int n_landmarks, int n_expr, uint32_t seed);
+void fmt__blob_face_free(fmt__blob_face *f);
+/* The w x h gray image (stride w) of the face at motion x; the intensities
+ * are mapped by gain * v + offset (a lighting change). */
+void fmt__blob_render(const fmt__blob_face *f, const float *x, float focal, int w, int h,
+                      float gain, float offset, uint8_t *img);
 
 #endif /* FM_TRAINER_TRAIN_H */

@@ -1,0 +1,146 @@
+/* bench_train: the regressor trainer at the paper's parameters (T=7, P=300,
+ * K=200, F=5, beta=150, augmentation 27/32/10) on 60 synthetic 640x480 "blob
+ * face" setup images (68 landmarks, 46 expressions, 3 lightings), 2 threads.
+ * Targets: < 60 s wall, < 2 GB peak memory, model < 3 MB.
+ * Usage: bench_train [threads] [n_shots] */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm.h"
+#include "geometry.h"
+#include "model.h"
+#include "train.h"
+
+#define W 640
+#define H 480
+#define NL 68
+#define NE 46
+#define FOCAL 620.0f
+
+static uint32_t rng_state = 99;
+
+static float frand(float lo, float hi)
+{
+    rng_state = rng_state * 1664525u + 1013904223u;
+    return lo + (hi - lo) * (float)((rng_state >> 8) & 0xffff) / 65535.0f;
+}
+
+static void cpu_model(char *buf, size_t n)
+{
+    snprintf(buf, n, "unknown");
+    FILE *f = fopen("/proc/cpuinfo", "r");
+    if (!f)
+        return;
+    char line[512];
+    while (fgets(line, sizeof line, f))
+        if (strncmp(line, "model name", 10) == 0) {
+            char *c = strchr(line, ':');
+            if (c) {
+                snprintf(buf, n, "%s", c + 2);
+                buf[strcspn(buf, "\n")] = 0;
+            }
+            break;
+        }
+    fclose(f);
+}
+
+static void progress(void *user, int stage, int n_stages, int fern, int n_ferns, double el,
+                     double eta)
+{
+    (void)user;
+    if (fern == n_ferns || fern % 50 == 0)
+        fprintf(stderr, "  stage %d/%d fern %d/%d  elapsed %.1f s  ETA %.1f s\n", stage + 1,
+                n_stages, fern, n_ferns, el, eta);
+}
+
+int main(int argc, char **argv)
+{
+    const int threads = argc > 1 ? atoi(argv[1]) : 2;
+    const int ns = argc > 2 ? atoi(argv[2]) : 60;
+    if (threads < 1 || ns < 2) {
+        fprintf(stderr, "usage: bench_train [threads >= 1] [n_shots >= 2]\n");
+        return 2;
+    }
+    char cpu[256];
+    cpu_model(cpu, sizeof cpu);
+    printf("bench_train: CPU %s, %d thread(s)\n", cpu, threads);
+    printf("bench_train: %d blob-face setup images %dx%d, %d landmarks, %d expressions, 3 lightings\n",
+           ns, W, H, NL, NE);
+
+    fmt__blob_face face;
+    if (fmt__blob_face_make(&face, NL, NE, 7) != FM_OK)
+        return 1;
+    const int dim = fmt_dim(NE);
+    uint8_t *pix = malloc((size_t)ns * W * H);
+    fm_image *img = malloc((size_t)ns * sizeof *img);
+    float *x = calloc((size_t)ns * dim, sizeof *x);
+    int *light = malloc((size_t)ns * sizeof *light);
+    if (!pix || !img || !x || !light)
+        return 1;
+    for (int i = 0; i < ns; i++) {
+        float *xi = x + (size_t)i * dim;
+        /* A setup sequence: each shot shows a few expressions. */
+        for (int k = 0; k < 3; k++)
+            xi[(i * 7 + k * 13) % NE] = frand(0.3f, 1.0f);
+        float axis[3] = {frand(-1, 1), frand(-1, 1), frand(-0.3f, 0.3f)};
+        fm__quat_from_axis_angle(axis, frand(0, 25) * 3.14159265f / 180.0f, xi + NE);
+        fm__quat_normalize(xi + NE);
+        xi[NE + 4] = frand(-3, 3);
+        xi[NE + 5] = frand(-3, 3);
+        xi[NE + 6] = frand(-65, -55);
+        light[i] = i % 3;
+        const float gain[3] = {1.0f, 0.6f, 1.3f}, off[3] = {0, 10, -30};
+        fmt__blob_render(&face, xi, FOCAL, W, H, gain[i % 3], off[i % 3], pix + (size_t)i * W * H);
+        img[i] = (fm_image){pix + (size_t)i * W * H, W, H, W, 1};
+    }
+    fmt_train_input in = {0};
+    in.n_shots = ns;
+    in.images = img;
+    in.setup_x = x;
+    in.lighting = light;
+    in.n_expr = NE;
+    in.n_landmarks = NL;
+    in.b0 = face.b0;
+    in.deltas = face.deltas;
+    in.focal = FOCAL;
+    in.image_w = W;
+    in.image_h = H;
+    fmt_train_params p;
+    fmt_train_params_default(&p);
+    p.threads = threads;
+    p.progress = progress;
+    fmt_model m;
+    fmt_model_init(&m);
+    fmt_train_summary sum;
+    char err[256];
+    fm_status st = fmt_train(&in, &p, &m, &sum, err, sizeof err);
+    if (st != FM_OK) {
+        fprintf(stderr, "bench_train: %s\n", err);
+        return 1;
+    }
+    printf("bench_train: %d samples, training %.1f s wall (target < 60 s), peak memory %.0f MB "
+           "(target < 2048 MB)\n",
+           sum.n_samples, sum.seconds, (double)sum.peak_rss_kb / 1024.0);
+    printf("bench_train: training error per stage (mean landmark px):");
+    for (int t = 0; t <= sum.n_stages; t++)
+        printf(" %.2f", (double)sum.err_px[t]);
+    printf("\nbench_train: scaled |dx'| per stage:");
+    for (int t = 0; t <= sum.n_stages; t++)
+        printf(" %.3f", (double)sum.err_dx[t]);
+    printf("\n");
+    uint8_t *blob = NULL;
+    size_t size = 0;
+    if (fmt_model_serialize(&m, &blob, &size) == FM_OK)
+        printf("bench_train: model.bin %.2f MB (target < 3 MB)\n", (double)size / (1024.0 * 1024.0));
+    else
+        printf("bench_train: model serialization failed\n");
+    free(blob);
+    fmt_model_free(&m);
+    fmt__blob_face_free(&face);
+    free(pix);
+    free(img);
+    free(x);
+    free(light);
+    return 0;
+}
