@@ -22,7 +22,7 @@ START_TEST(test_dispatch_names)
     fm__kernels_init(&k, 1);
     ck_assert_str_eq(k.sample_name, "c");
     ck_assert_str_eq(k.accumulate_name, "c");
-    ck_assert_ptr_eq((void *)k.sample, (void *)fm__sample_bilinear_c);
+    ck_assert(k.sample == fm__sample_bilinear_c);
     fm__kernels_init(&k, 0);
 #if defined(FM_NO_SIMD)
     ck_assert_str_eq(k.sample_name, "c");
@@ -119,6 +119,29 @@ START_TEST(test_hist_equal)
 }
 END_TEST
 
+START_TEST(test_float_kernels_equal)
+{
+    fm__kernels k;
+    fm__kernels_init(&k, 0);
+    float a[256] __attribute__((aligned(16))), b[256] __attribute__((aligned(16)));
+    float o1[256] __attribute__((aligned(16))), o2[256] __attribute__((aligned(16)));
+    for (int trial = 0; trial < 300; trial++) {
+        int n = 4 * (int)(rnd() % 64);
+        for (int i = 0; i < n; i++) {
+            a[i] = ((float)rnd() / 16777216.0f - 0.5f) * 100.0f;
+            b[i] = ((float)rnd() / 16777216.0f - 0.5f) * 100.0f;
+            o1[i] = o2[i] = ((float)rnd() / 16777216.0f - 0.5f) * 10.0f;
+        }
+        float c = ((float)rnd() / 16777216.0f - 0.5f) * 3.0f;
+        fm__axpy_c(o1, a, c, n);
+        k.axpy(o2, a, c, n);
+        ck_assert_mem_eq(o1, o2, (size_t)n * sizeof(float));
+        float d1 = fm__sqdist_c(a, b, n), d2 = k.sqdist(a, b, n);
+        ck_assert_mem_eq(&d1, &d2, sizeof d1);
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -127,6 +150,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_sample_equal);
     tcase_add_test(tc, test_accumulate_equal);
     tcase_add_test(tc, test_hist_equal);
+    tcase_add_test(tc, test_float_kernels_equal);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -4,8 +4,6 @@
  * so training and run-time features are bit-identical; SIMD kernels in
  * kernels/ must reproduce them byte for byte.
  */
-#include <math.h>
-
 #include "sample.h"
 
 #define FM_FIX_ONE (1 << FM_SAMPLE_FRAC_BITS)
@@ -14,15 +12,7 @@
 
 int32_t fm__to_fixed(float v)
 {
-    if (v != v)
-        return -FM_FIX_LIMIT;
-    /* Round half up: floor(v * 256 + 0.5), exact in double. */
-    double t = floor((double)v * (double)FM_FIX_ONE + 0.5);
-    if (t >= (double)FM_FIX_LIMIT)
-        return FM_FIX_LIMIT;
-    if (t <= -(double)FM_FIX_LIMIT)
-        return -FM_FIX_LIMIT;
-    return (int32_t)t;
+    return fm__to_fixed_inline(v);
 }
 
 /*

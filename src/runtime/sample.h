@@ -21,6 +21,25 @@
  * saturated to +-(1 << 30). NaN maps to the most negative value (off-image). */
 int32_t fm__to_fixed(float v);
 
+/* The same, inline for the tracker's projection loop (identical results). */
+static inline int32_t fm__to_fixed_inline(float v)
+{
+    if (v != v)
+        return -(1 << 30);
+    /* floor(v * 256 + 0.5), round half up. v * 256 is exact in float; adding
+     * 0.5 is exact while |t| < 2^23, and beyond that t is already an integer. */
+    float t = v * (float)(1 << FM_SAMPLE_FRAC_BITS);
+    if (t >= 1073741824.0f)
+        return 1 << 30;
+    if (t <= -1073741824.0f)
+        return -(1 << 30);
+    if (t >= 8388608.0f || t <= -8388608.0f)
+        return (int32_t)t;
+    float h = t + 0.5f;
+    int32_t i = (int32_t)h; /* toward zero */
+    return (float)i > h ? i - 1 : i;
+}
+
 /* Bilinear samples of the luma plane at n points (xy: 2n fixed-point
  * coordinates, x then y); points outside the image are clamped to the border
  * pixel. out: n bytes. Requires fm_image_check(img) == FM_OK. */

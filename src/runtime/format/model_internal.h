@@ -36,11 +36,16 @@ struct fm_model {
     const float *b0;           /* n_landmarks * 3 */
     const float *deltas;       /* n_expr blocks of n_landmarks * 3 */
     const float *setup_x;      /* n_setup * dim, quaternions normalized */
-    const float *setup_rc;     /* n_setup * n_landmarks * 3: RC(x_s) (Eq. 8) */
+    int nl3_pad;               /* 3 * n_landmarks rounded up to 4 */
+    const float *b0_pad;       /* b0 padded to nl3_pad (zeros), 16-byte aligned */
+    const float *deltas_pad;   /* n_expr blocks of nl3_pad, likewise */
+    const float *setup_rc;     /* n_setup rows of nl3_pad: RC(x_s) (Eq. 8), padding 0 */
     const uint16_t *init_pairs;/* n_init * 2: expression source, rotation source (< n_setup) */
     int n_search;              /* landmarks in the search subset */
     int search_lm[FM__SEARCH_LANDMARKS];
-    const float *init_rc;      /* n_init * n_search * 3: RC of each initial shape, subset */
+    int search_stride;         /* n_search * 3 rounded up to 4 */
+    const float *init_rc;      /* n_init rows of search_stride: RC of each initial shape on
+                                  the subset, padding 0 */
     const fm__stage *stages;   /* n_stages */
 };
 

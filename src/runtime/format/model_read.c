@@ -272,24 +272,39 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
     /* Precomputed shapes for Algorithm 2: RC(x_s) of every setup shot over all
      * landmarks, and RC of every initial shape over the search subset. */
     int n_search = nl < FM__SEARCH_LANDMARKS ? nl : FM__SEARCH_LANDMARKS;
-    float *setup_rc = arena_take(&a, (size_t)n_setup * nl3 * sizeof(float));
-    float *init_rc = arena_take(&a, (size_t)n_init * (size_t)n_search * 3 * sizeof(float));
+    const size_t nl3p = (nl3 + 3u) & ~(size_t)3u;
+    const size_t sstride = ((size_t)n_search * 3u + 3u) & ~(size_t)3u;
+    float *b0_pad = arena_take(&a, nl3p * sizeof(float));
+    float *deltas_pad = arena_take(&a, nl3p * (size_t)n_expr * sizeof(float));
+    float *setup_rc = arena_take(&a, (size_t)n_setup * nl3p * sizeof(float));
+    float *init_rc = arena_take(&a, (size_t)n_init * sstride * sizeof(float));
     if (m) {
+        memset(b0_pad, 0, nl3p * sizeof(float));
+        memcpy(b0_pad, b0, nl3 * sizeof(float));
+        memset(deltas_pad, 0, nl3p * (size_t)n_expr * sizeof(float));
+        for (int e = 0; e < n_expr; e++)
+            memcpy(deltas_pad + (size_t)e * nl3p, deltas + (size_t)e * nl3, nl3 * sizeof(float));
+        memset(setup_rc, 0, (size_t)n_setup * nl3p * sizeof(float));
         for (int s = 0; s < n_setup; s++) {
             const float *x = setup_x + (size_t)s * (size_t)dim;
-            fm__reconstruct_rotated(b0, deltas, n_expr, nl, x, x + n_expr, setup_rc + (size_t)s * nl3);
+            fm__reconstruct_rotated(b0, deltas, n_expr, nl, x, x + n_expr, setup_rc + (size_t)s * nl3p);
         }
         for (int i = 0; i < n_search; i++)
             m->search_lm[i] = i * nl / n_search;
+        memset(init_rc, 0, (size_t)n_init * sstride * sizeof(float));
         for (int i = 0; i < n_init; i++) {
             const float *xe = setup_x + (size_t)pairs[2 * i] * (size_t)dim;
             const float *xr = setup_x + (size_t)pairs[2 * i + 1] * (size_t)dim;
             for (int j = 0; j < n_search; j++) {
                 float pt[3];
                 blend_one(b0, deltas, n_expr, nl, m->search_lm[j], xe, pt);
-                fm__quat_rotate(xr + n_expr, pt, init_rc + ((size_t)i * (size_t)n_search + (size_t)j) * 3);
+                fm__quat_rotate(xr + n_expr, pt, init_rc + (size_t)i * sstride + (size_t)j * 3);
             }
         }
+        m->nl3_pad = (int)nl3p;
+        m->b0_pad = b0_pad;
+        m->deltas_pad = deltas_pad;
+        m->search_stride = (int)sstride;
         m->n_expr = n_expr;
         m->dim = dim;
         m->dim_pad = dim_pad;

@@ -21,12 +21,22 @@ typedef void (*fm__accumulate_fn)(int32_t *acc, const int16_t *row, int dim_pad,
                                   const int32_t *lo, const int32_t *hi);
 typedef void (*fm__sample_fn)(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 typedef void (*fm__hist_fn)(const uint8_t *in, int n, uint8_t *out);
+/* out[i] += c * d[i] for i < n (n a multiple of 4, both 16-byte aligned):
+ * a multiply then an add per element, never fused, so every variant gives
+ * the same floats. */
+typedef void (*fm__axpy_fn)(float *out, const float *d, float c, int n);
+/* Squared distance of a and b (n a multiple of 4, 16-byte aligned) summed in
+ * four lanes: lane j sums elements j, j + 4, ...; the result is
+ * (lane0 + lane1) + (lane2 + lane3). The order is part of the spec. */
+typedef float (*fm__sqdist_fn)(const float *a, const float *b, int n);
 
 typedef struct fm__kernels {
     fm__sample_fn sample;
     fm__hist_fn hist;
     fm__accumulate_fn accumulate;
-    const char *sample_name, *hist_name, *accumulate_name;
+    fm__axpy_fn axpy;
+    fm__sqdist_fn sqdist;
+    const char *sample_name, *hist_name, *accumulate_name, *axpy_name, *sqdist_name;
 } fm__kernels;
 
 /* Fill k: scalar defaults, then the best variants this CPU runs unless
@@ -35,6 +45,8 @@ void fm__kernels_init(fm__kernels *k, int force_scalar);
 
 void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                       const int32_t *lo, const int32_t *hi);
+void fm__axpy_c(float *out, const float *d, float c, int n);
+float fm__sqdist_c(const float *a, const float *b, int n);
 
 /* The gather of the SIMD samplers (the part SIMD cannot do): the four
  * neighbours and the fractions of 8 points, exactly as the scalar spec
@@ -66,6 +78,10 @@ static inline void fm__gather8(const fm_image *img, const int32_t *xy, uint16_t 
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi);
+void fm__axpy_sse2(float *out, const float *d, float c, int n);
+float fm__sqdist_sse2(const float *a, const float *b, int n);
+void fm__axpy_neon(float *out, const float *d, float c, int n);
+float fm__sqdist_neon(const float *a, const float *b, int n);
 void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi);

@@ -13,6 +13,26 @@ void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp
     }
 }
 
+void fm__axpy_c(float *out, const float *d, float c, int n)
+{
+    for (int i = 0; i < n; i++) {
+        float p = c * d[i];
+        out[i] += p;
+    }
+}
+
+float fm__sqdist_c(const float *a, const float *b, int n)
+{
+    float s[4] = {0, 0, 0, 0};
+    for (int i = 0; i < n; i += 4)
+        for (int j = 0; j < 4; j++) {
+            float e = a[i + j] - b[i + j];
+            float e2 = e * e;
+            s[j] += e2;
+        }
+    return (s[0] + s[1]) + (s[2] + s[3]);
+}
+
 #if !defined(FM_NO_SIMD) && (defined(__x86_64__) || defined(__i386__))
 #define FM_HAVE_X86 1
 #if defined(__GNUC__)
@@ -46,6 +66,10 @@ void fm__kernels_init(fm__kernels *k, int force_scalar)
     k->sample_name = "c";
     k->hist_name = "c";
     k->accumulate_name = "c";
+    k->axpy = fm__axpy_c;
+    k->axpy_name = "c";
+    k->sqdist = fm__sqdist_c;
+    k->sqdist_name = "c";
     if (force_scalar)
         return;
 #if defined(FM_HAVE_X86)
@@ -54,11 +78,19 @@ void fm__kernels_init(fm__kernels *k, int force_scalar)
         k->sample_name = "sse2";
         k->accumulate = fm__accumulate_sse2;
         k->accumulate_name = "sse2";
+        k->axpy = fm__axpy_sse2;
+        k->axpy_name = "sse2";
+        k->sqdist = fm__sqdist_sse2;
+        k->sqdist_name = "sse2";
     }
 #elif defined(FM_HAVE_NEON)
     k->sample = fm__sample_bilinear_neon;
     k->sample_name = "neon";
     k->accumulate = fm__accumulate_neon;
     k->accumulate_name = "neon";
+    k->axpy = fm__axpy_neon;
+    k->axpy_name = "neon";
+    k->sqdist = fm__sqdist_neon;
+    k->sqdist_name = "neon";
 #endif
 }

@@ -25,11 +25,17 @@
 
 #define FM__DIM_MAX (FM_MAX_EXPR + 8)
 
+#if defined(__GNUC__)
+#define FM_PREFETCH(p) __builtin_prefetch((const void *)(p))
+#else
+#define FM_PREFETCH(p) ((void)(p))
+#endif
+
 struct fm_tracker {
     const fm_model *m;
     fm_tracker_config cfg;
     fm__kernels k;
-    char kernel_names[96];
+    char kernel_names[128];
     fm_track_state state;
     unsigned long frame;
     float x[FM__DIM_MAX];          /* the previous frame's motion x' */
@@ -37,7 +43,8 @@ struct fm_tracker {
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
     uint8_t *v, *vn;               /* max_points samples, normalized samples */
-    float lm3[FM_MAX_LANDMARKS * 3];
+    const int16_t **rows;          /* max_ferns: the bin row each fern selects */
+    float lm3[FM_MAX_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     float facc[FM__DIM_MAX];
 };
@@ -73,6 +80,7 @@ static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
     n += align16((size_t)c->n_init * (size_t)m->dim_pad * sizeof(float));
     n += align16((size_t)m->max_points * 2 * sizeof(int32_t));
     n += 2 * align16((size_t)m->max_points);
+    n += align16((size_t)m->max_ferns * sizeof(const int16_t *));
     return n + 16;
 }
 
@@ -124,13 +132,16 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     t->v = p;
     p += align16((size_t)m->max_points);
     t->vn = p;
+    p += align16((size_t)m->max_points);
+    t->rows = (const int16_t **)(void *)p;
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[6] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
-                            " accumulate=", t->k.accumulate_name};
+    const char *parts[10] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
+                             " accumulate=", t->k.accumulate_name, " axpy=", t->k.axpy_name,
+                             " sqdist=", t->k.sqdist_name};
     size_t len = 0;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < 10; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -164,6 +175,17 @@ fm_status fm_reset(fm_tracker *t)
 static void frame_camera(const fm_model *m, int width, int height, fm__camera *cam)
 {
     fm__camera_init(cam, m->focal * (float)width / (float)m->image_w, width, height);
+}
+
+/* Eq. 5: the landmarks at the rest pose for the coefficients of x, into out
+ * (nl3_pad floats, 16-byte aligned); the same floats as fm__blend_points. */
+static void blend(const fm_tracker *t, const float *x, float *out)
+{
+    const fm_model *m = t->m;
+    memcpy(out, m->b0_pad, (size_t)m->nl3_pad * sizeof(float));
+    for (int e = 0; e < m->n_expr; e++)
+        if (x[e] != 0.0f)
+            t->k.axpy(out, m->deltas_pad + (size_t)e * (size_t)m->nl3_pad, x[e], m->nl3_pad);
 }
 
 /* Landmarks of x (dim layout) projected into xy (2 * nl); returns the number
@@ -211,27 +233,26 @@ fm_status fm_model_project(const fm_model *m, const fm_motion *mo, int width, in
 
 /* ---- Algorithm 2 ------------------------------------------------------- */
 
-static float sqdist(const float *a, const float *b, int n)
-{
-    float s = 0;
-    for (int i = 0; i < n; i++) {
-        float d = a[i] - b[i];
-        s += d * d;
-    }
-    return s;
-}
-
 /* The L initial vectors x_l for the previous motion x (Algorithm 2, lines 1-8). */
 static void initial_vectors(fm_tracker *t, const float *x, int L)
 {
     const fm_model *m = t->m;
     const int ne = m->n_expr, nl = m->n_landmarks, dim = m->dim;
     float *S = t->lm3;
-    fm__reconstruct_rotated(m->b0, m->deltas, ne, nl, x, x + ne, S);
+    /* S' = RC(x'), padded with zeros like the setup shapes */
+    blend(t, x, S);
+    float R[9];
+    fm__quat_to_mat(x + ne, R);
+    for (int k = 0; k < nl; k++) {
+        float *p = S + 3 * k, p0 = p[0], p1 = p[1], p2 = p[2];
+        p[0] = R[0] * p0 + R[1] * p1 + R[2] * p2;
+        p[1] = R[3] * p0 + R[4] * p1 + R[5] * p2;
+        p[2] = R[6] * p0 + R[7] * p1 + R[8] * p2;
+    }
     int s_best = 0;
     float d_best = INFINITY;
     for (int s = 0; s < m->n_setup; s++) {
-        float d = sqdist(S, m->setup_rc + (size_t)s * (size_t)nl * 3, nl * 3);
+        float d = t->k.sqdist(S, m->setup_rc + (size_t)s * (size_t)m->nl3_pad, m->nl3_pad);
         if (d < d_best) {
             d_best = d;
             s_best = s;
@@ -242,16 +263,17 @@ static void initial_vectors(fm_tracker *t, const float *x, int L)
     fm__quat_conj(x + ne, Rp_inv);
     fm__quat_mul(Rs, Rp_inv, Rb);
     /* R_b S' on the search subset */
-    float Sb[FM__SEARCH_LANDMARKS * 3];
+    float Sb[FM__SEARCH_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
+    memset(Sb, 0, sizeof Sb);
     for (int j = 0; j < m->n_search; j++)
         fm__quat_rotate(Rb, S + 3 * m->search_lm[j], Sb + 3 * j);
     /* the L nearest initial shapes, by insertion into a sorted list */
     int idx[FM_MAX_L];
     float dist[FM_MAX_L];
     int cnt = 0;
-    const int ns3 = m->n_search * 3;
+    const int ns3 = m->search_stride;
     for (int i = 0; i < m->n_init; i++) {
-        float d = sqdist(Sb, m->init_rc + (size_t)i * (size_t)ns3, ns3);
+        float d = t->k.sqdist(Sb, m->init_rc + (size_t)i * (size_t)ns3, ns3);
         if (cnt == L && !(d < dist[L - 1]))
             continue;
         int j = cnt < L ? cnt++ : L - 1;
@@ -286,7 +308,7 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
 {
     const fm_model *m = t->m;
     const int ne = m->n_expr;
-    fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, t->lm3);
+    blend(t, x, t->lm3);
     float R[9];
     fm__quat_to_mat(x + ne, R);
     const float *T = x + ne + 4;
@@ -303,8 +325,8 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
             u = cam->cx + X * inv;
             v = cam->cy - Y * inv;
         }
-        t->xy[2 * p] = fm__to_fixed(u);
-        t->xy[2 * p + 1] = fm__to_fixed(v);
+        t->xy[2 * p] = fm__to_fixed_inline(u);
+        t->xy[2 * p + 1] = fm__to_fixed_inline(v);
     }
 }
 
@@ -370,12 +392,19 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
             if (t->hi[d] < t->lo[d])
                 t->hi[d] = t->lo[d];
         }
+        /* The bin rows are a random walk through megabytes, and every bin
+         * index depends only on V: find all K rows first, prefetching each,
+         * so the misses overlap; then add them up. */
+        const int16_t **rows = t->rows;
         for (int k = 0; k < st->n_ferns; k++) {
             int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
                              st->thresh + (size_t)k * (size_t)depth, depth);
-            t->k.accumulate(acc, st->bins + (size_t)k * fern_len + (size_t)b * row_len, dim_pad,
-                            ne, t->lo, t->hi);
+            rows[k] = st->bins + (size_t)k * fern_len + (size_t)b * row_len;
+            FM_PREFETCH(rows[k]);
+            FM_PREFETCH(rows[k] + row_len - 1);
         }
+        for (int k = 0; k < st->n_ferns; k++)
+            t->k.accumulate(acc, rows[k], dim_pad, ne, t->lo, t->hi);
         for (int d = 0; d < dim; d++)
             xl[d] += (float)acc[d] * st->unit[d];
         for (int d = 0; d < ne; d++)

@@ -50,3 +50,22 @@ void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_cl
         acc[e] = v > hi[e] ? hi[e] : v;
     }
 }
+
+void fm__axpy_neon(float *out, const float *d, float c, int n)
+{
+    const float32x4_t vc = vdupq_n_f32(c);
+    for (int i = 0; i < n; i += 4) /* vmulq then vaddq: never fused */
+        vst1q_f32(out + i, vaddq_f32(vld1q_f32(out + i), vmulq_f32(vc, vld1q_f32(d + i))));
+}
+
+float fm__sqdist_neon(const float *a, const float *b, int n)
+{
+    float32x4_t s = vdupq_n_f32(0);
+    for (int i = 0; i < n; i += 4) {
+        float32x4_t e = vsubq_f32(vld1q_f32(a + i), vld1q_f32(b + i));
+        s = vaddq_f32(s, vmulq_f32(e, e));
+    }
+    float l[4];
+    vst1q_f32(l, s);
+    return (l[0] + l[1]) + (l[2] + l[3]);
+}

@@ -76,3 +76,22 @@ void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_cl
         acc[e] = v > hi[e] ? hi[e] : v;
     }
 }
+
+void fm__axpy_sse2(float *out, const float *d, float c, int n)
+{
+    const __m128 vc = _mm_set1_ps(c);
+    for (int i = 0; i < n; i += 4)
+        _mm_store_ps(out + i, _mm_add_ps(_mm_load_ps(out + i), _mm_mul_ps(vc, _mm_load_ps(d + i))));
+}
+
+float fm__sqdist_sse2(const float *a, const float *b, int n)
+{
+    __m128 s = _mm_setzero_ps();
+    for (int i = 0; i < n; i += 4) {
+        __m128 e = _mm_sub_ps(_mm_load_ps(a + i), _mm_load_ps(b + i));
+        s = _mm_add_ps(s, _mm_mul_ps(e, e));
+    }
+    float l[4];
+    _mm_storeu_ps(l, s);
+    return (l[0] + l[1]) + (l[2] + l[3]);
+}
