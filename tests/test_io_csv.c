@@ -8,27 +8,13 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "test_io_util.h"
 #include "geometry.h"
 #include "motion_csv.h"
 
-static char g_path[512];
-
 static const char *tmp_path(const char *name)
 {
-    const char *t = getenv("FM_TMP");
-    if (!t || !*t)
-        t = "/tmp";
-    mkdir(t, 0777);
-    snprintf(g_path, sizeof g_path, "%s/io_csv_%s", t, name);
-    return g_path;
-}
-
-static void write_text(const char *path, const char *text)
-{
-    FILE *f = fopen(path, "w");
-    ck_assert_ptr_nonnull(f);
-    fputs(text, f);
-    fclose(f);
+    return io_tmp_path("io_csv_", name);
 }
 
 START_TEST(test_ypr_convention)
@@ -200,7 +186,7 @@ static void expect_csv_error(const char *text, const char *where, const char *wh
 {
     char err[512], want[600];
     const char *p = tmp_path("bad.csv");
-    write_text(p, text);
+    io_write_text(p, text);
     fmio_csv_table t;
     ck_assert_int_eq(fmio_csv_read(p, &t, err, sizeof err), FM_E_PARSE);
     ck_assert_int_eq(t.n_rows, 0);
@@ -224,7 +210,7 @@ START_TEST(test_csv_malformed)
     ck_assert_int_eq(fmio_csv_read("/nonexistent.csv", &t, err, sizeof err), FM_E_IO);
     /* CRLF and blank lines are fine */
     const char *p = tmp_path("crlf.csv");
-    write_text(p, "frame,tx\r\n0,1.5\r\n\r\n1,2.5\r\n");
+    io_write_text(p, "frame,tx\r\n0,1.5\r\n\r\n1,2.5\r\n");
     ck_assert_int_eq(fmio_csv_read(p, &t, err, sizeof err), FM_OK);
     ck_assert_int_eq(t.n_rows, 2);
     ck_assert(fmio_csv_get(&t, 1, 1) == 2.5);

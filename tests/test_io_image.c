@@ -7,18 +7,12 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "test_io_util.h"
 #include "image.h"
-
-static char g_path[512];
 
 static const char *tmp_path(const char *name)
 {
-    const char *t = getenv("FM_TMP");
-    if (!t || !*t)
-        t = "/tmp";
-    mkdir(t, 0777);
-    snprintf(g_path, sizeof g_path, "%s/io_image_%s", t, name);
-    return g_path;
+    return io_tmp_path("io_image_", name);
 }
 
 /* A smooth gradient with a bright square: compresses well, and JPEG keeps it
@@ -58,14 +52,6 @@ static double mean_abs_diff(const fmio_image *a, const fmio_image *b)
     for (size_t i = 0; i < n; i++)
         s += abs((int)a->data[i] - (int)b->data[i]);
     return s / (double)n;
-}
-
-static void write_bytes(const char *path, const void *buf, size_t n)
-{
-    FILE *f = fopen(path, "wb");
-    ck_assert_ptr_nonnull(f);
-    ck_assert_uint_eq(fwrite(buf, 1, n, f), n);
-    fclose(f);
 }
 
 static uint8_t *read_bytes(const char *path, size_t *n)
@@ -162,7 +148,7 @@ START_TEST(test_jpeg_round_trip)
     uint8_t *buf;
     size_t len;
     ck_assert_int_eq(fmio_jpeg_encode(&a, 95, &buf, &len, err, sizeof err), FM_OK);
-    write_bytes(p, buf, len);
+    io_write_bytes(p, buf, len);
     free(buf);
     ck_assert_int_eq(fmio_image_load(p, FMIO_NATIVE, &b, err, sizeof err), FM_OK);
     ck_assert_int_eq(b.channels, 3);
@@ -242,10 +228,10 @@ START_TEST(test_truncated_files)
         /* cut at half, and at a quarter */
         char cut[600];
         snprintf(cut, sizeof cut, "%s.half", full);
-        write_bytes(cut, bytes, n / 2);
+        io_write_bytes(cut, bytes, n / 2);
         expect_bad(cut, FM_E_PARSE);
         snprintf(cut, sizeof cut, "%s.quarter", full);
-        write_bytes(cut, bytes, n / 4);
+        io_write_bytes(cut, bytes, n / 4);
         expect_bad(cut, FM_E_PARSE);
         free(bytes);
     }
@@ -263,17 +249,17 @@ START_TEST(test_bad_files)
     ck_assert_ptr_nonnull(strstr(err, p));
     /* Unknown magic, whatever the extension says. */
     p = tmp_path("text.png");
-    write_bytes(p, "hello world", 11);
+    io_write_bytes(p, "hello world", 11);
     expect_bad(p, FM_E_UNSUPPORTED);
     /* PGM with maxval 65535 and one with an absurd size. */
     p = tmp_path("deep.pgm");
-    write_bytes(p, "P5 2 2 65535\n12345678", 21);
+    io_write_bytes(p, "P5 2 2 65535\n12345678", 21);
     expect_bad(p, FM_E_UNSUPPORTED);
     p = tmp_path("huge.pgm");
-    write_bytes(p, "P5 100000 100000 255\n\0", 22);
+    io_write_bytes(p, "P5 100000 100000 255\n\0", 22);
     expect_bad(p, FM_E_PARSE);
     p = tmp_path("empty.jpg");
-    write_bytes(p, "", 0);
+    io_write_bytes(p, "", 0);
     expect_bad(p, FM_E_PARSE);
     /* Committed fixtures. */
     expect_bad("fixtures/io/bad/truncated.png", FM_E_PARSE);

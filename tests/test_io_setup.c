@@ -8,27 +8,13 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "test_io_util.h"
 #include "pts.h"
 #include "setup.h"
 
-static char g_path[512];
-
 static const char *tmp_path(const char *name)
 {
-    const char *t = getenv("FM_TMP");
-    if (!t || !*t)
-        t = "/tmp";
-    mkdir(t, 0777);
-    snprintf(g_path, sizeof g_path, "%s/io_setup_%s", t, name);
-    return g_path;
-}
-
-static void write_text(const char *path, const char *text)
-{
-    FILE *f = fopen(path, "w");
-    ck_assert_ptr_nonnull(f);
-    fputs(text, f);
-    fclose(f);
+    return io_tmp_path("io_setup_", name);
 }
 
 /* err must contain every one of the needles. */
@@ -54,7 +40,7 @@ START_TEST(test_pts_round_trip)
                       (double)xy[i]);
     free(got);
     /* Any count when expected_n is 0; CRLF line ends and spaces are fine. */
-    write_text(p, "version: 1\r\nn_points:  2\r\n{\r\n 1 2 \r\n3\t4\r\n}\r\n\r\n");
+    io_write_text(p, "version: 1\r\nn_points:  2\r\n{\r\n 1 2 \r\n3\t4\r\n}\r\n\r\n");
     ck_assert_int_eq(fmio_pts_read(p, 0, &got, &n, err, sizeof err), FM_OK);
     ck_assert_int_eq(n, 2);
     ck_assert(got[3] == 4.0f);
@@ -66,7 +52,7 @@ static void expect_pts_error(const char *text, int expected, const char *line_ta
 {
     char err[512], want[600];
     const char *p = tmp_path("bad.pts");
-    write_text(p, text);
+    io_write_text(p, text);
     float *got = (float *)1;
     int n = 7;
     ck_assert_int_eq(fmio_pts_read(p, expected, &got, &n, err, sizeof err), FM_E_PARSE);
@@ -250,15 +236,15 @@ static const char *make_dir(const char *name, const char *ini, const char *manif
     mkdir(dir, 0777);
     char p[700];
     snprintf(p, sizeof p, "%s/setup.ini", dir);
-    write_text(p, ini);
+    io_write_text(p, ini);
     snprintf(p, sizeof p, "%s/manifest.tsv", dir);
-    write_text(p, manifest);
+    io_write_text(p, manifest);
     const char *files[] = {"a.pgm", "b.pgm"};
     for (int i = 0; i < 2; i++) {
         snprintf(p, sizeof p, "%s/%s", dir, files[i]);
-        write_text(p, "P5 1 1 255\nx");
+        io_write_text(p, "P5 1 1 255\nx");
         snprintf(p, sizeof p, "%s/%c.pts", dir, 'a' + i);
-        write_text(p, "version: 1\nn_points: 1\n{\n0 0\n}\n");
+        io_write_text(p, "version: 1\nn_points: 1\n{\n0 0\n}\n");
     }
     return dir;
 }

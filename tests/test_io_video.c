@@ -9,26 +9,12 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "test_io_util.h"
 #include "video.h"
-
-static char g_path[512];
 
 static const char *tmp_path(const char *name)
 {
-    const char *t = getenv("FM_TMP");
-    if (!t || !*t)
-        t = "/tmp";
-    mkdir(t, 0777);
-    snprintf(g_path, sizeof g_path, "%s/io_video_%s", t, name);
-    return g_path;
-}
-
-static void write_bytes(const char *path, const void *buf, size_t n)
-{
-    FILE *f = fopen(path, "wb");
-    ck_assert_ptr_nonnull(f);
-    ck_assert_uint_eq(fwrite(buf, 1, n, f), n);
-    fclose(f);
+    return io_tmp_path("io_video_", name);
 }
 
 /* Frame k of a test sequence: a pattern that differs per frame. Colour
@@ -174,7 +160,7 @@ START_TEST(test_y4m_layouts_and_stdin)
                 buf[n++] = (char)200;
         }
         const char *p = tmp_path("layout.y4m");
-        write_bytes(p, buf, (size_t)n);
+        io_write_bytes(p, buf, (size_t)n);
         fmio_source *s = open_ok(p, FMIO_GRAY);
         for (int k = 0; k < 2; k++) {
             fmio_frame f;
@@ -223,19 +209,19 @@ START_TEST(test_y4m_malformed)
     fmio_source_close(s);
     expect_open_error("fixtures/io/bad/huge.y4m", FM_E_PARSE, "too large");
     const char *p = tmp_path("bad1.y4m");
-    write_bytes(p, "YUV4MPEG2 H4 F25:1\nFRAME\n", 25);
+    io_write_bytes(p, "YUV4MPEG2 H4 F25:1\nFRAME\n", 25);
     expect_open_error(p, FM_E_PARSE, "W or H");
     p = tmp_path("bad2.y4m");
-    write_bytes(p, "YUV4MPEG2 W4 H4 C420p10\n", 24);
+    io_write_bytes(p, "YUV4MPEG2 W4 H4 C420p10\n", 24);
     expect_open_error(p, FM_E_UNSUPPORTED, "C420p10");
     p = tmp_path("bad3.y4m");
-    write_bytes(p, "YUV4MPEG2 W4 H4 Fx:1\n", 21);
+    io_write_bytes(p, "YUV4MPEG2 W4 H4 Fx:1\n", 21);
     expect_open_error(p, FM_E_PARSE, "frame rate");
     p = tmp_path("bad4.y4m");
-    write_bytes(p, "YUV4MPEG2 W4 H4 W-3", 19); /* no newline: truncated header */
+    io_write_bytes(p, "YUV4MPEG2 W4 H4 W-3", 19); /* no newline: truncated header */
     expect_open_error(p, FM_E_PARSE, "header");
     p = tmp_path("bad5.y4m");
-    write_bytes(p, "YUV4MPEG2 W2 H1 Cmono\nFRAME\nabFRAMX\nab", 38);
+    io_write_bytes(p, "YUV4MPEG2 W2 H1 Cmono\nFRAME\nabFRAMX\nab", 38);
     s = open_ok(p, FMIO_GRAY);
     ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
     ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_E_PARSE);
@@ -243,10 +229,10 @@ START_TEST(test_y4m_malformed)
     expect_eof(s, 2);
     fmio_source_close(s);
     p = tmp_path("empty.bin");
-    write_bytes(p, "", 0);
+    io_write_bytes(p, "", 0);
     expect_open_error(p, FM_E_PARSE, "empty");
     p = tmp_path("text.bin");
-    write_bytes(p, "hello there", 11);
+    io_write_bytes(p, "hello there", 11);
     expect_open_error(p, FM_E_UNSUPPORTED, NULL);
     expect_open_error("/nonexistent/file.y4m", FM_E_IO, NULL);
 }
@@ -279,7 +265,7 @@ static void check_mjpeg_skip(const uint8_t *bytes, size_t n, const size_t off[3]
 {
     char err[512];
     const char *p = tmp_path("three.mjpeg");
-    write_bytes(p, bytes, n);
+    io_write_bytes(p, bytes, n);
     fmio_source_opts o = {FMIO_GRAY, 0, 0, 10.0};
     fmio_source *s;
     ck_assert_int_eq(fmio_source_open(p, &o, &s, err, sizeof err), FM_OK);
@@ -354,7 +340,7 @@ START_TEST(test_mjpeg_corrupt_middle_frame)
     memcpy(g + m, "\xFF\xD8\xFF\xE0", 4); /* a cut frame at the end */
     m += 4;
     const char *p = tmp_path("garbage.mjpeg");
-    write_bytes(p, g, m);
+    io_write_bytes(p, g, m);
     fmio_source *s = open_ok(p, FMIO_GRAY);
     char err[512];
     fmio_frame f;
@@ -471,9 +457,9 @@ START_TEST(test_folder_sorted)
     }
     char p[700];
     snprintf(p, sizeof p, "%s/c.pgm", dir); /* corrupt c.pgm */
-    write_bytes(p, "P5 7 4 255\nshort", 16);
+    io_write_bytes(p, "P5 7 4 255\nshort", 16);
     snprintf(p, sizeof p, "%s/notes.txt", dir);
-    write_bytes(p, "not an image", 12);
+    io_write_bytes(p, "not an image", 12);
     fmio_source *s = open_ok(dir, FMIO_GRAY);
     ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_FOLDER);
     const int want[] = {5, 8, 16, -1, 9};
@@ -517,7 +503,7 @@ START_TEST(test_v4l2_error_paths)
     ck_assert_ptr_nonnull(strstr(err, "no such device"));
     /* a regular file */
     const char *p = tmp_path("regular");
-    write_bytes(p, "x", 1);
+    io_write_bytes(p, "x", 1);
     ck_assert_int_eq(fmio_v4l2_open(p, NULL, &s, err, sizeof err), FM_E_UNSUPPORTED);
     ck_assert_ptr_nonnull(strstr(err, "not a V4L2"));
     ck_assert_ptr_nonnull(strstr(err, p));

@@ -129,20 +129,32 @@ fm_status fmio_parse_expression(const char *text, fmio_shot *shot, char *err, si
     return st;
 }
 
+/* Read DIR/name as text; on success *path (malloc'd) and *buf are the
+ * caller's to free. */
+static fm_status read_dir_text(const char *dir, const char *name, char **path, uint8_t **buf,
+                               char **text, char *err, size_t err_size)
+{
+    *buf = NULL;
+    *path = fmio__join(dir, name);
+    if (!*path)
+        return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+    fm_status st = fmio__read_text(*path, TEXT_MAX, buf, text, err, err_size);
+    if (st) {
+        free(*path);
+        *path = NULL;
+    }
+    return st;
+}
+
 /* --- setup.ini ------------------------------------------------------------ */
 
 static fm_status read_ini(fmio_setup *s, const char *dir, char *err, size_t err_size)
 {
-    char *path = fmio__join(dir, "setup.ini");
-    if (!path)
-        return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+    char *path, *text;
     uint8_t *buf;
-    char *text;
-    fm_status st = fmio__read_text(path, TEXT_MAX, &buf, &text, err, err_size);
-    if (st) {
-        free(path);
+    fm_status st = read_dir_text(dir, "setup.ini", &path, &buf, &text, err, err_size);
+    if (st)
         return st;
-    }
     char *cur = text, *line;
     int ln = 0, have_focal = 0;
     while (st == FM_OK && (line = fmio__next_line(&cur)) != NULL) {
@@ -265,16 +277,11 @@ static fm_status read_row(fmio_setup *s, fmio_shot *sh, const char *dir, const c
 
 static fm_status read_manifest(fmio_setup *s, const char *dir, char *err, size_t err_size)
 {
-    char *path = fmio__join(dir, "manifest.tsv");
-    if (!path)
-        return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+    char *path, *text;
     uint8_t *buf;
-    char *text;
-    fm_status st = fmio__read_text(path, TEXT_MAX, &buf, &text, err, err_size);
-    if (st) {
-        free(path);
+    fm_status st = read_dir_text(dir, "manifest.tsv", &path, &buf, &text, err, err_size);
+    if (st)
         return st;
-    }
     int rows = 0;
     for (const char *p = text; *p; p++)
         rows += *p == '\n';
