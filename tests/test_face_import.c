@@ -280,7 +280,8 @@ START_TEST(test_import_ict_malformed)
     fmf_face f;
     char err[512];
     expect_error(fmf_import_ict(FIX "/bad/ict_count", NULL, &f, err, sizeof err), FM_E_PARSE, err,
-                 FIX "/bad/ict_count/jawOpen.obj", "4 vertices");
+                 FIX "/bad/ict_count/jawOpen.obj:5:", "ends after 4 vertices");
+    ck_assert_msg(strstr(err, FIX "/bad/ict_count/generic_neutral_mesh.obj has 5"), "%s", err);
     ck_assert_int_eq(f.n_verts, 0);
     fmf_import_opts o;
     memset(&o, 0, sizeof o);
@@ -356,7 +357,11 @@ START_TEST(test_import_obj_names)
     static const char *const bad_t[] = {"v 0 0 0\nv 1 0 0\n"};
     static const char *const bad_n[] = {"a.obj"};
     make_dir(dir, bad_n, bad_t, 1);
-    expect_error(fmf_import_obj(dir, NULL, &f, err, sizeof err), FM_E_PARSE, err, "/a.obj", "inconsistent");
+    expect_error(fmf_import_obj(dir, NULL, &f, err, sizeof err), FM_E_PARSE, err, "/a.obj:2:", "inconsistent");
+    /* One vertex too many: the line of the extra vertex. */
+    static const char *const more_t[] = {"# more\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 9 9 9\n"};
+    make_dir(dir, bad_n, more_t, 1);
+    expect_error(fmf_import_obj(dir, NULL, &f, err, sizeof err), FM_E_PARSE, err, "/a.obj:5: vertex 4", NULL);
     /* A missing named shape. */
     static const char *const miss_n[] = {"blendshape_names.txt"};
     static const char *const miss_t[] = {"b\nzz\n"};

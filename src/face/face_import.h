@@ -44,6 +44,11 @@ typedef struct fmf_obj {
  * Anything else, a missing or extra number, a non-finite number or an index
  * out of range is FM_E_PARSE with "path:line: ...". */
 fm_status fmf_obj_read(const char *path, fmf_obj *obj, char *err, size_t err_size);
+/* The same, for a shape that must have exactly expect_v vertices (> 0): a
+ * different count is FM_E_PARSE at the line where it shows (the first extra
+ * v line, or the end of the file), naming ref (e.g. the neutral's path). */
+fm_status fmf_obj_read_shape(const char *path, int32_t expect_v, const char *ref, fmf_obj *obj, char *err,
+                             size_t err_size);
 void fmf_obj_free(fmf_obj *obj);
 
 /* ---- landmark map ---------------------------------------------------------- */

@@ -154,15 +154,9 @@ fm_status fmf__load_delta(const char *path, const float *neutral, int32_t n_vert
                           const char *neutral_path, float *dst, char *err, size_t err_size)
 {
     fmf_obj o;
-    fm_status st = fmf_obj_read(path, &o, err, err_size);
+    fm_status st = fmf_obj_read_shape(path, n_verts, neutral_path, &o, err, err_size);
     if (st != FM_OK)
         return st;
-    if (o.n_v != n_verts) {
-        fmf_errf(err, err_size, "%s: %ld vertices, but the neutral %s has %ld (inconsistent vertex count)",
-                 path, (long)o.n_v, neutral_path, (long)n_verts);
-        fmf_obj_free(&o);
-        return FM_E_PARSE;
-    }
     for (size_t i = 0; i < (size_t)n_verts * 3; i++)
         dst[i] = scale * o.v[i] - neutral[i];
     fmf_obj_free(&o);

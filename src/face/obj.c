@@ -163,6 +163,12 @@ void fmf_obj_free(fmf_obj *obj)
 
 fm_status fmf_obj_read(const char *path, fmf_obj *obj, char *err, size_t err_size)
 {
+    return fmf_obj_read_shape(path, 0, NULL, obj, err, err_size);
+}
+
+fm_status fmf_obj_read_shape(const char *path, int32_t expect_v, const char *ref, fmf_obj *obj, char *err,
+                             size_t err_size)
+{
     char *text = NULL;
     size_t len = 0;
     memset(obj, 0, sizeof *obj);
@@ -195,6 +201,12 @@ fm_status fmf_obj_read(const char *path, fmf_obj *obj, char *err, size_t err_siz
             if (n < 0 || (n != 3 && n != 4 && n != 6)) {
                 st = perr(&ps, n == -1 ? "bad number in v line" : "a v line needs x y z (or x y z w, or x y z r g b)",
                           n == -1 ? bad : ln);
+                goto fail;
+            }
+            if (expect_v > 0 && v.n == (size_t)expect_v) {
+                fmf_errf(err, err_size, "%s:%ld: vertex %ld, but %s has %ld (inconsistent vertex count)", path,
+                         ps.line, (long)v.n + 1, ref ? ref : "the neutral", (long)expect_v);
+                st = FM_E_PARSE;
                 goto fail;
             }
             if (v.n >= FMF_MAX_VERTS) {
@@ -316,6 +328,12 @@ fm_status fmf_obj_read(const char *path, fmf_obj *obj, char *err, size_t err_siz
             p++;
         if (*p == '\n')
             p++;
+    }
+    if (expect_v > 0 && v.n != (size_t)expect_v) {
+        fmf_errf(err, err_size, "%s:%ld: the file ends after %ld vertices, but %s has %ld (inconsistent vertex count)",
+                 path, ps.line, (long)v.n, ref ? ref : "the neutral", (long)expect_v);
+        st = FM_E_PARSE;
+        goto fail;
     }
     free(text);
     free(corner_v);
