@@ -16,6 +16,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -42,7 +43,7 @@ void fmf_errf(char *err, size_t err_size, const char *fmt, ...)
 /* ---- CRC-32 ------------------------------------------------------------- */
 
 static uint32_t crc_table[256];
-static int crc_ready;
+static pthread_once_t crc_once = PTHREAD_ONCE_INIT;
 
 static void crc_init(void)
 {
@@ -52,14 +53,12 @@ static void crc_init(void)
             c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
         crc_table[i] = c;
     }
-    crc_ready = 1;
 }
 
 uint32_t fmf_crc32(uint32_t crc, const void *data, size_t n)
 {
     const uint8_t *p = data;
-    if (!crc_ready)
-        crc_init(); /* idempotent: a race only writes the same values twice */
+    pthread_once(&crc_once, crc_init);
     crc = ~crc;
     for (size_t i = 0; i < n; i++)
         crc = crc_table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
