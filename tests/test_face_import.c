@@ -141,6 +141,10 @@ START_TEST(test_obj_more_errors)
     expect_error(fmf_obj_read(p, &o, err, sizeof err), FM_E_PARSE, err, ":4:", "out of range");
     p = scratch("e6.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3x\n");
     expect_error(fmf_obj_read(p, &o, err, sizeof err), FM_E_PARSE, err, ":4:", "corner");
+    p = scratch("e9.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/ 2 3\n");
+    expect_error(fmf_obj_read(p, &o, err, sizeof err), FM_E_PARSE, err, ":5:", "texture index");
+    p = scratch("e10.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nvn 0 0 1\nf 1// 2//1 3//1\n");
+    expect_error(fmf_obj_read(p, &o, err, sizeof err), FM_E_PARSE, err, ":5:", "normal index");
     p = scratch("e7.obj", "vt 0.5\n");
     expect_error(fmf_obj_read(p, &o, err, sizeof err), FM_E_PARSE, err, ":1:", "vt");
     /* A number does not run into the next line. */

@@ -106,6 +106,9 @@ static int resolve(long idx, int32_t count, int32_t *out)
     return 0;
 }
 
+/* An index may start here (strtol would skip blanks, even a newline). */
+static int index_start(const char *q) { return (*q >= '0' && *q <= '9') || *q == '-' || *q == '+'; }
+
 /* Parse one face corner "v", "v/vt", "v//vn" or "v/vt/vn". */
 static fm_status parse_corner(const parser *ps, const char **p, const fmf_obj *o, int32_t *vi, int32_t *ti)
 {
@@ -120,8 +123,8 @@ static fm_status parse_corner(const parser *ps, const char **p, const fmf_obj *o
     if (*end == '/') {
         const char *q = end + 1;
         if (*q != '/') {
-            long b = strtol(q, &end, 10);
-            if (end == q)
+            long b = index_start(q) ? strtol(q, &end, 10) : 0;
+            if (!index_start(q) || end == q)
                 return perr(ps, "bad texture index in face corner", s);
             if (!resolve(b, o->n_vt, ti))
                 return perr(ps, "texture coordinate index out of range", s);
@@ -131,8 +134,8 @@ static fm_status parse_corner(const parser *ps, const char **p, const fmf_obj *o
         if (*end == '/') {
             int32_t ni;
             q = end + 1;
-            long c = strtol(q, &end, 10);
-            if (end == q)
+            long c = index_start(q) ? strtol(q, &end, 10) : 0;
+            if (!index_start(q) || end == q)
                 return perr(ps, "bad normal index in face corner", s);
             if (!resolve(c, o->n_vn, &ni))
                 return perr(ps, "normal index out of range", s);
