@@ -161,6 +161,49 @@ START_TEST(test_obj_more_errors)
 }
 END_TEST
 
+/* Random edits of a valid OBJ: never a crash; either a consistent mesh
+ * (every index in range) or FM_E_PARSE naming path:line. */
+START_TEST(test_obj_mutations)
+{
+    static const char alphabet[] = "0123456789 -+./\nvtnf#e";
+    char src[] = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 1\nvn 0 0 1\n"
+                 "f 1/1/1 2/2/1 3/1/1 4/2/1\nf -1 -2 -3\nf 1//1 2//1 4//1\n";
+    char buf[sizeof src], path[600], err[512];
+    uint32_t rng = 777;
+    int n_ok = 0, n_bad = 0;
+    tmp_path(path, sizeof path, "mut.obj");
+    for (int it = 0; it < 400; it++) {
+        memcpy(buf, src, sizeof src);
+        for (int e = 0; e < 1 + it % 4; e++) {
+            rng = rng * 1664525u + 1013904223u;
+            size_t at = (rng >> 8) % (sizeof src - 1);
+            rng = rng * 1664525u + 1013904223u;
+            buf[at] = alphabet[(rng >> 16) % (sizeof alphabet - 1)];
+        }
+        FILE *f = fopen(path, "wb");
+        fputs(buf, f);
+        fclose(f);
+        fmf_obj o;
+        fm_status st = fmf_obj_read(path, &o, err, sizeof err);
+        if (st == FM_OK) {
+            for (int32_t i = 0; i < 3 * o.n_tris; i++) {
+                ck_assert(o.tri_v[i] >= 0 && o.tri_v[i] < o.n_v);
+                ck_assert(o.tri_vt[i] >= -1 && o.tri_vt[i] < o.n_vt);
+            }
+            n_ok++;
+        } else {
+            ck_assert_int_eq(st, FM_E_PARSE);
+            ck_assert_msg(strncmp(err, path, strlen(path)) == 0 && err[strlen(path)] == ':', "%s", err);
+            ck_assert_ptr_null(o.v);
+            n_bad++;
+        }
+        fmf_obj_free(&o);
+    }
+    ck_assert_int_gt(n_ok, 10);
+    ck_assert_int_gt(n_bad, 10);
+}
+END_TEST
+
 START_TEST(test_landmark_map)
 {
     fmf_landmark *lm;
@@ -555,6 +598,7 @@ int main(void)
     tcase_add_test(tc, test_obj_quads_uvs);
     tcase_add_test(tc, test_obj_malformed);
     tcase_add_test(tc, test_obj_more_errors);
+    tcase_add_test(tc, test_obj_mutations);
     tcase_add_test(tc, test_landmark_map);
     tcase_add_test(tc, test_silhouette_spec);
     tcase_add_test(tc, test_import_ict);
