@@ -354,8 +354,17 @@ static fm_status mjpeg_next(fmio_source *s, char *err, size_t err_size)
                                  s->index);
             return FM_OK;
         }
+        /* ask for twice as much each time, so a long frame is rescanned
+         * O(log n) times, not O(n / CHUNK) */
         size_t have = s->buf_len - s->buf_pos;
-        fm_status st = rd_fill(s, have + CHUNK, err, err_size);
+        size_t req = have + (have > CHUNK ? have : CHUNK);
+        if (req > FMIO_MJPEG_MAX_FRAME + CHUNK)
+            req = FMIO_MJPEG_MAX_FRAME + CHUNK;
+        fm_status st = have >= FMIO_MJPEG_MAX_FRAME
+                           ? fmio__err(FM_E_PARSE, err, err_size,
+                                       "%s: frame %ld: no JPEG end within %zu bytes", s->name,
+                                       s->index, (size_t)FMIO_MJPEG_MAX_FRAME)
+                           : rd_fill(s, req, err, err_size);
         if (st) { /* read error or a runaway frame: nothing sensible follows */
             s->fatal = 1;
             return FM_E_IO;

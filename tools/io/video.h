@@ -16,9 +16,12 @@
  * straight to gray for JPEG), or RGB when asked for. Results of next():
  *   FM_OK       a frame in *frame (pixels owned by the source, valid until
  *               the next call or close), or frame->eof = 1 at the end
- *   FM_E_PARSE  a corrupt frame (bad JPEG in MJPEG, unreadable file in a
- *               folder, bad FRAME line in Y4M): frame->index is its index;
- *               the source stays usable, call next() again to skip it
+ *   FM_E_PARSE  a corrupt frame (bad JPEG in MJPEG or from a camera, an
+ *               unreadable file in a folder): frame->index is its index;
+ *               the source stays usable, call next() again to skip it.
+ *               A truncated Y4M frame or a bad FRAME line also gives
+ *               FM_E_PARSE, after which the stream ends (eof: Y4M cannot
+ *               resynchronise)
  *   FM_E_IO     a fatal error (read error, camera unplugged: "device
  *               disconnected"); further calls return FM_E_IO again
  * Frame indices count every frame in input order, skipped ones included.
