@@ -112,12 +112,24 @@ ifneq ($(CROSS),)
 # Cross builds make the runtime and the runtime's own tests (test_rt_*.c),
 # statically linked, e.g. to run NEON kernels under qemu-aarch64-static.
 RT_TEST_NAMES := $(basename $(notdir $(wildcard tests/test_rt_*.c)))
+# Check for the target comes from Debian multiarch (apt-get install check:arm64):
+# its header is in /usr/include (searched after the cross sysroot's own
+# headers), its static libraries in /usr/lib/<triple>.
+CROSS_TRIPLE := $(patsubst %-,%,$(CROSS))
+CROSS_CHECK_CFLAGS ?= -idirafter /usr/include
+CROSS_CHECK_LIBS ?= /usr/lib/$(CROSS_TRIPLE)/libcheck.a /usr/lib/$(CROSS_TRIPLE)/libsubunit.a -lrt
 all: $(LIBFM) $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES))
 $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	@mkdir -p $(dir $@)
 	@echo "  CCLD    $@"
-	$(Q)$(CC) $(WARN_COMMON) $(OPT) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -static \
+	$(Q)$(CC) $(WARN_COMMON) $(OPT) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) -static \
 	    -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) -lm -lpthread
+# Run the cross-built runtime suites under qemu (make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64).
+check-cross-aarch64: all
+	@failed=0; for t in $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES)); do \
+	    echo "== $$t (qemu-aarch64-static)"; \
+	    CK_FORK=no qemu-aarch64-static $$t || failed=$$((failed+1)); \
+	done; test $$failed -eq 0
 else
 all: $(LIBFM) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(TOOLS) $(TESTS) $(BENCHES)
 endif
