@@ -8,6 +8,8 @@
 #include <sys/stat.h>
 
 #include "test_io_util.h"
+#include <png.h>
+
 #include "image.h"
 
 static const char *tmp_path(const char *name)
@@ -91,6 +93,94 @@ START_TEST(test_png_round_trip)
         fmio_image_free(&b);
         fmio_image_free(&a);
     }
+}
+END_TEST
+
+/* Write a PNG of any layout with libpng directly: rows of raw bytes. */
+static void write_png_raw(const char *path, int w, int h, int depth, int type, int interlace,
+                          const uint8_t *rows, size_t stride, const png_color *pal, int n_pal)
+{
+    FILE *f = fopen(path, "wb");
+    ck_assert_ptr_nonnull(f);
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    png_infop info = png_create_info_struct(png);
+    ck_assert(png && info);
+    png_init_io(png, f);
+    png_set_IHDR(png, info, (png_uint_32)w, (png_uint_32)h, depth, type, interlace,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    if (pal)
+        png_set_PLTE(png, info, pal, n_pal);
+    png_write_info(png, info);
+    int passes = png_set_interlace_handling(png);
+    for (int p = 0; p < passes; p++)
+        for (int y = 0; y < h; y++)
+            png_write_row(png, rows + (size_t)y * stride);
+    png_write_end(png, NULL);
+    png_destroy_write_struct(&png, &info);
+    fclose(f);
+}
+
+START_TEST(test_png_variants)
+{
+    char err[512];
+    fmio_image b;
+    /* RGBA 8-bit: alpha dropped */
+    uint8_t rgba[2 * 4] = {10, 20, 30, 255, 200, 100, 50, 0};
+    const char *p = tmp_path("rgba.png");
+    write_png_raw(p, 2, 1, 8, PNG_COLOR_TYPE_RGB_ALPHA, PNG_INTERLACE_NONE, rgba, 8, NULL, 0);
+    ck_assert_int_eq(fmio_image_load(p, FMIO_NATIVE, &b, err, sizeof err), FM_OK);
+    ck_assert_int_eq(b.channels, 3);
+    ck_assert_int_eq(b.data[3], 200);
+    ck_assert_int_eq(b.data[5], 50);
+    fmio_image_free(&b);
+    /* palette, 2 bits per pixel */
+    png_color pal[4] = {{0, 0, 0}, {255, 0, 0}, {0, 255, 0}, {255, 255, 255}};
+    uint8_t idx[1] = {0x1B}; /* 00 01 10 11 */
+    p = tmp_path("pal.png");
+    write_png_raw(p, 4, 1, 2, PNG_COLOR_TYPE_PALETTE, PNG_INTERLACE_NONE, idx, 1, pal, 4);
+    ck_assert_int_eq(fmio_image_load(p, FMIO_NATIVE, &b, err, sizeof err), FM_OK);
+    ck_assert_int_eq(b.channels, 3);
+    ck_assert_int_eq(b.data[3], 255); /* pixel 1 red */
+    ck_assert_int_eq(b.data[7], 255); /* pixel 2 green */
+    ck_assert_int_eq(b.data[9] + b.data[10] + b.data[11], 765);
+    fmio_image_free(&b);
+    ck_assert_int_eq(fmio_image_load(p, FMIO_GRAY, &b, err, sizeof err), FM_OK);
+    ck_assert_int_eq(b.channels, 1);
+    ck_assert_int_eq(b.data[0], 0);
+    ck_assert_int_eq(b.data[3], 255);
+    ck_assert(b.data[2] > b.data[1]); /* green is brighter than red */
+    fmio_image_free(&b);
+    /* 16-bit gray, big-endian samples: the high byte is kept */
+    uint8_t g16[2 * 2] = {0x12, 0x34, 0xAB, 0xCD};
+    p = tmp_path("g16.png");
+    write_png_raw(p, 2, 1, 16, PNG_COLOR_TYPE_GRAY, PNG_INTERLACE_NONE, g16, 4, NULL, 0);
+    ck_assert_int_eq(fmio_image_load(p, FMIO_NATIVE, &b, err, sizeof err), FM_OK);
+    ck_assert_int_eq(b.channels, 1);
+    ck_assert_int_eq(b.data[0], 0x12);
+    ck_assert_int_eq(b.data[1], 0xAB);
+    fmio_image_free(&b);
+    /* 1-bit gray, expanded to 0 / 255 */
+    uint8_t bits[1] = {0xA0}; /* 1 0 1 0 */
+    p = tmp_path("g1.png");
+    write_png_raw(p, 4, 1, 1, PNG_COLOR_TYPE_GRAY, PNG_INTERLACE_NONE, bits, 1, NULL, 0);
+    ck_assert_int_eq(fmio_image_load(p, FMIO_NATIVE, &b, err, sizeof err), FM_OK);
+    ck_assert_int_eq(b.data[0], 255);
+    ck_assert_int_eq(b.data[1], 0);
+    ck_assert_int_eq(b.data[2], 255);
+    fmio_image_free(&b);
+    /* gray + alpha, interlaced (Adam7) */
+    uint8_t ga[9 * 9 * 2];
+    for (int i = 0; i < 81; i++) {
+        ga[2 * i] = (uint8_t)(i * 3);
+        ga[2 * i + 1] = 7;
+    }
+    p = tmp_path("ga.png");
+    write_png_raw(p, 9, 9, 8, PNG_COLOR_TYPE_GRAY_ALPHA, PNG_INTERLACE_ADAM7, ga, 18, NULL, 0);
+    ck_assert_int_eq(fmio_image_load(p, FMIO_NATIVE, &b, err, sizeof err), FM_OK);
+    ck_assert_int_eq(b.channels, 1);
+    for (int i = 0; i < 81; i++)
+        ck_assert_int_eq(b.data[i], i * 3);
+    fmio_image_free(&b);
 }
 END_TEST
 
@@ -279,6 +369,7 @@ static Suite *image_suite(void)
     Suite *s = suite_create("io_image");
     TCase *tc = tcase_create("image");
     tcase_add_test(tc, test_png_round_trip);
+    tcase_add_test(tc, test_png_variants);
     tcase_add_test(tc, test_pnm_round_trip);
     tcase_add_test(tc, test_jpeg_round_trip);
     tcase_add_test(tc, test_jpeg_decode_reuses_buffer);

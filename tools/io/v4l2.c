@@ -295,7 +295,7 @@ fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t e
         struct timeval tv = {FRAME_TIMEOUT_S, 0};
         int r = select(c->fd + 1, &fds, NULL, NULL, &tv);
         if (r == -1 && errno == EINTR)
-            return fmio__err(FM_E_IO, err, err_size, "%s: interrupted", s->name);
+            continue; /* a signal: frames come every few ms, the caller checks its flags */
         if (r == -1)
             return lost(s, "select", errno, err, err_size);
         if (r == 0)
