@@ -38,6 +38,7 @@ typedef struct options {
     int motion;
     int background;
     float distance; /* cm, setup shots */
+    int threads;    /* image-saving threads, 0 = one per CPU */
 } options;
 
 static void usage(FILE *f)
@@ -57,6 +58,7 @@ static void usage(FILE *f)
             "  --landmark-noise PX  Gaussian noise (sigma, pixels) on the written .pts (0)\n"
             "  --gray               write gray PNGs (default colour)\n"
             "  --distance CM        head distance from the camera (55)\n"
+            "  --threads N          threads compressing the PNGs (0 = one per CPU)\n"
             "\n"
             "video: a smooth co-articulated performance as Y4M, truth as CSV with columns\n"
             "  frame,time_s,tx,ty,tz,qw,qx,qy,qz,<expression names>,x0,y0,x1,y1,...\n"
@@ -166,6 +168,10 @@ static int parse_args(int argc, char **argv, options *o)
             if (!parse_num(a, v, 1, 1e6, &d))
                 return 0;
             o->focal = (float)d;
+        } else if (!strcmp(a, "--threads")) {
+            if (!parse_num(a, v, 0, 8, &d) || d != floor(d))
+                return 0;
+            o->threads = (int)d;
         } else if (!strcmp(a, "--distance")) {
             if (!parse_num(a, v, 10, 1000, &d))
                 return 0;
@@ -382,11 +388,12 @@ static int cmd_setup(const options *o, const fmf_face *face)
     const char **expr_names = expr_name_list(face);
     fmio_image im = {0}, gray = {0};
     fmr_renderer *r = NULL;
-    syn_gt_writer *csv = NULL;
+    fmio_csv_writer *csv = NULL;
+    syn_saver *saver = syn_saver_new(o->threads);
     int rc = 1;
     size_t path_len = strlen(o->out) + 96;
     char *path = malloc(path_len);
-    if (!w_id || !x || !uv || !shots || !names || !expr_names || !path) {
+    if (!w_id || !x || !uv || !shots || !names || !expr_names || !path || !saver) {
         fprintf(stderr, "fmsynth: out of memory\n");
         goto done;
     }
@@ -402,7 +409,8 @@ static int cmd_setup(const options *o, const fmf_face *face)
         goto done;
     }
     snprintf(path, path_len, "%s/truth.csv", o->out);
-    if (syn_gt_open(path, face->n_expr, expr_names, nl, &csv, err, sizeof err) != FM_OK) {
+    if (fmio_csv_writer_open(path, FMIO_CSV_GT, face->n_expr, expr_names, nl, &csv, err,
+                             sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
     }
@@ -424,14 +432,9 @@ static int cmd_setup(const options *o, const fmf_face *face)
             snprintf(names[row], sizeof names[row], "shot%02d_%s_%s.png", s, proto[s].label,
                      lights[li].name);
             snprintf(path, path_len, "%s/%s", o->out, names[row]);
-            fm_status st;
-            if (o->gray) {
+            if (o->gray)
                 fmr_rgb_to_gray(im.data, (size_t)o->width * (size_t)o->height, gray.data);
-                st = fmio_image_save_png(path, &gray, err, sizeof err);
-            } else {
-                st = fmio_image_save_png(path, &im, err, sizeof err);
-            }
-            if (st != FM_OK) {
+            if (syn_saver_put(saver, path, o->gray ? &gray : &im, err, sizeof err) != FM_OK) {
                 fprintf(stderr, "fmsynth: %s\n", err);
                 goto done;
             }
@@ -439,7 +442,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
             fmr_project_landmarks(face, &v, o->width, o->height, p);
             fm_motion m;
             fill_motion(face, xs, &m);
-            if (syn_gt_row(csv, row, 0.0, &m, p, err, sizeof err) != FM_OK) {
+            if (fmio_csv_writer_row(csv, row, 0.0, 1, 1.0f, &m, p, err, sizeof err) != FM_OK) {
                 fprintf(stderr, "fmsynth: %s\n", err);
                 goto done;
             }
@@ -475,7 +478,13 @@ static int cmd_setup(const options *o, const fmf_face *face)
             if ((row + 1) % 20 == 0 || row + 1 == n_rows)
                 fprintf(stderr, "fmsynth setup: %d/%d shots\n", row + 1, n_rows);
         }
-    if (syn_gt_close(csv, err, sizeof err) != FM_OK) {
+    fm_status sst = syn_saver_finish(saver, err, sizeof err);
+    saver = NULL;
+    if (sst != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
+        goto done;
+    }
+    if (fmio_csv_writer_close(csv, err, sizeof err) != FM_OK) {
         csv = NULL;
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
@@ -500,8 +509,10 @@ static int cmd_setup(const options *o, const fmf_face *face)
         goto done;
     rc = 0;
 done:
+    if (saver)
+        syn_saver_finish(saver, err, sizeof err);
     if (csv)
-        syn_gt_close(csv, err, sizeof err);
+        fmio_csv_writer_close(csv, err, sizeof err);
     if (shots)
         for (int i = 0; i < n_rows; i++) {
             free(shots[i].landmarks);
@@ -533,7 +544,7 @@ static int cmd_video(const options *o, const fmf_face *face)
     const char **expr_names = expr_name_list(face);
     fmio_image im = {0};
     fmr_renderer *r = NULL;
-    syn_gt_writer *csv = NULL;
+    fmio_csv_writer *csv = NULL;
     fmio_y4m_writer *y4m = NULL;
     int rc = 1;
     if (!w_id || !x || !uv || !expr_names) {
@@ -547,7 +558,8 @@ static int cmd_video(const options *o, const fmf_face *face)
         fmr_create(&r, face, o->width, o->height, err, sizeof err) != FM_OK ||
         fmio_y4m_writer_open(o->out, o->width, o->height, (int)o->fps, 1, o->color, &y4m, err,
                              sizeof err) != FM_OK ||
-        syn_gt_open(o->gt, face->n_expr, expr_names, nl, &csv, err, sizeof err) != FM_OK) {
+        fmio_csv_writer_open(o->gt, FMIO_CSV_GT, face->n_expr, expr_names, nl, &csv, err,
+                             sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
     }
@@ -564,7 +576,7 @@ static int cmd_video(const options *o, const fmf_face *face)
         fm_motion m;
         fill_motion(face, xf, &m);
         if (fmio_y4m_writer_frame(y4m, &im, err, sizeof err) != FM_OK ||
-            syn_gt_row(csv, f, f / o->fps, &m, uv, err, sizeof err) != FM_OK) {
+            fmio_csv_writer_row(csv, f, f / o->fps, 1, 1.0f, &m, uv, err, sizeof err) != FM_OK) {
             fprintf(stderr, "fmsynth: %s\n", err);
             goto done;
         }
@@ -577,7 +589,7 @@ done:
         fprintf(stderr, "fmsynth: %s\n", err);
         rc = 1;
     }
-    if (csv && syn_gt_close(csv, err, sizeof err) != FM_OK && rc == 0) {
+    if (csv && fmio_csv_writer_close(csv, err, sizeof err) != FM_OK && rc == 0) {
         fprintf(stderr, "fmsynth: %s\n", err);
         rc = 1;
     }

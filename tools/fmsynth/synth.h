@@ -12,6 +12,7 @@
 #include <stdint.h>
 
 #include "face.h"
+#include "image.h"
 #include "render.h"
 
 #define SYN_SETUP_SHOTS 60
@@ -62,14 +63,17 @@ int syn_motion_parse(const char *name);
 void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed, int n_frames,
                       double fps, int width, int height, float focal, float *x);
 
-/* --- ground-truth CSV (the FMIO_CSV_GT layout of tools/io/motion_csv.h) - */
+/* --- image files saved by worker threads ------------------------------- */
 
-typedef struct syn_gt_writer syn_gt_writer;
-fm_status syn_gt_open(const char *path, int n_expr, const char *const *names, int n_landmarks,
-                      syn_gt_writer **out, char *err, size_t err_size);
-/* landmarks: 2 * n_landmarks floats; NaN is written as an empty cell. */
-fm_status syn_gt_row(syn_gt_writer *w, long frame, double time_s, const fm_motion *m,
-                     const float *landmarks, char *err, size_t err_size);
-fm_status syn_gt_close(syn_gt_writer *w, char *err, size_t err_size);
+typedef struct syn_saver syn_saver;
+/* n_threads <= 0: one per online CPU (at most 8). NULL on failure. */
+syn_saver *syn_saver_new(int n_threads);
+/* Queue a copy of im to be saved as path (format from the extension, as
+ * fmio_image_save). Blocks while every slot is busy. Returns the first error
+ * of an earlier save, if any. */
+fm_status syn_saver_put(syn_saver *s, const char *path, const fmio_image *im, char *err,
+                        size_t err_size);
+/* Wait for every queued save, free the saver, return the first error. */
+fm_status syn_saver_finish(syn_saver *s, char *err, size_t err_size);
 
 #endif /* FMSYNTH_SYNTH_H */

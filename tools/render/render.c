@@ -102,11 +102,12 @@ static int face_ok(const fmf_face *f)
 fm_status fmr_create(fmr_renderer **out, const fmf_face *face, int width, int height, char *err,
                      size_t err_size)
 {
+    if (out)
+        *out = NULL;
     if (!out || !face || width < 1 || height < 1 || width > 4096 || height > 4096) {
         set_err(err, err_size, "renderer: bad arguments (size must be 1..4096)");
         return FM_E_ARG;
     }
-    *out = NULL;
     if (!face_ok(face)) {
         set_err(err, err_size, "renderer: the face model has no valid triangle mesh");
         return FM_E_UNSUPPORTED;
