@@ -191,7 +191,8 @@ fm_status fmtk_view_open(fmtk_view **out, const fmtk_view_opts *opt, const fmtk_
     int nv = v->face.n_verts > v->avatar.n_verts ? v->face.n_verts : v->avatar.n_verts;
     if (!st && (!(v->verts = malloc(sizeof(float) * 3 * (size_t)(nv + 1))) ||
                 !(v->face_w = calloc((size_t)v->face.n_expr + 1, sizeof(float))) ||
-                !(v->avatar_w = calloc((size_t)v->avatar.n_expr + 1, sizeof(float))))) {
+                !(v->avatar_w = calloc(
+                      (size_t)(v->avatar_face ? v->avatar_face->n_expr : 0) + 1, sizeof(float))))) {
         snprintf(err, err_size, "out of memory");
         st = FM_E_NOMEM;
     }
