@@ -10,6 +10,8 @@
 #include <sys/stat.h>
 
 #include "test_io_util.h"
+#include <jpeglib.h>
+
 #include "video.h"
 
 static const char *tmp_path(const char *name)
@@ -358,6 +360,93 @@ START_TEST(test_mjpeg_corrupt_middle_frame)
 }
 END_TEST
 
+/* A JPEG made with libjpeg directly: progressive (several SOS scans) or
+ * baseline with a restart marker after every MCU. */
+static uint8_t *special_jpeg(const fmio_image *im, int progressive, size_t *len)
+{
+    struct jpeg_compress_struct c;
+    struct jpeg_error_mgr jerr;
+    c.err = jpeg_std_error(&jerr);
+    jpeg_create_compress(&c);
+    unsigned char *mem = NULL;
+    unsigned long n = 0;
+    jpeg_mem_dest(&c, &mem, &n);
+    c.image_width = (JDIMENSION)im->width;
+    c.image_height = (JDIMENSION)im->height;
+    c.input_components = im->channels;
+    c.in_color_space = im->channels == 1 ? JCS_GRAYSCALE : JCS_RGB;
+    jpeg_set_defaults(&c);
+    jpeg_set_quality(&c, 100, TRUE); /* q100: many 0xFF bytes to stuff */
+    if (progressive)
+        jpeg_simple_progression(&c);
+    else
+        c.restart_interval = 1;
+    jpeg_start_compress(&c, TRUE);
+    while (c.next_scanline < c.image_height) {
+        JSAMPROW row = im->data + (size_t)c.next_scanline * im->width * im->channels;
+        jpeg_write_scanlines(&c, &row, 1);
+    }
+    jpeg_finish_compress(&c);
+    jpeg_destroy_compress(&c);
+    *len = n;
+    return mem;
+}
+
+START_TEST(test_mjpeg_progressive_and_restarts)
+{
+    char err[512];
+    fmio_image a, b;
+    make_frame(&a, 40, 24, 3, 1);
+    make_frame(&b, 40, 24, 1, 2);
+    for (int i = 0; i < 40 * 24; i++) /* noise: more 0xFF bytes in the scans */
+        b.data[i] = (uint8_t)(b.data[i] ^ (i * 131 % 251));
+    size_t l1, l2, l3;
+    uint8_t *j1 = special_jpeg(&a, 1, &l1), *j2 = special_jpeg(&b, 0, &l2),
+            *j3 = special_jpeg(&b, 1, &l3);
+    int stuffed = 0, restarts = 0, scans = 0;
+    for (size_t i = 0; i + 1 < l2; i++) {
+        stuffed += j2[i] == 0xFF && j2[i + 1] == 0x00;
+        restarts += j2[i] == 0xFF && j2[i + 1] >= 0xD0 && j2[i + 1] <= 0xD7;
+    }
+    for (size_t i = 0; i + 1 < l1; i++)
+        scans += j1[i] == 0xFF && j1[i + 1] == 0xDA;
+    ck_assert_int_gt(stuffed, 0);
+    ck_assert_int_gt(restarts, 10);
+    ck_assert_int_gt(scans, 2);
+    uint8_t *all = malloc(l1 + l2 + l3);
+    memcpy(all, j1, l1);
+    memcpy(all + l1, j2, l2);
+    memcpy(all + l1 + l2, j3, l3);
+    size_t start, end;
+    ck_assert_int_eq(fmio_mjpeg_find_frame(all, l1 + l2 + l3, &start, &end), 1);
+    ck_assert_uint_eq(end, l1);
+    ck_assert_int_eq(fmio_mjpeg_find_frame(all + l1, l2 + l3, &start, &end), 1);
+    ck_assert_uint_eq(end, l2);
+    const char *p = tmp_path("special.mjpeg");
+    io_write_bytes(p, all, l1 + l2 + l3);
+    fmio_source *s = open_ok(p, FMIO_GRAY);
+    const uint8_t *ref[3] = {j1, j2, j3};
+    size_t rl[3] = {l1, l2, l3};
+    for (int k = 0; k < 3; k++) {
+        fmio_frame f;
+        ck_assert_msg(fmio_source_next(s, &f, err, sizeof err) == FM_OK, "frame %d: %s", k, err);
+        fmio_image r = {0, 0, 0, NULL};
+        ck_assert_int_eq(fmio_jpeg_decode(ref[k], rl[k], FMIO_GRAY, "r", &r, err, sizeof err),
+                         FM_OK);
+        assert_same(&f.image, &r, 0);
+        fmio_image_free(&r);
+    }
+    expect_eof(s, 3);
+    fmio_source_close(s);
+    free(all);
+    free(j1);
+    free(j2);
+    free(j3);
+    fmio_image_free(&a);
+    fmio_image_free(&b);
+}
+END_TEST
+
 START_TEST(test_mjpeg_writer_and_colour)
 {
     char err[512];
@@ -527,6 +616,7 @@ static Suite *video_suite(void)
     tcase_add_test(tc, test_y4m_layouts_and_stdin);
     tcase_add_test(tc, test_y4m_malformed);
     tcase_add_test(tc, test_mjpeg_corrupt_middle_frame);
+    tcase_add_test(tc, test_mjpeg_progressive_and_restarts);
     tcase_add_test(tc, test_mjpeg_writer_and_colour);
     tcase_add_test(tc, test_mjpeg_splitter);
     tcase_add_test(tc, test_folder_sorted);
