@@ -381,6 +381,34 @@ START_TEST(test_crc_known)
 }
 END_TEST
 
+/* The committed fixture of the runtime-only suites is the hand model's bytes. */
+START_TEST(test_hand_fixture_current)
+{
+    fmt_model fm;
+    fx_hand_model(&fm);
+    uint8_t *buf;
+    size_t n;
+    serialize(&fm, 8, &buf, &n);
+    fmt_model_free(&fm);
+    const char *upd = getenv("FM_UPDATE_FIXTURES");
+    if (upd && !strcmp(upd, "1")) {
+        FILE *w = fopen(FX_HAND_MODEL_PATH, "wb");
+        ck_assert_ptr_nonnull(w);
+        ck_assert_uint_eq(fwrite(buf, 1, n, w), n);
+        fclose(w);
+    }
+    FILE *f = fopen(FX_HAND_MODEL_PATH, "rb");
+    ck_assert_msg(f != NULL, "%s missing (run from the repo root)", FX_HAND_MODEL_PATH);
+    uint8_t data[16384];
+    size_t got = fread(data, 1, sizeof data, f);
+    fclose(f);
+    ck_assert_uint_eq(got, n);
+    ck_assert_msg(memcmp(data, buf, n) == 0,
+                  "%s is stale: FM_UPDATE_FIXTURES=1 rewrites it", FX_HAND_MODEL_PATH);
+    free(buf);
+}
+END_TEST
+
 static Suite *model_suite(void)
 {
     Suite *s = suite_create("model");
@@ -395,6 +423,7 @@ static Suite *model_suite(void)
     tcase_add_test(tc, test_bad_indices);
     tcase_add_test(tc, test_writer_rejects);
     tcase_add_test(tc, test_write_file);
+    tcase_add_test(tc, test_hand_fixture_current);
     suite_add_tcase(s, tc);
     return s;
 }

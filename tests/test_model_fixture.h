@@ -118,4 +118,47 @@ static void fx_build(fmt_model *m, const fx_params *p, unsigned seed)
     }
 }
 
+/* A hand model: one setup shot, 1-feature ferns whose threshold -300 is below
+ * every feature (bin 1 always), T = 2 stages of 3 ferns. */
+static void fx_hand_model(fmt_model *m)
+{
+    fx_params p;
+    fx_default(&p);
+    p.n_expr = 2;
+    p.n_landmarks = 8;
+    p.n_setup = 1;
+    p.n_stages = 2;
+    p.n_points = 4;
+    p.n_ferns = 3;
+    p.depth = 1;
+    fx_build(m, &p, 21);
+    float *x = m->setup_x;
+    x[0] = 0.2f;
+    x[1] = 0.5f;
+    x[2] = 1;
+    x[3] = x[4] = x[5] = 0;
+    x[6] = 0;
+    x[7] = 0;
+    x[8] = -60;
+    const int dim = 9;
+    for (int t = 0; t < 2; t++)
+        for (int k = 0; k < 3; k++) {
+            fmt_fern *f = &m->stages[t].ferns[k];
+            f->thresh[0] = -300;
+            float *b1 = f->bins + dim;
+            for (int d = 0; d < dim; d++)
+                b1[d] = 0;
+            b1[0] = 0.1f;
+            b1[1] = k < 2 ? 0.4f : -0.3f; /* 0.5 -> 0.9 -> 1 (clamped) -> 0.7 */
+            b1[6] = 0.2f;                /* translation x */
+            for (int d = 0; d < dim; d++)
+                f->bins[d] = -b1[d];      /* bin 0: never taken */
+        }
+}
+
+/* fixtures/runtime/hand-model.bin is fx_hand_model serialized with 8-bit
+ * bins (checked by test_model.c; FM_UPDATE_FIXTURES=1 rewrites it), so the
+ * runtime-only suite test_rt_track.c can run it on any target. */
+#define FX_HAND_MODEL_PATH "fixtures/runtime/hand-model.bin"
+
 #endif /* TEST_MODEL_FIXTURE_H */

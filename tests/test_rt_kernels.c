@@ -24,9 +24,12 @@ START_TEST(test_dispatch_names)
     ck_assert_str_eq(k.accumulate_name, "c");
     ck_assert(k.sample == fm__sample_bilinear_c);
     fm__kernels_init(&k, 0);
-#if defined(FM_NO_SIMD)
-    ck_assert_str_eq(k.sample_name, "c");
-#elif defined(__x86_64__)
+    if (!fm__kernels_simd_built()) { /* make FM_NO_SIMD=1 */
+        ck_assert_str_eq(k.sample_name, "c");
+        ck_assert_str_eq(k.accumulate_name, "c");
+        return;
+    }
+#if defined(__x86_64__)
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.accumulate_name, "sse2");
 #elif defined(__aarch64__)

@@ -42,6 +42,8 @@ typedef struct fm__kernels {
 /* Fill k: scalar defaults, then the best variants this CPU runs unless
  * force_scalar (or a build with FM_NO_SIMD). */
 void fm__kernels_init(fm__kernels *k, int force_scalar);
+/* 1 when this build contains SIMD kernels for its target (not FM_NO_SIMD). */
+int fm__kernels_simd_built(void);
 
 void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                       const int32_t *lo, const int32_t *hi);

@@ -94,3 +94,12 @@ void fm__kernels_init(fm__kernels *k, int force_scalar)
     k->sqdist_name = "neon";
 #endif
 }
+
+int fm__kernels_simd_built(void)
+{
+#if defined(FM_HAVE_X86) || defined(FM_HAVE_NEON)
+    return 1;
+#else
+    return 0;
+#endif
+}

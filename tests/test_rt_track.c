@@ -1,0 +1,118 @@
+/* Check suite (runtime only, runs cross-built under qemu too): the committed
+ * hand model fixtures/runtime/hand-model.bin through the tracker, whose
+ * update is known exactly, in the SIMD, scalar and float-reference paths;
+ * and the malformed fixtures with the error each must give. */
+#include <check.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fm.h"
+
+static uint8_t *read_all(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    ck_assert_msg(f != NULL, "%s missing (run from the repo root)", path);
+    static uint8_t buf[1 << 16];
+    *n = fread(buf, 1, sizeof buf, f);
+    fclose(f);
+    uint8_t *out = malloc(*n + 1);
+    memcpy(out, buf, *n);
+    return out;
+}
+
+START_TEST(test_bad_fixtures)
+{
+    static const struct {
+        const char *file;
+        fm_status want;
+    } cases[] = {
+        {"fixtures/runtime/bad/truncated.bin", FM_E_MODEL_TRUNCATED},
+        {"fixtures/runtime/bad/magic.bin", FM_E_MODEL_MAGIC},
+        {"fixtures/runtime/bad/version.bin", FM_E_MODEL_VERSION},
+        {"fixtures/runtime/bad/checksum.bin", FM_E_MODEL_CHECKSUM},
+        {"fixtures/runtime/bad/landmark-index.bin", FM_E_MODEL_CORRUPT},
+        {"fixtures/runtime/bad/depth.bin", FM_E_MODEL_LIMIT},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        size_t n, need;
+        uint8_t *b = read_all(cases[i].file, &n);
+        fm_status st = fm_model_measure(b, n, &need);
+        ck_assert_msg(st == cases[i].want, "%s: got %s, want %s", cases[i].file, fm_status_name(st),
+                      fm_status_name(cases[i].want));
+        uint8_t mem[64];
+        fm_model *m = (fm_model *)mem;
+        ck_assert_int_eq(fm_model_init(mem, sizeof mem, b, n, &m), cases[i].want);
+        ck_assert_ptr_null(m);
+        free(b);
+    }
+}
+END_TEST
+
+static uint8_t g_img[240][320];
+
+START_TEST(test_hand_model_paths)
+{
+    size_t n, need;
+    uint8_t *blob = read_all("fixtures/runtime/hand-model.bin", &n);
+    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
+    void *mm = malloc(need);
+    fm_model *m;
+    ck_assert_int_eq(fm_model_init(mm, need, blob, n, &m), FM_OK);
+    free(blob);
+    fm_model_info info;
+    fm_model_info_get(m, &info);
+    ck_assert_int_eq(info.n_expr, 2);
+    ck_assert_int_eq(info.n_landmarks, 8);
+    memset(g_img, 128, sizeof g_img);
+    fm_image im = {&g_img[0][0], 320, 240, 320, 1};
+    fm_motion got[3];
+    for (int path = 0; path < 3; path++) {
+        fm_tracker_config cfg;
+        fm_tracker_config_default(&cfg);
+        cfg.n_init = 1;
+        cfg.start_passes = 0;
+        cfg.force_scalar = path == 1;
+        cfg.float_reference = path == 2;
+        ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+        void *tm = malloc(need);
+        fm_tracker *t;
+        ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+        ck_assert_int_eq(fm_tracker_start_box(t, &im, 100, 60, 120, 120), FM_OK);
+        fm_result r0, r;
+        ck_assert_int_eq(fm_track(t, &im, &r0), FM_OK);
+        ck_assert_int_eq(fm_track(t, &im, &r), FM_OK);
+        /* every fern adds (0.1, +-0.4 / -0.3, ..., tx 0.2): see fx_hand_model */
+        ck_assert_float_eq_tol(r.motion.expr[0], 0.8f, 2e-3f);
+        ck_assert_float_eq_tol(r.motion.expr[1], 0.7f, 2e-3f);
+        ck_assert_float_eq_tol(r.motion.trans[0] - r0.motion.trans[0], 1.2f, 2e-3f);
+        ck_assert_float_eq_tol(r.motion.trans[2], -60.0f, 0.05f);
+        got[path] = r.motion;
+        free(tm);
+    }
+    ck_assert_mem_eq(&got[0], &got[1], sizeof got[0]); /* SIMD == scalar, bit for bit */
+    /* the integer clamp bound is exact to one bin unit (0.4 / 127 / 128 here) */
+    for (int e = 0; e < 2; e++)
+        ck_assert_float_eq_tol(got[0].expr[e], got[2].expr[e], 5e-5f);
+    free(mm);
+}
+END_TEST
+
+static Suite *track_suite(void)
+{
+    Suite *s = suite_create("rt_track");
+    TCase *tc = tcase_create("track");
+    tcase_add_test(tc, test_bad_fixtures);
+    tcase_add_test(tc, test_hand_model_paths);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(track_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
