@@ -57,7 +57,9 @@ fm_status fmio_image_decode(const uint8_t *buf, size_t len, int want_channels, c
 /* Decode one JPEG from memory into *out, reusing out->data when out is an
  * image of exactly the decoded size and channel count (otherwise it is freed
  * and reallocated). For video: no allocation per frame. out must be empty or
- * a valid image. Gray output decodes straight to JCS_GRAYSCALE. */
+ * a valid image. Gray output decodes straight to JCS_GRAYSCALE. On error
+ * out is freed (empty). Corrupt-data warnings of libjpeg (e.g. premature
+ * end of data) are errors here, except "extraneous bytes before marker". */
 fm_status fmio_jpeg_decode(const uint8_t *buf, size_t len, int want_channels, const char *name,
                            fmio_image *out, char *err, size_t err_size);
 
@@ -75,7 +77,8 @@ fm_status fmio_jpeg_encode(const fmio_image *im, int quality, uint8_t **buf, siz
                            char *err, size_t err_size);
 
 /* Gray <-> RGB. Gray = (77 R + 150 G + 29 B + 128) >> 8 (BT.601 luma).
- * out gets a new image (freed first if not empty; out may not be in). */
+ * requires: out is empty (zeroed) or a valid image, and out != in.
+ * ensures: out is freed first, then gets a new image. */
 fm_status fmio_image_convert(const fmio_image *in, int channels, fmio_image *out, char *err,
                              size_t err_size);
 

@@ -5,8 +5,9 @@
  *   "-"                  stdin: Y4M or MJPEG (found by the first bytes)
  *   FILE.y4m             YUV4MPEG2 (C420jpeg, C420, C420paldv, C420mpeg2,
  *                        C422, C444, Cmono; progressive or not)
- *   FILE (JPEG data)     MJPEG: concatenated JPEG frames (any extension)
- *   FILE.png/.pgm/.ppm   a single image, one frame
+ *   FILE (JPEG data)     MJPEG: concatenated JPEG frames (any extension;
+ *                        a single .jpg is a one-frame MJPEG source)
+ *   FILE (PNG/PGM/PPM)   a single image, one frame
  *   DIR                  an image folder: *.jpg, *.jpeg, *.png, *.pgm, *.ppm
  *                        (case-insensitive), sorted by name (strcmp)
  *   /dev/videoN, any character device, or "v4l2:PATH"   a V4L2 camera
