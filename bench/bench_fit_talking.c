@@ -162,6 +162,9 @@ static int run_fit(const fmf_face *face, const fmt_fit_shot *shots, int w, int h
     fmt_fit_params_default(&p);
     p.silhouette = sil;
     p.fit_focal = fit_focal;
+    if (getenv("FIT_ITERS"))
+        p.max_iter = atoi(getenv("FIT_ITERS"));
+    p.verbose = getenv("FIT_VERBOSE") != NULL;
     char err[512];
     double t0 = now_s();
     fm_status st = fmt_fit(face, N_FRAMES, shots, w, h, focal, &p, r, err, sizeof err);
@@ -246,9 +249,9 @@ int main(void)
     for (int v = 0; v < 2; v++) {
         const fmt_fit_result *r = both[v];
         printf("fit (%s): focal %.1f px, mean residual %.3f px (jaw 0-14 %.3f, others 15-67 %.3f), "
-               "%d iterations, %.2f s for %d images\n",
+               "energy %.0f, %d iterations, %.2f s for %d images\n",
                label[v], (double)r->focal, (double)r->mean_res, range_res(r, 0, 14),
-               range_res(r, 15, 67), r->iterations, secs[v], N_FRAMES);
+               range_res(r, 15, 67), r->energy, r->iterations, secs[v], N_FRAMES);
     }
     printf("per-point mean residual (px), sliding silhouette:\n");
     for (int k = 0; k < rs.n_landmarks; k++)
@@ -270,7 +273,8 @@ int main(void)
         fmt_fit_result_init(&r);
         double t;
         if (run_fit(&face, shots, w, h, fixed_focals[i], 0, 1, &r, &t))
-            printf(" f=%.0f: %.3f px;", (double)fixed_focals[i], (double)r.mean_res);
+            printf(" f=%.0f: %.3f px (energy %.0f);", (double)fixed_focals[i], (double)r.mean_res,
+                   r.energy);
         fmt_fit_result_free(&r);
     }
     printf("\n");

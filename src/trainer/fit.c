@@ -28,6 +28,8 @@ void fmt_fit_params_default(fmt_fit_params *p)
 {
     memset(p, 0, sizeof *p);
     p->max_iter = 20;
+    p->focal_scan = 5;
+    p->scan_iter = 6;
     p->joint_iter = 60;
     p->rel_tol = 1e-4;
     p->id_prior = 4.0;
@@ -911,6 +913,75 @@ static double focal_step(fmt__ctx *c, double f, double span, double fmin, double
 
 /* ---- the fit ---------------------------------------------------------------------- */
 
+/* Start values: identity 0, expressions at their priors, the model's landmark
+ * points, and per shot a weak-perspective pose refined by Gauss-Newton. */
+static void init_state(fmt__ctx *c, const fmt__cam *cam)
+{
+    for (int k = 0; k < c->nid; k++)
+        c->wid[k] = 0;
+    c->id_version++;
+    for (int i = 0; i < c->n_shots; i++) {
+        fmt__shot *s = &c->shots[i];
+        for (int k = 0; k < c->L; k++)
+            fmt__shot_set_point(c, s, k, &c->face->landmarks[k]);
+        for (int j = 0; j < c->ne; j++)
+            s->a[j] = s->astar[j];
+        fmt__shot_update_ub0(c, s);
+        fmt__shot_points(s, c->L, c->ne, s->a, c->P);
+        fmt__init_pose(cam, c->L, c->P, s->lm2d, s->q, s->T);
+        fmt__shot_solve(c, s, cam, 1, 0, 20);
+    }
+}
+
+/* The alternation of Eq. 1: (a) poses with silhouette re-selection, (c)
+ * expressions, (b) identity, (d) focal when fit_focal, until the relative
+ * decrease of the energy is below p->rel_tol or max_iter. Returns the
+ * iterations done; the final energy in *e_out. */
+static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int max_iter,
+                     int fit_focal, int use_sil, double fmin, double fmax, double *e_out)
+{
+    const int ns = c->n_shots;
+    const int width = (int)lround(2 * cam->cx + 1), height = (int)lround(2 * cam->cy + 1);
+    double e = fmt__total_energy(c, cam), e_prev = e;
+    double span = 1.3;
+    int it;
+    for (it = 0; it < max_iter; it++) {
+        for (int i = 0; i < ns; i++) {
+            fmt__shot *s = &c->shots[i];
+            if (use_sil)
+                fmt__sil_update(c, s, cam);
+            fmt__shot_solve(c, s, cam, 1, 0, 8);
+        }
+        for (int i = 0; i < ns; i++)
+            fmt__shot_solve(c, &c->shots[i], cam, 0, 1, 4);
+        e = fmt__total_energy(c, cam);
+        identity_step(c, cam, e);
+        if (fit_focal) {
+            double fn = focal_step(c, cam->f, span, fmin, fmax, width, height, e);
+            double ch = fabs(log(fn / cam->f));
+            cam->f = fn;
+            span = 1.0 + 3.0 * ch;
+            if (span < 1.02)
+                span = 1.02;
+            if (span > 1.3)
+                span = 1.3;
+        }
+        e = fmt__total_energy(c, cam);
+        if (p->verbose)
+            fprintf(stderr, "fit: iteration %d: energy %.6g (rms %.3f px), focal %.1f\n", it + 1, e,
+                    sqrt(e / (ns * c->L)), cam->f);
+        double floor_e = 1e-10 * ns * c->L;
+        if (it > 0 && e_prev - e <= p->rel_tol * e_prev + floor_e) {
+            it++;
+            break;
+        }
+        e_prev = e;
+    }
+    *e_out = e;
+    return it;
+}
+
+
 static int check_face(const fmf_face *face, char *err, size_t err_size)
 {
     if (!face || !face->neutral || face->n_verts <= 0) {
@@ -1102,59 +1173,40 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
         fmt__shot *s = &c.shots[i];
         s->lm2d = shots[i].landmarks;
         s->prior_known = shots[i].prior_known;
-        for (int j = 0; j < c.ne; j++) {
+        for (int j = 0; j < c.ne; j++)
             s->astar[j] = (s->prior_known && shots[i].expr_prior) ? shots[i].expr_prior[j] : 0.0;
-            s->a[j] = s->astar[j];
-        }
-        fmt__shot_update_ub0(&c, s);
-        fmt__shot_points(s, c.L, c.ne, s->a, c.P);
-        fmt__init_pose(&cam, c.L, c.P, s->lm2d, s->q, s->T);
-        fmt__shot_solve(&c, s, &cam, 1, 0, 20);
     }
     int use_sil = p->silhouette && fmt__sil_init(&c, p->sil_radius) > 0;
-    double e = fmt__total_energy(&c, &cam), e_prev = e;
-    double span = 1.3;
-    int it;
     if (p->verbose)
-        fprintf(stderr, "fit: %d shots, %d landmarks, %d expressions, %d identity modes, start "
-                        "energy %.6g, focal %.1f\n",
-                n_shots, c.L, c.ne, c.nid, e, f);
-    for (it = 0; it < p->max_iter; it++) {
-        /* (a) pose, with the silhouette correspondences re-selected. */
-        for (int i = 0; i < n_shots; i++) {
-            fmt__shot *s = &c.shots[i];
-            if (use_sil)
-                fmt__sil_update(&c, s, &cam);
-            fmt__shot_solve(&c, s, &cam, 1, 0, 8);
+        fprintf(stderr, "fit: %d shots, %d landmarks, %d expressions, %d identity modes%s\n",
+                n_shots, c.L, c.ne, c.nid, use_sil ? ", sliding silhouettes" : "");
+    double e;
+    if (p->fit_focal && p->focal_scan > 1) {
+        /* The energy has several basins along the focal (face depth, distance
+         * and identity trade off): a short fixed-focal fit at focals spread
+         * log-uniformly over the range picks the start. */
+        double best_e = HUGE_VAL, best_f = f;
+        double lo = 0.6 * big > fmin ? 0.6 * big : fmin, hi = 3.0 * big < fmax ? 3.0 * big : fmax;
+        for (int k = 0; k <= p->focal_scan; k++) {
+            double fc = k < p->focal_scan
+                            ? exp(log(lo) + (log(hi) - log(lo)) * k / (p->focal_scan - 1))
+                            : (focal > 0 ? f : -1);
+            if (fc <= 0)
+                continue;
+            cam.f = fc;
+            init_state(&c, &cam);
+            alternate(&c, &cam, p, p->scan_iter, 0, use_sil, fmin, fmax, &e);
+            if (p->verbose)
+                fprintf(stderr, "fit: focal scan %.1f: energy %.6g\n", fc, e);
+            if (e < best_e) {
+                best_e = e;
+                best_f = fc;
+            }
         }
-        /* (c) expressions. */
-        for (int i = 0; i < n_shots; i++)
-            fmt__shot_solve(&c, &c.shots[i], &cam, 0, 1, 4);
-        /* (b) identity. */
-        e = fmt__total_energy(&c, &cam);
-        identity_step(&c, &cam, e);
-        /* (d) focal. */
-        if (p->fit_focal) {
-            double fn = focal_step(&c, cam.f, span, fmin, fmax, width, height, e);
-            double ch = fabs(log(fn / cam.f));
-            cam.f = fn;
-            span = 1.0 + 3.0 * ch;
-            if (span < 1.02)
-                span = 1.02;
-            if (span > 1.3)
-                span = 1.3;
-        }
-        e = fmt__total_energy(&c, &cam);
-        if (p->verbose)
-            fprintf(stderr, "fit: iteration %d: energy %.6g (rms %.3f px), focal %.1f\n", it + 1, e,
-                    sqrt(e / (n_shots * c.L)), cam.f);
-        double floor_e = 1e-10 * n_shots * c.L;
-        if (it > 0 && e_prev - e <= p->rel_tol * e_prev + floor_e) {
-            it++;
-            break;
-        }
-        e_prev = e;
+        cam.f = best_f;
     }
+    init_state(&c, &cam);
+    int it = alternate(&c, &cam, p, p->max_iter, p->fit_focal, use_sil, fmin, fmax, &e);
     /* Polish: all of Eq. 1's unknowns at once (fit_joint.c). */
     e = fmt__joint_refine(&c, &cam, p->fit_focal, use_sil, p->joint_iter, 1e-9, p->verbose);
     /* Eq. 4 per shot with the final blendshapes: joint pose + expression. */

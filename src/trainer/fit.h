@@ -47,6 +47,10 @@ typedef struct fmt_fit_params {
     double expr_prior;  /* px^2 per unit of (a - a*)^2 for known shots (default 50) */
     double expr_ridge;  /* px^2 per unit of a^2 for unknown shots (default 0.5) */
     int fit_focal;      /* 1: search the focal (default), 0: keep the initial/known one */
+    int focal_scan;     /* fit_focal: start from the best of this many focals spread over
+                           0.6 .. 3 x max(W, H) (and the given one), each fitted for
+                           scan_iter alternations at a fixed focal (default 5; <= 1: none) */
+    int scan_iter;      /* default 6 */
     float focal_min, focal_max; /* search range in px; 0 = 0.4 and 4 x max(W, H) */
     int silhouette;     /* 1: silhouette landmarks slide on the contour (default); 0: fixed */
     float sil_radius;   /* cm: candidate vertices within this distance of the landmark (default 3) */

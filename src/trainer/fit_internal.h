@@ -36,8 +36,13 @@ typedef struct fmt__sil {
     int *loc_v;         /* n_loc global vertex ids */
     int n_ltri;
     int *ltri;          /* n_ltri * 3 local vertex indices */
-    int *vt_off, *vt;   /* CSR: incident local triangles of each local vertex */
+    int n_edges;
+    int *edge_v;        /* n_edges * 2 local vertices of each interior edge */
+    int *edge_t;        /* n_edges * 2 its two local triangles */
+    int *cedge_off;     /* n_sil + 1: CSR offsets into cedge */
+    int *cedge;         /* candidate edges (both ends candidates) of each landmark */
     double *loc_ub0;    /* n_loc * 3: user neutral of the local vertices */
+    float *loc_ex;      /* n_loc * n_expr * 3: their expression deltas, contiguous */
     double *pos;        /* n_loc * 3: work */
     unsigned char *front; /* n_ltri: work */
     int id_version;     /* identity the loc_ub0 was made for */

@@ -4,13 +4,16 @@
  * In an image a jaw-contour landmark lies on the face's outline, which is a
  * different surface point for every head pose. For each landmark flagged
  * `silhouette`, the candidates are the mesh vertices within radius_cm of its
- * surface point on the generic neutral face. At each pose step of the fit, for
- * the shot's current expression, identity and pose, a candidate is on the
- * silhouette when its incident triangles include both front-facing and
- * back-facing ones; the landmark then uses, among the silhouette candidates and
- * the model's own surface point, the one whose projection is closest to the 2D
- * landmark. Including the model's point means a slide never raises that
- * landmark's error at the current pose. See docs/fitting.md.
+ * surface point on the generic neutral face, and the candidate edges are the
+ * mesh edges between two candidates. At each pose step of the fit, for the
+ * shot's current expression, identity and pose, an edge is on the silhouette
+ * when one of its two triangles faces the camera and the other does not; the
+ * landmark then uses, among the points of the silhouette edges and the model's
+ * own surface point, the one whose projection is closest to the 2D landmark
+ * (the closest point of each projected edge segment, so the point slides
+ * continuously along the contour, not from vertex to vertex). Including the
+ * model's point means a slide never raises that landmark's error at the
+ * current pose. See docs/fitting.md.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -25,12 +28,29 @@ void fmt__sil_free(fmt__sil *s)
     free(s->cand);
     free(s->loc_v);
     free(s->ltri);
-    free(s->vt_off);
-    free(s->vt);
+    free(s->edge_v);
+    free(s->edge_t);
+    free(s->cedge_off);
+    free(s->cedge);
     free(s->loc_ub0);
+    free(s->loc_ex);
     free(s->pos);
     free(s->front);
     memset(s, 0, sizeof *s);
+}
+
+typedef struct edge_rec {
+    int a, b, t;
+} edge_rec;
+
+static int edge_cmp(const void *x, const void *y)
+{
+    const edge_rec *p = x, *q = y;
+    if (p->a != q->a)
+        return p->a < q->a ? -1 : 1;
+    if (p->b != q->b)
+        return p->b < q->b ? -1 : 1;
+    return (p->t > q->t) - (p->t < q->t);
 }
 
 int fmt__sil_init(fmt__ctx *c, float radius_cm)
@@ -135,25 +155,79 @@ int fmt__sil_init(fmt__ctx *c, float radius_cm)
     sl->n_loc = nloc;
     for (int i = 0; i < ncand; i++)
         sl->cand[i] = g2l[sl->cand[i]];
-    /* Vertex -> incident triangles (CSR). */
-    sl->vt_off = calloc((size_t)nloc + 1, sizeof *sl->vt_off);
-    sl->vt = malloc((size_t)(nlt ? nlt : 1) * 3 * sizeof *sl->vt);
+    /* Interior edges of the local triangles: sort (min, max, triangle). */
     sl->loc_ub0 = malloc((size_t)nloc * 3 * sizeof *sl->loc_ub0);
     sl->pos = malloc((size_t)nloc * 3 * sizeof *sl->pos);
     sl->front = malloc((size_t)(nlt ? nlt : 1));
-    if (!sl->vt_off || !sl->vt || !sl->loc_ub0 || !sl->pos || !sl->front)
+    sl->loc_ex = malloc(((size_t)nloc * c->ne * 3 + 1) * sizeof *sl->loc_ex);
+    if (sl->loc_ex)
+        for (int i = 0; i < nloc; i++)
+            for (int j = 0; j < c->ne; j++)
+                memcpy(sl->loc_ex + ((size_t)i * c->ne + j) * 3,
+                       f->expr_basis + (size_t)j * nv * 3 + (size_t)sl->loc_v[i] * 3,
+                       3 * sizeof(float));
+    edge_rec *er = malloc((size_t)(nlt ? nlt : 1) * 3 * sizeof *er);
+    if (!sl->loc_ub0 || !sl->pos || !sl->front || !sl->loc_ex || !er) {
+        free(er);
         goto oom;
+    }
     for (int t = 0; t < nlt; t++)
-        for (int j = 0; j < 3; j++)
-            sl->vt_off[sl->ltri[3 * t + j] + 1]++;
+        for (int j = 0; j < 3; j++) {
+            int a = sl->ltri[3 * t + j], b = sl->ltri[3 * t + (j + 1) % 3];
+            er[3 * t + j].a = a < b ? a : b;
+            er[3 * t + j].b = a < b ? b : a;
+            er[3 * t + j].t = t;
+        }
+    qsort(er, (size_t)nlt * 3, sizeof *er, edge_cmp);
+    int ned = 0;
+    for (int i = 0; i + 1 < nlt * 3; i++)
+        if (er[i].a == er[i + 1].a && er[i].b == er[i + 1].b)
+            ned++;
+    sl->edge_v = malloc((size_t)(ned ? ned : 1) * 2 * sizeof *sl->edge_v);
+    sl->edge_t = malloc((size_t)(ned ? ned : 1) * 2 * sizeof *sl->edge_t);
+    if (!sl->edge_v || !sl->edge_t) {
+        free(er);
+        goto oom;
+    }
+    ned = 0;
+    for (int i = 0; i + 1 < nlt * 3; i++)
+        if (er[i].a == er[i + 1].a && er[i].b == er[i + 1].b) {
+            sl->edge_v[2 * ned] = er[i].a;
+            sl->edge_v[2 * ned + 1] = er[i].b;
+            sl->edge_t[2 * ned] = er[i].t;
+            sl->edge_t[2 * ned + 1] = er[i + 1].t;
+            ned++;
+            i++;
+        }
+    sl->n_edges = ned;
+    free(er);
+    /* Each landmark's candidate edges: both ends among its candidates. */
+    int *stamp = g2l; /* reuse (nloc <= nv) */
     for (int v = 0; v < nloc; v++)
-        sl->vt_off[v + 1] += sl->vt_off[v];
-    int *fill = g2l; /* reuse as a cursor array (nloc <= nv) */
+        stamp[v] = -1;
+    sl->cedge_off = calloc((size_t)nsil + 1, sizeof *sl->cedge_off);
+    int cap = 0;
+    for (int si = 0; si < nsil; si++) {
+        for (int ci = sl->cand_off[si]; ci < sl->cand_off[si + 1]; ci++)
+            stamp[sl->cand[ci]] = si;
+        for (int e = 0; e < ned; e++)
+            cap += stamp[sl->edge_v[2 * e]] == si && stamp[sl->edge_v[2 * e + 1]] == si;
+    }
+    sl->cedge = malloc((size_t)(cap ? cap : 1) * sizeof *sl->cedge);
+    if (!sl->cedge_off || !sl->cedge)
+        goto oom;
     for (int v = 0; v < nloc; v++)
-        fill[v] = sl->vt_off[v];
-    for (int t = 0; t < nlt; t++)
-        for (int j = 0; j < 3; j++)
-            sl->vt[fill[sl->ltri[3 * t + j]]++] = t;
+        stamp[v] = -1;
+    int nce = 0;
+    for (int si = 0; si < nsil; si++) {
+        sl->cedge_off[si] = nce;
+        for (int ci = sl->cand_off[si]; ci < sl->cand_off[si + 1]; ci++)
+            stamp[sl->cand[ci]] = si;
+        for (int e = 0; e < ned; e++)
+            if (stamp[sl->edge_v[2 * e]] == si && stamp[sl->edge_v[2 * e + 1]] == si)
+                sl->cedge[nce++] = e;
+    }
+    sl->cedge_off[nsil] = nce;
     sl->id_version = -1;
     free(g2l);
     free(iscand);
@@ -187,14 +261,17 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
     /* Local vertices in camera space. */
     double R[9];
     fmt__quat_to_mat_d(s->q, R);
+    int act[FMT_MAX_EXPR_FIT], na = 0;
+    for (int j = 0; j < c->ne; j++)
+        if (s->a[j] != 0)
+            act[na++] = j;
     for (int i = 0; i < sl->n_loc; i++) {
-        size_t o = (size_t)sl->loc_v[i] * 3;
         double p[3] = {sl->loc_ub0[3 * i], sl->loc_ub0[3 * i + 1], sl->loc_ub0[3 * i + 2]};
-        for (int j = 0; j < c->ne; j++) {
+        const float *ex = sl->loc_ex + (size_t)i * c->ne * 3;
+        for (int m = 0; m < na; m++) {
+            int j = act[m];
             double a = s->a[j];
-            if (a == 0)
-                continue;
-            const float *d = f->expr_basis + j * nv3 + o;
+            const float *d = ex + 3 * j;
             p[0] += a * d[0];
             p[1] += a * d[1];
             p[2] += a * d[2];
@@ -240,35 +317,44 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
         double du = cam->cx + cam->f * cp[0] / zp - obs[0];
         double dv = cam->cy - cam->f * cp[1] / zp - obs[1];
         double best = du * du + dv * dv;
-        int best_v = -1;
-        for (int ci = sl->cand_off[si]; ci < sl->cand_off[si + 1]; ci++) {
-            int lv = sl->cand[ci];
-            int nf = 0, nb = 0;
-            for (int e = sl->vt_off[lv]; e < sl->vt_off[lv + 1]; e++) {
-                if (sl->front[sl->vt[e]])
-                    nf++;
-                else
-                    nb++;
-            }
-            if (nf == 0 || nb == 0)
+        int best_e = -1;
+        double best_t = 0;
+        for (int ci = sl->cedge_off[si]; ci < sl->cedge_off[si + 1]; ci++) {
+            int e = sl->cedge[ci];
+            if (sl->front[sl->edge_t[2 * e]] == sl->front[sl->edge_t[2 * e + 1]])
                 continue;
-            const double *q = sl->pos + 3 * lv;
-            double z = -q[2] > 0.1 ? -q[2] : 0.1;
-            double u = cam->cx + cam->f * q[0] / z - obs[0];
-            double v = cam->cy - cam->f * q[1] / z - obs[1];
-            double d2 = u * u + v * v;
+            double uv[2][2];
+            for (int j = 0; j < 2; j++) {
+                const double *q = sl->pos + 3 * sl->edge_v[2 * e + j];
+                double z = -q[2] > 0.1 ? -q[2] : 0.1;
+                uv[j][0] = cam->cx + cam->f * q[0] / z;
+                uv[j][1] = cam->cy - cam->f * q[1] / z;
+            }
+            /* Closest point of the projected segment (the projection of the
+             * edge is a straight segment; the parameter is reused in 3D, a
+             * close approximation over one short edge). */
+            double dx = uv[1][0] - uv[0][0], dy = uv[1][1] - uv[0][1];
+            double l2 = dx * dx + dy * dy, t = 0;
+            if (l2 > 1e-18)
+                t = ((obs[0] - uv[0][0]) * dx + (obs[1] - uv[0][1]) * dy) / l2;
+            t = t < 0 ? 0 : t > 1 ? 1 : t;
+            double ex = uv[0][0] + t * dx - obs[0], ey = uv[0][1] + t * dy - obs[1];
+            double d2 = ex * ex + ey * ey;
             if (d2 < best) {
                 best = d2;
-                best_v = sl->loc_v[lv];
+                best_e = e;
+                best_t = t;
             }
         }
         fmf_landmark nl;
-        if (best_v < 0) {
+        if (best_e < 0) {
             nl = *orig;
         } else {
             memset(&nl, 0, sizeof nl);
-            nl.v[0] = nl.v[1] = nl.v[2] = best_v;
-            nl.w[0] = 1;
+            nl.v[0] = sl->loc_v[sl->edge_v[2 * best_e]];
+            nl.v[1] = nl.v[2] = sl->loc_v[sl->edge_v[2 * best_e + 1]];
+            nl.w[0] = (float)(1 - best_t);
+            nl.w[1] = (float)best_t;
             nl.silhouette = 1;
         }
         const fmf_landmark *cur = &s->lm[k];
