@@ -12,6 +12,9 @@
 #include "test_io_util.h"
 #include <jpeglib.h>
 
+#include <linux/videodev2.h>
+
+#include "source_internal.h"
 #include "video.h"
 
 static const char *tmp_path(const char *name)
@@ -607,6 +610,62 @@ START_TEST(test_v4l2_error_paths)
 }
 END_TEST
 
+/* The camera's buffer conversion, without a camera. */
+START_TEST(test_v4l2_convert)
+{
+    char err[512];
+    for (int want = 1; want <= 3; want += 2) {
+        fmio_source *s = calloc(1, sizeof *s);
+        s->kind = FMIO_SOURCE_IMAGE; /* closes as a plain source */
+        s->width = 3;
+        s->height = 2;
+        s->want = want;
+        snprintf(s->name, sizeof s->name, "/dev/fake");
+        /* YUYV, 3 pixels wide with a padded row of 8 bytes: Y is every other byte */
+        uint8_t yuyv[16] = {10, 128, 11, 128, 12, 128, 0, 0, 20, 128, 21, 128, 22, 128, 0, 0};
+        for (int rep = 0; rep < 2; rep++) { /* twice: the buffer is reused */
+            ck_assert_int_eq(fmio__v4l2_convert(s, V4L2_PIX_FMT_YUYV, 8, yuyv, 14, 0, err,
+                                                sizeof err),
+                             FM_OK);
+            ck_assert_int_eq(s->frame.channels, want);
+            ck_assert_int_eq(s->frame.data[0], 10);
+            ck_assert_int_eq(s->frame.data[(size_t)want * 5], 22);
+            ck_assert_int_eq(s->frame.data[(size_t)want * 5 - 1], 21); /* pixel 4 (last byte) */
+        }
+        /* short buffer: a skippable error naming the device */
+        ck_assert_int_eq(
+            fmio__v4l2_convert(s, V4L2_PIX_FMT_YUYV, 8, yuyv, 13, 4, err, sizeof err),
+            FM_E_PARSE);
+        ck_assert_ptr_nonnull(strstr(err, "/dev/fake: frame 4"));
+        /* GREY and the Y plane of YU12 */
+        uint8_t grey[8] = {1, 2, 3, 9, 4, 5, 6, 9};
+        ck_assert_int_eq(
+            fmio__v4l2_convert(s, V4L2_PIX_FMT_GREY, 4, grey, 8, 1, err, sizeof err), FM_OK);
+        ck_assert_int_eq(s->frame.data[(size_t)want * 3], 4);
+        ck_assert_int_eq(
+            fmio__v4l2_convert(s, V4L2_PIX_FMT_RGB24, 9, grey, 8, 1, err, sizeof err),
+            FM_E_UNSUPPORTED);
+        /* MJPEG: decoded, a corrupt one is skippable */
+        fmio_image im;
+        make_frame(&im, 16, 8, 1, 0);
+        uint8_t *jb;
+        size_t jl;
+        ck_assert_int_eq(fmio_jpeg_encode(&im, 90, &jb, &jl, err, sizeof err), FM_OK);
+        ck_assert_int_eq(
+            fmio__v4l2_convert(s, V4L2_PIX_FMT_MJPEG, 0, jb, jl, 2, err, sizeof err), FM_OK);
+        ck_assert_int_eq(s->frame.width, 16);
+        ck_assert_int_eq(s->frame.channels, want);
+        ck_assert_int_eq(
+            fmio__v4l2_convert(s, V4L2_PIX_FMT_MJPEG, 0, jb, jl / 2, 3, err, sizeof err),
+            FM_E_PARSE);
+        ck_assert_ptr_nonnull(strstr(err, "/dev/fake: frame 3"));
+        free(jb);
+        fmio_image_free(&im);
+        fmio_source_close(s);
+    }
+}
+END_TEST
+
 static Suite *video_suite(void)
 {
     Suite *s = suite_create("io_video");
@@ -621,6 +680,7 @@ static Suite *video_suite(void)
     tcase_add_test(tc, test_mjpeg_splitter);
     tcase_add_test(tc, test_folder_sorted);
     tcase_add_test(tc, test_v4l2_error_paths);
+    tcase_add_test(tc, test_v4l2_convert);
     suite_add_tcase(s, tc);
     return s;
 }

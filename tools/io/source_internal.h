@@ -3,6 +3,7 @@
 #ifndef FMIO_SOURCE_INTERNAL_H
 #define FMIO_SOURCE_INTERNAL_H
 
+#include <stdint.h>
 #include <stdio.h>
 
 #include "video.h"
@@ -44,5 +45,11 @@ struct fmio_source {
 /* v4l2.c */
 fm_status fmio__v4l2_next(fmio_source *src, fmio_frame *frame, char *err, size_t err_size);
 void fmio__v4l2_close(fmio_source *src);
+/* One captured buffer (V4L2 fourcc pixfmt: MJPG, JPEG, YUYV, YU12 or GREY)
+ * into src->frame, src->width x src->height for the raw formats. Split out
+ * of next() so that it can be tested without a camera. */
+fm_status fmio__v4l2_convert(fmio_source *src, uint32_t pixfmt, int bytesperline,
+                             const uint8_t *data, size_t used, long index, char *err,
+                             size_t err_size);
 
 #endif /* FMIO_SOURCE_INTERNAL_H */

@@ -284,6 +284,52 @@ static fm_status lost(fmio_source *s, const char *what, int e, char *err, size_t
     return fmio__err(FM_E_IO, err, err_size, "%s: %s: %s", s->name, what, strerror(e));
 }
 
+fm_status fmio__v4l2_convert(fmio_source *s, uint32_t pixfmt, int bytesperline,
+                             const uint8_t *data, size_t used, long index, char *err,
+                             size_t err_size)
+{
+    if (pixfmt == V4L2_PIX_FMT_MJPEG || pixfmt == V4L2_PIX_FMT_JPEG) {
+        char nm[600];
+        snprintf(nm, sizeof nm, "%s: frame %ld", s->name, index);
+        fm_status st = fmio_jpeg_decode(data, used, s->want, nm, &s->frame, err, err_size);
+        return (st && st != FM_E_NOMEM) ? FM_E_PARSE : st;
+    }
+    int step = pixfmt == V4L2_PIX_FMT_YUYV ? 2 : 1;
+    if (pixfmt != V4L2_PIX_FMT_YUYV && pixfmt != V4L2_PIX_FMT_YUV420 &&
+        pixfmt != V4L2_PIX_FMT_GREY)
+        return fmio__err(FM_E_UNSUPPORTED, err, err_size, "%s: unsupported pixel format",
+                         s->name);
+    if (s->width < 1 || s->height < 1 || bytesperline < s->width * step)
+        return fmio__err(FM_E_PARSE, err, err_size, "%s: frame %ld: bad frame geometry",
+                         s->name, index);
+    /* the Y plane (YU12) or the Y bytes (YUYV) of height rows */
+    size_t need = (size_t)bytesperline * (size_t)(s->height - 1) + (size_t)s->width * step;
+    if (used < need)
+        return fmio__err(FM_E_PARSE, err, err_size,
+                         "%s: frame %ld: short frame (%zu bytes, need %zu)", s->name, index, used,
+                         need);
+    if (!s->frame.data || s->frame.width != s->width || s->frame.height != s->height ||
+        s->frame.channels != s->want) {
+        fmio_image_free(&s->frame);
+        fm_status st = fmio_image_alloc(&s->frame, s->width, s->height, s->want, err, err_size);
+        if (st)
+            return st;
+    }
+    /* RGB output from a raw camera format is the gray replicated: colour is
+     * only wanted for snapshots, and MJPEG cameras give real colour. */
+    for (int y = 0; y < s->height; y++) {
+        const uint8_t *row = data + (size_t)y * (size_t)bytesperline;
+        uint8_t *o = s->frame.data + (size_t)y * (size_t)s->width * (size_t)s->want;
+        if (s->want == 1)
+            for (int x = 0; x < s->width; x++)
+                o[x] = row[x * step];
+        else
+            for (int x = 0; x < s->width; x++)
+                o[3 * x] = o[3 * x + 1] = o[3 * x + 2] = row[x * step];
+    }
+    return FM_OK;
+}
+
 fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t err_size)
 {
     fmio__v4l2 *c = s->cam;
@@ -317,7 +363,6 @@ fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t e
     frame->index = index;
     frame->time_s = t - c->t0;
     fm_status st = FM_OK;
-    const uint8_t *data = c->start[b.index];
     size_t used = b.bytesused;
     if (b.index >= (uint32_t)c->n_bufs || used > c->length[b.index]) {
         st = fmio__err(FM_E_PARSE, err, err_size, "%s: frame %ld: bad buffer from the driver",
@@ -325,40 +370,9 @@ fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t e
     } else if (b.flags & V4L2_BUF_FLAG_ERROR) {
         st = fmio__err(FM_E_PARSE, err, err_size, "%s: frame %ld: driver flagged it corrupt",
                        s->name, index);
-    } else if (c->pixfmt == V4L2_PIX_FMT_MJPEG || c->pixfmt == V4L2_PIX_FMT_JPEG) {
-        char nm[600];
-        snprintf(nm, sizeof nm, "%s: frame %ld", s->name, index);
-        st = fmio_jpeg_decode(data, used, s->want, nm, &s->frame, err, err_size);
-        if (st && st != FM_E_NOMEM)
-            st = FM_E_PARSE;
     } else {
-        size_t need = (size_t)c->bytesperline * (size_t)(s->height - 1) +
-                      (size_t)s->width * (c->pixfmt == V4L2_PIX_FMT_YUYV ? 2 : 1);
-        if (used < need) {
-            st = fmio__err(FM_E_PARSE, err, err_size, "%s: frame %ld: short frame (%zu bytes)",
-                           s->name, index, used);
-        } else if (!s->frame.data && (st = fmio_image_alloc(&s->frame, s->width, s->height, 1,
-                                                           err, err_size)) != FM_OK) {
-            /* out of memory */
-        } else {
-            int step = c->pixfmt == V4L2_PIX_FMT_YUYV ? 2 : 1;
-            for (int y = 0; y < s->height; y++) {
-                const uint8_t *row = data + (size_t)y * (size_t)c->bytesperline;
-                uint8_t *o = s->frame.data + (size_t)y * (size_t)s->width;
-                for (int x = 0; x < s->width; x++)
-                    o[x] = row[x * step];
-            }
-        }
-        /* RGB output from a raw camera format is gray replicated: colour
-         * is only needed for snapshots, and MJPEG cameras give real RGB. */
-        if (st == FM_OK && s->want == 3) {
-            fmio_image rgb = {0, 0, 0, NULL};
-            st = fmio_image_convert(&s->frame, 3, &rgb, err, err_size);
-            if (st == FM_OK) {
-                fmio_image_free(&s->frame);
-                s->frame = rgb;
-            }
-        }
+        st = fmio__v4l2_convert(s, c->pixfmt, c->bytesperline, c->start[b.index], used, index,
+                                err, err_size);
     }
     if (xioctl(c->fd, VIDIOC_QBUF, &b) == -1 && st == FM_OK)
         st = lost(s, "VIDIOC_QBUF", errno, err, err_size);
