@@ -176,9 +176,12 @@ START_TEST(test_setup_round_trip)
     ck_assert_str_eq(r.shots[1].weights[0].name, "jawOpen");
     ck_assert(r.shots[1].weights[1].weight == 0.123456789f);
     fmio_setup_free(&r);
-    /* Duplicates are refused on write too. */
+    /* Duplicates are refused on write too, also two images sharing a .pts. */
     shots[2].image = (char *)names[0];
     ck_assert_int_eq(fmio_setup_write(dir, &s, err, sizeof err), FM_E_ARG);
+    shots[2].image = (char *)"shot_000.jpg";
+    ck_assert_int_eq(fmio_setup_write(dir, &s, err, sizeof err), FM_E_ARG);
+    ck_assert_ptr_nonnull(strstr(err, "shot_000.jpg"));
 }
 END_TEST
 
@@ -251,7 +254,7 @@ static const char *make_dir(const char *name, const char *ini, const char *manif
 
 START_TEST(test_setup_malformed_generated)
 {
-    char want[600];
+    char want[600], p[700];
     const char *ok_ini = "model = m.fmf\n";
     const char *d = make_dir("w", ok_ini, "image\texpression\tlighting\na.pgm\ta=2\tx\n");
     snprintf(want, sizeof want, "%s/manifest.tsv:2:", d);
@@ -260,6 +263,11 @@ START_TEST(test_setup_malformed_generated)
                  "image\texpression\tlighting\na.pgm\t-\tx\n# comment\n\na.pgm\t-\ty\n");
     snprintf(want, sizeof want, "%s/manifest.tsv:5:", d);
     expect_setup_error(d, FM_E_PARSE, want, "twice");
+    d = make_dir("stem", ok_ini, "image\texpression\tlighting\na.pgm\t-\tx\na.png\t-\tx\n");
+    snprintf(p, sizeof p, "%s/a.png", d);
+    io_write_text(p, "P5 1 1 255\nx");
+    snprintf(want, sizeof want, "%s/manifest.tsv:3:", d);
+    expect_setup_error(d, FM_E_PARSE, want, "a.pts");
     d = make_dir("noimg", ok_ini, "image\texpression\tlighting\nc.pgm\t-\tx\n");
     snprintf(want, sizeof want, "%s/c.pgm", d);
     expect_setup_error(d, FM_E_IO, want, "manifest.tsv:2:");
@@ -276,7 +284,6 @@ START_TEST(test_setup_malformed_generated)
     expect_setup_error(d, FM_E_PARSE, "manifest.tsv", "no shots");
     /* the missing .pts */
     d = make_dir("nopts", ok_ini, "image\texpression\tlighting\na.pgm\t-\tx\n");
-    char p[700];
     snprintf(p, sizeof p, "%s/a.pts", d);
     remove(p);
     expect_setup_error(d, FM_E_IO, p, "manifest.tsv:2:");

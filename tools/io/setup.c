@@ -258,6 +258,11 @@ static fm_status read_row(fmio_setup *s, fmio_shot *sh, const char *dir, const c
         !(sh->pts_path = pts_path_for(dir, image)) ||
         !(sh->lighting = fmio__strdup(fmio__trim(f[col[2]]))))
         return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+    for (int i = 0; i < s->n_shots; i++)
+        if (strcmp(s->shots[i].pts_path, sh->pts_path) == 0)
+            return fmio__err(FM_E_PARSE, err, err_size,
+                             "%s:%d: images '%s' and '%s' would share the landmark file %s",
+                             mpath, ln, s->shots[i].image, image, sh->pts_path);
     if (fmio_parse_expression(f[col[1]], sh, msg, sizeof msg) != FM_OK)
         return fmio__err(FM_E_PARSE, err, err_size, "%s:%d: %s", mpath, ln, msg);
     if (!is_file(sh->image_path))
@@ -471,10 +476,21 @@ fm_status fmio_setup_write(const char *dir, const fmio_setup *s, char *err, size
                 return fmio__err(FM_E_ARG, err, err_size,
                                  "%s: shot %d: bad expression name or weight", dir, i);
         }
-        for (int j = 0; j < i; j++)
-            if (strcmp(s->shots[j].image, sh->image) == 0)
-                return fmio__err(FM_E_ARG, err, err_size, "%s: image '%s' listed twice", dir,
-                                 sh->image);
+        char *pi = pts_path_for(NULL, sh->image);
+        if (!pi)
+            return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+        for (int j = 0; j < i; j++) {
+            char *pj = pts_path_for(NULL, s->shots[j].image);
+            int same = !pj || strcmp(pi, pj) == 0;
+            free(pj);
+            if (same) {
+                free(pi);
+                return fmio__err(FM_E_ARG, err, err_size,
+                                 "%s: images '%s' and '%s' are the same or share a .pts name",
+                                 dir, s->shots[j].image, sh->image);
+            }
+        }
+        free(pi);
     }
     if (mkdir(dir, 0777) != 0 && errno != EEXIST)
         return fmio__err(FM_E_IO, err, err_size, "%s: cannot create directory: %s", dir,
