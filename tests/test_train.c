@@ -37,19 +37,7 @@ static float frand(uint32_t *s, float lo, float hi)
 
 static void project_lm(const blob_face *f, const float *x, float *uv)
 {
-    float pts[NL * 3];
-    fm__blend_points(f->b0, f->deltas, NE, NL, x, pts);
-    fm__camera cam;
-    fm__camera_init(&cam, FOCAL, W, H);
-    fm__rigid rg;
-    memcpy(rg.rot, x + NE, sizeof rg.rot);
-    memcpy(rg.trans, x + NE + 4, sizeof rg.trans);
-    for (int k = 0; k < NL; k++) {
-        float c[3];
-        fm__rigid_apply(&rg, pts + 3 * k, c);
-        if (!fm__project(&cam, c, uv + 2 * k))
-            uv[2 * k] = uv[2 * k + 1] = -1000;
-    }
+    fmt__blob_landmarks(f, x, FOCAL, W, H, uv);
 }
 
 static void render(const blob_face *f, const float *x, float gain, float offset, uint8_t *img)

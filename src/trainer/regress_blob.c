@@ -78,28 +78,37 @@ fm_status fmt__blob_face_make(fmt__blob_face *f, int n_landmarks, int n_expr, ui
     return FM_OK;
 }
 
-void fmt__blob_render(const fmt__blob_face *f, const float *x, float focal, int w, int h,
-                      float gain, float offset, uint8_t *img)
+int fmt__blob_landmarks(const fmt__blob_face *f, const float *x, float focal, int w, int h,
+                        float *uv)
 {
     const int L = f->n_landmarks, ne = f->n_expr;
-    float *pts = malloc((size_t)L * 5 * sizeof *pts);
-    if (!pts) {
-        memset(img, 0, (size_t)w * h);
-        return;
-    }
-    float *uv = pts + 3 * L;
+    float pts[3 * FM_MAX_LANDMARKS];
     fm__blend_points(f->b0, f->deltas, ne, L, x, pts);
     fm__camera cam;
     fm__camera_init(&cam, focal, w, h);
     fm__rigid rg;
     memcpy(rg.rot, x + ne, sizeof rg.rot);
     memcpy(rg.trans, x + ne + 4, sizeof rg.trans);
-    float cx = 0, cy = 0;
+    int ok = 1;
     for (int k = 0; k < L; k++) {
         float c[3];
         fm__rigid_apply(&rg, pts + 3 * k, c);
-        if (!fm__project(&cam, c, uv + 2 * k))
+        if (!fm__project(&cam, c, uv + 2 * k)) {
             uv[2 * k] = uv[2 * k + 1] = -1e4f;
+            ok = 0;
+        }
+    }
+    return ok;
+}
+
+void fmt__blob_render(const fmt__blob_face *f, const float *x, float focal, int w, int h,
+                      float gain, float offset, uint8_t *img)
+{
+    const int L = f->n_landmarks, ne = f->n_expr;
+    float uv[2 * FM_MAX_LANDMARKS];
+    fmt__blob_landmarks(f, x, focal, w, h, uv);
+    float cx = 0, cy = 0;
+    for (int k = 0; k < L; k++) {
         cx += uv[2 * k] / (float)L;
         cy += uv[2 * k + 1] / (float)L;
     }
@@ -108,7 +117,6 @@ void fmt__blob_render(const fmt__blob_face *f, const float *x, float focal, int 
     const float sx = 0.31f * 160.0f / (float)w, sy = 0.23f * 160.0f / (float)w;
     float *acc = malloc((size_t)w * h * sizeof *acc);
     if (!acc) {
-        free(pts);
         memset(img, 0, (size_t)w * h);
         return;
     }
@@ -134,5 +142,4 @@ void fmt__blob_render(const fmt__blob_face *f, const float *x, float focal, int 
         img[i] = (uint8_t)(val < 0 ? 0 : (val > 255 ? 255 : val + 0.5f));
     }
     free(acc);
-    free(pts);
 }

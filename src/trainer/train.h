@@ -169,6 +169,10 @@ typedef struct fmt__blob_face {
 /* A deterministic blob face for the seed. FM_OK, FM_E_ARG or FM_E_NOMEM. */
 fm_status fmt__blob_face_make(fmt__blob_face *f, int n_landmarks, int n_expr, uint32_t seed);
 void fmt__blob_face_free(fmt__blob_face *f);
+/* The projected landmarks (uv: 2 * n_landmarks) at motion x; returns 0 if a
+ * point is behind the camera (its uv is then -1e4). */
+int fmt__blob_landmarks(const fmt__blob_face *f, const float *x, float focal, int w, int h,
+                        float *uv);
 /* The w x h gray image (stride w) of the face at motion x; the intensities
  * are mapped by gain * v + offset (a lighting change). */
 void fmt__blob_render(const fmt__blob_face *f, const float *x, float focal, int w, int h,

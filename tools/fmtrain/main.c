@@ -20,6 +20,7 @@
 #include "fit.h"
 #include "image.h"
 #include "setup.h"
+#include "train_cmd.h"
 
 /* Everything the regressor trainer needs, as the fit leaves it. */
 typedef struct fmtrain_job {
@@ -52,7 +53,9 @@ static void usage(FILE *fp)
             "  --iterations N    at most N alternations of the fit (default 20)\n"
             "  --outlier X       name shots with residual > X times the median (default 3)\n"
             "  -q, --quiet       no progress on stderr\n"
-            "  -h, --help        this help\n");
+            "  -h, --help        this help\n"
+            "\n");
+    fmtrain_train_usage(fp);
 }
 
 static int parse_double(const char *s, double *out)
@@ -169,15 +172,13 @@ static void report(const fmtrain_job *job, double factor, double seconds)
  */
 static int train_model(fmtrain_job *job)
 {
-    fprintf(stderr, "fmtrain: the regressor trainer is not part of this build yet; "
-                    "use --fit-only to inspect the fit (%s not written)\n",
-            job->out_path);
-    return 1;
+    return fmtrain_train_run(job->setup_dir, job->out_path, &job->setup, job->images, job->width,
+                             job->height, &job->face, &job->fit, job->verbose);
 }
 
 int main(int argc, char **argv)
 {
-    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1;
+    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt;
     double focal = 0, factor = 3.0;
     const char *pos[2];
     int npos = 0;
@@ -206,6 +207,9 @@ int main(int argc, char **argv)
                 factor = v;
             else
                 iterations = (int)v;
+        } else if ((topt = fmtrain_train_option(argc, argv, &i)) != 0) {
+            if (topt < 0)
+                return 2;
         } else if (a[0] == '-' && a[1]) {
             fprintf(stderr, "fmtrain: unknown option %s (see --help)\n", a);
             return 2;

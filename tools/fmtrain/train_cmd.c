@@ -1,0 +1,241 @@
+/*
+ * train_cmd.c - fmtrain part 2: parse the regressor options, build the
+ * training input from the setup fit (user blendshapes at the landmarks,
+ * focal, per-shot motion, lighting tags), train (src/trainer/train.h) and
+ * write model.bin (src/trainer/model.h), then print the summary.
+ */
+#include <errno.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "model.h"
+#include "train.h"
+#include "train_cmd.h"
+
+static fmt_train_params g_params;
+static int g_params_set;
+static int g_bin_bits = 8;
+
+static fmt_train_params *params(void)
+{
+    if (!g_params_set) {
+        fmt_train_params_default(&g_params);
+        g_params_set = 1;
+    }
+    return &g_params;
+}
+
+void fmtrain_train_usage(FILE *fp)
+{
+    fmt_train_params d;
+    fmt_train_params_default(&d);
+    fprintf(fp,
+            "regressor options (docs/training.md):\n"
+            "  --stages T        first-level stages (default %d)\n"
+            "  --points P        sample points per stage (default %d)\n"
+            "  --ferns K         ferns per stage (default %d)\n"
+            "  --depth F         features per fern, 1..%d (default %d)\n"
+            "  --beta B          bin shrinkage of Eq. 7 (default %g)\n"
+            "  --aug-grid N      jittered grid translations per shot, a cube (default %d)\n"
+            "  --aug-rot N       random translations per other shot's rotation (default %d)\n"
+            "  --aug-expr N      random translations per other shot's expression (default %d)\n"
+            "  --grid-xy S       grid half-width in x, y as a fraction of the face size (default %g)\n"
+            "  --grid-z S        grid half-width in z as a fraction of the face size (default %g)\n"
+            "  --offset-radius R sample-point offsets within R x face size (default %g)\n"
+            "  --no-hist-norm    no histogram normalization of appearance vectors\n"
+            "  --threads N       worker threads (default %d; the model does not depend on it)\n"
+            "  --seed S          random seed (default %llu)\n"
+            "  --bits 8|16       bin quantization in model.bin (default 8)\n",
+            d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
+            d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
+            (double)d.offset_radius, d.threads, (unsigned long long)d.seed);
+}
+
+static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end || !(v >= lo && v <= hi)) {
+        fprintf(stderr, "fmtrain: %s needs a number in [%g, %g], got '%s'\n", opt, lo, hi, s);
+        return 0;
+    }
+    *out = v;
+    return 1;
+}
+
+int fmtrain_train_option(int argc, char **argv, int *i)
+{
+    static const struct {
+        const char *name;
+        double lo, hi;
+        int integer;
+    } opts[] = {
+        {"--stages", 1, FMT_TRAIN_MAX_STAGES, 1}, {"--points", 2, 65535, 1},
+        {"--ferns", 1, 100000, 1},                {"--depth", 1, FMT_MAX_FERN_DEPTH, 1},
+        {"--beta", 0, 1e9, 0},                    {"--aug-grid", 0, 1000, 1},
+        {"--aug-rot", 0, 10000, 1},               {"--aug-expr", 0, 10000, 1},
+        {"--grid-xy", 0, 10, 0},                  {"--grid-z", 0, 10, 0},
+        {"--offset-radius", 0, 10, 0},            {"--threads", 1, 256, 1},
+        {"--seed", 0, 1.8e19, 1},                 {"--bits", 8, 16, 1},
+    };
+    const char *a = argv[*i];
+    fmt_train_params *p = params();
+    if (!strcmp(a, "--no-hist-norm")) {
+        p->hist_norm = 0;
+        return 1;
+    }
+    for (size_t k = 0; k < sizeof opts / sizeof opts[0]; k++) {
+        if (strcmp(a, opts[k].name))
+            continue;
+        double v;
+        if (*i + 1 >= argc) {
+            fprintf(stderr, "fmtrain: %s needs a value\n", a);
+            return -1;
+        }
+        if (!parse_num(a, argv[*i + 1], opts[k].lo, opts[k].hi, &v))
+            return -1;
+        if (opts[k].integer && v != (double)(long long)v) {
+            fprintf(stderr, "fmtrain: %s needs an integer, got '%s'\n", a, argv[*i + 1]);
+            return -1;
+        }
+        (*i)++;
+        switch (k) {
+        case 0: p->n_stages = (int)v; break;
+        case 1: p->n_points = (int)v; break;
+        case 2: p->n_ferns = (int)v; break;
+        case 3: p->fern_depth = (int)v; break;
+        case 4: p->beta = (float)v; break;
+        case 5: p->aug_grid = (int)v; break;
+        case 6: p->aug_rot = (int)v; break;
+        case 7: p->aug_expr = (int)v; break;
+        case 8: p->grid_xy = (float)v; break;
+        case 9: p->grid_z = (float)v; break;
+        case 10: p->offset_radius = (float)v; break;
+        case 11: p->threads = (int)v; break;
+        case 12: p->seed = (uint64_t)v; break;
+        default:
+            if (v != 8 && v != 16) {
+                fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
+                return -1;
+            }
+            g_bin_bits = (int)v;
+            break;
+        }
+        return 1;
+    }
+    return 0;
+}
+
+static void progress(void *user, int stage, int n_stages, int fern, int n_ferns, double el,
+                     double eta)
+{
+    double *last = user;
+    if (el - *last < 2.0 && fern != n_ferns)
+        return;
+    *last = el;
+    fprintf(stderr, "fmtrain: stage %d/%d fern %d/%d  elapsed %.1f s  ETA %.1f s\n", stage + 1,
+            n_stages, fern, n_ferns, el, eta);
+}
+
+/* Lighting tags as small integers in order of first appearance. */
+static int *lighting_tags(const fmio_setup *s, int verbose)
+{
+    int *tag = malloc((size_t)s->n_shots * sizeof *tag);
+    if (!tag)
+        return NULL;
+    int n = 0;
+    for (int i = 0; i < s->n_shots; i++) {
+        const char *li = s->shots[i].lighting ? s->shots[i].lighting : "";
+        tag[i] = -1;
+        for (int j = 0; j < i; j++)
+            if (!strcmp(li, s->shots[j].lighting ? s->shots[j].lighting : "")) {
+                tag[i] = tag[j];
+                break;
+            }
+        if (tag[i] < 0) {
+            tag[i] = n++;
+            if (verbose)
+                fprintf(stderr, "fmtrain: lighting tag %d = '%s'\n", tag[i], li);
+        }
+    }
+    return tag;
+}
+
+int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_setup *setup,
+                      const fmio_image *images, int width, int height, const fmf_face *face,
+                      const fmt_fit_result *fit, int verbose)
+{
+    const int ns = setup->n_shots, ne = fit->n_expr;
+    fmt_train_params *p = params();
+    p->verbose = verbose;
+    double last = -10;
+    p->progress = verbose ? progress : NULL;
+    p->progress_user = &last;
+    fm_image *im = malloc((size_t)ns * sizeof *im);
+    char (*names)[FMT_NAME_MAX] = calloc((size_t)(ne > 0 ? ne : 1), sizeof *names);
+    int *tags = lighting_tags(setup, verbose);
+    int rc = 1;
+    fmt_model m;
+    fmt_model_init(&m);
+    if (!im || !names || !tags) {
+        fprintf(stderr, "fmtrain: out of memory\n");
+        goto out;
+    }
+    for (int i = 0; i < ns; i++)
+        im[i] = (fm_image){images[i].data, images[i].width, images[i].height, images[i].width, 1};
+    for (int j = 0; j < ne; j++)
+        snprintf(names[j], FMT_NAME_MAX, "%s", face->expr_names[j]);
+    fmt_train_input in;
+    memset(&in, 0, sizeof in);
+    in.n_shots = ns;
+    in.images = im;
+    in.setup_x = fit->x;
+    in.lighting = tags;
+    in.n_expr = ne;
+    in.n_landmarks = fit->n_landmarks;
+    in.b0 = fit->lm_b0;
+    in.deltas = fit->lm_deltas;
+    in.expr_names = (const char(*)[FMT_NAME_MAX])names;
+    in.focal = fit->focal;
+    in.image_w = width;
+    in.image_h = height;
+    fmt_train_summary sum;
+    char err[512];
+    if (fmt_train(&in, p, &m, &sum, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
+        goto out;
+    }
+    uint8_t *buf = NULL;
+    size_t size = 0;
+    fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot serialize the model: %s\n", out_path,
+                fm_strerror(st));
+        goto out;
+    }
+    FILE *f = fopen(out_path, "wb");
+    int ok = f && fwrite(buf, 1, size, f) == size;
+    if (f && fclose(f) != 0)
+        ok = 0;
+    free(buf);
+    if (!ok) {
+        fprintf(stderr, "fmtrain: %s: cannot write: %s\n", out_path, strerror(errno));
+        remove(out_path);
+        goto out;
+    }
+    printf("train: %d samples, %d lighting tag(s), %.1f s, peak memory %.0f MB, model %s %.2f MB\n",
+           sum.n_samples, sum.n_light_tags, sum.seconds, (double)sum.peak_rss_kb / 1024.0,
+           out_path, (double)size / (1024.0 * 1024.0));
+    printf("train: error per stage (mean landmark px):");
+    for (int t = 0; t <= sum.n_stages; t++)
+        printf(" %.3f", (double)sum.err_px[t]);
+    printf("\n");
+    rc = 0;
+out:
+    fmt_model_free(&m);
+    free(im);
+    free(names);
+    free(tags);
+    return rc;
+}

@@ -1,0 +1,29 @@
+/*
+ * train_cmd.h - fmtrain part 2: the regressor options and the training run
+ * (src/trainer/train.h) on the setup fit made by main.c.
+ */
+#ifndef FMTRAIN_TRAIN_CMD_H
+#define FMTRAIN_TRAIN_CMD_H
+
+#include <stdio.h>
+
+#include "face.h"
+#include "fit.h"
+#include "image.h"
+#include "setup.h"
+
+/* The regressor options for --help. */
+void fmtrain_train_usage(FILE *fp);
+
+/* If argv[*i] is a regressor option, consume it (and its value, advancing
+ * *i) and return 1; return 0 if it is not one; print an error and return -1
+ * on a bad value. */
+int fmtrain_train_option(int argc, char **argv, int *i);
+
+/* Train on the fitted setup and write model.bin to out_path. Returns the exit
+ * code (0 on success); errors are printed naming the file. */
+int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_setup *setup,
+                      const fmio_image *images, int width, int height, const fmf_face *face,
+                      const fmt_fit_result *fit, int verbose);
+
+#endif /* FMTRAIN_TRAIN_CMD_H */
