@@ -295,8 +295,15 @@ START_TEST(test_fit_bad_args)
     fmf_face_init(&empty);
     ck_assert_int_eq(fmt_fit(&empty, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
     ck_assert_int_eq(fmt_fit(NULL, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
-    /* Degenerate landmarks (all at one pixel) must not crash or loop. */
+    /* A core tensor without a linear identity basis: not supported (yet). */
     tf_build_face(&f);
+    f.core_n_id = 2;
+    f.n_id = 0;
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_UNSUPPORTED);
+    ck_assert(strstr(err, "core tensor") != NULL);
+    f.core_n_id = 0;
+    f.n_id = 6;
+    /* Degenerate landmarks (all at one pixel) must not crash or loop. */
     ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_OK);
     fmt_fit_result_free(&r);
     fmf_face_free(&f);

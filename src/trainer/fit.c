@@ -982,6 +982,7 @@ static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int ma
 }
 
 
+/* 1: usable; 0: bad model (FM_E_ARG); -1: unsupported (FM_E_UNSUPPORTED). */
 static int check_face(const fmf_face *face, char *err, size_t err_size)
 {
     if (!face || !face->neutral || face->n_verts <= 0) {
@@ -1002,14 +1003,15 @@ static int check_face(const fmf_face *face, char *err, size_t err_size)
         set_err(err, err_size, "fit: the face model has no expression basis");
         return 0;
     }
+    if (face->core_n_id > 0 && (face->n_id <= 0 || !face->id_basis)) {
+        /* With both, the linear basis is used (docs/fitting.md). */
+        set_err(err, err_size,
+                "fit: a bilinear core tensor without a linear identity basis is not supported");
+        return -1;
+    }
     if (face->n_id > 0 && !face->id_basis) {
-        if (face->core_n_id > 0)
-            set_err(err, err_size,
-                    "fit: a bilinear core tensor without a linear identity basis is not "
-                    "supported yet");
-        else
-            set_err(err, err_size, "fit: the face model has n_id = %d but no identity basis",
-                    (int)face->n_id);
+        set_err(err, err_size, "fit: the face model has n_id = %d but no identity basis",
+                (int)face->n_id);
         return 0;
     }
     for (int k = 0; k < face->n_landmarks; k++)
@@ -1124,8 +1126,9 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
         return FM_E_ARG;
     }
     fmt_fit_result_free(out);
-    if (!check_face(face, err, err_size))
-        return FM_E_ARG;
+    int usable = check_face(face, err, err_size);
+    if (usable <= 0)
+        return usable < 0 ? FM_E_UNSUPPORTED : FM_E_ARG;
     if (n_shots < 1 || !shots || width < 2 || height < 2) {
         set_err(err, err_size, "fit: need at least one shot and an image of at least 2x2 (got %d "
                                "shots, %dx%d)",

@@ -91,7 +91,8 @@ void fmt_fit_result_free(fmt_fit_result *r);
  * initial focal (and the answer if p->fit_focal == 0); focal <= 0 starts at
  * max(width, height). p may be NULL (defaults). *out must be initialized
  * (fmt_fit_result_init); it is freed and refilled. Returns FM_OK, FM_E_ARG,
- * FM_E_NOMEM or FM_E_NUMERIC with a message in err.
+ * FM_E_UNSUPPORTED (a core tensor without a linear identity basis: not
+ * implemented) or FM_E_NOMEM, with a message in err.
  */
 fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, int width,
                   int height, float focal, const fmt_fit_params *p, fmt_fit_result *out, char *err,
