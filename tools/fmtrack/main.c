@@ -309,6 +309,9 @@ int main(int argc, char **argv)
     if (have_box) {
         memcpy(trk->init_box, box, sizeof box);
         trk->have_init_box = 1;
+    } else if (pts_path) {
+        /* The first face's box is the last resort of re-acquisition. */
+        trk->have_init_box = fmtk_bbox(trk->init_pts, n_lmk, trk->init_box);
     }
 
     int camera = is_camera_spec(spec);

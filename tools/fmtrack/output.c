@@ -130,9 +130,11 @@ fm_status fmtk_outputs_frame(fmtk_outputs *o, long frame, double time_s, const f
 {
     int tracked = res->state == FM_STATE_TRACKED;
     if (o->csv) {
+        /* No estimate yet (never started): empty landmark cells. */
+        int have_xy = o->n_landmarks && isfinite(res->landmarks[0]);
         fm_status st = fmio_csv_writer_row(o->csv, frame, time_s, tracked, res->confidence,
-                                           &res->motion, o->n_landmarks ? res->landmarks : NULL,
-                                           err, err_size);
+                                           &res->motion, have_xy ? res->landmarks : NULL, err,
+                                           err_size);
         if (st == FM_OK && o->flush_each)
             st = fmio_csv_writer_flush(o->csv, err, err_size);
         if (st)

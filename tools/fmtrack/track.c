@@ -124,56 +124,76 @@ int fmtk_bbox(const float *xy, int n, float box[4])
     return box[2] > 0 && box[3] > 0;
 }
 
-/* Try the starts in the order of track.h; FM_OK when one worked. */
-static fm_status fmtk_start(fmtk_tracker *t, const fm_image *image)
+/* Start candidate i (in the order of track.h) on image; FM_E_ARG when it
+ * does not apply. */
+static fm_status fmtk_start_one(fmtk_tracker *t, const fm_image *image, int i)
 {
-    fm_status st = FM_E_NOT_STARTED;
     int n = t->info.n_landmarks;
-    if (!t->ever_started && t->have_init_pts)
-        st = fm_tracker_start_landmarks(t->tracker, image, t->init_pts, n);
-    if (st != FM_OK && t->have_last) {
-        st = fm_tracker_start_landmarks(t->tracker, image, t->last_xy, n);
-        if (st != FM_OK)
-            st = fm_tracker_start_box(t->tracker, image, t->last_box[0], t->last_box[1],
-                                      t->last_box[2], t->last_box[3]);
+    switch (i) {
+    case 0:
+        return !t->ever_started && t->have_init_pts
+                   ? fm_tracker_start_landmarks(t->tracker, image, t->init_pts, n)
+                   : FM_E_ARG;
+    case 1:
+        return t->have_last ? fm_tracker_start_landmarks(t->tracker, image, t->last_xy, n)
+                            : FM_E_ARG;
+    case 2:
+        return t->have_last ? fm_tracker_start_box(t->tracker, image, t->last_box[0],
+                                                   t->last_box[1], t->last_box[2],
+                                                   t->last_box[3])
+                            : FM_E_ARG;
+    case 3:
+        return t->have_init_box ? fm_tracker_start_box(t->tracker, image, t->init_box[0],
+                                                       t->init_box[1], t->init_box[2],
+                                                       t->init_box[3])
+                                : FM_E_ARG;
+    default: return FM_E_ARG;
     }
-    if (st != FM_OK && t->have_init_box)
-        st = fm_tracker_start_box(t->tracker, image, t->init_box[0], t->init_box[1],
-                                  t->init_box[2], t->init_box[3]);
-    return st;
+}
+
+static void fmtk_keep(fmtk_tracker *t, const fm_result *res)
+{
+    int n = res->n_landmarks < FM_MAX_LANDMARKS ? res->n_landmarks : FM_MAX_LANDMARKS;
+    memcpy(t->last_xy, res->landmarks, sizeof(float) * 2 * (size_t)n);
+    t->last_motion = res->motion;
+    t->have_last = fmtk_bbox(res->landmarks, n, t->last_box);
 }
 
 int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res)
 {
     fm_status st = FM_E_NOT_STARTED;
-    if (!t->started) {
-        if (fmtk_start(t, image) == FM_OK) {
-            if (t->ever_started)
-                t->n_reacquired++;
+    if (t->started) {
+        st = fm_track(t->tracker, image, res);
+        if (st == FM_OK && res->state == FM_STATE_TRACKED) {
+            fmtk_keep(t, res);
+            return 1;
+        }
+        t->started = 0;
+    }
+    /* Not started, or lost just now: a start counts only when the frame then
+     * tracks, otherwise the next candidate is tried on the same frame. */
+    int had_face = t->ever_started;
+    for (int i = 0; i < 4; i++) {
+        if (fmtk_start_one(t, image, i) != FM_OK)
+            continue;
+        st = fm_track(t->tracker, image, res);
+        if (st == FM_OK && res->state == FM_STATE_TRACKED) {
             t->started = t->ever_started = 1;
+            t->n_reacquired += had_face;
+            fmtk_keep(t, res);
+            return 1;
         }
     }
-    if (t->started)
-        st = fm_track(t->tracker, image, res);
-    if (st == FM_OK && res->state == FM_STATE_TRACKED) {
-        int n = res->n_landmarks < FM_MAX_LANDMARKS ? res->n_landmarks : FM_MAX_LANDMARKS;
-        memcpy(t->last_xy, res->landmarks, sizeof(float) * 2 * (size_t)n);
-        t->last_motion = res->motion;
-        t->have_last = fmtk_bbox(res->landmarks, n, t->last_box);
-        return 1;
-    }
+    fm_reset(t->tracker);
     /* Lost (or never started): report the last estimate. */
-    t->started = 0;
-    if (st != FM_E_LOST) { /* fm_track did not fill res */
-        memset(res, 0, sizeof *res);
-        res->motion = t->last_motion;
-        res->n_landmarks = t->info.n_landmarks;
-        if (t->have_last)
-            memcpy(res->landmarks, t->last_xy, sizeof(float) * 2 * (size_t)res->n_landmarks);
-        else
-            for (int i = 0; i < 2 * res->n_landmarks; i++)
-                res->landmarks[i] = NAN;
-    }
+    memset(res, 0, sizeof *res);
+    res->motion = t->last_motion;
+    res->n_landmarks = t->info.n_landmarks;
+    if (t->have_last)
+        memcpy(res->landmarks, t->last_xy, sizeof(float) * 2 * (size_t)res->n_landmarks);
+    else
+        for (int i = 0; i < 2 * res->n_landmarks; i++)
+            res->landmarks[i] = NAN;
     res->state = FM_STATE_LOST;
     return 0;
 }

@@ -5,8 +5,10 @@
  *
  * Starting: the first frame from --init-pts landmarks, else --init-box.
  * After a loss, each following frame tries, in order: the last tracked
- * landmarks (rigid fit), their bounding box, then the --init-box, until one
- * start tracks again. The runtime has no face detector, so without either
+ * landmarks (rigid fit), their bounding box, then the --init-box (or the
+ * box of the --init-pts), until one start tracks again: a start counts
+ * only when fm_track then reports the face tracked on that frame, else the
+ * next one is tried. The frame where the loss happens already tries them. The runtime has no face detector, so without either
  * option fmtrack cannot start (main() says so before opening the source).
  */
 #ifndef FM_TRACK_TRACK_H
