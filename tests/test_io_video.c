@@ -7,7 +7,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <signal.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "test_io_util.h"
 #include <jpeglib.h>
@@ -450,6 +453,76 @@ START_TEST(test_mjpeg_progressive_and_restarts)
 }
 END_TEST
 
+/* A live stream on stdin: frame 0 must come out while the writer is still
+ * holding frame 1 back (no read-ahead that waits for more data). If next()
+ * blocked, the alarm would kill the test. */
+static void live_stream(const uint8_t *first, size_t n_first, const uint8_t *rest, size_t n_rest)
+{
+    char err[512];
+    int data[2], go[2];
+    ck_assert_int_eq(pipe(data), 0);
+    ck_assert_int_eq(pipe(go), 0);
+    pid_t pid = fork();
+    ck_assert_int_ge(pid, 0);
+    if (pid == 0) {
+        close(data[0]);
+        close(go[1]);
+        if (write(data[1], first, n_first) != (ssize_t)n_first)
+            _exit(1);
+        char c;
+        if (read(go[0], &c, 1) != 1) /* wait for the reader */
+            _exit(1);
+        if (write(data[1], rest, n_rest) != (ssize_t)n_rest)
+            _exit(1);
+        _exit(0);
+    }
+    close(data[1]);
+    close(go[0]);
+    ck_assert_int_eq(dup2(data[0], 0), 0);
+    close(data[0]);
+    alarm(20);
+    fmio_source *s = open_ok("-", FMIO_GRAY);
+    fmio_frame f;
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.index, 0);
+    ck_assert_int_eq(f.eof, 0);
+    ck_assert_int_eq(write(go[1], "g", 1), 1);
+    close(go[1]);
+    ck_assert_int_eq(fmio_source_next(s, &f, err, sizeof err), FM_OK);
+    ck_assert_int_eq(f.index, 1);
+    expect_eof(s, 2);
+    alarm(0);
+    fmio_source_close(s);
+    int status;
+    ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+    ck_assert(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+}
+
+START_TEST(test_live_pipe_mjpeg)
+{
+    size_t off[3], len[3], n;
+    uint8_t *all = three_jpegs(off, len, &n);
+    live_stream(all, len[0], all + off[1], len[1]);
+    free(all);
+}
+END_TEST
+
+START_TEST(test_live_pipe_y4m)
+{
+    static uint8_t buf[2 * (6 + 64) + 64];
+    int h = snprintf((char *)buf, sizeof buf, "YUV4MPEG2 W8 H8 F25:1 Cmono\n");
+    size_t n = (size_t)h;
+    for (int k = 0; k < 2; k++) {
+        memcpy(buf + n, "FRAME\n", 6);
+        n += 6;
+        memset(buf + n, 50 + k, 64);
+        n += 64;
+    }
+    size_t first = (size_t)h + 70;
+    live_stream(buf, first, buf + first, n - first);
+}
+END_TEST
+
 START_TEST(test_mjpeg_writer_and_colour)
 {
     char err[512];
@@ -676,6 +749,8 @@ static Suite *video_suite(void)
     tcase_add_test(tc, test_y4m_malformed);
     tcase_add_test(tc, test_mjpeg_corrupt_middle_frame);
     tcase_add_test(tc, test_mjpeg_progressive_and_restarts);
+    tcase_add_test(tc, test_live_pipe_mjpeg);
+    tcase_add_test(tc, test_live_pipe_y4m);
     tcase_add_test(tc, test_mjpeg_writer_and_colour);
     tcase_add_test(tc, test_mjpeg_splitter);
     tcase_add_test(tc, test_folder_sorted);

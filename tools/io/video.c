@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "io_internal.h"
 #include "source_internal.h"
@@ -42,51 +43,67 @@ void fmio_ycc_to_rgb(uint8_t y, uint8_t cb, uint8_t cr, uint8_t *r, uint8_t *g, 
 
 /* --- buffered reading --------------------------------------------------------- */
 
-/* Make at least n unread bytes available (fewer only at end of file). */
+/* Make at least n unread bytes available (fewer only at end of file).
+ * read(2), not fread: on a pipe or a live stream it returns what has
+ * arrived, so a frame is handed out as soon as its last byte is in. */
 static fm_status rd_fill(fmio_source *s, size_t n, char *err, size_t err_size)
 {
+    int fd = fileno(s->f);
     while (s->buf_len - s->buf_pos < n && !s->in_eof) {
         if (s->buf_pos > 0) { /* drop what was consumed */
             memmove(s->buf, s->buf + s->buf_pos, s->buf_len - s->buf_pos);
             s->buf_len -= s->buf_pos;
             s->buf_pos = 0;
         }
-        size_t want = n - s->buf_len;
-        if (want < CHUNK)
-            want = CHUNK;
-        if (s->buf_cap - s->buf_len < want) {
-            if (s->buf_len + want > FMIO_MJPEG_MAX_FRAME + CHUNK)
+        size_t need = n - s->buf_len;
+        if (s->buf_cap - s->buf_len < need || s->buf_cap - s->buf_len < CHUNK) {
+            size_t cap = s->buf_len + (need > CHUNK ? need : CHUNK);
+            if (cap < 2 * s->buf_cap)
+                cap = 2 * s->buf_cap;
+            if (cap > FMIO_MJPEG_MAX_FRAME + 2 * CHUNK)
+                cap = FMIO_MJPEG_MAX_FRAME + 2 * CHUNK;
+            if (cap < s->buf_len + need)
                 return fmio__err(FM_E_PARSE, err, err_size, "%s: frame larger than %zu bytes",
                                  s->name, (size_t)FMIO_MJPEG_MAX_FRAME);
-            size_t cap = s->buf_len + want;
             uint8_t *nb = realloc(s->buf, cap);
             if (!nb)
                 return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", s->name);
             s->buf = nb;
             s->buf_cap = cap;
         }
-        size_t got = fread(s->buf + s->buf_len, 1, s->buf_cap - s->buf_len, s->f);
-        s->buf_len += got;
-        if (got == 0) {
-            if (ferror(s->f))
-                return fmio__err(FM_E_IO, err, err_size, "%s: read error: %s", s->name,
-                                 strerror(errno));
-            s->in_eof = 1;
+        ssize_t got = read(fd, s->buf + s->buf_len, s->buf_cap - s->buf_len);
+        if (got < 0) {
+            if (errno == EINTR)
+                continue;
+            return fmio__err(FM_E_IO, err, err_size, "%s: read error: %s", s->name,
+                             strerror(errno));
         }
+        if (got == 0)
+            s->in_eof = 1;
+        s->buf_len += (size_t)got;
     }
     return FM_OK;
 }
 
 /* Read exactly n bytes (buffer first, then straight from the file). Returns
- * the count read (< n at end of file). */
+ * the count read (< n at end of file or on a read error). */
 static size_t rd_read(fmio_source *s, uint8_t *dst, size_t n)
 {
     size_t have = s->buf_len - s->buf_pos;
     size_t k = have < n ? have : n;
     memcpy(dst, s->buf + s->buf_pos, k);
     s->buf_pos += k;
-    if (k < n && !s->in_eof)
-        k += fread(dst + k, 1, n - k, s->f);
+    int fd = fileno(s->f);
+    while (k < n && !s->in_eof) {
+        ssize_t got = read(fd, dst + k, n - k);
+        if (got < 0 && errno == EINTR)
+            continue;
+        if (got <= 0) {
+            s->in_eof = 1;
+            break;
+        }
+        k += (size_t)got;
+    }
     return k;
 }
 
@@ -354,10 +371,11 @@ static fm_status mjpeg_next(fmio_source *s, char *err, size_t err_size)
                                  s->index);
             return FM_OK;
         }
-        /* ask for twice as much each time, so a long frame is rescanned
-         * O(log n) times, not O(n / CHUNK) */
+        /* below 1 MB ask for one more byte: read() returns what has come,
+         * so a live stream is not held up; beyond that double the request,
+         * so a runaway frame is rescanned O(log n) times */
         size_t have = s->buf_len - s->buf_pos;
-        size_t req = have + (have > CHUNK ? have : CHUNK);
+        size_t req = have < ((size_t)1 << 20) ? have + 1 : 2 * have;
         if (req > FMIO_MJPEG_MAX_FRAME + CHUNK)
             req = FMIO_MJPEG_MAX_FRAME + CHUNK;
         fm_status st = have >= FMIO_MJPEG_MAX_FRAME
