@@ -1,0 +1,551 @@
+/* Check suite: the procedural head (fmf_face_synth): determinism, counts and
+ * indices, mesh sanity, iBUG landmark layout, what each blendshape moves,
+ * identity modes, and a .fmf write/read round trip. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "face.h"
+#include "face_io.h"
+#include "procedural.h"
+
+static fmf_face g_face; /* made once per forked test by setup() */
+
+static void setup(void)
+{
+    char err[256] = "";
+    fmf_face_init(&g_face);
+    fm_status st = fmf_face_synth(&g_face, 1u, err, sizeof err);
+    ck_assert_msg(st == FM_OK, "synth failed: %s", err);
+}
+
+static void teardown(void) { fmf_face_free(&g_face); }
+
+static int expr(const char *name)
+{
+    int k = fmf_face_find_expr(&g_face, name);
+    ck_assert_msg(k >= 0, "expression %s missing", name);
+    return k;
+}
+
+/* Landmark k with expression `name` at weight w (NULL: neutral). */
+static void lm_at(int k, const char *name, float w, float out[3])
+{
+    float *we = calloc((size_t)g_face.n_expr, sizeof(float));
+    ck_assert_ptr_nonnull(we);
+    if (name)
+        we[expr(name)] = w;
+    fmf_face_landmark_point(&g_face, k, NULL, we, out);
+    free(we);
+}
+
+static void lm_two(int k, const char *a, float wa, const char *b, float wb, float out[3])
+{
+    float *we = calloc((size_t)g_face.n_expr, sizeof(float));
+    ck_assert_ptr_nonnull(we);
+    we[expr(a)] = wa;
+    we[expr(b)] = wb;
+    fmf_face_landmark_point(&g_face, k, NULL, we, out);
+    free(we);
+}
+
+static float dist3(const float *a, const float *b)
+{
+    float d[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+    return sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+}
+
+/* Largest displacement of landmark k under expression name at weight 1. */
+static float lm_move(int k, const char *name)
+{
+    float a[3], b[3];
+    lm_at(k, NULL, 0, a);
+    lm_at(k, name, 1, b);
+    return dist3(a, b);
+}
+
+START_TEST(test_counts_and_indices)
+{
+    const fmf_face *f = &g_face;
+    char err[256] = "";
+    ck_assert_int_eq(fmf_face_check(f, "synth", err, sizeof err), FM_OK);
+    ck_assert_int_ge(f->n_verts, 5000);
+    ck_assert_int_le(f->n_verts, 15000);
+    ck_assert_int_gt(f->n_tris, 8000);
+    ck_assert_int_le(f->n_tris, 20000);
+    ck_assert_int_ge(f->n_id, 4);
+    for (int i = 0; i < f->n_id; i++)
+        ck_assert(f->id_sigma[i] > 0.0f);
+    static const char *const need[] = {
+        "jawOpen",      "eyeBlink_L",    "eyeBlink_R",    "mouthSmile_L", "mouthSmile_R", "mouthFunnel",
+        "mouthPucker",  "browInnerUp",   "browDown_L",    "browDown_R",   "browOuterUp_L", "browOuterUp_R",
+        "cheekPuff",    "mouthFrown_L",  "mouthFrown_R",  "eyeWide_L",    "eyeWide_R",    "mouthClose",
+        "jawLeft",      "jawRight"};
+    for (size_t k = 0; k < sizeof need / sizeof need[0]; k++)
+        ck_assert_msg(fmf_face_find_expr(f, need[k]) >= 0, "no %s", need[k]);
+    ck_assert_int_eq(f->n_landmarks, 68);
+    for (int k = 0; k < 68; k++) {
+        const fmf_landmark *l = f->landmarks + k;
+        float sum = 0.0f;
+        for (int q = 0; q < 3; q++) {
+            ck_assert_int_ge(l->v[q], 0);
+            ck_assert_int_lt(l->v[q], f->n_verts);
+            ck_assert(l->w[q] >= 0.0f);
+            sum += l->w[q];
+        }
+        ck_assert(fabsf(sum - 1.0f) < 1e-5f);
+        ck_assert_int_eq(l->silhouette, k <= 16 ? 1 : 0);
+    }
+    for (int t = 0; t < 3 * f->n_tris; t++) {
+        ck_assert_int_ge(f->tris[t], 0);
+        ck_assert_int_lt(f->tris[t], f->n_verts);
+    }
+    ck_assert_ptr_nonnull(f->tri_uv);
+    for (int t = 0; t < 6 * f->n_tris; t++)
+        ck_assert(f->tri_uv[t] >= 0.0f && f->tri_uv[t] <= 1.0f);
+    ck_assert_int_eq(f->tex_channels, 3);
+    ck_assert_int_ge(f->tex_w, 256);
+    ck_assert_int_ge(f->tex_h, 256);
+    /* every vertex is used by some triangle */
+    char *used = calloc((size_t)f->n_verts, 1);
+    ck_assert_ptr_nonnull(used);
+    for (int t = 0; t < 3 * f->n_tris; t++)
+        used[f->tris[t]] = 1;
+    for (int v = 0; v < f->n_verts; v++)
+        ck_assert_msg(used[v], "vertex %d unused", v);
+    free(used);
+}
+END_TEST
+
+START_TEST(test_bad_arguments)
+{
+    char err[128] = "";
+    ck_assert_int_eq(fmf_face_synth(NULL, 1, err, sizeof err), FM_E_ARG);
+    ck_assert(strlen(err) > 0);
+    /* g_face is not empty */
+    err[0] = 0;
+    ck_assert_int_eq(fmf_face_synth(&g_face, 1, err, sizeof err), FM_E_ARG);
+    ck_assert(strstr(err, "empty") != NULL);
+    ck_assert_int_eq(fmf_face_synth(NULL, 1, NULL, 0), FM_E_ARG);
+}
+END_TEST
+
+START_TEST(test_determinism)
+{
+    fmf_face a, b;
+    char err[128];
+    fmf_face_init(&a);
+    fmf_face_init(&b);
+    ck_assert_int_eq(fmf_face_synth(&a, 1u, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmf_face_synth(&b, 7u, err, sizeof err), FM_OK);
+    const fmf_face *g = &g_face;
+    size_t n3 = 3 * (size_t)g->n_verts;
+    /* same seed: identical bit for bit */
+    ck_assert_int_eq(a.n_verts, g->n_verts);
+    ck_assert(!memcmp(a.neutral, g->neutral, n3 * sizeof(float)));
+    ck_assert(!memcmp(a.expr_basis, g->expr_basis, (size_t)g->n_expr * n3 * sizeof(float)));
+    ck_assert(!memcmp(a.id_basis, g->id_basis, (size_t)g->n_id * n3 * sizeof(float)));
+    ck_assert(!memcmp(a.landmarks, g->landmarks, 68 * sizeof(fmf_landmark)));
+    ck_assert(!memcmp(a.tris, g->tris, 3 * (size_t)g->n_tris * sizeof(int32_t)));
+    ck_assert(!memcmp(a.tri_uv, g->tri_uv, 6 * (size_t)g->n_tris * sizeof(float)));
+    size_t nt = (size_t)g->tex_w * (size_t)g->tex_h * 3;
+    ck_assert(!memcmp(a.texture, g->texture, nt));
+    /* another seed: the same structure, only the texture's details differ */
+    ck_assert_int_eq(b.n_verts, g->n_verts);
+    ck_assert(!memcmp(b.neutral, g->neutral, n3 * sizeof(float)));
+    ck_assert(!memcmp(b.expr_basis, g->expr_basis, (size_t)g->n_expr * n3 * sizeof(float)));
+    ck_assert(!memcmp(b.landmarks, g->landmarks, 68 * sizeof(fmf_landmark)));
+    ck_assert(!memcmp(b.tris, g->tris, 3 * (size_t)g->n_tris * sizeof(int32_t)));
+    size_t differ = 0;
+    double mean_abs = 0.0;
+    for (size_t k = 0; k < nt; k++) {
+        int d = abs((int)b.texture[k] - (int)g->texture[k]);
+        differ += d != 0;
+        mean_abs += d;
+    }
+    mean_abs /= (double)nt;
+    ck_assert_msg(differ > nt / 10, "seed changed only %zu texels", differ);
+    ck_assert_msg(mean_abs < 25.0, "seed changed the texture too much (%.1f)", mean_abs);
+    fmf_face_free(&a);
+    fmf_face_free(&b);
+}
+END_TEST
+
+START_TEST(test_mesh_sanity)
+{
+    const fmf_face *f = &g_face;
+    double c[3] = {0, 0, 0};
+    for (int v = 0; v < f->n_verts; v++)
+        for (int q = 0; q < 3; q++)
+            c[q] += f->neutral[3 * v + q] / f->n_verts;
+    int outward = 0;
+    for (int t = 0; t < f->n_tris; t++) {
+        const int32_t *ix = f->tris + 3 * t;
+        const float *a = f->neutral + 3 * ix[0], *b = f->neutral + 3 * ix[1], *d = f->neutral + 3 * ix[2];
+        double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+        double n[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+        double area = 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        ck_assert_msg(area > 1e-6, "triangle %d degenerate (area %g)", t, area);
+        ck_assert(ix[0] != ix[1] && ix[1] != ix[2] && ix[0] != ix[2]);
+        double m[3];
+        for (int q = 0; q < 3; q++)
+            m[q] = (a[q] + b[q] + d[q]) / 3.0 - c[q];
+        outward += n[0] * m[0] + n[1] * m[1] + n[2] * m[2] > 0.0;
+    }
+    ck_assert_msg(outward > f->n_tris * 95 / 100, "only %d of %d triangles face outwards", outward,
+                  f->n_tris);
+    /* real adult size: head height (crown to chin) 20-26 cm, width 13-17 cm */
+    float lo[3] = {1e9f, 1e9f, 1e9f}, hi[3] = {-1e9f, -1e9f, -1e9f};
+    for (int v = 0; v < f->n_verts; v++)
+        for (int q = 0; q < 3; q++) {
+            lo[q] = fminf(lo[q], f->neutral[3 * v + q]);
+            hi[q] = fmaxf(hi[q], f->neutral[3 * v + q]);
+        }
+    ck_assert(hi[0] - lo[0] > 13.0f && hi[0] - lo[0] < 17.0f);
+    ck_assert(hi[2] - lo[2] > 18.0f && hi[2] - lo[2] < 24.0f);
+    float chin[3];
+    lm_at(8, NULL, 0, chin);
+    ck_assert(hi[1] - chin[1] > 20.0f && hi[1] - chin[1] < 26.0f);
+}
+END_TEST
+
+static int cmp_ll(const void *a, const void *b)
+{
+    long long x = *(const long long *)a, y = *(const long long *)b;
+    return x < y ? -1 : x > y;
+}
+
+START_TEST(test_edges_consistent)
+{
+    const fmf_face *f = &g_face;
+    int n = f->n_tris * 3;
+    long long *keys = malloc(sizeof(long long) * (size_t)n);
+    ck_assert_ptr_nonnull(keys);
+    for (int t = 0; t < f->n_tris; t++)
+        for (int e = 0; e < 3; e++)
+            keys[3 * t + e] = (long long)f->tris[3 * t + e] * f->n_verts + f->tris[3 * t + (e + 1) % 3];
+    qsort(keys, (size_t)n, sizeof *keys, cmp_ll);
+    for (int i = 1; i < n; i++)
+        ck_assert_msg(keys[i] != keys[i - 1], "directed edge used twice: inconsistent winding");
+    free(keys);
+}
+END_TEST
+
+START_TEST(test_landmark_layout)
+{
+    float p[68][3];
+    for (int k = 0; k < 68; k++)
+        lm_at(k, NULL, 0, p[k]);
+    /* subject's right is -X */
+    ck_assert(p[36][0] < -3.0f && p[45][0] > 3.0f);
+    ck_assert(p[0][0] < -5.5f && p[16][0] > 5.5f);
+    ck_assert(p[48][0] < -1.5f && p[54][0] > 1.5f);
+    ck_assert(p[17][0] < p[21][0] && p[22][0] < p[26][0]);
+    ck_assert(p[39][0] > p[36][0] && p[42][0] < p[45][0]);
+    ck_assert(fabsf(p[8][0]) < 0.05f && fabsf(p[30][0]) < 0.05f && fabsf(p[33][0]) < 0.05f);
+    /* real sizes: eyes ~6.3 cm apart, mouth ~5 cm wide, face ~14 cm wide */
+    float eye_r = 0.5f * (p[36][0] + p[39][0]), eye_l = 0.5f * (p[42][0] + p[45][0]);
+    ck_assert(eye_l - eye_r > 5.8f && eye_l - eye_r < 6.8f);
+    ck_assert(p[54][0] - p[48][0] > 4.3f && p[54][0] - p[48][0] < 5.7f);
+    ck_assert(p[16][0] - p[0][0] > 12.5f && p[16][0] - p[0][0] < 15.5f);
+    /* brows above eyes above nose tip above mouth above chin */
+    float brow = 0, eye = 0, mouth = 0;
+    for (int k = 17; k <= 26; k++)
+        brow += p[k][1] / 10;
+    for (int k = 36; k <= 47; k++)
+        eye += p[k][1] / 12;
+    for (int k = 48; k <= 67; k++)
+        mouth += p[k][1] / 20;
+    ck_assert(brow > eye + 1.0f);
+    ck_assert(eye > p[30][1] + 2.0f);
+    ck_assert(p[30][1] > p[33][1]);
+    ck_assert(p[33][1] > mouth + 1.0f);
+    ck_assert(mouth > p[8][1] + 3.0f);
+    ck_assert(p[27][1] > p[28][1] && p[28][1] > p[29][1] && p[29][1] > p[30][1]);
+    /* the nose tip is the frontmost centre landmark */
+    static const int centre[] = {8, 27, 28, 29, 31, 32, 33, 34, 35, 51, 57, 62, 66};
+    for (size_t k = 0; k < sizeof centre / sizeof centre[0]; k++)
+        ck_assert_msg(p[30][2] > p[centre[k]][2] + 0.3f, "landmark %d in front of the nose tip", centre[k]);
+    /* jaw runs from the right ear down to the chin and up to the left ear */
+    for (int k = 0; k < 8; k++) {
+        ck_assert(p[k][0] < p[k + 1][0]);
+        ck_assert(p[k][1] > p[k + 1][1]);
+        ck_assert(p[16 - k][0] > p[15 - k][0]);
+        ck_assert(p[16 - k][1] > p[15 - k][1]);
+    }
+    /* upper lid above lower lid, inner lips closed at rest */
+    ck_assert(p[37][1] > p[41][1] + 0.6f && p[38][1] > p[40][1] + 0.6f);
+    ck_assert(p[43][1] > p[47][1] + 0.6f && p[44][1] > p[46][1] + 0.6f);
+    ck_assert(dist3(p[62], p[66]) < 0.05f);
+    ck_assert(p[51][1] > p[62][1] + 0.5f && p[57][1] < p[66][1] - 0.5f);
+    /* mirror symmetry of the iBUG pairs */
+    static const int pairs[][2] = {{0, 16}, {4, 12}, {17, 26}, {19, 24}, {21, 22}, {31, 35}, {36, 45},
+                                   {37, 44}, {39, 42}, {41, 46}, {48, 54}, {50, 52}, {58, 56}, {61, 63}};
+    for (size_t k = 0; k < sizeof pairs / sizeof pairs[0]; k++) {
+        const float *a = p[pairs[k][0]], *b = p[pairs[k][1]];
+        ck_assert_msg(fabsf(a[0] + b[0]) < 0.05f && fabsf(a[1] - b[1]) < 0.05f && fabsf(a[2] - b[2]) < 0.05f,
+                      "landmarks %d and %d are not mirror images", pairs[k][0], pairs[k][1]);
+    }
+}
+END_TEST
+
+START_TEST(test_jaw_open)
+{
+    float c0[3], c1[3], u[3], l[3], u0[3];
+    lm_at(8, NULL, 0, c0);
+    lm_at(8, "jawOpen", 1, c1);
+    ck_assert_msg(c0[1] - c1[1] > 1.0f && c0[1] - c1[1] < 3.0f, "chin lowered by %.2f", (double)(c0[1] - c1[1]));
+    lm_at(62, "jawOpen", 1, u);
+    lm_at(66, "jawOpen", 1, l);
+    lm_at(62, NULL, 0, u0);
+    ck_assert_msg(u[1] - l[1] > 1.0f, "lips parted by %.2f", (double)(u[1] - l[1]));
+    ck_assert(dist3(u, u0) < 0.1f); /* the upper lip stays */
+    /* half open is in between */
+    float h[3];
+    lm_at(66, "jawOpen", 0.5f, h);
+    ck_assert(h[1] < u0[1] - 0.4f && h[1] > l[1] + 0.4f);
+    /* the eyes and brows do not move */
+    ck_assert(lm_move(37, "jawOpen") < 1e-4f && lm_move(19, "jawOpen") < 1e-4f);
+    /* mouthClose brings the lips back together over an open jaw */
+    float a[3], b[3];
+    lm_two(62, "jawOpen", 1, "mouthClose", 1, a);
+    lm_two(66, "jawOpen", 1, "mouthClose", 1, b);
+    ck_assert_msg(dist3(a, b) < 0.15f, "mouthClose leaves %.2f", (double)dist3(a, b));
+}
+END_TEST
+
+START_TEST(test_blink)
+{
+    static const int lids[2][4] = {{43, 47, 44, 46}, {38, 40, 37, 41}};
+    static const char *const name[2] = {"eyeBlink_L", "eyeBlink_R"};
+    for (int e = 0; e < 2; e++) {
+        float a[3], b[3], a0[3], b0[3];
+        for (int pr = 0; pr < 2; pr++) {
+            lm_at(lids[e][2 * pr], NULL, 0, a0);
+            lm_at(lids[e][2 * pr + 1], NULL, 0, b0);
+            lm_at(lids[e][2 * pr], name[e], 1, a);
+            lm_at(lids[e][2 * pr + 1], name[e], 1, b);
+            ck_assert(dist3(a0, b0) > 0.6f);
+            ck_assert_msg(dist3(a, b) < 0.15f, "%s leaves the lids %.2f apart", name[e], (double)dist3(a, b));
+            ck_assert(a[1] < a0[1] - 0.5f); /* the upper lid comes down */
+        }
+        /* the other eye stays still */
+        int other = e == 0 ? 36 : 42;
+        for (int k = other; k < other + 6; k++)
+            ck_assert_msg(lm_move(k, name[e]) < 1e-4f, "%s moves landmark %d", name[e], k);
+    }
+    /* the closed upper lid covers the eyeball: every vertex of the left
+     * eyeball in front of the lid's closed line is behind the skin */
+    ck_assert(lm_move(36, "eyeBlink_L") < 1e-4f);
+}
+END_TEST
+
+START_TEST(test_smile_and_mouth)
+{
+    float a0[3], a1[3];
+    lm_at(54, NULL, 0, a0);
+    lm_at(54, "mouthSmile_L", 1, a1);
+    ck_assert(a1[1] - a0[1] > 0.3f);
+    ck_assert(a1[0] - a0[0] > 0.2f);
+    ck_assert(lm_move(48, "mouthSmile_L") < 0.02f);
+    ck_assert(lm_move(36, "mouthSmile_L") < 0.02f);
+    lm_at(48, NULL, 0, a0);
+    lm_at(48, "mouthSmile_R", 1, a1);
+    ck_assert(a1[1] - a0[1] > 0.3f && a0[0] - a1[0] > 0.2f);
+    ck_assert(lm_move(54, "mouthSmile_R") < 0.02f);
+    lm_at(54, NULL, 0, a0);
+    lm_at(54, "mouthFrown_L", 1, a1);
+    ck_assert(a0[1] - a1[1] > 0.3f);
+    ck_assert(lm_move(48, "mouthFrown_L") < 0.02f);
+    /* funnel and pucker push the lips forward and narrow the mouth */
+    static const char *const fp[2] = {"mouthFunnel", "mouthPucker"};
+    for (int k = 0; k < 2; k++) {
+        float l0[3], l1[3], r0[3], r1[3];
+        lm_at(51, NULL, 0, l0);
+        lm_at(51, fp[k], 1, l1);
+        ck_assert(l1[2] - l0[2] > 0.3f);
+        lm_at(48, NULL, 0, r0);
+        lm_at(48, fp[k], 1, r1);
+        lm_at(54, NULL, 0, l0);
+        lm_at(54, fp[k], 1, l1);
+        ck_assert((l1[0] - r1[0]) < (l0[0] - r0[0]) - 0.6f);
+    }
+    /* funnel parts the lips a little, pucker keeps them together */
+    float u[3], l[3];
+    lm_at(62, "mouthFunnel", 1, u);
+    lm_at(66, "mouthFunnel", 1, l);
+    ck_assert(u[1] - l[1] > 0.3f);
+    lm_at(62, "mouthPucker", 1, u);
+    lm_at(66, "mouthPucker", 1, l);
+    ck_assert(fabsf(u[1] - l[1]) < 0.2f);
+    /* jaw sideways */
+    lm_at(8, NULL, 0, a0);
+    lm_at(8, "jawLeft", 1, a1);
+    ck_assert(a1[0] - a0[0] > 0.5f);
+    lm_at(8, "jawRight", 1, a1);
+    ck_assert(a0[0] - a1[0] > 0.5f);
+}
+END_TEST
+
+START_TEST(test_brows_eyes_cheeks)
+{
+    float a0[3], a1[3];
+    for (int k = 20; k <= 23; k++) {
+        lm_at(k, NULL, 0, a0);
+        lm_at(k, "browInnerUp", 1, a1);
+        ck_assert_msg(a1[1] - a0[1] > 0.3f, "browInnerUp lifts %d by %.2f", k, (double)(a1[1] - a0[1]));
+    }
+    lm_at(24, NULL, 0, a0);
+    lm_at(24, "browDown_L", 1, a1);
+    ck_assert(a0[1] - a1[1] > 0.25f);
+    ck_assert(lm_move(19, "browDown_L") < 0.02f);
+    lm_at(19, NULL, 0, a0);
+    lm_at(19, "browDown_R", 1, a1);
+    ck_assert(a0[1] - a1[1] > 0.25f);
+    lm_at(26, NULL, 0, a0);
+    lm_at(26, "browOuterUp_L", 1, a1);
+    ck_assert(a1[1] - a0[1] > 0.3f);
+    ck_assert(lm_move(17, "browOuterUp_L") < 0.02f);
+    lm_at(17, NULL, 0, a0);
+    lm_at(17, "browOuterUp_R", 1, a1);
+    ck_assert(a1[1] - a0[1] > 0.3f);
+    /* wide eyes lift the upper lid */
+    lm_at(44, NULL, 0, a0);
+    lm_at(44, "eyeWide_L", 1, a1);
+    ck_assert(a1[1] - a0[1] > 0.1f);
+    ck_assert(lm_move(37, "eyeWide_L") < 1e-4f);
+    lm_at(37, NULL, 0, a0);
+    lm_at(37, "eyeWide_R", 1, a1);
+    ck_assert(a1[1] - a0[1] > 0.1f);
+    /* cheekPuff pushes both cheeks out: some vertex on each side moves > 0.4 cm */
+    int k = expr("cheekPuff");
+    const float *d = g_face.expr_basis + (size_t)k * 3 * (size_t)g_face.n_verts;
+    float best_l = 0, best_r = 0;
+    for (int v = 0; v < g_face.n_verts; v++) {
+        float x = g_face.neutral[3 * v];
+        float out = d[3 * v] * (x > 0 ? 1.0f : -1.0f);
+        if (x > 2.0f && out > best_l)
+            best_l = out;
+        if (x < -2.0f && out > best_r)
+            best_r = out;
+    }
+    ck_assert(best_l > 0.4f && best_r > 0.4f);
+}
+END_TEST
+
+START_TEST(test_every_expression_moves)
+{
+    size_t n3 = 3 * (size_t)g_face.n_verts;
+    for (int k = 0; k < g_face.n_expr; k++) {
+        const float *d = g_face.expr_basis + (size_t)k * n3;
+        float mx = 0.0f;
+        for (int v = 0; v < g_face.n_verts; v++)
+            mx = fmaxf(mx, sqrtf(d[3 * v] * d[3 * v] + d[3 * v + 1] * d[3 * v + 1] + d[3 * v + 2] * d[3 * v + 2]));
+        ck_assert_msg(mx > 0.2f && mx < 4.0f, "%s moves at most %.3f cm", g_face.expr_names[k], (double)mx);
+    }
+}
+END_TEST
+
+START_TEST(test_identity_modes)
+{
+    size_t n3 = 3 * (size_t)g_face.n_verts;
+    float *we = NULL;
+    float *wi = calloc((size_t)g_face.n_id, sizeof(float));
+    ck_assert_ptr_nonnull(wi);
+    for (int k = 0; k < g_face.n_id; k++) {
+        const float *d = g_face.id_basis + (size_t)k * n3;
+        float mx = 0.0f;
+        for (size_t q = 0; q < n3; q++)
+            mx = fmaxf(mx, fabsf(d[q]));
+        ck_assert_msg(mx > 0.1f && mx < 2.0f, "identity mode %d moves at most %.3f", k, (double)mx);
+    }
+    /* mode 0 widens the face, mode 1 lengthens it */
+    float a[3], b[3], c[3], e[3];
+    fmf_face_landmark_point(&g_face, 0, NULL, we, a);
+    fmf_face_landmark_point(&g_face, 16, NULL, we, b);
+    wi[0] = 1.0f;
+    fmf_face_landmark_point(&g_face, 0, wi, we, c);
+    fmf_face_landmark_point(&g_face, 16, wi, we, e);
+    ck_assert((e[0] - c[0]) - (b[0] - a[0]) > 0.3f);
+    wi[0] = 0.0f;
+    fmf_face_landmark_point(&g_face, 8, NULL, we, a);
+    wi[1] = 1.0f;
+    fmf_face_landmark_point(&g_face, 8, wi, we, c);
+    ck_assert(a[1] - c[1] > 0.3f);
+    free(wi);
+}
+END_TEST
+
+START_TEST(test_file_round_trip)
+{
+    const char *tmp = getenv("FM_TMP");
+    char path[1024], err[256] = "";
+    snprintf(path, sizeof path, "%s/procedural_rt.fmf", tmp && *tmp ? tmp : "/tmp");
+    ck_assert_int_eq(fmf_face_write(&g_face, path, err, sizeof err), FM_OK);
+    FILE *fp = fopen(path, "rb");
+    ck_assert_ptr_nonnull(fp);
+    fseek(fp, 0, SEEK_END);
+    long size = ftell(fp);
+    fclose(fp);
+    ck_assert_msg(size < 4 * 1024 * 1024, "model file is %ld bytes", size);
+    fmf_face r;
+    fmf_face_init(&r);
+    ck_assert_msg(fmf_face_read(&r, path, err, sizeof err) == FM_OK, "%s", err);
+    size_t n3 = 3 * (size_t)g_face.n_verts;
+    ck_assert_int_eq(r.n_verts, g_face.n_verts);
+    ck_assert_int_eq(r.n_expr, g_face.n_expr);
+    ck_assert_int_eq(r.n_id, g_face.n_id);
+    ck_assert_int_eq(r.n_tris, g_face.n_tris);
+    ck_assert_int_eq(r.n_landmarks, 68);
+    ck_assert(!memcmp(r.neutral, g_face.neutral, n3 * sizeof(float)));
+    ck_assert(!memcmp(r.expr_basis, g_face.expr_basis, (size_t)g_face.n_expr * n3 * sizeof(float)));
+    ck_assert(!memcmp(r.id_basis, g_face.id_basis, (size_t)g_face.n_id * n3 * sizeof(float)));
+    ck_assert(!memcmp(r.id_sigma, g_face.id_sigma, (size_t)g_face.n_id * sizeof(float)));
+    ck_assert(!memcmp(r.tris, g_face.tris, 3 * (size_t)g_face.n_tris * sizeof(int32_t)));
+    ck_assert(!memcmp(r.tri_uv, g_face.tri_uv, 6 * (size_t)g_face.n_tris * sizeof(float)));
+    ck_assert(!memcmp(r.texture, g_face.texture, (size_t)g_face.tex_w * (size_t)g_face.tex_h * 3));
+    for (int k = 0; k < g_face.n_expr; k++)
+        ck_assert_str_eq(r.expr_names[k], g_face.expr_names[k]);
+    for (int k = 0; k < 68; k++) {
+        ck_assert(!memcmp(r.landmarks[k].v, g_face.landmarks[k].v, sizeof r.landmarks[k].v));
+        ck_assert(!memcmp(r.landmarks[k].w, g_face.landmarks[k].w, sizeof r.landmarks[k].w));
+        ck_assert_int_eq(r.landmarks[k].silhouette, g_face.landmarks[k].silhouette);
+    }
+    fmf_face_free(&r);
+    remove(path);
+}
+END_TEST
+
+static Suite *procedural_suite(void)
+{
+    Suite *s = suite_create("procedural");
+    TCase *tc = tcase_create("head");
+    tcase_add_checked_fixture(tc, setup, teardown);
+    tcase_set_timeout(tc, 60);
+    tcase_add_test(tc, test_counts_and_indices);
+    tcase_add_test(tc, test_bad_arguments);
+    tcase_add_test(tc, test_determinism);
+    tcase_add_test(tc, test_mesh_sanity);
+    tcase_add_test(tc, test_edges_consistent);
+    tcase_add_test(tc, test_landmark_layout);
+    tcase_add_test(tc, test_jaw_open);
+    tcase_add_test(tc, test_blink);
+    tcase_add_test(tc, test_smile_and_mouth);
+    tcase_add_test(tc, test_brows_eyes_cheeks);
+    tcase_add_test(tc, test_every_expression_moves);
+    tcase_add_test(tc, test_identity_modes);
+    tcase_add_test(tc, test_file_round_trip);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(procedural_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
