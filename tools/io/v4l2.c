@@ -73,6 +73,19 @@ static int format_rank(uint32_t f)
     }
 }
 
+/* A setup ioctl failed: busy and unplugged get their own words. */
+static fm_status ioctl_failed(const char *dev, const char *what, int e, char *err,
+                              size_t err_size)
+{
+    if (e == EBUSY)
+        return fmio__err(FM_E_IO, err, err_size,
+                         "%s: device is busy (another program is using the camera; %s)", dev,
+                         what);
+    if (e == ENODEV)
+        return fmio__err(FM_E_IO, err, err_size, "%s: device disconnected (%s)", dev, what);
+    return fmio__err(FM_E_UNSUPPORTED, err, err_size, "%s: %s: %s", dev, what, strerror(e));
+}
+
 static fm_status cam_setup(fmio_source *s, fmio__v4l2 *c, const char *dev,
                            const fmio_source_opts *opts, char *err, size_t err_size)
 {
@@ -84,7 +97,9 @@ static fm_status cam_setup(fmio_source *s, fmio__v4l2 *c, const char *dev,
     uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
     if (!(caps & V4L2_CAP_VIDEO_CAPTURE))
         return fmio__err(FM_E_UNSUPPORTED, err, err_size,
-                         "%s: '%s' is not a video capture device", dev, (const char *)cap.card);
+                         "%s: '%s' is not a video capture device (a webcam often has a second "
+                         "node for metadata: try the other /dev/videoN)",
+                         dev, (const char *)cap.card);
     if (!(caps & V4L2_CAP_STREAMING))
         return fmio__err(FM_E_UNSUPPORTED, err, err_size,
                          "%s: '%s' does not support streaming I/O", dev, (const char *)cap.card);
@@ -126,8 +141,7 @@ static fm_status cam_setup(fmio_source *s, fmio__v4l2 *c, const char *dev,
     }
     fmt.fmt.pix.field = V4L2_FIELD_ANY;
     if (xioctl(c->fd, VIDIOC_S_FMT, &fmt) == -1)
-        return fmio__err(errno == EBUSY ? FM_E_IO : FM_E_UNSUPPORTED, err, err_size,
-                         "%s: VIDIOC_S_FMT: %s", dev, strerror(errno));
+        return ioctl_failed(dev, "VIDIOC_S_FMT", errno, err, err_size);
     if (format_rank(fmt.fmt.pix.pixelformat) == 0)
         return fmio__err(FM_E_UNSUPPORTED, err, err_size, "%s: driver changed the format",
                          dev);
@@ -163,9 +177,10 @@ static fm_status cam_setup(fmio_source *s, fmio__v4l2 *c, const char *dev,
     req.count = N_BUFFERS;
     req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     req.memory = V4L2_MEMORY_MMAP;
-    if (xioctl(c->fd, VIDIOC_REQBUFS, &req) == -1 || req.count < 1)
-        return fmio__err(FM_E_UNSUPPORTED, err, err_size, "%s: no mmap streaming buffers: %s",
-                         dev, strerror(errno));
+    if (xioctl(c->fd, VIDIOC_REQBUFS, &req) == -1)
+        return ioctl_failed(dev, "VIDIOC_REQBUFS", errno, err, err_size);
+    if (req.count < 1)
+        return fmio__err(FM_E_UNSUPPORTED, err, err_size, "%s: no mmap streaming buffers", dev);
     c->n_bufs = req.count > N_BUFFERS ? N_BUFFERS : (int)req.count;
     for (int i = 0; i < c->n_bufs; i++) {
         struct v4l2_buffer b;
@@ -188,8 +203,7 @@ static fm_status cam_setup(fmio_source *s, fmio__v4l2 *c, const char *dev,
     }
     enum v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     if (xioctl(c->fd, VIDIOC_STREAMON, &type) == -1)
-        return fmio__err(errno == EBUSY ? FM_E_IO : FM_E_UNSUPPORTED, err, err_size,
-                         "%s: VIDIOC_STREAMON: %s", dev, strerror(errno));
+        return ioctl_failed(dev, "VIDIOC_STREAMON", errno, err, err_size);
     c->streaming = 1;
     char cc[5];
     fourcc_str(c->pixfmt, cc);
