@@ -128,6 +128,7 @@ fm_status fmio__read_text(const char *path, size_t max, uint8_t **buf, char **te
                           size_t err_size)
 {
     size_t len;
+    *text = NULL;
     fm_status st = fmio__read_file(path, max, buf, &len, err, err_size);
     if (st)
         return st;
