@@ -229,6 +229,13 @@ fm_status fm_tracker_start_landmarks(fm_tracker *tracker, const fm_image *image,
 fm_status fm_tracker_start_box(fm_tracker *tracker, const fm_image *image, float x, float y,
                                float w, float h);
 
+/* Start from a known motion (e.g. the last result of an earlier session, or
+ * a motion from another tracker), then run the regression passes on image.
+ * motion->n_expr must equal the model's; the quaternion is normalized, the
+ * coefficients clamped to [0, 1]. FM_OK, FM_E_ARG, FM_E_IMAGE or FM_E_LOST. */
+fm_status fm_tracker_start_motion(fm_tracker *tracker, const fm_image *image,
+                                  const fm_motion *motion);
+
 typedef enum { FM_STATE_NONE = 0, FM_STATE_TRACKED = 1, FM_STATE_LOST = 2 } fm_track_state;
 
 typedef struct fm_result {

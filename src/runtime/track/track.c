@@ -736,3 +736,24 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
     T[1] = -(bv - cam.cy) * -Z / cam.focal - 0.5f * (mn[1] + mx[1]);
     return start_passes(t, img);
 }
+
+fm_status fm_tracker_start_motion(fm_tracker *t, const fm_image *img, const fm_motion *mo)
+{
+    if (!t || !mo || mo->n_expr != t->m->n_expr)
+        return FM_E_ARG;
+    if (fm_image_check(img) != FM_OK)
+        return FM_E_IMAGE;
+    const int ne = t->m->n_expr;
+    float x[FM__DIM_MAX];
+    memcpy(x, mo->expr, (size_t)ne * sizeof(float));
+    memcpy(x + ne, mo->rot, 4 * sizeof(float));
+    memcpy(x + ne + 4, mo->trans, 3 * sizeof(float));
+    if (!finite_vec(x, ne + 7) || !(x[ne + 6] < -1.0f))
+        return FM_E_ARG;
+    for (int e = 0; e < ne; e++)
+        x[e] = x[e] < 0 ? 0 : (x[e] > 1 ? 1 : x[e]);
+    fm__quat_normalize(x + ne);
+    memset(t->x, 0, sizeof t->x);
+    memcpy(t->x, x, (size_t)(ne + 7) * sizeof(float));
+    return start_passes(t, img);
+}
