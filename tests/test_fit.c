@@ -9,6 +9,7 @@
 #include "fit.h"
 #include "fit_internal.h"
 #include "fit_testface.h"
+#include "procedural.h"
 
 typedef struct fit_eval {
     double focal_err;  /* relative */
@@ -269,6 +270,37 @@ START_TEST(test_fit_motion_eq4)
 }
 END_TEST
 
+START_TEST(test_fit_procedural_head)
+{
+    /* The procedural head (27 expressions, 8 identity modes, 68 landmarks),
+     * 60 shots, truth expressions perturbed from the requests. */
+    fmf_face f;
+    fmf_face_init(&f);
+    char err[256];
+    ck_assert_msg(fmf_face_synth(&f, 1, err, sizeof err) == FM_OK, "%s", err);
+    for (int noisy = 0; noisy < 2; noisy++) {
+        tf_setup s;
+        tf_make_setup(&f, &s, 45, 760.0f, noisy ? 1.0 : 0.0, 0, 23);
+        fmt_fit_result r;
+        fmt_fit_result_init(&r);
+        fit_eval ev;
+        run_fit(&f, &s, NULL, &r, &ev);
+        ck_assert_msg(ev.focal_err < 0.03, "focal error %.2f%%", 100 * ev.focal_err);
+        if (!noisy) {
+            ck_assert_msg(ev.mean_res < 0.1, "mean residual %.4f px", ev.mean_res);
+            ck_assert_msg(ev.rot_max < 1.0, "rotation error %.3f deg", ev.rot_max);
+            ck_assert_msg(ev.expr_mae < 0.05, "expression MAE %.4f", ev.expr_mae);
+        } else {
+            ck_assert_msg(ev.rms_res < 1.0 && ev.rms_res > 0.8, "rms residual %.4f", ev.rms_res);
+            ck_assert_msg(ev.mean_res < 1.25, "mean residual %.4f px", ev.mean_res);
+        }
+        fmt_fit_result_free(&r);
+        tf_setup_free(&s);
+    }
+    fmf_face_free(&f);
+}
+END_TEST
+
 START_TEST(test_fit_bad_args)
 {
     fmf_face f;
@@ -340,6 +372,7 @@ static Suite *fit_suite(void)
     tcase_add_test(tc, test_fit_noise_1px);
     tcase_add_test(tc, test_fit_known_focal_and_outliers);
     tcase_add_test(tc, test_fit_silhouette_sliding);
+    tcase_add_test(tc, test_fit_procedural_head);
     suite_add_tcase(s, tc);
     return s;
 }
