@@ -79,9 +79,9 @@ fm_status fmr_lighting_preset(const char *name, fmr_lighting *o)
         o->noise_sigma = 2.0f;
     } else if (strcmp(name, "outdoor") == 0) {
         /* Direct sunshine from high on the right, blue sky fill. */
-        set_rgb(o->ambient, 0.22f, 0.25f, 0.32f);
+        set_rgb(o->ambient, 0.26f, 0.28f, 0.34f);
         o->n_lights = 2;
-        set_light(&o->lights[0], 0.55f, 0.75f, 0.40f, 1.15f, 1.08f, 0.95f);
+        set_light(&o->lights[0], 0.5f, 0.6f, 0.62f, 1.25f, 1.18f, 1.04f);
         set_light(&o->lights[1], -0.3f, 0.9f, 0.3f, 0.10f, 0.12f, 0.18f);
         o->specular = 0.28f;
         o->shadows = 1;
