@@ -43,6 +43,7 @@
 #define EB_SPOKES 16
 #define CAV_NX 13
 #define CAV_NY 12
+#define CAV_HALF 3.6 /* half width of the mouth-interior sheet */
 #define TEX_W 512
 #define TEX_H 512
 #define TEX_HEAD_H 448 /* texel rows 0..447 hold the skin grid, 448..511 eyes and mouth */
@@ -129,7 +130,7 @@ static double sdf_head(const double p[3])
     double x = p[0], y = p[1], z = p[2], ax = fabs(x);
     double d = sd_ell(x, y, z, 0, 2.8, -0.7, 7.3, 9.6, 9.7);              /* cranium */
     d = smin(d, sd_ell(x, y, z, 0, -2.6, 2.3, 6.0, 5.0, 6.6), 2.0);      /* mid-face */
-    d = smin(d, sd_ell(ax, y, z, 4.1, -1.8, 5.3, 2.6, 1.5, 2.3), 1.2);   /* cheekbones */
+    d = smin(d, sd_ell(ax, y, z, 4.2, -1.7, 5.1, 2.5, 1.35, 2.2), 2.0);  /* cheekbones */
     {
         /* lower face: jaw mass and the mandible's borders, cut underneath by
          * a plane rising backwards from the chin (the submental floor) */
@@ -386,8 +387,9 @@ static int mouth_upper(const synth *s, int v, const double *p)
     return p[1] > Y_MOUTH;
 }
 
-/* Weight with which vertex v follows the lower jaw. */
-static double jaw_weight(const synth *s, int v, const double *p)
+/* Weight with which vertex v follows the lower jaw; soft widens the band
+ * over the cheeks (sideways jaw motions shear the skin less sharply). */
+static double jaw_weight_band(const synth *s, int v, const double *p, double soft)
 {
     int kind = s->vkind[v];
     if (kind == K_EYE_L || kind == K_EYE_R)
@@ -401,13 +403,15 @@ static double jaw_weight(const synth *s, int v, const double *p)
     } else {
         double over = ax > xc ? ax - xc : 0.0;
         double yb = Y_MOUTH + over * 1.1;
-        double band = 0.12 + 0.5 * over;
+        double band = 0.12 + soft * over;
         w = sstep(yb + band, yb - band, p[1]);
     }
     w *= sstep(HINGE_Z - 1.0, HINGE_Z + 2.5, p[2]);
     w *= sstep(-14.5, -11.6, p[1]);
     return w;
 }
+
+static double jaw_weight(const synth *s, int v, const double *p) { return jaw_weight_band(s, v, p, 0.7); }
 
 /* Rigid jaw motion (rotation about the hinge axis by ang radians, plus a
  * translation), scaled by weight w; delta into d. */
@@ -454,50 +458,27 @@ static void expr_field(const synth *s, int k, int v, const double *p, double d[3
     double q[3] = {xs, p[1], p[2]};
     double xc = MOUTH_HALF;
 
-    if (!strncmp(name, "eyeLook", 7)) {
-        int want = side > 0 ? K_EYE_L : K_EYE_R;
-        if (kind != want)
-            return;
-        double cx = side * EYE_X;
-        double lx = p[0] - cx, ly = p[1], lz = p[2] - EYE_Z;
-        double a = 0.33; /* about 19 degrees */
-        if (!strncmp(name + 7, "Up", 2) || !strncmp(name + 7, "Down", 4)) {
-            double sg = name[7] == 'U' ? 1.0 : -1.0;
-            double c = cos(a), sn = sin(a) * sg;
-            d[1] = (c * ly + sn * lz) - ly;
-            d[2] = (-sn * ly + c * lz) - lz;
-        } else {
-            /* In: towards the nose (-X for the left eye), Out: away */
-            double sg = (name[7] == 'I' ? -1.0 : 1.0) * side;
-            double c = cos(a), sn = sin(a) * sg;
-            d[0] = (c * lx + sn * lz) - lx;
-            d[2] = (-sn * lx + c * lz) - lz;
-        }
-        return;
-    }
     if (kind == K_EYE_L || kind == K_EYE_R)
         return;
 
     if (!strcmp(name, "jawOpen")) {
         jaw_open_delta(p, jaw_weight(s, v, p), d);
     } else if (!strcmp(name, "jawLeft") || !strcmp(name, "jawRight")) {
-        double w = jaw_weight(s, v, p) * (!strcmp(name, "jawLeft") ? 1.0 : -1.0);
-        d[0] = 0.8 * w;
+        double w = jaw_weight_band(s, v, p, 1.6) * (!strcmp(name, "jawLeft") ? 1.0 : -1.0);
+        d[0] = 0.75 * w;
     } else if (!strcmp(name, "jawForward")) {
         d[2] = 0.6 * jaw_weight(s, v, p);
     } else if (!strcmp(name, "mouthClose")) {
         if (kind == K_CAVITY)
             return;
-        double lw = fall(edist2(p[0], p[1], 0.0, Y_MOUTH, xc + 0.6, 1.5)) * front(p);
-        double j[3];
-        if (mouth_upper(s, v, p)) {
-            jaw_open_delta(p, 1.0, j);
-            lw *= 1.0 - sstep(xc - 0.2, xc + 0.6, fabs(p[0]));
-            d[0] = 0.45 * lw * j[0], d[1] = 0.45 * lw * j[1], d[2] = 0.45 * lw * j[2];
-        } else {
-            jaw_open_delta(p, jaw_weight(s, v, p), j);
-            d[0] = -0.55 * lw * j[0], d[1] = -0.55 * lw * j[1], d[2] = -0.55 * lw * j[2];
-        }
+        /* Over an open jaw the lips meet: everything near the mouth ends up
+         * following the jaw with weight 0.45 (upper lip down, lower lip up);
+         * continuous wherever the jaw weight is. A plateau along x up to the
+         * corners, so the whole mouth line closes. */
+        double lw = (1.0 - sstep(xc, xc + 2.2, fabs(p[0]))) * fall(fabs(p[1] - Y_MOUTH) / 1.5) * front(p);
+        double j[3], k2 = lw * (0.45 - jaw_weight(s, v, p));
+        jaw_open_delta(p, 1.0, j);
+        d[0] = k2 * j[0], d[1] = k2 * j[1], d[2] = k2 * j[2];
     } else if (!strncmp(name, "mouthSmile", 10)) {
         double w = fall(edist(q, xc, Y_MOUTH, 0, 2.6, 2.2, 1e9)) * front(p);
         double wc = fall(edist(q, 3.3, -4.3, 0, 1.9, 1.5, 1e9)) * front(p);
@@ -527,15 +508,6 @@ static void expr_field(const synth *s, int k, int v, const double *p, double d[3
     } else if (!strcmp(name, "mouthLeft") || !strcmp(name, "mouthRight")) {
         double m = mouth_mask(p) * (name[5] == 'L' ? 1.0 : -1.0);
         d[0] = 0.6 * m;
-    } else if (!strncmp(name, "mouthUpperUp", 12) || !strncmp(name, "mouthLowerDown", 14)) {
-        if (kind == K_CAVITY)
-            return;
-        int upper_shape = name[5] == 'U';
-        if (mouth_upper(s, v, p) != upper_shape)
-            return;
-        double w = fall(edist(q, 1.0, Y_MOUTH + (upper_shape ? 0.5 : -0.5), 0, 1.7, 1.3, 1e9)) * front(p);
-        d[1] = (upper_shape ? 0.4 : -0.45) * w;
-        d[2] = 0.05 * w;
     } else if (!strncmp(name, "browInnerUp", 11)) {
         if (p[2] < 3.0)
             return;
@@ -562,12 +534,6 @@ static void expr_field(const synth *s, int k, int v, const double *p, double d[3
         double w = fall(edist(p, sg * 3.7, -5.4, 6.4, 2.4, 2.3, 3.0));
         double m = mouth_mask(p);
         d[0] = sg * 0.55 * w, d[2] = 0.45 * w + 0.15 * m;
-    } else if (!strncmp(name, "noseSneer", 9)) {
-        double w = fall(edist(q, 1.3, -3.0, 9.0, 1.3, 1.7, 3.0));
-        d[1] = 0.3 * w, d[2] = 0.05 * w;
-    } else if (!strncmp(name, "cheekSquint", 11)) {
-        double w = fall(edist2(xs, p[1], 3.4, -2.3, 1.9, 1.3)) * front(p);
-        d[1] = 0.25 * w, d[2] = 0.1 * w;
     }
 }
 
@@ -777,7 +743,7 @@ static void place_all(const synth *s, const lid_state lid[2], double *pos)
     }
     for (int iy = 0; iy < CAV_NY; iy++)
         for (int ix = 0; ix < CAV_NX; ix++) {
-            double x = -2.7 + 5.4 * ix / (CAV_NX - 1), yr = cav_y[iy];
+            double x = -CAV_HALF + 2.0 * CAV_HALF * ix / (CAV_NX - 1), yr = cav_y[iy];
             double low = -yr - 0.5 > 0.0 ? -yr - 0.5 : 0.0; /* recede under the lower lip */
             double *o = pos + 3 * (s->cav_base + iy * CAV_NX + ix);
             o[0] = x, o[1] = Y_MOUTH + yr, o[2] = s->cav_z - 0.33 * x * x - 1.0 * low * low;
@@ -1385,7 +1351,7 @@ static void paint_cavity(double tx, double ty, double *c)
     double fx = (tx - 128.5) / 126.0 * (CAV_NX - 1), fy = (ty - 448.5) / 62.0 * (CAV_NY - 1);
     int iy = (int)clampd(floor(fy), 0, CAV_NY - 2);
     double yr = cav_y[iy] + (cav_y[iy + 1] - cav_y[iy]) * clampd(fy - iy, 0.0, 1.0);
-    double x = -2.7 + 5.4 * fx / (CAV_NX - 1);
+    double x = -CAV_HALF + 2.0 * CAV_HALF * fx / (CAV_NX - 1);
     double dark[3] = {60, 24, 28}, deep[3] = {22, 9, 11}, tooth[3] = {222, 214, 196};
     for (int k = 0; k < 3; k++)
         c[k] = dark[k];
@@ -1425,8 +1391,9 @@ static int build_texture(const synth *s, fmf_face *f, const double *pos, uint32_
         double *sp = pc.spot[k];
         double u = hash_unit(pc.seed, 10, k, 0), v = hash_unit(pc.seed, 11, k, 0);
         double r = hash_unit(pc.seed, 12, k, 0);
-        if (k < 3) { /* moles */
-            sp[0] = (u - 0.5) * 9.0, sp[1] = -1.5 - 6.0 * v, sp[2] = 0.14 + 0.1 * r, sp[3] = 0.75;
+        if (k < 3) { /* moles, on the cheeks */
+            sp[0] = (u < 0.5 ? -1.0 : 1.0) * (2.2 + 3.0 * hash_unit(pc.seed, 14, k, 0));
+            sp[1] = -1.5 - 5.0 * v, sp[2] = 0.12 + 0.08 * r, sp[3] = 0.7;
         } else if (k < 30) { /* freckles on the cheeks and nose */
             double sg = u < 0.5 ? -1.0 : 1.0;
             sp[0] = sg * (0.6 + 4.4 * hash_unit(pc.seed, 13, k, 0)), sp[1] = -0.9 - 3.6 * v;
