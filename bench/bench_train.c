@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 
 #include "fm.h"
 #include "geometry.h"
@@ -45,6 +46,26 @@ static void cpu_model(char *buf, size_t n)
     fclose(f);
 }
 
+static double cpu_seconds(void)
+{
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) != 0)
+        return 0;
+    return (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec +
+           (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec;
+}
+
+static void load_average(char *buf, size_t n)
+{
+    snprintf(buf, n, "?");
+    FILE *f = fopen("/proc/loadavg", "r");
+    if (f) {
+        if (fgets(buf, (int)n, f))
+            buf[strcspn(buf, "\n")] = 0;
+        fclose(f);
+    }
+}
+
 static void progress(void *user, int stage, int n_stages, int fern, int n_ferns, double el,
                      double eta)
 {
@@ -62,9 +83,9 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: bench_train [threads >= 1] [n_shots >= 2]\n");
         return 2;
     }
-    char cpu[256];
-    cpu_model(cpu, sizeof cpu);
-    printf("bench_train: CPU %s, %d thread(s)\n", cpu, threads);
+    char cpu_name[256];
+    cpu_model(cpu_name, sizeof cpu_name);
+    printf("bench_train: CPU %s, %d thread(s)\n", cpu_name, threads);
     printf("bench_train: %d blob-face setup images %dx%d, %d landmarks, %d expressions, 3 lightings\n",
            ns, W, H, NL, NE);
 
@@ -114,7 +135,11 @@ int main(int argc, char **argv)
     fmt_model_init(&m);
     fmt_train_summary sum;
     char err[256];
+    char load[128];
+    load_average(load, sizeof load);
+    const double cpu0 = cpu_seconds();
     fm_status st = fmt_train(&in, &p, &m, &sum, err, sizeof err);
+    const double cpu = cpu_seconds() - cpu0;
     if (st != FM_OK) {
         fprintf(stderr, "bench_train: %s\n", err);
         return 1;
@@ -122,6 +147,8 @@ int main(int argc, char **argv)
     printf("bench_train: %d samples, training %.1f s wall (target < 60 s), peak memory %.0f MB "
            "(target < 2048 MB)\n",
            sum.n_samples, sum.seconds, (double)sum.peak_rss_kb / 1024.0);
+    printf("bench_train: CPU time %.1f s (user + sys, all threads); load average before: %s\n",
+           cpu, load);
     printf("bench_train: training error per stage (mean landmark px):");
     for (int t = 0; t <= sum.n_stages; t++)
         printf(" %.2f", (double)sum.err_px[t]);

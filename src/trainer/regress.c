@@ -166,6 +166,7 @@ typedef struct pool {
     job_fn fn;
     void *ctx;
     int n_items;
+    int next; /* the next unclaimed item */
 } pool;
 
 typedef struct pool_arg {
@@ -173,11 +174,13 @@ typedef struct pool_arg {
     int tid;
 } pool_arg;
 
-/* Thread tid runs items tid, tid + n, ...: which thread runs an item never
- * changes a result, since every item writes only its own outputs. */
+/* Threads claim items in turn (so a descheduled thread does not hold the
+ * others up): which thread runs an item never changes a result, since every
+ * item writes only its own outputs (or exact integer per-thread sums). */
 static void pool_share(pool *p, int tid)
 {
-    for (int it = tid; it < p->n_items; it += p->n)
+    int it;
+    while ((it = __atomic_fetch_add(&p->next, 1, __ATOMIC_RELAXED)) < p->n_items)
         p->fn(p->ctx, it, tid);
 }
 
@@ -229,6 +232,7 @@ static void pool_run(pool *p, job_fn fn, void *ctx, int n_items)
     p->fn = fn;
     p->ctx = ctx;
     p->n_items = n_items;
+    p->next = 0;
     if (p->n > 1) {
         pthread_mutex_lock(&p->mu);
         p->pending = p->n - 1;
@@ -286,6 +290,9 @@ typedef struct trainer {
     float lo[FM_MAX_EXPR + 7 + DBLK], hi[FM_MAX_EXPR + 7 + DBLK]; /* clamp bounds per entry */
     float *gtp;       /* n_shots * dp: setup_x padded */
     float *bins_p;    /* nb * dp: the current fern's outputs, padded */
+    float *upd;       /* nb * dp: the previous fern's outputs, not yet applied */
+    int pending;      /* 1: upd (with bin[]) is still to be added to xc */
+    uint8_t *Vt;      /* P * N: the appearance vectors by column (feature ranges) */
     float scale[FM_MAX_EXPR + 7];
     float *xc;        /* N * dp current guesses (padding zero) */
     uint8_t *V;       /* N * Pp appearance vectors (padding bytes zero) */
@@ -419,20 +426,47 @@ static void job_minmax(void *ctx, int item, int tid)
     (void)tid;
     const fmt_fern *fe = tr->fern;
     int *lo = tr->ch_min + (size_t)item * tr->F, *hi = tr->ch_max + (size_t)item * tr->F;
-    for (int f = 0; f < tr->F; f++) {
-        lo[f] = 256;
-        hi[f] = -256;
-    }
     int i0, i1;
     chunk_range(tr, item, &i0, &i1);
-    for (int i = i0; i < i1; i++) {
-        const uint8_t *v = tr->V + (size_t)i * tr->Pp;
-        for (int f = 0; f < tr->F; f++) {
-            int d = (int)v[fe->pair_a[f]] - (int)v[fe->pair_b[f]];
-            lo[f] = d < lo[f] ? d : lo[f];
-            hi[f] = d > hi[f] ? d : hi[f];
+    for (int f = 0; f < tr->F; f++) {
+        const uint8_t *restrict va = tr->Vt + (size_t)fe->pair_a[f] * tr->N;
+        const uint8_t *restrict vb = tr->Vt + (size_t)fe->pair_b[f] * tr->N;
+        int l = 256, h = -256;
+        for (int i = i0; i < i1; i++) {
+            int d = (int)va[i] - (int)vb[i];
+            l = d < l ? d : l;
+            h = d > h ? d : h;
         }
+        lo[f] = l;
+        hi[f] = h;
     }
+}
+
+static void job_transpose(void *ctx, int item, int tid)
+{
+    trainer *tr = ctx;
+    (void)tid;
+    int i0, i1;
+    chunk_range(tr, item, &i0, &i1);
+    for (int p = 0; p < tr->P; p++) {
+        uint8_t *restrict col = tr->Vt + (size_t)p * tr->N;
+        for (int i = i0; i < i1; i++)
+            col[i] = tr->V[(size_t)i * tr->Pp + p];
+    }
+}
+
+/* x += bin output, clamp: the same operations as fmt__apply_delta (so the
+ * reference cascade reproduces training bit for bit), on padded rows so the
+ * loops vectorize. Quaternions are renormalized at the end of the stage. */
+static void apply_update(const trainer *tr, float *restrict x, const float *restrict d)
+{
+    const float *restrict lob = tr->lo, *restrict hib = tr->hi;
+    for (int j0 = 0; j0 < tr->dp; j0 += DBLK)
+        for (int j = 0; j < DBLK; j++) {
+            float v = x[j0 + j] + d[j0 + j];
+            const float lo = lob[j0 + j], hi = hib[j0 + j];
+            x[j0 + j] = v < lo ? lo : (v > hi ? hi : v);
+        }
 }
 
 static void job_bins(void *ctx, int item, int tid)
@@ -454,6 +488,8 @@ static void job_bins(void *ctx, int item, int tid)
         memset(v16, 0, (size_t)nb * Pp * sizeof *v16);
         for (int i = s0; i < s1; i++) {
             const uint8_t *restrict v = tr->V + (size_t)i * Pp;
+            if (tr->pending) /* the previous fern's update, fused into this pass */
+                apply_update(tr, tr->xc + (size_t)i * dp, tr->upd + (size_t)tr->bin[i] * dp);
             const int b = fern_bin(tr->fern, tr->F, v);
             tr->bin[i] = (uint8_t)b;
             cnt[b]++;
@@ -474,37 +510,19 @@ static void job_bins(void *ctx, int item, int tid)
         dx[k] = df[k];
 }
 
-/* x += bin output, clamp: the same operations as fmt__apply_delta (so the
- * reference cascade reproduces training bit for bit), on padded rows so the
- * loops vectorize. Quaternions are renormalized at the end of the stage. */
-static void job_update(void *ctx, int item, int tid)
+/* The end of a stage: the last fern's update, then renormalize. */
+static void job_finish(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
     (void)tid;
-    const int dp = tr->dp;
     int i0, i1;
     chunk_range(tr, item, &i0, &i1);
     for (int i = i0; i < i1; i++) {
-        float *restrict x = tr->xc + (size_t)i * dp;
-        const float *restrict d = tr->bins_p + (size_t)tr->bin[i] * dp;
-        const float *restrict lob = tr->lo, *restrict hib = tr->hi;
-        for (int j0 = 0; j0 < dp; j0 += DBLK)
-            for (int j = 0; j < DBLK; j++) {
-                float v = x[j0 + j] + d[j0 + j];
-                const float lo = lob[j0 + j], hi = hib[j0 + j];
-                x[j0 + j] = v < lo ? lo : (v > hi ? hi : v);
-            }
+        float *x = tr->xc + (size_t)i * tr->dp;
+        if (tr->pending)
+            apply_update(tr, x, tr->upd + (size_t)tr->bin[i] * tr->dp);
+        fm__quat_normalize(x + tr->ne);
     }
-}
-
-static void job_normalize(void *ctx, int item, int tid)
-{
-    trainer *tr = ctx;
-    (void)tid;
-    int i0, i1;
-    chunk_range(tr, item, &i0, &i1);
-    for (int i = i0; i < i1; i++)
-        fm__quat_normalize(tr->xc + (size_t)i * tr->dp + tr->ne);
 }
 
 /* The projected landmarks of motion x (L * 2); behind-camera points NaN. */
@@ -726,7 +744,11 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
                 Cd[p] -= u * g[p];
         }
     }
-    pool_run(pl, job_update, tr, tr->n_chunks);
+    /* This fern's update is applied by the next pass over the samples. */
+    float *tmp = tr->upd;
+    tr->upd = tr->bins_p;
+    tr->bins_p = tmp;
+    tr->pending = 1;
 }
 
 /* ---- setup and the main loop ------------------------------------------- */
@@ -951,6 +973,8 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     T_ALLOC_(tr.xc, (size_t)tr.N * tr.dp);
     T_ALLOC_(tr.gtp, (size_t)in->n_shots * tr.dp);
     T_ALLOC_(tr.bins_p, nb * tr.dp);
+    T_ALLOC_(tr.upd, nb * tr.dp);
+    T_ALLOC_(tr.Vt, (size_t)tr.N * tr.P);
     T_ALLOC_(tr.V, (size_t)tr.N * Pp);
     T_ALLOC_(tr.bin, tr.N);
     T_ALLOC_(tr.tb, tr.nt);
@@ -1012,6 +1036,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         draw_points(&tr, stg, t, radius);
         tr.st = stg;
         pool_run(&pl, job_appearance, &tr, tr.n_chunks);
+        pool_run(&pl, job_transpose, &tr, tr.n_chunks);
         stage_statistics(&tr, &pl);
         for (int k = 0; k < prm->n_ferns; k++) {
             train_fern(&tr, &pl, &stg->ferns[k], t, k, cbuf);
@@ -1026,7 +1051,8 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 last_print = now;
             }
         }
-        pool_run(&pl, job_normalize, &tr, tr.n_chunks);
+        pool_run(&pl, job_finish, &tr, tr.n_chunks);
+        tr.pending = 0;
         measure_error(&tr, &pl, &sum->err_px[t + 1], &sum->err_dx[t + 1]);
         if (prm->verbose)
             fprintf(stderr, "fmtrain: stage %d/%d done: error %.3f px, |dx'| %.4f, %.1f s\n",
@@ -1060,6 +1086,8 @@ done:
     free(tr.xc);
     free(tr.gtp);
     free(tr.bins_p);
+    free(tr.upd);
+    free(tr.Vt);
     free(tr.V);
     free(tr.bin);
     free(tr.mean);
