@@ -94,8 +94,8 @@ static void check_round_trip(int bits)
                             mx = v > mx ? v : mx;
                         }
                     float step = mx / qmax;
-                    float got = (float)s->bins[((size_t)k * (1u << p.depth) + (size_t)b) * (size_t)m->dim_pad + (size_t)d] *
-                                s->unit[d];
+                    size_t o = ((size_t)k * (1u << p.depth) + (size_t)b) * (size_t)m->dim_pad + (size_t)d;
+                    float got = (float)fm__stage_bin_value(s, (size_t)k, o) * s->unit[d];
                     float want = f->bins[b * dim + d];
                     ck_assert_msg(fabsf(got - want) <= 0.5f * step + 1e-7f,
                                   "stage %d fern %d bin %d dim %d: %g vs %g (step %g)", t, k, b, d,
@@ -103,7 +103,8 @@ static void check_round_trip(int bits)
                 }
         }
         for (int d = m->dim; d < m->dim_pad; d++) /* padding is zero */
-            ck_assert_int_eq(s->bins[d], 0);
+            ck_assert_int_eq(fm__stage_bin_value(s, 0, (size_t)d), 0);
+        ck_assert((bits == 8) == (s->bins8 != NULL));
     }
     /* the same model gives the same bytes */
     uint8_t *buf2;

@@ -105,6 +105,32 @@ START_TEST(test_accumulate_equal)
 }
 END_TEST
 
+START_TEST(test_accumulate8_equal)
+{
+    fm__kernels k;
+    fm__kernels_init(&k, 0);
+    for (int trial = 0; trial < 500; trial++) {
+        int dim_pad = 8 * (1 + (int)(rnd() % 9));
+        int n_clamp = (int)(rnd() % (unsigned)(dim_pad + 1));
+        int lshift = (int)(rnd() % 8);
+        int8_t rowbuf[80];
+        int8_t *row = rowbuf + (rnd() % 8); /* any alignment */
+        int32_t a[72], b[72], lo[72], hi[72];
+        for (int d = 0; d < dim_pad; d++) {
+            row[d] = (int8_t)((int)(rnd() & 0xff) - 128);
+            a[d] = b[d] = (int32_t)(rnd() % 2000000) - 1000000;
+            lo[d] = (int32_t)(rnd() % 100000) - 200000;
+            hi[d] = lo[d] + (int32_t)(rnd() % 400000);
+        }
+        fm__accumulate8_c(a, row, lshift, dim_pad, n_clamp, lo, hi);
+        k.accumulate8(b, row, lshift, dim_pad, n_clamp, lo, hi);
+        ck_assert_msg(memcmp(a, b, (size_t)dim_pad * sizeof(int32_t)) == 0,
+                      "trial %d (dim_pad %d, n_clamp %d, shift %d): %s differs", trial, dim_pad,
+                      n_clamp, lshift, k.accumulate_name);
+    }
+}
+END_TEST
+
 START_TEST(test_hist_equal)
 {
     fm__kernels k;
@@ -152,6 +178,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_dispatch_names);
     tcase_add_test(tc, test_sample_equal);
     tcase_add_test(tc, test_accumulate_equal);
+    tcase_add_test(tc, test_accumulate8_equal);
     tcase_add_test(tc, test_hist_equal);
     tcase_add_test(tc, test_float_kernels_equal);
     suite_add_tcase(s, tc);

@@ -135,6 +135,7 @@ static void usage(FILE *f)
             "  --box X,Y,W,H     start box on the first frame (default: centred, 40%% of the width)\n"
             "  --pts FILE        start from these landmarks of the first frame (.pts)\n"
             "  --L N             initial shapes per frame (default: the library's)\n"
+            "  --only RUN        only one run: float, scalar or simd (e.g. for perf)\n"
             "  --lost-spread PX  lost threshold on the spread of the L results (default: the library's)\n"
             "  --help            this text\n"
             "Env FM_FORCE_SCALAR=1: the SIMD run uses the scalar kernels too.\n");
@@ -197,6 +198,7 @@ int main(int argc, char **argv)
     const char *model_path = NULL, *video = NULL, *pts = NULL;
     int frames = 300, L = 0, have_box = 0;
     float lost_spread = 0;
+    int only = -1;
     float box[4] = {0, 0, 0, 0};
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
@@ -212,6 +214,13 @@ int main(int argc, char **argv)
             L = atoi(argv[++i]);
             if (L < 1 || L > FM_MAX_L) {
                 fprintf(stderr, "fmbench: --L must be 1..%d\n", FM_MAX_L);
+                return 2;
+            }
+        } else if (!strcmp(argv[i], "--only") && i + 1 < argc) {
+            const char *o = argv[++i];
+            only = !strcmp(o, "float") ? 0 : !strcmp(o, "scalar") ? 1 : !strcmp(o, "simd") ? 2 : -2;
+            if (only == -2) {
+                fprintf(stderr, "fmbench: --only wants float, scalar or simd\n");
                 return 2;
             }
         } else if (!strcmp(argv[i], "--lost-spread") && i + 1 < argc) {
@@ -327,6 +336,8 @@ int main(int argc, char **argv)
         lm[k] = calloc((size_t)c.n * 2 * FM_MAX_LANDMARKS, sizeof(float));
     int ok[3] = {0, 0, 0};
     for (int k = 0; k < 3; k++) {
+        if (only >= 0 && k != only)
+            continue;
         fm_tracker_config cfg;
         fm_tracker_config_default(&cfg);
         if (L)
@@ -342,7 +353,7 @@ int main(int argc, char **argv)
             fprintf(stderr, "fmbench: tracker: %s\n", fm_strerror(st));
             return 1;
         }
-        if (k == 0)
+        if (k == (only >= 0 ? only : 0))
             printf("tracker state: %zu bytes (L = %d)\n", need, cfg.n_init);
         fm_image im0 = as_fm(&c.frames[0]);
         st = pts ? fm_tracker_start_landmarks(t, &im0, start_xy, info.n_landmarks)
@@ -408,7 +419,8 @@ int main(int argc, char **argv)
                 cnt++;
             }
         }
-    printf("SIMD fixed vs float reference landmarks: mean %.4f px, max %.4f px over %ld coordinates\n",
+    if (only < 0)
+        printf("SIMD fixed vs float reference landmarks: mean %.4f px, max %.4f px over %ld coordinates\n",
            cnt ? sum / (double)cnt : 0.0, worst, cnt);
     for (int k = 0; k < 3; k++)
         free(lm[k]);

@@ -21,8 +21,20 @@ typedef struct fm__stage {
     const float *unit;         /* dim_pad: the value of one native bin step per dimension */
     const uint16_t *pairs;     /* n_ferns * depth * 2: a, b (< n_points) */
     const int16_t *thresh;     /* n_ferns * depth */
-    const int16_t *bins;       /* n_ferns * 2^depth * dim_pad, rows 16-byte aligned, padding 0 */
+    /* Bin rows, n_ferns * 2^depth of dim_pad values each (padding 0):
+     * bin_bits 8: int8 q, native value q << lshift[k] (lshift = 7 - file shift);
+     * bin_bits 16: int16, native value as stored. One native step is unit[d]. */
+    const int8_t *bins8;
+    const uint8_t *lshift;     /* n_ferns (8-bit models) */
+    const int16_t *bins16;
 } fm__stage;
+
+/* The native value of bin row entry i (row-major over ferns, bins, dim_pad)
+ * of fern k, whatever the storage. For tests and the reference path. */
+static inline int32_t fm__stage_bin_value(const fm__stage *s, size_t k, size_t i)
+{
+    return s->bins8 ? (int32_t)s->bins8[i] * (1 << s->lshift[k]) : (int32_t)s->bins16[i];
+}
 
 struct fm_model {
     int n_expr, dim, dim_pad;  /* dim = n_expr + 7; dim_pad = dim rounded up to 8 */

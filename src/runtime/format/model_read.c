@@ -217,7 +217,11 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
         }
         uint16_t *fp = arena_take(&a, (size_t)nf * (size_t)depth * 2 * sizeof(uint16_t));
         int16_t *th = arena_take(&a, (size_t)nf * (size_t)depth * sizeof(int16_t));
-        int16_t *bins = arena_take(&a, (size_t)nf * (size_t)nbins * (size_t)dim_pad * sizeof(int16_t));
+        const size_t n_vals = (size_t)nf * (size_t)nbins * (size_t)dim_pad;
+        int8_t *bins8 = bin_bits == 8 ? arena_take(&a, n_vals) : NULL;
+        uint8_t *lshift = bin_bits == 8 ? arena_take(&a, (size_t)nf) : NULL;
+        int16_t *bins16 = bin_bits == 16 ? arena_take(&a, n_vals * sizeof(int16_t)) : NULL;
+        const int build = fp != NULL;
         for (int k = 0; k < nf; k++) {
             for (int j = 0; j < depth; j++) {
                 unsigned pa = rd_u16(&c), pb = rd_u16(&c), tv = rd_u16(&c);
@@ -233,23 +237,24 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
             unsigned shift = rd_u8(&c), res = rd_u8(&c);
             if (res != 0 || (bin_bits == 8 && shift > 7) || (bin_bits == 16 && shift != 0))
                 return FM_E_MODEL_CORRUPT;
+            if (build && lshift)
+                lshift[k] = (uint8_t)(7u - shift);
             for (int i = 0; i < nbins; i++) {
-                int16_t *row = bins ? bins + ((size_t)k * (size_t)nbins + (size_t)i) * (size_t)dim_pad : NULL;
-                for (int d = 0; d < dim; d++) {
-                    int v;
-                    if (bin_bits == 8) {
+                size_t o = ((size_t)k * (size_t)nbins + (size_t)i) * (size_t)dim_pad;
+                for (int d = 0; d < dim_pad; d++) {
+                    int v = 0;
+                    if (d < dim && bin_bits == 8) {
                         unsigned u = rd_u8(&c);
-                        v = (u >= 128u ? (int)u - 256 : (int)u) * (1 << (7 - shift));
-                    } else {
+                        v = u >= 128u ? (int)u - 256 : (int)u;
+                    } else if (d < dim) {
                         unsigned u = rd_u16(&c);
                         v = u >= 32768u ? (int)u - 65536 : (int)u;
                     }
-                    if (row)
-                        row[d] = (int16_t)v;
+                    if (build && bins8)
+                        bins8[o + (size_t)d] = (int8_t)v;
+                    else if (build)
+                        bins16[o + (size_t)d] = (int16_t)v;
                 }
-                if (row)
-                    for (int d = dim; d < dim_pad; d++)
-                        row[d] = 0;
             }
         }
         if (c.bad)
@@ -263,7 +268,9 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
             s->unit = unit;
             s->pairs = fp;
             s->thresh = th;
-            s->bins = bins;
+            s->bins8 = bins8;
+            s->lshift = lshift;
+            s->bins16 = bins16;
         }
     }
     if (c.bad || c.pos != body)

@@ -19,6 +19,10 @@
  * expression coefficients, clamped at every fern update). */
 typedef void (*fm__accumulate_fn)(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                                   const int32_t *lo, const int32_t *hi);
+/* The same for an 8-bit row: acc[d] += row[d] << lshift (lshift 0..7, row
+ * without alignment), then the clamp. */
+typedef void (*fm__accumulate8_fn)(int32_t *acc, const int8_t *row, int lshift, int dim_pad,
+                                   int n_clamp, const int32_t *lo, const int32_t *hi);
 typedef void (*fm__sample_fn)(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 typedef void (*fm__hist_fn)(const uint8_t *in, int n, uint8_t *out);
 /* out[i] += c * d[i] for i < n (n a multiple of 4, both 16-byte aligned):
@@ -34,6 +38,7 @@ typedef struct fm__kernels {
     fm__sample_fn sample;
     fm__hist_fn hist;
     fm__accumulate_fn accumulate;
+    fm__accumulate8_fn accumulate8;
     fm__axpy_fn axpy;
     fm__sqdist_fn sqdist;
     const char *sample_name, *hist_name, *accumulate_name, *axpy_name, *sqdist_name;
@@ -47,6 +52,8 @@ int fm__kernels_simd_built(void);
 
 void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                       const int32_t *lo, const int32_t *hi);
+void fm__accumulate8_c(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
+                       const int32_t *lo, const int32_t *hi);
 void fm__axpy_c(float *out, const float *d, float c, int n);
 float fm__sqdist_c(const float *a, const float *b, int n);
 
@@ -80,6 +87,10 @@ static inline void fm__gather8(const fm_image *img, const int32_t *xy, uint16_t 
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi);
+void fm__accumulate8_sse2(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
+                          const int32_t *lo, const int32_t *hi);
+void fm__accumulate8_neon(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
+                          const int32_t *lo, const int32_t *hi);
 void fm__axpy_sse2(float *out, const float *d, float c, int n);
 float fm__sqdist_sse2(const float *a, const float *b, int n);
 void fm__axpy_neon(float *out, const float *d, float c, int n);

@@ -13,6 +13,18 @@ void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp
     }
 }
 
+void fm__accumulate8_c(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
+                       const int32_t *lo, const int32_t *hi)
+{
+    for (int d = 0; d < dim_pad; d++)
+        acc[d] += (int32_t)row[d] * (1 << lshift);
+    for (int d = 0; d < n_clamp; d++) {
+        int32_t v = acc[d];
+        v = v < lo[d] ? lo[d] : v;
+        acc[d] = v > hi[d] ? hi[d] : v;
+    }
+}
+
 void fm__axpy_c(float *out, const float *d, float c, int n)
 {
     for (int i = 0; i < n; i++) {
@@ -66,6 +78,7 @@ void fm__kernels_init(fm__kernels *k, int force_scalar)
     k->sample_name = "c";
     k->hist_name = "c";
     k->accumulate_name = "c";
+    k->accumulate8 = fm__accumulate8_c;
     k->axpy = fm__axpy_c;
     k->axpy_name = "c";
     k->sqdist = fm__sqdist_c;
@@ -78,6 +91,7 @@ void fm__kernels_init(fm__kernels *k, int force_scalar)
         k->sample_name = "sse2";
         k->accumulate = fm__accumulate_sse2;
         k->accumulate_name = "sse2";
+        k->accumulate8 = fm__accumulate8_sse2;
         k->axpy = fm__axpy_sse2;
         k->axpy_name = "sse2";
         k->sqdist = fm__sqdist_sse2;
@@ -88,6 +102,7 @@ void fm__kernels_init(fm__kernels *k, int force_scalar)
     k->sample_name = "neon";
     k->accumulate = fm__accumulate_neon;
     k->accumulate_name = "neon";
+    k->accumulate8 = fm__accumulate8_neon;
     k->axpy = fm__axpy_neon;
     k->axpy_name = "neon";
     k->sqdist = fm__sqdist_neon;

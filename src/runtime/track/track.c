@@ -43,7 +43,7 @@ struct fm_tracker {
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
     uint8_t *v, *vn;               /* max_points samples, normalized samples */
-    const int16_t **rows;          /* max_ferns: the bin row each fern selects */
+    const void **rows;             /* max_ferns: the bin row each fern selects */
     float lm3[FM_MAX_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     float facc[FM__DIM_MAX];
@@ -80,7 +80,7 @@ static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
     n += align16((size_t)c->n_init * (size_t)m->dim_pad * sizeof(float));
     n += align16((size_t)m->max_points * 2 * sizeof(int32_t));
     n += 2 * align16((size_t)m->max_points);
-    n += align16((size_t)m->max_ferns * sizeof(const int16_t *));
+    n += align16((size_t)m->max_ferns * sizeof(const void *));
     return n + 16;
 }
 
@@ -133,12 +133,12 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     p += align16((size_t)m->max_points);
     t->vn = p;
     p += align16((size_t)m->max_points);
-    t->rows = (const int16_t **)(void *)p;
+    t->rows = (const void **)(void *)p;
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
     const char *parts[10] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
-                             " accumulate=", t->k.accumulate_name, " axpy=", t->k.axpy_name,
+                             " accumulate(8,16)=", t->k.accumulate_name, " axpy=", t->k.axpy_name,
                              " sqdist=", t->k.sqdist_name};
     size_t len = 0;
     for (int i = 0; i < 10; i++)
@@ -373,9 +373,9 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
         for (int k = 0; k < st->n_ferns; k++) {
             int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
                              st->thresh + (size_t)k * (size_t)depth, depth);
-            const int16_t *row = st->bins + (size_t)k * fern_len + (size_t)b * row_len;
+            size_t o = (size_t)k * fern_len + (size_t)b * row_len;
             for (int d = 0; d < dim; d++)
-                a[d] += (float)row[d] * st->unit[d];
+                a[d] += (float)fm__stage_bin_value(st, (size_t)k, o + (size_t)d) * st->unit[d];
             for (int d = 0; d < ne; d++)
                 a[d] = a[d] < 0 ? 0 : (a[d] > 1 ? 1 : a[d]);
         }
@@ -395,16 +395,23 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
         /* The bin rows are a random walk through megabytes, and every bin
          * index depends only on V: find all K rows first, prefetching each,
          * so the misses overlap; then add them up. */
-        const int16_t **rows = t->rows;
+        const void **rows = t->rows;
+        const size_t vbytes = st->bins8 ? 1 : 2, row_bytes = row_len * vbytes;
+        const uint8_t *base = st->bins8 ? (const uint8_t *)st->bins8 : (const uint8_t *)st->bins16;
         for (int k = 0; k < st->n_ferns; k++) {
             int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
                              st->thresh + (size_t)k * (size_t)depth, depth);
-            rows[k] = st->bins + (size_t)k * fern_len + (size_t)b * row_len;
-            FM_PREFETCH(rows[k]);
-            FM_PREFETCH(rows[k] + row_len - 1);
+            const uint8_t *r = base + ((size_t)k * fern_len + (size_t)b * row_len) * vbytes;
+            rows[k] = r;
+            FM_PREFETCH(r);
+            FM_PREFETCH(r + row_bytes - 1);
         }
-        for (int k = 0; k < st->n_ferns; k++)
-            t->k.accumulate(acc, rows[k], dim_pad, ne, t->lo, t->hi);
+        if (st->bins8)
+            for (int k = 0; k < st->n_ferns; k++)
+                t->k.accumulate8(acc, (const int8_t *)rows[k], st->lshift[k], dim_pad, ne, t->lo, t->hi);
+        else
+            for (int k = 0; k < st->n_ferns; k++)
+                t->k.accumulate(acc, (const int16_t *)rows[k], dim_pad, ne, t->lo, t->hi);
         for (int d = 0; d < dim; d++)
             xl[d] += (float)acc[d] * st->unit[d];
         for (int d = 0; d < ne; d++)
