@@ -83,6 +83,21 @@ static inline void fm__gather8(const fm_image *img, const int32_t *xy, uint16_t 
     }
 }
 
+/* The scalar ends of the SIMD accumulators: the elements past the last full
+ * block of 8 (tail, from d0), and the clamp of the block straddling n_clamp. */
+static inline void fm__accumulate_tail(int32_t *acc, const int8_t *row8, const int16_t *row16,
+                                       int lshift, int d0, int dim_pad, int n_clamp,
+                                       const int32_t *lo, const int32_t *hi)
+{
+    for (int d = d0; d < dim_pad; d++)
+        acc[d] += row8 ? (int32_t)row8[d] * (1 << lshift) : (int32_t)row16[d];
+    for (int e = n_clamp & ~7; e < n_clamp; e++) {
+        int32_t v = acc[e];
+        v = v < lo[e] ? lo[e] : v;
+        acc[e] = v > hi[e] ? hi[e] : v;
+    }
+}
+
 /* SIMD variants; declared always, defined only where built. */
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,

@@ -27,28 +27,27 @@ void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uin
         fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
 }
 
+/* acc[d .. d+7] += r (widened), clamped when the block is below n_clamp. */
+static void add_block(int32_t *acc, int d, int16x8_t r, int n_clamp, const int32_t *lo,
+                      const int32_t *hi)
+{
+    int32x4_t a0 = vaddw_s16(vld1q_s32(acc + d), vget_low_s16(r));
+    int32x4_t a1 = vaddw_s16(vld1q_s32(acc + d + 4), vget_high_s16(r));
+    if (d + 8 <= n_clamp) {
+        a0 = vminq_s32(vmaxq_s32(a0, vld1q_s32(lo + d)), vld1q_s32(hi + d));
+        a1 = vminq_s32(vmaxq_s32(a1, vld1q_s32(lo + d + 4)), vld1q_s32(hi + d + 4));
+    }
+    vst1q_s32(acc + d, a0);
+    vst1q_s32(acc + d + 4, a1);
+}
+
 void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi)
 {
     int d = 0;
-    for (; d + 8 <= dim_pad; d += 8) {
-        int16x8_t r = vld1q_s16(row + d);
-        int32x4_t a0 = vaddw_s16(vld1q_s32(acc + d), vget_low_s16(r));
-        int32x4_t a1 = vaddw_s16(vld1q_s32(acc + d + 4), vget_high_s16(r));
-        if (d + 8 <= n_clamp) {
-            a0 = vminq_s32(vmaxq_s32(a0, vld1q_s32(lo + d)), vld1q_s32(hi + d));
-            a1 = vminq_s32(vmaxq_s32(a1, vld1q_s32(lo + d + 4)), vld1q_s32(hi + d + 4));
-        }
-        vst1q_s32(acc + d, a0);
-        vst1q_s32(acc + d + 4, a1);
-    }
-    for (; d < dim_pad; d++)
-        acc[d] += row[d];
-    for (int e = n_clamp & ~7; e < n_clamp; e++) {
-        int32_t v = acc[e];
-        v = v < lo[e] ? lo[e] : v;
-        acc[e] = v > hi[e] ? hi[e] : v;
-    }
+    for (; d + 8 <= dim_pad; d += 8)
+        add_block(acc, d, vld1q_s16(row + d), n_clamp, lo, hi);
+    fm__accumulate_tail(acc, NULL, row, 0, d, dim_pad, n_clamp, lo, hi);
 }
 
 void fm__accumulate8_neon(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
@@ -56,24 +55,9 @@ void fm__accumulate8_neon(int32_t *acc, const int8_t *row, int lshift, int dim_p
 {
     const int16x8_t sh = vdupq_n_s16((int16_t)lshift);
     int d = 0;
-    for (; d + 8 <= dim_pad; d += 8) {
-        int16x8_t r = vshlq_s16(vmovl_s8(vld1_s8(row + d)), sh);
-        int32x4_t a0 = vaddw_s16(vld1q_s32(acc + d), vget_low_s16(r));
-        int32x4_t a1 = vaddw_s16(vld1q_s32(acc + d + 4), vget_high_s16(r));
-        if (d + 8 <= n_clamp) {
-            a0 = vminq_s32(vmaxq_s32(a0, vld1q_s32(lo + d)), vld1q_s32(hi + d));
-            a1 = vminq_s32(vmaxq_s32(a1, vld1q_s32(lo + d + 4)), vld1q_s32(hi + d + 4));
-        }
-        vst1q_s32(acc + d, a0);
-        vst1q_s32(acc + d + 4, a1);
-    }
-    for (; d < dim_pad; d++)
-        acc[d] += (int32_t)row[d] * (1 << lshift);
-    for (int e = n_clamp & ~7; e < n_clamp; e++) {
-        int32_t v = acc[e];
-        v = v < lo[e] ? lo[e] : v;
-        acc[e] = v > hi[e] ? hi[e] : v;
-    }
+    for (; d + 8 <= dim_pad; d += 8)
+        add_block(acc, d, vshlq_s16(vmovl_s8(vld1_s8(row + d)), sh), n_clamp, lo, hi);
+    fm__accumulate_tail(acc, row, NULL, lshift, d, dim_pad, n_clamp, lo, hi);
 }
 
 void fm__axpy_neon(float *out, const float *d, float c, int n)

@@ -47,34 +47,35 @@ static __m128i clamp_epi32(__m128i v, __m128i lo, __m128i hi)
     return _mm_or_si128(_mm_and_si128(m, hi), _mm_andnot_si128(m, v));
 }
 
+/* acc[d .. d+7] += (rl, rh), clamped when the block is below n_clamp. */
+static void add_block(int32_t *acc, int d, __m128i rl, __m128i rh, int n_clamp, const int32_t *lo,
+                      const int32_t *hi)
+{
+    __m128i a0 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d)), rl);
+    __m128i a1 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d + 4)), rh);
+    if (d + 8 <= n_clamp) {
+        a0 = clamp_epi32(a0, _mm_loadu_si128((const __m128i *)(const void *)(lo + d)),
+                         _mm_loadu_si128((const __m128i *)(const void *)(hi + d)));
+        a1 = clamp_epi32(a1, _mm_loadu_si128((const __m128i *)(const void *)(lo + d + 4)),
+                         _mm_loadu_si128((const __m128i *)(const void *)(hi + d + 4)));
+    }
+    _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
+    _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
+}
+
+/* 8 int16 -> two 4 x int32, sign-extended */
+#define FM_WIDEN_LO(r) _mm_srai_epi32(_mm_unpacklo_epi16(r, r), 16)
+#define FM_WIDEN_HI(r) _mm_srai_epi32(_mm_unpackhi_epi16(r, r), 16)
+
 void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi)
 {
     int d = 0;
     for (; d + 8 <= dim_pad; d += 8) {
         __m128i r = _mm_load_si128((const __m128i *)(const void *)(row + d));
-        /* sign-extend 8 int16 to two 4 x int32 */
-        __m128i rl = _mm_srai_epi32(_mm_unpacklo_epi16(r, r), 16);
-        __m128i rh = _mm_srai_epi32(_mm_unpackhi_epi16(r, r), 16);
-        __m128i a0 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d)), rl);
-        __m128i a1 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d + 4)), rh);
-        if (d + 8 <= n_clamp) {
-            a0 = clamp_epi32(a0, _mm_loadu_si128((const __m128i *)(const void *)(lo + d)),
-                             _mm_loadu_si128((const __m128i *)(const void *)(hi + d)));
-            a1 = clamp_epi32(a1, _mm_loadu_si128((const __m128i *)(const void *)(lo + d + 4)),
-                             _mm_loadu_si128((const __m128i *)(const void *)(hi + d + 4)));
-        }
-        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
+        add_block(acc, d, FM_WIDEN_LO(r), FM_WIDEN_HI(r), n_clamp, lo, hi);
     }
-    for (; d < dim_pad; d++)
-        acc[d] += row[d];
-    /* the block straddling n_clamp, clamped in scalar */
-    for (int e = n_clamp & ~7; e < n_clamp; e++) {
-        int32_t v = acc[e];
-        v = v < lo[e] ? lo[e] : v;
-        acc[e] = v > hi[e] ? hi[e] : v;
-    }
+    fm__accumulate_tail(acc, NULL, row, 0, d, dim_pad, n_clamp, lo, hi);
 }
 
 void fm__accumulate8_sse2(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
@@ -86,26 +87,9 @@ void fm__accumulate8_sse2(int32_t *acc, const int8_t *row, int lshift, int dim_p
         __m128i b = _mm_loadl_epi64((const __m128i *)(const void *)(row + d));
         /* sign-extend 8 int8 to int16, then << lshift (|q| <= 128 << 7 fits) */
         __m128i r = _mm_sll_epi16(_mm_srai_epi16(_mm_unpacklo_epi8(b, b), 8), sh);
-        __m128i rl = _mm_srai_epi32(_mm_unpacklo_epi16(r, r), 16);
-        __m128i rh = _mm_srai_epi32(_mm_unpackhi_epi16(r, r), 16);
-        __m128i a0 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d)), rl);
-        __m128i a1 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d + 4)), rh);
-        if (d + 8 <= n_clamp) {
-            a0 = clamp_epi32(a0, _mm_loadu_si128((const __m128i *)(const void *)(lo + d)),
-                             _mm_loadu_si128((const __m128i *)(const void *)(hi + d)));
-            a1 = clamp_epi32(a1, _mm_loadu_si128((const __m128i *)(const void *)(lo + d + 4)),
-                             _mm_loadu_si128((const __m128i *)(const void *)(hi + d + 4)));
-        }
-        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
+        add_block(acc, d, FM_WIDEN_LO(r), FM_WIDEN_HI(r), n_clamp, lo, hi);
     }
-    for (; d < dim_pad; d++)
-        acc[d] += (int32_t)row[d] * (1 << lshift);
-    for (int e = n_clamp & ~7; e < n_clamp; e++) {
-        int32_t v = acc[e];
-        v = v < lo[e] ? lo[e] : v;
-        acc[e] = v > hi[e] ? hi[e] : v;
-    }
+    fm__accumulate_tail(acc, row, NULL, lshift, d, dim_pad, n_clamp, lo, hi);
 }
 
 void fm__axpy_sse2(float *out, const float *d, float c, int n)
