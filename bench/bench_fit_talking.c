@@ -11,7 +11,8 @@
  * Data: $FM_DATA (default ../shared/data, relative to the repository root).
  * Prints "skipped: ..." and succeeds when it is absent.
  * FIT_PICTURE=PATH also draws the fitted landmarks over frame 0 (PNG), as
- * docs/img/fit_talking.png was made.
+ * docs/img/fit_talking.png was made. For experiments: FIT_ITERS (alternation
+ * rounds), FIT_SIL_RADIUS (cm), FIT_VERBOSE (fit progress on stderr).
  */
 #include <math.h>
 #include <stdio.h>
@@ -165,6 +166,8 @@ static int run_fit(const fmf_face *face, const fmt_fit_shot *shots, int w, int h
     if (getenv("FIT_ITERS"))
         p.max_iter = atoi(getenv("FIT_ITERS"));
     p.verbose = getenv("FIT_VERBOSE") != NULL;
+    if (getenv("FIT_SIL_RADIUS"))
+        p.sil_radius = (float)atof(getenv("FIT_SIL_RADIUS"));
     char err[512];
     double t0 = now_s();
     fm_status st = fmt_fit(face, N_FRAMES, shots, w, h, focal, &p, r, err, sizeof err);
