@@ -518,6 +518,242 @@ START_TEST(test_file_round_trip)
 }
 END_TEST
 
+
+/* Label the connected parts of the mesh: root[v] is the same for vertices
+ * of one part. Returns the label of the largest part (the skin); the
+ * eyeballs and the mouth interior are separate parts. */
+static int mesh_parts(const fmf_face *f, int *root)
+{
+    int *size = calloc((size_t)f->n_verts, sizeof(int));
+    ck_assert_ptr_nonnull(size);
+    for (int v = 0; v < f->n_verts; v++)
+        root[v] = v;
+    for (int t = 0; t < 3 * f->n_tris; t++) {
+        int a = f->tris[t], b = f->tris[t - t % 3 + (t + 1) % 3];
+        while (root[a] != a)
+            a = root[a] = root[root[a]];
+        while (root[b] != b)
+            b = root[b] = root[root[b]];
+        if (a != b)
+            root[a] = b;
+    }
+    int big = 0;
+    for (int v = 0; v < f->n_verts; v++) {
+        int r = v;
+        while (root[r] != r)
+            r = root[r];
+        root[v] = r;
+        if (++size[r] > size[big])
+            big = r;
+    }
+    free(size);
+    return big;
+}
+
+/* Gray level (0..255) of the texel at (u, v), OBJ convention (v up). */
+static double tex_gray(double u, double v)
+{
+    const fmf_face *f = &g_face;
+    int x = (int)floor(u * f->tex_w), y = (int)floor((1.0 - v) * f->tex_h);
+    x = x < 0 ? 0 : x >= f->tex_w ? f->tex_w - 1 : x;
+    y = y < 0 ? 0 : y >= f->tex_h ? f->tex_h - 1 : y;
+    const uint8_t *p = f->texture + 3 * ((size_t)y * (size_t)f->tex_w + (size_t)x);
+    return 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+}
+
+/* Texture coordinates of landmark k (through a triangle holding its vertices). */
+static void lm_uv(int k, double uv[2])
+{
+    const fmf_face *f = &g_face;
+    const fmf_landmark *l = f->landmarks + k;
+    for (int t = 0; t < f->n_tris; t++) {
+        const int32_t *ix = f->tris + 3 * t;
+        double u = 0.0, v = 0.0;
+        int ok = 1;
+        for (int q = 0; q < 3 && ok; q++) {
+            int c = -1;
+            for (int r = 0; r < 3; r++)
+                if (ix[r] == l->v[q])
+                    c = r;
+            if (c < 0)
+                ok = 0;
+            else
+                u += l->w[q] * f->tri_uv[6 * t + 2 * c], v += l->w[q] * f->tri_uv[6 * t + 2 * c + 1];
+        }
+        if (ok) {
+            uv[0] = u, uv[1] = v;
+            return;
+        }
+    }
+    ck_abort_msg("landmark %d is on no triangle", k);
+}
+
+/* Mean, standard deviation and minimum of the gray texels within r texels of
+ * landmark k's texture point. */
+static void lm_tex_stats(int k, int r, double *mean, double *sd, double *mn)
+{
+    double uv[2], s = 0.0, s2 = 0.0;
+    int n = 0;
+    lm_uv(k, uv);
+    *mn = 1e9;
+    for (int dy = -r; dy <= r; dy++)
+        for (int dx = -r; dx <= r; dx++) {
+            double g = tex_gray(uv[0] + dx / (double)g_face.tex_w, uv[1] + dy / (double)g_face.tex_h);
+            s += g, s2 += g * g, n++;
+            if (g < *mn)
+                *mn = g;
+        }
+    *mean = s / n;
+    *sd = sqrt(fmax(0.0, s2 / n - *mean * *mean));
+}
+
+START_TEST(test_texture_features)
+{
+    double skin, sd, mn, m;
+    lm_tex_stats(28, 4, &skin, &sd, &mn); /* the nose bridge: plain skin */
+    ck_assert(skin > 120.0 && skin < 220.0);
+    /* dark brows, dark lash lines at the lids, red lips darker than skin in
+     * gray, dark nostrils next to the nose base points */
+    for (int k = 17; k <= 26; k++) {
+        lm_tex_stats(k, 3, &m, &sd, &mn);
+        ck_assert_msg(mn < 0.5 * skin, "brow landmark %d: darkest %.0f, skin %.0f", k, mn, skin);
+    }
+    for (int k = 36; k <= 47; k++) {
+        lm_tex_stats(k, 4, &m, &sd, &mn);
+        ck_assert_msg(mn < 0.4 * skin && sd > 20.0, "eye landmark %d: darkest %.0f sd %.0f", k, mn, sd);
+    }
+    for (int k = 48; k <= 67; k++) {
+        lm_tex_stats(k, 4, &m, &sd, &mn);
+        ck_assert_msg(mn < 0.75 * skin && sd > 10.0, "lip landmark %d: darkest %.0f sd %.0f", k, mn, sd);
+    }
+    for (int k = 31; k <= 35; k += 1) {
+        if (k == 33)
+            continue;
+        lm_tex_stats(k, 5, &m, &sd, &mn);
+        ck_assert_msg(mn < 0.4 * skin, "nose landmark %d: darkest %.0f", k, mn);
+    }
+    /* the lip's red: inside the upper lip, between 51 and 62 */
+    double a[2], b[2];
+    lm_uv(51, a);
+    lm_uv(62, b);
+    double lip = tex_gray(0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]));
+    ck_assert_msg(lip < 0.8 * skin, "lip %.0f vs skin %.0f", lip, skin);
+    /* eyeballs: the texel at the front of each eyeball is the dark pupil,
+     * and the sclera beside the iris is white */
+    const fmf_face *f = &g_face;
+    int *root = malloc(sizeof(int) * (size_t)f->n_verts);
+    ck_assert_ptr_nonnull(root);
+    int skin_part = mesh_parts(f, root);
+    for (int e = 0; e < 2; e++) {
+        float c0[3], c1[3];
+        lm_at(e ? 42 : 36, NULL, 0, c0);
+        lm_at(e ? 45 : 39, NULL, 0, c1);
+        float cx = 0.5f * (c0[0] + c1[0]);
+        int front = -1;
+        for (int v = 0; v < f->n_verts; v++) {
+            const float *p = f->neutral + 3 * v;
+            if (root[v] != skin_part && fabsf(p[0] - cx) < 1.0f && fabsf(p[1]) < 1.0f &&
+                (front < 0 || p[2] > f->neutral[3 * front + 2]))
+                front = v;
+        }
+        ck_assert_int_ge(front, 0);
+        int n_pupil = 0, n_sclera = 0;
+        for (int t = 0; t < f->n_tris; t++) {
+            const int32_t *ix = f->tris + 3 * t;
+            if (root[ix[0]] != root[front])
+                continue;
+            double u = (f->tri_uv[6 * t] + f->tri_uv[6 * t + 2] + f->tri_uv[6 * t + 4]) / 3.0;
+            double v = (f->tri_uv[6 * t + 1] + f->tri_uv[6 * t + 3] + f->tri_uv[6 * t + 5]) / 3.0;
+            float p[3] = {0, 0, 0};
+            for (int q = 0; q < 3; q++)
+                for (int r = 0; r < 3; r++)
+                    p[r] += f->neutral[3 * ix[q] + r] / 3.0f;
+            float fz = f->neutral[3 * front + 2];
+            if (ix[0] == front || ix[1] == front || ix[2] == front) {
+                ck_assert_msg(tex_gray(u, v) < 40.0, "pupil gray %.0f", tex_gray(u, v));
+                n_pupil++;
+            } else if (fabsf(p[0] - cx) > 0.9f && fabsf(p[0] - cx) < 1.3f && fabsf(p[1]) < 0.3f && p[2] > fz - 1.0f) {
+                ck_assert_msg(tex_gray(u, v) > 170.0, "sclera gray %.0f", tex_gray(u, v));
+                n_sclera++;
+            }
+        }
+        ck_assert(n_pupil > 4 && n_sclera > 0);
+    }
+    free(root);
+}
+END_TEST
+
+/* Frontal depth test: no eyeball or mouth-interior vertex may lie in front
+ * of the skin that covers it in a frontal view (they would poke through).
+ * Returns the worst penetration (cm) over those vertices. */
+static float poke_through(const float *we)
+{
+    const fmf_face *f = &g_face;
+    float *P = malloc(sizeof(float) * 3 * (size_t)f->n_verts);
+    ck_assert_ptr_nonnull(P);
+    fmf_face_eval(f, NULL, we, P);
+    int *root = malloc(sizeof(int) * (size_t)f->n_verts);
+    ck_assert_ptr_nonnull(root);
+    int big = mesh_parts(f, root);
+    float worst = 0.0f;
+    for (int v = 0; v < f->n_verts; v++) {
+        if (root[v] == big)
+            continue;
+        const float *q = P + 3 * v;
+        for (int t = 0; t < f->n_tris; t++) {
+            const int32_t *ix = f->tris + 3 * t;
+            if (root[ix[0]] != big)
+                continue;
+            const float *a = P + 3 * ix[0], *b = P + 3 * ix[1], *c = P + 3 * ix[2];
+            if (a[2] < 3.0f)
+                continue;
+            float area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            if (area <= 1e-7f)
+                continue;
+            float w1 = ((q[0] - a[0]) * (c[1] - a[1]) - (q[1] - a[1]) * (c[0] - a[0])) / area;
+            float w2 = ((b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])) / area;
+            float w0 = 1.0f - w1 - w2;
+            if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f)
+                continue;
+            float z = w0 * a[2] + w1 * b[2] + w2 * c[2];
+            /* only the front layer of skin matters */
+            if (z - q[2] > 3.0f)
+                continue;
+            if (q[2] - z > worst)
+                worst = q[2] - z;
+        }
+    }
+    free(P);
+    free(root);
+    return worst;
+}
+
+START_TEST(test_no_poke_through)
+{
+    static const char *const poses[][2] = {
+        {NULL, NULL}, {"eyeBlink_L", NULL}, {"eyeBlink_R", NULL}, {"eyeWide_L", NULL},
+        {"eyeSquint_R", NULL}, {"jawOpen", NULL}, {"mouthSmile_L", NULL}, {"mouthPucker", NULL},
+        {"mouthFunnel", NULL}, {"cheekPuff", NULL}, {"jawLeft", NULL}, {"browDown_L", NULL},
+        {"jawOpen", "mouthClose"}};
+    static const float weights[] = {1.0f, 0.5f};
+    float *we = calloc((size_t)g_face.n_expr, sizeof(float));
+    ck_assert_ptr_nonnull(we);
+    for (size_t k = 0; k < sizeof poses / sizeof poses[0]; k++)
+        for (int wi = 0; wi < 2; wi++) {
+            memset(we, 0, sizeof(float) * (size_t)g_face.n_expr);
+            if (poses[k][0])
+                we[expr(poses[k][0])] = weights[wi];
+            if (poses[k][1])
+                we[expr(poses[k][1])] = weights[wi];
+            float worst = poke_through(we);
+            ck_assert_msg(worst < 0.03f, "%s%s%s at %.1f: an eyeball or the mouth interior pokes %.3f cm through the skin",
+                          poses[k][0] ? poses[k][0] : "neutral", poses[k][1] ? "+" : "", poses[k][1] ? poses[k][1] : "",
+                          (double)weights[wi], (double)worst);
+        }
+    free(we);
+}
+END_TEST
+
 static Suite *procedural_suite(void)
 {
     Suite *s = suite_create("procedural");
@@ -537,6 +773,8 @@ static Suite *procedural_suite(void)
     tcase_add_test(tc, test_every_expression_moves);
     tcase_add_test(tc, test_identity_modes);
     tcase_add_test(tc, test_file_round_trip);
+    tcase_add_test(tc, test_no_poke_through);
+    tcase_add_test(tc, test_texture_features);
     suite_add_tcase(s, tc);
     return s;
 }

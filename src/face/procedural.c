@@ -525,7 +525,7 @@ static void expr_field(const synth *s, int k, int v, const double *p, double d[3
         d[1] = 0.6 * w;
     } else if (!strncmp(name, "browDown", 8)) {
         double dy = p[1] - 1.9;
-        double w = fall(edist2(xs, p[1], 2.9, 1.9, 2.3, dy > 0 ? 2.6 : 1.2)) * front(p);
+        double w = fall(edist2(xs, p[1], 2.9, 1.9, 2.3, dy > 0 ? 2.6 : 1.05)) * front(p);
         d[0] = -sx * 0.2 * w, d[1] = -0.45 * w, d[2] = 0.05 * w;
     } else if (!strcmp(name, "cheekPuff")) {
         if (kind == K_CAVITY)
