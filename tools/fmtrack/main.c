@@ -4,6 +4,7 @@
  * See docs/fmtrack.md and `fmtrack --help`.
  */
 #include <errno.h>
+#include <fcntl.h>
 #include <getopt.h>
 #include <math.h>
 #include <signal.h>
@@ -24,10 +25,17 @@
 #include "view.h"
 
 static volatile sig_atomic_t g_stop = 0;
+static int g_devnull = -1; /* >= 0 when the source is stdin */
 
+/* Only sets the flag; the loop sees it after the current frame and shuts
+ * down. When reading stdin, fd 0 is also pointed at /dev/null (dup2 is
+ * async-signal-safe): a read blocked on an idle pipe then ends at once
+ * instead of waiting for the producer. */
 static void on_signal(int sig)
 {
-    g_stop = sig; /* nothing else here: the loop sees it and shuts down */
+    g_stop = sig;
+    if (g_devnull >= 0)
+        dup2(g_devnull, 0);
 }
 
 static void usage(FILE *f)
@@ -320,7 +328,9 @@ int main(int argc, char **argv)
     fmtk_outputs *out = calloc(1, sizeof *out);
     fmtk_view *view = NULL;
 
-    struct sigaction sa;
+    if (!strcmp(spec, "-"))
+        g_devnull = open("/dev/null", O_RDONLY);
+    struct sigaction sa; /* no SA_RESTART: a blocking read returns EINTR */
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_signal;
     sigemptyset(&sa.sa_mask);
@@ -373,6 +383,8 @@ int main(int argc, char **argv)
     while (!g_stop && !(max_frames && n_in >= max_frames)) {
         fmio_frame fr;
         st = fmio_source_next(src, &fr, err, sizeof err);
+        if (g_stop)
+            break; /* the input was cut off by the signal: not a bad frame */
         if (st == FM_E_PARSE) {
             fprintf(stderr, "%sfmtrack: warning: %s: frame %ld skipped: %s\n",
                     status_line && tty ? "\r\033[K" : "", spec, index_base + fr.index, err);
