@@ -584,6 +584,57 @@ START_TEST(test_fmface_tool)
 }
 END_TEST
 
+static int same_file(const char *a, const char *b)
+{
+    FILE *fa = fopen(a, "rb"), *fb = fopen(b, "rb");
+    int same = fa && fb;
+    while (same) {
+        int ca = fgetc(fa), cb = fgetc(fb);
+        if (ca != cb)
+            same = 0;
+        if (ca == EOF)
+            break;
+    }
+    if (fa)
+        fclose(fa);
+    if (fb)
+        fclose(fb);
+    return same;
+}
+
+/* fmface synth: deterministic per seed, and the procedural model round-trips
+ * through the file byte for byte. */
+START_TEST(test_fmface_synth)
+{
+    char cmd[2048], out[8192], a[600], b[600], c[600], d[600], err[512];
+    tmp_path(a, sizeof a, "synth_a.fmf");
+    tmp_path(b, sizeof b, "synth_b.fmf");
+    tmp_path(c, sizeof c, "synth_c.fmf");
+    tmp_path(d, sizeof d, "synth_d.fmf");
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface synth %s --seed 7 2>&1 && %s/bin/fmface synth %s --seed 7 2>&1 && "
+             "%s/bin/fmface synth %s --seed 8 2>&1", build_dir, a, build_dir, b, build_dir, c);
+    ck_assert_msg(run(cmd, out, sizeof out) == 0, "%s", out);
+    ck_assert(same_file(a, b));
+    ck_assert(!same_file(a, c));
+    fmf_face f;
+    ck_assert_msg(fmf_face_read(&f, a, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_gt(f.n_verts, 0);
+    ck_assert_int_eq(f.n_landmarks, 68);
+    ck_assert_int_ge(fmf_face_find_expr(&f, "jawOpen"), 0);
+    ck_assert_int_eq(fmf_face_write(&f, d, err, sizeof err), FM_OK);
+    fmf_face_free(&f);
+    ck_assert(same_file(a, d));
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface info %s", build_dir, a);
+    ck_assert_int_eq(run(cmd, out, sizeof out), 0);
+    ck_assert_msg(strstr(out, "landmarks     68 ("), "%s", out);
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface synth %s --seed x 2>&1", build_dir, a);
+    ck_assert_int_eq(run(cmd, out, sizeof out), 2);
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface synth --help", build_dir);
+    ck_assert_int_eq(run(cmd, out, sizeof out), 0);
+    ck_assert_msg(strstr(out, "--seed S"), "%s", out);
+}
+END_TEST
+
 int main(void)
 {
     const char *t = getenv("FM_TMP");
@@ -607,6 +658,7 @@ int main(void)
     tcase_add_test(tc, test_import_obj_names);
     tcase_add_test(tc, test_import_facewarehouse);
     tcase_add_test(tc, test_fmface_tool);
+    tcase_add_test(tc, test_fmface_synth);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);

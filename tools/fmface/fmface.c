@@ -5,15 +5,14 @@
  *   fmface import obj DIR OUT             neutral OBJ + one OBJ per blendshape
  *   fmface import facewarehouse FILE OUT  FaceWarehouse shape.bs (+ --core)
  *   fmface info FILE                      what a model holds
+ *   fmface synth OUT [--seed S]           the procedural head (procedural.c)
  *
  * The format is documented in docs/face-model-format.md.
  */
 #include "face.h"
 #include "face_import.h"
 #include "face_io.h"
-#ifdef FMFACE_HAVE_SYNTH
 #include "procedural.h"
-#endif
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -33,9 +32,7 @@ static const char usage_main[] =
     "  import obj DIR OUT             import a neutral OBJ plus one OBJ per blendshape\n"
     "  import facewarehouse FILE OUT  import a FaceWarehouse shape.bs (and core tensor)\n"
     "  info FILE                      print what a face model holds\n"
-#ifdef FMFACE_HAVE_SYNTH
     "  synth OUT [--seed S]           write the procedural head\n"
-#endif
     "\n"
     "Run 'fmface COMMAND --help' for the options of a command.\n";
 
@@ -77,13 +74,11 @@ static const char usage_info[] =
     "expressions by name, landmarks (vertex or barycentric, silhouette flags),\n"
     "triangles, UVs, vertex colours, texture and the file size.\n";
 
-#ifdef FMFACE_HAVE_SYNTH
 static const char usage_synth[] =
     "usage: fmface synth OUT [--seed S]\n"
     "\n"
     "Write the procedural head (fmf_face_synth) to OUT. The same seed (default 1)\n"
     "gives the same file, byte for byte.\n";
-#endif
 
 static int is_help(const char *s)
 {
@@ -277,7 +272,6 @@ static int cmd_info(int argc, char **argv)
     return 0;
 }
 
-#ifdef FMFACE_HAVE_SYNTH
 static int cmd_synth(int argc, char **argv)
 {
     const char *out = NULL;
@@ -315,7 +309,6 @@ static int cmd_synth(int argc, char **argv)
     fmf_face_free(&f);
     return rc;
 }
-#endif
 
 int main(int argc, char **argv)
 {
@@ -330,9 +323,7 @@ int main(int argc, char **argv)
         return cmd_import(argc - 1, argv + 1);
     if (!strcmp(cmd, "info"))
         return cmd_info(argc - 1, argv + 1);
-#ifdef FMFACE_HAVE_SYNTH
     if (!strcmp(cmd, "synth"))
         return cmd_synth(argc - 1, argv + 1);
-#endif
     return usage_error("unknown command", cmd, usage_main);
 }
