@@ -62,6 +62,7 @@ static void usage(FILE *f)
             "\n"
             "video: a smooth co-articulated performance as Y4M, truth as CSV with columns\n"
             "  frame,time_s,tx,ty,tz,qw,qx,qy,qz,<expression names>,x0,y0,x1,y1,...\n"
+            "  and a side file GT.txt (GT.csv with .txt: focal, identity weights, settings)\n"
             "  --frames N           number of frames (required)\n"
             "  --motion M           talk (default), free or extreme\n"
             "  --lighting NAME      one lighting preset (default office)\n"
@@ -326,26 +327,39 @@ static void shot_motion(const fmf_face *face, const syn_shot_def *d, int shot, u
     float j[6];
     for (int i = 0; i < 6; i++)
         j[i] = (float)(2 * fmr_rng_uniform(&g) - 1);
-    syn_shot_weights(face, d, shot, x);
+    /* Spread the fallbacks of one expression's three head angles. */
+    int fb = shot < 15 ? shot : 7 * ((shot - 15) / 15) + (shot - 15) % 15;
+    syn_shot_weights(face, d, fb, x);
     syn_ypr_to_quat(d->yaw + 2 * j[0], d->pitch + 2 * j[1], d->roll + 2 * j[2], x + face->n_expr);
     x[face->n_expr + 4] = j[3];
     x[face->n_expr + 5] = 1.5f + j[4]; /* the camera a little below the eyes */
     x[face->n_expr + 6] = -distance + 2 * j[5];
 }
 
+/* The truth that is not per frame: camera, identity weights, settings.
+ * video: also the motion, lighting, background and fps. */
 static int write_truth_txt(const char *path, const options *o, const fmf_face *face,
-                           const float *w_id, int n_rows)
+                           const float *w_id, int n_rows, int video)
 {
     FILE *f = fopen(path, "w");
     if (!f) {
         fprintf(stderr, "fmsynth: %s: cannot create: %s\n", path, strerror(errno));
         return 0;
     }
-    fprintf(f, "# fmsynth setup ground truth (docs/fmsynth.md)\n");
+    fprintf(f, "# fmsynth %s ground truth (docs/fmsynth.md)\n", video ? "video" : "setup");
+    fprintf(f, "model = %s\n", o->model);
     fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\n", (double)o->focal, o->width,
             o->height, (unsigned long long)o->seed);
-    fprintf(f, "landmark_noise = %.9g\nrows = %d\nn_id = %d\nidentity =", (double)o->landmark_noise,
-            n_rows, face->n_id);
+    if (video) {
+        static const char *const motions[] = {"talk", "free", "extreme"};
+        static const char *const bgs[] = {"plain", "textured", "cluttered"};
+        fprintf(f, "fps = %.9g\nmotion = %s\nlighting = %s\nbackground = %s\ncolor = %d\n", o->fps,
+                motions[o->motion], o->lighting, bgs[o->background], o->color);
+    } else {
+        fprintf(f, "landmark_noise = %.9g\nlighting = %s\ndistance = %.9g\n",
+                (double)o->landmark_noise, o->lighting, (double)o->distance);
+    }
+    fprintf(f, "rows = %d\nn_id = %d\nidentity =", n_rows, face->n_id);
     for (int i = 0; i < face->n_id; i++)
         fprintf(f, " %.9g", (double)w_id[i]);
     fprintf(f, "\n");
@@ -505,7 +519,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
         goto done;
     }
     snprintf(path, path_len, "%s/truth.txt", o->out);
-    if (!write_truth_txt(path, o, face, w_id, n_rows))
+    if (!write_truth_txt(path, o, face, w_id, n_rows, 0))
         goto done;
     rc = 0;
 done:
@@ -583,6 +597,21 @@ static int cmd_video(const options *o, const fmf_face *face)
         if ((f + 1) % 100 == 0 || f + 1 == o->frames)
             fprintf(stderr, "fmsynth video: %d/%d frames\n", f + 1, o->frames);
     }
+    /* The side file: GT.csv -> GT.txt (other names: GT + ".txt"). */
+    size_t len = strlen(o->gt);
+    char *info = malloc(len + 5);
+    if (!info) {
+        fprintf(stderr, "fmsynth: out of memory\n");
+        goto done;
+    }
+    strcpy(info, o->gt);
+    if (len > 4 && !strcmp(info + len - 4, ".csv"))
+        info[len - 4] = 0;
+    strcat(info, ".txt");
+    int ok = write_truth_txt(info, o, face, w_id, o->frames, 1);
+    free(info);
+    if (!ok)
+        goto done;
     rc = 0;
 done:
     if (y4m && fmio_y4m_writer_close(y4m, err, sizeof err) != FM_OK && rc == 0) {

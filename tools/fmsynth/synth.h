@@ -26,6 +26,10 @@ typedef struct syn_shot_def {
     int n_terms;
     const char *names[SYN_MAX_TERMS];
     float weights[SYN_MAX_TERMS];
+    /* Used instead when the model has none of names[] (0 terms: none). */
+    int n_alt;
+    const char *alt_names[SYN_MAX_TERMS];
+    float alt_weights[SYN_MAX_TERMS];
 } syn_shot_def;
 
 /* The protocol: SYN_SETUP_SHOTS entries (15 neutral rotations, then 15
@@ -33,9 +37,12 @@ typedef struct syn_shot_def {
 const syn_shot_def *syn_setup_protocol(void);
 
 /* Expression weights of a shot for this model: names missing from the model
- * are dropped; when none of the shot's names exist, expression
- * (fallback_index mod n_expr) at weight 1 is used instead. w_ex: n_expr
- * floats. Returns the number of non-zero weights. */
+ * are dropped (syn_find_expr); when none of the shot's names exist, the
+ * alternative terms are tried; when none of those exist either, one of the
+ * model's expressions that no protocol shot names is used at weight 1
+ * (the fallback_index-th of them, cyclically; expression fallback_index mod
+ * n_expr if every expression is named). w_ex: n_expr floats. Returns the
+ * number of non-zero weights. */
 int syn_shot_weights(const fmf_face *face, const syn_shot_def *d, int fallback_index, float *w_ex);
 
 /* The model's expressions for a name: the name itself, else name_L and
