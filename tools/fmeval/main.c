@@ -2,6 +2,8 @@
  * fmeval - ground truth plus tracker output in, accuracy numbers out.
  *
  *   fmeval compare GT.csv TRACK.csv [options]
+ *   fmeval plot OUT.svg [options] NAME=PERFRAME.csv ...   (plot.c)
+ *   fmeval face OUT.fmf | fmeval pts-csv OUT.csv ...      (extra.c)
  *
  * GT.csv is fmsynth's ground truth (or any CSV with the same column names);
  * TRACK.csv is fmtrack's output with --landmarks. Rows are matched by the
@@ -24,12 +26,13 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fmeval.h"
 #include "motion_csv.h"
 
 #define MAX_POINTS 4096
 
-static const double THRESHOLDS[] = {2.0, 3.0, 4.0, 5.0, 6.5, 8.0};
-#define N_THRESHOLDS (int)(sizeof THRESHOLDS / sizeof THRESHOLDS[0])
+static const double DEFAULT_THRESHOLDS[] = {2.0, 3.0, 4.0, 5.0, 6.5, 8.0};
+#define MAX_THRESHOLDS 16
 
 typedef struct options {
     const char *gt_path, *track_path;
@@ -39,6 +42,10 @@ typedef struct options {
     double still_px;         /* still-segment threshold, px per frame */
     const char *format;      /* text, markdown or json */
     const char *label;       /* row label for markdown */
+    const char *per_frame;   /* per-frame error CSV to write, or NULL */
+    int brief;               /* markdown: shares and mean only */
+    int n_thr;               /* thresholds of the shares */
+    double thr[MAX_THRESHOLDS];
 } options;
 
 static void usage(FILE *f)
@@ -57,7 +64,16 @@ static void usage(FILE *f)
             "  --tracked-only    score only frames whose status is tracked\n"
             "  --still PX        still-segment threshold for jitter, px/frame (default 0.25)\n"
             "  --format F        text (default), markdown or json\n"
-            "  --label NAME      the row label in markdown output\n");
+            "  --label NAME      the row label in markdown output\n"
+            "  --thresholds LIST the shares' thresholds in px (default 2,3,4,5,6.5,8;\n"
+            "                    the paper's Table 4: 3.5,5,6.5,8)\n"
+            "  --brief           markdown: only the shares and the mean RMSE\n"
+            "  --per-frame FILE  also write frame,rmse_px,rmse_iod per scored frame (CSV)\n"
+            "\n"
+            "other commands:\n"
+            "  fmeval plot OUT.svg [--kind frames|cdf] NAME=PERFRAME.csv ...  SVG plots\n"
+            "  fmeval face OUT.fmf [--seed S]           the procedural user (fmf_face_synth)\n"
+            "  fmeval pts-csv OUT.csv --frames A-B PAT  ground truth CSV from .pts files\n");
 }
 
 /* Parse "a-b,c,..." into mask[0..n) (value v). Returns 0 or -1. */
@@ -158,7 +174,7 @@ static int run_compare(const options *o, char *mask_storage)
     }
     int rc = 1;
     double *rmse = NULL, *nrmse = NULL, *trxy = NULL, *gtxy = NULL;
-    long *gt_row_of = NULL;
+    long *gt_row_of = NULL, *frame_of = NULL;
     int gt_frame = fmio_csv_col(&gt, "frame"), tr_frame = fmio_csv_col(&tr, "frame");
     int n_gt = count_landmarks(&gt), n_tr = count_landmarks(&tr);
     if (gt_frame < 0 || tr_frame < 0) {
@@ -220,7 +236,8 @@ static int run_compare(const options *o, char *mask_storage)
     nrmse = malloc(sizeof *nrmse * (size_t)(tr.n_rows + 1));
     trxy = malloc(sizeof *trxy * (size_t)(2 * n) * (size_t)(tr.n_rows + 1));
     gtxy = malloc(sizeof *gtxy * (size_t)(2 * n) * (size_t)(tr.n_rows + 1));
-    if (!gt_row_of || !rmse || !nrmse || !trxy || !gtxy) {
+    frame_of = malloc(sizeof *frame_of * (size_t)(tr.n_rows + 1));
+    if (!gt_row_of || !rmse || !nrmse || !trxy || !gtxy || !frame_of) {
         fprintf(stderr, "fmeval: out of memory\n");
         goto done;
     }
@@ -288,6 +305,7 @@ static int run_compare(const options *o, char *mask_storage)
             ss += dx * dx + dy * dy;
         }
         rmse[n_frames] = sqrt(ss / n_used);
+        frame_of[n_frames] = (long)f;
         double iod = hypot(pg[2 * o->iod_a] - pg[2 * o->iod_b], pg[2 * o->iod_a + 1] - pg[2 * o->iod_b + 1]);
         nrmse[n_frames] = iod > 0 ? rmse[n_frames] / iod : NAN;
         for (int e = 0; e < n_expr_common; e++) {
@@ -350,17 +368,34 @@ static int run_compare(const options *o, char *mask_storage)
 
     double mean = 0, nmean = 0;
     long n_norm = 0;
-    int under[N_THRESHOLDS] = {0};
+    int under[MAX_THRESHOLDS] = {0};
     for (long i = 0; i < n_frames; i++) {
         mean += rmse[i];
         if (isfinite(nrmse[i])) {
             nmean += nrmse[i];
             n_norm++;
         }
-        for (int k = 0; k < N_THRESHOLDS; k++)
-            under[k] += rmse[i] < THRESHOLDS[k];
+        for (int k = 0; k < o->n_thr; k++)
+            under[k] += rmse[i] < o->thr[k];
     }
     mean /= (double)n_frames;
+    if (o->per_frame) {
+        FILE *pf = fopen(o->per_frame, "w");
+        if (!pf) {
+            fprintf(stderr, "fmeval: cannot write %s: %s\n", o->per_frame, strerror(errno));
+            goto done;
+        }
+        fprintf(pf, "frame,rmse_px,rmse_iod\n");
+        for (long i = 0; i < n_frames; i++)
+            if (isfinite(nrmse[i]))
+                fprintf(pf, "%ld,%.6g,%.6g\n", frame_of[i], rmse[i], nrmse[i]);
+            else
+                fprintf(pf, "%ld,%.6g,\n", frame_of[i], rmse[i]);
+        if (fclose(pf) != 0) {
+            fprintf(stderr, "fmeval: error writing %s\n", o->per_frame);
+            goto done;
+        }
+    }
     nmean = n_norm ? nmean / (double)n_norm : NAN;
     qsort(rmse, (size_t)n_frames, sizeof *rmse, cmp_double);
     double median = n_frames % 2 ? rmse[n_frames / 2] : 0.5 * (rmse[n_frames / 2 - 1] + rmse[n_frames / 2]);
@@ -376,24 +411,27 @@ static int run_compare(const options *o, char *mask_storage)
                "\"rmse_mean_px\": %.6g, \"rmse_median_px\": %.6g, \"rmse_max_px\": %.6g, "
                "\"rmse_mean_iod\": %.6g",
                n_frames, n_lost, n_unmatched, n_used, mean, median, worst, nmean);
-        for (int k = 0; k < N_THRESHOLDS; k++)
-            printf(", \"under_%gpx\": %.6g", THRESHOLDS[k], (double)under[k] / (double)n_frames);
+        for (int k = 0; k < o->n_thr; k++)
+            printf(", \"under_%gpx\": %.6g", o->thr[k], (double)under[k] / (double)n_frames);
         printf(", \"expr_mae\": %.6g, \"expr_columns\": %d, \"rot_err_deg\": %.6g, \"trans_err_cm\": %.6g, "
                "\"jitter_px\": %.6g, \"gt_jitter_px\": %.6g, \"still_frames\": %ld}\n",
                expr_mae, n_expr_common, rot_err, trans_err, jitter, gt_jitter, jit_count);
     } else if (strcmp(o->format, "markdown") == 0) {
         printf("| %s |", o->label ? o->label : o->track_path);
-        for (int k = 0; k < N_THRESHOLDS; k++)
+        for (int k = 0; k < o->n_thr; k++)
             printf(" %.1f%% |", 100.0 * under[k] / (double)n_frames);
-        printf(" %.2f | %.2f%% | %.3f | %.2f | %.2f | %.3f |\n", mean, 100.0 * nmean, expr_mae, rot_err,
-               trans_err, jitter);
+        if (o->brief)
+            printf(" %.2f |\n", mean);
+        else
+            printf(" %.2f | %.2f%% | %.3f | %.2f | %.2f | %.3f |\n", mean, 100.0 * nmean, expr_mae, rot_err,
+                   trans_err, jitter);
     } else {
         printf("frames scored      %ld (lost %ld, without ground truth %ld), %d landmarks\n", n_frames,
                n_lost, n_unmatched, n_used);
         printf("landmark RMSE      mean %.3f px, median %.3f px, max %.3f px\n", mean, median, worst);
         printf("share of frames   ");
-        for (int k = 0; k < N_THRESHOLDS; k++)
-            printf(" <%gpx %.1f%%", THRESHOLDS[k], 100.0 * under[k] / (double)n_frames);
+        for (int k = 0; k < o->n_thr; k++)
+            printf(" <%gpx %.1f%%", o->thr[k], 100.0 * under[k] / (double)n_frames);
         printf("\n");
         printf("normalized RMSE    %.2f%% of the inter-ocular distance (%d-%d)\n", 100.0 * nmean, o->iod_a,
                o->iod_b);
@@ -406,6 +444,7 @@ static int run_compare(const options *o, char *mask_storage)
     rc = 0;
 done:
     free(gt_row_of);
+    free(frame_of);
     free(rmse);
     free(nrmse);
     free(trxy);
@@ -421,6 +460,12 @@ int main(int argc, char **argv)
         usage(argc < 2 ? stderr : stdout);
         return argc < 2 ? 2 : 0;
     }
+    if (strcmp(argv[1], "plot") == 0)
+        return fmeval_plot_main(argc - 1, argv + 1);
+    if (strcmp(argv[1], "face") == 0)
+        return fmeval_face_main(argc - 1, argv + 1);
+    if (strcmp(argv[1], "pts-csv") == 0)
+        return fmeval_pts_csv_main(argc - 1, argv + 1);
     if (strcmp(argv[1], "compare") != 0) {
         fprintf(stderr, "fmeval: unknown command '%s' (try fmeval --help)\n", argv[1]);
         return 2;
@@ -430,6 +475,8 @@ int main(int argc, char **argv)
     o.iod_b = 45;
     o.still_px = 0.25;
     o.format = "text";
+    o.n_thr = (int)(sizeof DEFAULT_THRESHOLDS / sizeof DEFAULT_THRESHOLDS[0]);
+    memcpy(o.thr, DEFAULT_THRESHOLDS, sizeof DEFAULT_THRESHOLDS);
     static char mask[MAX_POINTS];
     const char *points = NULL, *exclude = NULL;
     int npos = 0;
@@ -465,6 +512,29 @@ int main(int argc, char **argv)
             i++;
         } else if (strcmp(a, "--label") == 0 && v) {
             o.label = v;
+            i++;
+        } else if (strcmp(a, "--per-frame") == 0 && v) {
+            o.per_frame = v;
+            i++;
+        } else if (strcmp(a, "--brief") == 0) {
+            o.brief = 1;
+        } else if (strcmp(a, "--thresholds") == 0 && v) {
+            const char *p = v;
+            o.n_thr = 0;
+            for (;;) {
+                char *end;
+                double t = strtod(p, &end);
+                if (end == p || !(t > 0) || !isfinite(t) || o.n_thr == MAX_THRESHOLDS ||
+                    (*end && *end != ',')) {
+                    fprintf(stderr, "fmeval: --thresholds wants up to %d positive numbers A,B,..., got '%s'\n",
+                            MAX_THRESHOLDS, v);
+                    return 2;
+                }
+                o.thr[o.n_thr++] = t;
+                if (!*end)
+                    break;
+                p = end + 1;
+            }
             i++;
         } else if (strcmp(a, "--tracked-only") == 0) {
             o.tracked_only = 1;
