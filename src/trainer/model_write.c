@@ -101,7 +101,8 @@ static fm_status check_model(const fmt_model *m)
 /* The distinct (expression source, rotation source) pairs in (expr, rot)
  * order. The augmented translations are not stored: in Algorithm 2 the
  * translation of x_l = M_b x_l* is exactly T' whatever T_l* was
- * (docs/model-format.md), so pairs differing only in translation coincide. */
+ * (docs/model-format.md), so pairs differing only in translation coincide.
+ * (Pairs naming different shots with equal values are merged at load.) */
 static fm_status init_pairs(const fmt_model *m, uint16_t **pairs, int *n_pairs)
 {
     size_t ns = (size_t)m->n_setup;

@@ -80,6 +80,28 @@ static int rd_floats(cursor *c, float *dst, size_t n)
     return ok;
 }
 
+/* canon[i]: the first setup shot whose values x[off .. off + n) equal shot
+ * i's within tol (max abs difference). */
+static void canonical_shots(const float *x, int n_shots, int dim, int off, int n, float tol,
+                            int *canon)
+{
+    for (int i = 0; i < n_shots; i++) {
+        canon[i] = i;
+        for (int j = 0; j < i && canon[i] == i; j++) {
+            if (canon[j] != j)
+                continue;
+            float mx = 0;
+            for (int k = 0; k < n; k++) {
+                float d = fabsf(x[(size_t)i * (size_t)dim + (size_t)(off + k)] -
+                                x[(size_t)j * (size_t)dim + (size_t)(off + k)]);
+                mx = d > mx ? d : mx;
+            }
+            if (mx <= tol)
+                canon[i] = j;
+        }
+    }
+}
+
 static void blend_one(const float *b0, const float *deltas, int n_expr, int nl, int k,
                       const float *coef, float out[3])
 {
@@ -285,7 +307,28 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
     float *deltas_pad = arena_take(&a, nl3p * (size_t)n_expr * sizeof(float));
     float *setup_rc = arena_take(&a, (size_t)n_setup * nl3p * sizeof(float));
     float *init_rc = arena_take(&a, (size_t)n_init * sstride * sizeof(float));
+    int *canon = arena_take(&a, 2 * (size_t)n_setup * sizeof(int));
+    uint8_t *seen = arena_take(&a, ((size_t)n_setup * (size_t)n_setup + 7u) / 8u);
     if (m) {
+        /* Merge initial shapes that are the same shape: setup shots with equal
+         * expressions (the neutral head rotations, say) or equal rotations
+         * name their first such shot, then repeated pairs go. Otherwise the L
+         * nearest shapes can be L copies of one and their median no median. */
+        canonical_shots(setup_x, n_setup, dim, 0, n_expr, 1e-4f, canon);
+        canonical_shots(setup_x, n_setup, dim, n_expr, 4, 1e-6f, canon + n_setup);
+        memset(seen, 0, ((size_t)n_setup * (size_t)n_setup + 7u) / 8u);
+        int kept = 0;
+        for (int i = 0; i < n_init; i++) {
+            int e = canon[pairs[2 * i]], r = canon[n_setup + pairs[2 * i + 1]];
+            size_t bit = (size_t)e * (size_t)n_setup + (size_t)r;
+            if (seen[bit >> 3] & (1u << (bit & 7u)))
+                continue;
+            seen[bit >> 3] = (uint8_t)(seen[bit >> 3] | (1u << (bit & 7u)));
+            pairs[2 * kept] = (uint16_t)e;
+            pairs[2 * kept + 1] = (uint16_t)r;
+            kept++;
+        }
+        n_init = kept;
         memset(b0_pad, 0, nl3p * sizeof(float));
         memcpy(b0_pad, b0, nl3 * sizeof(float));
         memset(deltas_pad, 0, nl3p * (size_t)n_expr * sizeof(float));

@@ -1,0 +1,164 @@
+/* Check suite: end to end on synthetic data. The procedural head
+ * (fmf_face_synth, zero identity: one user) -> fmsynth setup (60 shots, office
+ * lighting) -> fmtrain
+ * (fit + regressor, a reduced configuration to keep the suite short) ->
+ * fmsynth video (300 frames, 640x480, talk motion, office lighting, plain
+ * background) -> libfm tracking in-process from the first frame's landmarks.
+ * Asserts the mean landmark RMSE over the 300 frames is at most 2 px, no
+ * frame lost, and that tracking makes no heap allocation by construction
+ * (the tracker runs in caller memory only). Needs $FM_BUILD/bin/fmsynth and
+ * fmtrain; writes only under $FM_TMP. */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "face.h"
+#include "fm.h"
+#include "motion_csv.h"
+#include "procedural.h"
+#include "video.h"
+
+static char g_dir[256], g_bin[256];
+
+static void run(const char *cmd)
+{
+    char full[4096];
+    snprintf(full, sizeof full, "%s > %s/log.txt 2>&1", cmd, g_dir);
+    int rc = system(full);
+    ck_assert_msg(rc == 0, "command failed (%d): %s (see %s/log.txt)", rc, cmd, g_dir);
+}
+
+static uint8_t *read_file(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    ck_assert_msg(f != NULL, "cannot open %s", path);
+    fseek(f, 0, SEEK_END);
+    long len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    uint8_t *b = malloc((size_t)len);
+    ck_assert_uint_eq(fread(b, 1, (size_t)len, f), (size_t)len);
+    fclose(f);
+    *n = (size_t)len;
+    return b;
+}
+
+START_TEST(test_end_to_end)
+{
+    const char *tmp = getenv("FM_TMP"), *build = getenv("FM_BUILD");
+    snprintf(g_dir, sizeof g_dir, "%s/e2e", tmp ? tmp : "/tmp");
+    snprintf(g_bin, sizeof g_bin, "%s/bin", build ? build : "build");
+    char cmd[4096], path[1024], err[512];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", g_dir, g_dir);
+    ck_assert_int_eq(system(cmd), 0);
+
+    fmf_face face;
+    fmf_face_init(&face);
+    ck_assert_int_eq(fmf_face_synth(&face, 1, err, sizeof err), FM_OK);
+    snprintf(path, sizeof path, "%s/face.fmf", g_dir);
+    ck_assert_int_eq(fmf_face_write(&face, path, err, sizeof err), FM_OK);
+    fmf_face_free(&face);
+
+    snprintf(cmd, sizeof cmd, "%s/fmsynth setup --model %s/face.fmf --out %s/setup --gray --seed 1 --identity zero",
+             g_bin, g_dir, g_dir);
+    run(cmd);
+    snprintf(cmd, sizeof cmd,
+             "%s/fmtrain -q --ferns 100 --aug-rot 8 --aug-expr 4 %s/setup %s/model.bin", g_bin,
+             g_dir, g_dir);
+    run(cmd);
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth video --model %s/face.fmf --out %s/video.y4m --gt %s/gt.csv --frames 300 "
+             "--lighting office --background plain --seed 2 --identity zero",
+             g_bin, g_dir, g_dir, g_dir);
+    run(cmd);
+
+    /* model and tracker, in memory we own */
+    size_t n, need;
+    snprintf(path, sizeof path, "%s/model.bin", g_dir);
+    uint8_t *blob = read_file(path, &n);
+    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
+    void *mm = malloc(need);
+    fm_model *m;
+    ck_assert_int_eq(fm_model_init(mm, need, blob, n, &m), FM_OK);
+    free(blob);
+    fm_model_info info;
+    fm_model_info_get(m, &info);
+    ck_assert_int_eq(info.n_landmarks, 68);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+    ck_assert(need <= 64 * 1024);
+    void *tm = malloc(need);
+    fm_tracker *t;
+    ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+
+    fmio_csv_table gt;
+    snprintf(path, sizeof path, "%s/gt.csv", g_dir);
+    ck_assert_int_eq(fmio_csv_read(path, &gt, err, sizeof err), FM_OK);
+    ck_assert_int_eq(gt.n_rows, 300);
+    int cx0 = fmio_csv_col(&gt, "x0");
+    ck_assert_int_ge(cx0, 0);
+    fmio_source *src;
+    snprintf(path, sizeof path, "%s/video.y4m", g_dir);
+    ck_assert_int_eq(fmio_source_open(path, NULL, &src, err, sizeof err), FM_OK);
+    double sum = 0, worst = 0;
+    int lost = 0, frames = 0;
+    for (long i = 0; i < gt.n_rows; i++) {
+        fmio_frame fr;
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+        ck_assert(!fr.eof);
+        fm_image im;
+        ck_assert_int_eq(fmio_image_as_fm(&fr.image, &im), FM_OK);
+        ck_assert_int_eq(im.width, 640);
+        float xy[2 * 68];
+        for (int k = 0; k < 2 * 68; k++)
+            xy[k] = (float)fmio_csv_get(&gt, i, cx0 + k);
+        if (i == 0)
+            ck_assert_int_eq(fm_tracker_start_landmarks(t, &im, xy, 68), FM_OK);
+        fm_result r;
+        fm_status st = fm_track(t, &im, &r);
+        if (st != FM_OK) {
+            lost++;
+            continue;
+        }
+        double s = 0;
+        for (int k = 0; k < 68; k++) {
+            double dx = r.landmarks[2 * k] - xy[2 * k], dy = r.landmarks[2 * k + 1] - xy[2 * k + 1];
+            s += dx * dx + dy * dy;
+        }
+        double rmse = sqrt(s / 68);
+        sum += rmse;
+        worst = rmse > worst ? rmse : worst;
+        frames++;
+    }
+    fmio_source_close(src);
+    fmio_csv_table_free(&gt);
+    double mean = frames ? sum / frames : INFINITY;
+    fprintf(stderr, "end to end: %d frames tracked, %d lost, landmark RMSE mean %.3f px, worst frame %.3f px\n",
+            frames, lost, mean, worst);
+    ck_assert_int_eq(lost, 0);
+    ck_assert_msg(mean <= 2.0, "mean landmark RMSE %.3f px > 2 px", mean);
+    free(tm);
+    free(mm);
+}
+END_TEST
+
+static Suite *e2e_suite(void)
+{
+    Suite *s = suite_create("model_e2e");
+    TCase *tc = tcase_create("e2e");
+    tcase_set_timeout(tc, 300);
+    tcase_add_test(tc, test_end_to_end);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(e2e_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
