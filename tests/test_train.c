@@ -9,8 +9,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 
+#include "face.h"
+#include "fit.h"
 #include "fm.h"
+#include "image.h"
+#include "motion_csv.h"
+#include "procedural.h"
+#include "setup.h"
+#include "video.h"
 #include "geometry.h"
 #include "model.h"
 #include "train.h"
@@ -569,6 +578,195 @@ START_TEST(test_bad_input)
 }
 END_TEST
 
+/* ---- end to end on fmsynth renders of the procedural head --------------- */
+
+static const char *env_or(const char *name, const char *def)
+{
+    const char *v = getenv(name);
+    return v && *v ? v : def;
+}
+
+static int run_tool(const char *cmd)
+{
+    char full[2400];
+    snprintf(full, sizeof full, "%s >>%s/train_e2e.log 2>&1", cmd, env_or("FM_TMP", "/tmp"));
+    int rc = system(full);
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+#define E2E_W 160
+#define E2E_H 120
+#define E2E_FRAMES 30
+
+/* fmsynth setup (60 shots, 160x120) -> fit -> train -> the float reference
+ * of Algorithm 2 tracks a held-out fmsynth video of the same person, in the
+ * setup's environment (office light, the setup's plain background: sample
+ * points near the contour see the background, as in the paper's use). */
+START_TEST(test_fmsynth_end_to_end)
+{
+    char base[400], cmd[2048], err[512], path[600];
+    snprintf(base, sizeof base, "%s/train_e2e", env_or("FM_TMP", "/tmp"));
+    mkdir(base, 0777);
+    const char *bin = env_or("FM_BUILD", "build");
+    fmf_face head;
+    fmf_face_init(&head);
+    ck_assert_msg(fmf_face_synth(&head, 1, err, sizeof err) == FM_OK, "%s", err);
+    snprintf(path, sizeof path, "%s/head.fmf", base);
+    ck_assert_msg(fmf_face_write(&head, path, err, sizeof err) == FM_OK, "%s", err);
+    snprintf(cmd, sizeof cmd,
+             "%s/bin/fmsynth setup --model %s --out %s/setup --size %dx%d --gray --seed 2 "
+             "--lighting office",
+             bin, path, base, E2E_W, E2E_H);
+    ck_assert_int_eq(run_tool(cmd), 0);
+    snprintf(cmd, sizeof cmd,
+             "%s/bin/fmsynth video --model %s --out %s/talk.y4m --gt %s/talk.csv --frames %d "
+             "--size %dx%d --seed 2 --lighting office --background plain",
+             bin, path, base, base, E2E_FRAMES, E2E_W, E2E_H);
+    ck_assert_int_eq(run_tool(cmd), 0);
+
+    /* The setup, as fmtrain reads it. */
+    fmio_setup st;
+    snprintf(path, sizeof path, "%s/setup", base);
+    ck_assert_msg(fmio_setup_read(path, &st, err, sizeof err) == FM_OK, "%s", err);
+    const int ns = st.n_shots, ne = head.n_expr, dim = fmt_dim(ne);
+    fmio_image *ims = calloc((size_t)ns, sizeof *ims);
+    fm_image *fims = calloc((size_t)ns, sizeof *fims);
+    float *priors = calloc((size_t)ns * ne, sizeof *priors);
+    fmt_fit_shot *shots = calloc((size_t)ns, sizeof *shots);
+    for (int i = 0; i < ns; i++) {
+        ck_assert_msg(fmio_setup_load_image(&st, i, FMIO_GRAY, &ims[i], err, sizeof err) == FM_OK,
+                      "%s", err);
+        fims[i] = (fm_image){ims[i].data, ims[i].width, ims[i].height, ims[i].width, 1};
+        shots[i].landmarks = st.shots[i].landmarks;
+        shots[i].prior_known = st.shots[i].prior != FMIO_PRIOR_UNKNOWN;
+        shots[i].expr_prior = priors + (size_t)i * ne;
+        for (int w = 0; w < st.shots[i].n_weights; w++) {
+            int j = fmf_face_find_expr(&head, st.shots[i].weights[w].name);
+            ck_assert_int_ge(j, 0);
+            priors[(size_t)i * ne + j] = st.shots[i].weights[w].weight;
+        }
+    }
+    fmt_fit_params fp;
+    fmt_fit_params_default(&fp);
+    fp.fit_focal = 0;
+    fmt_fit_result fit;
+    fmt_fit_result_init(&fit);
+    ck_assert_msg(fmt_fit(&head, ns, shots, E2E_W, E2E_H, (float)st.focal, &fp, &fit, err,
+                          sizeof err) == FM_OK,
+                  "%s", err);
+
+    fmt_train_input in;
+    memset(&in, 0, sizeof in);
+    in.n_shots = ns;
+    in.images = fims;
+    in.setup_x = fit.x;
+    in.n_expr = ne;
+    in.n_landmarks = fit.n_landmarks;
+    in.b0 = fit.lm_b0;
+    in.deltas = fit.lm_deltas;
+    in.focal = fit.focal;
+    in.image_w = E2E_W;
+    in.image_h = E2E_H;
+    fmt_train_params p;
+    fmt_train_params_default(&p);
+    p.n_stages = 5;
+    p.n_points = 150;
+    p.n_ferns = 80;
+    p.fern_depth = 4;
+    p.beta = 100;
+    p.aug_rot = 4;
+    p.aug_expr = 2;
+    fmt_model m;
+    fmt_model_init(&m);
+    fmt_train_summary sum;
+    ck_assert_msg(fmt_train(&in, &p, &m, &sum, err, sizeof err) == FM_OK, "%s", err);
+    for (int t = 0; t < p.n_stages; t++)
+        ck_assert_msg(sum.err_px[t + 1] < sum.err_px[t], "stage %d: %g -> %g px", t + 1,
+                      (double)sum.err_px[t], (double)sum.err_px[t + 1]);
+
+    /* The held-out video and its truth. */
+    fmio_csv_table gt;
+    snprintf(path, sizeof path, "%s/talk.csv", base);
+    ck_assert_msg(fmio_csv_read(path, &gt, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(gt.n_rows, E2E_FRAMES);
+    static const char *rig_cols[7] = {"qw", "qx", "qy", "qz", "tx", "ty", "tz"};
+    int col[FM_MAX_EXPR + 7], lmcol[2 * FM_MAX_LANDMARKS];
+    for (int j = 0; j < ne; j++)
+        col[j] = fmio_csv_col(&gt, head.expr_names[j]);
+    for (int j = 0; j < 7; j++)
+        col[ne + j] = fmio_csv_col(&gt, rig_cols[j]);
+    for (int j = 0; j < dim; j++)
+        ck_assert_int_ge(col[j], 0);
+    for (int k = 0; k < m.n_landmarks; k++) {
+        char nx[16], ny[16];
+        snprintf(nx, sizeof nx, "x%d", k);
+        snprintf(ny, sizeof ny, "y%d", k);
+        lmcol[2 * k] = fmio_csv_col(&gt, nx);
+        lmcol[2 * k + 1] = fmio_csv_col(&gt, ny);
+        ck_assert_int_ge(lmcol[2 * k] | lmcol[2 * k + 1], 0);
+    }
+    fmio_source *src;
+    snprintf(path, sizeof path, "%s/talk.y4m", base);
+    ck_assert_msg(fmio_source_open(path, NULL, &src, err, sizeof err) == FM_OK, "%s", err);
+    float prev[FM_MAX_EXPR + 7], cur[FM_MAX_EXPR + 7], x0[FM_MAX_EXPR + 7];
+    float work[3 * FM_MAX_LANDMARKS], uv[2 * FM_MAX_LANDMARKS], uv0[2 * FM_MAX_LANDMARKS];
+    double err_track = 0, err_hold = 0;
+    int n_scored = 0;
+    for (int f = 0; f < E2E_FRAMES; f++) {
+        fmio_frame fr;
+        ck_assert_msg(fmio_source_next(src, &fr, err, sizeof err) == FM_OK, "%s", err);
+        ck_assert(!fr.eof);
+        const double *row = gt.values + (size_t)f * gt.n_cols;
+        if (f == 0) { /* start from the true motion of frame 0 */
+            for (int j = 0; j < dim; j++)
+                x0[j] = (float)row[col[j]];
+            fm__quat_normalize(x0 + ne);
+            memcpy(prev, x0, sizeof prev);
+            fmt_project_landmarks(&m, x0, work, uv0);
+            continue;
+        }
+        fm_image img = {fr.image.data, fr.image.width, fr.image.height, fr.image.width, 1};
+        alg2(&m, &img, prev, cur);
+        memcpy(prev, cur, sizeof prev);
+        fmt_project_landmarks(&m, cur, work, uv);
+        double e = 0, h = 0;
+        for (int k = 0; k < m.n_landmarks; k++) {
+            double gx = row[lmcol[2 * k]], gy = row[lmcol[2 * k + 1]];
+            e += hypot(uv[2 * k] - gx, uv[2 * k + 1] - gy);
+            h += hypot(uv0[2 * k] - gx, uv0[2 * k + 1] - gy);
+        }
+        if (getenv("FM_TRAIN_E2E_FRAMES"))
+            fprintf(stderr, "frame %d: %.2f px (holding frame 0: %.2f)\n", f, e / m.n_landmarks,
+                    h / m.n_landmarks);
+        err_track += e / m.n_landmarks;
+        err_hold += h / m.n_landmarks;
+        n_scored++;
+    }
+    err_track /= n_scored;
+    err_hold /= n_scored;
+    fprintf(stderr,
+            "test_train: fmsynth %dx%d end to end: %d samples, training error %.2f -> %.2f px; "
+            "float reference on the held-out video: %.2f px (holding frame 0: %.2f px)\n",
+            E2E_W, E2E_H, sum.n_samples, (double)sum.err_px[0], (double)sum.err_px[p.n_stages],
+            err_track, err_hold);
+    ck_assert_msg(err_track < 0.3 * err_hold, "tracking %g px vs holding %g px", err_track,
+                  err_hold);
+    ck_assert_msg(err_track < 2.0, "tracking error %g px", err_track);
+    fmio_source_close(src);
+    fmio_csv_table_free(&gt);
+    fmt_model_free(&m);
+    fmt_fit_result_free(&fit);
+    for (int i = 0; i < ns; i++)
+        fmio_image_free(&ims[i]);
+    free(ims);
+    free(fims);
+    free(priors);
+    free(shots);
+    fmio_setup_free(&st);
+    fmf_face_free(&head);
+}
+END_TEST
+
 static Suite *train_suite(void)
 {
     Suite *s = suite_create("train");
@@ -584,6 +782,10 @@ static Suite *train_suite(void)
     tcase_add_test(tc, test_runtime_tracks_video);
     tcase_add_test(tc, test_bad_input);
     suite_add_tcase(s, tc);
+    TCase *e2e = tcase_create("fmsynth");
+    tcase_set_timeout(e2e, 300);
+    tcase_add_test(e2e, test_fmsynth_end_to_end);
+    suite_add_tcase(s, e2e);
     return s;
 }
 

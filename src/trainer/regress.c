@@ -525,8 +525,7 @@ static void job_finish(void *ctx, int item, int tid)
     }
 }
 
-/* The projected landmarks of motion x (L * 2); behind-camera points NaN. */
-static void project_landmarks(const fmt_model *m, const float *x, float *work, float *uv)
+void fmt_project_landmarks(const fmt_model *m, const float *x, float *work, float *uv)
 {
     const int ne = m->n_expr;
     fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, work);
@@ -559,7 +558,7 @@ static void job_err(void *ctx, int item, int tid)
         e[0] += s;
         if (i % tr->err_stride)
             continue;
-        project_landmarks(tr->m, tr->xc + (size_t)i * tr->dp, tr->tb[tid].work, uv);
+        fmt_project_landmarks(tr->m, tr->xc + (size_t)i * tr->dp, tr->tb[tid].work, uv);
         const float *g = tr->gt_uv + (size_t)tr->ts->shot[i] * tr->L * 2;
         double sum = 0;
         int cnt = 0;
@@ -1011,7 +1010,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     for (int i = 0; i < in->n_shots; i++)
         memcpy(tr.gtp + (size_t)i * tr.dp, in->setup_x + (size_t)i * dim, dim * sizeof(float));
     for (int i = 0; i < in->n_shots; i++)
-        project_landmarks(out, in->setup_x + (size_t)i * dim, tr.tb[0].work,
+        fmt_project_landmarks(out, in->setup_x + (size_t)i * dim, tr.tb[0].work,
                           tr.gt_uv + (size_t)i * tr.L * 2);
 
     if (pool_start(&pl, tr.nt, pargs) != 0)

@@ -109,6 +109,10 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *p, fmt_mo
 void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
                     float *work, int32_t *xy, uint8_t *raw, uint8_t *out);
 
+/* The model's landmarks projected for motion x (uv: 2 * n_landmarks pixels at
+ * the training image size; NaN behind the camera). work: n_landmarks * 3. */
+void fmt_project_landmarks(const fmt_model *m, const float *x, float *work, float *uv);
+
 /*
  * The float reference cascade (the inner loop of Algorithm 2 for one initial
  * guess): x (n_expr + 7, updated in place) passes every stage and fern of m
