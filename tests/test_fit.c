@@ -301,6 +301,90 @@ START_TEST(test_fit_procedural_head)
 }
 END_TEST
 
+/* The linear test head as a FaceWarehouse-style core tensor: identity 0 is
+ * the neutral (and each expression's full shape), identities 1.. the linear
+ * modes; tensor expression 0 the neutral, e + 1 expression e. With w =
+ * (1, w_lin) it is the linear model exactly. */
+static void tensor_from_linear(const fmf_face *lin, fmf_face *t)
+{
+    const int nv = lin->n_verts, cid = lin->n_id + 1, cex = lin->n_expr + 1, ne = lin->n_expr;
+    const size_t nv3 = (size_t)nv * 3;
+    tf_build_face(t);
+    free(t->id_basis);
+    free(t->id_sigma);
+    t->id_basis = NULL;
+    t->id_sigma = NULL;
+    t->n_id = 0;
+    t->core_n_id = cid;
+    t->core_n_expr = cex;
+    t->core = calloc(nv3 * cid * cex, sizeof(float));
+    t->core_u_exp = calloc((size_t)cex * ne, sizeof(float));
+    for (size_t c = 0; c < nv3; c++)
+        for (int i = 0; i < cid; i++)
+            for (int e = 0; e < cex; e++) {
+                float v = i == 0 ? lin->neutral[c] : lin->id_basis[(i - 1) * nv3 + c];
+                if (i == 0 && e > 0)
+                    v += lin->expr_basis[(e - 1) * nv3 + c];
+                t->core[(c * cid + i) * cex + e] = v;
+            }
+    for (int j = 0; j < ne; j++)
+        t->core_u_exp[(size_t)(j + 1) * ne + j] = 1.0f;
+}
+
+START_TEST(test_fit_core_tensor)
+{
+    fmf_face lin, ten;
+    tf_build_face(&lin);
+    tensor_from_linear(&lin, &ten);
+    tf_setup s;
+    tf_make_setup(&lin, &s, 25, 720.0f, 0.0, 0, 11);
+    fmt_fit_result r;
+    fmt_fit_result_init(&r);
+    fit_eval ev;
+    run_fit(&ten, &s, NULL, &r, &ev);
+    ck_assert_msg(ev.focal_err < 0.03, "focal error %.2f%%", 100 * ev.focal_err);
+    ck_assert_msg(ev.mean_res < 0.1, "mean residual %.4f px", ev.mean_res);
+    ck_assert_msg(ev.rot_max < 1.0, "rotation error %.3f deg", ev.rot_max);
+    ck_assert_msg(ev.expr_mae < 0.05, "expression MAE %.4f", ev.expr_mae);
+    ck_assert_int_eq(r.n_id, lin.n_id + 1);
+    /* Eq. 3 as written: B0 = C x2 w x3 u0 = w0 N + sum_i w_i id_i, and the
+     * deltas w0 expr_j, from the fitted w. */
+    const float w0 = r.w_id[0];
+    for (int k = 0; k < lin.n_landmarks; k += 7) {
+        float p[3], n[3];
+        fmf_face_landmark_point(&lin, k, r.w_id + 1, NULL, p);
+        fmf_face_landmark_point(&lin, k, NULL, NULL, n);
+        for (int d = 0; d < 3; d++)
+            ck_assert_float_eq_tol(r.lm_b0[3 * k + d], p[d] + (w0 - 1) * n[d], 1e-3f);
+    }
+    int v38 = lin.landmarks[38].v[0];
+    ck_assert_float_eq_tol(r.lm_deltas[(size_t)38 * 3 + 1],
+                           w0 * lin.expr_basis[(size_t)v38 * 3 + 1], 1e-4f);
+    /* The gauge: the fitted neutral has the size of the model's neutral. */
+    double cm[3] = {0, 0, 0}, cn[3] = {0, 0, 0}, sm = 0, sn = 0;
+    const int L = lin.n_landmarks;
+    float *nl = malloc((size_t)L * 3 * sizeof *nl);
+    for (int k = 0; k < L; k++) {
+        fmf_face_landmark_point(&lin, k, NULL, NULL, nl + 3 * k);
+        for (int d = 0; d < 3; d++) {
+            cm[d] += r.lm_b0[3 * k + d] / L;
+            cn[d] += nl[3 * k + d] / L;
+        }
+    }
+    for (int k = 0; k < L; k++)
+        for (int d = 0; d < 3; d++) {
+            sm += pow(r.lm_b0[3 * k + d] - cm[d], 2);
+            sn += pow(nl[3 * k + d] - cn[d], 2);
+        }
+    free(nl);
+    ck_assert_msg(fabs(sqrt(sm / sn) - 1) < 1e-3, "size ratio %g", sqrt(sm / sn));
+    fmt_fit_result_free(&r);
+    tf_setup_free(&s);
+    fmf_face_free(&ten);
+    fmf_face_free(&lin);
+}
+END_TEST
+
 START_TEST(test_fit_bad_args)
 {
     fmf_face f;
@@ -327,11 +411,11 @@ START_TEST(test_fit_bad_args)
     fmf_face_init(&empty);
     ck_assert_int_eq(fmt_fit(&empty, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
     ck_assert_int_eq(fmt_fit(NULL, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
-    /* A core tensor without a linear identity basis: not supported (yet). */
+    /* An incomplete core tensor. */
     tf_build_face(&f);
     f.core_n_id = 2;
     f.n_id = 0;
-    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_UNSUPPORTED);
+    ck_assert_int_eq(fmt_fit(&f, 1, &sh, 640, 480, 0, NULL, &r, err, sizeof err), FM_E_ARG);
     ck_assert(strstr(err, "core tensor") != NULL);
     f.core_n_id = 0;
     f.n_id = 6;
@@ -373,6 +457,7 @@ static Suite *fit_suite(void)
     tcase_add_test(tc, test_fit_known_focal_and_outliers);
     tcase_add_test(tc, test_fit_silhouette_sliding);
     tcase_add_test(tc, test_fit_procedural_head);
+    tcase_add_test(tc, test_fit_core_tensor);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -614,6 +614,8 @@ static void shot_set_point(const fmt__ctx *c, fmt__shot *s, int k, const fmf_lan
     const int L = c->L;
     const size_t stride = (size_t)f->n_verts * 3;
     s->lm[k] = *lm;
+    if (c->tensor)
+        return; /* the bases come from fmt__tensor_refresh */
     double *gn = s->gneu + 3 * k;
     gn[0] = gn[1] = gn[2] = 0;
     for (int i = 0; i < c->nid; i++)
@@ -638,9 +640,13 @@ static void shot_set_point(const fmt__ctx *c, fmt__shot *s, int k, const fmf_lan
     }
 }
 
-/* ub0 = gneu + sum w_k gid_k. */
+/* ub0 = gneu + sum w_k gid_k (tensor mode: every basis, fit_tensor.c). */
 void fmt__shot_update_ub0(const fmt__ctx *c, fmt__shot *s)
 {
+    if (c->tensor) {
+        fmt__tensor_refresh(c, s);
+        return;
+    }
     const int L3 = c->L * 3;
     memcpy(s->ub0, s->gneu, (size_t)L3 * sizeof *s->ub0);
     for (int i = 0; i < c->nid; i++) {
@@ -678,6 +684,11 @@ void fmt__ctx_free(fmt__ctx *c)
         }
     free(c->shots);
     free(c->wid);
+    free(c->wbar);
+    free(c->u0);
+    free(c->du);
+    free(c->Mlm);
+    free(c->tscr);
     free(c->J);
     free(c->H);
     free(c->H2);
@@ -697,12 +708,16 @@ int fmt__ctx_alloc(fmt__ctx *c, const fmf_face *face, int n_shots)
     memset(c, 0, sizeof *c);
     c->face = face;
     c->L = face->n_landmarks;
-    c->nid = face->id_basis ? face->n_id : 0;
-    c->ne = face->expr_basis ? face->n_expr : 0;
+    c->tensor = face->core_n_id > 0 && face->core && face->core_u_exp &&
+                (face->n_id <= 0 || !face->id_basis);
+    c->nid = c->tensor ? face->core_n_id : face->id_basis ? face->n_id : 0;
+    c->cex = c->tensor ? face->core_n_expr : 0;
+    c->ne = (face->expr_basis || c->tensor) ? face->n_expr : 0;
     c->n_shots = n_shots;
     const int L = c->L, n = 6 + c->ne;
     c->shots = xcalloc((size_t)n_shots, sizeof *c->shots, &fail);
     c->wid = xcalloc((size_t)c->nid, sizeof *c->wid, &fail);
+    c->wbar = xcalloc((size_t)c->nid, sizeof *c->wbar, &fail);
     int nmax = n > c->nid ? n : c->nid;
     c->J = xcalloc((size_t)2 * L * nmax, sizeof *c->J, &fail);
     c->H = xcalloc((size_t)nmax * nmax, sizeof *c->H, &fail);
@@ -729,6 +744,8 @@ int fmt__ctx_alloc(fmt__ctx *c, const fmf_face *face, int n_shots)
             shot_set_point(c, s, k, &face->landmarks[k]);
         s->q[0] = 1;
     }
+    if (c->tensor && fmt__tensor_init(c) != 0)
+        return -1;
     return 0;
 }
 
@@ -745,10 +762,11 @@ double fmt__total_energy(fmt__ctx *c, const fmt__cam *cam)
     for (int i = 0; i < c->n_shots; i++)
         e += fmt__shot_energy(c, &c->shots[i], cam);
     for (int k = 0; k < c->nid; k++) {
-        double sg = c->face->id_sigma ? c->face->id_sigma[k] : 1.0;
+        double sg = (c->face->id_sigma && !c->tensor) ? c->face->id_sigma[k] : 1.0;
         if (!(sg > 0))
             sg = 1;
-        e += c->lam_id * (c->wid[k] / sg) * (c->wid[k] / sg);
+        double dw = c->wid[k] - c->wbar[k];
+        e += c->lam_id * (dw / sg) * (dw / sg);
     }
     return e;
 }
@@ -770,6 +788,9 @@ static int identity_step(fmt__ctx *c, const fmt__cam *cam, double e_before)
         free(wold);
         return -1;
     }
+    if (c->tensor) /* gid depends on the expressions, just solved */
+        for (int si = 0; si < c->n_shots; si++)
+            fmt__tensor_refresh(c, &c->shots[si]);
     for (int si = 0; si < c->n_shots; si++) {
         fmt__shot *s = &c->shots[si];
         double R[9];
@@ -798,11 +819,11 @@ static int identity_step(fmt__ctx *c, const fmt__cam *cam, double e_before)
         }
     }
     for (int k = 0; k < nid; k++) {
-        double sg = c->face->id_sigma ? c->face->id_sigma[k] : 1.0;
+        double sg = (c->face->id_sigma && !c->tensor) ? c->face->id_sigma[k] : 1.0;
         if (!(sg > 0))
             sg = 1;
         H[k * nid + k] += c->lam_id / (sg * sg);
-        g[k] += c->lam_id * c->wid[k] / (sg * sg);
+        g[k] += c->lam_id * (c->wid[k] - c->wbar[k]) / (sg * sg);
         g[k] = -g[k];
     }
     int info = 0, one = 1, nn = nid;
@@ -918,7 +939,7 @@ static double focal_step(fmt__ctx *c, double f, double span, double fmin, double
 static void init_state(fmt__ctx *c, const fmt__cam *cam)
 {
     for (int k = 0; k < c->nid; k++)
-        c->wid[k] = 0;
+        c->wid[k] = c->wbar[k];
     c->id_version++;
     for (int i = 0; i < c->n_shots; i++) {
         fmt__shot *s = &c->shots[i];
@@ -956,6 +977,7 @@ static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int ma
             fmt__shot_solve(c, &c->shots[i], cam, 0, 1, 4);
         e = fmt__total_energy(c, cam);
         identity_step(c, cam, e);
+        fmt__tensor_gauge(c);
         if (fit_focal) {
             double fn = focal_step(c, cam->f, span, fmin, fmax, width, height, e);
             double ch = fabs(log(fn / cam->f));
@@ -982,7 +1004,7 @@ static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int ma
 }
 
 
-/* 1: usable; 0: bad model (FM_E_ARG); -1: unsupported (FM_E_UNSUPPORTED). */
+/* 1: usable; 0: bad model (FM_E_ARG). */
 static int check_face(const fmf_face *face, char *err, size_t err_size)
 {
     if (!face || !face->neutral || face->n_verts <= 0) {
@@ -999,16 +1021,16 @@ static int check_face(const fmf_face *face, char *err, size_t err_size)
                 FMT_MAX_EXPR_FIT);
         return 0;
     }
-    if (face->n_expr > 0 && !face->expr_basis) {
+    int tensor = face->core_n_id > 0 && (face->n_id <= 0 || !face->id_basis);
+    if (tensor && (!face->core || !face->core_u_exp || face->core_n_expr < 1)) {
+        set_err(err, err_size, "fit: the face model's core tensor is incomplete");
+        return 0;
+    }
+    if (face->n_expr > 0 && !face->expr_basis && !tensor) {
         set_err(err, err_size, "fit: the face model has no expression basis");
         return 0;
     }
-    if (face->core_n_id > 0 && (face->n_id <= 0 || !face->id_basis)) {
-        /* With both, the linear basis is used (docs/fitting.md). */
-        set_err(err, err_size,
-                "fit: a bilinear core tensor without a linear identity basis is not supported");
-        return -1;
-    }
+    /* With a linear identity basis too, the linear basis is used. */
     if (face->n_id > 0 && !face->id_basis) {
         set_err(err, err_size, "fit: the face model has n_id = %d but no identity basis",
                 (int)face->n_id);
@@ -1084,14 +1106,33 @@ static int fill_result(const fmt__ctx *c, const fmt__cam *cam, int width, int he
         memcpy(out->shot_lm + (size_t)i * L, s->lm, (size_t)L * sizeof *s->lm);
     }
     out->mean_res = (float)(tot / ((double)ns * L));
+    if (c->tensor) {
+        /* Eq. 3 as written: B_j = C x2 w x3 u_j, deltas B_j - B_0. */
+        double *ex = malloc(((size_t)ne * 3 + 1) * sizeof *ex);
+        if (!ex) {
+            free(res);
+            free(P);
+            return -1;
+        }
+        for (int v = 0; v < face->n_verts; v++) {
+            double b0[3];
+            fmt__tensor_vertex(c, v, b0, ex);
+            for (int d = 0; d < 3; d++) {
+                out->B0[(size_t)v * 3 + d] = (float)b0[d];
+                for (int j = 0; j < ne; j++)
+                    out->deltas[(size_t)j * nv3 + (size_t)v * 3 + d] = (float)ex[3 * j + d];
+            }
+        }
+        free(ex);
+    }
     /* Eq. 3 for a linear identity basis: B0 = neutral + sum w id, deltas = expr. */
-    for (size_t t = 0; t < nv3; t++) {
+    for (size_t t = 0; t < nv3 && !c->tensor; t++) {
         double v = face->neutral[t];
         for (int k = 0; k < nid; k++)
             v += c->wid[k] * face->id_basis[(size_t)k * nv3 + t];
         out->B0[t] = (float)v;
     }
-    if (ne > 0)
+    if (ne > 0 && !c->tensor)
         memcpy(out->deltas, face->expr_basis, (size_t)ne * nv3 * sizeof(float));
     for (int k = 0; k < L; k++) {
         const fmf_landmark *lm = &face->landmarks[k];
@@ -1126,9 +1167,8 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
         return FM_E_ARG;
     }
     fmt_fit_result_free(out);
-    int usable = check_face(face, err, err_size);
-    if (usable <= 0)
-        return usable < 0 ? FM_E_UNSUPPORTED : FM_E_ARG;
+    if (!check_face(face, err, err_size))
+        return FM_E_ARG;
     if (n_shots < 1 || !shots || width < 2 || height < 2) {
         set_err(err, err_size, "fit: need at least one shot and an image of at least 2x2 (got %d "
                                "shots, %dx%d)",

@@ -63,7 +63,7 @@ void fmt_fit_params_default(fmt_fit_params *p);
 typedef struct fmt_fit_result {
     int n_shots, n_landmarks, n_expr, n_id, n_verts;
     float focal;     /* px */
-    float *w_id;     /* n_id identity weights (linear basis or core tensor) */
+    float *w_id;     /* n_id identity weights (linear basis, or the core tensor's) */
     float *x;        /* n_shots * (n_expr + 7) motion vectors, layout of model.h */
     float *point_res; /* n_shots * n_landmarks: |projection - landmark| in px */
     float *shot_res; /* n_shots: mean of point_res over the shot's landmarks, px */
@@ -90,9 +90,10 @@ void fmt_fit_result_free(fmt_fit_result *r);
  * shots[i].landmarks of face->n_landmarks points each. focal > 0 is the
  * initial focal (and the answer if p->fit_focal == 0); focal <= 0 starts at
  * max(width, height). p may be NULL (defaults). *out must be initialized
- * (fmt_fit_result_init); it is freed and refilled. Returns FM_OK, FM_E_ARG,
- * FM_E_UNSUPPORTED (a core tensor without a linear identity basis: not
- * implemented) or FM_E_NOMEM, with a message in err.
+ * (fmt_fit_result_init); it is freed and refilled. A model with a core tensor
+ * and no linear identity basis is fitted bilinearly (n_id = core_n_id;
+ * docs/fitting.md). Returns FM_OK, FM_E_ARG or FM_E_NOMEM, with a message in
+ * err.
  */
 fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, int width,
                   int height, float focal, const fmt_fit_params *p, fmt_fit_result *out, char *err,

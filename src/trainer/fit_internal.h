@@ -53,6 +53,13 @@ typedef struct fmt__ctx {
     int L, nid, ne, n_shots;
     fmt__shot *shots;
     double *wid;        /* nid identity weights */
+    double *wbar;       /* nid: centre of the identity prior (0, or the tensor's neutral fit) */
+    /* Bilinear core tensor mode (fit_tensor.c): nid = core_n_id. */
+    int tensor, cex;
+    double *u0, *du;    /* cex neutral weights; ne * cex (u_j - u0) */
+    double *Mlm;        /* L * 3 * nid * cex: tensor slices at the model's landmarks */
+    double *tscr;       /* scratch */
+    double size_ref;    /* landmark spread of the model's neutral (the gauge) */
     int id_version;     /* bumped when wid changes */
     double lam_id, lam_e, lam_r;
     /* work */
@@ -87,6 +94,15 @@ void fmt__chol_solve_factored(int n, const double *A, double *b);
 int fmt__chol_solve(int n, double *A, double *b);
 int fmt__boxqp(int n, const double *H, const double *g, const double *lo, const double *hi,
                double *x, double *work);
+
+/* Core tensor mode (fit_tensor.c). */
+int fmt__tensor_init(fmt__ctx *c);
+void fmt__tensor_refresh(const fmt__ctx *c, fmt__shot *s);
+/* Fix the tensor's scale freedom (w and every T scaled together). */
+void fmt__tensor_gauge(fmt__ctx *c);
+/* b0 (3) and ex (ne * 3) of vertex v for the current identity. */
+void fmt__tensor_vertex(const fmt__ctx *c, int v, double b0[3], double *ex);
+void fmt__tensor_point(const fmt__ctx *c, const fmf_landmark *lm, const double *a, double out[3]);
 
 /* Silhouettes: build the candidates (returns the number of silhouette
  * landmarks with candidates, 0 = sliding unavailable, -1 = out of memory);

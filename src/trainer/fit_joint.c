@@ -39,7 +39,7 @@ typedef struct joint_work {
 
 static void sigma_of(const fmt__ctx *c, int k, double *sg)
 {
-    double s = c->face->id_sigma ? c->face->id_sigma[k] : 1.0;
+    double s = (c->face->id_sigma && !c->tensor) ? c->face->id_sigma[k] : 1.0;
     *sg = s > 0 ? s : 1.0;
 }
 
@@ -212,6 +212,9 @@ double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil,
     if (!w.J || !w.Hll || !w.Hlg || !w.bl || !w.Y || !w.z || !w.fixed || !w.S || !w.rhs ||
         !w.chol || !w.col || !w.bq || !w.ba || !w.bw)
         goto done;
+    if (c->tensor) /* the identity Jacobian depends on every shot's expression */
+        for (int i = 0; i < ns; i++)
+            fmt__tensor_refresh(c, &c->shots[i]);
     for (int it = 0; it < iters; it++) {
         if (use_sil) {
             for (int i = 0; i < ns; i++)
@@ -234,7 +237,7 @@ double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil,
                 double sg;
                 sigma_of(c, k, &sg);
                 w.S[k * ng + k] += c->lam_id / (sg * sg);
-                w.rhs[k] -= c->lam_id * c->wid[k] / (sg * sg);
+                w.rhs[k] -= c->lam_id * (c->wid[k] - c->wbar[k]) / (sg * sg);
             }
             for (int i = 0; i < ng; i++) {
                 for (int j = 0; j < i; j++)
@@ -284,6 +287,10 @@ double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil,
             }
             double en = fmt__total_energy(c, cam);
             if (en < e) {
+                if (c->tensor) {
+                    fmt__tensor_gauge(c);
+                    en = fmt__total_energy(c, cam);
+                }
                 e = en;
                 accepted = 1;
                 mu = mu * 0.2 > 1e-10 ? mu * 0.2 : 1e-10;

@@ -246,6 +246,18 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
     if (sl->n_sil == 0)
         return;
     const size_t nv3 = (size_t)f->n_verts * 3;
+    if (sl->id_version != c->id_version && c->tensor) {
+        double *ex = malloc(((size_t)c->ne * 3 + 1) * sizeof *ex);
+        if (!ex)
+            return;
+        for (int i = 0; i < sl->n_loc; i++) {
+            fmt__tensor_vertex(c, sl->loc_v[i], sl->loc_ub0 + 3 * i, ex);
+            for (int t = 0; t < c->ne * 3; t++)
+                sl->loc_ex[(size_t)i * c->ne * 3 + t] = (float)ex[t];
+        }
+        free(ex);
+        sl->id_version = c->id_version;
+    }
     if (sl->id_version != c->id_version) {
         for (int i = 0; i < sl->n_loc; i++) {
             size_t o = (size_t)sl->loc_v[i] * 3;
@@ -289,13 +301,16 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
                        e1[0] * e2[1] - e1[1] * e2[0]};
         sl->front[t] = (n[0] * p0[0] + n[1] * p0[1] + n[2] * p0[2]) < 0;
     }
+    int changed = 0;
     for (int si = 0; si < sl->n_sil; si++) {
         int k = sl->sil_k[si];
         const float *obs = s->lm2d + 2 * k;
         /* The model's own surface point first. */
         const fmf_landmark *orig = &f->landmarks[k];
         double p[3] = {0, 0, 0};
-        for (int t = 0; t < 3; t++) {
+        if (c->tensor)
+            fmt__tensor_point(c, orig, s->a, p);
+        for (int t = 0; t < 3 && !c->tensor; t++) {
             if (orig->w[t] == 0)
                 continue;
             size_t o = (size_t)orig->v[t] * 3;
@@ -360,6 +375,9 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
         const fmf_landmark *cur = &s->lm[k];
         if (memcmp(cur->v, nl.v, sizeof nl.v) != 0 || memcmp(cur->w, nl.w, sizeof nl.w) != 0) {
             fmt__shot_set_point(c, s, k, &nl);
+            changed = 1;
+            if (c->tensor)
+                continue; /* all bases refreshed below */
             /* ub0 at k: gneu + sum w gid. */
             const int L3 = c->L * 3;
             for (int d = 0; d < 3; d++) {
@@ -370,4 +388,6 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
             }
         }
     }
+    if (changed && c->tensor)
+        fmt__shot_update_ub0(c, s);
 }
