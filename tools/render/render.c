@@ -61,6 +61,18 @@ static void fmr__frustum(double focal, int w, int h, double out[4])
     out[3] = NEAR_CM * h / (2.0 * focal);
 }
 
+/*
+ * LeakSanitizer's hook, read only in SANITIZE=1 builds (any program linking
+ * the renderer): libOSMesa keeps a few hundred bytes of per-process state it
+ * never frees (seen with Mesa 22, even after the context is unbound and
+ * destroyed), which would fail every rendering test and tool run at exit.
+ * Our own allocations stay checked.
+ */
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void) { return "leak:libOSMesa.so\n"; }
+const char *__lsan_default_options(void);
+const char *__lsan_default_options(void) { return "print_suppressions=0"; }
+
 static void set_err(char *err, size_t n, const char *msg)
 {
     if (err && n)
@@ -74,6 +86,10 @@ void fmr_destroy(fmr_renderer *r)
     if (r->ctx) {
         if (r->tex && OSMesaMakeCurrent(r->ctx, r->fb, GL_UNSIGNED_BYTE, r->w, r->h))
             glDeleteTextures(1, &r->tex);
+        /* Unbind first: a context destroyed while current keeps its
+         * framebuffer alive. */
+        if (OSMesaGetCurrentContext() == r->ctx)
+            OSMesaMakeCurrent(NULL, NULL, GL_UNSIGNED_BYTE, 0, 0);
         OSMesaDestroyContext(r->ctx);
     }
     free(r->fb);
