@@ -1,16 +1,23 @@
 /* bench_train: the regressor trainer at the paper's parameters (T=7, P=300,
- * K=200, F=5, beta=150, augmentation 27/32/10) on 60 synthetic 640x480 "blob
- * face" setup images (68 landmarks, 46 expressions, 3 lightings), 2 threads.
+ * K=200, F=5, beta=150, augmentation 27/32/10), 2 threads:
+ *  1. in process, on 60 synthetic 640x480 "blob face" setup images (68
+ *     landmarks, 46 expressions, 3 lightings);
+ *  2. when the tools are built ($FM_BUILD/bin): the whole tool chain on
+ *     fmsynth renders of the procedural head: fmsynth setup (60 shots,
+ *     640x480) -> fmtrain -> fmsynth video (held out) -> fmtrack -> fmeval.
  * Targets: < 60 s wall, < 2 GB peak memory, model < 3 MB.
  * Usage: bench_train [threads] [n_shots] */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "fm.h"
 #include "geometry.h"
 #include "model.h"
+#include "procedural.h"
 #include "train.h"
 
 #define W 640
@@ -73,6 +80,76 @@ static void progress(void *user, int stage, int n_stages, int fern, int n_ferns,
     if (fern == n_ferns || fern % 50 == 0)
         fprintf(stderr, "  stage %d/%d fern %d/%d  elapsed %.1f s  ETA %.1f s\n", stage + 1,
                 n_stages, fern, n_ferns, el, eta);
+}
+
+/* Run a shell command, echoing the lines of its stdout that start with one of
+ * the prefixes (NULL-terminated). Returns the exit status. */
+static int run_show(const char *cmd, const char *const *prefixes)
+{
+    FILE *p = popen(cmd, "r");
+    if (!p)
+        return -1;
+    char line[1024];
+    while (fgets(line, sizeof line, p))
+        for (int k = 0; prefixes[k]; k++)
+            if (!strncmp(line, prefixes[k], strlen(prefixes[k]))) {
+                printf("bench_train:   %s", line);
+                break;
+            }
+    int rc = pclose(p);
+    return rc;
+}
+
+static void bench_fmsynth(int threads)
+{
+    const char *b = getenv("FM_BUILD");
+    char bin[512], cmd[4096], path[600];
+    snprintf(bin, sizeof bin, "%s/bin", b && *b ? b : "build");
+    snprintf(path, sizeof path, "%s/fmsynth", bin);
+    if (access(path, X_OK) != 0) {
+        printf("bench_train: fmsynth part skipped (%s not built)\n", path);
+        return;
+    }
+    char dir[] = "/tmp/bench_train.XXXXXX";
+    if (!mkdtemp(dir))
+        return;
+    fmf_face head;
+    fmf_face_init(&head);
+    char err[256];
+    snprintf(path, sizeof path, "%s/head.fmf", dir);
+    if (fmf_face_synth(&head, 1, err, sizeof err) != FM_OK ||
+        fmf_face_write(&head, path, err, sizeof err) != FM_OK) {
+        printf("bench_train: fmsynth part skipped: %s\n", err);
+        fmf_face_free(&head);
+        return;
+    }
+    fmf_face_free(&head);
+    printf("bench_train: fmsynth: procedural head, 60 setup shots 640x480 (office), fmtrain "
+           "--threads %d (paper parameters), held-out 90-frame talk video (plain background)\n",
+           threads);
+    static const char *const show[] = {"fit:", "train:", "landmark RMSE", "frames scored",
+                                       "normalized RMSE", NULL};
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth setup --model %s --out %s/setup --gray --seed 1 >/dev/null 2>&1 && "
+             "%s/fmtrain -q --threads %d %s/setup %s/model.bin",
+             bin, path, dir, bin, threads, dir, dir);
+    if (run_show(cmd, show) != 0) {
+        printf("bench_train: fmsynth setup or fmtrain failed (%s)\n", dir);
+        return;
+    }
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth video --model %s --out %s/talk.y4m --gt %s/talk.csv --frames 90 --seed 1 "
+             "--background plain >/dev/null 2>&1 && "
+             "awk -F, 'NR==1{for(i=1;i<=NF;i++)c[$i]=i} NR==2{print \"version: 1\\nn_points: 68\\n{\"; "
+             "for(k=0;k<68;k++) print $c[\"x\" k], $c[\"y\" k]; print \"}\"}' %s/talk.csv > %s/init.pts && "
+             "%s/fmtrack --quiet --model %s/model.bin --init-pts %s/init.pts --csv %s/track.csv "
+             "--landmarks %s/talk.y4m && %s/fmeval compare %s/talk.csv %s/track.csv",
+             bin, path, dir, dir, dir, dir, bin, dir, dir, dir, dir, bin, dir, dir);
+    if (run_show(cmd, show) != 0)
+        printf("bench_train: fmsynth video / fmtrack / fmeval failed (%s)\n", dir);
+    snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
+    if (system(cmd) != 0)
+        printf("bench_train: could not remove %s\n", dir);
 }
 
 int main(int argc, char **argv)
@@ -169,5 +246,6 @@ int main(int argc, char **argv)
     free(img);
     free(x);
     free(light);
+    bench_fmsynth(threads);
     return 0;
 }
