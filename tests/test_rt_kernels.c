@@ -105,28 +105,38 @@ START_TEST(test_accumulate_equal)
 }
 END_TEST
 
-START_TEST(test_accumulate8_equal)
+START_TEST(test_rows8_equal)
 {
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
     fm__kernels k;
-    fm__kernels_init(&k, 0);
-    for (int trial = 0; trial < 500; trial++) {
+    fm__kernels_init_level(&k, level);
+    static int8_t pool[64 * 80];
+    for (size_t i = 0; i < sizeof pool; i++)
+        pool[i] = (int8_t)((int)(rnd() & 0xff) - 128);
+    for (int trial = 0; trial < 300; trial++) {
         int dim_pad = 8 * (1 + (int)(rnd() % 9));
         int n_clamp = (int)(rnd() % (unsigned)(dim_pad + 1));
-        int lshift = (int)(rnd() % 8);
-        int8_t rowbuf[80];
-        int8_t *row = rowbuf + (rnd() % 8); /* any alignment */
+        int n_rows = (int)(rnd() % 64);
+        const int8_t *rows[64];
+        uint8_t sh[64];
+        for (int r = 0; r < n_rows; r++) {
+            rows[r] = pool + rnd() % (sizeof pool - 80); /* any alignment */
+            sh[r] = (uint8_t)(rnd() % 8);
+        }
         int32_t a[72], b[72], lo[72], hi[72];
         for (int d = 0; d < dim_pad; d++) {
-            row[d] = (int8_t)((int)(rnd() & 0xff) - 128);
-            a[d] = b[d] = (int32_t)(rnd() % 2000000) - 1000000;
-            lo[d] = (int32_t)(rnd() % 100000) - 200000;
-            hi[d] = lo[d] + (int32_t)(rnd() % 400000);
+            a[d] = b[d] = (int32_t)(rnd() % 200000) - 100000;
+            lo[d] = (int32_t)(rnd() % 100000) - 120000;
+            hi[d] = lo[d] + (int32_t)(rnd() % 200000);
+            if (rnd() % 10 == 0)
+                hi[d] = lo[d] - 5; /* degenerate bounds: both give hi */
         }
-        fm__accumulate8_c(a, row, lshift, dim_pad, n_clamp, lo, hi);
-        k.accumulate8(b, row, lshift, dim_pad, n_clamp, lo, hi);
+        fm__accumulate_rows8_c(a, rows, sh, n_rows, dim_pad, n_clamp, lo, hi);
+        k.accumulate_rows8(b, rows, sh, n_rows, dim_pad, n_clamp, lo, hi);
         ck_assert_msg(memcmp(a, b, (size_t)dim_pad * sizeof(int32_t)) == 0,
-                      "trial %d (dim_pad %d, n_clamp %d, shift %d): %s differs", trial, dim_pad,
-                      n_clamp, lshift, k.accumulate_name);
+                      "trial %d (dim_pad %d, n_clamp %d, rows %d): %s differs", trial, dim_pad,
+                      n_clamp, n_rows, k.rows8_name);
+    }
     }
 }
 END_TEST
@@ -178,7 +188,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_dispatch_names);
     tcase_add_test(tc, test_sample_equal);
     tcase_add_test(tc, test_accumulate_equal);
-    tcase_add_test(tc, test_accumulate8_equal);
+    tcase_add_test(tc, test_rows8_equal);
     tcase_add_test(tc, test_hist_equal);
     tcase_add_test(tc, test_float_kernels_equal);
     suite_add_tcase(s, tc);

@@ -19,10 +19,15 @@
  * expression coefficients, clamped at every fern update). */
 typedef void (*fm__accumulate_fn)(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                                   const int32_t *lo, const int32_t *hi);
-/* The same for an 8-bit row: acc[d] += row[d] << lshift (lshift 0..7, row
- * without alignment), then the clamp. */
-typedef void (*fm__accumulate8_fn)(int32_t *acc, const int8_t *row, int lshift, int dim_pad,
-                                   int n_clamp, const int32_t *lo, const int32_t *hi);
+/* A whole stage of 8-bit rows: for k = 0 .. n_rows-1 in order,
+ *   acc[d] += rows[k][d] << lshift[k] for d < dim_pad, then the clamp of
+ *   d < n_clamp to [lo[d], hi[d]] (the update of fern k).
+ * Every dimension is independent, so the variants may run dimensions in the
+ * outer loop (keeping acc in registers); the result is the same. Rows need
+ * no alignment. */
+typedef void (*fm__accumulate_rows8_fn)(int32_t *acc, const int8_t *const *rows,
+                                        const uint8_t *lshift, int n_rows, int dim_pad,
+                                        int n_clamp, const int32_t *lo, const int32_t *hi);
 typedef void (*fm__sample_fn)(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 typedef void (*fm__hist_fn)(const uint8_t *in, int n, uint8_t *out);
 /* out[i] += c * d[i] for i < n (n a multiple of 4, both 16-byte aligned):
@@ -38,22 +43,28 @@ typedef struct fm__kernels {
     fm__sample_fn sample;
     fm__hist_fn hist;
     fm__accumulate_fn accumulate;
-    fm__accumulate8_fn accumulate8;
+    fm__accumulate_rows8_fn accumulate_rows8;
     fm__axpy_fn axpy;
     fm__sqdist_fn sqdist;
-    const char *sample_name, *hist_name, *accumulate_name, *axpy_name, *sqdist_name;
+    const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *axpy_name, *sqdist_name;
 } fm__kernels;
 
 /* Fill k: scalar defaults, then the best variants this CPU runs unless
  * force_scalar (or a build with FM_NO_SIMD). */
 void fm__kernels_init(fm__kernels *k, int force_scalar);
+/* The kernel levels: 0 scalar, 1 the baseline SIMD of the target (SSE2,
+ * NEON), 2 SSE4.1 on x86. max_level is the best this CPU and build run;
+ * init_level fills k with a level (capped at max_level), for tests. */
+int fm__kernels_max_level(void);
+void fm__kernels_init_level(fm__kernels *k, int level);
 /* 1 when this build contains SIMD kernels for its target (not FM_NO_SIMD). */
 int fm__kernels_simd_built(void);
 
 void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                       const int32_t *lo, const int32_t *hi);
-void fm__accumulate8_c(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
-                       const int32_t *lo, const int32_t *hi);
+void fm__accumulate_rows8_c(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                            int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                            const int32_t *hi);
 void fm__axpy_c(float *out, const float *d, float c, int n);
 float fm__sqdist_c(const float *a, const float *b, int n);
 
@@ -98,14 +109,30 @@ static inline void fm__accumulate_tail(int32_t *acc, const int8_t *row8, const i
     }
 }
 
+/* The bounds of dimensions d .. d+7 for a rows8 variant: lo/hi below
+ * n_clamp, bounds that never bind at and past it. */
+static inline void fm__bounds8(int d, int n_clamp, const int32_t *lo, const int32_t *hi,
+                               int32_t l8[8], int32_t h8[8])
+{
+    for (int j = 0; j < 8; j++) {
+        l8[j] = d + j < n_clamp ? lo[d + j] : INT32_MIN;
+        h8[j] = d + j < n_clamp ? hi[d + j] : INT32_MAX;
+    }
+}
+
 /* SIMD variants; declared always, defined only where built. */
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi);
-void fm__accumulate8_sse2(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
-                          const int32_t *lo, const int32_t *hi);
-void fm__accumulate8_neon(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
-                          const int32_t *lo, const int32_t *hi);
+void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                               const int32_t *hi);
+void fm__accumulate_rows8_sse41(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                                const int32_t *hi);
+void fm__accumulate_rows8_neon(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                               const int32_t *hi);
 void fm__axpy_sse2(float *out, const float *d, float c, int n);
 float fm__sqdist_sse2(const float *a, const float *b, int n);
 void fm__axpy_neon(float *out, const float *d, float c, int n);

@@ -13,15 +13,19 @@ void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp
     }
 }
 
-void fm__accumulate8_c(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
-                       const int32_t *lo, const int32_t *hi)
+void fm__accumulate_rows8_c(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                            int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                            const int32_t *hi)
 {
-    for (int d = 0; d < dim_pad; d++)
-        acc[d] += (int32_t)row[d] * (1 << lshift);
-    for (int d = 0; d < n_clamp; d++) {
-        int32_t v = acc[d];
-        v = v < lo[d] ? lo[d] : v;
-        acc[d] = v > hi[d] ? hi[d] : v;
+    for (int k = 0; k < n_rows; k++) {
+        const int8_t *row = rows[k];
+        for (int d = 0; d < dim_pad; d++)
+            acc[d] += (int32_t)row[d] * (1 << lshift[k]);
+        for (int d = 0; d < n_clamp; d++) {
+            int32_t v = acc[d];
+            v = v < lo[d] ? lo[d] : v;
+            acc[d] = v > hi[d] ? hi[d] : v;
+        }
     }
 }
 
@@ -64,50 +68,79 @@ static int cpu_has_sse2(void)
     return 0;
 #endif
 }
+/* CPUID leaf 1, ECX bit 19: SSE4.1. */
+static int cpu_has_sse41(void)
+{
+#if defined(__GNUC__)
+    unsigned a, b, c, d;
+    if (!__get_cpuid(1, &a, &b, &c, &d))
+        return 0;
+    return (c >> 19) & 1u;
+#else
+    return 0;
+#endif
+}
 #endif
 
 #if !defined(FM_NO_SIMD) && defined(__aarch64__)
 #define FM_HAVE_NEON 1 /* Advanced SIMD is mandatory on AArch64 */
 #endif
 
-void fm__kernels_init(fm__kernels *k, int force_scalar)
+int fm__kernels_max_level(void)
+{
+#if defined(FM_HAVE_X86)
+    if (!cpu_has_sse2())
+        return 0;
+    return cpu_has_sse41() ? 2 : 1;
+#elif defined(FM_HAVE_NEON)
+    return 1;
+#else
+    return 0;
+#endif
+}
+
+void fm__kernels_init_level(fm__kernels *k, int level)
 {
     k->sample = fm__sample_bilinear_c;
     k->hist = fm__hist_normalize_c;
     k->accumulate = fm__accumulate_c;
-    k->sample_name = "c";
-    k->hist_name = "c";
-    k->accumulate_name = "c";
-    k->accumulate8 = fm__accumulate8_c;
+    k->accumulate_rows8 = fm__accumulate_rows8_c;
     k->axpy = fm__axpy_c;
-    k->axpy_name = "c";
     k->sqdist = fm__sqdist_c;
-    k->sqdist_name = "c";
-    if (force_scalar)
-        return;
+    k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
+    k->axpy_name = k->sqdist_name = "c";
+    if (level > fm__kernels_max_level())
+        level = fm__kernels_max_level();
 #if defined(FM_HAVE_X86)
-    if (cpu_has_sse2()) {
+    if (level >= 1) {
         k->sample = fm__sample_bilinear_sse2;
-        k->sample_name = "sse2";
         k->accumulate = fm__accumulate_sse2;
-        k->accumulate_name = "sse2";
-        k->accumulate8 = fm__accumulate8_sse2;
+        k->accumulate_rows8 = fm__accumulate_rows8_sse2;
         k->axpy = fm__axpy_sse2;
-        k->axpy_name = "sse2";
         k->sqdist = fm__sqdist_sse2;
-        k->sqdist_name = "sse2";
+        k->sample_name = k->accumulate_name = k->rows8_name = "sse2";
+        k->axpy_name = k->sqdist_name = "sse2";
+    }
+    if (level >= 2) {
+        k->accumulate_rows8 = fm__accumulate_rows8_sse41;
+        k->rows8_name = "sse4.1";
     }
 #elif defined(FM_HAVE_NEON)
-    k->sample = fm__sample_bilinear_neon;
-    k->sample_name = "neon";
-    k->accumulate = fm__accumulate_neon;
-    k->accumulate_name = "neon";
-    k->accumulate8 = fm__accumulate8_neon;
-    k->axpy = fm__axpy_neon;
-    k->axpy_name = "neon";
-    k->sqdist = fm__sqdist_neon;
-    k->sqdist_name = "neon";
+    if (level >= 1) {
+        k->sample = fm__sample_bilinear_neon;
+        k->accumulate = fm__accumulate_neon;
+        k->accumulate_rows8 = fm__accumulate_rows8_neon;
+        k->axpy = fm__axpy_neon;
+        k->sqdist = fm__sqdist_neon;
+        k->sample_name = k->accumulate_name = k->rows8_name = "neon";
+        k->axpy_name = k->sqdist_name = "neon";
+    }
 #endif
+}
+
+void fm__kernels_init(fm__kernels *k, int force_scalar)
+{
+    fm__kernels_init_level(k, force_scalar ? 0 : fm__kernels_max_level());
 }
 
 int fm__kernels_simd_built(void)

@@ -43,7 +43,7 @@ struct fm_tracker {
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
     uint8_t *v, *vn;               /* max_points samples, normalized samples */
-    const void **rows;             /* max_ferns: the bin row each fern selects */
+    const int8_t **rows;           /* max_ferns: the bin row each fern selects (bytes) */
     float lm3[FM_MAX_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     float facc[FM__DIM_MAX];
@@ -80,7 +80,7 @@ static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
     n += align16((size_t)c->n_init * (size_t)m->dim_pad * sizeof(float));
     n += align16((size_t)m->max_points * 2 * sizeof(int32_t));
     n += 2 * align16((size_t)m->max_points);
-    n += align16((size_t)m->max_ferns * sizeof(const void *));
+    n += align16((size_t)m->max_ferns * sizeof(const int8_t *));
     return n + 16;
 }
 
@@ -133,15 +133,15 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     p += align16((size_t)m->max_points);
     t->vn = p;
     p += align16((size_t)m->max_points);
-    t->rows = (const void **)(void *)p;
+    t->rows = (const int8_t **)(void *)p;
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[10] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
-                             " accumulate(8,16)=", t->k.accumulate_name, " axpy=", t->k.axpy_name,
-                             " sqdist=", t->k.sqdist_name};
+    const char *parts[12] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
+                             " ferns8=", t->k.rows8_name, " ferns16=", t->k.accumulate_name,
+                             " axpy=", t->k.axpy_name, " sqdist=", t->k.sqdist_name};
     size_t len = 0;
-    for (int i = 0; i < 10; i++)
+    for (int i = 0; i < 12; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -395,23 +395,23 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
         /* The bin rows are a random walk through megabytes, and every bin
          * index depends only on V: find all K rows first, prefetching each,
          * so the misses overlap; then add them up. */
-        const void **rows = t->rows;
+        const int8_t **rows = t->rows;
         const size_t vbytes = st->bins8 ? 1 : 2, row_bytes = row_len * vbytes;
-        const uint8_t *base = st->bins8 ? (const uint8_t *)st->bins8 : (const uint8_t *)st->bins16;
+        const int8_t *base = st->bins8 ? st->bins8 : (const int8_t *)(const void *)st->bins16;
         for (int k = 0; k < st->n_ferns; k++) {
             int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
                              st->thresh + (size_t)k * (size_t)depth, depth);
-            const uint8_t *r = base + ((size_t)k * fern_len + (size_t)b * row_len) * vbytes;
+            const int8_t *r = base + ((size_t)k * fern_len + (size_t)b * row_len) * vbytes;
             rows[k] = r;
             FM_PREFETCH(r);
             FM_PREFETCH(r + row_bytes - 1);
         }
         if (st->bins8)
-            for (int k = 0; k < st->n_ferns; k++)
-                t->k.accumulate8(acc, (const int8_t *)rows[k], st->lshift[k], dim_pad, ne, t->lo, t->hi);
+            t->k.accumulate_rows8(acc, rows, st->lshift, st->n_ferns, dim_pad, ne, t->lo, t->hi);
         else
             for (int k = 0; k < st->n_ferns; k++)
-                t->k.accumulate(acc, (const int16_t *)rows[k], dim_pad, ne, t->lo, t->hi);
+                t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], dim_pad, ne, t->lo,
+                                t->hi);
         for (int d = 0; d < dim; d++)
             xl[d] += (float)acc[d] * st->unit[d];
         for (int d = 0; d < ne; d++)

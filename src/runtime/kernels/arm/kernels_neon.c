@@ -4,6 +4,7 @@
  * approach (gather in scalar, 16-bit-lane bilinear arithmetic for 8 points).
  */
 #include <arm_neon.h>
+#include <stdint.h>
 
 #include "kernels/kernels.h"
 
@@ -28,7 +29,7 @@ void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uin
 }
 
 /* acc[d .. d+7] += r (widened), clamped when the block is below n_clamp. */
-static void add_block(int32_t *acc, int d, int16x8_t r, int n_clamp, const int32_t *lo,
+static inline void add_block(int32_t *acc, int d, int16x8_t r, int n_clamp, const int32_t *lo,
                       const int32_t *hi)
 {
     int32x4_t a0 = vaddw_s16(vld1q_s32(acc + d), vget_low_s16(r));
@@ -50,14 +51,24 @@ void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_cl
     fm__accumulate_tail(acc, NULL, row, 0, d, dim_pad, n_clamp, lo, hi);
 }
 
-void fm__accumulate8_neon(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
-                          const int32_t *lo, const int32_t *hi)
+void fm__accumulate_rows8_neon(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                               const int32_t *hi)
 {
-    const int16x8_t sh = vdupq_n_s16((int16_t)lshift);
-    int d = 0;
-    for (; d + 8 <= dim_pad; d += 8)
-        add_block(acc, d, vshlq_s16(vmovl_s8(vld1_s8(row + d)), sh), n_clamp, lo, hi);
-    fm__accumulate_tail(acc, row, NULL, lshift, d, dim_pad, n_clamp, lo, hi);
+    for (int d = 0; d + 8 <= dim_pad; d += 8) {
+        int32x4_t a0 = vld1q_s32(acc + d), a1 = vld1q_s32(acc + d + 4);
+        int32_t l8[8], h8[8];
+        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
+        const int32x4_t l0 = vld1q_s32(l8), l1 = vld1q_s32(l8 + 4);
+        const int32x4_t h0 = vld1q_s32(h8), h1 = vld1q_s32(h8 + 4);
+        for (int k = 0; k < n_rows; k++) {
+            int16x8_t r = vshlq_s16(vmovl_s8(vld1_s8(rows[k] + d)), vdupq_n_s16((int16_t)lshift[k]));
+            a0 = vminq_s32(vmaxq_s32(vaddw_s16(a0, vget_low_s16(r)), l0), h0);
+            a1 = vminq_s32(vmaxq_s32(vaddw_s16(a1, vget_high_s16(r)), l1), h1);
+        }
+        vst1q_s32(acc + d, a0);
+        vst1q_s32(acc + d + 4, a1);
+    }
 }
 
 void fm__axpy_neon(float *out, const float *d, float c, int n)

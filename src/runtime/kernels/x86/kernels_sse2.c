@@ -9,6 +9,7 @@
  * 8-bit operand, and 7-bit weights would change the specification.
  */
 #include <emmintrin.h>
+#include <stdint.h>
 
 #include "kernels/kernels.h"
 
@@ -48,7 +49,7 @@ static __m128i clamp_epi32(__m128i v, __m128i lo, __m128i hi)
 }
 
 /* acc[d .. d+7] += (rl, rh), clamped when the block is below n_clamp. */
-static void add_block(int32_t *acc, int d, __m128i rl, __m128i rh, int n_clamp, const int32_t *lo,
+static inline void add_block(int32_t *acc, int d, __m128i rl, __m128i rh, int n_clamp, const int32_t *lo,
                       const int32_t *hi)
 {
     __m128i a0 = _mm_add_epi32(_mm_loadu_si128((const __m128i *)(const void *)(acc + d)), rl);
@@ -78,18 +79,41 @@ void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_cl
     fm__accumulate_tail(acc, NULL, row, 0, d, dim_pad, n_clamp, lo, hi);
 }
 
-void fm__accumulate8_sse2(int32_t *acc, const int8_t *row, int lshift, int dim_pad, int n_clamp,
-                          const int32_t *lo, const int32_t *hi)
+void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                               const int32_t *hi)
 {
-    const __m128i sh = _mm_cvtsi32_si128(lshift);
-    int d = 0;
-    for (; d + 8 <= dim_pad; d += 8) {
-        __m128i b = _mm_loadl_epi64((const __m128i *)(const void *)(row + d));
-        /* sign-extend 8 int8 to int16, then << lshift (|q| <= 128 << 7 fits) */
-        __m128i r = _mm_sll_epi16(_mm_srai_epi16(_mm_unpacklo_epi8(b, b), 8), sh);
-        add_block(acc, d, FM_WIDEN_LO(r), FM_WIDEN_HI(r), n_clamp, lo, hi);
+    /* dimensions outer, 8 at a time with the accumulators in registers */
+    for (int d = 0; d + 8 <= dim_pad; d += 8) {
+        __m128i a0 = _mm_loadu_si128((const __m128i *)(const void *)(acc + d));
+        __m128i a1 = _mm_loadu_si128((const __m128i *)(const void *)(acc + d + 4));
+        if (d < n_clamp) {
+            /* lanes at or past n_clamp get bounds that never bind */
+            int32_t l8[8], h8[8];
+            fm__bounds8(d, n_clamp, lo, hi, l8, h8);
+            const __m128i l0 = _mm_loadu_si128((const __m128i *)(const void *)l8);
+            const __m128i l1 = _mm_loadu_si128((const __m128i *)(const void *)(l8 + 4));
+            const __m128i h0 = _mm_loadu_si128((const __m128i *)(const void *)h8);
+            const __m128i h1 = _mm_loadu_si128((const __m128i *)(const void *)(h8 + 4));
+            for (int k = 0; k < n_rows; k++) {
+                __m128i b = _mm_loadl_epi64((const __m128i *)(const void *)(rows[k] + d));
+                __m128i r = _mm_sll_epi16(_mm_srai_epi16(_mm_unpacklo_epi8(b, b), 8),
+                                          _mm_cvtsi32_si128(lshift[k]));
+                a0 = clamp_epi32(_mm_add_epi32(a0, FM_WIDEN_LO(r)), l0, h0);
+                a1 = clamp_epi32(_mm_add_epi32(a1, FM_WIDEN_HI(r)), l1, h1);
+            }
+        } else {
+            for (int k = 0; k < n_rows; k++) {
+                __m128i b = _mm_loadl_epi64((const __m128i *)(const void *)(rows[k] + d));
+                __m128i r = _mm_sll_epi16(_mm_srai_epi16(_mm_unpacklo_epi8(b, b), 8),
+                                          _mm_cvtsi32_si128(lshift[k]));
+                a0 = _mm_add_epi32(a0, FM_WIDEN_LO(r));
+                a1 = _mm_add_epi32(a1, FM_WIDEN_HI(r));
+            }
+        }
+        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
+        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
     }
-    fm__accumulate_tail(acc, row, NULL, lshift, d, dim_pad, n_clamp, lo, hi);
 }
 
 void fm__axpy_sse2(float *out, const float *d, float c, int n)
