@@ -190,10 +190,15 @@ static void blend(const fm_tracker *t, const float *x, float *out)
 
 /* Landmarks of x (dim layout) projected into xy (2 * nl); returns the number
  * of landmarks in front of the camera and inside the frame. */
-static int project_landmarks(const fm_model *m, const float *x, const fm__camera *cam, int width,
-                             int height, float *lm3, float *xy)
+static int project_landmarks(const fm_model *m, const fm_tracker *t, const float *x,
+                             const fm__camera *cam, int width, int height, float *lm3, float *xy)
 {
-    fm__blend_points(m->b0, m->deltas, m->n_expr, m->n_landmarks, x, lm3);
+    /* with a tracker: its SIMD blend (the same floats; lm3 then holds
+     * nl3_pad floats, 16-byte aligned) */
+    if (t)
+        blend(t, x, lm3);
+    else
+        fm__blend_points(m->b0, m->deltas, m->n_expr, m->n_landmarks, x, lm3);
     fm__rigid r;
     memcpy(r.rot, x + m->n_expr, sizeof r.rot);
     memcpy(r.trans, x + m->n_expr + 4, sizeof r.trans);
@@ -227,7 +232,7 @@ fm_status fm_model_project(const fm_model *m, const fm_motion *mo, int width, in
     fm__quat_normalize(x + m->n_expr);
     fm__camera cam;
     frame_camera(m, width, height, &cam);
-    project_landmarks(m, x, &cam, width, height, lm3, xy);
+    project_landmarks(m, NULL, x, &cam, width, height, lm3, xy);
     return FM_OK;
 }
 
@@ -473,12 +478,12 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     fm__quat_normalize(xm + ne);
 
     /* landmarks of the median, and the spread of the L results around them */
-    int inside = project_landmarks(m, xm, &cam, img->width, img->height, t->lm3, r->landmarks);
-    float lm_l[2 * FM_MAX_LANDMARKS], lm3[3 * FM_MAX_LANDMARKS];
+    int inside = project_landmarks(m, t, xm, &cam, img->width, img->height, t->lm3, r->landmarks);
+    float lm_l[2 * FM_MAX_LANDMARKS], lm3[3 * FM_MAX_LANDMARKS + 4] __attribute__((aligned(16)));
     double ss = 0;
     int cnt = 0;
     for (int l = 0; l < L && L > 1; l++) {
-        project_landmarks(m, t->xl + (size_t)l * (size_t)m->dim_pad, &cam, img->width, img->height,
+        project_landmarks(m, t, t->xl + (size_t)l * (size_t)m->dim_pad, &cam, img->width, img->height,
                           lm3, lm_l);
         for (int k = 0; k < 2 * nl; k++) {
             float d = lm_l[k] - r->landmarks[k];
