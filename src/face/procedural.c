@@ -430,7 +430,7 @@ static void jaw_motion(const double *p, double w, double ang, const double tr[3]
 
 static void jaw_open_delta(const double *p, double w, double d[3])
 {
-    static const double tr[3] = {0.0, -0.15, 0.75}; /* the condyle glides forward */
+    static const double tr[3] = {0.0, -0.1, 1.05}; /* the condyle glides forward */
     jaw_motion(p, w, JAW_OPEN_ANGLE, tr, d);
 }
 
@@ -531,9 +531,9 @@ static void expr_field(const synth *s, int k, int v, const double *p, double d[3
         if (kind == K_CAVITY)
             return;
         double sg = p[0] >= 0.0 ? 1.0 : -1.0;
-        double w = fall(edist(p, sg * 3.7, -5.4, 6.4, 2.4, 2.3, 3.0));
+        double w = fall(edist(p, sg * 4.1, -5.3, 5.6, 2.8, 2.5, 3.6));
         double m = mouth_mask(p);
-        d[0] = sg * 0.55 * w, d[2] = 0.45 * w + 0.15 * m;
+        d[0] = sg * 0.6 * w, d[2] = 0.4 * w + 0.15 * m;
     }
 }
 
@@ -1212,7 +1212,7 @@ static void paint_skin(const paint_ctx *pc, const double *p, int upper_eye, doub
     /* low and mid frequency mottling, pores */
     double lf = fbm(pc->seed, p, 3.0, 2), mf = fbm(pc->seed + 7u, p, 0.8, 2);
     double pore = vnoise(pc->seed + 13u, x / 0.07, y / 0.07, z / 0.07);
-    double shade = 1.0 + 0.06 * lf + 0.035 * mf + 0.03 * pore;
+    double shade = 1.0 + 0.09 * lf + 0.06 * mf + 0.03 * pore;
     for (int k = 0; k < 3; k++)
         c[k] *= shade;
     /* reddish cheeks, nose tip and ears */
