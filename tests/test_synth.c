@@ -388,6 +388,24 @@ START_TEST(test_bad_arguments)
     snprintf(args, sizeof args, "setup --model %s --out %s/bad5 --size 10x10", model_path, T);
     ck_assert_int_ne(run(args, "bad5"), 0);
     ck_assert_int_ne(run("frobnicate", "bad6"), 0);
+    /* A model without landmarks renders videos but cannot make a setup. */
+    char err[512], nolm[600];
+    fmf_landmark *lm = f.landmarks;
+    int32_t nl = f.n_landmarks;
+    f.landmarks = NULL;
+    f.n_landmarks = 0;
+    snprintf(nolm, sizeof nolm, "%s/synth_nolm.fmf", T);
+    ck_assert_msg(fmf_face_write(&f, nolm, err, sizeof err) == FM_OK, "%s", err);
+    f.landmarks = lm;
+    f.n_landmarks = nl;
+    snprintf(args, sizeof args, "setup --model %s --out %s/bad7 --size 64x48", nolm, T);
+    ck_assert_int_ne(run(args, "bad7"), 0);
+    e = err_text("bad7");
+    ck_assert_msg(strstr(e, "no landmarks") != NULL, "stderr: %s", e);
+    free(e);
+    snprintf(args, sizeof args, "video --model %s --out %s/ok8.y4m --gt %s/ok8.csv --frames 2 --size 64x48",
+             nolm, T, T);
+    ck_assert_msg(run(args, "ok8") == 0, "video without landmarks: %s", err_text("ok8"));
     ck_assert_int_eq(run("--help", "help"), 0);
     char path[600];
     snprintf(path, sizeof path, "%s/help.out", T);

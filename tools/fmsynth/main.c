@@ -387,6 +387,13 @@ static int cmd_setup(const options *o, const fmf_face *face)
     int n_light = parse_lightings(o->lighting, lights, MAX_LIGHTINGS);
     if (n_light <= 0)
         return 1;
+    if (face->n_landmarks <= 0) {
+        fprintf(stderr,
+                "fmsynth: %s: the model has no landmarks, and a setup needs them "
+                "(import it with fmface --landmarks MAP)\n",
+                o->model);
+        return 1;
+    }
     if (mkdir(o->out, 0777) != 0 && errno != EEXIST) {
         fprintf(stderr, "fmsynth: %s: cannot create directory: %s\n", o->out, strerror(errno));
         return 1;
@@ -477,7 +484,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
                 sh->prior = FMIO_PRIOR_NEUTRAL;
             } else {
                 sh->prior = FMIO_PRIOR_WEIGHTS;
-                sh->weights = calloc((size_t)face->n_expr, sizeof *sh->weights);
+                sh->weights = calloc((size_t)face->n_expr + 1, sizeof *sh->weights);
                 if (!sh->weights) {
                     fprintf(stderr, "fmsynth: out of memory\n");
                     goto done;
@@ -488,6 +495,8 @@ static int cmd_setup(const options *o, const fmf_face *face)
                         sh->weights[sh->n_weights].weight = xs[j];
                         sh->n_weights++;
                     }
+                if (sh->n_weights == 0) /* a model without expressions */
+                    sh->prior = FMIO_PRIOR_NEUTRAL;
             }
             if ((row + 1) % 20 == 0 || row + 1 == n_rows)
                 fprintf(stderr, "fmsynth setup: %d/%d shots\n", row + 1, n_rows);
