@@ -60,7 +60,7 @@ static void run_fit(const fmf_face *f, const tf_setup *s, const fmt_fit_params *
             }
         }
     }
-    ev->expr_mae /= (double)s->n_shots * ne;
+    ev->expr_mae /= (double)s->n_shots * (ne > 0 ? ne : 1);
     ev->rms_res = sqrt(ss / (2.0 * s->n_shots * s->n_lm));
     ev->sil_res = nsil ? sil / nsil : 0;
     fprintf(stderr,
@@ -385,6 +385,38 @@ START_TEST(test_fit_core_tensor)
 }
 END_TEST
 
+START_TEST(test_fit_rigid_only)
+{
+    /* A model with no identity modes and no expressions: poses and focal. */
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 0, 700.0f, 0.0, 0, 9);
+    free(f.id_basis);
+    free(f.id_sigma);
+    free(f.expr_basis);
+    free(f.expr_names);
+    f.id_basis = f.id_sigma = f.expr_basis = NULL;
+    f.expr_names = NULL;
+    f.n_id = f.n_expr = 0;
+    /* The truth used the identity: regenerate the landmarks without it. */
+    tf_setup_free(&s);
+    tf_make_setup(&f, &s, 0, 700.0f, 0.0, 0, 9);
+    fmt_fit_result r;
+    fmt_fit_result_init(&r);
+    fit_eval ev;
+    run_fit(&f, &s, NULL, &r, &ev);
+    ck_assert_int_eq(r.n_expr, 0);
+    ck_assert_int_eq(r.n_id, 0);
+    ck_assert_msg(ev.focal_err < 0.01, "focal error %.2f%%", 100 * ev.focal_err);
+    ck_assert_msg(ev.mean_res < 0.01, "mean residual %.4f px", ev.mean_res);
+    ck_assert_msg(ev.rot_max < 0.1, "rotation error %.3f deg", ev.rot_max);
+    fmt_fit_result_free(&r);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
 START_TEST(test_fit_bad_args)
 {
     fmf_face f;
@@ -458,6 +490,7 @@ static Suite *fit_suite(void)
     tcase_add_test(tc, test_fit_silhouette_sliding);
     tcase_add_test(tc, test_fit_procedural_head);
     tcase_add_test(tc, test_fit_core_tensor);
+    tcase_add_test(tc, test_fit_rigid_only);
     suite_add_tcase(s, tc);
     return s;
 }
