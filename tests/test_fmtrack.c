@@ -1,0 +1,821 @@
+/* Check suite: the fmtrack program, driven as a user runs it.
+ *
+ * main() builds a small tracking model once, before the suite runs, the way
+ * a user does (all in child processes; this process never touches OpenGL):
+ *   the procedural head (fmface synth's) -> fmsynth setup (320x240) -> fmtrain (small) ->
+ *   fmsynth video (30 frames, with its ground-truth CSV)
+ * and converts the video to an MJPEG file and an image folder with libfmio.
+ * The tests track those inputs and compare the CSV and JSONL outputs with
+ * the ground truth, and check the error paths. */
+#include <check.h>
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+
+#include "face.h"
+#include "image.h"
+#include "motion_csv.h"
+#include "procedural.h"
+#include "pts.h"
+#include "video.h"
+
+#define N_FRAMES 30
+#define GAP_FRAMES 12 /* N_FRAMES + GAP_FRAMES = 42 */
+#define MAX_LMK_PX 4.0 /* landmark RMS against the ground truth, 320x240 */
+#define W 320
+#define H 240
+
+static char g_bin[256], g_tmp[256];
+static char g_model[512], g_face[512], g_y4m[512], g_gt[512], g_pts[512], g_mjpeg[512],
+    g_mjpeg_bad[512], g_folder[512], g_gap[512];
+static float g_box[4]; /* bounding box of the first frame's true landmarks */
+static int g_ready; /* the model chain was built */
+static char g_chain_err[4096];
+
+/* Run a shell command; returns the exit status (or -1), stderr of the
+ * command captured into err_path when given. */
+static int run(const char *cmd)
+{
+    int rc = system(cmd);
+    if (rc == -1 || !WIFEXITED(rc))
+        return -1;
+    return WEXITSTATUS(rc);
+}
+
+static char *slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *s = malloc((size_t)n + 1);
+    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) {
+        free(s);
+        s = NULL;
+    }
+    if (s)
+        s[n] = 0;
+    fclose(f);
+    return s;
+}
+
+/* fmtrack with args; stdout/stderr to files in tmp named by tag. */
+static int fmtrack(const char *tag, const char *args)
+{
+    char cmd[16384];
+    snprintf(cmd, sizeof cmd, "%s/fmtrack %s >%s/%s.out 2>%s/%s.err", g_bin, args, g_tmp, tag,
+             g_tmp, tag);
+    return run(cmd);
+}
+
+static char *tmp_text(const char *tag, const char *ext)
+{
+    char p[640];
+    snprintf(p, sizeof p, "%s/%s.%s", g_tmp, tag, ext);
+    return slurp(p);
+}
+
+/* ---- building the chain ---------------------------------------------------- */
+
+static int chain_step(const char *what, const char *cmd)
+{
+    char full[16384];
+    snprintf(full, sizeof full, "%s >%s/chain.log 2>&1", cmd, g_tmp);
+    if (run(full) == 0)
+        return 0;
+    char p[512];
+    snprintf(p, sizeof p, "%s/chain.log", g_tmp);
+    char *log = slurp(p);
+    snprintf(g_chain_err, sizeof g_chain_err, "%s failed: %s\n%s", what, cmd, log ? log : "");
+    free(log);
+    return -1;
+}
+
+/* The first ground-truth landmarks as an ibug .pts file. */
+static int write_init_pts(void)
+{
+    fmio_csv_table t;
+    char err[512];
+    if (fmio_csv_read(g_gt, &t, err, sizeof err)) {
+        snprintf(g_chain_err, sizeof g_chain_err, "%s", err);
+        return -1;
+    }
+    int n = 0;
+    float xy[2 * 256];
+    for (;; n++) {
+        char nx[16], ny[16];
+        snprintf(nx, sizeof nx, "x%d", n);
+        snprintf(ny, sizeof ny, "y%d", n);
+        int cx = fmio_csv_col(&t, nx), cy = fmio_csv_col(&t, ny);
+        if (cx < 0 || cy < 0 || n >= 256)
+            break;
+        xy[2 * n] = (float)fmio_csv_get(&t, 0, cx);
+        xy[2 * n + 1] = (float)fmio_csv_get(&t, 0, cy);
+    }
+    fmio_csv_table_free(&t);
+    float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
+    for (int k = 0; k < n; k++) {
+        x0 = fminf(x0, xy[2 * k]);
+        x1 = fmaxf(x1, xy[2 * k]);
+        y0 = fminf(y0, xy[2 * k + 1]);
+        y1 = fmaxf(y1, xy[2 * k + 1]);
+    }
+    g_box[0] = x0;
+    g_box[1] = y0;
+    g_box[2] = x1 - x0;
+    g_box[3] = y1 - y0;
+    return n > 0 && fmio_pts_write(g_pts, xy, n, err, sizeof err) == FM_OK ? 0 : -1;
+}
+
+/* The Y4M as MJPEG (frame bad_frame, if >= 0, replaced by a corrupt JPEG)
+ * and as a folder of PNGs. */
+static int convert_video(void)
+{
+    char err[512];
+    fmio_source *src;
+    if (fmio_source_open(g_y4m, NULL, &src, err, sizeof err))
+        return -1;
+    FILE *good = fopen(g_mjpeg, "wb"), *bad = fopen(g_mjpeg_bad, "wb");
+    mkdir(g_folder, 0777);
+    int rc = good && bad ? 0 : -1;
+    /* The gap video: frames 0-9, GAP_FRAMES frames where the face leaves,
+     * then 10-29. */
+    fmio_y4m_writer *gap = NULL;
+    fmio_image blank;
+    memset(&blank, 0, sizeof blank);
+    if (rc == 0 && (fmio_y4m_writer_open(g_gap, W, H, 30, 1, 0, &gap, err, sizeof err) ||
+                    fmio_image_alloc(&blank, W, H, 1, err, sizeof err)))
+        rc = -1;
+
+    for (int i = 0; rc == 0; i++) {
+        fmio_frame fr;
+        if (fmio_source_next(src, &fr, err, sizeof err) || fr.eof)
+            break;
+        uint8_t *jpg = NULL;
+        size_t len = 0;
+        if (fmio_jpeg_encode(&fr.image, 95, &jpg, &len, err, sizeof err)) {
+            rc = -1;
+            break;
+        }
+        fwrite(jpg, 1, len, good);
+        if (i == 5) {
+            /* A JPEG whose header is intact but whose data is garbage: the
+             * scan stops early (a truncated, damaged frame). */
+            static const uint8_t junk[] = {0xff, 0xd8, 0xff, 0xdb, 0x00, 0x03, 0x00, 0xff, 0xd9};
+            fwrite(junk, 1, sizeof junk, bad);
+        } else {
+            fwrite(jpg, 1, len, bad);
+        }
+        free(jpg);
+        /* The face leaves: frame 10 slides out to the right, 5% of the
+         * width per frame (filled with gray), then the video jumps back. */
+        for (int k = 0; i == 10 && k < GAP_FRAMES && rc == 0; k++) {
+            int dx = (k + 1) * W / 20;
+            for (int y = 0; y < H; y++)
+                for (int x = 0; x < W; x++)
+                    blank.data[y * W + x] = x >= dx ? fr.image.data[y * W + x - dx] : 90;
+            if (fmio_y4m_writer_frame(gap, &blank, err, sizeof err))
+                rc = -1;
+        }
+        if (rc == 0 && fmio_y4m_writer_frame(gap, &fr.image, err, sizeof err))
+            rc = -1;
+        char p[640];
+        snprintf(p, sizeof p, "%s/f%03d.png", g_folder, i);
+        if (fmio_image_save_png(p, &fr.image, err, sizeof err))
+            rc = -1;
+    }
+    if (fmio_y4m_writer_close(gap, err, sizeof err))
+        rc = -1;
+    fmio_image_free(&blank);
+    if (good)
+        fclose(good);
+    if (bad)
+        fclose(bad);
+    fmio_source_close(src);
+    return rc;
+}
+
+static void build_chain(void)
+{
+    char cmd[8192], face[512], setup[512];
+    snprintf(face, sizeof face, "%s/face.fmf", g_tmp);
+    snprintf(setup, sizeof setup, "%s/setup", g_tmp);
+    snprintf(g_face, sizeof g_face, "%s", face);
+    snprintf(g_model, sizeof g_model, "%s/model.bin", g_tmp);
+    snprintf(g_y4m, sizeof g_y4m, "%s/video.y4m", g_tmp);
+    snprintf(g_gt, sizeof g_gt, "%s/gt.csv", g_tmp);
+    snprintf(g_pts, sizeof g_pts, "%s/init.pts", g_tmp);
+    snprintf(g_mjpeg, sizeof g_mjpeg, "%s/video.mjpeg", g_tmp);
+    snprintf(g_mjpeg_bad, sizeof g_mjpeg_bad, "%s/bad.mjpeg", g_tmp);
+    snprintf(g_folder, sizeof g_folder, "%s/frames", g_tmp);
+    snprintf(g_gap, sizeof g_gap, "%s/gap.y4m", g_tmp);
+    /* The procedural head (what `fmface synth` writes), made in process:
+     * no OpenGL is involved. */
+    fmf_face head;
+    char err[512];
+    fmf_face_init(&head);
+    fm_status st = fmf_face_synth(&head, 3, err, sizeof err);
+    if (st == FM_OK)
+        st = fmf_face_write(&head, face, err, sizeof err);
+    fmf_face_free(&head);
+    if (st) {
+        snprintf(g_chain_err, sizeof g_chain_err, "procedural head: %s", err);
+        return;
+    }
+    snprintf(cmd, sizeof cmd, "%s/fmsynth setup --model %s --out %s --size %dx%d --seed 3 --identity zero", g_bin,
+             face, setup, W, H);
+    if (chain_step("fmsynth setup", cmd))
+        return;
+    snprintf(cmd, sizeof cmd,
+             "%s/fmtrain -q --stages 5 --ferns 60 --points 120 --aug-grid 8 --aug-rot 4 "
+             "--aug-expr 2 %s %s",
+             g_bin, setup, g_model);
+    if (chain_step("fmtrain", cmd))
+        return;
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth video --model %s --out %s --gt %s --frames %d --size %dx%d --seed 4 "
+             "--identity zero",
+             g_bin, face, g_y4m, g_gt, N_FRAMES, W, H);
+    if (chain_step("fmsynth video", cmd))
+        return;
+    if (write_init_pts() || convert_video()) {
+        if (!g_chain_err[0])
+            snprintf(g_chain_err, sizeof g_chain_err, "converting the test video failed");
+        return;
+    }
+    g_ready = 1;
+}
+
+/* ---- comparing with the ground truth ----------------------------------------- */
+
+typedef struct accuracy {
+    long rows, tracked;
+    double lmk_rms_px; /* over tracked rows */
+    double expr_mae;
+    double rot_deg;    /* mean rotation error */
+} accuracy;
+
+/* Compare a tracker CSV with the ground truth; every row's frame must be a
+ * GT frame, in increasing order. */
+static void compare_gt(const char *csv_path, accuracy *a)
+{
+    fmio_csv_table t, g;
+    char err[512];
+    memset(a, 0, sizeof *a);
+    ck_assert_msg(fmio_csv_read(csv_path, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_msg(fmio_csv_read(g_gt, &g, err, sizeof err) == FM_OK, "%s", err);
+    int tf = fmio_csv_col(&t, "frame"), ts = fmio_csv_col(&t, "status");
+    ck_assert_int_ge(tf, 0);
+    ck_assert_int_ge(ts, 0);
+    /* The header: the tracker's columns, the GT's expression names in order. */
+    static const char *const head[] = {"frame",   "time_s",    "status",   "confidence",
+                                       "tx",      "ty",        "tz",       "qw",
+                                       "qx",      "qy",        "qz",       "yaw_deg",
+                                       "pitch_deg", "roll_deg"};
+    for (int i = 0; i < 14; i++)
+        ck_assert_str_eq(t.names[i], head[i]);
+    double se = 0, ee = 0, re = 0;
+    long ne = 0, nl = 0;
+    long prev = -1;
+    for (long r = 0; r < t.n_rows; r++) {
+        long frame = (long)fmio_csv_get(&t, r, tf);
+        ck_assert_int_gt(frame, prev);
+        prev = frame;
+        ck_assert_int_lt(frame, g.n_rows);
+        a->rows++;
+        if (fmio_csv_get(&t, r, ts) != 1)
+            continue;
+        a->tracked++;
+        for (int c = 0; c < g.n_cols; c++) {
+            const char *name = g.names[c];
+            int tc = fmio_csv_col(&t, name);
+            double gv = fmio_csv_get(&g, frame, c), tv = tc >= 0 ? fmio_csv_get(&t, r, tc) : NAN;
+            if ((name[0] == 'x' || name[0] == 'y') && name[1] >= '0' && name[1] <= '9') {
+                if (tc < 0)
+                    continue; /* no --landmarks */
+                se += (tv - gv) * (tv - gv);
+                nl++;
+            } else if (c >= 9) { /* expression columns follow qz in the GT */
+                ck_assert_msg(tc >= 0, "expression column %s missing", name);
+                ee += fabs(tv - gv);
+                ne++;
+            }
+        }
+        /* rotation error: angle of q_t^-1 q_g */
+        double qt[4], qg[4], dot = 0;
+        static const char *const q[] = {"qw", "qx", "qy", "qz"};
+        for (int i = 0; i < 4; i++) {
+            qt[i] = fmio_csv_get(&t, r, fmio_csv_col(&t, q[i]));
+            qg[i] = fmio_csv_get(&g, frame, fmio_csv_col(&g, q[i]));
+            dot += qt[i] * qg[i];
+        }
+        re += 2 * acos(fmin(1.0, fabs(dot))) * 180 / M_PI;
+    }
+    if (nl)
+        a->lmk_rms_px = sqrt(se / (double)nl * 2); /* per point: x and y */
+    if (ne)
+        a->expr_mae = ee / (double)ne;
+    if (a->tracked)
+        a->rot_deg = re / (double)a->tracked;
+    fmio_csv_table_free(&t);
+    fmio_csv_table_free(&g);
+}
+
+static void check_accuracy(const char *tag, const accuracy *a, long want_rows)
+{
+    fprintf(stderr, "  %s: %ld rows, %ld tracked, landmark RMS %.2f px, expression MAE %.3f, "
+                    "rotation %.2f deg\n",
+            tag, a->rows, a->tracked, a->lmk_rms_px, a->expr_mae, a->rot_deg);
+    ck_assert_int_eq(a->rows, want_rows);
+    ck_assert_int_ge(a->tracked, want_rows * 9 / 10);
+    ck_assert_msg(a->lmk_rms_px < MAX_LMK_PX, "%s: landmark RMS %.2f px", tag,
+                  a->lmk_rms_px);
+    ck_assert_msg(a->rot_deg < 6.0, "%s: rotation error %.2f deg", tag, a->rot_deg);
+    ck_assert_msg(a->expr_mae < 0.2, "%s: expression MAE %.3f", tag, a->expr_mae);
+}
+
+/* ---- a flat JSON object reader (keys, numbers, null, strings) --------------- */
+
+typedef struct jfield {
+    char key[40];
+    double num; /* NaN for null */
+    char str[16];
+    int is_str;
+} jfield;
+
+/* Parse one line; returns the field count or -1 when malformed. */
+static int parse_json_line(const char *s, jfield *f, int cap)
+{
+    int n = 0;
+    while (*s == ' ')
+        s++;
+    if (*s++ != '{')
+        return -1;
+    for (;;) {
+        if (*s == '}')
+            return s[1] == 0 || s[1] == '\n' ? n : -1;
+        if (n >= cap || *s++ != '"')
+            return -1;
+        const char *e = strchr(s, '"');
+        if (!e || e - s >= 40)
+            return -1;
+        memcpy(f[n].key, s, (size_t)(e - s));
+        f[n].key[e - s] = 0;
+        s = e + 1;
+        if (*s++ != ':')
+            return -1;
+        f[n].is_str = 0;
+        if (*s == '"') {
+            e = strchr(s + 1, '"');
+            if (!e || e - s - 1 >= 16)
+                return -1;
+            memcpy(f[n].str, s + 1, (size_t)(e - s - 1));
+            f[n].str[e - s - 1] = 0;
+            f[n].is_str = 1;
+            s = e + 1;
+        } else if (strncmp(s, "null", 4) == 0) {
+            f[n].num = NAN;
+            s += 4;
+        } else {
+            char *end;
+            f[n].num = strtod(s, &end);
+            if (end == s)
+                return -1;
+            s = end;
+        }
+        n++;
+        if (*s == ',')
+            s++;
+        else if (*s != '}')
+            return -1;
+    }
+}
+
+/* Every JSONL line has the CSV row's fields, same keys, same order, same values. */
+static void compare_jsonl_csv(const char *jsonl_path, const char *csv_path)
+{
+    fmio_csv_table t;
+    char err[512];
+    ck_assert_msg(fmio_csv_read(csv_path, &t, err, sizeof err) == FM_OK, "%s", err);
+    char *text = slurp(jsonl_path);
+    ck_assert_ptr_nonnull(text);
+    jfield *f = malloc(sizeof(jfield) * 512);
+    long row = 0;
+    for (char *line = strtok(text, "\n"); line; line = strtok(NULL, "\n"), row++) {
+        int n = parse_json_line(line, f, 512);
+        ck_assert_msg(n == t.n_cols, "line %ld: %d fields, CSV has %d", row + 1, n, t.n_cols);
+        ck_assert_int_lt(row, t.n_rows);
+        for (int c = 0; c < n; c++) {
+            ck_assert_str_eq(f[c].key, t.names[c]);
+            double cv = fmio_csv_get(&t, row, c);
+            if (f[c].is_str) {
+                ck_assert_str_eq(f[c].key, "status");
+                ck_assert_int_eq(strcmp(f[c].str, "tracked") == 0, cv == 1);
+            } else if (isnan(cv)) {
+                ck_assert(isnan(f[c].num));
+            } else {
+                ck_assert_msg(fabs(f[c].num - cv) <= 1e-6 * fmax(1, fabs(cv)),
+                              "line %ld %s: %g vs %g", row + 1, f[c].key, f[c].num, cv);
+            }
+        }
+    }
+    ck_assert_int_eq(row, t.n_rows);
+    free(f);
+    free(text);
+    fmio_csv_table_free(&t);
+}
+
+#define NEED_CHAIN() ck_assert_msg(g_ready, "model chain: %s", g_chain_err)
+
+START_TEST(test_track_y4m)
+{
+    NEED_CHAIN();
+    char args[8192], csv[512], jl[512];
+    snprintf(csv, sizeof csv, "%s/y4m.csv", g_tmp);
+    snprintf(jl, sizeof jl, "%s/y4m.jsonl", g_tmp);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s --jsonl %s %s",
+             g_model, g_pts, csv, jl, g_y4m);
+    ck_assert_int_eq(fmtrack("y4m", args), 0);
+    accuracy a;
+    compare_gt(csv, &a);
+    check_accuracy("y4m", &a, N_FRAMES);
+    compare_jsonl_csv(jl, csv);
+}
+END_TEST
+
+START_TEST(test_track_mjpeg_and_folder)
+{
+    NEED_CHAIN();
+    char args[8192], csv[512];
+    accuracy a;
+    snprintf(csv, sizeof csv, "%s/mjpeg.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s", g_model,
+             g_pts, csv, g_mjpeg);
+    ck_assert_int_eq(fmtrack("mjpeg", args), 0);
+    compare_gt(csv, &a);
+    check_accuracy("mjpeg", &a, N_FRAMES);
+
+    snprintf(csv, sizeof csv, "%s/folder.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s", g_model,
+             g_pts, csv, g_folder);
+    ck_assert_int_eq(fmtrack("folder", args), 0);
+    compare_gt(csv, &a);
+    check_accuracy("folder", &a, N_FRAMES);
+}
+END_TEST
+
+START_TEST(test_init_box)
+{
+    NEED_CHAIN();
+    char args[8192], csv[512];
+    snprintf(csv, sizeof csv, "%s/box.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --init-box %g,%g,%g,%g --landmarks --csv %s %s",
+             g_model, (double)g_box[0], (double)g_box[1], (double)g_box[2], (double)g_box[3],
+             csv, g_y4m);
+    ck_assert_int_eq(fmtrack("box", args), 0);
+    accuracy a;
+    compare_gt(csv, &a);
+    fprintf(stderr, "  box: %ld rows, %ld tracked, landmark RMS %.2f px\n", a.rows, a.tracked,
+            a.lmk_rms_px);
+    ck_assert_int_eq(a.rows, N_FRAMES);
+    ck_assert_int_ge(a.tracked, N_FRAMES * 2 / 3);
+    ck_assert_msg(a.lmk_rms_px < 2 * MAX_LMK_PX, "landmark RMS %.2f px", a.lmk_rms_px);
+}
+END_TEST
+
+START_TEST(test_face_leaves_and_returns)
+{
+    NEED_CHAIN();
+    /* The face slides out of the frame for GAP_FRAMES frames, then the video
+     * jumps back to where it was. fmtrack must go on through it: a row for
+     * every frame, in order, and the summary of restarts. Whether the face
+     * is found again depends on the runtime reporting the loss, and on the
+     * gray fill fm_track often keeps reporting "tracked" (sometimes far from
+     * the face), so the accuracy after the gap is printed, not asserted. */
+    char args[8192], csv[512];
+    snprintf(csv, sizeof csv, "%s/gap.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s", g_model,
+             g_pts, csv, g_gap);
+    ck_assert_int_eq(fmtrack("gap", args), 0);
+    fmio_csv_table t, g;
+    char err[512];
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_msg(fmio_csv_read(g_gt, &g, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(t.n_rows, N_FRAMES + GAP_FRAMES);
+    int sc = fmio_csv_col(&t, "status"), fc = fmio_csv_col(&t, "frame");
+    long before = 0, after = 0, n_after = 0;
+    double se = 0;
+    long ns = 0;
+    for (long r = 0; r < t.n_rows; r++) {
+        ck_assert_int_eq((long)fmio_csv_get(&t, r, fc), r);
+        int tr = fmio_csv_get(&t, r, sc) == 1;
+        if (r < 10)
+            before += tr;
+        if (r < 10 + GAP_FRAMES + 3) /* three frames to find the face again */
+            continue;
+        n_after++;
+        after += tr;
+        for (int k = 0; k < 68; k++) {
+            char nx[16], ny[16];
+            snprintf(nx, sizeof nx, "x%d", k);
+            snprintf(ny, sizeof ny, "y%d", k);
+            if (fmio_csv_col(&t, nx) < 0)
+                break;
+            double dx = fmio_csv_get(&t, r, fmio_csv_col(&t, nx)) -
+                        fmio_csv_get(&g, r - GAP_FRAMES, fmio_csv_col(&g, nx));
+            double dy = fmio_csv_get(&t, r, fmio_csv_col(&t, ny)) -
+                        fmio_csv_get(&g, r - GAP_FRAMES, fmio_csv_col(&g, ny));
+            se += dx * dx + dy * dy;
+            ns++;
+        }
+    }
+    fmio_csv_table_free(&t);
+    fmio_csv_table_free(&g);
+    double rms = sqrt(se / (double)(ns ? ns : 1));
+    fprintf(stderr, "  gap: %ld/10 tracked before, %ld/%ld after, landmark RMS after %.2f px\n",
+            before, after, n_after, rms);
+    ck_assert_int_ge(before, 9);
+    ck_assert_int_gt(ns, 0);
+    char *e = tmp_text("gap", "err");
+    ck_assert_ptr_nonnull(e);
+    ck_assert_msg(strstr(e, "42 frames:") && strstr(e, "restarts after loss"), "%s", e);
+    free(e);
+}
+END_TEST
+
+START_TEST(test_stdin_and_max_frames)
+{
+    NEED_CHAIN();
+    char args[8192];
+    /* CSV to stdout, Y4M from stdin, only 10 frames. */
+    snprintf(args, sizeof args, "--model %s --init-pts %s --csv - --max-frames 10 - <%s",
+             g_model, g_pts, g_y4m);
+    ck_assert_int_eq(fmtrack("stdin", args), 0);
+    char p[512];
+    snprintf(p, sizeof p, "%s/stdin.out", g_tmp);
+    accuracy a;
+    compare_gt(p, &a);
+    ck_assert_int_eq(a.rows, 10);
+    ck_assert_int_ge(a.tracked, 9);
+}
+END_TEST
+
+START_TEST(test_corrupt_jpeg_mid_stream)
+{
+    NEED_CHAIN();
+    char args[8192], csv[512];
+    snprintf(csv, sizeof csv, "%s/bad.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --csv %s %s", g_model, g_pts, csv,
+             g_mjpeg_bad);
+    ck_assert_int_eq(fmtrack("badjpeg", args), 0);
+    char *e = tmp_text("badjpeg", "err");
+    ck_assert_ptr_nonnull(e);
+    ck_assert_msg(strstr(e, "warning") && strstr(e, "frame 5"), "stderr: %s", e);
+    free(e);
+    fmio_csv_table t;
+    char err[512];
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(t.n_rows, N_FRAMES - 1);
+    int fc = fmio_csv_col(&t, "frame"), sc = fmio_csv_col(&t, "status");
+    ck_assert_int_eq((int)fmio_csv_get(&t, 4, fc), 4);
+    ck_assert_int_eq((int)fmio_csv_get(&t, 5, fc), 6); /* 5 was skipped */
+    long tracked_after = 0;
+    for (long r = 5; r < t.n_rows; r++)
+        tracked_after += fmio_csv_get(&t, r, sc) == 1;
+    ck_assert_int_ge(tracked_after, (t.n_rows - 5) * 9 / 10); /* tracking went on */
+    fmio_csv_table_free(&t);
+}
+END_TEST
+
+START_TEST(test_no_device)
+{
+    NEED_CHAIN();
+    char args[8192];
+    snprintf(args, sizeof args, "--model %s --init-box 100,60,120,120 --csv - /dev/video99",
+             g_model);
+    int rc = fmtrack("nodev", args);
+    ck_assert_int_ne(rc, 0);
+    char *e = tmp_text("nodev", "err");
+    ck_assert_ptr_nonnull(e);
+    ck_assert_msg(strstr(e, "/dev/video99") != NULL, "stderr: %s", e);
+    free(e);
+}
+END_TEST
+
+START_TEST(test_bad_model_and_usage)
+{
+    char args[4096];
+    /* A corrupt model (hand-made fixture) is rejected, naming the file. */
+    snprintf(args, sizeof args,
+             "--model fixtures/fmtrack/bad/garbage.bin --init-box 0,0,10,10 --csv - x.y4m");
+    ck_assert_int_eq(fmtrack("badmodel", args), 1);
+    char *e = tmp_text("badmodel", "err");
+    ck_assert_ptr_nonnull(e);
+    ck_assert_msg(strstr(e, "fixtures/fmtrack/bad/garbage.bin") != NULL, "stderr: %s", e);
+    free(e);
+    /* A missing model names the file too. */
+    ck_assert_int_eq(fmtrack("nomodel", "--model /nonexistent/m.bin --init-box 0,0,9,9 x.y4m"),
+                     1);
+    e = tmp_text("nomodel", "err");
+    ck_assert_ptr_nonnull(strstr(e, "/nonexistent/m.bin"));
+    free(e);
+    /* Usage errors exit 2 with a message. */
+    ck_assert_int_eq(fmtrack("usage1", "--init-box 0,0,9,9 x.y4m"), 2);
+    e = tmp_text("usage1", "err");
+    ck_assert_ptr_nonnull(strstr(e, "--model"));
+    free(e);
+    ck_assert_int_eq(fmtrack("usage2", "--model m.bin x.y4m"), 2);
+    e = tmp_text("usage2", "err");
+    ck_assert_ptr_nonnull(strstr(e, "--init-pts"));
+    free(e);
+    ck_assert_int_eq(fmtrack("usage3", "--model m.bin --init-box 1,2,0,4 x.y4m"), 2);
+    ck_assert_int_eq(fmtrack("help", "--help"), 0);
+    e = tmp_text("help", "out");
+    ck_assert_ptr_nonnull(strstr(e, "--osc HOST:PORT"));
+    free(e);
+}
+END_TEST
+
+START_TEST(test_sigterm_flushes)
+{
+    NEED_CHAIN();
+    /* fmtrack reads a pipe we keep open: after 10 frames, SIGTERM; the CSV
+     * must hold those rows (flushed) and fmtrack must exit 0. */
+    char csv[512];
+    snprintf(csv, sizeof csv, "%s/sig.csv", g_tmp);
+    int pfd[2];
+    ck_assert_int_eq(pipe(pfd), 0);
+    pid_t pid = fork();
+    ck_assert_int_ge(pid, 0);
+    if (pid == 0) {
+        dup2(pfd[0], 0);
+        close(pfd[0]);
+        close(pfd[1]);
+        char exe[512];
+        snprintf(exe, sizeof exe, "%s/fmtrack", g_bin);
+        freopen("/dev/null", "w", stderr);
+        execl(exe, exe, "--model", g_model, "--init-pts", g_pts, "--quiet", "--csv", csv, "-",
+              (char *)NULL);
+        _exit(127);
+    }
+    close(pfd[0]);
+    /* The Y4M header plus 10 frames (each "FRAME\n" + W*H bytes, Cmono). */
+    char *y4m = NULL;
+    FILE *f = fopen(g_y4m, "rb");
+    ck_assert_ptr_nonnull(f);
+    size_t cap = 64 + 10 * (6 + (size_t)W * H * 3);
+    y4m = malloc(cap);
+    size_t n = fread(y4m, 1, cap, f);
+    fclose(f);
+    char *hdr_end = memchr(y4m, '\n', n);
+    ck_assert_ptr_nonnull(hdr_end);
+    ck_assert_ptr_nonnull(strstr(y4m, "Cmono"));
+    size_t want = (size_t)(hdr_end + 1 - y4m) + 10 * (6 + (size_t)W * H);
+    ck_assert_uint_le(want, n);
+    ck_assert_int_eq((long)write(pfd[1], y4m, want), (long)want);
+    free(y4m);
+    /* Wait for the 10 rows to appear (the writer flushes per frame on a pipe). */
+    long rows = 0;
+    for (int i = 0; i < 400 && rows < 11; i++) {
+        usleep(50000);
+        char *t = slurp(csv);
+        rows = 0;
+        for (char *c = t; c && *c; c++)
+            rows += *c == '\n';
+        free(t);
+    }
+    ck_assert_int_eq(rows, 11); /* header + 10 */
+    kill(pid, SIGTERM);
+    int status;
+    ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+    close(pfd[1]);
+    ck_assert(WIFEXITED(status));
+    ck_assert_int_eq(WEXITSTATUS(status), 0);
+    fmio_csv_table t;
+    char err[512];
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(t.n_rows, 10);
+    fmio_csv_table_free(&t);
+}
+END_TEST
+
+START_TEST(test_osc_output)
+{
+    NEED_CHAIN();
+    int fd = socket(AF_INET, SOCK_DGRAM, 0);
+    struct sockaddr_in a;
+    memset(&a, 0, sizeof a);
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ck_assert_int_eq(bind(fd, (struct sockaddr *)&a, sizeof a), 0);
+    socklen_t al = sizeof a;
+    getsockname(fd, (struct sockaddr *)&a, &al);
+    char args[8192];
+    snprintf(args, sizeof args, "--model %s --init-pts %s --max-frames 5 --osc 127.0.0.1:%u %s",
+             g_model, g_pts, (unsigned)ntohs(a.sin_port), g_y4m);
+    ck_assert_int_eq(fmtrack("osc", args), 0);
+    int got = 0, with_jaw = 0;
+    uint8_t buf[65536];
+    struct pollfd p = {fd, POLLIN, 0};
+    while (poll(&p, 1, 200) == 1) {
+        ssize_t n = recv(fd, buf, sizeof buf, 0);
+        ck_assert_int_gt(n, 16);
+        ck_assert_int_eq(memcmp(buf, "#bundle", 8), 0);
+        got++;
+        for (ssize_t i = 0; i + 8 < n; i++)
+            if (memcmp(buf + i, "jawOpen", 8) == 0)
+                with_jaw++;
+    }
+    close(fd);
+    ck_assert_int_eq(got, 5);
+    ck_assert_int_ge(with_jaw, 4); /* the procedural head's jawOpen is sent when tracked */
+}
+END_TEST
+
+START_TEST(test_overlay_avatar_side_by_side)
+{
+    NEED_CHAIN();
+    char args[8192], out[512], snap[512];
+    snprintf(out, sizeof out, "%s/view.y4m", g_tmp);
+    snprintf(snap, sizeof snap, "%s/snaps", g_tmp);
+    snprintf(args, sizeof args,
+             "--model %s --init-pts %s --max-frames 4 --face %s --overlay %s --avatar %s "
+             "--snapshot %s --snapshot-every 2 %s",
+             g_model, g_pts, g_face, out, out, snap, g_y4m);
+    ck_assert_int_eq(fmtrack("view", args), 0);
+    char err[512];
+    fmio_source *src;
+    ck_assert_msg(fmio_source_open(out, NULL, &src, err, sizeof err) == FM_OK, "%s", err);
+    int n = 0;
+    fmio_frame fr;
+    while (fmio_source_next(src, &fr, err, sizeof err) == FM_OK && !fr.eof) {
+        ck_assert_int_eq(fr.image.width, 2 * W);
+        ck_assert_int_eq(fr.image.height, H);
+        n++;
+    }
+    fmio_source_close(src);
+    ck_assert_int_eq(n, 4);
+    char p[640];
+    fmio_image im;
+    snprintf(p, sizeof p, "%s/frame_000002.png", snap);
+    ck_assert_msg(fmio_image_load(p, 3, &im, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(im.width, 2 * W);
+    /* The avatar half is not blank: pixels vary. */
+    int lo = 255, hi = 0;
+    for (int y = H / 4; y < 3 * H / 4; y++)
+        for (int x = W + W / 4; x < W + 3 * W / 4; x++) {
+            int v = im.data[((size_t)y * (size_t)im.width + (size_t)x) * 3 + 1];
+            lo = v < lo ? v : lo;
+            hi = v > hi ? v : hi;
+        }
+    ck_assert_int_gt(hi - lo, 30);
+    fmio_image_free(&im);
+    snprintf(p, sizeof p, "%s/frame_000001.png", snap);
+    ck_assert_int_ne(access(p, F_OK), 0); /* every 2nd frame only */
+}
+END_TEST
+
+int main(void)
+{
+    const char *b = getenv("FM_BUILD"), *t = getenv("FM_TMP");
+    snprintf(g_bin, sizeof g_bin, "%s/bin", b ? b : "build");
+    snprintf(g_tmp, sizeof g_tmp, "%s/fmtrack", t ? t : "/tmp");
+    mkdir(t ? t : "/tmp", 0777);
+    mkdir(g_tmp, 0777);
+    build_chain();
+    if (!g_ready)
+        fprintf(stderr, "test_fmtrack: %s\n", g_chain_err);
+
+    Suite *s = suite_create("fmtrack");
+    TCase *tc = tcase_create("core");
+    tcase_set_timeout(tc, 120);
+    tcase_add_test(tc, test_bad_model_and_usage);
+    tcase_add_test(tc, test_track_y4m);
+    tcase_add_test(tc, test_track_mjpeg_and_folder);
+    tcase_add_test(tc, test_init_box);
+    tcase_add_test(tc, test_face_leaves_and_returns);
+    tcase_add_test(tc, test_stdin_and_max_frames);
+    tcase_add_test(tc, test_corrupt_jpeg_mid_stream);
+    tcase_add_test(tc, test_no_device);
+    tcase_add_test(tc, test_sigterm_flushes);
+    tcase_add_test(tc, test_osc_output);
+    tcase_add_test(tc, test_overlay_avatar_side_by_side);
+    suite_add_tcase(s, tc);
+    SRunner *sr = srunner_create(s);
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed ? EXIT_FAILURE : EXIT_SUCCESS;
+}
