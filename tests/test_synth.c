@@ -217,7 +217,8 @@ START_TEST(test_setup_noise_and_gray)
     char dir[600], args[2048], path[700], err[512];
     snprintf(dir, sizeof dir, "%s/synth_setup_noise", tmpdir());
     snprintf(args, sizeof args,
-             "setup --model %s --out %s --size 160x120 --seed 8 --landmark-noise 1.5 --gray --identity zero",
+             "setup --model %s --out %s --size 160x120 --seed 8 --landmark-noise 1.5 --gray --identity zero "
+             "--format jpg",
              model_path, dir);
     ck_assert_msg(run(args, "setup_noise") == 0, "fmsynth setup failed: %s", err_text("setup_noise"));
     fmio_setup s;
@@ -227,6 +228,7 @@ START_TEST(test_setup_noise_and_gray)
     ck_assert_msg(fmio_setup_load_image(&s, 0, FMIO_NATIVE, &im, err, sizeof err) == FM_OK, "%s", err);
     ck_assert_int_eq(im.channels, 1);
     fmio_image_free(&im);
+    ck_assert(strstr(s.shots[0].image, ".jpg") != NULL);
     fmio_csv_table t;
     snprintf(path, sizeof path, "%s/truth.csv", dir);
     ck_assert_msg(fmio_csv_read(path, &t, err, sizeof err) == FM_OK, "%s", err);

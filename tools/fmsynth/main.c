@@ -31,6 +31,7 @@ typedef struct options {
     uint64_t seed;
     int width, height;
     int gray, color;
+    const char *format; /* setup image extension: png, jpg, pgm/ppm */
     float focal; /* 0 = default */
     int identity_random;
     int frames;
@@ -56,7 +57,9 @@ static void usage(FILE *f)
             "  (focal, size, identity weights).\n"
             "  --lighting L1,L2,..  render every shot under each lighting (default office)\n"
             "  --landmark-noise PX  Gaussian noise (sigma, pixels) on the written .pts (0)\n"
-            "  --gray               write gray PNGs (default colour)\n"
+            "  --gray               write gray images (default colour)\n"
+            "  --format F           png (default), jpg (quality 90: faster, lossy) or pnm\n"
+            "                       (PGM/PPM: fastest, large)\n"
             "  --distance CM        head distance from the camera (55)\n"
             "  --threads N          threads compressing the PNGs (0 = one per CPU)\n"
             "\n"
@@ -105,6 +108,7 @@ static int parse_args(int argc, char **argv, options *o)
     o->background = FMR_BG_TEXTURED;
     o->distance = 55;
     o->lighting = "office";
+    o->format = "png";
     if (argc < 2) {
         usage(stderr);
         return 0;
@@ -169,6 +173,15 @@ static int parse_args(int argc, char **argv, options *o)
             if (!parse_num(a, v, 1, 1e6, &d))
                 return 0;
             o->focal = (float)d;
+        } else if (!strcmp(a, "--format")) {
+            if (!strcmp(v, "png") || !strcmp(v, "jpg"))
+                o->format = v;
+            else if (!strcmp(v, "pnm"))
+                o->format = "pnm";
+            else {
+                fprintf(stderr, "fmsynth: --format: want png, jpg or pnm, not '%s'\n", v);
+                return 0;
+            }
         } else if (!strcmp(a, "--threads")) {
             if (!parse_num(a, v, 0, 8, &d) || d != floor(d))
                 return 0;
@@ -450,8 +463,9 @@ static int cmd_setup(const options *o, const fmf_face *face)
                 fprintf(stderr, "fmsynth: rendering shot %d failed\n", s);
                 goto done;
             }
-            snprintf(names[row], sizeof names[row], "shot%02d_%s_%s.png", s, proto[s].label,
-                     lights[li].name);
+            const char *ext = strcmp(o->format, "pnm") ? o->format : (o->gray ? "pgm" : "ppm");
+            snprintf(names[row], sizeof names[row], "shot%02d_%s_%s.%s", s, proto[s].label,
+                     lights[li].name, ext);
             snprintf(path, path_len, "%s/%s", o->out, names[row]);
             if (o->gray)
                 fmr_rgb_to_gray(im.data, (size_t)o->width * (size_t)o->height, gray.data);
