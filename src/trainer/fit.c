@@ -886,7 +886,7 @@ static double focal_profile(fmt__ctx *c, double f, double f_cur, int width, int 
 /* (d) focal: golden-section search of log f on [f/span, f*span] within
  * [fmin, fmax]. Returns the new focal; the poses are re-solved for it. */
 static double focal_step(fmt__ctx *c, double f, double span, double fmin, double fmax, int width,
-                         int height, double e_cur)
+                         int height)
 {
     double lo = log(f / span), hi = log(f * span);
     if (lo < log(fmin))
@@ -917,7 +917,6 @@ static double focal_step(fmt__ctx *c, double f, double span, double fmin, double
     double fb = exp(f1 < f2 ? x1 : x2), eb = f1 < f2 ? f1 : f2;
     /* The profile at the current focal (poses re-solved too) for comparison. */
     double ecur = focal_profile(c, f, f, width, height, NULL);
-    (void)e_cur;
     if (!(eb < ecur))
         return f;
     double (*poses)[7] = malloc((size_t)c->n_shots * sizeof *poses);
@@ -979,7 +978,7 @@ static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int ma
         identity_step(c, cam, e);
         fmt__tensor_gauge(c);
         if (fit_focal) {
-            double fn = focal_step(c, cam->f, span, fmin, fmax, width, height, e);
+            double fn = focal_step(c, cam->f, span, fmin, fmax, width, height);
             double ch = fabs(log(fn / cam->f));
             cam->f = fn;
             span = 1.0 + 3.0 * ch;
@@ -1046,15 +1045,12 @@ static int check_face(const fmf_face *face, char *err, size_t err_size)
     return 1;
 }
 
-static int fill_result(const fmt__ctx *c, const fmt__cam *cam, int width, int height,
-                       fmt_fit_result *out)
+static int fill_result(const fmt__ctx *c, const fmt__cam *cam, fmt_fit_result *out)
 {
     const fmf_face *face = c->face;
     const int L = c->L, ne = c->ne, nid = c->nid, ns = c->n_shots, dim = ne + 7;
     const size_t nv3 = (size_t)face->n_verts * 3;
     int fail = 0;
-    (void)width;
-    (void)height;
     out->n_shots = ns;
     out->n_landmarks = L;
     out->n_expr = ne;
@@ -1261,7 +1257,7 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
             fmt__shot_solve(&c, s, &cam, 1, 1, 20);
         }
     e = fmt__total_energy(&c, &cam);
-    if (fill_result(&c, &cam, width, height, out) != 0) {
+    if (fill_result(&c, &cam, out) != 0) {
         fmt__ctx_free(&c);
         fmt_fit_result_free(out);
         set_err(err, err_size, "fit: out of memory");
