@@ -302,16 +302,31 @@ static void fmtk_draw_overlay(fmtk_view *v, const fmio_image *gray, const fm_res
             v->verts[3 * i + 1] = uv[1];
         }
         static const unsigned char mesh_col[3] = {80, 200, 255};
-        for (int k = 0; k < v->face.n_tris; k++) {
-            const int32_t *tri = v->face.tris + 3 * k;
-            const float *a = v->verts + 3 * tri[0], *b = v->verts + 3 * tri[1],
-                        *c = v->verts + 3 * tri[2];
-            float area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-            if (!(area < 0)) /* back-facing (or degenerate / behind the camera) */
-                continue;
-            fmtk_line(rgb, w, h, a[0], a[1], b[0], b[1], mesh_col, 96);
-            fmtk_line(rgb, w, h, b[0], b[1], c[0], c[1], mesh_col, 96);
-            fmtk_line(rgb, w, h, c[0], c[1], a[0], a[1], mesh_col, 96);
+        /* A dense mesh at video size would paint the face over: when the
+         * front-facing triangles average under ~40 px^2, draw every s-th. */
+        double area_sum = 0;
+        long n_front = 0;
+        for (int pass = 0, step = 1; pass < 2; pass++) {
+            if (pass == 1 && n_front > 0)
+                step = (int)ceil(40.0 / fmax(area_sum / (double)n_front, 1e-3));
+            for (int k = 0; k < v->face.n_tris; k++) {
+                const int32_t *tri = v->face.tris + 3 * k;
+                const float *a = v->verts + 3 * tri[0], *b = v->verts + 3 * tri[1],
+                            *c = v->verts + 3 * tri[2];
+                float area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+                if (!(area < 0)) /* back-facing (or degenerate / behind the camera) */
+                    continue;
+                if (pass == 0) {
+                    area_sum += -0.5 * (double)area;
+                    n_front++;
+                    continue;
+                }
+                if (k % step)
+                    continue;
+                fmtk_line(rgb, w, h, a[0], a[1], b[0], b[1], mesh_col, 110);
+                fmtk_line(rgb, w, h, b[0], b[1], c[0], c[1], mesh_col, 110);
+                fmtk_line(rgb, w, h, c[0], c[1], a[0], a[1], mesh_col, 110);
+            }
         }
     }
     static const unsigned char good[3] = {40, 255, 40}, bad[3] = {255, 50, 50};
