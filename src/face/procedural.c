@@ -65,6 +65,7 @@
 #define MOUTH_HALF 2.5 /* half the mouth width */
 #define HINGE_Y (-2.2) /* jaw hinge axis (temporomandibular joint): parallel to X */
 #define HINGE_Z (-0.3)
+#define NECK_Y (-16.5) /* the neck stub is cut flat here */
 
 /* ---- small vector helpers -------------------------------------------------- */
 static double clampd(double v, double lo, double hi) { return v < lo ? lo : v > hi ? hi : v; }
@@ -130,7 +131,11 @@ static double sdf_head(const double p[3])
     double x = p[0], y = p[1], z = p[2], ax = fabs(x);
     double d = sd_ell(x, y, z, 0, 2.8, -0.7, 7.3, 9.6, 9.7);              /* cranium */
     d = smin(d, sd_ell(x, y, z, 0, -2.6, 2.3, 6.0, 5.0, 6.6), 2.0);      /* mid-face */
-    d = smin(d, sd_ell(ax, y, z, 4.2, -1.7, 5.1, 2.5, 1.35, 2.2), 2.0);  /* cheekbones */
+    d = smin(d, sd_ell(ax, y, z, 4.3, -1.8, 5.5, 2.0, 1.3, 1.9), 1.6);   /* malar eminences */
+    {
+        static const double z0[3] = {5.4, -1.7, 4.0}, z1[3] = {6.3, -1.4, 0.3};
+        d = smin(d, sd_cone(ax, y, z, z0, z1, 0.75, 0.65), 1.2); /* zygomatic arches */
+    }
     {
         /* lower face: jaw mass and the mandible's borders, cut underneath by
          * a plane rising backwards from the chin (the submental floor) */
@@ -147,13 +152,14 @@ static double sdf_head(const double p[3])
         d = smin(d, sd_cone(ax, y, z, b0, b1, 0.95, 0.85), 0.9); /* brow ridge */
     }
     {
-        /* neck: a vertical cylinder with a rounded top inside the head, cut flat at y = -18 */
-        double dz = z + 1.5, dn;
+        /* neck: a vertical cylinder with a rounded top inside the head, flaring
+         * towards the shoulders, cut flat at NECK_Y */
+        double dz = z + 1.5, dn, flare = y < -12.5 ? 0.22 * (-12.5 - y) : 0.0;
         if (y > -6.5)
             dn = sqrt(x * x + dz * dz + (y + 6.5) * (y + 6.5)) - 4.5;
         else
-            dn = sqrt(x * x + dz * dz) - 4.5;
-        dn = dn > -18.0 - y ? dn : -18.0 - y;
+            dn = sqrt(x * x + dz * dz) - 4.5 - flare * flare;
+        dn = dn > NECK_Y - y ? dn : NECK_Y - y;
         d = smin(d, dn, 1.0);
     }
     d = smax(d, -sd_ell(ax, y, z, 3.2, 0.2, 8.55, 1.95, 1.3, 1.45), 0.8); /* eye sockets */
