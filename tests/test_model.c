@@ -184,7 +184,7 @@ START_TEST(test_truncation)
     fm_model *m;
     ck_assert_int_eq(load(buf, n, &m), FM_OK);
     for (size_t len = 0; len < n; len++) {
-        uint8_t *cut = malloc(len + 1);
+        uint8_t *cut = malloc(len ? len : 1);
         memcpy(cut, buf, len);
         size_t need;
         fm_status st = fm_model_measure(cut, len, &need);
