@@ -123,13 +123,15 @@ int fmt__chol_solve(int n, double *A, double *b)
  * Box-constrained convex QP: minimize 0.5 x'Hx + g'x subject to lo <= x <= hi
  * (entries may be -/+HUGE_VAL), by a primal active-set method. x is the
  * feasible start on entry (it is projected) and the solution on return.
- * H: n x n row-major SPD. work: at least n*n + 3n doubles.
+ * H: n x n row-major SPD, n <= FMT_FIT_MAXVAR. work: at least n*n + 2n doubles.
  */
 int fmt__boxqp(int n, const double *H, const double *g, const double *lo, const double *hi,
                double *x, double *work)
 {
     double *A = work, *y = work + n * n, *grad = y + n;
-    int *state = (int *)(grad + n); /* n ints fit in n doubles */
+    int state[FMT_FIT_MAXVAR];
+    if (n > FMT_FIT_MAXVAR)
+        return -1;
     for (int i = 0; i < n; i++) {
         if (x[i] <= lo[i]) {
             x[i] = lo[i];
