@@ -212,6 +212,62 @@ START_TEST(test_face_where_landmarks_are)
 }
 END_TEST
 
+/* Depth-test visibility agrees with the key pass: a landmark is visible when
+ * its key square shows; turning the head hides landmarks of the far side. */
+START_TEST(test_visibility)
+{
+    load_face();
+    const int w = 320, h = 240;
+    fmr_renderer *r = new_renderer(w, h);
+    int nl = face.n_landmarks;
+    uint8_t *vis = malloc((size_t)nl), *img = malloc((size_t)w * h * 3);
+    uint8_t *one = calloc((size_t)nl, 1);
+    static const float yaws[] = {0, 35, 70};
+    int n_vis[3];
+    for (int i = 0; i < 3; i++) {
+        fmr_view v;
+        make_view(&v, 300, yaws[i], 0, 0, 45, NULL);
+        int agree = 0;
+        n_vis[i] = 0;
+        fmr_lighting L;
+        fmr_lighting_preset("office", &L);
+        ck_assert_int_eq(fmr_render(r, &v, &L, 1, img), FM_OK);
+        ck_assert_int_eq(fmr_visibility(r, &v, vis), FM_OK);
+        for (int k = 0; k < nl; k++) {
+            /* one landmark per pass, so no square hides another */
+            memset(one, 0, (size_t)nl);
+            one[k] = 1;
+            ck_assert_int_eq(fmr_render_keys(r, &v, 2.5f, one, img), FM_OK);
+            uint8_t c[3];
+            fmr_key_colour(k, c);
+            int shown = 0;
+            for (size_t p = 0; p < (size_t)w * h && !shown; p++)
+                shown = img[3 * p] == c[0] && img[3 * p + 1] == c[1] && img[3 * p + 2] == c[2];
+            agree += shown == vis[k];
+            n_vis[i] += vis[k];
+        }
+        ck_assert_msg(agree >= nl - 3, "yaw %g: depth visibility agrees with the key pass for %d of %d",
+                      (double)yaws[i], agree, nl);
+    }
+    ck_assert_int_ge(n_vis[0], nl - 8); /* inner lip and contour points can hide */
+    ck_assert_msg(n_vis[2] < n_vis[0] - 5, "visible: %d frontal, %d at yaw 70", n_vis[0], n_vis[2]);
+    fmr_view v;
+    make_view(&v, 300, 0, 0, 0, 45, NULL);
+    v.trans[0] = 500; /* out of the image: nothing visible */
+    fmr_lighting L;
+    fmr_lighting_preset("office", &L);
+    ck_assert_int_eq(fmr_render(r, &v, &L, 1, img), FM_OK);
+    ck_assert_int_eq(fmr_visibility(r, &v, vis), FM_OK);
+    for (int k = 0; k < nl; k++)
+        ck_assert_int_eq(vis[k], 0);
+    free(vis);
+    free(img);
+    free(one);
+    fmr_destroy(r);
+    fmf_face_free(&face);
+}
+END_TEST
+
 static double image_mean(const uint8_t *img, size_t n)
 {
     double s = 0;
@@ -426,6 +482,7 @@ static Suite *render_suite(void)
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, test_keys_match_projection);
     tcase_add_test(tc, test_face_where_landmarks_are);
+    tcase_add_test(tc, test_visibility);
     tcase_add_test(tc, test_lighting_presets_differ);
     tcase_add_test(tc, test_deterministic);
     tcase_add_test(tc, test_backgrounds);

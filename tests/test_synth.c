@@ -140,6 +140,36 @@ static void check_rows_consistent(const fmf_face *f, const fmio_csv_table *t, co
     free(uv);
 }
 
+/* DIR/NAME: frame,v0..v(n-1) with 0/1 cells; the first row shows at least
+ * min_first landmarks (frontal in a setup), and some row hides some. */
+static void check_visibility_csv(const char *dir, const char *name, long n_rows, int n_landmarks,
+                                 int min_first)
+{
+    char path[700], err[512];
+    snprintf(path, sizeof path, "%s/%s", dir, name);
+    fmio_csv_table t;
+    ck_assert_msg(fmio_csv_read(path, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(t.n_rows, n_rows);
+    ck_assert_int_eq(t.n_cols, 1 + n_landmarks);
+    ck_assert_int_eq(fmio_csv_col(&t, "v0"), 1);
+    int min_vis = n_landmarks, first = 0;
+    for (long r = 0; r < t.n_rows; r++) {
+        ck_assert(fmio_csv_get(&t, r, 0) == (double)r);
+        int n = 0;
+        for (int k = 0; k < n_landmarks; k++) {
+            double v = fmio_csv_get(&t, r, 1 + k);
+            ck_assert(v == 0 || v == 1);
+            n += v == 1;
+        }
+        if (r == 0)
+            first = n;
+        min_vis = n < min_vis ? n : min_vis;
+    }
+    ck_assert_msg(first >= min_first, "row 0 shows %d of %d landmarks", first, n_landmarks);
+    ck_assert_msg(min_vis < n_landmarks, "no row hides a landmark");
+    fmio_csv_table_free(&t);
+}
+
 START_TEST(test_setup_dir)
 {
     fmf_face f;
@@ -248,6 +278,7 @@ START_TEST(test_setup_noise_and_gray)
     read_truth_txt(path, &focal, w_id, f.n_id);
     for (int i = 0; i < f.n_id; i++)
         ck_assert(w_id[i] == 0.0f);
+    check_visibility_csv(dir, "visibility.csv", 60, f.n_landmarks, f.n_landmarks - 8);
     fmio_csv_table_free(&t);
     fmio_setup_free(&s);
     free(w_id);
@@ -268,7 +299,8 @@ START_TEST(test_video_gt_and_seed)
     snprintf(c2, sizeof c2, "%s/synth_v2.csv", T);
     snprintf(c3, sizeof c3, "%s/synth_v3.csv", T);
     const char *common = "--frames 24 --size 160x120 --motion free --background cluttered --lighting outdoor";
-    snprintf(args, sizeof args, "video --model %s --out %s --gt %s %s --seed 4", model_path, y1, c1, common);
+    snprintf(args, sizeof args, "video --model %s --out %s --gt %s %s --seed 4 --visibility %s/synth_v1_vis.csv",
+             model_path, y1, c1, common, T);
     ck_assert_msg(run(args, "video1") == 0, "fmsynth video failed: %s", err_text("video1"));
     snprintf(args, sizeof args, "video --model %s --out %s --gt %s %s --seed 4", model_path, y2, c2, common);
     ck_assert_msg(run(args, "video2") == 0, "fmsynth video failed: %s", err_text("video2"));
@@ -313,6 +345,7 @@ START_TEST(test_video_gt_and_seed)
     snprintf(info, sizeof info, "%s/synth_v1.txt", T);
     read_truth_txt(info, &focal, w_id, f.n_id);
     check_rows_consistent(&f, &t, w_id, focal, 160, 120);
+    check_visibility_csv(T, "synth_v1_vis.csv", 24, f.n_landmarks, 0);
     fmio_csv_table_free(&t);
     free(w_id);
     fmf_face_free(&f);

@@ -26,6 +26,7 @@
 typedef struct options {
     const char *cmd;
     const char *model, *out, *gt;
+    const char *visibility; /* video: per-frame landmark visibility CSV (NULL: none) */
     const char *lighting; /* comma-separated */
     float landmark_noise;
     uint64_t seed;
@@ -54,7 +55,8 @@ static void usage(FILE *f)
             "  3 head angles) as a setup directory (setup.ini, manifest.tsv, PNG + .pts per\n"
             "  shot, a copy of the model as model.fmf) plus the truth: DIR/truth.csv (the\n"
             "  motion and noise-free landmarks of each manifest row) and DIR/truth.txt\n"
-            "  (focal, size, identity weights).\n"
+            "  (focal, size, identity weights), DIR/visibility.csv (which landmarks each\n"
+            "  image shows).\n"
             "  --lighting L1,L2,..  render every shot under each lighting (default office)\n"
             "  --landmark-noise PX  Gaussian noise (sigma, pixels) on the written .pts (0)\n"
             "  --gray               write gray images (default colour)\n"
@@ -72,6 +74,8 @@ static void usage(FILE *f)
             "  --background B       plain, textured (default) or cluttered\n"
             "  --fps F              25 or 30 (default 30)\n"
             "  --color              C420jpeg colour Y4M (default gray Cmono)\n"
+            "  --visibility FILE    also write which landmarks each frame shows (CSV:\n"
+            "                       frame,v0,v1,...; 1 visible, 0 hidden or outside)\n"
             "\n"
             "common:\n"
             "  --seed S             random seed (default 1); the same seed gives the same bytes\n"
@@ -150,6 +154,8 @@ static int parse_args(int argc, char **argv, options *o)
             o->gt = v;
         else if (!strcmp(a, "--lighting"))
             o->lighting = v;
+        else if (!strcmp(a, "--visibility"))
+            o->visibility = v;
         else if (!strcmp(a, "--landmark-noise")) {
             if (!parse_num(a, v, 0, 100, &d))
                 return 0;
@@ -384,6 +390,40 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     return ok;
 }
 
+static FILE *open_visibility(const char *path, int n_landmarks)
+{
+    FILE *f = fopen(path, "w");
+    if (!f) {
+        fprintf(stderr, "fmsynth: %s: cannot create: %s\n", path, strerror(errno));
+        return NULL;
+    }
+    fprintf(f, "frame");
+    for (int k = 0; k < n_landmarks; k++)
+        fprintf(f, ",v%d", k);
+    fputc('\n', f);
+    return f;
+}
+
+static void write_visibility_row(FILE *f, long row, const uint8_t *vis, int n_landmarks)
+{
+    fprintf(f, "%ld", row);
+    for (int k = 0; k < n_landmarks; k++)
+        fprintf(f, ",%d", vis[k]);
+    fputc('\n', f);
+}
+
+static int close_visibility(FILE *f, const char *path)
+{
+    if (!f)
+        return 1;
+    int ok = !ferror(f);
+    if (fclose(f) != 0)
+        ok = 0;
+    if (!ok)
+        fprintf(stderr, "fmsynth: %s: write error\n", path);
+    return ok;
+}
+
 static const char **expr_name_list(const fmf_face *face)
 {
     const char **names = malloc(((size_t)face->n_expr + 1) * sizeof *names);
@@ -426,8 +466,11 @@ static int cmd_setup(const options *o, const fmf_face *face)
     syn_saver *saver = syn_saver_new(o->threads);
     int rc = 1;
     size_t path_len = strlen(o->out) + 96;
-    char *path = malloc(path_len);
-    if (!w_id || !x || !uv || !shots || !names || !expr_names || !path || !saver) {
+    char *path = malloc(path_len), *vis_path = malloc(path_len);
+    uint8_t *vis = malloc((size_t)nl + 1);
+    FILE *vis_f = NULL;
+    if (!w_id || !x || !uv || !shots || !names || !expr_names || !path || !vis_path || !vis ||
+        !saver) {
         fprintf(stderr, "fmsynth: out of memory\n");
         goto done;
     }
@@ -448,6 +491,9 @@ static int cmd_setup(const options *o, const fmf_face *face)
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
     }
+    snprintf(vis_path, path_len, "%s/visibility.csv", o->out);
+    if (!(vis_f = open_visibility(vis_path, nl)))
+        goto done;
     fmr_rng noise;
     fmr_rng_seed(&noise, o->seed ^ 0x9075ull);
     for (int s = 0; s < SYN_SETUP_SHOTS; s++)
@@ -473,6 +519,11 @@ static int cmd_setup(const options *o, const fmf_face *face)
                 fprintf(stderr, "fmsynth: %s\n", err);
                 goto done;
             }
+            if (fmr_visibility(r, &v, vis) != FM_OK) {
+                fprintf(stderr, "fmsynth: landmark visibility of shot %d failed\n", s);
+                goto done;
+            }
+            write_visibility_row(vis_f, row, vis, nl);
             float *p = uv + (size_t)row * (size_t)nl * 2;
             fmr_project_landmarks(face, &v, o->width, o->height, p);
             fm_motion m;
@@ -515,6 +566,10 @@ static int cmd_setup(const options *o, const fmf_face *face)
             if ((row + 1) % 20 == 0 || row + 1 == n_rows)
                 fprintf(stderr, "fmsynth setup: %d/%d shots\n", row + 1, n_rows);
         }
+    int vis_ok = close_visibility(vis_f, vis_path);
+    vis_f = NULL;
+    if (!vis_ok)
+        goto done;
     fm_status sst = syn_saver_finish(saver, err, sizeof err);
     saver = NULL;
     if (sst != FM_OK) {
@@ -546,6 +601,8 @@ static int cmd_setup(const options *o, const fmf_face *face)
         goto done;
     rc = 0;
 done:
+    if (vis_f)
+        fclose(vis_f);
     if (saver)
         syn_saver_finish(saver, err, sizeof err);
     if (csv)
@@ -558,6 +615,8 @@ done:
     fmio_image_free(&gray);
     fmio_image_free(&im);
     fmr_destroy(r);
+    free(vis);
+    free(vis_path);
     free(path);
     free(expr_names);
     free(names);
@@ -583,8 +642,10 @@ static int cmd_video(const options *o, const fmf_face *face)
     fmr_renderer *r = NULL;
     fmio_csv_writer *csv = NULL;
     fmio_y4m_writer *y4m = NULL;
+    uint8_t *vis = malloc((size_t)nl + 1);
+    FILE *vis_f = NULL;
     int rc = 1;
-    if (!w_id || !x || !uv || !expr_names) {
+    if (!w_id || !x || !uv || !expr_names || !vis) {
         fprintf(stderr, "fmsynth: out of memory\n");
         goto done;
     }
@@ -601,6 +662,8 @@ static int cmd_video(const options *o, const fmf_face *face)
         goto done;
     }
     fmr_set_background(r, (fmr_background_kind)o->background, (uint32_t)o->seed);
+    if (o->visibility && !(vis_f = open_visibility(o->visibility, nl)))
+        goto done;
     for (int f = 0; f < o->frames; f++) {
         const float *xf = x + (size_t)f * (size_t)dim;
         fmr_view v;
@@ -608,6 +671,13 @@ static int cmd_video(const options *o, const fmf_face *face)
         if (fmr_render(r, &v, &light, (uint32_t)(o->seed * 104729u + (uint64_t)f), im.data) != FM_OK) {
             fprintf(stderr, "fmsynth: rendering frame %d failed\n", f);
             goto done;
+        }
+        if (vis_f) {
+            if (fmr_visibility(r, &v, vis) != FM_OK) {
+                fprintf(stderr, "fmsynth: landmark visibility of frame %d failed\n", f);
+                goto done;
+            }
+            write_visibility_row(vis_f, f, vis, nl);
         }
         fmr_project_landmarks(face, &v, o->width, o->height, uv);
         fm_motion m;
@@ -635,6 +705,10 @@ static int cmd_video(const options *o, const fmf_face *face)
     free(info);
     if (!ok)
         goto done;
+    ok = close_visibility(vis_f, o->visibility);
+    vis_f = NULL;
+    if (!ok)
+        goto done;
     rc = 0;
 done:
     if (y4m && fmio_y4m_writer_close(y4m, err, sizeof err) != FM_OK && rc == 0) {
@@ -645,8 +719,11 @@ done:
         fprintf(stderr, "fmsynth: %s\n", err);
         rc = 1;
     }
+    if (vis_f)
+        fclose(vis_f);
     fmio_image_free(&im);
     fmr_destroy(r);
+    free(vis);
     free(expr_names);
     free(uv);
     free(x);

@@ -39,6 +39,7 @@ struct fmr_renderer {
     float *cpos;   /* n_tris * 9 unrolled corner positions */
     uint8_t *ccol; /* n_tris * 12 unrolled corner colours RGBA */
     float *cuv;    /* n_tris * 6 unrolled texture coordinates */
+    float *zbuf;   /* w * h depth readback for fmr_visibility (lazily allocated) */
 };
 
 /*
@@ -102,6 +103,7 @@ void fmr_destroy(fmr_renderer *r)
     free(r->cpos);
     free(r->ccol);
     free(r->cuv);
+    free(r->zbuf);
     free(r);
 }
 
@@ -513,6 +515,52 @@ fm_status fmr_render_keys(fmr_renderer *r, const fmr_view *view, float size_px,
         for (int xx = 0; xx < r->w; xx++)
             for (int c = 0; c < 3; c++)
                 dst[3 * xx + c] = src[4 * xx + c];
+    }
+    return FM_OK;
+}
+
+fm_status fmr_visibility(fmr_renderer *r, const fmr_view *view, uint8_t *vis)
+{
+    if (!r || !valid_view(view) || !vis)
+        return FM_E_ARG;
+    if (!r->zbuf) {
+        r->zbuf = malloc((size_t)r->w * (size_t)r->h * sizeof *r->zbuf);
+        if (!r->zbuf)
+            return FM_E_NOMEM;
+    }
+    if (!OSMesaMakeCurrent(r->ctx, r->fb, GL_UNSIGNED_BYTE, r->w, r->h))
+        return FM_E_IO;
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadPixels(0, 0, r->w, r->h, GL_DEPTH_COMPONENT, GL_FLOAT, r->zbuf);
+    fm__camera cam;
+    fm__camera_init(&cam, view->focal, r->w, r->h);
+    fm__rigid x;
+    memcpy(x.rot, view->rot, sizeof x.rot);
+    memcpy(x.trans, view->trans, sizeof x.trans);
+    const double n = NEAR_CM, f = FAR_CM;
+    for (int k = 0; k < r->face->n_landmarks; k++) {
+        float p[3], uv[2];
+        vis[k] = 0;
+        fmf_face_landmark_point(r->face, k, view->w_id, view->w_ex, p);
+        fm__rigid_apply(&x, p, p);
+        if (!fm__project(&cam, p, uv))
+            continue;
+        int u = (int)lroundf(uv[0]), v = (int)lroundf(uv[1]);
+        if (u < 0 || v < 0 || u >= r->w || v >= r->h)
+            continue;
+        /* The farthest surface around the pixel, as a distance along -Z. */
+        double far_d = 0;
+        for (int dv = -1; dv <= 1; dv++)
+            for (int du = -1; du <= 1; du++) {
+                int uu = u + du, vv = v + dv;
+                if (uu < 0 || vv < 0 || uu >= r->w || vv >= r->h)
+                    continue;
+                double d = r->zbuf[(size_t)(r->h - 1 - vv) * (size_t)r->w + (size_t)uu];
+                double zn = 2 * d - 1, dist = d >= 1 ? f : 2 * f * n / ((f + n) - zn * (f - n));
+                if (dist > far_d)
+                    far_d = dist;
+            }
+        vis[k] = -p[2] <= far_d + 0.3;
     }
     return FM_OK;
 }

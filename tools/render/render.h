@@ -136,6 +136,13 @@ void fmr_key_colour(int k, uint8_t rgb[3]);
 int fmr_project_landmarks(const fmf_face *face, const fmr_view *view, int width, int height,
                           float *uv);
 
+/* Which landmarks the last fmr_render() of this view shows (not after
+ * fmr_render_keys, whose squares are in the depth buffer): vis[k] = 1 when landmark k projects inside the image and no surface
+ * lies in front of it (a depth-buffer test at its pixel, 3x3 neighbourhood,
+ * 0.3 cm tolerance), else 0. Call it right after rendering the same view.
+ * n_landmarks bytes. */
+fm_status fmr_visibility(fmr_renderer *r, const fmr_view *view, uint8_t *vis);
+
 /* BT.601 luma of packed RGB (n pixels) into gray (n bytes). */
 void fmr_rgb_to_gray(const uint8_t *rgb, size_t n, uint8_t *gray);
 
