@@ -43,7 +43,8 @@ typedef struct fmt_fit_params {
     int max_iter;       /* outer alternations (default 20) */
     double rel_tol;     /* stop when (E_prev - E) / E_prev < rel_tol (default 1e-4) */
     int joint_iter;     /* then joint LM iterations on all unknowns (default 60; 0 = none) */
-    double id_prior;    /* px^2 per unit of (w_id / id_sigma)^2, summed over shots (default 4) */
+    double id_prior;    /* px^2 per unit of ((w_id - w_bar) / id_sigma)^2 (default 4; w_bar 0 for a
+                           linear basis, the neutral's weights for a core tensor) */
     double expr_prior;  /* px^2 per unit of (a - a*)^2 for known shots (default 50) */
     double expr_ridge;  /* px^2 per unit of a^2 for unknown shots (default 0.5) */
     int fit_focal;      /* 1: search the focal (default), 0: keep the initial/known one */
@@ -53,7 +54,7 @@ typedef struct fmt_fit_params {
     int scan_iter;      /* default 6 */
     float focal_min, focal_max; /* search range in px; 0 = 0.4 and 4 x max(W, H) */
     int silhouette;     /* 1: silhouette landmarks slide on the contour (default); 0: fixed */
-    float sil_radius;   /* cm: candidate vertices within this distance of the landmark (default 3) */
+    float sil_radius;   /* cm: candidates within this distance of the landmark (default 2.5) */
     int verbose;        /* 1: progress on stderr */
 } fmt_fit_params;
 
