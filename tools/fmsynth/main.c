@@ -355,6 +355,20 @@ static void shot_motion(const fmf_face *face, const syn_shot_def *d, int shot, u
     x[face->n_expr + 6] = -distance + 2 * j[5];
 }
 
+/* Close a text file written with stdio; 0 (and a message) on any error.
+ * NULL is fine. */
+static int close_text(FILE *f, const char *path)
+{
+    if (!f)
+        return 1;
+    int ok = !ferror(f);
+    if (fclose(f) != 0)
+        ok = 0;
+    if (!ok)
+        fprintf(stderr, "fmsynth: %s: write error\n", path);
+    return ok;
+}
+
 /* The truth that is not per frame: camera, identity weights, settings.
  * video: also the motion, lighting, background and fps. */
 static int write_truth_txt(const char *path, const options *o, const fmf_face *face,
@@ -382,12 +396,7 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     for (int i = 0; i < face->n_id; i++)
         fprintf(f, " %.9g", (double)w_id[i]);
     fprintf(f, "\n");
-    int ok = !ferror(f);
-    if (fclose(f) != 0)
-        ok = 0;
-    if (!ok)
-        fprintf(stderr, "fmsynth: %s: write error\n", path);
-    return ok;
+    return close_text(f, path);
 }
 
 static FILE *open_visibility(const char *path, int n_landmarks)
@@ -412,17 +421,6 @@ static void write_visibility_row(FILE *f, long row, const uint8_t *vis, int n_la
     fputc('\n', f);
 }
 
-static int close_visibility(FILE *f, const char *path)
-{
-    if (!f)
-        return 1;
-    int ok = !ferror(f);
-    if (fclose(f) != 0)
-        ok = 0;
-    if (!ok)
-        fprintf(stderr, "fmsynth: %s: write error\n", path);
-    return ok;
-}
 
 static const char **expr_name_list(const fmf_face *face)
 {
@@ -566,7 +564,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
             if ((row + 1) % 20 == 0 || row + 1 == n_rows)
                 fprintf(stderr, "fmsynth setup: %d/%d shots\n", row + 1, n_rows);
         }
-    int vis_ok = close_visibility(vis_f, vis_path);
+    int vis_ok = close_text(vis_f, vis_path);
     vis_f = NULL;
     if (!vis_ok)
         goto done;
@@ -705,7 +703,7 @@ static int cmd_video(const options *o, const fmf_face *face)
     free(info);
     if (!ok)
         goto done;
-    ok = close_visibility(vis_f, o->visibility);
+    ok = close_text(vis_f, o->visibility);
     vis_f = NULL;
     if (!ok)
         goto done;
