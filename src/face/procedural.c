@@ -1150,8 +1150,8 @@ static uint32_t hash32(uint32_t x)
 }
 static double hash_unit(uint32_t seed, int32_t a, int32_t b, int32_t c)
 {
-    uint32_t h = hash32(seed ^ hash32((uint32_t)a * 0x9E3779B1U ^ hash32((uint32_t)b * 0x85EBCA77U ^
-                                                                         hash32((uint32_t)c * 0xC2B2AE3DU))));
+    uint32_t h = hash32(seed ^ ((uint32_t)a * 0x9E3779B1U) ^ ((uint32_t)b * 0x85EBCA77U) ^
+                        ((uint32_t)c * 0xC2B2AE3DU));
     return (h >> 8) * (1.0 / 16777216.0);
 }
 /* Value noise in [-1, 1] at scale 1. */
@@ -1280,7 +1280,7 @@ static void paint_skin(const paint_ctx *pc, const double *p, int upper_eye, doub
             double t = ax / MOUTH_HALF, hu, hl;
             lip_heights(x, &hu, &hl);
             double dy = y - Y_MOUTH;
-            double in = dy >= 0.0 ? 1.0 - sstep(hu - 0.05, hu + 0.05, dy) : 1.0 - sstep(hl - 0.05, hl + 0.05, -dy);
+            double in = dy >= 0.0 ? 1.0 - sstep(hu - 0.08, hu + 0.08, dy) : 1.0 - sstep(hl - 0.08, hl + 0.08, -dy);
             if (t >= 1.0)
                 in = 0.0;
             double lipc[3] = {pc->lip[0], pc->lip[1], pc->lip[2]};
