@@ -405,23 +405,72 @@ int main(int argc, char **argv)
                allocs_s, fm_tracker_kernels(t));
         free(tm);
     }
-    /* fixed point against the float reference on the frames both tracked */
-    double worst = 0, sum = 0;
-    long cnt = 0;
-    for (int i = 0; i < c.n; i++)
-        for (int j = 0; j < 2 * info.n_landmarks; j++) {
-            float a = lm[2][(size_t)i * 2 * FM_MAX_LANDMARKS + (size_t)j];
-            float b = lm[0][(size_t)i * 2 * FM_MAX_LANDMARKS + (size_t)j];
-            if (a == a && b == b) {
-                double d = fabs((double)a - b);
-                worst = d > worst ? d : worst;
+    /* Fixed point against the float reference on the same frames from the
+     * same state: each frame, both start from the float path's previous
+     * motion (no start passes) and track it; the landmarks are compared. (The
+     * independent runs above drift apart: tracking feeds back its own
+     * result, so they are not the same input after the first difference.) */
+    if (only < 0) {
+        fm_tracker_config cf, cx;
+        fm_tracker_config_default(&cf);
+        if (L)
+            cf.n_init = L;
+        if (lost_spread > 0)
+            cf.lost_spread_px = lost_spread;
+        cf.start_passes = 0;
+        cx = cf;
+        cf.float_reference = 1;
+        cx.force_scalar = force;
+        size_t nf, nx;
+        fm_tracker_size(model, &cf, &nf);
+        fm_tracker_size(model, &cx, &nx);
+        void *mf = malloc(nf), *mx = malloc(nx);
+        fm_tracker *tf, *tx;
+        fm_tracker_init(mf, nf, model, &cf, FM_VERSION_NUMBER, &tf);
+        fm_tracker_init(mx, nx, model, &cx, FM_VERSION_NUMBER, &tx);
+        fm_image im0 = as_fm(&c.frames[0]);
+        if (pts)
+            fm_tracker_start_landmarks(tf, &im0, start_xy, info.n_landmarks);
+        else
+            fm_tracker_start_box(tf, &im0, box[0], box[1], box[2], box[3]);
+        static fm_result rf, rx;
+        double worst = 0, sum = 0;
+        long cnt = 0;
+        int used = 0, within = 0;
+        for (int i = 0; i < c.n; i++) {
+            fm_image im = as_fm(&c.frames[i]);
+            if (i > 0 && rf.state == FM_STATE_TRACKED) {
+                fm_tracker_start_motion(tf, &im, &rf.motion);
+                fm_tracker_start_motion(tx, &im, &rf.motion);
+            } else {
+                fm_motion m0;
+                fm_track(tf, &im, &rf);
+                if (rf.state != FM_STATE_TRACKED)
+                    continue;
+                m0 = rf.motion;
+                fm_tracker_start_motion(tf, &im, &m0);
+                fm_tracker_start_motion(tx, &im, &m0);
+            }
+            fm_status s1 = fm_track(tf, &im, &rf), s2 = fm_track(tx, &im, &rx);
+            if (s1 != FM_OK || s2 != FM_OK)
+                continue;
+            used++;
+            double fw = 0;
+            for (int j = 0; j < 2 * info.n_landmarks; j++) {
+                double d = fabs((double)rx.landmarks[j] - rf.landmarks[j]);
+                fw = d > fw ? d : fw;
                 sum += d;
                 cnt++;
             }
+            worst = fw > worst ? fw : worst;
+            within += fw <= 0.1;
         }
-    if (only < 0)
-        printf("SIMD fixed vs float reference landmarks: mean %.4f px, max %.4f px over %ld coordinates\n",
-           cnt ? sum / (double)cnt : 0.0, worst, cnt);
+        printf("SIMD fixed vs float reference, same frames from the same state: mean %.4f px, "
+               "max %.4f px; %d of %d frames within 0.1 px\n",
+               cnt ? sum / (double)cnt : 0.0, worst, within, used);
+        free(mf);
+        free(mx);
+    }
     for (int k = 0; k < 3; k++)
         free(lm[k]);
     free(wall);
