@@ -4,6 +4,7 @@
 #   make check           build and run every Check suite (tests/test_*.c)
 #   make check SANITIZE=1  the same with ASan + UBSan
 #   make bench           run the benchmarks (they print the machine they ran on)
+#   make eval            the paper's tables on this project (scripts/eval.sh, ~15 min)
 #   make install PREFIX=/usr/local
 #   make V=1             show the commands
 #   make WERROR=1        warnings are errors (CI does this)
@@ -105,7 +106,7 @@ TOOLS := $(addprefix $(BUILD)/bin/,$(TOOL_NAMES))
 TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
-.PHONY: all lib check bench install clean demo check-cross-aarch64 FORCE
+.PHONY: all lib check bench eval install clean demo check-cross-aarch64 FORCE
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -209,6 +210,14 @@ check: all
 
 bench: all
 	@for b in $(BENCHES); do echo "== $$b"; FM_BUILD=$(BUILD) $$b || exit 1; done
+
+# The whole chain on a procedural user, in a couple of minutes (scripts/demo.sh).
+demo: all
+	FM_BUILD=$(BUILD) sh scripts/demo.sh
+
+# The evaluation report (docs/results.md): EVAL_OUT=$(BUILD)/eval by default.
+eval: $(TOOLS)
+	FM_BUILD=$(BUILD) sh scripts/eval.sh
 
 install: all
 	install -d $(DESTDIR)$(PREFIX)/include $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin
