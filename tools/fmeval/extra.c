@@ -4,9 +4,11 @@
  *   fmeval face OUT.fmf [--seed S]
  *       the procedural user (fmf_face_synth), the same file `fmface synth`
  *       writes; eval uses it when fmface is built without its synth command.
- *   fmeval pts-csv OUT.csv --frames A-B PATTERN
+ *   fmeval pts-csv OUT.csv --frames A-B [--start N] PATTERN
  *       a ground-truth CSV (frame,x0,y0,...) from one .pts file per frame,
- *       PATTERN a printf pattern with one integer, e.g. dir/franck_%05d.pts.
+ *       PATTERN a printf pattern with one integer, e.g. dir/franck_%05d.pts;
+ *       the frame column counts from N (default A), e.g. 0 to match a tracker
+ *       that numbers a folder of images from 0.
  */
 #include <errno.h>
 #include <stdio.h>
@@ -87,16 +89,24 @@ static int pattern_ok(const char *p)
 int fmeval_pts_csv_main(int argc, char **argv)
 {
     const char *out = NULL, *pattern = NULL;
-    long a = -1, b = -1;
+    long a = -1, b = -1, start = -1;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
-            printf("usage: fmeval pts-csv OUT.csv --frames A-B PATTERN\n"
+            printf("usage: fmeval pts-csv OUT.csv --frames A-B [--start N] PATTERN\n"
                    "Writes frame,x0,y0,... with one row per frame A..B from the .pts file\n"
-                   "PATTERN (a printf pattern with one integer, e.g. dir/franck_%%05d.pts).\n");
+                   "PATTERN (a printf pattern with one integer, e.g. dir/franck_%%05d.pts).\n"
+                   "The frame column counts from N (default A).\n");
             return 0;
         } else if (!strcmp(argv[i], "--frames") && i + 1 < argc) {
             if (sscanf(argv[++i], "%ld-%ld", &a, &b) != 2 || a < 0 || b < a) {
                 fprintf(stderr, "fmeval pts-csv: --frames wants A-B with 0 <= A <= B, got '%s'\n", argv[i]);
+                return 2;
+            }
+        } else if (!strcmp(argv[i], "--start") && i + 1 < argc) {
+            char *end;
+            start = strtol(argv[++i], &end, 10);
+            if (*end || !argv[i][0] || start < 0) {
+                fprintf(stderr, "fmeval pts-csv: --start wants a frame number >= 0, got '%s'\n", argv[i]);
                 return 2;
             }
         } else if (argv[i][0] == '-' && argv[i][1]) {
@@ -112,7 +122,7 @@ int fmeval_pts_csv_main(int argc, char **argv)
         }
     }
     if (!out || !pattern || a < 0) {
-        fprintf(stderr, "usage: fmeval pts-csv OUT.csv --frames A-B PATTERN\n");
+        fprintf(stderr, "usage: fmeval pts-csv OUT.csv --frames A-B [--start N] PATTERN\n");
         return 2;
     }
     if (!pattern_ok(pattern)) {
@@ -142,7 +152,7 @@ int fmeval_pts_csv_main(int argc, char **argv)
                 fprintf(f, ",x%d,y%d", k, k);
             fprintf(f, "\n");
         }
-        fprintf(f, "%ld", fr);
+        fprintf(f, "%ld", fr - a + (start >= 0 ? start : a));
         for (int k = 0; k < n; k++)
             fprintf(f, ",%.9g,%.9g", xy[2 * k], xy[2 * k + 1]);
         fprintf(f, "\n");

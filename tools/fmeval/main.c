@@ -73,7 +73,7 @@ static void usage(FILE *f)
             "other commands:\n"
             "  fmeval plot OUT.svg [--kind frames|cdf] NAME=PERFRAME.csv ...  SVG plots\n"
             "  fmeval face OUT.fmf [--seed S]           the procedural user (fmf_face_synth)\n"
-            "  fmeval pts-csv OUT.csv --frames A-B PAT  ground truth CSV from .pts files\n");
+            "  fmeval pts-csv OUT.csv --frames A-B [--start N] PAT  GT CSV from .pts files\n");
 }
 
 /* Parse "a-b,c,..." into mask[0..n) (value v). Returns 0 or -1. */

@@ -1,0 +1,421 @@
+#!/bin/sh
+# scripts/eval.sh - `make eval`: the paper's tables measured on this project,
+# with the project's own tools only, into a report folder:
+#   1. the procedural user        fmface synth (or fmeval face)
+#   2. setups                     fmsynth setup, one lighting and three lightings
+#   3. four regressors            fmtrain: Basic, Basic+AD, Basic+HN, Basic+AD+HN
+#   4. test videos                fmsynth video under a lighting no setup used
+#   5. tracking and scoring       fmtrack, fmeval compare, fmbench
+#   6. peers                      dlib's ERT, when libdlib-dev is installed
+#   7. real video                 Talking Face, when ../shared/data/talking-face exists
+#   8. report                     EVAL_OUT/report.md and EVAL_OUT/results_*.svg
+#
+# Environment (all optional):
+#   FM_BUILD=build        the build folder (tools in $FM_BUILD/bin)
+#   EVAL_OUT=$FM_BUILD/eval   the report folder (emptied first)
+#   EVAL_FRAMES=300       frames per synthetic test video
+#   EVAL_UNSEEN=warm_dim  the test lighting (no setup uses it)
+#   EVAL_TRAIN_OPTS=""    extra fmtrain options (e.g. "--stages 4 --ferns 60")
+#   EVAL_QUICK=1          small parameters (a smoke run of a few minutes)
+#   EVAL_DLIB=auto|0      the dlib peer (auto: when pkg-config finds dlib-1)
+#   EVAL_TALKING_FACE=../shared/data/talking-face   EVAL_ICT=../shared/data/ict-facekit-lite
+# Optional dependencies: libdlib-dev + g++ (the peer). Nothing else beyond
+# the project's own build.
+set -eu
+
+B=${FM_BUILD:-build}
+BIN=$B/bin
+OUT=${EVAL_OUT:-$B/eval}
+FRAMES=${EVAL_FRAMES:-300}
+UNSEEN=${EVAL_UNSEEN:-warm_dim}
+TRAIN_OPTS=${EVAL_TRAIN_OPTS:-}
+QUICK=${EVAL_QUICK:-0}
+DLIB=${EVAL_DLIB:-auto}
+TF=${EVAL_TALKING_FACE:-../shared/data/talking-face}
+ICT=${EVAL_ICT:-../shared/data/ict-facekit-lite}
+SEED=7
+LIGHTS3=office,outdoor,dim
+if [ "$QUICK" = 1 ]; then
+    TRAIN_OPTS="--stages 3 --ferns 40 --points 150 $TRAIN_OPTS"
+    FRAMES=${EVAL_FRAMES:-100}
+    export DLIB_ERT_TREES=${DLIB_ERT_TREES:-50} DLIB_ERT_CASCADE=${DLIB_ERT_CASCADE:-6}
+fi
+
+for t in fmface fmsynth fmtrain fmtrack fmeval fmbench; do
+    if [ ! -x "$BIN/$t" ]; then
+        echo "eval: $BIN/$t is missing: run make first" >&2
+        exit 1
+    fi
+done
+case $OUT in
+/*) ;;
+*) OUT=$(pwd)/$OUT ;;
+esac
+rm -rf "$OUT"
+mkdir -p "$OUT"
+LOG=$OUT/log
+mkdir -p "$LOG"
+start=$(date +%s)
+step() { echo; echo "== eval: $* ($(($(date +%s) - start)) s)"; }
+now() { date +%s.%N; }
+elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
+notes=$OUT/notes.txt
+: >"$notes"
+note() { echo "$*" | tee -a "$notes" >&2; }
+
+# The first frame's landmarks of a ground-truth CSV as .pts (the runtime has
+# no face detector; the tracker starts from them).
+first_pts() {
+    awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
+             NR == 2 { n = 0; while (("x" n) in col) n++
+                       print "version: 1"; print "n_points: " n; print "{"
+                       for (k = 0; k < n; k++) print $(col["x" k]), $(col["y" k])
+                       print "}"; exit }' "$1" >"$2"
+}
+
+# ---------------------------------------------------------------------------
+step "1/8 the procedural user"
+if "$BIN/fmface" synth "$OUT/user.fmf" --seed "$SEED" 2>"$LOG/fmface_synth.txt"; then
+    USER_FROM="fmface synth --seed $SEED"
+else
+    note "note: 'fmface synth' failed ($(head -1 "$LOG/fmface_synth.txt")); the user comes from 'fmeval face' (the same fmf_face_synth)"
+    "$BIN/fmeval" face "$OUT/user.fmf" --seed "$SEED"
+    USER_FROM="fmeval face --seed $SEED"
+fi
+
+# ---------------------------------------------------------------------------
+step "2/8 setups: office; $LIGHTS3"
+"$BIN/fmsynth" setup --model "$OUT/user.fmf" --out "$OUT/setup_1l" --lighting office \
+    --seed "$SEED" --identity zero 2>"$LOG/setup_1l.txt"
+"$BIN/fmsynth" setup --model "$OUT/user.fmf" --out "$OUT/setup_3l_all" --lighting "$LIGHTS3" \
+    --seed "$SEED" --identity zero 2>"$LOG/setup_3l_all.txt"
+# Three lightings with the same 60 shots (the paper: ~60 images in three
+# environments): shot i keeps lighting i mod 3, so both setups have 60 shots
+# and the same number of training samples.
+S3=$OUT/setup_3l
+mkdir -p "$S3"
+ln -s ../setup_3l_all/model.fmf "$S3/model.fmf"
+cp "$OUT/setup_3l_all/setup.ini" "$S3/setup.ini"
+awk -F'\t' -v lights="$LIGHTS3" '
+    BEGIN { nl = split(lights, L, ",") }
+    NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; print; next }
+    /^#/ || NF == 0 { next }
+    { img = $(col["image"]); s = img; sub(/^shot/, "", s); sub(/_.*/, "", s)
+      if ($(col["lighting"]) == L[(s + 0) % nl + 1]) print }' \
+    "$OUT/setup_3l_all/manifest.tsv" >"$S3/manifest.tsv"
+tail -n +2 "$S3/manifest.tsv" | cut -f1 | while read -r img; do
+    ln -s "../setup_3l_all/$img" "$S3/$img"
+    ln -s "../setup_3l_all/${img%.*}.pts" "$S3/${img%.*}.pts"
+done
+n3=$(($(wc -l <"$S3/manifest.tsv") - 1))
+echo "eval: setup_3l: $n3 shots ($(tail -n +2 "$S3/manifest.tsv" | cut -f3 | sort | uniq -c | awk '{ printf "%s %s; ", $1, $2 }'))"
+
+# ---------------------------------------------------------------------------
+step "3/8 four regressors (fmtrain $TRAIN_OPTS)"
+# name setup hist-norm-option label
+cat >"$OUT/regressors.txt" <<EOF
+basic setup_1l --no-hist-norm Basic
+ad setup_3l --no-hist-norm Basic+AD
+hn setup_1l - Basic+HN
+adhn setup_3l - Basic+AD+HN
+EOF
+while read -r name setup hn label; do
+    opt=
+    [ "$hn" = - ] || opt=$hn
+    echo "eval: training $label ($setup $opt)"
+    t0=$(now)
+    # shellcheck disable=SC2086
+    "$BIN/fmtrain" $opt $TRAIN_OPTS "$OUT/$setup" "$OUT/model_$name.bin" \
+        >"$LOG/train_$name.txt" 2>"$LOG/train_${name}_progress.txt"
+    t1=$(now)
+    echo "$(elapsed "$t0" "$t1")" >"$LOG/train_${name}_wall.txt"
+    grep '^train:' "$LOG/train_$name.txt" | sed 's/^/  /'
+done <"$OUT/regressors.txt"
+
+# ---------------------------------------------------------------------------
+step "4/8 test videos ($FRAMES frames; unseen lighting $UNSEEN; office for reference)"
+# name motion lighting seed
+cat >"$OUT/videos.txt" <<EOF
+talk_$UNSEEN talk $UNSEEN 107
+free_$UNSEEN free $UNSEEN 108
+talk_office talk office 109
+EOF
+while read -r v motion light seed; do
+    "$BIN/fmsynth" video --model "$OUT/user.fmf" --out "$OUT/$v.y4m" --gt "$OUT/${v}_gt.csv" \
+        --frames "$FRAMES" --motion "$motion" --lighting "$light" --seed "$seed" --identity zero \
+        2>"$LOG/video_$v.txt"
+    first_pts "$OUT/${v}_gt.csv" "$OUT/${v}_first.pts"
+done <"$OUT/videos.txt"
+
+# ---------------------------------------------------------------------------
+step "5/8 tracking and scoring"
+track() { # model video out.csv
+    "$BIN/fmtrack" --model "$1" --init-pts "$OUT/${2}_first.pts" "$OUT/$2.y4m" --csv "$3" --landmarks \
+        2>"$LOG/track_$(basename "$3" .csv).txt"
+}
+score() { # video track.csv label [extra fmeval options] -> markdown row on stdout
+    v=$1 csv=$2 label=$3
+    shift 3
+    "$BIN/fmeval" compare "$OUT/${v}_gt.csv" "$csv" --format markdown --label "$label" "$@" | sed 's/nan/-/g'
+}
+while read -r name setup hn label; do
+    while read -r v motion light seed; do
+        track "$OUT/model_$name.bin" "$v" "$OUT/track_${name}_$v.csv"
+        "$BIN/fmeval" compare "$OUT/${v}_gt.csv" "$OUT/track_${name}_$v.csv" \
+            --per-frame "$OUT/err_${name}_$v.csv" >"$LOG/score_${name}_$v.txt"
+    done <"$OUT/videos.txt"
+done <"$OUT/regressors.txt"
+
+step "fmbench (per-frame time, memory)"
+"$BIN/fmbench" "$OUT/model_adhn.bin" "$OUT/talk_office.y4m" --pts "$OUT/talk_office_first.pts" \
+    --frames "$FRAMES" >"$LOG/bench_adhn.txt" 2>&1 || note "note: fmbench failed (see log/bench_adhn.txt)"
+cat "$LOG/bench_adhn.txt"
+
+# ---------------------------------------------------------------------------
+step "6/8 peers: dlib ERT"
+PEER=0
+DLIB_BIN=$OUT/peer/dlib_ert
+if [ "$DLIB" = 0 ]; then
+    note "dlib peer: disabled (EVAL_DLIB=0)"
+elif ! pkg-config --exists dlib-1 2>/dev/null || ! command -v g++ >/dev/null 2>&1; then
+    note "dlib peer: skipped: libdlib-dev (pkg-config dlib-1) or g++ is not installed (apt-get install libdlib-dev g++)"
+else
+    mkdir -p "$OUT/peer"
+    # shellcheck disable=SC2046
+    if g++ -O2 -std=c++14 -DDLIB_PNG_SUPPORT -DDLIB_JPEG_SUPPORT -o "$DLIB_BIN" peers/dlib_ert.cpp \
+        $(pkg-config --cflags --libs dlib-1) 2>"$LOG/dlib_build.txt"; then
+        PEER=1
+    else
+        note "dlib peer: skipped: peers/dlib_ert.cpp did not build (log/dlib_build.txt)"
+    fi
+fi
+if [ $PEER = 1 ]; then
+    echo "eval: training dlib ERT on setup_3l (the images of Basic+AD+HN)"
+    "$DLIB_BIN" train "$OUT/setup_3l" "$OUT/peer/dlib_3l.dat" | tee "$LOG/dlib_train.txt"
+    rm -f "$LOG/dlib_track.txt"
+    while read -r v motion light seed; do
+        "$DLIB_BIN" track "$OUT/peer/dlib_3l.dat" "$OUT/${v}_first.pts" "$OUT/track_dlib_$v.csv" "$OUT/$v.y4m" |
+            sed "s/^/$v: /" | tee -a "$LOG/dlib_track.txt"
+        "$BIN/fmeval" compare "$OUT/${v}_gt.csv" "$OUT/track_dlib_$v.csv" \
+            --per-frame "$OUT/err_dlib_$v.csv" >"$LOG/score_dlib_$v.txt"
+    done <"$OUT/videos.txt"
+fi
+
+# ---------------------------------------------------------------------------
+step "7/8 real video: Talking Face"
+TFOK=0
+if [ -d "$TF/images" ] && [ -d "$TF/points" ] && [ -d "$ICT" ] && [ -f "$TF/tf68_to_ict_barycentric.txt" ]; then
+    TFOK=1
+    TFA=$(cd "$TF" && pwd)
+    T=$OUT/tf
+    mkdir -p "$T/setup" "$T/test"
+    "$BIN/fmface" import ict "$ICT" "$T/ict.fmf" --landmarks "$TFA/tf68_to_ict_barycentric.txt" \
+        --silhouette 0-14 -q
+    # setup: franck_{5i}, i = 0..59 (frames 0..295), expression '-'; the
+    # images are linked, the .pts copied, nothing goes into the repository.
+    printf '# Talking Face frames 0..295 every 5th (scripts/eval.sh)\nmodel = ../ict.fmf\n' >"$T/setup/setup.ini"
+    printf 'image\texpression\tlighting\n' >"$T/setup/manifest.tsv"
+    i=0
+    while [ $i -lt 60 ]; do
+        f=$(printf 'franck_%05d' $((5 * i)))
+        ln -s "$TFA/images/$f.jpg" "$T/setup/$f.jpg"
+        cp "$TFA/points/$f.pts" "$T/setup/$f.pts"
+        printf '%s.jpg\t-\ttalking-face\n' "$f" >>"$T/setup/manifest.tsv"
+        i=$((i + 1))
+    done
+    f=300
+    while [ $f -le 499 ]; do
+        ln -s "$TFA/images/$(printf 'franck_%05d' $f).jpg" "$T/test/"
+        f=$((f + 1))
+    done
+    "$BIN/fmeval" pts-csv "$T/gt_300_499.csv" --frames 300-499 --start 0 "$TFA/points/franck_%05d.pts"
+    echo "eval: training on Talking Face (60 frames)"
+    t0=$(now)
+    # shellcheck disable=SC2086
+    "$BIN/fmtrain" $TRAIN_OPTS "$T/setup" "$T/model.bin" >"$LOG/train_tf.txt" 2>"$LOG/train_tf_progress.txt"
+    t1=$(now)
+    echo "$(elapsed "$t0" "$t1")" >"$LOG/train_tf_wall.txt"
+    grep '^train:\|^fit:' "$LOG/train_tf.txt" | sed 's/^/  /'
+    "$BIN/fmtrack" --model "$T/model.bin" --init-pts "$TFA/points/franck_00300.pts" "$T/test" \
+        --csv "$T/track.csv" --landmarks 2>"$LOG/track_tf.txt"
+    "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track.csv" --iod 27,32 --per-frame "$OUT/err_tf_all.csv" \
+        >"$LOG/score_tf_all.txt"
+    "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track.csv" --iod 27,32 --points 15-67 --exclude 31,36,66 \
+        --per-frame "$OUT/err_tf_core.csv" >"$LOG/score_tf_core.txt"
+    "$BIN/fmbench" "$T/model.bin" "$T/test" --pts "$TFA/points/franck_00300.pts" --frames 200 \
+        >"$LOG/bench_tf.txt" 2>&1 || note "note: fmbench on Talking Face failed (see log/bench_tf.txt)"
+    if [ $PEER = 1 ]; then
+        "$DLIB_BIN" train "$T/setup" "$T/dlib_tf.dat" | tee "$LOG/dlib_train_tf.txt"
+        # shellcheck disable=SC2046
+        "$DLIB_BIN" track "$T/dlib_tf.dat" "$TFA/points/franck_00300.pts" "$T/track_dlib.csv" \
+            $(ls "$T/test"/*.jpg) | tee "$LOG/dlib_track_tf.txt"
+        "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track_dlib.csv" --iod 27,32 \
+            --per-frame "$OUT/err_tf_dlib_all.csv" >"$LOG/score_tf_dlib_all.txt"
+        "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track_dlib.csv" --iod 27,32 --points 15-67 \
+            --exclude 31,36,66 --per-frame "$OUT/err_tf_dlib_core.csv" >"$LOG/score_tf_dlib_core.txt"
+    fi
+else
+    note "Talking Face: skipped: $TF (images/, points/, tf68_to_ict_barycentric.txt) or $ICT is absent"
+fi
+
+# ---------------------------------------------------------------------------
+step "8/8 report"
+R=$OUT/report.md
+V1=talk_$UNSEEN
+plot_args() { # prefix video -> NAME=FILE list of the regressors (and dlib)
+    while read -r name setup hn label; do
+        printf '%s=%s ' "$label" "$OUT/err_${name}_$1.csv"
+    done <"$OUT/regressors.txt"
+    [ $PEER = 0 ] || printf 'dlib-ERT=%s ' "$OUT/err_dlib_$1.csv"
+}
+while read -r v motion light seed; do
+    # shellcheck disable=SC2046
+    "$BIN/fmeval" plot "$OUT/results_frames_$v.svg" --title "Landmark RMSE per frame: $v" $(plot_args "$v")
+    # shellcheck disable=SC2046
+    "$BIN/fmeval" plot "$OUT/results_cdf_$v.svg" --kind cdf --title "Cumulative error: $v" $(plot_args "$v")
+done <"$OUT/videos.txt"
+if [ $TFOK = 1 ]; then
+    dl_all= dl_core=
+    [ $PEER = 0 ] || { dl_all="dlib-ERT=$OUT/err_tf_dlib_all.csv"; dl_core="dlib-ERT-core=$OUT/err_tf_dlib_core.csv"; }
+    # shellcheck disable=SC2086
+    "$BIN/fmeval" plot "$OUT/results_frames_tf.svg" --title "Talking Face 300-499: landmark RMSE per frame" \
+        "libfm-all68=$OUT/err_tf_all.csv" "libfm-core50=$OUT/err_tf_core.csv" $dl_all $dl_core
+    # shellcheck disable=SC2086
+    "$BIN/fmeval" plot "$OUT/results_cdf_tf.svg" --kind cdf --title "Talking Face 300-499: cumulative error" \
+        "libfm-all68=$OUT/err_tf_all.csv" "libfm-core50=$OUT/err_tf_core.csv" $dl_all $dl_core
+fi
+
+train_field() { # name field: samples|seconds|mb|peak
+    awk -v f="$2" '/^train:/ { for (i = 1; i <= NF; i++) { if ($i == "samples,") s = $(i-1); if ($i == "s,") t = $(i-1);
+                   if ($i == "memory") p = $(i+1); if ($i == "MB" && $(i-2) == "model") m = $(i-1) } }
+                   END { print (f == "samples" ? s : f == "seconds" ? t : f == "peak" ? p : m) }' "$LOG/train_$1.txt"
+}
+bench_field() { # file "SIMD fixed"|"scalar fixed"|"float reference" -> wall median ms
+    awk -v k="$2" 'index($0, k) == 1 { for (i = 1; i <= NF; i++) if ($i == "median") { print $(i+1); exit } }' "$1"
+}
+cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
+{
+    echo "# libfm evaluation report"
+    echo
+    echo "Made by \`make eval\` (scripts/eval.sh) on $(date -u '+%Y-%m-%d %H:%M UTC'), $cpu,"
+    echo "$(nproc) cores (shared; load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)), in $(($(date +%s) - start)) s."
+    echo
+    echo "- User: the procedural head ($USER_FROM), identity zero."
+    echo "- Setups (fmsynth setup, the paper's 60-shot protocol, 640x480): \`setup_1l\` = 60 shots under"
+    echo "  office lighting; \`setup_3l\` = the same 60 shots, shot i under lighting i mod 3 of $LIGHTS3"
+    echo "  (20 each; same sample count as setup_1l)."
+    echo "- Regressors (fmtrain): paper parameters T=7 P=300 K=200 F=5 beta=150 and the paper's augmentation"
+    echo "  unless stated here: extra options \`${TRAIN_OPTS:-none}\`."
+    echo "- Test videos (fmsynth video, $FRAMES frames, 640x480, 30 fps, gray, textured background): talk and"
+    echo "  free motion under **$UNSEEN** (no setup uses it), and talk under office (seen) for reference."
+    echo "- Tracking: fmtrack --init-pts (the first frame's true landmarks), then frame to frame; the"
+    echo "  scores are over all frames (lost frames included) and all 68 landmarks, RMSE per frame in px."
+    echo
+    echo "## Table 4: lighting robustness ($V1, unseen lighting)"
+    echo
+    echo "Share of frames with landmark RMSE under 3.5 / 5 / 6.5 / 8 px and the mean (the paper's Table 4)."
+    echo
+    echo "| regressor | < 3.5 px | < 5 px | < 6.5 px | < 8 px | mean px |"
+    echo "|---|---|---|---|---|---|"
+    while read -r name setup hn label; do
+        score "$V1" "$OUT/track_${name}_$V1.csv" "$label" --thresholds 3.5,5,6.5,8 --brief
+    done <"$OUT/regressors.txt"
+    [ $PEER = 0 ] || score "$V1" "$OUT/track_dlib_$V1.csv" "dlib ERT (setup_3l)" --thresholds 3.5,5,6.5,8 --brief
+    echo
+    echo "![error per frame](results_frames_$V1.svg) ![cumulative error](results_cdf_$V1.svg)"
+    echo
+    echo "## Table 3: accuracy on fmsynth test videos"
+    echo
+    echo "Share of frames under 2/3/4/5/6.5/8 px, mean RMSE, mean RMSE / inter-ocular distance (36-45),"
+    echo "expression-coefficient MAE, rotation error (deg), translation error (cm), jitter (px/frame^2 on"
+    echo "still segments). dlib gives landmarks only (no coefficients or pose)."
+    echo
+    echo "| video / regressor | < 2 | < 3 | < 4 | < 5 | < 6.5 | < 8 | mean px | mean IOD | expr MAE | rot deg | trans cm | jitter |"
+    echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    while read -r v motion light seed; do
+        while read -r name setup hn label; do
+            score "$v" "$OUT/track_${name}_$v.csv" "$v: $label"
+        done <"$OUT/regressors.txt"
+        [ $PEER = 0 ] || score "$v" "$OUT/track_dlib_$v.csv" "$v: dlib ERT"
+    done <"$OUT/videos.txt"
+    echo
+    while read -r v motion light seed; do
+        echo "![error per frame](results_frames_$v.svg) ![cumulative error](results_cdf_$v.svg)"
+        echo
+    done <"$OUT/videos.txt"
+    echo "Tracker losses (fmtrack's summary per run):"
+    echo
+    for f in "$LOG"/track_*.txt; do
+        s=$(grep 'frames:' "$f" | tail -1 | sed 's/^fmtrack: //')
+        [ -z "$s" ] || echo "- $(basename "$f" .txt | sed 's/^track_//'): $s"
+    done
+    echo
+    echo "## Table 2: time and memory"
+    echo
+    echo "| | training wall s (fmtrain's own figure) | samples | peak MB | per-frame regression ms (median) | model.bin bytes |"
+    echo "|---|---|---|---|---|---|"
+    while read -r name setup hn label; do
+        echo "| $label | $(cat "$LOG/train_${name}_wall.txt") ($(train_field "$name" seconds)) | $(train_field "$name" samples) | $(train_field "$name" peak) | $( [ "$name" = adhn ] && bench_field "$LOG/bench_adhn.txt" "SIMD fixed" || echo "see below") | $(wc -c <"$OUT/model_$name.bin") |"
+    done <"$OUT/regressors.txt"
+    if [ $PEER = 1 ]; then
+        dl_t=$(sed -n 's/.*train \([0-9.]*\) s.*/\1/p' "$LOG/dlib_train.txt")
+        dl_b=$(sed -n 's/.*model \([0-9]*\) bytes.*/\1/p' "$LOG/dlib_train.txt")
+        dl_ms=$(sed -n "s/^$V1: .*median \([0-9.]*\) ms.*/\1/p" "$LOG/dlib_track.txt")
+        echo "| dlib ERT (setup_3l) | $dl_t | - | - | $dl_ms | $dl_b (serialized) |"
+    fi
+    echo
+    echo "fmbench on Basic+AD+HN (talk_office, one thread, in-process; wall and thread-CPU times):"
+    echo
+    echo '```'
+    cat "$LOG/bench_adhn.txt"
+    echo '```'
+    echo
+    if [ $TFOK = 1 ]; then
+        echo "## Real video: Talking Face (frames 300-499, 720x576)"
+        echo
+        echo "ICT FaceKit imported with the Talking Face barycentric map (silhouette 0-14); setup = frames"
+        echo "0..295 every 5th with their landmarks, expression '-'; fmtrain; fmtrack frames 300..499 in order"
+        echo "from frame 300's landmarks. RMSE per frame over all 68 points and over the 50 core points"
+        echo "(15-67 without 31, 36, 66); IOD = outer eye corners 27-32. Targets (issue 6): core <= 2.0 px,"
+        echo "all 68 <= 2.7 px."
+        echo
+        echo "| tracker, points | < 2 | < 3 | < 4 | < 5 | < 6.5 | < 8 | mean px | mean IOD | expr MAE | rot deg | trans cm | jitter |"
+        echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track.csv" --iod 27,32 --format markdown --label "libfm, all 68" | sed 's/nan/-/g'
+        "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track.csv" --iod 27,32 --points 15-67 --exclude 31,36,66 --format markdown --label "libfm, core 50" | sed 's/nan/-/g'
+        if [ $PEER = 1 ]; then
+            "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track_dlib.csv" --iod 27,32 --format markdown --label "dlib ERT, all 68" | sed 's/nan/-/g'
+            "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track_dlib.csv" --iod 27,32 --points 15-67 --exclude 31,36,66 --format markdown --label "dlib ERT, core 50" | sed 's/nan/-/g'
+        fi
+        echo
+        echo "(expr, rot, trans: no ground truth on real video.) Training: $(cat "$LOG/train_tf_wall.txt") s wall;"
+        echo "$(grep '^fit:' "$LOG/train_tf.txt" | head -1); $(grep '^train:' "$LOG/train_tf.txt" | head -1 | sed 's/^train: //')."
+        echo "Tracking: $(grep 'frames:' "$LOG/track_tf.txt" | tail -1 | sed 's/^fmtrack: //')"
+        echo
+        echo '```'
+        cat "$LOG/bench_tf.txt"
+        [ $PEER = 0 ] || { cat "$LOG/dlib_train_tf.txt"; cat "$LOG/dlib_track_tf.txt"; }
+        echo '```'
+        echo
+        echo "![error per frame](results_frames_tf.svg) ![cumulative error](results_cdf_tf.svg)"
+        echo
+    fi
+    echo "## Peers and skipped parts"
+    echo
+    if [ $PEER = 1 ]; then
+        echo "dlib ERT (peers/dlib_ert.cpp, libdlib-dev $(pkg-config --modversion dlib-1)): shape_predictor_trainer with dlib's"
+        echo "defaults (cascade ${DLIB_ERT_CASCADE:-10}, ${DLIB_ERT_TREES:-500} trees of depth 4 per level, nu 0.1, feature pool 400), each setup image"
+        echo "with its landmarks' box plus 10 boxes shifted/scaled by up to 10% (oversampling 2), so that it can"
+        echo "track from the previous frame's box; tracked the same way as fmtrack (box of the previous frame's"
+        echo "landmarks, the first from the true landmarks). dlib outputs integer pixel positions (about 0.3 px"
+        echo "RMS of rounding). Time per frame: the shape_predictor call only, one thread."
+        echo
+    fi
+    if [ -s "$notes" ]; then
+        sed 's/^/- /' "$notes"
+        echo
+    fi
+    echo "Logs of every step: \`log/\`. Training error per stage, Basic+AD+HN: $(grep 'error per stage' "$LOG/train_adhn.txt" | sed 's/.*: //') px."
+} >"$R"
+echo
+echo "eval: done in $(($(date +%s) - start)) s: $R"
