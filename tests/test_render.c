@@ -59,7 +59,7 @@ static void make_view(fmr_view *v, float focal, float yaw, float pitch, float ro
  * number of landmarks measured (full blobs only: a square partly hidden by
  * the surface has a biased centroid); err_max / err_mean in px. */
 static int measure_keys(fmr_renderer *r, const fmr_view *v, int w, int h, float size,
-                        double *err_max, double *err_mean)
+                        double *err_max, double *err_mean, double bias[2])
 {
     int nl = face.n_landmarks;
     float *uv = malloc(sizeof(float) * 2 * (size_t)nl);
@@ -124,7 +124,9 @@ static int measure_keys(fmr_renderer *r, const fmr_view *v, int w, int h, float 
             int bw = bx1 - bx0 + 1, bh = by1 - by0 + 1;
             if (n == 0 || n != bw * bh || bw != want_w || bh != want_h)
                 continue;
-            double e = hypot(sx / n - uv[2 * k], sy / n - uv[2 * k + 1]);
+            double ex = sx / n - uv[2 * k], ey = sy / n - uv[2 * k + 1], e = hypot(ex, ey);
+            bias[0] += ex;
+            bias[1] += ey;
             sum += e;
             if (e > mx)
                 mx = e;
@@ -157,12 +159,15 @@ START_TEST(test_keys_match_projection)
         {0, 0, 0, 40, 300, 0.6f},   {25, 0, 0, 40, 300, 0.4f}, {-20, 10, 5, 45, 330, 0.4f},
         {5, -15, -12, 38, 280, 0.5f}, {0, 0, 0, 60, 450, 0.6f},
     };
+    double bias[2] = {0, 0};
+    int n_all = 0;
     for (size_t i = 0; i < sizeof poses / sizeof poses[0]; i++) {
         fmr_view v;
         make_view(&v, poses[i][4], poses[i][0], poses[i][1], poses[i][2], poses[i][3],
                   i % 2 ? w_ex : NULL);
         double mx, mean;
-        int n = measure_keys(r, &v, w, h, 3.5f, &mx, &mean);
+        int n = measure_keys(r, &v, w, h, 3.5f, &mx, &mean, bias);
+        n_all += n;
         ck_assert_msg(n >= (int)(poses[i][5] * (float)face.n_landmarks),
                       "pose %zu: only %d of %d landmarks measured", i, n, face.n_landmarks);
         /* A square of 3.5 px covers pixels whose centroid is within 0.25 px
@@ -171,6 +176,12 @@ START_TEST(test_keys_match_projection)
         ck_assert_msg(mx < 0.40, "pose %zu: key blob %.3f px from the projection", i, mx);
         ck_assert_msg(mean < 0.25, "pose %zu: mean key error %.3f px", i, mean);
     }
+    /* The rasterization error of each blob is zero-mean (uniform in
+     * +-0.25 px per axis), so the mean signed error over all blobs measures
+     * any systematic offset between GL and fm__project to about 0.01 px. */
+    ck_assert_msg(fabs(bias[0] / n_all) < 0.05 && fabs(bias[1] / n_all) < 0.05,
+                  "systematic key offset (%.4f, %.4f) px over %d blobs", bias[0] / n_all,
+                  bias[1] / n_all, n_all);
     fmr_destroy(r);
     free(w_ex);
     fmf_face_free(&face);
