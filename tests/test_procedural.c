@@ -13,6 +13,8 @@
 
 static fmf_face g_face; /* made once per forked test by setup() */
 
+static int mesh_parts(const fmf_face *f, int *root);
+
 static void setup(void)
 {
     char err[256] = "";
@@ -229,6 +231,60 @@ START_TEST(test_edges_consistent)
     qsort(keys, (size_t)n, sizeof *keys, cmp_ll);
     for (int i = 1; i < n; i++)
         ck_assert_msg(keys[i] != keys[i - 1], "directed edge used twice: inconsistent winding");
+    free(keys);
+}
+END_TEST
+
+/* The skin is closed except at the eye fissures and the mouth line: every
+ * edge used by one triangle only lies on an eyelid margin or a lip. */
+START_TEST(test_closed_except_openings)
+{
+    const fmf_face *f = &g_face;
+    int n = 3 * f->n_tris;
+    long long *keys = malloc(sizeof(long long) * (size_t)n);
+    ck_assert_ptr_nonnull(keys);
+    for (int t = 0; t < f->n_tris; t++)
+        for (int e = 0; e < 3; e++) {
+            long long a = f->tris[3 * t + e], b = f->tris[3 * t + (e + 1) % 3];
+            keys[3 * t + e] = a < b ? a * f->n_verts + b : b * f->n_verts + a;
+        }
+    qsort(keys, (size_t)n, sizeof *keys, cmp_ll);
+    float eye_r[3], eye_l[3], mouth_r[3], mouth_l[3];
+    lm_at(36, NULL, 0, eye_r);
+    lm_at(45, NULL, 0, eye_l);
+    lm_at(48, NULL, 0, mouth_r);
+    lm_at(54, NULL, 0, mouth_l);
+    int *root = malloc(sizeof(int) * (size_t)f->n_verts);
+    ck_assert_ptr_nonnull(root);
+    int skin = mesh_parts(f, root);
+    int open_edges = 0;
+    for (int i = 0; i < n;) {
+        int j = i;
+        while (j < n && keys[j] == keys[i])
+            j++;
+        ck_assert_msg(j - i <= 2, "an edge is shared by %d triangles", j - i);
+        if (j - i == 1) {
+            int v[2] = {(int)(keys[i] / f->n_verts), (int)(keys[i] % f->n_verts)};
+            for (int q = 0; q < 2; q++) {
+                const float *p = f->neutral + 3 * v[q];
+                if (root[v[q]] != skin) {
+                    /* the eyeballs are closed; only the mouth-interior sheet has a rim */
+                    ck_assert_msg(fabsf(p[1] - mouth_l[1]) < 3.5f && fabsf(p[0]) < 4.0f,
+                                  "open edge on a closed part at vertex %d", v[q]);
+                    continue;
+                }
+                int at_eye = fabsf(p[1]) < 0.7f && fabsf(p[0]) <= fabsf(eye_l[0]) + 0.01f && fabsf(p[0]) > 1.0f;
+                int at_mouth = fabsf(p[1] - mouth_l[1]) < 0.2f && p[0] >= mouth_r[0] - 0.01f && p[0] <= mouth_l[0] + 0.01f;
+                ck_assert_msg(at_eye || at_mouth, "open edge at vertex %d (%.2f %.2f %.2f)", v[q], (double)p[0],
+                              (double)p[1], (double)p[2]);
+            }
+            open_edges += root[v[0]] == skin;
+        }
+        i = j;
+    }
+    (void)eye_r;
+    ck_assert_int_gt(open_edges, 20);
+    free(root);
     free(keys);
 }
 END_TEST
@@ -765,6 +821,7 @@ static Suite *procedural_suite(void)
     tcase_add_test(tc, test_determinism);
     tcase_add_test(tc, test_mesh_sanity);
     tcase_add_test(tc, test_edges_consistent);
+    tcase_add_test(tc, test_closed_except_openings);
     tcase_add_test(tc, test_landmark_layout);
     tcase_add_test(tc, test_jaw_open);
     tcase_add_test(tc, test_blink);
