@@ -71,7 +71,7 @@ static void usage(FILE *f)
             "  --frames N           number of frames (required)\n"
             "  --motion M           talk (default), free or extreme\n"
             "  --lighting NAME      one lighting preset (default office)\n"
-            "  --background B       plain, textured (default) or cluttered\n"
+
             "  --fps F              25 or 30 (default 30)\n"
             "  --color              C420jpeg colour Y4M (default gray Cmono)\n"
             "  --visibility FILE    also write which landmarks each frame shows (CSV:\n"
@@ -82,6 +82,8 @@ static void usage(FILE *f)
             "  --size WxH           image size (default 640x480)\n"
             "  --focal F            focal length in pixels (default 0.95 * width)\n"
             "  --identity I         random (default) or zero identity weights\n"
+            "  --background B       plain, textured or cluttered (default: plain for setup,\n"
+            "                       textured for video)\n"
             "\n"
             "lighting presets: office, outdoor, dim (the paper's setup environments), side,\n"
             "  backlight, warm_dim, sun_harsh (unseen lightings for tests).\n");
@@ -109,7 +111,7 @@ static int parse_args(int argc, char **argv, options *o)
     o->identity_random = 1;
     o->fps = 30;
     o->motion = SYN_MOTION_TALK;
-    o->background = FMR_BG_TEXTURED;
+    o->background = -1; /* setup: plain, video: textured */
     o->distance = 55;
     o->lighting = "office";
     o->format = "png";
@@ -242,6 +244,8 @@ static int parse_args(int argc, char **argv, options *o)
     }
     if (o->focal <= 0)
         o->focal = 0.95f * (float)o->width;
+    if (o->background < 0)
+        o->background = !strcmp(o->cmd, "setup") ? FMR_BG_PLAIN : FMR_BG_TEXTURED;
     return 1;
 }
 
@@ -383,14 +387,14 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     fprintf(f, "model = %s\n", o->model);
     fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\n", (double)o->focal, o->width,
             o->height, (unsigned long long)o->seed);
+    static const char *const bgs[] = {"plain", "textured", "cluttered"};
     if (video) {
         static const char *const motions[] = {"talk", "free", "extreme"};
-        static const char *const bgs[] = {"plain", "textured", "cluttered"};
         fprintf(f, "fps = %.9g\nmotion = %s\nlighting = %s\nbackground = %s\ncolor = %d\n", o->fps,
                 motions[o->motion], o->lighting, bgs[o->background], o->color);
     } else {
-        fprintf(f, "landmark_noise = %.9g\nlighting = %s\ndistance = %.9g\n",
-                (double)o->landmark_noise, o->lighting, (double)o->distance);
+        fprintf(f, "landmark_noise = %.9g\nlighting = %s\nbackground = %s\ndistance = %.9g\n",
+                (double)o->landmark_noise, o->lighting, bgs[o->background], (double)o->distance);
     }
     fprintf(f, "rows = %d\nn_id = %d\nidentity =", n_rows, face->n_id);
     for (int i = 0; i < face->n_id; i++)
@@ -478,7 +482,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
     }
-    fmr_set_background(r, FMR_BG_PLAIN, (uint32_t)o->seed);
+    fmr_set_background(r, (fmr_background_kind)o->background, (uint32_t)o->seed);
     if (o->gray && fmio_image_alloc(&gray, o->width, o->height, 1, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;

@@ -5,6 +5,7 @@
  * projection of the landmarks.
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -291,14 +292,12 @@ void fmr__make_background(uint8_t *rgb, int w, int h, fmr_background_kind kind, 
 
 #define NOISE_TABLE 4096
 static float noise_table[NOISE_TABLE];
-static int noise_table_ready;
+static pthread_once_t noise_table_once = PTHREAD_ONCE_INIT;
 
 /* Standard-normal quantiles at (i + 0.5) / N, by bisection on erfc: exact,
  * platform independent up to libm rounding, computed once. */
 static void init_noise_table(void)
 {
-    if (noise_table_ready)
-        return;
     for (int i = 0; i < NOISE_TABLE; i++) {
         double p = ((double)i + 0.5) / NOISE_TABLE, lo = -8, hi = 8;
         for (int it = 0; it < 60; it++) {
@@ -310,7 +309,6 @@ static void init_noise_table(void)
         }
         noise_table[i] = (float)(0.5 * (lo + hi));
     }
-    noise_table_ready = 1;
 }
 
 static void blur_plane(float *buf, float *tmp, int w, int h, float sigma)
@@ -373,7 +371,7 @@ void fmr_camera_effects(uint8_t *rgb, int width, int height, const fmr_lighting 
         free(plane);
         free(tmp);
     }
-    init_noise_table();
+    pthread_once(&noise_table_once, init_noise_table);
     fmr_rng g;
     fmr_rng_seed(&g, 0xC0FFEEull ^ ((uint64_t)noise_seed << 20));
     float sigma = light->noise_sigma;
