@@ -2,9 +2,9 @@
  * procedural.c - the head libfm makes itself (fmf_face_synth).
  *
  * Geometry: the skin is the outer surface of a smooth signed-distance field
- * (cranium, mid-face, jaw, chin, cheekbones, brow ridge, nose, alae, lips,
- * neck; eye sockets and a mouth slot carved out; eyelids as a thin shell on
- * each eyeball), sampled by rays from the head centre through a latitude /
+ * (cranium, mid-face, jaw, chin, malar eminences and zygomatic arches, brow
+ * ridge, nose, alae, lips, neck; eye sockets and a mouth slot carved out;
+ * eyelids as a thin shell on each eyeball), sampled by rays from the head centre through a latitude /
  * longitude grid whose rows and columns are dense over the face. The grid
  * has three slits (one row of duplicated vertices): the two eye fissures and
  * the mouth line. The eye slits are opened into almonds by moving the rows
@@ -606,12 +606,6 @@ static void id_field(const synth *s, int k, int v, const double *p, double d[3])
     }
 }
 
-static const char *const id_names[N_ID] = {"face width", "face length", "nose size", "jaw width",
-                                           "eye spacing", "lip fullness", "nose width", "chin"};
-
-const char *fmf__synth_id_name(int k);
-const char *fmf__synth_id_name(int k) { return k >= 0 && k < N_ID ? id_names[k] : ""; }
-
 /* ---- building -------------------------------------------------------------- */
 static void synth_free(synth *s)
 {
@@ -885,8 +879,8 @@ static void brow_curve(double t, double *x, double *y)
 /* The skin point seen at frontal position (x, y): the frontmost front-facing
  * grid triangle containing (x, y), as a barycentric landmark. side: -1 any,
  * 1 / 0 only triangles above / below the mouth line. Returns 0 if none. */
-static int visible_point(const synth *s, const fmf_face *f, const double *pos, double x, double y,
-                         int side, fmf_landmark *out)
+static int visible_point(const fmf_face *f, const double *pos, double x, double y, int side,
+                         fmf_landmark *out)
 {
     int n_grid_tris = 2 * (NR - 1) * NU, found = 0;
     double bz = -1e30;
@@ -914,7 +908,6 @@ static int visible_point(const synth *s, const fmf_face *f, const double *pos, d
             out->w[0] = 1.0f - out->w[1] - out->w[2];
         }
     }
-    (void)s;
     return found;
 }
 
@@ -1040,9 +1033,9 @@ static int build_landmarks(const synth *s, fmf_face *f, const double *pos)
     for (int k = 0; k < 5; k++) {
         double x, y;
         brow_curve(0.97 - 0.235 * k, &x, &y);
-        ok &= visible_point(s, f, pos, -x, y, -1, L + 17 + k);
+        ok &= visible_point(f, pos, -x, y, -1, L + 17 + k);
         brow_curve(0.03 + 0.235 * k, &x, &y);
-        ok &= visible_point(s, f, pos, x, y, -1, L + 22 + k);
+        ok &= visible_point(f, pos, x, y, -1, L + 22 + k);
     }
     /* nose: bridge 27..29 on the midline column, 30 the tip (frontmost),
      * 31..35 along the base, 33 where the columella meets the lip */
@@ -1056,7 +1049,7 @@ static int build_landmarks(const synth *s, fmf_face *f, const double *pos)
         }
         double y0 = 0.25, y3 = pos[3 * tip + 1];
         for (int k = 0; k < 3; k++)
-            ok &= visible_point(s, f, pos, 0.0, y0 + (y3 - y0) * k / 3.0, -1, L + 27 + k);
+            ok &= visible_point(f, pos, 0.0, y0 + (y3 - y0) * k / 3.0, -1, L + 27 + k);
         lm_vertex(L + 30, tip);
         /* the subnasale is the deepest point of the concave profile between
          * the tip and the top of the upper lip (farthest behind their chord) */
@@ -1082,10 +1075,10 @@ static int build_landmarks(const synth *s, fmf_face *f, const double *pos)
         }
         double ysn = pos[3 * sn + 1];
         lm_vertex(L + 33, sn);
-        ok &= visible_point(s, f, pos, -0.55, ysn + 0.14, -1, L + 32);
-        ok &= visible_point(s, f, pos, 0.55, ysn + 0.14, -1, L + 34);
-        ok &= visible_point(s, f, pos, -1.0, ysn + 0.38, -1, L + 31);
-        ok &= visible_point(s, f, pos, 1.0, ysn + 0.38, -1, L + 35);
+        ok &= visible_point(f, pos, -0.55, ysn + 0.14, -1, L + 32);
+        ok &= visible_point(f, pos, 0.55, ysn + 0.14, -1, L + 34);
+        ok &= visible_point(f, pos, -1.0, ysn + 0.38, -1, L + 31);
+        ok &= visible_point(f, pos, 1.0, ysn + 0.38, -1, L + 35);
     }
     /* eyes: 36..41 right (outer corner, upper lid x2, inner corner, lower x2),
      * 42..47 left (inner corner, upper x2, outer corner, lower x2): lid
@@ -1114,8 +1107,8 @@ static int build_landmarks(const synth *s, fmf_face *f, const double *pos)
         for (int k = 0; k < 5; k++) {
             double x = ux[k] * MOUTH_HALF, hu, hl;
             lip_heights(x, &hu, &hl);
-            ok &= visible_point(s, f, pos, x, Y_MOUTH + hu, 1, L + 49 + k);
-            ok &= visible_point(s, f, pos, x, Y_MOUTH - hl, 0, L + 59 - k);
+            ok &= visible_point(f, pos, x, Y_MOUTH + hu, 1, L + 49 + k);
+            ok &= visible_point(f, pos, x, Y_MOUTH - hl, 0, L + 59 - k);
         }
         static const double ix[3] = {-0.45, 0.0, 0.45};
         for (int k = 0; k < 3; k++) {
