@@ -396,6 +396,33 @@ START_TEST(test_video_motion_quality)
 }
 END_TEST
 
+/* The identity follows --identity-seed (default --seed): one person in a
+ * setup and in a video of another seed. */
+START_TEST(test_identity_seed)
+{
+    fmf_face f;
+    write_model(&f);
+    char args[2048];
+    const char *T = tmpdir();
+    const char *v[3] = {"--seed 7", "--seed 8 --identity-seed 7", "--seed 8"};
+    float w[3][64], focal;
+    ck_assert_int_le(f.n_id, 64);
+    for (int i = 0; i < 3; i++) {
+        char tag[32], txt[600];
+        snprintf(tag, sizeof tag, "ident%d", i);
+        snprintf(args, sizeof args, "video --model %s --out %s/%s.y4m --gt %s/%s.csv --frames 1 --size 32x24 %s",
+                 model_path, T, tag, T, tag, v[i]);
+        ck_assert_msg(run(args, tag) == 0, "fmsynth video failed: %s", err_text(tag));
+        snprintf(txt, sizeof txt, "%s/%s.txt", T, tag);
+        read_truth_txt(txt, &focal, w[i], f.n_id);
+    }
+    ck_assert(f.n_id > 0);
+    ck_assert(memcmp(w[0], w[1], sizeof(float) * (size_t)f.n_id) == 0);
+    ck_assert(memcmp(w[0], w[2], sizeof(float) * (size_t)f.n_id) != 0);
+    fmf_face_free(&f);
+}
+END_TEST
+
 START_TEST(test_bad_arguments)
 {
     fmf_face f;
@@ -460,6 +487,7 @@ static Suite *synth_suite(void)
     tcase_add_test(tc, test_setup_noise_and_gray);
     tcase_add_test(tc, test_video_gt_and_seed);
     tcase_add_test(tc, test_video_motion_quality);
+    tcase_add_test(tc, test_identity_seed);
     tcase_add_test(tc, test_bad_arguments);
     suite_add_tcase(s, tc);
     return s;

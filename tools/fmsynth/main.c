@@ -30,6 +30,8 @@ typedef struct options {
     const char *lighting; /* comma-separated */
     float landmark_noise;
     uint64_t seed;
+    uint64_t identity_seed; /* default: seed */
+    int identity_seed_given;
     int width, height;
     int gray, color;
     const char *format; /* setup image extension: png, jpg, pgm/ppm */
@@ -82,6 +84,8 @@ static void usage(FILE *f)
             "  --size WxH           image size (default 640x480)\n"
             "  --focal F            focal length in pixels (default 0.95 * width)\n"
             "  --identity I         random (default) or zero identity weights\n"
+            "  --identity-seed S    seed of the random identity (default: --seed), so a\n"
+            "                       setup and a video of one person may differ in --seed\n"
             "  --background B       plain, textured or cluttered (default: plain for setup,\n"
             "                       textured for video)\n"
             "\n"
@@ -168,6 +172,13 @@ static int parse_args(int argc, char **argv, options *o)
                 return 0;
             }
             o->seed = (uint64_t)d;
+        } else if (!strcmp(a, "--identity-seed")) {
+            if (!parse_num(a, v, 0, 4294967295.0, &d) || d != floor(d)) {
+                fprintf(stderr, "fmsynth: --identity-seed: want an integer in [0, 4294967295]\n");
+                return 0;
+            }
+            o->identity_seed = (uint64_t)d;
+            o->identity_seed_given = 1;
         } else if (!strcmp(a, "--size")) {
             int w, h;
             char c;
@@ -246,6 +257,8 @@ static int parse_args(int argc, char **argv, options *o)
         o->focal = 0.95f * (float)o->width;
     if (o->background < 0)
         o->background = !strcmp(o->cmd, "setup") ? FMR_BG_PLAIN : FMR_BG_TEXTURED;
+    if (!o->identity_seed_given)
+        o->identity_seed = o->seed;
     return 1;
 }
 
@@ -385,8 +398,9 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     }
     fprintf(f, "# fmsynth %s ground truth (docs/fmsynth.md)\n", video ? "video" : "setup");
     fprintf(f, "model = %s\n", o->model);
-    fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\n", (double)o->focal, o->width,
-            o->height, (unsigned long long)o->seed);
+    fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\nidentity_seed = %llu\n",
+            (double)o->focal, o->width, o->height, (unsigned long long)o->seed,
+            (unsigned long long)o->identity_seed);
     static const char *const bgs[] = {"plain", "textured", "cluttered"};
     if (video) {
         static const char *const motions[] = {"talk", "free", "extreme"};
@@ -476,7 +490,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
         fprintf(stderr, "fmsynth: out of memory\n");
         goto done;
     }
-    syn_identity(face, o->identity_random, o->seed, w_id);
+    syn_identity(face, o->identity_random, o->identity_seed, w_id);
     if (fmio_image_alloc(&im, o->width, o->height, 3, err, sizeof err) != FM_OK ||
         fmr_create(&r, face, o->width, o->height, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
@@ -651,7 +665,7 @@ static int cmd_video(const options *o, const fmf_face *face)
         fprintf(stderr, "fmsynth: out of memory\n");
         goto done;
     }
-    syn_identity(face, o->identity_random, o->seed, w_id);
+    syn_identity(face, o->identity_random, o->identity_seed, w_id);
     syn_video_motion(face, (syn_motion_kind)o->motion, o->seed, o->frames, o->fps, o->width,
                      o->height, o->focal, x);
     if (fmio_image_alloc(&im, o->width, o->height, 3, err, sizeof err) != FM_OK ||
