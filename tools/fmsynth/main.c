@@ -278,7 +278,10 @@ static int parse_lightings(const char *list, fmr_lighting *out, int max)
         memcpy(name, p, len);
         name[len] = 0;
         if (n >= max) {
-            fprintf(stderr, "fmsynth: --lighting: at most %d names\n", max);
+            if (max == 1)
+                fprintf(stderr, "fmsynth video: --lighting takes one preset name, not a list\n");
+            else
+                fprintf(stderr, "fmsynth: --lighting: at most %d names\n", max);
             return 0;
         }
         for (int i = 0; i < n; i++)
