@@ -614,6 +614,64 @@ START_TEST(test_no_device)
 }
 END_TEST
 
+START_TEST(test_bad_sources_and_outputs)
+{
+    NEED_CHAIN();
+    char args[8192];
+    /* Not a video: unsupported, named. */
+    snprintf(args, sizeof args, "--model %s --init-box 1,1,50,50 fixtures/fmtrack/bad/garbage.bin",
+             g_model);
+    ck_assert_int_eq(fmtrack("unsup", args), 1);
+    char *e = tmp_text("unsup", "err");
+    ck_assert_msg(strstr(e, "fixtures/fmtrack/bad/garbage.bin") != NULL, "stderr: %s", e);
+    free(e);
+    /* A missing file, named. */
+    snprintf(args, sizeof args, "--model %s --init-box 1,1,50,50 %s/none.y4m", g_model, g_tmp);
+    ck_assert_int_eq(fmtrack("nofile", args), 1);
+    e = tmp_text("nofile", "err");
+    ck_assert_msg(strstr(e, "none.y4m") != NULL, "stderr: %s", e);
+    free(e);
+    /* An output that cannot be created, named. */
+    snprintf(args, sizeof args, "--model %s --init-box 1,1,50,50 --jsonl %s/no/dir/x.jsonl %s",
+             g_model, g_tmp, g_y4m);
+    ck_assert_int_eq(fmtrack("noout", args), 1);
+    e = tmp_text("noout", "err");
+    ck_assert_msg(strstr(e, "no/dir/x.jsonl") != NULL, "stderr: %s", e);
+    free(e);
+}
+END_TEST
+
+START_TEST(test_retry_waits_and_stops)
+{
+    NEED_CHAIN();
+    /* --retry on a missing camera waits (saying so) until SIGTERM, then exits 0. */
+    char exe[512], errp[640];
+    snprintf(exe, sizeof exe, "%s/fmtrack", g_bin);
+    snprintf(errp, sizeof errp, "%s/retry.err", g_tmp);
+    pid_t pid = fork();
+    ck_assert_int_ge(pid, 0);
+    if (pid == 0) {
+        if (!freopen(errp, "w", stderr))
+            _exit(126);
+        execl(exe, exe, "--model", g_model, "--init-box", "1,1,50,50", "--retry", "--csv",
+              "/dev/null", "/dev/video99", (char *)NULL);
+        _exit(127);
+    }
+    usleep(1500000);
+    kill(pid, SIGTERM);
+    int status;
+    ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+    ck_assert(WIFEXITED(status));
+    ck_assert_int_eq(WEXITSTATUS(status), 0);
+    char *e = slurp(errp);
+    ck_assert_ptr_nonnull(e);
+    ck_assert_msg(strstr(e, "/dev/video99") && strstr(e, "retrying") &&
+                      strstr(e, "stopped while waiting"),
+                  "stderr: %s", e);
+    free(e);
+}
+END_TEST
+
 START_TEST(test_bad_model_and_usage)
 {
     char args[4096];
@@ -809,6 +867,8 @@ int main(void)
     tcase_add_test(tc, test_stdin_and_max_frames);
     tcase_add_test(tc, test_corrupt_jpeg_mid_stream);
     tcase_add_test(tc, test_no_device);
+    tcase_add_test(tc, test_bad_sources_and_outputs);
+    tcase_add_test(tc, test_retry_waits_and_stops);
     tcase_add_test(tc, test_sigterm_flushes);
     tcase_add_test(tc, test_osc_output);
     tcase_add_test(tc, test_overlay_avatar_side_by_side);

@@ -345,6 +345,10 @@ int main(int argc, char **argv)
         fprintf(stderr, "fmtrack: %s; retrying (--retry)\n", err);
         nap(1.0);
     }
+    if (st != FM_OK && g_stop) {
+        fprintf(stderr, "fmtrack: %s: stopped while waiting for the camera\n", spec);
+        goto done;
+    }
     if (st != FM_OK || !out) {
         fprintf(stderr, "fmtrack: %s\n", out ? err : "out of memory");
         rc = 1;
