@@ -2,6 +2,7 @@
  * for byte on random inputs (runtime only; also run under qemu-aarch64 for
  * the NEON kernels). */
 #include <check.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -181,6 +182,51 @@ START_TEST(test_float_kernels_equal)
 }
 END_TEST
 
+static float frand(float lo, float hi)
+{
+    return lo + (hi - lo) * (float)rnd() / 16777216.0f;
+}
+
+START_TEST(test_project_equal)
+{
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        float lm3[3 * 40];
+        float off[3 * 64];
+        uint16_t lm[64];
+        for (int trial = 0; trial < 300; trial++) {
+            fm__proj pr;
+            for (int i = 0; i < 9; i++)
+                pr.R[i] = frand(-1, 1);
+            pr.T[0] = frand(-20, 20);
+            pr.T[1] = frand(-20, 20);
+            pr.T[2] = frand(-80, 5); /* some points behind the camera */
+            pr.focal = frand(100, 2000);
+            pr.cx = frand(0, 640);
+            pr.cy = frand(0, 480);
+            for (int i = 0; i < 3 * 40; i++)
+                lm3[i] = frand(-10, 10);
+            if (trial % 7 == 0)
+                lm3[rnd() % 120] = NAN;
+            if (trial % 11 == 0)
+                lm3[rnd() % 120] = 1e30f; /* saturation */
+            int n = (int)(rnd() % 65);
+            for (int p = 0; p < n; p++) {
+                lm[p] = (uint16_t)(rnd() % 40);
+                for (int c = 0; c < 3; c++)
+                    off[3 * p + c] = frand(-2, 2);
+            }
+            int32_t a[128], b[128];
+            fm__project_c(&pr, lm3, lm, off, n, a);
+            k.project(&pr, lm3, lm, off, n, b);
+            ck_assert_msg(memcmp(a, b, (size_t)(2 * n) * sizeof(int32_t)) == 0,
+                          "trial %d (n %d): %s differs from c", trial, n, k.project_name);
+        }
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -191,6 +237,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_rows8_equal);
     tcase_add_test(tc, test_hist_equal);
     tcase_add_test(tc, test_float_kernels_equal);
+    tcase_add_test(tc, test_project_equal);
     suite_add_tcase(s, tc);
     return s;
 }

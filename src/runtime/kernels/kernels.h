@@ -39,6 +39,32 @@ typedef void (*fm__axpy_fn)(float *out, const float *d, float c, int n);
  * (lane0 + lane1) + (lane2 + lane3). The order is part of the spec. */
 typedef float (*fm__sqdist_fn)(const float *a, const float *b, int n);
 
+/* Eq. 6 for n points: p = R (lm3[3 lm[i]] + off[3 i]) + T, in that order of
+ * float operations (X = R0 q0 + R1 q1 + R2 q2 + T0, left to right), then
+ * u = cx + X * (f / -Z), v = cy - Y * (f / -Z) when Z < -1e-6, else
+ * u = v = -1e9, and xy = fm__to_fixed(u), fm__to_fixed(v). The trainer's
+ * fmt_appearance computes the same floats. */
+typedef struct fm__proj {
+    float R[9], T[3];
+    float focal, cx, cy;
+} fm__proj;
+/* The gather of the SIMD projections: q = lm3[3 lm[p + j]] + off[3 (p + j)]
+ * for j < 4, as three coordinate arrays (the adds as in the spec). */
+static inline void fm__gather_points4(const float *lm3, const uint16_t *lm, const float *off, int p,
+                                      float a0[4], float a1[4], float a2[4])
+{
+    for (int j = 0; j < 4; j++) {
+        const float *s = lm3 + 3 * lm[p + j];
+        const float *o = off + 3 * (p + j);
+        a0[j] = s[0] + o[0];
+        a1[j] = s[1] + o[1];
+        a2[j] = s[2] + o[2];
+    }
+}
+
+typedef void (*fm__project_fn)(const fm__proj *pr, const float *lm3, const uint16_t *lm,
+                               const float *off, int n, int32_t *xy);
+
 typedef struct fm__kernels {
     fm__sample_fn sample;
     fm__hist_fn hist;
@@ -46,6 +72,8 @@ typedef struct fm__kernels {
     fm__accumulate_rows8_fn accumulate_rows8;
     fm__axpy_fn axpy;
     fm__sqdist_fn sqdist;
+    fm__project_fn project;
+    const char *project_name;
     const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *axpy_name, *sqdist_name;
 } fm__kernels;
 
@@ -66,6 +94,12 @@ void fm__accumulate_rows8_c(int32_t *acc, const int8_t *const *rows, const uint8
                             int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                             const int32_t *hi);
 void fm__axpy_c(float *out, const float *d, float c, int n);
+void fm__project_c(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                   int n, int32_t *xy);
+void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                      int n, int32_t *xy);
+void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                      int n, int32_t *xy);
 float fm__sqdist_c(const float *a, const float *b, int n);
 
 /* The gather of the SIMD samplers (the part SIMD cannot do): the four

@@ -37,6 +37,28 @@ void fm__axpy_c(float *out, const float *d, float c, int n)
     }
 }
 
+void fm__project_c(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                   int n, int32_t *xy)
+{
+    const float *R = pr->R, *T = pr->T;
+    for (int p = 0; p < n; p++) {
+        const float *s = lm3 + 3 * lm[p];
+        const float *o = off + 3 * p;
+        float q0 = s[0] + o[0], q1 = s[1] + o[1], q2 = s[2] + o[2];
+        float X = R[0] * q0 + R[1] * q1 + R[2] * q2 + T[0];
+        float Y = R[3] * q0 + R[4] * q1 + R[5] * q2 + T[1];
+        float Z = R[6] * q0 + R[7] * q1 + R[8] * q2 + T[2];
+        float u = -1e9f, v = -1e9f;
+        if (Z < -1e-6f) {
+            float inv = pr->focal / -Z;
+            u = pr->cx + X * inv;
+            v = pr->cy - Y * inv;
+        }
+        xy[2 * p] = fm__to_fixed_inline(u);
+        xy[2 * p + 1] = fm__to_fixed_inline(v);
+    }
+}
+
 float fm__sqdist_c(const float *a, const float *b, int n)
 {
     float s[4] = {0, 0, 0, 0};
@@ -107,6 +129,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     k->accumulate_rows8 = fm__accumulate_rows8_c;
     k->axpy = fm__axpy_c;
     k->sqdist = fm__sqdist_c;
+    k->project = fm__project_c;
+    k->project_name = "c";
     k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
     k->axpy_name = k->sqdist_name = "c";
     if (level > fm__kernels_max_level())
@@ -118,6 +142,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->accumulate_rows8 = fm__accumulate_rows8_sse2;
         k->axpy = fm__axpy_sse2;
         k->sqdist = fm__sqdist_sse2;
+        k->project = fm__project_sse2;
+        k->project_name = "sse2";
         k->sample_name = k->accumulate_name = k->rows8_name = "sse2";
         k->axpy_name = k->sqdist_name = "sse2";
     }
@@ -132,6 +158,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->accumulate_rows8 = fm__accumulate_rows8_neon;
         k->axpy = fm__axpy_neon;
         k->sqdist = fm__sqdist_neon;
+        k->project = fm__project_neon;
+        k->project_name = "neon";
         k->sample_name = k->accumulate_name = k->rows8_name = "neon";
         k->axpy_name = k->sqdist_name = "neon";
     }

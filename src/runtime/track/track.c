@@ -137,11 +137,12 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[12] = {"sample=", t->k.sample_name, " hist=", t->k.hist_name,
-                             " ferns8=", t->k.rows8_name, " ferns16=", t->k.accumulate_name,
-                             " axpy=", t->k.axpy_name, " sqdist=", t->k.sqdist_name};
+    const char *parts[14] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
+                             " hist=", t->k.hist_name, " ferns8=", t->k.rows8_name,
+                             " ferns16=", t->k.accumulate_name, " axpy=", t->k.axpy_name,
+                             " sqdist=", t->k.sqdist_name};
     size_t len = 0;
-    for (int i = 0; i < 12; i++)
+    for (int i = 0; i < 14; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -314,25 +315,13 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
     const fm_model *m = t->m;
     const int ne = m->n_expr;
     blend(t, x, t->lm3);
-    float R[9];
-    fm__quat_to_mat(x + ne, R);
-    const float *T = x + ne + 4;
-    for (int p = 0; p < st->n_points; p++) {
-        const float *s = t->lm3 + 3 * st->point_lm[p];
-        const float *o = st->point_off + 3 * p;
-        float q0 = s[0] + o[0], q1 = s[1] + o[1], q2 = s[2] + o[2];
-        float X = R[0] * q0 + R[1] * q1 + R[2] * q2 + T[0];
-        float Y = R[3] * q0 + R[4] * q1 + R[5] * q2 + T[1];
-        float Z = R[6] * q0 + R[7] * q1 + R[8] * q2 + T[2];
-        float u = -1e9f, v = -1e9f;
-        if (Z < -1e-6f) {
-            float inv = cam->focal / -Z;
-            u = cam->cx + X * inv;
-            v = cam->cy - Y * inv;
-        }
-        t->xy[2 * p] = fm__to_fixed_inline(u);
-        t->xy[2 * p + 1] = fm__to_fixed_inline(v);
-    }
+    fm__proj pr;
+    fm__quat_to_mat(x + ne, pr.R);
+    memcpy(pr.T, x + ne + 4, sizeof pr.T);
+    pr.focal = cam->focal;
+    pr.cx = cam->cx;
+    pr.cy = cam->cy;
+    t->k.project(&pr, t->lm3, st->point_lm, st->point_off, st->n_points, t->xy);
 }
 
 static int fern_bin(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int depth)

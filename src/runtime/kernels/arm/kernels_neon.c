@@ -89,3 +89,49 @@ float fm__sqdist_neon(const float *a, const float *b, int n)
     vst1q_f32(l, s);
     return (l[0] + l[1]) + (l[2] + l[3]);
 }
+
+/* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
+static int32x4_t to_fixed4(float32x4_t v)
+{
+    const float32x4_t t = vmulq_f32(v, vdupq_n_f32(256.0f));
+    const float32x4_t h = vaddq_f32(t, vdupq_n_f32(0.5f));
+    int32x4_t i = vcvtq_s32_f32(h); /* toward zero */
+    i = vaddq_s32(i, vreinterpretq_s32_u32(vcgtq_f32(vcvtq_f32_s32(i), h)));
+    const uint32x4_t big = vcgeq_f32(vabsq_f32(t), vdupq_n_f32(8388608.0f));
+    int32x4_t r = vbslq_s32(big, vcvtq_s32_f32(t), i);
+    r = vbslq_s32(vcgeq_f32(t, vdupq_n_f32(1073741824.0f)), vdupq_n_s32(1 << 30), r);
+    const uint32x4_t lo = vorrq_u32(vcleq_f32(t, vdupq_n_f32(-1073741824.0f)),
+                                    vmvnq_u32(vceqq_f32(v, v)));
+    return vbslq_s32(lo, vdupq_n_s32(-(1 << 30)), r);
+}
+
+void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                      int n, int32_t *xy)
+{
+    const float *R = pr->R, *T = pr->T;
+    int p = 0;
+    for (; p + 4 <= n; p += 4) {
+        float a0[4], a1[4], a2[4];
+        fm__gather_points4(lm3, lm, off, p, a0, a1, a2);
+        const float32x4_t q0 = vld1q_f32(a0), q1 = vld1q_f32(a1), q2 = vld1q_f32(a2);
+        /* multiplies and adds kept apart (vmulq, vaddq): never fused */
+#define FM_ROW(r0, r1, r2, tt)                                                                      \
+    vaddq_f32(vaddq_f32(vaddq_f32(vmulq_n_f32(q0, r0), vmulq_n_f32(q1, r1)), vmulq_n_f32(q2, r2)), \
+              vdupq_n_f32(tt))
+        const float32x4_t X = FM_ROW(R[0], R[1], R[2], T[0]);
+        const float32x4_t Y = FM_ROW(R[3], R[4], R[5], T[1]);
+        const float32x4_t Z = FM_ROW(R[6], R[7], R[8], T[2]);
+#undef FM_ROW
+        const uint32x4_t front = vcltq_f32(Z, vdupq_n_f32(-1e-6f));
+        const float32x4_t inv = vdivq_f32(vdupq_n_f32(pr->focal), vnegq_f32(Z));
+        const float32x4_t off_img = vdupq_n_f32(-1e9f);
+        float32x4_t u = vaddq_f32(vdupq_n_f32(pr->cx), vmulq_f32(X, inv));
+        float32x4_t v = vsubq_f32(vdupq_n_f32(pr->cy), vmulq_f32(Y, inv));
+        u = vbslq_f32(front, u, off_img);
+        v = vbslq_f32(front, v, off_img);
+        int32x4x2_t uv = {{to_fixed4(u), to_fixed4(v)}};
+        vst2q_s32(xy + 2 * p, uv);
+    }
+    if (p < n)
+        fm__project_c(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
+}

@@ -134,3 +134,56 @@ float fm__sqdist_sse2(const float *a, const float *b, int n)
     _mm_storeu_ps(l, s);
     return (l[0] + l[1]) + (l[2] + l[3]);
 }
+
+/* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
+static __m128i to_fixed4(__m128 v)
+{
+    const __m128 t = _mm_mul_ps(v, _mm_set1_ps(256.0f));
+    const __m128 h = _mm_add_ps(t, _mm_set1_ps(0.5f));
+    __m128i i = _mm_cvttps_epi32(h);
+    /* floor: one less where the truncation went up (negative h) */
+    i = _mm_add_epi32(i, _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(i), h)));
+    const __m128 absmask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+    const __m128 big = _mm_cmpge_ps(_mm_and_ps(t, absmask), _mm_set1_ps(8388608.0f));
+    __m128i r = _mm_or_si128(_mm_and_si128(_mm_castps_si128(big), _mm_cvttps_epi32(t)),
+                             _mm_andnot_si128(_mm_castps_si128(big), i));
+    const __m128i hi = _mm_castps_si128(_mm_cmpge_ps(t, _mm_set1_ps(1073741824.0f)));
+    const __m128i lo = _mm_castps_si128(_mm_or_ps(_mm_cmple_ps(t, _mm_set1_ps(-1073741824.0f)),
+                                                  _mm_cmpunord_ps(v, v)));
+    r = _mm_or_si128(_mm_and_si128(hi, _mm_set1_epi32(1 << 30)), _mm_andnot_si128(hi, r));
+    r = _mm_or_si128(_mm_and_si128(lo, _mm_set1_epi32(-(1 << 30))), _mm_andnot_si128(lo, r));
+    return r;
+}
+
+void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                      int n, int32_t *xy)
+{
+    const float *R = pr->R, *T = pr->T;
+    const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
+    int p = 0;
+    for (; p + 4 <= n; p += 4) {
+        float a0[4], a1[4], a2[4];
+        fm__gather_points4(lm3, lm, off, p, a0, a1, a2);
+        const __m128 q0 = _mm_loadu_ps(a0), q1 = _mm_loadu_ps(a1), q2 = _mm_loadu_ps(a2);
+#define FM_ROW(r0, r1, r2, tt)                                                                   \
+    _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_set1_ps(r0), q0), _mm_mul_ps(_mm_set1_ps(r1), q1)), \
+                          _mm_mul_ps(_mm_set1_ps(r2), q2)),                                      \
+               _mm_set1_ps(tt))
+        const __m128 X = FM_ROW(R[0], R[1], R[2], T[0]);
+        const __m128 Y = FM_ROW(R[3], R[4], R[5], T[1]);
+        const __m128 Z = FM_ROW(R[6], R[7], R[8], T[2]);
+#undef FM_ROW
+        const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
+        const __m128 inv = _mm_div_ps(_mm_set1_ps(pr->focal), _mm_xor_ps(Z, sign));
+        const __m128 off_img = _mm_set1_ps(-1e9f);
+        __m128 u = _mm_add_ps(_mm_set1_ps(pr->cx), _mm_mul_ps(X, inv));
+        __m128 v = _mm_sub_ps(_mm_set1_ps(pr->cy), _mm_mul_ps(Y, inv));
+        u = _mm_or_ps(_mm_and_ps(front, u), _mm_andnot_ps(front, off_img));
+        v = _mm_or_ps(_mm_and_ps(front, v), _mm_andnot_ps(front, off_img));
+        const __m128i iu = to_fixed4(u), iv = to_fixed4(v);
+        _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p), _mm_unpacklo_epi32(iu, iv));
+        _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p + 4), _mm_unpackhi_epi32(iu, iv));
+    }
+    if (p < n)
+        fm__project_c(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
+}
