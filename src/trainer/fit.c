@@ -38,6 +38,7 @@ void fmt_fit_params_default(fmt_fit_params *p)
     p->fit_focal = 1;
     p->silhouette = 1;
     p->sil_radius = 2.5f;
+    p->threads = 0;
 }
 
 void fmt_fit_result_init(fmt_fit_result *r) { memset(r, 0, sizeof *r); }
@@ -661,6 +662,12 @@ void fmt__shot_update_ub0(const fmt__ctx *c, fmt__shot *s)
     }
 }
 
+void fmt__refresh_shot(fmt__ctx *w, int i, void *arg)
+{
+    (void)arg;
+    fmt__shot_update_ub0(w, &w->shots[i]);
+}
+
 static void *xcalloc(size_t n, size_t sz, int *fail)
 {
     void *p = calloc(n ? n : 1, sz);
@@ -687,6 +694,8 @@ void fmt__ctx_free(fmt__ctx *c)
     free(c->shots);
     free(c->wid);
     free(c->wbar);
+    free(c->eshot);
+    fmt__workers_free(c);
     free(c->u0);
     free(c->du);
     free(c->Mlm);
@@ -720,6 +729,7 @@ int fmt__ctx_alloc(fmt__ctx *c, const fmf_face *face, int n_shots)
     c->shots = xcalloc((size_t)n_shots, sizeof *c->shots, &fail);
     c->wid = xcalloc((size_t)c->nid, sizeof *c->wid, &fail);
     c->wbar = xcalloc((size_t)c->nid, sizeof *c->wbar, &fail);
+    c->eshot = xcalloc((size_t)n_shots, sizeof *c->eshot, &fail);
     int nmax = n > c->nid ? n : c->nid;
     c->J = xcalloc((size_t)2 * L * nmax, sizeof *c->J, &fail);
     c->H = xcalloc((size_t)nmax * nmax, sizeof *c->H, &fail);
@@ -791,8 +801,7 @@ static int identity_step(fmt__ctx *c, const fmt__cam *cam, double e_before)
         return -1;
     }
     if (c->tensor) /* gid depends on the expressions, just solved */
-        for (int si = 0; si < c->n_shots; si++)
-            fmt__tensor_refresh(c, &c->shots[si]);
+        fmt__par_for(c, fmt__refresh_shot, NULL);
     for (int si = 0; si < c->n_shots; si++) {
         fmt__shot *s = &c->shots[si];
         double R[9];
@@ -840,16 +849,14 @@ static int identity_step(fmt__ctx *c, const fmt__cam *cam, double e_before)
             for (int k = 0; k < nid; k++)
                 c->wid[k] = wold[k] + step * g[k];
             c->id_version++;
-            for (int si = 0; si < c->n_shots; si++)
-                fmt__shot_update_ub0(c, &c->shots[si]);
+            fmt__par_for(c, fmt__refresh_shot, NULL);
             if (fmt__total_energy(c, cam) <= e_before)
                 break;
             step *= 0.5;
             if (tries == 5) {
                 memcpy(c->wid, wold, (size_t)nid * sizeof *wold);
                 c->id_version++;
-                for (int si = 0; si < c->n_shots; si++)
-                    fmt__shot_update_ub0(c, &c->shots[si]);
+                fmt__par_for(c, fmt__refresh_shot, NULL);
             }
         }
     }
@@ -860,28 +867,41 @@ static int identity_step(fmt__ctx *c, const fmt__cam *cam, double e_before)
     return rc;
 }
 
+typedef struct profile_arg {
+    fmt__cam cam;
+    double ratio;       /* f / f_cur */
+    double (*poses)[7]; /* NULL or the re-solved poses */
+    double *e;          /* per-shot energies */
+} profile_arg;
+
+static void profile_shot(fmt__ctx *w, int i, void *arg)
+{
+    profile_arg *a = arg;
+    fmt__shot *s = &w->shots[i];
+    double q0[4], T0[3];
+    memcpy(q0, s->q, sizeof q0);
+    memcpy(T0, s->T, sizeof T0);
+    for (int k = 0; k < 3; k++)
+        s->T[k] *= a->ratio;
+    a->e[i] = fmt__shot_solve(w, s, &a->cam, 1, 0, 6);
+    if (a->poses) {
+        memcpy(a->poses[i], s->q, 4 * sizeof(double));
+        memcpy(a->poses[i] + 4, s->T, 3 * sizeof(double));
+    }
+    memcpy(s->q, q0, sizeof q0);
+    memcpy(s->T, T0, sizeof T0);
+}
+
 /* Profile energy at focal f: every shot's pose re-solved (warm start from the
  * poses at the current focal, translation scaled by f / f_cur). */
 static double focal_profile(fmt__ctx *c, double f, double f_cur, int width, int height,
                             double (*poses)[7])
 {
-    fmt__cam cam = {f, 0.5 * (width - 1), 0.5 * (height - 1)};
+    profile_arg a = {{f, 0.5 * (width - 1), 0.5 * (height - 1)}, f / f_cur, poses, c->eshot};
+    fmt__par_for(c, profile_shot, &a);
     double e = 0;
-    for (int i = 0; i < c->n_shots; i++) {
-        fmt__shot *s = &c->shots[i];
-        double q0[4], T0[3];
-        memcpy(q0, s->q, sizeof q0);
-        memcpy(T0, s->T, sizeof T0);
-        for (int k = 0; k < 3; k++)
-            s->T[k] *= f / f_cur;
-        e += fmt__shot_solve(c, s, &cam, 1, 0, 6);
-        if (poses) {
-            memcpy(poses[i], s->q, 4 * sizeof(double));
-            memcpy(poses[i] + 4, s->T, 3 * sizeof(double));
-        }
-        memcpy(s->q, q0, sizeof q0);
-        memcpy(s->T, T0, sizeof T0);
-    }
+    for (int i = 0; i < c->n_shots; i++)
+        e += a.e[i];
     return e;
 }
 
@@ -937,22 +957,42 @@ static double focal_step(fmt__ctx *c, double f, double span, double fmin, double
 
 /* Start values: identity 0, expressions at their priors, the model's landmark
  * points, and per shot a weak-perspective pose refined by Gauss-Newton. */
+static void init_shot(fmt__ctx *w, int i, void *arg)
+{
+    const fmt__cam *cam = arg;
+    fmt__shot *s = &w->shots[i];
+    for (int k = 0; k < w->L; k++)
+        fmt__shot_set_point(w, s, k, &w->face->landmarks[k]);
+    for (int j = 0; j < w->ne; j++)
+        s->a[j] = s->astar[j];
+    fmt__shot_update_ub0(w, s);
+    fmt__shot_points(s, w->L, w->ne, s->a, w->P);
+    fmt__init_pose(cam, w->L, w->P, s->lm2d, s->q, s->T);
+    fmt__shot_solve(w, s, cam, 1, 0, 20);
+}
+
 static void init_state(fmt__ctx *c, const fmt__cam *cam)
 {
     for (int k = 0; k < c->nid; k++)
         c->wid[k] = c->wbar[k];
     c->id_version++;
-    for (int i = 0; i < c->n_shots; i++) {
-        fmt__shot *s = &c->shots[i];
-        for (int k = 0; k < c->L; k++)
-            fmt__shot_set_point(c, s, k, &c->face->landmarks[k]);
-        for (int j = 0; j < c->ne; j++)
-            s->a[j] = s->astar[j];
-        fmt__shot_update_ub0(c, s);
-        fmt__shot_points(s, c->L, c->ne, s->a, c->P);
-        fmt__init_pose(cam, c->L, c->P, s->lm2d, s->q, s->T);
-        fmt__shot_solve(c, s, cam, 1, 0, 20);
-    }
+    fmt__par_for(c, init_shot, (void *)cam);
+}
+
+typedef struct step_arg {
+    const fmt__cam *cam;
+    int use_sil, do_pose, do_expr, iters;
+} step_arg;
+
+/* One shot's step: silhouette re-selection (use_sil), then LM on the pose
+ * and / or the expressions. */
+static void step_shot(fmt__ctx *w, int i, void *arg)
+{
+    const step_arg *a = arg;
+    fmt__shot *s = &w->shots[i];
+    if (a->use_sil)
+        fmt__sil_update(w, s, a->cam);
+    fmt__shot_solve(w, s, a->cam, a->do_pose, a->do_expr, a->iters);
 }
 
 /* The alternation of Eq. 1: (a) poses with silhouette re-selection, (c)
@@ -968,14 +1008,9 @@ static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int ma
     double span = 1.3;
     int it;
     for (it = 0; it < max_iter; it++) {
-        for (int i = 0; i < ns; i++) {
-            fmt__shot *s = &c->shots[i];
-            if (use_sil)
-                fmt__sil_update(c, s, cam);
-            fmt__shot_solve(c, s, cam, 1, 0, 8);
-        }
-        for (int i = 0; i < ns; i++)
-            fmt__shot_solve(c, &c->shots[i], cam, 0, 1, 4);
+        step_arg pose = {cam, use_sil, 1, 0, 8}, expr = {cam, 0, 0, 1, 4};
+        fmt__par_for(c, step_shot, &pose);
+        fmt__par_for(c, step_shot, &expr);
         e = fmt__total_energy(c, cam);
         identity_step(c, cam, e);
         fmt__tensor_gauge(c);
@@ -1218,6 +1253,9 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
             s->astar[j] = (s->prior_known && shots[i].expr_prior) ? shots[i].expr_prior[j] : 0.0;
     }
     int use_sil = p->silhouette && fmt__sil_init(&c, p->sil_radius) > 0;
+    /* Threads for the per-shot loops; without them (no memory) it runs serially. */
+    if (fmt__workers_init(&c, p->threads > 0 ? p->threads : fmt__default_threads()) != 0)
+        c.n_workers = 0;
     if (p->verbose)
         fprintf(stderr, "fit: %d shots, %d landmarks, %d expressions, %d identity modes%s\n",
                 n_shots, c.L, c.ne, c.nid, use_sil ? ", sliding silhouettes" : "");
@@ -1251,13 +1289,9 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
     /* Polish: all of Eq. 1's unknowns at once (fit_joint.c). */
     e = fmt__joint_refine(&c, &cam, p->fit_focal, use_sil, p->joint_iter, 1e-9, p->verbose);
     /* Eq. 4 per shot with the final blendshapes: joint pose + expression. */
+    step_arg eq4 = {&cam, use_sil, 1, 1, 20};
     for (int round = 0; round < 3; round++)
-        for (int i = 0; i < n_shots; i++) {
-            fmt__shot *s = &c.shots[i];
-            if (use_sil)
-                fmt__sil_update(&c, s, &cam);
-            fmt__shot_solve(&c, s, &cam, 1, 1, 20);
-        }
+        fmt__par_for(&c, step_shot, &eq4);
     e = fmt__total_energy(&c, &cam);
     if (fill_result(&c, &cam, out) != 0) {
         fmt__ctx_free(&c);

@@ -55,6 +55,8 @@ typedef struct fmt_fit_params {
     float focal_min, focal_max; /* search range in px; 0 = 0.4 and 4 x max(W, H) */
     int silhouette;     /* 1: silhouette landmarks slide on the contour (default); 0: fixed */
     float sil_radius;   /* cm: candidates within this distance of the landmark (default 2.5) */
+    int threads;        /* threads for the per-shot loops; 0 = one per CPU, at most 8
+                           (the result does not depend on it) */
     int verbose;        /* 1: progress on stderr */
 } fmt_fit_params;
 

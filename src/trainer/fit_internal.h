@@ -10,6 +10,9 @@
 
 #define FMT_MAX_EXPR_FIT FM_MAX_EXPR
 #define FMT_FIT_MAXVAR (FMT_MAX_EXPR_FIT + 7)
+#define FMT_FIT_MAX_THREADS 8
+
+struct fmt__scratch; /* per-thread work buffers (fit_par.c) */
 
 typedef struct fmt__cam {
     double f, cx, cy;
@@ -53,6 +56,7 @@ typedef struct fmt__ctx {
     int L, nid, ne, n_shots;
     fmt__shot *shots;
     double *wid;        /* nid identity weights */
+    double *eshot;      /* n_shots per-shot energies (scratch of the parallel loops) */
     double *wbar;       /* nid: centre of the identity prior (0, or the tensor's neutral fit) */
     /* Bilinear core tensor mode (fit_tensor.c): nid = core_n_id. */
     int tensor, cex;
@@ -65,7 +69,22 @@ typedef struct fmt__ctx {
     /* work */
     double *J, *H, *H2, *g, *r, *P, *P2, *qpwork;
     fmt__sil sil;
+    int n_workers;      /* threads of fmt__par_for (0 or 1: serial) */
+    int worker;         /* in a worker's copy: its index (0 in the master) */
+    struct fmt__scratch *scr;
 } fmt__ctx;
+
+/* Run fn(worker, i, arg) for every shot i, on the context's threads (each
+ * with its own scratch; results independent of the thread count). */
+typedef void (*fmt__shot_fn)(fmt__ctx *w, int i, void *arg);
+void fmt__par_for(fmt__ctx *c, fmt__shot_fn fn, void *arg);
+int fmt__workers_init(fmt__ctx *c, int n_threads);
+void fmt__workers_free(fmt__ctx *c);
+int fmt__default_threads(void);
+/* fmt__shot_fn that refreshes a shot's bases (fmt__shot_update_ub0). */
+void fmt__refresh_shot(fmt__ctx *w, int i, void *arg);
+/* Bring the silhouette's identity-dependent local mesh up to date. */
+void fmt__sil_prepare(fmt__ctx *c);
 
 int fmt__ctx_alloc(fmt__ctx *c, const fmf_face *face, int n_shots);
 void fmt__ctx_free(fmt__ctx *c);

@@ -22,17 +22,23 @@ void dposv_(const char *uplo, const int *n, const int *nrhs, double *a, const in
             const int *ldb, int *info);
 
 typedef struct joint_work {
-    int nl, ng, L;
+    int nl, ng, L, fit_focal;
+    double mu;
+    const fmt__cam *cam;
+    /* per thread (index: the worker's), so shots can be done in parallel */
     double *J;       /* 2L x (nl + ng) */
     double *Hll;     /* nl x nl */
     double *Hlg;     /* nl x ng */
     double *bl;      /* nl */
+    double *chol;    /* nl x nl */
+    double *col;     /* nl */
+    /* per shot */
     double *Y;       /* n_shots * nl * ng: Hll^-1 Hlg (free rows only) */
     double *z;       /* n_shots * nl */
     unsigned char *fixed; /* n_shots * nl */
-    double *S, *rhs; /* ng x ng, ng */
-    double *chol;    /* nl x nl */
-    double *col;     /* nl */
+    double *Sd, *rd; /* n_shots * ng * ng, n_shots * ng: each shot's Schur terms */
+    int *bad;        /* n_shots: local block singular */
+    double *S, *rhs; /* ng x ng, ng: the reduced system, summed in shot order */
     /* backups */
     double *bq, *ba, *bw;
 } joint_work;
@@ -43,13 +49,25 @@ static void sigma_of(const fmt__ctx *c, int k, double *sg)
     *sg = s > 0 ? s : 1.0;
 }
 
-/* Build one shot's Jacobian blocks and accumulate its Schur contribution.
- * Returns -1 when its local block is singular. */
+/* Build one shot's Jacobian blocks and its Schur contribution (into the
+ * shot's Sd / rd). Returns -1 when its local block is singular. */
 static int shot_schur(fmt__ctx *c, const fmt__cam *cam, int si, int fit_focal, double mu,
-                      joint_work *w)
+                      const joint_work *w0)
 {
     fmt__shot *s = &c->shots[si];
-    const int L = c->L, ne = c->ne, nid = c->nid, nl = w->nl, ng = w->ng, nc = nl + ng;
+    const int L = c->L, ne = c->ne, nid = c->nid, nl = w0->nl, ng = w0->ng, nc = nl + ng;
+    /* This thread's scratch, this shot's outputs. */
+    const int t = c->worker;
+    struct {
+        double *J, *Hll, *Hlg, *bl, *chol, *col, *Y, *z, *S, *rhs;
+        unsigned char *fixed;
+    } ws = {w0->J + (size_t)t * 2 * L * nc, w0->Hll + (size_t)t * nl * nl,
+            w0->Hlg + (size_t)t * nl * ng, w0->bl + (size_t)t * nl, w0->chol + (size_t)t * nl * nl,
+            w0->col + (size_t)t * nl, w0->Y, w0->z, w0->Sd + (size_t)si * ng * ng,
+            w0->rd + (size_t)si * ng, w0->fixed},
+      *w = &ws;
+    memset(w->S, 0, (size_t)ng * ng * sizeof *w->S);
+    memset(w->rhs, 0, (size_t)ng * sizeof *w->rhs);
     double R[9];
     fmt__quat_to_mat_d(s->q, R);
     fmt__shot_points(s, L, ne, s->a, c->P);
@@ -181,6 +199,46 @@ static int shot_schur(fmt__ctx *c, const fmt__cam *cam, int si, int fit_focal, d
     return 0;
 }
 
+static void schur_shot(fmt__ctx *c, int i, void *arg)
+{
+    joint_work *w = arg;
+    w->bad[i] = shot_schur(c, w->cam, i, w->fit_focal, w->mu, w) != 0;
+}
+
+typedef struct apply_arg {
+    const joint_work *w;
+} apply_arg;
+
+/* Back-substitute shot i's step for the global step w->rhs and apply it. */
+static void apply_shot(fmt__ctx *c, int i, void *arg)
+{
+    const joint_work *w = ((const apply_arg *)arg)->w;
+    const int nl = w->nl, ng = w->ng, ne = c->ne;
+    fmt__shot *s = &c->shots[i];
+    const double *Y = w->Y + (size_t)i * nl * ng, *z = w->z + (size_t)i * nl;
+    const unsigned char *fx = w->fixed + (size_t)i * nl;
+    double d[FMT_FIT_MAXVAR];
+    for (int r = 0; r < nl; r++) {
+        double v = z[r];
+        for (int j = 0; j < ng; j++)
+            v -= Y[r * ng + j] * w->rhs[j];
+        d[r] = fx[r] ? 0 : v;
+    }
+    fmt__quat_rotate_by(s->q, d);
+    for (int k = 0; k < 3; k++)
+        s->T[k] += d[3 + k];
+    for (int j = 0; j < ne; j++) {
+        double v = s->a[j] + d[6 + j];
+        s->a[j] = v < 0 ? 0 : v > 1 ? 1 : v;
+    }
+    fmt__shot_update_ub0(c, s);
+}
+
+static void sil_shot(fmt__ctx *c, int i, void *arg)
+{
+    fmt__sil_update(c, &c->shots[i], arg);
+}
+
 double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil, int iters,
                          double rel_tol, int verbose)
 {
@@ -194,41 +252,52 @@ double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil,
     double e = fmt__total_energy(c, cam);
     if (ng == 0)
         return e;
-    w.J = malloc((size_t)2 * c->L * (nl + ng) * sizeof *w.J);
-    w.Hll = malloc((size_t)nl * nl * sizeof *w.Hll);
-    w.Hlg = malloc((size_t)nl * ng * sizeof *w.Hlg);
-    w.bl = malloc((size_t)nl * sizeof *w.bl);
+    const size_t nt = c->n_workers > 1 ? (size_t)c->n_workers : 1;
+    w.fit_focal = fit_focal;
+    w.cam = cam;
+    w.J = malloc(nt * 2 * c->L * (nl + ng) * sizeof *w.J);
+    w.Hll = malloc(nt * nl * nl * sizeof *w.Hll);
+    w.Hlg = malloc(nt * nl * ng * sizeof *w.Hlg);
+    w.bl = malloc(nt * nl * sizeof *w.bl);
+    w.chol = malloc(nt * nl * nl * sizeof *w.chol);
+    w.col = malloc(nt * nl * sizeof *w.col);
     w.Y = malloc((size_t)ns * nl * ng * sizeof *w.Y);
     w.z = malloc((size_t)ns * nl * sizeof *w.z);
     w.fixed = malloc((size_t)ns * nl);
+    w.Sd = malloc((size_t)ns * ng * ng * sizeof *w.Sd);
+    w.rd = malloc((size_t)ns * ng * sizeof *w.rd);
+    w.bad = malloc((size_t)ns * sizeof *w.bad);
     w.S = malloc((size_t)ng * ng * sizeof *w.S);
     w.rhs = malloc((size_t)ng * sizeof *w.rhs);
-    w.chol = malloc((size_t)nl * nl * sizeof *w.chol);
-    w.col = malloc((size_t)nl * sizeof *w.col);
     w.bq = malloc((size_t)ns * 7 * sizeof *w.bq);
     w.ba = malloc((size_t)(ns * ne + 1) * sizeof *w.ba);
     w.bw = malloc((size_t)(nid + 1) * sizeof *w.bw);
     double mu = 1e-3, e_last = e;
-    if (!w.J || !w.Hll || !w.Hlg || !w.bl || !w.Y || !w.z || !w.fixed || !w.S || !w.rhs ||
-        !w.chol || !w.col || !w.bq || !w.ba || !w.bw)
+    if (!w.J || !w.Hll || !w.Hlg || !w.bl || !w.Y || !w.z || !w.fixed || !w.Sd || !w.rd ||
+        !w.bad || !w.S || !w.rhs || !w.chol || !w.col || !w.bq || !w.ba || !w.bw)
         goto done;
     if (c->tensor) /* the identity Jacobian depends on every shot's expression */
-        for (int i = 0; i < ns; i++)
-            fmt__tensor_refresh(c, &c->shots[i]);
+        fmt__par_for(c, fmt__refresh_shot, NULL);
     for (int it = 0; it < iters; it++) {
         if (use_sil) {
-            for (int i = 0; i < ns; i++)
-                fmt__sil_update(c, &c->shots[i], cam);
+            fmt__par_for(c, sil_shot, cam);
             e = fmt__total_energy(c, cam);
         }
         int accepted = 0;
         double e_start = e;
         for (int tries = 0; tries < 10 && !accepted; tries++) {
+            w.mu = mu;
+            fmt__par_for(c, schur_shot, &w);
+            int bad = 0;
             memset(w.S, 0, (size_t)ng * ng * sizeof *w.S);
             memset(w.rhs, 0, (size_t)ng * sizeof *w.rhs);
-            int bad = 0;
-            for (int i = 0; i < ns && !bad; i++)
-                bad = shot_schur(c, cam, i, fit_focal, mu, &w) != 0;
+            for (int i = 0; i < ns; i++) {
+                bad |= w.bad[i];
+                for (int q = 0; q < ng * ng; q++)
+                    w.S[q] += w.Sd[(size_t)i * ng * ng + q];
+                for (int q = 0; q < ng; q++)
+                    w.rhs[q] += w.rd[(size_t)i * ng + q];
+            }
             if (bad) {
                 mu *= 10;
                 continue;
@@ -265,26 +334,8 @@ double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil,
                 cam->f = fn > 0.5 * cam->f ? fn : 0.5 * cam->f;
             }
             c->id_version++;
-            for (int i = 0; i < ns; i++) {
-                fmt__shot *s = &c->shots[i];
-                const double *Y = w.Y + (size_t)i * nl * ng, *z = w.z + (size_t)i * nl;
-                const unsigned char *fx = w.fixed + (size_t)i * nl;
-                double d[FMT_FIT_MAXVAR];
-                for (int r = 0; r < nl; r++) {
-                    double v = z[r];
-                    for (int j = 0; j < ng; j++)
-                        v -= Y[r * ng + j] * w.rhs[j];
-                    d[r] = fx[r] ? 0 : v;
-                }
-                fmt__quat_rotate_by(s->q, d);
-                for (int k = 0; k < 3; k++)
-                    s->T[k] += d[3 + k];
-                for (int j = 0; j < ne; j++) {
-                    double v = s->a[j] + d[6 + j];
-                    s->a[j] = v < 0 ? 0 : v > 1 ? 1 : v;
-                }
-                fmt__shot_update_ub0(c, s);
-            }
+            apply_arg aa = {&w};
+            fmt__par_for(c, apply_shot, &aa);
             double en = fmt__total_energy(c, cam);
             if (en < e) {
                 if (c->tensor) {
@@ -303,8 +354,7 @@ double fmt__joint_refine(fmt__ctx *c, fmt__cam *cam, int fit_focal, int use_sil,
                 memcpy(c->wid, w.bw, (size_t)nid * sizeof(double));
                 cam->f = f_old;
                 c->id_version++;
-                for (int i = 0; i < ns; i++)
-                    fmt__shot_update_ub0(c, &c->shots[i]);
+                fmt__par_for(c, fmt__refresh_shot, NULL);
                 mu *= 10;
             }
         }
@@ -327,6 +377,9 @@ done:
     free(w.Y);
     free(w.z);
     free(w.fixed);
+    free(w.Sd);
+    free(w.rd);
+    free(w.bad);
     free(w.S);
     free(w.rhs);
     free(w.chol);

@@ -239,14 +239,14 @@ oom:
     return -1;
 }
 
-void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
+void fmt__sil_prepare(fmt__ctx *c)
 {
     fmt__sil *sl = &c->sil;
     const fmf_face *f = c->face;
-    if (sl->n_sil == 0)
+    if (sl->n_sil == 0 || sl->id_version == c->id_version)
         return;
     const size_t nv3 = (size_t)f->n_verts * 3;
-    if (sl->id_version != c->id_version && c->tensor) {
+    if (c->tensor) {
         double *ex = malloc(((size_t)c->ne * 3 + 1) * sizeof *ex);
         if (!ex)
             return;
@@ -256,9 +256,7 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
                 sl->loc_ex[(size_t)i * c->ne * 3 + t] = (float)ex[t];
         }
         free(ex);
-        sl->id_version = c->id_version;
-    }
-    if (sl->id_version != c->id_version) {
+    } else {
         for (int i = 0; i < sl->n_loc; i++) {
             size_t o = (size_t)sl->loc_v[i] * 3;
             for (int d = 0; d < 3; d++) {
@@ -268,8 +266,18 @@ void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
                 sl->loc_ub0[3 * i + d] = v;
             }
         }
-        sl->id_version = c->id_version;
     }
+    sl->id_version = c->id_version;
+}
+
+void fmt__sil_update(fmt__ctx *c, fmt__shot *s, const fmt__cam *cam)
+{
+    fmt__sil *sl = &c->sil;
+    const fmf_face *f = c->face;
+    if (sl->n_sil == 0)
+        return;
+    const size_t nv3 = (size_t)f->n_verts * 3;
+    fmt__sil_prepare(c);
     /* Local vertices in camera space. */
     double R[9];
     fmt__quat_to_mat_d(s->q, R);

@@ -199,12 +199,10 @@ void fmt__tensor_gauge(fmt__ctx *c)
     for (int i = 0; i < c->nid; i++)
         c->wid[i] *= k;
     c->id_version++;
-    for (int i = 0; i < c->n_shots; i++) {
-        fmt__shot *s = &c->shots[i];
+    for (int i = 0; i < c->n_shots; i++)
         for (int d = 0; d < 3; d++)
-            s->T[d] *= k;
-        fmt__tensor_refresh(c, s);
-    }
+            c->shots[i].T[d] *= k;
+    fmt__par_for(c, fmt__refresh_shot, NULL);
 }
 
 int fmt__tensor_init(fmt__ctx *c)
