@@ -91,7 +91,7 @@ float fm__sqdist_neon(const float *a, const float *b, int n)
 }
 
 /* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
-static int32x4_t to_fixed4(float32x4_t v)
+static inline int32x4_t to_fixed4(float32x4_t v)
 {
     const float32x4_t t = vmulq_f32(v, vdupq_n_f32(256.0f));
     const float32x4_t h = vaddq_f32(t, vdupq_n_f32(0.5f));

@@ -136,7 +136,7 @@ float fm__sqdist_sse2(const float *a, const float *b, int n)
 }
 
 /* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
-static __m128i to_fixed4(__m128 v)
+static inline __m128i to_fixed4(__m128 v)
 {
     const __m128 t = _mm_mul_ps(v, _mm_set1_ps(256.0f));
     const __m128 h = _mm_add_ps(t, _mm_set1_ps(0.5f));
