@@ -499,15 +499,16 @@ START_TEST(test_face_leaves_and_returns)
 {
     NEED_CHAIN();
     /* The face slides out of the frame for GAP_FRAMES frames, then the video
-     * jumps back to where it was. fmtrack must go on through it: a row for
-     * every frame, in order, and the summary of restarts. Whether the face
-     * is found again depends on the runtime reporting the loss, and on the
-     * gray fill fm_track often keeps reporting "tracked" (sometimes far from
-     * the face), so the accuracy after the gap is printed, not asserted. */
+     * jumps back to where it was. fmtrack must go on through it (a row for
+     * every frame, in order) and have the face again a few frames after it
+     * is back, by itself: the tracker reports the loss (--lost-spread 5: the
+     * runtime's default of 12 px is loose for 320x240 frames) and fmtrack
+     * re-acquires. */
     char args[8192], csv[512];
     snprintf(csv, sizeof csv, "%s/gap.csv", g_tmp);
-    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s", g_model,
-             g_pts, csv, g_gap);
+    snprintf(args, sizeof args,
+             "--model %s --init-pts %s --lost-spread 5 --landmarks --csv %s %s", g_model, g_pts,
+             csv, g_gap);
     ck_assert_int_eq(fmtrack("gap", args), 0);
     fmio_csv_table t, g;
     char err[512];
@@ -548,6 +549,8 @@ START_TEST(test_face_leaves_and_returns)
             before, after, n_after, rms);
     ck_assert_int_ge(before, 9);
     ck_assert_int_gt(ns, 0);
+    ck_assert_int_ge(after, n_after * 8 / 10);
+    ck_assert_msg(rms < 2 * MAX_LMK_PX, "landmark RMS after the gap %.2f px", rms);
     char *e = tmp_text("gap", "err");
     ck_assert_ptr_nonnull(e);
     ck_assert_msg(strstr(e, "42 frames:") && strstr(e, "restarts after loss"), "%s", e);

@@ -76,6 +76,8 @@ static void usage(FILE *f)
             "  --snapshot-every N  (default 30)\n"
             "Tracker:\n"
             "  --n-init L          initial shapes per frame (default 5)\n"
+            "  --lost-spread PX    lost when the L results spread more than PX pixels\n"
+            "                      (default 12; lower it for small frames)\n"
             "  --scalar            scalar kernels only\n"
             "Terminal:\n"
             "  --quiet             no status line or summary\n"
@@ -142,7 +144,8 @@ static void nap(double s)
 enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
-    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SCALAR, OPT_QUIET, OPT_PROGRESS,
+    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SCALAR, OPT_QUIET,
+    OPT_PROGRESS,
     OPT_HELP
 };
 
@@ -168,6 +171,7 @@ int main(int argc, char **argv)
         {"snapshot", required_argument, 0, OPT_SNAP},
         {"snapshot-every", required_argument, 0, OPT_SNAP_EVERY},
         {"n-init", required_argument, 0, OPT_NINIT},
+        {"lost-spread", required_argument, 0, OPT_SPREAD},
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"quiet", no_argument, 0, OPT_QUIET},
         {"progress", no_argument, 0, OPT_PROGRESS},
@@ -254,6 +258,15 @@ int main(int argc, char **argv)
             }
             cfg.n_init = (int)v;
             break;
+        case OPT_SPREAD: {
+            float f;
+            if (parse_floats(optarg, 1, &f, ',') || f <= 0) {
+                fprintf(stderr, "fmtrack: --lost-spread %s: expected pixels > 0\n", optarg);
+                return 2;
+            }
+            cfg.lost_spread_px = f;
+            break;
+        }
         case OPT_SCALAR: cfg.force_scalar = 1; break;
         case OPT_QUIET: quiet = 1; break;
         case OPT_PROGRESS: progress = 1; break;
