@@ -417,6 +417,40 @@ START_TEST(test_fit_rigid_only)
 }
 END_TEST
 
+START_TEST(test_fit_threads_same_result)
+{
+    /* The per-shot loops run on threads; the result must not depend on how
+     * many, bit for bit. */
+    fmf_face f;
+    tf_build_face(&f);
+    tf_setup s;
+    tf_make_setup(&f, &s, 10, 740.0f, 0.5, 1, 17);
+    fmt_fit_params p;
+    fmt_fit_params_default(&p);
+    fmt_fit_result r1, r3;
+    fmt_fit_result_init(&r1);
+    fmt_fit_result_init(&r3);
+    fit_eval ev;
+    p.threads = 1;
+    run_fit(&f, &s, &p, &r1, &ev);
+    p.threads = 3;
+    run_fit(&f, &s, &p, &r3, &ev);
+    ck_assert(r1.focal == r3.focal);
+    ck_assert(r1.energy == r3.energy);
+    ck_assert_int_eq(r1.iterations, r3.iterations);
+    ck_assert(!memcmp(r1.w_id, r3.w_id, (size_t)r1.n_id * sizeof(float)));
+    ck_assert(!memcmp(r1.x, r3.x, (size_t)r1.n_shots * (r1.n_expr + 7) * sizeof(float)));
+    for (int i = 0; i < r1.n_shots * r1.n_landmarks; i++) {
+        const fmf_landmark *a = &r1.shot_lm[i], *b = &r3.shot_lm[i];
+        ck_assert(!memcmp(a->v, b->v, sizeof a->v) && !memcmp(a->w, b->w, sizeof a->w));
+    }
+    fmt_fit_result_free(&r1);
+    fmt_fit_result_free(&r3);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+}
+END_TEST
+
 START_TEST(test_fit_bad_args)
 {
     fmf_face f;
@@ -491,6 +525,7 @@ static Suite *fit_suite(void)
     tcase_add_test(tc, test_fit_procedural_head);
     tcase_add_test(tc, test_fit_core_tensor);
     tcase_add_test(tc, test_fit_rigid_only);
+    tcase_add_test(tc, test_fit_threads_same_result);
     suite_add_tcase(s, tc);
     return s;
 }
