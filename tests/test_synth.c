@@ -423,6 +423,33 @@ START_TEST(test_identity_seed)
 }
 END_TEST
 
+/* The gallery: four small PNG sheets of the documented sizes. */
+START_TEST(test_gallery)
+{
+    fmf_face f;
+    write_model(&f);
+    char args[2048], dir[600], path[700], err[512];
+    snprintf(dir, sizeof dir, "%s/synth_gallery", tmpdir());
+    snprintf(args, sizeof args, "gallery --model %s --out %s", model_path, dir);
+    ck_assert_msg(run(args, "gallery") == 0, "fmsynth gallery failed: %s", err_text("gallery"));
+    static const char *const names[4] = {"fmsynth_lighting_setup.png", "fmsynth_lighting_unseen.png",
+                                         "fmsynth_setup.png", "fmsynth_backgrounds.png"};
+    static const int w[4] = {480, 640, 480, 640}, h[4] = {120, 120, 240, 120};
+    for (int i = 0; i < 4; i++) {
+        snprintf(path, sizeof path, "%s/%s", dir, names[i]);
+        fmio_image im = {0};
+        ck_assert_msg(fmio_image_load(path, FMIO_NATIVE, &im, err, sizeof err) == FM_OK, "%s", err);
+        ck_assert_int_eq(im.width, w[i]);
+        ck_assert_int_eq(im.height, h[i]);
+        fmio_image_free(&im);
+        struct stat st;
+        ck_assert(stat(path, &st) == 0);
+        ck_assert_msg(st.st_size < 80 * 1024, "%s is %ld bytes", names[i], (long)st.st_size);
+    }
+    fmf_face_free(&f);
+}
+END_TEST
+
 START_TEST(test_bad_arguments)
 {
     fmf_face f;
@@ -488,6 +515,7 @@ static Suite *synth_suite(void)
     tcase_add_test(tc, test_video_gt_and_seed);
     tcase_add_test(tc, test_video_motion_quality);
     tcase_add_test(tc, test_identity_seed);
+    tcase_add_test(tc, test_gallery);
     tcase_add_test(tc, test_bad_arguments);
     suite_add_tcase(s, tc);
     return s;

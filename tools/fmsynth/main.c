@@ -50,6 +50,7 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: fmsynth setup --model M --out DIR [options]\n"
             "       fmsynth video --model M --out FILE.y4m --gt FILE.csv --frames N [options]\n"
+            "       fmsynth gallery --model M --out DIR [--seed S]\n"
             "\n"
             "Render a face model (an fmface .fmf file) with OSMesa, with exact ground truth.\n"
             "\n"
@@ -78,6 +79,9 @@ static void usage(FILE *f)
             "  --color              C420jpeg colour Y4M (default gray Cmono)\n"
             "  --visibility FILE    also write which landmarks each frame shows (CSV:\n"
             "                       frame,v0,v1,...; 1 visible, 0 hidden or outside)\n"
+            "\n"
+            "gallery: four small PNG contact sheets of the model (lighting presets, setup\n"
+            "  shots with their landmarks, backgrounds, the key-colour pass) in DIR.\n"
             "\n"
             "common:\n"
             "  --seed S             random seed (default 1); the same seed gives the same bytes\n"
@@ -128,8 +132,9 @@ static int parse_args(int argc, char **argv, options *o)
         usage(stdout);
         exit(0);
     }
-    if (strcmp(o->cmd, "setup") && strcmp(o->cmd, "video")) {
-        fprintf(stderr, "fmsynth: unknown command '%s' (want setup or video; see --help)\n", o->cmd);
+    if (strcmp(o->cmd, "setup") && strcmp(o->cmd, "video") && strcmp(o->cmd, "gallery")) {
+        fprintf(stderr, "fmsynth: unknown command '%s' (want setup, video or gallery; see --help)\n",
+                o->cmd);
         return 0;
     }
     for (int i = 2; i < argc; i++) {
@@ -773,7 +778,16 @@ int main(int argc, char **argv)
         fmf_face_free(&face);
         return 1;
     }
-    int rc = !strcmp(o.cmd, "setup") ? cmd_setup(&o, &face) : cmd_video(&o, &face);
+    int rc;
+    if (!strcmp(o.cmd, "gallery")) {
+        rc = 1;
+        if (mkdir(o.out, 0777) != 0 && errno != EEXIST)
+            fprintf(stderr, "fmsynth: %s: cannot create directory: %s\n", o.out, strerror(errno));
+        else
+            rc = !syn_gallery(&face, o.out, 0.95f, o.seed);
+    } else {
+        rc = !strcmp(o.cmd, "setup") ? cmd_setup(&o, &face) : cmd_video(&o, &face);
+    }
     fmf_face_free(&face);
     return rc;
 }

@@ -70,6 +70,13 @@ int syn_motion_parse(const char *name);
 void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed, int n_frames,
                       double fps, int width, int height, float focal, float *x);
 
+/* --- gallery ------------------------------------------------------------ */
+
+/* `fmsynth gallery`: write the four contact sheets of gallery.c into dir
+ * (which must exist), 640x480 renders of focal focal_per_width * 640.
+ * Returns 1 on success, 0 after printing the error. */
+int syn_gallery(const fmf_face *face, const char *dir, float focal_per_width, uint64_t seed);
+
 /* --- image files saved by worker threads ------------------------------- */
 
 typedef struct syn_saver syn_saver;
