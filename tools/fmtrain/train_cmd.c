@@ -127,17 +127,6 @@ int fmtrain_train_option(int argc, char **argv, int *i)
     return 0;
 }
 
-static void progress(void *user, int stage, int n_stages, int fern, int n_ferns, double el,
-                     double eta)
-{
-    double *last = user;
-    if (el - *last < 2.0 && fern != n_ferns)
-        return;
-    *last = el;
-    fprintf(stderr, "fmtrain: stage %d/%d fern %d/%d  elapsed %.1f s  ETA %.1f s\n", stage + 1,
-            n_stages, fern, n_ferns, el, eta);
-}
-
 /* Lighting tags as small integers in order of first appearance. */
 static int *lighting_tags(const fmio_setup *s, int verbose)
 {
@@ -168,10 +157,7 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
 {
     const int ns = setup->n_shots, ne = fit->n_expr;
     fmt_train_params *p = params();
-    p->verbose = verbose;
-    double last = -10;
-    p->progress = verbose ? progress : NULL;
-    p->progress_user = &last;
+    p->verbose = verbose; /* progress (stage, fern, elapsed, ETA) every 2 s on stderr */
     fm_image *im = malloc((size_t)ns * sizeof *im);
     char (*names)[FMT_NAME_MAX] = calloc((size_t)(ne > 0 ? ne : 1), sizeof *names);
     int *tags = lighting_tags(setup, verbose);
