@@ -389,6 +389,7 @@ int main(int argc, char **argv)
     long n_in = 0, n_tracked = 0, n_lost = 0, n_skipped = 0, index_base = 0, last_index = -1;
     double time_base = 0, last_time = 0, t0 = now_s(), t_status = t0, t_fps = t0;
     long fps_frames = 0;
+    int status_shown = 0;
     double fps = 0;
     float conf = 0;
     fm_result *res = calloc(1, sizeof *res);
@@ -404,7 +405,7 @@ int main(int argc, char **argv)
             break; /* the input was cut off by the signal: not a bad frame */
         if (st == FM_E_PARSE) {
             fprintf(stderr, "%sfmtrack: warning: %s: frame %ld skipped: %s\n",
-                    status_line && tty ? "\r\033[K" : "", spec, index_base + fr.index, err);
+                    status_shown && tty ? "\r\033[K" : "", spec, index_base + fr.index, err);
             n_skipped++;
             n_in++;
             last_index = fr.index;
@@ -428,7 +429,7 @@ int main(int argc, char **argv)
                 continue;
             }
             fprintf(stderr, "%sfmtrack: %s: %s; stopping after %ld frames\n",
-                    status_line && tty ? "\n" : "", spec, err, n_in);
+                    status_shown && tty ? "\n" : "", spec, err, n_in);
             rc = 1;
             break;
         }
@@ -471,11 +472,12 @@ int main(int argc, char **argv)
         }
         if (status_line && tn - t_status >= (tty ? 0.25 : 1.0)) {
             t_status = tn;
+            status_shown = 1;
             fprintf(stderr, "%sframe %ld  %.1f fps  %s  confidence %.2f%s", tty ? "\r\033[K" : "",
                     frame, fps, tracked ? "tracked" : "lost   ", (double)conf, tty ? "" : "\n");
         }
     }
-    if (status_line && tty)
+    if (status_shown && tty)
         fputc('\n', stderr);
     if (g_stop && !quiet)
         fprintf(stderr, "fmtrack: %s: stopping\n", g_stop == SIGINT ? "interrupted" : "terminated");
