@@ -1175,6 +1175,7 @@ static double fbm(uint32_t seed, const double *p, double scale, int oct)
 
 typedef struct paint_ctx {
     uint32_t seed;
+    double eye_in, eye_out; /* |x| of the eye corners (the slit ends) */
     double skin[3], lip[3], brow[3], hair[3], iris[3];
     int n_spots;
     double spot[48][5]; /* x, y, radius, darkness, front-z min */
@@ -1226,16 +1227,18 @@ static void paint_skin(const paint_ctx *pc, const double *p, int upper_eye, doub
         if (upper_eye >= 0 && margin_y < 50.0) {
             double dm = upper_eye ? y - margin_y : margin_y - y;
             double lash[3] = {30, 22, 20};
-            if (upper_eye && dm < 0.11 && ax > EYE_IN - 0.05 && ax < EYE_OUT + 0.08)
-                mix3(c, lash, 0.92 * (1.0 - sstep(0.06, 0.11, dm)));
-            if (!upper_eye && dm < 0.05 && ax > EYE_IN && ax < EYE_OUT) {
+            /* along the fissure between the real corners, thinning at both ends */
+            double along = sstep(pc->eye_in, pc->eye_in + 0.2, ax) * (1.0 - sstep(pc->eye_out - 0.3, pc->eye_out, ax));
+            if (upper_eye && dm < 0.11)
+                mix3(c, lash, 0.92 * (1.0 - sstep(0.06, 0.11, dm)) * along);
+            if (!upper_eye && dm < 0.05 && along > 0.0) {
                 double lm[3] = {150, 95, 90};
-                mix3(c, lm, 0.6);
+                mix3(c, lm, 0.6 * along);
             }
             if (upper_eye) {
                 double crease = exp(-((dm - 0.55) / 0.09) * ((dm - 0.55) / 0.09));
                 double cc[3] = {c[0] * 0.7, c[1] * 0.62, c[2] * 0.6};
-                mix3(c, cc, 0.5 * crease * (ax > EYE_IN && ax < EYE_OUT + 0.2));
+                mix3(c, cc, 0.5 * crease * (ax > pc->eye_in && ax < pc->eye_out + 0.2));
             }
         }
         /* eyebrows */
@@ -1370,6 +1373,8 @@ static int build_texture(const synth *s, fmf_face *f, const double *pos, uint32_
     paint_ctx pc;
     memset(&pc, 0, sizeof pc);
     pc.seed = hash32(seed ^ 0x5eedf00dU);
+    pc.eye_in = fabs(s->corner_x[SLIT_EYE_L][0]);
+    pc.eye_out = fabs(s->corner_x[SLIT_EYE_L][1]);
     /* seed tint */
     double t0 = hash_unit(pc.seed, 1, 0, 0) - 0.5, t1 = hash_unit(pc.seed, 2, 0, 0) - 0.5;
     pc.skin[0] = 206 + 20 * t0, pc.skin[1] = 158 + 22 * t0 + 8 * t1, pc.skin[2] = 132 + 18 * t0 + 12 * t1;
