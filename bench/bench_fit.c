@@ -18,6 +18,15 @@ static double now_s(void)
     return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
+/* CPU time of the process (all threads): the wall time on a shared, loaded
+ * machine says little. */
+static double cpu_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
 static void cpu(void)
 {
     FILE *fp = fopen("/proc/cpuinfo", "r");
@@ -54,18 +63,19 @@ static int bench(const char *name, const fmf_face *f)
         fmt_fit_result r;
         fmt_fit_result_init(&r);
         char err[256];
-        double t0 = now_s();
+        double t0 = now_s(), c0 = cpu_s();
         fm_status st = fmt_fit(f, s.n_shots, shots, s.w, s.h, 0, &p, &r, err, sizeof err);
-        double t = now_s() - t0;
+        double t = now_s() - t0, ct = cpu_s() - c0;
         if (st != FM_OK) {
             fprintf(stderr, "bench_fit: %s\n", err);
             tf_setup_free(&s);
             return 1;
         }
         printf("%s (%d vertices, %d expressions, %d identity modes, %d landmarks), %d shots, "
-               "%s silhouettes: %.2f s, focal %.1f (truth 760), mean residual %.3f px\n",
+               "%s silhouettes: %.2f s wall (%.2f s CPU), focal %.1f (truth 760), mean residual "
+               "%.3f px\n",
                name, (int)f->n_verts, (int)f->n_expr, (int)f->n_id, (int)f->n_landmarks,
-               s.n_shots, sil ? "sliding" : "fixed", t, (double)r.focal, (double)r.mean_res);
+               s.n_shots, sil ? "sliding" : "fixed", t, ct, (double)r.focal, (double)r.mean_res);
         fmt_fit_result_free(&r);
     }
     tf_setup_free(&s);

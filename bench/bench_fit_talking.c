@@ -36,6 +36,15 @@ static double now_s(void)
     return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
+/* CPU time of the process (all threads): the wall time on a shared, loaded
+ * machine says little. */
+static double cpu_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
 static void print_cpu(void)
 {
     FILE *fp = fopen("/proc/cpuinfo", "r");
@@ -157,7 +166,7 @@ static void draw_picture(const char *path, const char *jpg, const fmf_face *face
 }
 
 static int run_fit(const fmf_face *face, const fmt_fit_shot *shots, int w, int h, float focal,
-                   int fit_focal, int sil, fmt_fit_result *r, double *secs)
+                   int fit_focal, int sil, fmt_fit_result *r, double *secs, double *cpu)
 {
     fmt_fit_params p;
     fmt_fit_params_default(&p);
@@ -169,9 +178,10 @@ static int run_fit(const fmf_face *face, const fmt_fit_shot *shots, int w, int h
     if (getenv("FIT_SIL_RADIUS"))
         p.sil_radius = (float)atof(getenv("FIT_SIL_RADIUS"));
     char err[512];
-    double t0 = now_s();
+    double t0 = now_s(), c0 = cpu_s();
     fm_status st = fmt_fit(face, N_FRAMES, shots, w, h, focal, &p, r, err, sizeof err);
     *secs = now_s() - t0;
+    *cpu = cpu_s() - c0;
     if (st != FM_OK) {
         fprintf(stderr, "bench_fit_talking: %s\n", err);
         return 0;
@@ -242,19 +252,19 @@ int main(void)
     fmt_fit_result rs, rf;
     fmt_fit_result_init(&rs);
     fmt_fit_result_init(&rf);
-    double ts, tfix;
-    if (!run_fit(&face, shots, w, h, 0, 1, 1, &rs, &ts) ||
-        !run_fit(&face, shots, w, h, 0, 1, 0, &rf, &tfix))
+    double ts, tfix, cs, cfix;
+    if (!run_fit(&face, shots, w, h, 0, 1, 1, &rs, &ts, &cs) ||
+        !run_fit(&face, shots, w, h, 0, 1, 0, &rf, &tfix, &cfix))
         return 1;
     const fmt_fit_result *both[2] = {&rs, &rf};
     const char *label[2] = {"sliding silhouette", "fixed silhouette"};
-    double secs[2] = {ts, tfix};
+    double secs[2] = {ts, tfix}, cpus[2] = {cs, cfix};
     for (int v = 0; v < 2; v++) {
         const fmt_fit_result *r = both[v];
         printf("fit (%s): focal %.1f px, mean residual %.3f px (jaw 0-14 %.3f, others 15-67 %.3f), "
-               "energy %.0f, %d iterations, %.2f s for %d images\n",
+               "energy %.0f, %d iterations, %.2f s wall (%.2f s CPU) for %d images\n",
                label[v], (double)r->focal, (double)r->mean_res, range_res(r, 0, 14),
-               range_res(r, 15, 67), r->energy, r->iterations, secs[v], N_FRAMES);
+               range_res(r, 15, 67), r->energy, r->iterations, secs[v], cpus[v], N_FRAMES);
     }
     printf("per-point mean residual (px), sliding silhouette:\n");
     for (int k = 0; k < rs.n_landmarks; k++)
@@ -274,8 +284,8 @@ int main(void)
     for (int i = 0; i < 4; i++) {
         fmt_fit_result r;
         fmt_fit_result_init(&r);
-        double t;
-        if (run_fit(&face, shots, w, h, fixed_focals[i], 0, 1, &r, &t))
+        double t, ct;
+        if (run_fit(&face, shots, w, h, fixed_focals[i], 0, 1, &r, &t, &ct))
             printf(" f=%.0f: %.3f px (energy %.0f);", (double)fixed_focals[i], (double)r.mean_res,
                    r.energy);
         fmt_fit_result_free(&r);
