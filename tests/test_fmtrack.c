@@ -660,7 +660,15 @@ START_TEST(test_retry_waits_and_stops)
               "/dev/null", "/dev/video99", (char *)NULL);
         _exit(127);
     }
-    usleep(1500000);
+    /* Wait until it says it is retrying (the handlers are installed by then). */
+    int said = 0;
+    for (int i = 0; i < 400 && !said; i++) {
+        usleep(50000);
+        char *t = slurp(errp);
+        said = t && strstr(t, "retrying") != NULL;
+        free(t);
+    }
+    ck_assert_msg(said, "fmtrack --retry never said it was retrying");
     kill(pid, SIGTERM);
     int status;
     ck_assert_int_eq(waitpid(pid, &status, 0), pid);
