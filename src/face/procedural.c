@@ -1227,8 +1227,8 @@ static void paint_skin(const paint_ctx *pc, const double *p, int upper_eye, doub
         if (upper_eye >= 0 && margin_y < 50.0) {
             double dm = upper_eye ? y - margin_y : margin_y - y;
             double lash[3] = {30, 22, 20};
-            /* along the fissure between the real corners, thinning at both ends */
-            double along = sstep(pc->eye_in, pc->eye_in + 0.2, ax) * (1.0 - sstep(pc->eye_out - 0.3, pc->eye_out, ax));
+            /* along the fissure, up to the real corners and not beyond */
+            double along = sstep(pc->eye_in - 0.06, pc->eye_in + 0.12, ax) * (1.0 - sstep(pc->eye_out - 0.06, pc->eye_out + 0.06, ax));
             if (upper_eye && dm < 0.11)
                 mix3(c, lash, 0.92 * (1.0 - sstep(0.06, 0.11, dm)) * along);
             if (!upper_eye && dm < 0.05 && along > 0.0) {
