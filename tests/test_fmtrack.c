@@ -495,6 +495,38 @@ START_TEST(test_init_box)
 }
 END_TEST
 
+START_TEST(test_start_falls_through)
+{
+    NEED_CHAIN();
+    /* Landmarks that are all off the frame cannot start the tracker: fmtrack
+     * must go on to the next start (the box) on the same frame and track. */
+    char args[8192], csv[512], pts[512], err[512];
+    snprintf(pts, sizeof pts, "%s/off.pts", g_tmp);
+    float xy[2 * 68];
+    for (int k = 0; k < 68; k++) {
+        xy[2 * k] = -900.0f - (float)(k % 17) * 5;
+        xy[2 * k + 1] = -700.0f - (float)(k / 17) * 5;
+    }
+    ck_assert_msg(fmio_pts_write(pts, xy, 68, err, sizeof err) == FM_OK, "%s", err);
+    snprintf(csv, sizeof csv, "%s/fall.csv", g_tmp);
+    snprintf(args, sizeof args,
+             "--model %s --init-pts %s --init-box %g,%g,%g,%g --landmarks --csv %s %s", g_model,
+             pts, (double)g_box[0], (double)g_box[1], (double)g_box[2], (double)g_box[3], csv,
+             g_y4m);
+    ck_assert_int_eq(fmtrack("fall", args), 0);
+    accuracy a;
+    compare_gt(csv, &a);
+    fprintf(stderr, "  fall-through: %ld rows, %ld tracked, landmark RMS %.2f px\n", a.rows,
+            a.tracked, a.lmk_rms_px);
+    fmio_csv_table t;
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(fmio_csv_get(&t, 0, fmio_csv_col(&t, "status")), 1); /* frame 0 already */
+    fmio_csv_table_free(&t);
+    ck_assert_int_ge(a.tracked, N_FRAMES * 2 / 3);
+    ck_assert_msg(a.lmk_rms_px < 2 * MAX_LMK_PX, "landmark RMS %.2f px", a.lmk_rms_px);
+}
+END_TEST
+
 START_TEST(test_face_leaves_and_returns)
 {
     NEED_CHAIN();
@@ -503,8 +535,9 @@ START_TEST(test_face_leaves_and_returns)
      * every frame, in order, and the count of restarts in its summary.
      * Whether the face is found again depends on the runtime noticing the
      * loss (fm_track often keeps reporting "tracked", at low confidence, on
-     * the gray fill), so the accuracy after the gap is printed, not asserted;
-     * the restart logic itself is asserted in the init tests above. */
+     * the gray fill), so the accuracy after the gap is printed, not asserted.
+     * test_start_falls_through checks that a failed start moves on to the
+     * next candidate. */
     char args[8192], csv[512];
     snprintf(csv, sizeof csv, "%s/gap.csv", g_tmp);
     snprintf(args, sizeof args,
@@ -873,6 +906,7 @@ int main(void)
     tcase_add_test(tc, test_track_y4m);
     tcase_add_test(tc, test_track_mjpeg_and_folder);
     tcase_add_test(tc, test_init_box);
+    tcase_add_test(tc, test_start_falls_through);
     tcase_add_test(tc, test_face_leaves_and_returns);
     tcase_add_test(tc, test_stdin_and_max_frames);
     tcase_add_test(tc, test_corrupt_jpeg_mid_stream);
