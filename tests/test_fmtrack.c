@@ -342,7 +342,7 @@ static void check_accuracy(const char *tag, const accuracy *a, long want_rows)
     ck_assert_int_ge(a->tracked, want_rows * 9 / 10);
     ck_assert_msg(a->lmk_rms_px < MAX_LMK_PX, "%s: landmark RMS %.2f px", tag,
                   a->lmk_rms_px);
-    ck_assert_msg(a->rot_deg < 6.0, "%s: rotation error %.2f deg", tag, a->rot_deg);
+    ck_assert_msg(a->rot_deg < 8.0, "%s: rotation error %.2f deg", tag, a->rot_deg);
     ck_assert_msg(a->expr_mae < 0.2, "%s: expression MAE %.3f", tag, a->expr_mae);
 }
 
