@@ -742,12 +742,12 @@ END_TEST
 /* Frontal depth test: no eyeball or mouth-interior vertex may lie in front
  * of the skin that covers it in a frontal view (they would poke through).
  * Returns the worst penetration (cm) over those vertices. */
-static float poke_through(const float *we)
+static float poke_through(const float *wi, const float *we)
 {
     const fmf_face *f = &g_face;
     float *P = malloc(sizeof(float) * 3 * (size_t)f->n_verts);
     ck_assert_ptr_nonnull(P);
-    fmf_face_eval(f, NULL, we, P);
+    fmf_face_eval(f, wi, we, P);
     int *root = malloc(sizeof(int) * (size_t)f->n_verts);
     ck_assert_ptr_nonnull(root);
     int big = mesh_parts(f, root);
@@ -801,11 +801,30 @@ START_TEST(test_no_poke_through)
                 we[expr(poses[k][0])] = weights[wi];
             if (poses[k][1])
                 we[expr(poses[k][1])] = weights[wi];
-            float worst = poke_through(we);
+            float worst = poke_through(NULL, we);
             ck_assert_msg(worst < 0.03f, "%s%s%s at %.1f: an eyeball or the mouth interior pokes %.3f cm through the skin",
                           poses[k][0] ? poses[k][0] : "neutral", poses[k][1] ? "+" : "", poses[k][1] ? poses[k][1] : "",
                           (double)weights[wi], (double)worst);
         }
+    /* identity extremes (2 sigma each way), at rest, with the jaw open and
+     * with the eyes closed */
+    float *wi = calloc((size_t)g_face.n_id, sizeof(float));
+    ck_assert_ptr_nonnull(wi);
+    for (int m = 0; m < g_face.n_id; m++)
+        for (int sg = -1; sg <= 1; sg += 2)
+            for (int pose = 0; pose < 3; pose++) {
+                memset(wi, 0, sizeof(float) * (size_t)g_face.n_id);
+                memset(we, 0, sizeof(float) * (size_t)g_face.n_expr);
+                wi[m] = 2.0f * (float)sg * g_face.id_sigma[m];
+                if (pose == 1)
+                    we[expr("jawOpen")] = 1.0f;
+                if (pose == 2)
+                    we[expr("eyeBlink_L")] = we[expr("eyeBlink_R")] = 1.0f;
+                float worst = poke_through(wi, we);
+                ck_assert_msg(worst < 0.03f, "identity mode %d at %+d sigma (pose %d): pokes %.3f cm through", m,
+                              2 * sg, pose, (double)worst);
+            }
+    free(wi);
     free(we);
 }
 END_TEST
