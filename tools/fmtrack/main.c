@@ -367,7 +367,9 @@ int main(int argc, char **argv)
         rc = 1;
         goto done;
     }
-    oo.flush_each = camera || !strcmp(spec, "-");
+    /* Live input, or a program reading our stdout: every frame at once. */
+    oo.flush_each = camera || !strcmp(spec, "-") || (oo.csv_path && !strcmp(oo.csv_path, "-")) ||
+                    (oo.jsonl_path && !strcmp(oo.jsonl_path, "-"));
     if (fmtk_outputs_open(out, &oo, trk->info.n_expr, fmtk_expr_names(trk), n_lmk, err,
                           sizeof err)) {
         fprintf(stderr, "fmtrack: %s\n", err);
