@@ -24,6 +24,15 @@ static double now_ms(void)
     return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
 }
 
+/* CPU time of this thread: on a shared machine, preemption by other
+ * processes does not count (their cache pollution still does). */
+static double cpu_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
 static int cmp_d(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
@@ -100,7 +109,7 @@ int main(int argc, char **argv)
     fm_image im = {&img[0][0], 640, 480, 640, 1};
     const char *names[3] = {"float reference", "scalar fixed", "SIMD fixed"};
     const int frames = 300;
-    double *ms = malloc(sizeof(double) * (size_t)frames);
+    double *ms = malloc(sizeof(double) * (size_t)frames), *cms = malloc(sizeof(double) * (size_t)frames);
     for (int c = 0; c < 3; c++) {
         if (only >= 0 && c != only)
             continue;
@@ -120,8 +129,9 @@ int main(int argc, char **argv)
         int lost = 0;
         fm_tracker_start_box(t, &im, 220, 140, 200, 200);
         for (int f = 0; f < frames; f++) {
-            double a = now_ms();
+            double a = now_ms(), ca = cpu_ms();
             fm_status st = fm_track(t, &im, &r);
+            cms[f] = cpu_ms() - ca;
             ms[f] = now_ms() - a;
             if (st != FM_OK) {
                 lost++;
@@ -129,11 +139,15 @@ int main(int argc, char **argv)
             }
         }
         qsort(ms, (size_t)frames, sizeof *ms, cmp_d);
-        printf("%-16s %-44s median %.3f ms  p99 %.3f ms  (%d restarts)\n", names[c],
-               fm_tracker_kernels(t), ms[frames / 2], ms[frames * 99 / 100], lost);
+        qsort(cms, (size_t)frames, sizeof *cms, cmp_d);
+        printf("%-16s wall median %.3f ms p99 %.3f ms | thread cpu median %.3f ms p99 %.3f ms "
+               "(%d restarts) | %s\n",
+               names[c], ms[frames / 2], ms[frames * 99 / 100], cms[frames / 2],
+               cms[frames * 99 / 100], lost, fm_tracker_kernels(t));
         free(tm);
     }
     free(ms);
+    free(cms);
     free(mm);
     fmt_model_free(&fm);
     return 0;

@@ -14,7 +14,7 @@
 #include "model.h"
 
 static unsigned fx_rng = 1;
-static float fx_rand(void) /* uniform [0, 1) */
+static inline float fx_rand(void) /* uniform [0, 1) */
 {
     fx_rng = fx_rng * 1664525u + 1013904223u;
     return (float)(fx_rng >> 8) / 16777216.0f;
@@ -25,7 +25,7 @@ typedef struct {
     float bin_amp; /* bins uniform in +-bin_amp (translation/expr units) */
 } fx_params;
 
-static void fx_default(fx_params *p)
+static inline void fx_default(fx_params *p)
 {
     p->n_expr = 3;
     p->n_landmarks = 12;
@@ -37,7 +37,7 @@ static void fx_default(fx_params *p)
     p->bin_amp = 0.05f;
 }
 
-static void fx_build(fmt_model *m, const fx_params *p, unsigned seed)
+static inline void fx_build(fmt_model *m, const fx_params *p, unsigned seed)
 {
     fx_rng = seed;
     fmt_model_init(m);
@@ -120,7 +120,7 @@ static void fx_build(fmt_model *m, const fx_params *p, unsigned seed)
 
 /* A hand model: one setup shot, 1-feature ferns whose threshold -300 is below
  * every feature (bin 1 always), T = 2 stages of 3 ferns. */
-static void fx_hand_model(fmt_model *m)
+static inline void fx_hand_model(fmt_model *m)
 {
     fx_params p;
     fx_default(&p);
