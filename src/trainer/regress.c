@@ -488,6 +488,16 @@ static void job_bins(void *ctx, int item, int tid)
         memset(v16, 0, (size_t)nb * Pp * sizeof *v16);
         for (int i = s0; i < s1; i++) {
             const uint8_t *restrict v = tr->V + (size_t)i * Pp;
+#if defined(__GNUC__)
+            if (i + 6 < s1) { /* rows of a few samples ahead: the pass is memory-bound */
+                const char *pv = (const char *)(v + 6 * (size_t)Pp);
+                const char *px = (const char *)(tr->xc + (size_t)(i + 6) * dp);
+                for (int o = 0; o < Pp; o += 64)
+                    __builtin_prefetch(pv + o);
+                for (int o = 0; o < dp * 4; o += 64)
+                    __builtin_prefetch(px + o, 1);
+            }
+#endif
             if (tr->pending) /* the previous fern's update, fused into this pass */
                 apply_update(tr, tr->xc + (size_t)i * dp, tr->upd + (size_t)tr->bin[i] * dp);
             const int b = fern_bin(tr->fern, tr->F, v);
