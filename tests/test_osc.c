@@ -14,6 +14,8 @@
 
 #include "../tools/fmtrack/arkit.c"
 #include "../tools/fmtrack/osc.c"
+#include "../tools/fmtrack/track.c"
+#include "../tools/fmtrack/view.c" /* fmtk_match_expr only: nothing here renders */
 
 START_TEST(test_padding_and_scalars)
 {
@@ -352,6 +354,42 @@ START_TEST(test_arkit_names)
 }
 END_TEST
 
+START_TEST(test_avatar_name_matching)
+{
+    /* The tracking model (ICT-style names) drives an avatar with Face Cap /
+     * ARKit / Faceshift names. */
+    const char *from[] = {"browInnerUp_L", "browInnerUp_R", "eyeBlink_L", "jawOpen", "Sneer"};
+    const float w[] = {0.2f, 0.6f, 0.9f, 0.5f, 0.3f};
+    const char to[][FMF_NAME_MAX] = {"browInnerUp", "eyeBlinkLeft", "JAWOPEN", "noseSneer_R",
+                                     "tongueOut", "browInnerUp_L"};
+    float out[6];
+    ck_assert_int_eq(fmtk_match_expr(from, 5, w, to, 6, out), 5);
+    ck_assert_float_eq_tol(out[0], 0.4f, 1e-6f); /* mean of both sides */
+    ck_assert_float_eq_tol(out[1], 0.9f, 1e-6f); /* eyeBlink_L == eyeBlinkLeft */
+    ck_assert_float_eq_tol(out[2], 0.5f, 1e-6f); /* same name, any case */
+    ck_assert_float_eq_tol(out[3], 0.3f, 1e-6f); /* Sneer drives both sides */
+    ck_assert_float_eq(out[4], 0.0f); /* nothing drives it */
+    ck_assert_float_eq_tol(out[5], 0.2f, 1e-6f); /* an exact name wins over the ARKit mean */
+}
+END_TEST
+
+START_TEST(test_credit_font)
+{
+    /* The credit line paints pixels and stays inside the image. */
+    enum { TW = 120, TH = 12 };
+    static unsigned char rgb[TW * TH * 3];
+    static const unsigned char white[3] = {255, 255, 255};
+    memset(rgb, 0, sizeof rgb);
+    fmtk_draw_text(rgb, TW, TH, 2, 2, 1, "model by Face Cap", white);
+    int lit = 0;
+    for (size_t i = 0; i < sizeof rgb; i += 3)
+        lit += rgb[i] == 255;
+    ck_assert_int_gt(lit, 80);
+    ck_assert_int_lt(lit, TW * TH / 2);
+    fmtk_draw_text(rgb, TW, TH, TW - 3, TH - 3, 3, "Cap", white); /* clipped, no overrun */
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("osc");
@@ -363,6 +401,8 @@ int main(void)
     tcase_add_test(tc, test_vmc_over_udp);
     tcase_add_test(tc, test_sender_bad_address);
     tcase_add_test(tc, test_arkit_names);
+    tcase_add_test(tc, test_avatar_name_matching);
+    tcase_add_test(tc, test_credit_font);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);
