@@ -345,6 +345,61 @@ START_TEST(test_reference_on_training_samples)
 }
 END_TEST
 
+/* Mean landmark error after the cascade from perturbed starts on held-out
+ * blob images under the lighting (gain, offset). */
+static double held_out_error(const fmt_model *m, float gain, float offset, double *err0)
+{
+    static uint8_t pix[W * H];
+    fm_image img = {pix, W, H, W, 1};
+    uint32_t s = 2024;
+    double e = 0, e0 = 0;
+    const int n = 16;
+    for (int j = 0; j < n; j++) {
+        float truth[DIM], x[DIM];
+        random_motion(&s, truth, 12.0f);
+        render(&g_face, truth, gain, offset, pix);
+        memcpy(x, truth, sizeof x);
+        for (int e_ = 0; e_ < NE; e_++)
+            x[e_] = fminf(1.0f, fmaxf(0.0f, x[e_] + frand(&s, -0.3f, 0.3f)));
+        x[NE + 4] += frand(&s, -1.0f, 1.0f);
+        x[NE + 5] += frand(&s, -1.0f, 1.0f);
+        x[NE + 6] += frand(&s, -2.0f, 2.0f);
+        e0 += landmark_error(&g_face, x, truth);
+        ck_assert_int_eq(fmt_regress_apply(m, &img, x), FM_OK);
+        e += landmark_error(&g_face, x, truth);
+    }
+    *err0 = e0 / n;
+    return e / n;
+}
+
+/* §3: under a lighting no shot has (darker and flatter), the regressor with
+ * histogram normalization stays accurate; without it, it degrades more. */
+START_TEST(test_hist_norm_unseen_lighting)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    small_params(&p, 2);
+    p.hist_norm = 0;
+    fmt_model off;
+    fmt_model_init(&off);
+    ck_assert_int_eq(fmt_train(&in, &p, &off, NULL, NULL, 0), FM_OK);
+    ck_assert_int_eq(off.hist_norm, 0);
+    double s0, s1, o0, o1;
+    double seen_on = held_out_error(&g_model, 1.0f, 0.0f, &s0);
+    double seen_off = held_out_error(&off, 1.0f, 0.0f, &s1);
+    double on = held_out_error(&g_model, 0.45f, 70.0f, &o0);
+    double offe = held_out_error(&off, 0.45f, 70.0f, &o1);
+    fprintf(stderr,
+            "test_train: held-out blobs from %.2f px: seen lighting %.2f px (hist-norm) / %.2f px "
+            "(none); unseen lighting %.2f px / %.2f px\n",
+            s0, seen_on, seen_off, on, offe);
+    ck_assert_msg(on < 0.6 * o0, "hist-norm, unseen lighting: %g -> %g px", o0, on);
+    ck_assert_msg(on < offe, "unseen lighting: hist-norm %g px, none %g px", on, offe);
+    fmt_model_free(&off);
+}
+END_TEST
+
 /* ---- a float reference of Algorithm 2 --------------------------------- */
 
 static void rc(const fmt_model *m, const float *expr, const float *rot, float *out)
@@ -780,6 +835,7 @@ static Suite *train_suite(void)
     tcase_add_test(tc, test_reference_on_training_samples);
     tcase_add_test(tc, test_reference_tracks_video);
     tcase_add_test(tc, test_runtime_tracks_video);
+    tcase_add_test(tc, test_hist_norm_unseen_lighting);
     tcase_add_test(tc, test_bad_input);
     suite_add_tcase(s, tc);
     TCase *e2e = tcase_create("fmsynth");
