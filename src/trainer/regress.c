@@ -1037,6 +1037,12 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 pl.n, prm->hist_norm ? "on" : "off", (double)out->translation_sigma,
                 (double)sum->err_px[0], (double)sum->err_dx[0]);
 
+    if (prm->verbose && tr.N > 500000)
+        fprintf(stderr,
+                "fmtrain: note: %d samples from %d shots (about %.0f MB): the augmented set grows "
+                "with the square of the shot count; the paper uses about 60 shots in all, or "
+                "lower --aug-rot / --aug-expr\n",
+                tr.N, in->n_shots, (double)tr.N * (2.0 * tr.P + 4.0 * tr.dp + 1) / 1048576.0);
     const float radius = prm->offset_radius * fmt__face_size(in->b0, in->n_landmarks);
     const double total_ferns = (double)prm->n_stages * prm->n_ferns;
     double last_print = now_s();
