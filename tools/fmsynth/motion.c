@@ -215,12 +215,14 @@ void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed,
         double l[8];
         for (int i = 0; i < 8; i++)
             l[i] = curve_at(&lips[i], t);
-        e[C_UPPER_L] = e[C_UPPER_R] = speak * 0.35 * fmax(0, l[1]);
-        e[C_FUNNEL] = speak * 0.45 * fmax(0, l[2]);
-        e[C_PUCKER] = speak * 0.45 * fmax(0, l[3]);
-        e[C_STRETCH_L] = speak * 0.3 * fmax(0, l[4]);
-        e[C_STRETCH_R] = speak * 0.3 * fmax(0, l[4] + 0.2 * l[5]);
-        e[C_CLOSE] = speak * 0.25 * fmax(0, l[5]) * (1 - syl);
+        /* lip shapes of speech stay moderate (soft limit 0.6) */
+        e[C_UPPER_L] = e[C_UPPER_R] = speak * soft(0.25 * fmax(0, l[1]), 0.6);
+        e[C_FUNNEL] = speak * soft(0.3 * fmax(0, l[2]), 0.6);
+        e[C_PUCKER] = speak * soft(0.3 * fmax(0, l[3]), 0.6);
+        e[C_STRETCH_L] = speak * soft(0.25 * fmax(0, l[4]), 0.6);
+        e[C_STRETCH_R] = speak * soft(0.25 * fmax(0, l[4] + 0.2 * l[5]), 0.6);
+        /* mouthClose closes the lips over an open jaw: never more than it */
+        e[C_CLOSE] = fmin(jaw, speak * 0.3 * fmax(0, l[5]));
         e[C_ROLL_LO] = speak * 0.3 * fmax(0, l[6] - 0.5);
         e[C_PRESS_L] = e[C_PRESS_R] = speak * 0.3 * fmax(0, l[7] - 0.5) * (1 - syl);
         /* blinks */
