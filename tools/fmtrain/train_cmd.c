@@ -164,8 +164,20 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     int rc = 1;
     fmt_model m;
     fmt_model_init(&m);
-    if (!im || !names || !tags) {
+    /* Written to OUT.tmp, renamed over OUT at the end: an existing model is
+     * kept if anything fails, and a bad path is found before training. */
+    size_t plen = strlen(out_path);
+    char *tmp_path = malloc(plen + 5);
+    FILE *f = NULL;
+    if (!im || !names || !tags || !tmp_path) {
         fprintf(stderr, "fmtrain: out of memory\n");
+        goto out;
+    }
+    memcpy(tmp_path, out_path, plen);
+    memcpy(tmp_path + plen, ".tmp", 5);
+    f = fopen(tmp_path, "wb");
+    if (!f) {
+        fprintf(stderr, "fmtrain: %s: cannot write: %s\n", out_path, strerror(errno));
         goto out;
     }
     for (int i = 0; i < ns; i++)
@@ -200,14 +212,13 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
                 fm_strerror(st));
         goto out;
     }
-    FILE *f = fopen(out_path, "wb");
-    int ok = f && fwrite(buf, 1, size, f) == size;
-    if (f && fclose(f) != 0)
+    int ok = fwrite(buf, 1, size, f) == size;
+    if (fclose(f) != 0)
         ok = 0;
+    f = NULL;
     free(buf);
-    if (!ok) {
+    if (!ok || rename(tmp_path, out_path) != 0) {
         fprintf(stderr, "fmtrain: %s: cannot write: %s\n", out_path, strerror(errno));
-        remove(out_path);
         goto out;
     }
     printf("train: %d samples, %d lighting tag(s), %.1f s, peak memory %.0f MB, model %s %.2f MB\n",
@@ -219,6 +230,11 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     printf("\n");
     rc = 0;
 out:
+    if (f)
+        fclose(f);
+    if (rc != 0 && tmp_path)
+        remove(tmp_path);
+    free(tmp_path);
     fmt_model_free(&m);
     free(im);
     free(names);
