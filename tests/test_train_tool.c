@@ -212,7 +212,7 @@ START_TEST(test_tool_trains_and_writes)
     free(b2);
     /* An output that cannot be written: a clear error naming it, exit 1. */
     snprintf(out2, sizeof out2, "%s/no-such-dir/m.bin", tmpdir());
-    snprintf(args, sizeof args, SMALL " -q %s %s", g_dir, out2);
+    snprintf(args, sizeof args, SMALL " %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_badout"), 1);
     se = output("train_badout", "err");
     ck_assert_msg(strstr(se, "no-such-dir/m.bin") && strstr(se, "cannot write"), "%s", se);
