@@ -410,7 +410,10 @@ static double jaw_weight_band(const synth *s, int v, const double *p, double sof
         double over = ax > xc ? ax - xc : 0.0;
         double yb = Y_MOUTH + over * 1.1;
         double band = 0.12 + soft * over;
-        w = sstep(yb + band, yb - band, p[1]);
+        /* the rest of the mouth row counts as lying on the mouth line, so the
+         * corners follow the jaw half-way */
+        double py = s->vrow[v] == s->row_mouth ? Y_MOUTH : p[1];
+        w = sstep(yb + band, yb - band, py);
     }
     w *= sstep(HINGE_Z - 1.0, HINGE_Z + 2.5, p[2]);
     w *= sstep(-14.5, -11.6, p[1]);
