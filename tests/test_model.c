@@ -322,6 +322,56 @@ START_TEST(test_bad_indices)
 }
 END_TEST
 
+/* Mutations with a recomputed CRC (so the parser itself is exercised):
+ * every result is FM_OK or an error, never a crash or an out-of-bounds read
+ * (run under SANITIZE=1); a model that loads also tracks a frame. */
+START_TEST(test_mutations_recrc)
+{
+    size_t n;
+    uint8_t *buf = small_model(&n);
+    uint8_t *b = malloc(n);
+    unsigned s = 4242;
+    int ok = 0, bad = 0;
+    static uint8_t img[64 * 48];
+    for (size_t i = 0; i < sizeof img; i++)
+        img[i] = (uint8_t)(i * 37u);
+    fm_image im = {img, 64, 48, 64, 1};
+    for (int iter = 0; iter < 3000; iter++) {
+        memcpy(b, buf, n);
+        int k = 1 + iter % 4;
+        for (int j = 0; j < k; j++) {
+            s = s * 1103515245u + 12345u;
+            size_t at = FM_MODEL_HEADER_BYTES - 20 + (s >> 8) % (n - FM_MODEL_HEADER_BYTES + 16);
+            s = s * 1103515245u + 12345u;
+            b[at] = (uint8_t)(s >> 16);
+        }
+        fix_crc(b, n);
+        fm_model *m;
+        fm_status st = load(b, n, &m);
+        if (st != FM_OK) {
+            bad++;
+            continue;
+        }
+        ok++;
+        size_t need;
+        fm_tracker_config cfg;
+        fm_tracker_config_default(&cfg);
+        cfg.start_passes = 1;
+        ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+        void *tm = malloc(need);
+        fm_tracker *t;
+        ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+        fm_tracker_start_box(t, &im, 10, 10, 40, 30);
+        fm_result r;
+        fm_track(t, &im, &r);
+        free(tm);
+    }
+    ck_assert(ok > 0 && bad > 0);
+    free(b);
+    free(buf);
+}
+END_TEST
+
 START_TEST(test_writer_rejects)
 {
     fmt_model fm;
@@ -422,6 +472,7 @@ static Suite *model_suite(void)
     tcase_add_test(tc, test_flipped_bytes);
     tcase_add_test(tc, test_bad_header);
     tcase_add_test(tc, test_bad_indices);
+    tcase_add_test(tc, test_mutations_recrc);
     tcase_add_test(tc, test_writer_rejects);
     tcase_add_test(tc, test_write_file);
     tcase_add_test(tc, test_hand_fixture_current);
