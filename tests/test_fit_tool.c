@@ -127,19 +127,31 @@ START_TEST(test_tool_fit_only)
     ck_assert_msg(rc == 0, "rc %d: %s", rc, se);
     ck_assert_msg(strstr(so, "shot_019.png ") != NULL, "%s", so);
     ck_assert_msg(strstr(so, "suspect labels") && strstr(so, "shot_020.png ("), "%s", so);
+    /* The mislabelled points are the mouth, 32..39. */
+    const char *wl = strstr(so, "shot_020.png: worst landmarks ");
+    ck_assert_msg(wl != NULL, "%s", so);
+    int w0 = atoi(wl + strlen("shot_020.png: worst landmarks "));
+    ck_assert_msg(w0 >= 32 && w0 <= 39, "worst landmark %d", w0);
     ck_assert_msg(strstr(se, "fit: iteration 1") != NULL, "no progress on stderr: %s", se);
     /* The dump. */
     FILE *fp = fopen(out, "r");
     ck_assert_ptr_nonnull(fp);
     char line[8192];
     double focal = 0;
-    int nshot = 0, nid = 0;
+    int nshot = 0, nid = 0, npr = 0;
     while (fgets(line, sizeof line, fp)) {
         if (sscanf(line, "focal %lf", &focal) == 1)
             continue;
         if (strncmp(line, "identity ", 9) == 0) {
             for (char *t = strtok(line + 9, " \n"); t; t = strtok(NULL, " \n"))
                 nid++;
+        }
+        if (strncmp(line, "point_residual_of ", 18) == 0) {
+            int np = 0;
+            for (char *t = strtok(line + 18, " \n"); t; t = strtok(NULL, " \n"))
+                np++;
+            ck_assert_int_eq(np, 1 + f.n_landmarks);
+            npr++;
         }
         if (strncmp(line, "shot ", 5) == 0) {
             char name[64];
@@ -157,6 +169,7 @@ START_TEST(test_tool_fit_only)
     }
     fclose(fp);
     ck_assert_int_eq(nshot, s.n_shots);
+    ck_assert_int_eq(npr, s.n_shots);
     ck_assert_int_eq(nid, f.n_id);
     ck_assert_msg(fabs(focal - 700) < 0.03 * 700, "focal %g", focal);
     free(so);

@@ -1454,6 +1454,15 @@ fm_status fmt_fit_write_text(const fmt_fit_result *r, const fmf_face *face,
             fprintf(fp, " %.6g", (double)x[t]);
         fprintf(fp, "\n");
     }
+    fprintf(fp, "# point_residual_of NAME: the shot's residual of every landmark, px\n");
+    for (int i = 0; i < r->n_shots; i++) {
+        char nb[32];
+        const char *nm = names && names[i] ? names[i] : (snprintf(nb, sizeof nb, "shot%d", i), nb);
+        fprintf(fp, "point_residual_of %s", nm);
+        for (int l = 0; l < r->n_landmarks; l++)
+            fprintf(fp, " %.3f", (double)r->point_res[(size_t)i * r->n_landmarks + l]);
+        fprintf(fp, "\n");
+    }
     if (ferror(fp) | fclose(fp)) {
         set_err(err, err_size, "%s: write error", path);
         return FM_E_IO;

@@ -161,6 +161,23 @@ static void report(const fmtrain_job *job, double factor, double seconds)
         for (int k = 0; k < n; k++)
             printf(" %s (%.2f px)", job->setup.shots[bad[k]].image, (double)r->shot_res[bad[k]]);
         printf("\n");
+        /* Where to look: each suspect shot's worst landmarks. */
+        for (int k = 0; k < n; k++) {
+            const float *pr = r->point_res + (size_t)bad[k] * r->n_landmarks;
+            int worst[3] = {-1, -1, -1};
+            for (int l = 0; l < r->n_landmarks; l++)
+                for (int m = 0; m < 3; m++)
+                    if (worst[m] < 0 || pr[l] > pr[worst[m]]) {
+                        for (int q = 2; q > m; q--)
+                            worst[q] = worst[q - 1];
+                        worst[m] = l;
+                        break;
+                    }
+            printf("  %s: worst landmarks", job->setup.shots[bad[k]].image);
+            for (int m = 0; m < 3 && worst[m] >= 0; m++)
+                printf(" %d (%.1f px)", worst[m], (double)pr[worst[m]]);
+            printf("\n");
+        }
     }
     free(bad);
 }
