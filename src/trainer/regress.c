@@ -14,8 +14,11 @@
  * dim x P matrix computed at the start of the stage and updated after every
  * fern from the per-bin sums of V (C changes by -s_d/N sum_b u_bd (S_bp -
  * n_b m_p)); var(y) is the same for every pair and drops out of the argmax.
- * The per-fern update is exact except where a coefficient was clamped or a
- * quaternion renormalized, which the next stage's recomputation absorbs.
+ * The per-fern update of C is exact except where a coefficient was clamped,
+ * which the next stage's recomputation absorbs. Each fern's update of x^c
+ * (x += bin output, clamp the coefficients) is fused into the next pass over
+ * the samples; quaternions are renormalized at the end of each stage, as the
+ * runtime does.
  *
  * Determinism: work is cut into fixed chunks of samples (independent of the
  * thread count); each chunk writes its own partial sums, reduced in chunk
