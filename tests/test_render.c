@@ -279,6 +279,85 @@ START_TEST(test_visibility)
 }
 END_TEST
 
+/* Mean absolute RGB difference of a and b inside the box [x0,x1]x[y0,y1]. */
+static double box_diff(const uint8_t *a, const uint8_t *b, int w, int x0, int y0, int x1, int y1)
+{
+    double d = 0;
+    int n = 0;
+    for (int y = y0; y <= y1; y++)
+        for (int x = x0; x <= x1; x++)
+            for (int c = 0; c < 3; c++, n++) {
+                size_t o = ((size_t)y * (size_t)w + (size_t)x) * 3 + (size_t)c;
+                d += abs((int)a[o] - (int)b[o]);
+            }
+    return n ? d / n : 0;
+}
+
+/* Expressions show where they should: jawOpen changes the mouth (iBUG
+ * landmarks 48-67) far more than the brows; browInnerUp the reverse. Cast
+ * shadows change the image. */
+START_TEST(test_expressions_and_shadows_visible)
+{
+    load_face();
+    ck_assert_int_eq(face.n_landmarks, 68);
+    const int w = 320, h = 240;
+    size_t n = (size_t)w * h * 3;
+    fmr_renderer *r = new_renderer(w, h);
+    fmr_lighting L;
+    ck_assert_int_eq(fmr_lighting_preset("office", &L), FM_OK);
+    L.noise_sigma = 0;
+    float *w_ex = calloc((size_t)face.n_expr + 1, sizeof *w_ex);
+    fmr_view v;
+    make_view(&v, 300, 0, 0, 0, 40, w_ex);
+    uint8_t *base = malloc(n), *img = malloc(n);
+    ck_assert_int_eq(fmr_render(r, &v, &L, 1, base), FM_OK);
+    float uv[2 * 68];
+    fmr_project_landmarks(&face, &v, w, h, uv);
+    /* boxes around the mouth (48-67) and the brows (17-26) */
+    int box[2][4];
+    const int ranges[2][2] = {{48, 67}, {17, 26}};
+    for (int b = 0; b < 2; b++) {
+        float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
+        for (int k = ranges[b][0]; k <= ranges[b][1]; k++) {
+            x0 = fminf(x0, uv[2 * k]), x1 = fmaxf(x1, uv[2 * k]);
+            y0 = fminf(y0, uv[2 * k + 1]), y1 = fmaxf(y1, uv[2 * k + 1]);
+        }
+        box[b][0] = (int)x0 - 3, box[b][1] = (int)y0 - 4, box[b][2] = (int)x1 + 3, box[b][3] = (int)y1 + 4;
+        ck_assert(box[b][0] >= 0 && box[b][1] >= 0 && box[b][2] < w && box[b][3] < h);
+    }
+    static const char *const shapes[2] = {"jawOpen", "browInnerUp"};
+    for (int e = 0; e < 2; e++) {
+        int j = fmf_face_find_expr(&face, shapes[e]);
+        ck_assert_msg(j >= 0, "the procedural head has no %s", shapes[e]);
+        memset(w_ex, 0, (size_t)face.n_expr * sizeof *w_ex);
+        w_ex[j] = 1;
+        ck_assert_int_eq(fmr_render(r, &v, &L, 1, img), FM_OK);
+        double dm = box_diff(base, img, w, box[0][0], box[0][1], box[0][2], box[0][3]);
+        double db = box_diff(base, img, w, box[1][0], box[1][1], box[1][2], box[1][3]);
+        if (e == 0)
+            ck_assert_msg(dm > 10 && dm > 3 * db, "jawOpen: mouth %.2f, brows %.2f", dm, db);
+        else
+            ck_assert_msg(db > 5 && db > 2 * dm, "browInnerUp: brows %.2f, mouth %.2f", db, dm);
+    }
+    memset(w_ex, 0, (size_t)face.n_expr * sizeof *w_ex);
+    ck_assert_int_eq(fmr_lighting_preset("sun_harsh", &L), FM_OK);
+    L.noise_sigma = 0;
+    ck_assert_int_eq(fmr_render(r, &v, &L, 1, base), FM_OK);
+    L.shadows = 0;
+    ck_assert_int_eq(fmr_render(r, &v, &L, 1, img), FM_OK);
+    double ds = box_diff(base, img, w, 0, 0, w - 1, h - 1);
+    ck_assert_msg(ds > 0.5, "cast shadows change the image by only %.3f", ds);
+    /* shadows only darken */
+    for (size_t i = 0; i < n; i++)
+        ck_assert_int_le(base[i], img[i]);
+    free(base);
+    free(img);
+    free(w_ex);
+    fmr_destroy(r);
+    fmf_face_free(&face);
+}
+END_TEST
+
 static double image_mean(const uint8_t *img, size_t n)
 {
     double s = 0;
@@ -494,6 +573,7 @@ static Suite *render_suite(void)
     tcase_add_test(tc, test_keys_match_projection);
     tcase_add_test(tc, test_face_where_landmarks_are);
     tcase_add_test(tc, test_visibility);
+    tcase_add_test(tc, test_expressions_and_shadows_visible);
     tcase_add_test(tc, test_lighting_presets_differ);
     tcase_add_test(tc, test_deterministic);
     tcase_add_test(tc, test_backgrounds);
