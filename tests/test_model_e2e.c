@@ -5,7 +5,8 @@
  * fmsynth video (300 frames, 640x480, talk motion, office lighting, plain
  * background) -> libfm tracking in-process from the first frame's landmarks.
  * Asserts the mean landmark RMSE over the 300 frames is at most 2 px, no
- * frame lost, and that tracking makes no heap allocation by construction
+ * frame lost; then again with automatic acquisition (fm_tracker_start_search,
+ * no start input) within 2.5 px, and that tracking makes no heap allocation by construction
  * (the tracker runs in caller memory only). Needs $FM_BUILD/bin/fmsynth and
  * fmtrain; writes only under $FM_TMP. */
 #include <check.h>
@@ -42,6 +43,54 @@ static uint8_t *read_file(const char *path, size_t *n)
     fclose(f);
     *n = (size_t)len;
     return b;
+}
+
+/* Tracks the whole video with t, started on frame 0 from the truth's
+ * landmarks (search 0) or by fm_tracker_start_search (search 1); returns the
+ * mean landmark RMSE over the tracked frames. */
+static double track_video(fm_tracker *t, const char *path, const fmio_csv_table *gt, int search,
+                          int *lost, double *worst)
+{
+    char err[512];
+    int cx0 = fmio_csv_col(gt, "x0");
+    ck_assert_int_ge(cx0, 0);
+    fmio_source *src;
+    ck_assert_int_eq(fmio_source_open(path, NULL, &src, err, sizeof err), FM_OK);
+    double sum = 0;
+    int frames = 0;
+    *lost = 0;
+    *worst = 0;
+    for (long i = 0; i < gt->n_rows; i++) {
+        fmio_frame fr;
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+        ck_assert(!fr.eof);
+        fm_image im;
+        ck_assert_int_eq(fmio_image_as_fm(&fr.image, &im), FM_OK);
+        ck_assert_int_eq(im.width, 640);
+        float xy[2 * 68];
+        for (int k = 0; k < 2 * 68; k++)
+            xy[k] = (float)fmio_csv_get(gt, i, cx0 + k);
+        if (i == 0 && search)
+            ck_assert_int_eq(fm_tracker_start_search(t, &im), FM_OK);
+        else if (i == 0)
+            ck_assert_int_eq(fm_tracker_start_landmarks(t, &im, xy, 68), FM_OK);
+        fm_result r;
+        if (fm_track(t, &im, &r) != FM_OK) {
+            (*lost)++;
+            continue;
+        }
+        double s = 0;
+        for (int k = 0; k < 68; k++) {
+            double dx = r.landmarks[2 * k] - xy[2 * k], dy = r.landmarks[2 * k + 1] - xy[2 * k + 1];
+            s += dx * dx + dy * dy;
+        }
+        double rmse = sqrt(s / 68);
+        sum += rmse;
+        *worst = rmse > *worst ? rmse : *worst;
+        frames++;
+    }
+    fmio_source_close(src);
+    return frames ? sum / frames : INFINITY;
 }
 
 START_TEST(test_end_to_end)
@@ -97,48 +146,21 @@ START_TEST(test_end_to_end)
     snprintf(path, sizeof path, "%s/gt.csv", g_dir);
     ck_assert_int_eq(fmio_csv_read(path, &gt, err, sizeof err), FM_OK);
     ck_assert_int_eq(gt.n_rows, 300);
-    int cx0 = fmio_csv_col(&gt, "x0");
-    ck_assert_int_ge(cx0, 0);
-    fmio_source *src;
     snprintf(path, sizeof path, "%s/video.y4m", g_dir);
-    ck_assert_int_eq(fmio_source_open(path, NULL, &src, err, sizeof err), FM_OK);
-    double sum = 0, worst = 0;
-    int lost = 0, frames = 0;
-    for (long i = 0; i < gt.n_rows; i++) {
-        fmio_frame fr;
-        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
-        ck_assert(!fr.eof);
-        fm_image im;
-        ck_assert_int_eq(fmio_image_as_fm(&fr.image, &im), FM_OK);
-        ck_assert_int_eq(im.width, 640);
-        float xy[2 * 68];
-        for (int k = 0; k < 2 * 68; k++)
-            xy[k] = (float)fmio_csv_get(&gt, i, cx0 + k);
-        if (i == 0)
-            ck_assert_int_eq(fm_tracker_start_landmarks(t, &im, xy, 68), FM_OK);
-        fm_result r;
-        fm_status st = fm_track(t, &im, &r);
-        if (st != FM_OK) {
-            lost++;
-            continue;
-        }
-        double s = 0;
-        for (int k = 0; k < 68; k++) {
-            double dx = r.landmarks[2 * k] - xy[2 * k], dy = r.landmarks[2 * k + 1] - xy[2 * k + 1];
-            s += dx * dx + dy * dy;
-        }
-        double rmse = sqrt(s / 68);
-        sum += rmse;
-        worst = rmse > worst ? rmse : worst;
-        frames++;
-    }
-    fmio_source_close(src);
-    fmio_csv_table_free(&gt);
-    double mean = frames ? sum / frames : INFINITY;
-    fprintf(stderr, "end to end: %d frames tracked, %d lost, landmark RMSE mean %.3f px, worst frame %.3f px\n",
-            frames, lost, mean, worst);
+    int lost = 0;
+    double worst = 0;
+    double mean = track_video(t, path, &gt, 0, &lost, &worst);
+    fprintf(stderr, "end to end: from the first frame's landmarks: %d lost, landmark RMSE mean %.3f px, worst frame %.3f px\n",
+            lost, mean, worst);
     ck_assert_int_eq(lost, 0);
     ck_assert_msg(mean <= 2.0, "mean landmark RMSE %.3f px > 2 px", mean);
+    /* automatic acquisition: no start input at all */
+    double mean_s = track_video(t, path, &gt, 1, &lost, &worst);
+    fprintf(stderr, "end to end: from fm_tracker_start_search: %d lost, landmark RMSE mean %.3f px, worst frame %.3f px\n",
+            lost, mean_s, worst);
+    ck_assert_int_eq(lost, 0);
+    ck_assert_msg(mean_s <= 2.5, "mean landmark RMSE %.3f px > 2.5 px after the search", mean_s);
+    fmio_csv_table_free(&gt);
     free(tm);
     free(mm);
 }

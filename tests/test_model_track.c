@@ -397,7 +397,13 @@ START_TEST(test_lost_and_args)
     ck_assert_int_eq(fm_track(r2.tracker, &im, &res), FM_E_LOST);
     ck_assert(res.spread_px > 1e-4f && res.confidence < 1.0f);
     rig_close(&r2);
+    /* automatic acquisition on a featureless frame: a result or lost, no crash */
+    memset(g_img, 90, sizeof g_img);
+    fm_status ss = fm_tracker_start_search(r.tracker, &im);
+    ck_assert(ss == FM_OK || ss == FM_E_LOST);
+    textured_image(2);
     /* bad arguments */
+    ck_assert_int_eq(fm_tracker_start_search(NULL, &im), FM_E_ARG);
     fm_image bad = im;
     bad.stride = 10;
     ck_assert_int_eq(fm_track(r.tracker, &bad, &res), FM_E_IMAGE);

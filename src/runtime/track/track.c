@@ -706,14 +706,10 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
     return start_passes(t, img);
 }
 
-fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, float y, float w, float h)
+/* t->x = a frontal neutral face filling the box (the model's landmark width
+ * spans w). FM_OK or FM_E_NUMERIC. */
+static fm_status box_motion(fm_tracker *t, const fm_image *img, float x, float y, float w, float h)
 {
-    if (!t)
-        return FM_E_ARG;
-    if (fm_image_check(img) != FM_OK)
-        return FM_E_IMAGE;
-    if (!(w > 1 && h > 1 && w < 1e6f && h < 1e6f && fabsf(x) < 1e6f && fabsf(y) < 1e6f))
-        return FM_E_ARG;
     const fm_model *m = t->m;
     float mn[2] = {INFINITY, INFINITY}, mx[2] = {-INFINITY, -INFINITY};
     for (int k = 0; k < m->n_landmarks; k++)
@@ -735,7 +731,54 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
     T[2] = Z;
     T[0] = (bu - cam.cx) * -Z / cam.focal - 0.5f * (mn[0] + mx[0]);
     T[1] = -(bv - cam.cy) * -Z / cam.focal - 0.5f * (mn[1] + mx[1]);
-    return start_passes(t, img);
+    return FM_OK;
+}
+
+fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, float y, float w, float h)
+{
+    if (!t)
+        return FM_E_ARG;
+    if (fm_image_check(img) != FM_OK)
+        return FM_E_IMAGE;
+    if (!(w > 1 && h > 1 && w < 1e6f && h < 1e6f && fabsf(x) < 1e6f && fabsf(y) < 1e6f))
+        return FM_E_ARG;
+    fm_status st = box_motion(t, img, x, y, w, h);
+    return st != FM_OK ? st : start_passes(t, img);
+}
+
+fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
+{
+    if (!t)
+        return FM_E_ARG;
+    if (fm_image_check(img) != FM_OK)
+        return FM_E_IMAGE;
+    const int dim = t->m->dim, passes = (t->cfg.start_passes > 0 ? t->cfg.start_passes : 1) + 1;
+    float best_x[FM__DIM_MAX], best = INFINITY;
+    fm_result r;
+    for (int si = 0; si < 4; si++) {
+        const float w = (float)img->width * (0.2f + 0.12f * (float)si), step = w / 3.0f;
+        for (float y = 0; y + w <= (float)img->height + 1.0f; y += step)
+            for (float x = 0; x + w <= (float)img->width + 1.0f; x += step) {
+                if (box_motion(t, img, x, y, w, w) != FM_OK)
+                    return FM_E_NUMERIC;
+                t->state = FM_STATE_TRACKED;
+                fm_status st = FM_OK;
+                for (int i = 0; i < passes && st == FM_OK; i++)
+                    st = track_pass(t, img, &r);
+                if (st == FM_OK && r.spread_px < best) {
+                    best = r.spread_px;
+                    memcpy(best_x, t->x, (size_t)dim * sizeof(float));
+                }
+            }
+    }
+    t->frame = 0;
+    if (!(best < INFINITY)) {
+        t->state = FM_STATE_LOST;
+        return FM_E_LOST;
+    }
+    memcpy(t->x, best_x, (size_t)dim * sizeof(float));
+    t->state = FM_STATE_TRACKED;
+    return FM_OK;
 }
 
 fm_status fm_tracker_start_motion(fm_tracker *t, const fm_image *img, const fm_motion *mo)
