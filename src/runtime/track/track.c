@@ -308,8 +308,9 @@ static void initial_vectors(fm_tracker *t, const float *x, int L)
     }
 }
 
-/* Eq. 6: the stage's P points for motion x, as fixed-point pixel coordinates. Points behind the camera go far
- * off the image (clamped to the border by the sampler). */
+/* Eq. 6: the stage's P points for motion x, as fixed-point pixel
+ * coordinates (the project kernel); points behind the camera go far off the
+ * image (clamped to the border by the sampler). */
 static void project_points(fm_tracker *t, const fm__stage *st, const float *x, const fm__camera *cam)
 {
     const fm_model *m = t->m;
