@@ -235,8 +235,13 @@ int main(int argc, char **argv)
     printf("\n");
     uint8_t *blob = NULL;
     size_t size = 0;
-    if (fmt_model_serialize(&m, &blob, &size) == FM_OK)
-        printf("bench_train: model.bin %.2f MB (target < 3 MB)\n", (double)size / (1024.0 * 1024.0));
+    if (fmt_model_serialize(&m, &blob, &size) == FM_OK) {
+        uint64_t h = 1469598103934665603ULL; /* FNV-1a: equal for any thread count */
+        for (size_t k = 0; k < size; k++)
+            h = (h ^ blob[k]) * 1099511628211ULL;
+        printf("bench_train: model.bin %.2f MB (target < 3 MB), FNV-1a %016llx\n",
+               (double)size / (1024.0 * 1024.0), (unsigned long long)h);
+    }
     else
         printf("bench_train: model serialization failed\n");
     free(blob);
