@@ -172,9 +172,19 @@ START_TEST(test_float_kernels_equal)
             b[i] = ((float)rnd() / 16777216.0f - 0.5f) * 100.0f;
             o1[i] = o2[i] = ((float)rnd() / 16777216.0f - 0.5f) * 10.0f;
         }
-        float c = ((float)rnd() / 16777216.0f - 0.5f) * 3.0f;
-        fm__axpy_c(o1, a, c, n);
-        k.axpy(o2, a, c, n);
+        /* blend: 0..5 terms from a pool of 6 rows of stride 256 */
+        static float pool[6 * 256] __attribute__((aligned(16)));
+        for (int i = 0; i < 6 * 256; i++)
+            pool[i] = ((float)rnd() / 16777216.0f - 0.5f) * 4.0f;
+        int idx[5];
+        float coef[5];
+        int nz = (int)(rnd() % 6);
+        for (int j = 0; j < nz; j++) {
+            idx[j] = (int)(rnd() % 6);
+            coef[j] = ((float)rnd() / 16777216.0f - 0.5f) * 3.0f;
+        }
+        fm__blend_c(o1, a, pool, 256, idx, coef, nz, n);
+        k.blend(o2, a, pool, 256, idx, coef, nz, n);
         ck_assert_mem_eq(o1, o2, (size_t)n * sizeof(float));
         float d1 = fm__sqdist_c(a, b, n), d2 = k.sqdist(a, b, n);
         ck_assert_mem_eq(&d1, &d2, sizeof d1);

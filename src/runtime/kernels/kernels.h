@@ -30,10 +30,13 @@ typedef void (*fm__accumulate_rows8_fn)(int32_t *acc, const int8_t *const *rows,
                                         int n_clamp, const int32_t *lo, const int32_t *hi);
 typedef void (*fm__sample_fn)(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 typedef void (*fm__hist_fn)(const uint8_t *in, int n, uint8_t *out);
-/* out[i] += c * d[i] for i < n (n a multiple of 4, both 16-byte aligned):
- * a multiply then an add per element, never fused, so every variant gives
- * the same floats. */
-typedef void (*fm__axpy_fn)(float *out, const float *d, float c, int n);
+/* Eq. 5, the blend: out[i] = b0[i], then for k = 0 .. n_nz-1 in order
+ * out[i] += coef[k] * deltas[idx[k] * stride + i], for i < n (n and stride
+ * multiples of 4, arrays 16-byte aligned): a multiply then an add per term,
+ * never fused, so every variant gives the same floats as fm__blend_points
+ * (which skips zero coefficients the same way). */
+typedef void (*fm__blend_fn)(float *out, const float *b0, const float *deltas, int stride,
+                             const int *idx, const float *coef, int n_nz, int n);
 /* Squared distance of a and b (n a multiple of 4, 16-byte aligned) summed in
  * four lanes: lane j sums elements j, j + 4, ...; the result is
  * (lane0 + lane1) + (lane2 + lane3). The order is part of the spec. */
@@ -70,11 +73,11 @@ typedef struct fm__kernels {
     fm__hist_fn hist;
     fm__accumulate_fn accumulate;
     fm__accumulate_rows8_fn accumulate_rows8;
-    fm__axpy_fn axpy;
+    fm__blend_fn blend;
     fm__sqdist_fn sqdist;
     fm__project_fn project;
     const char *project_name;
-    const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *axpy_name, *sqdist_name;
+    const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *blend_name, *sqdist_name;
 } fm__kernels;
 
 /* Fill k: scalar defaults, then the best variants this CPU runs unless
@@ -93,7 +96,8 @@ void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp
 void fm__accumulate_rows8_c(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                             int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                             const int32_t *hi);
-void fm__axpy_c(float *out, const float *d, float c, int n);
+void fm__blend_c(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                 const float *coef, int n_nz, int n);
 void fm__project_c(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                    int n, int32_t *xy);
 void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
@@ -167,9 +171,11 @@ void fm__accumulate_rows8_sse41(int32_t *acc, const int8_t *const *rows, const u
 void fm__accumulate_rows8_neon(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                                const int32_t *hi);
-void fm__axpy_sse2(float *out, const float *d, float c, int n);
+void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                    const float *coef, int n_nz, int n);
 float fm__sqdist_sse2(const float *a, const float *b, int n);
-void fm__axpy_neon(float *out, const float *d, float c, int n);
+void fm__blend_neon(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                    const float *coef, int n_nz, int n);
 float fm__sqdist_neon(const float *a, const float *b, int n);
 void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,

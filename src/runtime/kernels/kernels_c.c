@@ -29,11 +29,18 @@ void fm__accumulate_rows8_c(int32_t *acc, const int8_t *const *rows, const uint8
     }
 }
 
-void fm__axpy_c(float *out, const float *d, float c, int n)
+void fm__blend_c(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                 const float *coef, int n_nz, int n)
 {
-    for (int i = 0; i < n; i++) {
-        float p = c * d[i];
-        out[i] += p;
+    for (int i = 0; i < n; i++)
+        out[i] = b0[i];
+    for (int k = 0; k < n_nz; k++) {
+        const float *d = deltas + (size_t)idx[k] * (size_t)stride;
+        const float c = coef[k];
+        for (int i = 0; i < n; i++) {
+            float p = c * d[i];
+            out[i] += p;
+        }
     }
 }
 
@@ -127,12 +134,12 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     k->hist = fm__hist_normalize_c;
     k->accumulate = fm__accumulate_c;
     k->accumulate_rows8 = fm__accumulate_rows8_c;
-    k->axpy = fm__axpy_c;
+    k->blend = fm__blend_c;
     k->sqdist = fm__sqdist_c;
     k->project = fm__project_c;
     k->project_name = "c";
     k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
-    k->axpy_name = k->sqdist_name = "c";
+    k->blend_name = k->sqdist_name = "c";
     if (level > fm__kernels_max_level())
         level = fm__kernels_max_level();
 #if defined(FM_HAVE_X86)
@@ -140,12 +147,12 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->sample = fm__sample_bilinear_sse2;
         k->accumulate = fm__accumulate_sse2;
         k->accumulate_rows8 = fm__accumulate_rows8_sse2;
-        k->axpy = fm__axpy_sse2;
+        k->blend = fm__blend_sse2;
         k->sqdist = fm__sqdist_sse2;
         k->project = fm__project_sse2;
         k->project_name = "sse2";
         k->sample_name = k->accumulate_name = k->rows8_name = "sse2";
-        k->axpy_name = k->sqdist_name = "sse2";
+        k->blend_name = k->sqdist_name = "sse2";
     }
     if (level >= 2) {
         k->accumulate_rows8 = fm__accumulate_rows8_sse41;
@@ -156,12 +163,12 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->sample = fm__sample_bilinear_neon;
         k->accumulate = fm__accumulate_neon;
         k->accumulate_rows8 = fm__accumulate_rows8_neon;
-        k->axpy = fm__axpy_neon;
+        k->blend = fm__blend_neon;
         k->sqdist = fm__sqdist_neon;
         k->project = fm__project_neon;
         k->project_name = "neon";
         k->sample_name = k->accumulate_name = k->rows8_name = "neon";
-        k->axpy_name = k->sqdist_name = "neon";
+        k->blend_name = k->sqdist_name = "neon";
     }
 #endif
 }

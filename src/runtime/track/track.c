@@ -139,7 +139,7 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     char *s = t->kernel_names;
     const char *parts[14] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
                              " hist=", t->k.hist_name, " ferns8=", t->k.rows8_name,
-                             " ferns16=", t->k.accumulate_name, " axpy=", t->k.axpy_name,
+                             " ferns16=", t->k.accumulate_name, " blend=", t->k.blend_name,
                              " sqdist=", t->k.sqdist_name};
     size_t len = 0;
     for (int i = 0; i < 14; i++)
@@ -183,10 +183,14 @@ static void frame_camera(const fm_model *m, int width, int height, fm__camera *c
 static void blend(const fm_tracker *t, const float *x, float *out)
 {
     const fm_model *m = t->m;
-    memcpy(out, m->b0_pad, (size_t)m->nl3_pad * sizeof(float));
+    int idx[FM_MAX_EXPR], n_nz = 0;
+    float coef[FM_MAX_EXPR];
     for (int e = 0; e < m->n_expr; e++)
-        if (x[e] != 0.0f)
-            t->k.axpy(out, m->deltas_pad + (size_t)e * (size_t)m->nl3_pad, x[e], m->nl3_pad);
+        if (x[e] != 0.0f) {
+            idx[n_nz] = e;
+            coef[n_nz++] = x[e];
+        }
+    t->k.blend(out, m->b0_pad, m->deltas_pad, m->nl3_pad, idx, coef, n_nz, m->nl3_pad);
 }
 
 /* Landmarks of x (dim layout) projected into xy (2 * nl); returns the number

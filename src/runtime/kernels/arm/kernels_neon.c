@@ -71,11 +71,33 @@ void fm__accumulate_rows8_neon(int32_t *acc, const int8_t *const *rows, const ui
     }
 }
 
-void fm__axpy_neon(float *out, const float *d, float c, int n)
+void fm__blend_neon(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                    const float *coef, int n_nz, int n)
 {
-    const float32x4_t vc = vdupq_n_f32(c);
-    for (int i = 0; i < n; i += 4) /* vmulq then vaddq: never fused */
-        vst1q_f32(out + i, vaddq_f32(vld1q_f32(out + i), vmulq_f32(vc, vld1q_f32(d + i))));
+    /* vmulq then vaddq: never fused */
+    int i = 0;
+    for (; i + 16 <= n; i += 16) {
+        float32x4_t a0 = vld1q_f32(b0 + i), a1 = vld1q_f32(b0 + i + 4);
+        float32x4_t a2 = vld1q_f32(b0 + i + 8), a3 = vld1q_f32(b0 + i + 12);
+        for (int k = 0; k < n_nz; k++) {
+            const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
+            const float c = coef[k];
+            a0 = vaddq_f32(a0, vmulq_n_f32(vld1q_f32(d), c));
+            a1 = vaddq_f32(a1, vmulq_n_f32(vld1q_f32(d + 4), c));
+            a2 = vaddq_f32(a2, vmulq_n_f32(vld1q_f32(d + 8), c));
+            a3 = vaddq_f32(a3, vmulq_n_f32(vld1q_f32(d + 12), c));
+        }
+        vst1q_f32(out + i, a0);
+        vst1q_f32(out + i + 4, a1);
+        vst1q_f32(out + i + 8, a2);
+        vst1q_f32(out + i + 12, a3);
+    }
+    for (; i < n; i += 4) {
+        float32x4_t a0 = vld1q_f32(b0 + i);
+        for (int k = 0; k < n_nz; k++)
+            a0 = vaddq_f32(a0, vmulq_n_f32(vld1q_f32(deltas + (size_t)idx[k] * (size_t)stride + i), coef[k]));
+        vst1q_f32(out + i, a0);
+    }
 }
 
 float fm__sqdist_neon(const float *a, const float *b, int n)

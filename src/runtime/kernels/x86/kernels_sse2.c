@@ -116,11 +116,34 @@ void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const ui
     }
 }
 
-void fm__axpy_sse2(float *out, const float *d, float c, int n)
+void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                    const float *coef, int n_nz, int n)
 {
-    const __m128 vc = _mm_set1_ps(c);
-    for (int i = 0; i < n; i += 4)
-        _mm_store_ps(out + i, _mm_add_ps(_mm_load_ps(out + i), _mm_mul_ps(vc, _mm_load_ps(d + i))));
+    /* elements outer, 16 at a time in registers; terms inner, in order */
+    int i = 0;
+    for (; i + 16 <= n; i += 16) {
+        __m128 a0 = _mm_load_ps(b0 + i), a1 = _mm_load_ps(b0 + i + 4);
+        __m128 a2 = _mm_load_ps(b0 + i + 8), a3 = _mm_load_ps(b0 + i + 12);
+        for (int k = 0; k < n_nz; k++) {
+            const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
+            const __m128 c = _mm_set1_ps(coef[k]);
+            a0 = _mm_add_ps(a0, _mm_mul_ps(c, _mm_load_ps(d)));
+            a1 = _mm_add_ps(a1, _mm_mul_ps(c, _mm_load_ps(d + 4)));
+            a2 = _mm_add_ps(a2, _mm_mul_ps(c, _mm_load_ps(d + 8)));
+            a3 = _mm_add_ps(a3, _mm_mul_ps(c, _mm_load_ps(d + 12)));
+        }
+        _mm_store_ps(out + i, a0);
+        _mm_store_ps(out + i + 4, a1);
+        _mm_store_ps(out + i + 8, a2);
+        _mm_store_ps(out + i + 12, a3);
+    }
+    for (; i < n; i += 4) {
+        __m128 a0 = _mm_load_ps(b0 + i);
+        for (int k = 0; k < n_nz; k++)
+            a0 = _mm_add_ps(a0, _mm_mul_ps(_mm_set1_ps(coef[k]),
+                                           _mm_load_ps(deltas + (size_t)idx[k] * (size_t)stride + i)));
+        _mm_store_ps(out + i, a0);
+    }
 }
 
 float fm__sqdist_sse2(const float *a, const float *b, int n)
