@@ -127,7 +127,7 @@ START_TEST(test_fit_noise_1px)
      * noise itself has rms 1 px per coordinate and a mean length of
      * sqrt(pi / 2) = 1.253 px; the fit absorbs a little of it (its dof). */
     ck_assert_msg(ev.rms_res < 1.0 && ev.rms_res > 0.8, "rms residual %.4f px", ev.rms_res);
-    ck_assert_msg(ev.mean_res < 1.25, "mean residual %.4f px", ev.mean_res);
+    ck_assert_msg(ev.mean_res < 1.2, "mean residual %.4f px", ev.mean_res);
     /* Not a bound of the issue, but a sanity check of the noisy poses. */
     ck_assert_msg(ev.rot_mean < 1.0 && ev.rot_max < 5.0, "rotation error mean %.3f worst %.3f deg",
                   ev.rot_mean, ev.rot_max);
@@ -292,7 +292,7 @@ START_TEST(test_fit_procedural_head)
             ck_assert_msg(ev.expr_mae < 0.05, "expression MAE %.4f", ev.expr_mae);
         } else {
             ck_assert_msg(ev.rms_res < 1.0 && ev.rms_res > 0.8, "rms residual %.4f", ev.rms_res);
-            ck_assert_msg(ev.mean_res < 1.25, "mean residual %.4f px", ev.mean_res);
+            ck_assert_msg(ev.mean_res < 1.2, "mean residual %.4f px", ev.mean_res);
         }
         fmt_fit_result_free(&r);
         tf_setup_free(&s);

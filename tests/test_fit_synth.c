@@ -215,8 +215,9 @@ START_TEST(test_synth_noise_1px)
     synth_and_fit(model_path(), "fit_synth1", 1.0, &d, &ft, dir, sizeof dir);
     compare(dir, &d, ft, &rot, &mae);
     ck_assert_msg(fabs(d.focal - ft) < 0.03 * ft, "focal %g, truth %g", d.focal, ft);
-    /* At the noise level (sigma 1 px per coordinate: mean length 1.25 px). */
-    ck_assert_msg(d.mean_res < 1.25 && d.mean_res > 0.8, "mean residual %g px", d.mean_res);
+    /* At the noise level: < 1.2 px (the noise itself, sigma 1 px per
+     * coordinate, has a mean length of 1.25 px; the fit absorbs a little). */
+    ck_assert_msg(d.mean_res < 1.2 && d.mean_res > 0.8, "mean residual %g px", d.mean_res);
 }
 END_TEST
 

@@ -995,6 +995,64 @@ static void step_shot(fmt__ctx *w, int i, void *arg)
     fmt__shot_solve(w, s, a->cam, a->do_pose, a->do_expr, a->iters);
 }
 
+/* Set shot s's landmark points to lm (L entries), refreshing the bases of
+ * the ones that change. */
+static void shot_set_points(fmt__ctx *w, fmt__shot *s, const fmf_landmark *lm)
+{
+    int changed = 0;
+    for (int k = 0; k < w->L; k++)
+        if (memcmp(s->lm[k].v, lm[k].v, sizeof lm[k].v) ||
+            memcmp(s->lm[k].w, lm[k].w, sizeof lm[k].w)) {
+            fmt__shot_set_point(w, s, k, &lm[k]);
+            changed = 1;
+        }
+    if (changed)
+        fmt__shot_update_ub0(w, s);
+}
+
+/* Eq. 4 for one shot, from two starts: where the fit left it, and its
+ * expression reset to the prior (a*, or 0 for '-') with the same pose and
+ * the model's own landmark points. A shot can end in a local minimum where
+ * slid contour points and small stray coefficients stand in for a little head
+ * rotation; the second start, solved first with fixed points and then with
+ * sliding, usually is in the right basin. The lower energy wins. */
+static void eq4_shot(fmt__ctx *w, int i, void *arg)
+{
+    const step_arg *a = arg;
+    fmt__shot *s = &w->shots[i];
+    const int ne = w->ne, L = w->L;
+    fmf_landmark *lm1 = malloc((size_t)L * sizeof *lm1);
+    if (a->use_sil)
+        fmt__sil_update(w, s, a->cam);
+    double q0[4], T0[3], q1[4], T1[3], a1[FMT_MAX_EXPR_FIT];
+    memcpy(q0, s->q, sizeof q0);
+    memcpy(T0, s->T, sizeof T0);
+    double e1 = fmt__shot_solve(w, s, a->cam, 1, 1, a->iters);
+    if (!lm1)
+        return;
+    memcpy(q1, s->q, sizeof q1);
+    memcpy(T1, s->T, sizeof T1);
+    memcpy(a1, s->a, (size_t)ne * sizeof *a1);
+    memcpy(lm1, s->lm, (size_t)L * sizeof *lm1);
+    memcpy(s->q, q0, sizeof q0);
+    memcpy(s->T, T0, sizeof T0);
+    memcpy(s->a, s->astar, (size_t)ne * sizeof *s->a);
+    shot_set_points(w, s, w->face->landmarks);
+    fmt__shot_solve(w, s, a->cam, 1, 0, a->iters);
+    double e2 = fmt__shot_solve(w, s, a->cam, 1, 1, a->iters);
+    if (a->use_sil) {
+        fmt__sil_update(w, s, a->cam);
+        e2 = fmt__shot_solve(w, s, a->cam, 1, 1, a->iters);
+    }
+    if (!(e2 < e1)) {
+        memcpy(s->q, q1, sizeof q1);
+        memcpy(s->T, T1, sizeof T1);
+        memcpy(s->a, a1, (size_t)ne * sizeof *a1);
+        shot_set_points(w, s, lm1);
+    }
+    free(lm1);
+}
+
 /* The alternation of Eq. 1: (a) poses with silhouette re-selection, (c)
  * expressions, (b) identity, (d) focal when fit_focal, until the relative
  * decrease of the energy is below p->rel_tol or max_iter. Returns the
@@ -1291,7 +1349,7 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
     /* Eq. 4 per shot with the final blendshapes: joint pose + expression. */
     step_arg eq4 = {&cam, use_sil, 1, 1, 20};
     for (int round = 0; round < 3; round++)
-        fmt__par_for(&c, step_shot, &eq4);
+        fmt__par_for(&c, eq4_shot, &eq4);
     e = fmt__total_energy(&c, &cam);
     if (fill_result(&c, &cam, out) != 0) {
         fmt__ctx_free(&c);
