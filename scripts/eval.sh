@@ -313,7 +313,9 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo
     echo "## Table 4: lighting robustness ($V1, unseen lighting)"
     echo
-    echo "Share of frames with landmark RMSE under 3.5 / 5 / 6.5 / 8 px and the mean (the paper's Table 4)."
+    echo "Share of frames with landmark RMSE under 3.5 / 5 / 6.5 / 8 px and the mean (the paper's Table 4),"
+    echo "on the talk performance under $UNSEEN. Basic: setup_1l, --no-hist-norm; +AD: setup_3l (three"
+    echo "lightings); +HN: histogram normalization on (fmtrain's default)."
     echo
     echo "| regressor | < 3.5 px | < 5 px | < 6.5 px | < 8 px | mean px |"
     echo "|---|---|---|---|---|---|"
@@ -352,16 +354,27 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo
     echo "## Table 2: time and memory"
     echo
-    echo "| | training wall s (fmtrain's own figure) | samples | peak MB | per-frame regression ms (median) | model.bin bytes |"
-    echo "|---|---|---|---|---|---|"
+    echo "Training: wall time of the fmtrain run (fitting included) and fmtrain's own training time; per-frame"
+    echo "time: fmbench, SIMD fixed point, wall median on talk_office (one thread); memory: model.bin bytes and"
+    echo "the loaded fm_model's bytes (fmbench), tracker state bytes."
+    echo
+    echo "| | training wall s (fmtrain's figure) | samples | peak MB | per-frame ms (median) | model.bin bytes | fm_model bytes | tracker state bytes |"
+    echo "|---|---|---|---|---|---|---|---|"
+    mem=$(sed -n 's/^model: .* (memory \([0-9]*\)).*/\1/p' "$LOG/bench_adhn.txt")
+    state=$(sed -n 's/^tracker state: \([0-9]*\) bytes.*/\1/p' "$LOG/bench_adhn.txt")
     while read -r name setup hn label; do
-        echo "| $label | $(cat "$LOG/train_${name}_wall.txt") ($(train_field "$name" seconds)) | $(train_field "$name" samples) | $(train_field "$name" peak) | $( [ "$name" = adhn ] && bench_field "$LOG/bench_adhn.txt" "SIMD fixed" || echo "see below") | $(wc -c <"$OUT/model_$name.bin") |"
+        if [ "$name" = adhn ]; then
+            ms=$(bench_field "$LOG/bench_adhn.txt" "SIMD fixed") m=$mem s=$state
+        else
+            ms="(as AD+HN)" m="(same sizes)" s=
+        fi
+        echo "| $label | $(cat "$LOG/train_${name}_wall.txt") ($(train_field "$name" seconds)) | $(train_field "$name" samples) | $(train_field "$name" peak) | $ms | $(wc -c <"$OUT/model_$name.bin") | $m | $s |"
     done <"$OUT/regressors.txt"
     if [ $PEER = 1 ]; then
         dl_t=$(sed -n 's/.*train \([0-9.]*\) s.*/\1/p' "$LOG/dlib_train.txt")
         dl_b=$(sed -n 's/.*model \([0-9]*\) bytes.*/\1/p' "$LOG/dlib_train.txt")
-        dl_ms=$(sed -n "s/^$V1: .*median \([0-9.]*\) ms.*/\1/p" "$LOG/dlib_track.txt")
-        echo "| dlib ERT (setup_3l) | $dl_t | - | - | $dl_ms | $dl_b (serialized) |"
+        dl_ms=$(sed -n "s/^talk_office: .*median \([0-9.]*\) ms.*/\1/p" "$LOG/dlib_track.txt")
+        echo "| dlib ERT (setup_3l) | $dl_t | - | - | $dl_ms | - | $dl_b (serialized) | - |"
     fi
     echo
     echo "fmbench on Basic+AD+HN (talk_office, one thread, in-process; wall and thread-CPU times):"
@@ -387,6 +400,12 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
             "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track_dlib.csv" --iod 27,32 --format markdown --label "dlib ERT, all 68" | sed 's/nan/-/g'
             "$BIN/fmeval" compare "$T/gt_300_499.csv" "$T/track_dlib.csv" --iod 27,32 --points 15-67 --exclude 31,36,66 --format markdown --label "dlib ERT, core 50" | sed 's/nan/-/g'
         fi
+        echo
+        m_all=$(sed -n 's/^landmark RMSE *mean \([0-9.]*\) px.*/\1/p' "$LOG/score_tf_all.txt")
+        m_core=$(sed -n 's/^landmark RMSE *mean \([0-9.]*\) px.*/\1/p' "$LOG/score_tf_core.txt")
+        verdict() { awk -v m="$1" -v t="$2" 'BEGIN { print (m <= t) ? "met" : "not met" }'; }
+        echo "Targets: core 50 mean $m_core px (target <= 2.0: $(verdict "$m_core" 2.0)); all 68 mean $m_all px"
+        echo "(target <= 2.7: $(verdict "$m_all" 2.7))."
         echo
         echo "(expr, rot, trans: no ground truth on real video.) Training: $(cat "$LOG/train_tf_wall.txt") s wall;"
         echo "$(grep '^fit:' "$LOG/train_tf.txt" | head -1); $(grep '^train:' "$LOG/train_tf.txt" | head -1 | sed 's/^train: //')."
