@@ -148,6 +148,7 @@ $(BUILD)/obj/src/runtime/%.o: src/runtime/%.c
 $(BUILD)/obj/src/runtime/kernels/x86/%_sse2.o: RT_ISA_FLAGS = -msse2
 $(BUILD)/obj/src/runtime/kernels/x86/%_ssse3.o: RT_ISA_FLAGS = -mssse3
 $(BUILD)/obj/src/runtime/kernels/x86/%_sse41.o: RT_ISA_FLAGS = -msse4.1
+$(BUILD)/obj/src/runtime/kernels/x86/%_avx2.o: RT_ISA_FLAGS = -mavx2
 ifeq ($(TARGET_ARCH_NAME),arm)
 $(BUILD)/obj/src/runtime/kernels/arm/%_neon.o: RT_ISA_FLAGS = -mfpu=neon
 endif

@@ -84,7 +84,7 @@ typedef struct fm__kernels {
  * force_scalar (or a build with FM_NO_SIMD). */
 void fm__kernels_init(fm__kernels *k, int force_scalar);
 /* The kernel levels: 0 scalar, 1 the baseline SIMD of the target (SSE2,
- * NEON), 2 SSE4.1 on x86. max_level is the best this CPU and build run;
+ * NEON), 2 SSE4.1 on x86, 3 AVX2 on x86. max_level is the best this CPU and build run;
  * init_level fills k with a level (capped at max_level), for tests. */
 int fm__kernels_max_level(void);
 void fm__kernels_init_level(fm__kernels *k, int level);
@@ -168,6 +168,9 @@ void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const ui
 void fm__accumulate_rows8_sse41(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                                 int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                                 const int32_t *hi);
+void fm__accumulate_rows8_avx2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                               const int32_t *hi);
 void fm__accumulate_rows8_neon(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                                const int32_t *hi);

@@ -109,6 +109,27 @@ static int cpu_has_sse41(void)
     return 0;
 #endif
 }
+
+/* AVX2: CPUID leaf 7 EBX bit 5, and the OS saves the YMM state (leaf 1 ECX
+ * bit 27 OSXSAVE, XCR0 bits 1 and 2). */
+static int cpu_has_avx2(void)
+{
+#if defined(__GNUC__)
+    unsigned a, b, c, d;
+    if (!__get_cpuid(1, &a, &b, &c, &d) || !((c >> 27) & 1u))
+        return 0;
+    unsigned lo, hi;
+    __asm__ volatile("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0));
+    (void)hi;
+    if ((lo & 6u) != 6u)
+        return 0;
+    if (!__get_cpuid_count(7, 0, &a, &b, &c, &d))
+        return 0;
+    return (b >> 5) & 1u;
+#else
+    return 0;
+#endif
+}
 #endif
 
 #if !defined(FM_NO_SIMD) && defined(__aarch64__)
@@ -120,7 +141,9 @@ int fm__kernels_max_level(void)
 #if defined(FM_HAVE_X86)
     if (!cpu_has_sse2())
         return 0;
-    return cpu_has_sse41() ? 2 : 1;
+    if (!cpu_has_sse41())
+        return 1;
+    return cpu_has_avx2() ? 3 : 2;
 #elif defined(FM_HAVE_NEON)
     return 1;
 #else
@@ -157,6 +180,10 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     if (level >= 2) {
         k->accumulate_rows8 = fm__accumulate_rows8_sse41;
         k->rows8_name = "sse4.1";
+    }
+    if (level >= 3) {
+        k->accumulate_rows8 = fm__accumulate_rows8_avx2;
+        k->rows8_name = "avx2";
     }
 #elif defined(FM_HAVE_NEON)
     if (level >= 1) {
