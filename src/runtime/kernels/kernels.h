@@ -51,20 +51,6 @@ typedef struct fm__proj {
     float R[9], T[3];
     float focal, cx, cy;
 } fm__proj;
-/* The gather of the SIMD projections: q = lm3[3 lm[p + j]] + off[3 (p + j)]
- * for j < 4, as three coordinate arrays (the adds as in the spec). */
-static inline void fm__gather_points4(const float *lm3, const uint16_t *lm, const float *off, int p,
-                                      float a0[4], float a1[4], float a2[4])
-{
-    for (int j = 0; j < 4; j++) {
-        const float *s = lm3 + 3 * lm[p + j];
-        const float *o = off + 3 * (p + j);
-        a0[j] = s[0] + o[0];
-        a1[j] = s[1] + o[1];
-        a2[j] = s[2] + o[2];
-    }
-}
-
 typedef void (*fm__project_fn)(const fm__proj *pr, const float *lm3, const uint16_t *lm,
                                const float *off, int n, int32_t *xy);
 

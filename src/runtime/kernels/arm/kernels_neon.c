@@ -127,15 +127,27 @@ static inline int32x4_t to_fixed4(float32x4_t v)
     return vbslq_s32(lo, vdupq_n_s32(-(1 << 30)), r);
 }
 
+static inline float32x4_t set4(float a, float b, float c, float d)
+{
+    float32x4_t v = vdupq_n_f32(a);
+    v = vsetq_lane_f32(b, v, 1);
+    v = vsetq_lane_f32(c, v, 2);
+    return vsetq_lane_f32(d, v, 3);
+}
+
 void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                       int n, int32_t *xy)
 {
     const float *R = pr->R, *T = pr->T;
     int p = 0;
     for (; p + 4 <= n; p += 4) {
-        float a0[4], a1[4], a2[4];
-        fm__gather_points4(lm3, lm, off, p, a0, a1, a2);
-        const float32x4_t q0 = vld1q_f32(a0), q1 = vld1q_f32(a1), q2 = vld1q_f32(a2);
+        /* the gather, transposed in registers (offsets added as in the spec) */
+        const float *s0 = lm3 + 3 * lm[p], *s1 = lm3 + 3 * lm[p + 1];
+        const float *s2 = lm3 + 3 * lm[p + 2], *s3 = lm3 + 3 * lm[p + 3];
+        const float *o = off + 3 * p;
+        const float32x4_t q0 = vaddq_f32(set4(s0[0], s1[0], s2[0], s3[0]), set4(o[0], o[3], o[6], o[9]));
+        const float32x4_t q1 = vaddq_f32(set4(s0[1], s1[1], s2[1], s3[1]), set4(o[1], o[4], o[7], o[10]));
+        const float32x4_t q2 = vaddq_f32(set4(s0[2], s1[2], s2[2], s3[2]), set4(o[2], o[5], o[8], o[11]));
         /* multiplies and adds kept apart (vmulq, vaddq): never fused */
 #define FM_ROW(r0, r1, r2, tt)                                                                      \
     vaddq_f32(vaddq_f32(vaddq_f32(vmulq_n_f32(q0, r0), vmulq_n_f32(q1, r1)), vmulq_n_f32(q2, r2)), \

@@ -185,9 +185,18 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
     const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
     int p = 0;
     for (; p + 4 <= n; p += 4) {
-        float a0[4], a1[4], a2[4];
-        fm__gather_points4(lm3, lm, off, p, a0, a1, a2);
-        const __m128 q0 = _mm_loadu_ps(a0), q1 = _mm_loadu_ps(a1), q2 = _mm_loadu_ps(a2);
+        /* the gather: four xyz triples (plus offsets, added as in the spec)
+         * transposed in registers; storing to an array and loading it back
+         * would stall on store forwarding */
+        const float *s0 = lm3 + 3 * lm[p], *s1 = lm3 + 3 * lm[p + 1];
+        const float *s2 = lm3 + 3 * lm[p + 2], *s3 = lm3 + 3 * lm[p + 3];
+        const float *o = off + 3 * p;
+        const __m128 q0 = _mm_add_ps(_mm_setr_ps(s0[0], s1[0], s2[0], s3[0]),
+                                     _mm_setr_ps(o[0], o[3], o[6], o[9]));
+        const __m128 q1 = _mm_add_ps(_mm_setr_ps(s0[1], s1[1], s2[1], s3[1]),
+                                     _mm_setr_ps(o[1], o[4], o[7], o[10]));
+        const __m128 q2 = _mm_add_ps(_mm_setr_ps(s0[2], s1[2], s2[2], s3[2]),
+                                     _mm_setr_ps(o[2], o[5], o[8], o[11]));
 #define FM_ROW(r0, r1, r2, tt)                                                                   \
     _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_set1_ps(r0), q0), _mm_mul_ps(_mm_set1_ps(r1), q1)), \
                           _mm_mul_ps(_mm_set1_ps(r2), q2)),                                      \
