@@ -14,6 +14,7 @@
 static fmf_face g_face; /* made once per forked test by setup() */
 
 static int mesh_parts(const fmf_face *f, int *root);
+static int part_facing(const fmf_face *f, const int *root, int part);
 
 static void setup(void)
 {
@@ -182,7 +183,11 @@ START_TEST(test_mesh_sanity)
     for (int v = 0; v < f->n_verts; v++)
         for (int q = 0; q < 3; q++)
             c[q] += f->neutral[3 * v + q] / f->n_verts;
-    int outward = 0;
+    /* the skin (the largest part) faces away from the head centre */
+    int *root = malloc(sizeof(int) * (size_t)f->n_verts);
+    ck_assert_ptr_nonnull(root);
+    int skin = mesh_parts(f, root);
+    int outward = 0, n_skin_tris = 0;
     for (int t = 0; t < f->n_tris; t++) {
         const int32_t *ix = f->tris + 3 * t;
         const float *a = f->neutral + 3 * ix[0], *b = f->neutral + 3 * ix[1], *d = f->neutral + 3 * ix[2];
@@ -191,13 +196,28 @@ START_TEST(test_mesh_sanity)
         double area = 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
         ck_assert_msg(area > 1e-6, "triangle %d degenerate (area %g)", t, area);
         ck_assert(ix[0] != ix[1] && ix[1] != ix[2] && ix[0] != ix[2]);
+        if (root[ix[0]] != skin)
+            continue;
         double m[3];
         for (int q = 0; q < 3; q++)
             m[q] = (a[q] + b[q] + d[q]) / 3.0 - c[q];
         outward += n[0] * m[0] + n[1] * m[1] + n[2] * m[2] > 0.0;
+        n_skin_tris++;
     }
-    ck_assert_msg(outward > f->n_tris * 95 / 100, "only %d of %d triangles face outwards", outward,
-                  f->n_tris);
+    ck_assert_msg(outward > n_skin_tris * 97 / 100, "only %d of %d skin triangles face outwards", outward,
+                  n_skin_tris);
+    ck_assert_int_gt(n_skin_tris, f->n_tris * 3 / 4);
+    /* the other parts: closed eyeballs facing out (from their own centres),
+     * the lid insides facing in, the mouth interior; all consistently */
+    int n_out_parts = 0, n_in_parts = 0;
+    for (int r = 0; r < f->n_verts; r++) {
+        if (root[r] != r || r == skin)
+            continue;
+        int dir = part_facing(f, root, r);
+        n_out_parts += dir > 0, n_in_parts += dir < 0;
+    }
+    ck_assert_int_ge(n_out_parts, 3); /* two eyeballs, the mouth interior */
+    free(root);
     /* real adult size: head height (crown to chin) 20-26 cm, width 13-17 cm */
     float lo[3] = {1e9f, 1e9f, 1e9f}, hi[3] = {-1e9f, -1e9f, -1e9f};
     for (int v = 0; v < f->n_verts; v++)
@@ -545,7 +565,7 @@ START_TEST(test_file_round_trip)
     fseek(fp, 0, SEEK_END);
     long size = ftell(fp);
     fclose(fp);
-    ck_assert_msg(size < 4 * 1024 * 1024, "model file is %ld bytes", size);
+    ck_assert_msg(size < 4500000, "model file is %ld bytes", size);
     fmf_face r;
     fmf_face_init(&r);
     ck_assert_msg(fmf_face_read(&r, path, err, sizeof err) == FM_OK, "%s", err);
@@ -604,6 +624,34 @@ static int mesh_parts(const fmf_face *f, int *root)
     }
     free(size);
     return big;
+}
+
+/* +1 if the triangles of part (a label from mesh_parts) face away from its
+ * centroid, -1 if they face towards it (a surface seen only from inside,
+ * like the insides of the lids). */
+static int part_facing(const fmf_face *f, const int *root, int part)
+{
+    double c[3] = {0, 0, 0}, s = 0.0;
+    int n = 0;
+    for (int v = 0; v < f->n_verts; v++)
+        if (root[v] == part) {
+            for (int q = 0; q < 3; q++)
+                c[q] += f->neutral[3 * v + q];
+            n++;
+        }
+    for (int q = 0; q < 3; q++)
+        c[q] /= n;
+    for (int t = 0; t < f->n_tris; t++) {
+        const int32_t *ix = f->tris + 3 * t;
+        if (root[ix[0]] != part)
+            continue;
+        const float *a = f->neutral + 3 * ix[0], *b = f->neutral + 3 * ix[1], *d = f->neutral + 3 * ix[2];
+        double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+        double nn[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+        for (int q = 0; q < 3; q++)
+            s += nn[q] * ((a[q] + b[q] + d[q]) / 3.0 - c[q]);
+    }
+    return s > 0.0 ? 1 : -1;
 }
 
 /* Gray level (0..255) of the texel at (u, v), OBJ convention (v up). */
@@ -709,7 +757,7 @@ START_TEST(test_texture_features)
         for (int v = 0; v < f->n_verts; v++) {
             const float *p = f->neutral + 3 * v;
             if (root[v] != skin_part && fabsf(p[0] - cx) < 1.0f && fabsf(p[1]) < 1.0f &&
-                (front < 0 || p[2] > f->neutral[3 * front + 2]))
+                part_facing(f, root, root[v]) > 0 && (front < 0 || p[2] > f->neutral[3 * front + 2]))
                 front = v;
         }
         ck_assert_int_ge(front, 0);
@@ -752,10 +800,16 @@ static float poke_through(const float *wi, const float *we)
     ck_assert_ptr_nonnull(root);
     int big = mesh_parts(f, root);
     float worst = 0.0f;
+    char *inward = calloc((size_t)f->n_verts, 1);
+    ck_assert_ptr_nonnull(inward);
+    for (int r = 0; r < f->n_verts; r++)
+        if (root[r] == r && r != big)
+            inward[r] = part_facing(f, root, r) < 0;
     for (int v = 0; v < f->n_verts; v++) {
-        if (root[v] == big)
-            continue;
+        if (root[v] == big || inward[root[v]])
+            continue; /* the skin itself, or a surface only seen from inside */
         const float *q = P + 3 * v;
+        float zfront = -1e30f;
         for (int t = 0; t < f->n_tris; t++) {
             const int32_t *ix = f->tris + 3 * t;
             if (root[ix[0]] != big)
@@ -772,17 +826,86 @@ static float poke_through(const float *wi, const float *we)
             if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f)
                 continue;
             float z = w0 * a[2] + w1 * b[2] + w2 * c[2];
-            /* only the front layer of skin matters */
-            if (z - q[2] > 3.0f)
-                continue;
-            if (q[2] - z > worst)
-                worst = q[2] - z;
+            if (z > zfront)
+                zfront = z;
         }
+        /* the frontmost skin over this point is what a frontal view shows */
+        if (zfront > -1e29f && q[2] - zfront > worst)
+            worst = q[2] - zfront;
+    }
+    free(inward);
+    free(P);
+    free(root);
+    return worst;
+}
+
+/* Radial test: the skin is star-shaped about the head centre (the origin),
+ * so every eyeball and mouth-interior vertex must be inside it along its
+ * ray from the origin. Returns the worst distance outside (cm). */
+static float outside_skin(const float *we)
+{
+    const fmf_face *f = &g_face;
+    float *P = malloc(sizeof(float) * 3 * (size_t)f->n_verts);
+    int *root = malloc(sizeof(int) * (size_t)f->n_verts);
+    ck_assert(P && root);
+    fmf_face_eval(f, NULL, we, P);
+    int big = mesh_parts(f, root);
+    float worst = 0.0f;
+    for (int v = 0; v < f->n_verts; v++) {
+        if (root[v] == big)
+            continue;
+        double q[3] = {P[3 * v], P[3 * v + 1], P[3 * v + 2]};
+        double ql = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), d[3] = {q[0] / ql, q[1] / ql, q[2] / ql};
+        double t_out = -1.0;
+        for (int t = 0; t < f->n_tris; t++) {
+            const int32_t *ix = f->tris + 3 * t;
+            if (root[ix[0]] != big)
+                continue;
+            /* Moller-Trumbore, ray from the origin along d */
+            const float *A = P + 3 * ix[0], *B = P + 3 * ix[1], *C = P + 3 * ix[2];
+            double e1[3] = {B[0] - A[0], B[1] - A[1], B[2] - A[2]}, e2[3] = {C[0] - A[0], C[1] - A[1], C[2] - A[2]};
+            double pv[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
+            double det = e1[0] * pv[0] + e1[1] * pv[1] + e1[2] * pv[2];
+            if (fabs(det) < 1e-12)
+                continue;
+            double tv[3] = {-A[0], -A[1], -A[2]};
+            double u = (tv[0] * pv[0] + tv[1] * pv[1] + tv[2] * pv[2]) / det;
+            if (u < 0.0 || u > 1.0)
+                continue;
+            double qv[3] = {tv[1] * e1[2] - tv[2] * e1[1], tv[2] * e1[0] - tv[0] * e1[2], tv[0] * e1[1] - tv[1] * e1[0]};
+            double w = (d[0] * qv[0] + d[1] * qv[1] + d[2] * qv[2]) / det;
+            if (w < 0.0 || u + w > 1.0)
+                continue;
+            double tt = (e2[0] * qv[0] + e2[1] * qv[1] + e2[2] * qv[2]) / det;
+            if (tt > t_out)
+                t_out = tt;
+        }
+        if (t_out <= 0.0)
+            continue; /* seen through an eye fissure or the open mouth */
+        if (ql - t_out > worst)
+            worst = (float)(ql - t_out);
     }
     free(P);
     free(root);
     return worst;
 }
+
+START_TEST(test_inside_skin)
+{
+    float *we = calloc((size_t)g_face.n_expr, sizeof(float));
+    ck_assert_ptr_nonnull(we);
+    float w0 = outside_skin(we);
+    ck_assert_msg(w0 < 0.02f, "at rest a part is %.3f cm outside the skin", (double)w0);
+    we[expr("eyeBlink_L")] = we[expr("eyeBlink_R")] = 1.0f;
+    float w1 = outside_skin(we);
+    ck_assert_msg(w1 < 0.02f, "eyes closed: a part is %.3f cm outside the skin", (double)w1);
+    memset(we, 0, sizeof(float) * (size_t)g_face.n_expr);
+    we[expr("jawOpen")] = 1.0f;
+    float w2 = outside_skin(we);
+    ck_assert_msg(w2 < 0.02f, "jaw open: a part is %.3f cm outside the skin", (double)w2);
+    free(we);
+}
+END_TEST
 
 START_TEST(test_no_poke_through)
 {
@@ -850,6 +973,7 @@ static Suite *procedural_suite(void)
     tcase_add_test(tc, test_identity_modes);
     tcase_add_test(tc, test_file_round_trip);
     tcase_add_test(tc, test_no_poke_through);
+    tcase_add_test(tc, test_inside_skin);
     tcase_add_test(tc, test_texture_features);
     suite_add_tcase(s, tc);
     return s;

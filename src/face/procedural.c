@@ -37,13 +37,14 @@
 #define PI 3.14159265358979323846
 
 /* ---- mesh resolution ------------------------------------------------------ */
-#define NU 84 /* grid columns (longitude); column NU/2 is the face's midline */
+#define NU 90 /* grid columns (longitude); column NU/2 is the face's midline */
 #define NR 64 /* grid rows (latitude), crown to neck */
 #define EB_RINGS 10
 #define EB_SPOKES 16
 #define CAV_NX 13
 #define CAV_NY 12
-#define CAV_HALF 3.6 /* half width of the mouth-interior sheet */
+#define CAV_HALF 4.4 /* half length of the mouth-interior sheet (a U in plan) */
+#define CAV_ARCH 2.2 /* half width of its front arch */
 #define TEX_W 512
 #define TEX_H 512
 #define TEX_HEAD_H 448 /* texel rows 0..447 hold the skin grid, 448..511 eyes and mouth */
@@ -51,7 +52,7 @@
 /* ---- layout of the features (cm; +X = subject's left, +Y up, +Z forward) -- */
 #define EYE_X 3.15     /* eyeball centre |x| (interpupillary distance 6.3) */
 #define EYE_Z 7.35     /* eyeball centre z */
-#define EB_RX 1.5      /* visible eyeball: an ellipsoid, wider than tall */
+#define EB_RX 1.8      /* visible eyeball: an ellipsoid, wider than tall */
 #define EB_RY 1.25
 #define EB_RZ 1.25
 #define LID 0.12       /* eyelid thickness over the eyeball */
@@ -126,6 +127,19 @@ static double sd_cone(double x, double y, double z, const double a[3], const dou
     return len3(d) - (ra + t * (rb - ra));
 }
 
+/* The ears' mid-plane: x (of the subject's left ear; mirrored for the right)
+ * as a function of z, further out towards the back. */
+#define EAR_Y (-1.0)
+#define EAR_Z (-1.4)
+static double ear_plane_x(double z) { return 7.05 - 0.26 * (z - EAR_Z); }
+
+/* 1 on and near the ears, 0 away from them. */
+static double ear_mask(const double *p)
+{
+    return fall(edist(p, (p[0] >= 0.0 ? 1.0 : -1.0) * ear_plane_x(p[2]), EAR_Y, EAR_Z, 1.1, 3.4, 1.9)) *
+           sstep(6.2, 6.8, fabs(p[0]));
+}
+
 static double sdf_head(const double p[3])
 {
     double x = p[0], y = p[1], z = p[2], ax = fabs(x);
@@ -175,6 +189,14 @@ static double sdf_head(const double p[3])
     d = smax(d, -sd_ell(x, y, z, 0, Y_MOUTH, 6.6, 2.55, 0.09, 2.62), 0.08);      /* mouth slot */
     d = smax(d, -sd_ell(x, y, z, 0, -8.55, 9.1, 1.7, 0.45, 0.55), 0.4);          /* labiomental fold */
     d = smin(d, sd_ell(ax, y, z, EYE_X, 0, EYE_Z, EB_RX + LID, EB_RY + LID, EB_RZ + LID), 0.25);
+    {
+        /* ears: flat ovals standing out backwards from the side of the head,
+         * with a hollow (the concha) on the outside */
+        double xc = ear_plane_x(z);
+        double de = sd_ell(ax, y, z, xc, EAR_Y, EAR_Z, 0.42, 3.0, 1.55);
+        de = smax(de, -sd_ell(ax, y, z, xc + 0.42, EAR_Y - 0.3, EAR_Z + 0.25, 0.3, 1.05, 0.75), 0.2);
+        d = smin(d, de, 0.7);
+    }
     return d;
 }
 
@@ -219,7 +241,7 @@ typedef struct synth {
     int dup[N_SLITS];             /* first lower-copy vertex of each slit */
     double corner_x[N_SLITS][2];  /* x of the two corners at rest (pass 1) */
     int n_grid, pole_top, pole_bot, n_skin;
-    int eb_base[2], n_eb;
+    int eb_base[4], n_eb; /* eyeballs 0 right, 1 left; the insides of their lid shells 2, 3 */
     int cav_base;
     int n_verts, n_tris;
     int *vrow, *vcol; /* skin vertices: grid row and column (-1 for poles) */
@@ -240,7 +262,8 @@ static double col_density(double th)
     double a = fabs(th) * 180.0 / PI;
     double band = 1.0 - sstep(64.0, 80.0, a);
     double eye = exp(-0.5 * ((a - 21.0) / 9.0) * ((a - 21.0) / 9.0));
-    return 1.0 + 4.0 * band + 2.0 * eye;
+    double ear = exp(-0.5 * ((a - 101.0) / 8.0) * ((a - 101.0) / 8.0));
+    return 1.0 + 4.0 * band + 2.0 * eye + 2.5 * ear;
 }
 static double row_density(double ph)
 {
@@ -300,13 +323,15 @@ static int gv(const synth *s, int i, int j, int lower)
     return i * NU + j;
 }
 
-static int nearest_col_x(const synth *s, int row, double x)
+/* The column of row whose front vertex is nearest to x, among those with
+ * |x| in [lo, hi]. */
+static int nearest_col_x(const synth *s, int row, double x, double lo, double hi)
 {
     int best = 0;
     double bd = 1e30;
     for (int j = 0; j < NU; j++) {
         const double *p = s->p1 + 3 * (row * NU + j);
-        if (p[2] < 0.0)
+        if (p[2] < 0.0 || fabs(p[0]) < lo || fabs(p[0]) > hi)
             continue;
         double dd = fabs(p[0] - x);
         if (dd < bd)
@@ -658,12 +683,15 @@ static int synth_topology(synth *s)
         trace(down, s->p1 + 3 * s->pole_bot);
     }
     /* slit corners */
-    s->c0[SLIT_EYE_R] = nearest_col_x(s, re, -EYE_OUT);
-    s->c1[SLIT_EYE_R] = nearest_col_x(s, re, -EYE_IN);
-    s->c0[SLIT_EYE_L] = nearest_col_x(s, re, EYE_IN);
-    s->c1[SLIT_EYE_L] = nearest_col_x(s, re, EYE_OUT);
-    s->c0[SLIT_MOUTH] = nearest_col_x(s, rm, -MOUTH_HALF);
-    s->c1[SLIT_MOUTH] = nearest_col_x(s, rm, MOUTH_HALF);
+    /* eye corners well inside the eyeball's width, so that no line of sight
+     * through the fissure passes beside the eyeball */
+    double e_lo = EYE_X - EB_RX + 0.25, e_hi = EYE_X + EB_RX - 0.2;
+    s->c0[SLIT_EYE_R] = nearest_col_x(s, re, -EYE_OUT, e_lo, e_hi);
+    s->c1[SLIT_EYE_R] = nearest_col_x(s, re, -EYE_IN, e_lo, e_hi);
+    s->c0[SLIT_EYE_L] = nearest_col_x(s, re, EYE_IN, e_lo, e_hi);
+    s->c1[SLIT_EYE_L] = nearest_col_x(s, re, EYE_OUT, e_lo, e_hi);
+    s->c0[SLIT_MOUTH] = nearest_col_x(s, rm, -MOUTH_HALF, 0.0, 1e9);
+    s->c1[SLIT_MOUTH] = nearest_col_x(s, rm, MOUTH_HALF, 0.0, 1e9);
     int n_dup = 0;
     for (int sl = 0; sl < N_SLITS; sl++) {
         int row = sl == SLIT_MOUTH ? rm : re;
@@ -674,12 +702,12 @@ static int synth_topology(synth *s)
     }
     s->n_skin = n_base + n_dup;
     s->n_eb = 2 + (EB_RINGS - 1) * EB_SPOKES;
-    s->eb_base[0] = s->n_skin;
-    s->eb_base[1] = s->n_skin + s->n_eb;
-    s->cav_base = s->n_skin + 2 * s->n_eb;
-    s->n_verts = s->cav_base + CAV_NX * CAV_NY;
-    s->n_tris = 2 * (NR - 1) * NU + 2 * NU + 2 * (EB_SPOKES * 2 + (EB_RINGS - 2) * EB_SPOKES * 2) +
-                2 * (CAV_NX - 1) * (CAV_NY - 1);
+    for (int e = 0; e < 4; e++)
+        s->eb_base[e] = s->n_skin + e * s->n_eb;
+    s->cav_base = s->n_skin + 4 * s->n_eb;
+    s->n_verts = s->cav_base + 2 * CAV_NX * CAV_NY; /* front layer, then back layer */
+    s->n_tris = 2 * (NR - 1) * NU + 2 * NU + 4 * (EB_SPOKES * 2 + (EB_RINGS - 2) * EB_SPOKES * 2) +
+                4 * (CAV_NX - 1) * (CAV_NY - 1);
 
     s->vrow = malloc(sizeof(int) * (size_t)s->n_verts);
     s->vcol = malloc(sizeof(int) * (size_t)s->n_verts);
@@ -700,10 +728,10 @@ static int synth_topology(synth *s)
             memcpy(s->p1 + 3 * v, s->p1 + 3 * (row * NU + j), 3 * sizeof(double));
         }
     }
-    for (int e = 0; e < 2; e++)
+    for (int e = 0; e < 4; e++)
         for (int k = 0; k < s->n_eb; k++)
-            s->vkind[s->eb_base[e] + k] = (unsigned char)(e ? K_EYE_L : K_EYE_R);
-    for (int k = 0; k < CAV_NX * CAV_NY; k++)
+            s->vkind[s->eb_base[e] + k] = (unsigned char)(e & 1 ? K_EYE_L : K_EYE_R);
+    for (int k = 0; k < 2 * CAV_NX * CAV_NY; k++)
         s->vkind[s->cav_base + k] = K_CAVITY;
     return 1;
 }
@@ -735,21 +763,38 @@ static void eb_dir(int k, double u[3], double *alpha, double *beta)
 static void place_all(const synth *s, const lid_state lid[2], double *pos)
 {
     place_skin(s, lid, pos);
-    for (int e = 0; e < 2; e++) {
-        double cx = e ? EYE_X : -EYE_X;
+    for (int e = 0; e < 4; e++) {
+        /* e >= 2: the inside of the lid shell, just under the skin and facing
+         * inwards, so it is only ever seen from inside: what a grazing look
+         * past the eyeball at an eye corner meets */
+        double sg = e & 1 ? 1.0 : -1.0, back = e >= 2 ? 1.0 : 0.0;
+        double cx = sg * EYE_X, in = (LID - 0.02) * back;
+        double rx = EB_RX + in, ry = EB_RY + in, rz = EB_RZ + in;
         for (int k = 0; k < s->n_eb; k++) {
             double u[3];
             eb_dir(k, u, NULL, NULL);
             double *o = pos + 3 * (s->eb_base[e] + k);
-            o[0] = cx + EB_RX * u[0], o[1] = EB_RY * u[1], o[2] = EYE_Z + EB_RZ * u[2];
+            o[0] = cx + rx * u[0], o[1] = ry * u[1], o[2] = EYE_Z + rz * u[2];
         }
     }
     for (int iy = 0; iy < CAV_NY; iy++)
         for (int ix = 0; ix < CAV_NX; ix++) {
-            double x = -CAV_HALF + 2.0 * CAV_HALF * ix / (CAV_NX - 1), yr = cav_y[iy];
+            /* a U in plan: the dental arch in front, then walls going back
+             * (the insides of the cheeks), so oblique looks into an open
+             * mouth meet a surface */
+            double u = -CAV_HALF + 2.0 * CAV_HALF * ix / (CAV_NX - 1), yr = cav_y[iy];
+            double au = fabs(u), x = u, z = -0.33 * u * u;
+            if (au > CAV_ARCH) {
+                x = (u > 0.0 ? 1.0 : -1.0) * (CAV_ARCH + 0.3 * (au - CAV_ARCH));
+                z = -0.33 * CAV_ARCH * CAV_ARCH - 1.6 * (au - CAV_ARCH);
+            }
             double low = -yr - 0.5 > 0.0 ? -yr - 0.5 : 0.0; /* recede under the lower lip */
             double *o = pos + 3 * (s->cav_base + iy * CAV_NX + ix);
-            o[0] = x, o[1] = Y_MOUTH + yr, o[2] = s->cav_z - 0.33 * x * x - 1.0 * low * low;
+            o[0] = x, o[1] = Y_MOUTH + yr, o[2] = s->cav_z + z - 1.0 * low * low;
+            /* a back layer facing the other way, so that looking across the
+             * mouth at the far side of the arch meets a surface too */
+            double *b = o + 3 * CAV_NX * CAV_NY;
+            b[0] = o[0], b[1] = o[1], b[2] = o[2] - 0.04;
         }
 }
 
@@ -774,6 +819,8 @@ static void grid_uv(int i, int j, float uv[2])
 #define EB_TEX_CX 32.0
 #define EB_TEX_CY 480.0
 #define EB_TEX_R 31.0
+#define BACK_TEX_X 288.0 /* texel centre of the lid insides' colour */
+#define BACK_TEX_Y 480.0
 static void eb_uv(double alpha, double beta, float uv[2])
 {
     double rho = sqrt(alpha / PI) * EB_TEX_R;
@@ -816,7 +863,7 @@ static int build_tris(const synth *s, fmf_face *f)
         put_tri(f->tris, f->tri_uv, &n, s->pole_bot, gv(s, NR - 1, j + 1, 1), gv(s, NR - 1, j, 1), pb, b,
                 a);
     }
-    for (int e = 0; e < 2; e++) {
+    for (int e = 0; e < 4; e++) {
         int base = s->eb_base[e], back = base + 1 + (EB_RINGS - 1) * EB_SPOKES;
         for (int r = 0; r < EB_RINGS; r++)
             for (int m = 0; m < EB_SPOKES; m++) {
@@ -832,11 +879,25 @@ static int build_tris(const synth *s, fmf_face *f)
                 eb_uv(a0, r == 0 ? 0.5 * (b0 + b1) : b1, u01);
                 eb_uv(a1, r == EB_RINGS - 1 ? 0.5 * (b0 + b1) : b0, u10);
                 eb_uv(a1, r == EB_RINGS - 1 ? 0.5 * (b0 + b1) : b1, u11);
-                /* seen from outside at the front pole, beta increases counter-clockwise */
-                if (r > 0)
-                    put_tri(f->tris, f->tri_uv, &n, v00, v10, v01, u00, u10, u01);
-                if (r < EB_RINGS - 1)
-                    put_tri(f->tris, f->tri_uv, &n, v01, v10, v11, u01, u10, u11);
+                if (e >= 2) { /* lid insides: one flesh-coloured patch */
+                    static const float flesh[2] = {(float)(BACK_TEX_X / TEX_W), (float)(1.0 - BACK_TEX_Y / TEX_H)};
+                    memcpy(u00, flesh, sizeof flesh), memcpy(u01, flesh, sizeof flesh);
+                    memcpy(u10, flesh, sizeof flesh), memcpy(u11, flesh, sizeof flesh);
+                }
+                /* seen from outside at the front pole, beta increases
+                 * counter-clockwise; the lid insides are wound the other way */
+                if (r > 0) {
+                    if (e < 2)
+                        put_tri(f->tris, f->tri_uv, &n, v00, v10, v01, u00, u10, u01);
+                    else
+                        put_tri(f->tris, f->tri_uv, &n, v00, v01, v10, u00, u01, u10);
+                }
+                if (r < EB_RINGS - 1) {
+                    if (e < 2)
+                        put_tri(f->tris, f->tri_uv, &n, v01, v10, v11, u01, u10, u11);
+                    else
+                        put_tri(f->tris, f->tri_uv, &n, v01, v11, v10, u01, u11, u10);
+                }
             }
     }
     for (int iy = 0; iy + 1 < CAV_NY; iy++)
@@ -844,12 +905,17 @@ static int build_tris(const synth *s, fmf_face *f)
             int tl = s->cav_base + iy * CAV_NX + ix, tr = tl + 1;
             int bl = tl + CAV_NX, br = bl + 1;
             cav_uv(ix, iy, a), cav_uv(ix + 1, iy, b), cav_uv(ix, iy + 1, c), cav_uv(ix + 1, iy + 1, d);
+            int o = CAV_NX * CAV_NY; /* the back layer: the same quads, reversed */
             if (ix >= (CAV_NX - 1) / 2) {
                 put_tri(f->tris, f->tri_uv, &n, tl, bl, br, a, c, d);
                 put_tri(f->tris, f->tri_uv, &n, tl, br, tr, a, d, b);
+                put_tri(f->tris, f->tri_uv, &n, tl + o, br + o, bl + o, a, d, c);
+                put_tri(f->tris, f->tri_uv, &n, tl + o, tr + o, br + o, a, b, d);
             } else { /* the mirror image of the other side's diagonal */
                 put_tri(f->tris, f->tri_uv, &n, tl, bl, tr, a, c, b);
                 put_tri(f->tris, f->tri_uv, &n, tr, bl, br, b, c, d);
+                put_tri(f->tris, f->tri_uv, &n, tl + o, tr + o, bl + o, a, b, c);
+                put_tri(f->tris, f->tri_uv, &n, tr + o, br + o, bl + o, b, d, c);
             }
         }
     f->n_tris = n;
@@ -956,6 +1022,8 @@ static int contour_vertex(const synth *s, const double *pos, const double *nrm, 
             continue;
         if (fabs(p[0]) < 5.6 && p[1] > -3.0)
             continue; /* eye sockets, nose */
+        if (ear_mask(p) > 0.0)
+            continue; /* the face's outline passes in front of the ears */
         double dx = p[0], dy = p[1] - cy;
         double r = dx * ca + dy * sa, perp = -dx * sa + dy * ca;
         if (r <= 0.0 || (!midline && fabs(perp) > 0.025 * r + 0.05))
@@ -1305,6 +1373,18 @@ static void paint_skin(const paint_ctx *pc, const double *p, int upper_eye, doub
             }
         }
     }
+    /* ears: a little redder, darker in the hollow */
+    {
+        double em = ear_mask(p);
+        if (em > 0.0) {
+            double ear_red[3] = {c[0] * 1.02, c[1] * 0.88, c[2] * 0.86};
+            mix3(c, ear_red, 0.5 * em);
+            double xc = (x >= 0.0 ? 1.0 : -1.0) * ear_plane_x(z);
+            double hol = fall(edist(p, xc, EAR_Y - 0.3, EAR_Z + 0.25, 0.9, 1.2, 0.85));
+            double dk[3] = {c[0] * 0.7, c[1] * 0.6, c[2] * 0.58};
+            mix3(c, dk, 0.6 * hol * em);
+        }
+    }
     /* hair on the scalp: front hairline, temples, and the back down to the nape */
     {
         double front_line = 7.3 - 0.13 * x * x;
@@ -1312,7 +1392,7 @@ static void paint_skin(const paint_ctx *pc, const double *p, int upper_eye, doub
             front_line = 2.3;
         double line = -5.0 + (front_line + 5.0) * sstep(-2.5, 2.5, z);
         double hn = 0.25 * vnoise(pc->seed + 53u, x / 0.3, y / 0.3, z / 0.3);
-        double a = sstep(line - 0.15, line + 0.35, y + hn);
+        double a = sstep(line - 0.15, line + 0.35, y + hn) * (1.0 - sstep(0.0, 0.3, ear_mask(p)));
         if (a > 0.0) {
             double h[3] = {pc->hair[0], pc->hair[1], pc->hair[2]};
             double strand = 1.0 + 0.25 * vnoise(pc->seed + 59u, x / 0.05, y / 0.6, z / 0.05);
@@ -1449,6 +1529,8 @@ static int build_texture(const synth *s, fmf_face *f, const double *pos, uint32_
                 paint_eyeball(&pc, cx, cy, c);
             } else if (tx >= 128 && tx < 256) {
                 paint_cavity(cx, cy, c);
+            } else if (tx >= 256 && tx < 320) {
+                c[0] = 150.0, c[1] = 72.0, c[2] = 74.0; /* insides of the lids */
             } else {
                 c[0] = c[1] = c[2] = 40.0;
             }
