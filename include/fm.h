@@ -266,8 +266,9 @@ fm_status fm_track(fm_tracker *tracker, const fm_image *image, fm_result *result
 /* Forget the face (back to FM_STATE_NONE); the frame count restarts. */
 fm_status fm_reset(fm_tracker *tracker);
 
-/* The active kernels, e.g. "sample=ssse3 accumulate=sse2 hist=c" (static
- * storage inside the tracker). */
+/* The active kernels, e.g. "project=sse2 sample=sse2 hist=c ferns8=sse4.1
+ * ferns16=sse2 blend=sse2 sqdist=sse2", plus " (float reference)" when set
+ * (storage inside the tracker). */
 const char *fm_tracker_kernels(const fm_tracker *tracker);
 
 #ifdef __cplusplus
