@@ -115,7 +115,7 @@ static void blend_one(const float *b0, const float *deltas, int n_expr, int nl, 
 
 /* The whole parse. base == NULL: measure only. */
 static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *needed,
-                       fm_model **out)
+                       fm_model **out, int check_crc)
 {
     if (size < 4)
         return FM_E_MODEL_TRUNCATED;
@@ -133,7 +133,7 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
     if (file_size < FM_MODEL_HEADER_BYTES + FM_MODEL_CRC_BYTES)
         return FM_E_MODEL_CORRUPT;
     size_t body = file_size - FM_MODEL_CRC_BYTES;
-    if (fm__crc32(0, data, body) != peek_u32(data + body))
+    if (check_crc && fm__crc32(0, data, body) != peek_u32(data + body))
         return FM_E_MODEL_CHECKSUM;
 
     cursor c = {data, body, 6, 0};
@@ -393,7 +393,7 @@ fm_status fm_model_measure(const void *data, size_t size, size_t *needed)
 {
     if (!data || !needed)
         return FM_E_ARG;
-    return parse(data, size, NULL, needed, NULL);
+    return parse(data, size, NULL, needed, NULL, 1);
 }
 
 fm_status fm_model_init(void *mem, size_t mem_size, const void *data, size_t size, fm_model **model)
@@ -404,7 +404,7 @@ fm_status fm_model_init(void *mem, size_t mem_size, const void *data, size_t siz
     if (!mem || !data)
         return FM_E_ARG;
     size_t need;
-    fm_status st = parse(data, size, NULL, &need, NULL);
+    fm_status st = parse(data, size, NULL, &need, NULL, 1);
     if (st != FM_OK)
         return st;
     if (mem_size < need)
@@ -412,7 +412,8 @@ fm_status fm_model_init(void *mem, size_t mem_size, const void *data, size_t siz
     uint8_t *base = (uint8_t *)mem;
     base += (16u - ((uintptr_t)base & 15u)) & 15u;
     fm_model *m = NULL;
-    st = parse(data, size, base, &need, &m);
+    /* the same bytes again, now writing (the CRC was checked just above) */
+    st = parse(data, size, base, &need, &m, 0);
     if (st != FM_OK)
         return st;
     *model = m;
