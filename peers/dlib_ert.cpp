@@ -12,8 +12,10 @@
 // stdout: training time and model size; frames and per-frame prediction
 // time (median, p99; one thread). Built by scripts/eval.sh with g++ only when libdlib-dev is installed:
 //   g++ -O2 -std=c++14 peers/dlib_ert.cpp $(pkg-config --cflags --libs dlib-1)
-// Trainer parameters: dlib's defaults (cascade 10, 500 trees of depth 4,
-// nu 0.1, feature pool 400), 2 threads, but each setup image is given 11
+// Trainer parameters: dlib's defaults (cascade 10, trees of depth 4, nu 0.1,
+// feature pool 400) but 100 trees per level instead of 500 (500 overfit 60
+// setup images: 6.4 px against 2.4 px mean RMSE on the eval's talk_office
+// video, 60 MB against 13 MB), 2 threads, and each setup image is given 11
 // boxes (its landmarks' box and 10 shifted/scaled by up to 10%) with
 // oversampling 2 instead of one box with oversampling 20 (about the same
 // number of samples). Env DLIB_ERT_CASCADE, DLIB_ERT_TREES,
@@ -130,6 +132,27 @@ struct y4m {
     }
 };
 
+// An image as 8-bit luma with the integer BT.601 weights libfm's io uses
+// (tools/io/image.c), not dlib's own RGB-to-gray, so that both trackers see
+// the same gray levels in the setup PNGs and in the gray test video.
+static bool load_luma(array2d<unsigned char> &out, const std::string &path)
+{
+    array2d<rgb_pixel> rgb;
+    try {
+        load_image(rgb, path);
+    } catch (std::exception &e) {
+        std::cerr << "dlib_ert: " << path << ": " << e.what() << "\n";
+        return false;
+    }
+    out.set_size(rgb.nr(), rgb.nc());
+    for (long y = 0; y < rgb.nr(); y++)
+        for (long x = 0; x < rgb.nc(); x++) {
+            const rgb_pixel &p = rgb[y][x];
+            out[y][x] = (unsigned char)((77 * p.red + 150 * p.green + 29 * p.blue + 128) >> 8);
+        }
+    return true;
+}
+
 static long env_long(const char *name, long dflt)
 {
     const char *v = std::getenv(name);
@@ -182,12 +205,8 @@ static int train_main(int argc, char **argv)
         for (const dpoint &q : dp)
             pts.push_back(point((long)std::lround(q.x()), (long)std::lround(q.y())));
         images.resize(images.size() + 1);
-        try {
-            load_image(images[images.size() - 1], dir + "/" + name);
-        } catch (std::exception &e) {
-            std::cerr << "dlib_ert: " << dir << "/" << name << ": " << e.what() << "\n";
+        if (!load_luma(images[images.size() - 1], dir + "/" + name))
             return 1;
-        }
         // The exact landmark box and jittered ones (shift and scale up to
         // +-JITTER of the box size), so that the cascade learns to correct a
         // box taken from the previous frame's landmarks instead of feeding
@@ -213,7 +232,7 @@ static int train_main(int argc, char **argv)
     }
     shape_predictor_trainer trainer;
     trainer.set_cascade_depth((unsigned long)env_long("DLIB_ERT_CASCADE", 10));
-    trainer.set_num_trees_per_cascade_level((unsigned long)env_long("DLIB_ERT_TREES", 500));
+    trainer.set_num_trees_per_cascade_level((unsigned long)env_long("DLIB_ERT_TREES", 100));
     trainer.set_oversampling_amount((unsigned long)env_long("DLIB_ERT_OVERSAMPLING", 2));
     trainer.set_num_threads(2);
     auto t0 = std::chrono::steady_clock::now();
@@ -274,12 +293,8 @@ static int track_main(int argc, char **argv)
         } else {
             if (4 + fr >= argc)
                 break;
-            try {
-                load_image(img, argv[4 + fr]);
-            } catch (std::exception &e) {
-                std::cerr << "dlib_ert: " << argv[4 + fr] << ": " << e.what() << "\n";
+            if (!load_luma(img, argv[4 + fr]))
                 return 1;
-            }
         }
         rectangle box = box_of(prev);
         auto a = std::chrono::steady_clock::now();

@@ -190,15 +190,17 @@ else
     fi
 fi
 if [ $PEER = 1 ]; then
-    echo "eval: training dlib ERT on setup_3l (the images of Basic+AD+HN)"
-    "$DLIB_BIN" train "$OUT/setup_3l" "$OUT/peer/dlib_3l.dat" | tee "$LOG/dlib_train.txt"
-    rm -f "$LOG/dlib_track.txt"
-    while read -r v motion light seed; do
-        "$DLIB_BIN" track "$OUT/peer/dlib_3l.dat" "$OUT/${v}_first.pts" "$OUT/track_dlib_$v.csv" "$OUT/$v.y4m" |
-            sed "s/^/$v: /" | tee -a "$LOG/dlib_track.txt"
-        "$BIN/fmeval" compare "$OUT/${v}_gt.csv" "$OUT/track_dlib_$v.csv" \
-            --per-frame "$OUT/err_dlib_$v.csv" >"$LOG/score_dlib_$v.txt"
-    done <"$OUT/videos.txt"
+    for sl in 1l 3l; do
+        echo "eval: training dlib ERT on setup_$sl"
+        "$DLIB_BIN" train "$OUT/setup_$sl" "$OUT/peer/dlib_$sl.dat" | tee "$LOG/dlib${sl}_train.txt"
+        rm -f "$LOG/dlib${sl}_track.txt"
+        while read -r v motion light seed; do
+            "$DLIB_BIN" track "$OUT/peer/dlib_$sl.dat" "$OUT/${v}_first.pts" "$OUT/track_dlib${sl}_$v.csv" \
+                "$OUT/$v.y4m" | sed "s/^/$v: /" | tee -a "$LOG/dlib${sl}_track.txt"
+            "$BIN/fmeval" compare "$OUT/${v}_gt.csv" "$OUT/track_dlib${sl}_$v.csv" \
+                --per-frame "$OUT/err_dlib${sl}_$v.csv" >"$LOG/score_dlib${sl}_$v.txt"
+        done <"$OUT/videos.txt"
+    done
 fi
 
 # ---------------------------------------------------------------------------
@@ -266,7 +268,7 @@ plot_args() { # prefix video -> NAME=FILE list of the regressors (and dlib)
     while read -r name setup hn label; do
         printf '%s=%s ' "$label" "$OUT/err_${name}_$1.csv"
     done <"$OUT/regressors.txt"
-    [ $PEER = 0 ] || printf 'dlib-ERT=%s ' "$OUT/err_dlib_$1.csv"
+    [ $PEER = 0 ] || printf 'dlib-ERT-1l=%s dlib-ERT-3l=%s ' "$OUT/err_dlib1l_$1.csv" "$OUT/err_dlib3l_$1.csv"
 }
 while read -r v motion light seed; do
     # shellcheck disable=SC2046
@@ -279,6 +281,7 @@ if [ $TFOK = 1 ]; then
     [ $PEER = 0 ] || { dl_all="dlib-ERT=$OUT/err_tf_dlib_all.csv"; dl_core="dlib-ERT-core=$OUT/err_tf_dlib_core.csv"; }
     # shellcheck disable=SC2086
     "$BIN/fmeval" plot "$OUT/results_frames_tf.svg" --title "Talking Face 300-499: landmark RMSE per frame" \
+        --xlabel "frame - 300" \
         "libfm-all68=$OUT/err_tf_all.csv" "libfm-core50=$OUT/err_tf_core.csv" $dl_all $dl_core
     # shellcheck disable=SC2086
     "$BIN/fmeval" plot "$OUT/results_cdf_tf.svg" --kind cdf --title "Talking Face 300-499: cumulative error" \
@@ -322,7 +325,10 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     while read -r name setup hn label; do
         score "$V1" "$OUT/track_${name}_$V1.csv" "$label" --thresholds 3.5,5,6.5,8 --brief
     done <"$OUT/regressors.txt"
-    [ $PEER = 0 ] || score "$V1" "$OUT/track_dlib_$V1.csv" "dlib ERT (setup_3l)" --thresholds 3.5,5,6.5,8 --brief
+    if [ $PEER = 1 ]; then
+        score "$V1" "$OUT/track_dlib1l_$V1.csv" "dlib ERT (setup_1l)" --thresholds 3.5,5,6.5,8 --brief
+        score "$V1" "$OUT/track_dlib3l_$V1.csv" "dlib ERT (setup_3l)" --thresholds 3.5,5,6.5,8 --brief
+    fi
     echo
     echo "![error per frame](results_frames_$V1.svg) ![cumulative error](results_cdf_$V1.svg)"
     echo
@@ -338,7 +344,10 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
         while read -r name setup hn label; do
             score "$v" "$OUT/track_${name}_$v.csv" "$v: $label"
         done <"$OUT/regressors.txt"
-        [ $PEER = 0 ] || score "$v" "$OUT/track_dlib_$v.csv" "$v: dlib ERT"
+        if [ $PEER = 1 ]; then
+            score "$v" "$OUT/track_dlib1l_$v.csv" "$v: dlib ERT (setup_1l)"
+            score "$v" "$OUT/track_dlib3l_$v.csv" "$v: dlib ERT (setup_3l)"
+        fi
     done <"$OUT/videos.txt"
     echo
     while read -r v motion light seed; do
@@ -371,10 +380,12 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
         echo "| $label | $(cat "$LOG/train_${name}_wall.txt") ($(train_field "$name" seconds)) | $(train_field "$name" samples) | $(train_field "$name" peak) | $ms | $(wc -c <"$OUT/model_$name.bin") | $m | $s |"
     done <"$OUT/regressors.txt"
     if [ $PEER = 1 ]; then
-        dl_t=$(sed -n 's/.*train \([0-9.]*\) s.*/\1/p' "$LOG/dlib_train.txt")
-        dl_b=$(sed -n 's/.*model \([0-9]*\) bytes.*/\1/p' "$LOG/dlib_train.txt")
-        dl_ms=$(sed -n "s/^talk_office: .*median \([0-9.]*\) ms.*/\1/p" "$LOG/dlib_track.txt")
-        echo "| dlib ERT (setup_3l) | $dl_t | - | - | $dl_ms | - | $dl_b (serialized) | - |"
+        for sl in 1l 3l; do
+            dl_t=$(sed -n 's/.*train \([0-9.]*\) s.*/\1/p' "$LOG/dlib${sl}_train.txt")
+            dl_b=$(sed -n 's/.*model \([0-9]*\) bytes.*/\1/p' "$LOG/dlib${sl}_train.txt")
+            dl_ms=$(sed -n "s/^talk_office: .*median \([0-9.]*\) ms.*/\1/p" "$LOG/dlib${sl}_track.txt")
+            echo "| dlib ERT (setup_$sl) | $dl_t | $((60 * 11 * ${DLIB_ERT_OVERSAMPLING:-2})) | - | $dl_ms | - | $dl_b (serialized) | - |"
+        done
     fi
     echo
     echo "fmbench on Basic+AD+HN (talk_office, one thread, in-process; wall and thread-CPU times):"
@@ -422,8 +433,9 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo "## Peers and skipped parts"
     echo
     if [ $PEER = 1 ]; then
-        echo "dlib ERT (peers/dlib_ert.cpp, libdlib-dev $(pkg-config --modversion dlib-1)): shape_predictor_trainer with dlib's"
-        echo "defaults (cascade ${DLIB_ERT_CASCADE:-10}, ${DLIB_ERT_TREES:-500} trees of depth 4 per level, nu 0.1, feature pool 400), each setup image"
+        echo "dlib ERT (peers/dlib_ert.cpp, libdlib-dev $(pkg-config --modversion dlib-1)): shape_predictor_trainer, cascade"
+        echo "${DLIB_ERT_CASCADE:-10}, ${DLIB_ERT_TREES:-100} trees of depth 4 per level (dlib's default 500 overfits 60 images: see"
+        echo "docs/results.md), nu 0.1, feature pool 400, trained on setup_1l and on setup_3l; each setup image"
         echo "with its landmarks' box plus 10 boxes shifted/scaled by up to 10% (oversampling 2), so that it can"
         echo "track from the previous frame's box; tracked the same way as fmtrack (box of the previous frame's"
         echo "landmarks, the first from the true landmarks). dlib outputs integer pixel positions (about 0.3 px"

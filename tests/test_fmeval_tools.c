@@ -182,7 +182,8 @@ START_TEST(test_plot_svg)
     fclose(f);
 
     snprintf(svg, sizeof svg, "%s/plot_frames.svg", tmp);
-    snprintf(args, sizeof args, "plot %s --title 'A & B <test>' 'a<b=%s' B=%s", svg, a, b);
+    snprintf(args, sizeof args, "plot %s --title 'A & B <test>' --xlabel 'frame (from 300)' 'a<b=%s' B=%s", svg,
+             a, b);
     ck_assert_int_eq(fmeval(args, NULL, 0), 0);
     char *s = slurp(svg);
     ck_assert(strncmp(s, "<?xml version=\"1.0\"", 19) == 0);
@@ -194,6 +195,7 @@ START_TEST(test_plot_svg)
     /* text is escaped; every element that opens closes */
     ck_assert(strstr(s, "A &amp; B &lt;test&gt;") != NULL);
     ck_assert(strstr(s, ">a&lt;b</text>") != NULL);
+    ck_assert(strstr(s, ">frame (from 300)</text>") != NULL);
     ck_assert_int_eq(count_of(s, "<text"), count_of(s, "</text>"));
     ck_assert_int_eq(count_of(s, "<"), count_of(s, ">"));
     free(s);

@@ -3,7 +3,7 @@
  * (no plotting library): error per frame, or the cumulative error curve
  * (share of frames whose RMSE is at most x).
  *
- *   fmeval plot OUT.svg [--kind frames|cdf] [--title T] [--xmax X] [--ymax Y]
+ *   fmeval plot OUT.svg [--kind frames|cdf] [--title T] [--xlabel T] [--xmax X] [--ymax Y]
  *               NAME=PERFRAME.csv ...
  *
  * PERFRAME.csv is written by `fmeval compare --per-frame`: the columns frame
@@ -46,6 +46,7 @@ static void usage(FILE *f)
                "  --kind K     frames: RMSE (px) per frame (default); cdf: cumulative error\n"
                "               curve, the share of frames with RMSE <= x px\n"
                "  --title T    the title line\n"
+               "  --xlabel T   the x-axis label (default: frame, or the RMSE threshold)\n"
                "  --xmax X     x-axis end (cdf default: 10 px, clipped at the worst error)\n"
                "  --ymax Y     y-axis end for --kind frames (default: the largest error,\n"
                "               at most 20 px; larger errors are drawn at the top edge)\n");
@@ -136,7 +137,7 @@ static int load_series(const char *arg, series *s)
 
 int fmeval_plot_main(int argc, char **argv)
 {
-    const char *out = NULL, *title = "", *kind = "frames";
+    const char *out = NULL, *title = "", *kind = "frames", *xlabel = NULL;
     double xmax = NAN, ymax = NAN;
     series ser[MAX_SERIES];
     int ns = 0, rc = 1;
@@ -155,6 +156,9 @@ int fmeval_plot_main(int argc, char **argv)
             }
         } else if (!strcmp(a, "--title") && v) {
             title = v;
+            i++;
+        } else if (!strcmp(a, "--xlabel") && v) {
+            xlabel = v;
             i++;
         } else if ((!strcmp(a, "--xmax") || !strcmp(a, "--ymax")) && v) {
             char *end;
@@ -236,8 +240,9 @@ int fmeval_plot_main(int argc, char **argv)
                 MARGIN_L, PY(t), MARGIN_L + pw, PY(t), MARGIN_L - 6, PY(t) + 4, t);
     fprintf(f, "<rect x=\"%d\" y=\"%d\" width=\"%d\" height=\"%d\" fill=\"none\" stroke=\"black\"/>\n",
             MARGIN_L, MARGIN_T, pw, ph);
-    fprintf(f, "<text x=\"%d\" y=\"%d\" text-anchor=\"middle\">%s</text>\n", MARGIN_L + pw / 2, H - 10,
-            cdf ? "landmark RMSE threshold (px)" : "frame");
+    fprintf(f, "<text x=\"%d\" y=\"%d\" text-anchor=\"middle\">", MARGIN_L + pw / 2, H - 10);
+    xml_text(f, xlabel ? xlabel : cdf ? "landmark RMSE threshold (px)" : "frame");
+    fprintf(f, "</text>\n");
     fprintf(f, "<text transform=\"translate(16,%d) rotate(-90)\" text-anchor=\"middle\">%s</text>\n",
             MARGIN_T + ph / 2, cdf ? "frames with RMSE at most x (%)" : "landmark RMSE (px)");
     for (int s = 0; s < ns; s++) {
