@@ -402,6 +402,17 @@ START_TEST(test_lost_and_args)
     fm_status ss = fm_tracker_start_search(r.tracker, &im);
     ck_assert(ss == FM_OK || ss == FM_E_LOST);
     textured_image(2);
+    /* a 1x1 frame and a YUYV-like strided frame: no crash, a status */
+    fm_image tiny = {&g_img[0][0], 1, 1, 1, 1};
+    fm_status ts = fm_tracker_start_box(r.tracker, &tiny, 0, 0, 2, 2);
+    ck_assert(ts == FM_OK || ts == FM_E_LOST);
+    ts = fm_track(r.tracker, &tiny, &res);
+    ck_assert(ts == FM_OK || ts == FM_E_LOST);
+    fm_image yuyv = {&g_img[0][0], 320, 240, 640, 2};
+    ts = fm_tracker_start_box(r.tracker, &yuyv, 100, 60, 120, 120);
+    ck_assert(ts == FM_OK || ts == FM_E_LOST);
+    ts = fm_track(r.tracker, &yuyv, &res);
+    ck_assert(ts == FM_OK || ts == FM_E_LOST);
     /* bad arguments */
     ck_assert_int_eq(fm_tracker_start_search(NULL, &im), FM_E_ARG);
     fm_image bad = im;
