@@ -288,9 +288,11 @@ START_TEST(test_closed_except_openings)
             for (int q = 0; q < 2; q++) {
                 const float *p = f->neutral + 3 * v[q];
                 if (root[v[q]] != skin) {
-                    /* the eyeballs are closed; only the mouth-interior sheet has a rim */
-                    ck_assert_msg(fabsf(p[1] - mouth_l[1]) < 3.5f && fabsf(p[0]) < 4.0f,
-                                  "open edge on a closed part at vertex %d", v[q]);
+                    /* the eyeballs are closed; the mouth-interior sheet and the
+                     * cups lining the lids have rims */
+                    int near_mouth = fabsf(p[1] - mouth_l[1]) < 3.5f && fabsf(p[0]) < 4.0f;
+                    int near_eye = fabsf(p[1]) < 1.6f && fabsf(p[0]) > 1.0f && fabsf(p[0]) < 5.2f;
+                    ck_assert_msg(near_mouth || near_eye, "open edge on a closed part at vertex %d", v[q]);
                     continue;
                 }
                 int at_eye = fabsf(p[1]) < 0.7f && fabsf(p[0]) <= fabsf(eye_l[0]) + 0.01f && fabsf(p[0]) > 1.0f;

@@ -41,6 +41,8 @@
 #define NR 64 /* grid rows (latitude), crown to neck */
 #define EB_RINGS 10
 #define EB_SPOKES 16
+#define CUP_RING 5 /* the lid cups start at this eyeball ring (59 degrees from the front) */
+#define CUP_FIRST (1 + (CUP_RING - 1) * EB_SPOKES)
 #define CAV_NX 13
 #define CAV_NY 12
 #define CAV_HALF 4.4 /* half length of the mouth-interior sheet (a U in plan) */
@@ -241,7 +243,7 @@ typedef struct synth {
     int dup[N_SLITS];             /* first lower-copy vertex of each slit */
     double corner_x[N_SLITS][2];  /* x of the two corners at rest (pass 1) */
     int n_grid, pole_top, pole_bot, n_skin;
-    int eb_base[4], n_eb; /* eyeballs 0 right, 1 left; the insides of their lid shells 2, 3 */
+    int eb_base[4], n_eb, n_cup; /* eyeballs 0 right, 1 left (n_eb vertices); lid cups 2, 3 (n_cup) */
     int cav_base;
     int n_verts, n_tris;
     int *vrow, *vcol; /* skin vertices: grid row and column (-1 for poles) */
@@ -702,11 +704,15 @@ static int synth_topology(synth *s)
     }
     s->n_skin = n_base + n_dup;
     s->n_eb = 2 + (EB_RINGS - 1) * EB_SPOKES;
-    for (int e = 0; e < 4; e++)
-        s->eb_base[e] = s->n_skin + e * s->n_eb;
-    s->cav_base = s->n_skin + 4 * s->n_eb;
+    s->n_cup = s->n_eb - CUP_FIRST;
+    s->eb_base[0] = s->n_skin;
+    s->eb_base[1] = s->n_skin + s->n_eb;
+    s->eb_base[2] = s->n_skin + 2 * s->n_eb;
+    s->eb_base[3] = s->eb_base[2] + s->n_cup;
+    s->cav_base = s->eb_base[3] + s->n_cup;
     s->n_verts = s->cav_base + 2 * CAV_NX * CAV_NY; /* front layer, then back layer */
-    s->n_tris = 2 * (NR - 1) * NU + 2 * NU + 4 * (EB_SPOKES * 2 + (EB_RINGS - 2) * EB_SPOKES * 2) +
+    s->n_tris = 2 * (NR - 1) * NU + 2 * NU + 2 * (EB_SPOKES * 2 + (EB_RINGS - 2) * EB_SPOKES * 2) +
+                2 * (2 * (EB_RINGS - CUP_RING) - 1) * EB_SPOKES +
                 4 * (CAV_NX - 1) * (CAV_NY - 1);
 
     s->vrow = malloc(sizeof(int) * (size_t)s->n_verts);
@@ -729,7 +735,7 @@ static int synth_topology(synth *s)
         }
     }
     for (int e = 0; e < 4; e++)
-        for (int k = 0; k < s->n_eb; k++)
+        for (int k = 0; k < (e < 2 ? s->n_eb : s->n_cup); k++)
             s->vkind[s->eb_base[e] + k] = (unsigned char)(e & 1 ? K_EYE_L : K_EYE_R);
     for (int k = 0; k < 2 * CAV_NX * CAV_NY; k++)
         s->vkind[s->cav_base + k] = K_CAVITY;
@@ -759,21 +765,26 @@ static void eb_dir(int k, double u[3], double *alpha, double *beta)
         *beta = b;
 }
 
+/* Vertex index of eyeball-mesh vertex k (numbered as in eb_dir) of mesh e:
+ * the eyeballs hold all of them, the lid cups only rings CUP_RING on. */
+static int eb_vertex(const synth *s, int e, int k) { return s->eb_base[e] + (e < 2 ? k : k - CUP_FIRST); }
+
 /* All vertex positions for the given lid states (nv * 3 doubles). */
 static void place_all(const synth *s, const lid_state lid[2], double *pos)
 {
     place_skin(s, lid, pos);
     for (int e = 0; e < 4; e++) {
-        /* e >= 2: the inside of the lid shell, just under the skin and facing
-         * inwards, so it is only ever seen from inside: what a grazing look
-         * past the eyeball at an eye corner meets */
+        /* e >= 2: a cup lining the lid shell from behind the eye corners
+         * back, just under the skin: what a grazing look past the eyeball at
+         * an eye corner meets (it never covers the part of the eyeball that
+         * shows in the fissure) */
         double sg = e & 1 ? 1.0 : -1.0, back = e >= 2 ? 1.0 : 0.0;
         double cx = sg * EYE_X, in = (LID - 0.02) * back;
         double rx = EB_RX + in, ry = EB_RY + in, rz = EB_RZ + in;
-        for (int k = 0; k < s->n_eb; k++) {
+        for (int k = e < 2 ? 0 : CUP_FIRST; k < s->n_eb; k++) {
             double u[3];
             eb_dir(k, u, NULL, NULL);
-            double *o = pos + 3 * (s->eb_base[e] + k);
+            double *o = pos + 3 * eb_vertex(s, e, k);
             o[0] = cx + rx * u[0], o[1] = ry * u[1], o[2] = EYE_Z + rz * u[2];
         }
     }
@@ -864,28 +875,28 @@ static int build_tris(const synth *s, fmf_face *f)
                 a);
     }
     for (int e = 0; e < 4; e++) {
-        int base = s->eb_base[e], back = base + 1 + (EB_RINGS - 1) * EB_SPOKES;
-        for (int r = 0; r < EB_RINGS; r++)
+        int back = 1 + (EB_RINGS - 1) * EB_SPOKES;
+        for (int r = e < 2 ? 0 : CUP_RING; r < EB_RINGS; r++)
             for (int m = 0; m < EB_SPOKES; m++) {
                 int m1 = (m + 1) % EB_SPOKES;
                 double b0 = 2.0 * PI * m / EB_SPOKES, b1 = 2.0 * PI * (m + 1) / EB_SPOKES;
                 double a0 = PI * pow((double)r / EB_RINGS, 1.6), a1 = PI * pow((double)(r + 1) / EB_RINGS, 1.6);
-                int v00 = r == 0 ? base : base + 1 + (r - 1) * EB_SPOKES + m;
-                int v01 = r == 0 ? base : base + 1 + (r - 1) * EB_SPOKES + m1;
-                int v10 = r == EB_RINGS - 1 ? back : base + 1 + r * EB_SPOKES + m;
-                int v11 = r == EB_RINGS - 1 ? back : base + 1 + r * EB_SPOKES + m1;
+                int v00 = eb_vertex(s, e, r == 0 ? 0 : 1 + (r - 1) * EB_SPOKES + m);
+                int v01 = eb_vertex(s, e, r == 0 ? 0 : 1 + (r - 1) * EB_SPOKES + m1);
+                int v10 = eb_vertex(s, e, r == EB_RINGS - 1 ? back : 1 + r * EB_SPOKES + m);
+                int v11 = eb_vertex(s, e, r == EB_RINGS - 1 ? back : 1 + r * EB_SPOKES + m1);
                 float u00[2], u01[2], u10[2], u11[2];
                 eb_uv(a0, r == 0 ? 0.5 * (b0 + b1) : b0, u00);
                 eb_uv(a0, r == 0 ? 0.5 * (b0 + b1) : b1, u01);
                 eb_uv(a1, r == EB_RINGS - 1 ? 0.5 * (b0 + b1) : b0, u10);
                 eb_uv(a1, r == EB_RINGS - 1 ? 0.5 * (b0 + b1) : b1, u11);
-                if (e >= 2) { /* lid insides: one flesh-coloured patch */
+                if (e >= 2) { /* lid cups: one flesh-coloured patch */
                     static const float flesh[2] = {(float)(BACK_TEX_X / TEX_W), (float)(1.0 - BACK_TEX_Y / TEX_H)};
                     memcpy(u00, flesh, sizeof flesh), memcpy(u01, flesh, sizeof flesh);
                     memcpy(u10, flesh, sizeof flesh), memcpy(u11, flesh, sizeof flesh);
                 }
                 /* seen from outside at the front pole, beta increases
-                 * counter-clockwise; the lid insides are wound the other way */
+                 * counter-clockwise; the lid cups are wound the other way (seen from inside) */
                 if (r > 0) {
                     if (e < 2)
                         put_tri(f->tris, f->tri_uv, &n, v00, v10, v01, u00, u10, u01);
