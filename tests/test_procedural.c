@@ -369,6 +369,56 @@ START_TEST(test_landmark_layout)
 }
 END_TEST
 
+/* In a frontal view the jaw landmarks are on the outline (the surface turns
+ * away there: normal nearly perpendicular to the view) and every other
+ * landmark is on the visible surface (nothing of the skin in front of it). */
+START_TEST(test_landmarks_visible_frontal)
+{
+    const fmf_face *f = &g_face;
+    double *nrm = calloc(3 * (size_t)f->n_verts, sizeof(double));
+    ck_assert_ptr_nonnull(nrm);
+    for (int t = 0; t < f->n_tris; t++) {
+        const int32_t *ix = f->tris + 3 * t;
+        const float *a = f->neutral + 3 * ix[0], *b = f->neutral + 3 * ix[1], *c = f->neutral + 3 * ix[2];
+        double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, w[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+        double n[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]};
+        for (int k = 0; k < 3; k++)
+            for (int q = 0; q < 3; q++)
+                nrm[3 * ix[k] + q] += n[q];
+    }
+    for (int k = 0; k <= 16; k++) {
+        int v = f->landmarks[k].v[0];
+        double *n = nrm + 3 * v, l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        ck_assert_msg(fabs(n[2] / l) < 0.35, "jaw landmark %d faces the camera (n_z %.2f)", k, n[2] / l);
+    }
+    free(nrm);
+    int *root = malloc(sizeof(int) * (size_t)f->n_verts);
+    ck_assert_ptr_nonnull(root);
+    int skin = mesh_parts(f, root);
+    for (int k = 17; k < 68; k++) {
+        float q[3];
+        lm_at(k, NULL, 0, q);
+        for (int t = 0; t < f->n_tris; t++) {
+            const int32_t *ix = f->tris + 3 * t;
+            if (root[ix[0]] != skin)
+                continue;
+            const float *a = f->neutral + 3 * ix[0], *b = f->neutral + 3 * ix[1], *c = f->neutral + 3 * ix[2];
+            float area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            if (fabsf(area) <= 1e-7f)
+                continue;
+            float w1 = ((q[0] - a[0]) * (c[1] - a[1]) - (q[1] - a[1]) * (c[0] - a[0])) / area;
+            float w2 = ((b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])) / area;
+            float w0 = 1.0f - w1 - w2;
+            if (w0 < 0.0f || w1 < 0.0f || w2 < 0.0f)
+                continue;
+            float z = w0 * a[2] + w1 * b[2] + w2 * c[2];
+            ck_assert_msg(z < q[2] + 0.05f, "landmark %d is hidden %.2f cm behind the skin", k, (double)(z - q[2]));
+        }
+    }
+    free(root);
+}
+END_TEST
+
 START_TEST(test_jaw_open)
 {
     float c0[3], c1[3], u[3], l[3], u0[3];
@@ -967,6 +1017,7 @@ static Suite *procedural_suite(void)
     tcase_add_test(tc, test_edges_consistent);
     tcase_add_test(tc, test_closed_except_openings);
     tcase_add_test(tc, test_landmark_layout);
+    tcase_add_test(tc, test_landmarks_visible_frontal);
     tcase_add_test(tc, test_jaw_open);
     tcase_add_test(tc, test_blink);
     tcase_add_test(tc, test_smile_and_mouth);
