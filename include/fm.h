@@ -200,6 +200,9 @@ typedef struct fm_tracker_config {
                               the frame (default 0.5) */
     int start_passes;      /* regression passes run by fm_tracker_start_* on the start
                               frame (default 2) */
+    float lost_contrast;   /* lost when the first stage's samples at the result have a
+                              standard deviation below this, in gray levels: a flat region
+                              is no face (default 3; 0 disables) */
 } fm_tracker_config;
 
 /* The defaults above. */
@@ -250,6 +253,7 @@ typedef struct fm_result {
     fm_track_state state;
     float confidence;  /* 0..1, from the spread of the L results (1: all agree) */
     float spread_px;   /* RMS landmark distance of the L results to their median, pixels */
+    float contrast;    /* standard deviation of the first stage's samples at the result */
     fm_motion motion;  /* the median motion (quaternion renormalized) */
     int n_landmarks;
     float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected */

@@ -63,6 +63,7 @@ START_TEST(test_known_update)
     fm_tracker_config_default(&cfg);
     cfg.n_init = 1;
     cfg.start_passes = 0;
+    cfg.lost_contrast = 0; /* the known update runs on a flat frame */
     rig r;
     rig_open(&r, &fm, &cfg);
     memset(g_img, 128, sizeof g_img);
@@ -397,10 +398,13 @@ START_TEST(test_lost_and_args)
     ck_assert_int_eq(fm_track(r2.tracker, &im, &res), FM_E_LOST);
     ck_assert(res.spread_px > 1e-4f && res.confidence < 1.0f);
     rig_close(&r2);
-    /* automatic acquisition on a featureless frame: a result or lost, no crash */
+    /* a featureless frame is no face: lost (cfg.lost_contrast), whether
+     * started from a box or by the search */
     memset(g_img, 90, sizeof g_img);
-    fm_status ss = fm_tracker_start_search(r.tracker, &im);
-    ck_assert(ss == FM_OK || ss == FM_E_LOST);
+    ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 100, 60, 120, 120), FM_OK); /* 0 passes */
+    ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_E_LOST);
+    ck_assert(res.state == FM_STATE_LOST && res.contrast < 1e-3f);
+    ck_assert_int_eq(fm_tracker_start_search(r.tracker, &im), FM_E_LOST);
     textured_image(2);
     /* a 1x1 frame and a YUYV-like strided frame: no crash, a status */
     fm_image tiny = {&g_img[0][0], 1, 1, 1, 1};

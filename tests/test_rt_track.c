@@ -72,6 +72,7 @@ START_TEST(test_hand_model_paths)
         fm_tracker_config_default(&cfg);
         cfg.n_init = 1;
         cfg.start_passes = 0;
+        cfg.lost_contrast = 0; /* a flat frame: the known update needs no contrast */
         cfg.force_scalar = path == 1;
         cfg.float_reference = path == 2;
         ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);

@@ -65,13 +65,14 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->lost_spread_px = 12.0f;
     cfg->lost_outside = 0.5f;
     cfg->start_passes = 2;
+    cfg->lost_contrast = 3.0f;
 }
 
 static int config_ok(const fm_tracker_config *c)
 {
     return c->n_init >= 1 && c->n_init <= FM_MAX_L && c->lost_spread_px > 0 &&
            c->lost_outside >= 0 && c->lost_outside <= 1 && c->start_passes >= 0 &&
-           c->start_passes <= 100;
+           c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256;
 }
 
 static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
@@ -450,6 +451,25 @@ static int finite_vec(const float *x, int n)
     return 1;
 }
 
+/* The standard deviation of the raw samples of stage st at motion x: a
+ * flat region (a wall, a gray fill where the face left) gives ferns a
+ * constant input, so the L results agree and the spread alone does not
+ * notice that there is no face. Integer sums, exact. */
+static float result_contrast(fm_tracker *t, const fm__stage *st, const float *x, const fm_image *img,
+                             const fm__camera *cam)
+{
+    project_points(t, st, x, cam);
+    t->k.sample(img, t->xy, st->n_points, t->v);
+    uint32_t s1 = 0, s2 = 0;
+    for (int p = 0; p < st->n_points; p++) {
+        s1 += t->v[p];
+        s2 += (uint32_t)t->v[p] * t->v[p];
+    }
+    const double n = (double)st->n_points, mean = (double)s1 / n;
+    double var = (double)s2 / n - mean * mean;
+    return var > 0 ? (float)sqrt(var) : 0.0f;
+}
+
 /* One regression pass on img from t->x; updates t->x and fills r. */
 static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
 {
@@ -493,8 +513,10 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     float rel = spread / (0.25f * t->cfg.lost_spread_px);
     r->confidence = 1.0f / (1.0f + rel * rel);
     to_motion(m, xm, &r->motion);
+    r->contrast = m->n_stages > 0 ? result_contrast(t, &m->stages[0], xm, img, &cam) : 0.0f;
     int lost = !finite_vec(xm, dim) || !(xm[ne + 6] < -1.0f) || spread > t->cfg.lost_spread_px ||
-               (float)(nl - inside) > t->cfg.lost_outside * (float)nl;
+               (float)(nl - inside) > t->cfg.lost_outside * (float)nl ||
+               (m->n_stages > 0 && r->contrast < t->cfg.lost_contrast);
     if (lost) {
         r->state = FM_STATE_LOST;
         t->state = FM_STATE_LOST;
