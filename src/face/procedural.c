@@ -986,6 +986,8 @@ static int visible_point(const fmf_face *f, const double *pos, double x, double 
                 out->v[q] = ix[q];
             out->w[1] = (float)w1, out->w[2] = (float)w2;
             out->w[0] = 1.0f - out->w[1] - out->w[2];
+            if (out->w[0] < 0.0f) /* float rounding on an edge */
+                out->w[0] = 0.0f, out->w[1] = 1.0f - out->w[2];
         }
     }
     return found;
