@@ -151,7 +151,7 @@ done <"$OUT/videos.txt"
 step "5/8 tracking and scoring"
 track() { # model video out.csv
     "$BIN/fmtrack" --model "$1" --init-pts "$OUT/${2}_first.pts" "$OUT/$2.y4m" --csv "$3" --landmarks \
-        2>"$LOG/track_$(basename "$3" .csv).txt"
+        2>"$LOG/$(basename "$3" .csv).txt"
 }
 score() { # video track.csv label [extra fmeval options] -> markdown row on stdout
     v=$1 csv=$2 label=$3
