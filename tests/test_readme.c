@@ -52,6 +52,32 @@ START_TEST(test_readme_example_compiles_and_runs)
     ck_assert_msg(system(cmd) == 0, "compiling the README example failed: %s", cmd);
     snprintf(cmd, sizeof cmd, "cd %s && ./readme_example > readme_example.out 2>&1", tmp);
     ck_assert_msg(system(cmd) == 0, "the README example exited non-zero");
+
+    /* With the committed test model and 4 frames of a deterministic pattern
+     * (whatever the model's training size is, 2 MB covers 4 frames of it). */
+    char frames[512], out[512];
+    snprintf(frames, sizeof frames, "%s/readme_frames.gray", tmp);
+    snprintf(out, sizeof out, "%s/readme_example_track.out", tmp);
+    FILE *f = fopen(frames, "wb");
+    ck_assert(f != NULL);
+    unsigned state = 12345u;
+    for (long i = 0; i < 2000000; i++) {
+        state = state * 1103515245u + 12345u;
+        fputc((int)((i / 7 + (state >> 28)) & 0xff), f);
+    }
+    fclose(f);
+    snprintf(cmd, sizeof cmd, "%s/readme_example fixtures/runtime/hand-model.bin < %s > %s 2>&1", tmp,
+             frames, out);
+    ck_assert_msg(system(cmd) == 0, "the README example failed on fixtures/runtime/hand-model.bin");
+    f = fopen(out, "r");
+    ck_assert(f != NULL);
+    char line[512];
+    int lines = 0;
+    while (fgets(line, sizeof line, f))
+        if (strncmp(line, "tracked:", 8) == 0 || strncmp(line, "lost", 4) == 0)
+            lines++;
+    fclose(f);
+    ck_assert_msg(lines >= 1, "the README example printed no frame result");
 }
 END_TEST
 
