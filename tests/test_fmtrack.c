@@ -495,6 +495,30 @@ START_TEST(test_init_box)
 }
 END_TEST
 
+/* --search: the runtime's automatic acquisition runs through fmtrack (one
+ * search on the first frame, every frame gets a row). Its accuracy is not
+ * asserted: with this test's small model the search can settle on a wrong
+ * place (see docs/fmtrack.md); the runtime's own test (test_model_e2e)
+ * checks the search on a fully trained model. */
+START_TEST(test_search_runs)
+{
+    NEED_CHAIN();
+    char args[8192], csv[512];
+    snprintf(csv, sizeof csv, "%s/search.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --search --landmarks --csv %s %s", g_model, csv, g_y4m);
+    ck_assert_int_eq(fmtrack("search", args), 0);
+    accuracy a;
+    compare_gt(csv, &a);
+    fprintf(stderr, "  search: %ld rows, %ld tracked, landmark RMS %.2f px (not asserted)\n", a.rows,
+            a.tracked, a.lmk_rms_px);
+    ck_assert_int_eq(a.rows, N_FRAMES);
+    char *e = tmp_text("search", "err");
+    ck_assert_msg(e && strstr(e, " face searches") != NULL && strstr(e, " 0 face searches") == NULL,
+                  "no face search in the summary: %s", e ? e : "(none)");
+    free(e);
+}
+END_TEST
+
 START_TEST(test_start_falls_through)
 {
     NEED_CHAIN();
@@ -906,6 +930,7 @@ int main(void)
     tcase_add_test(tc, test_track_y4m);
     tcase_add_test(tc, test_track_mjpeg_and_folder);
     tcase_add_test(tc, test_init_box);
+    tcase_add_test(tc, test_search_runs);
     tcase_add_test(tc, test_start_falls_through);
     tcase_add_test(tc, test_face_leaves_and_returns);
     tcase_add_test(tc, test_stdin_and_max_frames);

@@ -54,11 +54,14 @@ static void usage(FILE *f)
             "  --fps N             camera rate; time stamps of MJPEG/folders (default 30)\n"
             "  --max-frames N      stop after N input frames\n"
             "  --retry             camera lost or busy: wait and reopen instead of stopping\n"
-            "Starting (the runtime has no face detector: give one of these):\n"
+            "Starting (one of these):\n"
             "  --init-pts FILE     the first frame's landmarks (ibug .pts, model order)\n"
             "  --init-box X,Y,W,H  a box around the face in the first frame (pixels)\n"
+            "  --search            experimental: find the face with the regressor itself\n"
+            "                      (a grid of boxes, a few hundred ms per try; it can lock\n"
+            "                      onto a wrong place with a weak model: check the overlay)\n"
             "  After a loss the tracker restarts by itself from the last tracked face\n"
-            "  (then the --init-box), without restarting fmtrack.\n"
+            "  (then the --init-box, or a new --search), without restarting fmtrack.\n"
             "Outputs (any number):\n"
             "  --csv FILE|-        motion CSV (frame,time_s,status,confidence,tx,...)\n"
             "  --jsonl FILE|-      the same fields, one JSON object per frame\n"
@@ -144,7 +147,7 @@ static void nap(double s)
 enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
-    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SCALAR, OPT_QUIET,
+    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
     OPT_PROGRESS,
     OPT_HELP
 };
@@ -174,6 +177,7 @@ int main(int argc, char **argv)
         {"lost-spread", required_argument, 0, OPT_SPREAD},
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"quiet", no_argument, 0, OPT_QUIET},
+        {"search", no_argument, 0, OPT_SEARCH},
         {"progress", no_argument, 0, OPT_PROGRESS},
         {"help", no_argument, 0, OPT_HELP},
         {0, 0, 0, 0}};
@@ -186,7 +190,7 @@ int main(int argc, char **argv)
     fmio_source_opts so;
     memset(&so, 0, sizeof so);
     so.want_channels = FMIO_GRAY;
-    int have_box = 0, retry = 0, quiet = 0, progress = 0;
+    int have_box = 0, retry = 0, quiet = 0, progress = 0, search = 0;
     float box[4] = {0, 0, 0, 0};
     long max_frames = 0, v;
     fm_tracker_config cfg;
@@ -269,6 +273,7 @@ int main(int argc, char **argv)
         }
         case OPT_SCALAR: cfg.force_scalar = 1; break;
         case OPT_QUIET: quiet = 1; break;
+        case OPT_SEARCH: search = 1; break;
         case OPT_PROGRESS: progress = 1; break;
         case OPT_HELP:
         case 'h': usage(stdout); return 0;
@@ -291,10 +296,10 @@ int main(int argc, char **argv)
         fprintf(stderr, "fmtrack: --csv - and --jsonl - cannot both go to stdout\n");
         return 2;
     }
-    if (!pts_path && !have_box) {
-        fprintf(stderr, "fmtrack: cannot find the face by itself (this runtime has no face "
-                        "detector): give --init-pts FILE (the first frame's landmarks) or "
-                        "--init-box X,Y,W,H\n");
+    if (!pts_path && !have_box && !search) {
+        fprintf(stderr, "fmtrack: how should the face be found on the first frame? Give "
+                        "--init-pts FILE (its landmarks), --init-box X,Y,W,H, or --search "
+                        "(experimental automatic acquisition)\n");
         return 2;
     }
     if (vo.avatar_path && !vo.avatar_model && !vo.face_path) {
@@ -327,6 +332,8 @@ int main(int argc, char **argv)
         trk->have_init_pts = 1;
         free(xy);
     }
+    /* The runtime's automatic acquisition, on the first frame and after a loss. */
+    trk->auto_search = search;
     if (have_box) {
         memcpy(trk->init_box, box, sizeof box);
         trk->have_init_box = 1;
@@ -487,8 +494,8 @@ int main(int argc, char **argv)
         double el = now_s() - t0;
         fprintf(stderr,
                 "fmtrack: %ld frames: %ld tracked, %ld lost, %ld skipped, %ld restarts after "
-                "loss; %.1f fps\n",
-                n_in, n_tracked, n_lost, n_skipped, trk->n_reacquired,
+                "loss, %ld face searches; %.1f fps\n",
+                n_in, n_tracked, n_lost, n_skipped, trk->n_reacquired, trk->n_searches,
                 el > 0 ? (double)(n_tracked + n_lost) / el : 0.0);
     }
     free(res);

@@ -147,6 +147,12 @@ static fm_status fmtk_start_one(fmtk_tracker *t, const fm_image *image, int i)
                                                        t->init_box[1], t->init_box[2],
                                                        t->init_box[3])
                                 : FM_E_ARG;
+    case 4:
+        if (!t->auto_search || t->search_wait > 0)
+            return FM_E_ARG;
+        t->n_searches++;
+        t->search_wait = FMTK_SEARCH_EVERY;
+        return fm_tracker_start_search(t->tracker, image);
     default: return FM_E_ARG;
     }
 }
@@ -173,12 +179,15 @@ int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res)
     /* Not started, or lost just now: a start counts only when the frame then
      * tracks, otherwise the next candidate is tried on the same frame. */
     int had_face = t->ever_started;
-    for (int i = 0; i < 4; i++) {
+    if (t->search_wait > 0)
+        t->search_wait--;
+    for (int i = 0; i < 5; i++) {
         if (fmtk_start_one(t, image, i) != FM_OK)
             continue;
         st = fm_track(t->tracker, image, res);
         if (st == FM_OK && res->state == FM_STATE_TRACKED) {
             t->started = t->ever_started = 1;
+            t->search_wait = 0;
             t->n_reacquired += had_face;
             fmtk_keep(t, res);
             return 1;

@@ -8,8 +8,11 @@
  * landmarks (rigid fit), their bounding box, then the --init-box (or the
  * box of the --init-pts), until one start tracks again: a start counts
  * only when fm_track then reports the face tracked on that frame, else the
- * next one is tried. The frame where the loss happens already tries them. The runtime has no face detector, so without either
- * option fmtrack cannot start (main() says so before opening the source).
+ * next one is tried. The frame where the loss happens already tries them.
+ * With --search (auto_search), the runtime's automatic acquisition
+ * (fm_tracker_start_search: the regressor run from a coarse grid of boxes)
+ * finds the face on the first frame and after every loss; since a search
+ * costs a few hundred ms, a failed one waits FMTK_SEARCH_EVERY frames.
  */
 #ifndef FM_TRACK_TRACK_H
 #define FM_TRACK_TRACK_H
@@ -17,6 +20,8 @@
 #include <stddef.h>
 
 #include "fm.h"
+
+#define FMTK_SEARCH_EVERY 10 /* frames between automatic searches while lost */
 
 typedef struct fmtk_tracker {
     void *model_mem;
@@ -37,6 +42,9 @@ typedef struct fmtk_tracker {
     float last_box[4];
     fm_motion last_motion;
     long n_reacquired; /* starts after a loss */
+    int auto_search;   /* 1: fm_tracker_start_search when nothing else starts */
+    int search_wait;   /* frames until the next automatic search */
+    long n_searches;
     const char *expr_names[FM_MAX_EXPR];
 } fmtk_tracker;
 
