@@ -207,6 +207,37 @@ START_TEST(test_setup_dir)
     ck_assert_int_eq(im.height, 120);
     ck_assert_int_eq(im.channels, 3);
     fmio_image_free(&im);
+    /* The default background is mixed: each shot its own, all three kinds,
+     * listed in truth.txt; the corners (background) differ between shots. */
+    snprintf(path, sizeof path, "%s/truth.txt", dir);
+    char *tt = slurp(path, NULL);
+    ck_assert(tt && strstr(tt, "\nbackground = mixed\n"));
+    char *sb = strstr(tt, "\nshot_backgrounds =");
+    ck_assert(sb != NULL);
+    int n_kind[3] = {0, 0, 0}, n_listed = 0;
+    for (char *q = sb + 19; *q && *q != '\n';) {
+        while (*q == ' ')
+            q++;
+        n_kind[0] += !strncmp(q, "plain:", 6);
+        n_kind[1] += !strncmp(q, "textured:", 9);
+        n_kind[2] += !strncmp(q, "cluttered:", 10);
+        n_listed++;
+        while (*q && *q != ' ' && *q != '\n')
+            q++;
+    }
+    free(tt);
+    ck_assert_int_eq(n_listed, 120);
+    ck_assert_int_eq(n_kind[0] + n_kind[1] + n_kind[2], 120);
+    ck_assert(n_kind[0] == 40 && n_kind[1] == 40 && n_kind[2] == 40);
+    uint8_t corner[3][3];
+    for (int i = 0; i < 3; i++) {
+        ck_assert_msg(fmio_setup_load_image(&s, i, FMIO_NATIVE, &im, err, sizeof err) == FM_OK, "%s",
+                      err);
+        memcpy(corner[i], im.data, 3);
+        fmio_image_free(&im);
+    }
+    ck_assert(memcmp(corner[0], corner[1], 3) || memcmp(corner[1], corner[2], 3));
+    ck_assert(memcmp(corner[0], corner[2], 3) != 0);
     /* The truth: one CSV row per manifest row, the noise-free landmarks
      * (= the .pts, since --landmark-noise is 0), re-derived from the motion. */
     fmio_csv_table t;
@@ -474,6 +505,12 @@ START_TEST(test_bad_arguments)
     snprintf(args, sizeof args, "video --model %s --out %s/bad4.y4m --gt %s/bad4.csv --frames 3 --motion wild",
              model_path, T, T);
     ck_assert_int_ne(run(args, "bad4"), 0);
+    snprintf(args, sizeof args, "video --model %s --out %s/bad9.y4m --gt %s/bad9.csv --frames 3 --background mixed",
+             model_path, T, T);
+    ck_assert_int_ne(run(args, "bad9"), 0);
+    e = err_text("bad9");
+    ck_assert_msg(strstr(e, "setup only") != NULL, "stderr: %s", e);
+    free(e);
     snprintf(args, sizeof args, "setup --model %s --out %s/bad5 --size 10x10", model_path, T);
     ck_assert_int_ne(run(args, "bad5"), 0);
     ck_assert_int_ne(run("frobnicate", "bad6"), 0);

@@ -90,8 +90,9 @@ static void usage(FILE *f)
             "  --identity I         random (default) or zero identity weights\n"
             "  --identity-seed S    seed of the random identity (default: --seed), so a\n"
             "                       setup and a video of one person may differ in --seed\n"
-            "  --background B       plain, textured or cluttered (default: plain for setup,\n"
-            "                       textured for video)\n"
+            "  --background B       plain, textured or cluttered; setup also mixed (its\n"
+            "                       default: each shot on its own background, so a model\n"
+            "                       does not learn one); video default textured\n"
             "\n"
             "lighting presets: office, outdoor, dim (the paper's setup environments), side,\n"
             "  backlight, warm_dim, sun_harsh (unseen lightings for tests).\n");
@@ -240,9 +241,11 @@ static int parse_args(int argc, char **argv, options *o)
                 return 0;
             }
         } else if (!strcmp(a, "--background")) {
-            o->background = fmr_background_parse(v);
+            o->background = !strcmp(v, "mixed") ? SYN_BG_MIXED : fmr_background_parse(v);
             if (o->background < 0) {
-                fprintf(stderr, "fmsynth: --background: want plain, textured or cluttered, not '%s'\n", v);
+                fprintf(stderr,
+                        "fmsynth: --background: want plain, textured, cluttered or mixed, not '%s'\n",
+                        v);
                 return 0;
             }
         } else {
@@ -261,7 +264,13 @@ static int parse_args(int argc, char **argv, options *o)
     if (o->focal <= 0)
         o->focal = 0.95f * (float)o->width;
     if (o->background < 0)
-        o->background = !strcmp(o->cmd, "setup") ? FMR_BG_PLAIN : FMR_BG_TEXTURED;
+        o->background = !strcmp(o->cmd, "setup") ? SYN_BG_MIXED : FMR_BG_TEXTURED;
+    if (o->background == SYN_BG_MIXED && strcmp(o->cmd, "setup")) {
+        fprintf(stderr, "fmsynth %s: --background mixed is for setup only (one background per "
+                        "shot); a video wants plain, textured or cluttered\n",
+                o->cmd);
+        return 0;
+    }
     if (!o->identity_seed_given)
         o->identity_seed = o->seed;
     return 1;
@@ -409,7 +418,7 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\nidentity_seed = %llu\n",
             (double)o->focal, o->width, o->height, (unsigned long long)o->seed,
             (unsigned long long)o->identity_seed);
-    static const char *const bgs[] = {"plain", "textured", "cluttered"};
+    static const char *const bgs[] = {"plain", "textured", "cluttered", "mixed"};
     if (video) {
         static const char *const motions[] = {"talk", "free", "extreme"};
         fprintf(f, "fps = %.9g\nmotion = %s\nlighting = %s\nbackground = %s\ncolor = %d\n", o->fps,
@@ -417,6 +426,15 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     } else {
         fprintf(f, "landmark_noise = %.9g\nlighting = %s\nbackground = %s\ndistance = %.9g\n",
                 (double)o->landmark_noise, o->lighting, bgs[o->background], (double)o->distance);
+        if (o->background == SYN_BG_MIXED) {
+            fprintf(f, "shot_backgrounds =");
+            for (int row = 0; row < n_rows; row++) {
+                uint32_t bseed;
+                fmr_background_kind k = syn_mixed_background(o->seed, row, &bseed);
+                fprintf(f, " %s:%lu", bgs[k], (unsigned long)bseed);
+            }
+            fprintf(f, "\n");
+        }
     }
     fprintf(f, "rows = %d\nn_id = %d\nidentity =", n_rows, face->n_id);
     for (int i = 0; i < face->n_id; i++)
@@ -504,7 +522,8 @@ static int cmd_setup(const options *o, const fmf_face *face)
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
     }
-    fmr_set_background(r, (fmr_background_kind)o->background, (uint32_t)o->seed);
+    if (o->background != SYN_BG_MIXED)
+        fmr_set_background(r, (fmr_background_kind)o->background, (uint32_t)o->seed);
     if (o->gray && fmio_image_alloc(&gray, o->width, o->height, 1, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
         goto done;
@@ -529,6 +548,11 @@ static int cmd_setup(const options *o, const fmf_face *face)
             fmr_view v;
             view_from_motion(face, xs, w_id, o->focal, &v);
             uint32_t nseed = (uint32_t)(o->seed * 7919u + (uint64_t)row);
+            if (o->background == SYN_BG_MIXED) {
+                uint32_t bseed;
+                fmr_background_kind kind = syn_mixed_background(o->seed, row, &bseed);
+                fmr_set_background(r, kind, bseed);
+            }
             if (fmr_render(r, &v, &lights[li], nseed, im.data) != FM_OK) {
                 fprintf(stderr, "fmsynth: rendering shot %d failed\n", s);
                 goto done;

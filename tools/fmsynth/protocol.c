@@ -200,3 +200,13 @@ void syn_identity(const fmf_face *face, int random, uint64_t seed, float *w_id)
         w_id[i] = v * s;
     }
 }
+
+fmr_background_kind syn_mixed_background(uint64_t seed, int row, uint32_t *bg_seed)
+{
+    fmr_rng g;
+    fmr_rng_seed(&g, seed ^ 0xBA5E0000ull);
+    int offset = (int)(fmr_rng_u64(&g) % 3u);
+    fmr_rng_seed(&g, (seed ^ 0xBA5E0000ull) * 1000003ull + (uint64_t)row + 1u);
+    *bg_seed = 0x80000000u | (uint32_t)(fmr_rng_u64(&g) >> 33);
+    return (fmr_background_kind)((row + offset) % 3);
+}

@@ -18,6 +18,17 @@
 #define SYN_SETUP_SHOTS 60
 #define SYN_MAX_TERMS 6 /* expression names in one shot */
 
+/* --background mixed (fmsynth setup's default): every setup shot on its own
+ * background, so no fern feature that reads the background correlates with
+ * the regression target (docs/fmsynth.md, "Backgrounds"). */
+#define SYN_BG_MIXED 3
+
+/* The background of setup row `row` under --background mixed: the kinds
+ * plain, textured, cluttered in turn (from an offset drawn from the seed),
+ * each with its own background seed in [2^31, 2^32), so never the seed of a
+ * video rendered with a --seed below 2^31. */
+fmr_background_kind syn_mixed_background(uint64_t seed, int row, uint32_t *bg_seed);
+
 /* One predefined setup shot: head angles (degrees, the yaw/pitch/roll
  * convention of tools/io/motion_csv.h) and the requested expression. */
 typedef struct syn_shot_def {
