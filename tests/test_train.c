@@ -314,6 +314,64 @@ START_TEST(test_seed_changes_model)
 }
 END_TEST
 
+/* Count the points (b0[k] + d).xy of a stage outside the convex hull of the
+ * b0 xy, tested as: beyond every landmark along one of 720 directions. */
+static int points_outside_hull(const fmt_stage *st, const float *b0, int L)
+{
+    int n_out = 0;
+    for (int p = 0; p < st->n_points; p++) {
+        int k = st->point_landmark[p];
+        float qx = b0[3 * k] + st->point_offset[3 * p], qy = b0[3 * k + 1] + st->point_offset[3 * p + 1];
+        for (int a = 0; a < 720; a++) {
+            double ang = a * 3.14159265358979 / 360, ux = cos(ang), uy = sin(ang), best = -1e30;
+            for (int j = 0; j < L; j++)
+                best = fmax(best, ux * b0[3 * j] + uy * b0[3 * j + 1]);
+            if (ux * qx + uy * qy > best + 1e-4) {
+                n_out++;
+                break;
+            }
+        }
+    }
+    return n_out;
+}
+
+/* --offsets hull: every sample point stays over the face (inside the hull
+ * of the neutral landmarks), within the radius; the default ball has points
+ * outside it. */
+START_TEST(test_offsets_hull)
+{
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    small_params(&p, 2);
+    p.n_stages = 2;
+    p.n_ferns = 2;
+    p.offset_radius = 0.2f;
+    fmt_model ball, hull;
+    fmt_model_init(&ball);
+    fmt_model_init(&hull);
+    ck_assert_int_eq(fmt_train(&in, &p, &ball, NULL, NULL, 0), FM_OK);
+    p.offsets = FMT_OFFSETS_HULL;
+    ck_assert_int_eq(fmt_train(&in, &p, &hull, NULL, NULL, 0), FM_OK);
+    float radius = 0.2f * fmt__face_size(g_face.b0, NL);
+    int out_ball = 0, n_zero = 0;
+    for (int t = 0; t < 2; t++) {
+        out_ball += points_outside_hull(&ball.stages[t], g_face.b0, NL);
+        ck_assert_int_eq(points_outside_hull(&hull.stages[t], g_face.b0, NL), 0);
+        for (int q = 0; q < hull.stages[t].n_points; q++) {
+            const float *d = hull.stages[t].point_offset + 3 * q;
+            float r = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            ck_assert(r <= radius * 1.0001f);
+            n_zero += r == 0;
+        }
+    }
+    ck_assert_msg(out_ball >= 10, "only %d of 120 ball points outside the hull", out_ball);
+    ck_assert_int_le(n_zero, 2); /* the fallback is rare */
+    fmt_model_free(&ball);
+    fmt_model_free(&hull);
+}
+END_TEST
+
 /* The cascade reproduces training: applied to a training sample's initial
  * guess on its image, the float reference lands where training left it, so
  * its landmark error is on the order of the training error. */
@@ -832,6 +890,7 @@ static Suite *train_suite(void)
     tcase_add_test(tc, test_error_decreases);
     tcase_add_test(tc, test_threads_identical);
     tcase_add_test(tc, test_seed_changes_model);
+    tcase_add_test(tc, test_offsets_hull);
     tcase_add_test(tc, test_reference_on_training_samples);
     tcase_add_test(tc, test_reference_tracks_video);
     tcase_add_test(tc, test_runtime_tracks_video);

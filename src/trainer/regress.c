@@ -68,6 +68,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->grid_xy = 0.1f;
     p->grid_z = 0.3f;
     p->offset_radius = 0.1f;
+    p->offsets = FMT_OFFSETS_BALL;
     p->hist_norm = 1;
     p->threads = 2;
     p->seed = 1;
@@ -604,18 +605,82 @@ static void measure_error(trainer *tr, pool *pl, float *err_px, float *err_dx)
 
 /* ---- one stage ------------------------------------------------------------ */
 
-static void draw_points(trainer *tr, fmt_stage *st, int t, float radius)
+/* The convex hull (x, y, counter-clockwise) of the neutral landmarks b0, by
+ * the monotone chain; n_hull points in hull[2 * n_hull], at most L + 1. */
+static int cmp_xy(const void *a, const void *b)
+{
+    const float *p = a, *q = b;
+    if (p[0] != q[0])
+        return p[0] < q[0] ? -1 : 1;
+    return (p[1] > q[1]) - (p[1] < q[1]);
+}
+
+static double cross_xy(const float *o, const float *a, const float *b)
+{
+    return ((double)a[0] - o[0]) * ((double)b[1] - o[1]) -
+           ((double)a[1] - o[1]) * ((double)b[0] - o[0]);
+}
+
+static int landmark_hull(const float *b0, int L, float *pts, float *hull)
+{
+    for (int k = 0; k < L; k++)
+        pts[2 * k] = b0[3 * k], pts[2 * k + 1] = b0[3 * k + 1];
+    qsort(pts, (size_t)L, 2 * sizeof *pts, cmp_xy);
+    int n = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        int base = n;
+        for (int i = 0; i < L; i++) {
+            const float *q = pts + 2 * (pass ? L - 1 - i : i);
+            while (n >= base + 2 && cross_xy(hull + 2 * (n - 2), hull + 2 * (n - 1), q) <= 0)
+                n--;
+            hull[2 * n] = q[0], hull[2 * n + 1] = q[1];
+            n++;
+        }
+        n--; /* the last point starts the other chain */
+    }
+    return n < 3 ? 0 : n;
+}
+
+/* 1 when (x, y) is inside the counter-clockwise hull or on its boundary. */
+static int inside_hull(const float *hull, int n, float x, float y)
+{
+    const float q[2] = {x, y};
+    for (int i = 0; i < n; i++)
+        if (cross_xy(hull + 2 * i, hull + 2 * ((i + 1) % n), q) < -1e-9)
+            return 0;
+    return 1;
+}
+
+/* Eq. 5: P (landmark, offset) pairs. FMT_OFFSETS_BALL: offsets uniform in the
+ * ball of the radius; FMT_OFFSETS_HULL: the same ball, but a point whose
+ * (x, y) at the rest pose falls outside the convex hull of the neutral
+ * landmarks is drawn again (at most 64 times, then the landmark itself), so
+ * contour landmarks sample the face, not the background behind it. */
+static void draw_points(trainer *tr, fmt_stage *st, int t, float radius, const float *hull,
+                        int n_hull)
 {
     fmt__rng r;
     fmt__rng_seed(&r, tr->prm->seed, STREAM_POINTS, (uint64_t)t);
+    const float *b0 = tr->in->b0;
     for (int p = 0; p < tr->P; p++) {
-        st->point_landmark[p] = fmt__rng_int(&r, tr->L);
+        int k = fmt__rng_int(&r, tr->L);
+        st->point_landmark[p] = k;
         double d[3], n2;
-        do {
-            for (int a = 0; a < 3; a++)
-                d[a] = 2.0 * fmt__rng_uniform(&r) - 1.0;
-            n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        } while (n2 > 1.0);
+        for (int tries = 0;; tries++) {
+            do {
+                for (int a = 0; a < 3; a++)
+                    d[a] = 2.0 * fmt__rng_uniform(&r) - 1.0;
+                n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            } while (n2 > 1.0);
+            if (n_hull == 0 ||
+                inside_hull(hull, n_hull, b0[3 * k] + (float)(d[0] * radius),
+                            b0[3 * k + 1] + (float)(d[1] * radius)))
+                break;
+            if (tries == 63) {
+                d[0] = d[1] = d[2] = 0;
+                break;
+            }
+        }
         for (int a = 0; a < 3; a++)
             st->point_offset[3 * p + a] = (float)(d[a] * radius);
     }
@@ -1047,11 +1112,24 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 "lower --aug-rot / --aug-expr\n",
                 tr.N, in->n_shots, (double)tr.N * (2.0 * tr.P + 4.0 * tr.dp + 1) / 1048576.0);
     const float radius = prm->offset_radius * fmt__face_size(in->b0, in->n_landmarks);
+    int n_hull = 0;
+    float *hull = NULL;
+    if (prm->offsets == FMT_OFFSETS_HULL) {
+        float *pts = malloc((size_t)in->n_landmarks * 2 * sizeof *pts);
+        hull = malloc(((size_t)in->n_landmarks + 1) * 4 * sizeof *hull);
+        if (!pts || !hull) {
+            free(pts);
+            free(hull);
+            goto nomem;
+        }
+        n_hull = landmark_hull(in->b0, in->n_landmarks, pts, hull);
+        free(pts);
+    }
     const double total_ferns = (double)prm->n_stages * prm->n_ferns;
     double last_print = now_s();
     for (int t = 0; t < prm->n_stages; t++) {
         fmt_stage *stg = &out->stages[t];
-        draw_points(&tr, stg, t, radius);
+        draw_points(&tr, stg, t, radius, hull, n_hull);
         tr.st = stg;
         pool_run(&pl, job_appearance, &tr, tr.n_chunks);
         pool_run(&pl, job_transpose, &tr, tr.n_chunks);
@@ -1077,6 +1155,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                     t + 1, prm->n_stages, (double)sum->err_px[t + 1], (double)sum->err_dx[t + 1],
                     now_s() - t_start);
     }
+    free(hull);
     st = FM_OK;
     goto done;
 nomem:

@@ -39,6 +39,8 @@ typedef struct fmt_train_input {
 typedef void (*fmt_train_progress_fn)(void *user, int stage, int n_stages, int fern, int n_ferns,
                                       double elapsed, double eta);
 
+enum { FMT_OFFSETS_BALL = 0, FMT_OFFSETS_HULL = 1 };
+
 typedef struct fmt_train_params {
     int n_stages;    /* T, first-level stages (default 7) */
     int n_points;    /* P, sample points per stage (default 300, at most 65535) */
@@ -62,6 +64,10 @@ typedef struct fmt_train_params {
     /* Sample-point offsets d_p: uniform in a ball of radius offset_radius * s
      * around the landmark, at the rest pose (default 0.1, ~1.4 cm). */
     float offset_radius;
+    /* FMT_OFFSETS_BALL: the whole ball; FMT_OFFSETS_HULL: only the points whose
+     * (x, y) at the rest pose is inside the convex hull of the neutral
+     * landmarks (docs/training.md, "Backgrounds"). */
+    int offsets;
 
     int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */
     int threads;     /* worker threads, >= 1 (default 2) */
