@@ -111,17 +111,21 @@ n3=$(($(wc -l <"$S3/manifest.tsv") - 1))
 echo "eval: setup_3l: $n3 shots ($(tail -n +2 "$S3/manifest.tsv" | cut -f3 | sort | uniq -c | awk '{ printf "%s %s; ", $1, $2 }'))"
 
 # ---------------------------------------------------------------------------
-step "3/8 four regressors (fmtrain $TRAIN_OPTS)"
-# name setup hist-norm-option label
+step "3/8 the paper's four regressors and a fifth (fmtrain $TRAIN_OPTS)"
+# name setup fmtrain-options(comma-separated, - = none) label
+# The fifth, Basic+AD180+HN: every shot under all three lightings (180 shots),
+# augmentation cut to 3 rotations and 1 expression per other shot so that the
+# sample count (133 740) stays near the others' 150 300.
 cat >"$OUT/regressors.txt" <<EOF
 basic setup_1l --no-hist-norm Basic
 ad setup_3l --no-hist-norm Basic+AD
 hn setup_1l - Basic+HN
 adhn setup_3l - Basic+AD+HN
+ad180hn setup_3l_all --aug-rot,3,--aug-expr,1 Basic+AD180+HN
 EOF
 while read -r name setup hn label; do
     opt=
-    [ "$hn" = - ] || opt=$hn
+    [ "$hn" = - ] || opt=$(echo "$hn" | tr ',' ' ')
     echo "eval: training $label ($setup $opt)"
     t0=$(now)
     # shellcheck disable=SC2086
@@ -308,7 +312,8 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo "  office lighting; \`setup_3l\` = the same 60 shots, shot i under lighting i mod 3 of $LIGHTS3"
     echo "  (20 each; same sample count as setup_1l)."
     echo "- Regressors (fmtrain): paper parameters T=7 P=300 K=200 F=5 beta=150 and the paper's augmentation"
-    echo "  unless stated here: extra options \`${TRAIN_OPTS:-none}\`."
+    echo "  unless stated here: extra options \`${TRAIN_OPTS:-none}\`. Basic+AD180+HN (not in the paper's table):"
+    echo "  all 180 shots of \`setup_3l_all\` (every shot under every lighting), --aug-rot 3 --aug-expr 1."
     echo "- Test videos (fmsynth video, $FRAMES frames, 640x480, 30 fps, gray, textured background): talk and"
     echo "  free motion under **$UNSEEN** (no setup uses it), and talk under office (seen) for reference."
     echo "- Tracking: fmtrack --init-pts (the first frame's true landmarks), then frame to frame; the"
