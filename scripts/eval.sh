@@ -310,7 +310,7 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo "- User: the procedural head ($USER_FROM), identity zero."
     echo "- Setups (fmsynth setup, the paper's 60-shot protocol, 640x480): \`setup_1l\` = 60 shots under"
     echo "  office lighting; \`setup_3l\` = the same 60 shots, shot i under lighting i mod 3 of $LIGHTS3"
-    echo "  (20 each; same sample count as setup_1l)."
+    echo "  (20 each; same sample count as setup_1l). Backgrounds: fmsynth's defaults for setups and videos."
     echo "- Regressors (fmtrain): paper parameters T=7 P=300 K=200 F=5 beta=150 and the paper's augmentation"
     echo "  unless stated here: extra options \`${TRAIN_OPTS:-none}\`. Basic+AD180+HN (not in the paper's table):"
     echo "  all 180 shots of \`setup_3l_all\` (every shot under every lighting), --aug-rot 3 --aug-expr 1."
