@@ -713,8 +713,8 @@ static int run_tool(const char *cmd)
 
 /* fmsynth setup (60 shots, 160x120) -> fit -> train -> the float reference
  * of Algorithm 2 tracks a held-out fmsynth video of the same person, in the
- * setup's environment (office light, the setup's plain background: sample
- * points near the contour see the background, as in the paper's use). */
+ * setup's office light (the setup on fmsynth's default mixed backgrounds, the
+ * video on a plain one; tests/test_background.c covers unseen backgrounds). */
 START_TEST(test_fmsynth_end_to_end)
 {
     char base[400], cmd[2048], err[512], path[600];
