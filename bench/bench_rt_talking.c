@@ -5,7 +5,10 @@
  * landmarks and expression '-'; fmtrain (paper defaults); then libfm tracks
  * frames 300..499 in order from frame 300's landmarks. Prints the mean
  * landmark RMSE over all 68 points and over the 50 core points (15-67 without
- * 31, 36, 66), the per-frame time (median, p99) and the lost frames.
+ * 31, 36, 66) and the jaw (0-14), the per-frame time (median, p99) and the
+ * lost frames; then the same with the model's fixed landmark points instead
+ * of the silhouette candidates (fm_model_project_fixed) and the mean error
+ * per jaw point.
  *
  * Data: $FM_DATA (default ../shared/data, relative to the repository root);
  * prints "skipped: ..." and succeeds when it is absent. Needs
@@ -157,7 +160,8 @@ int main(void)
     if (fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t) != FM_OK)
         return 1;
 
-    double sum_all = 0, sum_core = 0, ms[200];
+    double sum_all = 0, sum_core = 0, sum_jaw = 0, fix_all = 0, fix_jaw = 0, ms[200];
+    double jaw_pt[15] = {0};
     int frames = 0, lost = 0;
     for (int i = 300; i < 500; i++) {
         fmio_image im;
@@ -187,15 +191,27 @@ int main(void)
             lost++;
             fm_tracker_start_landmarks(t, &fi, gt, 68); /* a benchmark: restart on the truth */
         } else {
-            double sa = 0, sc = 0;
+            double sa = 0, sc = 0, sj = 0, fa = 0, fj = 0;
+            float fixed[136];
+            fm_model_project_fixed(m, &r.motion, fi.width, fi.height, fixed, 136);
             for (int k = 0; k < 68; k++) {
                 double dx = r.landmarks[2 * k] - gt[2 * k], dy = r.landmarks[2 * k + 1] - gt[2 * k + 1];
+                double fx = fixed[2 * k] - gt[2 * k], fy = fixed[2 * k + 1] - gt[2 * k + 1];
                 sa += dx * dx + dy * dy;
+                fa += fx * fx + fy * fy;
                 if (is_core(k))
                     sc += dx * dx + dy * dy;
+                if (k < 15) {
+                    sj += dx * dx + dy * dy;
+                    fj += fx * fx + fy * fy;
+                    jaw_pt[k] += sqrt(dx * dx + dy * dy);
+                }
             }
             sum_all += sqrt(sa / 68);
             sum_core += sqrt(sc / 50);
+            sum_jaw += sqrt(sj / 15);
+            fix_all += sqrt(fa / 68);
+            fix_jaw += sqrt(fj / 15);
             frames++;
         }
         free(gt);
@@ -211,6 +227,14 @@ int main(void)
            "all 68 %.3f px (target 2.7), core 50 %.3f px (target 2.0); fm_track median %.3f ms, p99 %.3f ms\n",
            frames, lost, frames ? sum_all / frames : 0.0, frames ? sum_core / frames : 0.0, ms[100],
            ms[197]);
+    printf("talking face: jaw 0-14 %.3f px; %d contour landmarks in the model; with the fixed landmark "
+           "points instead (fm_model_project_fixed): all 68 %.3f px, jaw 0-14 %.3f px\n",
+           frames ? sum_jaw / frames : 0.0, info.n_contour, frames ? fix_all / frames : 0.0,
+           frames ? fix_jaw / frames : 0.0);
+    printf("talking face: mean error per jaw point 0..14 (px):");
+    for (int k = 0; k < 15; k++)
+        printf(" %.1f", frames ? jaw_pt[k] / frames : 0.0);
+    printf("\n");
     free(tm);
     free(mm);
     return 0;

@@ -165,6 +165,7 @@ typedef struct fm_model_info {
     float focal;         /* focal length in pixels at the training size */
     size_t file_bytes;   /* size of model.bin */
     size_t memory_bytes; /* what fm_model_measure asked for */
+    int n_contour;       /* silhouette (contour) landmarks that slide with the pose; 0: none */
 } fm_model_info;
 
 /* Fills *info. Requires an initialized model. */
@@ -178,6 +179,13 @@ const char *fm_model_expr_name(const fm_model *model, int i);
  * camera get NaN. FM_OK, FM_E_ARG or FM_E_SMALL_BUFFER. */
 fm_status fm_model_project(const fm_model *model, const fm_motion *motion, int width, int height,
                            float *xy, int cap);
+/* The contour landmarks of a model with a contour section (fm_model_info.n_contour
+ * > 0) are, in fm_model_project and fm_result.landmarks, the candidate surface
+ * point on the silhouette for the pose (docs/runtime.md). This gives the
+ * model's fixed landmark surface points instead (what the regressor's sample
+ * points are anchored on); the same arguments and returns. */
+fm_status fm_model_project_fixed(const fm_model *model, const fm_motion *motion, int width,
+                                 int height, float *xy, int cap);
 
 /* ------------------------------------------------------------------------
  * Tracker (paper §2.4, Algorithm 2)

@@ -237,7 +237,7 @@ START_TEST(test_bad_header)
     put16(buf + 4, 2); /* version 2 */
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_VERSION);
     put16(buf + 4, FM_MODEL_FORMAT_VERSION);
-    put16(buf + 6, 1); /* reserved must be zero */
+    put16(buf + 6, 1); /* flags: a contour section that is not there */
     fix_crc(buf, n);
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
     put16(buf + 6, 0);

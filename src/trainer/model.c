@@ -20,6 +20,10 @@ void fmt_model_free(fmt_model *m)
     free(m->aug_expr_src);
     free(m->aug_rot_src);
     free(m->aug_trans);
+    free(m->contour_landmark);
+    free(m->contour_map);
+    free(m->cand_b0);
+    free(m->cand_deltas);
     if (m->stages) {
         for (int t = 0; t < m->n_stages; t++) {
             fmt_stage *s = &m->stages[t];

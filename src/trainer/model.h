@@ -76,6 +76,27 @@ typedef struct fmt_model {
     fmt_stage *stages;
     int32_t hist_norm;  /* 1: appearance vectors are histogram-normalized (§3) */
 
+    /* Optional silhouette (contour) landmarks (docs/model-format.md, flag
+     * bit 0): for each of n_contour landmarks contour_landmark[c] (strictly
+     * increasing, < n_landmarks), n_cand candidate surface points along the
+     * horizontal line of the face through it, as the user's blendshapes at
+     * those points: cand_b0 (n_contour * n_cand * 3, candidate-major within a
+     * landmark) and cand_deltas (n_expr blocks of n_contour * n_cand * 3). The
+     * runtime reports, per contour landmark, the candidate on the silhouette
+     * for the current pose. n_contour == 0: none (the fixed points only).
+     * contour_rule FM_CONTOUR_OUTERMOST: the candidate projected outermost;
+     * FM_CONTOUR_YAW_MAP: the fractional candidate index
+     * contour_map[2c] + contour_map[2c + 1] * yaw (radians, the azimuth of the
+     * camera seen from the head, docs/runtime.md), clamped, the two nearest
+     * candidates interpolated. contour_map: n_contour * 2 (0 for OUTERMOST). */
+    int32_t n_contour;
+    int32_t n_cand;
+    int32_t contour_rule;
+    int32_t *contour_landmark;
+    float *contour_map;
+    float *cand_b0;
+    float *cand_deltas;
+
     /* Training statistics kept for reporting (not needed by the runtime). */
     float translation_sigma;
 } fmt_model;

@@ -73,6 +73,22 @@ static fm_status check_model(const fmt_model *m)
     for (int i = 0; i < m->n_aug; i++)
         if (m->aug_expr_src[i] >= m->n_setup || m->aug_rot_src[i] >= m->n_setup)
             return FM_E_ARG;
+    if (m->n_contour < 0 || m->n_contour > m->n_landmarks)
+        return FM_E_ARG;
+    if (m->n_contour > 0) {
+        if (m->n_cand < 1 || m->n_cand > FM_MODEL_MAX_CAND || !m->contour_landmark ||
+            (m->contour_rule != FM_CONTOUR_OUTERMOST && m->contour_rule != FM_CONTOUR_YAW_MAP) ||
+            (m->contour_map && !finite_all(m->contour_map, 2 * (size_t)m->n_contour)) ||
+            !m->cand_b0 || (m->n_expr > 0 && !m->cand_deltas))
+            return FM_E_ARG;
+        for (int c = 0; c < m->n_contour; c++)
+            if (m->contour_landmark[c] < 0 || m->contour_landmark[c] >= m->n_landmarks ||
+                (c > 0 && m->contour_landmark[c] <= m->contour_landmark[c - 1]))
+                return FM_E_ARG;
+        size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3;
+        if (!finite_all(m->cand_b0, nc3) || !finite_all(m->cand_deltas, nc3 * (size_t)m->n_expr))
+            return FM_E_ARG;
+    }
     if (m->n_stages > 0 && !m->stages)
         return FM_E_ARG;
     for (int t = 0; t < m->n_stages; t++) {
@@ -163,6 +179,9 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
         size += 4 + (size_t)s->n_points * 14 + (size_t)dim * 4 +
                 (size_t)s->n_ferns * fm__model_fern_bytes(depth, dim, bin_bits);
     }
+    const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3;
+    if (m->n_contour > 0)
+        size += 8 + (size_t)m->n_contour * 10 + nc3 * 4 * (1 + (size_t)m->n_expr);
     size += FM_MODEL_CRC_BYTES;
     if (size > 0xffffffffu) {
         free(pairs);
@@ -181,7 +200,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     memcpy(b.p, FM_MODEL_MAGIC, 4);
     b.n = 4;
     put_u16(&b, FM_MODEL_FORMAT_VERSION);
-    put_u16(&b, 0); /* reserved */
+    put_u16(&b, m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u); /* flags */
     put_u32(&b, (uint32_t)size);
     put_u16(&b, (unsigned)m->n_expr);
     put_u16(&b, (unsigned)m->n_landmarks);
@@ -265,6 +284,20 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
                     put_u16(&b, (unsigned)(uint16_t)(int16_t)qi);
             }
         }
+    }
+    if (m->n_contour > 0) { /* the optional contour section */
+        put_u16(&b, (unsigned)m->n_contour);
+        put_u16(&b, (unsigned)m->n_cand);
+        put_u16(&b, (unsigned)m->contour_rule);
+        put_u16(&b, 0); /* reserved */
+        for (int c = 0; c < m->n_contour; c++)
+            put_u16(&b, (unsigned)m->contour_landmark[c]);
+        for (int i = 0; i < 2 * m->n_contour; i++)
+            put_f32(&b, m->contour_map ? m->contour_map[i] : 0.0f);
+        for (size_t i = 0; i < nc3; i++)
+            put_f32(&b, m->cand_b0[i]);
+        for (size_t i = 0; i < nc3 * (size_t)m->n_expr; i++)
+            put_f32(&b, m->cand_deltas[i]);
     }
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);

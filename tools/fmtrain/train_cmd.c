@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "contour.h"
 #include "model.h"
 #include "train.h"
 #include "train_cmd.h"
@@ -15,6 +16,7 @@
 static fmt_train_params g_params;
 static int g_params_set;
 static int g_bin_bits = 8;
+static int g_contour_cand = FMT_CONTOUR_CAND;
 
 static fmt_train_params *params(void)
 {
@@ -47,10 +49,12 @@ void fmtrain_train_usage(FILE *fp)
             "  --no-hist-norm    no histogram normalization of appearance vectors\n"
             "  --threads N       worker threads (default %d; the model does not depend on it)\n"
             "  --seed S          random seed (default %llu)\n"
-            "  --bits 8|16       bin quantization in model.bin (default 8)\n",
+            "  --bits 8|16       bin quantization in model.bin (default 8)\n"
+            "  --contour-cand N  silhouette candidates per contour landmark in model.bin, 0: none\n"
+            "                    (default %d; docs/runtime.md)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
-            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball", d.threads, (unsigned long long)d.seed);
+            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball", d.threads, (unsigned long long)d.seed, FMT_CONTOUR_CAND);
 }
 
 static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
@@ -80,6 +84,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--grid-xy", 0, 10, 0},                  {"--grid-z", 0, 10, 0},
         {"--offset-radius", 0, 10, 0},            {"--threads", 1, 256, 1},
         {"--seed", 0, 1.8e19, 1},                 {"--bits", 8, 16, 1},
+        {"--contour-cand", 0, 32, 1},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -126,6 +131,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 10: p->offset_radius = (float)v; break;
         case 11: p->threads = (int)v; break;
         case 12: p->seed = (uint64_t)v; break;
+        case 14: g_contour_cand = (int)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -216,6 +222,16 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
         fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
         goto out;
     }
+    /* the silhouette candidates of the contour landmarks (optional section) */
+    if (g_contour_cand > 0 &&
+        fmt_contour_build(face, fit, g_contour_cand, FMT_CONTOUR_FRONT_DEG, FMT_CONTOUR_BACK_DEG,
+                          &m) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: out of memory (contour candidates)\n", out_path);
+        goto out;
+    }
+    if (verbose && m.n_contour > 0)
+        fprintf(stderr, "fmtrain: %d contour landmarks, %d silhouette candidates each\n",
+                m.n_contour, m.n_cand);
     uint8_t *buf = NULL;
     size_t size = 0;
     fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);

@@ -14,6 +14,13 @@
 #define FM_MODEL_HEADER_BYTES 32
 #define FM_MODEL_NAME_BYTES 32    /* one expression name, NUL-padded */
 #define FM_MODEL_CRC_BYTES 4
+/* Header bytes 6..7: flags (formerly reserved, 0 in files without optional
+ * sections). Unknown bits are rejected. */
+#define FM_MODEL_FLAG_CONTOUR 1u  /* a contour section follows the stages */
+#define FM_MODEL_FLAGS_KNOWN 1u
+#define FM_MODEL_MAX_CAND 32      /* candidates per contour landmark */
+#define FM_CONTOUR_OUTERMOST 0    /* contour rule: the candidate projected outermost */
+#define FM_CONTOUR_YAW_MAP 1      /* contour rule: candidate index linear in the view yaw */
 
 /* Bytes of one fern record (pairs, thresholds, shift, bins). */
 static inline size_t fm__model_fern_bytes(int depth, int dim, int bin_bits)

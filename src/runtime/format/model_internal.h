@@ -59,6 +59,15 @@ struct fm_model {
     const float *init_rc;      /* n_init rows of search_stride: RC of each initial shape on
                                   the subset, padding 0 */
     const fm__stage *stages;   /* n_stages */
+    /* Optional contour landmarks (flag FM_MODEL_FLAG_CONTOUR; n_contour 0: none). */
+    int n_contour, n_cand;
+    int contour_rule;            /* FM_CONTOUR_OUTERMOST or FM_CONTOUR_YAW_MAP */
+    const float *contour_map;    /* n_contour * 2: fractional candidate index c0 + c1 * yaw */
+    const uint16_t *contour_lm;  /* n_contour landmark indices, strictly increasing */
+    const int8_t *contour_side;  /* n_contour: +1 when the landmark lies at +X of the face
+                                    centre (mean rest x of the landmarks), else -1 */
+    const float *cand_b0;        /* n_contour * n_cand * 3 */
+    const float *cand_deltas;    /* n_expr blocks of n_contour * n_cand * 3 */
 };
 
 #endif /* FM_MODEL_INTERNAL_H */

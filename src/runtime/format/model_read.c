@@ -145,7 +145,7 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
     int hist_norm = (int)rd_u8(&c);
     int image_w = (int)rd_u16(&c), image_h = (int)rd_u16(&c);
     float focal = rd_f32(&c);
-    if (reserved != 0)
+    if (reserved & ~FM_MODEL_FLAGS_KNOWN) /* flags: unknown bits */
         return FM_E_MODEL_CORRUPT;
     if (n_expr > FM_MAX_EXPR || nl > FM_MAX_LANDMARKS || n_setup > FM_MAX_SETUP ||
         n_stages > FM_MAX_STAGES || depth > FM_MAX_FERN_DEPTH)
@@ -295,6 +295,45 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
             s->bins16 = bins16;
         }
     }
+    if (c.bad)
+        return FM_E_MODEL_CORRUPT;
+    /* The optional contour section. */
+    int n_contour = 0, n_cand = 0;
+    unsigned prev_lm = 0;
+    int rule = 0;
+    float *contour_map = NULL;
+    uint16_t *contour_lm = NULL;
+    int8_t *contour_side = NULL;
+    float *cand_b0 = NULL, *cand_deltas = NULL;
+    if (reserved & FM_MODEL_FLAG_CONTOUR) {
+        n_contour = (int)rd_u16(&c);
+        n_cand = (int)rd_u16(&c);
+        rule = (int)rd_u16(&c);
+        unsigned res2 = rd_u16(&c);
+        if (c.bad || n_contour < 1 || n_contour > nl || n_cand < 1 || n_cand > FM_MODEL_MAX_CAND ||
+            (rule != FM_CONTOUR_OUTERMOST && rule != FM_CONTOUR_YAW_MAP) || res2 != 0)
+            return FM_E_MODEL_CORRUPT;
+        const size_t nc3 = (size_t)n_contour * (size_t)n_cand * 3;
+        if ((size_t)n_contour * 10 + nc3 * 4 * (1 + (size_t)n_expr) > body - c.pos)
+            return FM_E_MODEL_CORRUPT;
+        contour_lm = arena_take(&a, (size_t)n_contour * sizeof(uint16_t));
+        contour_side = arena_take(&a, (size_t)n_contour);
+        for (int i = 0; i < n_contour; i++) {
+            unsigned k = rd_u16(&c);
+            if ((int)k >= nl || (i > 0 && k <= prev_lm))
+                return FM_E_MODEL_CORRUPT;
+            prev_lm = k;
+            if (contour_lm)
+                contour_lm[i] = (uint16_t)k;
+        }
+        contour_map = arena_take(&a, (size_t)n_contour * 2 * sizeof(float));
+        if (!rd_floats(&c, contour_map, (size_t)n_contour * 2))
+            return FM_E_MODEL_CORRUPT;
+        cand_b0 = arena_take(&a, nc3 * sizeof(float));
+        cand_deltas = arena_take(&a, nc3 * (size_t)n_expr * sizeof(float));
+        if (!rd_floats(&c, cand_b0, nc3) || !rd_floats(&c, cand_deltas, nc3 * (size_t)n_expr))
+            return FM_E_MODEL_CORRUPT;
+    }
     if (c.bad || c.pos != body)
         return FM_E_MODEL_CORRUPT;
 
@@ -380,6 +419,22 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
         m->n_search = n_search;
         m->init_rc = init_rc;
         m->stages = stages;
+        m->n_contour = n_contour;
+        m->n_cand = n_cand;
+        m->contour_lm = contour_lm;
+        m->contour_side = contour_side;
+        m->contour_rule = rule;
+        m->contour_map = contour_map;
+        m->cand_b0 = cand_b0;
+        m->cand_deltas = cand_deltas;
+        if (n_contour > 0) {
+            float cx = 0;
+            for (int k = 0; k < nl; k++)
+                cx += b0[3 * k];
+            cx /= (float)nl;
+            for (int i = 0; i < n_contour; i++)
+                contour_side[i] = (int8_t)(b0[3 * contour_lm[i]] >= cx ? 1 : -1);
+        }
     }
     *needed = a.used + 16; /* slack for aligning an arbitrary mem */
     if (m)
@@ -440,6 +495,7 @@ fm_status fm_model_info_get(const fm_model *m, fm_model_info *info)
     info->focal = m->focal;
     info->file_bytes = m->file_bytes;
     info->memory_bytes = m->mem_bytes;
+    info->n_contour = m->n_contour;
     return FM_OK;
 }
 

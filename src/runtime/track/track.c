@@ -19,6 +19,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "format/model_format.h"
 #include "format/model_internal.h"
 #include "geometry.h"
 #include "kernels/kernels.h"
@@ -224,8 +225,101 @@ static int project_landmarks(const fm_model *m, const fm_tracker *t, const float
     return inside;
 }
 
-fm_status fm_model_project(const fm_model *m, const fm_motion *mo, int width, int height,
-                           float *xy, int cap)
+/* A contour candidate blended for the expression coefficients (nonzero
+ * indices idx[0..n_nz)). */
+static void contour_cand(const fm_model *m, const float *x, const int *idx, int n_nz, int i, int j,
+                         float p[3])
+{
+    const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3u;
+    const size_t o = ((size_t)i * (size_t)m->n_cand + (size_t)j) * 3u;
+    for (int c = 0; c < 3; c++) {
+        float v = m->cand_b0[o + (size_t)c];
+        for (int n = 0; n < n_nz; n++)
+            v += x[idx[n]] * m->cand_deltas[(size_t)idx[n] * nc3 + o + (size_t)c];
+        p[c] = v;
+    }
+}
+
+/* Silhouette landmarks (docs/runtime.md): each contour landmark is replaced
+ * in xy by the model's contour candidate for this pose.
+ *  FM_CONTOUR_YAW_MAP: the fractional candidate index c0 + c1 * yaw, where
+ *   yaw = atan2(v.x, v.z) of v = R^-1 (-T), the direction of the camera seen
+ *   from the head in model coordinates; clamped to the candidates, the two
+ *   nearest interpolated (the point slides continuously).
+ *  FM_CONTOUR_OUTERMOST: the candidate whose projection lies outermost along
+ *   the image direction of the face's +X axis, on the landmark's side (the
+ *   point of a section curve whose projection is extreme in a direction is
+ *   where the view ray is tangent to the curve: the occluding contour).
+ * Plain float, a few hundred flops; nothing for a model without the section. */
+static void contour_select(const fm_model *m, const float *x, const fm__camera *cam, float *xy)
+{
+    if (m->n_contour == 0)
+        return;
+    const int ne = m->n_expr, nc = m->n_cand;
+    int idx[FM_MAX_EXPR], n_nz = 0;
+    for (int e = 0; e < ne; e++)
+        if (x[e] != 0.0f)
+            idx[n_nz++] = e;
+    fm__rigid r;
+    memcpy(r.rot, x + ne, sizeof r.rot);
+    memcpy(r.trans, x + ne + 4, sizeof r.trans);
+    if (m->contour_rule == FM_CONTOUR_YAW_MAP) {
+        const float qc[4] = {r.rot[0], -r.rot[1], -r.rot[2], -r.rot[3]};
+        const float mt[3] = {-r.trans[0], -r.trans[1], -r.trans[2]};
+        float v[3];
+        fm__quat_rotate(qc, mt, v);
+        const float yaw = atan2f(v[0], v[2]);
+        for (int i = 0; i < m->n_contour; i++) {
+            float f = m->contour_map[2 * i] + m->contour_map[2 * i + 1] * yaw;
+            f = f > 0.0f ? f : 0.0f; /* NaN too */
+            f = f < (float)(nc - 1) ? f : (float)(nc - 1);
+            int j0 = (int)f;
+            j0 = j0 < nc - 1 ? j0 : (nc > 1 ? nc - 2 : 0);
+            const float t = nc > 1 ? f - (float)j0 : 0.0f;
+            float p0[3], p1[3], p[3], q[3], uv[2];
+            contour_cand(m, x, idx, n_nz, i, j0, p0);
+            contour_cand(m, x, idx, n_nz, i, nc > 1 ? j0 + 1 : j0, p1);
+            for (int c = 0; c < 3; c++)
+                p[c] = p0[c] + t * (p1[c] - p0[c]);
+            fm__rigid_apply(&r, p, q);
+            if (fm__project(cam, q, uv)) {
+                xy[2 * m->contour_lm[i]] = uv[0];
+                xy[2 * m->contour_lm[i] + 1] = uv[1];
+            }
+        }
+        return;
+    }
+    const float ex[3] = {1.0f, 0.0f, 0.0f};
+    float ax[3];
+    fm__quat_rotate(r.rot, ex, ax);
+    const float du = ax[0], dv = -ax[1]; /* image v points down, camera Y up */
+    for (int i = 0; i < m->n_contour; i++) {
+        const float side = (float)m->contour_side[i];
+        int found = 0;
+        float best = 0, bu = 0, bv = 0;
+        for (int j = 0; j < nc; j++) {
+            float p[3], q[3], uv[2];
+            contour_cand(m, x, idx, n_nz, i, j, p);
+            fm__rigid_apply(&r, p, q);
+            if (!fm__project(cam, q, uv))
+                continue;
+            float score = side * (uv[0] * du + uv[1] * dv);
+            if (!found || score > best) {
+                found = 1;
+                best = score;
+                bu = uv[0];
+                bv = uv[1];
+            }
+        }
+        if (found) {
+            xy[2 * m->contour_lm[i]] = bu;
+            xy[2 * m->contour_lm[i] + 1] = bv;
+        }
+    }
+}
+
+static fm_status model_project(const fm_model *m, const fm_motion *mo, int width, int height,
+                               float *xy, int cap, int contour)
 {
     if (!m || !mo || !xy || width < 1 || height < 1 || mo->n_expr != m->n_expr)
         return FM_E_ARG;
@@ -239,7 +333,21 @@ fm_status fm_model_project(const fm_model *m, const fm_motion *mo, int width, in
     fm__camera cam;
     frame_camera(m, width, height, &cam);
     project_landmarks(m, NULL, x, &cam, width, height, lm3, xy);
+    if (contour)
+        contour_select(m, x, &cam, xy);
     return FM_OK;
+}
+
+fm_status fm_model_project(const fm_model *m, const fm_motion *mo, int width, int height,
+                           float *xy, int cap)
+{
+    return model_project(m, mo, width, height, xy, cap, 1);
+}
+
+fm_status fm_model_project_fixed(const fm_model *m, const fm_motion *mo, int width, int height,
+                                 float *xy, int cap)
+{
+    return model_project(m, mo, width, height, xy, cap, 0);
 }
 
 /* ---- Algorithm 2 ------------------------------------------------------- */
@@ -508,6 +616,9 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
         }
     }
     float spread = cnt ? (float)sqrt(2.0 * ss / cnt) : 0.0f;
+    /* the spread and the inside count use the fixed points (as the L results
+     * do); the reported contour landmarks follow the silhouette */
+    contour_select(m, xm, &cam, r->landmarks);
     r->n_landmarks = nl;
     r->spread_px = spread;
     float rel = spread / (0.25f * t->cfg.lost_spread_px);
