@@ -264,7 +264,8 @@ typedef struct fm_result {
     float contrast;    /* standard deviation of the first stage's samples at the result */
     fm_motion motion;  /* the median motion (quaternion renormalized) */
     int n_landmarks;
-    float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected */
+    float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected (contour
+                                              landmarks on the silhouette, as fm_model_project) */
     unsigned long frame; /* frames tracked since init or reset */
 } fm_result;
 
