@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "contour.h"
 #include "fm.h"
 #include "format/model_format.h"
 #include "format/model_internal.h"
@@ -405,6 +406,157 @@ START_TEST(test_yaw_map)
 }
 END_TEST
 
+/*
+ * The trainer side (fmt_contour_build) on a faceted cylinder of radius 7 cm
+ * about the Y axis (azimuths -120..120 deg in 2 deg steps, heights -4..4).
+ * Landmarks: 0 and 1 silhouette at azimuth +-60 deg, 2 silhouette on the
+ * midline (left fixed), 3..5 ordinary. The axis of the rays: x = mean
+ * landmark x = 0, z = mean landmark z - half the landmark width. Two shots:
+ * frontal (yaw 0) and turned by -20 deg about Y (camera yaw +20 deg); the fit
+ * slid landmark 0 to the vertices at (64 deg, y 1) and (70 deg, y 0),
+ * landmark 1 to (-64, 1) and (-56, 0). Expected: candidates on the cylinder
+ * at height 0.5 (the slides' mean), from 3 deg before the smallest to 3 deg
+ * past the largest slid azimuth seen from the axis, evenly; deltas follow
+ * the mesh's (0, 1, 0); c0 + c1 * mean yaw = the slides' mean fractional
+ * index; without shot_lm the outermost rule over front/back degrees.
+ */
+#define CY_NA 121
+#define CY_NY 9
+static float cy_az(int i) { return (-120.0f + 2.0f * (float)i) * 3.14159265f / 180.0f; }
+static int cy_vert(int az_deg, int y) { return ((az_deg + 120) / 2) * CY_NY + (y + 4); }
+
+START_TEST(test_build_cylinder)
+{
+    const float D = 3.14159265f / 180.0f;
+    fmf_face face;
+    memset(&face, 0, sizeof face);
+    face.n_verts = CY_NA * CY_NY;
+    face.neutral = malloc((size_t)face.n_verts * 3 * sizeof(float));
+    for (int i = 0; i < CY_NA; i++)
+        for (int j = 0; j < CY_NY; j++) {
+            float *v = face.neutral + (size_t)(i * CY_NY + j) * 3;
+            v[0] = 7.0f * sinf(cy_az(i));
+            v[1] = (float)(j - 4);
+            v[2] = 7.0f * cosf(cy_az(i));
+        }
+    face.n_tris = 2 * (CY_NA - 1) * (CY_NY - 1);
+    face.tris = malloc((size_t)face.n_tris * 3 * sizeof(int32_t));
+    int nt = 0;
+    for (int i = 0; i + 1 < CY_NA; i++)
+        for (int j = 0; j + 1 < CY_NY; j++) {
+            int a = i * CY_NY + j, b = a + CY_NY, c = a + 1, d = b + 1;
+            int32_t t[6] = {a, b, d, a, d, c};
+            memcpy(face.tris + 3 * nt, t, sizeof t);
+            nt += 2;
+        }
+    const float lm_az[6] = {60, -60, 0, 30, -30, 0}, lm_y[6] = {0.5f, 0.5f, -3, 2, 2, 2};
+    const int sil[6] = {1, 1, 1, 0, 0, 0};
+    face.n_landmarks = 6;
+    face.landmarks = calloc(6, sizeof(fmf_landmark));
+    fmt_fit_result fit;
+    memset(&fit, 0, sizeof fit);
+    fit.n_shots = 2;
+    fit.n_landmarks = 6;
+    fit.n_expr = 1;
+    fit.n_verts = face.n_verts;
+    fit.B0 = face.neutral;
+    fit.deltas = malloc((size_t)face.n_verts * 3 * sizeof(float));
+    for (int v = 0; v < face.n_verts; v++) {
+        fit.deltas[3 * v] = fit.deltas[3 * v + 2] = 0;
+        fit.deltas[3 * v + 1] = 1;
+    }
+    fit.lm_b0 = malloc(18 * sizeof(float));
+    fit.lm_deltas = calloc(18, sizeof(float));
+    float cz = 0, xmin = 1e9f, xmax = -1e9f;
+    for (int k = 0; k < 6; k++) {
+        face.landmarks[k].silhouette = (uint8_t)sil[k];
+        fit.lm_b0[3 * k] = 7.0f * sinf(lm_az[k] * D);
+        fit.lm_b0[3 * k + 1] = lm_y[k];
+        fit.lm_b0[3 * k + 2] = 7.0f * cosf(lm_az[k] * D);
+        cz += fit.lm_b0[3 * k + 2] / 6.0f;
+        xmin = fminf(xmin, fit.lm_b0[3 * k]);
+        xmax = fmaxf(xmax, fit.lm_b0[3 * k]);
+    }
+    cz -= 0.5f * (xmax - xmin);
+    fit.shot_lm = calloc(12, sizeof(fmf_landmark));
+    const int slid[2][2][2] = {{{64, 1}, {70, 0}}, {{-64, 1}, {-56, 0}}}; /* [lm][shot] az, y */
+    for (int k = 0; k < 2; k++)
+        for (int sh = 0; sh < 2; sh++) {
+            fmf_landmark *l = &fit.shot_lm[sh * 6 + k];
+            l->v[0] = l->v[1] = l->v[2] = cy_vert(slid[k][sh][0], slid[k][sh][1]);
+            l->w[0] = 1.0f;
+        }
+    fit.x = calloc(16, sizeof(float));
+    fit.x[1] = 1.0f;
+    fit.x[7] = -60.0f;
+    fit.x[9] = cosf(-10.0f * D); /* rotation by -20 deg about Y */
+    fit.x[11] = sinf(-10.0f * D);
+    fit.x[15] = -60.0f;
+
+    fmt_model m;
+    fmt_model_init(&m);
+    const int M = 8;
+    ck_assert_int_eq(fmt_contour_build(&face, &fit, M, 30, 40, &m), FM_OK);
+    ck_assert_int_eq(m.n_contour, 2);
+    ck_assert_int_eq(m.n_cand, M);
+    ck_assert_int_eq(m.contour_landmark[0], 0);
+    ck_assert_int_eq(m.contour_landmark[1], 1);
+    ck_assert_int_eq(m.contour_rule, FM_CONTOUR_YAW_MAP);
+    const size_t nc3 = 2 * (size_t)M * 3;
+    for (int c = 0; c < 2; c++) {
+        float side = c == 0 ? 1.0f : -1.0f, amin = 1e9f, amax = -1e9f, fsum = 0;
+        float az_s[2];
+        for (int sh = 0; sh < 2; sh++) {
+            const float *v = face.neutral + 3 * (size_t)cy_vert(slid[c][sh][0], slid[c][sh][1]);
+            az_s[sh] = atan2f(v[0], v[2] - cz);
+            amin = fminf(amin, side * az_s[sh]);
+            amax = fmaxf(amax, side * az_s[sh]);
+        }
+        float lo = side * (amin - 3 * D), hi = side * (amax + 3 * D);
+        for (int j = 0; j < M; j++) {
+            const float *q = m.cand_b0 + (size_t)(c * M + j) * 3;
+            ck_assert_msg(fabsf(hypotf(q[0], q[2]) - 7.0f) < 3e-3f, "candidate %d,%d off the cylinder", c, j);
+            ck_assert_float_eq_tol(q[1], 0.5f, 1e-5f);
+            float want = lo + (hi - lo) * (float)j / (float)(M - 1);
+            ck_assert_float_eq_tol(atan2f(q[0], q[2] - cz), want, 1e-3f);
+            const float *d = m.cand_deltas + (size_t)(c * M + j) * 3;
+            ck_assert_float_eq_tol(d[0], 0.0f, 1e-6f);
+            ck_assert_float_eq_tol(d[1], 1.0f, 1e-5f);
+            ck_assert_float_eq_tol(d[2], 0.0f, 1e-6f);
+            ck_assert((size_t)(d - m.cand_deltas) < nc3);
+        }
+        for (int sh = 0; sh < 2; sh++)
+            fsum += (float)(M - 1) * (az_s[sh] - lo) / (hi - lo);
+        /* the regression line passes through the means (mean camera yaw 10 deg) */
+        ck_assert_float_eq_tol(m.contour_map[2 * c] + m.contour_map[2 * c + 1] * 10.0f * D,
+                               fsum / 2.0f, 1e-3f);
+    }
+    /* without the fit's slides: the outermost rule, 30 deg front .. 40 deg back */
+    fmf_landmark *shot_lm = fit.shot_lm;
+    fit.shot_lm = NULL;
+    ck_assert_int_eq(fmt_contour_build(&face, &fit, M, 30, 40, &m), FM_OK);
+    ck_assert_int_eq(m.contour_rule, FM_CONTOUR_OUTERMOST);
+    ck_assert_int_eq(m.n_contour, 2);
+    float th0 = atan2f(fit.lm_b0[0], fit.lm_b0[2] - cz);
+    ck_assert_float_eq_tol(atan2f(m.cand_b0[0], m.cand_b0[2] - cz), th0 - 30 * D, 1e-3f);
+    const float *last = m.cand_b0 + (size_t)(M - 1) * 3;
+    ck_assert_float_eq_tol(atan2f(last[0], last[2] - cz), th0 + 40 * D, 1e-3f);
+    /* no mesh: no section */
+    face.n_tris = 0;
+    ck_assert_int_eq(fmt_contour_build(&face, &fit, M, 30, 40, &m), FM_OK);
+    ck_assert_int_eq(m.n_contour, 0);
+    fmt_model_free(&m);
+    free(face.neutral);
+    free(face.tris);
+    free(face.landmarks);
+    free(fit.deltas);
+    free(fit.lm_b0);
+    free(fit.lm_deltas);
+    free(fit.x);
+    free(shot_lm);
+}
+END_TEST
+
 static Suite *contour_suite(void)
 {
     Suite *s = suite_create("model_contour");
@@ -415,6 +567,7 @@ static Suite *contour_suite(void)
     tcase_add_test(tc, test_without_section);
     tcase_add_test(tc, test_rotated_head);
     tcase_add_test(tc, test_yaw_map);
+    tcase_add_test(tc, test_build_cylinder);
     suite_add_tcase(s, tc);
     return s;
 }
