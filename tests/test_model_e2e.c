@@ -134,6 +134,9 @@ START_TEST(test_end_to_end)
     fm_model_info info;
     fm_model_info_get(m, &info);
     ck_assert_int_eq(info.n_landmarks, 68);
+    /* the procedural head's jaw landmarks are silhouette-flagged: fmtrain writes the contour
+     * section, so the bound below covers the silhouette output (docs/runtime.md) */
+    ck_assert_int_gt(info.n_contour, 0);
     fm_tracker_config cfg;
     fm_tracker_config_default(&cfg);
     ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
