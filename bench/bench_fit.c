@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <time.h>
 
+#include "machine.h"
 #include "../tests/fit_testface.h"
 #include "fit.h"
 #include "procedural.h"
@@ -25,25 +26,6 @@ static double cpu_s(void)
     struct timespec ts;
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static void cpu(void)
-{
-    FILE *fp = fopen("/proc/cpuinfo", "r");
-    char line[512], model[256] = "unknown";
-    int n = 0;
-    if (fp) {
-        while (fgets(line, sizeof line, fp))
-            if (strncmp(line, "model name", 10) == 0) {
-                char *c = strchr(line, ':');
-                if (c && n == 0)
-                    snprintf(model, sizeof model, "%s", c + 2);
-                model[strcspn(model, "\n")] = 0;
-                n++;
-            }
-        fclose(fp);
-    }
-    printf("machine: %s (%d logical CPUs)\n", model, n);
 }
 
 static int bench(const char *name, const fmf_face *f)
@@ -84,7 +66,7 @@ static int bench(const char *name, const fmf_face *f)
 
 int main(void)
 {
-    cpu();
+    fmio_print_machine(stdout);
     fmf_face f;
     char err[256];
     fmf_face_init(&f);

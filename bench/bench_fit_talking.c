@@ -21,6 +21,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "machine.h"
 #include "face_import.h"
 #include "fit.h"
 #include "geometry.h"
@@ -43,28 +44,6 @@ static double cpu_s(void)
     struct timespec ts;
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-static void print_cpu(void)
-{
-    FILE *fp = fopen("/proc/cpuinfo", "r");
-    char line[512];
-    int ncpu = 0;
-    char model[256] = "unknown";
-    if (fp) {
-        while (fgets(line, sizeof line, fp)) {
-            if (strncmp(line, "model name", 10) == 0) {
-                char *c = strchr(line, ':');
-                if (c && ncpu == 0) {
-                    snprintf(model, sizeof model, "%s", c + 2);
-                    model[strcspn(model, "\n")] = 0;
-                }
-                ncpu++;
-            }
-        }
-        fclose(fp);
-    }
-    printf("machine: %s (%d logical CPUs)\n", model, ncpu);
 }
 
 static int exists(const char *p)
@@ -204,7 +183,7 @@ int main(void)
         printf("skipped: %s not found\n", ict);
         return 0;
     }
-    print_cpu();
+    fmio_print_machine(stdout);
     char err[512];
     fmf_face face;
     fmf_face_init(&face);

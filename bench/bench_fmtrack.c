@@ -15,6 +15,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "machine.h"
 #include "fm.h"
 #include "face.h"
 #include "image.h"
@@ -41,24 +42,6 @@ static double cpu_s(void)
     struct timespec ts;
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static void cpu_model(char *out, size_t n)
-{
-    FILE *f = fopen("/proc/cpuinfo", "r");
-    char line[512];
-    snprintf(out, n, "unknown CPU");
-    while (f && fgets(line, sizeof line, f))
-        if (!strncmp(line, "model name", 10)) {
-            char *c = strchr(line, ':');
-            if (c) {
-                snprintf(out, n, "%s", c + 2);
-                out[strcspn(out, "\n")] = 0;
-            }
-            break;
-        }
-    if (f)
-        fclose(f);
 }
 
 static int sh(const char *cmd)
@@ -230,7 +213,7 @@ int main(void)
     qsort(tt, (size_t)n_t, sizeof *tt, cmp_d);
     double mean = (td + tk + tc) / n_t;
     char cpu[256];
-    cpu_model(cpu, sizeof cpu);
+    fmio_cpu_model(cpu, sizeof cpu);
     printf("bench_fmtrack: machine: %s\n", cpu);
     printf("bench_fmtrack: model %s: %d expr, %d landmarks, T=%d K=%d P=%d F=%d, kernels %s\n",
            model, info.n_expr, info.n_landmarks, info.n_stages, info.n_ferns, info.n_points,

@@ -8,6 +8,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "machine.h"
 #include "face.h"
 #include "procedural.h"
 
@@ -19,26 +20,6 @@ static double now_s(void)
 }
 
 static double cpu_s(void) { return (double)clock() / CLOCKS_PER_SEC; }
-
-static void print_machine(void)
-{
-    FILE *f = fopen("/proc/cpuinfo", "r");
-    char line[256], model[256] = "unknown CPU";
-    int n = 0, have = 0;
-    while (f && fgets(line, sizeof line, f)) {
-        if (!strncmp(line, "processor", 9))
-            n++;
-        if (!have && !strncmp(line, "model name", 10)) {
-            const char *c = strchr(line, ':');
-            snprintf(model, sizeof model, "%s", c ? c + 2 : line);
-            model[strcspn(model, "\n")] = 0;
-            have = 1;
-        }
-    }
-    if (f)
-        fclose(f);
-    printf("machine: %s, %d logical CPUs\n", model, n);
-}
 
 int main(void)
 {
@@ -79,7 +60,7 @@ int main(void)
     } else {
         fprintf(stderr, "bench_procedural: %s\n", err);
     }
-    print_machine();
+    fmio_print_machine(stdout);
     printf("procedural head: %d vertices, %d triangles, %d identity modes, %d expressions, %d landmarks, "
            "%dx%d texture\n",
            face.n_verts, face.n_tris, face.n_id, face.n_expr, face.n_landmarks, face.tex_w, face.tex_h);

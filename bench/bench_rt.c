@@ -13,6 +13,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "machine.h"
 #include "fm.h"
 #include "model.h"
 #include "../tests/test_model_fixture.h"
@@ -39,31 +40,12 @@ static int cmp_d(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
-static void cpu_model(char *out, size_t n)
-{
-    snprintf(out, n, "unknown CPU");
-    FILE *f = fopen("/proc/cpuinfo", "r");
-    if (!f)
-        return;
-    char line[512];
-    while (fgets(line, sizeof line, f))
-        if (!strncmp(line, "model name", 10)) {
-            char *c = strchr(line, ':');
-            if (c) {
-                snprintf(out, n, "%s", c + 2);
-                out[strcspn(out, "\n")] = 0;
-            }
-            break;
-        }
-    fclose(f);
-}
-
 int main(int argc, char **argv)
 {
     /* optional argument: run only config 0 (float), 1 (scalar) or 2 (SIMD), e.g. for perf */
     int only = argc > 1 ? atoi(argv[1]) : -1;
     char cpu[256];
-    cpu_model(cpu, sizeof cpu);
+    fmio_cpu_model(cpu, sizeof cpu);
     printf("machine: %s\n", cpu);
     fx_params p;
     fx_default(&p);

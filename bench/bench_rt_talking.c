@@ -24,6 +24,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "machine.h"
 #include "fm.h"
 #include "image.h"
 #include "pts.h"
@@ -66,19 +67,7 @@ int main(void)
         return 0;
     }
     char cpu[256] = "unknown CPU";
-    FILE *ci = fopen("/proc/cpuinfo", "r");
-    if (ci) {
-        char line[512];
-        while (fgets(line, sizeof line, ci))
-            if (!strncmp(line, "model name", 10)) {
-                char *c = strchr(line, ':');
-                if (c)
-                    snprintf(cpu, sizeof cpu, "%s", c + 2);
-                cpu[strcspn(cpu, "\n")] = 0;
-                break;
-            }
-        fclose(ci);
-    }
+    fmio_cpu_model(cpu, sizeof cpu);
     printf("machine: %s\n", cpu);
     snprintf(dir, sizeof dir, "%s/bench_rt_talking", tmp);
     snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s/setup'", dir, dir);

@@ -8,6 +8,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "machine.h"
 #include "face.h"
 #include "image.h"
 #include "procedural.h"
@@ -21,28 +22,6 @@ static double now_s(void)
 }
 
 static double cpu_s(void) { return (double)clock() / CLOCKS_PER_SEC; }
-
-static void print_cpu(void)
-{
-    FILE *f = fopen("/proc/cpuinfo", "r");
-    char line[256];
-    int n = 0;
-    const char *model = NULL;
-    static char buf[256];
-    while (f && fgets(line, sizeof line, f)) {
-        if (!strncmp(line, "processor", 9))
-            n++;
-        if (!model && !strncmp(line, "model name", 10)) {
-            char *c = strchr(line, ':');
-            snprintf(buf, sizeof buf, "%s", c ? c + 2 : line);
-            buf[strcspn(buf, "\n")] = 0;
-            model = buf;
-        }
-    }
-    if (f)
-        fclose(f);
-    printf("machine: %s, %d logical CPUs\n", model ? model : "unknown CPU", n);
-}
 
 int main(void)
 {
@@ -59,7 +38,7 @@ int main(void)
         fprintf(stderr, "bench_synth: %s\n", err);
         return 1;
     }
-    print_cpu();
+    fmio_print_machine(stdout);
     printf("model: procedural head, %d vertices, %d triangles, %d expressions\n", face.n_verts,
            face.n_tris, face.n_expr);
     fmr_set_background(r, FMR_BG_CLUTTERED, 1);

@@ -14,6 +14,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "machine.h"
 #include "fm.h"
 #include "geometry.h"
 #include "model.h"
@@ -32,25 +33,6 @@ static float frand(float lo, float hi)
 {
     rng_state = rng_state * 1664525u + 1013904223u;
     return lo + (hi - lo) * (float)((rng_state >> 8) & 0xffff) / 65535.0f;
-}
-
-static void cpu_model(char *buf, size_t n)
-{
-    snprintf(buf, n, "unknown");
-    FILE *f = fopen("/proc/cpuinfo", "r");
-    if (!f)
-        return;
-    char line[512];
-    while (fgets(line, sizeof line, f))
-        if (strncmp(line, "model name", 10) == 0) {
-            char *c = strchr(line, ':');
-            if (c) {
-                snprintf(buf, n, "%s", c + 2);
-                buf[strcspn(buf, "\n")] = 0;
-            }
-            break;
-        }
-    fclose(f);
 }
 
 static double cpu_seconds(void)
@@ -161,7 +143,7 @@ int main(int argc, char **argv)
         return 2;
     }
     char cpu_name[256];
-    cpu_model(cpu_name, sizeof cpu_name);
+    fmio_cpu_model(cpu_name, sizeof cpu_name);
     printf("bench_train: CPU %s, %d thread(s)\n", cpu_name, threads);
     printf("bench_train: %d blob-face setup images %dx%d, %d landmarks, %d expressions, 3 lightings\n",
            ns, W, H, NL, NE);

@@ -19,6 +19,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "machine.h"
 #include "fm.h"
 #include "pts.h"
 #include "video.h"
@@ -103,25 +104,6 @@ static int cmp_d(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
     return x < y ? -1 : x > y;
-}
-
-static void cpu_model(char *out, size_t n)
-{
-    snprintf(out, n, "unknown CPU");
-    FILE *f = fopen("/proc/cpuinfo", "r");
-    if (!f)
-        return;
-    char line[512];
-    while (fgets(line, sizeof line, f))
-        if (!strncmp(line, "model name", 10)) {
-            char *c = strchr(line, ':');
-            if (c) {
-                snprintf(out, n, "%s", c + 2);
-                out[strcspn(out, "\n")] = 0;
-            }
-            break;
-        }
-    fclose(f);
 }
 
 static void usage(FILE *f)
@@ -314,7 +296,7 @@ int main(int argc, char **argv)
     }
 
     char cpu[256];
-    cpu_model(cpu, sizeof cpu);
+    fmio_cpu_model(cpu, sizeof cpu);
     printf("machine: %s, libfm %s\n", cpu, fm_version());
     printf("model: %s: %zu bytes (memory %zu): T=%d P=%d K=%d F=%d, %d expressions, %d landmarks, "
            "%d setup, %d initial shapes, %d-bit bins, hist-norm %s\n",
