@@ -34,6 +34,7 @@
 #include <time.h>
 
 #include "geometry.h"
+#include "kernels/kernels.h"
 #include "sample.h"
 #include "train.h"
 
@@ -79,32 +80,27 @@ void fmt_train_params_default(fmt_train_params *p)
 void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
                     float *work, int32_t *xy, uint8_t *raw, uint8_t *out)
 {
-    /* The same float operations in the same order as the runtime's
-     * project_points (src/runtime/track/track.c), so training and run-time
-     * sample coordinates are identical: rotation matrix of the quaternion,
-     * row-by-row products, off-image (-1e9) behind the camera. */
+    /* The runtime's own projection kernel (the scalar spec, fm__project_c),
+     * so training and run-time sample coordinates are identical by
+     * construction. */
     const int ne = m->n_expr;
     fm__blend_points(m->b0, m->deltas, ne, m->n_landmarks, x, work);
     fm__camera cam;
     fm__camera_init(&cam, m->focal, m->image_w, m->image_h);
-    float R[9];
-    fm__quat_to_mat(x + ne, R);
-    const float *T = x + ne + 4;
-    for (int p = 0; p < st->n_points; p++) {
-        const float *s = work + 3 * st->point_landmark[p];
-        const float *o = st->point_offset + 3 * p;
-        float q0 = s[0] + o[0], q1 = s[1] + o[1], q2 = s[2] + o[2];
-        float X = R[0] * q0 + R[1] * q1 + R[2] * q2 + T[0];
-        float Y = R[3] * q0 + R[4] * q1 + R[5] * q2 + T[1];
-        float Z = R[6] * q0 + R[7] * q1 + R[8] * q2 + T[2];
-        float u = -1e9f, v = -1e9f;
-        if (Z < -1e-6f) {
-            float inv = cam.focal / -Z;
-            u = cam.cx + X * inv;
-            v = cam.cy - Y * inv;
-        }
-        xy[2 * p] = fm__to_fixed(u);
-        xy[2 * p + 1] = fm__to_fixed(v);
+    fm__proj pr;
+    fm__quat_to_mat(x + ne, pr.R);
+    memcpy(pr.T, x + ne + 4, sizeof pr.T);
+    pr.focal = cam.focal;
+    pr.cx = cam.cx;
+    pr.cy = cam.cy;
+    /* the kernel takes 16-bit landmark indices: convert a chunk at a time */
+    enum { LM_CHUNK = 256 };
+    uint16_t lm16[LM_CHUNK];
+    for (int p0 = 0; p0 < st->n_points; p0 += LM_CHUNK) {
+        int n = st->n_points - p0 < LM_CHUNK ? st->n_points - p0 : LM_CHUNK;
+        for (int i = 0; i < n; i++)
+            lm16[i] = (uint16_t)st->point_landmark[p0 + i];
+        fm__project_c(&pr, work, lm16, st->point_offset + 3 * p0, n, xy + 2 * p0);
     }
     if (m->hist_norm) {
         fm__sample_bilinear_c(img, xy, st->n_points, raw);
