@@ -344,8 +344,9 @@ int main(int argc, char **argv)
             fprintf(stderr, "fmbench: start: %s\n", fm_strerror(st));
             return 1;
         }
-        int lost = 0;
+        int lost = 0, have_last = 0;
         static fm_result r;
+        static float last_xy[2 * FM_MAX_LANDMARKS];
         unsigned long a0 = g_allocs;
         for (int i = 0; i < c.n; i++) {
             fm_image im = as_fm(&c.frames[i]);
@@ -360,12 +361,17 @@ int main(int argc, char **argv)
             if (st == FM_OK) {
                 ok[k]++;
                 memcpy(lm[k] + (size_t)i * 2 * FM_MAX_LANDMARKS, r.landmarks, sizeof r.landmarks);
+                memcpy(last_xy, r.landmarks, sizeof(float) * 2 * (size_t)info.n_landmarks);
+                have_last = 1;
             } else {
                 lost++;
                 for (int j = 0; j < 2 * FM_MAX_LANDMARKS; j++)
                     lm[k][(size_t)i * 2 * FM_MAX_LANDMARKS + (size_t)j] = NAN;
-                /* restart as at the first frame (a benchmark, not a tracker UI) */
-                if (pts)
+                /* restart from the last tracked landmarks, as fmtrack does
+                 * (else as at the first frame); the restart is not timed */
+                if (have_last)
+                    fm_tracker_start_landmarks(t, &im, last_xy, info.n_landmarks);
+                else if (pts)
                     fm_tracker_start_landmarks(t, &im, start_xy, info.n_landmarks);
                 else
                     fm_tracker_start_box(t, &im, box[0], box[1], box[2], box[3]);
