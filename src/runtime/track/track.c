@@ -586,11 +586,13 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     fm__camera cam;
     frame_camera(m, img->width, img->height, &cam);
     initial_vectors(t, t->x, L);
-    for (int l = 0; l < L; l++) {
-        float *xl = t->xl + (size_t)l * (size_t)m->dim_pad;
-        for (int s = 0; s < m->n_stages; s++)
-            run_stage(t, &m->stages[s], img, &cam, xl);
-    }
+    /* stages outer: the L vectors are independent, and the L passes through
+     * one stage mostly select the same bin rows (similar shapes, same
+     * features), which then come from L1/L2 instead of the whole model's
+     * megabytes once per vector */
+    for (int s = 0; s < m->n_stages; s++)
+        for (int l = 0; l < L; l++)
+            run_stage(t, &m->stages[s], img, &cam, t->xl + (size_t)l * (size_t)m->dim_pad);
     float xm[FM__DIM_MAX], col[FM_MAX_L];
     for (int d = 0; d < dim; d++) {
         for (int l = 0; l < L; l++)

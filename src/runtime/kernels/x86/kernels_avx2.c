@@ -1,37 +1,75 @@
 /*
- * kernels_avx2.c - AVX2 variant of the stage-wide 8-bit fern accumulation
- * (built with -mavx2, chosen after the CPUID + XGETBV probe): 8 int32 lanes,
- * vpmovsxbd straight from 8 bytes, vpminsd/vpmaxsd clamps. Same results as
- * the scalar specification (kernels_c.c). Desktop x86 only; the low-power
- * targets use SSE2/SSE4.1 or NEON.
+ * kernels_avx2.c - AVX2 variants (built with -mavx2 and no -mfma, so the
+ * compiler cannot fuse a multiply and an add; chosen after the CPUID + XGETBV
+ * probe). Same results as the scalar specification (kernels_c.c, sample.c).
+ * Desktop x86 only; the low-power targets use SSE2/SSE4.1 or NEON.
  */
 #include <immintrin.h>
 #include <stdint.h>
 
 #include "kernels/kernels.h"
 
+static inline __m256i row8(const int8_t *p, __m128i sh)
+{
+    return _mm256_sll_epi32(_mm256_cvtepi8_epi32(_mm_loadl_epi64((const __m128i *)(const void *)p)), sh);
+}
+
+static inline __m256i clamp8(__m256i a, __m256i l, __m256i h)
+{
+    return _mm256_min_epi32(_mm256_max_epi32(a, l), h);
+}
+
+static inline __m256i load8(const int32_t *p)
+{
+    return _mm256_loadu_si256((const __m256i *)(const void *)p);
+}
+
+static inline void store8(int32_t *p, __m256i v)
+{
+    _mm256_storeu_si256((__m256i *)(void *)p, v);
+}
+
+/* The stage-wide fern sums: 8 int32 lanes, vpmovsxbd straight from 8 bytes,
+ * vpmaxsd/vpminsd clamps (lanes past n_clamp get bounds that never bind).
+ * Dimensions outer, accumulators in registers; four blocks of 8 dimensions
+ * go through the rows together, so the four add-max-min chains overlap
+ * instead of one chain's latency setting the pace. */
 void fm__accumulate_rows8_avx2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                                const int32_t *hi)
 {
-    for (int d = 0; d + 8 <= dim_pad; d += 8) {
-        __m256i a = _mm256_loadu_si256((const __m256i *)(const void *)(acc + d));
-        if (d < n_clamp) {
-            int32_t l8[8], h8[8];
-            fm__bounds8(d, n_clamp, lo, hi, l8, h8);
-            const __m256i l = _mm256_loadu_si256((const __m256i *)(const void *)l8);
-            const __m256i h = _mm256_loadu_si256((const __m256i *)(const void *)h8);
-            for (int k = 0; k < n_rows; k++) {
-                __m256i r = _mm256_cvtepi8_epi32(_mm_loadl_epi64((const __m128i *)(const void *)(rows[k] + d)));
-                r = _mm256_sll_epi32(r, _mm_cvtsi32_si128(lshift[k]));
-                a = _mm256_min_epi32(_mm256_max_epi32(_mm256_add_epi32(a, r), l), h);
-            }
-        } else {
-            for (int k = 0; k < n_rows; k++) {
-                __m256i r = _mm256_cvtepi8_epi32(_mm_loadl_epi64((const __m128i *)(const void *)(rows[k] + d)));
-                a = _mm256_add_epi32(a, _mm256_sll_epi32(r, _mm_cvtsi32_si128(lshift[k])));
-            }
+    int32_t l8[8], h8[8];
+    int d = 0;
+    for (; d + 32 <= dim_pad; d += 32) {
+        __m256i a0 = load8(acc + d), a1 = load8(acc + d + 8);
+        __m256i a2 = load8(acc + d + 16), a3 = load8(acc + d + 24);
+        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
+        const __m256i l0 = load8(l8), h0 = load8(h8);
+        fm__bounds8(d + 8, n_clamp, lo, hi, l8, h8);
+        const __m256i l1 = load8(l8), h1 = load8(h8);
+        fm__bounds8(d + 16, n_clamp, lo, hi, l8, h8);
+        const __m256i l2 = load8(l8), h2 = load8(h8);
+        fm__bounds8(d + 24, n_clamp, lo, hi, l8, h8);
+        const __m256i l3 = load8(l8), h3 = load8(h8);
+        for (int k = 0; k < n_rows; k++) {
+            const int8_t *r = rows[k] + d;
+            const __m128i sh = _mm_cvtsi32_si128(lshift[k]);
+            a0 = clamp8(_mm256_add_epi32(a0, row8(r, sh)), l0, h0);
+            a1 = clamp8(_mm256_add_epi32(a1, row8(r + 8, sh)), l1, h1);
+            a2 = clamp8(_mm256_add_epi32(a2, row8(r + 16, sh)), l2, h2);
+            a3 = clamp8(_mm256_add_epi32(a3, row8(r + 24, sh)), l3, h3);
         }
-        _mm256_storeu_si256((__m256i *)(void *)(acc + d), a);
+        store8(acc + d, a0);
+        store8(acc + d + 8, a1);
+        store8(acc + d + 16, a2);
+        store8(acc + d + 24, a3);
+    }
+    for (; d + 8 <= dim_pad; d += 8) {
+        __m256i a = load8(acc + d);
+        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
+        const __m256i l = load8(l8), h = load8(h8);
+        for (int k = 0; k < n_rows; k++)
+            a = clamp8(_mm256_add_epi32(a, row8(rows[k] + d, _mm_cvtsi32_si128(lshift[k]))), l, h);
+        store8(acc + d, a);
     }
 }
