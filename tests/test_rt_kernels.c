@@ -161,8 +161,9 @@ END_TEST
 
 START_TEST(test_float_kernels_equal)
 {
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
     fm__kernels k;
-    fm__kernels_init(&k, 0);
+    fm__kernels_init_level(&k, level);
     float a[256] __attribute__((aligned(16))), b[256] __attribute__((aligned(16)));
     float o1[256] __attribute__((aligned(16))), o2[256] __attribute__((aligned(16)));
     for (int trial = 0; trial < 300; trial++) {
@@ -188,6 +189,7 @@ START_TEST(test_float_kernels_equal)
         ck_assert_mem_eq(o1, o2, (size_t)n * sizeof(float));
         float d1 = fm__sqdist_c(a, b, n), d2 = k.sqdist(a, b, n);
         ck_assert_mem_eq(&d1, &d2, sizeof d1);
+    }
     }
 }
 END_TEST
@@ -237,6 +239,68 @@ START_TEST(test_project_equal)
 }
 END_TEST
 
+/* The L nearest rows, as the tracker searched before the kernel: the whole
+ * distance of every row, then the insertion. */
+static int nearest_ref(const float *a, const float *rows, int stride, int n, int n_rows, int L,
+                       int *idx, float *dist)
+{
+    int cnt = 0;
+    for (int i = 0; i < n_rows; i++) {
+        float d = fm__sqdist_c(a, rows + (size_t)i * (size_t)stride, n);
+        if (cnt == L && !(d < dist[L - 1]))
+            continue;
+        int j = cnt < L ? cnt++ : L - 1;
+        while (j > 0 && dist[j - 1] > d) {
+            dist[j] = dist[j - 1];
+            idx[j] = idx[j - 1];
+            j--;
+        }
+        dist[j] = d;
+        idx[j] = i;
+    }
+    return cnt;
+}
+
+START_TEST(test_nearest_equal)
+{
+    static float rows[300 * 72] __attribute__((aligned(16)));
+    float a[68] __attribute__((aligned(16)));
+    for (int level = 0; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 200; trial++) {
+            const int n = 4 * (1 + (int)(rnd() % 17)), stride = n + 4 * (int)(rnd() % 2);
+            const int n_rows = (int)(rnd() % 300), L = 1 + (int)(rnd() % 15);
+            /* rows near a in their first elements and far in the rest
+             * (the early leave must not skip those), copies (ties), a NaN */
+            for (int i = 0; i < n; i++)
+                a[i] = frand(-5, 5);
+            for (int r = 0; r < n_rows; r++) {
+                float *b = rows + (size_t)r * (size_t)stride;
+                const int kind = (int)(rnd() % 4);
+                if (kind == 0 && r > 0) {
+                    memcpy(b, b - stride, (size_t)n * sizeof(float));
+                    continue;
+                }
+                for (int i = 0; i < n; i++)
+                    b[i] = a[i] + (kind == 1 && i >= 16 ? frand(-8, 8) : frand(-1, 1) * (float)(kind + 1));
+                if (rnd() % 50 == 0)
+                    b[rnd() % (unsigned)n] = NAN;
+            }
+            int i1[16], i2[16];
+            float d1[16], d2[16];
+            int c1 = nearest_ref(a, rows, stride, n, n_rows, L, i1, d1);
+            int c2 = k.nearest(a, rows, stride, n, n_rows, L, i2, d2);
+            ck_assert_int_eq(c1, c2);
+            ck_assert_msg(memcmp(i1, i2, (size_t)c1 * sizeof(int)) == 0 &&
+                              memcmp(d1, d2, (size_t)c1 * sizeof(float)) == 0,
+                          "trial %d (n %d, rows %d, L %d): nearest=%s differs", trial, n, n_rows, L,
+                          k.nearest_name);
+        }
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -248,6 +312,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_hist_equal);
     tcase_add_test(tc, test_float_kernels_equal);
     tcase_add_test(tc, test_project_equal);
+    tcase_add_test(tc, test_nearest_equal);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -41,6 +41,16 @@ typedef void (*fm__blend_fn)(float *out, const float *b0, const float *deltas, i
  * four lanes: lane j sums elements j, j + 4, ...; the result is
  * (lane0 + lane1) + (lane2 + lane3). The order is part of the spec. */
 typedef float (*fm__sqdist_fn)(const float *a, const float *b, int n);
+/* The L nearest rows to a: for i = 0 .. n_rows-1 in order, with
+ * d = fm__sqdist_c(a, rows + i * stride, n) (n a multiple of 4, a and the
+ * rows 16-byte aligned), fm__nearest_insert(d, i, ...) into the sorted list
+ * idx, dist (at most L entries); returns the entry count. A row may be left
+ * after a part of it when the list is full and the part's distance (the
+ * same lanes, combined the same way) is not below dist[L - 1]: the lane sums
+ * only grow (adding e * e >= 0 never lowers a float), so the whole distance
+ * would not be below it either and insert would skip it. */
+typedef int (*fm__nearest_fn)(const float *a, const float *rows, int stride, int n, int n_rows,
+                              int L, int *idx, float *dist);
 
 /* Eq. 6 for n points: p = R (lm3[3 lm[i]] + off[3 i]) + T, in that order of
  * float operations (X = R0 q0 + R1 q1 + R2 q2 + T0, left to right), then
@@ -62,7 +72,8 @@ typedef struct fm__kernels {
     fm__blend_fn blend;
     fm__sqdist_fn sqdist;
     fm__project_fn project;
-    const char *project_name;
+    fm__nearest_fn nearest;
+    const char *project_name, *nearest_name;
     const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *blend_name, *sqdist_name;
 } fm__kernels;
 
@@ -91,6 +102,25 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
 void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                       int n, int32_t *xy);
 float fm__sqdist_c(const float *a, const float *b, int n);
+int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_rows, int L, int *idx,
+                  float *dist);
+
+/* Insertion of distance d of row i into the sorted list idx, dist of *cnt
+ * entries (at most L): nothing when the list is full and !(d < dist[L - 1]);
+ * else d goes after the entries <= d, the last one dropping out when full. */
+static inline void fm__nearest_insert(float d, int i, int L, int *cnt, int *idx, float *dist)
+{
+    if (*cnt == L && !(d < dist[L - 1]))
+        return;
+    int j = *cnt < L ? (*cnt)++ : L - 1;
+    while (j > 0 && dist[j - 1] > d) {
+        dist[j] = dist[j - 1];
+        idx[j] = idx[j - 1];
+        j--;
+    }
+    dist[j] = d;
+    idx[j] = i;
+}
 
 /* The gather of the SIMD samplers (the part SIMD cannot do): the four
  * neighbours and the fractions of 8 points, exactly as the scalar spec
@@ -163,6 +193,10 @@ void fm__accumulate_rows8_neon(int32_t *acc, const int8_t *const *rows, const ui
 void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n);
 float fm__sqdist_sse2(const float *a, const float *b, int n);
+void fm__blend_avx2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                    const float *coef, int n_nz, int n);
+int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n_rows, int L,
+                     int *idx, float *dist);
 void fm__blend_neon(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n);
 float fm__sqdist_neon(const float *a, const float *b, int n);

@@ -78,6 +78,35 @@ float fm__sqdist_c(const float *a, const float *b, int n)
     return (s[0] + s[1]) + (s[2] + s[3]);
 }
 
+/* The search with the early leave of kernels.h: four lanes, one check per
+ * 16 elements (a cache line of the row). */
+int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_rows, int L, int *idx,
+                  float *dist)
+{
+    int cnt = 0;
+    for (int r = 0; r < n_rows; r++) {
+        const float *b = rows + (size_t)r * (size_t)stride;
+        float s[4] = {0, 0, 0, 0};
+        int i = 0, left = 0;
+        while (i < n) {
+            const int end = n - i > 16 ? i + 16 : n;
+            for (; i < end; i += 4)
+                for (int j = 0; j < 4; j++) {
+                    float e = a[i + j] - b[i + j];
+                    float e2 = e * e;
+                    s[j] += e2;
+                }
+            if (i < n && cnt == L && !((s[0] + s[1]) + (s[2] + s[3]) < dist[L - 1])) {
+                left = 1;
+                break;
+            }
+        }
+        if (!left)
+            fm__nearest_insert((s[0] + s[1]) + (s[2] + s[3]), r, L, &cnt, idx, dist);
+    }
+    return cnt;
+}
+
 #if !defined(FM_NO_SIMD) && (defined(__x86_64__) || defined(__i386__))
 #define FM_HAVE_X86 1
 #if defined(__GNUC__)
@@ -160,7 +189,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     k->blend = fm__blend_c;
     k->sqdist = fm__sqdist_c;
     k->project = fm__project_c;
-    k->project_name = "c";
+    k->nearest = fm__nearest_c;
+    k->project_name = k->nearest_name = "c";
     k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
     k->blend_name = k->sqdist_name = "c";
     if (level > fm__kernels_max_level())
@@ -173,7 +203,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->blend = fm__blend_sse2;
         k->sqdist = fm__sqdist_sse2;
         k->project = fm__project_sse2;
-        k->project_name = "sse2";
+        k->nearest = fm__nearest_sse2;
+        k->project_name = k->nearest_name = "sse2";
         k->sample_name = k->accumulate_name = k->rows8_name = "sse2";
         k->blend_name = k->sqdist_name = "sse2";
     }
@@ -183,7 +214,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     }
     if (level >= 3) {
         k->accumulate_rows8 = fm__accumulate_rows8_avx2;
-        k->rows8_name = "avx2";
+        k->blend = fm__blend_avx2;
+        k->rows8_name = k->blend_name = "avx2";
     }
 #elif defined(FM_HAVE_NEON)
     if (level >= 1) {

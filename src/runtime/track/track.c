@@ -36,7 +36,7 @@ struct fm_tracker {
     const fm_model *m;
     fm_tracker_config cfg;
     fm__kernels k;
-    char kernel_names[128];
+    char kernel_names[192];
     fm_track_state state;
     unsigned long frame;
     float x[FM__DIM_MAX];          /* the previous frame's motion x' */
@@ -139,12 +139,12 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[14] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
+    const char *parts[16] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
                              " hist=", t->k.hist_name, " ferns8=", t->k.rows8_name,
                              " ferns16=", t->k.accumulate_name, " blend=", t->k.blend_name,
-                             " sqdist=", t->k.sqdist_name};
+                             " sqdist=", t->k.sqdist_name, " nearest=", t->k.nearest_name};
     size_t len = 0;
-    for (int i = 0; i < 14; i++)
+    for (int i = 0; i < 16; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -389,21 +389,8 @@ static void initial_vectors(fm_tracker *t, const float *x, int L)
     /* the L nearest initial shapes, by insertion into a sorted list */
     int idx[FM_MAX_L];
     float dist[FM_MAX_L];
-    int cnt = 0;
     const int ns3 = m->search_stride;
-    for (int i = 0; i < m->n_init; i++) {
-        float d = t->k.sqdist(Sb, m->init_rc + (size_t)i * (size_t)ns3, ns3);
-        if (cnt == L && !(d < dist[L - 1]))
-            continue;
-        int j = cnt < L ? cnt++ : L - 1;
-        while (j > 0 && dist[j - 1] > d) {
-            dist[j] = dist[j - 1];
-            idx[j] = idx[j - 1];
-            j--;
-        }
-        dist[j] = d;
-        idx[j] = i;
-    }
+    const int cnt = t->k.nearest(Sb, m->init_rc, ns3, ns3, m->n_init, L, idx, dist);
     /* x_l = M_b x_l*: rotation R' R_s^-1 R_r, translation T' */
     fm__quat_conj(Rs, Rs_inv);
     fm__quat_mul(x + ne, Rs_inv, Rpre);

@@ -73,3 +73,43 @@ void fm__accumulate_rows8_avx2(int32_t *acc, const int8_t *const *rows, const ui
         store8(acc + d, a);
     }
 }
+
+/* Eq. 5, the blend: elements outer, 48 at a time in six registers (six add
+ * chains that overlap), then 8 (and 4 in SSE2); the terms inner, in order, a multiply
+ * then an add each (no FMA in this file): per element the operations of
+ * fm__blend_c. */
+void fm__blend_avx2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
+                    const float *coef, int n_nz, int n)
+{
+    int i = 0;
+    for (; i + 48 <= n; i += 48) {
+        __m256 a0 = _mm256_loadu_ps(b0 + i), a1 = _mm256_loadu_ps(b0 + i + 8);
+        __m256 a2 = _mm256_loadu_ps(b0 + i + 16), a3 = _mm256_loadu_ps(b0 + i + 24);
+        __m256 a4 = _mm256_loadu_ps(b0 + i + 32), a5 = _mm256_loadu_ps(b0 + i + 40);
+        for (int k = 0; k < n_nz; k++) {
+            const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
+            const __m256 c = _mm256_set1_ps(coef[k]);
+            a0 = _mm256_add_ps(a0, _mm256_mul_ps(c, _mm256_loadu_ps(d)));
+            a1 = _mm256_add_ps(a1, _mm256_mul_ps(c, _mm256_loadu_ps(d + 8)));
+            a2 = _mm256_add_ps(a2, _mm256_mul_ps(c, _mm256_loadu_ps(d + 16)));
+            a3 = _mm256_add_ps(a3, _mm256_mul_ps(c, _mm256_loadu_ps(d + 24)));
+            a4 = _mm256_add_ps(a4, _mm256_mul_ps(c, _mm256_loadu_ps(d + 32)));
+            a5 = _mm256_add_ps(a5, _mm256_mul_ps(c, _mm256_loadu_ps(d + 40)));
+        }
+        _mm256_storeu_ps(out + i, a0);
+        _mm256_storeu_ps(out + i + 8, a1);
+        _mm256_storeu_ps(out + i + 16, a2);
+        _mm256_storeu_ps(out + i + 24, a3);
+        _mm256_storeu_ps(out + i + 32, a4);
+        _mm256_storeu_ps(out + i + 40, a5);
+    }
+    for (; i + 8 <= n; i += 8) {
+        __m256 a0 = _mm256_loadu_ps(b0 + i);
+        for (int k = 0; k < n_nz; k++)
+            a0 = _mm256_add_ps(a0, _mm256_mul_ps(_mm256_set1_ps(coef[k]),
+                                                 _mm256_loadu_ps(deltas + (size_t)idx[k] * (size_t)stride + i)));
+        _mm256_storeu_ps(out + i, a0);
+    }
+    if (i < n) /* the last 4 */
+        fm__blend_sse2(out + i, b0 + i, deltas + i, stride, idx, coef, n_nz, n - i);
+}

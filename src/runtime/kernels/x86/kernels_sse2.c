@@ -176,6 +176,38 @@ float fm__sqdist_sse2(const float *a, const float *b, int n)
     return (l[0] + l[1]) + (l[2] + l[3]);
 }
 
+/* (l0 + l1) + (l2 + l3) of the lanes of s */
+static inline float sum4(__m128 s)
+{
+    const __m128 t = _mm_add_ps(s, _mm_shuffle_ps(s, s, _MM_SHUFFLE(2, 3, 0, 1)));
+    return _mm_cvtss_f32(_mm_add_ss(t, _mm_movehl_ps(t, t)));
+}
+
+int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n_rows, int L,
+                     int *idx, float *dist)
+{
+    int cnt = 0;
+    for (int r = 0; r < n_rows; r++) {
+        const float *b = rows + (size_t)r * (size_t)stride;
+        __m128 s = _mm_setzero_ps();
+        int i = 0, left = 0;
+        while (i < n) {
+            const int end = n - i > 16 ? i + 16 : n;
+            for (; i < end; i += 4) {
+                __m128 e = _mm_sub_ps(_mm_load_ps(a + i), _mm_load_ps(b + i));
+                s = _mm_add_ps(s, _mm_mul_ps(e, e));
+            }
+            if (i < n && cnt == L && !(sum4(s) < dist[L - 1])) {
+                left = 1;
+                break;
+            }
+        }
+        if (!left)
+            fm__nearest_insert(sum4(s), r, L, &cnt, idx, dist);
+    }
+    return cnt;
+}
+
 /* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
 static inline __m128i to_fixed4(__m128 v)
 {
