@@ -204,7 +204,7 @@ START_TEST(test_project_equal)
     for (int level = 1; level <= fm__kernels_max_level(); level++) {
         fm__kernels k;
         fm__kernels_init_level(&k, level);
-        float lm3[3 * 40];
+        float lm3[3 * 40 + 1]; /* the SIMD variants read one float past a triple */
         float off[3 * 64];
         uint16_t lm[64];
         for (int trial = 0; trial < 300; trial++) {
@@ -217,21 +217,23 @@ START_TEST(test_project_equal)
             pr.focal = frand(100, 2000);
             pr.cx = frand(0, 640);
             pr.cy = frand(0, 480);
-            for (int i = 0; i < 3 * 40; i++)
+            for (int i = 0; i < 3 * 40 + 1; i++)
                 lm3[i] = frand(-10, 10);
             if (trial % 7 == 0)
                 lm3[rnd() % 120] = NAN;
             if (trial % 11 == 0)
                 lm3[rnd() % 120] = 1e30f; /* saturation */
             int n = (int)(rnd() % 65);
+            /* the offsets end where the array ends (SANITIZE=1 sees a read past) */
+            float *o = off + 3 * (64 - n);
             for (int p = 0; p < n; p++) {
                 lm[p] = (uint16_t)(rnd() % 40);
                 for (int c = 0; c < 3; c++)
-                    off[3 * p + c] = frand(-2, 2);
+                    o[3 * p + c] = frand(-2, 2);
             }
             int32_t a[128], b[128];
-            fm__project_c(&pr, lm3, lm, off, n, a);
-            k.project(&pr, lm3, lm, off, n, b);
+            fm__project_c(&pr, lm3, lm, o, n, a);
+            k.project(&pr, lm3, lm, o, n, b);
             ck_assert_msg(memcmp(a, b, (size_t)(2 * n) * sizeof(int32_t)) == 0,
                           "trial %d (n %d): %s differs from c", trial, n, k.project_name);
         }

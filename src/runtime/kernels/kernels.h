@@ -56,7 +56,9 @@ typedef int (*fm__nearest_fn)(const float *a, const float *rows, int stride, int
  * float operations (X = R0 q0 + R1 q1 + R2 q2 + T0, left to right), then
  * u = cx + X * (f / -Z), v = cy - Y * (f / -Z) when Z < -1e-6, else
  * u = v = -1e9, and xy = fm__to_fixed(u), fm__to_fixed(v). The trainer's
- * fmt_appearance computes the same floats. */
+ * fmt_appearance computes the same floats. The SIMD variants may read the
+ * float after each landmark triple they use (lm3[3 lm[i] + 3]: the
+ * tracker's landmark arrays are padded) and never read past off[3 n - 1]. */
 typedef struct fm__proj {
     float R[9], T[3];
     float focal, cx, cy;
@@ -98,6 +100,8 @@ void fm__blend_c(float *out, const float *b0, const float *deltas, int stride, c
 void fm__project_c(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                    int n, int32_t *xy);
 void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                      int n, int32_t *xy);
+void fm__project_avx2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                       int n, int32_t *xy);
 void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                       int n, int32_t *xy);

@@ -215,7 +215,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     if (level >= 3) {
         k->accumulate_rows8 = fm__accumulate_rows8_avx2;
         k->blend = fm__blend_avx2;
-        k->rows8_name = k->blend_name = "avx2";
+        k->project = fm__project_avx2;
+        k->rows8_name = k->blend_name = k->project_name = "avx2";
     }
 #elif defined(FM_HAVE_NEON)
     if (level >= 1) {

@@ -113,3 +113,75 @@ void fm__blend_avx2(float *out, const float *b0, const float *deltas, int stride
     if (i < n) /* the last 4 */
         fm__blend_sse2(out + i, b0 + i, deltas + i, stride, idx, coef, n_nz, n - i);
 }
+
+/* fm__to_fixed of 8 floats, exactly as fm__to_fixed_inline (sample.h). */
+static inline __m256i to_fixed8(__m256 v)
+{
+    const __m256 t = _mm256_mul_ps(v, _mm256_set1_ps(256.0f));
+    const __m256 h = _mm256_add_ps(t, _mm256_set1_ps(0.5f));
+    __m256i i = _mm256_cvttps_epi32(h);
+    /* floor: one less where the truncation went up (negative h) */
+    i = _mm256_add_epi32(i, _mm256_castps_si256(_mm256_cmp_ps(_mm256_cvtepi32_ps(i), h, _CMP_GT_OQ)));
+    const __m256 absmask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    const __m256 big = _mm256_cmp_ps(_mm256_and_ps(t, absmask), _mm256_set1_ps(8388608.0f), _CMP_GE_OQ);
+    __m256i r = _mm256_blendv_epi8(i, _mm256_cvttps_epi32(t), _mm256_castps_si256(big));
+    const __m256 hi = _mm256_cmp_ps(t, _mm256_set1_ps(1073741824.0f), _CMP_GE_OQ);
+    const __m256 lo = _mm256_or_ps(_mm256_cmp_ps(t, _mm256_set1_ps(-1073741824.0f), _CMP_LE_OQ),
+                                   _mm256_cmp_ps(v, v, _CMP_UNORD_Q));
+    r = _mm256_blendv_epi8(r, _mm256_set1_epi32(1 << 30), _mm256_castps_si256(hi));
+    return _mm256_blendv_epi8(r, _mm256_set1_epi32(-(1 << 30)), _mm256_castps_si256(lo));
+}
+
+/* q = s + o of one point as a vector (x, y, z, and a fourth lane that is
+ * never used): 16-byte loads of the landmark triple and of the offset
+ * triple (see fm__project_fn for what may be read). */
+static inline __m128 point_q(const float *lm3, const uint16_t *lm, const float *off, int p)
+{
+    return _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p]), _mm_loadu_ps(off + 3 * p));
+}
+
+/* Eq. 6 for 8 points at a time: the xyz of each point loaded as one vector,
+ * the offsets added (the spec's q = s + o), a 4 x 4 transpose in each
+ * 128-bit half, then the spec's float operations in its order in 8 lanes. */
+void fm__project_avx2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
+                      int n, int32_t *xy)
+{
+    const float *R = pr->R, *T = pr->T;
+    const __m256 sign = _mm256_castsi256_ps(_mm256_set1_epi32((int)0x80000000u));
+    int p = 0;
+    /* p + 8 < n: the offset of the last point of the block is not the last
+     * of the array, so its 16-byte load stays inside */
+    for (; p + 8 < n; p += 8) {
+        const __m256 Q0 = _mm256_set_m128(point_q(lm3, lm, off, p + 4), point_q(lm3, lm, off, p));
+        const __m256 Q1 = _mm256_set_m128(point_q(lm3, lm, off, p + 5), point_q(lm3, lm, off, p + 1));
+        const __m256 Q2 = _mm256_set_m128(point_q(lm3, lm, off, p + 6), point_q(lm3, lm, off, p + 2));
+        const __m256 Q3 = _mm256_set_m128(point_q(lm3, lm, off, p + 7), point_q(lm3, lm, off, p + 3));
+        const __m256 t0 = _mm256_unpacklo_ps(Q0, Q1), t1 = _mm256_unpacklo_ps(Q2, Q3);
+        const __m256 t2 = _mm256_unpackhi_ps(Q0, Q1), t3 = _mm256_unpackhi_ps(Q2, Q3);
+        const __m256 q0 = _mm256_shuffle_ps(t0, t1, _MM_SHUFFLE(1, 0, 1, 0));
+        const __m256 q1 = _mm256_shuffle_ps(t0, t1, _MM_SHUFFLE(3, 2, 3, 2));
+        const __m256 q2 = _mm256_shuffle_ps(t2, t3, _MM_SHUFFLE(1, 0, 1, 0));
+#define FM_ROW(r0, r1, r2, tt)                                                                   \
+    _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(r0), q0),             \
+                                              _mm256_mul_ps(_mm256_set1_ps(r1), q1)),            \
+                                _mm256_mul_ps(_mm256_set1_ps(r2), q2)),                          \
+                  _mm256_set1_ps(tt))
+        const __m256 X = FM_ROW(R[0], R[1], R[2], T[0]);
+        const __m256 Y = FM_ROW(R[3], R[4], R[5], T[1]);
+        const __m256 Z = FM_ROW(R[6], R[7], R[8], T[2]);
+#undef FM_ROW
+        const __m256 front = _mm256_cmp_ps(Z, _mm256_set1_ps(-1e-6f), _CMP_LT_OQ);
+        const __m256 inv = _mm256_div_ps(_mm256_set1_ps(pr->focal), _mm256_xor_ps(Z, sign));
+        const __m256 off_img = _mm256_set1_ps(-1e9f);
+        __m256 u = _mm256_add_ps(_mm256_set1_ps(pr->cx), _mm256_mul_ps(X, inv));
+        __m256 v = _mm256_sub_ps(_mm256_set1_ps(pr->cy), _mm256_mul_ps(Y, inv));
+        u = _mm256_blendv_ps(off_img, u, front);
+        v = _mm256_blendv_ps(off_img, v, front);
+        const __m256i iu = to_fixed8(u), iv = to_fixed8(v);
+        const __m256i lo = _mm256_unpacklo_epi32(iu, iv), hi = _mm256_unpackhi_epi32(iu, iv);
+        _mm256_storeu_si256((__m256i *)(void *)(xy + 2 * p), _mm256_permute2x128_si256(lo, hi, 0x20));
+        _mm256_storeu_si256((__m256i *)(void *)(xy + 2 * p + 8), _mm256_permute2x128_si256(lo, hi, 0x31));
+    }
+    if (p < n)
+        fm__project_sse2(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
+}
