@@ -31,8 +31,12 @@ START_TEST(test_dispatch_names)
         return;
     }
 #if defined(__x86_64__)
-    ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.accumulate_name, "sse2");
+    ck_assert_str_eq(k.sample_name, fm__kernels_max_level() >= 3 ? "avx2" : "sse2");
+    fm__kernels_init_level(&k, 1);
+    ck_assert_str_eq(k.sample_name, "sse2");
+    ck_assert_str_eq(k.project_name, "sse2");
+    ck_assert(k.project == fm__project_sse2);
 #elif defined(__aarch64__)
     ck_assert_str_eq(k.sample_name, "neon");
     ck_assert_str_eq(k.accumulate_name, "neon");
@@ -42,20 +46,23 @@ END_TEST
 
 START_TEST(test_sample_equal)
 {
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
     fm__kernels k;
-    fm__kernels_init(&k, 0);
+    fm__kernels_init_level(&k, level);
     static uint8_t buf[64 * 1024];
     for (size_t i = 0; i < sizeof buf; i++)
         buf[i] = (uint8_t)rnd();
-    for (int trial = 0; trial < 300; trial++) {
+    for (int trial = 0; trial < 600; trial++) {
         fm_image im;
-        im.data = buf;
         im.width = 1 + (int)(rnd() % 60);
         im.height = 1 + (int)(rnd() % 60);
         im.pixel_step = 1 + (int)(rnd() % 3);
         im.stride = (ptrdiff_t)((im.width - 1) * im.pixel_step + 1 + (int)(rnd() % 5));
+        /* the last pixel is the last byte of the buffer (SANITIZE=1 sees a
+         * read past it) */
+        im.data = buf + sizeof buf - ((size_t)im.stride * (size_t)(im.height - 1) +
+                                      (size_t)(im.width - 1) * (size_t)im.pixel_step + 1);
         ck_assert_int_eq(fm_image_check(&im), FM_OK);
-        ck_assert((size_t)(im.stride * im.height) <= sizeof buf);
         int n = (int)(rnd() % 41);
         int32_t xy[2 * 40];
         for (int i = 0; i < 2 * n; i++) {
@@ -67,6 +74,8 @@ START_TEST(test_sample_equal)
                 xy[i] = lim + (int32_t)(rnd() % 100000); /* off the bottom / right */
             else if (r == 2)
                 xy[i] = (rnd() & 1) ? (1 << 30) : -(1 << 30);
+            else if (r == 3) /* the last column / row and just before it */
+                xy[i] = lim - 256 - (int32_t)(rnd() % 3) * (int32_t)(rnd() % 200);
             else
                 xy[i] = (int32_t)(rnd() % (unsigned)lim);
         }
@@ -76,6 +85,7 @@ START_TEST(test_sample_equal)
         fm__sample_bilinear_c(&im, xy, n, a);
         k.sample(&im, xy, n, b);
         ck_assert_msg(memcmp(a, b, (size_t)n) == 0, "trial %d: %s differs from c", trial, k.sample_name);
+    }
     }
 }
 END_TEST

@@ -8,6 +8,7 @@
 #include <stdint.h>
 
 #include "kernels/kernels.h"
+#include "kernels/x86/bilinear.h"
 
 static inline __m256i row8(const int8_t *p, __m128i sh)
 {
@@ -184,4 +185,53 @@ void fm__project_avx2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
     }
     if (p < n)
         fm__project_sse2(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
+}
+
+/* The bilinear sampler (spec: sample.c) for 1-byte pixels, 8 points at a
+ * time: the clamps, the integer and fractional parts and the byte offsets in
+ * 8 lanes, then two 16-bit loads per point (the two pixels of the top row,
+ * the two of the bottom row) straight into vector lanes, and the spec's
+ * 16-bit arithmetic. At the last column the spec has x0 = W - 1, fx = 0 and
+ * reads pixel x0 twice; here x0 = W - 2 and fx = 256 (the weight of the
+ * right pixel), which gives the same byte: (I(W-2) * 0 + I(W-1) * 256 + 128)
+ * >> 8 = I(W-1), every sum still below 65536; likewise the last row. Other
+ * images (pixel_step > 1, a side of 1, byte offsets past int32) go to the
+ * SSE2 sampler. */
+void fm__sample_bilinear_avx2(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
+{
+    const int W = img->width, H = img->height;
+    const ptrdiff_t stride = img->stride;
+    if (!fm__pairs_ok(img)) {
+        fm__sample_bilinear_sse2(img, xy, n, out);
+        return;
+    }
+    const uint8_t *data = img->data;
+    const __m256i zero = _mm256_setzero_si256();
+    const __m256i xmax = _mm256_set1_epi32((W - 1) << FM_SAMPLE_FRAC_BITS);
+    const __m256i ymax = _mm256_set1_epi32((H - 1) << FM_SAMPLE_FRAC_BITS);
+    const __m256i x0max = _mm256_set1_epi32(W - 2), y0max = _mm256_set1_epi32(H - 2);
+    const __m256i vstride = _mm256_set1_epi32((int32_t)stride);
+    int32_t o[8] __attribute__((aligned(32)));
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        /* x0 y0 x1 y1 ... -> x0..x7 and y0..y7 */
+        const __m256i a = _mm256_shuffle_epi32(load8(xy + 2 * i), _MM_SHUFFLE(3, 1, 2, 0));
+        const __m256i b = _mm256_shuffle_epi32(load8(xy + 2 * i + 8), _MM_SHUFFLE(3, 1, 2, 0));
+        __m256i x = _mm256_permute4x64_epi64(_mm256_unpacklo_epi64(a, b), _MM_SHUFFLE(3, 1, 2, 0));
+        __m256i y = _mm256_permute4x64_epi64(_mm256_unpackhi_epi64(a, b), _MM_SHUFFLE(3, 1, 2, 0));
+        x = _mm256_min_epi32(_mm256_max_epi32(x, zero), xmax);
+        y = _mm256_min_epi32(_mm256_max_epi32(y, zero), ymax);
+        const __m256i x0 = _mm256_min_epi32(_mm256_srai_epi32(x, FM_SAMPLE_FRAC_BITS), x0max);
+        const __m256i y0 = _mm256_min_epi32(_mm256_srai_epi32(y, FM_SAMPLE_FRAC_BITS), y0max);
+        const __m256i fx = _mm256_sub_epi32(x, _mm256_slli_epi32(x0, FM_SAMPLE_FRAC_BITS));
+        const __m256i fy = _mm256_sub_epi32(y, _mm256_slli_epi32(y0, FM_SAMPLE_FRAC_BITS));
+        _mm256_store_si256((__m256i *)(void *)o, _mm256_add_epi32(_mm256_mullo_epi32(y0, vstride), x0));
+        __m128i top, bot;
+        fm__load_pairs8(data, o, stride, &top, &bot);
+        const __m128i wx = _mm_packs_epi32(_mm256_castsi256_si128(fx), _mm256_extracti128_si256(fx, 1));
+        const __m128i wy = _mm_packs_epi32(_mm256_castsi256_si128(fy), _mm256_extracti128_si256(fy, 1));
+        fm__bilinear8_pairs(top, bot, wx, wy, out + i);
+    }
+    if (i < n)
+        fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
 }

@@ -2,7 +2,8 @@
  * kernels_sse2.c - SSE2 variants (built with -msse2, called only after the
  * dispatcher's CPU probe). Byte-identical to the scalar specification.
  *
- * Sampling: the four neighbours of each point are a gather (scalar loads);
+ * Sampling: the neighbours of each point are a gather (scalar loads: for
+ * 1-byte pixels one 16-bit load per row, straight into a vector lane);
  * SSE2 does the separable bilinear arithmetic of 8 points at once in 16-bit
  * lanes (every intermediate of the spec fits in 16 bits). SSSE3's pmaddubsw
  * does not pay here: the weights 256 - fx reach 256, outside its signed
@@ -12,29 +13,66 @@
 #include <stdint.h>
 
 #include "kernels/kernels.h"
+#include "kernels/x86/bilinear.h"
+
+/* 1-byte pixels: the pair loads and the last column / row rule of the
+ * AVX2 sampler (kernels_avx2.c), the clamps and offsets in scalar code. */
+static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
+{
+    const uint8_t *data = img->data;
+    const ptrdiff_t stride = img->stride;
+    const int32_t xmax = (int32_t)(img->width - 1) << FM_SAMPLE_FRAC_BITS;
+    const int32_t ymax = (int32_t)(img->height - 1) << FM_SAMPLE_FRAC_BITS;
+    const int32_t x0max = img->width - 2, y0max = img->height - 2;
+    int32_t o[8];
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        __m128i wx = _mm_setzero_si128(), wy = _mm_setzero_si128(), top, bot;
+#define FM_POINT(j)                                                                               \
+    do {                                                                                          \
+        int32_t x = xy[2 * (i + j)], y = xy[2 * (i + j) + 1];                                     \
+        x = x < 0 ? 0 : (x > xmax ? xmax : x);                                                    \
+        y = y < 0 ? 0 : (y > ymax ? ymax : y);                                                    \
+        int32_t x0 = x >> FM_SAMPLE_FRAC_BITS, y0 = y >> FM_SAMPLE_FRAC_BITS;                     \
+        x0 = x0 < x0max ? x0 : x0max;                                                             \
+        y0 = y0 < y0max ? y0 : y0max;                                                             \
+        o[j] = y0 * (int32_t)stride + x0;                                                         \
+        wx = _mm_insert_epi16(wx, x - (x0 << FM_SAMPLE_FRAC_BITS), j);                            \
+        wy = _mm_insert_epi16(wy, y - (y0 << FM_SAMPLE_FRAC_BITS), j);                            \
+    } while (0)
+        FM_POINT(0);
+        FM_POINT(1);
+        FM_POINT(2);
+        FM_POINT(3);
+        FM_POINT(4);
+        FM_POINT(5);
+        FM_POINT(6);
+        FM_POINT(7);
+#undef FM_POINT
+        fm__load_pairs8(data, o, stride, &top, &bot);
+        fm__bilinear8_pairs(top, bot, wx, wy, out + i);
+    }
+    if (i < n)
+        fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
+}
 
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
 {
-    const __m128i one = _mm_set1_epi16(256), half = _mm_set1_epi16(128);
+    if (fm__pairs_ok(img)) {
+        sample_pairs(img, xy, n, out);
+        return;
+    }
+    /* any pixel step: the gather of kernels.h, the pixels paired as the
+     * 16-bit loads of sample_pairs give them */
     int i = 0;
     for (; i + 8 <= n; i += 8) {
         uint16_t a[8], b[8], c[8], d[8], wx[8], wy[8];
         fm__gather8(img, xy + 2 * i, a, b, c, d, wx, wy);
-        __m128i va = _mm_loadu_si128((const __m128i *)(const void *)a);
-        __m128i vb = _mm_loadu_si128((const __m128i *)(const void *)b);
-        __m128i vc = _mm_loadu_si128((const __m128i *)(const void *)c);
-        __m128i vd = _mm_loadu_si128((const __m128i *)(const void *)d);
-        __m128i fx = _mm_loadu_si128((const __m128i *)(const void *)wx);
-        __m128i fy = _mm_loadu_si128((const __m128i *)(const void *)wy);
-        __m128i gx = _mm_sub_epi16(one, fx), gy = _mm_sub_epi16(one, fy);
-        __m128i top = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(va, gx), _mm_mullo_epi16(vb, fx)), half);
-        __m128i bot = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(vc, gx), _mm_mullo_epi16(vd, fx)), half);
-        top = _mm_srli_epi16(top, 8);
-        bot = _mm_srli_epi16(bot, 8);
-        __m128i r = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(top, gy), _mm_mullo_epi16(bot, fy)), half);
-        r = _mm_srli_epi16(r, 8);
-        r = _mm_packus_epi16(r, r);
-        _mm_storel_epi64((__m128i *)(void *)(out + i), r);
+#define FM_LOAD(v) _mm_loadu_si128((const __m128i *)(const void *)(v))
+        const __m128i top = _mm_or_si128(FM_LOAD(a), _mm_slli_epi16(FM_LOAD(b), 8));
+        const __m128i bot = _mm_or_si128(FM_LOAD(c), _mm_slli_epi16(FM_LOAD(d), 8));
+        fm__bilinear8_pairs(top, bot, FM_LOAD(wx), FM_LOAD(wy), out + i);
+#undef FM_LOAD
     }
     if (i < n)
         fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
