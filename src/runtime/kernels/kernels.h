@@ -200,6 +200,8 @@ void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride
 float fm__sqdist_sse2(const float *a, const float *b, int n);
 void fm__blend_avx2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n);
+int fm__nearest_avx2(const float *a, const float *rows, int stride, int n, int n_rows, int L,
+                     int *idx, float *dist);
 int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n_rows, int L,
                      int *idx, float *dist);
 void fm__blend_neon(float *out, const float *b0, const float *deltas, int stride, const int *idx,
