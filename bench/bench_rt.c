@@ -4,7 +4,8 @@
  * landmarks) on a synthetic model with random ferns and a synthetic 640x480
  * textured frame. Needs no data. Prints model bytes (8- and 16-bit bins),
  * model memory, tracker bytes, and per-frame time (median, p99) for the float
- * reference, scalar fixed point and SIMD fixed point, one thread.
+ * reference, scalar fixed point and SIMD fixed point, one thread; and the
+ * time of one call of each hot kernel at every kernel level this CPU runs.
  * The real-video figures are made by tools/fmbench.
  */
 #include <math.h>
@@ -15,6 +16,7 @@
 
 #include "machine.h"
 #include "fm.h"
+#include "kernels/kernels.h"
 #include "model.h"
 #include "../tests/test_model_fixture.h"
 
@@ -38,6 +40,118 @@ static int cmp_d(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
     return x < y ? -1 : x > y;
+}
+
+/* ---- kernel microbenchmarks: one call at the paper's sizes, best of reps ---- */
+
+enum { KB_P = 300, KB_NL3 = 204, KB_NE = 53, KB_DIM = 64, KB_K = 200, KB_INIT = 3600, KB_NS3 = 48 };
+
+typedef struct kb_data {
+    fm_image im;
+    float lm3[KB_NL3 + 4] __attribute__((aligned(32)));
+    float off[3 * KB_P];
+    uint16_t lm[KB_P];
+    fm__proj pr;
+    int32_t xy[2 * KB_P];
+    uint8_t v[KB_P + 16], vn[KB_P];
+    float b0[KB_NL3] __attribute__((aligned(32))), out[KB_NL3] __attribute__((aligned(32)));
+    float *deltas, *init_rc, a[KB_NS3] __attribute__((aligned(32)));
+    int idx[KB_NE];
+    float coef[KB_NE];
+    int8_t *bins;
+    const int8_t *rows[KB_K];
+    uint8_t lshift[KB_K];
+    int32_t acc[KB_DIM], lo[KB_DIM], hi[KB_DIM];
+} kb_data;
+
+static void kb_fill(kb_data *d, const fm_image *im)
+{
+    d->im = *im;
+    for (int i = 0; i < KB_NL3 + 4; i++)
+        d->lm3[i] = 8.0f * (fx_rand() - 0.5f);
+    for (int p = 0; p < KB_P; p++) {
+        d->lm[p] = (uint16_t)(fx_rand() * 67.99f);
+        for (int c = 0; c < 3; c++)
+            d->off[3 * p + c] = fx_rand() - 0.5f;
+    }
+    const float R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    memcpy(d->pr.R, R, sizeof R);
+    d->pr.T[0] = d->pr.T[1] = 0;
+    d->pr.T[2] = -60;
+    d->pr.focal = 800;
+    d->pr.cx = 320;
+    d->pr.cy = 240;
+    d->deltas = malloc(sizeof(float) * KB_NE * KB_NL3);
+    for (int i = 0; i < KB_NE * KB_NL3; i++)
+        d->deltas[i] = fx_rand() - 0.5f;
+    for (int i = 0; i < KB_NL3; i++)
+        d->b0[i] = fx_rand();
+    for (int e = 0; e < KB_NE; e++) {
+        d->idx[e] = e;
+        d->coef[e] = fx_rand();
+    }
+    /* shapes around a at spreads from close to far, so that most rows are
+     * left after a part, as on real models */
+    d->init_rc = malloc(sizeof(float) * KB_INIT * KB_NS3);
+    for (int i = 0; i < KB_NS3; i++)
+        d->a[i] = 4.0f * (fx_rand() - 0.5f);
+    for (int r = 0; r < KB_INIT; r++) {
+        const float u = fx_rand(), spread = 0.05f + 2.0f * u * u;
+        for (int i = 0; i < KB_NS3; i++)
+            d->init_rc[r * KB_NS3 + i] = d->a[i] + spread * (fx_rand() - 0.5f);
+    }
+    /* 200 ferns of 32 rows of 64 bytes, one row each, as a stage selects */
+    d->bins = malloc((size_t)KB_K * 32 * KB_DIM);
+    for (size_t i = 0; i < (size_t)KB_K * 32 * KB_DIM; i++)
+        d->bins[i] = (int8_t)(fx_rand() * 40.0f - 20.0f);
+    for (int k = 0; k < KB_K; k++) {
+        d->rows[k] = d->bins + ((size_t)k * 32 + (size_t)(fx_rand() * 31.99f)) * KB_DIM;
+        d->lshift[k] = 3;
+    }
+    for (int i = 0; i < KB_DIM; i++) {
+        d->lo[i] = -30000;
+        d->hi[i] = 30000;
+    }
+}
+
+/* the best time of one call (us) over reps, per kernel */
+#define KB_TIME(best, reps, call)                                                                 \
+    do {                                                                                          \
+        best = 1e9;                                                                               \
+        for (int r_ = 0; r_ < (reps); r_++) {                                                     \
+            double t0_ = now_ms();                                                                \
+            call;                                                                                 \
+            double t1_ = (now_ms() - t0_) * 1e3;                                                  \
+            best = t1_ < best ? t1_ : best;                                                       \
+        }                                                                                         \
+    } while (0)
+
+static void kernel_bench(const fm_image *im)
+{
+    static kb_data d;
+    kb_fill(&d, im);
+    printf("kernels, one call at paper size, best of 2000 (us): project 300 points | sample 300 | "
+           "hist-norm 300 | blend 53 expr | fern sums 200 x dim 64 | nearest of 3600 x 48\n");
+    for (int level = 0; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        double t[6];
+        KB_TIME(t[0], 2000, k.project(&d.pr, d.lm3, d.lm, d.off, KB_P, d.xy));
+        KB_TIME(t[1], 2000, k.sample(&d.im, d.xy, KB_P, d.v));
+        KB_TIME(t[2], 2000, k.hist(d.v, KB_P, d.vn));
+        KB_TIME(t[3], 2000, k.blend(d.out, d.b0, d.deltas, KB_NL3, d.idx, d.coef, KB_NE, KB_NL3));
+        KB_TIME(t[4], 2000, (memset(d.acc, 0, sizeof d.acc), k.accumulate_rows8(d.acc, d.rows, d.lshift, KB_K, KB_DIM, KB_NE, d.lo, d.hi)));
+        int ni[5];
+        float nd[5];
+        KB_TIME(t[5], 500, k.nearest(d.a, d.init_rc, KB_NS3, KB_NS3, KB_INIT, 5, ni, nd));
+        printf("  level %d (project=%s sample=%s hist=%s ferns8=%s blend=%s nearest=%s): "
+               "%.2f | %.2f | %.2f | %.2f | %.2f | %.2f\n",
+               level, k.project_name, k.sample_name, k.hist_name, k.rows8_name, k.blend_name,
+               k.nearest_name, t[0], t[1], t[2], t[3], t[4], t[5]);
+    }
+    free(d.deltas);
+    free(d.init_rc);
+    free(d.bins);
 }
 
 int main(int argc, char **argv)
@@ -89,6 +203,7 @@ int main(int argc, char **argv)
             img[y][x] = (uint8_t)(v < 0 ? 0 : (v > 255 ? 255 : v));
         }
     fm_image im = {&img[0][0], 640, 480, 640, 1};
+    kernel_bench(&im);
     const char *names[3] = {"float reference", "scalar fixed", "SIMD fixed"};
     const int frames = 300;
     double *ms = malloc(sizeof(double) * (size_t)frames), *cms = malloc(sizeof(double) * (size_t)frames);

@@ -154,17 +154,24 @@ END_TEST
 
 START_TEST(test_hist_equal)
 {
-    fm__kernels k;
-    fm__kernels_init(&k, 0);
-    for (int trial = 0; trial < 200; trial++) {
-        int n = 1 + (int)(rnd() % 400);
-        uint8_t in[400], a[400], b[400];
-        int range = 1 + (int)(rnd() % 256);
-        for (int i = 0; i < n; i++)
-            in[i] = (uint8_t)(rnd() % (unsigned)range);
-        fm__hist_normalize_c(in, n, a);
-        k.hist(in, n, b);
-        ck_assert_mem_eq(a, b, (size_t)n);
+    static uint8_t in[65535], a[65535], b[65535];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 400; trial++) {
+            /* mostly small n, some up to the limit 65535 (a 16-bit count) */
+            int n = trial % 40 == 0 ? 65535 - (int)(rnd() % 3) * (int)(rnd() % 30000)
+                                    : 1 + (int)(rnd() % 400);
+            int range = 1 + (int)(rnd() % 256), base = (int)(rnd() % (unsigned)(257 - range));
+            for (int i = 0; i < n; i++)
+                in[i] = (uint8_t)(base + (int)(rnd() % (unsigned)range));
+            if (trial % 40 == 20) /* one value: a count of n */
+                memset(in, 255, (size_t)n);
+            fm__hist_normalize_c(in, n, a);
+            k.hist(in, n, b);
+            ck_assert_msg(memcmp(a, b, (size_t)n) == 0, "trial %d (n %d): hist=%s differs", trial, n,
+                          k.hist_name);
+        }
     }
 }
 END_TEST

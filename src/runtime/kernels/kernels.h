@@ -180,6 +180,7 @@ static inline void fm__bounds8(int d, int n_clamp, const int32_t *lo, const int3
 
 /* SIMD variants; declared always, defined only where built. */
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
+void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out);
 void fm__sample_bilinear_avx2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi);

@@ -218,8 +218,9 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->project = fm__project_avx2;
         k->sample = fm__sample_bilinear_avx2;
         k->nearest = fm__nearest_avx2;
+        k->hist = fm__hist_normalize_avx2;
         k->rows8_name = k->blend_name = k->project_name = k->sample_name = "avx2";
-        k->nearest_name = "avx2";
+        k->nearest_name = k->hist_name = "avx2";
     }
 #elif defined(FM_HAVE_NEON)
     if (level >= 1) {

@@ -6,6 +6,7 @@
  */
 #include <immintrin.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "kernels/kernels.h"
 #include "kernels/x86/bilinear.h"
@@ -299,4 +300,45 @@ int fm__nearest_avx2(const float *a, const float *rows, int stride, int n, int n
         nearest_finish(a, b, 0, n, _mm_setzero_ps(), r, L, &cnt, idx, dist);
     }
     return cnt;
+}
+
+/* Histogram normalization (spec: fm__hist_normalize_c): the counts in two
+ * 16-bit histograms (n <= 65535, alternate samples, so a run of equal values
+ * does not wait on its own increments), the running count and the table in 8
+ * lanes: with the inclusive prefix c = less + hist[v], r = 2 c - hist[v] is
+ * the spec's 2 less + hist[v], and (r M + 2^23) >> 24 the same 32-bit
+ * unsigned arithmetic. */
+void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out)
+{
+    uint16_t h[2][256] __attribute__((aligned(32)));
+    uint32_t lut[256] __attribute__((aligned(32)));
+    memset(h, 0, sizeof h);
+    int i = 0;
+    for (; i + 2 <= n; i += 2) {
+        h[0][in[i]]++;
+        h[1][in[i + 1]]++;
+    }
+    if (i < n)
+        h[0][in[i]]++;
+    const uint32_t un = (uint32_t)n;
+    const __m256i m = _mm256_set1_epi32((int32_t)((255u * (1u << 24) + un) / (2u * un)));
+    const __m256i round = _mm256_set1_epi32(1 << 23), last = _mm256_set1_epi32(7);
+    __m256i carry = _mm256_setzero_si256();
+    for (int v = 0; v < 256; v += 8) {
+        const __m128i c16 = _mm_add_epi16(_mm_load_si128((const __m128i *)(const void *)(h[0] + v)),
+                                          _mm_load_si128((const __m128i *)(const void *)(h[1] + v)));
+        const __m256i hv = _mm256_cvtepu16_epi32(c16);
+        /* inclusive prefix of the 8 lanes: within each half, then the low
+         * half's total onto the high half */
+        __m256i c = _mm256_add_epi32(hv, _mm256_slli_si256(hv, 4));
+        c = _mm256_add_epi32(c, _mm256_slli_si256(c, 8));
+        c = _mm256_add_epi32(c, _mm256_permute2x128_si256(_mm256_shuffle_epi32(c, 0xff), c, 0x08));
+        c = _mm256_add_epi32(c, carry);
+        carry = _mm256_permutevar8x32_epi32(c, last);
+        const __m256i r = _mm256_sub_epi32(_mm256_add_epi32(c, c), hv);
+        const __m256i q = _mm256_srli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(r, m), round), 24);
+        _mm256_store_si256((__m256i *)(void *)(lut + v), q);
+    }
+    for (i = 0; i < n; i++)
+        out[i] = (uint8_t)lut[in[i]];
 }
