@@ -34,7 +34,8 @@ void fmt_fit_params_default(fmt_fit_params *p)
     p->rel_tol = 1e-4;
     p->id_prior = 4.0;
     p->expr_prior = 50.0;
-    p->expr_ridge = 0.5;
+    p->expr_ridge = 80.0;
+    p->expr_ridge_to_mean = 1;
     p->fit_focal = 1;
     p->silhouette = 1;
     p->sil_radius = 2.5f;
@@ -359,6 +360,25 @@ double fmt__shot_data_energy(const fmt__cam *cam, int L, const double *P, const 
     return e;
 }
 
+void fmt__update_ridge_centre(fmt__ctx *c)
+{
+    int n = 0;
+    for (int j = 0; j < c->ne; j++)
+        c->abar[j] = 0;
+    if (!c->ridge_to_mean)
+        return;
+    for (int i = 0; i < c->n_shots; i++) {
+        const fmt__shot *s = &c->shots[i];
+        if (s->prior_known)
+            continue;
+        for (int j = 0; j < c->ne; j++)
+            c->abar[j] += s->a[j];
+        n++;
+    }
+    for (int j = 0; j < c->ne; j++)
+        c->abar[j] = n ? c->abar[j] / n : 0.0;
+}
+
 double fmt__shot_prior_energy(const fmt__ctx *c, const fmt__shot *s, const double *a)
 {
     double e = 0;
@@ -367,7 +387,8 @@ double fmt__shot_prior_energy(const fmt__ctx *c, const fmt__shot *s, const doubl
             double d = a[j] - s->astar[j];
             e += c->lam_e * d * d;
         } else {
-            e += c->lam_r * a[j] * a[j];
+            double d = a[j] - c->abar[j];
+            e += c->lam_r * d * d;
         }
     }
     return e;
@@ -458,7 +479,7 @@ double fmt__shot_solve(const fmt__ctx *c, fmt__shot *s, const fmt__cam *cam, int
         if (do_expr) {
             for (int j = 0; j < ne; j++) {
                 double lam = s->prior_known ? c->lam_e : c->lam_r;
-                double target = s->prior_known ? s->astar[j] : 0.0;
+                double target = s->prior_known ? s->astar[j] : c->abar[j];
                 H[(np + j) * n + np + j] += lam;
                 g[np + j] += lam * (s->a[j] - target);
             }
@@ -1069,6 +1090,7 @@ static int alternate(fmt__ctx *c, fmt__cam *cam, const fmt_fit_params *p, int ma
         step_arg pose = {cam, use_sil, 1, 0, 8}, expr = {cam, 0, 0, 1, 4};
         fmt__par_for(c, step_shot, &pose);
         fmt__par_for(c, step_shot, &expr);
+        fmt__update_ridge_centre(c);
         e = fmt__total_energy(c, cam);
         identity_step(c, cam, e);
         fmt__tensor_gauge(c);
@@ -1294,6 +1316,7 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
     c.lam_id = p->id_prior;
     c.lam_e = p->expr_prior;
     c.lam_r = p->expr_ridge;
+    c.ridge_to_mean = p->expr_ridge_to_mean;
     const double big = width > height ? width : height;
     double f = focal > 0 ? focal : big;
     double fmin = p->focal_min > 0 ? p->focal_min : 0.4 * big;

@@ -12,7 +12,9 @@
  *       (w / id_sigma)^2 (LAPACK dposv_);
  *   (c) per shot, the expression weights in [0, 1]: bounded least squares
  *       (projected Gauss-Newton solved by coordinate descent) with the
- *       regularizer expr_prior * ||a - a*||^2 when the shot's prior is known;
+ *       regularizer expr_prior * ||a - a*||^2 when the shot's prior is known,
+ *       else expr_ridge * ||a - a_bar||^2 with a_bar the mean of the unknown
+ *       shots' expressions (updated after each pass; or 0);
  *   (d) the focal length by golden-section search on the profile energy
  *       (poses re-solved for each candidate focal),
  * repeated until the relative decrease of the energy is below rel_tol or
@@ -46,7 +48,10 @@ typedef struct fmt_fit_params {
     double id_prior;    /* px^2 per unit of ((w_id - w_bar) / id_sigma)^2 (default 4; w_bar 0 for a
                            linear basis, the neutral's weights for a core tensor) */
     double expr_prior;  /* px^2 per unit of (a - a*)^2 for known shots (default 50) */
-    double expr_ridge;  /* px^2 per unit of a^2 for unknown shots (default 0.5) */
+    double expr_ridge;  /* px^2 per unit of (a - centre)^2 for unknown shots (default 80) */
+    int expr_ridge_to_mean; /* 1 (default): the centre is the mean expression of the unknown
+                               shots, which stays free (a user-wide offset costs nothing);
+                               0: neutral */
     int fit_focal;      /* 1: search the focal (default), 0: keep the initial/known one */
     int focal_scan;     /* fit_focal: start from the best of this many focals spread over
                            0.6 .. 3 x max(W, H) (and the given one), each fitted for

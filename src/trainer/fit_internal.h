@@ -66,6 +66,11 @@ typedef struct fmt__ctx {
     double size_ref;    /* landmark spread of the model's neutral (the gauge) */
     int id_version;     /* bumped when wid changes */
     double lam_id, lam_e, lam_r;
+    /* centre of the ridge lam_r on shots of unknown expression: 0, or with
+     * ridge_to_mean the mean coefficients of those shots (updated by
+     * fmt__update_ridge_centre) */
+    int ridge_to_mean;
+    double abar[FMT_MAX_EXPR_FIT];
     /* work */
     double *J, *H, *H2, *g, *r, *P, *P2, *qpwork;
     fmt__sil sil;
@@ -76,6 +81,10 @@ typedef struct fmt__ctx {
 
 /* Run fn(worker, i, arg) for every shot i, on the context's threads (each
  * with its own scratch; results independent of the thread count). */
+/* With ridge_to_mean: abar = the mean expression of the shots of unknown
+ * expression (the exact minimizer of the ridge over its centre). */
+void fmt__update_ridge_centre(fmt__ctx *c);
+
 typedef void (*fmt__shot_fn)(fmt__ctx *w, int i, void *arg);
 void fmt__par_for(fmt__ctx *c, fmt__shot_fn fn, void *arg);
 int fmt__workers_init(fmt__ctx *c, int n_threads);

@@ -140,7 +140,7 @@ static int shot_schur(fmt__ctx *c, const fmt__cam *cam, int si, int fit_focal, d
     }
     for (int j = 0; j < ne; j++) {
         double lam = s->prior_known ? c->lam_e : c->lam_r;
-        double target = s->prior_known ? s->astar[j] : 0.0;
+        double target = s->prior_known ? s->astar[j] : c->abar[j];
         w->Hll[(6 + j) * nl + 6 + j] += lam;
         w->bl[6 + j] -= lam * (s->a[j] - target);
     }

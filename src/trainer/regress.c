@@ -71,6 +71,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->offset_radius = 0.1f;
     p->offsets = FMT_OFFSETS_BALL;
     p->hist_norm = 1;
+    p->select = FMT_SELECT_LANDMARKS;
     p->threads = 2;
     p->seed = 1;
 }
@@ -294,6 +295,7 @@ typedef struct trainer {
     int pending;      /* 1: upd (with bin[]) is still to be added to xc */
     uint8_t *Vt;      /* P * N: the appearance vectors by column (feature ranges) */
     float scale[FM_MAX_EXPR + 7];
+    float *jac;       /* 2L * dim: mean d(landmark px) / d(x_d) over the shots (FMT_SELECT_LANDMARKS) */
     float *xc;        /* N * dp current guesses (padding zero) */
     uint8_t *V;       /* N * Pp appearance vectors (padding bytes zero) */
     uint8_t *bin;     /* N */
@@ -731,6 +733,50 @@ static void stage_statistics(trainer *tr, pool *pl)
     }
 }
 
+/* jac (2L x dim) = the mean over the setup shots of the Jacobian of the
+ * projected landmarks (px) with respect to the motion vector at the shot's
+ * fitted motion, by central differences (quaternion steps renormalized, as
+ * the stage end does). Landmarks that do not project get 0 rows. Returns 0
+ * when out of memory. */
+static int landmark_jacobian(const fmt_model *m, const fmt_train_input *in, float *jac)
+{
+    const int ne = m->n_expr, dim = ne + 7, L = m->n_landmarks;
+    float *work = malloc((size_t)L * 3 * sizeof *work);
+    float *up = malloc((size_t)L * 2 * sizeof *up), *um = malloc((size_t)L * 2 * sizeof *um);
+    double *acc = calloc((size_t)2 * L * dim, sizeof *acc);
+    int ok = work && up && um && acc;
+    for (int i = 0; ok && i < in->n_shots; i++) {
+        const float *x0 = in->setup_x + (size_t)i * dim;
+        for (int d = 0; d < dim; d++) {
+            /* coefficients 0.02, quaternion 0.002 (~0.2 deg), translation 0.05 cm */
+            float h = d < ne ? 0.02f : d < ne + 4 ? 0.002f : 0.05f;
+            float xp[FM_MAX_EXPR + 7], xm[FM_MAX_EXPR + 7];
+            memcpy(xp, x0, (size_t)dim * sizeof *xp);
+            memcpy(xm, x0, (size_t)dim * sizeof *xm);
+            xp[d] += h;
+            xm[d] -= h;
+            if (d >= ne && d < ne + 4) {
+                fm__quat_normalize(xp + ne);
+                fm__quat_normalize(xm + ne);
+            }
+            fmt_project_landmarks(m, xp, work, up);
+            fmt_project_landmarks(m, xm, work, um);
+            for (int k = 0; k < 2 * L; k++) {
+                double g = ((double)up[k] - um[k]) / (2.0 * h);
+                if (g == g)
+                    acc[(size_t)k * dim + d] += g / in->n_shots;
+            }
+        }
+    }
+    for (size_t k = 0; ok && k < (size_t)2 * L * dim; k++)
+        jac[k] = (float)acc[k];
+    free(work);
+    free(up);
+    free(um);
+    free(acc);
+    return ok;
+}
+
 /* The pair (a, b) maximizing corr(Y . delta-x', V_a - V_b). */
 static void best_pair(const trainer *tr, const double *Y, double *c, int *pa, int *pb)
 {
@@ -766,8 +812,22 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
     fmt__rng_seed(&r, tr->prm->seed, STREAM_FERN, (uint64_t)t * (uint64_t)tr->prm->n_ferns + (uint64_t)k);
     double Y[FM_MAX_EXPR + 7];
     for (int f = 0; f < tr->F; f++) {
-        for (int d = 0; d < dim; d++)
-            Y[d] = fmt__rng_normal(&r);
+        if (tr->jac) {
+            /* Y = J^T y with y Gaussian over the 2L landmark coordinates: then
+             * Y . delta-x = y . (J delta-x), a random projection of the landmark
+             * displacement. */
+            for (int d = 0; d < dim; d++)
+                Y[d] = 0;
+            for (int row = 0; row < 2 * tr->L; row++) {
+                double yk = fmt__rng_normal(&r);
+                const float *jr = tr->jac + (size_t)row * dim;
+                for (int d = 0; d < dim; d++)
+                    Y[d] += yk * jr[d];
+            }
+        } else {
+            for (int d = 0; d < dim; d++)
+                Y[d] = fmt__rng_normal(&r);
+        }
         int a, b;
         best_pair(tr, Y, c, &a, &b);
         fe->pair_a[f] = (uint16_t)a;
@@ -1041,6 +1101,14 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     out->translation_sigma = translation_sigma(in, &ts);
     for (int j = 0; j < tr.dim; j++)
         tr.scale[j] = j < tr.ne ? 4.0f : (j < tr.ne + 4 ? 8.0f : 1.0f / out->translation_sigma);
+    if (prm->select == FMT_SELECT_LANDMARKS) {
+        /* Unscaled delta-x; the metric comes from the Jacobian instead. */
+        for (int j = 0; j < tr.dim; j++)
+            tr.scale[j] = 1.0f;
+        T_ALLOC_(tr.jac, (size_t)2 * tr.L * dim);
+        if (!landmark_jacobian(out, in, tr.jac))
+            goto nomem;
+    }
     count_lighting(in, prm->verbose, &sum->n_light_tags);
 
     T_ALLOC_(tr.xc, (size_t)tr.N * tr.dp);
@@ -1195,6 +1263,7 @@ done:
     free(tr.ch_vs);
     free(tr.ch_err);
     free(tr.gt_uv);
+    free(tr.jac);
     free(pargs);
     free(cbuf);
     free(tr.e2);

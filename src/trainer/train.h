@@ -41,6 +41,8 @@ typedef void (*fmt_train_progress_fn)(void *user, int stage, int n_stages, int f
 
 enum { FMT_OFFSETS_BALL = 0, FMT_OFFSETS_HULL = 1 };
 
+enum { FMT_SELECT_MOTION = 0, FMT_SELECT_LANDMARKS = 1 };
+
 typedef struct fmt_train_params {
     int n_stages;    /* T, first-level stages (default 7) */
     int n_points;    /* P, sample points per stage (default 300, at most 65535) */
@@ -70,6 +72,13 @@ typedef struct fmt_train_params {
     int offsets;
 
     int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */
+    /* How Algorithm 1's random directions are drawn for choosing fern features:
+     * FMT_SELECT_MOTION: Gaussian in the motion space scaled as in Table 1 (the
+     * paper); FMT_SELECT_LANDMARKS: Gaussian in the space of the 2D landmark
+     * displacements the motion change causes (through the mean Jacobian of the
+     * projected landmarks over the setup shots), so features are chosen for what
+     * moves the landmarks in the image (docs/training.md). */
+    int select;
     int threads;     /* worker threads, >= 1 (default 2) */
     uint64_t seed;   /* default 1 */
     int verbose;     /* 1: progress and summary on stderr (default 0) */

@@ -52,6 +52,11 @@ static void usage(FILE *fp)
             "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"
             "  --iterations N    at most N alternations of the fit (default 20)\n"
             "  --outlier X       name shots with residual > X times the median (default 3)\n"
+            "  --expr-ridge W    px^2 per unit of squared coefficient pulling the expressions\n"
+            "                    of shots of unknown expression ('-') together (default 80)\n"
+            "  --ridge-centre mean|zero  toward their mean expression, which stays free\n"
+            "                    (default), or toward neutral\n"
+            "  --id-prior W      px^2 per unit of squared identity weight / sigma (default 4)\n"
             "  -q, --quiet       no progress on stderr\n"
             "  -h, --help        this help\n"
             "\n");
@@ -195,8 +200,8 @@ static int train_model(fmtrain_job *job)
 
 int main(int argc, char **argv)
 {
-    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt;
-    double focal = 0, factor = 3.0;
+    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
+    double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1;
     const char *pos[2];
     int npos = 0;
     for (int i = 1; i < argc; i++) {
@@ -208,8 +213,27 @@ int main(int argc, char **argv)
             fit_only = 1;
         } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
             quiet = 1;
+        } else if (!strcmp(a, "--ridge-centre")) {
+            const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+            if (!v || (strcmp(v, "mean") && strcmp(v, "zero"))) {
+                fprintf(stderr, "fmtrain: --ridge-centre needs mean or zero, got '%s'\n", v ? v : "");
+                return 2;
+            }
+            ridge_to_mean = !strcmp(v, "mean");
+            i++;
         } else if (!strcmp(a, "--no-silhouette")) {
             silhouette = 0;
+        } else if (!strcmp(a, "--expr-ridge") || !strcmp(a, "--id-prior")) {
+            double v;
+            if (i + 1 >= argc || !parse_double(argv[i + 1], &v) || !(v >= 0) || v > 1e6) {
+                fprintf(stderr, "fmtrain: %s needs a number in [0, 1e6]\n", a);
+                return 2;
+            }
+            i++;
+            if (!strcmp(a, "--expr-ridge"))
+                expr_ridge = v;
+            else
+                id_prior = v;
         } else if (!strcmp(a, "--focal") || !strcmp(a, "--iterations") ||
                    !strcmp(a, "--outlier")) {
             double v;
@@ -287,6 +311,12 @@ int main(int argc, char **argv)
         p.silhouette = silhouette;
         if (iterations > 0)
             p.max_iter = iterations;
+        if (expr_ridge >= 0)
+            p.expr_ridge = expr_ridge;
+        if (ridge_to_mean >= 0)
+            p.expr_ridge_to_mean = ridge_to_mean;
+        if (id_prior >= 0)
+            p.id_prior = id_prior;
         float f0 = (float)(focal > 0 ? focal : job.setup.focal);
         p.fit_focal = !(f0 > 0);
         if (job.verbose)

@@ -47,6 +47,9 @@ void fmtrain_train_usage(FILE *fp)
             "  --offsets ball|hull  offsets in the whole ball, or only where they stay inside\n"
             "                    the hull of the neutral landmarks (default %s)\n"
             "  --no-hist-norm    no histogram normalization of appearance vectors\n"
+            "  --select motion|landmarks  random directions for choosing fern features: in\n"
+            "                    the Table 1-scaled motion space (the paper) or in the space\n"
+            "                    of the landmark displacements (default motion)\n"
             "  --threads N       worker threads (default %d; the model does not depend on it)\n"
             "  --seed S          random seed (default %llu)\n"
             "  --bits 8|16       bin quantization in model.bin (default 8)\n"
@@ -92,13 +95,19 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         p->hist_norm = 0;
         return 1;
     }
-    if (!strcmp(a, "--offsets")) {
+    if (!strcmp(a, "--select") || !strcmp(a, "--offsets")) {
+        int sel = !strcmp(a, "--select");
+        const char *first = sel ? "motion" : "ball", *second = sel ? "landmarks" : "hull";
         const char *v = *i + 1 < argc ? argv[*i + 1] : NULL;
-        if (!v || (strcmp(v, "ball") && strcmp(v, "hull"))) {
-            fprintf(stderr, "fmtrain: --offsets needs ball or hull, got '%s'\n", v ? v : "");
+        if (!v || (strcmp(v, first) && strcmp(v, second))) {
+            fprintf(stderr, "fmtrain: %s needs %s or %s, got '%s'\n", a, first, second, v ? v : "");
             return -1;
         }
-        p->offsets = strcmp(v, "hull") ? FMT_OFFSETS_BALL : FMT_OFFSETS_HULL;
+        int is_second = !strcmp(v, second);
+        if (sel)
+            p->select = is_second ? FMT_SELECT_LANDMARKS : FMT_SELECT_MOTION;
+        else
+            p->offsets = is_second ? FMT_OFFSETS_HULL : FMT_OFFSETS_BALL;
         (*i)++;
         return 1;
     }
