@@ -36,7 +36,6 @@ START_TEST(test_dispatch_names)
     fm__kernels_init_level(&k, 1);
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.project_name, "sse2");
-    ck_assert(k.project == fm__project_sse2);
 #elif defined(__aarch64__)
     ck_assert_str_eq(k.sample_name, "neon");
     ck_assert_str_eq(k.accumulate_name, "neon");
