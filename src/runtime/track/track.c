@@ -39,6 +39,7 @@ struct fm_tracker {
     char kernel_names[192];
     fm_track_state state;
     unsigned long frame;
+    int xy_points;                 /* points in xy from the last result_contrast (0: none) */
     float x[FM__DIM_MAX];          /* the previous frame's motion x' */
     /* work arrays, inside the tracker's memory */
     float *xl;                     /* L * dim_pad: the L regressed vectors */
@@ -47,6 +48,7 @@ struct fm_tracker {
     const int8_t **rows;           /* max_ferns: the bin row each fern selects (bytes) */
     float lm3[FM_MAX_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
+    unsigned touch;                /* the sum of touch_face_region's loads */
     float facc[FM__DIM_MAX];
 };
 
@@ -554,6 +556,7 @@ static float result_contrast(fm_tracker *t, const fm__stage *st, const float *x,
                              const fm__camera *cam)
 {
     project_points(t, st, x, cam);
+    t->xy_points = st->n_points;
     t->k.sample(img, t->xy, st->n_points, t->v);
     uint32_t s1 = 0, s2 = 0;
     for (int p = 0; p < st->n_points; p++) {
@@ -565,6 +568,42 @@ static float result_contrast(fm_tracker *t, const fm__stage *st, const float *x,
     return var > 0 ? (float)sqrt(var) : 0.0f;
 }
 
+/* A new frame's pixels come from memory, and the sampler's scattered loads
+ * of them wait on one miss after another. The first stage's points at the
+ * last result (t->xy, left by result_contrast) span the face: one load per
+ * cache line of that box (an eighth wider each way), row by row, runs ahead
+ * of the hardware prefetcher, and the samples then hit the cache (about
+ * 0.01-0.02 ms of a 0.27 ms frame on the EPYC of docs/runtime.md; software
+ * prefetches of the same lines gained nothing there). Reads only; the
+ * results do not depend on it. */
+static void touch_face_region(fm_tracker *t, const fm_image *img)
+{
+    if (t->xy_points <= 0)
+        return;
+    int32_t x0 = INT32_MAX, x1 = INT32_MIN, y0 = INT32_MAX, y1 = INT32_MIN;
+    for (int p = 0; p < t->xy_points; p++) {
+        const int32_t x = t->xy[2 * p] >> FM_SAMPLE_FRAC_BITS, y = t->xy[2 * p + 1] >> FM_SAMPLE_FRAC_BITS;
+        x0 = x < x0 ? x : x0;
+        x1 = x > x1 ? x : x1;
+        y0 = y < y0 ? y : y0;
+        y1 = y > y1 ? y : y1;
+    }
+    const int32_t mx = (x1 - x0) / 8 + 2, my = (y1 - y0) / 8 + 2;
+    x0 = x0 - mx < 0 ? 0 : x0 - mx;
+    y0 = y0 - my < 0 ? 0 : y0 - my;
+    x1 = x1 + mx > img->width - 1 ? img->width - 1 : x1 + mx;
+    y1 = y1 + my > img->height - 1 ? img->height - 1 : y1 + my;
+    const ptrdiff_t b0 = (ptrdiff_t)x0 * img->pixel_step, b1 = (ptrdiff_t)x1 * img->pixel_step;
+    unsigned sum = 0;
+    for (int32_t y = y0; y <= y1; y++) {
+        const uint8_t *row = img->data + (ptrdiff_t)y * img->stride;
+        for (ptrdiff_t b = b0; b < b1; b += 64)
+            sum += row[b];
+        sum += row[b1];
+    }
+    t->touch = sum; /* kept, so the loads are */
+}
+
 /* One regression pass on img from t->x; updates t->x and fills r. */
 static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
 {
@@ -572,6 +611,7 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     const int L = t->cfg.n_init, dim = m->dim, ne = m->n_expr, nl = m->n_landmarks;
     fm__camera cam;
     frame_camera(m, img->width, img->height, &cam);
+    touch_face_region(t, img);
     initial_vectors(t, t->x, L);
     /* stages outer: the L vectors are independent, and the L passes through
      * one stage mostly select the same bin rows (similar shapes, same
