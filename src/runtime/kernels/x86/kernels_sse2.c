@@ -175,11 +175,14 @@ void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const ui
 void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n)
 {
-    /* elements outer, 16 at a time in registers; terms inner, in order */
+    /* elements outer, 32 at a time in eight registers (eight add chains
+     * that overlap); terms inner, in order */
     int i = 0;
-    for (; i + 16 <= n; i += 16) {
+    for (; i + 32 <= n; i += 32) {
         __m128 a0 = _mm_load_ps(b0 + i), a1 = _mm_load_ps(b0 + i + 4);
         __m128 a2 = _mm_load_ps(b0 + i + 8), a3 = _mm_load_ps(b0 + i + 12);
+        __m128 a4 = _mm_load_ps(b0 + i + 16), a5 = _mm_load_ps(b0 + i + 20);
+        __m128 a6 = _mm_load_ps(b0 + i + 24), a7 = _mm_load_ps(b0 + i + 28);
         for (int k = 0; k < n_nz; k++) {
             const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
             const __m128 c = _mm_set1_ps(coef[k]);
@@ -187,11 +190,19 @@ void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride
             a1 = _mm_add_ps(a1, _mm_mul_ps(c, _mm_load_ps(d + 4)));
             a2 = _mm_add_ps(a2, _mm_mul_ps(c, _mm_load_ps(d + 8)));
             a3 = _mm_add_ps(a3, _mm_mul_ps(c, _mm_load_ps(d + 12)));
+            a4 = _mm_add_ps(a4, _mm_mul_ps(c, _mm_load_ps(d + 16)));
+            a5 = _mm_add_ps(a5, _mm_mul_ps(c, _mm_load_ps(d + 20)));
+            a6 = _mm_add_ps(a6, _mm_mul_ps(c, _mm_load_ps(d + 24)));
+            a7 = _mm_add_ps(a7, _mm_mul_ps(c, _mm_load_ps(d + 28)));
         }
         _mm_store_ps(out + i, a0);
         _mm_store_ps(out + i + 4, a1);
         _mm_store_ps(out + i + 8, a2);
         _mm_store_ps(out + i + 12, a3);
+        _mm_store_ps(out + i + 16, a4);
+        _mm_store_ps(out + i + 20, a5);
+        _mm_store_ps(out + i + 24, a6);
+        _mm_store_ps(out + i + 28, a7);
     }
     for (; i < n; i += 4) {
         __m128 a0 = _mm_load_ps(b0 + i);
@@ -272,19 +283,18 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
     const float *R = pr->R, *T = pr->T;
     const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
     int p = 0;
-    for (; p + 4 <= n; p += 4) {
-        /* the gather: four xyz triples (plus offsets, added as in the spec)
-         * transposed in registers; storing to an array and loading it back
-         * would stall on store forwarding */
-        const float *s0 = lm3 + 3 * lm[p], *s1 = lm3 + 3 * lm[p + 1];
-        const float *s2 = lm3 + 3 * lm[p + 2], *s3 = lm3 + 3 * lm[p + 3];
-        const float *o = off + 3 * p;
-        const __m128 q0 = _mm_add_ps(_mm_setr_ps(s0[0], s1[0], s2[0], s3[0]),
-                                     _mm_setr_ps(o[0], o[3], o[6], o[9]));
-        const __m128 q1 = _mm_add_ps(_mm_setr_ps(s0[1], s1[1], s2[1], s3[1]),
-                                     _mm_setr_ps(o[1], o[4], o[7], o[10]));
-        const __m128 q2 = _mm_add_ps(_mm_setr_ps(s0[2], s1[2], s2[2], s3[2]),
-                                     _mm_setr_ps(o[2], o[5], o[8], o[11]));
+    /* p + 4 < n: the offset triple of the block's last point is not the
+     * array's last, so its 16-byte load stays inside (fm__project_fn) */
+    for (; p + 4 < n; p += 4) {
+        /* the gather: each point's xyz one 16-byte load, its offset's
+         * another, added as in the spec (q = s + o; the fourth lanes are
+         * never used), then transposed in registers */
+        __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p]), _mm_loadu_ps(off + 3 * p));
+        __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
+        __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
+        __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
+        _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
+        (void)q3;
 #define FM_ROW(r0, r1, r2, tt)                                                                   \
     _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_set1_ps(r0), q0), _mm_mul_ps(_mm_set1_ps(r1), q1)), \
                           _mm_mul_ps(_mm_set1_ps(r2), q2)),                                      \
