@@ -410,7 +410,8 @@ END_TEST
  * The trainer side (fmt_contour_build) on a faceted cylinder of radius 7 cm
  * about the Y axis (azimuths -120..120 deg in 2 deg steps, heights -4..4).
  * Landmarks: 0 and 1 silhouette at azimuth +-60 deg, 2 silhouette on the
- * midline (left fixed), 3..5 ordinary. The axis of the rays: x = mean
+ * midline (no side contour: every candidate is the mean of its slides, which
+ * are (4 deg, y -3) and (-2 deg, y -2)), 3..5 ordinary. The axis of the rays: x = mean
  * landmark x = 0, z = mean landmark z - half the landmark width. Two shots:
  * frontal (yaw 0) and turned by -20 deg about Y (camera yaw +20 deg); the fit
  * slid landmark 0 to the vertices at (64 deg, y 1) and (70 deg, y 0),
@@ -486,6 +487,12 @@ START_TEST(test_build_cylinder)
             l->v[0] = l->v[1] = l->v[2] = cy_vert(slid[k][sh][0], slid[k][sh][1]);
             l->w[0] = 1.0f;
         }
+    const int slid_mid[2][2] = {{4, -3}, {-2, -2}};
+    for (int sh = 0; sh < 2; sh++) {
+        fmf_landmark *l = &fit.shot_lm[sh * 6 + 2];
+        l->v[0] = l->v[1] = l->v[2] = cy_vert(slid_mid[sh][0], slid_mid[sh][1]);
+        l->w[0] = 1.0f;
+    }
     fit.x = calloc(16, sizeof(float));
     fit.x[1] = 1.0f;
     fit.x[7] = -60.0f;
@@ -497,12 +504,24 @@ START_TEST(test_build_cylinder)
     fmt_model_init(&m);
     const int M = 8;
     ck_assert_int_eq(fmt_contour_build(&face, &fit, M, 30, 40, &m), FM_OK);
-    ck_assert_int_eq(m.n_contour, 2);
+    ck_assert_int_eq(m.n_contour, 3);
     ck_assert_int_eq(m.n_cand, M);
     ck_assert_int_eq(m.contour_landmark[0], 0);
     ck_assert_int_eq(m.contour_landmark[1], 1);
+    ck_assert_int_eq(m.contour_landmark[2], 2);
     ck_assert_int_eq(m.contour_rule, FM_CONTOUR_YAW_MAP);
-    const size_t nc3 = 2 * (size_t)M * 3;
+    const size_t nc3 = 3 * (size_t)M * 3;
+    /* the midline landmark: the mean of its two slid points at every candidate, map 0 */
+    for (int j = 0; j < M; j++) {
+        const float *q = m.cand_b0 + (size_t)(2 * M + j) * 3, *d = m.cand_deltas + (size_t)(2 * M + j) * 3;
+        for (int c = 0; c < 3; c++) {
+            float want = 0.5f * (face.neutral[3 * (size_t)cy_vert(4, -3) + (size_t)c] +
+                                 face.neutral[3 * (size_t)cy_vert(-2, -2) + (size_t)c]);
+            ck_assert_float_eq_tol(q[c], want, 1e-5f);
+            ck_assert_float_eq_tol(d[c], c == 1 ? 1.0f : 0.0f, 1e-5f);
+        }
+    }
+    ck_assert(m.contour_map[4] == 0.0f && m.contour_map[5] == 0.0f);
     for (int c = 0; c < 2; c++) {
         float side = c == 0 ? 1.0f : -1.0f, amin = 1e9f, amax = -1e9f, fsum = 0;
         float az_s[2];

@@ -42,6 +42,51 @@ static void interp(const float *src, const int v[4], const float w[4], float out
     }
 }
 
+/* 1: a silhouette landmark off the midline, with a side contour to slide along. */
+static int is_side(const float *p, float cx, float width) { return fabsf(p[0] - cx) > 0.15f * width; }
+
+/* The fitted blendshapes (b0[3], deltas at stride nc3 per expression) at the mean
+ * over the setup shots of the surface points the fit slid landmark k to. */
+static void mean_slid_point(const fmt_fit_result *fit, int k, float *b0, float *deltas, size_t nc3)
+{
+    const int nl = fit->n_landmarks, ne = fit->n_expr, nv = fit->n_verts;
+    double acc[3] = {0, 0, 0};
+    for (int e = 0; e < ne; e++)
+        for (int d = 0; d < 3; d++)
+            deltas[(size_t)e * nc3 + (size_t)d] = 0;
+    for (int sh = 0; sh < fit->n_shots; sh++) {
+        const fmf_landmark *l = &fit->shot_lm[(size_t)sh * (size_t)nl + (size_t)k];
+        for (int t = 0; t < 3; t++) {
+            if (l->v[t] < 0 || l->v[t] >= nv)
+                continue;
+            const double w = (double)l->w[t] / fit->n_shots;
+            for (int d = 0; d < 3; d++)
+                acc[d] += w * fit->B0[3 * (size_t)l->v[t] + (size_t)d];
+            for (int e = 0; e < ne; e++)
+                for (int d = 0; d < 3; d++)
+                    deltas[(size_t)e * nc3 + (size_t)d] +=
+                        (float)(w * fit->deltas[((size_t)e * (size_t)nv + (size_t)l->v[t]) * 3 + (size_t)d]);
+        }
+    }
+    double wsum = 0;
+    for (int sh = 0; sh < fit->n_shots; sh++)
+        for (int t = 0; t < 3; t++) {
+            const fmf_landmark *l = &fit->shot_lm[(size_t)sh * (size_t)nl + (size_t)k];
+            wsum += l->v[t] >= 0 && l->v[t] < nv ? (double)l->w[t] / fit->n_shots : 0.0;
+        }
+    if (!(fabs(wsum - 1.0) < 0.01)) {
+        /* no usable slides: the landmark's own point */
+        for (int d = 0; d < 3; d++)
+            b0[d] = fit->lm_b0[3 * (size_t)k + (size_t)d];
+        for (int e = 0; e < ne; e++)
+            for (int d = 0; d < 3; d++)
+                deltas[(size_t)e * nc3 + (size_t)d] = fit->lm_deltas[((size_t)e * (size_t)nl + (size_t)k) * 3 + (size_t)d];
+        return;
+    }
+    for (int d = 0; d < 3; d++)
+        b0[d] = (float)acc[d];
+}
+
 fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int n_cand,
                             float front_deg, float back_deg, fmt_model *m)
 {
@@ -70,9 +115,10 @@ fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int
     cx /= (float)nl;
     const float width = xmax - xmin;
     cz = cz / (float)nl - 0.5f * width;
+    const int use_fit = fit->shot_lm && fit->x && fit->n_shots > 0;
     int nc = 0;
     for (int k = 0; k < nl; k++)
-        nc += face->landmarks[k].silhouette && fabsf(lb[3 * k] - cx) > 0.15f * width;
+        nc += face->landmarks[k].silhouette && (use_fit || is_side(lb + 3 * k, cx, width));
     if (nc == 0 || !(width > 0))
         return FM_OK;
     const size_t nc3 = (size_t)nc * (size_t)n_cand * 3;
@@ -81,7 +127,6 @@ fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int
     m->cand_deltas = malloc((nc3 * (size_t)ne + 1) * sizeof(float));
     m->contour_map = calloc((size_t)nc * 2, sizeof(float));
     xing *seg = malloc((size_t)face->n_tris * 2 * sizeof *seg);
-    const int use_fit = fit->shot_lm && fit->x && fit->n_shots > 0;
     float *az = malloc((size_t)(fit->n_shots > 0 ? fit->n_shots : 1) * 2 * sizeof *az);
     if (!m->contour_landmark || !m->cand_b0 || !m->cand_deltas || !m->contour_map || !seg || !az) {
         free(seg);
@@ -99,8 +144,27 @@ fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int
     int ci = 0;
     for (int k = 0; k < nl; k++) {
         const float *p = lb + 3 * k;
-        if (!face->landmarks[k].silhouette || !(fabsf(p[0] - cx) > 0.15f * width))
+        if (!face->landmarks[k].silhouette)
             continue;
+        if (!is_side(p, cx, width)) {
+            if (use_fit) {
+                /* near the midline (the chin): no side contour to slide along; every
+                 * candidate is the mean of the points the fit slid the landmark to, so
+                 * the runtime reports what the regressor was trained on */
+                mean_slid_point(fit, k, m->cand_b0 + (size_t)ci * (size_t)n_cand * 3,
+                                m->cand_deltas + (size_t)ci * (size_t)n_cand * 3, nc3);
+                for (int j = 1; j < n_cand; j++) {
+                    size_t o = ((size_t)ci * (size_t)n_cand + (size_t)j) * 3, o0 = (size_t)ci * (size_t)n_cand * 3;
+                    memcpy(m->cand_b0 + o, m->cand_b0 + o0, 3 * sizeof(float));
+                    for (int e = 0; e < ne; e++)
+                        memcpy(m->cand_deltas + (size_t)e * nc3 + o, m->cand_deltas + (size_t)e * nc3 + o0,
+                               3 * sizeof(float));
+                }
+                m->contour_map[2 * ci] = m->contour_map[2 * ci + 1] = 0.0f;
+                m->contour_landmark[ci++] = k;
+            }
+            continue;
+        }
         const float side = p[0] > cx ? 1.0f : -1.0f;
         const float th_k = atan2f(p[0] - cx, p[2] - cz);
         float y0 = p[1];
