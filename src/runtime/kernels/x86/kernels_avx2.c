@@ -10,6 +10,7 @@
 
 #include "kernels/kernels.h"
 #include "kernels/x86/bilinear.h"
+#include "kernels/x86/nearest.h"
 
 static inline __m256i row8(const int8_t *p, __m128i sh)
 {
@@ -237,36 +238,6 @@ void fm__sample_bilinear_avx2(const fm_image *img, const int32_t *xy, int n, uin
         fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
 }
 
-/* (l0 + l1) + (l2 + l3) of the four lanes of each 128-bit half of s, in
- * lane 0 and lane 4 (a + b == b + a exactly, so the order is the spec's). */
-static inline __m256 sum4x2(__m256 s)
-{
-    const __m256 t = _mm256_add_ps(s, _mm256_permute_ps(s, _MM_SHUFFLE(2, 3, 0, 1)));
-    return _mm256_add_ps(t, _mm256_permute_ps(t, _MM_SHUFFLE(1, 0, 3, 2)));
-}
-
-static inline float sum4(__m128 s)
-{
-    return _mm_cvtss_f32(_mm256_castps256_ps128(sum4x2(_mm256_castps128_ps256(s))));
-}
-
-/* The rest of a row's distance from element i on (lanes s), then its
- * insertion, with the early leave of kernels.h every 16 elements. */
-static inline void nearest_finish(const float *a, const float *b, int i, int n, __m128 s, int r,
-                                  int L, int *cnt, int *idx, float *dist)
-{
-    while (i < n) {
-        if (*cnt == L && !(sum4(s) < dist[L - 1]))
-            return;
-        const int end = n - i > 16 ? i + 16 : n;
-        for (; i < end; i += 4) {
-            const __m128 e = _mm_sub_ps(_mm_load_ps(a + i), _mm_load_ps(b + i));
-            s = _mm_add_ps(s, _mm_mul_ps(e, e));
-        }
-    }
-    fm__nearest_insert(sum4(s), r, L, cnt, idx, dist);
-}
-
 /* Two rows at a time: the first 16 elements of rows r and r + 1 in the two
  * halves of the registers (their lane sums kept apart), then each row in
  * order through the check and the rest (row r + 1 sees row r's insert). */
@@ -292,12 +263,12 @@ int fm__nearest_avx2(const float *a, const float *rows, int stride, int n, int n
         e = _mm256_sub_ps(a3, FM_TWO(12));
         s = _mm256_add_ps(s, _mm256_mul_ps(e, e));
 #undef FM_TWO
-        nearest_finish(a, b, 16, n, _mm256_castps256_ps128(s), r, L, &cnt, idx, dist);
-        nearest_finish(a, c, 16, n, _mm256_extractf128_ps(s, 1), r + 1, L, &cnt, idx, dist);
+        fm__nearest_finish(a, b, 16, n, _mm256_castps256_ps128(s), r, L, &cnt, idx, dist);
+        fm__nearest_finish(a, c, 16, n, _mm256_extractf128_ps(s, 1), r + 1, L, &cnt, idx, dist);
     }
     if (r < n_rows) {
         const float *b = rows + (size_t)r * (size_t)stride;
-        nearest_finish(a, b, 0, n, _mm_setzero_ps(), r, L, &cnt, idx, dist);
+        fm__nearest_finish(a, b, 0, n, _mm_setzero_ps(), r, L, &cnt, idx, dist);
     }
     return cnt;
 }

@@ -14,6 +14,7 @@
 
 #include "kernels/kernels.h"
 #include "kernels/x86/bilinear.h"
+#include "kernels/x86/nearest.h"
 
 /* 1-byte pixels: the pair loads and the last column / row rule of the
  * AVX2 sampler (kernels_avx2.c), the clamps and offsets in scalar code. */
@@ -225,35 +226,23 @@ float fm__sqdist_sse2(const float *a, const float *b, int n)
     return (l[0] + l[1]) + (l[2] + l[3]);
 }
 
-/* (l0 + l1) + (l2 + l3) of the lanes of s */
-static inline float sum4(__m128 s)
-{
-    const __m128 t = _mm_add_ps(s, _mm_shuffle_ps(s, s, _MM_SHUFFLE(2, 3, 0, 1)));
-    return _mm_cvtss_f32(_mm_add_ss(t, _mm_movehl_ps(t, t)));
-}
-
+/* Two rows at a time: the first 16 elements of rows r and r + 1 (two
+ * independent add chains), then each row in order through the check and the
+ * rest (fm__nearest_finish; row r + 1 sees row r's insertion). */
 int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n_rows, int L,
                      int *idx, float *dist)
 {
-    int cnt = 0;
-    for (int r = 0; r < n_rows; r++) {
-        const float *b = rows + (size_t)r * (size_t)stride;
-        __m128 s = _mm_setzero_ps();
-        int i = 0, left = 0;
-        while (i < n) {
-            const int end = n - i > 16 ? i + 16 : n;
-            for (; i < end; i += 4) {
-                __m128 e = _mm_sub_ps(_mm_load_ps(a + i), _mm_load_ps(b + i));
-                s = _mm_add_ps(s, _mm_mul_ps(e, e));
-            }
-            if (i < n && cnt == L && !(sum4(s) < dist[L - 1])) {
-                left = 1;
-                break;
-            }
-        }
-        if (!left)
-            fm__nearest_insert(sum4(s), r, L, &cnt, idx, dist);
+    int cnt = 0, r = 0;
+    for (; n >= 16 && r + 2 <= n_rows; r += 2) {
+        const float *b = rows + (size_t)r * (size_t)stride, *c = b + stride;
+        const __m128 sb = fm__sqdist16(a, b, 0, _mm_setzero_ps());
+        const __m128 sc = fm__sqdist16(a, c, 0, _mm_setzero_ps());
+        fm__nearest_finish(a, b, 16, n, sb, r, L, &cnt, idx, dist);
+        fm__nearest_finish(a, c, 16, n, sc, r + 1, L, &cnt, idx, dist);
     }
+    for (; r < n_rows; r++)
+        fm__nearest_finish(a, rows + (size_t)r * (size_t)stride, 0, n, _mm_setzero_ps(), r, L, &cnt,
+                           idx, dist);
     return cnt;
 }
 
