@@ -319,6 +319,42 @@ START_TEST(test_nearest_equal)
 }
 END_TEST
 
+START_TEST(test_bounds_equal)
+{
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 300; trial++) {
+            const int n = (int)(rnd() % 70);
+            float x[70], unit[70];
+            for (int d = 0; d < n; d++) {
+                x[d] = frand(-0.5f, 1.5f);
+                unit[d] = frand(1e-6f, 1e-2f);
+                const unsigned r = rnd() % 16;
+                if (r == 0)
+                    unit[d] = frand(1e-12f, 1e-9f); /* past 2^30 */
+                else if (r == 1)
+                    unit[d] = 0.0f; /* +-inf, or NaN for x = 0 */
+                else if (r == 2)
+                    x[d] = (rnd() & 1) ? 0.0f : 1.0f;
+                else if (r == 3)
+                    x[d] = NAN;
+                else if (r == 4)
+                    unit[d] = -unit[d];
+                else if (r == 5) /* quotients on an integer */
+                    x[d] = (float)(int)(rnd() % 100) * unit[d];
+            }
+            int32_t l1[70], h1[70], l2[70], h2[70];
+            fm__bounds_c(x, unit, n, l1, h1);
+            k.bounds(x, unit, n, l2, h2);
+            ck_assert_msg(memcmp(l1, l2, (size_t)n * sizeof(int32_t)) == 0 &&
+                              memcmp(h1, h2, (size_t)n * sizeof(int32_t)) == 0,
+                          "trial %d (n %d): bounds=%s differs", trial, n, k.bounds_name);
+        }
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -331,6 +367,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_float_kernels_equal);
     tcase_add_test(tc, test_project_equal);
     tcase_add_test(tc, test_nearest_equal);
+    tcase_add_test(tc, test_bounds_equal);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -49,6 +49,12 @@ typedef float (*fm__sqdist_fn)(const float *a, const float *b, int n);
  * same lanes, combined the same way) is not below dist[L - 1]: the lane sums
  * only grow (adding e * e >= 0 never lowers a float), so the whole distance
  * would not be below it either and insert would skip it. */
+/* The integer clamp bounds of the expression sums (docs/runtime.md, Algorithm
+ * 2): for d < n,
+ *   lo[d] = bound(ceilf(-x[d] / unit[d])), hi[d] = bound(floorf((1 - x[d]) / unit[d])),
+ *   hi[d] = lo[d] when hi[d] < lo[d],
+ * with bound(v) = 0 for NaN, 2^30 above 2^30, -2^30 below -2^30, else (int32_t)v. */
+typedef void (*fm__bounds_fn)(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
 typedef int (*fm__nearest_fn)(const float *a, const float *rows, int stride, int n, int n_rows,
                               int L, int *idx, float *dist);
 
@@ -75,7 +81,8 @@ typedef struct fm__kernels {
     fm__sqdist_fn sqdist;
     fm__project_fn project;
     fm__nearest_fn nearest;
-    const char *project_name, *nearest_name;
+    fm__bounds_fn bounds;
+    const char *project_name, *nearest_name, *bounds_name;
     const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *blend_name, *sqdist_name;
 } fm__kernels;
 
@@ -108,6 +115,8 @@ void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
 float fm__sqdist_c(const float *a, const float *b, int n);
 int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_rows, int L, int *idx,
                   float *dist);
+void fm__bounds_c(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
+void fm__bounds_avx2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
 
 /* Insertion of distance d of row i into the sorted list idx, dist of *cnt
  * entries (at most L): nothing when the list is full and !(d < dist[L - 1]);

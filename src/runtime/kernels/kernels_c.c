@@ -1,4 +1,6 @@
 /* kernels_c.c - scalar reference kernels and the per-instance dispatcher. */
+#include <math.h>
+
 #include "kernels/kernels.h"
 
 void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
@@ -76,6 +78,27 @@ float fm__sqdist_c(const float *a, const float *b, int n)
             s[j] += e2;
         }
     return (s[0] + s[1]) + (s[2] + s[3]);
+}
+
+static int32_t clamp_bound(float v)
+{
+    if (v != v)
+        return 0;
+    if (v > 1073741824.0f)
+        return 1073741824;
+    if (v < -1073741824.0f)
+        return -1073741824;
+    return (int32_t)v;
+}
+
+void fm__bounds_c(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi)
+{
+    for (int d = 0; d < n; d++) {
+        lo[d] = clamp_bound(ceilf(-x[d] / unit[d]));
+        hi[d] = clamp_bound(floorf((1.0f - x[d]) / unit[d]));
+        if (hi[d] < lo[d])
+            hi[d] = lo[d];
+    }
 }
 
 /* The search with the early leave of kernels.h: four lanes, one check per
@@ -202,7 +225,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     k->sqdist = fm__sqdist_c;
     k->project = fm__project_c;
     k->nearest = fm__nearest_c;
-    k->project_name = k->nearest_name = "c";
+    k->bounds = fm__bounds_c;
+    k->project_name = k->nearest_name = k->bounds_name = "c";
     k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
     k->blend_name = k->sqdist_name = "c";
     if (level > fm__kernels_max_level())
@@ -231,8 +255,9 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->sample = fm__sample_bilinear_avx2;
         k->nearest = fm__nearest_avx2;
         k->hist = fm__hist_normalize_avx2;
+        k->bounds = fm__bounds_avx2;
         k->rows8_name = k->blend_name = k->project_name = k->sample_name = "avx2";
-        k->nearest_name = k->hist_name = "avx2";
+        k->nearest_name = k->hist_name = k->bounds_name = "avx2";
     }
 #elif defined(FM_HAVE_NEON)
     if (level >= 1) {

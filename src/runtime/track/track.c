@@ -141,12 +141,13 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[16] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
+    const char *parts[18] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
                              " hist=", t->k.hist_name, " ferns8=", t->k.rows8_name,
                              " ferns16=", t->k.accumulate_name, " blend=", t->k.blend_name,
-                             " sqdist=", t->k.sqdist_name, " nearest=", t->k.nearest_name};
+                             " sqdist=", t->k.sqdist_name, " nearest=", t->k.nearest_name,
+                             " bounds=", t->k.bounds_name};
     size_t len = 0;
-    for (int i = 0; i < 16; i++)
+    for (int i = 0; i < 18; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -437,17 +438,6 @@ static int fern_bin(const uint8_t *v, const uint16_t *pairs, const int16_t *th, 
     return b;
 }
 
-static int32_t clamp_bound(float v)
-{
-    if (v != v)
-        return 0;
-    if (v > 1073741824.0f)
-        return 1073741824;
-    if (v < -1073741824.0f)
-        return -1073741824;
-    return (int32_t)v;
-}
-
 /* One stage on one vector xl (Algorithm 2, lines 10-17). */
 static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, const fm__camera *cam,
                       float *xl)
@@ -483,12 +473,7 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
         for (int d = 0; d < dim_pad; d++)
             acc[d] = 0;
         /* expression d stays in [0, 1]: acc in [-x/unit, (1 - x)/unit] */
-        for (int d = 0; d < ne; d++) {
-            t->lo[d] = clamp_bound(ceilf(-xl[d] / st->unit[d]));
-            t->hi[d] = clamp_bound(floorf((1.0f - xl[d]) / st->unit[d]));
-            if (t->hi[d] < t->lo[d])
-                t->hi[d] = t->lo[d];
-        }
+        t->k.bounds(xl, st->unit, ne, t->lo, t->hi);
         /* The bin rows are a random walk through megabytes, and every bin
          * index depends only on V: find all K rows first, prefetching each,
          * so the misses overlap; then add them up. */

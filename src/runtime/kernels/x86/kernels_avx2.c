@@ -313,3 +313,32 @@ void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out)
     for (i = 0; i < n; i++)
         out[i] = (uint8_t)lut[in[i]];
 }
+
+/* The clamp bounds (spec: fm__bounds_c), 8 dimensions at a time: the same
+ * IEEE negation, subtraction and division, vroundps for ceilf / floorf (the
+ * same integral float), then the bound of the spec by masks. */
+void fm__bounds_avx2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi)
+{
+    const __m256 sign = _mm256_castsi256_ps(_mm256_set1_epi32((int)0x80000000u));
+    const __m256 one = _mm256_set1_ps(1.0f), top = _mm256_set1_ps(1073741824.0f);
+    const __m256 bottom = _mm256_set1_ps(-1073741824.0f);
+    int d = 0;
+    for (; d + 8 <= n; d += 8) {
+        const __m256 xv = _mm256_loadu_ps(x + d), uv = _mm256_loadu_ps(unit + d);
+        __m256i b[2];
+        const __m256 q[2] = {_mm256_ceil_ps(_mm256_div_ps(_mm256_xor_ps(xv, sign), uv)),
+                             _mm256_floor_ps(_mm256_div_ps(_mm256_sub_ps(one, xv), uv))};
+        for (int j = 0; j < 2; j++) {
+            __m256i i = _mm256_cvttps_epi32(q[j]);
+            i = _mm256_blendv_epi8(i, _mm256_set1_epi32(1 << 30),
+                                   _mm256_castps_si256(_mm256_cmp_ps(q[j], top, _CMP_GT_OQ)));
+            i = _mm256_blendv_epi8(i, _mm256_set1_epi32(-(1 << 30)),
+                                   _mm256_castps_si256(_mm256_cmp_ps(q[j], bottom, _CMP_LT_OQ)));
+            b[j] = _mm256_andnot_si256(_mm256_castps_si256(_mm256_cmp_ps(q[j], q[j], _CMP_UNORD_Q)), i);
+        }
+        store8(lo + d, b[0]);
+        store8(hi + d, _mm256_max_epi32(b[1], b[0]));
+    }
+    if (d < n)
+        fm__bounds_c(x + d, unit + d, n - d, lo + d, hi + d);
+}
