@@ -78,7 +78,7 @@ void fm__accumulate_rows8_avx2(int32_t *acc, const int8_t *const *rows, const ui
 }
 
 /* Eq. 5, the blend: elements outer, 48 at a time in six registers (six add
- * chains that overlap), then 8 (and 4 in SSE2); the terms inner, in order, a multiply
+ * chains that overlap), then the rest in one pass; the terms inner, in order, a multiply
  * then an add each (no FMA in this file): per element the operations of
  * fm__blend_c. */
 void fm__blend_avx2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
@@ -106,15 +106,37 @@ void fm__blend_avx2(float *out, const float *b0, const float *deltas, int stride
         _mm256_storeu_ps(out + i + 32, a4);
         _mm256_storeu_ps(out + i + 40, a5);
     }
-    for (; i + 8 <= n; i += 8) {
-        __m256 a0 = _mm256_loadu_ps(b0 + i);
-        for (int k = 0; k < n_nz; k++)
-            a0 = _mm256_add_ps(a0, _mm256_mul_ps(_mm256_set1_ps(coef[k]),
-                                                 _mm256_loadu_ps(deltas + (size_t)idx[k] * (size_t)stride + i)));
+    /* the rest (under 48): 16 at a time in two chains, then the last 12, 8
+     * or 4 in one pass over the terms (an 8-wide and a 4-wide chain side by
+     * side) */
+    for (; i + 16 <= n; i += 16) {
+        __m256 a0 = _mm256_loadu_ps(b0 + i), a1 = _mm256_loadu_ps(b0 + i + 8);
+        for (int k = 0; k < n_nz; k++) {
+            const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
+            const __m256 c = _mm256_set1_ps(coef[k]);
+            a0 = _mm256_add_ps(a0, _mm256_mul_ps(c, _mm256_loadu_ps(d)));
+            a1 = _mm256_add_ps(a1, _mm256_mul_ps(c, _mm256_loadu_ps(d + 8)));
+        }
         _mm256_storeu_ps(out + i, a0);
+        _mm256_storeu_ps(out + i + 8, a1);
     }
-    if (i < n) /* the last 4 */
-        fm__blend_sse2(out + i, b0 + i, deltas + i, stride, idx, coef, n_nz, n - i);
+    if (i < n) {
+        const int has8 = n - i >= 8, j4 = has8 ? 8 : 0, has4 = n - i - j4 == 4;
+        __m256 a0 = has8 ? _mm256_loadu_ps(b0 + i) : _mm256_setzero_ps();
+        __m128 a1 = has4 ? _mm_load_ps(b0 + i + j4) : _mm_setzero_ps();
+        for (int k = 0; k < n_nz; k++) {
+            const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
+            const __m256 c = _mm256_set1_ps(coef[k]);
+            if (has8)
+                a0 = _mm256_add_ps(a0, _mm256_mul_ps(c, _mm256_loadu_ps(d)));
+            if (has4)
+                a1 = _mm_add_ps(a1, _mm_mul_ps(_mm256_castps256_ps128(c), _mm_load_ps(d + j4)));
+        }
+        if (has8)
+            _mm256_storeu_ps(out + i, a0);
+        if (has4)
+            _mm_store_ps(out + i + j4, a1);
+    }
 }
 
 /* fm__to_fixed of 8 floats, exactly as fm__to_fixed_inline (sample.h). */
