@@ -243,6 +243,25 @@ static void contour_cand(const fm_model *m, const float *x, const int *idx, int 
     }
 }
 
+/* Candidates j and j + 1 at once (their six coordinates are adjacent): the
+ * same sums as two contour_cand calls, six independent chains. */
+static void contour_cand2(const fm_model *m, const float *x, const int *idx, int n_nz, int i, int j,
+                          float p[3], float q[3])
+{
+    const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3u;
+    const size_t o = ((size_t)i * (size_t)m->n_cand + (size_t)j) * 3u;
+    float v[6];
+    for (int c = 0; c < 6; c++)
+        v[c] = m->cand_b0[o + (size_t)c];
+    for (int n = 0; n < n_nz; n++) {
+        const float a = x[idx[n]], *d = m->cand_deltas + (size_t)idx[n] * nc3 + o;
+        for (int c = 0; c < 6; c++)
+            v[c] += a * d[c];
+    }
+    memcpy(p, v, 3 * sizeof(float));
+    memcpy(q, v + 3, 3 * sizeof(float));
+}
+
 /* Silhouette landmarks (docs/runtime.md): each contour landmark is replaced
  * in xy by the model's contour candidate for this pose.
  *  FM_CONTOUR_YAW_MAP: the fractional candidate index c0 + c1 * yaw, where
@@ -280,8 +299,12 @@ static void contour_select(const fm_model *m, const float *x, const fm__camera *
             j0 = j0 < nc - 1 ? j0 : (nc > 1 ? nc - 2 : 0);
             const float t = nc > 1 ? f - (float)j0 : 0.0f;
             float p0[3], p1[3], p[3], q[3], uv[2];
-            contour_cand(m, x, idx, n_nz, i, j0, p0);
-            contour_cand(m, x, idx, n_nz, i, nc > 1 ? j0 + 1 : j0, p1);
+            if (nc > 1) {
+                contour_cand2(m, x, idx, n_nz, i, j0, p0, p1);
+            } else {
+                contour_cand(m, x, idx, n_nz, i, j0, p0);
+                memcpy(p1, p0, sizeof p1);
+            }
             for (int c = 0; c < 3; c++)
                 p[c] = p0[c] + t * (p1[c] - p0[c]);
             fm__rigid_apply(&r, p, q);
