@@ -355,6 +355,41 @@ START_TEST(test_bounds_equal)
 }
 END_TEST
 
+START_TEST(test_lmproj_equal)
+{
+    float lm3[3 * 80], a[160], b[160];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 300; trial++) {
+            fm__rigid r;
+            for (int i = 0; i < 4; i++)
+                r.rot[i] = frand(-1, 1);
+            if (trial % 2)
+                fm__quat_normalize(r.rot);
+            r.trans[0] = frand(-20, 20);
+            r.trans[1] = frand(-20, 20);
+            r.trans[2] = frand(-80, 5); /* some landmarks behind the camera */
+            fm__camera cam;
+            fm__camera_init(&cam, frand(100, 2000), 640, 480);
+            const int n = 1 + (int)(rnd() % 80);
+            /* the landmarks end where the array ends (SANITIZE=1 sees a read past) */
+            float *p = lm3 + 3 * (80 - n);
+            for (int i = 0; i < 3 * n; i++)
+                p[i] = frand(-10, 10);
+            if (trial % 7 == 0)
+                p[rnd() % (unsigned)(3 * n)] = NAN;
+            if (trial % 11 == 0)
+                p[rnd() % (unsigned)(3 * n)] = 1e30f;
+            fm__lmproj_c(&r, &cam, p, n, a);
+            k.lmproj(&r, &cam, p, n, b);
+            ck_assert_msg(memcmp(a, b, (size_t)(2 * n) * sizeof(float)) == 0,
+                          "trial %d (n %d): lmproj=%s differs", trial, n, k.lmproj_name);
+        }
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -368,6 +403,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_project_equal);
     tcase_add_test(tc, test_nearest_equal);
     tcase_add_test(tc, test_bounds_equal);
+    tcase_add_test(tc, test_lmproj_equal);
     suite_add_tcase(s, tc);
     return s;
 }

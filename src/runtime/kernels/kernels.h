@@ -12,6 +12,7 @@
 #include <stdint.h>
 
 #include "fm.h"
+#include "geometry.h"
 #include "sample.h"
 
 /* acc[d] += row[d] for d < dim_pad (a multiple of 8; row 16-byte aligned),
@@ -72,6 +73,12 @@ typedef struct fm__proj {
 typedef void (*fm__project_fn)(const fm__proj *pr, const float *lm3, const uint16_t *lm,
                                const float *off, int n, int32_t *xy);
 
+/* Landmarks through a rigid motion and the camera: for k < n, fm__rigid_apply
+ * of lm3[3k..3k+2], then fm__project: xy[2k], xy[2k+1] = uv, or NaN, NaN when
+ * behind the camera (the float operations of geometry.c, in its order). */
+typedef void (*fm__lmproj_fn)(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n,
+                              float *xy);
+
 typedef struct fm__kernels {
     fm__sample_fn sample;
     fm__hist_fn hist;
@@ -82,7 +89,8 @@ typedef struct fm__kernels {
     fm__project_fn project;
     fm__nearest_fn nearest;
     fm__bounds_fn bounds;
-    const char *project_name, *nearest_name, *bounds_name;
+    fm__lmproj_fn lmproj;
+    const char *project_name, *nearest_name, *bounds_name, *lmproj_name;
     const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *blend_name, *sqdist_name;
 } fm__kernels;
 
@@ -116,6 +124,8 @@ float fm__sqdist_c(const float *a, const float *b, int n);
 int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_rows, int L, int *idx,
                   float *dist);
 void fm__bounds_c(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
+void fm__lmproj_c(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
+void fm__lmproj_avx2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 void fm__bounds_avx2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
 
 /* Insertion of distance d of row i into the sorted list idx, dist of *cnt

@@ -101,6 +101,20 @@ void fm__bounds_c(const float *x, const float *unit, int n, int32_t *lo, int32_t
     }
 }
 
+void fm__lmproj_c(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy)
+{
+    for (int k = 0; k < n; k++) {
+        float p[3], uv[2];
+        fm__rigid_apply(r, lm3 + 3 * k, p);
+        if (fm__project(cam, p, uv)) {
+            xy[2 * k] = uv[0];
+            xy[2 * k + 1] = uv[1];
+        } else {
+            xy[2 * k] = xy[2 * k + 1] = NAN;
+        }
+    }
+}
+
 /* The search with the early leave of kernels.h: four lanes, one check per
  * 16 elements (a cache line of the row). */
 int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_rows, int L, int *idx,
@@ -226,7 +240,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     k->project = fm__project_c;
     k->nearest = fm__nearest_c;
     k->bounds = fm__bounds_c;
-    k->project_name = k->nearest_name = k->bounds_name = "c";
+    k->lmproj = fm__lmproj_c;
+    k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = "c";
     k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
     k->blend_name = k->sqdist_name = "c";
     if (level > fm__kernels_max_level())
@@ -256,8 +271,9 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->nearest = fm__nearest_avx2;
         k->hist = fm__hist_normalize_avx2;
         k->bounds = fm__bounds_avx2;
+        k->lmproj = fm__lmproj_avx2;
         k->rows8_name = k->blend_name = k->project_name = k->sample_name = "avx2";
-        k->nearest_name = k->hist_name = k->bounds_name = "avx2";
+        k->nearest_name = k->hist_name = k->bounds_name = k->lmproj_name = "avx2";
     }
 #elif defined(FM_HAVE_NEON)
     if (level >= 1) {

@@ -141,13 +141,13 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init(&t->k, cfg->force_scalar);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[18] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
+    const char *parts[20] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
                              " hist=", t->k.hist_name, " ferns8=", t->k.rows8_name,
                              " ferns16=", t->k.accumulate_name, " blend=", t->k.blend_name,
                              " sqdist=", t->k.sqdist_name, " nearest=", t->k.nearest_name,
-                             " bounds=", t->k.bounds_name};
+                             " bounds=", t->k.bounds_name, " lmproj=", t->k.lmproj_name};
     size_t len = 0;
-    for (int i = 0; i < 18; i++)
+    for (int i = 0; i < 20; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -212,19 +212,15 @@ static int project_landmarks(const fm_model *m, const fm_tracker *t, const float
     fm__rigid r;
     memcpy(r.rot, x + m->n_expr, sizeof r.rot);
     memcpy(r.trans, x + m->n_expr + 4, sizeof r.trans);
+    if (t)
+        t->k.lmproj(&r, cam, lm3, m->n_landmarks, xy);
+    else
+        fm__lmproj_c(&r, cam, lm3, m->n_landmarks, xy);
+    /* NaN (behind the camera) fails every comparison */
     int inside = 0;
-    for (int k = 0; k < m->n_landmarks; k++) {
-        float p[3], uv[2];
-        fm__rigid_apply(&r, lm3 + 3 * k, p);
-        if (fm__project(cam, p, uv)) {
-            xy[2 * k] = uv[0];
-            xy[2 * k + 1] = uv[1];
-            inside += uv[0] >= -0.5f && uv[1] >= -0.5f && uv[0] <= (float)width - 0.5f &&
-                      uv[1] <= (float)height - 0.5f;
-        } else {
-            xy[2 * k] = xy[2 * k + 1] = NAN;
-        }
-    }
+    for (int k = 0; k < m->n_landmarks; k++)
+        inside += xy[2 * k] >= -0.5f && xy[2 * k + 1] >= -0.5f && xy[2 * k] <= (float)width - 0.5f &&
+                  xy[2 * k + 1] <= (float)height - 0.5f;
     return inside;
 }
 

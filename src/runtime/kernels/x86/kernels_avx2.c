@@ -5,6 +5,7 @@
  * Desktop x86 only; the low-power targets use SSE2/SSE4.1 or NEON.
  */
 #include <immintrin.h>
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -363,4 +364,50 @@ void fm__bounds_avx2(const float *x, const float *unit, int n, int32_t *lo, int3
     }
     if (d < n)
         fm__bounds_c(x + d, unit + d, n - d, lo + d, hi + d);
+}
+
+/* Landmarks through the motion and the camera (spec: fm__lmproj_c, the
+ * formulas of fm__quat_rotate, fm__rigid_apply and fm__project), 8 at a
+ * time: each landmark's xyz one 16-byte load (k + 8 < n: the fourth float is
+ * the next landmark's), transposed in registers, then geometry.c's float
+ * operations in its order in 8 lanes. */
+void fm__lmproj_avx2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy)
+{
+    const __m256 w = _mm256_set1_ps(r->rot[0]), vx = _mm256_set1_ps(r->rot[1]);
+    const __m256 vy = _mm256_set1_ps(r->rot[2]), vz = _mm256_set1_ps(r->rot[3]);
+    const __m256 two = _mm256_set1_ps(2.0f), sign = _mm256_castsi256_ps(_mm256_set1_epi32((int)0x80000000u));
+    const __m256 nan = _mm256_set1_ps(NAN);
+    int k = 0;
+    for (; k + 8 < n; k += 8) {
+#define FM_LM(j) _mm_loadu_ps(lm3 + 3 * (k + (j)))
+        const __m256 Q0 = _mm256_set_m128(FM_LM(4), FM_LM(0)), Q1 = _mm256_set_m128(FM_LM(5), FM_LM(1));
+        const __m256 Q2 = _mm256_set_m128(FM_LM(6), FM_LM(2)), Q3 = _mm256_set_m128(FM_LM(7), FM_LM(3));
+#undef FM_LM
+        const __m256 t0 = _mm256_unpacklo_ps(Q0, Q1), t1 = _mm256_unpacklo_ps(Q2, Q3);
+        const __m256 t2 = _mm256_unpackhi_ps(Q0, Q1), t3 = _mm256_unpackhi_ps(Q2, Q3);
+        const __m256 px = _mm256_shuffle_ps(t0, t1, _MM_SHUFFLE(1, 0, 1, 0));
+        const __m256 py = _mm256_shuffle_ps(t0, t1, _MM_SHUFFLE(3, 2, 3, 2));
+        const __m256 pz = _mm256_shuffle_ps(t2, t3, _MM_SHUFFLE(1, 0, 1, 0));
+#define FM_CROSS(a, b, c, d) _mm256_sub_ps(_mm256_mul_ps(a, b), _mm256_mul_ps(c, d))
+        const __m256 cx = FM_CROSS(vy, pz, vz, py), cy = FM_CROSS(vz, px, vx, pz);
+        const __m256 cz = FM_CROSS(vx, py, vy, px);
+        const __m256 ccx = FM_CROSS(vy, cz, vz, cy), ccy = FM_CROSS(vz, cx, vx, cz);
+        const __m256 ccz = FM_CROSS(vx, cy, vy, cx);
+#undef FM_CROSS
+#define FM_ROT(p, c, cc, t)                                                                       \
+    _mm256_add_ps(_mm256_add_ps(p, _mm256_mul_ps(two, _mm256_add_ps(_mm256_mul_ps(w, c), cc))),  \
+                  _mm256_set1_ps(t))
+        const __m256 X = FM_ROT(px, cx, ccx, r->trans[0]), Y = FM_ROT(py, cy, ccy, r->trans[1]);
+        const __m256 Z = FM_ROT(pz, cz, ccz, r->trans[2]);
+#undef FM_ROT
+        const __m256 front = _mm256_cmp_ps(Z, _mm256_set1_ps(-1e-6f), _CMP_LT_OQ);
+        const __m256 s = _mm256_div_ps(_mm256_set1_ps(cam->focal), _mm256_xor_ps(Z, sign));
+        const __m256 u = _mm256_blendv_ps(nan, _mm256_add_ps(_mm256_set1_ps(cam->cx), _mm256_mul_ps(s, X)), front);
+        const __m256 v = _mm256_blendv_ps(nan, _mm256_sub_ps(_mm256_set1_ps(cam->cy), _mm256_mul_ps(s, Y)), front);
+        const __m256 lo = _mm256_unpacklo_ps(u, v), hi = _mm256_unpackhi_ps(u, v);
+        _mm256_storeu_ps(xy + 2 * k, _mm256_permute2f128_ps(lo, hi, 0x20));
+        _mm256_storeu_ps(xy + 2 * k + 8, _mm256_permute2f128_ps(lo, hi, 0x31));
+    }
+    if (k < n)
+        fm__lmproj_c(r, cam, lm3 + 3 * k, n - k, xy + 2 * k);
 }
