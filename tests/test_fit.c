@@ -94,8 +94,11 @@ START_TEST(test_fit_noise_free)
     for (int k = 0; k < f.n_landmarks; k++) {
         float p[3];
         fmf_face_landmark_point(&f, k, r.w_id, NULL, p);
-        for (int d = 0; d < 3; d++)
-            ck_assert_float_eq_tol(r.lm_b0[3 * k + d], p[d], 1e-4f);
+        for (int d = 0; d < 3; d++) {
+            /* lm_b0 = Eq. 3 at the landmark + its offset, which exact labels keep near 0 */
+            ck_assert_float_eq_tol(r.lm_b0[3 * k + d] - r.lm_offset[3 * k + d], p[d], 1e-4f);
+            ck_assert_float_eq_tol(r.lm_offset[3 * k + d], 0.0f, 0.01f);
+        }
     }
     ck_assert_float_eq_tol(r.lm_deltas[(1 * f.n_landmarks + 33) * 3 + 1],
                            r.deltas[(size_t)1 * f.n_verts * 3 + (size_t)f.landmarks[33].v[0] * 3 + 1],
@@ -109,6 +112,66 @@ START_TEST(test_fit_noise_free)
     fmt_fit_result_free(&r);
     tf_setup_free(&s);
     fmf_face_free(&f);
+}
+END_TEST
+
+/* Landmark offsets (lm_offset_prior): the fit's landmark map is wrong for four
+ * points (each moved to the next vertex along theta, a map error of a few mm,
+ * as a generic map has for a real user). Without offsets the residual of those
+ * points stays; with them it mostly goes, and lm_b0 (map point + offset) moves
+ * most of the way to the true landmark at the fitted identity. The offsets are
+ * fitted after the focal and identity, which have absorbed a little of the map
+ * error by then, so the recovery is not exact. */
+START_TEST(test_fit_landmark_offsets)
+{
+    fmf_face f, fmap;
+    tf_build_face(&f);
+    tf_build_face(&fmap);
+    tf_setup s;
+    tf_make_setup(&f, &s, 25, 720.0f, 0.0, 0, 11);
+    const int moved[4] = {14, 20, 28, 35};
+    for (int m = 0; m < 4; m++) {
+        fmf_landmark *lm = &fmap.landmarks[moved[m]];
+        ck_assert(!lm->silhouette);
+        for (int t = 0; t < 3; t++)
+            lm->v[t] += 1;
+    }
+    fmt_fit_params p;
+    fmt_fit_params_default(&p);
+    double res_moved[2];
+    float err_xy = 0, err_z = 0, shift = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        p.lm_offset_prior = pass ? 200.0 : 0.0;
+        fmt_fit_result r;
+        fmt_fit_result_init(&r);
+        fit_eval ev;
+        run_fit(&fmap, &s, &p, &r, &ev);
+        res_moved[pass] = 0;
+        for (int m = 0; m < 4; m++) {
+            const int k = moved[m];
+            for (int i = 0; i < s.n_shots; i++)
+                res_moved[pass] += r.point_res[(size_t)i * s.n_lm + k] / (4.0 * s.n_shots);
+            if (!pass)
+                continue;
+            float want[3], mapped[3];
+            fmf_face_landmark_point(&f, k, r.w_id, NULL, want);
+            fmf_face_landmark_point(&fmap, k, r.w_id, NULL, mapped);
+            err_xy = fmaxf(err_xy, hypotf(r.lm_b0[3 * k] - want[0], r.lm_b0[3 * k + 1] - want[1]));
+            err_z = fmaxf(err_z, fabsf(r.lm_b0[3 * k + 2] - want[2]));
+            shift = fmaxf(shift, hypotf(mapped[0] - want[0], mapped[1] - want[1]));
+        }
+        fmt_fit_result_free(&r);
+    }
+    fprintf(stderr, "landmark offsets: residual of the 4 mismapped points %.3f px -> %.3f px; "
+                    "map error up to %.3f cm, recovered within %.3f cm in x, y and %.3f cm in z\n",
+            res_moved[0], res_moved[1], (double)shift, (double)err_xy, (double)err_z);
+    ck_assert_msg(res_moved[0] > 1.0, "the map error should show without offsets (%.3f px)", res_moved[0]);
+    ck_assert_msg(res_moved[1] < 0.3 * res_moved[0], "offsets: %.3f -> %.3f px", res_moved[0], res_moved[1]);
+    ck_assert_msg(err_xy < 0.4f * shift, "recovered point %.3f cm from the truth (map error %.3f cm)",
+                  (double)err_xy, (double)shift);
+    tf_setup_free(&s);
+    fmf_face_free(&f);
+    fmf_face_free(&fmap);
 }
 END_TEST
 
@@ -355,7 +418,7 @@ START_TEST(test_fit_core_tensor)
         fmf_face_landmark_point(&lin, k, r.w_id + 1, NULL, p);
         fmf_face_landmark_point(&lin, k, NULL, NULL, n);
         for (int d = 0; d < 3; d++)
-            ck_assert_float_eq_tol(r.lm_b0[3 * k + d], p[d] + (w0 - 1) * n[d], 1e-3f);
+            ck_assert_float_eq_tol(r.lm_b0[3 * k + d] - r.lm_offset[3 * k + d], p[d] + (w0 - 1) * n[d], 1e-3f);
     }
     int v38 = lin.landmarks[38].v[0];
     ck_assert_float_eq_tol(r.lm_deltas[(size_t)38 * 3 + 1],
@@ -519,6 +582,7 @@ static Suite *fit_suite(void)
     tcase_add_test(tc, test_fit_bad_args);
     tcase_add_test(tc, test_fit_motion_eq4);
     tcase_add_test(tc, test_fit_noise_free);
+    tcase_add_test(tc, test_fit_landmark_offsets);
     tcase_add_test(tc, test_fit_noise_1px);
     tcase_add_test(tc, test_fit_known_focal_and_outliers);
     tcase_add_test(tc, test_fit_silhouette_sliding);

@@ -36,6 +36,7 @@ void fmt_fit_params_default(fmt_fit_params *p)
     p->expr_prior = 50.0;
     p->expr_ridge = 80.0;
     p->expr_ridge_to_mean = 1;
+    p->lm_offset_prior = 200.0;
     p->fit_focal = 1;
     p->silhouette = 1;
     p->sil_radius = 2.5f;
@@ -58,6 +59,7 @@ void fmt_fit_result_free(fmt_fit_result *r)
     free(r->deltas);
     free(r->lm_b0);
     free(r->lm_deltas);
+    free(r->lm_offset);
     fmt_fit_result_init(r);
 }
 
@@ -667,20 +669,84 @@ static void shot_set_point(const fmt__ctx *c, fmt__shot *s, int k, const fmf_lan
 /* ub0 = gneu + sum w_k gid_k (tensor mode: every basis, fit_tensor.c). */
 void fmt__shot_update_ub0(const fmt__ctx *c, fmt__shot *s)
 {
+    const int L3 = c->L * 3;
     if (c->tensor) {
         fmt__tensor_refresh(c, s);
+    } else {
+        memcpy(s->ub0, s->gneu, (size_t)L3 * sizeof *s->ub0);
+        for (int i = 0; i < c->nid; i++) {
+            double w = c->wid[i];
+            if (w == 0)
+                continue;
+            const double *b = s->gid + (size_t)i * L3;
+            for (int t = 0; t < L3; t++)
+                s->ub0[t] += w * b[t];
+        }
+    }
+    for (int k = 0; k < c->L; k++)
+        if (!c->face->landmarks[k].silhouette)
+            for (int d = 0; d < 3; d++)
+                s->ub0[3 * k + d] += c->lm_off[3 * k + d];
+}
+
+/* One Gauss-Newton step of the per-landmark offsets o_k of the user's neutral
+ * (non-silhouette landmarks), poses and expressions held: each landmark is
+ * independent, a 3 x 3 system of sum_i |Pi(R_i (p_ik + o_k) + T_i) - s_ik|^2 +
+ * lam |o_k|^2. Then every shot's ub0 is refreshed. */
+static void landmark_offset_step(fmt__ctx *c, const fmt__cam *cam, double lam)
+{
+    const int L = c->L;
+    double *H = calloc((size_t)L * 9, sizeof *H), *g = calloc((size_t)L * 3, sizeof *g);
+    double *P = malloc((size_t)L * 3 * sizeof *P);
+    if (!H || !g || !P) {
+        free(H);
+        free(g);
+        free(P);
         return;
     }
-    const int L3 = c->L * 3;
-    memcpy(s->ub0, s->gneu, (size_t)L3 * sizeof *s->ub0);
-    for (int i = 0; i < c->nid; i++) {
-        double w = c->wid[i];
-        if (w == 0)
-            continue;
-        const double *b = s->gid + (size_t)i * L3;
-        for (int t = 0; t < L3; t++)
-            s->ub0[t] += w * b[t];
+    for (int i = 0; i < c->n_shots; i++) {
+        const fmt__shot *s = &c->shots[i];
+        double R[9];
+        fmt__quat_to_mat_d(s->q, R);
+        fmt__shot_points(s, L, c->ne, s->a, P);
+        for (int k = 0; k < L; k++) {
+            const float *o = s->lm2d + 2 * k;
+            if (c->face->landmarks[k].silhouette || !isfinite(o[0]) || !isfinite(o[1]))
+                continue;
+            const double *p = P + 3 * k;
+            double cc[3], uv[2], Jp[6], J[6];
+            for (int r = 0; r < 3; r++)
+                cc[r] = R[3 * r] * p[0] + R[3 * r + 1] * p[1] + R[3 * r + 2] * p[2] + s->T[r];
+            fmt__project_d(cam, cc, uv, Jp);
+            for (int m = 0; m < 3; m++) {
+                J[m] = Jp[0] * R[m] + Jp[1] * R[3 + m] + Jp[2] * R[6 + m];
+                J[3 + m] = Jp[3] * R[m] + Jp[4] * R[3 + m] + Jp[5] * R[6 + m];
+            }
+            const double ru = uv[0] - o[0], rv = uv[1] - o[1];
+            for (int a = 0; a < 3; a++) {
+                g[3 * k + a] += J[a] * ru + J[3 + a] * rv;
+                for (int b = 0; b < 3; b++)
+                    H[9 * k + 3 * a + b] += J[a] * J[b] + J[3 + a] * J[3 + b];
+            }
+        }
     }
+    for (int k = 0; k < L; k++) {
+        if (c->face->landmarks[k].silhouette)
+            continue;
+        double *Hk = H + 9 * k, *gk = g + 3 * k;
+        for (int a = 0; a < 3; a++) {
+            Hk[4 * a] += lam;
+            gk[a] = -(gk[a] + lam * c->lm_off[3 * k + a]);
+        }
+        if (fmt__chol_solve(3, Hk, gk) == 0)
+            for (int a = 0; a < 3; a++)
+                c->lm_off[3 * k + a] += gk[a];
+    }
+    free(H);
+    free(g);
+    free(P);
+    for (int i = 0; i < c->n_shots; i++)
+        fmt__shot_update_ub0(c, &c->shots[i]);
 }
 
 void fmt__refresh_shot(fmt__ctx *w, int i, void *arg)
@@ -1184,6 +1250,7 @@ static int fill_result(const fmt__ctx *c, const fmt__cam *cam, fmt_fit_result *o
     out->deltas = xcalloc((size_t)ne * nv3, sizeof(float), &fail);
     out->lm_b0 = xcalloc((size_t)L * 3, sizeof(float), &fail);
     out->lm_deltas = xcalloc((size_t)ne * L * 3, sizeof(float), &fail);
+    out->lm_offset = xcalloc((size_t)L * 3, sizeof(float), &fail);
     double *res = xcalloc((size_t)L, sizeof(double), &fail);
     double *P = xcalloc((size_t)L * 3, sizeof(double), &fail);
     if (fail) {
@@ -1249,6 +1316,9 @@ static int fill_result(const fmt__ctx *c, const fmt__cam *cam, fmt_fit_result *o
         memcpy(out->deltas, face->expr_basis, (size_t)ne * nv3 * sizeof(float));
     for (int k = 0; k < L; k++) {
         const fmf_landmark *lm = &face->landmarks[k];
+        if (!lm->silhouette)
+            for (int d = 0; d < 3; d++)
+                out->lm_b0[3 * k + d] = out->lm_offset[3 * k + d] = (float)c->lm_off[3 * k + d];
         for (int t = 0; t < 3; t++) {
             if (lm->w[t] == 0)
                 continue;
@@ -1371,6 +1441,12 @@ fm_status fmt_fit(const fmf_face *face, int n_shots, const fmt_fit_shot *shots, 
     e = fmt__joint_refine(&c, &cam, p->fit_focal, use_sil, p->joint_iter, 1e-9, p->verbose);
     /* Eq. 4 per shot with the final blendshapes: joint pose + expression. */
     step_arg eq4 = {&cam, use_sil, 1, 1, 20};
+    /* Per-landmark offsets of the user's neutral (docs/fitting.md), alternated
+     * with Eq. 4. */
+    for (int round = 0; p->lm_offset_prior > 0 && round < 4; round++) {
+        landmark_offset_step(&c, &cam, p->lm_offset_prior);
+        fmt__par_for(&c, eq4_shot, &eq4);
+    }
     for (int round = 0; round < 3; round++)
         fmt__par_for(&c, eq4_shot, &eq4);
     e = fmt__total_energy(&c, &cam);

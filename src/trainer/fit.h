@@ -52,6 +52,9 @@ typedef struct fmt_fit_params {
     int expr_ridge_to_mean; /* 1 (default): the centre is the mean expression of the unknown
                                shots, which stays free (a user-wide offset costs nothing);
                                0: neutral */
+    double lm_offset_prior; /* > 0: also fit a 3D offset of the user's neutral at every
+                               non-silhouette landmark, px^2 per cm^2 of offset (default 200;
+                               0: off; docs/fitting.md) */
     int fit_focal;      /* 1: search the focal (default), 0: keep the initial/known one */
     int focal_scan;     /* fit_focal: start from the best of this many focals spread over
                            0.6 .. 3 x max(W, H) (and the given one), each fitted for
@@ -86,6 +89,9 @@ typedef struct fmt_fit_result {
      * for fmt_model.b0 / fmt_model.deltas. */
     float *B0, *deltas;
     float *lm_b0, *lm_deltas;
+    /* n_landmarks * 3: the landmark offsets included in lm_b0 (0 for silhouette
+     * landmarks and with lm_offset_prior 0), cm in model coordinates */
+    float *lm_offset;
     int iterations;  /* outer alternations done */
     double energy;   /* final Eq. 1 energy: sum of squared residuals + priors, px^2 */
 } fmt_fit_result;

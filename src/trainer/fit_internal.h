@@ -71,6 +71,9 @@ typedef struct fmt__ctx {
      * fmt__update_ridge_centre) */
     int ridge_to_mean;
     double abar[FMT_MAX_EXPR_FIT];
+    /* per-landmark offsets of the user's neutral (model cm), added to ub0 of the
+     * non-silhouette landmarks (0 until the landmark-offset step runs) */
+    double lm_off[FM_MAX_LANDMARKS * 3];
     /* work */
     double *J, *H, *H2, *g, *r, *P, *P2, *qpwork;
     fmt__sil sil;

@@ -56,6 +56,8 @@ static void usage(FILE *fp)
             "                    of shots of unknown expression ('-') together (default 80)\n"
             "  --ridge-centre mean|zero  toward their mean expression, which stays free\n"
             "                    (default), or toward neutral\n"
+            "  --landmark-offsets W  also fit a 3D offset of the user's face at every\n"
+            "                    non-contour landmark, prior W px^2 per cm^2 (default 200; 0: off)\n"
             "  --id-prior W      px^2 per unit of squared identity weight / sigma (default 4)\n"
             "  -q, --quiet       no progress on stderr\n"
             "  -h, --help        this help\n"
@@ -201,7 +203,7 @@ static int train_model(fmtrain_job *job)
 int main(int argc, char **argv)
 {
     int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
-    double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1;
+    double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1, lm_offsets = -1;
     const char *pos[2];
     int npos = 0;
     for (int i = 1; i < argc; i++) {
@@ -223,7 +225,8 @@ int main(int argc, char **argv)
             i++;
         } else if (!strcmp(a, "--no-silhouette")) {
             silhouette = 0;
-        } else if (!strcmp(a, "--expr-ridge") || !strcmp(a, "--id-prior")) {
+        } else if (!strcmp(a, "--expr-ridge") || !strcmp(a, "--id-prior") ||
+                   !strcmp(a, "--landmark-offsets")) {
             double v;
             if (i + 1 >= argc || !parse_double(argv[i + 1], &v) || !(v >= 0) || v > 1e6) {
                 fprintf(stderr, "fmtrain: %s needs a number in [0, 1e6]\n", a);
@@ -232,8 +235,10 @@ int main(int argc, char **argv)
             i++;
             if (!strcmp(a, "--expr-ridge"))
                 expr_ridge = v;
-            else
+            else if (!strcmp(a, "--id-prior"))
                 id_prior = v;
+            else
+                lm_offsets = v;
         } else if (!strcmp(a, "--focal") || !strcmp(a, "--iterations") ||
                    !strcmp(a, "--outlier")) {
             double v;
@@ -317,6 +322,8 @@ int main(int argc, char **argv)
             p.expr_ridge_to_mean = ridge_to_mean;
         if (id_prior >= 0)
             p.id_prior = id_prior;
+        if (lm_offsets >= 0)
+            p.lm_offset_prior = lm_offsets;
         float f0 = (float)(focal > 0 ? focal : job.setup.focal);
         p.fit_focal = !(f0 > 0);
         if (job.verbose)
