@@ -293,13 +293,17 @@ START_TEST(test_nearest_equal)
              * (the early leave must not skip those), copies (ties), a NaN */
             for (int i = 0; i < n; i++)
                 a[i] = frand(-5, 5);
+            const float *prev = NULL;
             for (int r = 0; r < n_rows; r++) {
                 float *b = rows + (size_t)r * (size_t)stride;
                 const int kind = (int)(rnd() % 4);
-                if (kind == 0 && r > 0) {
-                    memcpy(b, b - stride, (size_t)n * sizeof(float));
+                if (kind == 0 && prev) {
+                    for (int i = 0; i < n; i++)
+                        b[i] = prev[i];
+                    prev = b;
                     continue;
                 }
+                prev = b;
                 for (int i = 0; i < n; i++)
                     b[i] = a[i] + (kind == 1 && i >= 16 ? frand(-8, 8) : frand(-1, 1) * (float)(kind + 1));
                 if (rnd() % 50 == 0)
