@@ -138,13 +138,20 @@ START_TEST(test_tool_fit_only)
     ck_assert_ptr_nonnull(fp);
     char line[8192];
     double focal = 0;
-    int nshot = 0, nid = 0, npr = 0;
+    int nshot = 0, nid = 0, npr = 0, noff = 0;
     while (fgets(line, sizeof line, fp)) {
         if (sscanf(line, "focal %lf", &focal) == 1)
             continue;
         if (strncmp(line, "identity ", 9) == 0) {
             for (char *t = strtok(line + 9, " \n"); t; t = strtok(NULL, " \n"))
                 nid++;
+        }
+        if (strncmp(line, "landmark_offset ", 16) == 0) {
+            for (char *t = strtok(line + 16, " \n"); t; t = strtok(NULL, " \n")) {
+                /* exact labels but one mislabelled shot: small offsets, 0 on the contour */
+                ck_assert_msg(fabs(atof(t)) < 0.2, "landmark offset %s cm", t);
+                noff++;
+            }
         }
         if (strncmp(line, "point_residual_of ", 18) == 0) {
             int np = 0;
@@ -171,6 +178,7 @@ START_TEST(test_tool_fit_only)
     ck_assert_int_eq(nshot, s.n_shots);
     ck_assert_int_eq(npr, s.n_shots);
     ck_assert_int_eq(nid, f.n_id);
+    ck_assert_int_eq(noff, 3 * f.n_landmarks);
     ck_assert_msg(fabs(focal - 700) < 0.03 * 700, "focal %g", focal);
     free(so);
     free(se);

@@ -1601,6 +1601,11 @@ fm_status fmt_fit_write_text(const fmt_fit_result *r, const fmf_face *face,
     fprintf(fp, "\npoint_residual");
     for (int l = 0; l < r->n_landmarks; l++)
         fprintf(fp, " %.4f", (double)r->point_mean[l]);
+    if (r->lm_offset) {
+        fprintf(fp, "\nlandmark_offset");
+        for (int t = 0; t < 3 * r->n_landmarks; t++)
+            fprintf(fp, " %.4f", (double)r->lm_offset[t]);
+    }
     fprintf(fp, "\n# shot NAME RESIDUAL_PX x[0..%d] (expr..., qw qx qy qz, tx ty tz)\n", dim - 1);
     for (int i = 0; i < r->n_shots; i++) {
         char nb[32];
