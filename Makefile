@@ -69,7 +69,11 @@ ifneq ($(FM_NO_SIMD),1)
 ifneq ($(filter x86_64 i686 i586 i386,$(TARGET_ARCH_NAME)),)
 RT_SRC += $(RT_SRC_X86)
 endif
-ifneq ($(filter aarch64 arm armv7l,$(TARGET_ARCH_NAME)),)
+# The NEON kernels are AArch64 only: 32-bit ARM (arm-linux-gnueabihf-) builds
+# the scalar kernels, since ARMv7 NEON float arithmetic flushes denormals to
+# zero (no bit-identical float kernels) and lacks vdivq_f32, and NEON is not
+# in the armhf baseline (it would need a run-time probe).
+ifeq ($(TARGET_ARCH_NAME),aarch64)
 RT_SRC += $(RT_SRC_ARM)
 endif
 endif
@@ -106,7 +110,7 @@ TOOLS := $(addprefix $(BUILD)/bin/,$(TOOL_NAMES))
 TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
-.PHONY: all lib check bench eval install clean demo check-cross-aarch64 FORCE
+.PHONY: all lib check bench eval install clean demo check-cross check-cross-aarch64 FORCE
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -125,12 +129,19 @@ $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	@echo "  CCLD    $@"
 	$(Q)$(CC) $(WARN_COMMON) $(OPT) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) -static \
 	    -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) -lm -lpthread
-# Run the cross-built runtime suites under qemu (make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64).
-check-cross-aarch64: all
+# Run the cross-built runtime suites under qemu user emulation:
+#   make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64
+#   make CROSS=arm-linux-gnueabihf- BUILD=build-arm32 check-cross   (check:armhf)
+# check-cross runs qemu-<arch>-static of the compiler's target (aarch64, arm).
+QEMU_USER ?= qemu-$(TARGET_ARCH_NAME)-static
+check-cross: all
 	@failed=0; for t in $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES)); do \
-	    echo "== $$t (qemu-aarch64-static)"; \
-	    CK_FORK=no qemu-aarch64-static $$t || failed=$$((failed+1)); \
+	    echo "== $$t ($(QEMU_USER))"; \
+	    CK_FORK=no $(QEMU_USER) $$t || failed=$$((failed+1)); \
 	done; test $$failed -eq 0
+check-cross-aarch64:
+	@test "$(TARGET_ARCH_NAME)" = aarch64 || { echo "check-cross-aarch64: CROSS=$(CROSS) targets $(TARGET_ARCH_NAME)"; exit 1; }
+	@$(MAKE) --no-print-directory check-cross
 else
 all: $(LIBFM) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(TOOLS) $(TESTS) $(BENCHES)
 endif
@@ -149,9 +160,6 @@ $(BUILD)/obj/src/runtime/kernels/x86/%_sse2.o: RT_ISA_FLAGS = -msse2
 $(BUILD)/obj/src/runtime/kernels/x86/%_ssse3.o: RT_ISA_FLAGS = -mssse3
 $(BUILD)/obj/src/runtime/kernels/x86/%_sse41.o: RT_ISA_FLAGS = -msse4.1
 $(BUILD)/obj/src/runtime/kernels/x86/%_avx2.o: RT_ISA_FLAGS = -mavx2
-ifeq ($(TARGET_ARCH_NAME),arm)
-$(BUILD)/obj/src/runtime/kernels/arm/%_neon.o: RT_ISA_FLAGS = -mfpu=neon
-endif
 
 $(LIBFM): $(call obj,$(RT_SRC))
 	@mkdir -p $(dir $@)
