@@ -37,8 +37,18 @@ START_TEST(test_dispatch_names)
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.project_name, "sse2");
 #elif defined(__aarch64__)
+    /* every kernel with a NEON variant is dispatched to it (the tests below
+     * then compare it with the spec); hist stays scalar */
     ck_assert_str_eq(k.sample_name, "neon");
     ck_assert_str_eq(k.accumulate_name, "neon");
+    ck_assert_str_eq(k.rows8_name, "neon");
+    ck_assert_str_eq(k.project_name, "neon");
+    ck_assert_str_eq(k.blend_name, "neon");
+    ck_assert_str_eq(k.sqdist_name, "neon");
+    ck_assert(k.nearest == fm__nearest_neon);
+    ck_assert(k.bounds == fm__bounds_neon);
+    ck_assert(k.lmproj == fm__lmproj_neon);
+    ck_assert_str_eq(k.hist_name, "c");
 #endif
 }
 END_TEST
@@ -394,6 +404,52 @@ START_TEST(test_lmproj_equal)
 }
 END_TEST
 
+/* Depths at the camera's threshold Z < -1e-6 (and just either side of it),
+ * signed zeros, denormals, infinities and NaN, through the identity motion
+ * (Z is the landmark's z exactly): the projection and the landmark
+ * projection at every level against the spec. */
+START_TEST(test_camera_edge_equal)
+{
+    const float zs[] = {-1e-6f, nextafterf(-1e-6f, -1.0f), nextafterf(-1e-6f, 0.0f), -0.0f, 0.0f,
+                        1e-6f, -1e-30f, -1e-40f, -1.17549435e-38f, -1e30f, -INFINITY, NAN, -1.0f,
+                        -60.0f, INFINITY, 1e-40f};
+    const int nz = (int)(sizeof zs / sizeof zs[0]);
+    float lm3[3 * 64 + 1], off[3 * 64];
+    uint16_t lm[64];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 40; trial++) {
+            const int n = 1 + (int)(rnd() % 64);
+            for (int i = 0; i < n; i++) {
+                const float xy_big = (rnd() % 8 == 0) ? 1e30f : 10.0f;
+                lm3[3 * i] = frand(-1, 1) * xy_big;
+                lm3[3 * i + 1] = (rnd() % 8 == 0) ? 1e-40f : frand(-10, 10);
+                lm3[3 * i + 2] = zs[(i + trial) % nz];
+                lm[i] = (uint16_t)i;
+            }
+            lm3[3 * n] = 0.0f;
+            for (int i = 0; i < 3 * n; i++)
+                off[i] = 0.0f;
+            fm__proj pr = {{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}, frand(100, 2000), 320, 240};
+            int32_t a[128], b[128];
+            fm__project_c(&pr, lm3, lm, off, n, a);
+            k.project(&pr, lm3, lm, off, n, b);
+            ck_assert_msg(memcmp(a, b, (size_t)(2 * n) * sizeof(int32_t)) == 0,
+                          "trial %d (n %d): project=%s differs", trial, n, k.project_name);
+            fm__rigid r = {{1, 0, 0, 0}, {0, 0, 0}};
+            fm__camera cam;
+            fm__camera_init(&cam, pr.focal, 640, 480);
+            float u[128], v[128];
+            fm__lmproj_c(&r, &cam, lm3, n, u);
+            k.lmproj(&r, &cam, lm3, n, v);
+            ck_assert_msg(memcmp(u, v, (size_t)(2 * n) * sizeof(float)) == 0,
+                          "trial %d (n %d): lmproj=%s differs", trial, n, k.lmproj_name);
+        }
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -408,6 +464,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_nearest_equal);
     tcase_add_test(tc, test_bounds_equal);
     tcase_add_test(tc, test_lmproj_equal);
+    tcase_add_test(tc, test_camera_edge_equal);
     suite_add_tcase(s, tc);
     return s;
 }

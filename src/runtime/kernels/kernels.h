@@ -230,5 +230,9 @@ float fm__sqdist_neon(const float *a, const float *b, int n);
 void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                          const int32_t *lo, const int32_t *hi);
+int fm__nearest_neon(const float *a, const float *rows, int stride, int n, int n_rows, int L,
+                     int *idx, float *dist);
+void fm__bounds_neon(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
+void fm__lmproj_neon(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 
 #endif /* FM_KERNELS_H */

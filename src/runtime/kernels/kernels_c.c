@@ -200,18 +200,6 @@ static int cpu_has_avx2(void)
 
 #if !defined(FM_NO_SIMD) && defined(__aarch64__)
 #define FM_HAVE_NEON 1 /* Advanced SIMD is mandatory on AArch64 */
-
-/* ARM: the whole NEON distance of every row, then the insertion (what the
- * tracker did before the kernel; no NEON early leave yet). */
-static int nearest_neon_rows(const float *a, const float *rows, int stride, int n, int n_rows, int L,
-                             int *idx, float *dist)
-{
-    int cnt = 0;
-    for (int r = 0; r < n_rows; r++)
-        fm__nearest_insert(fm__sqdist_neon(a, rows + (size_t)r * (size_t)stride, n), r, L, &cnt, idx,
-                           dist);
-    return cnt;
-}
 #endif
 
 int fm__kernels_max_level(void)
@@ -283,8 +271,10 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->blend = fm__blend_neon;
         k->sqdist = fm__sqdist_neon;
         k->project = fm__project_neon;
-        k->nearest = nearest_neon_rows;
-        k->project_name = k->nearest_name = "neon";
+        k->nearest = fm__nearest_neon;
+        k->bounds = fm__bounds_neon;
+        k->lmproj = fm__lmproj_neon;
+        k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = "neon";
         k->sample_name = k->accumulate_name = k->rows8_name = "neon";
         k->blend_name = k->sqdist_name = "neon";
     }

@@ -4,6 +4,7 @@
  * approach (gather in scalar, 16-bit-lane bilinear arithmetic for 8 points).
  */
 #include <arm_neon.h>
+#include <math.h>
 #include <stdint.h>
 
 #include "kernels/kernels.h"
@@ -168,4 +169,129 @@ void fm__project_neon(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
     }
     if (p < n)
         fm__project_c(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
+}
+
+/* (l0 + l1) + (l2 + l3) of the lanes of s: the pairwise add gives
+ * l0 + l1 and l2 + l3, the scalar pairwise add their sum. */
+static inline float sum4(float32x4_t s)
+{
+    return vpadds_f32(vget_low_f32(vpaddq_f32(s, s)));
+}
+
+/* Lanes s += (a - b)^2 of the 16 elements from i. */
+static inline float32x4_t sqdist16(const float *a, const float *b, int i, float32x4_t s)
+{
+    for (int j = i; j < i + 16; j += 4) {
+        const float32x4_t e = vsubq_f32(vld1q_f32(a + j), vld1q_f32(b + j));
+        s = vaddq_f32(s, vmulq_f32(e, e));
+    }
+    return s;
+}
+
+/* Row r from element i on (its lanes so far in s): the early leave every 16
+ * elements (kernels.h), the rest of the distance, the insertion. */
+static inline void nearest_finish(const float *a, const float *b, int i, int n, float32x4_t s, int r,
+                                  int L, int *cnt, int *idx, float *dist)
+{
+    while (i < n) {
+        if (*cnt == L && !(sum4(s) < dist[L - 1]))
+            return;
+        if (n - i >= 16) {
+            s = sqdist16(a, b, i, s);
+            i += 16;
+            continue;
+        }
+        for (; i < n; i += 4) {
+            const float32x4_t e = vsubq_f32(vld1q_f32(a + i), vld1q_f32(b + i));
+            s = vaddq_f32(s, vmulq_f32(e, e));
+        }
+    }
+    fm__nearest_insert(sum4(s), r, L, cnt, idx, dist);
+}
+
+/* The search of kernels.h four rows at a time: their first 16 elements as
+ * four independent add chains (no list is needed for them), then each row's
+ * check, rest and insertion in row order (row r + 1 sees row r's insertion). */
+int fm__nearest_neon(const float *a, const float *rows, int stride, int n, int n_rows, int L,
+                     int *idx, float *dist)
+{
+    const float32x4_t z = vdupq_n_f32(0);
+    int cnt = 0, r = 0;
+    for (; n >= 16 && r + 4 <= n_rows; r += 4) {
+        const float *b0 = rows + (size_t)r * (size_t)stride, *b1 = b0 + stride;
+        const float *b2 = b1 + stride, *b3 = b2 + stride;
+        const float32x4_t s0 = sqdist16(a, b0, 0, z), s1 = sqdist16(a, b1, 0, z);
+        const float32x4_t s2 = sqdist16(a, b2, 0, z), s3 = sqdist16(a, b3, 0, z);
+        nearest_finish(a, b0, 16, n, s0, r, L, &cnt, idx, dist);
+        nearest_finish(a, b1, 16, n, s1, r + 1, L, &cnt, idx, dist);
+        nearest_finish(a, b2, 16, n, s2, r + 2, L, &cnt, idx, dist);
+        nearest_finish(a, b3, 16, n, s3, r + 3, L, &cnt, idx, dist);
+    }
+    for (; r < n_rows; r++)
+        nearest_finish(a, rows + (size_t)r * (size_t)stride, 0, n, z, r, L, &cnt, idx, dist);
+    return cnt;
+}
+
+/* bound() of kernels.h for 4 integral floats: clamped to +-2^30 (exact
+ * floats), converted (exact), NaN to 0 (FCVTZS gives 0 for NaN too; the mask
+ * says so explicitly). */
+static inline int32x4_t bound4(float32x4_t q)
+{
+    const float32x4_t lim = vdupq_n_f32(1073741824.0f);
+    const int32x4_t v = vcvtq_s32_f32(vminq_f32(vmaxq_f32(q, vnegq_f32(lim)), lim));
+    return vandq_s32(v, vreinterpretq_s32_u32(vceqq_f32(q, q)));
+}
+
+/* fm__bounds_c, 4 dimensions at a time: FDIV, FRINTP (ceil) and FRINTM
+ * (floor) give the IEEE results of the scalar division, ceilf and floorf. */
+void fm__bounds_neon(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi)
+{
+    const float32x4_t one = vdupq_n_f32(1.0f);
+    int d = 0;
+    for (; d + 4 <= n; d += 4) {
+        const float32x4_t xv = vld1q_f32(x + d), u = vld1q_f32(unit + d);
+        const int32x4_t l = bound4(vrndpq_f32(vdivq_f32(vnegq_f32(xv), u)));
+        const int32x4_t h = bound4(vrndmq_f32(vdivq_f32(vsubq_f32(one, xv), u)));
+        vst1q_s32(lo + d, l);
+        vst1q_s32(hi + d, vmaxq_s32(h, l));
+    }
+    if (d < n)
+        fm__bounds_c(x + d, unit + d, n - d, lo + d, hi + d);
+}
+
+/* fm__lmproj_c, 4 landmarks at a time: one de-interleaving load of their 12
+ * floats (nothing read past the last landmark), geometry.c's quaternion
+ * rotation, translation and projection with the operands in its order
+ * (multiplies and adds apart: never fused), one interleaving store. */
+void fm__lmproj_neon(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy)
+{
+    const float32x4_t w = vdupq_n_f32(r->rot[0]), vx = vdupq_n_f32(r->rot[1]);
+    const float32x4_t vy = vdupq_n_f32(r->rot[2]), vz = vdupq_n_f32(r->rot[3]);
+    const float32x4_t two = vdupq_n_f32(2.0f), nan = vdupq_n_f32(NAN);
+    int k = 0;
+    for (; k + 4 <= n; k += 4) {
+        const float32x4x3_t p = vld3q_f32(lm3 + 3 * k);
+        const float32x4_t px = p.val[0], py = p.val[1], pz = p.val[2];
+        /* every operand in the order of fm__quat_rotate (the NaN it returns) */
+#define FM_CROSS(a, b, c, d) vsubq_f32(vmulq_f32(a, b), vmulq_f32(c, d))
+        const float32x4_t cx = FM_CROSS(vy, pz, vz, py), cy = FM_CROSS(vz, px, vx, pz);
+        const float32x4_t cz = FM_CROSS(vx, py, vy, px);
+        const float32x4_t ccx = FM_CROSS(vy, cz, vz, cy), ccy = FM_CROSS(vz, cx, vx, cz);
+        const float32x4_t ccz = FM_CROSS(vx, cy, vy, cx);
+#undef FM_CROSS
+#define FM_ROT(q, c, cc, t) \
+    vaddq_f32(vaddq_f32(q, vmulq_f32(two, vaddq_f32(vmulq_f32(w, c), cc))), vdupq_n_f32(t))
+        const float32x4_t X = FM_ROT(px, cx, ccx, r->trans[0]);
+        const float32x4_t Y = FM_ROT(py, cy, ccy, r->trans[1]);
+        const float32x4_t Z = FM_ROT(pz, cz, ccz, r->trans[2]);
+#undef FM_ROT
+        const uint32x4_t front = vcltq_f32(Z, vdupq_n_f32(-1e-6f));
+        const float32x4_t s = vdivq_f32(vdupq_n_f32(cam->focal), vnegq_f32(Z));
+        float32x4x2_t uv;
+        uv.val[0] = vbslq_f32(front, vaddq_f32(vdupq_n_f32(cam->cx), vmulq_f32(s, X)), nan);
+        uv.val[1] = vbslq_f32(front, vsubq_f32(vdupq_n_f32(cam->cy), vmulq_f32(s, Y)), nan);
+        vst2q_f32(xy + 2 * k, uv);
+    }
+    if (k < n)
+        fm__lmproj_c(r, cam, lm3 + 3 * k, n - k, xy + 2 * k);
 }
