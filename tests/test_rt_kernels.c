@@ -37,8 +37,8 @@ START_TEST(test_dispatch_names)
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.project_name, "sse2");
 #elif defined(__aarch64__)
-    /* every kernel with a NEON variant is dispatched to it (the tests below
-     * then compare it with the spec); hist stays scalar */
+    /* every kernel has a NEON variant, dispatched (the tests below then
+     * compare it with the spec) */
     ck_assert_str_eq(k.sample_name, "neon");
     ck_assert_str_eq(k.accumulate_name, "neon");
     ck_assert_str_eq(k.rows8_name, "neon");
@@ -48,7 +48,8 @@ START_TEST(test_dispatch_names)
     ck_assert(k.nearest == fm__nearest_neon);
     ck_assert(k.bounds == fm__bounds_neon);
     ck_assert(k.lmproj == fm__lmproj_neon);
-    ck_assert_str_eq(k.hist_name, "c");
+    ck_assert(k.hist == fm__hist_normalize_neon);
+    ck_assert_str_eq(k.hist_name, "neon");
 #endif
 }
 END_TEST

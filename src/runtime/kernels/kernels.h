@@ -197,6 +197,23 @@ static inline void fm__bounds8(int d, int n_clamp, const int32_t *lo, const int3
     }
 }
 
+/* The two 16-bit histograms of the SIMD hist variants: h[0] counts in[0],
+ * in[2], ..., h[1] in[1], in[3], ... (alternate samples, so a run of equal
+ * values does not wait on its own increments; each count <= n <= 65535, and
+ * so is h[0][v] + h[1][v]). */
+static inline void fm__hist_count2(const uint8_t *in, int n, uint16_t h[2][256])
+{
+    for (int v = 0; v < 256; v++)
+        h[0][v] = h[1][v] = 0;
+    int i = 0;
+    for (; i + 2 <= n; i += 2) {
+        h[0][in[i]]++;
+        h[1][in[i + 1]]++;
+    }
+    if (i < n)
+        h[0][in[i]]++;
+}
+
 /* SIMD variants; declared always, defined only where built. */
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out);
 void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out);
@@ -232,6 +249,7 @@ void fm__accumulate_neon(int32_t *acc, const int16_t *row, int dim_pad, int n_cl
                          const int32_t *lo, const int32_t *hi);
 int fm__nearest_neon(const float *a, const float *rows, int stride, int n, int n_rows, int L,
                      int *idx, float *dist);
+void fm__hist_normalize_neon(const uint8_t *in, int n, uint8_t *out);
 void fm__bounds_neon(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
 void fm__lmproj_neon(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 

@@ -274,7 +274,9 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->nearest = fm__nearest_neon;
         k->bounds = fm__bounds_neon;
         k->lmproj = fm__lmproj_neon;
+        k->hist = fm__hist_normalize_neon;
         k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = "neon";
+        k->hist_name = "neon";
         k->sample_name = k->accumulate_name = k->rows8_name = "neon";
         k->blend_name = k->sqdist_name = "neon";
     }

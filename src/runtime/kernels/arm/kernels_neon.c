@@ -295,3 +295,53 @@ void fm__lmproj_neon(const fm__rigid *r, const fm__camera *cam, const float *lm3
     if (k < n)
         fm__lmproj_c(r, cam, lm3 + 3 * k, n - k, xy + 2 * k);
 }
+
+/* fm__hist_normalize_c: the two 16-bit histograms of fm__hist_count2, the
+ * table in 8-lane blocks (inclusive count c, r = 2 c - hist = 2 less +
+ * hist, the spec's 32-bit multiply, round and shift), then the lookup of 16
+ * pixels at a time from the 256-byte table in four 64-byte TBL / TBX steps
+ * (an index past a part's 64 bytes leaves the lane as it was). */
+void fm__hist_normalize_neon(const uint8_t *in, int n, uint8_t *out)
+{
+    uint16_t h[2][256];
+    uint8_t lut[256];
+    const uint16x8_t zero16 = vdupq_n_u16(0);
+    fm__hist_count2(in, n, h);
+    const uint32_t un = (uint32_t)n;
+    const uint32_t m = (255u * (1u << 24) + un) / (2u * un);
+    const uint32x4_t round = vdupq_n_u32(1u << 23);
+    uint16x8_t carry = zero16;
+    for (int v = 0; v < 256; v += 8) {
+        const uint16x8_t hv = vaddq_u16(vld1q_u16(h[0] + v), vld1q_u16(h[1] + v));
+        /* inclusive prefix of the 8 lanes (c <= n fits 16 bits) */
+        uint16x8_t c = vaddq_u16(hv, vextq_u16(zero16, hv, 7));
+        c = vaddq_u16(c, vextq_u16(zero16, c, 6));
+        c = vaddq_u16(c, vextq_u16(zero16, c, 4));
+        c = vaddq_u16(c, carry);
+        carry = vdupq_laneq_u16(c, 7);
+        const uint32x4_t r0 = vsubq_u32(vshll_n_u16(vget_low_u16(c), 1), vmovl_u16(vget_low_u16(hv)));
+        const uint32x4_t r1 = vsubq_u32(vshll_high_n_u16(c, 1), vmovl_high_u16(hv));
+        const uint32x4_t q0 = vshrq_n_u32(vaddq_u32(vmulq_n_u32(r0, m), round), 24);
+        const uint32x4_t q1 = vshrq_n_u32(vaddq_u32(vmulq_n_u32(r1, m), round), 24);
+        vst1_u8(lut + v, vmovn_u16(vcombine_u16(vmovn_u32(q0), vmovn_u32(q1))));
+    }
+    uint8x16x4_t t[4];
+    for (int p = 0; p < 4; p++)
+        for (int j = 0; j < 4; j++)
+            t[p].val[j] = vld1q_u8(lut + 64 * p + 16 * j);
+    const uint8x16_t step = vdupq_n_u8(64);
+    int i = 0;
+    for (; i + 16 <= n; i += 16) {
+        uint8x16_t x = vld1q_u8(in + i);
+        uint8x16_t o = vqtbl4q_u8(t[0], x);
+        x = vsubq_u8(x, step);
+        o = vqtbx4q_u8(o, t[1], x);
+        x = vsubq_u8(x, step);
+        o = vqtbx4q_u8(o, t[2], x);
+        x = vsubq_u8(x, step);
+        o = vqtbx4q_u8(o, t[3], x);
+        vst1q_u8(out + i, o);
+    }
+    for (; i < n; i++)
+        out[i] = lut[in[i]];
+}

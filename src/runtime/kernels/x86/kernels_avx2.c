@@ -7,7 +7,6 @@
 #include <immintrin.h>
 #include <math.h>
 #include <stdint.h>
-#include <string.h>
 
 #include "kernels/kernels.h"
 #include "kernels/x86/bilinear.h"
@@ -306,14 +305,7 @@ void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out)
 {
     uint16_t h[2][256] __attribute__((aligned(32)));
     uint32_t lut[256] __attribute__((aligned(32)));
-    memset(h, 0, sizeof h);
-    int i = 0;
-    for (; i + 2 <= n; i += 2) {
-        h[0][in[i]]++;
-        h[1][in[i + 1]]++;
-    }
-    if (i < n)
-        h[0][in[i]]++;
+    fm__hist_count2(in, n, h);
     const uint32_t un = (uint32_t)n;
     const __m256i m = _mm256_set1_epi32((int32_t)((255u * (1u << 24) + un) / (2u * un)));
     const __m256i round = _mm256_set1_epi32(1 << 23), last = _mm256_set1_epi32(7);
@@ -333,7 +325,7 @@ void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out)
         const __m256i q = _mm256_srli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(r, m), round), 24);
         _mm256_store_si256((__m256i *)(void *)(lut + v), q);
     }
-    for (i = 0; i < n; i++)
+    for (int i = 0; i < n; i++)
         out[i] = (uint8_t)lut[in[i]];
 }
 
