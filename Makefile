@@ -52,9 +52,12 @@ SAN_LDFLAGS := -fsanitize=address,undefined
 endif
 
 # No -ffast-math anywhere: the SIMD kernels must match the scalar ones bit for
-# bit, and the trainer must be reproducible.
+# bit, and the trainer must be reproducible. -ffp-contract=off: no fused
+# multiply-add in the scalar spec (GCC's C99 mode already does not contract;
+# clang, e.g. CC="clang --target=aarch64-linux-gnu" or the Android NDK,
+# contracts a * b + c by default, and the projections would then differ).
 CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render
-RT_CFLAGS = $(WARN_RT) $(OPT) -Iinclude -Isrc/runtime
+RT_CFLAGS = $(WARN_RT) $(OPT) -ffp-contract=off -Iinclude -Isrc/runtime
 ifeq ($(FM_NO_SIMD),1)
 RT_CFLAGS += -DFM_NO_SIMD=1
 endif
@@ -127,7 +130,7 @@ all: $(LIBFM) $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES))
 $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	@mkdir -p $(dir $@)
 	@echo "  CCLD    $@"
-	$(Q)$(CC) $(WARN_COMMON) $(OPT) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) -static \
+	$(Q)$(CC) $(WARN_COMMON) $(OPT) -ffp-contract=off -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) -static \
 	    -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) -lm -lpthread
 # Run the cross-built runtime suites under qemu user emulation:
 #   make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64
