@@ -38,17 +38,17 @@ START_TEST(test_dispatch_names)
     ck_assert_str_eq(k.project_name, "sse2");
 #elif defined(__aarch64__)
     /* every kernel has a NEON variant, dispatched (the tests below then
-     * compare it with the spec) */
+     * compare it with the spec); by name: an FM_NO_SIMD=1 build has no NEON
+     * symbol to refer to */
     ck_assert_str_eq(k.sample_name, "neon");
     ck_assert_str_eq(k.accumulate_name, "neon");
     ck_assert_str_eq(k.rows8_name, "neon");
     ck_assert_str_eq(k.project_name, "neon");
     ck_assert_str_eq(k.blend_name, "neon");
     ck_assert_str_eq(k.sqdist_name, "neon");
-    ck_assert(k.nearest == fm__nearest_neon);
-    ck_assert(k.bounds == fm__bounds_neon);
-    ck_assert(k.lmproj == fm__lmproj_neon);
-    ck_assert(k.hist == fm__hist_normalize_neon);
+    ck_assert_str_eq(k.nearest_name, "neon");
+    ck_assert_str_eq(k.bounds_name, "neon");
+    ck_assert_str_eq(k.lmproj_name, "neon");
     ck_assert_str_eq(k.hist_name, "neon");
 #endif
 }
