@@ -63,6 +63,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->n_ferns = 200;
     p->fern_depth = 5;
     p->beta = 150.0f;
+    p->learning_rate = 0.5f;
     p->aug_grid = 27;
     p->aug_rot = 32;
     p->aug_expr = 10;
@@ -846,7 +847,7 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
     }
     pool_run(pl, job_bins, tr, tr->n_chunks);
     /* Eq. 7: sum / (|Omega_b| + beta) = 1 / (1 + beta/|Omega|) * mean. */
-    double beta = tr->prm->beta;
+    double beta = tr->prm->beta, nu = tr->prm->learning_rate > 0 ? tr->prm->learning_rate : 1.0;
     for (int b = 0; b < nb; b++) {
         long n = 0;
         for (int ch = 0; ch < tr->n_chunks; ch++)
@@ -855,7 +856,7 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
             double s = 0;
             for (int ch = 0; ch < tr->n_chunks; ch++)
                 s += tr->ch_dx[((size_t)ch * nb + b) * tr->dp + d];
-            fe->bins[(size_t)b * dim + d] = n > 0 ? (float)(s / ((double)n + beta)) : 0.0f;
+            fe->bins[(size_t)b * dim + d] = n > 0 ? (float)(nu * s / ((double)n + beta)) : 0.0f;
             tr->bins_p[(size_t)b * tr->dp + d] = fe->bins[(size_t)b * dim + d];
         }
         /* C[d][p] -= s_d u_bd (S_bp - n_b m_p) / N */

@@ -49,6 +49,10 @@ typedef struct fmt_train_params {
     int n_ferns;     /* K, ferns per stage (default 200) */
     int fern_depth;  /* F, features per fern (default 5, at most FMT_MAX_FERN_DEPTH) */
     float beta;      /* shrinkage of Eq. 7 (default 150) */
+    /* every bin output of Eq. 7 multiplied by this, in (0, 1] (default 0.5; 1 is
+     * the paper: below 1 each fern corrects less and the next ones more, as the
+     * learning rate of gradient boosting does; docs/training.md) */
+    float learning_rate;
 
     /* §2.2 augmentation counts per image (defaults 27, 32, 10). aug_grid is
      * the number of jittered grid translations, rounded down to a cube
