@@ -61,7 +61,8 @@ RT_CFLAGS = $(WARN_RT) $(OPT) -ffp-contract=off -Iinclude -Isrc/runtime
 ifeq ($(FM_NO_SIMD),1)
 RT_CFLAGS += -DFM_NO_SIMD=1
 endif
-HOST_CFLAGS = $(WARN_COMMON) $(OPT) $(CPPFLAGS_ALL) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -pthread
+# The trainer and tools too, so that a clang build trains the same models as GCC.
+HOST_CFLAGS = $(WARN_COMMON) $(OPT) -ffp-contract=off $(CPPFLAGS_ALL) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -pthread
 
 # --- sources ---------------------------------------------------------------
 RT_SRC_ALL := $(wildcard src/runtime/*.c src/runtime/*/*.c)
