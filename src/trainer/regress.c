@@ -54,6 +54,7 @@
 
 #define STREAM_POINTS 0x706f696eu /* "poin" */
 #define STREAM_FERN 0x6665726eu   /* "fern" */
+#define STREAM_NOISE 0x6e6f6973u  /* "nois" */
 
 void fmt_train_params_default(fmt_train_params *p)
 {
@@ -64,6 +65,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->fern_depth = 5;
     p->beta = 150.0f;
     p->learning_rate = 0.5f;
+    p->pixel_noise = 10.0f;
     p->aug_grid = 27;
     p->aug_rot = 32;
     p->aug_expr = 10;
@@ -296,6 +298,7 @@ typedef struct trainer {
     int pending;      /* 1: upd (with bin[]) is still to be added to xc */
     uint8_t *Vt;      /* P * N: the appearance vectors by column (feature ranges) */
     float scale[FM_MAX_EXPR + 7];
+    int stage;        /* the stage being trained */
     float *jac;       /* 2L * dim: mean d(landmark px) / d(x_d) over the shots (FMT_SELECT_LANDMARKS) */
     float *xc;        /* N * dp current guesses (padding zero) */
     uint8_t *V;       /* N * Pp appearance vectors (padding bytes zero) */
@@ -336,9 +339,23 @@ static void job_appearance(void *ctx, int item, int tid)
     trainer *tr = ctx;
     int i0, i1;
     chunk_range(tr, item, &i0, &i1);
-    for (int i = i0; i < i1; i++)
+    const double sigma = tr->prm->pixel_noise;
+    for (int i = i0; i < i1; i++) {
+        uint8_t *v = tr->V + (size_t)i * tr->Pp;
         fmt_appearance(tr->m, tr->st, &tr->in->images[tr->ts->shot[i]], tr->xc + (size_t)i * tr->dp,
-                       tr->tb[tid].work, tr->tb[tid].xy, tr->tb[tid].raw, tr->V + (size_t)i * tr->Pp);
+                       tr->tb[tid].work, tr->tb[tid].xy, tr->tb[tid].raw, v);
+        if (sigma > 0) {
+            /* training-time noise on the appearance vector (a regularizer: the 60
+             * images' exact gray levels cannot be memorized); one stream per
+             * stage and sample, so the thread partition cannot change it */
+            fmt__rng r;
+            fmt__rng_seed(&r, tr->prm->seed, STREAM_NOISE, (uint64_t)tr->stage * (uint64_t)tr->N + (uint64_t)i);
+            for (int p = 0; p < tr->P; p++) {
+                long q = lround(v[p] + sigma * fmt__rng_normal(&r));
+                v[p] = (uint8_t)(q < 0 ? 0 : q > 255 ? 255 : q);
+            }
+        }
+    }
 }
 
 /* Sums of V_p and V_a V_b over a block of samples, transposed to int16 so the
@@ -1196,6 +1213,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         fmt_stage *stg = &out->stages[t];
         draw_points(&tr, stg, t, radius, hull, n_hull);
         tr.st = stg;
+        tr.stage = t;
         pool_run(&pl, job_appearance, &tr, tr.n_chunks);
         pool_run(&pl, job_transpose, &tr, tr.n_chunks);
         stage_statistics(&tr, &pl);

@@ -53,6 +53,11 @@ typedef struct fmt_train_params {
      * the paper: below 1 each fern corrects less and the next ones more, as the
      * learning rate of gradient boosting does; docs/training.md) */
     float learning_rate;
+    /* > 0: Gaussian noise of this many gray levels (standard deviation) added
+     * to every training appearance vector after histogram normalization, a
+     * regularizer against memorizing the few setup images (default 10; 0: the
+     * paper; docs/training.md) */
+    float pixel_noise;
 
     /* §2.2 augmentation counts per image (defaults 27, 32, 10). aug_grid is
      * the number of jittered grid translations, rounded down to a cube

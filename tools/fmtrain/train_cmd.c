@@ -39,6 +39,8 @@ void fmtrain_train_usage(FILE *fp)
             "  --depth F         features per fern, 1..%d (default %d)\n"
             "  --beta B          bin shrinkage of Eq. 7 (default %g)\n"
             "  --learning-rate R each fern's outputs times R, in (0, 1] (default 0.5; 1: the paper)\n"
+            "  --pixel-noise S   Gaussian noise of S gray levels on the training appearance\n"
+            "                    vectors (default 10; 0: the paper)\n"
             "  --aug-grid N      jittered grid translations per shot, a cube (default %d)\n"
             "  --aug-rot N       random translations per other shot's rotation (default %d)\n"
             "  --aug-expr N      random translations per other shot's expression (default %d)\n"
@@ -89,6 +91,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--offset-radius", 0, 10, 0},            {"--threads", 1, 256, 1},
         {"--seed", 0, 1.8e19, 1},                 {"--bits", 8, 16, 1},
         {"--contour-cand", 0, 32, 1},             {"--learning-rate", 0.001, 1, 0},
+        {"--pixel-noise", 0, 64, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -143,6 +146,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 12: p->seed = (uint64_t)v; break;
         case 14: g_contour_cand = (int)v; break;
         case 15: p->learning_rate = (float)v; break;
+        case 16: p->pixel_noise = (float)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
