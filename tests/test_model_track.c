@@ -7,6 +7,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include "fm.h"
 #include "geometry.h"
@@ -440,6 +442,50 @@ START_TEST(test_lost_and_args)
 }
 END_TEST
 
+/* A face tracked wholly off the frame (lost_outside = 1 keeps it tracked):
+ * the face-region warm-up of the next frame must not read outside the image.
+ * The image starts right after an inaccessible page, so a read before row 0
+ * faults (the forked test then fails). */
+START_TEST(test_off_frame_reads_stay_inside)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&fm, &p, 43);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.start_passes = 0;
+    cfg.lost_outside = 1.0f;
+    cfg.lost_contrast = 0.0f;
+    cfg.lost_spread_px = 1e6f;
+    rig r;
+    rig_open(&r, &fm, &cfg);
+    long page = sysconf(_SC_PAGESIZE);
+    size_t img_bytes = (size_t)320 * 240, span = ((img_bytes + (size_t)page - 1) / (size_t)page + 2) * (size_t)page;
+    uint8_t *base = mmap(NULL, span, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    ck_assert(base != MAP_FAILED);
+    ck_assert_int_eq(mprotect(base, (size_t)page, PROT_NONE), 0); /* guard before the image */
+    uint8_t *pix = base + page;
+    for (size_t i = 0; i < img_bytes; i++)
+        pix[i] = (uint8_t)(i * 37u + (i >> 7));
+    fm_image im = {pix, 320, 240, 320, 1};
+    const float boxes[4][2] = {{-1500, -40}, {-600, 0}, {-3000, -3000}, {3000, 3000}};
+    for (int b = 0; b < 4; b++) {
+        ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, boxes[b][0], boxes[b][1], 120, 120), FM_OK);
+        fm_result res;
+        for (int f = 0; f < 3; f++) {
+            fm_status st = fm_track(r.tracker, &im, &res);
+            ck_assert(st == FM_OK || st == FM_E_LOST);
+            if (st != FM_OK)
+                break;
+        }
+    }
+    munmap(base, span);
+    rig_close(&r);
+    fmt_model_free(&fm);
+}
+END_TEST
+
 /* libfm.a is allocation-free and does no file I/O by construction. */
 START_TEST(test_no_malloc_in_libfm)
 {
@@ -476,6 +522,7 @@ static Suite *track_suite(void)
     tcase_add_test(tc, test_matches_trainer_cascade);
     tcase_add_test(tc, test_start_landmarks);
     tcase_add_test(tc, test_lost_and_args);
+    tcase_add_test(tc, test_off_frame_reads_stay_inside);
     tcase_add_test(tc, test_no_malloc_in_libfm);
     suite_add_tcase(s, tc);
     return s;

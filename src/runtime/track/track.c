@@ -173,6 +173,7 @@ fm_status fm_reset(fm_tracker *t)
         return FM_E_ARG;
     t->state = FM_STATE_NONE;
     t->frame = 0;
+    t->xy_points = 0; /* the last frame's sample points belong to another face */
     return FM_OK;
 }
 
@@ -592,11 +593,18 @@ static void touch_face_region(fm_tracker *t, const fm_image *img)
         y0 = y < y0 ? y : y0;
         y1 = y > y1 ? y : y1;
     }
-    const int32_t mx = (x1 - x0) / 8 + 2, my = (y1 - y0) / 8 + 2;
-    x0 = x0 - mx < 0 ? 0 : x0 - mx;
-    y0 = y0 - my < 0 ? 0 : y0 - my;
-    x1 = x1 + mx > img->width - 1 ? img->width - 1 : x1 + mx;
-    y1 = y1 + my > img->height - 1 ? img->height - 1 : y1 + my;
+    /* the box with a margin, clamped on both sides: the last result may lie
+     * partly or wholly off the frame (a face leaving it, a diverged pass) */
+    const int64_t mx = ((int64_t)x1 - x0) / 8 + 2, my = ((int64_t)y1 - y0) / 8 + 2;
+    const int64_t w1 = img->width - 1, h1 = img->height - 1;
+    const int64_t bx0 = (int64_t)x0 - mx, by0 = (int64_t)y0 - my, bx1 = (int64_t)x1 + mx,
+                  by1 = (int64_t)y1 + my;
+    if (bx1 < 0 || by1 < 0 || bx0 > w1 || by0 > h1)
+        return; /* nothing of the frame near the face */
+    x0 = (int32_t)(bx0 < 0 ? 0 : bx0);
+    y0 = (int32_t)(by0 < 0 ? 0 : by0);
+    x1 = (int32_t)(bx1 > w1 ? w1 : bx1);
+    y1 = (int32_t)(by1 > h1 ? h1 : by1);
     const ptrdiff_t b0 = (ptrdiff_t)x0 * img->pixel_step, b1 = (ptrdiff_t)x1 * img->pixel_step;
     unsigned sum = 0;
     for (int32_t y = y0; y <= y1; y++) {
@@ -696,6 +704,7 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 static fm_status start_passes(fm_tracker *t, const fm_image *img)
 {
     t->state = FM_STATE_TRACKED;
+    t->xy_points = 0; /* a new start: the old sample points may lie off this frame */
     fm_result r;
     fm_status st = FM_OK;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
