@@ -240,12 +240,13 @@ fm_status fm_tracker_start_landmarks(fm_tracker *tracker, const fm_image *image,
 fm_status fm_tracker_start_box(fm_tracker *tracker, const fm_image *image, float x, float y,
                                float w, float h);
 
-/* Automatic acquisition, with no input but the frame (the stretch goal of
- * the runtime issue): regresses from a coarse grid of face boxes (square,
- * 20, 32, 44 and 56 % of the frame width, in steps of a third of the box) and
- * keeps the one whose L results agree best (smallest spread). It costs about
- * (boxes) x (start_passes + 1) regressions: some 240 boxes at 640x480, a few
- * hundred ms. FM_OK, FM_E_IMAGE or FM_E_LOST (no box tracked). */
+/* Automatic acquisition, with no input but the frame (experimental: it can
+ * lock onto a wrong place with a weak model): regresses from a coarse grid of
+ * face boxes (square, 20, 32, 44 and 56 % of the frame width, in steps of a
+ * third of the box) and keeps the one whose L results agree best (smallest
+ * spread). It costs about (boxes) x (start_passes + 1) regressions: some 240
+ * boxes at 640x480, a few hundred ms. FM_OK, FM_E_ARG, FM_E_IMAGE,
+ * FM_E_NUMERIC (a box's motion was not finite) or FM_E_LOST (no box tracked). */
 fm_status fm_tracker_start_search(fm_tracker *tracker, const fm_image *image);
 
 /* Start from a known motion (e.g. the last result of an earlier session, or

@@ -1207,21 +1207,32 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         n_hull = landmark_hull(in->b0, in->n_landmarks, pts, hull);
         free(pts);
     }
-    const double total_ferns = (double)prm->n_stages * prm->n_ferns;
     double last_print = now_s();
+    /* The ETA keeps the two kinds of work apart: each stage first samples
+     * every training vector and its statistics (most of a stage's time when
+     * the set is large), then trains ferns; extrapolating the first fern's
+     * elapsed time over every fern would count the first stage's sampling
+     * n_ferns x n_stages times. */
+    double stage_setup_s = 0, fern_s = 0;
     for (int t = 0; t < prm->n_stages; t++) {
         fmt_stage *stg = &out->stages[t];
+        const double stage_t0 = now_s();
         draw_points(&tr, stg, t, radius, hull, n_hull);
         tr.st = stg;
         tr.stage = t;
         pool_run(&pl, job_appearance, &tr, tr.n_chunks);
         pool_run(&pl, job_transpose, &tr, tr.n_chunks);
         stage_statistics(&tr, &pl);
+        stage_setup_s += now_s() - stage_t0;
         for (int k = 0; k < prm->n_ferns; k++) {
+            const double fern_t0 = now_s();
             train_fern(&tr, &pl, &stg->ferns[k], t, k, cbuf);
             double now = now_s(), el = now - t_start;
-            double done = (double)t * prm->n_ferns + k + 1;
-            double eta = el / done * (total_ferns - done);
+            fern_s += now - fern_t0;
+            const double done = (double)t * prm->n_ferns + k + 1;
+            const double ferns_left = (double)prm->n_stages * prm->n_ferns - done;
+            const double eta = ferns_left * (fern_s / done) +
+                               (double)(prm->n_stages - 1 - t) * (stage_setup_s / (t + 1));
             if (prm->progress)
                 prm->progress(prm->progress_user, t, prm->n_stages, k + 1, prm->n_ferns, el, eta);
             if (prm->verbose && now - last_print >= 2.0) {

@@ -52,7 +52,7 @@ void fmtrain_train_usage(FILE *fp)
             "  --no-hist-norm    no histogram normalization of appearance vectors\n"
             "  --select motion|landmarks  random directions for choosing fern features: in\n"
             "                    the Table 1-scaled motion space (the paper) or in the space\n"
-            "                    of the landmark displacements (default motion)\n"
+            "                    of the landmark displacements (default %s)\n"
             "  --threads N       worker threads (default %d; the model does not depend on it)\n"
             "  --seed S          random seed (default %llu)\n"
             "  --bits 8|16       bin quantization in model.bin (default 8)\n"
@@ -60,7 +60,9 @@ void fmtrain_train_usage(FILE *fp)
             "                    (default %d; docs/runtime.md)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
-            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball", d.threads, (unsigned long long)d.seed, FMT_CONTOUR_CAND);
+            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
+            d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
+            FMT_CONTOUR_CAND);
 }
 
 static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
