@@ -38,7 +38,8 @@
  *   BENCH_RT_L=N   the tracker's L (default: the library's)
  *   CV_SMOOTH=x    the tracker's temporal filter strength, when the library
  *                  has one (fm_tracker_config.smooth; default: the library's)
- * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv.
+ * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv, the per-fold and
+ * mean rows (libfm over its seeds, and the peer) to summary.tsv beside it.
  */
 #include <errno.h>
 #include <limits.h>
@@ -417,6 +418,19 @@ static void add(score *acc, const score *s)
     acc->still += s->still;
 }
 
+/* One row of summary.tsv (the machine-readable form of print_row, read by
+ * scripts/eval.sh). */
+static void summary_row(FILE *f, const char *who, const char *fold, const score *s)
+{
+    double n = s->frames > 0 ? s->frames : 1;
+    fprintf(f, "%s\t%s\t%.4f\t%.4f\t%.4f\t%.2f\t%.4f\t%.4f\t%.4f\t%.0f\t%.0f\t%.0f\t%.4f\t%.4f\t%d\t%.4f\t%d\n", who,
+            fold, s->all / n, s->core / n, s->jaw / n, 100.0 * s->under3 / n,
+            s->n_bin[0] ? s->jaw_bin[0] / s->n_bin[0] : NAN, s->n_bin[1] ? s->jaw_bin[1] / s->n_bin[1] : NAN,
+            s->n_bin[2] ? s->jaw_bin[2] / s->n_bin[2] : NAN, s->n_bin[0], s->n_bin[1], s->n_bin[2],
+            s->still ? s->jit / s->still : NAN, s->still ? s->gt_jit / s->still : NAN, s->still,
+            s->n_moving ? s->moving / s->n_moving : NAN, s->lost);
+}
+
 /* Frame-weighted means of s (folds have equal length, so this is also the
  * mean over folds and seeds). */
 static void print_row(const char *label, const score *s)
@@ -533,6 +547,12 @@ int main(void)
     if (!rows)
         return 1;
     fprintf(rows, "who\tseed\tfold\tframe\tall68\tcore50\tjaw\tyaw_deg\tlost\n");
+    snprintf(path, sizeof path, "%s/%s/summary.tsv", g_root, tag);
+    FILE *summary = fopen(path, "w");
+    if (!summary)
+        return 1;
+    fprintf(summary, "who\tfold\tall68\tcore50\tjaw\tunder3_pct\tjaw_yaw_lt2\tjaw_yaw_2_5\tjaw_yaw_gt5\tn_lt2\tn_2_5\t"
+                     "n_gt5\tjitter\tgt_jitter\tstill_frames\tmoving\tlost\n");
 
     float *tr = malloc(sizeof(float) * FOLD_LEN * 2 * NL);
     int lost_flag[FOLD_LEN];
@@ -584,9 +604,12 @@ int main(void)
         char label[64];
         snprintf(label, sizeof label, "fold %d", folds[fi]);
         print_row(label, &per_fold[folds[fi]]);
+        snprintf(label, sizeof label, "%d", folds[fi]);
+        summary_row(summary, "libfm", label, &per_fold[folds[fi]]);
     }
     printf("\nlibfm MEAN over %d folds x %d seeds (%s):\n", n_folds, n_seeds, tag);
     print_row("mean", &total);
+    summary_row(summary, "libfm", "mean", &total);
     printf("fmtrain %.1f s per model (%s), fm_track median %.3f ms\n", runs ? train_s / runs : 0.0,
            reuse ? "reused models not counted" : "wall", ms_sum / runs);
 
@@ -627,12 +650,16 @@ int main(void)
             char label[64];
             snprintf(label, sizeof label, "dlib fold %d", fold);
             print_row(label, &s);
+            snprintf(label, sizeof label, "%d", fold);
+            summary_row(summary, "dlib", label, &s);
             add(&ptotal, &s);
         }
         printf("\ndlib ERT MEAN over %d folds (same setups):\n", n_folds);
         print_row("dlib mean", &ptotal);
+        summary_row(summary, "dlib", "mean", &ptotal);
     }
     fclose(rows);
+    fclose(summary);
     free(tr);
     for (int i = 0; i < N_FRAMES; i++) {
         free(g_gt[i]);
