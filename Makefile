@@ -229,7 +229,7 @@ demo: all
 	FM_BUILD=$(BUILD) sh scripts/demo.sh
 
 # The evaluation report (docs/results.md): EVAL_OUT=$(BUILD)/eval by default.
-eval: $(TOOLS)
+eval: $(TOOLS) $(BUILD)/bench/bench_cv_talking
 	FM_BUILD=$(BUILD) sh scripts/eval.sh
 
 install: all

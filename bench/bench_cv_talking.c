@@ -24,6 +24,8 @@
  *
  * Environment:
  *   FM_DATA        data folder (default ../shared/data); absent: "skipped"
+ *   CV_TF, CV_ICT  the talking-face and ict-facekit-lite folders, when they
+ *                  are not FM_DATA/talking-face and FM_DATA/ict-facekit-lite
  *   FM_BUILD       build folder with bin/fmface, bin/fmtrain (default build)
  *   FM_TMP         work folder (default /tmp); results in $FM_TMP/cv_talking/TAG
  *   CV_TAG         name of this configuration (default "default")
@@ -459,8 +461,12 @@ int main(void)
     int n_seeds = parse_list(getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3", seeds, MAX_SEEDS);
     int n_folds = parse_list(getenv("CV_FOLDS") ? getenv("CV_FOLDS") : "0,1,2,3,4", folds, 5);
     static char tf[1024], ict[1024], abs_tf[2048];
-    snprintf(tf, sizeof tf, "%s/talking-face", g_data);
-    snprintf(ict, sizeof ict, "%s/ict-facekit-lite", g_data);
+    snprintf(tf, sizeof tf, "%s", getenv("CV_TF") ? getenv("CV_TF") : "");
+    snprintf(ict, sizeof ict, "%s", getenv("CV_ICT") ? getenv("CV_ICT") : "");
+    if (!tf[0])
+        snprintf(tf, sizeof tf, "%s/talking-face", g_data);
+    if (!ict[0])
+        snprintf(ict, sizeof ict, "%s/ict-facekit-lite", g_data);
     struct stat stt;
     if (stat(tf, &stt) != 0 || stat(ict, &stt) != 0) {
         printf("skipped: %s or %s not found (set FM_DATA)\n", tf, ict);

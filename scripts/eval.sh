@@ -264,6 +264,29 @@ else
     note "Talking Face: skipped: $TF (images/, points/, tf68_to_ict_barycentric.txt) or $ICT is absent"
 fi
 
+# The cross-validated Talking Face benchmark (bench/bench_cv_talking.c): the
+# headline. Five folds of 100 frames over 0..499, each trained on 60 frames of
+# the other 400 (10 frames of margin), 3 seeds; the dlib peer on the same folds.
+CVOK=0
+if [ $TFOK = 1 ] && [ "${EVAL_CV:-1}" = 1 ]; then
+    if [ -x "$B/bench/bench_cv_talking" ]; then
+        CVOK=1
+        cv_seeds=1,2,3 cv_folds=0,1,2,3,4
+        [ "$QUICK" = 0 ] || { cv_seeds=1; cv_folds=0,3; }
+        echo "eval: cross-validated Talking Face (folds $cv_folds, seeds $cv_seeds)"
+        cv_peer=
+        [ $PEER = 0 ] || cv_peer=$DLIB_BIN
+        CV_TF=$TFA CV_ICT=$(cd "$ICT" && pwd) FM_BUILD=$B FM_TMP=$OUT/cv CV_TAG=eval CV_SEEDS=$cv_seeds \
+            CV_FOLDS=$cv_folds CV_TRAIN_OPTS="$TRAIN_OPTS" CV_DLIB=$cv_peer "$B/bench/bench_cv_talking" \
+            >"$LOG/cv_talking.txt" 2>"$LOG/cv_talking_progress.txt"
+        grep 'MEAN\|^mean\|^dlib mean' "$LOG/cv_talking.txt" | sed 's/^/  /'
+    else
+        note "cross-validated Talking Face: skipped: $B/bench/bench_cv_talking is missing (make bench builds it)"
+    fi
+else
+    [ $TFOK = 0 ] || note "cross-validated Talking Face: skipped (EVAL_CV=0)"
+fi
+
 # ---------------------------------------------------------------------------
 step "8/8 report"
 R=$OUT/report.md
@@ -319,6 +342,32 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo "- Tracking: fmtrack --init-pts (the first frame's true landmarks), then frame to frame; the"
     echo "  scores are over all frames (lost frames included) and all 68 landmarks, RMSE per frame in px."
     echo
+    if [ $CVOK = 1 ]; then
+        CVS=$OUT/cv/cv_talking/eval/summary.tsv
+        echo "## Headline: cross-validated Talking Face (a real face, frames not trained on)"
+        echo
+        echo "bench/bench_cv_talking: frames 0..499 of the FGNet Talking Face video in five folds of 100"
+        echo "consecutive frames; each fold is tracked from its first frame's landmarks by a model trained on 60"
+        echo "frames spread over the other 400 (none within 10 frames of the fold), with fmtrain's defaults"
+        echo "(extra options \`${TRAIN_OPTS:-none}\`), seeds $cv_seeds; every frame scored (lost ones included)."
+        echo "Points in the Talking Face layout: all 68, core 50 (15-67 without 31, 36, 66), jaw 0-14. Jaw by"
+        echo "head yaw (the setup fit of all 500 frames' true landmarks; frame counts in brackets). Jitter: mean"
+        echo "second difference on still frames (true landmarks moving < 0.25 px/frame), and the truth's own."
+        echo "Moving: mean RMSE (all 68) on the other frames. dlib ERT: the peer trained on the same setups."
+        echo
+        echo "| tracker | fold | all 68 px | core 50 px | jaw px | < 3 px | jaw, yaw < 2 | 2-5 | > 5 deg | jitter (truth) | moving px | lost |"
+        echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
+        awk -F'\t' 'NR > 1 { b = ($2 == "mean") ? "**" : "";
+            printf "| %s | %s | %s%.3f%s | %s%.3f%s | %s%.3f%s | %.1f%% | %.2f (%d) | %.2f (%d) | %s (%d) | %s (%s) | %.3f | %d |\n",
+                $1, $2, b, $3, b, b, $4, b, b, $5, b, $6, $7, $10, $8, $11,
+                ($9 == "nan" ? "-" : sprintf("%.2f", $9)), $12,
+                ($13 == "nan" ? "-" : sprintf("%.3f", $13)), ($14 == "nan" ? "-" : sprintf("%.3f", $14)), $16, $17 }' "$CVS"
+        echo
+        echo "Targets (issue 12, mean over folds and seeds): all 68 <= 2.7 px, core 50 <= 1.9 px, jaw <= 4.0 px,"
+        echo "jaw at |yaw| > 5 deg <= 1.5 x the jaw at |yaw| < 2 deg, jitter <= 2 x the truth's, libfm at or below"
+        echo "dlib on all 68 and core 50. $(grep '^fmtrain' "$LOG/cv_talking.txt")."
+        echo
+    fi
     echo "## Table 4: lighting robustness ($V1, unseen lighting)"
     echo
     echo "Share of frames with landmark RMSE under 3.5 / 5 / 6.5 / 8 px and the mean (the paper's Table 4),"
