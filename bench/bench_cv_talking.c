@@ -36,8 +36,8 @@
  *   CV_DLIB=PATH   also run this dlib_ert peer binary (peers/dlib_ert.cpp)
  *                  on the same folds (one run per fold: it has no seed)
  *   BENCH_RT_L=N   the tracker's L (default: the library's)
- *   CV_SMOOTH=x    the tracker's temporal filter strength, when the library
- *                  has one (fm_tracker_config.smooth; default: the library's)
+ *   CV_SMOOTH=x    the tracker's temporal filter strength
+ *                  (fm_tracker_config.smooth; default: the library's; 0: off)
  * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv.
  */
 #include <errno.h>
@@ -332,10 +332,8 @@ static int track_fold(const char *model_path, int fold, float *tr, int *lost_fla
     fm_tracker_config_default(&cfg);
     if (getenv("BENCH_RT_L"))
         cfg.n_init = atoi(getenv("BENCH_RT_L"));
-#ifdef FM_HAVE_SMOOTH
     if (getenv("CV_SMOOTH"))
         cfg.smooth = (float)atof(getenv("CV_SMOOTH"));
-#endif
     fm_tracker_size(m, &cfg, &need);
     void *tm = malloc(need);
     fm_tracker *t;
@@ -476,9 +474,12 @@ int main(void)
         fclose(lf);
     }
     printf("machine: %s, load %.2f %.2f %.2f\n", cpu, load[0], load[1], load[2]);
-    printf("config %s: fmtrain options '%s', fmface options '%s', seeds %s, folds %s\n", tag, train_opts,
-           face_opts, getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3",
-           getenv("CV_FOLDS") ? getenv("CV_FOLDS") : "0,1,2,3,4");
+    fm_tracker_config dcfg;
+    fm_tracker_config_default(&dcfg);
+    printf("config %s: fmtrain options '%s', fmface options '%s', seeds %s, folds %s, smooth %g\n", tag,
+           train_opts, face_opts, getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3",
+           getenv("CV_FOLDS") ? getenv("CV_FOLDS") : "0,1,2,3,4",
+           getenv("CV_SMOOTH") ? atof(getenv("CV_SMOOTH")) : (double)dcfg.smooth);
 
     char cmd[8192], path[2048], err[512], face[1200];
     snprintf(g_root, sizeof g_root, "%s/cv_talking", tmp);

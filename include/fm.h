@@ -211,7 +211,18 @@ typedef struct fm_tracker_config {
     float lost_contrast;   /* lost when the first stage's samples at the result have a
                               standard deviation below this, in gray levels: a flat region
                               is no face (default 3; 0 disables) */
+    float smooth;          /* temporal filter of the reported motion, 0..1000: its time
+                              constant at rest, in frames (0: off, the raw regression result;
+                              default FM_SMOOTH_DEFAULT). Adaptive: each parameter's time
+                              constant falls with its speed (in pixels of landmark motion), so
+                              a steady motion lags at most smooth * 0.1 px (docs/runtime.md,
+                              "Temporal filter"). It restarts on every start call, fm_reset
+                              and loss; the next frame always regresses from the unfiltered
+                              motion, so the filter changes what is reported, not tracking. */
 } fm_tracker_config;
+
+/* The default of fm_tracker_config.smooth. */
+#define FM_SMOOTH_DEFAULT 2.0f
 
 /* The defaults above. */
 void fm_tracker_config_default(fm_tracker_config *cfg);
@@ -262,11 +273,19 @@ typedef struct fm_result {
     float confidence;  /* 0..1, from the spread of the L results (1: all agree) */
     float spread_px;   /* RMS landmark distance of the L results to their median, pixels */
     float contrast;    /* standard deviation of the first stage's samples at the result */
-    fm_motion motion;  /* the median motion (quaternion renormalized) */
+    fm_motion motion;  /* the median motion (quaternion renormalized), temporally
+                          filtered when cfg.smooth > 0 */
     int n_landmarks;
-    float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected (contour
-                                              landmarks on the silhouette, as fm_model_project) */
+    float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected for motion
+                                              (contour landmarks on the silhouette, as
+                                              fm_model_project) */
     unsigned long frame; /* frames tracked since init or reset */
+    fm_motion raw_motion; /* the unfiltered median motion of this frame; equal to motion
+                             when cfg.smooth is 0 and on the first frame after a start */
+    float smooth_weight;  /* the weight the filter gave this frame's raw_motion, averaged
+                             over the filtered parameters (the coefficients, the rotation,
+                             the three translations): 1 means motion == raw_motion; near
+                             1 / (1 + smooth) at rest */
 } fm_result;
 
 /* Tracks one frame (Algorithm 2) from the previous result. A frame of another

@@ -118,6 +118,44 @@ static inline void fx_build(fmt_model *m, const fx_params *p, unsigned seed)
     }
 }
 
+/* The tracking test model: 4 expressions, 16 landmarks, 5 setup shots,
+ * T = 3 stages of 20 depth-4 ferns on 60 points. */
+static inline void fx_tracking_model(fmt_model *m, unsigned seed)
+{
+    fx_params p;
+    fx_default(&p);
+    p.n_expr = 4;
+    p.n_landmarks = 16;
+    p.n_setup = 5;
+    p.n_stages = 3;
+    p.n_points = 60;
+    p.n_ferns = 20;
+    p.depth = 4;
+    p.bin_amp = 0.1f;
+    fx_build(m, &p, seed);
+}
+
+/* Smooth random blobs (a sum of six sinusoids around gray 128) shifted by
+ * (dx, dy) pixels into a w x h image with the given stride: a texture the
+ * fixture's random ferns respond to, and that moves when shifted. */
+static inline void fx_texture(uint8_t *img, int w, int h, int stride, unsigned seed, float dx, float dy)
+{
+    fx_rng = seed;
+    float a[6], b[6], c[6];
+    for (int i = 0; i < 6; i++) {
+        a[i] = 0.01f + 0.08f * fx_rand();
+        b[i] = 0.01f + 0.08f * fx_rand();
+        c[i] = 6.28f * fx_rand();
+    }
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            float v = 128;
+            for (int i = 0; i < 6; i++)
+                v += 20.0f * sinf(a[i] * ((float)x - dx) + b[i] * ((float)y - dy) + c[i]);
+            img[(size_t)y * (size_t)stride + (size_t)x] = (uint8_t)(v < 0 ? 0 : (v > 255 ? 255 : v));
+        }
+}
+
 /* A hand model: one setup shot, 1-feature ferns whose threshold -300 is below
  * every feature (bin 1 always), T = 2 stages of 3 ferns. */
 static inline void fx_hand_model(fmt_model *m)

@@ -12,40 +12,8 @@
 #include "geometry.h"
 #include "model.h"
 #include "test_model_fixture.h"
+#include "test_model_rig.h"
 #include "train.h"
-
-typedef struct {
-    void *model_mem, *tracker_mem;
-    fm_model *model;
-    fm_tracker *tracker;
-} rig;
-
-static void rig_open_bits(rig *r, const fmt_model *fm, const fm_tracker_config *cfg, int bits)
-{
-    uint8_t *buf;
-    size_t n, need;
-    ck_assert_int_eq(fmt_model_serialize_ex(fm, bits, &buf, &n), FM_OK);
-    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
-    r->model_mem = malloc(need);
-    ck_assert_int_eq(fm_model_init(r->model_mem, need, buf, n, &r->model), FM_OK);
-    free(buf);
-    ck_assert_int_eq(fm_tracker_size(r->model, cfg, &need), FM_OK);
-    ck_assert(need <= 64 * 1024);
-    r->tracker_mem = malloc(need);
-    ck_assert_int_eq(fm_tracker_init(r->tracker_mem, need, r->model, cfg, FM_VERSION_NUMBER, &r->tracker),
-                     FM_OK);
-}
-
-static void rig_open(rig *r, const fmt_model *fm, const fm_tracker_config *cfg)
-{
-    rig_open_bits(r, fm, cfg, 8);
-}
-
-static void rig_close(rig *r)
-{
-    free(r->tracker_mem);
-    free(r->model_mem);
-}
 
 static uint8_t g_img[480][640];
 
@@ -86,7 +54,7 @@ START_TEST(test_known_update)
     ck_assert_float_eq_tol(res.motion.trans[2], tz, 0.05f);
     /* second frame: translation x grows by another 6 * 0.2 */
     ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
-    ck_assert_float_eq_tol(res.motion.trans[0] - first.trans[0], 1.2f, 2e-3f);
+    ck_assert_float_eq_tol(res.raw_motion.trans[0] - first.trans[0], 1.2f, 2e-3f); /* unfiltered */
     ck_assert_float_eq_tol(res.motion.expr[1], 0.7f, 2e-3f);
     ck_assert_uint_eq(res.frame, 2);
     /* landmarks are the projection of the motion */
@@ -159,21 +127,7 @@ END_TEST
 
 static void textured_image(unsigned seed)
 {
-    /* smooth random blobs: a sum of a few sinusoids plus a little noise */
-    fx_rng = seed;
-    float a[6], b[6], c[6];
-    for (int i = 0; i < 6; i++) {
-        a[i] = 0.01f + 0.08f * fx_rand();
-        b[i] = 0.01f + 0.08f * fx_rand();
-        c[i] = 6.28f * fx_rand();
-    }
-    for (int y = 0; y < 480; y++)
-        for (int x = 0; x < 640; x++) {
-            float v = 128;
-            for (int i = 0; i < 6; i++)
-                v += 20.0f * sinf(a[i] * (float)x + b[i] * (float)y + c[i]);
-            g_img[y][x] = (uint8_t)(v < 0 ? 0 : (v > 255 ? 255 : v));
-        }
+    fx_texture(&g_img[0][0], 640, 480, 640, seed, 0, 0);
 }
 
 /* The same frames through three trackers: SIMD fixed point, scalar fixed
@@ -181,17 +135,7 @@ static void textured_image(unsigned seed)
 START_TEST(test_fixed_vs_float_vs_scalar)
 {
     fmt_model fm;
-    fx_params p;
-    fx_default(&p);
-    p.n_expr = 4;
-    p.n_landmarks = 16;
-    p.n_setup = 5;
-    p.n_stages = 3;
-    p.n_points = 60;
-    p.n_ferns = 20;
-    p.depth = 4;
-    p.bin_amp = 0.1f;
-    fx_build(&fm, &p, 77);
+    fx_tracking_model(&fm, 77);
     fm_tracker_config cfg[4];
     rig r[4];
     for (int i = 0; i < 4; i++) {

@@ -86,7 +86,12 @@ START_TEST(test_hand_model_paths)
         /* every fern adds (0.1, +-0.4 / -0.3, ..., tx 0.2): see fx_hand_model */
         ck_assert_float_eq_tol(r.motion.expr[0], 0.8f, 2e-3f);
         ck_assert_float_eq_tol(r.motion.expr[1], 0.7f, 2e-3f);
-        ck_assert_float_eq_tol(r.motion.trans[0] - r0.motion.trans[0], 1.2f, 2e-3f);
+        /* the regression's own step (raw_motion); the reported motion is
+         * the temporal filter's, which on the first frame of this sudden
+         * 12 px/frame motion already follows most of the way */
+        ck_assert_float_eq_tol(r.raw_motion.trans[0] - r0.raw_motion.trans[0], 1.2f, 2e-3f);
+        ck_assert(r.motion.trans[0] <= r.raw_motion.trans[0] &&
+                  r.motion.trans[0] - r0.motion.trans[0] >= 0.75f * 1.2f);
         ck_assert_float_eq_tol(r.motion.trans[2], -60.0f, 0.05f);
         got[path] = r.motion;
         free(tm);

@@ -81,13 +81,17 @@ static void usage(FILE *f)
             "  --n-init L          initial shapes per frame (default 5)\n"
             "  --lost-spread PX    lost when the L results spread more than PX pixels\n"
             "                      (default 12; lower it for small frames)\n"
+            "  --smooth FRAMES     temporal filter of the motion: time constant at rest,\n"
+            "                      in frames; adaptive, fast motion is not held back\n"
+            "                      (default %g; 0: off, the raw regression result)\n"
             "  --scalar            scalar kernels only\n"
             "Terminal:\n"
             "  --quiet             no status line or summary\n"
             "  --progress          status line even when stderr is not a terminal\n"
             "  --help\n"
             "\n"
-            "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n");
+            "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n",
+            (double)FM_SMOOTH_DEFAULT);
 }
 
 static double now_s(void)
@@ -147,7 +151,7 @@ static void nap(double s)
 enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
-    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
+    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
     OPT_PROGRESS,
     OPT_HELP
 };
@@ -175,6 +179,7 @@ int main(int argc, char **argv)
         {"snapshot-every", required_argument, 0, OPT_SNAP_EVERY},
         {"n-init", required_argument, 0, OPT_NINIT},
         {"lost-spread", required_argument, 0, OPT_SPREAD},
+        {"smooth", required_argument, 0, OPT_SMOOTH},
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"quiet", no_argument, 0, OPT_QUIET},
         {"search", no_argument, 0, OPT_SEARCH},
@@ -269,6 +274,15 @@ int main(int argc, char **argv)
                 return 2;
             }
             cfg.lost_spread_px = f;
+            break;
+        }
+        case OPT_SMOOTH: {
+            float f;
+            if (parse_floats(optarg, 1, &f, ',') || !(f >= 0 && f <= 1000)) {
+                fprintf(stderr, "fmtrack: --smooth %s: expected frames in 0..1000\n", optarg);
+                return 2;
+            }
+            cfg.smooth = f;
             break;
         }
         case OPT_SCALAR: cfg.force_scalar = 1; break;

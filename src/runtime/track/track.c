@@ -23,6 +23,7 @@
 #include "format/model_internal.h"
 #include "geometry.h"
 #include "kernels/kernels.h"
+#include "track/smooth.h"
 
 #define FM__DIM_MAX (FM_MAX_EXPR + 8)
 
@@ -50,6 +51,7 @@ struct fm_tracker {
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     unsigned touch;                /* the sum of touch_face_region's loads */
     float facc[FM__DIM_MAX];
+    fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
 };
 
 static size_t align16(size_t n)
@@ -69,13 +71,15 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->lost_outside = 0.5f;
     cfg->start_passes = 2;
     cfg->lost_contrast = 3.0f;
+    cfg->smooth = FM_SMOOTH_DEFAULT;
 }
 
 static int config_ok(const fm_tracker_config *c)
 {
     return c->n_init >= 1 && c->n_init <= FM_MAX_L && c->lost_spread_px > 0 &&
            c->lost_outside >= 0 && c->lost_outside <= 1 && c->start_passes >= 0 &&
-           c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256;
+           c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256 &&
+           c->smooth >= 0 && c->smooth <= 1000;
 }
 
 static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
@@ -139,6 +143,7 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     p += align16((size_t)m->max_points);
     t->rows = (const int8_t **)(void *)p;
     fm__kernels_init(&t->k, cfg->force_scalar);
+    fm__smooth_init(&t->smooth, m->b0, m->deltas, m->n_expr, m->n_landmarks);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
     const char *parts[20] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
@@ -173,6 +178,7 @@ fm_status fm_reset(fm_tracker *t)
         return FM_E_ARG;
     t->state = FM_STATE_NONE;
     t->frame = 0;
+    fm__smooth_reset(&t->smooth);
     return FM_OK;
 }
 
@@ -672,6 +678,27 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     return FM_OK;
 }
 
+/* The temporal filter (track/smooth.h) on a tracked result r: r->motion
+ * and r->landmarks become those of the filtered motion (the spread,
+ * confidence, contrast and loss stay those of the raw result: they judge the
+ * regression). The filter only reports: the next frame regresses from the
+ * raw motion t->x, as without it. Feeding the filtered motion back instead
+ * was measured worse on the cross-validated Talking Face benchmark on both
+ * counts (more jitter on still frames and more error on moving ones,
+ * docs/runtime.md): the regression is trained to start from a previous
+ * result of its own, not from a lagging average. */
+static void smooth_result(fm_tracker *t, const fm_image *img, fm_result *r)
+{
+    const fm_model *m = t->m;
+    fm__camera cam;
+    frame_camera(m, img->width, img->height, &cam);
+    float xf[FM__DIM_MAX];
+    r->smooth_weight = fm__smooth_apply(&t->smooth, t->cfg.smooth, cam.focal, m->n_expr, t->x, xf);
+    project_landmarks(m, t, xf, &cam, img->width, img->height, t->lm3, r->landmarks);
+    contour_select(m, xf, &cam, r->landmarks);
+    to_motion(m, xf, &r->motion);
+}
+
 fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 {
     fm_result local;
@@ -684,10 +711,19 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
         memset(r, 0, sizeof *r);
         r->state = t->state;
         r->frame = t->frame;
+        r->smooth_weight = 1.0f;
         return t->state == FM_STATE_LOST ? FM_E_LOST : FM_E_NOT_STARTED;
     }
     fm_status st = track_pass(t, img, r);
     r->frame = ++t->frame;
+    r->raw_motion = r->motion;
+    r->smooth_weight = 1.0f;
+    if (st != FM_OK) {
+        fm__smooth_reset(&t->smooth); /* a start follows: a new stream */
+        return st;
+    }
+    if (t->cfg.smooth > 0)
+        smooth_result(t, img, r);
     return st;
 }
 
@@ -695,6 +731,7 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 
 static fm_status start_passes(fm_tracker *t, const fm_image *img)
 {
+    fm__smooth_reset(&t->smooth);
     t->state = FM_STATE_TRACKED;
     fm_result r;
     fm_status st = FM_OK;
@@ -925,6 +962,7 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
         return FM_E_IMAGE;
     const int dim = t->m->dim, passes = (t->cfg.start_passes > 0 ? t->cfg.start_passes : 1) + 1;
     float best_x[FM__DIM_MAX], best = INFINITY;
+    fm__smooth_reset(&t->smooth);
     fm_result r;
     for (int si = 0; si < 4; si++) {
         const float w = (float)img->width * (0.2f + 0.12f * (float)si), step = w / 3.0f;
