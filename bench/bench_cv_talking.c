@@ -216,6 +216,8 @@ static int reference_yaw(const char *face)
     return 0;
 }
 
+/* Sums over frames (means are taken when printed), so that folds and seeds
+ * add up frame by frame. */
 typedef struct {
     double all, core, jaw, under3, jit, gt_jit, moving, n_moving;
     double jaw_bin[3], n_bin[3];
@@ -292,19 +294,6 @@ static void score_fold(int fold, const float *tr, const int *lost_flag, score *s
         }
     }
     s->frames = FOLD_LEN;
-    s->all /= FOLD_LEN;
-    s->core /= FOLD_LEN;
-    s->jaw /= FOLD_LEN;
-    s->under3 = 100.0 * s->under3 / FOLD_LEN;
-    for (int b = 0; b < 3; b++)
-        s->jaw_bin[b] = s->n_bin[b] ? s->jaw_bin[b] / s->n_bin[b] : NAN;
-    s->moving = s->n_moving ? s->moving / s->n_moving : NAN;
-    if (s->still) {
-        s->jit /= s->still;
-        s->gt_jit /= s->still;
-    } else {
-        s->jit = s->gt_jit = NAN;
-    }
 }
 
 static void *read_file(const char *path, long *n)
@@ -418,25 +407,28 @@ static void add(score *acc, const score *s)
     acc->jit += s->jit;
     acc->gt_jit += s->gt_jit;
     acc->moving += s->moving;
+    acc->n_moving += s->n_moving;
     for (int b = 0; b < 3; b++) {
-        /* weighted by frames, so that a bin with 2 frames in one fold weighs less */
-        if (s->n_bin[b] > 0) {
-            acc->jaw_bin[b] += s->jaw_bin[b] * s->n_bin[b];
-            acc->n_bin[b] += s->n_bin[b];
-        }
+        acc->jaw_bin[b] += s->jaw_bin[b];
+        acc->n_bin[b] += s->n_bin[b];
     }
     acc->frames += s->frames;
     acc->lost += s->lost;
     acc->still += s->still;
 }
 
-static void print_row(const char *label, const score *s, int n)
+/* Frame-weighted means of s (folds have equal length, so this is also the
+ * mean over folds and seeds). */
+static void print_row(const char *label, const score *s)
 {
-    printf("%-14s all68 %6.3f  core50 %6.3f  jaw %6.3f  <3px %5.1f%%  jaw|yaw|<2 %6.3f  2-5 %6.3f  >5 %6.3f  "
-           "jitter %.3f (gt %.3f, x%.2f)  moving %6.3f  lost %d\n",
-           label, s->all / n, s->core / n, s->jaw / n, s->under3 / n, s->n_bin[0] ? s->jaw_bin[0] / s->n_bin[0] : NAN,
-           s->n_bin[1] ? s->jaw_bin[1] / s->n_bin[1] : NAN, s->n_bin[2] ? s->jaw_bin[2] / s->n_bin[2] : NAN,
-           s->jit / n, s->gt_jit / n, s->jit / s->gt_jit, s->moving / n, s->lost);
+    double n = s->frames > 0 ? s->frames : 1;
+    printf("%-14s all68 %6.3f  core50 %6.3f  jaw %6.3f  <3px %5.1f%%  jaw|yaw|<2 %6.3f (%4.0f)  2-5 %6.3f (%4.0f)  "
+           ">5 %6.3f (%3.0f)  jitter %.3f (gt %.3f, x%.2f, %d still)  moving %6.3f  lost %d\n",
+           label, s->all / n, s->core / n, s->jaw / n, 100.0 * s->under3 / n,
+           s->n_bin[0] ? s->jaw_bin[0] / s->n_bin[0] : NAN, s->n_bin[0], s->n_bin[1] ? s->jaw_bin[1] / s->n_bin[1] : NAN,
+           s->n_bin[1], s->n_bin[2] ? s->jaw_bin[2] / s->n_bin[2] : NAN, s->n_bin[2],
+           s->still ? s->jit / s->still : NAN, s->still ? s->gt_jit / s->still : NAN,
+           s->gt_jit > 0 ? s->jit / s->gt_jit : NAN, s->still, s->n_moving ? s->moving / s->n_moving : NAN, s->lost);
 }
 
 int main(void)
@@ -580,7 +572,7 @@ int main(void)
             score_fold(fold, tr, lost_flag, &s, rows, "libfm", seeds[si]);
             char label[64];
             snprintf(label, sizeof label, "fold %d seed %d", fold, seeds[si]);
-            print_row(label, &s, 1);
+            print_row(label, &s);
             fflush(stdout);
             add(&fold_acc[fold], &s);
             add(&total, &s);
@@ -591,10 +583,10 @@ int main(void)
     for (int fi = 0; fi < n_folds; fi++) {
         char label[64];
         snprintf(label, sizeof label, "fold %d", folds[fi]);
-        print_row(label, &per_fold[folds[fi]], n_seeds);
+        print_row(label, &per_fold[folds[fi]]);
     }
     printf("\nlibfm MEAN over %d folds x %d seeds (%s):\n", n_folds, n_seeds, tag);
-    print_row("mean", &total, runs);
+    print_row("mean", &total);
     printf("fmtrain %.1f s per model (%s), fm_track median %.3f ms\n", runs ? train_s / runs : 0.0,
            reuse ? "reused models not counted" : "wall", ms_sum / runs);
 
@@ -634,11 +626,11 @@ int main(void)
             score_fold(fold, tr, lost_flag, &s, rows, "dlib", 0);
             char label[64];
             snprintf(label, sizeof label, "dlib fold %d", fold);
-            print_row(label, &s, 1);
+            print_row(label, &s);
             add(&ptotal, &s);
         }
         printf("\ndlib ERT MEAN over %d folds (same setups):\n", n_folds);
-        print_row("dlib mean", &ptotal, n_folds);
+        print_row("dlib mean", &ptotal);
     }
     fclose(rows);
     free(tr);
