@@ -240,6 +240,22 @@ START_TEST(test_landmark_map)
     p = scratch("w.txt", "0 1 2 3 0.5 0.5 x\n");
     expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":1:", "weight");
     ck_assert_ptr_null(lm);
+    /* The map's own silhouette line flags its jaw line, anywhere in the file. */
+    p = scratch("sil.txt", "0 1\n1 2\nsilhouette 0,2-3 # the jaw\n2 3\n3 4\n4 0\n");
+    ck_assert_msg(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(n, 5);
+    for (int k = 0; k < 5; k++)
+        ck_assert_int_eq(lm[k].silhouette, k == 0 || k == 2 || k == 3);
+    free(lm);
+    p = scratch("sil_range.txt", "0 1\n1 2\nsilhouette 0-2\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":3:", "does not exist");
+    p = scratch("sil_twice.txt", "silhouette 0\n0 1\nsilhouette 0\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":3:", "second");
+    p = scratch("sil_bad.txt", "0 1\nsilhouette\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":2:", "silhouette SPEC");
+    p = scratch("sil_list.txt", "0 1\nsilhouette x\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":2:", "expected a list");
+    ck_assert_ptr_null(lm);
 }
 END_TEST
 
@@ -318,6 +334,26 @@ START_TEST(test_import_ict)
     fmf_face_landmark_point(&f, 0, NULL, NULL, p); /* 2 * (0.25 v0 + 0.25 v1 + 0.5 v2) = (1.5, 1, 0) */
     assert_close(p[0], 1.5f);
     assert_close(p[1], 1.0f);
+    fmf_face_free(&f);
+
+    /* A map with its own silhouette line: the default without --silhouette;
+     * --silhouette replaces it, "none" (fmface --no-silhouette) clears it. */
+    memset(&o, 0, sizeof o);
+    o.landmarks = scratch("ict_sil.txt", "silhouette 1\n0 0\n1 1\n2 2\n");
+    ck_assert_msg(fmf_import_ict(FIX "/ict", &o, &f, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(f.n_landmarks, 3);
+    for (int k = 0; k < 3; k++)
+        ck_assert_int_eq(f.landmarks[k].silhouette, k == 1);
+    fmf_face_free(&f);
+    o.silhouette = "2";
+    ck_assert_msg(fmf_import_ict(FIX "/ict", &o, &f, err, sizeof err) == FM_OK, "%s", err);
+    for (int k = 0; k < 3; k++)
+        ck_assert_int_eq(f.landmarks[k].silhouette, k == 2);
+    fmf_face_free(&f);
+    o.silhouette = "none";
+    ck_assert_msg(fmf_import_ict(FIX "/ict", &o, &f, err, sizeof err) == FM_OK, "%s", err);
+    for (int k = 0; k < 3; k++)
+        ck_assert_int_eq(f.landmarks[k].silhouette, 0);
     fmf_face_free(&f);
 }
 END_TEST
@@ -552,6 +588,11 @@ START_TEST(test_fmface_tool)
     ck_assert_msg(strstr(out, "identity      2 modes"), "%s", out);
     ck_assert_msg(strstr(out, "expressions   2\n  jawOpen mouthSmile_L"), "%s", out);
     ck_assert_msg(strstr(out, "landmarks     18 (18 vertex, 0 barycentric; 17 silhouette: 0-16)"), "%s", out);
+    /* --no-silhouette: the opt-out of the layout's jaw line */
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface import ict " FIX "/ict %s -q --no-silhouette 2>&1 && %s/bin/fmface info %s",
+             build_dir, model, build_dir, model);
+    ck_assert_msg(run(cmd, out, sizeof out) == 0, "%s", out);
+    ck_assert_msg(strstr(out, "landmarks     18 (18 vertex, 0 barycentric; 0 silhouette"), "%s", out);
     ck_assert_msg(strstr(out, "triangles     3\n"), "%s", out);
     /* import obj with the texture */
     const char *map = scratch("objmap.txt", "0 0\n1 0 1 2 0.2 0.3 0.5\n2 1 2 3 0.5 0.5 0\n");

@@ -57,7 +57,10 @@ void fmf_obj_free(fmf_obj *obj);
  * "index vertex" or "index v0 v1 v2 w0 w1 w2" (the point w0 V[v0] + w1 V[v1]
  * + w2 V[v2]). Indices are 0-based, each of 0..n-1 exactly once (any order);
  * vertex indices must be < n_verts, weights finite and summing to 1 (within
- * FMF_BARY_SUM_TOL). The silhouette flags are left 0. *out is malloc'd. */
+ * FMF_BARY_SUM_TOL). One optional line "silhouette SPEC" (SPEC as for
+ * fmf_set_silhouette, e.g. "silhouette 0-14") flags the map's contour
+ * landmarks, so a model imported with the map slides its jaw line without
+ * --silhouette; without it the flags are left 0. *out is malloc'd. */
 fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark **out, int32_t *n_out,
                                 char *err, size_t err_size);
 
@@ -71,7 +74,7 @@ fm_status fmf_set_silhouette(fmf_face *face, const char *spec, char *err, size_t
 
 typedef struct fmf_import_opts {
     const char *landmarks;  /* --landmarks MAP: replaces the layout's own landmarks */
-    const char *silhouette; /* --silhouette SPEC; NULL: the importer's default */
+    const char *silhouette; /* --silhouette SPEC; NULL: the map's own line, else the importer's default */
     float scale;            /* multiply every position and delta (0 means 1) */
     const char *neutral;    /* import obj: the neutral's file name in DIR (NULL: the one *neutral*.obj) */
     const char *core;       /* import facewarehouse: --core FILE */

@@ -208,7 +208,7 @@ fm_status fmf__import_finish(fmf_face *face, const fmf_import_opts *opts, const 
             return st;
         free(face->landmarks);
         face->landmarks = lm;
-        face->n_landmarks = n;
+        face->n_landmarks = n; /* with the map's own silhouette line, if it has one */
     } else if (!sil) {
         sil = default_silhouette;
     }

@@ -65,7 +65,8 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
         st = FM_E_NOMEM;
         goto done;
     }
-    long line = 0, max_index = -1, count = 0;
+    long line = 0, max_index = -1, count = 0, sil_line = 0;
+    const char *sil = NULL; /* the map's "silhouette SPEC" line, if any */
     char *p = text;
     if (memchr(text, '\0', len)) {
         fmf_errf(err, err_size, "%s: NUL byte in a text file", path);
@@ -82,6 +83,18 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
         int n = split_tokens(ln, tok, 7);
         if (n == 0)
             continue;
+        if (strcmp(tok[0], "silhouette") == 0) {
+            /* the map marks its contour landmarks (the jaw line) itself */
+            if (n != 2 || sil) {
+                fmf_errf(err, err_size, "%s:%ld: %s", path, line,
+                         sil ? "a second 'silhouette' line" : "expected 'silhouette SPEC', e.g. 'silhouette 0-14'");
+                st = FM_E_PARSE;
+                goto done;
+            }
+            sil = tok[1];
+            sil_line = line;
+            continue;
+        }
         if (n != 2 && n != 7) {
             fmf_errf(err, err_size, "%s:%ld: expected 'index vertex' or 'index v0 v1 v2 w0 w1 w2' (%d fields)",
                      path, line, n);
@@ -154,6 +167,18 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
     fmf_landmark *shrunk = realloc(lm, (size_t)count * sizeof *lm);
     if (shrunk)
         lm = shrunk;
+    if (sil) {
+        fmf_face tmp;
+        memset(&tmp, 0, sizeof tmp);
+        tmp.landmarks = lm;
+        tmp.n_landmarks = (int32_t)count;
+        char why[256];
+        if (fmf_set_silhouette(&tmp, sil, why, sizeof why) != FM_OK) {
+            fmf_errf(err, err_size, "%s:%ld: %s", path, sil_line, why);
+            st = FM_E_PARSE;
+            goto done;
+        }
+    }
     *out = lm;
     *n_out = (int32_t)count;
     lm = NULL;

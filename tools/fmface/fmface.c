@@ -53,10 +53,13 @@ static const char usage_import[] =
     "\n"
     "options (every importer):\n"
     "  --landmarks MAP      landmark map: lines 'index vertex' or\n"
-    "                       'index v0 v1 v2 w0 w1 w2' (# comments); replaces the\n"
+    "                       'index v0 v1 v2 w0 w1 w2' (# comments), and optionally\n"
+    "                       'silhouette SPEC' (the map's jaw line); replaces the\n"
     "                       layout's own landmarks\n"
     "  --silhouette SPEC    landmarks on the face contour, e.g. 0-14 or 0-16,27, or\n"
-    "                       none (default: 0-16 for ICT's own 68 points, else none)\n"
+    "                       none (default: the map's silhouette line; 0-16 for ICT's\n"
+    "                       own 68 points; else none)\n"
+    "  --no-silhouette      no contour landmarks (--silhouette none)\n"
     "  --scale S            multiply all positions (default 1; models are in cm)\n"
     "  -q, --quiet          no progress on stderr\n"
     "obj only:\n"
@@ -131,6 +134,9 @@ static int cmd_import(int argc, char **argv)
             dst = &o.landmarks;
         } else if (!strcmp(a, "--silhouette")) {
             dst = &o.silhouette;
+        } else if (!strcmp(a, "--no-silhouette")) {
+            o.silhouette = "none"; /* the opt-out of the map's or the layout's jaw line */
+            continue;
         } else if (!strcmp(a, "--neutral") && !strcmp(kind, "obj")) {
             dst = &o.neutral;
         } else if (!strcmp(a, "--core") && !strcmp(kind, "facewarehouse")) {
