@@ -20,7 +20,9 @@
  * same for every run); the share of frames under 3 px (all 68); jitter on
  * still frames (the true landmarks move < 0.25 px/frame before and after:
  * mean second difference, as fmeval) against the truth's own; and the error
- * on the moving frames.
+ * on the moving frames. After the mean, each jaw point's signed bias
+ * (tracked - true, x and y) as a least-squares line against the fitted yaw:
+ * the continuous relation the few frames beyond 5 deg cannot show in a bin.
  *
  * Environment:
  *   FM_DATA        data folder (default ../shared/data); absent: "skipped"
@@ -36,6 +38,8 @@
  *   CV_DLIB=PATH   also run this dlib_ert peer binary (peers/dlib_ert.cpp)
  *                  on the same folds (one run per fold: it has no seed)
  *   BENCH_RT_L=N   the tracker's L (default: the library's)
+ *   CV_FIXED=1     score the model's fixed landmark points (fm_model_project_fixed
+ *                  of each frame's motion) instead of the silhouette contour
  *   CV_SMOOTH=x    the tracker's temporal filter strength, when the library
  *                  has one (fm_tracker_config.smooth; default: the library's)
  * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv.
@@ -61,12 +65,14 @@
 #define MARGIN 10
 #define NL 68
 #define MAX_SEEDS 8
+#define N_JAW 15
 
 static const char *g_tf, *g_build, *g_data;
 static char g_root[1024];
 static float *g_gt[N_FRAMES];    /* true landmarks, 136 floats per frame */
 static double g_yaw[N_FRAMES];   /* fitted yaw of the true landmarks, degrees */
 static fmio_image g_img[N_FRAMES];
+static int g_fixed; /* CV_FIXED=1: score fm_model_project_fixed instead of the contour */
 
 static int is_core(int k)
 {
@@ -221,6 +227,9 @@ static int reference_yaw(const char *face)
 typedef struct {
     double all, core, jaw, under3, jit, gt_jit, moving, n_moving;
     double jaw_bin[3], n_bin[3];
+    /* sums for the signed bias of each jaw point against the fitted yaw,
+     * a least-squares line per point and axis (tracked - true, px) */
+    double by, byy, bd[N_JAW][2], byd[N_JAW][2];
     int frames, lost, still;
 } score;
 
@@ -248,10 +257,18 @@ static void score_fold(int fold, const float *tr, const int *lost_flag, score *s
             sa += d2;
             if (is_core(k))
                 sc += d2;
-            if (k < 15)
+            if (k < N_JAW) {
                 sj += d2;
+                for (int c = 0; c < 2 && d2 < 1e4; c++) {
+                    double d = c ? dy : dx;
+                    s->bd[k][c] += d;
+                    s->byd[k][c] += g_yaw[a + i] * d;
+                }
+            }
         }
-        double ea = sqrt(sa / NL), ec = sqrt(sc / 50), ej = sqrt(sj / 15);
+        double ea = sqrt(sa / NL), ec = sqrt(sc / 50), ej = sqrt(sj / N_JAW);
+        s->by += g_yaw[a + i];
+        s->byy += g_yaw[a + i] * g_yaw[a + i];
         rm[i] = ea;
         s->all += ea;
         s->core += ec;
@@ -355,6 +372,8 @@ static int track_fold(const char *model_path, int fold, float *tr, int *lost_fla
         fm_status st = fm_track(t, &fi, &r);
         ms[i] = (now_s() - t0) * 1e3;
         lost_flag[i] = st != FM_OK;
+        if (g_fixed) /* the model's fixed landmark points for the same motion */
+            fm_model_project_fixed(m, &r.motion, fi.width, fi.height, r.landmarks, 2 * NL);
         for (int k = 0; k < 2 * NL; k++)
             tr[(size_t)i * 2 * NL + k] = r.landmarks[k];
         if (st != FM_OK)
@@ -412,6 +431,13 @@ static void add(score *acc, const score *s)
         acc->jaw_bin[b] += s->jaw_bin[b];
         acc->n_bin[b] += s->n_bin[b];
     }
+    acc->by += s->by;
+    acc->byy += s->byy;
+    for (int k = 0; k < N_JAW; k++)
+        for (int c = 0; c < 2; c++) {
+            acc->bd[k][c] += s->bd[k][c];
+            acc->byd[k][c] += s->byd[k][c];
+        }
     acc->frames += s->frames;
     acc->lost += s->lost;
     acc->still += s->still;
@@ -431,6 +457,30 @@ static void print_row(const char *label, const score *s)
            s->gt_jit > 0 ? s->jit / s->gt_jit : NAN, s->still, s->n_moving ? s->moving / s->n_moving : NAN, s->lost);
 }
 
+/* Per jaw point, the least-squares line of its signed error (tracked - true,
+ * x and y, px) against the fitted head yaw (deg, + = the face turned toward
+ * image right): the bias at yaw 0 and its slope. A systematic error that
+ * follows the yaw shows as a slope; noise does not. (A missing point is left
+ * out of the sums, so a point missing often biases them slightly.) */
+static void print_bias(const score *s)
+{
+    double n = s->frames, my = s->by / n, var = s->byy / n - my * my;
+    printf("jaw bias vs yaw (tracked - true, px = a + b * yaw_deg; yaw mean %.2f, sd %.2f deg):\n", my,
+           var > 0 ? sqrt(var) : 0.0);
+    double mean_abs = 0;
+    for (int k = 0; k < N_JAW; k++) {
+        double ab[2][2];
+        for (int c = 0; c < 2; c++) {
+            double md = s->bd[k][c] / n, cov = s->byd[k][c] / n - my * md;
+            ab[c][1] = var > 0 ? cov / var : 0.0;
+            ab[c][0] = md - ab[c][1] * my;
+        }
+        mean_abs += hypot(s->bd[k][0] / n, s->bd[k][1] / n) / N_JAW;
+        printf("  jaw %2d  dx %6.2f %+6.3f/deg  dy %6.2f %+6.3f/deg\n", k, ab[0][0], ab[0][1], ab[1][0], ab[1][1]);
+    }
+    printf("  mean |bias| of the jaw points %.3f px\n", mean_abs);
+}
+
 int main(void)
 {
     g_data = getenv("FM_DATA") ? getenv("FM_DATA") : "../shared/data";
@@ -441,6 +491,7 @@ int main(void)
     const char *face_opts = getenv("CV_FACE_OPTS") ? getenv("CV_FACE_OPTS") : "--silhouette 0-14";
     const char *dlib = getenv("CV_DLIB");
     int reuse = getenv("CV_REUSE") && atoi(getenv("CV_REUSE"));
+    g_fixed = getenv("CV_FIXED") && atoi(getenv("CV_FIXED"));
     int seeds[MAX_SEEDS], folds[5];
     int n_seeds = parse_list(getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3", seeds, MAX_SEEDS);
     int n_folds = parse_list(getenv("CV_FOLDS") ? getenv("CV_FOLDS") : "0,1,2,3,4", folds, 5);
@@ -587,6 +638,7 @@ int main(void)
     }
     printf("\nlibfm MEAN over %d folds x %d seeds (%s):\n", n_folds, n_seeds, tag);
     print_row("mean", &total);
+    print_bias(&total);
     printf("fmtrain %.1f s per model (%s), fm_track median %.3f ms\n", runs ? train_s / runs : 0.0,
            reuse ? "reused models not counted" : "wall", ms_sum / runs);
 
