@@ -22,6 +22,9 @@
 
 #define ERR_MAX 512
 #define MAX_LIGHTINGS 16
+/* how far (cm) from a silhouette landmark's surface point its outline point may
+ * be: the radius the fit slides within (docs/fitting.md) */
+#define SYN_CONTOUR_RADIUS 2.0f
 
 typedef struct options {
     const char *cmd;
@@ -34,6 +37,7 @@ typedef struct options {
     int identity_seed_given;
     int width, height;
     int gray, color;
+    int contour_truth; /* silhouette landmarks on the face's outline (fmr_project_contour) */
     const char *format; /* setup image extension: png, jpg, pgm/ppm */
     float focal; /* 0 = default */
     int identity_random;
@@ -72,7 +76,8 @@ static void usage(FILE *f)
             "  frame,time_s,tx,ty,tz,qw,qx,qy,qz,<expression names>,x0,y0,x1,y1,...\n"
             "  and a side file GT.txt (GT.csv with .txt: focal, identity weights, settings)\n"
             "  --frames N           number of frames (required)\n"
-            "  --motion M           talk (default), free or extreme\n"
+            "  --motion M           talk (default), free, extreme, or sweep (talk with the\n"
+            "                       yaw 0, +25, 0, -25, 0 degrees over the video)\n"
             "  --lighting NAME      one lighting preset (default office)\n"
 
             "  --fps F              25 or 30 (default 30)\n"
@@ -85,6 +90,9 @@ static void usage(FILE *f)
             "\n"
             "common:\n"
             "  --seed S             random seed (default 1); the same seed gives the same bytes\n"
+            "  --contour-truth      the landmarks flagged silhouette (the jaw line) on the\n"
+            "                       face's outline, as a labeller clicks them (default: fixed\n"
+            "                       surface points)\n"
             "  --size WxH           image size (default 640x480)\n"
             "  --focal F            focal length in pixels (default 0.95 * width)\n"
             "  --identity I         random (default) or zero identity weights\n"
@@ -150,6 +158,10 @@ static int parse_args(int argc, char **argv, options *o)
         }
         if (!strcmp(a, "--color") || !strcmp(a, "--colour")) {
             o->color = 1;
+            continue;
+        }
+        if (!strcmp(a, "--contour-truth")) {
+            o->contour_truth = 1;
             continue;
         }
         if (i + 1 >= argc) {
@@ -237,7 +249,7 @@ static int parse_args(int argc, char **argv, options *o)
         } else if (!strcmp(a, "--motion")) {
             o->motion = syn_motion_parse(v);
             if (o->motion < 0) {
-                fprintf(stderr, "fmsynth: --motion: want talk, free or extreme, not '%s'\n", v);
+                fprintf(stderr, "fmsynth: --motion: want talk, free, extreme or sweep, not '%s'\n", v);
                 return 0;
             }
         } else if (!strcmp(a, "--background")) {
@@ -574,6 +586,10 @@ static int cmd_setup(const options *o, const fmf_face *face)
             write_visibility_row(vis_f, row, vis, nl);
             float *p = uv + (size_t)row * (size_t)nl * 2;
             fmr_project_landmarks(face, &v, o->width, o->height, p);
+            if (o->contour_truth && fmr_project_contour(face, &v, o->width, o->height, SYN_CONTOUR_RADIUS, p) < 0) {
+                fprintf(stderr, "fmsynth: out of memory\n");
+                goto done;
+            }
             fm_motion m;
             fill_motion(face, xs, &m);
             if (fmio_csv_writer_row(csv, row, 0.0, 1, 1.0f, &m, p, err, sizeof err) != FM_OK) {
@@ -728,6 +744,10 @@ static int cmd_video(const options *o, const fmf_face *face)
             write_visibility_row(vis_f, f, vis, nl);
         }
         fmr_project_landmarks(face, &v, o->width, o->height, uv);
+        if (o->contour_truth && fmr_project_contour(face, &v, o->width, o->height, SYN_CONTOUR_RADIUS, uv) < 0) {
+            fprintf(stderr, "fmsynth: out of memory\n");
+            goto done;
+        }
         fm_motion m;
         fill_motion(face, xf, &m);
         if (fmio_y4m_writer_frame(y4m, &im, err, sizeof err) != FM_OK ||

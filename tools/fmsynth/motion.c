@@ -20,6 +20,7 @@
 
 #define N_SINES 4
 #define TWO_PI 6.283185307179586
+#define SYN_SWEEP_YAW 25.0 /* degrees, the amplitude of the sweep motion */
 
 typedef struct curve {
     double f[N_SINES], ph[N_SINES];
@@ -123,6 +124,8 @@ int syn_motion_parse(const char *name)
         return SYN_MOTION_FREE;
     if (strcmp(name, "extreme") == 0)
         return SYN_MOTION_EXTREME;
+    if (strcmp(name, "sweep") == 0)
+        return SYN_MOTION_SWEEP;
     return -1;
 }
 
@@ -155,7 +158,7 @@ static float clamp01(double v) { return v < 0 ? 0.0f : (v > 1 ? 1.0f : (float)v)
 void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed, int n_frames,
                       double fps, int width, int height, float focal, float *x)
 {
-    const style *st = &styles[kind < 0 || kind > 2 ? 0 : kind];
+    const style *st = &styles[kind < 0 || kind > 2 ? 0 : kind]; /* sweep: talk's */
     int ne = face->n_expr, dim = ne + 7;
     int ch[N_CHANNELS][2], n_ch[N_CHANNELS];
     for (int c = 0; c < N_CHANNELS; c++)
@@ -292,6 +295,8 @@ void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed,
         /* head: wandering angles plus speech nods */
         double nod = speak * 2.0 * sin(phase / 3.0) * (kind == SYN_MOTION_TALK ? 1 : 0.5);
         float yaw = (float)soft(st->yaw * curve_at(&head[0], t), st->yaw_max);
+        if (kind == SYN_MOTION_SWEEP) /* one full period of a sine, 25 degrees each way */
+            yaw = (float)(SYN_SWEEP_YAW * sin(TWO_PI * f / (n_frames > 1 ? n_frames - 1 : 1)));
         float pitch = (float)soft(st->pitch * curve_at(&head[1], t) + nod, st->pitch_max);
         float roll = (float)soft(st->roll * curve_at(&head[2], t), st->roll_max);
         syn_ypr_to_quat(yaw, pitch, roll, xf + ne);

@@ -69,8 +69,13 @@ void syn_identity(const fmf_face *face, int random, uint64_t seed, float *w_id);
 
 /* --- video motion ------------------------------------------------------- */
 
-typedef enum { SYN_MOTION_TALK = 0, SYN_MOTION_FREE = 1, SYN_MOTION_EXTREME = 2 } syn_motion_kind;
-/* "talk" / "free" / "extreme", or -1. */
+typedef enum {
+    SYN_MOTION_TALK = 0,
+    SYN_MOTION_FREE = 1,
+    SYN_MOTION_EXTREME = 2,
+    SYN_MOTION_SWEEP = 3 /* talk, but the yaw sweeps 0, +25, 0, -25, 0 degrees once over the video */
+} syn_motion_kind;
+/* "talk" / "free" / "extreme" / "sweep", or -1. */
 int syn_motion_parse(const char *name);
 
 /* n_frames motion vectors (n_frames * (n_expr + 7) floats) at fps, for a

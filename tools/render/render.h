@@ -136,6 +136,19 @@ void fmr_key_colour(int k, uint8_t rgb[3]);
 int fmr_project_landmarks(const fmf_face *face, const fmr_view *view, int width, int height,
                           float *uv);
 
+/* Ground truth of the silhouette landmarks as a labeller clicks them, on the
+ * outline of the face: each landmark flagged silhouette whose uv (from
+ * fmr_project_landmarks) is finite moves along the image ray from the face
+ * centre (the projection of the mean landmark point) through it to the
+ * outermost crossing of the occluding contour: the mesh edges between a
+ * triangle facing the camera and one facing away, of which only edges whose
+ * two vertices lie within radius_cm of the landmark's posed surface point
+ * count (so an ear is not taken for the jaw). A landmark whose ray crosses no
+ * such edge keeps its point; the others are not touched. Returns the number
+ * of landmarks moved, -1 on a bad argument or out of memory. Needs no
+ * OpenGL. */
+int fmr_project_contour(const fmf_face *face, const fmr_view *view, int width, int height, float radius_cm,
+                        float *uv);
 /* Which landmarks the last fmr_render() of this view shows (not after
  * fmr_render_keys, whose squares are in the depth buffer): vis[k] = 1 when landmark k projects inside the image and no surface
  * lies in front of it (a depth-buffer test at its pixel, 3x3 neighbourhood,
