@@ -410,16 +410,15 @@ END_TEST
  * The trainer side (fmt_contour_build) on a faceted cylinder of radius 7 cm
  * about the Y axis (azimuths -120..120 deg in 2 deg steps, heights -4..4).
  * Landmarks: 0 and 1 silhouette at azimuth +-60 deg, 2 silhouette on the
- * midline (no side contour: every candidate is the mean of its slides, which
- * are (4 deg, y -3) and (-2 deg, y -2)), 3..5 ordinary. The axis of the rays: x = mean
- * landmark x = 0, z = mean landmark z - half the landmark width. Two shots:
- * frontal (yaw 0) and turned by -20 deg about Y (camera yaw +20 deg); the fit
- * slid landmark 0 to the vertices at (64 deg, y 1) and (70 deg, y 0),
- * landmark 1 to (-64, 1) and (-56, 0). Expected: candidates on the cylinder
- * at height 0.5 (the slides' mean), from 3 deg before the smallest to 3 deg
- * past the largest slid azimuth seen from the axis, evenly; deltas follow
- * the mesh's (0, 1, 0); c0 + c1 * mean yaw = the slides' mean fractional
- * index; without shot_lm the outermost rule over front/back degrees.
+ * midline, 3..5 ordinary. Two shots: frontal (camera yaw 0) and turned by
+ * -20 deg about Y (camera yaw +20 deg); the fit slid landmark 0 to the
+ * vertices at (64 deg, y 1) and (70 deg, y 0), landmark 1 to (-64, 1) and
+ * (-56, 0), landmark 2 to (4, -3) and (-2, -2). Expected with the slides: the
+ * yaw map, candidate j the Gaussian-weighted mean of the two slid points at
+ * the knot j * 20/7 deg (sigma 20/7 deg), deltas the mesh's (0, 1, 0), index
+ * 0 at yaw 0 and M - 1 at 20 deg; without shot_lm the outermost rule over
+ * front/back degrees on the horizontal sections (the axis of the rays: x =
+ * mean landmark x = 0, z = mean landmark z - half the landmark width).
  */
 #define CY_NA 121
 #define CY_NY 9
@@ -511,45 +510,37 @@ START_TEST(test_build_cylinder)
     ck_assert_int_eq(m.contour_landmark[2], 2);
     ck_assert_int_eq(m.contour_rule, FM_CONTOUR_YAW_MAP);
     const size_t nc3 = 3 * (size_t)M * 3;
-    /* the midline landmark: the mean of its two slid points at every candidate, map 0 */
-    for (int j = 0; j < M; j++) {
-        const float *q = m.cand_b0 + (size_t)(2 * M + j) * 3, *d = m.cand_deltas + (size_t)(2 * M + j) * 3;
-        for (int c = 0; c < 3; c++) {
-            float want = 0.5f * (face.neutral[3 * (size_t)cy_vert(4, -3) + (size_t)c] +
-                                 face.neutral[3 * (size_t)cy_vert(-2, -2) + (size_t)c]);
-            ck_assert_float_eq_tol(q[c], want, 1e-5f);
-            ck_assert_float_eq_tol(d[c], c == 1 ? 1.0f : 0.0f, 1e-5f);
-        }
-    }
-    ck_assert(m.contour_map[4] == 0.0f && m.contour_map[5] == 0.0f);
-    for (int c = 0; c < 2; c++) {
-        float side = c == 0 ? 1.0f : -1.0f, amin = 1e9f, amax = -1e9f, fsum = 0;
-        float az_s[2];
-        for (int sh = 0; sh < 2; sh++) {
-            const float *v = face.neutral + 3 * (size_t)cy_vert(slid[c][sh][0], slid[c][sh][1]);
-            az_s[sh] = atan2f(v[0], v[2] - cz);
-            amin = fminf(amin, side * az_s[sh]);
-            amax = fmaxf(amax, side * az_s[sh]);
-        }
-        float lo = side * (amin - 3 * D), hi = side * (amax + 3 * D);
+    /* knots 0 .. 20 deg (the shots' camera yaws) in steps of 20/7 deg, which is
+     * also the kernel's sigma; candidate j = the slid points weighted by it */
+    const double step = 20.0 / (M - 1);
+    for (int c = 0; c < 3; c++) {
+        int v0 = c < 2 ? cy_vert(slid[c][0][0], slid[c][0][1]) : cy_vert(slid_mid[0][0], slid_mid[0][1]);
+        int v1 = c < 2 ? cy_vert(slid[c][1][0], slid[c][1][1]) : cy_vert(slid_mid[1][0], slid_mid[1][1]);
         for (int j = 0; j < M; j++) {
-            const float *q = m.cand_b0 + (size_t)(c * M + j) * 3;
-            ck_assert_msg(fabsf(hypotf(q[0], q[2]) - 7.0f) < 3e-3f, "candidate %d,%d off the cylinder", c, j);
-            ck_assert_float_eq_tol(q[1], 0.5f, 1e-5f);
-            float want = lo + (hi - lo) * (float)j / (float)(M - 1);
-            ck_assert_float_eq_tol(atan2f(q[0], q[2] - cz), want, 1e-3f);
-            const float *d = m.cand_deltas + (size_t)(c * M + j) * 3;
-            ck_assert_float_eq_tol(d[0], 0.0f, 1e-6f);
-            ck_assert_float_eq_tol(d[1], 1.0f, 1e-5f);
-            ck_assert_float_eq_tol(d[2], 0.0f, 1e-6f);
+            double u0 = (double)j, u1 = (20.0 - j * step) / step;
+            double w0 = exp(-0.5 * u0 * u0), w1 = exp(-0.5 * u1 * u1);
+            const float *q = m.cand_b0 + (size_t)(c * M + j) * 3, *d = m.cand_deltas + (size_t)(c * M + j) * 3;
+            for (int k = 0; k < 3; k++) {
+                double want = (w0 * face.neutral[3 * (size_t)v0 + (size_t)k] + w1 * face.neutral[3 * (size_t)v1 + (size_t)k]) /
+                              (w0 + w1);
+                ck_assert_msg(fabs(q[k] - want) < 1e-4, "landmark %d candidate %d axis %d: %g, want %g", c, j, k,
+                              (double)q[k], want);
+                ck_assert_float_eq_tol(d[k], k == 1 ? 1.0f : 0.0f, 1e-5f);
+            }
             ck_assert((size_t)(d - m.cand_deltas) < nc3);
         }
-        for (int sh = 0; sh < 2; sh++)
-            fsum += (float)(M - 1) * (az_s[sh] - lo) / (hi - lo);
-        /* the regression line passes through the means (mean camera yaw 10 deg) */
-        ck_assert_float_eq_tol(m.contour_map[2 * c] + m.contour_map[2 * c + 1] * 10.0f * D,
-                               fsum / 2.0f, 1e-3f);
+        /* at each shot's yaw the map gives that shot's slid point: index 0 at 0, M - 1 at 20 deg */
+        ck_assert_float_eq_tol(m.contour_map[2 * c], 0.0f, 1e-5f);
+        ck_assert_float_eq_tol(m.contour_map[2 * c + 1] * 20.0f * D, (float)(M - 1), 1e-3f);
+        ck_assert_float_eq_tol(m.cand_b0[(size_t)(c * M) * 3], face.neutral[3 * (size_t)v0], 1e-4f);
+        ck_assert_float_eq_tol(m.cand_b0[(size_t)(c * M + M - 1) * 3], face.neutral[3 * (size_t)v1], 1e-4f);
     }
+    /* setup yaws that do not vary: one kernel mean everywhere, map 0 */
+    fit.x[9] = 1.0f;
+    fit.x[11] = 0.0f;
+    ck_assert_int_eq(fmt_contour_build(&face, &fit, M, 30, 40, &m), FM_OK);
+    ck_assert(m.contour_map[0] == 0.0f && m.contour_map[1] == 0.0f);
+    ck_assert_float_eq_tol(m.cand_b0[0], m.cand_b0[(size_t)(M - 1) * 3], 1e-6f);
     /* without the fit's slides: the outermost rule, 30 deg front .. 40 deg back */
     fmf_landmark *shot_lm = fit.shot_lm;
     fit.shot_lm = NULL;

@@ -19,31 +19,12 @@
 #include "fm.h"
 #include "motion_csv.h"
 #include "procedural.h"
+#include "test_e2e_util.h"
 #include "video.h"
 
 static char g_dir[256], g_bin[256];
 
-static void run(const char *cmd)
-{
-    char full[4096];
-    snprintf(full, sizeof full, "%s > %s/log.txt 2>&1", cmd, g_dir);
-    int rc = system(full);
-    ck_assert_msg(rc == 0, "command failed (%d): %s (see %s/log.txt)", rc, cmd, g_dir);
-}
-
-static uint8_t *read_file(const char *path, size_t *n)
-{
-    FILE *f = fopen(path, "rb");
-    ck_assert_msg(f != NULL, "cannot open %s", path);
-    fseek(f, 0, SEEK_END);
-    long len = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    uint8_t *b = malloc((size_t)len);
-    ck_assert_uint_eq(fread(b, 1, (size_t)len, f), (size_t)len);
-    fclose(f);
-    *n = (size_t)len;
-    return b;
-}
+static void run(const char *cmd) { e2e_run(g_dir, cmd); }
 
 /* Tracks the whole video with t, started on frame 0 from the truth's
  * landmarks (search 0) or by fm_tracker_start_search (search 1); returns the
@@ -123,14 +104,10 @@ START_TEST(test_end_to_end)
     run(cmd);
 
     /* model and tracker, in memory we own */
-    size_t n, need;
+    size_t need;
     snprintf(path, sizeof path, "%s/model.bin", g_dir);
-    uint8_t *blob = read_file(path, &n);
-    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
-    void *mm = malloc(need);
-    fm_model *m;
-    ck_assert_int_eq(fm_model_init(mm, need, blob, n, &m), FM_OK);
-    free(blob);
+    void *mm;
+    fm_model *m = e2e_load_model(path, &mm);
     fm_model_info info;
     fm_model_info_get(m, &info);
     ck_assert_int_eq(info.n_landmarks, 68);

@@ -45,37 +45,24 @@ static void interp(const float *src, const int v[4], const float w[4], float out
 /* 1: a silhouette landmark off the midline, with a side contour to slide along. */
 static int is_side(const float *p, float cx, float width) { return fabsf(p[0] - cx) > 0.15f * width; }
 
-/* The fitted blendshapes (b0[3], deltas at stride nc3 per expression) at the mean
- * over the setup shots of the surface points the fit slid landmark k to. */
-static void mean_slid_point(const fmt_fit_result *fit, int k, float *b0, float *deltas, size_t nc3)
+/* The fitted blendshapes (b0[3], deltas at stride nc3 per expression) at the
+ * mean, weighted by wshot[shot], of the surface points the fit slid landmark k
+ * to; the landmark's own point when no weighted shot has a usable slide. */
+static void slid_mean(const fmt_fit_result *fit, int k, const double *wshot, float *b0, float *deltas,
+                      size_t nc3)
 {
     const int nl = fit->n_landmarks, ne = fit->n_expr, nv = fit->n_verts;
-    double acc[3] = {0, 0, 0};
-    for (int e = 0; e < ne; e++)
-        for (int d = 0; d < 3; d++)
-            deltas[(size_t)e * nc3 + (size_t)d] = 0;
+    double acc[3] = {0, 0, 0}, wsum = 0;
     for (int sh = 0; sh < fit->n_shots; sh++) {
         const fmf_landmark *l = &fit->shot_lm[(size_t)sh * (size_t)nl + (size_t)k];
-        for (int t = 0; t < 3; t++) {
-            if (l->v[t] < 0 || l->v[t] >= nv)
-                continue;
-            const double w = (double)l->w[t] / fit->n_shots;
-            for (int d = 0; d < 3; d++)
-                acc[d] += w * fit->B0[3 * (size_t)l->v[t] + (size_t)d];
-            for (int e = 0; e < ne; e++)
+        for (int t = 0; t < 3; t++)
+            if (l->v[t] >= 0 && l->v[t] < nv) {
+                wsum += wshot[sh] * (double)l->w[t];
                 for (int d = 0; d < 3; d++)
-                    deltas[(size_t)e * nc3 + (size_t)d] +=
-                        (float)(w * fit->deltas[((size_t)e * (size_t)nv + (size_t)l->v[t]) * 3 + (size_t)d]);
-        }
+                    acc[d] += wshot[sh] * (double)l->w[t] * fit->B0[3 * (size_t)l->v[t] + (size_t)d];
+            }
     }
-    double wsum = 0;
-    for (int sh = 0; sh < fit->n_shots; sh++)
-        for (int t = 0; t < 3; t++) {
-            const fmf_landmark *l = &fit->shot_lm[(size_t)sh * (size_t)nl + (size_t)k];
-            wsum += l->v[t] >= 0 && l->v[t] < nv ? (double)l->w[t] / fit->n_shots : 0.0;
-        }
-    if (!(fabs(wsum - 1.0) < 0.01)) {
-        /* no usable slides: the landmark's own point */
+    if (!(wsum > 1e-9)) { /* no usable slides: the landmark's own point */
         for (int d = 0; d < 3; d++)
             b0[d] = fit->lm_b0[3 * (size_t)k + (size_t)d];
         for (int e = 0; e < ne; e++)
@@ -84,7 +71,64 @@ static void mean_slid_point(const fmt_fit_result *fit, int k, float *b0, float *
         return;
     }
     for (int d = 0; d < 3; d++)
-        b0[d] = (float)acc[d];
+        b0[d] = (float)(acc[d] / wsum);
+    for (int e = 0; e < ne; e++)
+        for (int d = 0; d < 3; d++) {
+            double v = 0;
+            for (int sh = 0; sh < fit->n_shots; sh++) {
+                const fmf_landmark *l = &fit->shot_lm[(size_t)sh * (size_t)nl + (size_t)k];
+                for (int t = 0; t < 3; t++)
+                    if (l->v[t] >= 0 && l->v[t] < nv && wshot[sh] != 0)
+                        v += wshot[sh] * (double)l->w[t] *
+                             fit->deltas[((size_t)e * (size_t)nv + (size_t)l->v[t]) * 3 + (size_t)d];
+            }
+            deltas[(size_t)e * nc3 + (size_t)d] = (float)(v / wsum);
+        }
+}
+
+/* The yaw of the camera seen from the head in shot sh, radians (as the
+ * runtime computes it: atan2(v.x, v.z) of v = R^-1 (-T)). */
+static float shot_yaw(const fmt_fit_result *fit, int sh)
+{
+    const int ne = fit->n_expr;
+    const float *xs = fit->x + (size_t)sh * (size_t)(ne + 7);
+    const float qc[4] = {xs[ne], -xs[ne + 1], -xs[ne + 2], -xs[ne + 3]};
+    const float mt[3] = {-xs[ne + 4], -xs[ne + 5], -xs[ne + 6]};
+    float v[3];
+    fm__quat_rotate(qc, mt, v);
+    return atan2f(v[0], v[2]);
+}
+
+/* The yaw map of landmark k from the fit's slides: candidate j is the
+ * kernel-weighted mean of the points the fit slid k to in the shots whose yaw
+ * is near knot j, the knots spread evenly over the setup's yaws, so the
+ * runtime's index c0 + c1 * yaw is linear from the smallest to the largest
+ * setup yaw (clamped beyond). Writes candidates ci * n_cand .. + n_cand - 1
+ * and map entries 2 ci, 2 ci + 1. yaw: the shots' yaws; w: n_shots scratch. */
+static void yaw_map_build(const fmt_fit_result *fit, int k, int ci, int n_cand, const float *yaw, double *w,
+                          fmt_model *m)
+{
+    const size_t nc3 = (size_t)m->n_contour * (size_t)n_cand * 3;
+    float ymin = yaw[0], ymax = yaw[0];
+    for (int sh = 1; sh < fit->n_shots; sh++) {
+        ymin = yaw[sh] < ymin ? yaw[sh] : ymin;
+        ymax = yaw[sh] > ymax ? yaw[sh] : ymax;
+    }
+    const float deg = 3.14159265f / 180.0f, span = ymax - ymin;
+    const double step = n_cand > 1 ? (double)span / (n_cand - 1) : 0.0;
+    const double band = step > FMT_CONTOUR_BAND_DEG * deg ? step : FMT_CONTOUR_BAND_DEG * deg;
+    for (int j = 0; j < n_cand; j++) {
+        const double knot = (double)ymin + step * j;
+        for (int sh = 0; sh < fit->n_shots; sh++) {
+            const double u = ((double)yaw[sh] - knot) / band;
+            w[sh] = exp(-0.5 * u * u);
+        }
+        const size_t o = ((size_t)ci * (size_t)n_cand + (size_t)j) * 3;
+        slid_mean(fit, k, w, m->cand_b0 + o, m->cand_deltas + o, nc3);
+    }
+    const float c1 = n_cand > 1 && span > 1e-6f ? (float)(n_cand - 1) / span : 0.0f;
+    m->contour_map[2 * ci] = -c1 * ymin;
+    m->contour_map[2 * ci + 1] = c1;
 }
 
 fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int n_cand,
@@ -126,11 +170,13 @@ fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int
     m->cand_b0 = malloc(nc3 * sizeof(float));
     m->cand_deltas = malloc((nc3 * (size_t)ne + 1) * sizeof(float));
     m->contour_map = calloc((size_t)nc * 2, sizeof(float));
-    xing *seg = malloc((size_t)face->n_tris * 2 * sizeof *seg);
-    float *az = malloc((size_t)(fit->n_shots > 0 ? fit->n_shots : 1) * 2 * sizeof *az);
-    if (!m->contour_landmark || !m->cand_b0 || !m->cand_deltas || !m->contour_map || !seg || !az) {
+    xing *seg = use_fit ? NULL : malloc((size_t)face->n_tris * 2 * sizeof *seg);
+    float *yaw = use_fit ? malloc((size_t)fit->n_shots * sizeof *yaw) : NULL;
+    double *w = use_fit ? malloc((size_t)fit->n_shots * sizeof *w) : NULL;
+    if (!m->contour_landmark || !m->cand_b0 || !m->cand_deltas || !m->contour_map || (use_fit ? !yaw || !w : !seg)) {
         free(seg);
-        free(az);
+        free(yaw);
+        free(w);
         free(m->contour_map);
         m->contour_map = NULL;
         free(m->contour_landmark);
@@ -140,83 +186,27 @@ fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int
         m->cand_b0 = m->cand_deltas = NULL;
         return FM_E_NOMEM;
     }
-    const float deg = 3.14159265f / 180.0f;
-    int ci = 0;
-    for (int k = 0; k < nl; k++) {
-        const float *p = lb + 3 * k;
-        if (!face->landmarks[k].silhouette)
-            continue;
-        if (!is_side(p, cx, width)) {
-            if (use_fit) {
-                /* near the midline (the chin): no side contour to slide along; every
-                 * candidate is the mean of the points the fit slid the landmark to, so
-                 * the runtime reports what the regressor was trained on */
-                mean_slid_point(fit, k, m->cand_b0 + (size_t)ci * (size_t)n_cand * 3,
-                                m->cand_deltas + (size_t)ci * (size_t)n_cand * 3, nc3);
-                for (int j = 1; j < n_cand; j++) {
-                    size_t o = ((size_t)ci * (size_t)n_cand + (size_t)j) * 3, o0 = (size_t)ci * (size_t)n_cand * 3;
-                    memcpy(m->cand_b0 + o, m->cand_b0 + o0, 3 * sizeof(float));
-                    for (int e = 0; e < ne; e++)
-                        memcpy(m->cand_deltas + (size_t)e * nc3 + o, m->cand_deltas + (size_t)e * nc3 + o0,
-                               3 * sizeof(float));
-                }
-                m->contour_map[2 * ci] = m->contour_map[2 * ci + 1] = 0.0f;
+    m->n_contour = nc;
+    if (use_fit) {
+        /* what the fit's sliding silhouettes measured on the setup images,
+         * carried to new poses by the yaw (docs/runtime.md) */
+        for (int sh = 0; sh < fit->n_shots; sh++)
+            yaw[sh] = shot_yaw(fit, sh);
+        int ci = 0;
+        for (int k = 0; k < nl; k++)
+            if (face->landmarks[k].silhouette) {
+                yaw_map_build(fit, k, ci, n_cand, yaw, w, m);
                 m->contour_landmark[ci++] = k;
             }
+    }
+    const float deg = 3.14159265f / 180.0f;
+    int ci = 0;
+    for (int k = 0; k < nl && !use_fit; k++) {
+        const float *p = lb + 3 * k;
+        if (!face->landmarks[k].silhouette || !is_side(p, cx, width))
             continue;
-        }
-        const float side = p[0] > cx ? 1.0f : -1.0f;
-        const float th_k = atan2f(p[0] - cx, p[2] - cz);
-        float y0 = p[1];
-        float lo = th_k - side * front_deg * deg, hi = th_k + side * back_deg * deg;
-        if (use_fit) {
-            /* the azimuths of the points the fit slid this landmark to */
-            float amin = 1e9f, amax = -1e9f, ysum = 0;
-            for (int sh = 0; sh < fit->n_shots; sh++) {
-                const fmf_landmark *l = &fit->shot_lm[(size_t)sh * (size_t)nl + (size_t)k];
-                float q[3] = {0, 0, 0};
-                for (int t = 0; t < 3; t++)
-                    for (int d = 0; d < 3; d++)
-                        if (l->v[t] >= 0 && l->v[t] < nv)
-                            q[d] += l->w[t] * fit->B0[3 * (size_t)l->v[t] + (size_t)d];
-                ysum += q[1];
-                float a = side * atan2f(q[0] - cx, q[2] - cz);
-                amin = a < amin ? a : amin;
-                amax = a > amax ? a : amax;
-                az[2 * sh] = a;
-                /* the yaw of the camera seen from the head (as the runtime) */
-                const float *xs = fit->x + (size_t)sh * (size_t)(ne + 7);
-                const float qc[4] = {xs[ne], -xs[ne + 1], -xs[ne + 2], -xs[ne + 3]};
-                const float mt[3] = {-xs[ne + 4], -xs[ne + 5], -xs[ne + 6]};
-                float v[3];
-                fm__quat_rotate(qc, mt, v);
-                az[2 * sh + 1] = atan2f(v[0], v[2]);
-            }
-            const float margin = FMT_CONTOUR_MARGIN_DEG * deg;
-            lo = side * (amin - margin);
-            hi = side * (amax + margin);
-            y0 = ysum / (float)fit->n_shots;
-            /* the fractional candidate index of each shot's slid point, linear
-             * in the yaw: ridge regression toward the slope of a round head
-             * (the silhouette azimuth turns with the view: d az / d yaw = 1),
-             * which dominates when the setup's yaws hardly vary */
-            double sy = 0, sf = 0, syy = 0, syf = 0, ns = (double)fit->n_shots;
-            for (int sh = 0; sh < fit->n_shots; sh++) {
-                double f = (double)(n_cand - 1) * (double)(side * az[2 * sh] - lo) /
-                           (double)(hi - lo);
-                double yw = (double)az[2 * sh + 1];
-                sy += yw;
-                sf += f;
-                syy += yw * yw;
-                syf += yw * f;
-            }
-            double var = syy / ns - (sy / ns) * (sy / ns);
-            const double prior = (double)(n_cand - 1) / (double)(hi - lo);
-            const double lam = (double)(FMT_CONTOUR_RIDGE_DEG * deg) * (double)(FMT_CONTOUR_RIDGE_DEG * deg);
-            double c1 = (syf / ns - sy / ns * sf / ns + lam * prior) / (var + lam);
-            m->contour_map[2 * ci] = (float)(sf / ns - c1 * sy / ns);
-            m->contour_map[2 * ci + 1] = (float)c1;
-        }
+        const float th_k = atan2f(p[0] - cx, p[2] - cz), side = p[0] > cx ? 1.0f : -1.0f;
+        const float y0 = p[1], lo = th_k - side * front_deg * deg, hi = th_k + side * back_deg * deg;
         /* the section segments of the plane y = y0 */
         int nseg = 0;
         for (int t = 0; t < face->n_tris; t++) {
@@ -275,17 +265,17 @@ fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int
             }
             const xing *a = &seg[2 * bi], *b = &seg[2 * bi + 1];
             int v[4] = {a->a, a->b, b->a, b->b};
-            float w[4] = {(1 - bu) * (1 - a->t), (1 - bu) * a->t, bu * (1 - b->t), bu * b->t};
-            interp(fit->B0, v, w, ob);
+            float wt[4] = {(1 - bu) * (1 - a->t), (1 - bu) * a->t, bu * (1 - b->t), bu * b->t};
+            interp(fit->B0, v, wt, ob);
             for (int e = 0; e < ne; e++)
-                interp(fit->deltas + (size_t)e * (size_t)nv * 3, v, w,
+                interp(fit->deltas + (size_t)e * (size_t)nv * 3, v, wt,
                        m->cand_deltas + (size_t)e * nc3 + (size_t)(ob - m->cand_b0));
         }
         m->contour_landmark[ci++] = k;
     }
     free(seg);
-    free(az);
-    m->n_contour = nc;
+    free(yaw);
+    free(w);
     m->n_cand = n_cand;
     m->contour_rule = use_fit ? FM_CONTOUR_YAW_MAP : FM_CONTOUR_OUTERMOST;
     return FM_OK;

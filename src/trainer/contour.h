@@ -13,23 +13,37 @@
 #define FMT_CONTOUR_CAND 12       /* default candidates per landmark */
 #define FMT_CONTOUR_FRONT_DEG 30  /* candidates from this far toward the face front ... */
 #define FMT_CONTOUR_BACK_DEG 40   /* ... to this far toward the back of the jaw */
-#define FMT_CONTOUR_MARGIN_DEG 3  /* beyond the azimuths the fit slid the landmark to */
-#define FMT_CONTOUR_RIDGE_DEG 4   /* yaw spread at which the data and the prior slope weigh equal */
+#define FMT_CONTOUR_BAND_DEG 1.0  /* least yaw bandwidth of the kernel mean of the fit's slides */
 
 /*
- * For every landmark of face flagged `silhouette` (except those within 15 %
- * of the face width of the midline, whose horizontal section is not a side
- * contour), n_cand points on the fitted user's neutral surface along the
- * horizontal section through the landmark's rest point: the outermost mesh
- * crossing of rays from a vertical axis behind the face (x = mean landmark
- * x, z = mean landmark z - half the landmark width) at azimuths from
- * front_deg toward the front to back_deg toward the back of the landmark's
- * own azimuth. Each candidate is stored as the user's blendshapes at that
- * point (fit->B0 and fit->deltas interpolated), so it follows expressions.
- * A ray that meets no triangle takes the landmark's own point. Fills
- * m->n_contour, n_cand, contour_landmark, cand_b0, cand_deltas (n_contour 0
- * when the face has no mesh or no silhouette landmark). FM_OK, FM_E_ARG or
- * FM_E_NOMEM.
+ * The contour section of model.bin for the landmarks of face flagged
+ * `silhouette`, n_cand candidate points each, stored as the user's
+ * blendshapes there (fit->B0 and fit->deltas interpolated), so they follow
+ * expressions.
+ *
+ * With the fit's slides (fit->shot_lm and fit->x, what fmtrain has): every
+ * silhouette landmark, rule FM_CONTOUR_YAW_MAP. The setup shots' camera yaws
+ * (the camera seen from the head, as the runtime) span [y_min, y_max];
+ * candidate j is the mean of the points the fit slid the landmark to, each
+ * shot weighted by a Gaussian of its yaw's distance from the knot y_min +
+ * j (y_max - y_min) / (n_cand - 1), of sigma the knot spacing (at least
+ * FMT_CONTOUR_BAND_DEG); the map is c1 = (n_cand - 1) / (y_max - y_min),
+ * c0 = -c1 y_min (all zero when the yaws do not vary), so the runtime gives,
+ * at a setup shot's yaw, what the fit slid the landmark to there and the
+ * regressor was trained on. A landmark the fit never slid keeps its point.
+ *
+ * Without them (FM_CONTOUR_OUTERMOST, the textbook rule): for every silhouette
+ * landmark off the midline (farther than 15 % of the face width), points on
+ * the fitted neutral along the horizontal section through its rest point:
+ * the outermost mesh crossing of rays from a vertical axis behind the face
+ * (x = mean landmark x, z = mean landmark z - half the landmark width) at
+ * azimuths from front_deg toward the front to back_deg toward the back of the
+ * landmark's own azimuth; a ray that meets no triangle takes the landmark's
+ * own point.
+ *
+ * Fills m->n_contour, n_cand, contour_landmark, contour_map, contour_rule,
+ * cand_b0, cand_deltas (n_contour 0 when the face has no mesh or no
+ * silhouette landmark). FM_OK, FM_E_ARG or FM_E_NOMEM.
  */
 fm_status fmt_contour_build(const fmf_face *face, const fmt_fit_result *fit, int n_cand,
                             float front_deg, float back_deg, fmt_model *m);
