@@ -5,11 +5,20 @@
 #   make check SANITIZE=1  the same with ASan + UBSan
 #   make bench           run the benchmarks (they print the machine they ran on)
 #   make eval            the paper's tables on this project (scripts/eval.sh, ~15 min)
-#   make install PREFIX=/usr/local
+#   make install PREFIX=/usr/local   everything: header, libraries, fm.pc, tools, man pages
+#   make install-lib PREFIX=/usr/local   the runtime only (fm.h, libfm.a, libfm.so*, fm.pc):
+#                        needs a C compiler and make, nothing else (no Check, OSMesa, LAPACK)
+#   make uninstall       removes what install put there (same PREFIX/DESTDIR)
 #   make V=1             show the commands
 #   make WERROR=1        warnings are errors (CI does this)
 #   make CROSS=aarch64-linux-gnu-   cross-build the runtime and its tests (static)
 #   make FM_NO_SIMD=1    build the runtime with the scalar kernels only
+#
+# GNU conventions: CC, AR, CFLAGS, CPPFLAGS, LDFLAGS, LDLIBS, DESTDIR, PREFIX,
+# BINDIR, LIBDIR, INCLUDEDIR, MANDIR are taken from the command line or the
+# environment. The flags the project needs (-std=c99, -ffp-contract=off, the
+# warnings, the include paths) are added to the user's, never replaced by them:
+# CFLAGS carries only the optimisation and debug choice (default -O2 -g).
 #
 # Every part is found by wildcard, so adding a file needs no edit here:
 #   src/runtime/**.c      -> libfm.a       (C99, libc + libm only, no allocation)
@@ -23,10 +32,31 @@
 
 BUILD ?= build
 PREFIX ?= /usr/local
+BINDIR ?= $(PREFIX)/bin
+LIBDIR ?= $(PREFIX)/lib
+INCLUDEDIR ?= $(PREFIX)/include
+MANDIR ?= $(PREFIX)/share/man
 CROSS ?=
+# make's built-in CC (cc) and AR (ar) give way to $(CROSS)gcc and $(CROSS)ar;
+# a CC or AR the user set wins, except that CROSS= on the command line also
+# beats a CC exported by the environment (a cross build must not silently
+# build for the host). CC=... on the command line always wins (clang --target).
+ifeq ($(origin CC),default)
 CC = $(CROSS)gcc
+else ifneq ($(CROSS),)
+ifneq ($(origin CC),command line)
+CC = $(CROSS)gcc
+endif
+endif
+ifeq ($(origin AR),default)
 AR = $(CROSS)ar
+else ifneq ($(CROSS),)
+ifneq ($(origin AR),command line)
+AR = $(CROSS)ar
+endif
+endif
 PKG_CONFIG ?= pkg-config
+INSTALL ?= install
 
 ifeq ($(V),1)
 Q :=
@@ -42,14 +72,18 @@ TARGET_ARCH_NAME := $(shell $(CC) -dumpmachine 2>/dev/null | cut -d- -f1)
 WARN_COMMON = -std=c99 -pedantic -Wall -Wextra -Wshadow -Wstrict-prototypes \
               -Wmissing-prototypes -Wpointer-arith -Wvla
 WARN_RT = $(WARN_COMMON) -Wconversion -Wno-sign-conversion
-OPT ?= -O2 -g
+CFLAGS ?= -O2 -g
 ifeq ($(WERROR),1)
 WARN_COMMON += -Werror
 endif
+# SANITIZE=1 comes after the user's CFLAGS, so its -O1 wins.
 ifeq ($(SANITIZE),1)
-OPT := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
 SAN_LDFLAGS := -fsanitize=address,undefined
 endif
+# What every compile gets after the user's CFLAGS: the user chooses the
+# optimisation, never the language or the floating-point contract.
+FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
 
 # No -ffast-math anywhere: the SIMD kernels must match the scalar ones bit for
 # bit, and the trainer must be reproducible. -ffp-contract=off: no fused
@@ -57,12 +91,13 @@ endif
 # clang, e.g. CC="clang --target=aarch64-linux-gnu" or the Android NDK,
 # contracts a * b + c by default, and the projections would then differ).
 CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render
-RT_CFLAGS = $(WARN_RT) $(OPT) -ffp-contract=off -Iinclude -Isrc/runtime
+RT_CFLAGS = -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_RT)
 ifeq ($(FM_NO_SIMD),1)
 RT_CFLAGS += -DFM_NO_SIMD=1
 endif
 # The trainer and tools too, so that a clang build trains the same models as GCC.
-HOST_CFLAGS = $(WARN_COMMON) $(OPT) -ffp-contract=off $(CPPFLAGS_ALL) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -pthread
+HOST_CFLAGS = $(CPPFLAGS_ALL) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CPPFLAGS) $(FM_CFLAGS) $(WARN_COMMON) -pthread
+HOST_LDFLAGS = $(CFLAGS) $(SAN_CFLAGS) $(LDFLAGS) -pthread
 
 # --- sources ---------------------------------------------------------------
 RT_SRC_ALL := $(wildcard src/runtime/*.c src/runtime/*/*.c)
@@ -98,6 +133,10 @@ LIBFACE := $(BUILD)/lib/libfmface.a
 LIBTRAIN := $(BUILD)/lib/libfmtrain.a
 LIBIO := $(BUILD)/lib/libfmio.a
 LIBRENDER := $(BUILD)/lib/libfmrender.a
+FM_VERSION := $(shell sed -n 's/^\#define FM_VERSION_\(MAJOR\|MINOR\|PATCH\) \([0-9]*\)$$/\2/p' include/fm.h | paste -sd. -)
+LIBFM_SONAME := libfm.so.$(firstword $(subst ., ,$(FM_VERSION)))
+LIBFM_SO := $(BUILD)/lib/libfm.so
+LIBFM_SO_REAL := $(BUILD)/lib/libfm.so.$(FM_VERSION)
 
 # --- external packages (tools, trainer and tests only) ---------------------
 PKGS = libjpeg libpng libv4l2 osmesa
@@ -114,7 +153,7 @@ TOOLS := $(addprefix $(BUILD)/bin/,$(TOOL_NAMES))
 TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
-.PHONY: all lib check bench eval install clean demo check-cross check-cross-aarch64 FORCE
+.PHONY: all lib check bench eval install install-lib uninstall clean demo check-cross check-cross-aarch64 FORCE
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -131,8 +170,8 @@ all: $(LIBFM) $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES))
 $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	@mkdir -p $(dir $@)
 	@echo "  CCLD    $@"
-	$(Q)$(CC) $(WARN_COMMON) $(OPT) -ffp-contract=off -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) -static \
-	    -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) -lm -lpthread
+	$(Q)$(CC) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) $(CPPFLAGS) \
+	    $(FM_CFLAGS) $(WARN_COMMON) $(LDFLAGS) -static -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) $(LDLIBS) -lm -lpthread
 # Run the cross-built runtime suites under qemu user emulation:
 #   make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64
 #   make CROSS=arm-linux-gnueabihf- BUILD=build-arm32 check-cross   (check:armhf)
@@ -147,10 +186,10 @@ check-cross-aarch64:
 	@test "$(TARGET_ARCH_NAME)" = aarch64 || { echo "check-cross-aarch64: CROSS=$(CROSS) targets $(TARGET_ARCH_NAME)"; exit 1; }
 	@$(MAKE) --no-print-directory check-cross
 else
-all: $(LIBFM) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(TOOLS) $(TESTS) $(BENCHES)
+all: $(LIBFM) $(LIBFM_SO_REAL) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(TOOLS) $(TESTS) $(BENCHES)
 endif
 
-lib: $(LIBFM)
+lib: $(LIBFM) $(LIBFM_SO_REAL)
 
 # --- runtime ---------------------------------------------------------------
 $(BUILD)/obj/src/runtime/%.o: src/runtime/%.c
@@ -158,17 +197,36 @@ $(BUILD)/obj/src/runtime/%.o: src/runtime/%.c
 	@echo "  CC      $<"
 	$(Q)$(CC) $(RT_CFLAGS) $(RT_ISA_FLAGS) -MMD -MP -c -o $@ $<
 
+# The shared library's objects: the same sources, position independent.
+$(BUILD)/pic/src/runtime/%.o: src/runtime/%.c
+	@mkdir -p $(dir $@)
+	@echo "  CC      $< (PIC)"
+	$(Q)$(CC) $(RT_CFLAGS) $(RT_ISA_FLAGS) -fPIC -MMD -MP -c -o $@ $<
+
 # Per-file ISA flags: only the kernel files get them, and the dispatcher
 # decides at run time whether they may be called.
-$(BUILD)/obj/src/runtime/kernels/x86/%_sse2.o: RT_ISA_FLAGS = -msse2
-$(BUILD)/obj/src/runtime/kernels/x86/%_ssse3.o: RT_ISA_FLAGS = -mssse3
-$(BUILD)/obj/src/runtime/kernels/x86/%_sse41.o: RT_ISA_FLAGS = -msse4.1
-$(BUILD)/obj/src/runtime/kernels/x86/%_avx2.o: RT_ISA_FLAGS = -mavx2
+$(BUILD)/obj/src/runtime/kernels/x86/%_sse2.o $(BUILD)/pic/src/runtime/kernels/x86/%_sse2.o: RT_ISA_FLAGS = -msse2
+$(BUILD)/obj/src/runtime/kernels/x86/%_ssse3.o $(BUILD)/pic/src/runtime/kernels/x86/%_ssse3.o: RT_ISA_FLAGS = -mssse3
+$(BUILD)/obj/src/runtime/kernels/x86/%_sse41.o $(BUILD)/pic/src/runtime/kernels/x86/%_sse41.o: RT_ISA_FLAGS = -msse4.1
+$(BUILD)/obj/src/runtime/kernels/x86/%_avx2.o $(BUILD)/pic/src/runtime/kernels/x86/%_avx2.o: RT_ISA_FLAGS = -mavx2
 
 $(LIBFM): $(call obj,$(RT_SRC))
 	@mkdir -p $(dir $@)
 	@echo "  AR      $@"
 	$(Q)rm -f $@ && $(AR) rcs $@ $^
+
+# libfm.so.MAJOR.MINOR.PATCH with the soname libfm.so.MAJOR (the major
+# version changes when the ABI does), and libfm.so for -lfm. The version
+# script exports fm_[a-z]* (the API of fm.h) and keeps the runtime's internal
+# fm__* symbols local; -z defs: the library needs nothing but libc and libm.
+$(LIBFM_SO_REAL): $(patsubst %.c,$(BUILD)/pic/%.o,$(RT_SRC)) src/runtime/libfm.map
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(CFLAGS) $(SAN_CFLAGS) -shared -Wl,-soname,$(LIBFM_SONAME) \
+	    -Wl,--version-script=src/runtime/libfm.map $(if $(SANITIZE),,-Wl,-z,defs) $(LDFLAGS) \
+	    -o $@ $(filter %.o,$^) -lm
+	$(Q)ln -sf $(notdir $@) $(BUILD)/lib/$(LIBFM_SONAME)
+	$(Q)ln -sf $(LIBFM_SONAME) $(LIBFM_SO)
 
 # --- offline libraries -------------------------------------------------------
 $(BUILD)/obj/%.o: %.c
@@ -198,17 +256,17 @@ HOST_LIBDEPS = $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM)
 $(BUILD)/bin/%: $$(call obj,$$(wildcard tools/%/*.c)) $(HOST_LIBDEPS)
 	@mkdir -p $(dir $@)
 	@echo "  LD      $@"
-	$(Q)$(CC) $(OPT) -pthread -o $@ $(filter %.o,$^) $(HOST_LIBS)
+	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $(filter %.o,$^) $(HOST_LIBS) $(LDLIBS)
 
 $(BUILD)/tests/%: $(BUILD)/obj/tests/%.o $(HOST_LIBDEPS)
 	@mkdir -p $(dir $@)
 	@echo "  LD      $@"
-	$(Q)$(CC) $(OPT) -pthread -o $@ $< $(HOST_LIBS) $(CHECK_LIBS)
+	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $< $(HOST_LIBS) $(CHECK_LIBS) $(LDLIBS)
 
 $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(HOST_LIBDEPS)
 	@mkdir -p $(dir $@)
 	@echo "  LD      $@"
-	$(Q)$(CC) $(OPT) -pthread -o $@ $< $(HOST_LIBS)
+	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $< $(HOST_LIBS) $(LDLIBS)
 
 # Tests run from the top of the tree. FM_BUILD points at the build folder (the
 # tools are in $FM_BUILD/bin); FM_TMP is a scratch folder emptied per run.
@@ -232,15 +290,37 @@ demo: all
 eval: $(TOOLS) $(BUILD)/bench/bench_cv_talking
 	FM_BUILD=$(BUILD) sh scripts/eval.sh
 
-install: all
-	install -d $(DESTDIR)$(PREFIX)/include $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin
-	install -m 644 include/fm.h $(DESTDIR)$(PREFIX)/include/fm.h
-	install -m 644 $(LIBFM) $(DESTDIR)$(PREFIX)/lib/libfm.a
-	$(if $(TOOLS),install -m 755 $(TOOLS) $(DESTDIR)$(PREFIX)/bin/)
-	sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@VERSION@|$(shell sed -n 's/^#define FM_VERSION_\(MAJOR\|MINOR\|PATCH\) \([0-9]*\)/\2/p' include/fm.h | paste -sd.)|g' \
-	    fm.pc.in > $(DESTDIR)$(PREFIX)/lib/pkgconfig/fm.pc
+# install-lib depends on the runtime alone, so that packaging the library
+# needs a C compiler and make, not the tools' Check, OSMesa, LAPACK or libjpeg.
+# fm.pc's paths are written relative to ${prefix} when they are under PREFIX.
+PC_LIBDIR = $(patsubst $(PREFIX)/%,$${prefix}/%,$(LIBDIR))
+PC_INCLUDEDIR = $(patsubst $(PREFIX)/%,$${prefix}/%,$(INCLUDEDIR))
+install-lib: $(LIBFM) $(LIBFM_SO_REAL)
+	$(INSTALL) -d $(DESTDIR)$(INCLUDEDIR) $(DESTDIR)$(LIBDIR)/pkgconfig
+	$(INSTALL) -m 644 include/fm.h $(DESTDIR)$(INCLUDEDIR)/fm.h
+	$(INSTALL) -m 644 $(LIBFM) $(DESTDIR)$(LIBDIR)/libfm.a
+	$(INSTALL) -m 755 $(LIBFM_SO_REAL) $(DESTDIR)$(LIBDIR)/$(notdir $(LIBFM_SO_REAL))
+	ln -sf $(notdir $(LIBFM_SO_REAL)) $(DESTDIR)$(LIBDIR)/$(LIBFM_SONAME)
+	ln -sf $(LIBFM_SONAME) $(DESTDIR)$(LIBDIR)/libfm.so
+	sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@LIBDIR@|$(PC_LIBDIR)|g' -e 's|@INCLUDEDIR@|$(PC_INCLUDEDIR)|g' \
+	    -e 's|@VERSION@|$(FM_VERSION)|g' fm.pc.in > $(DESTDIR)$(LIBDIR)/pkgconfig/fm.pc
+
+MAN_PAGES := $(wildcard man/*.1)
+install: all install-lib
+	$(INSTALL) -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(MANDIR)/man1
+	$(if $(TOOLS),$(INSTALL) -m 755 $(TOOLS) $(DESTDIR)$(BINDIR)/)
+	$(if $(MAN_PAGES),$(INSTALL) -m 644 $(MAN_PAGES) $(DESTDIR)$(MANDIR)/man1/)
+
+# Removes exactly what install and install-lib put under the same
+# DESTDIR/PREFIX (and the same BINDIR, LIBDIR, INCLUDEDIR, MANDIR).
+uninstall:
+	rm -f $(DESTDIR)$(INCLUDEDIR)/fm.h $(DESTDIR)$(LIBDIR)/libfm.a $(DESTDIR)$(LIBDIR)/libfm.so \
+	    $(DESTDIR)$(LIBDIR)/$(LIBFM_SONAME) $(DESTDIR)$(LIBDIR)/$(notdir $(LIBFM_SO_REAL)) \
+	    $(DESTDIR)$(LIBDIR)/pkgconfig/fm.pc \
+	    $(addprefix $(DESTDIR)$(BINDIR)/,$(TOOL_NAMES)) \
+	    $(addprefix $(DESTDIR)$(MANDIR)/man1/,$(notdir $(MAN_PAGES)))
 
 clean:
 	rm -rf $(BUILD)
 
--include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)
+-include $(shell find $(BUILD)/obj $(BUILD)/pic -name '*.d' 2>/dev/null)
