@@ -22,6 +22,7 @@
 #include "machine.h"
 #include "fm.h"
 #include "pts.h"
+#include "version.h"
 #include "video.h"
 
 /* ---- allocation counting hook ------------------------------------------- */
@@ -120,6 +121,7 @@ static void usage(FILE *f)
             "  --only RUN        only one run: float, scalar or simd (e.g. for perf)\n"
             "  --lost-spread PX  lost threshold on the spread of the L results (default: the library's)\n"
             "  --help            this text\n"
+            "  --version         the libfm version (as the first argument)\n"
             "Env FM_FORCE_SCALAR=1: the SIMD run uses the scalar kernels too.\n");
 }
 
@@ -182,6 +184,8 @@ int main(int argc, char **argv)
     float lost_spread = 0;
     int only = -1;
     float box[4] = {0, 0, 0, 0};
+    if (fmio_version_option(argc, argv, "fmbench"))
+        return 0;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
             usage(stdout);

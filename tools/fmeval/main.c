@@ -28,6 +28,7 @@
 
 #include "fmeval.h"
 #include "motion_csv.h"
+#include "version.h"
 
 #define MAX_POINTS 4096
 
@@ -73,7 +74,8 @@ static void usage(FILE *f)
             "other commands:\n"
             "  fmeval plot OUT.svg [--kind frames|cdf] NAME=PERFRAME.csv ...  SVG plots\n"
             "  fmeval face OUT.fmf [--seed S]           the procedural user (fmf_face_synth)\n"
-            "  fmeval pts-csv OUT.csv --frames A-B [--start N] PAT  GT CSV from .pts files\n");
+            "  fmeval pts-csv OUT.csv --frames A-B [--start N] PAT  GT CSV from .pts files\n"
+            "  fmeval --version                         the libfm version\n");
 }
 
 /* Parse "a-b,c,..." into mask[0..n) (value v). Returns 0 or -1. */
@@ -456,6 +458,8 @@ done:
 
 int main(int argc, char **argv)
 {
+    if (fmio_version_option(argc, argv, "fmeval"))
+        return 0;
     if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
         usage(argc < 2 ? stderr : stdout);
         return argc < 2 ? 2 : 0;

@@ -13,6 +13,7 @@
 #include "face_import.h"
 #include "face_io.h"
 #include "procedural.h"
+#include "version.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -34,7 +35,8 @@ static const char usage_main[] =
     "  info FILE                      print what a face model holds\n"
     "  synth OUT [--seed S]           write the procedural head\n"
     "\n"
-    "Run 'fmface COMMAND --help' for the options of a command.\n";
+    "Run 'fmface COMMAND --help' for the options of a command, 'fmface --version'\n"
+    "for the libfm version.\n";
 
 static const char usage_import[] =
     "usage: fmface import ict DIR OUT [options]\n"
@@ -314,6 +316,8 @@ int main(int argc, char **argv)
 {
     if (argc < 2)
         return usage_error("no command", NULL, usage_main);
+    if (fmio_version_option(argc, argv, "fmface"))
+        return 0;
     const char *cmd = argv[1];
     if (is_help(cmd)) {
         fputs(usage_main, stdout);

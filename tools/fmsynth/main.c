@@ -18,6 +18,7 @@
 #include "render.h"
 #include "setup.h"
 #include "synth.h"
+#include "version.h"
 #include "video.h"
 
 #define ERR_MAX 512
@@ -51,6 +52,7 @@ static void usage(FILE *f)
             "usage: fmsynth setup --model M --out DIR [options]\n"
             "       fmsynth video --model M --out FILE.y4m --gt FILE.csv --frames N [options]\n"
             "       fmsynth gallery --model M --out DIR [--seed S]\n"
+            "       fmsynth --version\n"
             "\n"
             "Render a face model (an fmface .fmf file) with OSMesa, with exact ground truth.\n"
             "\n"
@@ -782,6 +784,8 @@ done:
 int main(int argc, char **argv)
 {
     options o;
+    if (fmio_version_option(argc, argv, "fmsynth"))
+        return 0;
     if (!parse_args(argc, argv, &o))
         return 2;
     char err[ERR_MAX];

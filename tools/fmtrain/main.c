@@ -21,6 +21,7 @@
 #include "image.h"
 #include "setup.h"
 #include "train_cmd.h"
+#include "version.h"
 
 /* Everything the regressor trainer needs, as the fit leaves it. */
 typedef struct fmtrain_job {
@@ -61,6 +62,7 @@ static void usage(FILE *fp)
             "  --id-prior W      px^2 per unit of squared identity weight / sigma (default 4)\n"
             "  -q, --quiet       no progress on stderr\n"
             "  -h, --help        this help\n"
+            "  --version         the libfm version (as the first argument)\n"
             "\n");
     fmtrain_train_usage(fp);
 }
@@ -206,6 +208,8 @@ int main(int argc, char **argv)
     double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1, lm_offsets = -1;
     const char *pos[2];
     int npos = 0;
+    if (fmio_version_option(argc, argv, "fmtrain"))
+        return 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
