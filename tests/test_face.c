@@ -8,6 +8,7 @@
 
 #include "face.h"
 #include "face_io.h"
+#include "format/model_format.h" /* fm__crc32 (its check values are in test_model.c) */
 
 static char tmpdir[512];
 
@@ -113,7 +114,7 @@ static void put32(unsigned char *p, uint32_t v)
 
 /* Recompute the trailing CRC after patching bytes (to reach the checks
  * behind the checksum). */
-static void fix_crc(unsigned char *b, size_t n) { put32(b + n - 4, fmf_crc32(0, b, n - 4)); }
+static void fix_crc(unsigned char *b, size_t n) { put32(b + n - 4, fm__crc32(0, b, n - 4)); }
 
 /* Offset of the payload of chunk tag in an .fmf image. */
 static size_t chunk_payload(const unsigned char *b, size_t n, const char *tag)
@@ -143,15 +144,6 @@ static void expect_read_error(const char *path, fm_status want, const char *frag
     ck_assert_int_eq(g.n_verts, 0);
     ck_assert_ptr_null(g.neutral);
 }
-
-START_TEST(test_crc32)
-{
-    ck_assert_uint_eq(fmf_crc32(0, "123456789", 9), 0xCBF43926u);
-    ck_assert_uint_eq(fmf_crc32(0, "", 0), 0u);
-    /* Incremental == one shot. */
-    ck_assert_uint_eq(fmf_crc32(fmf_crc32(0, "1234", 4), "56789", 5), 0xCBF43926u);
-}
-END_TEST
 
 START_TEST(test_init_free_find)
 {
@@ -529,7 +521,6 @@ int main(void)
     Suite *s = suite_create("face");
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 60);
-    tcase_add_test(tc, test_crc32);
     tcase_add_test(tc, test_init_free_find);
     tcase_add_test(tc, test_eval_and_landmarks);
     tcase_add_test(tc, test_roundtrip_full);

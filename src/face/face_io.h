@@ -26,10 +26,6 @@
 /* Tolerance on the sum of a landmark's barycentric weights (must be 1). */
 #define FMF_BARY_SUM_TOL 0.01f
 
-/* CRC-32 (IEEE 802.3, reflected polynomial 0xEDB88320, as zlib and PNG):
- * continue crc (0 to start) over n bytes. crc32("123456789") = 0xCBF43926. */
-uint32_t fmf_crc32(uint32_t crc, const void *data, size_t n);
-
 /* Check that *face is a consistent model: counts within the limits above and
  * coherent with the arrays present, every index in range, every float finite,
  * barycentric weights summing to 1, expression names non-empty, printable,

@@ -16,12 +16,14 @@
 
 #include <errno.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+
+#include "format/byteorder.h"
+#include "format/model_format.h" /* fm__crc32, the CRC-32 of model.bin too */
 
 static const uint8_t fmf_magic[8] = {0x89, 'F', 'M', 'F', 0x0D, 0x0A, 0x1A, 0x0A};
 
@@ -38,67 +40,6 @@ void fmf_errf(char *err, size_t err_size, const char *fmt, ...)
     va_start(ap, fmt);
     vsnprintf(err, err_size, fmt, ap);
     va_end(ap);
-}
-
-/* ---- CRC-32 ------------------------------------------------------------- */
-
-static uint32_t crc_table[256];
-static pthread_once_t crc_once = PTHREAD_ONCE_INIT;
-
-static void crc_init(void)
-{
-    for (uint32_t i = 0; i < 256; i++) {
-        uint32_t c = i;
-        for (int k = 0; k < 8; k++)
-            c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-        crc_table[i] = c;
-    }
-}
-
-uint32_t fmf_crc32(uint32_t crc, const void *data, size_t n)
-{
-    const uint8_t *p = data;
-    pthread_once(&crc_once, crc_init);
-    crc = ~crc;
-    for (size_t i = 0; i < n; i++)
-        crc = crc_table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
-    return ~crc;
-}
-
-/* ---- little-endian encoding ---------------------------------------------- */
-
-static void le16(uint8_t *p, uint16_t v)
-{
-    p[0] = (uint8_t)v;
-    p[1] = (uint8_t)(v >> 8);
-}
-static void le32(uint8_t *p, uint32_t v)
-{
-    for (int i = 0; i < 4; i++)
-        p[i] = (uint8_t)(v >> (8 * i));
-}
-static void le64(uint8_t *p, uint64_t v)
-{
-    for (int i = 0; i < 8; i++)
-        p[i] = (uint8_t)(v >> (8 * i));
-}
-static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | (p[1] << 8)); }
-static uint32_t get32(const uint8_t *p)
-{
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-}
-static uint64_t get64(const uint8_t *p) { return (uint64_t)get32(p) | ((uint64_t)get32(p + 4) << 32); }
-static uint32_t f32_bits(float f)
-{
-    uint32_t u;
-    memcpy(&u, &f, 4);
-    return u;
-}
-static float bits_f32(uint32_t u)
-{
-    float f;
-    memcpy(&f, &u, 4);
-    return f;
 }
 
 /* ---- validation ----------------------------------------------------------- */
@@ -274,7 +215,7 @@ static void wr_flush(writer *w)
 {
     if (w->len == 0)
         return;
-    w->crc = fmf_crc32(w->crc, w->buf, w->len);
+    w->crc = fm__crc32(w->crc, w->buf, w->len);
     if (!w->failed && fwrite(w->buf, 1, w->len, w->f) != w->len)
         w->failed = 1;
     w->n += w->len;
@@ -290,11 +231,11 @@ static uint8_t *wr_space(writer *w, size_t k)
     return p;
 }
 
-static void wr_u32(writer *w, uint32_t v) { le32(wr_space(w, 4), v); }
+static void wr_u32(writer *w, uint32_t v) { fm__put_le32(wr_space(w, 4), v); }
 static void wr_f32s(writer *w, const float *a, size_t n)
 {
     for (size_t i = 0; i < n; i++)
-        le32(wr_space(w, 4), f32_bits(a[i]));
+        fm__put_le32(wr_space(w, 4), fm__f32_bits(a[i]));
 }
 static void wr_bytes(writer *w, const void *data, size_t n)
 {
@@ -310,7 +251,7 @@ static void wr_chunk(writer *w, const char tag[4], uint64_t len)
 {
     uint8_t *p = wr_space(w, CHUNK_HEAD);
     memcpy(p, tag, 4);
-    le64(p + 4, len);
+    fm__put_le64(p + 4, len);
 }
 
 /* Payload sizes of each chunk, shared by the writer and the reader. */
@@ -358,10 +299,10 @@ static void write_body(writer *w, const fmf_face *face, uint64_t total)
     size_t n3 = (size_t)nv * 3;
     uint8_t *h = wr_space(w, HEADER_SIZE);
     memcpy(h, fmf_magic, 8);
-    le16(h + 8, FMF_VERSION_MAJOR);
-    le16(h + 10, FMF_VERSION_MINOR);
-    le32(h + 12, 0);
-    le64(h + 16, total);
+    fm__put_le16(h + 8, FMF_VERSION_MAJOR);
+    fm__put_le16(h + 10, FMF_VERSION_MINOR);
+    fm__put_le32(h + 12, 0);
+    fm__put_le64(h + 16, total);
 
     wr_chunk(w, "VERT", len_vert(nv));
     wr_u32(w, (uint32_t)nv);
@@ -429,7 +370,7 @@ static void write_body(writer *w, const fmf_face *face, uint64_t total)
     }
     wr_flush(w);
     uint8_t c[4];
-    le32(c, w->crc);
+    fm__put_le32(c, w->crc);
     if (!w->failed && fwrite(c, 1, 4, w->f) != 4)
         w->failed = 1;
     w->n += 4;
@@ -520,9 +461,9 @@ static fm_status rd_words(reader *r, void *dst, size_t n, int as_float)
         if (st != FM_OK)
             return st;
         for (size_t i = 0; i < k; i++) {
-            uint32_t u = get32(r->buf + 4 * i);
+            uint32_t u = fm__get_le32(r->buf + 4 * i);
             if (as_float)
-                *df++ = bits_f32(u);
+                *df++ = fm__bits_f32(u);
             else
                 *du++ = u;
         }
@@ -537,7 +478,7 @@ static fm_status rd_u32(reader *r, uint32_t *v)
 {
     uint8_t b[4];
     fm_status st = rd_bytes(r, b, 4);
-    *v = get32(b);
+    *v = fm__get_le32(b);
     return st;
 }
 
@@ -662,16 +603,16 @@ static fm_status read_chunk(reader *r, fmf_face *face, const char *tag, uint64_t
             fmf_landmark *lm = &face->landmarks[k];
             TRY(rd_bytes(r, e, LM_SIZE));
             for (int t = 0; t < 3; t++) {
-                uint32_t v = get32(e + 4 * t);
+                uint32_t v = fm__get_le32(e + 4 * t);
                 if (v >= nv) {
                     fmf_errf(r->err, r->err_size, "%s: landmark %lu: vertex index %lu out of range [0, %llu)",
                              r->path, (unsigned long)k, (unsigned long)v, (unsigned long long)nv);
                     return FM_E_MODEL_CORRUPT;
                 }
                 lm->v[t] = (int32_t)v;
-                lm->w[t] = bits_f32(get32(e + 12 + 4 * t));
+                lm->w[t] = fm__bits_f32(fm__get_le32(e + 12 + 4 * t));
             }
-            uint32_t flags = get32(e + 24);
+            uint32_t flags = fm__get_le32(e + 24);
             if (flags & ~LM_FLAG_SILHOUETTE) {
                 fmf_errf(r->err, r->err_size, "%s: landmark %lu: reserved flag bits set (0x%lx)", r->path,
                          (unsigned long)k, (unsigned long)flags);
@@ -752,7 +693,7 @@ static fm_status read_chunks(reader *r, fmf_face *face)
         TRY(rd_bytes(r, h, CHUNK_HEAD));
         memcpy(tag, h, 4);
         tag[4] = 0;
-        uint64_t len = get64(h + 4);
+        uint64_t len = fm__get_le64(h + 4);
         for (int i = 0; i < 4; i++) {
             char ch = tag[i];
             if (!((ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9'))) {
@@ -854,20 +795,20 @@ fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_
         st = FM_E_MODEL_TRUNCATED;
         goto done;
     }
-    uint16_t major = get16(h + 8), minor = get16(h + 10);
+    uint16_t major = fm__get_le16(h + 8), minor = fm__get_le16(h + 10);
     if (major != FMF_VERSION_MAJOR) {
         fmf_errf(err, err_size, "%s: format version %u.%u is not supported (this libfm reads %d.x)", path,
                  major, minor, FMF_VERSION_MAJOR);
         st = FM_E_MODEL_VERSION;
         goto done;
     }
-    if (get32(h + 12) != 0) {
+    if (fm__get_le32(h + 12) != 0) {
         fmf_errf(err, err_size, "%s: reserved header flags are set (0x%08lx)", path,
-                 (unsigned long)get32(h + 12));
+                 (unsigned long)fm__get_le32(h + 12));
         st = FM_E_UNSUPPORTED;
         goto done;
     }
-    uint64_t want = get64(h + 16);
+    uint64_t want = fm__get_le64(h + 16);
     if (size < want) {
         fmf_errf(err, err_size, "%s: truncated: %llu bytes, the header says %llu", path,
                  (unsigned long long)size, (unsigned long long)want);
@@ -881,7 +822,7 @@ fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_
         goto done;
     }
     /* Pass 1: the checksum over everything but its own 4 bytes. */
-    uint32_t crc = fmf_crc32(0, h, HEADER_SIZE);
+    uint32_t crc = fm__crc32(0, h, HEADER_SIZE);
     uint64_t left = size - 4 - HEADER_SIZE;
     while (left > 0) {
         size_t k = left < sizeof r->buf ? (size_t)left : sizeof r->buf;
@@ -890,7 +831,7 @@ fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_
             st = FM_E_IO;
             goto done;
         }
-        crc = fmf_crc32(crc, r->buf, k);
+        crc = fm__crc32(crc, r->buf, k);
         left -= k;
     }
     uint8_t cb[4];
@@ -899,9 +840,9 @@ fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_
         st = FM_E_IO;
         goto done;
     }
-    if (get32(cb) != crc) {
+    if (fm__get_le32(cb) != crc) {
         fmf_errf(err, err_size, "%s: checksum mismatch (stored 0x%08lx, computed 0x%08lx): the file is corrupt",
-                 path, (unsigned long)get32(cb), (unsigned long)crc);
+                 path, (unsigned long)fm__get_le32(cb), (unsigned long)crc);
         st = FM_E_MODEL_CHECKSUM;
         goto done;
     }

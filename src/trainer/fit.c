@@ -20,9 +20,7 @@
 
 #include "fit_internal.h"
 #include "geometry.h"
-
-void dposv_(const char *uplo, const int *n, const int *nrhs, double *a, const int *lda, double *b,
-            const int *ldb, int *info);
+#include "lapack.h"
 
 void fmt_fit_params_default(fmt_fit_params *p)
 {
@@ -75,52 +73,35 @@ static void set_err(char *err, size_t n, const char *fmt, ...)
 
 /* ---- small dense linear algebra ------------------------------------------ */
 
-/* Cholesky factor of the SPD matrix A (n x n row-major) in place, lower
- * triangle. Returns 0, or -1 when A is not positive definite. */
+/* Cholesky factor of the SPD matrix A (n x n row-major; its lower triangle
+ * is read) in place, by LAPACK (lapack.h: row-major lower = column-major
+ * "U"). Returns 0 (also for n = 0: nothing to factor; LAPACK would reject
+ * its lda), or -1 when A is not positive definite. */
 int fmt__chol_factor(int n, double *A)
 {
-    for (int j = 0; j < n; j++) {
-        double d = A[j * n + j];
-        for (int k = 0; k < j; k++)
-            d -= A[j * n + k] * A[j * n + k];
-        if (!(d > 1e-300))
-            return -1;
-        d = sqrt(d);
-        A[j * n + j] = d;
-        for (int i = j + 1; i < n; i++) {
-            double s = A[i * n + j];
-            for (int k = 0; k < j; k++)
-                s -= A[i * n + k] * A[j * n + k];
-            A[i * n + j] = s / d;
-        }
-    }
-    return 0;
+    int info = 0;
+    if (n == 0)
+        return 0;
+    dpotrf_("U", &n, A, &n, &info);
+    return info == 0 ? 0 : -1;
 }
 
-/* Solve L L' x = b in place with the factor of fmt__chol_factor. */
+/* Solve A x = b in place with the factor of fmt__chol_factor. */
 void fmt__chol_solve_factored(int n, const double *A, double *b)
 {
-    for (int i = 0; i < n; i++) {
-        double s = b[i];
-        for (int k = 0; k < i; k++)
-            s -= A[i * n + k] * b[k];
-        b[i] = s / A[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = b[i];
-        for (int k = i + 1; k < n; k++)
-            s -= A[k * n + i] * b[k];
-        b[i] = s / A[i * n + i];
-    }
+    int one = 1, info = 0;
+    if (n > 0)
+        dpotrs_("U", &n, &one, A, &n, b, &n, &info); /* info != 0 only for bad arguments */
 }
 
 /* Solve the SPD system A x = b (A overwritten by its factor). 0 or -1. */
 int fmt__chol_solve(int n, double *A, double *b)
 {
-    if (fmt__chol_factor(n, A) != 0)
-        return -1;
-    fmt__chol_solve_factored(n, A, b);
-    return 0;
+    int one = 1, info = 0;
+    if (n == 0)
+        return 0;
+    dposv_("U", &n, &one, A, &n, b, &n, &info);
+    return info == 0 ? 0 : -1;
 }
 
 /*

@@ -17,9 +17,7 @@
 #include <string.h>
 
 #include "fit_internal.h"
-
-void dposv_(const char *uplo, const int *n, const int *nrhs, double *a, const int *lda, double *b,
-            const int *ldb, int *info);
+#include "lapack.h"
 
 typedef struct joint_work {
     int nl, ng, L, fit_focal;

@@ -29,9 +29,7 @@
 #include <string.h>
 
 #include "fit_internal.h"
-
-void dposv_(const char *uplo, const int *n, const int *nrhs, double *a, const int *lda, double *b,
-            const int *ldb, int *info);
+#include "lapack.h"
 
 /* M (3 x nid x cex) of a surface point: the barycentric mix of its vertices'
  * tensor rows. */

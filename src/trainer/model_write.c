@@ -15,6 +15,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "format/byteorder.h"
 #include "format/model_format.h"
 #include "model.h"
 
@@ -27,22 +28,19 @@ static void put_u8(wbuf *b, unsigned v)
 {
     b->p[b->n++] = (uint8_t)v;
 }
+/* The buffer is sized for the whole file up front (check_model and the
+ * size computation), so the writers only advance. */
 static void put_u16(wbuf *b, unsigned v)
 {
-    put_u8(b, v & 0xffu);
-    put_u8(b, (v >> 8) & 0xffu);
+    fm__put_le16(b->p + b->n, (uint16_t)v);
+    b->n += 2;
 }
 static void put_u32(wbuf *b, uint32_t v)
 {
-    put_u16(b, v & 0xffffu);
-    put_u16(b, v >> 16);
+    fm__put_le32(b->p + b->n, v);
+    b->n += 4;
 }
-static void put_f32(wbuf *b, float f)
-{
-    uint32_t u;
-    memcpy(&u, &f, 4);
-    put_u32(b, u);
-}
+static void put_f32(wbuf *b, float f) { put_u32(b, fm__f32_bits(f)); }
 
 static int finite_all(const float *a, size_t n)
 {
