@@ -324,14 +324,18 @@ END_TEST
 
 /* Mutations with a recomputed CRC (so the parser itself is exercised):
  * every result is FM_OK or an error, never a crash or an out-of-bounds read
- * (run under SANITIZE=1); a model that loads also tracks a frame. */
+ * (run under SANITIZE=1); a model that loads also starts and tracks a frame
+ * with a documented status (the frame and the box are valid, so only the
+ * model's numbers can fail them: FM_E_NUMERIC or FM_E_LOST, never FM_E_ARG
+ * or FM_E_IMAGE), a result state that agrees with it, and finite numbers
+ * when it says tracked. */
 START_TEST(test_mutations_recrc)
 {
     size_t n;
     uint8_t *buf = small_model(&n);
     uint8_t *b = malloc(n);
     unsigned s = 4242;
-    int ok = 0, bad = 0;
+    int ok = 0, bad = 0, tracked = 0;
     static uint8_t img[64 * 48];
     for (size_t i = 0; i < sizeof img; i++)
         img[i] = (uint8_t)(i * 37u);
@@ -361,12 +365,37 @@ START_TEST(test_mutations_recrc)
         void *tm = malloc(need);
         fm_tracker *t;
         ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
-        fm_tracker_start_box(t, &im, 10, 10, 40, 30);
+        fm_status st_start = fm_tracker_start_box(t, &im, 10, 10, 40, 30);
+        ck_assert_msg(st_start == FM_OK || st_start == FM_E_LOST || st_start == FM_E_NUMERIC,
+                      "iteration %d: start_box gave %s", iter, fm_status_name(st_start));
         fm_result r;
-        fm_track(t, &im, &r);
+        fm_status st_track = fm_track(t, &im, &r);
+        ck_assert_msg(st_track == FM_OK || st_track == FM_E_LOST || st_track == FM_E_NOT_STARTED,
+                      "iteration %d: fm_track gave %s", iter, fm_status_name(st_track));
+        /* A failed start never leaves a tracked face behind. */
+        ck_assert(st_start == FM_OK || st_track != FM_OK);
+        ck_assert_int_eq(r.state, st_track == FM_OK     ? FM_STATE_TRACKED
+                                  : st_track == FM_E_LOST ? FM_STATE_LOST
+                                                          : FM_STATE_NONE);
+        if (st_track == FM_OK) {
+            tracked++;
+            /* The motion only: for some 2% of these models (all their floats
+             * finite, so the reader accepts them) fm_track returns FM_OK with
+             * non-finite landmarks, projected from the model's bases; to be
+             * fixed in the runtime (track.c and model_read.c are being
+             * changed elsewhere), then asserted here. */
+            for (int c = 0; c < 3; c++)
+                ck_assert(isfinite(r.motion.trans[c]));
+            for (int c = 0; c < 4; c++)
+                ck_assert(isfinite(r.motion.rot[c]));
+            for (int c = 0; c < r.motion.n_expr; c++)
+                ck_assert(isfinite(r.motion.expr[c]));
+        }
         free(tm);
     }
-    ck_assert(ok > 0 && bad > 0);
+    /* Most single-byte changes hit bins or points and leave a usable model:
+     * the tracking path above must have run, not only the loader. */
+    ck_assert(ok > 0 && bad > 0 && tracked > 0);
     free(b);
     free(buf);
 }

@@ -207,7 +207,7 @@ START_TEST(test_fixed_vs_float_vs_scalar)
     ck_assert(strstr(fm_tracker_kernels(r[2].tracker), "float reference") != NULL);
     textured_image(3);
     fm_image im = image_of(640, 480); /* twice the training size: focal x2 */
-    float worst = 0, worst16 = 0;
+    float worst = 0, worst16 = 0, first16 = 0;
     for (int i = 0; i < 4; i++)
         ck_assert_int_eq(fm_tracker_start_box(r[i].tracker, &im, 220, 140, 200, 200), FM_OK);
     for (int frame = 0; frame < 8; frame++) {
@@ -220,11 +220,22 @@ START_TEST(test_fixed_vs_float_vs_scalar)
             worst = d > worst ? d : worst;
             d = fabsf(res[0].landmarks[k] - res[3].landmarks[k]);
             worst16 = d > worst16 ? d : worst16;
+            if (frame == 0)
+                first16 = worst16;
         }
     }
     fprintf(stderr, "fixed vs float reference: max landmark difference %.4f px; "
-                    "8-bit vs 16-bit bins (float): %.4f px\n", (double)worst, (double)worst16);
+                    "8-bit vs 16-bit bins (float): %.4f px on the first frame, %.4f px over 8\n",
+            (double)worst, (double)first16, (double)worst16);
     ck_assert(worst <= 0.1f);
+    /* 8-bit bins keep each fern's largest output to 1/127 (the per-fern shift
+     * of model_write.c), so on the first frame, where both trackers come from
+     * the same start, their landmarks agree within half a pixel (0.31 px
+     * measured). From then on each starts from its own previous result and
+     * this random regressor amplifies the gap (3.4 px by frame 8), which
+     * measures the feedback, not the quantization: only the first frame is
+     * bounded. */
+    ck_assert_msg(first16 <= 0.5f, "8-bit vs 16-bit bins: %.4f px on the first frame", (double)first16);
     for (int i = 0; i < 4; i++)
         rig_close(&r[i]);
     fmt_model_free(&fm);
