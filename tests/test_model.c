@@ -379,11 +379,11 @@ START_TEST(test_mutations_recrc)
                                                           : FM_STATE_NONE);
         if (st_track == FM_OK) {
             tracked++;
-            /* The motion only: for some 2% of these models (all their floats
-             * finite, so the reader accepts them) fm_track returns FM_OK with
-             * non-finite landmarks, projected from the model's bases; to be
-             * fixed in the runtime (track.c and model_read.c are being
-             * changed elsewhere), then asserted here. */
+            /* A tracked result is finite everywhere: about 2% of these
+             * models (all their floats finite, so the reader accepts them)
+             * project non-finite landmarks, which the tracker reports lost. */
+            for (int q = 0; q < 2 * r.n_landmarks; q++)
+                ck_assert_msg(isfinite(r.landmarks[q]), "iteration %d: landmark %d not finite", iter, q / 2);
             for (int c = 0; c < 3; c++)
                 ck_assert(isfinite(r.motion.trans[c]));
             for (int c = 0; c < 4; c++)

@@ -672,7 +672,11 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     r->confidence = 1.0f / (1.0f + rel * rel);
     to_motion(m, xm, &r->motion);
     r->contrast = m->n_stages > 0 ? result_contrast(t, &m->stages[0], xm, img, &cam) : 0.0f;
-    int lost = !finite_vec(xm, dim) || !(xm[ne + 6] < -1.0f) || spread > t->cfg.lost_spread_px ||
+    /* a finite motion can still put landmarks behind the camera or at
+     * infinity (a model whose finite values overflow in the projection):
+     * such a result is no face, whatever the spread says */
+    int lost = !finite_vec(xm, dim) || !finite_vec(r->landmarks, 2 * nl) || !(xm[ne + 6] < -1.0f) ||
+               spread > t->cfg.lost_spread_px ||
                (float)(nl - inside) > t->cfg.lost_outside * (float)nl ||
                (m->n_stages > 0 && r->contrast < t->cfg.lost_contrast);
     if (lost) {
