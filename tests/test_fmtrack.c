@@ -439,6 +439,20 @@ static void compare_jsonl_csv(const char *jsonl_path, const char *csv_path)
 
 #define NEED_CHAIN() ck_assert_msg(g_ready, "model chain: %s", g_chain_err)
 
+/* fmtrack from the first frame's landmarks on source with extra options
+ * opts, the CSV (named tag.csv, path into csv) checked against the truth. */
+static void track_checked(const char *tag, const char *opts, const char *source, char *csv, size_t n)
+{
+    char args[8192];
+    accuracy a;
+    snprintf(csv, n, "%s/%s.csv", g_tmp, tag);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks %s --csv %s %s", g_model, g_pts,
+             opts, csv, source);
+    ck_assert_int_eq(fmtrack(tag, args), 0);
+    compare_gt(csv, &a);
+    check_accuracy(tag, &a, N_FRAMES);
+}
+
 START_TEST(test_track_y4m)
 {
     NEED_CHAIN();
@@ -452,27 +466,27 @@ START_TEST(test_track_y4m)
     compare_gt(csv, &a);
     check_accuracy("y4m", &a, N_FRAMES);
     compare_jsonl_csv(jl, csv);
+    /* --smooth 0: the raw regression results; the same first frame (the
+     * filter starts on it), different ones after (the option reaches the
+     * tracker), as accurate */
+    char raw[512];
+    track_checked("y4m_raw", "--smooth 0", g_y4m, raw, sizeof raw);
+    char *t0 = slurp(csv), *t1 = slurp(raw);
+    ck_assert(t0 && t1);
+    const char *r0 = strchr(strchr(t0, '\n') + 1, '\n'), *r1 = strchr(strchr(t1, '\n') + 1, '\n');
+    ck_assert(r0 && r1 && r0 - t0 == r1 - t1 && memcmp(t0, t1, (size_t)(r0 - t0)) == 0);
+    ck_assert(strcmp(t0, t1) != 0);
+    free(t0);
+    free(t1);
 }
 END_TEST
 
 START_TEST(test_track_mjpeg_and_folder)
 {
     NEED_CHAIN();
-    char args[8192], csv[512];
-    accuracy a;
-    snprintf(csv, sizeof csv, "%s/mjpeg.csv", g_tmp);
-    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s", g_model,
-             g_pts, csv, g_mjpeg);
-    ck_assert_int_eq(fmtrack("mjpeg", args), 0);
-    compare_gt(csv, &a);
-    check_accuracy("mjpeg", &a, N_FRAMES);
-
-    snprintf(csv, sizeof csv, "%s/folder.csv", g_tmp);
-    snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s", g_model,
-             g_pts, csv, g_folder);
-    ck_assert_int_eq(fmtrack("folder", args), 0);
-    compare_gt(csv, &a);
-    check_accuracy("folder", &a, N_FRAMES);
+    char csv[512];
+    track_checked("mjpeg", "", g_mjpeg, csv, sizeof csv);
+    track_checked("folder", "", g_folder, csv, sizeof csv);
 }
 END_TEST
 
@@ -766,9 +780,14 @@ START_TEST(test_bad_model_and_usage)
     ck_assert_ptr_nonnull(strstr(e, "--init-pts"));
     free(e);
     ck_assert_int_eq(fmtrack("usage3", "--model m.bin --init-box 1,2,0,4 x.y4m"), 2);
+    ck_assert_int_eq(fmtrack("usage4", "--model m.bin --init-box 1,2,3,4 --smooth -1 x.y4m"), 2);
+    e = tmp_text("usage4", "err");
+    ck_assert_ptr_nonnull(strstr(e, "--smooth"));
+    free(e);
     ck_assert_int_eq(fmtrack("help", "--help"), 0);
     e = tmp_text("help", "out");
     ck_assert_ptr_nonnull(strstr(e, "--osc HOST:PORT"));
+    ck_assert_ptr_nonnull(strstr(e, "--smooth FRAMES"));
     free(e);
 }
 END_TEST
