@@ -119,6 +119,7 @@ static void usage(FILE *f)
             "  --L N             initial shapes per frame (default: the library's)\n"
             "  --only RUN        only one run: float, scalar or simd (e.g. for perf)\n"
             "  --lost-spread PX  lost threshold on the spread of the L results (default: the library's)\n"
+            "  --smooth FRAMES   temporal filter strength, 0 off (default: the library's)\n"
             "  --help            this text\n"
             "Env FM_FORCE_SCALAR=1: the SIMD run uses the scalar kernels too.\n");
 }
@@ -179,7 +180,7 @@ int main(int argc, char **argv)
 {
     const char *model_path = NULL, *video = NULL, *pts = NULL;
     int frames = 300, L = 0, have_box = 0;
-    float lost_spread = 0;
+    float lost_spread = 0, smooth = -1;
     int only = -1;
     float box[4] = {0, 0, 0, 0};
     for (int i = 1; i < argc; i++) {
@@ -209,6 +210,12 @@ int main(int argc, char **argv)
             lost_spread = (float)atof(argv[++i]);
             if (!(lost_spread > 0)) {
                 fprintf(stderr, "fmbench: --lost-spread must be > 0\n");
+                return 2;
+            }
+        } else if (!strcmp(argv[i], "--smooth") && i + 1 < argc) {
+            smooth = (float)atof(argv[++i]);
+            if (!(smooth >= 0 && smooth <= 1000)) {
+                fprintf(stderr, "fmbench: --smooth must be in 0..1000\n");
                 return 2;
             }
         } else if (!strcmp(argv[i], "--box") && i + 1 < argc) {
@@ -326,6 +333,8 @@ int main(int argc, char **argv)
             cfg.n_init = L;
         if (lost_spread > 0)
             cfg.lost_spread_px = lost_spread;
+        if (smooth >= 0)
+            cfg.smooth = smooth;
         cfg.float_reference = k == 0;
         cfg.force_scalar = k == 1 || force;
         fm_tracker_size(model, &cfg, &need);
@@ -405,6 +414,8 @@ int main(int argc, char **argv)
             cf.n_init = L;
         if (lost_spread > 0)
             cf.lost_spread_px = lost_spread;
+        if (smooth >= 0)
+            cf.smooth = smooth;
         cf.start_passes = 0;
         cx = cf;
         cf.float_reference = 1;
