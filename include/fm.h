@@ -288,7 +288,10 @@ typedef struct fm_result {
                              1 / (1 + smooth) at rest */
 } fm_result;
 
-/* Tracks one frame (Algorithm 2) from the previous result. A frame of another
+/* Tracks one frame (Algorithm 2) from the previous (unfiltered) result. With
+ * cfg.smooth > 0, result->motion and result->landmarks are temporally
+ * filtered and result->raw_motion is the frame's own regression result; a
+ * lost frame is reported unfiltered. A frame of another
  * size than training scales the focal by the width ratio. Returns FM_OK
  * (state TRACKED), FM_E_LOST (state LOST: the face left the frame or the
  * regression diverged; start again), FM_E_NOT_STARTED or FM_E_IMAGE. result
