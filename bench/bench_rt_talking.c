@@ -24,6 +24,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "bench_model.h"
 #include "machine.h"
 #include "fm.h"
 #include "image.h"
@@ -55,17 +56,11 @@ static int sh(const char *cmd)
 
 int main(void)
 {
-    const char *data = getenv("FM_DATA") ? getenv("FM_DATA") : "../shared/data";
     const char *build = getenv("FM_BUILD") ? getenv("FM_BUILD") : "build";
     const char *tmp = getenv("FM_TMP") ? getenv("FM_TMP") : "/tmp";
     char tf[1024], ict[1024], dir[1024], cmd[8192], path[2048], err[512];
-    snprintf(tf, sizeof tf, "%s/talking-face", data);
-    snprintf(ict, sizeof ict, "%s/ict-facekit-lite", data);
-    struct stat stt;
-    if (stat(tf, &stt) != 0 || stat(ict, &stt) != 0) {
-        printf("skipped: %s or %s not found (set FM_DATA)\n", tf, ict);
+    if (!bench_talking_data(tf, ict, sizeof tf))
         return 0;
-    }
     char cpu[256] = "unknown CPU";
     fmio_cpu_model(cpu, sizeof cpu);
     printf("machine: %s\n", cpu);
@@ -121,24 +116,11 @@ int main(void)
 
     /* model and tracker */
     snprintf(path, sizeof path, "%s/model.bin", dir);
-    f = fopen(path, "rb");
-    if (!f)
+    void *mm;
+    fm_model *m = bench_load_model(path, &mm);
+    if (!m)
         return 1;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    uint8_t *blob = malloc((size_t)n);
-    if (fread(blob, 1, (size_t)n, f) != (size_t)n)
-        return 1;
-    fclose(f);
     size_t need;
-    fm_model *m;
-    if (fm_model_measure(blob, (size_t)n, &need) != FM_OK)
-        return 1;
-    void *mm = malloc(need);
-    if (fm_model_init(mm, need, blob, (size_t)n, &m) != FM_OK)
-        return 1;
-    free(blob);
     fm_tracker_config cfg;
     fm_tracker_config_default(&cfg);
     if (getenv("BENCH_RT_L"))

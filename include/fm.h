@@ -166,6 +166,7 @@ typedef struct fm_model_info {
     size_t file_bytes;   /* size of model.bin */
     size_t memory_bytes; /* what fm_model_measure asked for */
     int n_contour;       /* silhouette (contour) landmarks that slide with the pose; 0: none */
+    int n_verify_ferns;  /* ferns of the face verifier (docs/runtime.md); 0: the model has none */
 } fm_model_info;
 
 /* Fills *info. Requires an initialized model. */
@@ -211,7 +212,16 @@ typedef struct fm_tracker_config {
     float lost_contrast;   /* lost when the first stage's samples at the result have a
                               standard deviation below this, in gray levels: a flat region
                               is no face (default 3; 0 disables) */
+    int verify;            /* 1: a result the model's face verifier rejects is lost (default
+                              1; 0: off; nothing for a model without a verifier) */
+    float verify_bias;     /* lost when the verifier margin (fm_result.verify) is below this
+                              (default 0: the trainer's threshold; > 0 stricter) */
+    int start_hypotheses;  /* boxes fm_tracker_start_box tries when the model has a verifier,
+                              1..FM_START_HYPOTHESES (default 27; 1: the box only) */
 } fm_tracker_config;
+
+/* The most start boxes fm_tracker_start_box tries (cfg.start_hypotheses). */
+#define FM_START_HYPOTHESES 27
 
 /* The defaults above. */
 void fm_tracker_config_default(fm_tracker_config *cfg);
@@ -236,14 +246,23 @@ fm_status fm_tracker_start_landmarks(fm_tracker *tracker, const fm_image *image,
                                      int n);
 /* Start from a face box (x, y top-left, w x h, pixels; the box spans the face
  * from brow to chin and ear to ear roughly as the landmarks do): places a
- * frontal neutral face at the box's depth, then runs the regression passes. */
+ * frontal neutral face at the box's depth, then runs the regression passes.
+ * With a model that has a face verifier (and cfg.verify), a rough box is
+ * enough: it tries cfg.start_hypotheses boxes around the given one (sizes 1,
+ * 0.7 and 1.4 times the box, each at its centre and shifted by 0.22 of the
+ * size in x, y or both: at most FM_START_HYPOTHESES), each with the
+ * regression passes, keeps the one the verifier scores highest and runs the
+ * passes again from it, the verifier then deciding: cost (start_hypotheses +
+ * 1) x start_passes regressions (56 by default, about 10-15 ms at 640x480).
+ * FM_OK, FM_E_ARG, FM_E_IMAGE, FM_E_NUMERIC or FM_E_LOST (no face). */
 fm_status fm_tracker_start_box(fm_tracker *tracker, const fm_image *image, float x, float y,
                                float w, float h);
 
 /* Automatic acquisition, with no input but the frame (the stretch goal of
  * the runtime issue): regresses from a coarse grid of face boxes (square,
  * 20, 32, 44 and 56 % of the frame width, in steps of a third of the box) and
- * keeps the one whose L results agree best (smallest spread). It costs about
+ * keeps the one the face verifier scores highest (a model without one: whose
+ * L results agree best, the smallest spread). It costs about
  * (boxes) x (start_passes + 1) regressions: some 240 boxes at 640x480, a few
  * hundred ms. FM_OK, FM_E_IMAGE or FM_E_LOST (no box tracked). */
 fm_status fm_tracker_start_search(fm_tracker *tracker, const fm_image *image);
@@ -267,12 +286,17 @@ typedef struct fm_result {
     float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected (contour
                                               landmarks on the silhouette, as fm_model_project) */
     unsigned long frame; /* frames tracked since init or reset */
+    float verify;      /* the face verifier's margin at the result (score minus the model's
+                          threshold, half log-odds; >= cfg.verify_bias: a face, below: lost);
+                          0 when the model has no verifier */
 } fm_result;
 
 /* Tracks one frame (Algorithm 2) from the previous result. A frame of another
  * size than training scales the focal by the width ratio. Returns FM_OK
- * (state TRACKED), FM_E_LOST (state LOST: the face left the frame or the
- * regression diverged; start again), FM_E_NOT_STARTED or FM_E_IMAGE. result
+ * (state TRACKED), FM_E_LOST (state LOST: the face left the frame, the
+ * regression diverged or the face verifier rejects the result; start again),
+ * FM_E_NOT_STARTED or FM_E_IMAGE. The verifier (when the model has one) runs
+ * on every result, a few microseconds. result
  * may be NULL. Never allocates, no I/O. */
 fm_status fm_track(fm_tracker *tracker, const fm_image *image, fm_result *result);
 

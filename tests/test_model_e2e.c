@@ -19,30 +19,14 @@
 #include "fm.h"
 #include "motion_csv.h"
 #include "procedural.h"
+#include "test_tool_util.h"
 #include "video.h"
 
 static char g_dir[256], g_bin[256];
 
 static void run(const char *cmd)
 {
-    char full[4096];
-    snprintf(full, sizeof full, "%s > %s/log.txt 2>&1", cmd, g_dir);
-    int rc = system(full);
-    ck_assert_msg(rc == 0, "command failed (%d): %s (see %s/log.txt)", rc, cmd, g_dir);
-}
-
-static uint8_t *read_file(const char *path, size_t *n)
-{
-    FILE *f = fopen(path, "rb");
-    ck_assert_msg(f != NULL, "cannot open %s", path);
-    fseek(f, 0, SEEK_END);
-    long len = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    uint8_t *b = malloc((size_t)len);
-    ck_assert_uint_eq(fread(b, 1, (size_t)len, f), (size_t)len);
-    fclose(f);
-    *n = (size_t)len;
-    return b;
+    tt_run(g_dir, cmd);
 }
 
 /* Tracks the whole video with t, started on frame 0 from the truth's
@@ -99,15 +83,7 @@ START_TEST(test_end_to_end)
     snprintf(g_dir, sizeof g_dir, "%s/e2e", tmp ? tmp : "/tmp");
     snprintf(g_bin, sizeof g_bin, "%s/bin", build ? build : "build");
     char cmd[4096], path[1024], err[512];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", g_dir, g_dir);
-    ck_assert_int_eq(system(cmd), 0);
-
-    fmf_face face;
-    fmf_face_init(&face);
-    ck_assert_int_eq(fmf_face_synth(&face, 1, err, sizeof err), FM_OK);
-    snprintf(path, sizeof path, "%s/face.fmf", g_dir);
-    ck_assert_int_eq(fmf_face_write(&face, path, err, sizeof err), FM_OK);
-    fmf_face_free(&face);
+    tt_fresh_face(g_dir);
 
     snprintf(cmd, sizeof cmd, "%s/fmsynth setup --model %s/face.fmf --out %s/setup --gray --seed 1 --identity zero",
              g_bin, g_dir, g_dir);
@@ -125,7 +101,7 @@ START_TEST(test_end_to_end)
     /* model and tracker, in memory we own */
     size_t n, need;
     snprintf(path, sizeof path, "%s/model.bin", g_dir);
-    uint8_t *blob = read_file(path, &n);
+    uint8_t *blob = tt_read_file(path, &n);
     ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
     void *mm = malloc(need);
     fm_model *m;

@@ -24,6 +24,11 @@ void fmt_model_free(fmt_model *m)
     free(m->contour_map);
     free(m->cand_b0);
     free(m->cand_deltas);
+    free(m->verify.point_landmark);
+    free(m->verify.point_offset);
+    free(m->verify.pair);
+    free(m->verify.thresh);
+    free(m->verify.score);
     if (m->stages) {
         for (int t = 0; t < m->n_stages; t++) {
             fmt_stage *s = &m->stages[t];

@@ -42,6 +42,25 @@ typedef struct fmt_stage {
     fmt_fern *ferns;
 } fmt_stage;
 
+/* A user-specific face verifier: boosted ferns over vpoints index-offset
+ * samples (the same Eq. 5-6 points as a stage, histogram-normalized when the
+ * model is), each fern of depth features V[a] - V[b] > thresh; its bin
+ * scores sum to the verifier score, and a result whose score is below
+ * threshold is no face. Scores in units of `unit` (real AdaBoost half
+ * log-odds per step); the runtime sums them as integers. */
+typedef struct fmt_verifier {
+    int32_t n_points;
+    int32_t *point_landmark; /* n_points landmark indices */
+    float *point_offset;     /* n_points * 3, cm at the rest pose */
+    int32_t depth;           /* features per fern, 1..FMT_MAX_FERN_DEPTH */
+    int32_t n_ferns;         /* 0: no verifier */
+    uint16_t *pair;          /* n_ferns * depth * 2: a, b (< n_points) */
+    int16_t *thresh;         /* n_ferns * depth */
+    int16_t *score;          /* n_ferns << depth bin scores, in steps of unit */
+    float unit;              /* the value of one score step (> 0) */
+    int32_t threshold;       /* accept when the sum of the selected bin scores >= threshold */
+} fmt_verifier;
+
 typedef struct fmt_model {
     int32_t n_expr;
     char (*expr_names)[FMT_NAME_MAX];
@@ -96,6 +115,10 @@ typedef struct fmt_model {
     float *contour_map;
     float *cand_b0;
     float *cand_deltas;
+
+    /* Optional face verifier (docs/model-format.md, flag bit 1; verify.h):
+     * n_ferns == 0: none. */
+    fmt_verifier verify;
 
     /* Training statistics kept for reporting (not needed by the runtime). */
     float translation_sigma;

@@ -89,6 +89,22 @@ static fm_status check_model(const fmt_model *m)
         if (!finite_all(m->cand_b0, nc3) || !finite_all(m->cand_deltas, nc3 * (size_t)m->n_expr))
             return FM_E_ARG;
     }
+    const fmt_verifier *vf = &m->verify;
+    if (vf->n_ferns < 0 || vf->n_ferns > FM_MAX_FERNS)
+        return FM_E_ARG;
+    if (vf->n_ferns > 0) {
+        if (vf->n_points < 2 || vf->n_points > FM_MAX_POINTS || vf->depth < 1 ||
+            vf->depth > FM_MAX_FERN_DEPTH || !vf->point_landmark || !vf->point_offset ||
+            !vf->pair || !vf->thresh || !vf->score || !(vf->unit > 0) || !isfinite(vf->unit) ||
+            !finite_all(vf->point_offset, (size_t)vf->n_points * 3))
+            return FM_E_ARG;
+        for (int p = 0; p < vf->n_points; p++)
+            if (vf->point_landmark[p] < 0 || vf->point_landmark[p] >= m->n_landmarks)
+                return FM_E_ARG;
+        for (size_t i = 0; i < (size_t)vf->n_ferns * (size_t)vf->depth * 2; i++)
+            if (vf->pair[i] >= vf->n_points)
+                return FM_E_ARG;
+    }
     if (m->n_stages > 0 && !m->stages)
         return FM_E_ARG;
     for (int t = 0; t < m->n_stages; t++) {
@@ -182,6 +198,10 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3;
     if (m->n_contour > 0)
         size += 8 + (size_t)m->n_contour * 10 + nc3 * 4 * (1 + (size_t)m->n_expr);
+    const fmt_verifier *vf = &m->verify;
+    if (vf->n_ferns > 0)
+        size += 16 + (size_t)vf->n_points * 14 +
+                (size_t)vf->n_ferns * ((size_t)vf->depth * 6 + ((size_t)2 << vf->depth));
     size += FM_MODEL_CRC_BYTES;
     if (size > 0xffffffffu) {
         free(pairs);
@@ -200,7 +220,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     memcpy(b.p, FM_MODEL_MAGIC, 4);
     b.n = 4;
     put_u16(&b, FM_MODEL_FORMAT_VERSION);
-    put_u16(&b, m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u); /* flags */
+    put_u16(&b, (m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u) |
+                    (vf->n_ferns > 0 ? FM_MODEL_FLAG_VERIFY : 0u)); /* flags */
     put_u32(&b, (uint32_t)size);
     put_u16(&b, (unsigned)m->n_expr);
     put_u16(&b, (unsigned)m->n_landmarks);
@@ -298,6 +319,31 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
             put_f32(&b, m->cand_b0[i]);
         for (size_t i = 0; i < nc3 * (size_t)m->n_expr; i++)
             put_f32(&b, m->cand_deltas[i]);
+    }
+    if (vf->n_ferns > 0) { /* the optional verifier section */
+        put_u16(&b, (unsigned)vf->n_points);
+        put_u8(&b, (unsigned)vf->depth);
+        put_u8(&b, 0); /* reserved */
+        put_u16(&b, (unsigned)vf->n_ferns);
+        put_u16(&b, 0); /* reserved */
+        put_f32(&b, vf->unit);
+        put_u32(&b, (uint32_t)vf->threshold);
+        for (int p = 0; p < vf->n_points; p++) {
+            put_u16(&b, (unsigned)vf->point_landmark[p]);
+            for (int c = 0; c < 3; c++)
+                put_f32(&b, vf->point_offset[3 * p + c]);
+        }
+        const int nbv = 1 << vf->depth;
+        for (int k = 0; k < vf->n_ferns; k++) {
+            for (int j = 0; j < vf->depth; j++) {
+                size_t o = (size_t)k * (size_t)vf->depth + (size_t)j;
+                put_u16(&b, vf->pair[2 * o]);
+                put_u16(&b, vf->pair[2 * o + 1]);
+                put_u16(&b, (unsigned)(uint16_t)vf->thresh[o]);
+            }
+            for (int i = 0; i < nbv; i++)
+                put_u16(&b, (unsigned)(uint16_t)vf->score[(size_t)k * (size_t)nbv + (size_t)i]);
+        }
     }
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);

@@ -12,11 +12,14 @@
 #include "model.h"
 #include "train.h"
 #include "train_cmd.h"
+#include "verify.h"
 
 static fmt_train_params g_params;
 static int g_params_set;
 static int g_bin_bits = 8;
 static int g_contour_cand = FMT_CONTOUR_CAND;
+static int g_verify = 1;
+static int g_verify_ferns = -1; /* -1: the verifier's default */
 
 static fmt_train_params *params(void)
 {
@@ -57,7 +60,10 @@ void fmtrain_train_usage(FILE *fp)
             "  --seed S          random seed (default %llu)\n"
             "  --bits 8|16       bin quantization in model.bin (default 8)\n"
             "  --contour-cand N  silhouette candidates per contour landmark in model.bin, 0: none\n"
-            "                    (default %d; docs/runtime.md)\n",
+            "                    (default %d; docs/runtime.md)\n"
+            "  --verify-ferns N  ferns of the face verifier (default 128; docs/training.md)\n"
+            "  --no-verify       no face verifier in model.bin (the tracker then behaves as\n"
+            "                    before it existed)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
             (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball", d.threads, (unsigned long long)d.seed, FMT_CONTOUR_CAND);
@@ -91,10 +97,14 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--offset-radius", 0, 10, 0},            {"--threads", 1, 256, 1},
         {"--seed", 0, 1.8e19, 1},                 {"--bits", 8, 16, 1},
         {"--contour-cand", 0, 32, 1},             {"--learning-rate", 0.001, 1, 0},
-        {"--pixel-noise", 0, 64, 0},
+        {"--pixel-noise", 0, 64, 0},              {"--verify-ferns", 1, 4096, 1},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
+    if (!strcmp(a, "--no-verify")) {
+        g_verify = 0;
+        return 1;
+    }
     if (!strcmp(a, "--no-hist-norm")) {
         p->hist_norm = 0;
         return 1;
@@ -147,6 +157,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 14: g_contour_cand = (int)v; break;
         case 15: p->learning_rate = (float)v; break;
         case 16: p->pixel_noise = (float)v; break;
+        case 17: g_verify_ferns = (int)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -237,6 +248,21 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
         fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
         goto out;
     }
+    /* the face verifier (optional section) */
+    fmt_verify_report vrep;
+    memset(&vrep, 0, sizeof vrep);
+    if (g_verify) {
+        fmt_verify_params vp;
+        fmt_verify_params_default(&vp);
+        vp.seed = p->seed;
+        vp.verbose = verbose;
+        if (g_verify_ferns > 0)
+            vp.n_ferns = g_verify_ferns;
+        if (fmt_verify_train(&in, &vp, &m, &vrep, err, sizeof err) != FM_OK) {
+            fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
+            goto out;
+        }
+    }
     /* the silhouette candidates of the contour landmarks (optional section) */
     if (g_contour_cand > 0 &&
         fmt_contour_build(face, fit, g_contour_cand, FMT_CONTOUR_FRONT_DEG, FMT_CONTOUR_BACK_DEG,
@@ -271,6 +297,14 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     for (int t = 0; t <= sum.n_stages; t++)
         printf(" %.3f", (double)sum.err_px[t]);
     printf("\n");
+    if (g_verify)
+        printf("train: verifier %d ferns, held-out shots: AUC %.4f, rejects %.1f %% of faces, "
+               "accepts %.2f %% of non-faces (shifted %.2f, scaled %.2f, elsewhere %.2f, noise "
+               "%.2f, regressed %.2f %%)\n",
+               m.verify.n_ferns, (double)vrep.auc, 100.0 * vrep.false_reject,
+               100.0 * vrep.false_accept, 100.0 * vrep.false_accept_kind[0],
+               100.0 * vrep.false_accept_kind[1], 100.0 * vrep.false_accept_kind[2],
+               100.0 * vrep.false_accept_kind[3], 100.0 * vrep.false_accept_kind[4]);
     rc = 0;
 out:
     if (f)

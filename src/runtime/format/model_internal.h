@@ -68,6 +68,18 @@ struct fm_model {
                                     centre (mean rest x of the landmarks), else -1 */
     const float *cand_b0;        /* n_contour * n_cand * 3 */
     const float *cand_deltas;    /* n_expr blocks of n_contour * n_cand * 3 */
+    /* Optional face verifier (flag FM_MODEL_FLAG_VERIFY; verify_ferns 0: none):
+     * its sample points as a stage without ferns, then verify_ferns ferns of
+     * verify_depth features over those samples (hist-normalized when
+     * hist_norm), each selecting one of 2^depth int16 scores; a face when
+     * the sum is >= verify_threshold. One score step is verify_unit. */
+    fm__stage verify_points;
+    int verify_depth, verify_ferns;
+    const uint16_t *verify_pairs;  /* verify_ferns * depth * 2 */
+    const int16_t *verify_thresh;  /* verify_ferns * depth */
+    const int16_t *verify_score;   /* verify_ferns << depth */
+    float verify_unit;
+    int32_t verify_threshold;
 };
 
 #endif /* FM_MODEL_INTERNAL_H */

@@ -80,6 +80,22 @@ static int rd_floats(cursor *c, float *dst, size_t n)
     return ok;
 }
 
+/* Reads np sample points (u16 landmark index < nl, 3 f32 offsets) into lm
+ * and off (both NULL when measuring); 0 on a bad index or float. */
+static int rd_points(cursor *c, int np, int nl, uint16_t *lm, float *off)
+{
+    for (int p = 0; p < np; p++) {
+        unsigned k = rd_u16(c);
+        if ((int)k >= nl)
+            return 0;
+        if (lm)
+            lm[p] = (uint16_t)k;
+        if (!rd_floats(c, off ? off + 3 * p : NULL, 3))
+            return 0;
+    }
+    return 1;
+}
+
 /* canon[i]: the first setup shot whose values x[off .. off + n) equal shot
  * i's within tol (max abs difference). */
 static void canonical_shots(const float *x, int n_shots, int dim, int off, int n, float tol,
@@ -220,15 +236,8 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
         max_ferns = nf > max_ferns ? nf : max_ferns;
         uint16_t *plm = arena_take(&a, (size_t)np * sizeof(uint16_t));
         float *poff = arena_take(&a, (size_t)np * 3 * sizeof(float));
-        for (int p = 0; p < np; p++) {
-            unsigned k = rd_u16(&c);
-            if ((int)k >= nl)
-                return FM_E_MODEL_CORRUPT;
-            if (plm)
-                plm[p] = (uint16_t)k;
-            if (!rd_floats(&c, poff ? poff + 3 * p : NULL, 3))
-                return FM_E_MODEL_CORRUPT;
-        }
+        if (!rd_points(&c, np, nl, plm, poff))
+            return FM_E_MODEL_CORRUPT;
         float *unit = arena_take(&a, (size_t)dim_pad * sizeof(float));
         for (int d = 0; d < dim_pad; d++) {
             float sc = d < dim ? rd_f32(&c) : 1.0f;
@@ -334,6 +343,56 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
         if (!rd_floats(&c, cand_b0, nc3) || !rd_floats(&c, cand_deltas, nc3 * (size_t)n_expr))
             return FM_E_MODEL_CORRUPT;
     }
+    /* The optional verifier section. */
+    int v_np = 0, v_depth = 0, v_nf = 0;
+    int32_t v_thr = 0;
+    float v_unit = 0;
+    uint16_t *v_lm = NULL, *v_pairs = NULL;
+    float *v_off = NULL;
+    int16_t *v_th = NULL, *v_score = NULL;
+    if (reserved & FM_MODEL_FLAG_VERIFY) {
+        v_np = (int)rd_u16(&c);
+        v_depth = (int)rd_u8(&c);
+        unsigned r1 = rd_u8(&c);
+        v_nf = (int)rd_u16(&c);
+        unsigned r2 = rd_u16(&c);
+        v_unit = rd_f32(&c);
+        v_thr = (int32_t)rd_u32(&c);
+        if (c.bad || r1 != 0 || r2 != 0 || v_np < 2 || v_depth < 1 || v_nf < 1 ||
+            !finite_f(v_unit) || !(v_unit > 0))
+            return FM_E_MODEL_CORRUPT;
+        if (v_np > FM_MAX_POINTS || v_nf > FM_MAX_FERNS || v_depth > FM_MAX_FERN_DEPTH)
+            return FM_E_MODEL_LIMIT;
+        const size_t vnb = (size_t)1 << v_depth;
+        if ((size_t)v_np * 14 + (size_t)v_nf * ((size_t)v_depth * 6 + 2 * vnb) > body - c.pos)
+            return FM_E_MODEL_CORRUPT;
+        v_lm = arena_take(&a, (size_t)v_np * sizeof(uint16_t));
+        v_off = arena_take(&a, (size_t)v_np * 3 * sizeof(float));
+        if (!rd_points(&c, v_np, nl, v_lm, v_off))
+            return FM_E_MODEL_CORRUPT;
+        v_pairs = arena_take(&a, (size_t)v_nf * (size_t)v_depth * 2 * sizeof(uint16_t));
+        v_th = arena_take(&a, (size_t)v_nf * (size_t)v_depth * sizeof(int16_t));
+        v_score = arena_take(&a, (size_t)v_nf * vnb * sizeof(int16_t));
+        for (int k = 0; k < v_nf; k++) {
+            for (int j = 0; j < v_depth; j++) {
+                unsigned pa = rd_u16(&c), pb = rd_u16(&c), tv = rd_u16(&c);
+                if ((int)pa >= v_np || (int)pb >= v_np)
+                    return FM_E_MODEL_CORRUPT;
+                size_t o = (size_t)k * (size_t)v_depth + (size_t)j;
+                if (v_pairs) {
+                    v_pairs[2 * o] = (uint16_t)pa;
+                    v_pairs[2 * o + 1] = (uint16_t)pb;
+                    v_th[o] = (int16_t)(tv >= 32768u ? (int)tv - 65536 : (int)tv);
+                }
+            }
+            for (size_t i = 0; i < vnb; i++) {
+                unsigned u = rd_u16(&c);
+                if (v_score)
+                    v_score[(size_t)k * vnb + i] = (int16_t)(u >= 32768u ? (int)u - 65536 : (int)u);
+            }
+        }
+        max_points = v_np > max_points ? v_np : max_points;
+    }
     if (c.bad || c.pos != body)
         return FM_E_MODEL_CORRUPT;
 
@@ -427,6 +486,16 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
         m->contour_map = contour_map;
         m->cand_b0 = cand_b0;
         m->cand_deltas = cand_deltas;
+        m->verify_points.n_points = v_np;
+        m->verify_points.point_lm = v_lm;
+        m->verify_points.point_off = v_off;
+        m->verify_depth = v_depth;
+        m->verify_ferns = v_nf;
+        m->verify_pairs = v_pairs;
+        m->verify_thresh = v_th;
+        m->verify_score = v_score;
+        m->verify_unit = v_unit;
+        m->verify_threshold = v_thr;
         if (n_contour > 0) {
             float cx = 0;
             for (int k = 0; k < nl; k++)
@@ -496,6 +565,7 @@ fm_status fm_model_info_get(const fm_model *m, fm_model_info *info)
     info->file_bytes = m->file_bytes;
     info->memory_bytes = m->mem_bytes;
     info->n_contour = m->n_contour;
+    info->n_verify_ferns = m->verify_ferns;
     return FM_OK;
 }
 

@@ -69,13 +69,18 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->lost_outside = 0.5f;
     cfg->start_passes = 2;
     cfg->lost_contrast = 3.0f;
+    cfg->verify = 1;
+    cfg->verify_bias = 0.0f;
+    cfg->start_hypotheses = 27;
 }
 
 static int config_ok(const fm_tracker_config *c)
 {
     return c->n_init >= 1 && c->n_init <= FM_MAX_L && c->lost_spread_px > 0 &&
            c->lost_outside >= 0 && c->lost_outside <= 1 && c->start_passes >= 0 &&
-           c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256;
+           c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256 &&
+           (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
+           c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES;
 }
 
 static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
@@ -572,6 +577,32 @@ static float result_contrast(fm_tracker *t, const fm__stage *st, const float *x,
     return var > 0 ? (float)sqrt(var) : 0.0f;
 }
 
+/* The face verifier's margin at motion x (docs/runtime.md): its points
+ * projected and sampled as a stage's, hist-normalized when the model is,
+ * verify_ferns pixel-pair ferns each adding one int16 score; (sum -
+ * threshold) in score units. Integer sums, exact; a few microseconds. */
+static float verify_margin(fm_tracker *t, const float *x, const fm_image *img, const fm__camera *cam)
+{
+    const fm_model *m = t->m;
+    const fm__stage *st = &m->verify_points;
+    project_points(t, st, x, cam);
+    t->k.sample(img, t->xy, st->n_points, t->v);
+    const uint8_t *v = t->v;
+    if (m->hist_norm) {
+        t->k.hist(t->v, st->n_points, t->vn);
+        v = t->vn;
+    }
+    const int depth = m->verify_depth;
+    const size_t nb = (size_t)1 << depth;
+    int32_t sum = 0;
+    for (int k = 0; k < m->verify_ferns; k++) {
+        int b = fern_bin(v, m->verify_pairs + (size_t)k * (size_t)depth * 2,
+                         m->verify_thresh + (size_t)k * (size_t)depth, depth);
+        sum += m->verify_score[(size_t)k * nb + (size_t)b];
+    }
+    return (float)((double)sum - (double)m->verify_threshold) * m->verify_unit;
+}
+
 /* A new frame's pixels come from memory, and the sampler's scattered loads
  * of them wait on one miss after another. The first stage's points at the
  * last result (t->xy, left by result_contrast) span the face: one load per
@@ -657,10 +688,15 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
     float rel = spread / (0.25f * t->cfg.lost_spread_px);
     r->confidence = 1.0f / (1.0f + rel * rel);
     to_motion(m, xm, &r->motion);
+    const int finite = finite_vec(xm, dim);
+    /* before result_contrast: that leaves stage 0's points in t->xy for
+     * touch_face_region */
+    r->verify = m->verify_ferns > 0 && finite ? verify_margin(t, xm, img, &cam) : 0.0f;
     r->contrast = m->n_stages > 0 ? result_contrast(t, &m->stages[0], xm, img, &cam) : 0.0f;
-    int lost = !finite_vec(xm, dim) || !(xm[ne + 6] < -1.0f) || spread > t->cfg.lost_spread_px ||
+    int lost = !finite || !(xm[ne + 6] < -1.0f) || spread > t->cfg.lost_spread_px ||
                (float)(nl - inside) > t->cfg.lost_outside * (float)nl ||
-               (m->n_stages > 0 && r->contrast < t->cfg.lost_contrast);
+               (m->n_stages > 0 && r->contrast < t->cfg.lost_contrast) ||
+               (m->verify_ferns > 0 && t->cfg.verify && !(r->verify >= t->cfg.verify_bias));
     if (lost) {
         r->state = FM_STATE_LOST;
         t->state = FM_STATE_LOST;
@@ -693,14 +729,19 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 
 /* ---- start ---------------------------------------------------------------- */
 
-static fm_status start_passes(fm_tracker *t, const fm_image *img)
+/* The regression passes of a start; *margin gets the verifier's margin of
+ * the last pass (0 without passes or a verifier). */
+static fm_status start_passes(fm_tracker *t, const fm_image *img, float *margin)
 {
     t->state = FM_STATE_TRACKED;
     fm_result r;
+    r.verify = 0.0f;
     fm_status st = FM_OK;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
         st = track_pass(t, img, &r);
     t->frame = 0;
+    if (margin)
+        *margin = r.verify;
     return st;
 }
 
@@ -874,7 +915,21 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
     memset(t->x, 0, sizeof t->x);
     memcpy(t->x + m->n_expr, q, sizeof q);
     memcpy(t->x + m->n_expr + 4, T, sizeof T);
-    return start_passes(t, img);
+    return start_passes(t, img, NULL);
+}
+
+/* The end of a start that chose among hypotheses: from the best one (found:
+ * 0 when none tracked), cfg.start_passes more passes with the verifier on
+ * decide TRACKED or LOST. */
+static fm_status refine_best(fm_tracker *t, const fm_image *img, const float *best_x, int found)
+{
+    t->frame = 0;
+    if (!found) {
+        t->state = FM_STATE_LOST;
+        return FM_E_LOST;
+    }
+    memcpy(t->x, best_x, (size_t)t->m->dim * sizeof(float));
+    return start_passes(t, img, NULL);
 }
 
 /* t->x = a frontal neutral face filling the box (the model's landmark width
@@ -913,8 +968,41 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
         return FM_E_IMAGE;
     if (!(w > 1 && h > 1 && w < 1e6f && h < 1e6f && fabsf(x) < 1e6f && fabsf(y) < 1e6f))
         return FM_E_ARG;
-    fm_status st = box_motion(t, img, x, y, w, h);
-    return st != FM_OK ? st : start_passes(t, img);
+    const int n_hyp = t->m->verify_ferns > 0 && t->cfg.verify ? t->cfg.start_hypotheses : 1;
+    if (n_hyp == 1) {
+        fm_status st = box_motion(t, img, x, y, w, h);
+        return st != FM_OK ? st : start_passes(t, img, NULL);
+    }
+    /* Hypotheses around a rough box: sizes 1, 0.7, 1.4 times the box, each
+     * at the box centre and shifted by 0.22 of that size in x, y or both;
+     * the most likely first (cfg.start_hypotheses takes a prefix). The
+     * regression pulls a start in from boxes about 0.8-1.15x the face and
+     * shifted by up to a fifth of it (test_verify); these cover boxes
+     * 0.7-1.5x the face shifted by a quarter. */
+    static const float sizes[3] = {1.0f, 0.7f, 1.4f};
+    static const signed char pos[9][2] = {{0, 0},  {-1, 0}, {1, 0},  {0, -1}, {0, 1},
+                                          {-1, -1}, {1, -1}, {-1, 1}, {1, 1}};
+    const int dim = t->m->dim;
+    float best_x[FM__DIM_MAX], best = -INFINITY;
+    /* every hypothesis scored after its passes, the verifier not yet
+     * deciding (a start still converging scores low but may be the best) */
+    t->cfg.verify = 0;
+    for (int i = 0; i < n_hyp; i++) {
+        const float k = sizes[i / 9], cx = x + 0.5f * w + 0.22f * k * w * (float)pos[i % 9][0],
+                    cy = y + 0.5f * h + 0.22f * k * h * (float)pos[i % 9][1];
+        fm_status st = box_motion(t, img, cx - 0.5f * k * w, cy - 0.5f * k * h, k * w, k * h);
+        if (st != FM_OK) {
+            t->cfg.verify = 1;
+            return st;
+        }
+        float margin;
+        if (start_passes(t, img, &margin) == FM_OK && margin > best) {
+            best = margin;
+            memcpy(best_x, t->x, (size_t)dim * sizeof(float));
+        }
+    }
+    t->cfg.verify = 1;
+    return refine_best(t, img, best_x, best > -INFINITY);
 }
 
 fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
@@ -926,22 +1014,32 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
     const int dim = t->m->dim, passes = (t->cfg.start_passes > 0 ? t->cfg.start_passes : 1) + 1;
     float best_x[FM__DIM_MAX], best = INFINITY;
     fm_result r;
+    /* with a verifier: every box scored by it, undecided until the best one's
+     * refinement (as fm_tracker_start_box); without: the smallest spread */
+    const int use_v = t->m->verify_ferns > 0 && t->cfg.verify, verify_cfg = t->cfg.verify;
+    t->cfg.verify = 0;
     for (int si = 0; si < 4; si++) {
         const float w = (float)img->width * (0.2f + 0.12f * (float)si), step = w / 3.0f;
         for (float y = 0; y + w <= (float)img->height + 1.0f; y += step)
             for (float x = 0; x + w <= (float)img->width + 1.0f; x += step) {
-                if (box_motion(t, img, x, y, w, w) != FM_OK)
+                if (box_motion(t, img, x, y, w, w) != FM_OK) {
+                    t->cfg.verify = verify_cfg;
                     return FM_E_NUMERIC;
+                }
                 t->state = FM_STATE_TRACKED;
                 fm_status st = FM_OK;
                 for (int i = 0; i < passes && st == FM_OK; i++)
                     st = track_pass(t, img, &r);
-                if (st == FM_OK && r.spread_px < best) {
-                    best = r.spread_px;
+                const float bad = use_v ? -r.verify : r.spread_px;
+                if (st == FM_OK && bad < best) {
+                    best = bad;
                     memcpy(best_x, t->x, (size_t)dim * sizeof(float));
                 }
             }
     }
+    t->cfg.verify = verify_cfg;
+    if (use_v)
+        return refine_best(t, img, best_x, best < INFINITY);
     t->frame = 0;
     if (!(best < INFINITY)) {
         t->state = FM_STATE_LOST;
@@ -970,5 +1068,5 @@ fm_status fm_tracker_start_motion(fm_tracker *t, const fm_image *img, const fm_m
     fm__quat_normalize(x + ne);
     memset(t->x, 0, sizeof t->x);
     memcpy(t->x, x, (size_t)(ne + 7) * sizeof(float));
-    return start_passes(t, img);
+    return start_passes(t, img, NULL);
 }

@@ -1,0 +1,59 @@
+/* bench_model.h - the Talking Face data and loading model.bin, for the
+ * benchmarks (header only: each bench is one C file). */
+#ifndef BENCH_MODEL_H
+#define BENCH_MODEL_H
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <sys/stat.h>
+
+#include "fm.h"
+
+/* Reads and initializes the model at path in malloc'd memory (*mem, freed by
+ * the caller). Returns the model, or NULL (with a message) on any error. */
+static inline fm_model *bench_load_model(const char *path, void **mem)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "%s: cannot open\n", path);
+        return NULL;
+    }
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    unsigned char *blob = n > 0 ? malloc((size_t)n) : NULL;
+    int ok = blob && fread(blob, 1, (size_t)n, f) == (size_t)n;
+    fclose(f);
+    size_t need = 0;
+    fm_model *m = NULL;
+    fm_status st = ok ? fm_model_measure(blob, (size_t)n, &need) : FM_E_IO;
+    *mem = st == FM_OK ? malloc(need) : NULL;
+    if (st == FM_OK)
+        st = *mem ? fm_model_init(*mem, need, blob, (size_t)n, &m) : FM_E_NOMEM;
+    free(blob);
+    if (st != FM_OK) {
+        fprintf(stderr, "%s: %s\n", path, fm_strerror(st));
+        free(*mem);
+        *mem = NULL;
+        return NULL;
+    }
+    return m;
+}
+
+/* The Talking Face and ICT FaceKit folders under $FM_DATA (default
+ * ../shared/data) into tf and ict (n bytes each); 0 (after printing
+ * "skipped: ...") when either is absent. */
+static inline int bench_talking_data(char *tf, char *ict, size_t n)
+{
+    const char *data = getenv("FM_DATA") ? getenv("FM_DATA") : "../shared/data";
+    struct stat st;
+    snprintf(tf, n, "%s/talking-face", data);
+    snprintf(ict, n, "%s/ict-facekit-lite", data);
+    if (stat(tf, &st) != 0 || stat(ict, &st) != 0) {
+        printf("skipped: %s or %s not found (set FM_DATA)\n", tf, ict);
+        return 0;
+    }
+    return 1;
+}
+
+#endif /* BENCH_MODEL_H */

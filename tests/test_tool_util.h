@@ -1,0 +1,53 @@
+/* test_tool_util.h - for the suites that run the tools (fmsynth, fmtrain)
+ * and load what they wrote: test_model_e2e.c, test_verify.c. */
+#ifndef TEST_TOOL_UTIL_H
+#define TEST_TOOL_UTIL_H
+
+#include <check.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "face.h"
+#include "procedural.h"
+
+/* Runs cmd with its output in dir/log.txt; fails the test if it fails. */
+static inline void tt_run(const char *dir, const char *cmd)
+{
+    char full[8192];
+    ck_assert(snprintf(full, sizeof full, "%s > %s/log.txt 2>&1", cmd, dir) < (int)sizeof full);
+    int rc = system(full);
+    ck_assert_msg(rc == 0, "command failed (%d): %s (see %s/log.txt)", rc, cmd, dir);
+}
+
+/* The whole file in malloc'd memory (*n bytes); fails the test if unreadable. */
+static inline uint8_t *tt_read_file(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    ck_assert_msg(f != NULL, "cannot open %s", path);
+    fseek(f, 0, SEEK_END);
+    long len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    uint8_t *b = malloc((size_t)len);
+    ck_assert_uint_eq(fread(b, 1, (size_t)len, f), (size_t)len);
+    fclose(f);
+    *n = (size_t)len;
+    return b;
+}
+
+/* Empties dir (rm -rf, mkdir -p) and writes the procedural head (zero
+ * identity seed 1) as dir/face.fmf. */
+static inline void tt_fresh_face(const char *dir)
+{
+    char cmd[4096], path[1024], err[512];
+    ck_assert(snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", dir, dir) < (int)sizeof cmd);
+    ck_assert_int_eq(system(cmd), 0);
+    fmf_face face;
+    fmf_face_init(&face);
+    ck_assert_int_eq(fmf_face_synth(&face, 1, err, sizeof err), FM_OK);
+    snprintf(path, sizeof path, "%s/face.fmf", dir);
+    ck_assert_int_eq(fmf_face_write(&face, path, err, sizeof err), FM_OK);
+    fmf_face_free(&face);
+}
+
+#endif /* TEST_TOOL_UTIL_H */
