@@ -11,7 +11,10 @@
  *  - a frame whose content jumps by 80-150 px is not tracked off the face;
  *  - an 8x6 noise frame (fm_tracker_start_search) and a 17x13 gradient
  *    (start box 2,2,10,8) report no tracked frame;
- *  - cfg.verify = 0 tracks the same motions (the margin still reported).
+ *  - cfg.verify = 0 tracks the same motions (the margin still reported);
+ *  - the verifier section of model.bin: sizes, every reader check, a model
+ *    without it loads (margin 0), and the tracker's margin equals the
+ *    trainer's reference (fmt_verify_margin) on a hand model.
  * Needs $FM_BUILD/bin/fmsynth and fmtrain; writes only under $FM_TMP. */
 #include <check.h>
 #include <math.h>
@@ -21,6 +24,9 @@
 
 #include "face.h"
 #include "fm.h"
+#include "format/model_format.h"
+#include "test_model_fixture.h"
+#include "verify.h"
 #include "motion_csv.h"
 #include "procedural.h"
 #include "test_tool_util.h"
@@ -376,11 +382,142 @@ START_TEST(test_verify_off)
 }
 END_TEST
 
+
+/* A hand verifier on the small fixture model of the model suites. */
+static void hand_verifier(fmt_model *fm)
+{
+    fmt_verifier *v = &fm->verify;
+    v->n_points = 6;
+    v->depth = 2;
+    v->n_ferns = 3;
+    v->point_landmark = calloc(6, sizeof *v->point_landmark);
+    v->point_offset = calloc(18, sizeof *v->point_offset);
+    v->pair = calloc(12, sizeof *v->pair);
+    v->thresh = calloc(6, sizeof *v->thresh);
+    v->score = calloc(12, sizeof *v->score);
+    for (int p = 0; p < 6; p++) {
+        v->point_landmark[p] = p * 2;
+        v->point_offset[3 * p] = 0.5f * (float)(p % 3);
+    }
+    for (int i = 0; i < 6; i++) {
+        v->pair[2 * i] = (uint16_t)(i % 6);
+        v->pair[2 * i + 1] = (uint16_t)((i + 2) % 6);
+        v->thresh[i] = (int16_t)(i * 3 - 7);
+    }
+    for (int i = 0; i < 12; i++)
+        v->score[i] = (int16_t)((i * 37) % 200 - 100);
+    v->unit = 1.0f / 256.0f;
+    v->threshold = -50;
+}
+
+static void fix_crc(uint8_t *b, size_t n)
+{
+    uint32_t c = fm__crc32(0, b, n - 4);
+    for (int i = 0; i < 4; i++)
+        b[n - 4 + (size_t)i] = (uint8_t)(c >> (8 * i));
+}
+
+static fm_status measure_mod(const uint8_t *b, size_t n, size_t at, uint8_t val)
+{
+    uint8_t *c = malloc(n);
+    memcpy(c, b, n);
+    c[at] = val;
+    fix_crc(c, n);
+    size_t need;
+    fm_status st = fm_model_measure(c, n, &need);
+    free(c);
+    return st;
+}
+
+START_TEST(test_verify_section)
+{
+    fmt_model fm, plain;
+    fx_params p;
+    fx_default(&p);
+    fx_build(&plain, &p, 7);
+    fx_build(&fm, &p, 7);
+    hand_verifier(&fm);
+    uint8_t *b, *b0;
+    size_t n, n0, need;
+    ck_assert_int_eq(fmt_model_serialize(&fm, &b, &n), FM_OK);
+    ck_assert_int_eq(fmt_model_serialize(&plain, &b0, &n0), FM_OK);
+    /* 16 header bytes, 6 points of 14, 3 ferns of 2 x 6 + 4 x 2 */
+    ck_assert_uint_eq(n, n0 + 16 + 6 * 14 + 3 * 20);
+    ck_assert_uint_eq(b[6] & FM_MODEL_FLAG_VERIFY, FM_MODEL_FLAG_VERIFY);
+    ck_assert_uint_eq(b0[6] & FM_MODEL_FLAG_VERIFY, 0);
+    ck_assert_int_eq(fm_model_measure(b, n, &need), FM_OK);
+    const size_t sec = n - 4 - (16 + 6 * 14 + 3 * 20);
+    /* the reader rejects what is wrong in the section */
+    ck_assert_int_eq(measure_mod(b, n, sec + 3, 1), FM_E_MODEL_CORRUPT);          /* reserved */
+    ck_assert_int_eq(measure_mod(b, n, sec + 2, 0), FM_E_MODEL_CORRUPT);          /* depth 0 */
+    ck_assert_int_eq(measure_mod(b, n, sec + 2, 9), FM_E_MODEL_LIMIT);            /* depth 9 */
+    ck_assert_int_eq(measure_mod(b, n, sec + 1, 0x10), FM_E_MODEL_LIMIT);         /* 4102 points */
+    ck_assert_int_eq(measure_mod(b, n, sec + 16, 68), FM_E_MODEL_CORRUPT);        /* landmark 68 */
+    ck_assert_int_eq(measure_mod(b, n, sec + 16 + 84, 6), FM_E_MODEL_CORRUPT);    /* pair a = 6 */
+    ck_assert_int_eq(measure_mod(b, n, sec + 11, 0xff), FM_E_MODEL_CORRUPT);      /* unit NaN */
+    ck_assert_int_eq(measure_mod(b, n, 6, b[6] & ~FM_MODEL_FLAG_VERIFY), FM_E_MODEL_CORRUPT);
+    ck_assert_int_eq(measure_mod(b, n, 6, b[6] | 4u), FM_E_MODEL_CORRUPT);        /* unknown flag */
+    ck_assert_int_eq(measure_mod(b0, n0, 6, b0[6] | FM_MODEL_FLAG_VERIFY), FM_E_MODEL_CORRUPT);
+    /* both load; the margin the tracker reports is the trainer's reference */
+    void *mm = malloc(need), *mm0;
+    fm_model *m, *m0;
+    ck_assert_int_eq(fm_model_init(mm, need, b, n, &m), FM_OK);
+    ck_assert_int_eq(fm_model_measure(b0, n0, &need), FM_OK);
+    mm0 = malloc(need);
+    ck_assert_int_eq(fm_model_init(mm0, need, b0, n0, &m0), FM_OK);
+    fm_model_info info;
+    fm_model_info_get(m, &info);
+    ck_assert_int_eq(info.n_verify_ferns, 3);
+    fm_model_info_get(m0, &info);
+    ck_assert_int_eq(info.n_verify_ferns, 0);
+    uint8_t *px = malloc(320 * 240);
+    for (int i = 0; i < 320 * 240; i++)
+        px[i] = (uint8_t)((i * 2654435761u) >> 24);
+    fm_image im = {px, 320, 240, 320, 1};
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.verify = 0; /* a hand model: report the margin, do not decide */
+    cfg.lost_spread_px = 1e6f;
+    for (int k = 0; k < 2; k++) {
+        fm_model *mk = k ? m0 : m;
+        ck_assert_int_eq(fm_tracker_size(mk, &cfg, &need), FM_OK);
+        void *tm = malloc(need);
+        fm_tracker *t;
+        ck_assert_int_eq(fm_tracker_init(tm, need, mk, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+        fm_motion mo;
+        memset(&mo, 0, sizeof mo);
+        mo.n_expr = p.n_expr;
+        mo.rot[0] = 1;
+        mo.trans[2] = -60;
+        ck_assert_int_eq(fm_tracker_start_motion(t, &im, &mo), FM_OK);
+        fm_result r;
+        ck_assert_int_eq(fm_track(t, &im, &r), FM_OK);
+        float x[FM_MAX_EXPR + 7];
+        memcpy(x, r.motion.expr, (size_t)p.n_expr * sizeof(float));
+        memcpy(x + p.n_expr, r.motion.rot, 4 * sizeof(float));
+        memcpy(x + p.n_expr + 4, r.motion.trans, 3 * sizeof(float));
+        const float ref = fmt_verify_margin(k ? &plain : &fm, &im, x);
+        ck_assert_msg(r.verify == ref, "margin %g, trainer %g", (double)r.verify, (double)ref);
+        if (k)
+            ck_assert(r.verify == 0.0f);
+        free(tm);
+    }
+    free(px);
+    free(mm);
+    free(mm0);
+    free(b);
+    free(b0);
+    fmt_model_free(&fm);
+    fmt_model_free(&plain);
+}
+END_TEST
+
 static Suite *verify_suite(void)
 {
     Suite *s = suite_create("verify");
     TCase *tc = tcase_create("verify");
     tcase_set_timeout(tc, 300);
+    tcase_add_test(tc, test_verify_section);
     tcase_add_test(tc, test_no_false_reject);
     tcase_add_test(tc, test_start_box_grid);
     tcase_add_test(tc, test_jump_lost);
