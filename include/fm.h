@@ -296,7 +296,7 @@ typedef struct fm_result {
  * (state TRACKED), FM_E_LOST (state LOST: the face left the frame, the
  * regression diverged or the face verifier rejects the result; start again),
  * FM_E_NOT_STARTED or FM_E_IMAGE. The verifier (when the model has one) runs
- * on every result, a few microseconds. result
+ * on every result (about 0.01-0.02 ms). result
  * may be NULL. Never allocates, no I/O. */
 fm_status fm_track(fm_tracker *tracker, const fm_image *image, fm_result *result);
 

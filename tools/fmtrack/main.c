@@ -81,6 +81,8 @@ static void usage(FILE *f)
             "  --n-init L          initial shapes per frame (default 5)\n"
             "  --lost-spread PX    lost when the L results spread more than PX pixels\n"
             "                      (default 12; lower it for small frames)\n"
+            "  --no-verify         the model's face verifier reports but does not decide\n"
+            "                      (docs/runtime.md)\n"
             "  --scalar            scalar kernels only\n"
             "Terminal:\n"
             "  --quiet             no status line or summary\n"
@@ -148,7 +150,7 @@ enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
     OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
-    OPT_PROGRESS,
+    OPT_PROGRESS, OPT_NO_VERIFY,
     OPT_HELP
 };
 
@@ -175,6 +177,7 @@ int main(int argc, char **argv)
         {"snapshot-every", required_argument, 0, OPT_SNAP_EVERY},
         {"n-init", required_argument, 0, OPT_NINIT},
         {"lost-spread", required_argument, 0, OPT_SPREAD},
+        {"no-verify", no_argument, 0, OPT_NO_VERIFY},
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"quiet", no_argument, 0, OPT_QUIET},
         {"search", no_argument, 0, OPT_SEARCH},
@@ -272,6 +275,7 @@ int main(int argc, char **argv)
             break;
         }
         case OPT_SCALAR: cfg.force_scalar = 1; break;
+        case OPT_NO_VERIFY: cfg.verify = 0; break;
         case OPT_QUIET: quiet = 1; break;
         case OPT_SEARCH: search = 1; break;
         case OPT_PROGRESS: progress = 1; break;
