@@ -215,7 +215,8 @@ typedef struct fm_tracker_config {
     int verify;            /* 1: a result the model's face verifier rejects is lost (default
                               1; 0: off; nothing for a model without a verifier) */
     float verify_bias;     /* lost when the verifier margin (fm_result.verify) is below this
-                              (default 0: the trainer's threshold; > 0 stricter) */
+                              (default -3, below the trainer's threshold 0: docs/runtime.md;
+                              higher is stricter) */
     int start_hypotheses;  /* boxes fm_tracker_start_box tries when the model has a verifier,
                               1..FM_START_HYPOTHESES (default 27; 1: the box only) */
 } fm_tracker_config;
@@ -287,7 +288,7 @@ typedef struct fm_result {
                                               landmarks on the silhouette, as fm_model_project) */
     unsigned long frame; /* frames tracked since init or reset */
     float verify;      /* the face verifier's margin at the result (score minus the model's
-                          threshold, half log-odds; >= cfg.verify_bias: a face, below: lost);
+                          threshold, half log-odds; below cfg.verify_bias: lost);
                           0 when the model has no verifier */
 } fm_result;
 

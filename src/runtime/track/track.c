@@ -70,7 +70,7 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->start_passes = 2;
     cfg->lost_contrast = 3.0f;
     cfg->verify = 1;
-    cfg->verify_bias = 0.0f;
+    cfg->verify_bias = -3.0f;
     cfg->start_hypotheses = 27;
 }
 
