@@ -254,7 +254,8 @@ fm_status fm_tracker_start_landmarks(fm_tracker *tracker, const fm_image *image,
  * size in x, y or both: at most FM_START_HYPOTHESES), each with the
  * regression passes, keeps the one the verifier scores highest and runs the
  * passes again from it, the verifier then deciding: cost (start_hypotheses +
- * 1) x start_passes regressions (56 by default, about 10-15 ms at 640x480).
+ * 1) x start_passes regressions (56 by default: 33 ms mean at 720x576 on the
+ * loaded 2-core EPYC of docs/runtime.md, against 1 ms for one box).
  * FM_OK, FM_E_ARG, FM_E_IMAGE, FM_E_NUMERIC or FM_E_LOST (no face). */
 fm_status fm_tracker_start_box(fm_tracker *tracker, const fm_image *image, float x, float y,
                                float w, float h);
