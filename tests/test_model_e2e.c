@@ -20,6 +20,7 @@
 #include "motion_csv.h"
 #include "procedural.h"
 #include "test_e2e_util.h"
+#include "test_tool_util.h"
 #include "video.h"
 
 static char g_dir[256], g_bin[256];
@@ -80,15 +81,7 @@ START_TEST(test_end_to_end)
     snprintf(g_dir, sizeof g_dir, "%s/e2e", tmp ? tmp : "/tmp");
     snprintf(g_bin, sizeof g_bin, "%s/bin", build ? build : "build");
     char cmd[4096], path[1024], err[512];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", g_dir, g_dir);
-    ck_assert_int_eq(system(cmd), 0);
-
-    fmf_face face;
-    fmf_face_init(&face);
-    ck_assert_int_eq(fmf_face_synth(&face, 1, err, sizeof err), FM_OK);
-    snprintf(path, sizeof path, "%s/face.fmf", g_dir);
-    ck_assert_int_eq(fmf_face_write(&face, path, err, sizeof err), FM_OK);
-    fmf_face_free(&face);
+    tt_fresh_face(g_dir);
 
     snprintf(cmd, sizeof cmd, "%s/fmsynth setup --model %s/face.fmf --out %s/setup --gray --seed 1 --identity zero",
              g_bin, g_dir, g_dir);

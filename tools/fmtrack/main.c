@@ -84,6 +84,8 @@ static void usage(FILE *f)
             "  --smooth FRAMES     temporal filter of the motion: time constant at rest,\n"
             "                      in frames; adaptive, fast motion is not held back\n"
             "                      (default %g; 0: off, the raw regression result)\n"
+            "  --no-verify         the model's face verifier reports but does not decide\n"
+            "                      (docs/runtime.md)\n"
             "  --scalar            scalar kernels only\n"
             "Terminal:\n"
             "  --quiet             no status line or summary\n"
@@ -152,7 +154,7 @@ enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
     OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
-    OPT_PROGRESS,
+    OPT_PROGRESS, OPT_NO_VERIFY,
     OPT_HELP
 };
 
@@ -180,6 +182,7 @@ int main(int argc, char **argv)
         {"n-init", required_argument, 0, OPT_NINIT},
         {"lost-spread", required_argument, 0, OPT_SPREAD},
         {"smooth", required_argument, 0, OPT_SMOOTH},
+        {"no-verify", no_argument, 0, OPT_NO_VERIFY},
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"quiet", no_argument, 0, OPT_QUIET},
         {"search", no_argument, 0, OPT_SEARCH},
@@ -286,6 +289,7 @@ int main(int argc, char **argv)
             break;
         }
         case OPT_SCALAR: cfg.force_scalar = 1; break;
+        case OPT_NO_VERIFY: cfg.verify = 0; break;
         case OPT_QUIET: quiet = 1; break;
         case OPT_SEARCH: search = 1; break;
         case OPT_PROGRESS: progress = 1; break;
