@@ -510,14 +510,15 @@ START_TEST(test_build_cylinder)
     ck_assert_int_eq(m.contour_landmark[2], 2);
     ck_assert_int_eq(m.contour_rule, FM_CONTOUR_YAW_MAP);
     const size_t nc3 = 3 * (size_t)M * 3;
-    /* knots 0 .. 20 deg (the shots' camera yaws) in steps of 20/7 deg, which is
-     * also the kernel's sigma; candidate j = the slid points weighted by it */
-    const double step = 20.0 / (M - 1);
+    /* knots 0 .. 20 deg (the shots' camera yaws) in steps of 20/7 deg; the
+     * kernel's sigma is the step or FMT_CONTOUR_BAND_DEG, the larger;
+     * candidate j = the slid points weighted by it */
+    const double step = 20.0 / (M - 1), sigma = step > FMT_CONTOUR_BAND_DEG ? step : FMT_CONTOUR_BAND_DEG;
     for (int c = 0; c < 3; c++) {
         int v0 = c < 2 ? cy_vert(slid[c][0][0], slid[c][0][1]) : cy_vert(slid_mid[0][0], slid_mid[0][1]);
         int v1 = c < 2 ? cy_vert(slid[c][1][0], slid[c][1][1]) : cy_vert(slid_mid[1][0], slid_mid[1][1]);
         for (int j = 0; j < M; j++) {
-            double u0 = (double)j, u1 = (20.0 - j * step) / step;
+            double u0 = j * step / sigma, u1 = (20.0 - j * step) / sigma;
             double w0 = exp(-0.5 * u0 * u0), w1 = exp(-0.5 * u1 * u1);
             const float *q = m.cand_b0 + (size_t)(c * M + j) * 3, *d = m.cand_deltas + (size_t)(c * M + j) * 3;
             for (int k = 0; k < 3; k++) {
@@ -529,11 +530,14 @@ START_TEST(test_build_cylinder)
             }
             ck_assert((size_t)(d - m.cand_deltas) < nc3);
         }
-        /* at each shot's yaw the map gives that shot's slid point: index 0 at 0, M - 1 at 20 deg */
+        /* index 0 at yaw 0, M - 1 at 20 deg: there the nearer shot's slid point dominates */
         ck_assert_float_eq_tol(m.contour_map[2 * c], 0.0f, 1e-5f);
         ck_assert_float_eq_tol(m.contour_map[2 * c + 1] * 20.0f * D, (float)(M - 1), 1e-3f);
-        ck_assert_float_eq_tol(m.cand_b0[(size_t)(c * M) * 3], face.neutral[3 * (size_t)v0], 1e-4f);
-        ck_assert_float_eq_tol(m.cand_b0[(size_t)(c * M + M - 1) * 3], face.neutral[3 * (size_t)v1], 1e-4f);
+        const double far = exp(-0.5 * (20.0 / sigma) * (20.0 / sigma)); /* the other shot's weight */
+        ck_assert_float_eq_tol(m.cand_b0[(size_t)(c * M) * 3], face.neutral[3 * (size_t)v0],
+                               (float)(2 * 7 * far) + 1e-4f);
+        ck_assert_float_eq_tol(m.cand_b0[(size_t)(c * M + M - 1) * 3], face.neutral[3 * (size_t)v1],
+                               (float)(2 * 7 * far) + 1e-4f);
     }
     /* setup yaws that do not vary: one kernel mean everywhere, map 0 */
     fit.x[9] = 1.0f;

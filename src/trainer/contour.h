@@ -13,7 +13,7 @@
 #define FMT_CONTOUR_CAND 12       /* default candidates per landmark */
 #define FMT_CONTOUR_FRONT_DEG 30  /* candidates from this far toward the face front ... */
 #define FMT_CONTOUR_BACK_DEG 40   /* ... to this far toward the back of the jaw */
-#define FMT_CONTOUR_BAND_DEG 1.0  /* least yaw bandwidth of the kernel mean of the fit's slides */
+#define FMT_CONTOUR_BAND_DEG 3.0  /* least yaw bandwidth of the kernel mean of the fit's slides (docs/runtime.md) */
 
 /*
  * The contour section of model.bin for the landmarks of face flagged
