@@ -220,6 +220,11 @@ typedef struct fm_tracker_config {
                               "Temporal filter"). It restarts on every start call, fm_reset
                               and loss; the next frame always regresses from the unfiltered
                               motion, so the filter changes what is reported, not tracking. */
+    float refine_px;       /* when a frame's result moved more than this many pixels across
+                              the image from the previous one (a fast motion, which one pass
+                              follows only part of the way), fm_track runs the regression once
+                              more from it and the second pass decides (default 10; 0: never;
+                              on TV-rate video of a talking head it rarely fires) */
     int verify;            /* 1: a result the model's face verifier rejects is lost (default
                               1; 0: off; nothing for a model without a verifier) */
     float verify_bias;     /* lost when the verifier margin (fm_result.verify) is below this

@@ -34,6 +34,7 @@ START_TEST(test_known_update)
     cfg.n_init = 1;
     cfg.start_passes = 0;
     cfg.lost_contrast = 0; /* the known update runs on a flat frame */
+    cfg.refine_px = 0;     /* one pass per frame: Algorithm 2's update alone */
     rig r;
     rig_open(&r, &fm, &cfg);
     memset(g_img, 128, sizeof g_img);

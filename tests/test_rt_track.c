@@ -75,6 +75,7 @@ START_TEST(test_hand_model_paths)
         cfg.lost_contrast = 0; /* a flat frame: the known update needs no contrast */
         cfg.force_scalar = path == 1;
         cfg.float_reference = path == 2;
+        cfg.refine_px = 0; /* one pass per frame (the second-pass rule: below) */
         ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
         void *tm = malloc(need);
         fm_tracker *t;
@@ -97,6 +98,29 @@ START_TEST(test_hand_model_paths)
         free(tm);
     }
     ck_assert_mem_eq(&got[0], &got[1], sizeof got[0]); /* SIMD == scalar, bit for bit */
+    /* cfg.refine_px: this model moves the face 1.2 cm = 12 px per pass, so
+     * with the default threshold of 10 px every frame gets a second pass
+     * (twice the step), and with 15 px none does */
+    for (int k = 0; k < 2; k++) {
+        fm_tracker_config cfg;
+        fm_tracker_config_default(&cfg);
+        cfg.n_init = 1;
+        cfg.start_passes = 0;
+        cfg.lost_contrast = 0;
+        if (k == 1)
+            cfg.refine_px = 15.0f;
+        ck_assert(cfg.refine_px == (k == 0 ? 10.0f : 15.0f));
+        ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+        void *tm = malloc(need);
+        fm_tracker *t;
+        ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+        ck_assert_int_eq(fm_tracker_start_box(t, &im, 100, 60, 120, 120), FM_OK);
+        fm_result r0, r;
+        ck_assert_int_eq(fm_track(t, &im, &r0), FM_OK);
+        ck_assert_int_eq(fm_track(t, &im, &r), FM_OK);
+        ck_assert_float_eq_tol(r.raw_motion.trans[0] - r0.raw_motion.trans[0], (k == 0 ? 2.4f : 1.2f), 4e-3f);
+        free(tm);
+    }
     /* the integer clamp bound is exact to one bin unit (0.4 / 127 / 128 here) */
     for (int e = 0; e < 2; e++)
         ck_assert_float_eq_tol(got[0].expr[e], got[2].expr[e], 5e-5f);

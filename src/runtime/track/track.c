@@ -72,6 +72,7 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->start_passes = 2;
     cfg->lost_contrast = 3.0f;
     cfg->smooth = FM_SMOOTH_DEFAULT;
+    cfg->refine_px = 10.0f;
     cfg->verify = 1;
     cfg->verify_bias = -3.0f;
     cfg->start_hypotheses = 27;
@@ -82,7 +83,7 @@ static int config_ok(const fm_tracker_config *c)
     return c->n_init >= 1 && c->n_init <= FM_MAX_L && c->lost_spread_px > 0 &&
            c->lost_outside >= 0 && c->lost_outside <= 1 && c->start_passes >= 0 &&
            c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256 &&
-           c->smooth >= 0 && c->smooth <= 1000 &&
+           c->smooth >= 0 && c->smooth <= 1000 && c->refine_px >= 0 && c->refine_px < 1e6f &&
 
            (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
            c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES;
@@ -763,7 +764,23 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
         r->smooth_weight = 1.0f;
         return t->state == FM_STATE_LOST ? FM_E_LOST : FM_E_NOT_STARTED;
     }
+    /* A fast motion (the face jumped between frames) is followed only part
+     * of the way by one pass, and that partial result may still look like a
+     * face to the verifier: when the result moved more than cfg.refine_px
+     * across the image, the regression runs once more from it, and the
+     * second pass decides. */
+    const fm_model *m = t->m;
+    const int ne = m->n_expr;
+    const float t0x = t->x[ne + 4], t0y = t->x[ne + 5];
     fm_status st = track_pass(t, img, r);
+    if (st == FM_OK && t->cfg.refine_px > 0) {
+        fm__camera cam;
+        frame_camera(m, img->width, img->height, &cam);
+        const float dx = t->x[ne + 4] - t0x, dy = t->x[ne + 5] - t0y, depth = -t->x[ne + 6];
+        const float moved_px = cam.focal * sqrtf(dx * dx + dy * dy) / depth;
+        if (moved_px > t->cfg.refine_px)
+            st = track_pass(t, img, r);
+    }
     r->frame = ++t->frame;
     r->raw_motion = r->motion;
     r->smooth_weight = 1.0f;
