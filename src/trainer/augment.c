@@ -14,6 +14,7 @@
 #include "train.h"
 
 #define AUG_STREAM 0x61756731u /* "aug1" */
+#define LIGHT_STREAM 0x6c696731u /* "lig1": which image (own or relit) a sample uses */
 
 static void random_delta(fmt__rng *r, const float half[3], float d[3])
 {
@@ -35,6 +36,7 @@ void fmt__train_set_free(fmt__train_set *s)
     free(s->expr_src);
     free(s->rot_src);
     free(s->trans);
+    free(s->light);
     memset(s, 0, sizeof *s);
 }
 
@@ -52,7 +54,8 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
     out->expr_src = malloc((size_t)n * sizeof *out->expr_src);
     out->rot_src = malloc((size_t)n * sizeof *out->rot_src);
     out->trans = malloc((size_t)n * 3 * sizeof *out->trans);
-    if (!out->shot || !out->expr_src || !out->rot_src || !out->trans) {
+    out->light = calloc((size_t)n, sizeof *out->light);
+    if (!out->shot || !out->expr_src || !out->rot_src || !out->trans || !out->light) {
         fmt__train_set_free(out);
         return FM_E_NOMEM;
     }
@@ -93,7 +96,24 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
         }
     }
     out->n = j;
+    /* The relit copies (a stream of their own, so a model without them is the
+     * same as before they existed): each sample keeps its shot's own image, or
+     * with probability relight_share trains on one of its relit copies. */
+    const int nr = in->n_relit > 0 && in->relit ? (in->n_relit > 255 ? 255 : in->n_relit) : 0;
+    if (nr > 0 && p->relight_share > 0) {
+        fmt__rng r;
+        fmt__rng_seed(&r, p->seed, LIGHT_STREAM, 0);
+        for (int k = 0; k < j; k++)
+            if (fmt__rng_uniform(&r) < (double)p->relight_share)
+                out->light[k] = (uint8_t)(1 + fmt__rng_int(&r, nr));
+    }
     return FM_OK;
+}
+
+const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train_set *s, int j)
+{
+    const int l = s->light ? s->light[j] : 0;
+    return l == 0 ? &in->images[s->shot[j]] : &in->relit[(size_t)(l - 1) * in->n_shots + s->shot[j]];
 }
 
 void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,

@@ -73,6 +73,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->grid_z = 0.3f;
     p->offset_radius = 0.1f;
     p->offsets = FMT_OFFSETS_BALL;
+    p->relight_share = 0.5f;
     p->hist_norm = 1;
     p->select = FMT_SELECT_LANDMARKS;
     p->threads = 2;
@@ -342,7 +343,7 @@ static void job_appearance(void *ctx, int item, int tid)
     const double sigma = tr->prm->pixel_noise;
     for (int i = i0; i < i1; i++) {
         uint8_t *v = tr->V + (size_t)i * tr->Pp;
-        fmt_appearance(tr->m, tr->st, &tr->in->images[tr->ts->shot[i]], tr->xc + (size_t)i * tr->dp,
+        fmt_appearance(tr->m, tr->st, fmt__train_set_image(tr->in, tr->ts, i), tr->xc + (size_t)i * tr->dp,
                        tr->tb[tid].work, tr->tb[tid].xy, tr->tb[tid].raw, v);
         if (sigma > 0) {
             /* training-time noise on the appearance vector (a regularizer: the 60
@@ -937,11 +938,18 @@ static fm_status check_input(const fmt_train_input *in, const fmt_train_params *
                 return FM_E_ARG;
             }
     }
+    if (in->n_relit < 0 || in->n_relit > 255 || (in->n_relit > 0 && !in->relit))
+        return set_err(err, n, "train: bad relit copies (n_relit 0..255 with images)");
+    for (long k = 0; k < (long)in->n_relit * in->n_shots; k++)
+        if (fm_image_check(&in->relit[k]) != FM_OK || in->relit[k].width != in->image_w ||
+            in->relit[k].height != in->image_h)
+            return set_err(err, n, "train: a relit copy is invalid or not the shots' size");
     if (p->n_stages < 1 || p->n_stages > FMT_TRAIN_MAX_STAGES || p->n_points < 2 ||
         p->n_points > 65535 || p->n_ferns < 1 || p->fern_depth < 1 ||
         p->fern_depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || p->threads < 1 ||
         p->threads > 256 || p->aug_grid < 0 || p->aug_rot < 0 || p->aug_expr < 0 ||
-        !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0))
+        !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0) ||
+        !(p->relight_share >= 0 && p->relight_share <= 1))
         return set_err(err, n, "train: parameter out of range");
     return FM_OK;
 }

@@ -32,6 +32,12 @@ typedef struct fmt_train_input {
     const char (*expr_names)[FMT_NAME_MAX]; /* n_expr names, NULL = "expr<j>" */
     float focal;                /* px, for image_w x image_h */
     int image_w, image_h;
+    /* Optional relit copies of the shots (relight.h): n_relit * n_shots images
+     * of image_w x image_h, relit[k * n_shots + i] = shot i under light k, same
+     * fitted motion. A share relight_share of the samples (fmt_train_params)
+     * trains on a random copy of its shot instead of the shot itself. */
+    int n_relit;                /* 0: none */
+    const fm_image *relit;
 } fmt_train_input;
 
 /* Called after every fern (and at the end of every stage with fern ==
@@ -79,6 +85,11 @@ typedef struct fmt_train_params {
      * (x, y) at the rest pose is inside the convex hull of the neutral
      * landmarks (docs/training.md, "Backgrounds"). */
     int offsets;
+
+    /* With relit copies in the input: the probability that a sample trains on
+     * one of its shot's relit copies (drawn uniformly) rather than on the shot
+     * itself, in [0, 1] (default 0.5; docs/training.md, "Relighting"). */
+    float relight_share;
 
     int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */
     /* How Algorithm 1's random directions are drawn for choosing fern features:
@@ -171,12 +182,15 @@ typedef struct fmt__train_set {
     uint16_t *expr_src;
     uint16_t *rot_src;
     float *trans; /* n * 3, cm, the full translation T_i^s + Delta_ij */
+    uint8_t *light; /* n: 0 = the shot's own image, k >= 1 = its relit copy k - 1 */
 } fmt__train_set;
 
 /* Build the augmented set (per image: grid, then the other rotations, then
  * the other expressions). FM_OK or FM_E_NOMEM / FM_E_ARG (set left empty). */
 fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt__train_set *out);
 void fmt__train_set_free(fmt__train_set *s);
+/* The image sample j of s trains on. */
+const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train_set *s, int j);
 /* Fill x (dim floats) with the initial guess of sample j. */
 void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,
                            float *x);

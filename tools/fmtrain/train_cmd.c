@@ -10,6 +10,7 @@
 
 #include "contour.h"
 #include "model.h"
+#include "relight.h"
 #include "train.h"
 #include "train_cmd.h"
 
@@ -17,6 +18,10 @@ static fmt_train_params g_params;
 static int g_params_set;
 static int g_bin_bits = 8;
 static int g_contour_cand = FMT_CONTOUR_CAND;
+/* relit copies per shot (docs/training.md, "Relighting") */
+#define FMTRAIN_RELIGHT_DEFAULT 0
+static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
+static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 
 static fmt_train_params *params(void)
 {
@@ -49,6 +54,11 @@ void fmtrain_train_usage(FILE *fp)
             "  --offset-radius R sample-point offsets within R x face size (default %g)\n"
             "  --offsets ball|hull  offsets in the whole ball, or only where they stay inside\n"
             "                    the hull of the neutral landmarks (default %s)\n"
+            "  --relight N       N relit copies of every shot under random lights, re-shaded\n"
+            "                    with the fitted mesh's normals (default %d; 0: off; needs\n"
+            "                    a face model with triangles)\n"
+            "  --relight-share S share of the samples trained on a relit copy (default %g)\n"
+            "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n"
             "  --no-hist-norm    no histogram normalization of appearance vectors\n"
             "  --select motion|landmarks  random directions for choosing fern features: in\n"
             "                    the Table 1-scaled motion space (the paper) or in the space\n"
@@ -60,7 +70,8 @@ void fmtrain_train_usage(FILE *fp)
             "                    (default %d; docs/runtime.md)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
-            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball", d.threads, (unsigned long long)d.seed, FMT_CONTOUR_CAND);
+            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
+            FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share, d.threads, (unsigned long long)d.seed, FMT_CONTOUR_CAND);
 }
 
 static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
@@ -91,10 +102,19 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--offset-radius", 0, 10, 0},            {"--threads", 1, 256, 1},
         {"--seed", 0, 1.8e19, 1},                 {"--bits", 8, 16, 1},
         {"--contour-cand", 0, 32, 1},             {"--learning-rate", 0.001, 1, 0},
-        {"--pixel-noise", 0, 64, 0},
+        {"--pixel-noise", 0, 64, 0},              {"--relight", 0, 255, 1},
+        {"--relight-share", 0, 1, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
+    if (!strcmp(a, "--relight-dump")) {
+        if (*i + 1 >= argc) {
+            fprintf(stderr, "fmtrain: --relight-dump needs a folder\n");
+            return -1;
+        }
+        g_relight_dump = argv[++*i];
+        return 1;
+    }
     if (!strcmp(a, "--no-hist-norm")) {
         p->hist_norm = 0;
         return 1;
@@ -147,6 +167,8 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 14: g_contour_cand = (int)v; break;
         case 15: p->learning_rate = (float)v; break;
         case 16: p->pixel_noise = (float)v; break;
+        case 17: g_relight = (int)v; break;
+        case 18: p->relight_share = (float)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -184,6 +206,26 @@ static int *lighting_tags(const fmio_setup *s, int verbose)
     return tag;
 }
 
+/* The relit copies as DIR/relit_K_SHOT.pgm. */
+static int dump_relit(const char *dir, const fm_image *relit, int n_light, int ns)
+{
+    for (int k = 0; k < n_light * ns; k++) {
+        char path[4096];
+        snprintf(path, sizeof path, "%s/relit_%d_%03d.pgm", dir, k / ns, k % ns);
+        FILE *f = fopen(path, "wb");
+        const fm_image *im = &relit[k];
+        int ok = f && fprintf(f, "P5\n%d %d\n255\n", im->width, im->height) > 0 &&
+                 fwrite(im->data, 1, (size_t)im->width * im->height, f) == (size_t)im->width * im->height;
+        if (f && fclose(f) != 0)
+            ok = 0;
+        if (!ok) {
+            fprintf(stderr, "fmtrain: %s: cannot write: %s\n", path, strerror(errno));
+            return 0;
+        }
+    }
+    return 1;
+}
+
 int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_setup *setup,
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose)
@@ -197,6 +239,8 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     int rc = 1;
     fmt_model m;
     fmt_model_init(&m);
+    uint8_t *relit_px = NULL;
+    fm_image *relit = NULL;
     /* Written to OUT.tmp, renamed over OUT at the end: an existing model is
      * kept if anything fails, and a bad path is found before training. */
     size_t plen = strlen(out_path);
@@ -231,8 +275,31 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     in.focal = fit->focal;
     in.image_w = width;
     in.image_h = height;
-    fmt_train_summary sum;
     char err[512];
+    if (g_relight > 0 && face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts) {
+        const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris};
+        fm_status rs = fmt_relight_shots(&mesh, ns, im, fit->x, fit->focal, g_relight, p->seed,
+                                         p->threads, &relit_px);
+        relit = rs == FM_OK ? malloc((size_t)g_relight * ns * sizeof *relit) : NULL;
+        if (!relit) {
+            fprintf(stderr, "fmtrain: %s: relighting the shots: %s\n", setup_dir,
+                    fm_strerror(rs == FM_OK ? FM_E_NOMEM : rs));
+            goto out;
+        }
+        for (int k = 0; k < g_relight * ns; k++)
+            relit[k] = (fm_image){relit_px + (size_t)k * width * height, width, height, width, 1};
+        if (g_relight_dump && !dump_relit(g_relight_dump, relit, g_relight, ns))
+            goto out;
+        in.n_relit = g_relight;
+        in.relit = relit;
+        if (verbose)
+            fprintf(stderr, "fmtrain: %d relit copies of each shot, %.0f %% of the samples on them\n",
+                    g_relight, 100.0 * p->relight_share);
+    } else if (g_relight > 0 && verbose) {
+        fprintf(stderr, "fmtrain: no relighting: the face model %s\n",
+                face->n_tris > 0 ? "does not match the fit" : "has no triangles");
+    }
+    fmt_train_summary sum;
     if (fmt_train(&in, p, &m, &sum, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
         goto out;
@@ -282,5 +349,7 @@ out:
     free(im);
     free(names);
     free(tags);
+    free(relit);
+    free(relit_px);
     return rc;
 }

@@ -1,0 +1,71 @@
+/*
+ * relight.h - relighting augmentation of the setup shots (docs/training.md,
+ * "Relighting"). The fit knows every shot's 3D mesh, pose and the camera, so
+ * a setup image can be re-shaded under a light it was not taken in: the
+ * fitted mesh's normals are rasterized per pixel, the original shading is
+ * estimated from the image (first-order spherical harmonics over the face,
+ * constant albedo), and the image is multiplied by the ratio
+ * shading(new light) / shading(estimated original light). The new lights are
+ * random directional lights (hard side light, light from below or behind,
+ * dim faces) with cast shadows of the fitted mesh, face and background gains,
+ * a gamma and sensor noise, so that one captured lighting trains a
+ * multi-lighting model.
+ *
+ * Float, heap-allocated, trainer side only. Deterministic: the output depends
+ * only on the input and the seed, not on the thread count.
+ */
+#ifndef FM_TRAINER_RELIGHT_H
+#define FM_TRAINER_RELIGHT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fm.h"
+
+/* The user's mesh as the fit leaves it (fmt_fit_result B0 / deltas) and its
+ * triangles (fmf_face tris, counter-clockwise seen from outside). */
+typedef struct fmt_relight_mesh {
+    int n_verts, n_tris, n_expr;
+    const float *B0;     /* n_verts * 3, cm */
+    const float *deltas; /* n_expr blocks of n_verts * 3 */
+    const int32_t *tris; /* n_tris * 3 vertex indices */
+} fmt_relight_mesh;
+
+/* One new lighting. Directions are camera coordinates towards the light
+ * (+X image right, +Y up, +Z towards the camera). */
+typedef struct fmt_light {
+    float dir[3];    /* unit */
+    float ambient;   /* ambient share of the new shading, [0, 1] */
+    float face_gain; /* mean brightness of the face relative to the original */
+    float bg_gain;   /* the background (everything off the mesh) times this */
+    float gamma;     /* out = 255 (in / 255)^gamma after the gains */
+    float noise;     /* Gaussian sensor noise, gray levels */
+    int shadows;     /* 1: cast shadows of the mesh along dir */
+} fmt_light;
+
+/* A random light of the augmentation's distribution, from (seed, index). */
+void fmt_light_random(uint64_t seed, uint64_t index, fmt_light *L);
+
+/*
+ * n_light relit copies of every shot: out receives n_light * n_shots * w * h
+ * bytes (a malloc'd buffer the caller frees), copy k of shot i at
+ * out + (k * n_shots + i) * w * h with stride w, under light
+ * fmt_light_random(seed, k * n_shots + i). images: n_shots gray w x h images;
+ * x: n_shots motions (model.h layout, n_expr = mesh->n_expr); focal in px.
+ * threads >= 1 (the result does not depend on it). Returns FM_OK, FM_E_ARG
+ * (bad counts, sizes or triangle indices) or FM_E_NOMEM (*out NULL).
+ */
+fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
+                            const float *x, float focal, int n_light, uint64_t seed, int threads,
+                            uint8_t **out);
+
+/*
+ * One shot under one light (what fmt_relight_shots does per copy): dst is
+ * src's size with stride src->width. Returns FM_OK, FM_E_ARG or FM_E_NOMEM.
+ * *face_px, when not NULL, receives the number of pixels the mesh covers.
+ */
+fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, const float *x,
+                            float focal, const fmt_light *L, uint64_t noise_seed, uint8_t *dst,
+                            int *face_px);
+
+#endif /* FM_TRAINER_RELIGHT_H */

@@ -1,0 +1,351 @@
+/* Check suite: the relighting augmentation (src/trainer/relight.c) and how
+ * the trainer uses the relit copies (augment.c).
+ *   - a tessellated sphere in front of the camera, its image rendered here
+ *     analytically (ray-sphere intersection, Lambertian under a light from the
+ *     camera); relit under a side light, the face pixels must match the
+ *     analytic rendering under that light up to the overall gain, the
+ *     background must be the original times bg_gain;
+ *   - determinism: the same copies whatever the thread count;
+ *   - bad input gives FM_E_ARG;
+ *   - the train set: no relit copies = every sample on its own image; with
+ *     copies, about relight_share of the samples on a copy of their own shot.
+ */
+#include <check.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "relight.h"
+#include "train.h"
+
+#define W 160
+#define H 120
+#define FOCAL 150.0f
+#define RAD 4.0f  /* sphere radius, cm */
+#define DIST 20.0f /* sphere centre at (0, 0, -DIST) */
+#define NLAT 48
+#define NLON 96
+
+typedef struct sphere {
+    int nv, nt;
+    float *v;    /* model coordinates, centred at the origin */
+    int32_t *t;
+} sphere;
+
+static void sphere_make(sphere *s)
+{
+    s->nv = (NLAT + 1) * NLON;
+    s->nt = 2 * NLAT * NLON;
+    s->v = malloc((size_t)s->nv * 3 * sizeof *s->v);
+    s->t = malloc((size_t)s->nt * 3 * sizeof *s->t);
+    ck_assert(s->v && s->t);
+    for (int i = 0; i <= NLAT; i++)
+        for (int j = 0; j < NLON; j++) {
+            float th = 3.14159265f * (float)i / NLAT, ph = 2 * 3.14159265f * (float)j / NLON;
+            float *p = s->v + 3 * (i * NLON + j);
+            p[0] = RAD * sinf(th) * cosf(ph);
+            p[1] = RAD * cosf(th);
+            p[2] = RAD * sinf(th) * sinf(ph);
+        }
+    int k = 0;
+    for (int i = 0; i < NLAT; i++)
+        for (int j = 0; j < NLON; j++) {
+            int a = i * NLON + j, b = i * NLON + (j + 1) % NLON, c = a + NLON, d = b + NLON;
+            /* counter-clockwise seen from outside */
+            int32_t t1[3] = {a, b, c}, t2[3] = {b, d, c};
+            memcpy(s->t + 3 * k++, t1, sizeof t1);
+            memcpy(s->t + 3 * k++, t2, sizeof t2);
+        }
+}
+
+static void sphere_free(sphere *s)
+{
+    free(s->v);
+    free(s->t);
+}
+
+/* The analytic image: albedo * (amb + (1 - amb) max(0, n . d)) on the sphere,
+ * a horizontal ramp behind it; mask[o] = 1 on the sphere, 2 within 3 px of its
+ * outline (left out of the comparisons), 0 off it. */
+static void render(const float d[3], float amb, float albedo, uint8_t *img, uint8_t *mask)
+{
+    const float cx = 0.5f * (W - 1), cy = 0.5f * (H - 1);
+    const float r_px = FOCAL * RAD / sqrtf(DIST * DIST - RAD * RAD);
+    for (int y = 0; y < H; y++)
+        for (int x = 0; x < W; x++) {
+            const int o = y * W + x;
+            float dir[3] = {((float)x - cx) / FOCAL, -((float)y - cy) / FOCAL, -1};
+            float n2 = dir[0] * dir[0] + dir[1] * dir[1] + 1;
+            /* |t dir - C|^2 = RAD^2, C = (0, 0, -DIST) */
+            float b = DIST, disc = b * b - n2 * (DIST * DIST - RAD * RAD);
+            float rr = sqrtf((x - cx) * (x - cx) + (y - cy) * (y - cy));
+            if (disc > 0) {
+                float t = (b - sqrtf(disc)) / n2;
+                float n[3] = {t * dir[0] / RAD, t * dir[1] / RAD, (t * dir[2] + DIST) / RAD};
+                float lam = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+                float v = albedo * (amb + (1 - amb) * (lam > 0 ? lam : 0));
+                img[o] = (uint8_t)lroundf(v > 255 ? 255 : v);
+                mask[o] = fabsf(rr - r_px) < 3 ? 2 : 1;
+            } else {
+                img[o] = (uint8_t)(40 + x / 2);
+                mask[o] = fabsf(rr - r_px) < 3 ? 2 : 0;
+            }
+        }
+}
+
+static void pose(float *x)
+{
+    x[0] = 1;
+    x[1] = x[2] = x[3] = 0;
+    x[4] = 0;
+    x[5] = 0;
+    x[6] = -DIST;
+}
+
+START_TEST(test_relight_sphere)
+{
+    sphere s;
+    sphere_make(&s);
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t};
+    static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
+    const float front[3] = {0, 0, 1}, side[3] = {1, 0, 0};
+    render(front, 0.1f, 220, src, mask);
+    render(side, 0.2f, 220, want, m2);
+    float x[7];
+    pose(x);
+    fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 0.5f, 1.0f, 0.0f, 1};
+    fm_image im = {src, W, H, W, 1};
+    int face_px = 0;
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, got, &face_px), FM_OK);
+    /* the mesh covers the sphere's disc */
+    int disc = 0;
+    for (int o = 0; o < W * H; o++)
+        disc += mask[o] == 1;
+    ck_assert_int_gt(face_px, disc * 9 / 10);
+    /* the relit sphere is the side-lit one up to the gain: the best scale,
+     * then the mean relative error */
+    double sw = 0, sg = 0;
+    for (int o = 0; o < W * H; o++)
+        if (mask[o] == 1) {
+            sw += want[o];
+            sg += got[o];
+        }
+    ck_assert(sg > 0);
+    const double k = sw / sg;
+    double err = 0, err_flat = 0, mean_w = sw / disc;
+    double sum_left = 0, sum_right = 0;
+    int n_left = 0, n_right = 0;
+    for (int o = 0; o < W * H; o++) {
+        if (mask[o] == 1) {
+            err += fabs(k * got[o] - want[o]);
+            err_flat += fabs(mean_w - want[o]);
+            /* the light is on the image right: the left half is the ambient */
+            if (o % W < W / 2 - 15) {
+                sum_left += got[o];
+                n_left++;
+            }
+            if (o % W > W / 2 + 15) {
+                sum_right += got[o];
+                n_right++;
+            }
+        } else if (mask[o] == 0) {
+            ck_assert_int_le(abs((int)got[o] - (int)lroundf(0.5f * src[o])), 1);
+        }
+    }
+    err /= disc;
+    err_flat /= disc;
+    fprintf(stderr, "relight sphere: %d face px, mean |error| %.2f gray levels (%.2f for a flat guess), gain %.3f\n",
+            face_px, err, err_flat, k);
+    ck_assert_msg(err < 0.25 * err_flat, "relit error %.2f vs %.2f for a flat image", err, err_flat);
+    ck_assert_msg(err < 10.0, "relit error %.2f gray levels", err);
+    ck_assert(n_left > 0 && n_right > 0);
+    ck_assert_msg(sum_left / n_left < 0.6 * sum_right / n_right, "left %.1f, right %.1f",
+                  sum_left / n_left, sum_right / n_right);
+    /* gain 1 keeps the face's mean brightness, but for what clips at 255 */
+    double so = 0;
+    for (int o = 0; o < W * H; o++)
+        if (mask[o] == 1)
+            so += src[o];
+    ck_assert_msg(fabs(sg - so) < 0.25 * so, "face mean %.1f, original %.1f", sg / disc, so / disc);
+    sphere_free(&s);
+}
+END_TEST
+
+START_TEST(test_relight_shadow)
+{
+    /* two spheres: the front one (nearer the camera, to the image right)
+     * shades the one behind it from a light on the right */
+    sphere s;
+    sphere_make(&s);
+    const int nv = s.nv, nt = s.nt;
+    float *v = malloc((size_t)2 * nv * 3 * sizeof *v);
+    int32_t *t = malloc((size_t)2 * nt * 3 * sizeof *t);
+    ck_assert(v && t);
+    for (int i = 0; i < nv; i++) {
+        v[3 * i] = s.v[3 * i] - 5;
+        v[3 * i + 1] = s.v[3 * i + 1];
+        v[3 * i + 2] = s.v[3 * i + 2];
+        v[3 * (nv + i)] = 0.5f * s.v[3 * i] + 2;
+        v[3 * (nv + i) + 1] = 0.5f * s.v[3 * i + 1];
+        v[3 * (nv + i) + 2] = 0.5f * s.v[3 * i + 2] + 1;
+    }
+    for (int i = 0; i < 3 * nt; i++) {
+        t[i] = s.t[i];
+        t[3 * nt + i] = s.t[i] + nv;
+    }
+    const fmt_relight_mesh mesh = {2 * nv, 2 * nt, 0, v, NULL, t};
+    static uint8_t src[W * H], a[W * H], b[W * H];
+    memset(src, 150, sizeof src);
+    float x[7];
+    pose(x);
+    fm_image im = {src, W, H, W, 1};
+    fmt_light L = {{1, 0, 0}, 0.1f, 1.0f, 1.0f, 1.0f, 0.0f, 1};
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, a, NULL), FM_OK);
+    L.shadows = 0;
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, b, NULL), FM_OK);
+    /* the big sphere's right side (towards the small one, facing the light)
+     * is darker with shadows on, the small sphere is not */
+    const float cx = 0.5f * (W - 1), cy = 0.5f * (H - 1);
+    int u_big = (int)lroundf(cx + FOCAL * (-5 + 0.9f * RAD) / DIST), v0 = (int)lroundf(cy);
+    int u_small = (int)lroundf(cx + FOCAL * (2 + 0.4f * RAD) / (DIST - 1));
+    fprintf(stderr, "relight shadow: big sphere right %d (no shadows %d), small sphere %d (%d)\n",
+            a[v0 * W + u_big], b[v0 * W + u_big], a[v0 * W + u_small], b[v0 * W + u_small]);
+    ck_assert_int_lt(a[v0 * W + u_big] + 20, b[v0 * W + u_big]);
+    ck_assert_int_le(abs(a[v0 * W + u_small] - b[v0 * W + u_small]), 25);
+    free(v);
+    free(t);
+    sphere_free(&s);
+}
+END_TEST
+
+START_TEST(test_relight_threads_and_args)
+{
+    sphere s;
+    sphere_make(&s);
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t};
+    static uint8_t p0[W * H], p1[W * H], mask[W * H];
+    const float front[3] = {0, 0, 1};
+    render(front, 0.3f, 200, p0, mask);
+    render(front, 0.5f, 180, p1, mask);
+    fm_image im[2] = {{p0, W, H, W, 1}, {p1, W, H, W, 1}};
+    float x[14];
+    pose(x);
+    pose(x + 7);
+    x[7 + 4] = 1.5f;
+    uint8_t *o1 = NULL, *o2 = NULL;
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 2, im, x, FOCAL, 3, 5, 1, &o1), FM_OK);
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 2, im, x, FOCAL, 3, 5, 2, &o2), FM_OK);
+    ck_assert(memcmp(o1, o2, (size_t)6 * W * H) == 0);
+    /* the copies differ from each other (random lights) */
+    ck_assert(memcmp(o1, o1 + (size_t)2 * W * H, (size_t)W * H) != 0);
+    free(o2);
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 2, im, x, FOCAL, 3, 6, 2, &o2), FM_OK);
+    ck_assert(memcmp(o1, o2, (size_t)6 * W * H) != 0); /* another seed, other lights */
+    free(o1);
+    free(o2);
+    /* bad input */
+    uint8_t *o3 = (uint8_t *)1;
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 0, im, x, FOCAL, 3, 5, 1, &o3), FM_E_ARG);
+    ck_assert_ptr_null(o3);
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 2, im, x, FOCAL, 0, 5, 1, &o3), FM_E_ARG);
+    fm_image bad[2] = {{p0, W, H, W, 1}, {p1, W - 1, H, W, 1}};
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 2, bad, x, FOCAL, 1, 5, 1, &o3), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_shots(NULL, 2, im, x, FOCAL, 1, 5, 1, &o3), FM_E_ARG);
+    fmt_light L;
+    fmt_light_random(1, 2, &L);
+    uint8_t out[W * H];
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im[0], x, -1.0f, &L, 1, out, NULL), FM_E_ARG);
+    s.t[5] = s.nv; /* a triangle index out of range */
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im[0], x, FOCAL, &L, 1, out, NULL), FM_E_ARG);
+    /* random lights are unit directions within the documented ranges */
+    for (int i = 0; i < 200; i++) {
+        fmt_light_random(3, (uint64_t)i, &L);
+        float n = L.dir[0] * L.dir[0] + L.dir[1] * L.dir[1] + L.dir[2] * L.dir[2];
+        ck_assert(fabsf(n - 1) < 1e-4f);
+        ck_assert(L.ambient >= 0.05f && L.ambient <= 0.5f);
+        ck_assert(L.face_gain > 0.3f && L.face_gain < 1.6f && L.gamma > 0.7f && L.gamma < 1.3f);
+    }
+    sphere_free(&s);
+}
+END_TEST
+
+START_TEST(test_train_set_relit)
+{
+    enum { NS = 6, NL = 4, NE = 1 };
+    static uint8_t px[(NS + 2 * NS) * 16];
+    fm_image im[NS], rl[2 * NS];
+    for (int i = 0; i < NS; i++)
+        im[i] = (fm_image){px + 16 * i, 4, 4, 4, 1};
+    for (int i = 0; i < 2 * NS; i++)
+        rl[i] = (fm_image){px + 16 * (NS + i), 4, 4, 4, 1};
+    float sx[NS * (NE + 7)], b0[NL * 3];
+    for (int i = 0; i < NS * (NE + 7); i++)
+        sx[i] = (i % (NE + 7)) == NE ? 1.0f : (i % (NE + 7)) == NE + 6 ? -50.0f : 0.0f;
+    for (int i = 0; i < NL * 3; i++)
+        b0[i] = (float)(i % 5);
+    float deltas[NL * 3] = {0};
+    fmt_train_input in = {0};
+    in.n_shots = NS;
+    in.images = im;
+    in.setup_x = sx;
+    in.n_expr = NE;
+    in.n_landmarks = NL;
+    in.b0 = b0;
+    in.deltas = deltas;
+    in.focal = 100;
+    in.image_w = in.image_h = 4;
+    fmt_train_params p;
+    fmt_train_params_default(&p);
+    fmt__train_set ts;
+    ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
+    for (int j = 0; j < ts.n; j++)
+        ck_assert_ptr_eq(fmt__train_set_image(&in, &ts, j), &im[ts.shot[j]]);
+    fmt__train_set_free(&ts);
+    in.n_relit = 2;
+    in.relit = rl;
+    ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
+    int on_copy = 0, on_k[2] = {0, 0};
+    for (int j = 0; j < ts.n; j++) {
+        const fm_image *g = fmt__train_set_image(&in, &ts, j);
+        if (g == &im[ts.shot[j]])
+            continue;
+        int k = g == &rl[ts.shot[j]] ? 0 : g == &rl[NS + ts.shot[j]] ? 1 : -1;
+        ck_assert_int_ge(k, 0); /* a copy of the sample's own shot */
+        on_k[k]++;
+        on_copy++;
+    }
+    const double share = (double)on_copy / ts.n;
+    ck_assert_msg(fabs(share - p.relight_share) < 0.05, "share on copies %.3f", share);
+    ck_assert_int_gt(on_k[0], ts.n / 6);
+    ck_assert_int_gt(on_k[1], ts.n / 6);
+    fmt__train_set_free(&ts);
+    p.relight_share = 0;
+    ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
+    for (int j = 0; j < ts.n; j++)
+        ck_assert_ptr_eq(fmt__train_set_image(&in, &ts, j), &im[ts.shot[j]]);
+    fmt__train_set_free(&ts);
+}
+END_TEST
+
+static Suite *relight_suite(void)
+{
+    Suite *s = suite_create("relight");
+    TCase *tc = tcase_create("relight");
+    tcase_set_timeout(tc, 60);
+    tcase_add_test(tc, test_relight_sphere);
+    tcase_add_test(tc, test_relight_shadow);
+    tcase_add_test(tc, test_relight_threads_and_args);
+    tcase_add_test(tc, test_train_set_relit);
+    suite_add_tcase(s, tc);
+    return s;
+}
+
+int main(void)
+{
+    SRunner *sr = srunner_create(relight_suite());
+    srunner_run_all(sr, CK_NORMAL);
+    int failed = srunner_ntests_failed(sr);
+    srunner_free(sr);
+    return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
