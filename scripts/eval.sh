@@ -3,8 +3,10 @@
 # with the project's own tools only, into a report folder:
 #   1. the procedural user        fmface synth (or fmeval face)
 #   2. setups                     fmsynth setup, one lighting and three lightings
-#   3. four regressors            fmtrain: Basic, Basic+AD, Basic+HN, Basic+AD+HN
-#   4. test videos                fmsynth video under a lighting no setup used
+#   3. regressors                 fmtrain: Basic, Basic+AD, Basic+HN, Basic+AD+HN,
+#                                 Basic+AD180+HN, and with relighting (+RL, EVAL_SEEDS)
+#   4. test videos                fmsynth video: talk and free motion under office
+#                                 and under every lighting no setup used
 #   5. tracking and scoring       fmtrack, fmeval compare, fmbench
 #   6. peers                      dlib's ERT, when libdlib-dev is installed
 #   7. real video                 Talking Face, when ../shared/data/talking-face exists
@@ -14,7 +16,9 @@
 #   FM_BUILD=build        the build folder (tools in $FM_BUILD/bin)
 #   EVAL_OUT=$FM_BUILD/eval   the report folder (emptied first)
 #   EVAL_FRAMES=300       frames per synthetic test video
-#   EVAL_UNSEEN=warm_dim  the test lighting (no setup uses it)
+#   EVAL_UNSEEN=side,backlight,sun_harsh,warm_dim  the test lightings (no setup uses them)
+#   EVAL_SEEDS=1,2,3      fmtrain seeds of the relighting rows (+RL)
+#   EVAL_RELIGHT=N        their fmtrain --relight (default: fmtrain's default)
 #   EVAL_TRAIN_OPTS=""    extra fmtrain options (e.g. "--stages 4 --ferns 60")
 #   EVAL_QUICK=1          small parameters (a smoke run of a few minutes)
 #   EVAL_DLIB=auto|0      the dlib peer (auto: when pkg-config finds dlib-1)
@@ -27,7 +31,9 @@ B=${FM_BUILD:-build}
 BIN=$B/bin
 OUT=${EVAL_OUT:-$B/eval}
 FRAMES=${EVAL_FRAMES:-300}
-UNSEEN=${EVAL_UNSEEN:-warm_dim}
+UNSEEN=${EVAL_UNSEEN:-side,backlight,sun_harsh,warm_dim}
+SEEDS=${EVAL_SEEDS:-1,2,3}
+RELIGHT=${EVAL_RELIGHT:-}
 TRAIN_OPTS=${EVAL_TRAIN_OPTS:-}
 QUICK=${EVAL_QUICK:-0}
 DLIB=${EVAL_DLIB:-auto}
@@ -111,18 +117,26 @@ n3=$(($(wc -l <"$S3/manifest.tsv") - 1))
 echo "eval: setup_3l: $n3 shots ($(tail -n +2 "$S3/manifest.tsv" | cut -f3 | sort | uniq -c | awk '{ printf "%s %s; ", $1, $2 }'))"
 
 # ---------------------------------------------------------------------------
-step "3/8 the paper's four regressors and a fifth (fmtrain $TRAIN_OPTS)"
+step "3/8 the paper's four regressors, a fifth and relighting (fmtrain $TRAIN_OPTS)"
 # name setup fmtrain-options(comma-separated, - = none) label
 # The fifth, Basic+AD180+HN: every shot under all three lightings (180 shots),
 # augmentation cut to 3 rotations and 1 expression per other shot so that the
-# sample count (133 740) stays near the others' 150 300.
+# sample count (133 740) stays near the others' 150 300. The paper's rows
+# train without relighting (--relight 0); the +RL rows with fmtrain's
+# relighting (docs/training.md, "Relighting"), one per seed of EVAL_SEEDS.
 cat >"$OUT/regressors.txt" <<EOF
-basic setup_1l --no-hist-norm Basic
-ad setup_3l --no-hist-norm Basic+AD
-hn setup_1l - Basic+HN
-adhn setup_3l - Basic+AD+HN
-ad180hn setup_3l_all --aug-rot,3,--aug-expr,1 Basic+AD180+HN
+basic setup_1l --no-hist-norm,--relight,0 Basic
+ad setup_3l --no-hist-norm,--relight,0 Basic+AD
+hn setup_1l --relight,0 Basic+HN
+adhn setup_3l --relight,0 Basic+AD+HN
+ad180hn setup_3l_all --aug-rot,3,--aug-expr,1,--relight,0 Basic+AD180+HN
 EOF
+rlopt=
+[ -z "$RELIGHT" ] || rlopt="--relight,$RELIGHT,"
+for sd in $(echo "$SEEDS" | tr ',' ' '); do
+    echo "rl1l_s$sd setup_1l $rlopt--seed,$sd Basic+HN+RL(seed$sd)" >>"$OUT/regressors.txt"
+    echo "rl3l_s$sd setup_3l $rlopt--seed,$sd Basic+AD+HN+RL(seed$sd)" >>"$OUT/regressors.txt"
+done
 while read -r name setup hn label; do
     opt=
     [ "$hn" = - ] || opt=$(echo "$hn" | tr ',' ' ')
@@ -137,13 +151,17 @@ while read -r name setup hn label; do
 done <"$OUT/regressors.txt"
 
 # ---------------------------------------------------------------------------
-step "4/8 test videos ($FRAMES frames; unseen lighting $UNSEEN; office for reference)"
-# name motion lighting seed
-cat >"$OUT/videos.txt" <<EOF
-talk_$UNSEEN talk $UNSEEN 107
-free_$UNSEEN free $UNSEEN 108
-talk_office talk office 109
-EOF
+step "4/8 test videos ($FRAMES frames; office (seen) and unseen $UNSEEN)"
+# name motion lighting seed: talk and free motion under office (the seen
+# lighting) and under every unseen one
+vseed=107
+: >"$OUT/videos.txt"
+for light in office $(echo "$UNSEEN" | tr ',' ' '); do
+    for motion in talk free; do
+        echo "${motion}_$light $motion $light $vseed" >>"$OUT/videos.txt"
+        vseed=$((vseed + 1))
+    done
+done
 while read -r v motion light seed; do
     "$BIN/fmsynth" video --model "$OUT/user.fmf" --out "$OUT/$v.y4m" --gt "$OUT/${v}_gt.csv" \
         --frames "$FRAMES" --motion "$motion" --lighting "$light" --seed "$seed" --identity zero \
@@ -267,7 +285,51 @@ fi
 # ---------------------------------------------------------------------------
 step "8/8 report"
 R=$OUT/report.md
-V1=talk_$UNSEEN
+UNSEEN_SP=$(echo "$UNSEEN" | tr ',' ' ')
+vmean() { # name video -> mean landmark RMSE px of that run
+    sed -n 's/^landmark RMSE *mean \([0-9.]*\) px.*/\1/p' "$LOG/score_$1_$2.txt"
+}
+vlost() { # name video -> frames fmtrack reported lost + restarts after a loss
+    grep 'frames:' "$LOG/track_$1_$2.txt" 2>/dev/null | tail -1 |
+        awk '{ for (i = 1; i <= NF; i++) { if ($i ~ /^lost/) l = $(i-1); if ($i == "restarts") r = $(i-1) } }
+             END { print l + r }'
+}
+vmean_runs() { # video run... -> the mean over the runs of vmean
+    v=$1
+    shift
+    for n in "$@"; do vmean "$n" "$v"; done | awk '{ s += $1 } END { printf "%.2f", s / NR }'
+}
+# Table 4 row: label, then the runs (seeds) averaged into it. Mean px per
+# video (mean over the runs), the worst unseen / seen ratio per motion, lost.
+t4_row() {
+    label=$1
+    shift
+    row="| $label |"
+    lost=0
+    seen_talk=$(vmean_runs talk_office "$@")
+    seen_free=$(vmean_runs free_office "$@")
+    worst_talk=0 worst_free=0
+    for light in office $UNSEEN_SP; do
+        for motion in talk free; do
+            v=${motion}_$light
+            m=$(vmean_runs "$v" "$@")
+            row="$row $m |"
+            [ "$light" = office ] && continue
+            l=$(for n in "$@"; do vlost "$n" "$v"; done | awk '{ s += $1 } END { print s + 0 }')
+            lost=$((lost + l))
+            if [ $motion = talk ]; then
+                worst_talk=$(awk -v a="$worst_talk" -v m="$m" -v s="$seen_talk" 'BEGIN { r = m / s; printf "%.2f", r > a ? r : a }')
+            else
+                worst_free=$(awk -v a="$worst_free" -v m="$m" -v s="$seen_free" 'BEGIN { r = m / s; printf "%.2f", r > a ? r : a }')
+            fi
+        done
+    done
+    echo "$row $worst_talk | $worst_free | $lost |"
+}
+# the unseen talk video with the largest mean for a run
+worst_video() {
+    for light in $UNSEEN_SP; do echo "$(vmean "$1" "talk_$light") talk_$light"; done | sort -g | tail -1 | cut -d' ' -f2
+}
 plot_args() { # prefix video -> NAME=FILE list of the regressors (and dlib)
     while read -r name setup hn label; do
         printf '%s=%s ' "$label" "$OUT/err_${name}_$1.csv"
@@ -315,28 +377,73 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     echo "  unless stated here: extra options \`${TRAIN_OPTS:-none}\`. Basic+AD180+HN (not in the paper's table):"
     echo "  all 180 shots of \`setup_3l_all\` (every shot under every lighting), --aug-rot 3 --aug-expr 1."
     echo "- Test videos (fmsynth video, $FRAMES frames, 640x480, 30 fps, gray, textured background): talk and"
-    echo "  free motion under **$UNSEEN** (no setup uses it), and talk under office (seen) for reference."
+    echo "  free motion under office (seen) and under each of **$UNSEEN** (no setup uses them)."
     echo "- Tracking: fmtrack --init-pts (the first frame's true landmarks), then frame to frame; the"
     echo "  scores are over all frames (lost frames included) and all 68 landmarks, RMSE per frame in px."
     echo
-    echo "## Table 4: lighting robustness ($V1, unseen lighting)"
+    echo "## Table 4: lighting robustness (every unseen lighting)"
     echo
-    echo "Share of frames with landmark RMSE under 3.5 / 5 / 6.5 / 8 px and the mean (the paper's Table 4),"
-    echo "on the talk performance under $UNSEEN. Basic: setup_1l, --no-hist-norm; +AD: setup_3l (three"
-    echo "lightings); +HN: histogram normalization on (fmtrain's default)."
+    echo "Mean landmark RMSE (px, all 68 points, every frame) of talk and free motion under the seen"
+    echo "office lighting and under each unseen preset ($UNSEEN); worst / seen: the largest ratio of an"
+    echo "unseen preset's mean to office's, per motion (the headline: the worst preset, not the mildest);"
+    echo "lost: frames fmtrack reported lost plus restarts after a loss, summed over the unseen videos."
+    echo "Basic: setup_1l, --no-hist-norm; +AD: setup_3l (three lightings); +HN: histogram normalization"
+    echo "(fmtrain's default); +RL: fmtrain's relighting of the setup shots (default --relight"
+    echo "${RELIGHT:-as fmtrain}; the paper's rows --relight 0); +RL rows: the mean over seeds $SEEDS"
+    echo "(one row per seed in Table 3)."
     echo
-    echo "| regressor | < 3.5 px | < 5 px | < 6.5 px | < 8 px | mean px |"
-    echo "|---|---|---|---|---|---|"
+    hdr="| regressor |"
+    sep="|---|"
+    for light in office $UNSEEN_SP; do
+        hdr="$hdr talk $light | free $light |"
+        sep="$sep---|---|"
+    done
+    echo "$hdr worst / seen, talk | worst / seen, free | lost (unseen) |"
+    echo "$sep---|---|---|"
     while read -r name setup hn label; do
-        score "$V1" "$OUT/track_${name}_$V1.csv" "$label" --thresholds 3.5,5,6.5,8 --brief
+        case $name in rl*) continue ;; esac
+        t4_row "$label" "$name"
     done <"$OUT/regressors.txt"
-    if [ $PEER = 1 ]; then
-        score "$V1" "$OUT/track_dlib1l_$V1.csv" "dlib ERT (setup_1l)" --thresholds 3.5,5,6.5,8 --brief
-        score "$V1" "$OUT/track_dlib3l_$V1.csv" "dlib ERT (setup_3l)" --thresholds 3.5,5,6.5,8 --brief
+    rl1=$(awk '$1 ~ /^rl1l_/ { printf "%s ", $1 }' "$OUT/regressors.txt")
+    rl3=$(awk '$1 ~ /^rl3l_/ { printf "%s ", $1 }' "$OUT/regressors.txt")
+    # shellcheck disable=SC2086
+    [ -z "$rl1" ] || t4_row "Basic+HN+RL (setup_1l, mean of seeds $SEEDS)" $rl1
+    # shellcheck disable=SC2086
+    [ -z "$rl3" ] || t4_row "Basic+AD+HN+RL (setup_3l, mean of seeds $SEEDS)" $rl3
+    echo
+    echo "Targets (issue 13): trained on office only plus relighting, every unseen preset at most 1.5 x"
+    echo "the seen error on talk and on free motion and no frame lost; with the three-lighting setup 1.2 x."
+    if [ -n "$rl1" ]; then
+        # shellcheck disable=SC2086
+        set -- $(t4_row x $rl1 | awk -F'|' '{ print $(NF-3), $(NF-2), $(NF-1) }')
+        echo "Basic+HN+RL: worst / seen $1 (talk), $2 (free), lost $3: $(awk -v a="$1" -v b="$2" -v l="$3" 'BEGIN { print (a <= 1.5 && b <= 1.5 && l == 0) ? "met" : "not met" }')."
+    fi
+    if [ -n "$rl3" ]; then
+        # shellcheck disable=SC2086
+        set -- $(t4_row x $rl3 | awk -F'|' '{ print $(NF-3), $(NF-2), $(NF-1) }')
+        echo "Basic+AD+HN+RL: worst / seen $1 (talk), $2 (free), lost $3: $(awk -v a="$1" -v b="$2" -v l="$3" 'BEGIN { print (a <= 1.2 && b <= 1.2 && l == 0) ? "met" : "not met" }')."
     fi
     echo
-    echo "![error per frame](results_frames_$V1.svg) ![cumulative error](results_cdf_$V1.svg)"
+    echo "The paper's Table 4 columns on each regressor's worst unseen talk video: share of frames with"
+    echo "landmark RMSE under 3.5 / 5 / 6.5 / 8 px and the mean."
     echo
+    echo "| regressor | worst unseen talk | < 3.5 px | < 5 px | < 6.5 px | < 8 px | mean px |"
+    echo "|---|---|---|---|---|---|---|"
+    while read -r name setup hn label; do
+        wv=$(worst_video "$name")
+        score "$wv" "$OUT/track_${name}_$wv.csv" "$label | $wv" --thresholds 3.5,5,6.5,8 --brief
+    done <"$OUT/regressors.txt"
+    if [ $PEER = 1 ]; then
+        for sl in 1l 3l; do
+            wv=$(worst_video "dlib$sl")
+            score "$wv" "$OUT/track_dlib${sl}_$wv.csv" "dlib ERT (setup_$sl) | $wv" --thresholds 3.5,5,6.5,8 --brief
+        done
+    fi
+    echo
+    for light in $UNSEEN_SP; do
+        echo "![error per frame](results_frames_talk_$light.svg) ![cumulative error](results_cdf_talk_$light.svg)"
+        echo
+    done
     echo "## Table 3: accuracy on fmsynth test videos"
     echo
     echo "Share of frames under 2/3/4/5/6.5/8 px, mean RMSE, mean RMSE / inter-ocular distance (36-45),"

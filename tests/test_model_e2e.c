@@ -7,8 +7,14 @@
  * Asserts the mean landmark RMSE over the 300 frames is at most 2 px, no
  * frame lost; then again with automatic acquisition (fm_tracker_start_search,
  * no start input) within 2.5 px, and that tracking makes no heap allocation by construction
- * (the tracker runs in caller memory only). Needs $FM_BUILD/bin/fmsynth and
- * fmtrain; writes only under $FM_TMP. */
+ * (the tracker runs in caller memory only). Then the reduced form of
+ * make eval's Table 4 (issue 13): a smaller regressor trained on the same
+ * office-only setup with fmtrain's default relighting, tracked on a talk
+ * video under the unseen `side` preset (one hard light, the other half of the
+ * face in the dark), which a model without relighting loses (about 50 px):
+ * no frame lost, within 3 x its own error under office and within 10 px
+ * (measured: 3.18 px office, 6.66 px side). Needs
+ * $FM_BUILD/bin/fmsynth and fmtrain; writes only under $FM_TMP. */
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
@@ -93,25 +99,62 @@ static double track_video(fm_tracker *t, const char *path, const fmio_csv_table 
     return frames ? sum / frames : INFINITY;
 }
 
-START_TEST(test_end_to_end)
+/* The model file at path, loaded into memory *mm, and a tracker in memory
+ * *tm (both malloc'd, the caller frees them); *model (may be NULL) the model. */
+static fm_tracker *load_tracker(const char *path, void **mm, void **tm, const fm_model **model)
+{
+    size_t n, need;
+    uint8_t *blob = read_file(path, &n);
+    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
+    *mm = malloc(need);
+    fm_model *m;
+    ck_assert_int_eq(fm_model_init(*mm, need, blob, n, &m), FM_OK);
+    free(blob);
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+    *tm = malloc(need);
+    fm_tracker *t;
+    /* the whole tracker state stays small (docs/runtime.md) */
+    ck_assert(need <= 64 * 1024);
+    ck_assert_int_eq(fm_tracker_init(*tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+    if (model)
+        *model = m;
+    return t;
+}
+
+/* g_dir and g_bin from FM_TMP and FM_BUILD; with fresh != 0, or when the
+ * folder holds no setup yet, (re)make it: the procedural user (face.fmf) and
+ * its 60 setup shots under office lighting (setup/). */
+static void user_and_setup(int fresh)
 {
     const char *tmp = getenv("FM_TMP"), *build = getenv("FM_BUILD");
     snprintf(g_dir, sizeof g_dir, "%s/e2e", tmp ? tmp : "/tmp");
     snprintf(g_bin, sizeof g_bin, "%s/bin", build ? build : "build");
     char cmd[4096], path[1024], err[512];
+    snprintf(path, sizeof path, "%s/setup/manifest.tsv", g_dir);
+    FILE *f = fresh ? NULL : fopen(path, "r");
+    if (f) {
+        fclose(f);
+        return;
+    }
     snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", g_dir, g_dir);
     ck_assert_int_eq(system(cmd), 0);
-
     fmf_face face;
     fmf_face_init(&face);
     ck_assert_int_eq(fmf_face_synth(&face, 1, err, sizeof err), FM_OK);
     snprintf(path, sizeof path, "%s/face.fmf", g_dir);
     ck_assert_int_eq(fmf_face_write(&face, path, err, sizeof err), FM_OK);
     fmf_face_free(&face);
-
     snprintf(cmd, sizeof cmd, "%s/fmsynth setup --model %s/face.fmf --out %s/setup --gray --seed 1 --identity zero",
              g_bin, g_dir, g_dir);
     run(cmd);
+}
+
+START_TEST(test_end_to_end)
+{
+    char cmd[4096], path[1024], err[512];
+    user_and_setup(1);
     snprintf(cmd, sizeof cmd,
              "%s/fmtrain -q --ferns 100 --aug-rot 8 --aug-expr 4 %s/setup %s/model.bin", g_bin,
              g_dir, g_dir);
@@ -123,27 +166,16 @@ START_TEST(test_end_to_end)
     run(cmd);
 
     /* model and tracker, in memory we own */
-    size_t n, need;
     snprintf(path, sizeof path, "%s/model.bin", g_dir);
-    uint8_t *blob = read_file(path, &n);
-    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
-    void *mm = malloc(need);
-    fm_model *m;
-    ck_assert_int_eq(fm_model_init(mm, need, blob, n, &m), FM_OK);
-    free(blob);
+    void *mm, *tm;
+    const fm_model *m;
+    fm_tracker *t = load_tracker(path, &mm, &tm, &m);
     fm_model_info info;
     fm_model_info_get(m, &info);
     ck_assert_int_eq(info.n_landmarks, 68);
     /* the procedural head's jaw landmarks are silhouette-flagged: fmtrain writes the contour
      * section, so the bound below covers the silhouette output (docs/runtime.md) */
     ck_assert_int_gt(info.n_contour, 0);
-    fm_tracker_config cfg;
-    fm_tracker_config_default(&cfg);
-    ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
-    ck_assert(need <= 64 * 1024);
-    void *tm = malloc(need);
-    fm_tracker *t;
-    ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
 
     fmio_csv_table gt;
     snprintf(path, sizeof path, "%s/gt.csv", g_dir);
@@ -169,12 +201,58 @@ START_TEST(test_end_to_end)
 }
 END_TEST
 
+/* Renders a 100-frame talk video under the lighting preset (the same motion
+ * seed for every preset) and tracks it: the mean landmark RMSE. */
+static double track_lighting(fm_tracker *t, const char *light, int *lost)
+{
+    char cmd[4096], path[1024], err[512];
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth video --model %s/face.fmf --out %s/talk_%s.y4m --gt %s/talk_%s.csv "
+             "--frames 100 --lighting %s --background plain --seed 3 --identity zero",
+             g_bin, g_dir, g_dir, light, g_dir, light, light);
+    run(cmd);
+    fmio_csv_table gt;
+    snprintf(path, sizeof path, "%s/talk_%s.csv", g_dir, light);
+    ck_assert_int_eq(fmio_csv_read(path, &gt, err, sizeof err), FM_OK);
+    snprintf(path, sizeof path, "%s/talk_%s.y4m", g_dir, light);
+    double worst;
+    double mean = track_video(t, path, &gt, 0, lost, &worst);
+    fprintf(stderr, "unseen lighting: talk under %s: %d lost, landmark RMSE mean %.3f px, worst frame %.3f px\n",
+            light, *lost, mean, worst);
+    fmio_csv_table_free(&gt);
+    return mean;
+}
+
+START_TEST(test_unseen_lighting)
+{
+    char cmd[4096], path[1024];
+    user_and_setup(0); /* the setup of test_end_to_end when it ran first */
+    snprintf(cmd, sizeof cmd,
+             "%s/fmtrain -q --stages 4 --ferns 60 --aug-rot 8 --aug-expr 4 %s/setup "
+             "%s/model_rl.bin", g_bin, g_dir, g_dir);
+    run(cmd);
+    void *mm, *tm;
+    snprintf(path, sizeof path, "%s/model_rl.bin", g_dir);
+    fm_tracker *t = load_tracker(path, &mm, &tm, NULL);
+    int lost_seen, lost_side;
+    double seen = track_lighting(t, "office", &lost_seen);
+    double side = track_lighting(t, "side", &lost_side);
+    ck_assert_int_eq(lost_seen, 0);
+    ck_assert_int_eq(lost_side, 0);
+    ck_assert_msg(side <= 3.0 * seen && side <= 10.0,
+                  "under side %.3f px, office %.3f px: more than 3 x or 10 px", side, seen);
+    free(tm);
+    free(mm);
+}
+END_TEST
+
 static Suite *e2e_suite(void)
 {
     Suite *s = suite_create("model_e2e");
     TCase *tc = tcase_create("e2e");
     tcase_set_timeout(tc, 300);
     tcase_add_test(tc, test_end_to_end);
+    tcase_add_test(tc, test_unseen_lighting);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -73,7 +73,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->grid_z = 0.3f;
     p->offset_radius = 0.1f;
     p->offsets = FMT_OFFSETS_BALL;
-    p->relight_share = 0.5f;
+    p->relight_share = 0.75f;
     p->hist_norm = 1;
     p->select = FMT_SELECT_LANDMARKS;
     p->threads = 2;

@@ -88,7 +88,7 @@ typedef struct fmt_train_params {
 
     /* With relit copies in the input: the probability that a sample trains on
      * one of its shot's relit copies (drawn uniformly) rather than on the shot
-     * itself, in [0, 1] (default 0.5; docs/training.md, "Relighting"). */
+     * itself, in [0, 1] (default 0.75; docs/training.md, "Relighting"). */
     float relight_share;
 
     int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */

@@ -19,7 +19,7 @@ static int g_params_set;
 static int g_bin_bits = 8;
 static int g_contour_cand = FMT_CONTOUR_CAND;
 /* relit copies per shot (docs/training.md, "Relighting") */
-#define FMTRAIN_RELIGHT_DEFAULT 0
+#define FMTRAIN_RELIGHT_DEFAULT 8
 static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 
