@@ -318,9 +318,9 @@ t4_row() {
             l=$(for n in "$@"; do vlost "$n" "$v"; done | awk '{ s += $1 } END { print s + 0 }')
             lost=$((lost + l))
             if [ $motion = talk ]; then
-                worst_talk=$(awk -v a="$worst_talk" -v m="$m" -v s="$seen_talk" 'BEGIN { r = m / s; printf "%.2f", r > a ? r : a }')
+                worst_talk=$(awk -v a="$worst_talk" -v m="$m" -v s="$seen_talk" 'BEGIN { r = m / s; printf "%.2f", (r > a ? r : a) }')
             else
-                worst_free=$(awk -v a="$worst_free" -v m="$m" -v s="$seen_free" 'BEGIN { r = m / s; printf "%.2f", r > a ? r : a }')
+                worst_free=$(awk -v a="$worst_free" -v m="$m" -v s="$seen_free" 'BEGIN { r = m / s; printf "%.2f", (r > a ? r : a) }')
             fi
         done
     done
