@@ -7,6 +7,7 @@
 #include <errno.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "contour.h"
 #include "model.h"
@@ -278,6 +279,8 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     char err[512];
     if (g_relight > 0 && face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts) {
         const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris};
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
         fm_status rs = fmt_relight_shots(&mesh, ns, im, fit->x, fit->focal, g_relight, p->seed,
                                          p->threads, &relit_px);
         relit = rs == FM_OK ? malloc((size_t)g_relight * ns * sizeof *relit) : NULL;
@@ -286,6 +289,7 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
                     fm_strerror(rs == FM_OK ? FM_E_NOMEM : rs));
             goto out;
         }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
         for (int k = 0; k < g_relight * ns; k++)
             relit[k] = (fm_image){relit_px + (size_t)k * width * height, width, height, width, 1};
         if (g_relight_dump && !dump_relit(g_relight_dump, relit, g_relight, ns))
@@ -293,8 +297,9 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
         in.n_relit = g_relight;
         in.relit = relit;
         if (verbose)
-            fprintf(stderr, "fmtrain: %d relit copies of each shot, %.0f %% of the samples on them\n",
-                    g_relight, 100.0 * p->relight_share);
+            fprintf(stderr, "fmtrain: %d relit copies of each shot (%.1f s), %.0f %% of the samples on them\n",
+                    g_relight, (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec),
+                    100.0 * p->relight_share);
     } else if (g_relight > 0 && verbose) {
         fprintf(stderr, "fmtrain: no relighting: the face model %s\n",
                 face->n_tris > 0 ? "does not match the fit" : "has no triangles");
