@@ -230,6 +230,12 @@ typedef struct fm_tracker_config {
     float verify_bias;     /* lost when the verifier margin (fm_result.verify) is below this
                               (default -3, below the trainer's threshold 0: docs/runtime.md;
                               higher is stricter) */
+    float verify_confidence; /* the verifier decides in every start pass, and between starts
+                              only on frames whose confidence is below this (default 0.5; 1:
+                              every frame; 0: starts only). The user's face with an expression
+                              or a light the setup never showed can score below the bias while
+                              the regression is sure of it (Talking Face: frames with the mouth
+                              open wider than in any setup shot) */
     int start_hypotheses;  /* boxes fm_tracker_start_box tries when the model has a verifier,
                               1..FM_START_HYPOTHESES (default 27; 1: the box only) */
 } fm_tracker_config;

@@ -18,7 +18,7 @@
 #   EVAL_FRAMES=300       frames per synthetic test video
 #   EVAL_UNSEEN=side,backlight,sun_harsh,warm_dim  the test lightings (no setup uses them)
 #   EVAL_SEEDS=1,2,3      fmtrain seeds of the relighting rows (+RL)
-#   EVAL_RELIGHT=N        their fmtrain --relight (default: fmtrain's default)
+#   EVAL_RELIGHT=N        their fmtrain --relight (default 8; fmtrain itself defaults to 0)
 #   EVAL_TRAIN_OPTS=""    extra fmtrain options (e.g. "--stages 4 --ferns 60")
 #   EVAL_QUICK=1          small parameters (a smoke run of a few minutes)
 #   EVAL_DLIB=auto|0      the dlib peer (auto: when pkg-config finds dlib-1)
@@ -33,7 +33,7 @@ OUT=${EVAL_OUT:-$B/eval}
 FRAMES=${EVAL_FRAMES:-300}
 UNSEEN=${EVAL_UNSEEN:-side,backlight,sun_harsh,warm_dim}
 SEEDS=${EVAL_SEEDS:-1,2,3}
-RELIGHT=${EVAL_RELIGHT:-}
+RELIGHT=${EVAL_RELIGHT:-8}
 TRAIN_OPTS=${EVAL_TRAIN_OPTS:-}
 QUICK=${EVAL_QUICK:-0}
 DLIB=${EVAL_DLIB:-auto}

@@ -445,10 +445,50 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     /* the sample points: as the regressor's (a landmark, an offset in a ball
      * of a tenth of the face size), shared by the fold models */
     const float s = fmt__face_size(in->b0, in->n_landmarks);
+    /* The points hang on the landmarks that expressions move least (at most
+     * the median of every landmark's largest blendshape displacement): the
+     * verifier tells the user's face from what is not, and must not reject
+     * the face for an expression the setup never showed. Sampling the mouth
+     * and jaw, it scored Talking Face frames with the mouth open wider than in
+     * any setup shot down to -14, far below true faces elsewhere (-2.7). */
+    int *still = malloc((size_t)in->n_landmarks * sizeof *still), n_still = 0;
+    float *reach = malloc((size_t)in->n_landmarks * sizeof *reach);
+    if (!still || !reach) {
+        free(still);
+        free(reach);
+        goto out;
+    }
+    for (int k = 0; k < in->n_landmarks; k++) {
+        float mx = 0;
+        for (int e = 0; e < in->n_expr; e++) {
+            const float *d = in->deltas + ((size_t)e * (size_t)in->n_landmarks + (size_t)k) * 3;
+            const float len = sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            mx = len > mx ? len : mx;
+        }
+        reach[k] = mx;
+    }
+    /* and not on silhouette (contour) landmarks: their surroundings turn
+     * from cheek to background as the head turns (with them, an fmsynth yaw
+     * sweep to 25 deg lost 81 of 250 frames as "no face") */
+    for (int c = 0; c < m->n_contour; c++)
+        if (m->contour_landmark[c] >= 0 && m->contour_landmark[c] < in->n_landmarks)
+            reach[m->contour_landmark[c]] = INFINITY;
+    for (int k = 0; k < in->n_landmarks; k++) {
+        if (reach[k] == INFINITY)
+            continue;
+        int below = 0, equal = 0;
+        for (int o = 0; o < in->n_landmarks; o++) {
+            below += reach[o] < reach[k];
+            equal += reach[o] == reach[k];
+        }
+        if (2 * below < in->n_landmarks + equal) /* at or below the median */
+            still[n_still++] = k;
+    }
+    free(reach);
     fmt__rng r;
     fmt__rng_seed(&r, prm->seed, VERIFY_STREAM, 0);
     for (int q = 0; q < vt.np; q++) {
-        m->verify.point_landmark[q] = fmt__rng_int(&r, in->n_landmarks);
+        m->verify.point_landmark[q] = n_still > 0 ? still[fmt__rng_int(&r, n_still)] : fmt__rng_int(&r, in->n_landmarks);
         float d[3], n2;
         do {
             for (int c = 0; c < 3; c++)
@@ -458,6 +498,7 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
         for (int c = 0; c < 3; c++)
             m->verify.point_offset[3 * q + c] = 0.1f * s * d[c];
     }
+    free(still);
     memcpy(fold_vf.point_landmark, m->verify.point_landmark, (size_t)vt.np * sizeof(int32_t));
     memcpy(fold_vf.point_offset, m->verify.point_offset, (size_t)vt.np * 3 * sizeof(float));
 
@@ -500,8 +541,19 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
         vt.s[j].kind = 3;
         negative(&vt, &r, 3, x, s);
     }
+    /* With relit copies of the shots (fmtrain --relight): half of the
+     * samples of a shot, faces and non-faces alike, read one of its relit
+     * copies instead, so that a face under a light the setup never saw is
+     * still a face to the verifier (trained on the shots alone it rejected
+     * the true face under hard side light), and a shifted window under that
+     * light is still none. */
     for (j = 0; j < vt.n; j++) {
         fm_image im = sample_image(&vt, vt.s[j].img);
+        if (in->n_relit > 0 && vt.s[j].img < ns) {
+            fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 5, (uint64_t)j);
+            if (fmt__rng_uniform(&r) < 0.5)
+                im = in->relit[(size_t)fmt__rng_int(&r, in->n_relit) * (size_t)ns + (size_t)vt.s[j].img];
+        }
         verify_appearance(m, &im, vt.x + (size_t)j * (size_t)vt.dim, vt.v + (size_t)j * (size_t)vt.np);
     }
 

@@ -23,7 +23,7 @@ static int g_contour_cand = FMT_CONTOUR_CAND;
 static int g_verify = 1;
 static int g_verify_ferns = -1; /* -1: the verifier's default */
 /* relit copies per shot (docs/training.md, "Relighting") */
-#define FMTRAIN_RELIGHT_DEFAULT 8
+#define FMTRAIN_RELIGHT_DEFAULT 0
 static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 
@@ -322,7 +322,18 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
         fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
         goto out;
     }
-    /* the face verifier (optional section) */
+    /* the silhouette candidates of the contour landmarks (optional section) */
+    if (g_contour_cand > 0 &&
+        fmt_contour_build(face, fit, g_contour_cand, FMT_CONTOUR_FRONT_DEG, FMT_CONTOUR_BACK_DEG,
+                          &m) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: out of memory (contour candidates)\n", out_path);
+        goto out;
+    }
+    if (verbose && m.n_contour > 0)
+        fprintf(stderr, "fmtrain: %d contour landmarks, %d silhouette candidates each\n",
+                m.n_contour, m.n_cand);
+    /* the face verifier (optional section; after the contour section, whose
+     * silhouette landmarks it leaves out) */
     fmt_verify_report vrep;
     memset(&vrep, 0, sizeof vrep);
     if (g_verify) {
@@ -337,16 +348,6 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
             goto out;
         }
     }
-    /* the silhouette candidates of the contour landmarks (optional section) */
-    if (g_contour_cand > 0 &&
-        fmt_contour_build(face, fit, g_contour_cand, FMT_CONTOUR_FRONT_DEG, FMT_CONTOUR_BACK_DEG,
-                          &m) != FM_OK) {
-        fprintf(stderr, "fmtrain: %s: out of memory (contour candidates)\n", out_path);
-        goto out;
-    }
-    if (verbose && m.n_contour > 0)
-        fprintf(stderr, "fmtrain: %d contour landmarks, %d silhouette candidates each\n",
-                m.n_contour, m.n_cand);
     uint8_t *buf = NULL;
     size_t size = 0;
     fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);

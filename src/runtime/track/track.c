@@ -52,6 +52,7 @@ struct fm_tracker {
     unsigned touch;                /* the sum of touch_face_region's loads */
     float facc[FM__DIM_MAX];
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
+    int starting;                  /* 1 inside start passes: the verifier always decides */
 };
 
 static size_t align16(size_t n)
@@ -75,6 +76,7 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->refine_px = 10.0f;
     cfg->verify = 1;
     cfg->verify_bias = -3.0f;
+    cfg->verify_confidence = 0.5f;
     cfg->start_hypotheses = 27;
 }
 
@@ -86,6 +88,7 @@ static int config_ok(const fm_tracker_config *c)
            c->smooth >= 0 && c->smooth <= 1000 && c->refine_px >= 0 && c->refine_px < 1e6f &&
 
            (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
+           c->verify_confidence >= 0 && c->verify_confidence <= 1.0f &&
            c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES;
 }
 
@@ -716,7 +719,9 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
                spread > t->cfg.lost_spread_px ||
                (float)(nl - inside) > t->cfg.lost_outside * (float)nl ||
                (m->n_stages > 0 && r->contrast < t->cfg.lost_contrast) ||
-               (m->verify_ferns > 0 && t->cfg.verify && !(r->verify >= t->cfg.verify_bias));
+               (m->verify_ferns > 0 && t->cfg.verify &&
+                (t->starting || !(r->confidence >= t->cfg.verify_confidence)) &&
+                !(r->verify >= t->cfg.verify_bias));
     if (lost) {
         r->state = FM_STATE_LOST;
         t->state = FM_STATE_LOST;
@@ -805,8 +810,10 @@ static fm_status start_passes(fm_tracker *t, const fm_image *img, float *margin)
     fm_result r;
     r.verify = 0.0f;
     fm_status st = FM_OK;
+    t->starting = 1;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
         st = track_pass(t, img, &r);
+    t->starting = 0;
     t->frame = 0;
     if (margin)
         *margin = r.verify;
