@@ -1,7 +1,8 @@
 /*
  * byteorder.h - little-endian encoding of the project's binary files, the
- * one set of helpers for model.bin (src/trainer/model_write.c) and the face
- * model .fmf (src/face/fmf_io.c): both formats are little-endian whatever
+ * one set of helpers for model.bin (written by src/trainer/model_write.c,
+ * read by src/runtime/format/model_read.c) and the face model .fmf
+ * (src/face/fmf_io.c): both formats are little-endian whatever
  * the host, so values go through bytes, never through a cast of the buffer.
  * Header-only (static inline), internal to the project.
  */
