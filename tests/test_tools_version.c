@@ -8,9 +8,7 @@
 #include "check_main.h"
 #include "fm.h"
 
-/* fmtrack is not in this list yet: its option parsing (tools/fmtrack/main.c)
- * has no --version. */
-static const char *const tools[] = {"fmtrain", "fmface", "fmsynth", "fmeval", "fmbench"};
+static const char *const tools[] = {"fmtrain", "fmtrack", "fmface", "fmsynth", "fmeval", "fmbench"};
 
 START_TEST(test_tool_version)
 {

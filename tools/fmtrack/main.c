@@ -21,6 +21,7 @@
 #include "output.h"
 #include "pts.h"
 #include "track.h"
+#include "version.h"
 #include "video.h"
 #include "view.h"
 
@@ -91,6 +92,7 @@ static void usage(FILE *f)
             "  --quiet             no status line or summary\n"
             "  --progress          status line even when stderr is not a terminal\n"
             "  --help\n"
+            "  --version           the libfm version (as the first argument)\n"
             "\n"
             "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n",
             (double)FM_SMOOTH_DEFAULT);
@@ -158,7 +160,134 @@ enum {
     OPT_HELP
 };
 
-int main(int argc, char **argv)
+/* Everything the command line says. */
+typedef struct {
+    const char *model_path, *pts_path, *spec;
+    fmtk_output_opts oo;
+    fmtk_view_opts vo;
+    fmio_source_opts so;
+    fm_tracker_config cfg;
+    int have_box, retry, quiet, progress, search;
+    float box[4];
+    long max_frames;
+} options;
+
+/* One option with its argument into *o; 0, or 2 (bad usage, message printed). */
+static int set_option(options *o, int c, const char *arg)
+{
+    long v;
+    float f;
+    switch (c) {
+    case OPT_MODEL: o->model_path = arg; return 0;
+    case OPT_SIZE: {
+        int w = 0, h = 0;
+        char x = 0, extra = 0;
+        if (sscanf(arg, "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') || w < 1 ||
+            h < 1 || w > 16384 || h > 16384) {
+            fprintf(stderr, "fmtrack: --size %s: expected WxH, e.g. 640x480\n", arg);
+            return 2;
+        }
+        o->so.width = w;
+        o->so.height = h;
+        return 0;
+    }
+    case OPT_FPS:
+        if (parse_floats(arg, 1, &f, ',') || f <= 0 || f > 1000) {
+            fprintf(stderr, "fmtrack: --fps %s: expected a rate in (0, 1000]\n", arg);
+            return 2;
+        }
+        o->so.fps = f;
+        return 0;
+    case OPT_MAX:
+        if (parse_long(arg, 1, 2000000000L, &o->max_frames)) {
+            fprintf(stderr, "fmtrack: --max-frames %s: expected a positive count\n", arg);
+            return 2;
+        }
+        return 0;
+    case OPT_RETRY: o->retry = 1; return 0;
+    case OPT_PTS: o->pts_path = arg; return 0;
+    case OPT_BOX:
+        if (parse_floats(arg, 4, o->box, ',') || o->box[2] <= 0 || o->box[3] <= 0) {
+            fprintf(stderr, "fmtrack: --init-box %s: expected X,Y,W,H with W, H > 0\n", arg);
+            return 2;
+        }
+        o->have_box = 1;
+        return 0;
+    case OPT_CSV: o->oo.csv_path = arg; return 0;
+    case OPT_JSONL: o->oo.jsonl_path = arg; return 0;
+    case OPT_LMK: o->oo.landmarks = 1; return 0;
+    case OPT_OSC: o->oo.osc = arg; return 0;
+    case OPT_OVERLAY: o->vo.overlay_path = arg; return 0;
+    case OPT_FACE: o->vo.face_path = arg; return 0;
+    case OPT_AVATAR: o->vo.avatar_path = arg; return 0;
+    case OPT_AVATAR_MODEL: o->vo.avatar_model = arg; return 0;
+    case OPT_CREDIT: o->vo.credit = arg; return 0;
+    case OPT_SNAP: o->vo.snapshot_dir = arg; return 0;
+    case OPT_SNAP_EVERY:
+        if (parse_long(arg, 1, 1000000, &v)) {
+            fprintf(stderr, "fmtrack: --snapshot-every %s: expected a positive count\n", arg);
+            return 2;
+        }
+        o->vo.snapshot_every = (int)v;
+        return 0;
+    case OPT_NINIT:
+        if (parse_long(arg, 1, FM_MAX_L, &v)) {
+            fprintf(stderr, "fmtrack: --n-init %s: expected 1..%d\n", arg, FM_MAX_L);
+            return 2;
+        }
+        o->cfg.n_init = (int)v;
+        return 0;
+    case OPT_SPREAD:
+        if (parse_floats(arg, 1, &f, ',') || f <= 0) {
+            fprintf(stderr, "fmtrack: --lost-spread %s: expected pixels > 0\n", arg);
+            return 2;
+        }
+        o->cfg.lost_spread_px = f;
+        return 0;
+    case OPT_SMOOTH:
+        if (parse_floats(arg, 1, &f, ',') || !(f >= 0 && f <= 1000)) {
+            fprintf(stderr, "fmtrack: --smooth %s: expected frames in 0..1000\n", arg);
+            return 2;
+        }
+        o->cfg.smooth = f;
+        return 0;
+    case OPT_SCALAR: o->cfg.force_scalar = 1; return 0;
+    case OPT_NO_VERIFY: o->cfg.verify = 0; return 0;
+    case OPT_QUIET: o->quiet = 1; return 0;
+    case OPT_SEARCH: o->search = 1; return 0;
+    case OPT_PROGRESS: o->progress = 1; return 0;
+    default: usage(stderr); return 2;
+    }
+}
+
+/* The options that only make sense together; 0, or 2 (message printed). */
+static int check_options(const options *o)
+{
+    if (!o->model_path) {
+        fprintf(stderr, "fmtrack: --model MODEL.bin is required\n");
+        return 2;
+    }
+    const char *csv = o->oo.csv_path, *jsonl = o->oo.jsonl_path;
+    if (csv && jsonl && !strcmp(csv, "-") && !strcmp(jsonl, "-")) {
+        fprintf(stderr, "fmtrack: --csv - and --jsonl - cannot both go to stdout\n");
+        return 2;
+    }
+    if (!o->pts_path && !o->have_box && !o->search) {
+        fprintf(stderr, "fmtrack: how should the face be found on the first frame? Give "
+                        "--init-pts FILE (its landmarks), --init-box X,Y,W,H, or --search "
+                        "(experimental automatic acquisition)\n");
+        return 2;
+    }
+    if (o->vo.avatar_path && !o->vo.avatar_model && !o->vo.face_path) {
+        fprintf(stderr, "fmtrack: --avatar needs --avatar-model M.fmf (or --face USER.fmf)\n");
+        return 2;
+    }
+    return 0;
+}
+
+/* The command line into *o. -1: go on; else the exit status (0 after
+ * --help or --version, 2 on bad usage, with a message). */
+static int parse_options(int argc, char **argv, options *o)
 {
     static const struct option lopts[] = {
         {"model", required_argument, 0, OPT_MODEL},
@@ -189,114 +318,20 @@ int main(int argc, char **argv)
         {"progress", no_argument, 0, OPT_PROGRESS},
         {"help", no_argument, 0, OPT_HELP},
         {0, 0, 0, 0}};
-    const char *model_path = NULL, *pts_path = NULL;
-    fmtk_output_opts oo;
-    fmtk_view_opts vo;
-    memset(&oo, 0, sizeof oo);
-    memset(&vo, 0, sizeof vo);
-    vo.snapshot_every = 30;
-    fmio_source_opts so;
-    memset(&so, 0, sizeof so);
-    so.want_channels = FMIO_GRAY;
-    int have_box = 0, retry = 0, quiet = 0, progress = 0, search = 0;
-    float box[4] = {0, 0, 0, 0};
-    long max_frames = 0, v;
-    fm_tracker_config cfg;
-    fm_tracker_config_default(&cfg);
-
+    memset(o, 0, sizeof *o);
+    o->vo.snapshot_every = 30;
+    o->so.want_channels = FMIO_GRAY;
+    fm_tracker_config_default(&o->cfg);
+    if (fmio_version_option(argc, argv, "fmtrack"))
+        return 0;
     int c;
     while ((c = getopt_long(argc, argv, "h", lopts, NULL)) != -1) {
-        switch (c) {
-        case OPT_MODEL: model_path = optarg; break;
-        case OPT_SIZE: {
-            int w = 0, h = 0;
-            char x = 0, extra = 0;
-            if (sscanf(optarg, "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') ||
-                w < 1 || h < 1 || w > 16384 || h > 16384) {
-                fprintf(stderr, "fmtrack: --size %s: expected WxH, e.g. 640x480\n", optarg);
-                return 2;
-            }
-            so.width = w;
-            so.height = h;
-            break;
+        if (c == OPT_HELP || c == 'h') {
+            usage(stdout);
+            return 0;
         }
-        case OPT_FPS: {
-            float f;
-            if (parse_floats(optarg, 1, &f, ',') || f <= 0 || f > 1000) {
-                fprintf(stderr, "fmtrack: --fps %s: expected a rate in (0, 1000]\n", optarg);
-                return 2;
-            }
-            so.fps = f;
-            break;
-        }
-        case OPT_MAX:
-            if (parse_long(optarg, 1, 2000000000L, &max_frames)) {
-                fprintf(stderr, "fmtrack: --max-frames %s: expected a positive count\n", optarg);
-                return 2;
-            }
-            break;
-        case OPT_RETRY: retry = 1; break;
-        case OPT_PTS: pts_path = optarg; break;
-        case OPT_BOX:
-            if (parse_floats(optarg, 4, box, ',') || box[2] <= 0 || box[3] <= 0) {
-                fprintf(stderr, "fmtrack: --init-box %s: expected X,Y,W,H with W, H > 0\n",
-                        optarg);
-                return 2;
-            }
-            have_box = 1;
-            break;
-        case OPT_CSV: oo.csv_path = optarg; break;
-        case OPT_JSONL: oo.jsonl_path = optarg; break;
-        case OPT_LMK: oo.landmarks = 1; break;
-        case OPT_OSC: oo.osc = optarg; break;
-        case OPT_OVERLAY: vo.overlay_path = optarg; break;
-        case OPT_FACE: vo.face_path = optarg; break;
-        case OPT_AVATAR: vo.avatar_path = optarg; break;
-        case OPT_AVATAR_MODEL: vo.avatar_model = optarg; break;
-        case OPT_CREDIT: vo.credit = optarg; break;
-        case OPT_SNAP: vo.snapshot_dir = optarg; break;
-        case OPT_SNAP_EVERY:
-            if (parse_long(optarg, 1, 1000000, &v)) {
-                fprintf(stderr, "fmtrack: --snapshot-every %s: expected a positive count\n",
-                        optarg);
-                return 2;
-            }
-            vo.snapshot_every = (int)v;
-            break;
-        case OPT_NINIT:
-            if (parse_long(optarg, 1, FM_MAX_L, &v)) {
-                fprintf(stderr, "fmtrack: --n-init %s: expected 1..%d\n", optarg, FM_MAX_L);
-                return 2;
-            }
-            cfg.n_init = (int)v;
-            break;
-        case OPT_SPREAD: {
-            float f;
-            if (parse_floats(optarg, 1, &f, ',') || f <= 0) {
-                fprintf(stderr, "fmtrack: --lost-spread %s: expected pixels > 0\n", optarg);
-                return 2;
-            }
-            cfg.lost_spread_px = f;
-            break;
-        }
-        case OPT_SMOOTH: {
-            float f;
-            if (parse_floats(optarg, 1, &f, ',') || !(f >= 0 && f <= 1000)) {
-                fprintf(stderr, "fmtrack: --smooth %s: expected frames in 0..1000\n", optarg);
-                return 2;
-            }
-            cfg.smooth = f;
-            break;
-        }
-        case OPT_SCALAR: cfg.force_scalar = 1; break;
-        case OPT_NO_VERIFY: cfg.verify = 0; break;
-        case OPT_QUIET: quiet = 1; break;
-        case OPT_SEARCH: search = 1; break;
-        case OPT_PROGRESS: progress = 1; break;
-        case OPT_HELP:
-        case 'h': usage(stdout); return 0;
-        default: usage(stderr); return 2;
-        }
+        if (set_option(o, c, optarg))
+            return 2;
     }
     if (optind != argc - 1) {
         fprintf(stderr, optind >= argc ? "fmtrack: no SOURCE given\n"
@@ -305,45 +340,25 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
-    const char *spec = argv[optind];
-    if (!model_path) {
-        fprintf(stderr, "fmtrack: --model MODEL.bin is required\n");
-        return 2;
-    }
-    if (oo.csv_path && oo.jsonl_path && !strcmp(oo.csv_path, "-") && !strcmp(oo.jsonl_path, "-")) {
-        fprintf(stderr, "fmtrack: --csv - and --jsonl - cannot both go to stdout\n");
-        return 2;
-    }
-    if (!pts_path && !have_box && !search) {
-        fprintf(stderr, "fmtrack: how should the face be found on the first frame? Give "
-                        "--init-pts FILE (its landmarks), --init-box X,Y,W,H, or --search "
-                        "(experimental automatic acquisition)\n");
-        return 2;
-    }
-    if (vo.avatar_path && !vo.avatar_model && !vo.face_path) {
-        fprintf(stderr, "fmtrack: --avatar needs --avatar-model M.fmf (or --face USER.fmf)\n");
-        return 2;
-    }
+    o->spec = argv[optind];
+    return check_options(o) ? 2 : -1;
+}
 
-    char err[1024];
-    fmtk_tracker *trk = calloc(1, sizeof *trk);
-    if (!trk) {
-        fprintf(stderr, "fmtrack: out of memory\n");
-        return 1;
-    }
-    if (fmtk_open(trk, model_path, &cfg, err, sizeof err)) {
+/* Loads the model into trk and sets how the first face is found (--init-pts,
+ * --init-box, --search). 0, or 1 with a message (trk closed). */
+static int open_tracker(const options *o, fmtk_tracker *trk, char *err, size_t err_size)
+{
+    if (fmtk_open(trk, o->model_path, &o->cfg, err, err_size)) {
         fprintf(stderr, "fmtrack: %s\n", err);
-        free(trk);
         return 1;
     }
     int n_lmk = trk->info.n_landmarks;
-    if (pts_path) {
+    if (o->pts_path) {
         float *xy = NULL;
         int n = 0;
-        if (fmio_pts_read(pts_path, n_lmk, &xy, &n, err, sizeof err)) {
+        if (fmio_pts_read(o->pts_path, n_lmk, &xy, &n, err, err_size)) {
             fprintf(stderr, "fmtrack: --init-pts: %s\n", err);
             fmtk_close(trk);
-            free(trk);
             return 1;
         }
         memcpy(trk->init_pts, xy, sizeof(float) * 2 * (size_t)n);
@@ -351,22 +366,23 @@ int main(int argc, char **argv)
         free(xy);
     }
     /* The runtime's automatic acquisition, on the first frame and after a loss. */
-    trk->auto_search = search;
-    if (have_box) {
-        memcpy(trk->init_box, box, sizeof box);
+    trk->auto_search = o->search;
+    if (o->have_box) {
+        memcpy(trk->init_box, o->box, sizeof o->box);
         trk->have_init_box = 1;
-    } else if (pts_path) {
+    } else if (o->pts_path) {
         /* The first face's box is the last resort of re-acquisition. */
         trk->have_init_box = fmtk_bbox(trk->init_pts, n_lmk, trk->init_box);
     }
+    return 0;
+}
 
-    int camera = is_camera_spec(spec);
-    int rc = 0;
-    fmio_source *src = NULL;
-    fmtk_outputs *out = calloc(1, sizeof *out);
-    fmtk_view *view = NULL;
-
-    if (!strcmp(spec, "-"))
+/* Installs the stop signals, then opens the source (with --retry, waiting
+ * for a busy or missing camera). 0; 1 on an error, -1 when a signal stopped
+ * the wait (not an error); a message either way. */
+static int open_source(const options *o, int camera, fmio_source **src, char *err, size_t err_size)
+{
+    if (!strcmp(o->spec, "-"))
         g_devnull = open("/dev/null", O_RDONLY);
     struct sigaction sa; /* no SA_RESTART: a blocking read returns EINTR */
     memset(&sa, 0, sizeof sa);
@@ -377,147 +393,203 @@ int main(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN); /* a closed pipe shows up as a write error */
 
     fm_status st;
-    while ((st = fmio_source_open(spec, &so, &src, err, sizeof err)) != FM_OK) {
-        if (!(retry && camera && st == FM_E_IO) || g_stop)
+    while ((st = fmio_source_open(o->spec, &o->so, src, err, err_size)) != FM_OK) {
+        if (!(o->retry && camera && st == FM_E_IO) || g_stop)
             break;
         fprintf(stderr, "fmtrack: %s; retrying (--retry)\n", err);
         nap(1.0);
     }
     if (st != FM_OK && g_stop) {
-        fprintf(stderr, "fmtrack: %s: stopped while waiting for the camera\n", spec);
-        goto done;
+        fprintf(stderr, "fmtrack: %s: stopped while waiting for the camera\n", o->spec);
+        return -1;
     }
-    if (st != FM_OK || !out) {
-        fprintf(stderr, "fmtrack: %s\n", out ? err : "out of memory");
-        rc = 1;
-        goto done;
-    }
-    /* Live input, or a program reading our stdout: every frame at once. */
-    oo.flush_each = camera || !strcmp(spec, "-") || (oo.csv_path && !strcmp(oo.csv_path, "-")) ||
-                    (oo.jsonl_path && !strcmp(oo.jsonl_path, "-"));
-    if (fmtk_outputs_open(out, &oo, trk->info.n_expr, fmtk_expr_names(trk), n_lmk, err,
-                          sizeof err)) {
+    if (st != FM_OK) {
         fprintf(stderr, "fmtrack: %s\n", err);
-        rc = 1;
-        goto done;
+        return 1;
     }
-    vo.fps = fmio_source_fps(src);
-    if ((vo.overlay_path || vo.avatar_path || vo.snapshot_dir) &&
-        fmtk_view_open(&view, &vo, trk, err, sizeof err)) {
-        fprintf(stderr, "fmtrack: %s\n", err);
-        rc = 1;
-        goto done;
-    }
-    int status_line = !quiet && (progress || isatty(2));
-    int tty = isatty(2);
-    if (!quiet)
-        fprintf(stderr, "fmtrack: %s: %s\n", spec, fmio_source_describe(src));
+    return 0;
+}
 
-    long n_in = 0, n_tracked = 0, n_lost = 0, n_skipped = 0, index_base = 0, last_index = -1;
-    double time_base = 0, last_time = 0, t0 = now_s(), t_status = t0, t_fps = t0;
-    long fps_frames = 0;
-    int status_shown = 0;
-    double fps = 0;
-    float conf = 0;
-    fm_result *res = calloc(1, sizeof *res);
-    if (!res) {
-        fprintf(stderr, "fmtrack: out of memory\n");
-        rc = 1;
-        goto done;
+/* The motion outputs and the rendered views. 0, or 1 with a message. */
+static int open_outputs(options *o, int camera, const fmtk_tracker *trk, const fmio_source *src,
+                        fmtk_outputs *out, fmtk_view **view, char *err, size_t err_size)
+{
+    const char *csv = o->oo.csv_path, *jsonl = o->oo.jsonl_path;
+    /* Live input, or a program reading our stdout: every frame at once. */
+    o->oo.flush_each = camera || !strcmp(o->spec, "-") || (csv && !strcmp(csv, "-")) ||
+                       (jsonl && !strcmp(jsonl, "-"));
+    if (fmtk_outputs_open(out, &o->oo, trk->info.n_expr, fmtk_expr_names(trk),
+                          trk->info.n_landmarks, err, err_size)) {
+        fprintf(stderr, "fmtrack: %s\n", err);
+        return 1;
     }
-    while (!g_stop && !(max_frames && n_in >= max_frames)) {
+    o->vo.fps = fmio_source_fps(src);
+    if ((o->vo.overlay_path || o->vo.avatar_path || o->vo.snapshot_dir) &&
+        fmtk_view_open(view, &o->vo, trk, err, err_size)) {
+        fprintf(stderr, "fmtrack: %s\n", err);
+        return 1;
+    }
+    return 0;
+}
+
+/* What the loop counted, for the summary. */
+typedef struct {
+    long n_in, n_tracked, n_lost, n_skipped;
+    double t0;
+    int status_shown; /* a status line was printed */
+} loop_counts;
+
+/* The status line of the current frame, at most 4 (terminal) or 1 per
+ * second; fps is the rate over the last second (or since the start). */
+typedef struct {
+    int on, tty;
+    double t_status, t_fps, fps;
+    long fps_frames;
+} status_line;
+
+/* Returns 1 when it printed the line. */
+static int status_update(status_line *sl, const loop_counts *lc, long frame, int tracked, float conf)
+{
+    sl->fps_frames++;
+    double tn = now_s();
+    if (tn - sl->t_fps >= 1.0) {
+        sl->fps = (double)sl->fps_frames / (tn - sl->t_fps);
+        sl->fps_frames = 0;
+        sl->t_fps = tn;
+    } else if (sl->fps == 0 && tn > lc->t0) {
+        sl->fps = (double)lc->n_in / (tn - lc->t0);
+    }
+    if (sl->on && tn - sl->t_status >= (sl->tty ? 0.25 : 1.0)) {
+        sl->t_status = tn;
+        fprintf(stderr, "%sframe %ld  %.1f fps  %s  confidence %.2f%s", sl->tty ? "\r\033[K" : "",
+                frame, sl->fps, tracked ? "tracked" : "lost   ", (double)conf, sl->tty ? "" : "\n");
+        return 1;
+    }
+    return 0;
+}
+
+/* Every frame of the source until its end, a stop signal or --max-frames:
+ * track, write, draw. Returns 0, or 1 after an error (message printed). */
+static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_source **srcp,
+                      fmtk_outputs *out, fmtk_view *view, fm_result *res, loop_counts *lc)
+{
+    char err[1024];
+    long index_base = 0, last_index = -1;
+    double time_base = 0, last_time = 0;
+    const char *spec = o->spec;
+    status_line sl = {!o->quiet && (o->progress || isatty(2)), isatty(2), lc->t0, lc->t0, 0, 0};
+    while (!g_stop && !(o->max_frames && lc->n_in >= o->max_frames)) {
         fmio_frame fr;
-        st = fmio_source_next(src, &fr, err, sizeof err);
+        fm_status st = fmio_source_next(*srcp, &fr, err, sizeof err);
         if (g_stop)
             break; /* the input was cut off by the signal: not a bad frame */
         if (st == FM_E_PARSE) {
             fprintf(stderr, "%sfmtrack: warning: %s: frame %ld skipped: %s\n",
-                    status_shown && tty ? "\r\033[K" : "", spec, index_base + fr.index, err);
-            n_skipped++;
-            n_in++;
+                    lc->status_shown && sl.tty ? "\r\033[K" : "", spec, index_base + fr.index, err);
+            lc->n_skipped++;
+            lc->n_in++;
             last_index = fr.index;
             continue;
         }
         if (st != FM_OK) {
-            if (g_stop)
-                break;
-            if (retry && camera) {
+            if (o->retry && camera) {
                 fprintf(stderr, "\nfmtrack: %s; waiting for the camera (--retry)\n", err);
-                fmio_source_close(src);
-                src = NULL;
+                fmio_source_close(*srcp);
+                *srcp = NULL;
                 index_base += last_index + 1;
                 time_base = last_time;
-                while (!g_stop && fmio_source_open(spec, &so, &src, err, sizeof err) != FM_OK)
+                while (!g_stop && fmio_source_open(spec, &o->so, srcp, err, sizeof err) != FM_OK)
                     nap(1.0);
-                if (!src)
+                if (!*srcp)
                     break;
                 trk->started = 0; /* the face moved meanwhile: start again */
                 last_index = -1;
                 continue;
             }
             fprintf(stderr, "%sfmtrack: %s: %s; stopping after %ld frames\n",
-                    status_shown && tty ? "\n" : "", spec, err, n_in);
-            rc = 1;
-            break;
+                    lc->status_shown && sl.tty ? "\n" : "", spec, err, lc->n_in);
+            return 1;
         }
         if (fr.eof)
             break;
-        n_in++;
+        lc->n_in++;
         last_index = fr.index;
         fm_image im;
         if (fmio_image_as_fm(&fr.image, &im) != FM_OK) {
             fprintf(stderr, "fmtrack: warning: %s: frame %ld: not a gray image, skipped\n", spec,
                     index_base + fr.index);
-            n_skipped++;
+            lc->n_skipped++;
             continue;
         }
         long frame = index_base + fr.index;
         double t = time_base + fr.time_s;
         last_time = t;
         int tracked = fmtk_frame(trk, &im, res);
-        n_tracked += tracked;
-        n_lost += !tracked;
-        conf = res->confidence;
-        if (fmtk_outputs_frame(out, frame, t, res, err, sizeof err)) {
+        lc->n_tracked += tracked;
+        lc->n_lost += !tracked;
+        if (fmtk_outputs_frame(out, frame, t, res, err, sizeof err) ||
+            (view && fmtk_view_frame(view, &fr.image, frame, res, err, sizeof err))) {
             fprintf(stderr, "fmtrack: %s\n", err);
-            rc = 1;
-            break;
+            return 1;
         }
-        if (view && fmtk_view_frame(view, &fr.image, frame, res, err, sizeof err)) {
-            fprintf(stderr, "fmtrack: %s\n", err);
-            rc = 1;
-            break;
-        }
-        fps_frames++;
-        double tn = now_s();
-        if (tn - t_fps >= 1.0) {
-            fps = (double)fps_frames / (tn - t_fps);
-            fps_frames = 0;
-            t_fps = tn;
-        } else if (fps == 0 && tn > t0) {
-            fps = (double)n_in / (tn - t0);
-        }
-        if (status_line && tn - t_status >= (tty ? 0.25 : 1.0)) {
-            t_status = tn;
-            status_shown = 1;
-            fprintf(stderr, "%sframe %ld  %.1f fps  %s  confidence %.2f%s", tty ? "\r\033[K" : "",
-                    frame, fps, tracked ? "tracked" : "lost   ", (double)conf, tty ? "" : "\n");
-        }
+        lc->status_shown |= status_update(&sl, lc, frame, tracked, res->confidence);
     }
-    if (status_shown && tty)
+    return 0;
+}
+
+/* The end of a run on stderr: why it stopped and what it counted. */
+static void print_summary(const options *o, const fmtk_tracker *trk, const loop_counts *lc)
+{
+    if (lc->status_shown && isatty(2))
         fputc('\n', stderr);
-    if (g_stop && !quiet)
+    if (g_stop && !o->quiet)
         fprintf(stderr, "fmtrack: %s: stopping\n", g_stop == SIGINT ? "interrupted" : "terminated");
-    if (!quiet) {
-        double el = now_s() - t0;
-        fprintf(stderr,
-                "fmtrack: %ld frames: %ld tracked, %ld lost, %ld skipped, %ld restarts after "
-                "loss, %ld face searches; %.1f fps\n",
-                n_in, n_tracked, n_lost, n_skipped, trk->n_reacquired, trk->n_searches,
-                el > 0 ? (double)(n_tracked + n_lost) / el : 0.0);
+    if (o->quiet)
+        return;
+    double el = now_s() - lc->t0;
+    fprintf(stderr,
+            "fmtrack: %ld frames: %ld tracked, %ld lost, %ld skipped, %ld restarts after "
+            "loss, %ld face searches; %.1f fps\n",
+            lc->n_in, lc->n_tracked, lc->n_lost, lc->n_skipped, trk->n_reacquired, trk->n_searches,
+            el > 0 ? (double)(lc->n_tracked + lc->n_lost) / el : 0.0);
+}
+
+int main(int argc, char **argv)
+{
+    options o;
+    int rc = parse_options(argc, argv, &o);
+    if (rc >= 0)
+        return rc;
+    char err[1024];
+    fmtk_tracker *trk = calloc(1, sizeof *trk);
+    if (!trk) {
+        fprintf(stderr, "fmtrack: out of memory\n");
+        return 1;
     }
-    free(res);
-done:
+    if (open_tracker(&o, trk, err, sizeof err)) {
+        free(trk);
+        return 1;
+    }
+    int camera = is_camera_spec(o.spec);
+    fmio_source *src = NULL;
+    fmtk_outputs *out = calloc(1, sizeof *out);
+    fm_result *res = calloc(1, sizeof *res);
+    fmtk_view *view = NULL;
+    rc = 0;
+    if (!out || !res) {
+        fprintf(stderr, "fmtrack: out of memory\n");
+        rc = 1;
+    } else if ((rc = open_source(&o, camera, &src, err, sizeof err)) != 0) {
+        rc = rc > 0;
+    } else if (open_outputs(&o, camera, trk, src, out, &view, err, sizeof err)) {
+        rc = 1;
+    } else {
+        if (!o.quiet)
+            fprintf(stderr, "fmtrack: %s: %s\n", o.spec, fmio_source_describe(src));
+        loop_counts lc = {0, 0, 0, 0, now_s(), 0};
+        rc = track_loop(&o, camera, trk, &src, out, view, res, &lc);
+        print_summary(&o, trk, &lc);
+    }
     if (view && fmtk_view_close(view, err, sizeof err)) {
         fprintf(stderr, "fmtrack: %s\n", err);
         rc = 1;
@@ -526,6 +598,7 @@ done:
         fprintf(stderr, "fmtrack: %s\n", err);
         rc = 1;
     }
+    free(res);
     free(out);
     fmio_source_close(src);
     fmtk_close(trk);
