@@ -25,13 +25,12 @@
 #include "fm.h"
 #include "motion_csv.h"
 #include "procedural.h"
-#include "test_e2e_util.h"
 #include "test_tool_util.h"
 #include "video.h"
 
 static char g_dir[256], g_bin[256];
 
-static void run(const char *cmd) { e2e_run(g_dir, cmd); }
+static void run(const char *cmd) { tt_run(g_dir, cmd); }
 
 /* Tracks the whole video with t, started on frame 0 from the truth's
  * landmarks (search 0) or by fm_tracker_start_search (search 1); returns the
@@ -86,7 +85,7 @@ static double track_video(fm_tracker *t, const char *path, const fmio_csv_table 
 static fm_tracker *load_tracker(const char *path, void **mm, void **tm, const fm_model **model)
 {
     size_t need;
-    fm_model *m = e2e_load_model(path, mm);
+    fm_model *m = tt_load_model(path, mm);
     fm_tracker_config cfg;
     fm_tracker_config_default(&cfg);
     ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);

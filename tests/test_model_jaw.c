@@ -21,7 +21,7 @@
 #include "fm.h"
 #include "motion_csv.h"
 #include "procedural.h"
-#include "test_e2e_util.h"
+#include "test_tool_util.h"
 #include "video.h"
 
 #define N_JAW 17
@@ -29,7 +29,7 @@
 
 static char g_dir[256], g_bin[256];
 
-static void run(const char *cmd) { e2e_run(g_dir, cmd); }
+static void run(const char *cmd) { tt_run(g_dir, cmd); }
 
 /* RMSE over the jaw landmarks 0..16 of xy against the truth row. */
 static double jaw_rmse(const float *xy, const float *gt)
@@ -78,7 +78,7 @@ START_TEST(test_jaw_yaw_sweep)
     size_t need;
     snprintf(path, sizeof path, "%s/model.bin", g_dir);
     void *mm;
-    fm_model *m = e2e_load_model(path, &mm);
+    fm_model *m = tt_load_model(path, &mm);
     fm_model_info info;
     fm_model_info_get(m, &info);
     ck_assert_int_eq(info.n_landmarks, 68);

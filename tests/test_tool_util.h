@@ -1,5 +1,6 @@
 /* test_tool_util.h - for the suites that run the tools (fmsynth, fmtrain)
- * and load what they wrote: test_model_e2e.c, test_verify.c. */
+ * on fixtures under $FM_TMP and load what they wrote: test_model_e2e.c,
+ * test_model_jaw.c, test_verify.c. */
 #ifndef TEST_TOOL_UTIL_H
 #define TEST_TOOL_UTIL_H
 
@@ -8,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
+#include "fm.h"
 #include "face.h"
 #include "procedural.h"
 
@@ -33,6 +35,20 @@ static inline uint8_t *tt_read_file(const char *path, size_t *n)
     fclose(f);
     *n = (size_t)len;
     return b;
+}
+
+/* model.bin at path, initialized in malloc'd memory (*mem, the caller frees
+ * it); fails the test when it does not load. */
+static inline fm_model *tt_load_model(const char *path, void **mem)
+{
+    size_t n, need;
+    uint8_t *blob = tt_read_file(path, &n);
+    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
+    *mem = malloc(need);
+    fm_model *m;
+    ck_assert_int_eq(fm_model_init(*mem, need, blob, n, &m), FM_OK);
+    free(blob);
+    return m;
 }
 
 /* Empties dir (rm -rf, mkdir -p) and writes the procedural head (zero

@@ -19,6 +19,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "file.h"
 #include "machine.h"
 #include "fm.h"
 #include "pts.h"
@@ -249,24 +250,11 @@ int main(int argc, char **argv)
     }
 
     /* model */
-    FILE *f = fopen(model_path, "rb");
-    if (!f) {
-        fprintf(stderr, "fmbench: %s: %s\n", model_path, strerror(errno));
-        return 1;
-    }
-    fseek(f, 0, SEEK_END);
-    long fsize = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    if (fsize <= 0 || fsize > (1L << 30)) {
-        fprintf(stderr, "fmbench: %s: empty or too large\n", model_path);
-        fclose(f);
-        return 1;
-    }
-    uint8_t *blob = malloc((size_t)fsize);
-    size_t got = fread(blob, 1, (size_t)fsize, f);
-    fclose(f);
-    if (got != (size_t)fsize) {
-        fprintf(stderr, "fmbench: %s: read error\n", model_path);
+    char err[512];
+    uint8_t *blob = NULL;
+    size_t got = 0;
+    if (fmio_read_file(model_path, (size_t)1 << 30, &blob, &got, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmbench: %s\n", err);
         return 1;
     }
     size_t need;
@@ -292,7 +280,6 @@ int main(int argc, char **argv)
     unsigned long hook_load = g_allocs - hook0;
     float *start_xy = NULL;
     if (pts) {
-        char err[512];
         int n = 0;
         if (fmio_pts_read(pts, info.n_landmarks, &start_xy, &n, err, sizeof err) != FM_OK) {
             fprintf(stderr, "fmbench: %s\n", err);

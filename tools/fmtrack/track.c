@@ -7,55 +7,17 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define FMTK_MAX_MODEL_BYTES ((long)1 << 31)
+#include "file.h"
 
-
-static fm_status fmtk_read_all(const char *path, unsigned char **data, size_t *size, char *err,
-                               size_t err_size)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        snprintf(err, err_size, "%s: cannot open model: %s", path, strerror(errno));
-        return FM_E_IO;
-    }
-    long n = -1;
-    if (fseek(f, 0, SEEK_END) == 0)
-        n = ftell(f);
-    if (n < 0 || fseek(f, 0, SEEK_SET) != 0) {
-        snprintf(err, err_size, "%s: cannot read model (not a regular file?)", path);
-        fclose(f);
-        return FM_E_IO;
-    }
-    if (n > FMTK_MAX_MODEL_BYTES) {
-        snprintf(err, err_size, "%s: model file too large (%ld bytes)", path, n);
-        fclose(f);
-        return FM_E_MODEL_LIMIT;
-    }
-    unsigned char *buf = malloc(n > 0 ? (size_t)n : 1);
-    if (!buf) {
-        fclose(f);
-        snprintf(err, err_size, "%s: out of memory", path);
-        return FM_E_NOMEM;
-    }
-    if (fread(buf, 1, (size_t)n, f) != (size_t)n) {
-        snprintf(err, err_size, "%s: read error: %s", path, strerror(errno));
-        free(buf);
-        fclose(f);
-        return FM_E_IO;
-    }
-    fclose(f);
-    *data = buf;
-    *size = (size_t)n;
-    return FM_OK;
-}
+#define FMTK_MAX_MODEL_BYTES ((size_t)1 << 31)
 
 fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_config *cfg,
                     char *err, size_t err_size)
 {
     memset(t, 0, sizeof *t);
-    unsigned char *data = NULL;
+    uint8_t *data = NULL;
     size_t size = 0, need = 0;
-    fm_status st = fmtk_read_all(model_path, &data, &size, err, err_size);
+    fm_status st = fmio_read_file(model_path, FMTK_MAX_MODEL_BYTES, &data, &size, err, err_size);
     if (st)
         return st;
     st = fm_model_measure(data, size, &need);

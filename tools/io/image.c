@@ -524,7 +524,7 @@ fm_status fmio_image_load(const char *path, int want_channels, fmio_image *out, 
     memset(out, 0, sizeof *out);
     uint8_t *buf;
     size_t len;
-    fm_status st = fmio__read_file(path, (size_t)1 << 30, &buf, &len, err, err_size);
+    fm_status st = fmio_read_file(path, (size_t)1 << 30, &buf, &len, err, err_size);
     if (st)
         return st;
     st = fmio_image_decode(buf, len, want_channels, path, out, err, err_size);

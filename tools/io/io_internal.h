@@ -5,6 +5,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "file.h" /* fmio_read_file */
 #include "fm.h"
 
 #if defined(__GNUC__)
@@ -16,10 +17,6 @@
 /* snprintf into err (if err_size > 0) and return st. */
 fm_status fmio__err(fm_status st, char *err, size_t err_size, const char *fmt, ...)
     FMIO__PRINTF(4, 5);
-/* Read a whole file into a malloc'd buffer (NUL appended, not counted).
- * FM_E_IO / FM_E_NOMEM with the path in err. max: largest size accepted. */
-fm_status fmio__read_file(const char *path, size_t max, uint8_t **buf, size_t *len, char *err,
-                          size_t err_size);
 /* malloc(a * b) with overflow check; NULL on overflow or failure. */
 void *fmio__alloc2(size_t a, size_t b);
 /* strdup; NULL on failure. */
@@ -33,7 +30,7 @@ int fmio__has_ext(const char *name, const char *ext);
  * line with its CR/LF removed (NUL-terminated) and advances *cursor; NULL
  * at the end. */
 char *fmio__next_line(char **cursor);
-/* Read a text file for parsing: as fmio__read_file, plus FM_E_PARSE when it
+/* Read a text file for parsing: as fmio_read_file, plus FM_E_PARSE when it
  * holds NUL bytes; a UTF-8 BOM is skipped (*text points past it). */
 fm_status fmio__read_text(const char *path, size_t max, uint8_t **buf, char **text, char *err,
                           size_t err_size);

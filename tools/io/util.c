@@ -59,8 +59,8 @@ int fmio__has_ext(const char *name, const char *ext)
     return a > b && strcasecmp(name + a - b, ext) == 0;
 }
 
-fm_status fmio__read_file(const char *path, size_t max, uint8_t **buf, size_t *len, char *err,
-                          size_t err_size)
+fm_status fmio_read_file(const char *path, size_t max, uint8_t **buf, size_t *len, char *err,
+                         size_t err_size)
 {
     *buf = NULL;
     *len = 0;
@@ -129,7 +129,7 @@ fm_status fmio__read_text(const char *path, size_t max, uint8_t **buf, char **te
 {
     size_t len;
     *text = NULL;
-    fm_status st = fmio__read_file(path, max, buf, &len, err, err_size);
+    fm_status st = fmio_read_file(path, max, buf, &len, err, err_size);
     if (st)
         return st;
     if (strlen((const char *)*buf) != len) {
