@@ -174,6 +174,16 @@ fm_status fm_model_info_get(const fm_model *model, fm_model_info *info);
 /* The name of expression i (0 <= i < n_expr), NUL-terminated; NULL if out of range. */
 const char *fm_model_expr_name(const fm_model *model, int i);
 
+/* What the model's landmarks are, as far as model.bin says (header flag
+ * bit 2, written by fmtrain when the face model declares its layout). */
+typedef enum fm_landmark_layout {
+    FM_LAYOUT_UNKNOWN = 0, /* not declared: another layout (e.g. Talking Face's), or an older file */
+    FM_LAYOUT_IBUG68 = 1   /* the 68 iBUG (300-W) points in iBUG order */
+} fm_landmark_layout;
+/* The layout of the model's landmarks; FM_LAYOUT_UNKNOWN for NULL. Lets a
+ * viewer join the points (the iBUG contours) only when it knows the order. */
+fm_landmark_layout fm_model_landmark_layout(const fm_model *model);
+
 /* Projects the model's landmarks for motion into a width x height frame
  * (focal scaled by width / training width): xy gets 2 * n_landmarks floats
  * (x, y pairs); cap is the capacity of xy in floats. Landmarks behind the

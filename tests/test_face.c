@@ -347,9 +347,15 @@ START_TEST(test_malformed_fmf)
         ck_assert_msg(fmf_face_read(&g, bad, err, sizeof err) == FM_OK, "%s", err);
         fmf_face_free(&g);
     }
-    /* Reserved flags. */
+    /* Reserved flags (bit 0 is the iBUG 68 layout: on this 2-landmark model
+     * it is refused as corrupt). */
     memcpy(c, b, n);
     c[12] = 1;
+    fix_crc(c, n);
+    spit(bad, c, n);
+    expect_read_error(bad, FM_E_MODEL_CORRUPT, "iBUG 68");
+    memcpy(c, b, n);
+    c[12] = 2;
     fix_crc(c, n);
     spit(bad, c, n);
     expect_read_error(bad, FM_E_UNSUPPORTED, "reserved");

@@ -209,7 +209,7 @@ START_TEST(test_landmark_map)
     fmf_landmark *lm;
     int32_t n;
     char err[512];
-    ck_assert_msg(fmf_landmark_map_read(FIX "/bary_map.txt", 5, &lm, &n, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_msg(fmf_landmark_map_read(FIX "/bary_map.txt", 5, &lm, &n, NULL, err, sizeof err) == FM_OK, "%s", err);
     ck_assert_int_eq(n, 3);
     ck_assert_int_eq(lm[0].v[0], 0);
     ck_assert_int_eq(lm[0].v[2], 2);
@@ -223,38 +223,59 @@ START_TEST(test_landmark_map)
     free(lm);
     /* Out of order is fine. */
     const char *p = scratch("order.txt", "1 2\n0 4\n");
-    ck_assert_int_eq(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_OK);
     ck_assert_int_eq(n, 2);
     ck_assert_int_eq(lm[0].v[0], 4);
     free(lm);
-    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_badline.txt", 5, &lm, &n, err, sizeof err), FM_E_PARSE,
+    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_badline.txt", 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE,
                  err, FIX "/bad/landmarks_badline.txt:3:", "index vertex");
-    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_range.txt", 5, &lm, &n, err, sizeof err), FM_E_PARSE,
+    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_range.txt", 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE,
                  err, FIX "/bad/landmarks_range.txt:2:", "99");
-    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_sum.txt", 5, &lm, &n, err, sizeof err), FM_E_PARSE,
+    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_sum.txt", 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE,
                  err, FIX "/bad/landmarks_sum.txt:1:", "sum");
-    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_gap.txt", 5, &lm, &n, err, sizeof err), FM_E_PARSE,
+    expect_error(fmf_landmark_map_read(FIX "/bad/landmarks_gap.txt", 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE,
                  err, FIX "/bad/landmarks_gap.txt", "landmark 1 is missing");
     p = scratch("dup.txt", "0 1\n0 2\n");
-    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":2:", "line 1");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE, err, ":2:", "line 1");
     p = scratch("w.txt", "0 1 2 3 0.5 0.5 x\n");
-    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":1:", "weight");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE, err, ":1:", "weight");
     ck_assert_ptr_null(lm);
     /* The map's own silhouette line flags its jaw line, anywhere in the file. */
     p = scratch("sil.txt", "0 1\n1 2\nsilhouette 0,2-3 # the jaw\n2 3\n3 4\n4 0\n");
-    ck_assert_msg(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_msg(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err) == FM_OK, "%s", err);
     ck_assert_int_eq(n, 5);
     for (int k = 0; k < 5; k++)
         ck_assert_int_eq(lm[k].silhouette, k == 0 || k == 2 || k == 3);
     free(lm);
     p = scratch("sil_range.txt", "0 1\n1 2\nsilhouette 0-2\n");
-    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":3:", "does not exist");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE, err, ":3:", "does not exist");
     p = scratch("sil_twice.txt", "silhouette 0\n0 1\nsilhouette 0\n");
-    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":3:", "second");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE, err, ":3:", "second");
     p = scratch("sil_bad.txt", "0 1\nsilhouette\n");
-    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":2:", "silhouette SPEC");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE, err, ":2:", "silhouette SPEC");
     p = scratch("sil_list.txt", "0 1\nsilhouette x\n");
-    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, err, sizeof err), FM_E_PARSE, err, ":2:", "expected a list");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, NULL, err, sizeof err), FM_E_PARSE, err, ":2:", "expected a list");
+    ck_assert_ptr_null(lm);
+    /* "layout ibug68": only on a map of 68 points, once, and only that name. */
+    char map68[68 * 8 + 32] = "layout ibug68\n";
+    for (int k = 0; k < 68; k++)
+        snprintf(map68 + strlen(map68), sizeof map68 - strlen(map68), "%d %d\n", k, k % 5);
+    int32_t ibug = -1;
+    p = scratch("ibug.txt", map68);
+    ck_assert_msg(fmf_landmark_map_read(p, 5, &lm, &n, &ibug, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(n, 68);
+    ck_assert_int_eq(ibug, 1);
+    free(lm);
+    p = scratch("no_layout.txt", map68 + strlen("layout ibug68\n"));
+    ck_assert_msg(fmf_landmark_map_read(p, 5, &lm, &n, &ibug, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(ibug, 0);
+    free(lm);
+    p = scratch("layout5.txt", "layout ibug68\n0 1\n1 2\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, &ibug, err, sizeof err), FM_E_PARSE, err, ":1:", "2 landmarks");
+    p = scratch("layout_other.txt", "layout tf68\n0 1\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, &ibug, err, sizeof err), FM_E_PARSE, err, ":1:", "layout ibug68");
+    p = scratch("layout_twice.txt", "layout ibug68\n0 1\nlayout ibug68\n");
+    expect_error(fmf_landmark_map_read(p, 5, &lm, &n, &ibug, err, sizeof err), FM_E_PARSE, err, ":3:", "second");
     ck_assert_ptr_null(lm);
 }
 END_TEST

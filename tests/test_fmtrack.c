@@ -23,6 +23,8 @@
 #include <poll.h>
 
 #include "face.h"
+#include "file.h"
+#include "format/model_format.h"
 #include "image.h"
 #include "motion_csv.h"
 #include "procedural.h"
@@ -931,6 +933,74 @@ START_TEST(test_overlay_avatar_side_by_side)
 }
 END_TEST
 
+/* Frame 0 of the --overlay video fmtrack writes for model (RGB, malloc'd). */
+static uint8_t *overlay_frame0(const char *tag, const char *model)
+{
+    char args[4096], out[512], err[512];
+    snprintf(out, sizeof out, "%s/%s.y4m", g_tmp, tag);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --max-frames 1 --overlay %s %s", model,
+             g_pts, out, g_y4m);
+    ck_assert_int_eq(fmtrack(tag, args), 0);
+    fmio_source_opts so;
+    memset(&so, 0, sizeof so);
+    so.want_channels = FMIO_RGB;
+    fmio_source *src;
+    ck_assert_msg(fmio_source_open(out, &so, &src, err, sizeof err) == FM_OK, "%s", err);
+    fmio_frame fr;
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(!fr.eof && fr.image.width == W && fr.image.height == H && fr.image.channels == 3);
+    uint8_t *rgb = malloc((size_t)W * H * 3);
+    memcpy(rgb, fr.image.data, (size_t)W * H * 3);
+    fmio_source_close(src);
+    return rgb;
+}
+
+/* The overlay joins the landmarks with the iBUG contours only for a model
+ * that says its landmarks are iBUG's (the procedural head's do); the same
+ * model with that header flag cleared gets the points alone. */
+START_TEST(test_overlay_lines_need_ibug_layout)
+{
+    NEED_CHAIN();
+    uint8_t *blob;
+    size_t n;
+    char err[512], plain[600];
+    ck_assert_msg(fmio_read_file(g_model, (size_t)1 << 30, &blob, &n, err, sizeof err) == FM_OK,
+                  "%s", err);
+    ck_assert_uint_eq(blob[6] & FM_MODEL_FLAG_IBUG68, FM_MODEL_FLAG_IBUG68);
+    blob[6] = (uint8_t)(blob[6] & ~FM_MODEL_FLAG_IBUG68);
+    uint32_t crc = fm__crc32(0, blob, n - 4);
+    for (int i = 0; i < 4; i++)
+        blob[n - 4 + (size_t)i] = (uint8_t)(crc >> (8 * i));
+    snprintf(plain, sizeof plain, "%s/model_no_layout.bin", g_tmp);
+    FILE *f = fopen(plain, "wb");
+    ck_assert_ptr_nonnull(f);
+    ck_assert_uint_eq(fwrite(blob, 1, n, f), n);
+    ck_assert_int_eq(fclose(f), 0);
+    free(blob);
+    uint8_t *lines = overlay_frame0("ov_ibug", g_model), *points = overlay_frame0("ov_plain", plain);
+    /* Tracking is the same (the flag is only a label), so the frames differ
+     * only where the contours run, and there the first is greener (Y4M's
+     * 4:2:0 chroma blurs a 1-pixel line, so compare sums, not pixels). */
+    long differ = 0;
+    double green_lines = 0, green_points = 0;
+    for (size_t i = 0; i < (size_t)W * H; i++) {
+        const uint8_t *a = lines + 3 * i, *b = points + 3 * i;
+        int d = 0;
+        for (int c = 0; c < 3; c++)
+            d = abs(a[c] - b[c]) > d ? abs(a[c] - b[c]) : d;
+        differ += d > 24;
+        green_lines += a[1] - 0.5 * (a[0] + a[2]);
+        green_points += b[1] - 0.5 * (b[0] + b[2]);
+    }
+    ck_assert_msg(differ > 100, "%ld pixels differ", differ);
+    ck_assert_msg(green_lines > green_points + 20.0 * (double)differ,
+                  "green sum with lines %.0f, points only %.0f, %ld pixels differ", green_lines,
+                  green_points, differ);
+    free(lines);
+    free(points);
+}
+END_TEST
+
 int main(void)
 {
     const char *b = getenv("FM_BUILD"), *t = getenv("FM_TMP");
@@ -946,6 +1016,7 @@ int main(void)
     TCase *tc = tcase_create("core");
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, test_bad_model_and_usage);
+    tcase_add_test(tc, test_overlay_lines_need_ibug_layout);
     tcase_add_test(tc, test_track_y4m);
     tcase_add_test(tc, test_track_mjpeg_and_folder);
     tcase_add_test(tc, test_init_box);

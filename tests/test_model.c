@@ -227,6 +227,46 @@ static void put16(uint8_t *p, unsigned v)
     p[1] = (uint8_t)(v >> 8);
 }
 
+/* The iBUG 68 layout flag: written for a 68-landmark model that asks for
+ * it, reported by fm_model_landmark_layout, absent otherwise, and rejected
+ * on a model of another landmark count. */
+START_TEST(test_landmark_layout)
+{
+    fmt_model fm;
+    fx_params p;
+    fx_default(&p);
+    p.n_landmarks = 68;
+    fx_build(&fm, &p, 5);
+    uint8_t *buf;
+    size_t n;
+    fm_model *m;
+    serialize(&fm, 8, &buf, &n);
+    ck_assert_int_eq(load(buf, n, &m), FM_OK);
+    ck_assert_int_eq(fm_model_landmark_layout(m), FM_LAYOUT_UNKNOWN);
+    free(buf);
+    fm.ibug68 = 1;
+    serialize(&fm, 8, &buf, &n);
+    ck_assert_uint_eq(buf[6] & FM_MODEL_FLAG_IBUG68, FM_MODEL_FLAG_IBUG68);
+    ck_assert_int_eq(load(buf, n, &m), FM_OK);
+    ck_assert_int_eq(fm_model_landmark_layout(m), FM_LAYOUT_IBUG68);
+    ck_assert_int_eq(fm_model_landmark_layout(NULL), FM_LAYOUT_UNKNOWN);
+    free(buf);
+    fmt_model_free(&fm);
+    /* 12 landmarks: the writer leaves the flag out, the reader refuses it */
+    fx_default(&p);
+    fx_build(&fm, &p, 5);
+    fm.ibug68 = 1;
+    serialize(&fm, 8, &buf, &n);
+    ck_assert_uint_eq(buf[6] & FM_MODEL_FLAG_IBUG68, 0);
+    buf[6] = (uint8_t)(buf[6] | FM_MODEL_FLAG_IBUG68);
+    fix_crc(buf, n);
+    size_t need;
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
+    free(buf);
+    fmt_model_free(&fm);
+}
+END_TEST
+
 START_TEST(test_bad_header)
 {
     size_t n, need;
@@ -496,6 +536,7 @@ static Suite *model_suite(void)
     tcase_add_test(tc, test_crc_known);
     tcase_add_test(tc, test_round_trip_8);
     tcase_add_test(tc, test_round_trip_16);
+    tcase_add_test(tc, test_landmark_layout);
     tcase_add_test(tc, test_model_measure_init_contract);
     tcase_add_test(tc, test_truncation);
     tcase_add_test(tc, test_flipped_bytes);

@@ -89,6 +89,7 @@ START_TEST(test_counts_and_indices)
     for (size_t k = 0; k < sizeof need / sizeof need[0]; k++)
         ck_assert_msg(fmf_face_find_expr(f, need[k]) >= 0, "no %s", need[k]);
     ck_assert_int_eq(f->n_landmarks, 68);
+    ck_assert_int_eq(f->ibug68, 1); /* placed in iBUG order, and says so */
     for (int k = 0; k < 68; k++) {
         const fmf_landmark *l = f->landmarks + k;
         float sum = 0.0f;
@@ -627,6 +628,7 @@ START_TEST(test_file_round_trip)
     ck_assert_int_eq(r.n_id, g_face.n_id);
     ck_assert_int_eq(r.n_tris, g_face.n_tris);
     ck_assert_int_eq(r.n_landmarks, 68);
+    ck_assert_int_eq(r.ibug68, 1); /* the .fmf header keeps the layout */
     ck_assert(!memcmp(r.neutral, g_face.neutral, n3 * sizeof(float)));
     ck_assert(!memcmp(r.expr_basis, g_face.expr_basis, (size_t)g_face.n_expr * n3 * sizeof(float)));
     ck_assert(!memcmp(r.id_basis, g_face.id_basis, (size_t)g_face.n_id * n3 * sizeof(float)));

@@ -53,6 +53,8 @@ typedef struct fmf_face {
 
     int32_t n_landmarks;
     fmf_landmark *landmarks;
+    int32_t ibug68; /* 1: the landmarks are the 68 iBUG points in iBUG order (header flag bit 0,
+                       written only when n_landmarks is 68) */
 
     /* Optional mesh for rendering (n_tris == 0: none). */
     int32_t n_tris;

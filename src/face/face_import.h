@@ -60,9 +60,11 @@ void fmf_obj_free(fmf_obj *obj);
  * FMF_BARY_SUM_TOL). One optional line "silhouette SPEC" (SPEC as for
  * fmf_set_silhouette, e.g. "silhouette 0-14") flags the map's contour
  * landmarks, so a model imported with the map slides its jaw line without
- * --silhouette; without it the flags are left 0. *out is malloc'd. */
+ * --silhouette; without it the flags are left 0. One optional line
+ * "layout ibug68" says the map's 68 points are iBUG's in iBUG order:
+ * *ibug68 (may be NULL) gets 1 then, else 0. *out is malloc'd. */
 fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark **out, int32_t *n_out,
-                                char *err, size_t err_size);
+                                int32_t *ibug68, char *err, size_t err_size);
 
 /* Set the silhouette flags of face's landmarks from spec: "none", or a
  * comma-separated list of indices and inclusive ranges, e.g. "0-14" or

@@ -31,6 +31,7 @@ static const uint8_t fmf_magic[8] = {0x89, 'F', 'M', 'F', 0x0D, 0x0A, 0x1A, 0x0A
 #define CHUNK_HEAD 12u
 #define LM_SIZE 28u
 #define LM_FLAG_SILHOUETTE 1u
+#define FMF_FLAG_IBUG68 1u /* header flags bit 0: the landmarks are iBUG 68 (fmf_face.ibug68) */
 
 void fmf_errf(char *err, size_t err_size, const char *fmt, ...)
 {
@@ -301,7 +302,8 @@ static void write_body(writer *w, const fmf_face *face, uint64_t total)
     memcpy(h, fmf_magic, 8);
     fm__put_le16(h + 8, FMF_VERSION_MAJOR);
     fm__put_le16(h + 10, FMF_VERSION_MINOR);
-    fm__put_le32(h + 12, 0);
+    /* the layout flag describes 68 landmarks: a face that lost them loses it */
+    fm__put_le32(h + 12, face->ibug68 && face->n_landmarks == 68 ? FMF_FLAG_IBUG68 : 0u);
     fm__put_le64(h + 16, total);
 
     wr_chunk(w, "VERT", len_vert(nv));
@@ -802,9 +804,10 @@ fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_
         st = FM_E_MODEL_VERSION;
         goto done;
     }
-    if (fm__get_le32(h + 12) != 0) {
+    uint32_t flags = fm__get_le32(h + 12);
+    if (flags & ~(uint32_t)FMF_FLAG_IBUG68) {
         fmf_errf(err, err_size, "%s: reserved header flags are set (0x%08lx)", path,
-                 (unsigned long)fm__get_le32(h + 12));
+                 (unsigned long)flags);
         st = FM_E_UNSUPPORTED;
         goto done;
     }
@@ -855,8 +858,15 @@ fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_
     r->pos = HEADER_SIZE;
     r->end = size - 4;
     st = read_chunks(r, face);
-    if (st == FM_OK)
+    if (st == FM_OK && (flags & FMF_FLAG_IBUG68) && face->n_landmarks != 68) {
+        fmf_errf(err, err_size, "%s: marked as iBUG 68 landmarks, but has %ld landmarks", path,
+                 (long)face->n_landmarks);
+        st = FM_E_MODEL_CORRUPT;
+    }
+    if (st == FM_OK) {
+        face->ibug68 = (flags & FMF_FLAG_IBUG68) != 0;
         st = fmf_face_check(face, path, err, err_size);
+    }
 done:
     fclose(r->f);
     free(r);

@@ -203,7 +203,7 @@ fm_status fmf__import_finish(fmf_face *face, const fmf_import_opts *opts, const 
     if (opts && opts->landmarks) {
         fmf_landmark *lm;
         int32_t n;
-        st = fmf_landmark_map_read(opts->landmarks, face->n_verts, &lm, &n, err, err_size);
+        st = fmf_landmark_map_read(opts->landmarks, face->n_verts, &lm, &n, &face->ibug68, err, err_size);
         if (st != FM_OK)
             return st;
         free(face->landmarks);

@@ -118,9 +118,10 @@ fm_status fmf_import_ict(const char *dir, const fmf_import_opts *opts, fmf_face 
         path = fmf__join(dir, "landmarks68.txt");
         if (!path)
             goto nomem;
-        st = fmf_landmark_map_read(path, f.n_verts, &f.landmarks, &f.n_landmarks, err, err_size);
+        st = fmf_landmark_map_read(path, f.n_verts, &f.landmarks, &f.n_landmarks, NULL, err, err_size);
         if (st != FM_OK)
             goto fail;
+        f.ibug68 = f.n_landmarks == 68; /* ICT's own landmarks68.txt is in iBUG order */
         /* iBUG 0-16 is the jaw line, a contour that slides on the silhouette. */
         sil = f.n_landmarks >= 17 ? "0-16" : NULL;
     }

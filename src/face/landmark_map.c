@@ -48,12 +48,14 @@ static int parse_index(const char *s, long *out)
 }
 
 fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark **out, int32_t *n_out,
-                                char *err, size_t err_size)
+                                int32_t *ibug68, char *err, size_t err_size)
 {
     char *text;
     size_t len;
     *out = NULL;
     *n_out = 0;
+    if (ibug68)
+        *ibug68 = 0;
     fm_status st = fmf_read_text(path, &text, &len, err, err_size);
     if (st != FM_OK)
         return st;
@@ -65,7 +67,7 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
         st = FM_E_NOMEM;
         goto done;
     }
-    long line = 0, max_index = -1, count = 0, sil_line = 0;
+    long line = 0, max_index = -1, count = 0, sil_line = 0, layout_line = 0;
     const char *sil = NULL; /* the map's "silhouette SPEC" line, if any */
     char *p = text;
     if (memchr(text, '\0', len)) {
@@ -93,6 +95,17 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
             }
             sil = tok[1];
             sil_line = line;
+            continue;
+        }
+        if (strcmp(tok[0], "layout") == 0) {
+            /* the map says its points are iBUG's (viewers may join them) */
+            if (n != 2 || strcmp(tok[1], "ibug68") != 0 || layout_line) {
+                fmf_errf(err, err_size, "%s:%ld: %s", path, line,
+                         layout_line ? "a second 'layout' line" : "expected 'layout ibug68'");
+                st = FM_E_PARSE;
+                goto done;
+            }
+            layout_line = line;
             continue;
         }
         if (n != 2 && n != 7) {
@@ -164,6 +177,12 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
             st = FM_E_PARSE;
             goto done;
         }
+    if (layout_line && count != 68) {
+        fmf_errf(err, err_size, "%s:%ld: 'layout ibug68', but the map has %ld landmarks", path, layout_line,
+                 count);
+        st = FM_E_PARSE;
+        goto done;
+    }
     fmf_landmark *shrunk = realloc(lm, (size_t)count * sizeof *lm);
     if (shrunk)
         lm = shrunk;
@@ -181,6 +200,8 @@ fm_status fmf_landmark_map_read(const char *path, int32_t n_verts, fmf_landmark 
     }
     *out = lm;
     *n_out = (int32_t)count;
+    if (ibug68)
+        *ibug68 = layout_line != 0;
     lm = NULL;
 done:
     free(lm);

@@ -1212,6 +1212,7 @@ static int build_landmarks(const synth *s, fmf_face *f, const double *pos)
     if (!f->landmarks)
         return 0;
     memcpy(f->landmarks, L, sizeof L);
+    f->ibug68 = 1; /* placed in iBUG order above */
     return 1;
 }
 

@@ -219,7 +219,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     b.n = 4;
     put_u16(&b, FM_MODEL_FORMAT_VERSION);
     put_u16(&b, (m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u) |
-                    (vf->n_ferns > 0 ? FM_MODEL_FLAG_VERIFY : 0u)); /* flags */
+                    (vf->n_ferns > 0 ? FM_MODEL_FLAG_VERIFY : 0u) |
+                    (m->ibug68 && m->n_landmarks == 68 ? FM_MODEL_FLAG_IBUG68 : 0u)); /* flags */
     put_u32(&b, (uint32_t)size);
     put_u16(&b, (unsigned)m->n_expr);
     put_u16(&b, (unsigned)m->n_landmarks);

@@ -333,7 +333,9 @@ static void fmtk_draw_overlay(fmtk_view *v, const fmio_image *gray, const fm_res
     const unsigned char *col = tracked ? good : bad;
     const float *xy = res->landmarks;
     int n = res->n_landmarks;
-    if (n == 68)
+    /* The iBUG contours only for a model that says its points are iBUG's: a
+     * 68-point model of another layout (Talking Face's) gets points only. */
+    if (n == 68 && fm_model_landmark_layout(t->model) == FM_LAYOUT_IBUG68)
         for (size_t p = 0; p < sizeof fmtk_ibug_parts / sizeof fmtk_ibug_parts[0]; p++) {
             int a = fmtk_ibug_parts[p][0], b = fmtk_ibug_parts[p][1];
             for (int k = a; k < b; k++)

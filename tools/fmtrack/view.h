@@ -2,7 +2,9 @@
  * view.h - fmtrack's rendered outputs:
  *  - overlay: the input frame in colour with the tracked mesh (from --face,
  *    the user's .fmf: front-facing triangle edges) and the tracked landmarks
- *    (green when tracked, red when lost; iBUG-68 contours joined);
+ *    (green when tracked, red when lost; the iBUG-68 contours joined when
+ *    the model says its landmarks are iBUG's, fm_model_landmark_layout,
+ *    else points only);
  *  - avatar: an .fmf head rendered with OSMesa (tools/render), driven by the
  *    tracked coefficients (matched by name, or through the ARKit mapping of
  *    arkit.h) and the tracked head rotation, centred in the frame; a credit

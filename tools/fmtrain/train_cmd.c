@@ -347,6 +347,8 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     if (verbose && m.n_contour > 0)
         fprintf(stderr, "fmtrain: %d contour landmarks, %d silhouette candidates each\n",
                 m.n_contour, m.n_cand);
+    /* the face model's landmark layout, for viewers (fm_model_landmark_layout) */
+    m.ibug68 = face->ibug68 && m.n_landmarks == 68;
     uint8_t *buf = NULL;
     size_t size = 0;
     fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);

@@ -18,7 +18,8 @@
  * sections). Unknown bits are rejected. */
 #define FM_MODEL_FLAG_CONTOUR 1u  /* a contour section follows the stages */
 #define FM_MODEL_FLAG_VERIFY 2u   /* a verifier section follows (after the contour section) */
-#define FM_MODEL_FLAGS_KNOWN 3u
+#define FM_MODEL_FLAG_IBUG68 4u   /* the 68 landmarks are iBUG's, in iBUG order (no section) */
+#define FM_MODEL_FLAGS_KNOWN 7u
 #define FM_MODEL_MAX_CAND 32      /* candidates per contour landmark */
 #define FM_CONTOUR_OUTERMOST 0    /* contour rule: the candidate projected outermost */
 #define FM_CONTOUR_YAW_MAP 1      /* contour rule: candidate index linear in the view yaw */

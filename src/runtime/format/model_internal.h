@@ -80,6 +80,7 @@ struct fm_model {
     const int16_t *verify_score;   /* verify_ferns << depth */
     float verify_unit;
     int32_t verify_threshold;
+    int ibug68; /* 1: header flag FM_MODEL_FLAG_IBUG68 (the landmarks are iBUG 68's) */
 };
 
 #endif /* FM_MODEL_INTERNAL_H */

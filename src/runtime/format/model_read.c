@@ -219,7 +219,7 @@ static fm_status read_header(reader *r)
     r->image_w = (int)rd_u16(c);
     r->image_h = (int)rd_u16(c);
     r->focal = rd_f32(c);
-    if (r->flags & ~FM_MODEL_FLAGS_KNOWN)
+    if ((r->flags & ~FM_MODEL_FLAGS_KNOWN) || ((r->flags & FM_MODEL_FLAG_IBUG68) && r->nl != 68))
         return FM_E_MODEL_CORRUPT;
     if (r->n_expr > FM_MAX_EXPR || r->nl > FM_MAX_LANDMARKS || r->n_setup > FM_MAX_SETUP ||
         r->n_stages > FM_MAX_STAGES || r->depth > FM_MAX_FERN_DEPTH)
@@ -592,6 +592,7 @@ static void store_counts(const reader *r, fm_model *m)
     m->max_points = r->max_points;
     m->max_ferns = r->max_ferns;
     m->file_bytes = r->file_size;
+    m->ibug68 = (r->flags & FM_MODEL_FLAG_IBUG68) != 0;
 }
 
 /* The whole parse, section by section. base == NULL: measure only. */
@@ -693,4 +694,9 @@ const char *fm_model_expr_name(const fm_model *m, int i)
     if (!m || i < 0 || i >= m->n_expr)
         return NULL;
     return m->names[i];
+}
+
+fm_landmark_layout fm_model_landmark_layout(const fm_model *m)
+{
+    return m && m->ibug68 ? FM_LAYOUT_IBUG68 : FM_LAYOUT_UNKNOWN;
 }
