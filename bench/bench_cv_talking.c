@@ -44,6 +44,8 @@
  *                  of each frame's motion) instead of the silhouette contour
  *   CV_SMOOTH=x    the tracker's temporal filter strength
  *                  (fm_tracker_config.smooth; default: the library's; 0: off)
+ *   CV_REFINE=px   the tracker's second-pass threshold (cfg.refine_px; 0: off)
+ *   CV_VERIFY=0|1  the face verifier decides or only reports (cfg.verify)
  * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv, the per-fold and
  * mean rows (libfm over its seeds, and the peer) to summary.tsv beside it.
  */
@@ -354,6 +356,10 @@ static int track_fold(const char *model_path, int fold, float *tr, int *lost_fla
         cfg.n_init = atoi(getenv("BENCH_RT_L"));
     if (getenv("CV_SMOOTH"))
         cfg.smooth = (float)atof(getenv("CV_SMOOTH"));
+    if (getenv("CV_REFINE"))
+        cfg.refine_px = (float)atof(getenv("CV_REFINE"));
+    if (getenv("CV_VERIFY"))
+        cfg.verify = atoi(getenv("CV_VERIFY"));
     fm_tracker_size(m, &cfg, &need);
     void *tm = malloc(need);
     fm_tracker *t;
