@@ -51,6 +51,32 @@ END_TEST
 
 static uint8_t g_img[240][320];
 
+/* A tracker of m with the hand-model test's settings (one initial shape,
+ * no start passes, no contrast test on the flat frame) plus the caller's
+ * force_scalar, float_reference and refine_px, started from the same box,
+ * and its first two frames in *r0 and *r. */
+static void hand_two_frames(const fm_model *m, const fm_image *im, int force_scalar, int float_reference,
+                            float refine_px, fm_result *r0, fm_result *r)
+{
+    size_t need;
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    cfg.n_init = 1;
+    cfg.start_passes = 0;
+    cfg.lost_contrast = 0; /* a flat frame: the known update needs no contrast */
+    cfg.force_scalar = force_scalar;
+    cfg.float_reference = float_reference;
+    cfg.refine_px = refine_px;
+    ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+    void *tm = malloc(need);
+    fm_tracker *t;
+    ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+    ck_assert_int_eq(fm_tracker_start_box(t, im, 100, 60, 120, 120), FM_OK);
+    ck_assert_int_eq(fm_track(t, im, r0), FM_OK);
+    ck_assert_int_eq(fm_track(t, im, r), FM_OK);
+    free(tm);
+}
+
 START_TEST(test_hand_model_paths)
 {
     size_t n, need;
@@ -68,22 +94,9 @@ START_TEST(test_hand_model_paths)
     fm_image im = {&g_img[0][0], 320, 240, 320, 1};
     fm_motion got[3];
     for (int path = 0; path < 3; path++) {
-        fm_tracker_config cfg;
-        fm_tracker_config_default(&cfg);
-        cfg.n_init = 1;
-        cfg.start_passes = 0;
-        cfg.lost_contrast = 0; /* a flat frame: the known update needs no contrast */
-        cfg.force_scalar = path == 1;
-        cfg.float_reference = path == 2;
-        cfg.refine_px = 0; /* one pass per frame (the second-pass rule: below) */
-        ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
-        void *tm = malloc(need);
-        fm_tracker *t;
-        ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
-        ck_assert_int_eq(fm_tracker_start_box(t, &im, 100, 60, 120, 120), FM_OK);
+        /* one pass per frame (the second-pass rule: below) */
         fm_result r0, r;
-        ck_assert_int_eq(fm_track(t, &im, &r0), FM_OK);
-        ck_assert_int_eq(fm_track(t, &im, &r), FM_OK);
+        hand_two_frames(m, &im, path == 1, path == 2, 0.0f, &r0, &r);
         /* every fern adds (0.1, +-0.4 / -0.3, ..., tx 0.2): see fx_hand_model */
         ck_assert_float_eq_tol(r.motion.expr[0], 0.8f, 2e-3f);
         ck_assert_float_eq_tol(r.motion.expr[1], 0.7f, 2e-3f);
@@ -95,31 +108,18 @@ START_TEST(test_hand_model_paths)
                   r.motion.trans[0] - r0.motion.trans[0] >= 0.75f * 1.2f);
         ck_assert_float_eq_tol(r.motion.trans[2], -60.0f, 0.05f);
         got[path] = r.motion;
-        free(tm);
     }
     ck_assert_mem_eq(&got[0], &got[1], sizeof got[0]); /* SIMD == scalar, bit for bit */
     /* cfg.refine_px: this model moves the face 1.2 cm = 12 px per pass, so
      * with the default threshold of 10 px every frame gets a second pass
      * (twice the step), and with 15 px none does */
+    fm_tracker_config dcfg;
+    fm_tracker_config_default(&dcfg);
+    ck_assert(dcfg.refine_px == 10.0f);
     for (int k = 0; k < 2; k++) {
-        fm_tracker_config cfg;
-        fm_tracker_config_default(&cfg);
-        cfg.n_init = 1;
-        cfg.start_passes = 0;
-        cfg.lost_contrast = 0;
-        if (k == 1)
-            cfg.refine_px = 15.0f;
-        ck_assert(cfg.refine_px == (k == 0 ? 10.0f : 15.0f));
-        ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
-        void *tm = malloc(need);
-        fm_tracker *t;
-        ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
-        ck_assert_int_eq(fm_tracker_start_box(t, &im, 100, 60, 120, 120), FM_OK);
         fm_result r0, r;
-        ck_assert_int_eq(fm_track(t, &im, &r0), FM_OK);
-        ck_assert_int_eq(fm_track(t, &im, &r), FM_OK);
+        hand_two_frames(m, &im, 0, 0, k == 0 ? dcfg.refine_px : 15.0f, &r0, &r);
         ck_assert_float_eq_tol(r.raw_motion.trans[0] - r0.raw_motion.trans[0], (k == 0 ? 2.4f : 1.2f), 4e-3f);
-        free(tm);
     }
     /* the integer clamp bound is exact to one bin unit (0.4 / 127 / 128 here) */
     for (int e = 0; e < 2; e++)

@@ -52,8 +52,15 @@ struct fm_tracker {
     unsigned touch;                /* the sum of touch_face_region's loads */
     float facc[FM__DIM_MAX];
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
-    int starting;                  /* 1 inside start passes: the verifier always decides */
+    int verify_phase;              /* FM__VERIFY_*: when the verifier decides (track_pass) */
 };
+
+/* When the face verifier decides in track_pass (with cfg.verify and a model
+ * that has one): between starts, on frames whose confidence is below
+ * cfg.verify_confidence; in start passes, always; while a start scores its
+ * hypotheses, never (a start still converging scores low but may be the
+ * best, and only the best one's refinement is judged). */
+enum { FM__VERIFY_TRACKING = 0, FM__VERIFY_START = 1, FM__VERIFY_SCORING = 2 };
 
 static size_t align16(size_t n)
 {
@@ -86,7 +93,6 @@ static int config_ok(const fm_tracker_config *c)
            c->lost_outside >= 0 && c->lost_outside <= 1 && c->start_passes >= 0 &&
            c->start_passes <= 100 && c->lost_contrast >= 0 && c->lost_contrast < 256 &&
            c->smooth >= 0 && c->smooth <= 1000 && c->refine_px >= 0 && c->refine_px < 1e6f &&
-
            (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
            c->verify_confidence >= 0 && c->verify_confidence <= 1.0f &&
            c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES;
@@ -719,8 +725,8 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
                spread > t->cfg.lost_spread_px ||
                (float)(nl - inside) > t->cfg.lost_outside * (float)nl ||
                (m->n_stages > 0 && r->contrast < t->cfg.lost_contrast) ||
-               (m->verify_ferns > 0 && t->cfg.verify &&
-                (t->starting || !(r->confidence >= t->cfg.verify_confidence)) &&
+               (m->verify_ferns > 0 && t->cfg.verify && t->verify_phase != FM__VERIFY_SCORING &&
+                (t->verify_phase == FM__VERIFY_START || !(r->confidence >= t->cfg.verify_confidence)) &&
                 !(r->verify >= t->cfg.verify_bias));
     if (lost) {
         r->state = FM_STATE_LOST;
@@ -800,9 +806,10 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 
 /* ---- start ---------------------------------------------------------------- */
 
-/* The regression passes of a start; *margin gets the verifier's margin of
- * the last pass (0 without passes or a verifier). */
-static fm_status start_passes(fm_tracker *t, const fm_image *img, float *margin)
+/* The regression passes of a start, the verifier deciding (phase
+ * FM__VERIFY_START) or only scoring (FM__VERIFY_SCORING); *margin gets its
+ * margin of the last pass (0 without passes or a verifier). */
+static fm_status start_passes(fm_tracker *t, const fm_image *img, int phase, float *margin)
 {
     fm__smooth_reset(&t->smooth);
     t->state = FM_STATE_TRACKED;
@@ -810,10 +817,10 @@ static fm_status start_passes(fm_tracker *t, const fm_image *img, float *margin)
     fm_result r;
     r.verify = 0.0f;
     fm_status st = FM_OK;
-    t->starting = 1;
+    t->verify_phase = phase;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
         st = track_pass(t, img, &r);
-    t->starting = 0;
+    t->verify_phase = FM__VERIFY_TRACKING;
     t->frame = 0;
     if (margin)
         *margin = r.verify;
@@ -990,7 +997,7 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
     memset(t->x, 0, sizeof t->x);
     memcpy(t->x + m->n_expr, q, sizeof q);
     memcpy(t->x + m->n_expr + 4, T, sizeof T);
-    return start_passes(t, img, NULL);
+    return start_passes(t, img, FM__VERIFY_START, NULL);
 }
 
 /* The end of a start that chose among hypotheses: from the best one (found:
@@ -1004,7 +1011,7 @@ static fm_status refine_best(fm_tracker *t, const fm_image *img, const float *be
         return FM_E_LOST;
     }
     memcpy(t->x, best_x, (size_t)t->m->dim * sizeof(float));
-    return start_passes(t, img, NULL);
+    return start_passes(t, img, FM__VERIFY_START, NULL);
 }
 
 /* t->x = a frontal neutral face filling the box (the model's landmark width
@@ -1046,7 +1053,7 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
     const int n_hyp = t->m->verify_ferns > 0 && t->cfg.verify ? t->cfg.start_hypotheses : 1;
     if (n_hyp == 1) {
         fm_status st = box_motion(t, img, x, y, w, h);
-        return st != FM_OK ? st : start_passes(t, img, NULL);
+        return st != FM_OK ? st : start_passes(t, img, FM__VERIFY_START, NULL);
     }
     /* Hypotheses around a rough box: sizes 1, 0.7, 1.4 times the box, each
      * at the box centre and shifted by 0.22 of that size in x, y or both;
@@ -1060,23 +1067,19 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
     const int dim = t->m->dim;
     float best_x[FM__DIM_MAX], best = -INFINITY;
     /* every hypothesis scored after its passes, the verifier not yet
-     * deciding (a start still converging scores low but may be the best) */
-    t->cfg.verify = 0;
+     * deciding (FM__VERIFY_SCORING) */
     for (int i = 0; i < n_hyp; i++) {
         const float k = sizes[i / 9], cx = x + 0.5f * w + 0.22f * k * w * (float)pos[i % 9][0],
                     cy = y + 0.5f * h + 0.22f * k * h * (float)pos[i % 9][1];
         fm_status st = box_motion(t, img, cx - 0.5f * k * w, cy - 0.5f * k * h, k * w, k * h);
-        if (st != FM_OK) {
-            t->cfg.verify = 1;
+        if (st != FM_OK)
             return st;
-        }
         float margin;
-        if (start_passes(t, img, &margin) == FM_OK && margin > best) {
+        if (start_passes(t, img, FM__VERIFY_SCORING, &margin) == FM_OK && margin > best) {
             best = margin;
             memcpy(best_x, t->x, (size_t)dim * sizeof(float));
         }
     }
-    t->cfg.verify = 1;
     return refine_best(t, img, best_x, best > -INFINITY);
 }
 
@@ -1092,14 +1095,14 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
     fm_result r;
     /* with a verifier: every box scored by it, undecided until the best one's
      * refinement (as fm_tracker_start_box); without: the smallest spread */
-    const int use_v = t->m->verify_ferns > 0 && t->cfg.verify, verify_cfg = t->cfg.verify;
-    t->cfg.verify = 0;
+    const int use_v = t->m->verify_ferns > 0 && t->cfg.verify;
+    t->verify_phase = FM__VERIFY_SCORING;
     for (int si = 0; si < 4; si++) {
         const float w = (float)img->width * (0.2f + 0.12f * (float)si), step = w / 3.0f;
         for (float y = 0; y + w <= (float)img->height + 1.0f; y += step)
             for (float x = 0; x + w <= (float)img->width + 1.0f; x += step) {
                 if (box_motion(t, img, x, y, w, w) != FM_OK) {
-                    t->cfg.verify = verify_cfg;
+                    t->verify_phase = FM__VERIFY_TRACKING;
                     return FM_E_NUMERIC;
                 }
                 t->state = FM_STATE_TRACKED;
@@ -1113,7 +1116,7 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
                 }
             }
     }
-    t->cfg.verify = verify_cfg;
+    t->verify_phase = FM__VERIFY_TRACKING;
     if (use_v)
         return refine_best(t, img, best_x, best < INFINITY);
     t->frame = 0;
@@ -1144,5 +1147,5 @@ fm_status fm_tracker_start_motion(fm_tracker *t, const fm_image *img, const fm_m
     fm__quat_normalize(x + ne);
     memset(t->x, 0, sizeof t->x);
     memcpy(t->x, x, (size_t)(ne + 7) * sizeof(float));
-    return start_passes(t, img, NULL);
+    return start_passes(t, img, FM__VERIFY_START, NULL);
 }
