@@ -15,6 +15,7 @@
 
 #define AUG_STREAM 0x61756731u /* "aug1" */
 #define LIGHT_STREAM 0x6c696731u /* "lig1": which image (own or relit) a sample uses */
+#define REEXPR_STREAM 0x72787331u /* "rxs1": which samples train on a re-expressed copy */
 
 static void random_delta(fmt__rng *r, const float half[3], float d[3])
 {
@@ -100,6 +101,7 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
      * same as before they existed): each sample keeps its shot's own image, or
      * with probability relight_share trains on one of its relit copies. */
     const int nr = in->n_relit > 0 && in->relit ? (in->n_relit > 255 ? 255 : in->n_relit) : 0;
+    out->n_relit = nr;
     if (nr > 0 && p->relight_share > 0) {
         fmt__rng r;
         fmt__rng_seed(&r, p->seed, LIGHT_STREAM, 0);
@@ -107,13 +109,36 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
             if (fmt__rng_uniform(&r) < (double)p->relight_share)
                 out->light[k] = (uint8_t)(1 + fmt__rng_int(&r, nr));
     }
+    /* The re-expressed copies: a stream of their own again, drawn for every
+     * sample so that the choice does not depend on the relit draws. */
+    const int nx = in->n_reexpr > 0 && in->reexpr && in->reexpr_x ? in->n_reexpr : 0;
+    if (nx > 0 && nr + nx <= 255 && p->reexpr_share > 0) {
+        fmt__rng r;
+        fmt__rng_seed(&r, p->seed, REEXPR_STREAM, 0);
+        for (int k = 0; k < j; k++) {
+            int pick = fmt__rng_uniform(&r) < (double)p->reexpr_share;
+            int copy = fmt__rng_int(&r, nx);
+            if (pick && out->light[k] == 0)
+                out->light[k] = (uint8_t)(1 + nr + copy);
+        }
+    }
     return FM_OK;
+}
+
+int fmt__train_set_target(const fmt_train_input *in, const fmt__train_set *s, int j)
+{
+    const int l = s->light ? s->light[j] : 0;
+    return l <= s->n_relit ? s->shot[j] : (l - s->n_relit) * in->n_shots + s->shot[j];
 }
 
 const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train_set *s, int j)
 {
     const int l = s->light ? s->light[j] : 0;
-    return l == 0 ? &in->images[s->shot[j]] : &in->relit[(size_t)(l - 1) * in->n_shots + s->shot[j]];
+    if (l == 0)
+        return &in->images[s->shot[j]];
+    if (l <= s->n_relit)
+        return &in->relit[(size_t)(l - 1) * in->n_shots + s->shot[j]];
+    return &in->reexpr[(size_t)(l - 1 - s->n_relit) * in->n_shots + s->shot[j]];
 }
 
 void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,

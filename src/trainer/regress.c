@@ -74,6 +74,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->offset_radius = 0.1f;
     p->offsets = FMT_OFFSETS_BALL;
     p->relight_share = 0.75f;
+    p->reexpr_share = 0.3f;
     p->hist_norm = 1;
     p->select = FMT_SELECT_LANDMARKS;
     p->threads = 2;
@@ -293,7 +294,7 @@ typedef struct trainer {
     const fmt__train_set *ts;
     int N, dim, dp, ne, L, P, Pp, F, nb, nt, n_chunks, n_blocks;
     float lo[FM_MAX_EXPR + 7 + DBLK], hi[FM_MAX_EXPR + 7 + DBLK]; /* clamp bounds per entry */
-    float *gtp;       /* n_shots * dp: setup_x padded */
+    float *gtp;       /* n_targets * dp: setup_x, then reexpr_x, padded */
     float *bins_p;    /* nb * dp: the current fern's outputs, padded */
     float *upd;       /* nb * dp: the previous fern's outputs, not yet applied */
     int pending;      /* 1: upd (with bin[]) is still to be added to xc */
@@ -320,13 +321,13 @@ typedef struct trainer {
     double *ch_dx;    /* n_chunks * nb * dp */
     uint32_t *ch_vs;  /* n_chunks * nb * Pp */
     double *ch_err;   /* n_chunks * 3: sum |dx'|^2, sum px error, count */
-    float *gt_uv;     /* n_shots * L * 2 */
+    float *gt_uv;     /* n_targets * L * 2 */
     int err_stride;
 } trainer;
 
 static const float *gt_x(const trainer *tr, int i)
 {
-    return tr->gtp + (size_t)tr->ts->shot[i] * tr->dp;
+    return tr->gtp + (size_t)fmt__train_set_target(tr->in, tr->ts, i) * tr->dp;
 }
 
 static void chunk_range(const trainer *tr, int item, int *i0, int *i1)
@@ -590,7 +591,7 @@ static void job_err(void *ctx, int item, int tid)
         if (i % tr->err_stride)
             continue;
         fmt_project_landmarks(tr->m, tr->xc + (size_t)i * tr->dp, tr->tb[tid].work, uv);
-        const float *g = tr->gt_uv + (size_t)tr->ts->shot[i] * tr->L * 2;
+        const float *g = tr->gt_uv + (size_t)fmt__train_set_target(tr->in, tr->ts, i) * tr->L * 2;
         double sum = 0;
         int cnt = 0;
         for (int k = 0; k < tr->L; k++) {
@@ -944,12 +945,23 @@ static fm_status check_input(const fmt_train_input *in, const fmt_train_params *
         if (fm_image_check(&in->relit[k]) != FM_OK || in->relit[k].width != in->image_w ||
             in->relit[k].height != in->image_h)
             return set_err(err, n, "train: a relit copy is invalid or not the shots' size");
+    if (in->n_reexpr < 0 || in->n_relit + in->n_reexpr > 255 ||
+        (in->n_reexpr > 0 && (!in->reexpr || !in->reexpr_x)))
+        return set_err(err, n, "train: bad re-expressed copies (n_relit + n_reexpr <= 255, images and motions)");
+    for (long k = 0; k < (long)in->n_reexpr * in->n_shots; k++) {
+        if (fm_image_check(&in->reexpr[k]) != FM_OK || in->reexpr[k].width != in->image_w ||
+            in->reexpr[k].height != in->image_h)
+            return set_err(err, n, "train: a re-expressed copy is invalid or not the shots' size");
+        for (int j = 0; j < fmt_dim(in->n_expr); j++)
+            if (!isfinite(in->reexpr_x[(size_t)k * fmt_dim(in->n_expr) + j]))
+                return set_err(err, n, "train: a re-expressed copy has a non-finite motion");
+    }
     if (p->n_stages < 1 || p->n_stages > FMT_TRAIN_MAX_STAGES || p->n_points < 2 ||
         p->n_points > 65535 || p->n_ferns < 1 || p->fern_depth < 1 ||
         p->fern_depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || p->threads < 1 ||
         p->threads > 256 || p->aug_grid < 0 || p->aug_rot < 0 || p->aug_expr < 0 ||
         !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0) ||
-        !(p->relight_share >= 0 && p->relight_share <= 1))
+        !(p->relight_share >= 0 && p->relight_share <= 1) || !(p->reexpr_share >= 0 && p->reexpr_share <= 1))
         return set_err(err, n, "train: parameter out of range");
     return FM_OK;
 }
@@ -1138,7 +1150,8 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     count_lighting(in, prm->verbose, &sum->n_light_tags);
 
     T_ALLOC_(tr.xc, (size_t)tr.N * tr.dp);
-    T_ALLOC_(tr.gtp, (size_t)in->n_shots * tr.dp);
+    const int n_targets = (1 + in->n_reexpr) * in->n_shots;
+    T_ALLOC_(tr.gtp, (size_t)n_targets * tr.dp);
     T_ALLOC_(tr.bins_p, nb * tr.dp);
     T_ALLOC_(tr.upd, nb * tr.dp);
     T_ALLOC_(tr.Vt, (size_t)tr.N * tr.P);
@@ -1168,18 +1181,19 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     T_ALLOC_(tr.ch_dx, nch * nb * tr.dp);
     T_ALLOC_(tr.ch_vs, nch * nb * Pp);
     T_ALLOC_(tr.ch_err, nch * 3);
-    T_ALLOC_(tr.gt_uv, (size_t)in->n_shots * tr.L * 2);
+    T_ALLOC_(tr.gt_uv, (size_t)n_targets * tr.L * 2);
     T_ALLOC_(cbuf, Pp);
     T_ALLOC_(tr.e2, Pp);
     T_ALLOC_(pargs, tr.nt);
 
     for (int j = 0; j < tr.N; j++)
         fmt__train_set_init_x(&ts, in->setup_x, tr.ne, j, tr.xc + (size_t)j * tr.dp);
-    for (int i = 0; i < in->n_shots; i++)
-        memcpy(tr.gtp + (size_t)i * tr.dp, in->setup_x + (size_t)i * dim, dim * sizeof(float));
-    for (int i = 0; i < in->n_shots; i++)
-        fmt_project_landmarks(out, in->setup_x + (size_t)i * dim, tr.tb[0].work,
-                          tr.gt_uv + (size_t)i * tr.L * 2);
+    for (int i = 0; i < n_targets; i++) {
+        const float *xt = i < in->n_shots ? in->setup_x + (size_t)i * dim
+                                          : in->reexpr_x + (size_t)(i - in->n_shots) * dim;
+        memcpy(tr.gtp + (size_t)i * tr.dp, xt, dim * sizeof(float));
+        fmt_project_landmarks(out, xt, tr.tb[0].work, tr.gt_uv + (size_t)i * tr.L * 2);
+    }
 
     if (pool_start(&pl, tr.nt, pargs) != 0)
         goto nomem;

@@ -73,11 +73,60 @@ void fmt_light_random(uint64_t seed, uint64_t index, fmt_light *L)
     L->shadows = 1;
 }
 
-/* Rasterize the triangles whose corners are at xy (n * 2, pixels with their
- * centres at integers) with key (n, smaller wins) into W x H; the winning
- * triangle and the barycentrics of its corners 1 and 2 per pixel. keep[t] == 0
- * skips triangle t (keep may be NULL). */
-static void raster(const float *xy, const float *key, const int32_t *tris, int n_tris,
+int fmt__mesh_image_ok(const fmt_relight_mesh *mesh, const fm_image *src, float focal)
+{
+    if (!mesh || !src || fm_image_check(src) != FM_OK || src->pixel_step != 1 || mesh->n_verts < 3 ||
+        mesh->n_tris < 1 || mesh->n_expr < 0 || !mesh->B0 || !mesh->tris || (mesh->n_expr > 0 && !mesh->deltas) ||
+        !(focal > 0))
+        return 0;
+    for (size_t i = 0; i < 3 * (size_t)mesh->n_tris; i++)
+        if (mesh->tris[i] < 0 || mesh->tris[i] >= mesh->n_verts)
+            return 0;
+    return 1;
+}
+
+void fmt__pose_mesh(const fmt_relight_mesh *mesh, const float *x, float focal, int W, int H, float *P,
+                    float *xy, float *key)
+{
+    const int nv = mesh->n_verts, ne = mesh->n_expr;
+    float R[9];
+    fm__quat_to_mat(x + ne, R);
+    const float *T = x + ne + 4;
+    fm__camera cam;
+    fm__camera_init(&cam, focal, W, H);
+    for (int v = 0; v < nv; v++) {
+        float m[3];
+        for (int a = 0; a < 3; a++) {
+            float s = mesh->B0[3 * (size_t)v + a];
+            for (int j = 0; j < ne; j++)
+                s += x[j] * mesh->deltas[((size_t)j * nv + v) * 3 + a];
+            m[a] = s;
+        }
+        float *p = P + 3 * (size_t)v;
+        for (int a = 0; a < 3; a++)
+            p[a] = R[3 * a] * m[0] + R[3 * a + 1] * m[1] + R[3 * a + 2] * m[2] + T[a];
+        if (p[2] < -1e-3f) {
+            xy[2 * v] = cam.cx + p[0] * (focal / -p[2]);
+            xy[2 * v + 1] = cam.cy - p[1] * (focal / -p[2]);
+        } else {
+            xy[2 * v] = xy[2 * v + 1] = -1e9f;
+        }
+        key[v] = -p[2];
+    }
+}
+
+int fmt__front_facing(const float *a, const float *b, const float *c, float fn[3])
+{
+    float e1[3], e2[3];
+    for (int k = 0; k < 3; k++) {
+        e1[k] = b[k] - a[k];
+        e2[k] = c[k] - a[k];
+    }
+    cross3(e1, e2, fn);
+    return -dot3(fn, a) > 0 && a[2] < -1e-3f && b[2] < -1e-3f && c[2] < -1e-3f;
+}
+
+void fmt__raster(const float *xy, const float *key, const int32_t *tris, int n_tris,
                    const uint8_t *keep, int W, int H, float *zbuf, int32_t *tid, float *bary)
 {
     for (int t = 0; t < n_tris; t++) {
@@ -256,7 +305,7 @@ static int shadow_build(shadow_map *sm, const float *P, int nv, const int32_t *t
     }
     for (int i = 0; i < SHADOW_N * SHADOW_N; i++)
         sm->key[i] = INFINITY;
-    raster(xy, vkey, tris, nt, NULL, SHADOW_N, SHADOW_N, sm->key, NULL, NULL);
+    fmt__raster(xy, vkey, tris, nt, NULL, SHADOW_N, SHADOW_N, sm->key, NULL, NULL);
     return 1;
 }
 
@@ -284,14 +333,9 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
 {
     if (face_px)
         *face_px = 0;
-    if (!mesh || !src || !x || !L || !dst || fm_image_check(src) != FM_OK || src->pixel_step != 1 ||
-        mesh->n_verts < 3 || mesh->n_tris < 1 || mesh->n_expr < 0 || !mesh->B0 || !mesh->tris ||
-        (mesh->n_expr > 0 && !mesh->deltas) || !(focal > 0))
+    if (!x || !L || !dst || !fmt__mesh_image_ok(mesh, src, focal))
         return FM_E_ARG;
-    const int nv = mesh->n_verts, nt = mesh->n_tris, ne = mesh->n_expr, W = src->width, H = src->height;
-    for (size_t i = 0; i < 3 * (size_t)nt; i++)
-        if (mesh->tris[i] < 0 || mesh->tris[i] >= nv)
-            return FM_E_ARG;
+    const int nv = mesh->n_verts, nt = mesh->n_tris, W = src->width, H = src->height;
     const size_t npx = (size_t)W * H;
     float *P = malloc((size_t)nv * 3 * sizeof *P), *N = calloc((size_t)nv * 3, sizeof *N);
     float *xy = malloc((size_t)nv * 2 * sizeof *xy), *vkey = malloc((size_t)nv * sizeof *vkey);
@@ -308,45 +352,15 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
     st = FM_OK;
 
     /* 1. the posed mesh and its normals in camera space */
-    float R[9];
-    fm__quat_to_mat(x + ne, R);
-    const float *T = x + ne + 4;
-    fm__camera cam;
-    fm__camera_init(&cam, focal, W, H);
-    for (int v = 0; v < nv; v++) {
-        float m[3];
-        for (int a = 0; a < 3; a++) {
-            float s = mesh->B0[3 * (size_t)v + a];
-            for (int j = 0; j < ne; j++)
-                s += x[j] * mesh->deltas[((size_t)j * nv + v) * 3 + a];
-            m[a] = s;
-        }
-        float *p = P + 3 * (size_t)v;
-        for (int a = 0; a < 3; a++)
-            p[a] = R[3 * a] * m[0] + R[3 * a + 1] * m[1] + R[3 * a + 2] * m[2] + T[a];
-        if (p[2] < -1e-3f) {
-            xy[2 * v] = cam.cx + p[0] * (focal / -p[2]);
-            xy[2 * v + 1] = cam.cy - p[1] * (focal / -p[2]);
-        } else {
-            xy[2 * v] = xy[2 * v + 1] = -1e9f;
-        }
-        vkey[v] = -p[2];
-    }
+    fmt__pose_mesh(mesh, x, focal, W, H, P, xy, vkey);
     for (int t = 0; t < nt; t++) {
         const int32_t *tv = mesh->tris + 3 * (size_t)t;
         const float *a = P + 3 * (size_t)tv[0], *b = P + 3 * (size_t)tv[1], *c = P + 3 * (size_t)tv[2];
-        float e1[3], e2[3], fn[3];
-        for (int k = 0; k < 3; k++) {
-            e1[k] = b[k] - a[k];
-            e2[k] = c[k] - a[k];
-        }
-        cross3(e1, e2, fn);
+        float fn[3];
+        keep[t] = (uint8_t)fmt__front_facing(a, b, c, fn);
         for (int k = 0; k < 3; k++)
             for (int q = 0; q < 3; q++)
                 N[3 * (size_t)tv[k] + q] += fn[q];
-        /* front-facing: the outward normal points towards the camera (at the
-         * origin); triangles behind the camera are skipped as well */
-        keep[t] = -dot3(fn, a) > 0 && a[2] < -1e-3f && b[2] < -1e-3f && c[2] < -1e-3f;
     }
     for (int v = 0; v < nv; v++)
         normalize3(N + 3 * (size_t)v);
@@ -356,7 +370,7 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
         zbuf[o] = INFINITY;
         tid[o] = -1;
     }
-    raster(xy, vkey, mesh->tris, nt, keep, W, H, zbuf, tid, bary);
+    fmt__raster(xy, vkey, mesh->tris, nt, keep, W, H, zbuf, tid, bary);
     int bx0 = W, by0 = H, bx1 = -1, by1 = -1, count = 0;
     long n_sam = 0;
     double mean_i = 0;
@@ -470,43 +484,81 @@ out:
     return st;
 }
 
-typedef struct relight_job {
-    const fmt_relight_mesh *mesh;
-    int n_shots, n_light, threads;
-    const fm_image *images;
-    const float *x;
-    float focal;
-    uint64_t seed;
-    uint8_t *out;
+typedef struct par_job {
+    int n_items, threads;
+    fm_status (*fn)(void *ctx, int item);
+    void *ctx;
     fm_status st[64];
-} relight_job;
+} par_job;
 
-typedef struct relight_arg {
-    relight_job *job;
+typedef struct par_arg {
+    par_job *job;
     int tid;
-} relight_arg;
+} par_arg;
 
-static void *relight_worker(void *p)
+static void *par_worker(void *p)
 {
-    relight_arg *a = p;
-    relight_job *j = a->job;
-    const int dim = fmt_dim(j->mesh->n_expr);
-    const size_t npx = (size_t)j->images[0].width * j->images[0].height;
+    par_arg *a = p;
+    par_job *j = a->job;
     j->st[a->tid] = FM_OK;
-    /* a fixed interleaved partition; every copy is independent of the others */
-    for (int item = a->tid; item < j->n_light * j->n_shots; item += j->threads) {
-        const int i = item % j->n_shots;
-        fmt_light L;
-        fmt_light_random(j->seed, (uint64_t)item, &L);
-        fm_status st = fmt_relight_image(j->mesh, &j->images[i], j->x + (size_t)i * dim, j->focal, &L,
-                                         j->seed ^ (0x9e3779b97f4a7c15ULL * (uint64_t)(item + 1)),
-                                         j->out + (size_t)item * npx, NULL);
+    /* a fixed interleaved partition; every item is independent of the others */
+    for (int item = a->tid; item < j->n_items; item += j->threads) {
+        fm_status st = j->fn(j->ctx, item);
         if (st != FM_OK) {
             j->st[a->tid] = st;
             break;
         }
     }
     return NULL;
+}
+
+fm_status fmt__parallel(int n_items, int threads, fm_status (*fn)(void *ctx, int item), void *ctx)
+{
+    par_job job = {n_items, threads < 1 ? 1 : threads > 64 ? 64 : threads, fn, ctx, {0}};
+    pthread_t th[64];
+    par_arg args[64];
+    int started[64] = {0};
+    for (int t = 1; t < job.threads; t++) {
+        args[t] = (par_arg){&job, t};
+        started[t] = pthread_create(&th[t], NULL, par_worker, &args[t]) == 0;
+    }
+    /* this thread does part 0, and the part of any thread that did not start
+     * (the partition stays the same, so the result does not depend on it) */
+    args[0] = (par_arg){&job, 0};
+    par_worker(&args[0]);
+    for (int t = 1; t < job.threads; t++) {
+        if (started[t])
+            pthread_join(th[t], NULL);
+        else
+            par_worker(&args[t]);
+    }
+    for (int t = 0; t < job.threads; t++)
+        if (job.st[t] != FM_OK)
+            return job.st[t];
+    return FM_OK;
+}
+
+typedef struct relight_job {
+    const fmt_relight_mesh *mesh;
+    int n_shots;
+    const fm_image *images;
+    const float *x;
+    float focal;
+    uint64_t seed;
+    uint8_t *out;
+} relight_job;
+
+static fm_status relight_item(void *ctx, int item)
+{
+    const relight_job *j = ctx;
+    const int dim = fmt_dim(j->mesh->n_expr);
+    const size_t npx = (size_t)j->images[0].width * j->images[0].height;
+    const int i = item % j->n_shots;
+    fmt_light L;
+    fmt_light_random(j->seed, (uint64_t)item, &L);
+    return fmt_relight_image(j->mesh, &j->images[i], j->x + (size_t)i * dim, j->focal, &L,
+                             j->seed ^ (0x9e3779b97f4a7c15ULL * (uint64_t)(item + 1)),
+                             j->out + (size_t)item * npx, NULL);
 }
 
 fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
@@ -526,28 +578,8 @@ fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_
     uint8_t *buf = malloc((size_t)n_light * n_shots * W * H);
     if (!buf)
         return FM_E_NOMEM;
-    relight_job job = {mesh, n_shots, n_light, threads > 64 ? 64 : threads, images, x, focal, seed, buf, {0}};
-    pthread_t th[64];
-    relight_arg args[64];
-    int started[64] = {0};
-    for (int t = 1; t < job.threads; t++) {
-        args[t] = (relight_arg){&job, t};
-        started[t] = pthread_create(&th[t], NULL, relight_worker, &args[t]) == 0;
-    }
-    /* this thread does part 0, and the part of any thread that did not start
-     * (the partition stays the same, so the result does not depend on it) */
-    args[0] = (relight_arg){&job, 0};
-    relight_worker(&args[0]);
-    for (int t = 1; t < job.threads; t++) {
-        if (started[t])
-            pthread_join(th[t], NULL);
-        else
-            relight_worker(&args[t]);
-    }
-    fm_status st = FM_OK;
-    for (int t = 0; t < job.threads; t++)
-        if (job.st[t] != FM_OK)
-            st = job.st[t];
+    relight_job job = {mesh, n_shots, images, x, focal, seed, buf};
+    fm_status st = fmt__parallel(n_light * n_shots, threads, relight_item, &job);
     if (st != FM_OK) {
         free(buf);
         return st;

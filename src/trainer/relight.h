@@ -68,4 +68,31 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
                             float focal, const fmt_light *L, uint64_t noise_seed, uint8_t *dst,
                             int *face_px);
 
+/* ---- shared with reexpress.c (not a stable API) ---- */
+
+/* 1 when mesh (counts, arrays, triangle indices) and src (a valid gray
+ * image with pixel_step 1) can be rendered with focal > 0, else 0. */
+int fmt__mesh_image_ok(const fmt_relight_mesh *mesh, const fm_image *src, float focal);
+/* The mesh under motion x (model.h layout, n_expr = mesh->n_expr) in camera
+ * space: P (n_verts * 3, cm), xy (n_verts * 2, pixels of a W x H image with
+ * focal px; -1e9 behind the camera) and key (n_verts, -Z: depth). */
+void fmt__pose_mesh(const fmt_relight_mesh *mesh, const float *x, float focal, int W, int H, float *P,
+                    float *xy, float *key);
+/* 1 when the camera-space triangle (a, b, c) faces the camera (its outward
+ * normal, counter-clockwise corners, points towards the origin) and lies in
+ * front of it; fn receives the unnormalized normal (b - a) x (c - a). */
+int fmt__front_facing(const float *a, const float *b, const float *c, float fn[3]);
+/* Rasterize the triangles whose corners are at xy (n * 2, pixels with their
+ * centres at integers) with key (n, smaller wins) into W x H: zbuf (W * H,
+ * set to INFINITY by the caller) keeps the winning key; tid (may be NULL) the
+ * winning triangle and bary (may be NULL) the barycentrics of its corners 1
+ * and 2 per pixel. keep[t] == 0 skips triangle t (keep may be NULL). */
+void fmt__raster(const float *xy, const float *key, const int32_t *tris, int n_tris,
+                 const uint8_t *keep, int W, int H, float *zbuf, int32_t *tid, float *bary);
+/* Run fn(ctx, item) for item 0 .. n_items - 1 on up to threads threads (a
+ * fixed interleaved partition: the result does not depend on the thread
+ * count when the items are independent). Returns FM_OK or the status of a
+ * failed item (the items after it in its part are not run). */
+fm_status fmt__parallel(int n_items, int threads, fm_status (*fn)(void *ctx, int item), void *ctx);
+
 #endif /* FM_TRAINER_RELIGHT_H */

@@ -38,6 +38,15 @@ typedef struct fmt_train_input {
      * trains on a random copy of its shot instead of the shot itself. */
     int n_relit;                /* 0: none */
     const fm_image *relit;
+    /* Optional re-expressed copies (reexpress.h): n_reexpr * n_shots images,
+     * reexpr[k * n_shots + i] = shot i warped to the motion
+     * reexpr_x[(k * n_shots + i) * (n_expr + 7)] (the shot's pose, a stronger
+     * expression). A share reexpr_share of the samples not trained on a relit
+     * copy trains on a random re-expressed copy of its shot, with that
+     * copy's motion as the target. n_relit + n_reexpr <= 255. */
+    int n_reexpr;               /* 0: none */
+    const fm_image *reexpr;
+    const float *reexpr_x;
 } fmt_train_input;
 
 /* Called after every fern (and at the end of every stage with fern ==
@@ -90,6 +99,11 @@ typedef struct fmt_train_params {
      * one of its shot's relit copies (drawn uniformly) rather than on the shot
      * itself, in [0, 1] (default 0.75; docs/training.md, "Relighting"). */
     float relight_share;
+    /* With re-expressed copies in the input: the probability that a sample
+     * not on a relit copy trains on one of its shot's re-expressed copies
+     * (drawn uniformly), in [0, 1] (default 0.3; docs/training.md,
+     * "Re-expressed copies"). */
+    float reexpr_share;
 
     int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */
     /* How Algorithm 1's random directions are drawn for choosing fern features:
@@ -182,7 +196,11 @@ typedef struct fmt__train_set {
     uint16_t *expr_src;
     uint16_t *rot_src;
     float *trans; /* n * 3, cm, the full translation T_i^s + Delta_ij */
-    uint8_t *light; /* n: 0 = the shot's own image, k >= 1 = its relit copy k - 1 */
+    /* n: 0 = the shot's own image, 1 .. n_relit = its relit copy k - 1,
+     * n_relit + 1 .. n_relit + n_reexpr = its re-expressed copy
+     * k - 1 - n_relit (whose motion is the target) */
+    uint8_t *light;
+    int n_relit;    /* of the input, as the set was built */
 } fmt__train_set;
 
 /* Build the augmented set (per image: grid, then the other rotations, then
@@ -191,6 +209,10 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
 void fmt__train_set_free(fmt__train_set *s);
 /* The image sample j of s trains on. */
 const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train_set *s, int j);
+/* The target row of sample j in a table of (1 + n_reexpr) * n_shots motions:
+ * rows 0 .. n_shots - 1 the setup motions, then the re-expressed copies'
+ * motions in the input's order. */
+int fmt__train_set_target(const fmt_train_input *in, const fmt__train_set *s, int j);
 /* Fill x (dim floats) with the initial guess of sample j. */
 void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,
                            float *x);

@@ -11,6 +11,7 @@
 
 #include "contour.h"
 #include "model.h"
+#include "reexpress.h"
 #include "relight.h"
 #include "train.h"
 #include "train_cmd.h"
@@ -26,6 +27,14 @@ static int g_verify_ferns = -1; /* -1: the verifier's default */
 #define FMTRAIN_RELIGHT_DEFAULT 0
 static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
+/* re-expressed copies per shot and their gain range (docs/training.md,
+ * "Re-expressed copies") */
+#define FMTRAIN_REEXPRESS_DEFAULT 0
+#define FMTRAIN_REEXPRESS_MIN 1.3
+#define FMTRAIN_REEXPRESS_MAX 2.2
+static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
+static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
+static const char *g_reexpress_dump;
 
 static fmt_train_params *params(void)
 {
@@ -63,6 +72,14 @@ void fmtrain_train_usage(FILE *fp)
             "                    a face model with triangles)\n"
             "  --relight-share S share of the samples trained on a relit copy (default %g)\n"
             "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n"
+            "  --reexpress N     N re-expressed copies of every shot: the shot warped to a\n"
+            "                    stronger version of its own expression, for expressions\n"
+            "                    beyond the setup's (default %d; 0: off; needs a face model\n"
+            "                    with triangles)\n"
+            "  --reexpress-share S  share of the samples trained on one (default %g)\n"
+            "  --reexpress-min G, --reexpress-max G  the gain range: the expression's distance\n"
+            "                    from the setup's mean face times G (default %g..%g)\n"
+            "  --reexpress-dump DIR  also write the re-expressed copies to DIR as PGM\n"
             "  --no-hist-norm    no histogram normalization of appearance vectors\n"
             "  --select motion|landmarks  random directions for choosing fern features: in\n"
             "                    the Table 1-scaled motion space (the paper) or in the space\n"
@@ -78,7 +95,8 @@ void fmtrain_train_usage(FILE *fp)
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
             (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
-            FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share,
+            FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share, FMTRAIN_REEXPRESS_DEFAULT,
+            (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
             FMT_CONTOUR_CAND);
 }
@@ -113,15 +131,17 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--contour-cand", 0, 32, 1},             {"--learning-rate", 0.001, 1, 0},
         {"--pixel-noise", 0, 64, 0},              {"--verify-ferns", 1, 4096, 1},
         {"--relight", 0, 255, 1},                 {"--relight-share", 0, 1, 0},
+        {"--reexpress", 0, 255, 1},               {"--reexpress-share", 0, 1, 0},
+        {"--reexpress-min", 0, 16, 0},            {"--reexpress-max", 0, 16, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
-    if (!strcmp(a, "--relight-dump")) {
+    if (!strcmp(a, "--relight-dump") || !strcmp(a, "--reexpress-dump")) {
         if (*i + 1 >= argc) {
-            fprintf(stderr, "fmtrain: --relight-dump needs a folder\n");
+            fprintf(stderr, "fmtrain: %s needs a folder\n", a);
             return -1;
         }
-        g_relight_dump = argv[++*i];
+        *(a[3] == 'r' && a[4] == 'e' && a[5] == 'l' ? &g_relight_dump : &g_reexpress_dump) = argv[++*i];
         return 1;
     }
     if (!strcmp(a, "--no-verify")) {
@@ -183,6 +203,10 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 17: g_verify_ferns = (int)v; break;
         case 18: g_relight = (int)v; break;
         case 19: p->relight_share = (float)v; break;
+        case 20: g_reexpress = (int)v; break;
+        case 21: p->reexpr_share = (float)v; break;
+        case 22: g_reexpress_min = v; break;
+        case 23: g_reexpress_max = v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -220,14 +244,14 @@ static int *lighting_tags(const fmio_setup *s, int verbose)
     return tag;
 }
 
-/* The relit copies as DIR/relit_K_SHOT.pgm. */
-static int dump_relit(const char *dir, const fm_image *relit, int n_light, int ns)
+/* The relit or re-expressed copies as DIR/PREFIX_K_SHOT.pgm. */
+static int dump_copies(const char *dir, const char *prefix, const fm_image *copies, int n_copies, int ns)
 {
-    for (int k = 0; k < n_light * ns; k++) {
+    for (int k = 0; k < n_copies * ns; k++) {
         char path[4096];
-        snprintf(path, sizeof path, "%s/relit_%d_%03d.pgm", dir, k / ns, k % ns);
+        snprintf(path, sizeof path, "%s/%s_%d_%03d.pgm", dir, prefix, k / ns, k % ns);
         FILE *f = fopen(path, "wb");
-        const fm_image *im = &relit[k];
+        const fm_image *im = &copies[k];
         int ok = f && fprintf(f, "P5\n%d %d\n255\n", im->width, im->height) > 0 &&
                  fwrite(im->data, 1, (size_t)im->width * im->height, f) == (size_t)im->width * im->height;
         if (f && fclose(f) != 0)
@@ -237,6 +261,57 @@ static int dump_relit(const char *dir, const fm_image *relit, int n_light, int n
             return 0;
         }
     }
+    return 1;
+}
+
+typedef struct reexpress_copies {
+    uint8_t *px;
+    fm_image *images;
+    float *x;
+} reexpress_copies;
+
+/* The re-expressed copies into in (docs/training.md, "Re-expressed copies");
+ * 1, or 0 after a message. A face model without triangles trains without
+ * them (with a note). */
+static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_result *fit, int ns, int width,
+                     int height, const fm_image *im, const fmt_train_params *p, int verbose,
+                     fmt_train_input *in, reexpress_copies *rx)
+{
+    if (!(face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts)) {
+        if (verbose)
+            fprintf(stderr, "fmtrain: no re-expressed copies: the face model %s\n",
+                    face->n_tris > 0 ? "does not match the fit" : "has no triangles");
+        return 1;
+    }
+    if (!(g_reexpress_min <= g_reexpress_max) || in->n_relit + g_reexpress > 255) {
+        fprintf(stderr, "fmtrain: --reexpress-min must not exceed --reexpress-max, and --relight plus "
+                        "--reexpress at most 255\n");
+        return 0;
+    }
+    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris};
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    fm_status rs = fmt_reexpress_shots(&mesh, ns, im, fit->x, fit->focal, g_reexpress, (float)g_reexpress_min,
+                                       (float)g_reexpress_max, p->seed, p->threads, &rx->px, &rx->x);
+    rx->images = rs == FM_OK ? malloc((size_t)g_reexpress * ns * sizeof *rx->images) : NULL;
+    if (!rx->images) {
+        fprintf(stderr, "fmtrain: %s: re-expressing the shots: %s\n", setup_dir,
+                fm_strerror(rs == FM_OK ? FM_E_NOMEM : rs));
+        return 0;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    for (int k = 0; k < g_reexpress * ns; k++)
+        rx->images[k] = (fm_image){rx->px + (size_t)k * width * height, width, height, width, 1};
+    if (g_reexpress_dump && !dump_copies(g_reexpress_dump, "reexpr", rx->images, g_reexpress, ns))
+        return 0;
+    in->n_reexpr = g_reexpress;
+    in->reexpr = rx->images;
+    in->reexpr_x = rx->x;
+    if (verbose)
+        fprintf(stderr, "fmtrain: %d re-expressed copies of each shot, gain %.2f..%.2f (%.1f s), %.0f %% of the "
+                        "other samples on them\n",
+                g_reexpress, g_reexpress_min, g_reexpress_max,
+                (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec), 100.0 * p->reexpr_share);
     return 1;
 }
 
@@ -255,6 +330,7 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     fmt_model_init(&m);
     uint8_t *relit_px = NULL;
     fm_image *relit = NULL;
+    reexpress_copies rx = {NULL, NULL, NULL};
     /* Written to OUT.tmp, renamed over OUT at the end: an existing model is
      * kept if anything fails, and a bad path is found before training. */
     size_t plen = strlen(out_path);
@@ -305,7 +381,7 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
         clock_gettime(CLOCK_MONOTONIC, &t1);
         for (int k = 0; k < g_relight * ns; k++)
             relit[k] = (fm_image){relit_px + (size_t)k * width * height, width, height, width, 1};
-        if (g_relight_dump && !dump_relit(g_relight_dump, relit, g_relight, ns))
+        if (g_relight_dump && !dump_copies(g_relight_dump, "relit", relit, g_relight, ns))
             goto out;
         in.n_relit = g_relight;
         in.relit = relit;
@@ -317,6 +393,8 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
         fprintf(stderr, "fmtrain: no relighting: the face model %s\n",
                 face->n_tris > 0 ? "does not match the fit" : "has no triangles");
     }
+    if (g_reexpress > 0 && !reexpress(setup_dir, face, fit, ns, width, height, im, p, verbose, &in, &rx))
+        goto out;
     fmt_train_summary sum;
     if (fmt_train(&in, p, &m, &sum, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
@@ -395,5 +473,8 @@ out:
     free(tags);
     free(relit);
     free(relit_px);
+    free(rx.images);
+    free(rx.px);
+    free(rx.x);
     return rc;
 }
