@@ -547,12 +547,29 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
      * still a face to the verifier (trained on the shots alone it rejected
      * the true face under hard side light), and a shifted window under that
      * light is still none. */
+    /* With re-expressed copies (fmtrain --reexpress), a third of the other
+     * samples of a shot read one of them, with the copy's expression: a face
+     * whose mouth opens wider than in any shot is still a face (trained on
+     * the shots alone the verifier rejected such Talking Face frames at their
+     * true pose, so that a restart there failed). */
     for (j = 0; j < vt.n; j++) {
         fm_image im = sample_image(&vt, vt.s[j].img);
+        int relit = 0;
         if (in->n_relit > 0 && vt.s[j].img < ns) {
             fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 5, (uint64_t)j);
-            if (fmt__rng_uniform(&r) < 0.5)
+            if (fmt__rng_uniform(&r) < 0.5) {
                 im = in->relit[(size_t)fmt__rng_int(&r, in->n_relit) * (size_t)ns + (size_t)vt.s[j].img];
+                relit = 1;
+            }
+        }
+        if (!relit && in->n_reexpr > 0 && vt.s[j].img < ns) {
+            fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 6, (uint64_t)j);
+            if (fmt__rng_uniform(&r) < 1.0 / 3.0) {
+                const size_t c = (size_t)fmt__rng_int(&r, in->n_reexpr) * (size_t)ns + (size_t)vt.s[j].img;
+                im = in->reexpr[c];
+                memcpy(vt.x + (size_t)j * (size_t)vt.dim, in->reexpr_x + c * (size_t)vt.dim,
+                       (size_t)in->n_expr * sizeof(float));
+            }
         }
         verify_appearance(m, &im, vt.x + (size_t)j * (size_t)vt.dim, vt.v + (size_t)j * (size_t)vt.np);
     }
