@@ -8,6 +8,7 @@
  * The tests track those inputs and compare the CSV and JSONL outputs with
  * the ground truth, and check the error paths. */
 #include <check.h>
+#include <dirent.h>
 #include <errno.h>
 #include <math.h>
 #include <signal.h>
@@ -71,6 +72,26 @@ static char *slurp(const char *path)
         s[n] = 0;
     fclose(f);
     return s;
+}
+
+/* The first temporary of output path in its folder ("PATH.tmpXXXXXX",
+ * tools/io/outfile.h) into tmp; 1 when there is one. */
+static int find_temp(const char *path, char *tmp, size_t tmp_size)
+{
+    char dir[640], pre[640];
+    const char *slash = strrchr(path, '/');
+    snprintf(dir, sizeof dir, "%.*s", slash ? (int)(slash - path) : 1, slash ? path : ".");
+    snprintf(pre, sizeof pre, "%s.tmp", slash ? slash + 1 : path);
+    DIR *d = opendir(dir);
+    int found = 0;
+    for (struct dirent *e; d && !found && (e = readdir(d));)
+        if (!strncmp(e->d_name, pre, strlen(pre))) {
+            snprintf(tmp, tmp_size, "%s/%s", dir, e->d_name);
+            found = 1;
+        }
+    if (d)
+        closedir(d);
+    return found;
 }
 
 /* fmtrack with args; stdout/stderr to files in tmp named by tag. */
@@ -538,14 +559,16 @@ END_TEST
 START_TEST(test_start_falls_through)
 {
     NEED_CHAIN();
-    /* Landmarks that are all off the frame cannot start the tracker: fmtrack
-     * must go on to the next start (the box) on the same frame and track. */
+    /* Landmarks that cannot start the tracker (40 in a 12 px clump in the
+     * frame's corner, 28 far off it: enough inside to pass fmtrack's check
+     * of the start, docs/bad-inputs.md): fmtrack must go on to the next
+     * start (the box) on the same frame and track. */
     char args[8192], csv[512], pts[512], err[512];
     snprintf(pts, sizeof pts, "%s/off.pts", g_tmp);
     float xy[2 * 68];
     for (int k = 0; k < 68; k++) {
-        xy[2 * k] = -900.0f - (float)(k % 17) * 5;
-        xy[2 * k + 1] = -700.0f - (float)(k / 17) * 5;
+        xy[2 * k] = k < 40 ? 2.0f + 1.5f * (float)(k % 8) : -900.0f - (float)(k % 17) * 5;
+        xy[2 * k + 1] = k < 40 ? 2.0f + 1.5f * (float)(k / 8) : -700.0f - (float)(k / 17) * 5;
     }
     ck_assert_msg(fmio_pts_write(pts, xy, 68, err, sizeof err) == FM_OK, "%s", err);
     snprintf(csv, sizeof csv, "%s/fall.csv", g_tmp);
@@ -716,6 +739,134 @@ START_TEST(test_bad_sources_and_outputs)
 }
 END_TEST
 
+/* ---- a failed start keeps the outputs (docs/bad-inputs.md) ------------------ */
+
+/* Writes "precious\n" to path. */
+static void write_precious(const char *path)
+{
+    FILE *f = fopen(path, "w");
+    ck_assert_ptr_nonnull(f);
+    fputs("precious\n", f);
+    fclose(f);
+}
+
+/* Runs fmtrack with args plus --csv KEEP.csv --jsonl KEEP.jsonl over an
+ * existing KEEP.csv and KEEP.jsonl: it must fail (exit 1) naming want in
+ * its message, and leave both files as they were, with no temporary. */
+static void start_fails(const char *tag, const char *args, const char *want)
+{
+    char csv[600], jsonl[600], full[12000], tmp[1024];
+    snprintf(csv, sizeof csv, "%s/keep.csv", g_tmp);
+    snprintf(jsonl, sizeof jsonl, "%s/keep.jsonl", g_tmp);
+    write_precious(csv);
+    write_precious(jsonl);
+    snprintf(full, sizeof full, "--model %s --csv %s --jsonl %s %s", g_model, csv, jsonl, args);
+    int rc = fmtrack(tag, full);
+    char *e = tmp_text(tag, "err");
+    ck_assert_msg(rc == 1, "%s: exit %d, stderr: %s", tag, rc, e ? e : "");
+    ck_assert_msg(e && strstr(e, want), "%s: no '%s' in stderr: %s", tag, want, e ? e : "");
+    free(e);
+    const char *paths[2] = {csv, jsonl};
+    for (int i = 0; i < 2; i++) {
+        char *t = slurp(paths[i]);
+        ck_assert_msg(t && !strcmp(t, "precious\n"), "%s: %s was replaced: %.60s", tag,
+                      paths[i], t ? t : "(gone)");
+        free(t);
+        ck_assert_msg(!find_temp(paths[i], tmp, sizeof tmp), "%s: temporary left: %s", tag, tmp);
+    }
+}
+
+START_TEST(test_failed_start_keeps_outputs)
+{
+    NEED_CHAIN();
+    char args[8192], face[600], file[600], pts[600], err[512];
+    /* A truncated --face: named, after no output was opened. */
+    snprintf(face, sizeof face, "%s/short.fmf", g_tmp);
+    char *whole = slurp(g_face);
+    ck_assert_ptr_nonnull(whole);
+    struct stat sb;
+    ck_assert_int_eq(stat(g_face, &sb), 0);
+    FILE *f = fopen(face, "wb");
+    ck_assert_ptr_nonnull(f);
+    fwrite(whole, 1, (size_t)sb.st_size / 2, f);
+    fclose(f);
+    free(whole);
+    snprintf(args, sizeof args, "--init-pts %s --overlay %s/o.y4m --face %s %s", g_pts, g_tmp,
+             face, g_y4m);
+    start_fails("keep_face", args, "short.fmf");
+    /* A garbage --avatar-model. */
+    snprintf(args, sizeof args,
+             "--init-pts %s --avatar %s/a.y4m --avatar-model fixtures/fmtrack/bad/garbage.bin %s",
+             g_pts, g_tmp, g_y4m);
+    start_fails("keep_avatar", args, "garbage.bin");
+    /* A bad --osc destination. */
+    snprintf(args, sizeof args, "--init-pts %s --osc 127.0.0.1:70000 %s", g_pts, g_y4m);
+    start_fails("keep_osc", args, "--osc");
+    /* A --snapshot "folder" that is a file, and one that cannot be made. */
+    snprintf(file, sizeof file, "%s/plain_file", g_tmp);
+    write_precious(file);
+    snprintf(args, sizeof args, "--init-pts %s --snapshot %s %s", g_pts, file, g_y4m);
+    start_fails("keep_snap_file", args, "not a folder");
+    snprintf(args, sizeof args, "--init-pts %s --snapshot /nonexistent/snaps %s", g_pts, g_y4m);
+    start_fails("keep_snap_missing", args, "/nonexistent/snaps");
+    /* An --overlay in a missing folder: found before frame 0. */
+    snprintf(args, sizeof args, "--init-pts %s --overlay /nonexistent/o.y4m %s", g_pts, g_y4m);
+    start_fails("keep_overlay", args, "/nonexistent/o.y4m");
+    /* Starts outside the frame, or on one pixel; with the folder source the
+     * size is known only at the first frame, still before anything is
+     * written. */
+    snprintf(args, sizeof args, "--init-box 400,300,50,50 %s", g_y4m);
+    start_fails("keep_box_out", args, "outside the 320x240 frame");
+    snprintf(args, sizeof args, "--init-box -500,10,50,50 %s", g_folder);
+    start_fails("keep_box_out_folder", args, "outside the 320x240 frame");
+    float xy[2 * 68];
+    for (int k = 0; k < 68; k++) {
+        xy[2 * k] = -900.0f - (float)(k % 17) * 5;
+        xy[2 * k + 1] = -700.0f - (float)(k / 17) * 5;
+    }
+    snprintf(pts, sizeof pts, "%s/outside.pts", g_tmp);
+    ck_assert_msg(fmio_pts_write(pts, xy, 68, err, sizeof err) == FM_OK, "%s", err);
+    snprintf(args, sizeof args, "--init-pts %s %s", pts, g_mjpeg);
+    start_fails("keep_pts_out", args, "only 0 of its 68 points are inside the 320x240 frame");
+    for (int k = 0; k < 68; k++)
+        xy[2 * k] = xy[2 * k + 1] = 100.0f;
+    snprintf(pts, sizeof pts, "%s/one_pixel.pts", g_tmp);
+    ck_assert_msg(fmio_pts_write(pts, xy, 68, err, sizeof err) == FM_OK, "%s", err);
+    snprintf(args, sizeof args, "--init-pts %s %s", pts, g_y4m);
+    start_fails("keep_pts_pixel", args, "one_pixel.pts: the points span less than 2 px");
+    /* --model a directory: said so. */
+    snprintf(args, sizeof args, "--model %s --init-box 100,60,120,120 %s", g_tmp, g_y4m);
+    ck_assert_int_eq(fmtrack("model_dir", args), 1);
+    char *e = tmp_text("model_dir", "err");
+    ck_assert_msg(e && strstr(e, "is a directory"), "%s", e ? e : "");
+    free(e);
+    /* An output that is a directory or a device is refused, the device left
+     * a device (renaming over it would replace the node with a file). */
+    snprintf(args, sizeof args, "--init-box 100,60,120,120 --overlay %s %s", g_tmp, g_y4m);
+    start_fails("keep_overlay_dir", args, "is a directory");
+    snprintf(args, sizeof args, "--model %s --init-box 100,60,120,120 --csv /dev/full %s",
+             g_model, g_y4m);
+    ck_assert_int_eq(fmtrack("csv_dev", args), 1);
+    e = tmp_text("csv_dev", "err");
+    ck_assert_msg(e && strstr(e, "/dev/full: not a regular file"), "%s", e ? e : "");
+    free(e);
+    ck_assert_int_eq(stat("/dev/full", &sb), 0);
+    ck_assert(S_ISCHR(sb.st_mode));
+    /* A good run replaces the old file, leaving no temporary. */
+    char csv[600], tmp[1024];
+    snprintf(csv, sizeof csv, "%s/keep.csv", g_tmp);
+    write_precious(csv);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --csv %s %s", g_model, g_pts, csv,
+             g_y4m);
+    ck_assert_int_eq(fmtrack("keep_ok", args), 0);
+    fmio_csv_table t;
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(t.n_rows, N_FRAMES);
+    fmio_csv_table_free(&t);
+    ck_assert_msg(!find_temp(csv, tmp, sizeof tmp), "temporary left: %s", tmp);
+}
+END_TEST
+
 START_TEST(test_retry_waits_and_stops)
 {
     NEED_CHAIN();
@@ -728,8 +879,10 @@ START_TEST(test_retry_waits_and_stops)
     if (pid == 0) {
         if (!freopen(errp, "w", stderr))
             _exit(126);
-        execl(exe, exe, "--model", g_model, "--init-box", "1,1,50,50", "--retry", "--csv",
-              "/dev/null", "/dev/video99", (char *)NULL);
+        char csv[640];
+        snprintf(csv, sizeof csv, "%s/retry.csv", g_tmp);
+        execl(exe, exe, "--model", g_model, "--init-box", "1,1,50,50", "--retry", "--csv", csv,
+              "/dev/video99", (char *)NULL);
         _exit(127);
     }
     /* Wait until it says it is retrying (the handlers are installed by then). */
@@ -801,6 +954,7 @@ START_TEST(test_sigterm_flushes)
      * must hold those rows (flushed) and fmtrack must exit 0. */
     char csv[512];
     snprintf(csv, sizeof csv, "%s/sig.csv", g_tmp);
+    unlink(csv);
     int pfd[2];
     ck_assert_int_eq(pipe(pfd), 0);
     pid_t pid = fork();
@@ -832,17 +986,24 @@ START_TEST(test_sigterm_flushes)
     ck_assert_uint_le(want, n);
     ck_assert_int_eq((long)write(pfd[1], y4m, want), (long)want);
     free(y4m);
-    /* Wait for the 10 rows to appear (the writer flushes per frame on a pipe). */
+    /* Wait for the 10 rows to appear in the CSV's temporary (the writer
+     * flushes per frame on a pipe; the file is renamed into place at the
+     * end, docs/bad-inputs.md). */
     long rows = 0;
+    char tmp[1024] = "";
     for (int i = 0; i < 400 && rows < 11; i++) {
         usleep(50000);
-        char *t = slurp(csv);
+        if (!tmp[0])
+            find_temp(csv, tmp, sizeof tmp);
+        char *t = tmp[0] ? slurp(tmp) : NULL;
         rows = 0;
         for (char *c = t; c && *c; c++)
             rows += *c == '\n';
         free(t);
     }
     ck_assert_int_eq(rows, 11); /* header + 10 */
+    struct stat sb;
+    ck_assert_msg(stat(csv, &sb) != 0, "%s exists before the end of the run", csv);
     kill(pid, SIGTERM);
     int status;
     ck_assert_int_eq(waitpid(pid, &status, 0), pid);
@@ -854,6 +1015,7 @@ START_TEST(test_sigterm_flushes)
     ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
     ck_assert_int_eq(t.n_rows, 10);
     fmio_csv_table_free(&t);
+    ck_assert_msg(!find_temp(csv, tmp, sizeof tmp), "temporary left: %s", tmp);
 }
 END_TEST
 
@@ -1027,6 +1189,7 @@ int main(void)
     tcase_add_test(tc, test_corrupt_jpeg_mid_stream);
     tcase_add_test(tc, test_no_device);
     tcase_add_test(tc, test_bad_sources_and_outputs);
+    tcase_add_test(tc, test_failed_start_keeps_outputs);
     tcase_add_test(tc, test_retry_waits_and_stops);
     tcase_add_test(tc, test_sigterm_flushes);
     tcase_add_test(tc, test_osc_output);

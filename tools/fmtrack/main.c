@@ -364,6 +364,13 @@ static int open_tracker(const options *o, fmtk_tracker *trk, char *err, size_t e
         memcpy(trk->init_pts, xy, sizeof(float) * 2 * (size_t)n);
         trk->have_init_pts = 1;
         free(xy);
+        float b[4];
+        if (!fmtk_bbox(trk->init_pts, n_lmk, b) || b[2] < 2 || b[3] < 2) {
+            fprintf(stderr, "fmtrack: --init-pts %s: the points span less than 2 px (all on "
+                            "one pixel or one line): not a face\n", o->pts_path);
+            fmtk_close(trk);
+            return 1;
+        }
     }
     /* The runtime's automatic acquisition, on the first frame and after a loss. */
     trk->auto_search = o->search;
@@ -410,7 +417,40 @@ static int open_source(const options *o, int camera, fmio_source **src, char *er
     return 0;
 }
 
-/* The motion outputs and the rendered views. 0, or 1 with a message. */
+/* Whether the start given can find a face in a w x h frame: most --init-pts
+ * points and the --init-box centre inside it (a face cut by the border is
+ * fine; one outside would only give lost frames). 0, or 1 with a message. */
+static int check_start(const options *o, const fmtk_tracker *trk, int w, int h)
+{
+    if (o->pts_path) {
+        int n = trk->info.n_landmarks, in = 0;
+        for (int i = 0; i < n; i++) {
+            float x = trk->init_pts[2 * i], y = trk->init_pts[2 * i + 1];
+            in += x >= 0 && y >= 0 && x < (float)w && y < (float)h;
+        }
+        if (2 * in < n) {
+            fprintf(stderr, "fmtrack: --init-pts %s: only %d of its %d points are inside the "
+                            "%dx%d frame\n", o->pts_path, in, n, w, h);
+            return 1;
+        }
+    }
+    if (o->have_box) {
+        const float *b = o->box;
+        float cx = b[0] + 0.5f * b[2], cy = b[1] + 0.5f * b[3];
+        if (!(cx >= 0 && cy >= 0 && cx < (float)w && cy < (float)h)) {
+            fprintf(stderr, "fmtrack: --init-box %g,%g,%g,%g: its centre (%g, %g) is outside "
+                            "the %dx%d frame\n", (double)b[0], (double)b[1], (double)b[2],
+                    (double)b[3], (double)cx, (double)cy, w, h);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* The rendered views, then the motion outputs: every input (--face,
+ * --avatar-model, the video paths, the snapshot folder, --osc) is checked
+ * before the first output file is opened, and the files are written to
+ * temporaries renamed at the end (outfile.h). 0, or 1 with a message. */
 static int open_outputs(options *o, int camera, const fmtk_tracker *trk, const fmio_source *src,
                         fmtk_outputs *out, fmtk_view **view, char *err, size_t err_size)
 {
@@ -418,25 +458,35 @@ static int open_outputs(options *o, int camera, const fmtk_tracker *trk, const f
     /* Live input, or a program reading our stdout: every frame at once. */
     o->oo.flush_each = camera || !strcmp(o->spec, "-") || (csv && !strcmp(csv, "-")) ||
                        (jsonl && !strcmp(jsonl, "-"));
-    if (fmtk_outputs_open(out, &o->oo, trk->info.n_expr, fmtk_expr_names(trk),
-                          trk->info.n_landmarks, err, err_size)) {
-        fprintf(stderr, "fmtrack: %s\n", err);
-        return 1;
-    }
     o->vo.fps = fmio_source_fps(src);
     if ((o->vo.overlay_path || o->vo.avatar_path || o->vo.snapshot_dir) &&
         fmtk_view_open(view, &o->vo, trk, err, err_size)) {
         fprintf(stderr, "fmtrack: %s\n", err);
         return 1;
     }
+    if (fmtk_outputs_open(out, &o->oo, trk->info.n_expr, fmtk_expr_names(trk),
+                          trk->info.n_landmarks, err, err_size)) {
+        fprintf(stderr, "fmtrack: %s\n", err);
+        return 1;
+    }
     return 0;
+}
+
+/* check_start before any output is opened, when the source knows its frame
+ * size (Y4M, camera); else the loop checks the first frame. 0, or 1. */
+static int start_known(const options *o, const fmtk_tracker *trk, const fmio_source *src)
+{
+    int w = 0, h = 0;
+    fmio_source_size(src, &w, &h);
+    return w > 0 && h > 0 ? check_start(o, trk, w, h) : 0;
 }
 
 /* What the loop counted, for the summary. */
 typedef struct {
     long n_in, n_tracked, n_lost, n_skipped;
     double t0;
-    int status_shown; /* a status line was printed */
+    int status_shown;  /* a status line was printed */
+    int start_checked; /* check_start passed on the first frame's size */
 } loop_counts;
 
 /* The status line of the current frame, at most 4 (terminal) or 1 per
@@ -512,6 +562,11 @@ static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_sour
         }
         if (fr.eof)
             break;
+        if (!lc->start_checked) {
+            if (check_start(o, trk, fr.image.width, fr.image.height))
+                return 1;
+            lc->start_checked = 1;
+        }
         lc->n_in++;
         last_index = fr.index;
         fm_image im;
@@ -575,28 +630,40 @@ int main(int argc, char **argv)
     fmtk_outputs *out = calloc(1, sizeof *out);
     fm_result *res = calloc(1, sizeof *res);
     fmtk_view *view = NULL;
+    long written = 0; /* frames written to the outputs */
     rc = 0;
     if (!out || !res) {
         fprintf(stderr, "fmtrack: out of memory\n");
         rc = 1;
     } else if ((rc = open_source(&o, camera, &src, err, sizeof err)) != 0) {
         rc = rc > 0;
+    } else if (start_known(&o, trk, src)) {
+        rc = 1;
     } else if (open_outputs(&o, camera, trk, src, out, &view, err, sizeof err)) {
         rc = 1;
     } else {
         if (!o.quiet)
             fprintf(stderr, "fmtrack: %s: %s\n", o.spec, fmio_source_describe(src));
-        loop_counts lc = {0, 0, 0, 0, now_s(), 0};
+        loop_counts lc = {0, 0, 0, 0, now_s(), 0, 0};
         rc = track_loop(&o, camera, trk, &src, out, view, res, &lc);
         print_summary(&o, trk, &lc);
+        written = lc.n_tracked + lc.n_lost;
     }
-    if (view && fmtk_view_close(view, err, sizeof err)) {
-        fprintf(stderr, "fmtrack: %s\n", err);
-        rc = 1;
-    }
-    if (out && fmtk_outputs_close(out, err, sizeof err)) {
-        fprintf(stderr, "fmtrack: %s\n", err);
-        rc = 1;
+    /* A run that failed before writing a frame leaves every output file as
+     * it was; otherwise what was tracked is kept (a stop signal included). */
+    if (written == 0 && (rc != 0 || g_stop)) {
+        fmtk_view_discard(view);
+        if (out)
+            fmtk_outputs_discard(out);
+    } else {
+        if (fmtk_view_close(view, err, sizeof err)) {
+            fprintf(stderr, "fmtrack: %s\n", err);
+            rc = 1;
+        }
+        if (out && fmtk_outputs_close(out, err, sizeof err)) {
+            fprintf(stderr, "fmtrack: %s\n", err);
+            rc = 1;
+        }
     }
     free(res);
     free(out);

@@ -15,32 +15,21 @@ fm_status fmtk_outputs_open(fmtk_outputs *o, const fmtk_output_opts *opt, int n_
     o->expr_names = expr_names;
     o->n_landmarks = opt->landmarks ? n_landmarks : 0;
     o->flush_each = opt->flush_each;
-    if (opt->csv_path) {
-        fm_status st = fmio_csv_writer_open(opt->csv_path, FMIO_CSV_TRACK, n_expr, expr_names,
-                                            o->n_landmarks, &o->csv, err, err_size);
-        if (st)
-            return st;
-    }
-    if (opt->jsonl_path) {
-        snprintf(o->jsonl_path, sizeof o->jsonl_path, "%s", opt->jsonl_path);
-        if (strcmp(opt->jsonl_path, "-") == 0) {
-            o->jsonl = stdout;
-            o->jsonl_stdout = 1;
-        } else if (!(o->jsonl = fopen(opt->jsonl_path, "w"))) {
-            snprintf(err, err_size, "%s: cannot create: %s", opt->jsonl_path, strerror(errno));
-            fmtk_outputs_close(o, NULL, 0);
-            return FM_E_IO;
-        }
-    }
     if (opt->osc) {
-        if (fmo_sender_open(&o->osc, opt->osc, err, err_size) != 0) {
-            fmtk_outputs_close(o, NULL, 0);
+        if (fmo_sender_open(&o->osc, opt->osc, err, err_size) != 0)
             return FM_E_ARG;
-        }
         o->osc_on = 1;
         fmk_map_build(&o->map, expr_names, n_expr);
     }
-    return FM_OK;
+    fm_status st = FM_OK;
+    if (opt->csv_path)
+        st = fmio_csv_writer_open(opt->csv_path, FMIO_CSV_TRACK, n_expr, expr_names,
+                                  o->n_landmarks, &o->csv, err, err_size);
+    if (!st && opt->jsonl_path)
+        st = fmio_out_open(opt->jsonl_path, FMIO_OUT_STDOUT, &o->jsonl, err, err_size);
+    if (st)
+        fmtk_outputs_discard(o);
+    return st;
 }
 
 static void fmtk_json_num(FILE *f, const char *key, double v)
@@ -141,12 +130,14 @@ fm_status fmtk_outputs_frame(fmtk_outputs *o, long frame, double time_s, const f
             return st;
     }
     if (o->jsonl) {
-        int bad = fmtk_jsonl_row(o->jsonl, o->n_expr, o->expr_names, o->n_landmarks, frame,
-                                 time_s, res);
+        FILE *f = fmio_out_file(o->jsonl);
+        int bad = fmtk_jsonl_row(f, o->n_expr, o->expr_names, o->n_landmarks, frame, time_s,
+                                 res);
         if (!bad && o->flush_each)
-            bad = fflush(o->jsonl) != 0;
+            bad = fflush(f) != 0;
         if (bad) {
-            snprintf(err, err_size, "%s: write error: %s", o->jsonl_path, strerror(errno));
+            snprintf(err, err_size, "%s: write error: %s", fmio_out_path(o->jsonl),
+                     strerror(errno));
             return FM_E_IO;
         }
     }
@@ -169,11 +160,11 @@ fm_status fmtk_outputs_close(fmtk_outputs *o, char *err, size_t err_size)
         o->csv = NULL;
     }
     if (o->jsonl) {
-        int bad = o->jsonl_stdout ? fflush(o->jsonl) : fclose(o->jsonl);
-        if (bad && !first) {
-            first = FM_E_IO;
+        fm_status st = fmio_out_commit(o->jsonl, e2, sizeof e2);
+        if (st && !first) {
+            first = st;
             if (err_size)
-                snprintf(err, err_size, "%s: write error: %s", o->jsonl_path, strerror(errno));
+                snprintf(err, err_size, "%s", e2);
         }
         o->jsonl = NULL;
     }
@@ -181,4 +172,15 @@ fm_status fmtk_outputs_close(fmtk_outputs *o, char *err, size_t err_size)
         fmo_sender_close(&o->osc);
     o->osc_on = 0;
     return first;
+}
+
+void fmtk_outputs_discard(fmtk_outputs *o)
+{
+    fmio_csv_writer_discard(o->csv);
+    fmio_out_discard(o->jsonl);
+    o->csv = NULL;
+    o->jsonl = NULL;
+    if (o->osc_on)
+        fmo_sender_close(&o->osc);
+    o->osc_on = 0;
 }

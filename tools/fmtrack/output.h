@@ -21,6 +21,7 @@
 #include "fm.h"
 #include "motion_csv.h"
 #include "osc.h"
+#include "outfile.h"
 
 typedef struct fmtk_outputs {
     int n_expr;
@@ -28,9 +29,7 @@ typedef struct fmtk_outputs {
     int n_landmarks; /* landmark columns written (0 without --landmarks) */
 
     fmio_csv_writer *csv;
-    FILE *jsonl;
-    int jsonl_stdout;
-    char jsonl_path[1024];
+    fmio_out *jsonl; /* outfile.h: a temporary renamed at the close, or stdout */
     int flush_each; /* flush every frame (a pipe or a live camera) */
 
     int osc_on;
@@ -48,7 +47,10 @@ typedef struct fmtk_output_opts {
     int flush_each;
 } fmtk_output_opts;
 
-/* Open every requested output. FM_OK or an error naming the file. */
+/* Open every requested output: the OSC destination first (nothing is
+ * created when it is bad), then the files, each to a temporary that replaces
+ * it only at fmtk_outputs_close. FM_OK or an error naming the file or the
+ * destination; on error nothing is left open and no file was touched. */
 fm_status fmtk_outputs_open(fmtk_outputs *o, const fmtk_output_opts *opt, int n_expr,
                             const char *const *expr_names, int n_landmarks, char *err,
                             size_t err_size);
@@ -58,7 +60,11 @@ fm_status fmtk_outputs_frame(fmtk_outputs *o, long frame, double time_s, const f
 /* Write the JSON object of one frame to f (exposed for the benchmark). */
 int fmtk_jsonl_row(FILE *f, int n_expr, const char *const *names, int n_landmarks, long frame,
                    double time_s, const fm_result *res);
-/* Flush and close everything; the first error is returned. */
+/* Flush and close everything, renaming the files into place; the first
+ * error is returned. */
 fm_status fmtk_outputs_close(fmtk_outputs *o, char *err, size_t err_size);
+/* Close everything without keeping the files (a run that failed before its
+ * first frame): existing files at the paths stay as they were. */
+void fmtk_outputs_discard(fmtk_outputs *o);
 
 #endif /* FM_TRACK_OUTPUT_H */

@@ -8,9 +8,11 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "arkit.h"
 #include "geometry.h"
+#include "outfile.h"
 #include "render.h"
 #include "video.h"
 
@@ -158,6 +160,40 @@ static fm_status fmtk_load_face(fmf_face *f, const char *path, const char *what,
     return FM_OK;
 }
 
+/* The videos are opened at the first frame (their size is the input's) and
+ * the snapshots written from it on: whether they can be written is found
+ * here, before any output is opened (docs/bad-inputs.md). */
+static fm_status fmtk_view_check_paths(const fmtk_view_opts *opt, char *err, size_t err_size)
+{
+    char e[512];
+    const char *what[2] = {"--overlay", "--avatar"};
+    const char *path[2] = {opt->overlay_path, opt->avatar_path};
+    for (int i = 0; i < 2; i++)
+        if (path[i] && fmio_out_check(path[i], FMIO_OUT_STDOUT, e, sizeof e) != FM_OK) {
+            snprintf(err, err_size, "%s %s", what[i], e);
+            return FM_E_IO;
+        }
+    const char *dir = opt->snapshot_dir;
+    struct stat sb;
+    if (!dir)
+        return FM_OK;
+    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+        snprintf(err, err_size, "--snapshot %s: cannot create the folder: %s", dir,
+                 strerror(errno));
+        return FM_E_IO;
+    }
+    if (stat(dir, &sb) != 0 || !S_ISDIR(sb.st_mode)) {
+        snprintf(err, err_size, "--snapshot %s: not a folder", dir);
+        return FM_E_IO;
+    }
+    if (access(dir, W_OK | X_OK) != 0) {
+        snprintf(err, err_size, "--snapshot %s: cannot write in the folder: %s", dir,
+                 strerror(errno));
+        return FM_E_IO;
+    }
+    return FM_OK;
+}
+
 fm_status fmtk_view_open(fmtk_view **out, const fmtk_view_opts *opt, const fmtk_tracker *trk,
                          char *err, size_t err_size)
 {
@@ -184,11 +220,8 @@ fm_status fmtk_view_open(fmtk_view **out, const fmtk_view_opts *opt, const fmtk_
             v->avatar_face = &v->face;
         }
     }
-    if (!st && opt->snapshot_dir && mkdir(opt->snapshot_dir, 0777) != 0 && errno != EEXIST) {
-        snprintf(err, err_size, "--snapshot %s: cannot create the folder: %s", opt->snapshot_dir,
-                 strerror(errno));
-        st = FM_E_IO;
-    }
+    if (!st)
+        st = fmtk_view_check_paths(opt, err, err_size);
     int nv = v->face.n_verts > v->avatar.n_verts ? v->face.n_verts : v->avatar.n_verts;
     if (!st && (!(v->verts = malloc(sizeof(float) * 3 * (size_t)(nv + 1))) ||
                 !(v->face_w = calloc((size_t)v->face.n_expr + 1, sizeof(float))) ||
@@ -226,7 +259,7 @@ fm_status fmtk_view_open(fmtk_view **out, const fmtk_view_opts *opt, const fmtk_
     fmr_lighting_preset("office", &v->light);
     v->light.noise_sigma = 0;
     if (st) {
-        fmtk_view_close(v, NULL, 0);
+        fmtk_view_discard(v);
         return st;
     }
     *out = v;
@@ -436,21 +469,26 @@ fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, long frame, cons
     return st;
 }
 
-fm_status fmtk_view_close(fmtk_view *v, char *err, size_t err_size)
+/* Closes the videos, renamed into place when keep (else their temporaries
+ * are removed), and frees v; the first error. */
+static fm_status fmtk_view_end(fmtk_view *v, int keep, char *err, size_t err_size)
 {
     if (!v)
         return FM_OK;
     char e[512];
-    fm_status first = FM_OK, st;
-    if ((st = fmio_y4m_writer_close(v->overlay_out, e, sizeof e)) && !first) {
-        first = st;
-        if (err_size)
-            snprintf(err, err_size, "%s", e);
-    }
-    if ((st = fmio_y4m_writer_close(v->avatar_out, e, sizeof e)) && !first) {
-        first = st;
-        if (err_size)
-            snprintf(err, err_size, "%s", e);
+    fm_status first = FM_OK;
+    fmio_y4m_writer *w[2] = {v->overlay_out, v->avatar_out};
+    for (int i = 0; i < 2; i++) {
+        fm_status st = FM_OK;
+        if (keep)
+            st = fmio_y4m_writer_close(w[i], e, sizeof e);
+        else
+            fmio_y4m_writer_discard(w[i]);
+        if (st && !first) {
+            first = st;
+            if (err_size)
+                snprintf(err, err_size, "%s", e);
+        }
     }
     fmr_destroy(v->renderer);
     fmio_image_free(&v->overlay);
@@ -464,3 +502,10 @@ fm_status fmtk_view_close(fmtk_view *v, char *err, size_t err_size)
     free(v);
     return first;
 }
+
+fm_status fmtk_view_close(fmtk_view *v, char *err, size_t err_size)
+{
+    return fmtk_view_end(v, 1, err, err_size);
+}
+
+void fmtk_view_discard(fmtk_view *v) { fmtk_view_end(v, 0, NULL, 0); }

@@ -36,14 +36,20 @@ typedef struct fmtk_view_opts {
 
 typedef struct fmtk_view fmtk_view;
 
-/* Loads the face files (renderers are made at the first frame, when the
- * size is known). FM_OK or an error naming the file. */
+/* Loads the face files and checks that the videos and the snapshot folder
+ * can be written (the folder is created; the videos and renderers are made
+ * at the first frame, when the size is known). FM_OK or an error naming
+ * the option and the file. */
 fm_status fmtk_view_open(fmtk_view **out, const fmtk_view_opts *opt, const fmtk_tracker *trk,
                          char *err, size_t err_size);
 /* gray: the input frame (1 channel). */
 fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, long frame, const fm_result *res,
                           char *err, size_t err_size);
+/* Closes the videos (renamed into place, outfile.h) and frees v (NULL: FM_OK);
+ * the first error. */
 fm_status fmtk_view_close(fmtk_view *v, char *err, size_t err_size);
+/* The same without keeping the videos: existing files stay as they were. */
+void fmtk_view_discard(fmtk_view *v);
 
 /* For tests and the avatar: out[j] = value for expression j of `to` from the
  * coefficients of `from` (names equal, case-insensitively, else the same

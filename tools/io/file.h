@@ -12,7 +12,7 @@
 
 /* Reads the whole file at path into a malloc'd buffer *buf (a NUL appended,
  * not counted in *len; the caller frees it). max: the largest size accepted.
- * FM_OK; FM_E_IO (cannot open, read error), FM_E_NOMEM, or FM_E_PARSE
+ * FM_OK; FM_E_IO (cannot open, a directory, read error), FM_E_NOMEM, or FM_E_PARSE
  * (larger than max), with the path in err. *buf is NULL on error. */
 fm_status fmio_read_file(const char *path, size_t max, uint8_t **buf, size_t *len, char *err,
                          size_t err_size);

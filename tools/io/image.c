@@ -21,6 +21,7 @@
 
 #include "image.h"
 #include "io_internal.h"
+#include "outfile.h"
 
 #define NAME(n) ((n) ? (n) : "(memory)")
 
@@ -273,7 +274,7 @@ typedef struct png_ctx {
     const uint8_t *src; /* reading from memory */
     size_t src_len, src_pos;
     png_bytep *rows;
-    FILE *f;
+    fmio_out *out; /* writing (outfile.h) */
 } png_ctx;
 
 static void png_on_error(png_structp png, png_const_charp msg)
@@ -365,16 +366,15 @@ static fm_status png_decode(const uint8_t *buf, size_t len, int want, const char
 static fm_status png_save_inner(png_ctx *c, const char *path, const fmio_image *im, char *err,
                                 size_t err_size)
 {
-    c->f = fopen(path, "wb");
-    if (!c->f)
-        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                         strerror(errno));
+    fm_status st = fmio_out_open(path, 0, &c->out, err, err_size);
+    if (st)
+        return st;
     c->png = png_create_write_struct(PNG_LIBPNG_VER_STRING, c, png_on_error, png_on_warning);
     if (!c->png || !(c->info = png_create_info_struct(c->png)))
         return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
     if (setjmp(png_jmpbuf(c->png)))
         return fmio__err(FM_E_IO, err, err_size, "%s: PNG: %s", path, c->msg);
-    png_init_io(c->png, c->f);
+    png_init_io(c->png, fmio_out_file(c->out));
     png_set_IHDR(c->png, c->info, (png_uint_32)im->width, (png_uint_32)im->height, 8,
                  im->channels == 1 ? PNG_COLOR_TYPE_GRAY : PNG_COLOR_TYPE_RGB,
                  PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
@@ -397,8 +397,10 @@ fm_status fmio_image_save_png(const char *path, const fmio_image *im, char *err,
     fm_status st = png_save_inner(c, path, im, err, err_size);
     if (c->png)
         png_destroy_write_struct(&c->png, c->info ? &c->info : NULL);
-    if (c->f && fclose(c->f) != 0 && st == FM_OK)
-        st = fmio__err(FM_E_IO, err, err_size, "%s: write error: %s", path, strerror(errno));
+    if (st == FM_OK)
+        st = fmio_out_commit(c->out, err, err_size);
+    else
+        fmio_out_discard(c->out);
     free(c);
     return st;
 }
@@ -477,17 +479,15 @@ static fm_status pnm_save(const char *path, const fmio_image *im, char *err, siz
 {
     if (!image_valid(im))
         return fmio__err(FM_E_ARG, err, err_size, "%s: invalid image", path);
-    FILE *f = fopen(path, "wb");
-    if (!f)
-        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                         strerror(errno));
+    fmio_out *o;
+    fm_status st = fmio_out_open(path, 0, &o, err, err_size);
+    if (st)
+        return st;
+    FILE *f = fmio_out_file(o);
     size_t n = (size_t)im->width * (size_t)im->height * (size_t)im->channels;
     fprintf(f, "P%c\n%d %d\n255\n", im->channels == 1 ? '5' : '6', im->width, im->height);
-    size_t wrote = fwrite(im->data, 1, n, f);
-    int bad = ferror(f);
-    if (fclose(f) != 0 || bad || wrote != n)
-        return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
-    return FM_OK;
+    fwrite(im->data, 1, n, f);
+    return fmio_out_commit(o, err, err_size);
 }
 
 fm_status fmio_image_save_pnm(const char *path, const fmio_image *im, char *err, size_t err_size)
@@ -543,18 +543,14 @@ fm_status fmio_image_save_jpeg(const char *path, const fmio_image *im, int quali
         snprintf(tmp, sizeof tmp, "%s", err && err_size ? err : "");
         return fmio__err(st, err, err_size, "%s: %s", path, tmp);
     }
-    FILE *f = fopen(path, "wb");
-    if (!f) {
-        free(buf);
-        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                         strerror(errno));
+    fmio_out *o;
+    st = fmio_out_open(path, 0, &o, err, err_size);
+    if (st == FM_OK) {
+        fwrite(buf, 1, len, fmio_out_file(o));
+        st = fmio_out_commit(o, err, err_size);
     }
-    size_t wrote = fwrite(buf, 1, len, f);
     free(buf);
-    int bad = ferror(f);
-    if (fclose(f) != 0 || bad || wrote != len)
-        return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
-    return FM_OK;
+    return st;
 }
 
 fm_status fmio_image_save(const char *path, const fmio_image *im, char *err, size_t err_size)

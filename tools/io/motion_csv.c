@@ -9,6 +9,7 @@
 #include "geometry.h"
 #include "io_internal.h"
 #include "motion_csv.h"
+#include "outfile.h"
 
 #define RAD2DEG (180.0 / 3.14159265358979323846)
 
@@ -52,8 +53,8 @@ void fmio_ypr_deg_to_quat(const float ypr_deg[3], float q[4])
 /* --- writer ------------------------------------------------------------------ */
 
 struct fmio_csv_writer {
+    fmio_out *out; /* a temporary renamed at the close (outfile.h), or stdout */
     FILE *f;
-    int own;
     fmio_csv_kind kind;
     int n_expr, n_landmarks;
     char path[512];
@@ -111,15 +112,12 @@ fm_status fmio_csv_writer_open(const char *path, fmio_csv_kind kind, int n_expr,
     if (!w)
         return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
     snprintf(w->path, sizeof w->path, "%s", path);
-    if (strcmp(path, "-") == 0) {
-        w->f = stdout;
-    } else if (!(w->f = fopen(path, "w"))) {
+    fm_status st = fmio_out_open(path, FMIO_OUT_STDOUT, &w->out, err, err_size);
+    if (st) {
         free(w);
-        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                         strerror(errno));
-    } else {
-        w->own = 1;
+        return st;
     }
+    w->f = fmio_out_file(w->out);
     w->kind = kind;
     w->n_expr = n_expr;
     w->n_landmarks = n_landmarks;
@@ -131,7 +129,7 @@ fm_status fmio_csv_writer_open(const char *path, fmio_csv_kind kind, int n_expr,
         fprintf(w->f, ",x%d,y%d", i, i);
     fputc('\n', w->f);
     if (ferror(w->f)) {
-        fmio_csv_writer_close(w, NULL, 0);
+        fmio_csv_writer_discard(w);
         return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
     }
     *out = w;
@@ -183,14 +181,17 @@ fm_status fmio_csv_writer_close(fmio_csv_writer *w, char *err, size_t err_size)
 {
     if (!w)
         return FM_OK;
-    int bad = fflush(w->f) != 0 || ferror(w->f);
-    if (w->own && fclose(w->f) != 0)
-        bad = 1;
-    fm_status st = FM_OK;
-    if (bad)
-        st = fmio__err(FM_E_IO, err, err_size, "%s: write error", w->path);
+    fm_status st = fmio_out_commit(w->out, err, err_size);
     free(w);
     return st;
+}
+
+void fmio_csv_writer_discard(fmio_csv_writer *w)
+{
+    if (!w)
+        return;
+    fmio_out_discard(w->out);
+    free(w);
 }
 
 /* --- reader ------------------------------------------------------------------ */

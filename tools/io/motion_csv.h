@@ -41,7 +41,9 @@ typedef enum { FMIO_CSV_GT = 0, FMIO_CSV_TRACK = 1 } fmio_csv_kind;
 
 typedef struct fmio_csv_writer fmio_csv_writer;
 
-/* Open path ("-" = stdout) and write the header. expr_names: n_expr names
+/* Open path ("-" = stdout) and write the header. The file is written to a
+ * temporary next to it and replaces path only at fmio_csv_writer_close
+ * (outfile.h: a directory or device is refused, an old file kept on error). expr_names: n_expr names
  * (from the model; must not contain ',', '"' or newlines); n_landmarks
  * landmark columns (0 = none; GT always has them in fmsynth, but 0 is
  * allowed). */
@@ -58,8 +60,12 @@ fm_status fmio_csv_writer_row(fmio_csv_writer *w, long frame, double time_s, int
                               char *err, size_t err_size);
 /* Flush (e.g. per frame to a pipe). */
 fm_status fmio_csv_writer_flush(fmio_csv_writer *w, char *err, size_t err_size);
-/* Flush and close (stdout flushed only). w may be NULL. */
+/* Flush and close (stdout flushed only), renaming the file into place. w
+ * may be NULL. */
 fm_status fmio_csv_writer_close(fmio_csv_writer *w, char *err, size_t err_size);
+/* Close without keeping anything: the temporary is removed and an existing
+ * file at the path stays as it was. w may be NULL. */
+void fmio_csv_writer_discard(fmio_csv_writer *w);
 
 /* A whole motion CSV in memory, columns by header name. Every cell is a
  * double: status is 1 for "tracked" and 0 for "lost"; an empty cell is NaN. */

@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "io_internal.h"
+#include "outfile.h"
 #include "pts.h"
 
 /* "key: value" with optional spaces; returns the value or NULL. */
@@ -20,6 +21,15 @@ static char *after_key(char *line, const char *key)
     if (*line != ':')
         return NULL;
     return line + 1;
+}
+
+/* 1 when s is a number that is NaN, infinite or beyond float (strtod's
+ * "nan", "inf", "1e999"): said so rather than "expected 'x y'". */
+static int not_finite(const char *s)
+{
+    char *e;
+    double v = strtod(s, &e);
+    return e != s && *fmio__trim(e) == '\0' && !(v > -3.0e38 && v < 3.0e38);
 }
 
 static fm_status pts_parse(const char *path, char *text, int expected_n, float **xy_out,
@@ -61,14 +71,18 @@ static fm_status pts_parse(const char *path, char *text, int expected_n, float *
         while (*sp && *sp != ' ' && *sp != '\t')
             sp++;
         int ok = *sp != '\0';
+        char *ys = NULL; /* the y field */
         if (ok) {
             *sp = '\0';
-            ok = fmio__parse_float(t, &xy[2 * i]) && fmio__parse_float(sp + 1, &xy[2 * i + 1]);
+            ys = sp + 1;
+            ok = fmio__parse_float(t, &xy[2 * i]) && fmio__parse_float(ys, &xy[2 * i + 1]);
         }
         if (!ok) {
             free(xy);
             if (strcmp(t, "}") == 0)
                 return BAD("%s:%d: '}' after %ld of %ld points", path, ln, i, n);
+            if (not_finite(t) || (ys && not_finite(ys)))
+                return BAD("%s:%d: point %ld of %ld is not a finite number", path, ln, i + 1, n);
             return BAD("%s:%d: expected 'x y' (point %ld of %ld)", path, ln, i + 1, n);
         }
     }
@@ -110,16 +124,14 @@ fm_status fmio_pts_write(const char *path, const float *xy, int n, char *err, si
 {
     if (!xy || n < 1 || n > FMIO_PTS_MAX)
         return fmio__err(FM_E_ARG, err, err_size, "%s: bad point count %d", path, n);
-    FILE *f = fopen(path, "w");
-    if (!f)
-        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                         strerror(errno));
+    fmio_out *o;
+    fm_status st = fmio_out_open(path, 0, &o, err, err_size);
+    if (st)
+        return st;
+    FILE *f = fmio_out_file(o);
     fprintf(f, "version: 1\nn_points: %d\n{\n", n);
     for (int i = 0; i < n; i++)
         fprintf(f, "%.9g %.9g\n", (double)xy[2 * i], (double)xy[2 * i + 1]);
     fprintf(f, "}\n");
-    int bad = ferror(f);
-    if (fclose(f) != 0 || bad)
-        return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
-    return FM_OK;
+    return fmio_out_commit(o, err, err_size);
 }

@@ -7,6 +7,7 @@
 #include <sys/types.h>
 
 #include "io_internal.h"
+#include "outfile.h"
 #include "pts.h"
 #include "setup.h"
 
@@ -272,10 +273,16 @@ static fm_status read_row(fmio_setup *s, fmio_shot *sh, const char *dir, const c
         return fmio__err(FM_E_IO, err, err_size, "%s:%d: landmarks %s for image '%s': %s", mpath,
                          ln, sh->pts_path, image, errno ? strerror(errno) : "not a regular file");
     int n;
-    fm_status st = fmio_pts_read(sh->pts_path, s->n_points, &sh->landmarks, &n, msg, sizeof msg);
+    /* Any count, compared here: a bad file's own error is the only message
+     * (not followed by an unrelated one about the count). */
+    fm_status st = fmio_pts_read(sh->pts_path, 0, &sh->landmarks, &n, msg, sizeof msg);
     if (st)
-        return fmio__err(st, err, err_size, "%s (shot '%s', %s:%d)%s", msg, image, mpath, ln,
-                         s->n_points > 0 ? "; every shot needs the same landmark count" : "");
+        return fmio__err(st, err, err_size, "%s (shot '%s', %s:%d)", msg, image, mpath, ln);
+    if (s->n_points > 0 && n != s->n_points) /* n_points is line 2 of a .pts */
+        return fmio__err(FM_E_PARSE, err, err_size,
+                         "%s:2: n_points is %d, expected %d as in the shots before (shot '%s', "
+                         "%s:%d); every shot needs the same landmark count",
+                         sh->pts_path, n, s->n_points, image, mpath, ln);
     s->n_points = n;
     return FM_OK;
 }
@@ -391,42 +398,32 @@ static int clean_field(const char *s)
     return 1;
 }
 
-static fm_status write_text_close(FILE *f, const char *path, char *err, size_t err_size)
-{
-    int bad = ferror(f);
-    if (fclose(f) != 0 || bad)
-        return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
-    return FM_OK;
-}
-
 static fm_status write_files(const char *dir, const fmio_setup *s, char *err, size_t err_size)
 {
+    /* setup.ini and manifest.tsv each through a temporary (outfile.h). */
     char *path = fmio__join(dir, "setup.ini");
     if (!path)
         return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
-    FILE *f = fopen(path, "w");
-    if (!f) {
-        fm_status st = fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                                 strerror(errno));
-        free(path);
+    fmio_out *o;
+    fm_status st = fmio_out_open(path, 0, &o, err, err_size);
+    free(path);
+    if (st)
         return st;
-    }
+    FILE *f = fmio_out_file(o);
     fprintf(f, "# libfm setup directory (docs/setup-directory.md)\nmodel = %s\n", s->model);
     if (s->focal > 0)
         fprintf(f, "focal = %.9g\n", s->focal);
-    fm_status st = write_text_close(f, path, err, err_size);
-    free(path);
-    if (st)
+    if ((st = fmio_out_commit(o, err, err_size)) != FM_OK)
         return st;
 
     path = fmio__join(dir, "manifest.tsv");
     if (!path)
         return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
-    if (!(f = fopen(path, "w"))) {
-        st = fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path, strerror(errno));
-        free(path);
+    st = fmio_out_open(path, 0, &o, err, err_size);
+    free(path);
+    if (st)
         return st;
-    }
+    f = fmio_out_file(o);
     fprintf(f, "image\texpression\tlighting\n");
     for (int i = 0; i < s->n_shots; i++) {
         const fmio_shot *sh = &s->shots[i];
@@ -441,8 +438,7 @@ static fm_status write_files(const char *dir, const fmio_setup *s, char *err, si
             fputs("-", f);
         fprintf(f, "\t%s\n", sh->lighting ? sh->lighting : "");
     }
-    st = write_text_close(f, path, err, err_size);
-    free(path);
+    st = fmio_out_commit(o, err, err_size);
     for (int i = 0; i < s->n_shots && st == FM_OK; i++) {
         char *pp = pts_path_for(dir, s->shots[i].image);
         if (!pp)

@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/stat.h>
 
 #include "io_internal.h"
 
@@ -67,6 +68,11 @@ fm_status fmio_read_file(const char *path, size_t max, uint8_t **buf, size_t *le
     FILE *f = fopen(path, "rb");
     if (!f)
         return fmio__err(FM_E_IO, err, err_size, "%s: cannot open: %s", path, strerror(errno));
+    struct stat sb;
+    if (fstat(fileno(f), &sb) == 0 && S_ISDIR(sb.st_mode)) {
+        fclose(f);
+        return fmio__err(FM_E_IO, err, err_size, "%s: is a directory, not a file", path);
+    }
     size_t cap = 1 << 16, n = 0;
     uint8_t *b = malloc(cap + 1);
     if (!b) {

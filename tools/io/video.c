@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "io_internal.h"
+#include "outfile.h"
 #include "source_internal.h"
 #include "video.h"
 
@@ -641,8 +642,8 @@ const char *fmio_source_describe(const fmio_source *s)
 /* --- writers ---------------------------------------------------------------------- */
 
 struct fmio_y4m_writer {
+    fmio_out *out; /* outfile.h */
     FILE *f;
-    int own;
     int width, height, colour;
     char path[512];
     uint8_t *planes;
@@ -663,17 +664,13 @@ fm_status fmio_y4m_writer_open(const char *path, int width, int height, int fps_
         return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
     }
     snprintf(w->path, sizeof w->path, "%s", path);
-    if (strcmp(path, "-") == 0) {
-        w->f = stdout;
-    } else if (!(w->f = fopen(path, "wb"))) {
-        fm_status st = fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                                 strerror(errno));
+    fm_status st = fmio_out_open(path, FMIO_OUT_STDOUT, &w->out, err, err_size);
+    if (st) {
         free(w->planes);
         free(w);
         return st;
-    } else {
-        w->own = 1;
     }
+    w->f = fmio_out_file(w->out);
     w->width = width;
     w->height = height;
     w->colour = colour;
@@ -725,29 +722,29 @@ fm_status fmio_y4m_writer_frame(fmio_y4m_writer *w, const fmio_image *im, char *
     return FM_OK;
 }
 
-static fm_status finish_file(FILE *f, int own, const char *path, char *err, size_t err_size)
-{
-    int bad = fflush(f) != 0 || ferror(f);
-    if (own && fclose(f) != 0)
-        bad = 1;
-    if (bad)
-        return fmio__err(FM_E_IO, err, err_size, "%s: write error", path);
-    return FM_OK;
-}
-
 fm_status fmio_y4m_writer_close(fmio_y4m_writer *w, char *err, size_t err_size)
 {
     if (!w)
         return FM_OK;
-    fm_status st = finish_file(w->f, w->own, w->path, err, err_size);
+    fm_status st = fmio_out_commit(w->out, err, err_size);
     free(w->planes);
     free(w);
     return st;
 }
 
+void fmio_y4m_writer_discard(fmio_y4m_writer *w)
+{
+    if (!w)
+        return;
+    fmio_out_discard(w->out);
+    free(w->planes);
+    free(w);
+}
+
 struct fmio_mjpeg_writer {
+    fmio_out *out; /* outfile.h */
     FILE *f;
-    int own, quality;
+    int quality;
     char path[512];
 };
 
@@ -762,15 +759,12 @@ fm_status fmio_mjpeg_writer_open(const char *path, int quality, fmio_mjpeg_write
         return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
     snprintf(w->path, sizeof w->path, "%s", path);
     w->quality = quality;
-    if (strcmp(path, "-") == 0) {
-        w->f = stdout;
-    } else if (!(w->f = fopen(path, "wb"))) {
+    fm_status st = fmio_out_open(path, FMIO_OUT_STDOUT, &w->out, err, err_size);
+    if (st) {
         free(w);
-        return fmio__err(FM_E_IO, err, err_size, "%s: cannot create: %s", path,
-                         strerror(errno));
-    } else {
-        w->own = 1;
+        return st;
     }
+    w->f = fmio_out_file(w->out);
     *out = w;
     return FM_OK;
 }
@@ -795,7 +789,7 @@ fm_status fmio_mjpeg_writer_close(fmio_mjpeg_writer *w, char *err, size_t err_si
 {
     if (!w)
         return FM_OK;
-    fm_status st = finish_file(w->f, w->own, w->path, err, err_size);
+    fm_status st = fmio_out_commit(w->out, err, err_size);
     free(w);
     return st;
 }

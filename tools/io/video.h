@@ -97,6 +97,10 @@ int fmio_mjpeg_find_frame(const uint8_t *buf, size_t len, size_t *start, size_t 
 
 /* --- writers ---------------------------------------------------------- */
 
+/* Both write to a temporary next to path that replaces it at the close
+ * (outfile.h: a directory or a device is refused; an existing file stays as
+ * it was until then, and after a discard). */
+
 /* Y4M writer: colour 0 writes Cmono (gray input; RGB input is converted
  * to luma), colour 1 writes C420jpeg (RGB converted with BT.601 full range,
  * chroma averaged over 2x2; gray input gets neutral chroma). path "-" is
@@ -108,8 +112,11 @@ fm_status fmio_y4m_writer_open(const char *path, int width, int height, int fps_
 /* The frame must be width x height; FM_E_ARG otherwise. */
 fm_status fmio_y4m_writer_frame(fmio_y4m_writer *w, const fmio_image *im, char *err,
                                 size_t err_size);
-/* Flush and close (stdout is flushed, not closed). w may be NULL. */
+/* Flush and close (stdout is flushed, not closed), renaming the file into
+ * place. w may be NULL. */
 fm_status fmio_y4m_writer_close(fmio_y4m_writer *w, char *err, size_t err_size);
+/* Close and remove the temporary: path stays as it was. w may be NULL. */
+void fmio_y4m_writer_discard(fmio_y4m_writer *w);
 
 /* MJPEG writer: each frame appended as one JPEG at the given quality. */
 typedef struct fmio_mjpeg_writer fmio_mjpeg_writer;
