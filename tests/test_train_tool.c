@@ -4,6 +4,8 @@
  * as PNGs and exact landmarks as .pts. The model must load in the runtime,
  * not depend on the thread count, and bad options must be refused. */
 #include <check.h>
+#include <signal.h>
+#include <unistd.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -14,6 +16,7 @@
 #include "fm.h"
 #include "geometry.h"
 #include "image.h"
+#include "pts.h"
 #include "setup.h"
 #include "train.h"
 
@@ -240,6 +243,184 @@ START_TEST(test_tool_bad_options)
 }
 END_TEST
 
+/* ---- bad setups and outputs (docs/bad-inputs.md) -------------------------- */
+
+/* A copy of the blob setup as tmp/<name>, its path in dir. */
+static void copy_setup(const char *name, char *dir, size_t n)
+{
+    char cmd[2000];
+    snprintf(dir, n, "%s/%s", tmpdir(), name);
+    snprintf(cmd, sizeof cmd, "rm -rf '%s' && cp -r '%s' '%s'", dir, g_dir, dir);
+    ck_assert_int_eq(system(cmd), 0);
+}
+
+/* Rewrites shot i's .pts in dir: every point moved to scale * p + shift. */
+static void move_pts(const char *dir, int i, float scale, float shift)
+{
+    char path[800], err[512];
+    float *xy;
+    int n;
+    snprintf(path, sizeof path, "%s/shot%02d.pts", dir, i);
+    ck_assert_msg(fmio_pts_read(path, 0, &xy, &n, err, sizeof err) == FM_OK, "%s", err);
+    for (int k = 0; k < 2 * n; k++)
+        xy[k] = scale * xy[k] + shift;
+    ck_assert_msg(fmio_pts_write(path, xy, n, err, sizeof err) == FM_OK, "%s", err);
+    free(xy);
+}
+
+/* fmtrain --fit-only on dir must exit 1 before fitting, naming want. */
+static void setup_fails(const char *tag, const char *dir, const char *want)
+{
+    char args[1600];
+    snprintf(args, sizeof args, "--fit-only -q %s %s/%s.txt", dir, tmpdir(), tag);
+    int rc = run(args, tag);
+    char *se = output(tag, "err"), *so = output(tag, "out");
+    ck_assert_msg(rc == 1, "%s: exit %d: %s", tag, rc, se);
+    ck_assert_msg(strstr(se, want), "%s: no '%s' in: %s", tag, want, se);
+    ck_assert_msg(!strstr(so, "fit:") && !strstr(so, "no suspect labels"), "%s: fitted: %s", tag,
+                  so);
+    free(se);
+    free(so);
+}
+
+START_TEST(test_tool_bad_setups)
+{
+    write_blob_setup();
+    char dir[600], path[800], cmd[2000];
+    /* Every shot's landmarks outside the image (labels of a bigger image). */
+    copy_setup("bad_out", dir, sizeof dir);
+    for (int i = 0; i < NS; i++)
+        move_pts(dir, i, 1.0f, 1000.0f);
+    setup_fails("bad_out", dir, "shot00.pts: 24 of the 24 landmarks are outside the 160x120 image");
+    /* One shot scaled by 1e30. */
+    copy_setup("bad_scale", dir, sizeof dir);
+    move_pts(dir, 3, 1e30f, 0.0f);
+    setup_fails("bad_scale", dir, "shot03.pts:");
+    /* All points on one pixel. */
+    copy_setup("bad_pixel", dir, sizeof dir);
+    move_pts(dir, 5, 0.0f, 60.0f);
+    setup_fails("bad_pixel", dir, "shot05.pts: the landmarks span 0 x 0 px");
+    /* Every shot the same landmarks. */
+    copy_setup("bad_same", dir, sizeof dir);
+    snprintf(cmd, sizeof cmd, "for i in 1 2 3 4 5 6 7; do cp '%s/shot00.pts' '%s/shot0'$i.pts; done",
+             dir, dir);
+    ck_assert_int_eq(system(cmd), 0);
+    setup_fails("bad_same", dir, "all 8 shots have the same landmarks");
+    /* A NaN: its line, and nothing about the landmark count. */
+    copy_setup("bad_nan", dir, sizeof dir);
+    snprintf(path, sizeof path, "%s/shot02.pts", dir);
+    char *t = slurp(path, NULL);
+    char *l = strstr(t, "\n{\n") + 3, *sp = strchr(l, ' ');
+    FILE *fp = fopen(path, "w");
+    fprintf(fp, "%.*snan%s", (int)(l - t), t, sp); /* the first x is NaN */
+    fclose(fp);
+    free(t);
+    setup_fails("bad_nan", dir, "shot02.pts:4: point 1 of 24 is not a finite number");
+    char *se = output("bad_nan", "err");
+    ck_assert_msg(!strstr(se, "same landmark count"), "%s", se);
+    free(se);
+    /* A shot with another landmark count says so. */
+    copy_setup("bad_count", dir, sizeof dir);
+    float xy[20];
+    for (int k = 0; k < 20; k++)
+        xy[k] = 50.0f + (float)k;
+    char err[512];
+    snprintf(path, sizeof path, "%s/shot04.pts", dir);
+    ck_assert_int_eq(fmio_pts_write(path, xy, 10, err, sizeof err), FM_OK);
+    setup_fails("bad_count", dir, "shot04.pts:2: n_points is 10, expected 24");
+    /* A copied .pts and few shots: warnings, the fit runs. */
+    copy_setup("warn_copy", dir, sizeof dir);
+    snprintf(cmd, sizeof cmd, "cp '%s/shot01.pts' '%s/shot06.pts'", dir, dir);
+    ck_assert_int_eq(system(cmd), 0);
+    char args[1600];
+    snprintf(args, sizeof args, "--fit-only -q %s %s/warn_copy.txt", dir, tmpdir());
+    ck_assert_int_eq(run(args, "warn_copy"), 0);
+    se = output("warn_copy", "err");
+    ck_assert_msg(strstr(se, "warning:") && strstr(se, "shot06.pts = ") &&
+                      strstr(se, "shot01.pts (a copied file?)") && strstr(se, "only 8 shots"),
+                  "%s", se);
+    free(se);
+}
+END_TEST
+
+/* The temporary of out in its folder (outfile.h: "OUT.tmpXXXXXX"), if any. */
+static int has_temp(const char *folder, const char *base)
+{
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "ls '%s' | grep -q '^%s\\.tmp'", folder, base);
+    return system(cmd) == 0;
+}
+
+START_TEST(test_tool_bad_outputs)
+{
+    write_blob_setup();
+    char args[1600], out[600];
+    /* A device is refused before anything else and stays a device. */
+    snprintf(args, sizeof args, SMALL " %s /dev/full", g_dir);
+    ck_assert_int_eq(run(args, "out_dev"), 1);
+    char *se = output("out_dev", "err");
+    ck_assert_msg(strstr(se, "/dev/full: not a regular file"), "%s", se);
+    ck_assert_msg(!strstr(se, "shots of"), "read the setup first: %s", se);
+    free(se);
+    struct stat sb;
+    ck_assert_int_eq(stat("/dev/full", &sb), 0);
+    ck_assert(S_ISCHR(sb.st_mode));
+    /* A directory, and a folder where nothing can be made: before the fit. */
+    snprintf(args, sizeof args, SMALL " %s %s", g_dir, tmpdir());
+    ck_assert_int_eq(run(args, "out_dir"), 1);
+    se = output("out_dir", "err");
+    ck_assert_msg(strstr(se, "is a directory"), "%s", se);
+    free(se);
+    snprintf(args, sizeof args, "--fit-only %s /proc/fit.txt", g_dir);
+    ck_assert_int_eq(run(args, "out_proc"), 1);
+    se = output("out_proc", "err");
+    char *so = output("out_proc", "out");
+    ck_assert_msg(strstr(se, "/proc/fit.txt: cannot write in the folder /proc"), "%s", se);
+    ck_assert_msg(!strstr(so, "fit:"), "fitted before finding the bad path: %s", so);
+    free(se);
+    free(so);
+    /* A failed run keeps the old model and leaves no temporary. */
+    snprintf(out, sizeof out, "%s/keep.bin", tmpdir());
+    FILE *f = fopen(out, "w");
+    fputs("old model\n", f);
+    fclose(f);
+    snprintf(args, sizeof args, SMALL " %s/no_such_setup %s", tmpdir(), out);
+    ck_assert_int_eq(run(args, "out_keep"), 1);
+    char *t = slurp(out, NULL);
+    ck_assert_str_eq(t, "old model\n");
+    free(t);
+    ck_assert(!has_temp(tmpdir(), "keep.bin"));
+    /* SIGINT while it works: the temporary goes, the old model stays, and
+     * fmtrain dies of the signal. */
+    char exe[600], stages[16];
+    const char *b = getenv("FM_BUILD");
+    snprintf(exe, sizeof exe, "%s/bin/fmtrain", b ? b : "build");
+    snprintf(stages, sizeof stages, "%d", FMT_TRAIN_MAX_STAGES);
+    pid_t pid = fork();
+    ck_assert_int_ge(pid, 0);
+    if (pid == 0) {
+        freopen("/dev/null", "w", stdout);
+        freopen("/dev/null", "w", stderr);
+        execl(exe, exe, "-q", "--stages", stages, "--ferns", "2000", g_dir, out, (char *)NULL);
+        _exit(127);
+    }
+    int seen = 0;
+    for (int i = 0; i < 400 && !seen; i++) {
+        usleep(20000);
+        seen = has_temp(tmpdir(), "keep.bin");
+    }
+    ck_assert_msg(seen, "fmtrain made no temporary");
+    kill(pid, SIGINT);
+    int status;
+    ck_assert_int_eq(waitpid(pid, &status, 0), pid);
+    ck_assert_msg(WIFSIGNALED(status) && WTERMSIG(status) == SIGINT, "status %d", status);
+    t = slurp(out, NULL);
+    ck_assert_str_eq(t, "old model\n");
+    free(t);
+    ck_assert(!has_temp(tmpdir(), "keep.bin"));
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("train_tool");
@@ -247,6 +428,8 @@ int main(void)
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, test_tool_trains_and_writes);
     tcase_add_test(tc, test_tool_bad_options);
+    tcase_add_test(tc, test_tool_bad_setups);
+    tcase_add_test(tc, test_tool_bad_outputs);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);

@@ -1552,19 +1552,11 @@ int fmt_fit_outliers(const fmt_fit_result *r, float factor, float min_px, int *o
     return cnt;
 }
 
-fm_status fmt_fit_write_text(const fmt_fit_result *r, const fmf_face *face,
-                             const char *const *names, const char *path, char *err,
-                             size_t err_size)
+fm_status fmt_fit_write_stream(const fmt_fit_result *r, const fmf_face *face,
+                               const char *const *names, FILE *fp)
 {
-    if (!r || !path || !r->x) {
-        set_err(err, err_size, "fit: nothing to write");
+    if (!r || !fp || !r->x)
         return FM_E_ARG;
-    }
-    FILE *fp = fopen(path, "w");
-    if (!fp) {
-        set_err(err, err_size, "%s: cannot create: %s", path, strerror(errno));
-        return FM_E_IO;
-    }
     const int ne = r->n_expr, dim = ne + 7;
     fprintf(fp, "# libfm setup fit (docs/fitting.md)\nfmfit 1\n");
     fprintf(fp, "focal %.4f\n", (double)r->focal);
@@ -1606,7 +1598,23 @@ fm_status fmt_fit_write_text(const fmt_fit_result *r, const fmf_face *face,
             fprintf(fp, " %.3f", (double)r->point_res[(size_t)i * r->n_landmarks + l]);
         fprintf(fp, "\n");
     }
-    if (ferror(fp) | fclose(fp)) {
+    return ferror(fp) ? FM_E_IO : FM_OK;
+}
+
+fm_status fmt_fit_write_text(const fmt_fit_result *r, const fmf_face *face,
+                             const char *const *names, const char *path, char *err,
+                             size_t err_size)
+{
+    if (!r || !path || !r->x) {
+        set_err(err, err_size, "fit: nothing to write");
+        return FM_E_ARG;
+    }
+    FILE *fp = fopen(path, "w");
+    if (!fp) {
+        set_err(err, err_size, "%s: cannot create: %s", path, strerror(errno));
+        return FM_E_IO;
+    }
+    if ((fmt_fit_write_stream(r, face, names, fp) != FM_OK) | fclose(fp)) {
         set_err(err, err_size, "%s: write error", path);
         return FM_E_IO;
     }

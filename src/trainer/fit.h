@@ -30,6 +30,7 @@
 #define FM_TRAINER_FIT_H
 
 #include <stddef.h>
+#include <stdio.h>
 
 #include "face.h"
 #include "fm.h"
@@ -132,6 +133,10 @@ float fmt_fit_motion(const float *b0, const float *deltas, int n_expr, int n_poi
 fm_status fmt_fit_write_text(const fmt_fit_result *r, const fmf_face *face,
                              const char *const *names, const char *path, char *err,
                              size_t err_size);
+/* The same text to an open stream (fmtrain writes it through tools/io's
+ * outfile.h). FM_OK, FM_E_ARG, or FM_E_IO on a write error. */
+fm_status fmt_fit_write_stream(const fmt_fit_result *r, const fmf_face *face,
+                               const char *const *names, FILE *fp);
 
 /*
  * Shots whose labels look wrong: shot_res > factor * median(shot_res) and

@@ -11,6 +11,7 @@
  * paper §2.2-2.3), starts from the fmtrain_job filled here: see train_model().
  */
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,6 +20,7 @@
 #include "face.h"
 #include "fit.h"
 #include "image.h"
+#include "outfile.h"
 #include "setup.h"
 #include "train_cmd.h"
 #include "version.h"
@@ -150,6 +152,81 @@ static int load_images(fmtrain_job *job)
     return 1;
 }
 
+/* Below this many shots fmtrain warns: the paper takes about 60 (§2.1), and
+ * with a handful the fit and the regressor see too few poses and
+ * expressions to generalize (docs/bad-inputs.md). */
+#define FMTRAIN_FEW_SHOTS 20
+
+/* Landmarks that no fit can use, found before fitting (the fit would report
+ * a small residual for them and "no suspect labels"): a shot with more than
+ * half of its points outside the image (labels of another image, a shot
+ * scaled wildly), or spanning under 2 px (all on one pixel or line), or all
+ * shots with the same landmarks. Errors return 0 with a message naming the
+ * .pts file; a few shots, or two shots with the same landmarks, only warn. */
+static int check_setup(const fmtrain_job *job)
+{
+    const fmio_setup *s = &job->setup;
+    const int n = s->n_points, w = job->width, h = job->height;
+    for (int i = 0; i < s->n_shots; i++) {
+        const float *xy = s->shots[i].landmarks;
+        float x0 = xy[0], x1 = xy[0], y0 = xy[1], y1 = xy[1];
+        int out = 0;
+        for (int k = 0; k < n; k++) {
+            float x = xy[2 * k], y = xy[2 * k + 1];
+            out += !(x >= 0 && y >= 0 && x < (float)w && y < (float)h);
+            x0 = fminf(x0, x);
+            x1 = fmaxf(x1, x);
+            y0 = fminf(y0, y);
+            y1 = fmaxf(y1, y);
+        }
+        if (2 * out > n) {
+            fprintf(stderr, "fmtrain: %s: %d of the %d landmarks are outside the %dx%d image %s "
+                            "(labels of another image or size?)\n",
+                    s->shots[i].pts_path, out, n, w, h, s->shots[i].image);
+            return 0;
+        }
+        if (!(x1 - x0 >= 2) || !(y1 - y0 >= 2)) {
+            fprintf(stderr, "fmtrain: %s: the landmarks span %.3g x %.3g px (all on one pixel "
+                            "or one line): not a labelled face\n",
+                    s->shots[i].pts_path, (double)(x1 - x0), (double)(y1 - y0));
+            return 0;
+        }
+    }
+    /* The same landmarks twice: a copied file (exact, to 1e-3 px). */
+    int n_same = 0, first_a = -1, first_b = -1;
+    for (int i = 1; i < s->n_shots; i++)
+        for (int j = 0; j < i; j++) {
+            const float *a = s->shots[i].landmarks, *b = s->shots[j].landmarks;
+            int same = 1;
+            for (int k = 0; k < 2 * n && same; k++)
+                same = fabsf(a[k] - b[k]) < 1e-3f;
+            if (same) {
+                if (first_a < 0) {
+                    first_a = j;
+                    first_b = i;
+                }
+                n_same++;
+                break;
+            }
+        }
+    if (s->n_shots > 1 && n_same == s->n_shots - 1) {
+        fprintf(stderr, "fmtrain: %s: all %d shots have the same landmarks (%s): the fit needs "
+                        "different views and expressions\n",
+                s->dir, s->n_shots, s->shots[0].pts_path);
+        return 0;
+    }
+    if (n_same > 0)
+        fprintf(stderr, "fmtrain: warning: %s: %d shot(s) repeat the landmarks of an earlier "
+                        "one, e.g. %s = %s (a copied file?)\n",
+                s->dir, n_same, s->shots[first_b].pts_path, s->shots[first_a].pts_path);
+    if (s->n_shots < FMTRAIN_FEW_SHOTS)
+        fprintf(stderr, "fmtrain: warning: %s: only %d shots; the paper takes about 60 (head "
+                        "rotations and expressions, docs/setup-directory.md), with fewer than "
+                        "%d the model generalizes poorly\n",
+                s->dir, s->n_shots, FMTRAIN_FEW_SHOTS);
+    return 1;
+}
+
 /* Per-shot residuals and the shots whose labels look wrong. */
 static void report(const fmtrain_job *job, double factor, double seconds)
 {
@@ -196,9 +273,9 @@ static void report(const fmtrain_job *job, double factor, double seconds)
  * job, written to job->out_path. Not wired in yet: the regressor trainer's
  * engineer adds the fmt_train call here.
  */
-static int train_model(fmtrain_job *job)
+static int train_model(fmtrain_job *job, fmio_out *out)
 {
-    return fmtrain_train_run(job->setup_dir, job->out_path, &job->setup, job->images, job->width,
+    return fmtrain_train_run(job->setup_dir, out, &job->setup, job->images, job->width,
                              job->height, &job->face, &job->fit, job->verbose);
 }
 
@@ -283,9 +360,18 @@ int main(int argc, char **argv)
     job.verbose = !quiet;
     char err[512];
     int rc = 1;
-    if (fmio_setup_read(job.setup_dir, &job.setup, err, sizeof err) != FM_OK) {
+    /* The output first: a path that cannot be written is found before the
+     * fit and the training, and the temporary it is written to (outfile.h)
+     * is removed if anything fails or a signal stops the run. */
+    fmio_out_remove_on_signal();
+    fmio_out *out = NULL;
+    if (fmio_out_open(job.out_path, 0, &out, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmtrain: %s\n", err);
         return 1;
+    }
+    if (fmio_setup_read(job.setup_dir, &job.setup, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        goto out;
     }
     if (fmf_face_read(&job.face, job.setup.model_path, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmtrain: %s\n", err);
@@ -297,7 +383,7 @@ int main(int argc, char **argv)
                 (int)job.face.n_landmarks);
         goto out;
     }
-    if (!load_images(&job))
+    if (!load_images(&job) || !check_setup(&job))
         goto out;
     {
         const int ns = job.setup.n_shots, ne = job.face.n_expr;
@@ -356,8 +442,10 @@ int main(int argc, char **argv)
         }
         for (int i = 0; i < job.setup.n_shots; i++)
             names[i] = job.setup.shots[i].image;
-        fm_status st = fmt_fit_write_text(&job.fit, &job.face, names, job.out_path, err, sizeof err);
+        fmt_fit_write_stream(&job.fit, &job.face, names, fmio_out_file(out));
         free(names);
+        fm_status st = fmio_out_commit(out, err, sizeof err);
+        out = NULL;
         if (st != FM_OK) {
             fprintf(stderr, "fmtrain: %s\n", err);
             goto out;
@@ -366,9 +454,11 @@ int main(int argc, char **argv)
             fprintf(stderr, "fmtrain: wrote %s\n", job.out_path);
         rc = 0;
     } else {
-        rc = train_model(&job);
+        rc = train_model(&job, out);
+        out = NULL; /* committed or discarded */
     }
 out:
+    fmio_out_discard(out);
     job_free(&job);
     return rc;
 }

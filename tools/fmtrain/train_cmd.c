@@ -224,26 +224,23 @@ static int *lighting_tags(const fmio_setup *s, int verbose)
 static int dump_relit(const char *dir, const fm_image *relit, int n_light, int ns)
 {
     for (int k = 0; k < n_light * ns; k++) {
-        char path[4096];
+        char path[4096], err[512];
         snprintf(path, sizeof path, "%s/relit_%d_%03d.pgm", dir, k / ns, k % ns);
-        FILE *f = fopen(path, "wb");
         const fm_image *im = &relit[k];
-        int ok = f && fprintf(f, "P5\n%d %d\n255\n", im->width, im->height) > 0 &&
-                 fwrite(im->data, 1, (size_t)im->width * im->height, f) == (size_t)im->width * im->height;
-        if (f && fclose(f) != 0)
-            ok = 0;
-        if (!ok) {
-            fprintf(stderr, "fmtrain: %s: cannot write: %s\n", path, strerror(errno));
+        const fmio_image view = {im->width, im->height, 1, (uint8_t *)im->data};
+        if (fmio_image_save_pnm(path, &view, err, sizeof err) != FM_OK) {
+            fprintf(stderr, "fmtrain: --relight-dump: %s\n", err);
             return 0;
         }
     }
     return 1;
 }
 
-int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_setup *setup,
+int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *setup,
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose)
 {
+    const char *out_path = fmio_out_path(out);
     const int ns = setup->n_shots, ne = fit->n_expr;
     fmt_train_params *p = params();
     p->verbose = verbose; /* progress (stage, fern, elapsed, ETA) every 2 s on stderr */
@@ -255,20 +252,8 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
     fmt_model_init(&m);
     uint8_t *relit_px = NULL;
     fm_image *relit = NULL;
-    /* Written to OUT.tmp, renamed over OUT at the end: an existing model is
-     * kept if anything fails, and a bad path is found before training. */
-    size_t plen = strlen(out_path);
-    char *tmp_path = malloc(plen + 5);
-    FILE *f = NULL;
-    if (!im || !names || !tags || !tmp_path) {
+    if (!im || !names || !tags) {
         fprintf(stderr, "fmtrain: out of memory\n");
-        goto out;
-    }
-    memcpy(tmp_path, out_path, plen);
-    memcpy(tmp_path + plen, ".tmp", 5);
-    f = fopen(tmp_path, "wb");
-    if (!f) {
-        fprintf(stderr, "fmtrain: %s: cannot write: %s\n", out_path, strerror(errno));
         goto out;
     }
     for (int i = 0; i < ns; i++)
@@ -358,13 +343,12 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
                 fm_strerror(st));
         goto out;
     }
-    int ok = fwrite(buf, 1, size, f) == size;
-    if (fclose(f) != 0)
-        ok = 0;
-    f = NULL;
+    fwrite(buf, 1, size, fmio_out_file(out));
     free(buf);
-    if (!ok || rename(tmp_path, out_path) != 0) {
-        fprintf(stderr, "fmtrain: %s: cannot write: %s\n", out_path, strerror(errno));
+    st = fmio_out_commit(out, err, sizeof err);
+    out = NULL;
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
         goto out;
     }
     printf("train: %d samples, %d lighting tag(s), %.1f s, peak memory %.0f MB, model %s %.2f MB\n",
@@ -384,11 +368,7 @@ int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_se
                100.0 * vrep.false_accept_kind[3], 100.0 * vrep.false_accept_kind[4]);
     rc = 0;
 out:
-    if (f)
-        fclose(f);
-    if (rc != 0 && tmp_path)
-        remove(tmp_path);
-    free(tmp_path);
+    fmio_out_discard(out); /* an error: the old model stays */
     fmt_model_free(&m);
     free(im);
     free(names);

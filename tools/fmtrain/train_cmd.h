@@ -10,6 +10,7 @@
 #include "face.h"
 #include "fit.h"
 #include "image.h"
+#include "outfile.h"
 #include "setup.h"
 
 /* The regressor options for --help. */
@@ -20,9 +21,11 @@ void fmtrain_train_usage(FILE *fp);
  * on a bad value. */
 int fmtrain_train_option(int argc, char **argv, int *i);
 
-/* Train on the fitted setup and write model.bin to out_path. Returns the exit
- * code (0 on success); errors are printed naming the file. */
-int fmtrain_train_run(const char *setup_dir, const char *out_path, const fmio_setup *setup,
+/* Train on the fitted setup and write model.bin to out (opened by the caller
+ * before the fit, outfile.h), committed on success and discarded on error
+ * (out is consumed either way). Returns the exit code (0 on success); errors
+ * are printed naming the file. */
+int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *setup,
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose);
 
