@@ -691,6 +691,18 @@ START_TEST(test_fmface_synth)
     ck_assert_msg(strstr(out, "landmarks     68 ("), "%s", out);
     snprintf(cmd, sizeof cmd, "%s/bin/fmface synth %s --seed x 2>&1", build_dir, a);
     ck_assert_int_eq(run(cmd, out, sizeof out), 2);
+    /* Outputs that are not files are refused, naming them (docs/bad-inputs.md):
+     * a device stays a device, a directory is found before the import. */
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface synth /dev/full 2>&1", build_dir);
+    ck_assert_int_eq(run(cmd, out, sizeof out), 1);
+    ck_assert_msg(strstr(out, "/dev/full: not a regular file"), "%s", out);
+    struct stat sb;
+    ck_assert_int_eq(stat("/dev/full", &sb), 0);
+    ck_assert(S_ISCHR(sb.st_mode));
+    snprintf(cmd, sizeof cmd, "%s/bin/fmface import ict " FIX "/ict %s 2>&1", build_dir,
+             build_dir);
+    ck_assert_int_eq(run(cmd, out, sizeof out), 1);
+    ck_assert_msg(strstr(out, "is a directory") && !strstr(out, "wrote"), "%s", out);
     snprintf(cmd, sizeof cmd, "%s/bin/fmface synth --help", build_dir);
     ck_assert_int_eq(run(cmd, out, sizeof out), 0);
     ck_assert_msg(strstr(out, "--seed S"), "%s", out);

@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 
 #include "face.h"
@@ -258,11 +259,15 @@ START_TEST(test_pts_csv)
     ck_assert(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK);
     ck_assert_double_eq_tol(fmio_csv_get(&t, 0, fmio_csv_col(&t, "frame")), 5.0, 1e-9);
     fmio_csv_table_free(&t);
-    /* a missing frame: error, and no half-written CSV left */
+    /* a missing frame: error, and the CSV of the run before is kept as it
+     * was (no half-written one in its place, docs/bad-inputs.md) */
+    char *before = slurp(csv);
     snprintf(args, sizeof args, "pts-csv %s --frames 4-7 %s 2>/dev/null", csv, pat);
     ck_assert_int_eq(fmeval(args, NULL, 0), 1);
-    FILE *f = fopen(csv, "r");
-    ck_assert(f == NULL);
+    char *after = slurp(csv);
+    ck_assert_str_eq(after, before);
+    free(before);
+    free(after);
     /* a pattern without (or with two) conversions, bad ranges */
     snprintf(args, sizeof args, "pts-csv %s --frames 4-6 %s/pc.pts 2>/dev/null", csv, tmp);
     ck_assert_int_eq(fmeval(args, NULL, 0), 2);
@@ -294,6 +299,49 @@ START_TEST(test_face)
 }
 END_TEST
 
+/* Outputs that are not files are refused, naming them, and stay as they
+ * were; an old output survives a failed run (tools/io/outfile.h). */
+START_TEST(test_outputs_refused)
+{
+    const char *tmp = env_or("FM_TMP", "/tmp");
+    char a[600], b[600], args[4096], msg[600];
+    snprintf(a, sizeof a, "%s/ref_a.csv", tmp);
+    snprintf(b, sizeof b, "%s/ref_b.csv", tmp);
+    write_pair(a, b, 5, ramp);
+    snprintf(msg, sizeof msg, "%s/ref_msg.txt", tmp);
+    char pf[600];
+    snprintf(pf, sizeof pf, "%s/ref_pf.csv", tmp);
+    snprintf(args, sizeof args, "compare %s %s --per-frame %s", a, b, pf);
+    ck_assert_int_eq(fmeval(args, NULL, 0), 0);
+    static const char *const cmds[] = {"plot /dev/full A=%s", "face /dev/full", "plot %s A=%s",
+                                       "compare %s %s --per-frame /dev/null"};
+    static const char *const want[] = {"/dev/full: not a regular file",
+                                       "/dev/full: not a regular file", "is a directory",
+                                       "/dev/null: not a regular file"};
+    for (int i = 0; i < 4; i++) {
+        char c[1400];
+        if (i == 0)
+            snprintf(c, sizeof c, cmds[i], pf);
+        else if (i == 2)
+            snprintf(c, sizeof c, cmds[i], tmp, pf);
+        else if (i == 3)
+            snprintf(c, sizeof c, cmds[i], a, b);
+        else
+            snprintf(c, sizeof c, "%s", cmds[i]);
+        snprintf(args, sizeof args, "%s 2>%s", c, msg);
+        ck_assert_msg(fmeval(args, NULL, 0) == 1, "%s", c);
+        char *m = slurp(msg);
+        ck_assert_msg(strstr(m, want[i]), "%s: %s", c, m);
+        free(m);
+    }
+    struct stat sb;
+    ck_assert_int_eq(stat("/dev/full", &sb), 0);
+    ck_assert(S_ISCHR(sb.st_mode));
+    ck_assert_int_eq(stat("/dev/null", &sb), 0);
+    ck_assert(S_ISCHR(sb.st_mode));
+}
+END_TEST
+
 int main(void)
 {
     Suite *s = suite_create("fmeval_tools");
@@ -302,6 +350,7 @@ int main(void)
     tcase_add_test(tc, test_plot_svg);
     tcase_add_test(tc, test_pts_csv);
     tcase_add_test(tc, test_face);
+    tcase_add_test(tc, test_outputs_refused);
     tcase_set_timeout(tc, 60);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);

@@ -532,6 +532,34 @@ START_TEST(test_bad_arguments)
     snprintf(args, sizeof args, "video --model %s --out %s/ok8.y4m --gt %s/ok8.csv --frames 2 --size 64x48",
              nolm, T, T);
     ck_assert_msg(run(args, "ok8") == 0, "video without landmarks: %s", err_text("ok8"));
+    /* Outputs (docs/bad-inputs.md): a device is refused and stays one; a
+     * --gt that cannot be written fails the run and the video written
+     * before (ok8.y4m) stays as it was, with no temporary left. */
+    snprintf(args, sizeof args, "video --model %s --out /dev/full --gt %s/d.csv --frames 2 --size 64x48",
+             nolm, T);
+    ck_assert_int_eq(run(args, "dev"), 1);
+    e = err_text("dev");
+    ck_assert_msg(strstr(e, "/dev/full: not a regular file") != NULL, "stderr: %s", e);
+    free(e);
+    struct stat sb;
+    ck_assert_int_eq(stat("/dev/full", &sb), 0);
+    ck_assert(S_ISCHR(sb.st_mode));
+    char ok8[600];
+    snprintf(ok8, sizeof ok8, "%s/ok8.y4m", T);
+    size_t n_before, n_after;
+    char *before = slurp(ok8, &n_before);
+    snprintf(args, sizeof args, "video --model %s --out %s --gt %s --frames 5 --size 64x48 --seed 9",
+             nolm, ok8, T);
+    ck_assert_int_eq(run(args, "gt_dir"), 1);
+    e = err_text("gt_dir");
+    ck_assert_msg(strstr(e, "is a directory") != NULL, "stderr: %s", e);
+    free(e);
+    char *after = slurp(ok8, &n_after);
+    ck_assert(n_before == n_after && memcmp(before, after, n_before) == 0);
+    free(before);
+    free(after);
+    snprintf(args, sizeof args, "ls '%s' | grep -q 'ok8.y4m.tmp'", T);
+    ck_assert_int_ne(system(args), 0);
     ck_assert_int_eq(run("--help", "help"), 0);
     char path[600];
     snprintf(path, sizeof path, "%s/help.out", T);

@@ -16,6 +16,7 @@
 #define FM_FACE_H
 
 #include <stddef.h>
+#include <stdio.h>
 #include <stdint.h>
 
 #include "fm.h"
@@ -89,6 +90,11 @@ int fmf_face_find_expr(const fmf_face *face, const char *name);
  * (err_size bytes, may be 0). fmf_face_read leaves *face empty on error.
  */
 fm_status fmf_face_write(const fmf_face *face, const char *path, char *err, size_t err_size);
+/* The same file to an open stream (the tools write it through
+ * tools/io/outfile.h); name is for messages. FM_OK, FM_E_ARG (a face that
+ * fails fmf_face_check), FM_E_IO (a write error). */
+fm_status fmf_face_write_stream(const fmf_face *face, FILE *f, const char *name, char *err,
+                                size_t err_size);
 fm_status fmf_face_read(fmf_face *face, const char *path, char *err, size_t err_size);
 
 #endif /* FM_FACE_H */

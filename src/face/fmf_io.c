@@ -378,6 +378,38 @@ static void write_body(writer *w, const fmf_face *face, uint64_t total)
     w->n += 4;
 }
 
+/* The body to an open stream; 1 on success. */
+static int write_to(const fmf_face *face, FILE *f)
+{
+    writer *w = malloc(sizeof *w);
+    if (!w)
+        return 0;
+    memset(w, 0, offsetof(writer, buf));
+    w->f = f;
+    uint64_t total = file_size_of(face);
+    write_body(w, face, total);
+    int ok = !w->failed && w->n == total;
+    free(w);
+    return ok;
+}
+
+fm_status fmf_face_write_stream(const fmf_face *face, FILE *f, const char *name, char *err,
+                                size_t err_size)
+{
+    if (!f || !name) {
+        fmf_errf(err, err_size, "fmf_face_write_stream: no stream or name");
+        return FM_E_ARG;
+    }
+    fm_status st = fmf_face_check(face, name, err, err_size);
+    if (st != FM_OK)
+        return st;
+    if (!write_to(face, f) || fflush(f) != 0) {
+        fmf_errf(err, err_size, "%s: write failed: %s", name, strerror(errno));
+        return FM_E_IO;
+    }
+    return FM_OK;
+}
+
 fm_status fmf_face_write(const fmf_face *face, const char *path, char *err, size_t err_size)
 {
     if (!path) {
@@ -388,30 +420,25 @@ fm_status fmf_face_write(const fmf_face *face, const char *path, char *err, size
     if (st != FM_OK)
         return st;
     /* Write next to the target and rename, so a failed write never leaves a
-     * half file in place of a good one. */
+     * half file in place of a good one. (The tools write through
+     * tools/io/outfile.h and fmf_face_write_stream instead, which also
+     * refuses devices and uses a unique temporary.) */
     size_t plen = strlen(path);
     char *tmp = malloc(plen + 8);
-    writer *w = malloc(sizeof *w);
-    if (!tmp || !w) {
-        free(tmp);
-        free(w);
+    if (!tmp) {
         fmf_errf(err, err_size, "%s: out of memory", path);
         return FM_E_NOMEM;
     }
     memcpy(tmp, path, plen);
     memcpy(tmp + plen, ".tmp", 5);
-    memset(w, 0, offsetof(writer, buf));
-    w->f = fopen(tmp, "wb");
-    if (!w->f) {
+    FILE *f = fopen(tmp, "wb");
+    if (!f) {
         fmf_errf(err, err_size, "%s: cannot create: %s", tmp, strerror(errno));
         free(tmp);
-        free(w);
         return FM_E_IO;
     }
-    uint64_t total = file_size_of(face);
-    write_body(w, face, total);
-    int bad = w->failed || w->n != total;
-    if (fclose(w->f) != 0)
+    int bad = !write_to(face, f);
+    if (fclose(f) != 0)
         bad = 1;
     if (!bad && rename(tmp, path) != 0)
         bad = 2;
@@ -420,7 +447,6 @@ fm_status fmf_face_write(const fmf_face *face, const char *path, char *err, size
         remove(tmp);
     }
     free(tmp);
-    free(w);
     return bad ? FM_E_IO : FM_OK;
 }
 

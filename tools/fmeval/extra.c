@@ -17,6 +17,7 @@
 
 #include "face.h"
 #include "fmeval.h"
+#include "outfile.h"
 #include "procedural.h"
 #include "pts.h"
 
@@ -54,9 +55,16 @@ int fmeval_face_main(int argc, char **argv)
     fmf_face f;
     char err[512];
     fmf_face_init(&f);
-    fm_status st = fmf_face_synth(&f, (uint32_t)seed, err, sizeof err);
+    fmio_out *o = NULL;
+    fm_status st = fmio_out_open(out, 0, &o, err, sizeof err);
     if (st == FM_OK)
-        st = fmf_face_write(&f, out, err, sizeof err);
+        st = fmf_face_synth(&f, (uint32_t)seed, err, sizeof err);
+    if (st == FM_OK)
+        st = fmf_face_write_stream(&f, fmio_out_file(o), out, err, sizeof err);
+    if (st == FM_OK)
+        st = fmio_out_commit(o, err, sizeof err);
+    else
+        fmio_out_discard(o);
     fmf_face_free(&f);
     if (st != FM_OK) {
         fprintf(stderr, "fmeval face: %s\n", err);
@@ -129,11 +137,13 @@ int fmeval_pts_csv_main(int argc, char **argv)
         fprintf(stderr, "fmeval pts-csv: PATTERN '%s' needs exactly one %%d-style conversion\n", pattern);
         return 2;
     }
-    FILE *f = fopen(out, "w");
-    if (!f) {
-        fprintf(stderr, "fmeval pts-csv: cannot write %s: %s\n", out, strerror(errno));
+    char oerr[512];
+    fmio_out *o;
+    if (fmio_out_open(out, 0, &o, oerr, sizeof oerr) != FM_OK) {
+        fprintf(stderr, "fmeval pts-csv: %s\n", oerr);
         return 1;
     }
+    FILE *f = fmio_out_file(o);
     int n_first = 0, rc = 0;
     for (long fr = a; fr <= b && rc == 0; fr++) {
         char path[4096], err[512];
@@ -158,11 +168,11 @@ int fmeval_pts_csv_main(int argc, char **argv)
         fprintf(f, "\n");
         free(xy);
     }
-    if (fclose(f) != 0 && rc == 0) {
-        fprintf(stderr, "fmeval pts-csv: error writing %s\n", out);
+    if (rc) {
+        fmio_out_discard(o); /* an old OUT.csv stays */
+    } else if (fmio_out_commit(o, oerr, sizeof oerr) != FM_OK) {
+        fprintf(stderr, "fmeval pts-csv: %s\n", oerr);
         rc = 1;
     }
-    if (rc)
-        remove(out);
     return rc;
 }

@@ -28,6 +28,7 @@
 
 #include "fmeval.h"
 #include "motion_csv.h"
+#include "outfile.h"
 #include "version.h"
 
 #define MAX_POINTS 4096
@@ -382,19 +383,21 @@ static int run_compare(const options *o, char *mask_storage)
     }
     mean /= (double)n_frames;
     if (o->per_frame) {
-        FILE *pf = fopen(o->per_frame, "w");
-        if (!pf) {
-            fprintf(stderr, "fmeval: cannot write %s: %s\n", o->per_frame, strerror(errno));
+        char oerr[512];
+        fmio_out *po;
+        if (fmio_out_open(o->per_frame, 0, &po, oerr, sizeof oerr) != FM_OK) {
+            fprintf(stderr, "fmeval: %s\n", oerr);
             goto done;
         }
+        FILE *pf = fmio_out_file(po);
         fprintf(pf, "frame,rmse_px,rmse_iod\n");
         for (long i = 0; i < n_frames; i++)
             if (isfinite(nrmse[i]))
                 fprintf(pf, "%ld,%.6g,%.6g\n", frame_of[i], rmse[i], nrmse[i]);
             else
                 fprintf(pf, "%ld,%.6g,\n", frame_of[i], rmse[i]);
-        if (fclose(pf) != 0) {
-            fprintf(stderr, "fmeval: error writing %s\n", o->per_frame);
+        if (fmio_out_commit(po, oerr, sizeof oerr) != FM_OK) {
+            fprintf(stderr, "fmeval: %s\n", oerr);
             goto done;
         }
     }
@@ -464,6 +467,7 @@ int main(int argc, char **argv)
         usage(argc < 2 ? stderr : stdout);
         return argc < 2 ? 2 : 0;
     }
+    fmio_out_remove_on_signal(); /* ^C leaves no temporaries (outfile.h) */
     if (strcmp(argv[1], "plot") == 0)
         return fmeval_plot_main(argc - 1, argv + 1);
     if (strcmp(argv[1], "face") == 0)

@@ -16,6 +16,7 @@
 
 #include "fmeval.h"
 #include "motion_csv.h"
+#include "outfile.h"
 
 #define MAX_SERIES 12
 #define PLOT_W 720
@@ -212,11 +213,13 @@ int fmeval_plot_main(int argc, char **argv)
         ax1 = x1 > x0 ? x1 : x0 + 1;
         ay1 = isfinite(ymax) ? ymax : (worst > 20 ? 20 : worst > 0 ? worst * 1.05 : 1);
     }
-    FILE *f = fopen(out, "w");
-    if (!f) {
-        fprintf(stderr, "fmeval plot: cannot write %s\n", out);
+    char oerr[512];
+    fmio_out *o;
+    if (fmio_out_open(out, 0, &o, oerr, sizeof oerr) != FM_OK) {
+        fprintf(stderr, "fmeval plot: %s\n", oerr);
         goto done;
     }
+    FILE *f = fmio_out_file(o);
     const int W = PLOT_W, H = PLOT_H, pw = W - MARGIN_L - MARGIN_R, ph = H - MARGIN_T - MARGIN_B;
 #define PX(xv) (MARGIN_L + ((xv) - ax0) / (ax1 - ax0) * pw)
 #define PY(yv) (MARGIN_T + ph - (yv) / ay1 * ph)
@@ -252,7 +255,7 @@ int fmeval_plot_main(int argc, char **argv)
         if (cdf) {
             double *e = malloc(sizeof *e * (size_t)q->n);
             if (!e) {
-                fclose(f);
+                fmio_out_discard(o);
                 fprintf(stderr, "fmeval plot: out of memory\n");
                 goto done;
             }
@@ -287,8 +290,8 @@ int fmeval_plot_main(int argc, char **argv)
 #undef PX
 #undef PY
     fprintf(f, "</svg>\n");
-    if (fclose(f) != 0) {
-        fprintf(stderr, "fmeval plot: error writing %s\n", out);
+    if (fmio_out_commit(o, oerr, sizeof oerr) != FM_OK) {
+        fprintf(stderr, "fmeval plot: %s\n", oerr);
         goto done;
     }
     rc = 0;

@@ -12,6 +12,7 @@
 #include "face.h"
 #include "face_import.h"
 #include "face_io.h"
+#include "outfile.h"
 #include "procedural.h"
 #include "version.h"
 
@@ -103,10 +104,20 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* Through a temporary renamed at the end (tools/io/outfile.h): a device or
+ * a directory is refused, and an old file is kept when anything fails. */
 static int write_model(const fmf_face *face, const char *out)
 {
     char err[ERR_SIZE];
-    fm_status st = fmf_face_write(face, out, err, sizeof err);
+    fmio_out *o;
+    fm_status st = fmio_out_open(out, 0, &o, err, sizeof err);
+    if (st == FM_OK) {
+        st = fmf_face_write_stream(face, fmio_out_file(o), out, err, sizeof err);
+        if (st == FM_OK)
+            st = fmio_out_commit(o, err, sizeof err);
+        else
+            fmio_out_discard(o);
+    }
     if (st != FM_OK) {
         fprintf(stderr, "fmface: %s (%s)\n", err, fm_status_name(st));
         return 1;
@@ -175,6 +186,11 @@ static int cmd_import(int argc, char **argv)
     fmf_face face;
     char err[ERR_SIZE];
     fm_status st;
+    /* A bad output is found before a long import. */
+    if ((st = fmio_out_check(out, 0, err, sizeof err)) != FM_OK) {
+        fprintf(stderr, "fmface: %s (%s)\n", err, fm_status_name(st));
+        return 1;
+    }
     double t0 = now_s();
     if (!strcmp(kind, "ict"))
         st = fmf_import_ict(in, &o, &face, err, sizeof err);
@@ -329,6 +345,7 @@ int main(int argc, char **argv)
         fputs(usage_main, stdout);
         return 0;
     }
+    fmio_out_remove_on_signal(); /* ^C leaves no temporaries (outfile.h) */
     if (!strcmp(cmd, "import"))
         return cmd_import(argc - 1, argv + 1);
     if (!strcmp(cmd, "info"))

@@ -15,6 +15,7 @@
 #include "face.h"
 #include "image.h"
 #include "motion_csv.h"
+#include "outfile.h"
 #include "render.h"
 #include "setup.h"
 #include "synth.h"
@@ -341,27 +342,26 @@ static int copy_file(const char *src, const char *dst)
         fprintf(stderr, "fmsynth: %s: cannot open: %s\n", src, strerror(errno));
         return 0;
     }
-    FILE *out = fopen(dst, "wb");
-    if (!out) {
-        fprintf(stderr, "fmsynth: %s: cannot create: %s\n", dst, strerror(errno));
+    char err[ERR_MAX];
+    fmio_out *out;
+    if (fmio_out_open(dst, 0, &out, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
         fclose(in);
         return 0;
     }
     char buf[1 << 16];
     size_t n;
-    int ok = 1;
     while ((n = fread(buf, 1, sizeof buf, in)) > 0)
-        if (fwrite(buf, 1, n, out) != n) {
-            ok = 0;
-            break;
-        }
-    if (ferror(in))
-        ok = 0;
+        fwrite(buf, 1, n, fmio_out_file(out));
+    int ok = !ferror(in);
     fclose(in);
-    if (fclose(out) != 0)
+    if (!ok) {
+        fprintf(stderr, "fmsynth: %s: read error\n", src);
+        fmio_out_discard(out);
+    } else if (fmio_out_commit(out, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsynth: %s\n", err);
         ok = 0;
-    if (!ok)
-        fprintf(stderr, "fmsynth: copying %s to %s failed\n", src, dst);
+    }
     return ok;
 }
 
@@ -403,18 +403,26 @@ static void shot_motion(const fmf_face *face, const syn_shot_def *d, int shot, u
     x[face->n_expr + 6] = -distance + 2 * j[5];
 }
 
-/* Close a text file written with stdio; 0 (and a message) on any error.
- * NULL is fine. */
-static int close_text(FILE *f, const char *path)
+/* Commit a text output (outfile.h); 0 (and a message) on any error. NULL
+ * is fine. */
+static int close_text(fmio_out *o)
 {
-    if (!f)
+    char err[ERR_MAX];
+    if (fmio_out_commit(o, err, sizeof err) == FM_OK)
         return 1;
-    int ok = !ferror(f);
-    if (fclose(f) != 0)
-        ok = 0;
-    if (!ok)
-        fprintf(stderr, "fmsynth: %s: write error\n", path);
-    return ok;
+    fprintf(stderr, "fmsynth: %s\n", err);
+    return 0;
+}
+
+/* Open a text output (outfile.h); NULL (and a message) on error. */
+static fmio_out *open_text(const char *path)
+{
+    char err[ERR_MAX];
+    fmio_out *o;
+    if (fmio_out_open(path, 0, &o, err, sizeof err) == FM_OK)
+        return o;
+    fprintf(stderr, "fmsynth: %s\n", err);
+    return NULL;
 }
 
 /* The truth that is not per frame: camera, identity weights, settings.
@@ -422,11 +430,10 @@ static int close_text(FILE *f, const char *path)
 static int write_truth_txt(const char *path, const options *o, const fmf_face *face,
                            const float *w_id, int n_rows, int video)
 {
-    FILE *f = fopen(path, "w");
-    if (!f) {
-        fprintf(stderr, "fmsynth: %s: cannot create: %s\n", path, strerror(errno));
+    fmio_out *out = open_text(path);
+    if (!out)
         return 0;
-    }
+    FILE *f = fmio_out_file(out);
     fprintf(f, "# fmsynth %s ground truth (docs/fmsynth.md)\n", video ? "video" : "setup");
     fprintf(f, "model = %s\n", o->model);
     fprintf(f, "focal = %.9g\nwidth = %d\nheight = %d\nseed = %llu\nidentity_seed = %llu\n",
@@ -454,21 +461,20 @@ static int write_truth_txt(const char *path, const options *o, const fmf_face *f
     for (int i = 0; i < face->n_id; i++)
         fprintf(f, " %.9g", (double)w_id[i]);
     fprintf(f, "\n");
-    return close_text(f, path);
+    return close_text(out);
 }
 
-static FILE *open_visibility(const char *path, int n_landmarks)
+static fmio_out *open_visibility(const char *path, int n_landmarks)
 {
-    FILE *f = fopen(path, "w");
-    if (!f) {
-        fprintf(stderr, "fmsynth: %s: cannot create: %s\n", path, strerror(errno));
+    fmio_out *o = open_text(path);
+    if (!o)
         return NULL;
-    }
+    FILE *f = fmio_out_file(o);
     fprintf(f, "frame");
     for (int k = 0; k < n_landmarks; k++)
         fprintf(f, ",v%d", k);
     fputc('\n', f);
-    return f;
+    return o;
 }
 
 static void write_visibility_row(FILE *f, long row, const uint8_t *vis, int n_landmarks)
@@ -524,7 +530,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
     size_t path_len = strlen(o->out) + 96;
     char *path = malloc(path_len), *vis_path = malloc(path_len);
     uint8_t *vis = malloc((size_t)nl + 1);
-    FILE *vis_f = NULL;
+    fmio_out *vis_f = NULL;
     if (!w_id || !x || !uv || !shots || !names || !expr_names || !path || !vis_path || !vis ||
         !saver) {
         fprintf(stderr, "fmsynth: out of memory\n");
@@ -585,7 +591,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
                 fprintf(stderr, "fmsynth: landmark visibility of shot %d failed\n", s);
                 goto done;
             }
-            write_visibility_row(vis_f, row, vis, nl);
+            write_visibility_row(fmio_out_file(vis_f), row, vis, nl);
             float *p = uv + (size_t)row * (size_t)nl * 2;
             fmr_project_landmarks(face, &v, o->width, o->height, p);
             if (o->contour_truth && fmr_project_contour(face, &v, o->width, o->height, SYN_CONTOUR_RADIUS, p) < 0) {
@@ -632,7 +638,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
             if ((row + 1) % 20 == 0 || row + 1 == n_rows)
                 fprintf(stderr, "fmsynth setup: %d/%d shots\n", row + 1, n_rows);
         }
-    int vis_ok = close_text(vis_f, vis_path);
+    int vis_ok = close_text(vis_f);
     vis_f = NULL;
     if (!vis_ok)
         goto done;
@@ -667,12 +673,10 @@ static int cmd_setup(const options *o, const fmf_face *face)
         goto done;
     rc = 0;
 done:
-    if (vis_f)
-        fclose(vis_f);
+    fmio_out_discard(vis_f);
     if (saver)
         syn_saver_finish(saver, err, sizeof err);
-    if (csv)
-        fmio_csv_writer_close(csv, err, sizeof err);
+    fmio_csv_writer_discard(csv);
     if (shots)
         for (int i = 0; i < n_rows; i++) {
             free(shots[i].landmarks);
@@ -709,7 +713,7 @@ static int cmd_video(const options *o, const fmf_face *face)
     fmio_csv_writer *csv = NULL;
     fmio_y4m_writer *y4m = NULL;
     uint8_t *vis = malloc((size_t)nl + 1);
-    FILE *vis_f = NULL;
+    fmio_out *vis_f = NULL;
     int rc = 1;
     if (!w_id || !x || !uv || !expr_names || !vis) {
         fprintf(stderr, "fmsynth: out of memory\n");
@@ -743,7 +747,7 @@ static int cmd_video(const options *o, const fmf_face *face)
                 fprintf(stderr, "fmsynth: landmark visibility of frame %d failed\n", f);
                 goto done;
             }
-            write_visibility_row(vis_f, f, vis, nl);
+            write_visibility_row(fmio_out_file(vis_f), f, vis, nl);
         }
         fmr_project_landmarks(face, &v, o->width, o->height, uv);
         if (o->contour_truth && fmr_project_contour(face, &v, o->width, o->height, SYN_CONTOUR_RADIUS, uv) < 0) {
@@ -775,22 +779,28 @@ static int cmd_video(const options *o, const fmf_face *face)
     free(info);
     if (!ok)
         goto done;
-    ok = close_text(vis_f, o->visibility);
+    ok = close_text(vis_f);
     vis_f = NULL;
     if (!ok)
         goto done;
     rc = 0;
 done:
-    if (y4m && fmio_y4m_writer_close(y4m, err, sizeof err) != FM_OK && rc == 0) {
+    /* A failed run keeps whatever was at the paths (outfile.h). */
+    if (rc != 0) {
+        fmio_y4m_writer_discard(y4m);
+        fmio_csv_writer_discard(csv);
+        y4m = NULL;
+        csv = NULL;
+    }
+    if (fmio_y4m_writer_close(y4m, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
         rc = 1;
     }
-    if (csv && fmio_csv_writer_close(csv, err, sizeof err) != FM_OK && rc == 0) {
+    if (fmio_csv_writer_close(csv, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsynth: %s\n", err);
         rc = 1;
     }
-    if (vis_f)
-        fclose(vis_f);
+    fmio_out_discard(vis_f);
     fmio_image_free(&im);
     fmr_destroy(r);
     free(vis);
@@ -808,6 +818,7 @@ int main(int argc, char **argv)
         return 0;
     if (!parse_args(argc, argv, &o))
         return 2;
+    fmio_out_remove_on_signal(); /* ^C leaves no temporaries (outfile.h) */
     char err[ERR_MAX];
     fmf_face face;
     fmf_face_init(&face);
