@@ -82,6 +82,17 @@ void fmio_out_remove_on_signal(void)
     }
 }
 
+/* The process's umask, read once: umask() can only be read by setting it,
+ * and fmsynth opens outputs from several threads at once. */
+static pthread_once_t g_umask_once = PTHREAD_ONCE_INIT;
+static mode_t g_umask;
+
+static void read_umask(void)
+{
+    g_umask = umask(0);
+    umask(g_umask);
+}
+
 /* ---- checks -------------------------------------------------------------- */
 
 /* The folder part of path ("." when none), malloc'd. */
@@ -242,9 +253,8 @@ fm_status fmio_out_open(const char *path, unsigned flags, fmio_out **out, char *
     }
     o->slot = pending_add(o->tmp);
     if (!exists) {
-        mode_t mask = umask(0);
-        umask(mask);
-        mode = 0666 & ~mask;
+        pthread_once(&g_umask_once, read_umask);
+        mode = 0666 & ~g_umask;
     }
     fchmod(fileno(o->f), mode); /* mkstemp made it 0600 */
     *out = o;
