@@ -905,6 +905,12 @@ START_TEST(test_retry_waits_and_stops)
                       strstr(e, "stopped while waiting"),
                   "stderr: %s", e);
     free(e);
+    /* Stopped before a frame: no output was made (nor a temporary left). */
+    char csv[640], tmp[1024];
+    snprintf(csv, sizeof csv, "%s/retry.csv", g_tmp);
+    struct stat sb;
+    ck_assert_msg(stat(csv, &sb) != 0, "%s was written", csv);
+    ck_assert_msg(!find_temp(csv, tmp, sizeof tmp), "temporary left: %s", tmp);
 }
 END_TEST
 
