@@ -30,8 +30,9 @@ typedef struct fmio_out fmio_out;
 
 /* Whether path may be written under the rules above, without writing it:
  * the folder is probed by creating and removing a temporary file in it.
- * FM_OK; FM_E_ARG (no path, a directory, not a regular file), FM_E_IO (the
- * folder is missing or not writable, the file is read-only), with
+ * FM_OK; FM_E_ARG (no path, a directory, not a regular file, a link to
+ * one), FM_E_IO (the folder is missing or not writable, the file is
+ * read-only, a link to nothing), with
  * "PATH: problem" in err. For tools that must know before a long run. */
 fm_status fmio_out_check(const char *path, unsigned flags, char *err, size_t err_size);
 
