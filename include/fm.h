@@ -31,7 +31,7 @@ extern "C" {
 #endif
 
 #define FM_VERSION_MAJOR 0
-#define FM_VERSION_MINOR 2
+#define FM_VERSION_MINOR 3
 #define FM_VERSION_PATCH 0
 #define FM_VERSION_NUMBER \
     (FM_VERSION_MAJOR * 10000 + FM_VERSION_MINOR * 100 + FM_VERSION_PATCH)
@@ -248,7 +248,41 @@ typedef struct fm_tracker_config {
                               open wider than in any setup shot) */
     int start_hypotheses;  /* boxes fm_tracker_start_box tries when the model has a verifier,
                               1..FM_START_HYPOTHESES (default 27; 1: the box only) */
+    int max_kernels;       /* fm_kernels: the best kernel level the tracker may use (default
+                              FM_KERNELS_BEST: the best this CPU and build run). A cap, not a
+                              demand: a CPU without the level runs its best level below it, so
+                              FM_KERNELS_SSSE3 on a desktop runs what an Atom (Bonnell) would.
+                              A level of another architecture (FM_KERNELS_NEON on x86) gives
+                              FM_E_UNSUPPORTED. force_scalar = 1 still means scalar. Every
+                              level gives the same results bit for bit. */
 } fm_tracker_config;
+
+/* The kernel levels of fm_tracker_config.max_kernels, in the order of their
+ * architecture's ladder (x86: scalar < SSE2 < SSSE3 < SSE4.1 < AVX2; ARM:
+ * scalar < NEON). The values are stable. */
+typedef enum fm_kernels {
+    FM_KERNELS_BEST = 0,   /* no cap */
+    FM_KERNELS_SCALAR = 1, /* the scalar specification (any target) */
+    FM_KERNELS_SSE2 = 2,   /* x86 */
+    FM_KERNELS_SSSE3 = 3,  /* x86: Atom Bonnell / Silvermont class without SSE4.1 */
+    FM_KERNELS_SSE41 = 4,  /* x86 */
+    FM_KERNELS_AVX2 = 5,   /* x86 (desktop) */
+    FM_KERNELS_NEON = 6    /* AArch64 */
+} fm_kernels;
+
+/* The name of a level: "best", "scalar", "sse2", "ssse3", "sse4.1", "avx2",
+ * "neon"; NULL for another value. */
+const char *fm_kernels_name(int level);
+/* The level named name (the names of fm_kernels_name, ASCII case ignored;
+ * "sse41" for "sse4.1" too) into *level: FM_OK, or FM_E_ARG for NULL or an
+ * unknown name (*level untouched). For a tool's option or environment
+ * variable (the library reads no environment: fmtrack and fmbench read
+ * FM_KERNELS, docs/runtime.md). */
+fm_status fm_kernels_parse(const char *name, int *level);
+/* The best level this CPU and build run (FM_KERNELS_SCALAR in a build with
+ * FM_NO_SIMD or on a target without SIMD kernels). Probes the CPU (CPUID) on
+ * every call; no state. */
+int fm_kernels_best(void);
 
 /* The default of fm_tracker_config.smooth. */
 #define FM_SMOOTH_DEFAULT 2.0f
@@ -264,9 +298,10 @@ fm_status fm_tracker_size(const fm_model *model, const fm_tracker_config *cfg, s
 
 /* Builds a tracker in mem (no alignment needed). version must be
  * FM_VERSION_NUMBER (FM_E_VERSION otherwise: header and library differ).
- * The kernels are chosen here, once (CPU probe, unless cfg->force_scalar or
- * a build with FM_NO_SIMD). The tracker starts with no face (FM_E_NOT_STARTED
- * from fm_track until a start call). */
+ * The kernels are chosen here, once (CPU probe, capped by cfg->max_kernels;
+ * scalar with cfg->force_scalar or a build with FM_NO_SIMD). FM_E_UNSUPPORTED
+ * when cfg->max_kernels is a level of another architecture. The tracker
+ * starts with no face (FM_E_NOT_STARTED from fm_track until a start call). */
 fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *model,
                           const fm_tracker_config *cfg, unsigned version, fm_tracker **tracker);
 
@@ -353,6 +388,9 @@ fm_status fm_reset(fm_tracker *tracker);
  * ferns16=sse2 blend=sse2 sqdist=sse2", plus " (float reference)" when set
  * (storage inside the tracker). */
 const char *fm_tracker_kernels(const fm_tracker *tracker);
+/* The level the tracker runs (fm_kernels, never FM_KERNELS_BEST: the level
+ * chosen at init from the CPU, cfg.max_kernels and cfg.force_scalar); 0 for NULL. */
+int fm_tracker_kernel_level(const fm_tracker *tracker);
 
 #ifdef __cplusplus
 }

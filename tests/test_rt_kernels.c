@@ -32,7 +32,7 @@ START_TEST(test_dispatch_names)
     }
 #if defined(__x86_64__)
     ck_assert_str_eq(k.accumulate_name, "sse2");
-    ck_assert_str_eq(k.sample_name, fm__kernels_max_level() >= 3 ? "avx2" : "sse2");
+    ck_assert_str_eq(k.sample_name, fm__kernels_max_level() >= 4 ? "avx2" : "sse2");
     fm__kernels_init_level(&k, 1);
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.project_name, "sse2");
@@ -134,7 +134,7 @@ START_TEST(test_rows8_equal)
     static int8_t pool[64 * 80];
     for (size_t i = 0; i < sizeof pool; i++)
         pool[i] = (int8_t)((int)(rnd() & 0xff) - 128);
-    for (int trial = 0; trial < 300; trial++) {
+    for (int trial = 0; trial < 600; trial++) {
         int dim_pad = 8 * (1 + (int)(rnd() % 9));
         int n_clamp = (int)(rnd() % (unsigned)(dim_pad + 1));
         int n_rows = (int)(rnd() % 64);
@@ -145,12 +145,25 @@ START_TEST(test_rows8_equal)
             sh[r] = (uint8_t)(rnd() % 8);
         }
         int32_t a[72], b[72], lo[72], hi[72];
+        /* the tracker's case (every other trial): acc inside its bounds, at
+         * distances from none to past what the rows can reach (so the
+         * shifted-bound kernels of rows8_offset.h take each of their cases,
+         * and fall back past 2^24), sometimes acc on a bound or lo == hi */
+        const int inside = trial & 1;
         for (int d = 0; d < dim_pad; d++) {
             a[d] = b[d] = (int32_t)(rnd() % 200000) - 100000;
             lo[d] = (int32_t)(rnd() % 100000) - 120000;
             hi[d] = lo[d] + (int32_t)(rnd() % 200000);
             if (rnd() % 10 == 0)
                 hi[d] = lo[d] - 5; /* degenerate bounds: both give hi */
+            if (inside) {
+                static const int32_t span[4] = {0, 3000, 300000, 20000000};
+                const int32_t dl = (int32_t)(rnd() % (unsigned)(span[rnd() % 4] + 1));
+                const int32_t dh = (int32_t)(rnd() % (unsigned)(span[rnd() % 4] + 1));
+                a[d] = b[d] = (int32_t)(rnd() % 2000000) - 1000000;
+                lo[d] = a[d] - dl;
+                hi[d] = a[d] + dh;
+            }
         }
         fm__accumulate_rows8_c(a, rows, sh, n_rows, dim_pad, n_clamp, lo, hi);
         k.accumulate_rows8(b, rows, sh, n_rows, dim_pad, n_clamp, lo, hi);

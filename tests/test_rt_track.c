@@ -128,12 +128,98 @@ START_TEST(test_hand_model_paths)
 }
 END_TEST
 
+/* fm_tracker_config.max_kernels: the names round-trip, every level of this
+ * architecture's ladder runs (a cap above the CPU's best gives its best),
+ * gives the same motion as the scalar spec bit for bit, and another
+ * architecture's level is refused. */
+START_TEST(test_kernel_cap)
+{
+    for (int l = FM_KERNELS_BEST; l <= FM_KERNELS_NEON; l++) {
+        int back = -1;
+        ck_assert_int_eq(fm_kernels_parse(fm_kernels_name(l), &back), FM_OK);
+        ck_assert_int_eq(back, l);
+    }
+    int v = 7;
+    ck_assert_int_eq(fm_kernels_parse("SSE41", &v), FM_OK);
+    ck_assert_int_eq(v, FM_KERNELS_SSE41);
+    ck_assert_int_eq(fm_kernels_parse("sse5", &v), FM_E_ARG);
+    ck_assert_int_eq(fm_kernels_parse(NULL, &v), FM_E_ARG);
+    ck_assert_int_eq(v, FM_KERNELS_SSE41);
+    ck_assert_ptr_null(fm_kernels_name(-1));
+    ck_assert_ptr_null(fm_kernels_name(FM_KERNELS_NEON + 1));
+    ck_assert_int_eq(fm_tracker_kernel_level(NULL), 0);
+
+    size_t n, need;
+    uint8_t *blob = read_all("fixtures/runtime/hand-model.bin", &n);
+    ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
+    void *mm = malloc(need);
+    fm_model *m;
+    ck_assert_int_eq(fm_model_init(mm, need, blob, n, &m), FM_OK);
+    free(blob);
+    memset(g_img, 128, sizeof g_img);
+    for (int i = 0; i < 64; i++) /* some texture, so the samples differ */
+        g_img[60 + i][100 + 2 * i] = (uint8_t)(i * 4);
+    fm_image im = {&g_img[0][0], 320, 240, 320, 1};
+#if defined(__x86_64__) || defined(__i386__)
+    static const int ladder[] = {FM_KERNELS_SCALAR, FM_KERNELS_SSE2, FM_KERNELS_SSSE3,
+                                 FM_KERNELS_SSE41, FM_KERNELS_AVX2};
+    const int foreign = FM_KERNELS_NEON;
+#else
+    static const int ladder[] = {FM_KERNELS_SCALAR, FM_KERNELS_NEON};
+    const int foreign = FM_KERNELS_SSE2;
+#endif
+    const int best = fm_kernels_best();
+    fm_motion ref;
+    for (size_t i = 0; i < sizeof ladder / sizeof ladder[0]; i++) {
+        fm_tracker_config cfg;
+        fm_tracker_config_default(&cfg);
+        ck_assert_int_eq(cfg.max_kernels, FM_KERNELS_BEST);
+        cfg.max_kernels = ladder[i];
+        cfg.n_init = 1; /* as hand_two_frames: the hand model's known update */
+        cfg.start_passes = 0;
+        cfg.lost_contrast = 0;
+        ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+        void *tm = malloc(need);
+        fm_tracker *t;
+        ck_assert_int_eq(fm_tracker_init(tm, need, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+        /* the ladder is in order: the level run is the cap or the CPU's best */
+        ck_assert_int_eq(fm_tracker_kernel_level(t), ladder[i] < best ? ladder[i] : best);
+        fm_result r;
+        ck_assert_int_eq(fm_tracker_start_box(t, &im, 100, 60, 120, 120), FM_OK);
+        ck_assert_int_eq(fm_track(t, &im, &r), FM_OK);
+        if (i == 0)
+            ref = r.motion;
+        else
+            ck_assert_msg(memcmp(&ref, &r.motion, sizeof ref) == 0, "%s (%s) differs from scalar",
+                          fm_kernels_name(ladder[i]), fm_tracker_kernels(t));
+        free(tm);
+    }
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    uint8_t mem[1 << 15];
+    fm_tracker *t;
+    cfg.max_kernels = foreign;
+    ck_assert_int_eq(fm_tracker_init(mem, sizeof mem, m, &cfg, FM_VERSION_NUMBER, &t), FM_E_UNSUPPORTED);
+    cfg.max_kernels = FM_KERNELS_NEON + 1;
+    ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_E_ARG);
+    /* force_scalar still means scalar, whatever the cap */
+    cfg.max_kernels = FM_KERNELS_BEST;
+    cfg.force_scalar = 1;
+    ck_assert_int_eq(fm_tracker_size(m, &cfg, &need), FM_OK);
+    ck_assert(need <= sizeof mem);
+    ck_assert_int_eq(fm_tracker_init(mem, sizeof mem, m, &cfg, FM_VERSION_NUMBER, &t), FM_OK);
+    ck_assert_int_eq(fm_tracker_kernel_level(t), FM_KERNELS_SCALAR);
+    free(mm);
+}
+END_TEST
+
 static Suite *track_suite(void)
 {
     Suite *s = suite_create("rt_track");
     TCase *tc = tcase_create("track");
     tcase_add_test(tc, test_bad_fixtures);
     tcase_add_test(tc, test_hand_model_paths);
+    tcase_add_test(tc, test_kernel_cap);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -308,6 +308,18 @@ int main(int argc, char **argv)
     int force = env && !strcmp(env, "1");
     if (force)
         printf("FM_FORCE_SCALAR=1: the SIMD run uses the scalar kernels\n");
+    /* FM_KERNELS=LEVEL caps the SIMD run's kernels (the library reads no
+     * environment; fm_tracker_config.max_kernels) */
+    int max_kernels = FM_KERNELS_BEST;
+    const char *kenv = getenv("FM_KERNELS");
+    if (kenv && *kenv) {
+        if (fm_kernels_parse(kenv, &max_kernels) != FM_OK) {
+            fprintf(stderr, "fmbench: FM_KERNELS=%s: expected best, scalar, sse2, ssse3, sse4.1, avx2 or neon\n",
+                    kenv);
+            return 2;
+        }
+        printf("FM_KERNELS=%s: the SIMD run uses kernels up to %s\n", kenv, fm_kernels_name(max_kernels));
+    }
 
     const char *names[3] = {"float reference", "scalar fixed", "SIMD fixed"};
     double *wall = malloc(sizeof(double) * (size_t)c.n), *cpu_t = malloc(sizeof(double) * (size_t)c.n);
@@ -328,6 +340,7 @@ int main(int argc, char **argv)
             cfg.smooth = smooth;
         cfg.float_reference = k == 0;
         cfg.force_scalar = k == 1 || force;
+        cfg.max_kernels = max_kernels;
         fm_tracker_size(model, &cfg, &need);
         void *tm = malloc(need);
         fm_tracker *t;
@@ -411,6 +424,7 @@ int main(int argc, char **argv)
         cx = cf;
         cf.float_reference = 1;
         cx.force_scalar = force;
+        cx.max_kernels = max_kernels;
         size_t nf, nx;
         fm_tracker_size(model, &cf, &nf);
         fm_tracker_size(model, &cx, &nx);

@@ -88,6 +88,9 @@ static void usage(FILE *f)
             "  --no-verify         the model's face verifier reports but does not decide\n"
             "                      (docs/runtime.md)\n"
             "  --scalar            scalar kernels only\n"
+            "  --kernels LEVEL     the best kernel level to use: best, scalar, sse2, ssse3,\n"
+            "                      sse4.1, avx2 (x86), neon (ARM); default $FM_KERNELS,\n"
+            "                      else best (a cap: a CPU without LEVEL runs its best below)\n"
             "Terminal:\n"
             "  --quiet             no status line or summary\n"
             "  --progress          status line even when stderr is not a terminal\n"
@@ -156,7 +159,7 @@ enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
     OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
-    OPT_PROGRESS, OPT_NO_VERIFY,
+    OPT_PROGRESS, OPT_NO_VERIFY, OPT_KERNELS,
     OPT_HELP
 };
 
@@ -252,6 +255,13 @@ static int set_option(options *o, int c, const char *arg)
         o->cfg.smooth = f;
         return 0;
     case OPT_SCALAR: o->cfg.force_scalar = 1; return 0;
+    case OPT_KERNELS:
+        if (fm_kernels_parse(arg, &o->cfg.max_kernels) != FM_OK) {
+            fprintf(stderr, "fmtrack: --kernels %s: expected best, scalar, sse2, ssse3, sse4.1, avx2 or neon\n",
+                    arg);
+            return 2;
+        }
+        return 0;
     case OPT_NO_VERIFY: o->cfg.verify = 0; return 0;
     case OPT_QUIET: o->quiet = 1; return 0;
     case OPT_SEARCH: o->search = 1; return 0;
@@ -313,6 +323,7 @@ static int parse_options(int argc, char **argv, options *o)
         {"smooth", required_argument, 0, OPT_SMOOTH},
         {"no-verify", no_argument, 0, OPT_NO_VERIFY},
         {"scalar", no_argument, 0, OPT_SCALAR},
+        {"kernels", required_argument, 0, OPT_KERNELS},
         {"quiet", no_argument, 0, OPT_QUIET},
         {"search", no_argument, 0, OPT_SEARCH},
         {"progress", no_argument, 0, OPT_PROGRESS},
@@ -324,6 +335,14 @@ static int parse_options(int argc, char **argv, options *o)
     fm_tracker_config_default(&o->cfg);
     if (fmio_version_option(argc, argv, "fmtrack"))
         return 0;
+    /* the library reads no environment: the kernel cap of FM_KERNELS is the
+     * tool's (--kernels overrides it) */
+    const char *env = getenv("FM_KERNELS");
+    if (env && *env && fm_kernels_parse(env, &o->cfg.max_kernels) != FM_OK) {
+        fprintf(stderr, "fmtrack: FM_KERNELS=%s: expected best, scalar, sse2, ssse3, sse4.1, avx2 or neon\n",
+                env);
+        return 2;
+    }
     int c;
     while ((c = getopt_long(argc, argv, "h", lopts, NULL)) != -1) {
         if (c == OPT_HELP || c == 'h') {

@@ -98,10 +98,16 @@ typedef struct fm__kernels {
  * force_scalar (or a build with FM_NO_SIMD). */
 void fm__kernels_init(fm__kernels *k, int force_scalar);
 /* The kernel levels: 0 scalar, 1 the baseline SIMD of the target (SSE2,
- * NEON), 2 SSE4.1 on x86, 3 AVX2 on x86. max_level is the best this CPU and build run;
- * init_level fills k with a level (capped at max_level), for tests. */
+ * NEON), on x86 2 SSSE3, 3 SSE4.1, 4 AVX2. max_level is the best this CPU and
+ * build run; init_level fills k with the scalar defaults, then the variants
+ * of a level (capped at max_level; level <= 0: scalar). */
 int fm__kernels_max_level(void);
 void fm__kernels_init_level(fm__kernels *k, int level);
+/* The internal level of a public fm_kernels value (FM_KERNELS_BEST: max
+ * level), or -1 for another architecture's level; and back (the public
+ * level of an internal one, on this target). */
+int fm__kernels_level_of(int level);
+int fm__kernels_public_level(int internal);
 /* 1 when this build contains SIMD kernels for its target (not FM_NO_SIMD). */
 int fm__kernels_simd_built(void);
 
@@ -127,6 +133,9 @@ void fm__bounds_c(const float *x, const float *unit, int n, int32_t *lo, int32_t
 void fm__lmproj_c(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 void fm__lmproj_avx2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 void fm__bounds_avx2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
+void fm__bounds_sse2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
+void fm__lmproj_sse2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
+void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out);
 
 /* Insertion of distance d of row i into the sorted list idx, dist of *cnt
  * entries (at most L): nothing when the list is full and !(d < dist[L - 1]);
@@ -223,6 +232,14 @@ void fm__accumulate_sse2(int32_t *acc, const int16_t *row, int dim_pad, int n_cl
 void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                                const int32_t *hi);
+/* The shifted-bound variants of rows8_offset.h (SSE2, SSSE3); inputs they
+ * cannot shift exactly go to fm__accumulate_rows8_sse2. */
+void fm__accumulate_rows8_shift_sse2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                                     int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                                     const int32_t *hi);
+void fm__accumulate_rows8_ssse3(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                                const int32_t *hi);
 void fm__accumulate_rows8_sse41(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
                                 int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
                                 const int32_t *hi);

@@ -163,15 +163,16 @@ static int cpu_has_sse2(void)
     return 0;
 #endif
 }
-/* CPUID leaf 1, ECX bit 19: SSE4.1. */
-static int cpu_has_sse41(void)
+/* CPUID leaf 1, ECX bit: 9 SSSE3 (Atom Bonnell has it, not SSE4.1), 19 SSE4.1. */
+static int cpu_has_ecx1(unsigned bit)
 {
 #if defined(__GNUC__)
     unsigned a, b, c, d;
     if (!__get_cpuid(1, &a, &b, &c, &d))
         return 0;
-    return (c >> 19) & 1u;
+    return (c >> bit) & 1u;
 #else
+    (void)bit;
     return 0;
 #endif
 }
@@ -207,9 +208,11 @@ int fm__kernels_max_level(void)
 #if defined(FM_HAVE_X86)
     if (!cpu_has_sse2())
         return 0;
-    if (!cpu_has_sse41())
+    if (!cpu_has_ecx1(9))
         return 1;
-    return cpu_has_avx2() ? 3 : 2;
+    if (!cpu_has_ecx1(19))
+        return 2;
+    return cpu_has_avx2() ? 4 : 3;
 #elif defined(FM_HAVE_NEON)
     return 1;
 #else
@@ -243,15 +246,23 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->sqdist = fm__sqdist_sse2;
         k->project = fm__project_sse2;
         k->nearest = fm__nearest_sse2;
-        k->project_name = k->nearest_name = "sse2";
+        k->accumulate_rows8 = fm__accumulate_rows8_shift_sse2;
+        k->hist = fm__hist_normalize_sse2;
+        k->bounds = fm__bounds_sse2;
+        k->lmproj = fm__lmproj_sse2;
+        k->project_name = k->nearest_name = k->hist_name = k->bounds_name = k->lmproj_name = "sse2";
         k->sample_name = k->accumulate_name = k->rows8_name = "sse2";
         k->blend_name = k->sqdist_name = "sse2";
     }
     if (level >= 2) {
+        k->accumulate_rows8 = fm__accumulate_rows8_ssse3;
+        k->rows8_name = "ssse3";
+    }
+    if (level >= 3) {
         k->accumulate_rows8 = fm__accumulate_rows8_sse41;
         k->rows8_name = "sse4.1";
     }
-    if (level >= 3) {
+    if (level >= 4) {
         k->accumulate_rows8 = fm__accumulate_rows8_avx2;
         k->blend = fm__blend_avx2;
         k->project = fm__project_avx2;
@@ -283,6 +294,37 @@ void fm__kernels_init_level(fm__kernels *k, int level)
 #endif
 }
 
+/* The architecture's ladder: public fm_kernels level -> internal level
+ * (kernels.h), -1 for a level of another architecture. The ladder depends
+ * on the target, not on FM_NO_SIMD (a scalar-only x86 build still accepts
+ * an x86 cap and runs scalar). */
+int fm__kernels_level_of(int level)
+{
+    if (level == FM_KERNELS_BEST)
+        return fm__kernels_max_level();
+    if (level == FM_KERNELS_SCALAR)
+        return 0;
+#if defined(__x86_64__) || defined(__i386__)
+    if (level >= FM_KERNELS_SSE2 && level <= FM_KERNELS_AVX2)
+        return level - FM_KERNELS_SSE2 + 1;
+#elif defined(__aarch64__) || defined(__arm__)
+    if (level == FM_KERNELS_NEON)
+        return 1;
+#endif
+    return -1;
+}
+
+int fm__kernels_public_level(int internal)
+{
+    if (internal <= 0)
+        return FM_KERNELS_SCALAR;
+#if defined(__x86_64__) || defined(__i386__)
+    return FM_KERNELS_SSE2 + internal - 1;
+#else
+    return FM_KERNELS_NEON;
+#endif
+}
+
 void fm__kernels_init(fm__kernels *k, int force_scalar)
 {
     fm__kernels_init_level(k, force_scalar ? 0 : fm__kernels_max_level());
@@ -295,4 +337,47 @@ int fm__kernels_simd_built(void)
 #else
     return 0;
 #endif
+}
+
+/* ---- the public level API (fm.h) ---- */
+
+static const char *const level_names[] = {"best", "scalar", "sse2", "ssse3", "sse4.1", "avx2", "neon"};
+
+const char *fm_kernels_name(int level)
+{
+    return level >= 0 && level <= FM_KERNELS_NEON ? level_names[level] : NULL;
+}
+
+/* ASCII case-insensitive equality (the C locale's tolower would be I/O-free
+ * too, but locale-dependent). */
+static int name_eq(const char *a, const char *b)
+{
+    for (;; a++, b++) {
+        char ca = *a >= 'A' && *a <= 'Z' ? (char)(*a - 'A' + 'a') : *a;
+        if (ca != *b)
+            return 0;
+        if (!ca)
+            return 1;
+    }
+}
+
+fm_status fm_kernels_parse(const char *name, int *level)
+{
+    if (!name || !level)
+        return FM_E_ARG;
+    for (int i = 0; i <= FM_KERNELS_NEON; i++)
+        if (name_eq(name, level_names[i])) {
+            *level = i;
+            return FM_OK;
+        }
+    if (name_eq(name, "sse41")) {
+        *level = FM_KERNELS_SSE41;
+        return FM_OK;
+    }
+    return FM_E_ARG;
+}
+
+int fm_kernels_best(void)
+{
+    return fm__kernels_public_level(fm__kernels_max_level());
 }

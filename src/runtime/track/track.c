@@ -37,6 +37,7 @@ struct fm_tracker {
     const fm_model *m;
     fm_tracker_config cfg;
     fm__kernels k;
+    int kernel_level;              /* fm_kernels: the level k holds */
     char kernel_names[192];
     fm_track_state state;
     unsigned long frame;
@@ -85,6 +86,7 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->verify_bias = -3.0f;
     cfg->verify_confidence = 0.5f;
     cfg->start_hypotheses = 27;
+    cfg->max_kernels = FM_KERNELS_BEST;
 }
 
 static int config_ok(const fm_tracker_config *c)
@@ -95,7 +97,8 @@ static int config_ok(const fm_tracker_config *c)
            c->smooth >= 0 && c->smooth <= 1000 && c->refine_px >= 0 && c->refine_px < 1e6f &&
            (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
            c->verify_confidence >= 0 && c->verify_confidence <= 1.0f &&
-           c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES;
+           c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES &&
+           c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON;
 }
 
 static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
@@ -140,6 +143,9 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     }
     if (!config_ok(cfg))
         return FM_E_ARG;
+    const int level = cfg->force_scalar ? 0 : fm__kernels_level_of(cfg->max_kernels);
+    if (level < 0)
+        return FM_E_UNSUPPORTED;
     if (mem_size < tracker_bytes(m, cfg))
         return FM_E_SMALL_BUFFER;
     uint8_t *p = (uint8_t *)mem;
@@ -158,7 +164,9 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     t->vn = p;
     p += align16((size_t)m->max_points);
     t->rows = (const int8_t **)(void *)p;
-    fm__kernels_init(&t->k, cfg->force_scalar);
+    const int max = fm__kernels_max_level();
+    fm__kernels_init_level(&t->k, level < max ? level : max);
+    t->kernel_level = fm__kernels_public_level(level < max ? level : max);
     fm__smooth_init(&t->smooth, m->b0, m->deltas, m->n_expr, m->n_landmarks);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
@@ -186,6 +194,11 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
 const char *fm_tracker_kernels(const fm_tracker *t)
 {
     return t ? t->kernel_names : "";
+}
+
+int fm_tracker_kernel_level(const fm_tracker *t)
+{
+    return t ? t->kernel_level : 0;
 }
 
 fm_status fm_reset(fm_tracker *t)

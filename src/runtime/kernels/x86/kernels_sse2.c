@@ -306,3 +306,151 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
     if (p < n)
         fm__project_c(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
 }
+
+/* The shifted-bound fern sums (rows8_offset.h) with SSE2 widening: two
+ * unpacks with zero put each byte at the top of its 32-bit lane. */
+#define FM_ROWS8_WIDEN(p, sh, r)                                                                  \
+    do {                                                                                          \
+        const __m128i z_ = _mm_setzero_si128();                                                   \
+        const __m128i b_ = _mm_loadu_si128((const __m128i *)(const void *)(p));                   \
+        const __m128i l_ = _mm_unpacklo_epi8(z_, b_), h_ = _mm_unpackhi_epi8(z_, b_);             \
+        (r)[0] = _mm_sra_epi32(_mm_unpacklo_epi16(z_, l_), sh);                                   \
+        (r)[1] = _mm_sra_epi32(_mm_unpackhi_epi16(z_, l_), sh);                                   \
+        (r)[2] = _mm_sra_epi32(_mm_unpacklo_epi16(z_, h_), sh);                                   \
+        (r)[3] = _mm_sra_epi32(_mm_unpackhi_epi16(z_, h_), sh);                                   \
+    } while (0)
+#define FM_ROWS8_WIDEN8(p, sh, r)                                                                 \
+    do {                                                                                          \
+        const __m128i z_ = _mm_setzero_si128();                                                   \
+        const __m128i l_ = _mm_unpacklo_epi8(z_, _mm_loadl_epi64((const __m128i *)(const void *)(p))); \
+        (r)[0] = _mm_sra_epi32(_mm_unpacklo_epi16(z_, l_), sh);                                   \
+        (r)[1] = _mm_sra_epi32(_mm_unpackhi_epi16(z_, l_), sh);                                   \
+    } while (0)
+#define FM_ROWS8_NAME fm__accumulate_rows8_shift_sse2
+#include "kernels/x86/rows8_offset.h"
+
+/* Histogram normalization (spec: fm__hist_normalize_c): the two 16-bit
+ * histograms of kernels.h, the running count and the table 4 lanes at a
+ * time as in the AVX2 variant (r = 2 c - hist[v] from the inclusive prefix
+ * c); SSE2 has no 32-bit low multiply, so r * m mod 2^32 comes from two
+ * pmuludq (lanes 0, 2 and 1, 3). */
+void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out)
+{
+    uint16_t h[2][256] __attribute__((aligned(16)));
+    uint8_t lut[256];
+    fm__hist_count2(in, n, h);
+    const uint32_t un = (uint32_t)n;
+    const __m128i m = _mm_set1_epi32((int32_t)((255u * (1u << 24) + un) / (2u * un)));
+    const __m128i round = _mm_set1_epi32(1 << 23), z = _mm_setzero_si128();
+    const __m128i even = _mm_set_epi32(0, -1, 0, -1);
+    __m128i carry = z;
+    for (int v = 0; v < 256; v += 8) {
+        const __m128i c16 = _mm_add_epi16(_mm_load_si128((const __m128i *)(const void *)(h[0] + v)),
+                                          _mm_load_si128((const __m128i *)(const void *)(h[1] + v)));
+        __m128i q[2];
+        for (int j = 0; j < 2; j++) {
+            const __m128i hv = j ? _mm_unpackhi_epi16(c16, z) : _mm_unpacklo_epi16(c16, z);
+            __m128i c = _mm_add_epi32(hv, _mm_slli_si128(hv, 4));
+            c = _mm_add_epi32(_mm_add_epi32(c, _mm_slli_si128(c, 8)), carry);
+            carry = _mm_shuffle_epi32(c, _MM_SHUFFLE(3, 3, 3, 3));
+            const __m128i r = _mm_sub_epi32(_mm_add_epi32(c, c), hv);
+            const __m128i p02 = _mm_mul_epu32(r, m);
+            const __m128i p13 = _mm_mul_epu32(_mm_srli_epi64(r, 32), m);
+            const __m128i rm = _mm_or_si128(_mm_and_si128(p02, even), _mm_slli_epi64(p13, 32));
+            q[j] = _mm_srli_epi32(_mm_add_epi32(rm, round), 24);
+        }
+        /* every entry < 256: packs keep them */
+        const __m128i q16 = _mm_packs_epi32(q[0], q[1]);
+        _mm_storel_epi64((__m128i *)(void *)(lut + v), _mm_packus_epi16(q16, q16));
+    }
+    for (int i = 0; i < n; i++)
+        out[i] = lut[in[i]];
+}
+
+/* ceilf / floorf of 4 floats without SSE4.1's roundps: below 2^23 in
+ * magnitude the truncation, one up (ceil) or down (floor) where it fell on
+ * the wrong side; at and above 2^23 (and for NaN, infinities) every float is
+ * its own ceil and floor. The truncation of -0.5 is -0.0 as ceilf gives. */
+static inline __m128 round4(__m128 q, int up)
+{
+    const __m128 absmask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+    const __m128 small = _mm_cmplt_ps(_mm_and_ps(q, absmask), _mm_set1_ps(8388608.0f));
+    __m128 t = _mm_cvtepi32_ps(_mm_cvttps_epi32(q));
+    /* keep the sign of q (truncating -0.5 gives +0 from the integer) */
+    t = _mm_or_ps(t, _mm_and_ps(q, _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u))));
+    const __m128 one = _mm_set1_ps(1.0f);
+    t = up ? _mm_add_ps(t, _mm_and_ps(_mm_cmplt_ps(t, q), one))
+           : _mm_sub_ps(t, _mm_and_ps(_mm_cmpgt_ps(t, q), one));
+    return _mm_or_ps(_mm_and_ps(small, t), _mm_andnot_ps(small, q));
+}
+
+/* The bound of the spec (kernels.h): NaN 0, above 2^30 2^30, below -2^30
+ * -2^30, else the truncation (of an integral float). */
+static inline __m128i bound4(__m128 q)
+{
+    __m128i i = _mm_cvttps_epi32(q);
+    const __m128i top = _mm_castps_si128(_mm_cmpgt_ps(q, _mm_set1_ps(1073741824.0f)));
+    const __m128i bottom = _mm_castps_si128(_mm_cmplt_ps(q, _mm_set1_ps(-1073741824.0f)));
+    i = _mm_or_si128(_mm_and_si128(top, _mm_set1_epi32(1 << 30)), _mm_andnot_si128(top, i));
+    i = _mm_or_si128(_mm_and_si128(bottom, _mm_set1_epi32(-(1 << 30))), _mm_andnot_si128(bottom, i));
+    return _mm_andnot_si128(_mm_castps_si128(_mm_cmpunord_ps(q, q)), i);
+}
+
+/* The clamp bounds (spec: fm__bounds_c), 4 dimensions at a time: the same
+ * IEEE negation, subtraction and division, then round4 and bound4. */
+void fm__bounds_sse2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi)
+{
+    const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u)), one = _mm_set1_ps(1.0f);
+    int d = 0;
+    for (; d + 4 <= n; d += 4) {
+        const __m128 xv = _mm_loadu_ps(x + d), uv = _mm_loadu_ps(unit + d);
+        const __m128i l = bound4(round4(_mm_div_ps(_mm_xor_ps(xv, sign), uv), 1));
+        __m128i h = bound4(round4(_mm_div_ps(_mm_sub_ps(one, xv), uv), 0));
+        const __m128i below = _mm_cmplt_epi32(h, l); /* hi = lo when hi < lo */
+        h = _mm_or_si128(_mm_and_si128(below, l), _mm_andnot_si128(below, h));
+        _mm_storeu_si128((__m128i *)(void *)(lo + d), l);
+        _mm_storeu_si128((__m128i *)(void *)(hi + d), h);
+    }
+    if (d < n)
+        fm__bounds_c(x + d, unit + d, n - d, lo + d, hi + d);
+}
+
+/* Landmarks through the motion and the camera (spec: fm__lmproj_c, the
+ * float operations of geometry.c in its order), 4 at a time as the AVX2
+ * variant's 8: each landmark's xyz one 16-byte load (k + 4 < n: the fourth
+ * float is the next landmark's), transposed in registers. */
+void fm__lmproj_sse2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy)
+{
+    const __m128 w = _mm_set1_ps(r->rot[0]), vx = _mm_set1_ps(r->rot[1]);
+    const __m128 vy = _mm_set1_ps(r->rot[2]), vz = _mm_set1_ps(r->rot[3]);
+    const __m128 two = _mm_set1_ps(2.0f), sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
+    const __m128 nan = _mm_castsi128_ps(_mm_set1_epi32(0x7fc00000));
+    int k = 0;
+    for (; k + 4 < n; k += 4) {
+        __m128 px = _mm_loadu_ps(lm3 + 3 * k), py = _mm_loadu_ps(lm3 + 3 * k + 3);
+        __m128 pz = _mm_loadu_ps(lm3 + 3 * k + 6), p3 = _mm_loadu_ps(lm3 + 3 * k + 9);
+        _MM_TRANSPOSE4_PS(px, py, pz, p3);
+        (void)p3;
+#define FM_CROSS(a, b, c, d) _mm_sub_ps(_mm_mul_ps(a, b), _mm_mul_ps(c, d))
+        const __m128 cx = FM_CROSS(vy, pz, vz, py), cy = FM_CROSS(vz, px, vx, pz);
+        const __m128 cz = FM_CROSS(vx, py, vy, px);
+        const __m128 ccx = FM_CROSS(vy, cz, vz, cy), ccy = FM_CROSS(vz, cx, vx, cz);
+        const __m128 ccz = FM_CROSS(vx, cy, vy, cx);
+#undef FM_CROSS
+#define FM_ROT(p, c, cc, t) \
+    _mm_add_ps(_mm_add_ps(p, _mm_mul_ps(two, _mm_add_ps(_mm_mul_ps(w, c), cc))), _mm_set1_ps(t))
+        const __m128 X = FM_ROT(px, cx, ccx, r->trans[0]), Y = FM_ROT(py, cy, ccy, r->trans[1]);
+        const __m128 Z = FM_ROT(pz, cz, ccz, r->trans[2]);
+#undef FM_ROT
+        const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
+        const __m128 s = _mm_div_ps(_mm_set1_ps(cam->focal), _mm_xor_ps(Z, sign));
+        const __m128 u0 = _mm_add_ps(_mm_set1_ps(cam->cx), _mm_mul_ps(s, X));
+        const __m128 v0 = _mm_sub_ps(_mm_set1_ps(cam->cy), _mm_mul_ps(s, Y));
+        const __m128 u = _mm_or_ps(_mm_and_ps(front, u0), _mm_andnot_ps(front, nan));
+        const __m128 v = _mm_or_ps(_mm_and_ps(front, v0), _mm_andnot_ps(front, nan));
+        _mm_storeu_ps(xy + 2 * k, _mm_unpacklo_ps(u, v));
+        _mm_storeu_ps(xy + 2 * k + 4, _mm_unpackhi_ps(u, v));
+    }
+    if (k < n)
+        fm__lmproj_c(r, cam, lm3 + 3 * k, n - k, xy + 2 * k);
+}
