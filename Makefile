@@ -203,6 +203,14 @@ $(BUILD)/pic/src/runtime/%.o: src/runtime/%.c
 	@echo "  CC      $< (PIC)"
 	$(Q)$(CC) $(RT_CFLAGS) $(RT_ISA_FLAGS) -fPIC -MMD -MP -c -o $@ $<
 
+# The call graphs with stack frames that tests/test_stack.c checks against
+# FM_STACK_BYTES (GCC 10+: NAME.ci beside each object; nothing else changes).
+# The bound is for an optimized build: the test runs when CFLAGS has -O2,
+# -O3 or -Os and the build is not sanitized (ASan frames are larger).
+RT_STACK_FLAGS := $(if $(shell $(CC) -Q --help=common 2>/dev/null | grep -e -fcallgraph-info),-fcallgraph-info=su)
+FM_STACK_CI := $(if $(and $(RT_STACK_FLAGS),$(filter -O2 -O3 -Os,$(CFLAGS)),$(if $(SANITIZE),,1)),1,0)
+$(BUILD)/obj/src/runtime/%.o: RT_CFLAGS += $(RT_STACK_FLAGS)
+
 # Per-file ISA flags: only the kernel files get them, and the dispatcher
 # decides at run time whether they may be called.
 $(BUILD)/obj/src/runtime/kernels/x86/%_sse2.o $(BUILD)/pic/src/runtime/kernels/x86/%_sse2.o: RT_ISA_FLAGS = -msse2
@@ -274,7 +282,7 @@ check: all
 	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp
 	@failed=0; for t in $(TESTS); do \
 	    echo "== $$t"; \
-	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
+	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp FM_STACK_CI=$(FM_STACK_CI) FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
 	done; \
 	if [ $$failed -ne 0 ]; then echo "make check: $$failed suite(s) failed"; exit 1; fi; \
 	echo "make check: all $(words $(TESTS)) suites passed"

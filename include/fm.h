@@ -47,6 +47,14 @@ extern "C" {
 #define FM_MAX_INIT 65535    /* augmented initial (expression, rotation) pairs */
 #define FM_MAX_L 32          /* initializations regressed per frame */
 
+/* The most stack any function of this header uses, calls included (x86-64,
+ * GCC -O2; checked by tests/test_stack.c from GCC's call graphs of the
+ * build, docs/runtime.md "Stack"): libfm's own frames on the worst call chain
+ * plus FM_STACK_LIBC_BYTES for the libc / libm functions it calls (memcpy,
+ * memset, atan2f, sqrtf, ...). Scratch lives in the tracker's memory. */
+#define FM_STACK_BYTES 4096
+#define FM_STACK_LIBC_BYTES 512
+
 /* The version string of the linked library, e.g. "0.1.0". */
 const char *fm_version(void);
 /* FM_VERSION_NUMBER of the linked library; compare with the header's. */

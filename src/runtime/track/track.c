@@ -54,6 +54,11 @@ struct fm_tracker {
     float facc[FM__DIM_MAX];
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
     int verify_phase;              /* FM__VERIFY_*: when the verifier decides (track_pass) */
+    /* scratch kept here rather than on the stack (the bound of fm.h,
+     * FM_STACK_BYTES): track_pass's landmarks of each of the L results, and
+     * the result of the passes of a start (or of fm_track without one) */
+    float lm_l[2 * FM_MAX_LANDMARKS];
+    fm_result scratch;
 };
 
 /* When the face verifier decides in track_pass (with cfg.verify and a model
@@ -234,24 +239,18 @@ static void blend(const fm_tracker *t, const float *x, float *out)
     t->k.blend(out, m->b0_pad, m->deltas_pad, m->nl3_pad, idx, coef, n_nz, m->nl3_pad);
 }
 
-/* Landmarks of x (dim layout) projected into xy (2 * nl); returns the number
- * of landmarks in front of the camera and inside the frame. */
+/* Landmarks of x (dim layout) projected into xy (2 * nl) with the tracker's
+ * SIMD blend (the floats of fm__blend_points; lm3 holds nl3_pad floats,
+ * 16-byte aligned); returns the number of landmarks in front of the camera
+ * and inside the frame. */
 static int project_landmarks(const fm_model *m, const fm_tracker *t, const float *x,
                              const fm__camera *cam, int width, int height, float *lm3, float *xy)
 {
-    /* with a tracker: its SIMD blend (the same floats; lm3 then holds
-     * nl3_pad floats, 16-byte aligned) */
-    if (t)
-        blend(t, x, lm3);
-    else
-        fm__blend_points(m->b0, m->deltas, m->n_expr, m->n_landmarks, x, lm3);
+    blend(t, x, lm3);
     fm__rigid r;
     memcpy(r.rot, x + m->n_expr, sizeof r.rot);
     memcpy(r.trans, x + m->n_expr + 4, sizeof r.trans);
-    if (t)
-        t->k.lmproj(&r, cam, lm3, m->n_landmarks, xy);
-    else
-        fm__lmproj_c(&r, cam, lm3, m->n_landmarks, xy);
+    t->k.lmproj(&r, cam, lm3, m->n_landmarks, xy);
     /* NaN (behind the camera) fails every comparison */
     int inside = 0;
     for (int k = 0; k < m->n_landmarks; k++)
@@ -383,14 +382,31 @@ static fm_status model_project(const fm_model *m, const fm_motion *mo, int width
         return FM_E_ARG;
     if (cap < 2 * m->n_landmarks)
         return FM_E_SMALL_BUFFER;
-    float x[FM__DIM_MAX], lm3[FM_MAX_LANDMARKS * 3];
+    float x[FM__DIM_MAX];
     memcpy(x, mo->expr, (size_t)m->n_expr * sizeof(float));
     memcpy(x + m->n_expr, mo->rot, 4 * sizeof(float));
     memcpy(x + m->n_expr + 4, mo->trans, 3 * sizeof(float));
     fm__quat_normalize(x + m->n_expr);
     fm__camera cam;
     frame_camera(m, width, height, &cam);
-    project_landmarks(m, NULL, x, &cam, width, height, lm3, xy);
+    fm__rigid r;
+    memcpy(r.rot, x + m->n_expr, sizeof r.rot);
+    memcpy(r.trans, x + m->n_expr + 4, sizeof r.trans);
+    /* one landmark at a time (no 1.5 KB array of them on the stack): per
+     * coordinate the operations of fm__blend_points in its order, then
+     * fm__lmproj_c's */
+    const size_t n3 = 3 * (size_t)m->n_landmarks;
+    for (int k = 0; k < m->n_landmarks; k++) {
+        float p[3];
+        for (int c = 0; c < 3; c++) {
+            float v = m->b0[3 * k + c];
+            for (int e = 0; e < m->n_expr; e++)
+                if (x[e] != 0.0f)
+                    v += x[e] * m->deltas[(size_t)e * n3 + (size_t)(3 * k + c)];
+            p[c] = v;
+        }
+        fm__lmproj_c(&r, &cam, p, 1, xy + 2 * k);
+    }
     if (contour)
         contour_select(m, x, &cam, xy);
     return FM_OK;
@@ -703,14 +719,13 @@ static fm_status track_pass(fm_tracker *t, const fm_image *img, fm_result *r)
 
     /* landmarks of the median, and the spread of the L results around them */
     int inside = project_landmarks(m, t, xm, &cam, img->width, img->height, t->lm3, r->landmarks);
-    float lm_l[2 * FM_MAX_LANDMARKS], lm3[3 * FM_MAX_LANDMARKS + 4] __attribute__((aligned(16)));
     double ss = 0;
     int cnt = 0;
     for (int l = 0; l < L && L > 1; l++) {
         project_landmarks(m, t, t->xl + (size_t)l * (size_t)m->dim_pad, &cam, img->width, img->height,
-                          lm3, lm_l);
+                          t->lm3, t->lm_l);
         for (int k = 0; k < 2 * nl; k++) {
-            float d = lm_l[k] - r->landmarks[k];
+            float d = t->lm_l[k] - r->landmarks[k];
             if (d == d) {
                 ss += (double)d * d;
                 cnt++;
@@ -775,10 +790,9 @@ static void smooth_result(fm_tracker *t, const fm_image *img, fm_result *r)
 
 fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 {
-    fm_result local;
-    fm_result *r = result ? result : &local;
     if (!t)
         return FM_E_ARG;
+    fm_result *r = result ? result : &t->scratch;
     if (fm_image_check(img) != FM_OK)
         return FM_E_IMAGE;
     if (t->state != FM_STATE_TRACKED) {
@@ -827,16 +841,16 @@ static fm_status start_passes(fm_tracker *t, const fm_image *img, int phase, flo
     fm__smooth_reset(&t->smooth);
     t->state = FM_STATE_TRACKED;
     t->xy_points = 0; /* a new start: the old sample points may lie off this frame */
-    fm_result r;
-    r.verify = 0.0f;
+    fm_result *r = &t->scratch;
+    r->verify = 0.0f;
     fm_status st = FM_OK;
     t->verify_phase = phase;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
-        st = track_pass(t, img, &r);
+        st = track_pass(t, img, r);
     t->verify_phase = FM__VERIFY_TRACKING;
     t->frame = 0;
     if (margin)
-        *margin = r.verify;
+        *margin = r->verify;
     return st;
 }
 
@@ -877,43 +891,54 @@ static int solve_small(double *A, double *b, int n)
     return 1;
 }
 
-/* Residuals of the rigid pose (q, T) at neutral expression against xy. */
-static double pose_residual(const fm_model *m, const fm__camera *cam, const float q[4],
-                            const float T[3], const float *xy, double *res)
+/* The residual of landmark k for the rigid pose rg at neutral expression
+ * against xy: 0, 0 for a missing landmark, 1e4, 1e4 behind the camera. */
+static void pose_residual_k(const fm_model *m, const fm__camera *cam, const fm__rigid *rg,
+                            const float *xy, int k, double res[2])
+{
+    float p[3], uv[2] = {0, 0};
+    res[0] = res[1] = 0;
+    if (xy[2 * k] == xy[2 * k] && xy[2 * k + 1] == xy[2 * k + 1]) {
+        fm__rigid_apply(rg, m->b0 + 3 * k, p);
+        if (fm__project(cam, p, uv)) {
+            res[0] = (double)uv[0] - xy[2 * k];
+            res[1] = (double)uv[1] - xy[2 * k + 1];
+        } else {
+            res[0] = res[1] = 1e4;
+        }
+    }
+}
+
+/* The squared error of the pose rg (the residuals of every landmark). */
+static double pose_error(const fm_model *m, const fm__camera *cam, const fm__rigid *rg, const float *xy)
 {
     double e = 0;
-    fm__rigid rg;
-    memcpy(rg.rot, q, sizeof rg.rot);
-    memcpy(rg.trans, T, sizeof rg.trans);
     for (int k = 0; k < m->n_landmarks; k++) {
-        float p[3], uv[2] = {0, 0};
-        double rx = 0, ry = 0;
-        if (xy[2 * k] == xy[2 * k] && xy[2 * k + 1] == xy[2 * k + 1]) {
-            fm__rigid_apply(&rg, m->b0 + 3 * k, p);
-            if (fm__project(cam, p, uv)) {
-                rx = (double)uv[0] - xy[2 * k];
-                ry = (double)uv[1] - xy[2 * k + 1];
-            } else {
-                rx = ry = 1e4;
-            }
-        }
-        res[2 * k] = rx;
-        res[2 * k + 1] = ry;
-        e += rx * rx + ry * ry;
+        double r[2];
+        pose_residual_k(m, cam, rg, xy, k, r);
+        e += r[0] * r[0] + r[1] * r[1];
     }
     return e;
 }
 
-static void apply_delta(const float q[4], const float T[3], const double *dz, float qo[4], float To[3])
+/* rg = (q, T) moved by dz (an axis-angle rotation, a translation). */
+static void apply_delta(const fm__rigid *in, const double *dz, fm__rigid *out)
 {
     float ax[3] = {(float)dz[0], (float)dz[1], (float)dz[2]};
     float ang = sqrtf(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]), dq[4];
     fm__quat_from_axis_angle(ax, ang, dq);
-    fm__quat_mul(dq, q, qo);
-    fm__quat_normalize(qo);
+    fm__quat_mul(dq, in->rot, out->rot);
+    fm__quat_normalize(out->rot);
     for (int c = 0; c < 3; c++)
-        To[c] = T[c] + (float)dz[3 + c];
+        out->trans[c] = in->trans[c] + (float)dz[3 + c];
 }
+
+#if defined(__GNUC__)
+#define FM_NOINLINE __attribute__((noinline))
+#else
+#define FM_NOINLINE
+#endif
+static FM_NOINLINE int fit_pose(const fm_model *m, const fm__camera *cam, const float *xy, fm__rigid *pose);
 
 fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const float *xy, int n)
 {
@@ -952,48 +977,64 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
         return FM_E_NUMERIC;
     fm__camera cam;
     frame_camera(m, img->width, img->height, &cam);
-    float q[4] = {1, 0, 0, 0}, T[3];
+    fm__rigid pose = {{1, 0, 0, 0}, {0, 0, 0}};
     float Z = (float)(-(double)cam.focal * s3 / s2);
-    T[2] = Z;
-    T[0] = (float)((cu - cam.cx) * -Z / cam.focal - cx3);
-    T[1] = (float)(-(cv - cam.cy) * -Z / cam.focal - cy3);
-    /* Gauss-Newton / Levenberg-Marquardt on the 6 rigid parameters */
-    double res[2 * FM_MAX_LANDMARKS], res2[2 * FM_MAX_LANDMARKS], J[6][2 * FM_MAX_LANDMARKS];
-    double e = pose_residual(m, &cam, q, T, xy, res), lambda = 1e-3;
+    pose.trans[2] = Z;
+    pose.trans[0] = (float)((cu - cam.cx) * -Z / cam.focal - cx3);
+    pose.trans[1] = (float)(-(cv - cam.cy) * -Z / cam.focal - cy3);
+    if (!fit_pose(m, &cam, xy, &pose))
+        return FM_E_NUMERIC;
+    memset(t->x, 0, sizeof t->x);
+    memcpy(t->x + m->n_expr, pose.rot, sizeof pose.rot);
+    memcpy(t->x + m->n_expr + 4, pose.trans, sizeof pose.trans);
+    return start_passes(t, img, FM__VERIFY_START, NULL);
+}
+
+/* Gauss-Newton / Levenberg-Marquardt on the 6 rigid parameters of *pose
+ * against the landmarks xy, the normal equations summed landmark by landmark
+ * (the Jacobian's two rows of each from forward differences; no 2 n x 6
+ * arrays on the stack: the same sums in the same order as over whole
+ * columns). Not inlined, so its frame is off the stack during the passes
+ * (FM_STACK_BYTES). 0 when the fit is not finite or not in front. */
+static FM_NOINLINE int fit_pose(const fm_model *m, const fm__camera *cam, const float *xy, fm__rigid *pose_io)
+{
+    const int n = m->n_landmarks;
+    fm__rigid pose = *pose_io;
+    double e = pose_error(m, cam, &pose, xy), lambda = 1e-3;
     for (int it = 0; it < 30; it++) {
+        fm__rigid moved[6];
         for (int j = 0; j < 6; j++) {
             double dz[6] = {0, 0, 0, 0, 0, 0};
-            double h = j < 3 ? 1e-3 : 1e-2;
-            dz[j] = h;
-            float q2[4], T2[3];
-            apply_delta(q, T, dz, q2, T2);
-            pose_residual(m, &cam, q2, T2, xy, res2);
-            for (int i = 0; i < 2 * n; i++)
-                J[j][i] = (res2[i] - res[i]) / h;
+            dz[j] = j < 3 ? 1e-3 : 1e-2;
+            apply_delta(&pose, dz, &moved[j]);
         }
-        double A[36], g[6];
-        for (int a = 0; a < 6; a++) {
-            g[a] = 0;
-            for (int i = 0; i < 2 * n; i++)
-                g[a] -= J[a][i] * res[i];
-            for (int b = 0; b < 6; b++) {
-                double s = 0;
-                for (int i = 0; i < 2 * n; i++)
-                    s += J[a][i] * J[b][i];
-                A[a * 6 + b] = s;
+        double A[36] = {0}, g[6] = {0};
+        for (int k = 0; k < n; k++) {
+            double res[2], J[6][2];
+            pose_residual_k(m, cam, &pose, xy, k, res);
+            for (int j = 0; j < 6; j++) {
+                const double h = j < 3 ? 1e-3 : 1e-2;
+                double res2[2];
+                pose_residual_k(m, cam, &moved[j], xy, k, res2);
+                J[j][0] = (res2[0] - res[0]) / h;
+                J[j][1] = (res2[1] - res[1]) / h;
             }
+            for (int a = 0; a < 6; a++)
+                for (int i = 0; i < 2; i++) {
+                    g[a] -= J[a][i] * res[i];
+                    for (int b = 0; b < 6; b++)
+                        A[a * 6 + b] += J[a][i] * J[b][i];
+                }
         }
         for (int a = 0; a < 6; a++)
             A[a * 6 + a] *= 1.0 + lambda;
         if (!solve_small(A, g, 6))
             break;
-        float q2[4], T2[3];
-        apply_delta(q, T, g, q2, T2);
-        double e2 = pose_residual(m, &cam, q2, T2, xy, res2);
+        fm__rigid next;
+        apply_delta(&pose, g, &next);
+        double e2 = pose_error(m, cam, &next, xy);
         if (e2 < e) {
-            memcpy(q, q2, sizeof q);
-            memcpy(T, T2, sizeof T);
-            memcpy(res, res2, (size_t)(2 * n) * sizeof(double));
+            pose = next;
             double rel = (e - e2) / (e + 1e-12);
             e = e2;
             lambda *= 0.3;
@@ -1005,12 +1046,10 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
                 break;
         }
     }
-    if (!(e == e) || !(T[2] < -1.0f))
-        return FM_E_NUMERIC;
-    memset(t->x, 0, sizeof t->x);
-    memcpy(t->x + m->n_expr, q, sizeof q);
-    memcpy(t->x + m->n_expr + 4, T, sizeof T);
-    return start_passes(t, img, FM__VERIFY_START, NULL);
+    if (!(e == e) || !(pose.trans[2] < -1.0f))
+        return 0;
+    *pose_io = pose;
+    return 1;
 }
 
 /* The end of a start that chose among hypotheses: from the best one (found:
@@ -1105,7 +1144,7 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
     const int dim = t->m->dim, passes = (t->cfg.start_passes > 0 ? t->cfg.start_passes : 1) + 1;
     float best_x[FM__DIM_MAX], best = INFINITY;
     fm__smooth_reset(&t->smooth);
-    fm_result r;
+    fm_result *r = &t->scratch;
     /* with a verifier: every box scored by it, undecided until the best one's
      * refinement (as fm_tracker_start_box); without: the smallest spread */
     const int use_v = t->m->verify_ferns > 0 && t->cfg.verify;
@@ -1121,8 +1160,8 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
                 t->state = FM_STATE_TRACKED;
                 fm_status st = FM_OK;
                 for (int i = 0; i < passes && st == FM_OK; i++)
-                    st = track_pass(t, img, &r);
-                const float bad = use_v ? -r.verify : r.spread_px;
+                    st = track_pass(t, img, r);
+                const float bad = use_v ? -r->verify : r->spread_px;
                 if (st == FM_OK && bad < best) {
                     best = bad;
                     memcpy(best_x, t->x, (size_t)dim * sizeof(float));

@@ -304,7 +304,7 @@ int fm__nearest_avx2(const float *a, const float *rows, int stride, int n, int n
 void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out)
 {
     uint16_t h[2][256] __attribute__((aligned(32)));
-    uint32_t lut[256] __attribute__((aligned(32)));
+    uint8_t lut[256]; /* bytes, not the lanes' uint32: 768 bytes less stack */
     fm__hist_count2(in, n, h);
     const uint32_t un = (uint32_t)n;
     const __m256i m = _mm256_set1_epi32((int32_t)((255u * (1u << 24) + un) / (2u * un)));
@@ -323,10 +323,12 @@ void fm__hist_normalize_avx2(const uint8_t *in, int n, uint8_t *out)
         carry = _mm256_permutevar8x32_epi32(c, last);
         const __m256i r = _mm256_sub_epi32(_mm256_add_epi32(c, c), hv);
         const __m256i q = _mm256_srli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(r, m), round), 24);
-        _mm256_store_si256((__m256i *)(void *)(lut + v), q);
+        /* every entry < 256: the packs keep them */
+        const __m128i q16 = _mm_packs_epi32(_mm256_castsi256_si128(q), _mm256_extracti128_si256(q, 1));
+        _mm_storel_epi64((__m128i *)(void *)(lut + v), _mm_packus_epi16(q16, q16));
     }
     for (int i = 0; i < n; i++)
-        out[i] = (uint8_t)lut[in[i]];
+        out[i] = lut[in[i]];
 }
 
 /* The clamp bounds (spec: fm__bounds_c), 8 dimensions at a time: the same

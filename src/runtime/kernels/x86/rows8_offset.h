@@ -34,13 +34,16 @@
 
 #include "kernels/kernels.h"
 
+/* Where a lane's offset comes from (acc = off + y). */
+enum { FM__OFF_ACC = 0, FM__OFF_LO = 1, FM__OFF_HI = 2 };
+
 /* The lanes in the shifted form: y[d], the float bounds l[d], h[d] and
- * off[d] (acc = off + y) for d < dim_pad. 0 when some reachable y could
- * leave the exact float integers (see above). */
+ * the offset's source from[d] for d < dim_pad. 0 when some reachable y
+ * could leave the exact float integers (see above). */
 static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshift, int n_rows,
                                          int dim_pad, int n_clamp, const int32_t *lo,
                                          const int32_t *hi, float *y, float *l, float *h,
-                                         uint32_t *off)
+                                         uint8_t *from)
 {
     const int64_t exact = (int64_t)1 << 24;
     int64_t pow = 0;
@@ -51,13 +54,13 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
         return 0;
     for (int d = 0; d < dim_pad; d++) {
         int64_t y0 = 0, lb = -exact, hb = exact;
-        off[d] = (uint32_t)acc[d];
+        from[d] = FM__OFF_ACC;
         if (d < n_clamp) {
             const int64_t a = acc[d], dl = a - lo[d], dh = (int64_t)hi[d] - a;
             if (dl < 0 || dh < 0)
                 return 0;
             if (dl < rminus) { /* from lo: y in [0, hi - lo] (or unbounded above) */
-                off[d] = (uint32_t)lo[d];
+                from[d] = FM__OFF_LO;
                 y0 = dl;
                 lb = 0;
                 if (dh < rplus) {
@@ -68,7 +71,7 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
                     return 0;
                 }
             } else if (dh < rplus) { /* from hi: y in [.., 0] */
-                off[d] = (uint32_t)hi[d];
+                from[d] = FM__OFF_HI;
                 y0 = -dh;
                 hb = 0;
                 if (y0 - rminus <= -exact)
@@ -131,11 +134,11 @@ static inline void fm__rows8_group8(float *y, const float *l, const float *h,
 void FM_ROWS8_NAME(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift, int n_rows,
                    int dim_pad, int n_clamp, const int32_t *lo, const int32_t *hi)
 {
-    enum { N = FM_MAX_EXPR + 16 };
+    enum { N = FM_MAX_EXPR + 8 }; /* the tracker's dim_pad at most */
     float y[N] __attribute__((aligned(16))), l[N] __attribute__((aligned(16)));
     float h[N] __attribute__((aligned(16)));
-    uint32_t off[N];
-    if (dim_pad > N || !fm__rows8_offset_setup(acc, lshift, n_rows, dim_pad, n_clamp, lo, hi, y, l, h, off)) {
+    uint8_t from[N];
+    if (dim_pad > N || !fm__rows8_offset_setup(acc, lshift, n_rows, dim_pad, n_clamp, lo, hi, y, l, h, from)) {
         fm__accumulate_rows8_sse2(acc, rows, lshift, n_rows, dim_pad, n_clamp, lo, hi);
         return;
     }
@@ -145,6 +148,8 @@ void FM_ROWS8_NAME(int32_t *acc, const int8_t *const *rows, const uint8_t *lshif
     if (d < dim_pad)
         fm__rows8_group8(y, l, h, rows, lshift, n_rows, d);
     /* y is an integral float below 2^24: the truncation is exact */
-    for (d = 0; d < dim_pad; d++)
-        acc[d] = (int32_t)(off[d] + (uint32_t)(int32_t)y[d]);
+    for (d = 0; d < dim_pad; d++) {
+        const int32_t off = from[d] == FM__OFF_LO ? lo[d] : (from[d] == FM__OFF_HI ? hi[d] : acc[d]);
+        acc[d] = (int32_t)((uint32_t)off + (uint32_t)(int32_t)y[d]);
+    }
 }
