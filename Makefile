@@ -91,7 +91,17 @@ FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
 # clang, e.g. CC="clang --target=aarch64-linux-gnu" or the Android NDK,
 # contracts a * b + c by default, and the projections would then differ).
 CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render
-RT_CFLAGS = -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_RT)
+RT_CFLAGS = -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_RT) $(RT_LIBM_FLAGS) $(RT_X86_32_FLAGS)
+# A strict C99 libm: GCC turns a sinf and a cosf of the same angle into
+# sincosf (a GNU extension, absent from other C libraries); as plain calls
+# they stay sinf and cosf (tests/test_model_track.c checks libfm.a's calls
+# against a C99 allowlist).
+RT_LIBM_FLAGS = -fno-builtin-sin -fno-builtin-cos -fno-builtin-sinf -fno-builtin-cosf
+# 32-bit x86 (CROSS=i686-linux-gnu-, CC="gcc -m32"): the spec's floats are
+# SSE floats (x87 arithmetic rounds differently, and the SIMD kernels and the
+# trainer use SSE); the SIMD kernels need SSE2 anyway.
+RT_X86_32 := $(shell echo | $(CC) $(CFLAGS) -dM -E - 2>/dev/null | grep -c ' __i386__ ')
+RT_X86_32_FLAGS = $(if $(filter-out 0,$(RT_X86_32)),-msse2 -mfpmath=sse)
 ifeq ($(FM_NO_SIMD),1)
 RT_CFLAGS += -DFM_NO_SIMD=1
 endif
@@ -164,8 +174,10 @@ RT_TEST_NAMES := $(basename $(notdir $(wildcard tests/test_rt_*.c)))
 # its header is in /usr/include (searched after the cross sysroot's own
 # headers), its static libraries in /usr/lib/<triple>.
 CROSS_TRIPLE := $(patsubst %-,%,$(CROSS))
+# Debian's multiarch directory of the triple (i686-linux-gnu: i386-linux-gnu)
+CROSS_MULTIARCH := $(patsubst i686-%,i386-%,$(CROSS_TRIPLE))
 CROSS_CHECK_CFLAGS ?= -idirafter /usr/include
-CROSS_CHECK_LIBS ?= /usr/lib/$(CROSS_TRIPLE)/libcheck.a /usr/lib/$(CROSS_TRIPLE)/libsubunit.a -lrt
+CROSS_CHECK_LIBS ?= /usr/lib/$(CROSS_MULTIARCH)/libcheck.a /usr/lib/$(CROSS_MULTIARCH)/libsubunit.a -lrt
 all: $(LIBFM) $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES))
 $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	@mkdir -p $(dir $@)
@@ -174,9 +186,12 @@ $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	    $(FM_CFLAGS) $(WARN_COMMON) $(LDFLAGS) -static -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) $(LDLIBS) -lm -lpthread
 # Run the cross-built runtime suites under qemu user emulation:
 #   make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64
-#   make CROSS=arm-linux-gnueabihf- BUILD=build-arm32 check-cross   (check:armhf)
-# check-cross runs qemu-<arch>-static of the compiler's target (aarch64, arm).
-QEMU_USER ?= qemu-$(TARGET_ARCH_NAME)-static
+#   make CROSS=arm-linux-gnueabihf- BUILD=build-armhf check-cross   (check:armhf)
+#   make CROSS=i686-linux-gnu- BUILD=build-i686 CFLAGS="-O2 -g -march=bonnell" check-cross
+#                                                  (check:i386; runs natively)
+# check-cross runs qemu-<arch>-static of the compiler's target (aarch64, arm);
+# 32-bit x86 binaries run on the x86-64 host itself.
+QEMU_USER ?= $(if $(filter i686 i586 i386,$(TARGET_ARCH_NAME)),,qemu-$(TARGET_ARCH_NAME)-static)
 check-cross: all
 	@failed=0; for t in $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES)); do \
 	    echo "== $$t ($(QEMU_USER))"; \

@@ -442,28 +442,91 @@ START_TEST(test_off_frame_reads_stay_inside)
 }
 END_TEST
 
-/* libfm.a is allocation-free and does no file I/O by construction. */
-START_TEST(test_no_malloc_in_libfm)
+/* What libfm.a may call: an allowlist of ISO C99 <string.h> and <math.h>
+ * functions (no GNU extensions: sincosf, which GCC makes of a sinf and a
+ * cosf of the same angle, is not C99, and a strict libm has none; the
+ * Makefile builds the runtime with -fno-builtin-sinf -fno-builtin-cosf),
+ * and the compiler's own runtime (libgcc helpers, the stack protector, the
+ * sanitizers). Everything else undefined in one object must be defined in
+ * another of the archive. So the runtime is allocation-free and does no
+ * I/O by construction (no malloc, no stdio, no getenv, no system calls). */
+static int c99_allowed(const char *sym)
+{
+    static const char *const str[] = {"memcpy", "memmove", "memset", "memcmp", "memchr", "strlen",
+                                      "strcmp", "strncmp", "strchr", "strrchr"};
+    /* <math.h> of C99 (7.12), each also with the f suffix */
+    static const char *const math[] = {
+        "acos", "asin", "atan", "atan2", "cos", "sin", "tan", "acosh", "asinh", "atanh", "cosh",
+        "sinh", "tanh", "exp", "exp2", "expm1", "frexp", "ldexp", "log", "log10", "log1p", "log2",
+        "logb", "modf", "scalbn", "cbrt", "fabs", "hypot", "pow", "sqrt", "erf", "erfc", "ceil",
+        "floor", "nearbyint", "rint", "lrint", "round", "lround", "trunc", "fmod", "remainder",
+        "copysign", "nextafter", "fdim", "fmax", "fmin", "fma"};
+    /* the toolchain's runtime, not libc */
+    static const char *const prefix[] = {"__stack_chk_", "__x86.get_pc_thunk.", "__aeabi_",
+                                         "__asan_", "__ubsan_", "__sanitizer_"};
+    static const char *const exact[] = {"_GLOBAL_OFFSET_TABLE_", "__divdi3", "__udivdi3", "__moddi3",
+                                        "__umoddi3", "__divmoddi4", "__udivmoddi4"};
+    for (size_t i = 0; i < sizeof str / sizeof str[0]; i++)
+        if (!strcmp(sym, str[i]))
+            return 1;
+    for (size_t i = 0; i < sizeof math / sizeof math[0]; i++) {
+        size_t l = strlen(math[i]);
+        if (!strncmp(sym, math[i], l) && (sym[l] == 0 || (sym[l] == 'f' && sym[l + 1] == 0)))
+            return 1;
+    }
+    for (size_t i = 0; i < sizeof prefix / sizeof prefix[0]; i++)
+        if (!strncmp(sym, prefix[i], strlen(prefix[i])))
+            return 1;
+    for (size_t i = 0; i < sizeof exact / sizeof exact[0]; i++)
+        if (!strcmp(sym, exact[i]))
+            return 1;
+    return 0;
+}
+
+START_TEST(test_libfm_calls_only_c99)
 {
     const char *b = getenv("FM_BUILD");
     char cmd[600];
-    snprintf(cmd, sizeof cmd, "nm -u %s/lib/libfm.a 2>/dev/null", b ? b : "build");
+    /* -A: every line names its object; U lines are references, others definitions */
+    snprintf(cmd, sizeof cmd, "nm -A %s/lib/libfm.a 2>/dev/null", b ? b : "build");
     FILE *f = popen(cmd, "r");
     ck_assert_ptr_nonnull(f);
-    char line[256];
-    int n = 0;
-    static const char *banned[] = {"malloc", "calloc", "realloc", "free", "fopen", "fread",
-                                   "fwrite", "printf", "fprintf", "getenv", "open", "read", "write"};
+    static char defined[4096][64], undefined[4096][64];
+    int nd = 0, nu = 0;
+    char line[512];
     while (fgets(line, sizeof line, f)) {
-        char sym[200];
-        if (sscanf(line, " U %199s", sym) != 1)
+        char type[8], sym[64];
+        const char *p = strrchr(line, ':'); /* past "lib.a:obj.o:" */
+        if (!p)
             continue;
-        n++;
-        for (size_t i = 0; i < sizeof banned / sizeof banned[0]; i++)
-            ck_assert_msg(strcmp(sym, banned[i]) != 0, "libfm.a calls %s", sym);
+        if (sscanf(p + 1, " U %63s", sym) == 1) {
+            ck_assert_int_lt(nu, 4096);
+            snprintf(undefined[nu++], sizeof undefined[0], "%s", sym);
+        } else if (sscanf(p + 1, "%*s %7s %63s", type, sym) == 2 && strchr("TDBRtdbr", type[0])) {
+            ck_assert_int_lt(nd, 4096);
+            snprintf(defined[nd++], sizeof defined[0], "%s", sym);
+        }
     }
     pclose(f);
-    ck_assert_msg(n > 5, "nm listed no undefined symbols (is %s/lib/libfm.a there?)", b ? b : "build");
+    ck_assert_msg(nu > 5 && nd > 20, "nm listed %d references, %d definitions (is %s/lib/libfm.a there?)",
+                  nu, nd, b ? b : "build");
+    int libc = 0;
+    for (int i = 0; i < nu; i++) {
+        int inside = 0;
+        for (int j = 0; j < nd && !inside; j++)
+            inside = !strcmp(undefined[i], defined[j]);
+        if (inside)
+            continue;
+        libc++;
+        ck_assert_msg(c99_allowed(undefined[i]), "libfm.a calls %s, which is not on the C99 allowlist",
+                      undefined[i]);
+    }
+    ck_assert_msg(libc >= 3, "only %d calls out of libfm.a (memcpy, memset, sqrtf at least)", libc);
+    /* the list itself: a GNU extension and the forbidden calls are not on it */
+    static const char *const never[] = {"sincosf", "sincos", "malloc", "free", "fopen", "printf",
+                                        "getenv", "read", "write", "open", "exp10f"};
+    for (size_t i = 0; i < sizeof never / sizeof never[0]; i++)
+        ck_assert_msg(!c99_allowed(never[i]), "%s is allowed", never[i]);
 }
 END_TEST
 
@@ -479,7 +542,7 @@ static Suite *track_suite(void)
     tcase_add_test(tc, test_start_landmarks);
     tcase_add_test(tc, test_lost_and_args);
     tcase_add_test(tc, test_off_frame_reads_stay_inside);
-    tcase_add_test(tc, test_no_malloc_in_libfm);
+    tcase_add_test(tc, test_libfm_calls_only_c99);
     suite_add_tcase(s, tc);
     return s;
 }
