@@ -137,6 +137,15 @@ void fm__bounds_sse2(const float *x, const float *unit, int n, int32_t *lo, int3
 void fm__lmproj_sse2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out);
 
+/* Before a loop with a small constant trip count whose iterations must
+ * become separate registers (the SIMD variants' accumulator arrays): GCC -O2
+ * unrolls it completely only when told. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define FM__UNROLL8 _Pragma("GCC unroll 8")
+#else
+#define FM__UNROLL8
+#endif
+
 /* Insertion of distance d of row i into the sorted list idx, dist of *cnt
  * entries (at most L): nothing when the list is full and !(d < dist[L - 1]);
  * else d goes after the entries <= d, the last one dropping out when full. */

@@ -16,42 +16,63 @@
 #include "kernels/x86/bilinear.h"
 #include "kernels/x86/nearest.h"
 
+/* clamp of 4 int32 to [0, max] (0 <= max < 2^24: fm_image_check allows
+ * sides up to 32767, so max < 2^23) through floats: minps and
+ * maxps are single operations where SSE2 has no 32-bit integer min / max.
+ * Exact: inside [0, max] every int32 is a float; outside, the conversion
+ * is monotonic (any rounding mode), so it stays outside and the clamp
+ * gives 0 or max, both floats. */
+static inline __m128i clamp_to_float(__m128i v, __m128 max)
+{
+    const __m128 f = _mm_min_ps(_mm_max_ps(_mm_cvtepi32_ps(v), _mm_setzero_ps()), max);
+    return _mm_cvttps_epi32(f);
+}
+
+/* 4 int32 lanes a * b (both >= 0, the product below 2^31): SSE2's pmuludq
+ * on the even lanes, and again on the odd ones shifted down. */
+static inline __m128i mul_lo4(__m128i a, __m128i b)
+{
+    const __m128i even = _mm_mul_epu32(a, b);
+    const __m128i odd = _mm_mul_epu32(_mm_srli_epi64(a, 32), _mm_srli_epi64(b, 32));
+    return _mm_unpacklo_epi32(_mm_shuffle_epi32(even, _MM_SHUFFLE(0, 0, 2, 0)),
+                              _mm_shuffle_epi32(odd, _MM_SHUFFLE(0, 0, 2, 0)));
+}
+
 /* 1-byte pixels: the pair loads and the last column / row rule of the
- * AVX2 sampler (kernels_avx2.c), the clamps and offsets in scalar code. */
+ * AVX2 sampler (kernels_avx2.c): x0 = min(x >> 8, W - 2), the fraction
+ * x - (x0 << 8) (256 at the last column), likewise y; the clamps, the
+ * integer parts and the byte offsets y0 stride + x0 of 4 points per
+ * register (fm__pairs_ok: the offsets fit int32, the sides are >= 2). */
 static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
 {
     const uint8_t *data = img->data;
     const ptrdiff_t stride = img->stride;
-    const int32_t xmax = (int32_t)(img->width - 1) << FM_SAMPLE_FRAC_BITS;
-    const int32_t ymax = (int32_t)(img->height - 1) << FM_SAMPLE_FRAC_BITS;
-    const int32_t x0max = img->width - 2, y0max = img->height - 2;
-    int32_t o[8];
+    const __m128 xmax = _mm_set1_ps((float)((img->width - 1) << FM_SAMPLE_FRAC_BITS));
+    const __m128 ymax = _mm_set1_ps((float)((img->height - 1) << FM_SAMPLE_FRAC_BITS));
+    const __m128i x0max = _mm_set1_epi32(img->width - 2), y0max = _mm_set1_epi32(img->height - 2);
+    const __m128i vstride = _mm_set1_epi32((int32_t)stride);
+    int32_t o[8] __attribute__((aligned(16)));
     int i = 0;
     for (; i + 8 <= n; i += 8) {
-        __m128i wx = _mm_setzero_si128(), wy = _mm_setzero_si128(), top, bot;
-#define FM_POINT(j)                                                                               \
-    do {                                                                                          \
-        int32_t x = xy[2 * (i + j)], y = xy[2 * (i + j) + 1];                                     \
-        x = x < 0 ? 0 : (x > xmax ? xmax : x);                                                    \
-        y = y < 0 ? 0 : (y > ymax ? ymax : y);                                                    \
-        int32_t x0 = x >> FM_SAMPLE_FRAC_BITS, y0 = y >> FM_SAMPLE_FRAC_BITS;                     \
-        x0 = x0 < x0max ? x0 : x0max;                                                             \
-        y0 = y0 < y0max ? y0 : y0max;                                                             \
-        o[j] = y0 * (int32_t)stride + x0;                                                         \
-        wx = _mm_insert_epi16(wx, x - (x0 << FM_SAMPLE_FRAC_BITS), j);                            \
-        wy = _mm_insert_epi16(wy, y - (y0 << FM_SAMPLE_FRAC_BITS), j);                            \
-    } while (0)
-        FM_POINT(0);
-        FM_POINT(1);
-        FM_POINT(2);
-        FM_POINT(3);
-        FM_POINT(4);
-        FM_POINT(5);
-        FM_POINT(6);
-        FM_POINT(7);
-#undef FM_POINT
+        __m128i fx[2], fy[2];
+        for (int h = 0; h < 2; h++) {
+            /* x0 y0 x1 y1 x2 y2 x3 y3 -> x0..x3 and y0..y3 */
+            const __m128 a = _mm_castsi128_ps(_mm_loadu_si128((const __m128i *)(const void *)(xy + 2 * i + 8 * h)));
+            const __m128 b = _mm_castsi128_ps(_mm_loadu_si128((const __m128i *)(const void *)(xy + 2 * i + 8 * h + 4)));
+            const __m128i xv = clamp_to_float(_mm_castps_si128(_mm_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0))), xmax);
+            const __m128i yv = clamp_to_float(_mm_castps_si128(_mm_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1))), ymax);
+            __m128i x0 = _mm_srai_epi32(xv, FM_SAMPLE_FRAC_BITS), y0 = _mm_srai_epi32(yv, FM_SAMPLE_FRAC_BITS);
+            /* min(x0, W - 2): x0 <= W - 1, one less where it is above (the mask is -1) */
+            x0 = _mm_add_epi32(x0, _mm_cmpgt_epi32(x0, x0max));
+            y0 = _mm_add_epi32(y0, _mm_cmpgt_epi32(y0, y0max));
+            fx[h] = _mm_sub_epi32(xv, _mm_slli_epi32(x0, FM_SAMPLE_FRAC_BITS));
+            fy[h] = _mm_sub_epi32(yv, _mm_slli_epi32(y0, FM_SAMPLE_FRAC_BITS));
+            _mm_store_si128((__m128i *)(void *)(o + 4 * h), _mm_add_epi32(mul_lo4(y0, vstride), x0));
+        }
+        __m128i top, bot;
         fm__load_pairs8(data, o, stride, &top, &bot);
-        fm__bilinear8_pairs(top, bot, wx, wy, out + i);
+        /* the fractions are 0 .. 256: packs keeps them */
+        fm__bilinear8_pairs(top, bot, _mm_packs_epi32(fx[0], fx[1]), _mm_packs_epi32(fy[0], fy[1]), out + i);
     }
     if (i < n)
         fm__sample_bilinear_c(img, xy + 2 * i, n - i, out + i);
@@ -173,44 +194,47 @@ void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const ui
     }
 }
 
+/* Elements i .. i + 4 nb - 1 of the blend in nb registers (nb a constant
+ * of each call: the loops over j unroll into nb add chains that overlap);
+ * the terms inner, in order. */
+static inline __attribute__((always_inline)) void blend_run(float *out, const float *b0,
+                                                            const float *deltas, int stride,
+                                                            const int *idx, const float *coef,
+                                                            int n_nz, int i, const int nb)
+{
+    __m128 a[8];
+    FM__UNROLL8
+    for (int j = 0; j < nb; j++)
+        a[j] = _mm_load_ps(b0 + i + 4 * j);
+    for (int k = 0; k < n_nz; k++) {
+        const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
+        const __m128 c = _mm_set1_ps(coef[k]);
+        FM__UNROLL8
+    for (int j = 0; j < nb; j++)
+            a[j] = _mm_add_ps(a[j], _mm_mul_ps(c, _mm_load_ps(d + 4 * j)));
+    }
+    FM__UNROLL8
+    for (int j = 0; j < nb; j++)
+        _mm_store_ps(out + i + 4 * j, a[j]);
+}
+
 void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n)
 {
-    /* elements outer, 32 at a time in eight registers (eight add chains
-     * that overlap); terms inner, in order */
+    /* 32 elements at a time in eight registers, then the rest (under 32)
+     * as 16, then the last 12, 8 or 4 in one pass over the terms */
     int i = 0;
-    for (; i + 32 <= n; i += 32) {
-        __m128 a0 = _mm_load_ps(b0 + i), a1 = _mm_load_ps(b0 + i + 4);
-        __m128 a2 = _mm_load_ps(b0 + i + 8), a3 = _mm_load_ps(b0 + i + 12);
-        __m128 a4 = _mm_load_ps(b0 + i + 16), a5 = _mm_load_ps(b0 + i + 20);
-        __m128 a6 = _mm_load_ps(b0 + i + 24), a7 = _mm_load_ps(b0 + i + 28);
-        for (int k = 0; k < n_nz; k++) {
-            const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
-            const __m128 c = _mm_set1_ps(coef[k]);
-            a0 = _mm_add_ps(a0, _mm_mul_ps(c, _mm_load_ps(d)));
-            a1 = _mm_add_ps(a1, _mm_mul_ps(c, _mm_load_ps(d + 4)));
-            a2 = _mm_add_ps(a2, _mm_mul_ps(c, _mm_load_ps(d + 8)));
-            a3 = _mm_add_ps(a3, _mm_mul_ps(c, _mm_load_ps(d + 12)));
-            a4 = _mm_add_ps(a4, _mm_mul_ps(c, _mm_load_ps(d + 16)));
-            a5 = _mm_add_ps(a5, _mm_mul_ps(c, _mm_load_ps(d + 20)));
-            a6 = _mm_add_ps(a6, _mm_mul_ps(c, _mm_load_ps(d + 24)));
-            a7 = _mm_add_ps(a7, _mm_mul_ps(c, _mm_load_ps(d + 28)));
-        }
-        _mm_store_ps(out + i, a0);
-        _mm_store_ps(out + i + 4, a1);
-        _mm_store_ps(out + i + 8, a2);
-        _mm_store_ps(out + i + 12, a3);
-        _mm_store_ps(out + i + 16, a4);
-        _mm_store_ps(out + i + 20, a5);
-        _mm_store_ps(out + i + 24, a6);
-        _mm_store_ps(out + i + 28, a7);
+    for (; i + 32 <= n; i += 32)
+        blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 8);
+    if (i + 16 <= n) {
+        blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 4);
+        i += 16;
     }
-    for (; i < n; i += 4) {
-        __m128 a0 = _mm_load_ps(b0 + i);
-        for (int k = 0; k < n_nz; k++)
-            a0 = _mm_add_ps(a0, _mm_mul_ps(_mm_set1_ps(coef[k]),
-                                           _mm_load_ps(deltas + (size_t)idx[k] * (size_t)stride + i)));
-        _mm_store_ps(out + i, a0);
+    switch ((n - i) / 4) {
+    case 3: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 3); break;
+    case 2: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 2); break;
+    case 1: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 1); break;
+    default: break;
     }
 }
 
@@ -271,6 +295,16 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
 {
     const float *R = pr->R, *T = pr->T;
     const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
+    /* the camera's constants broadcast once, not per block (an SSE2
+     * broadcast is a load and a shuffle; these are then memory operands) */
+    __m128 c[15];
+    for (int j = 0; j < 9; j++)
+        c[j] = _mm_set1_ps(R[j]);
+    for (int j = 0; j < 3; j++)
+        c[9 + j] = _mm_set1_ps(T[j]);
+    c[12] = _mm_set1_ps(pr->focal);
+    c[13] = _mm_set1_ps(pr->cx);
+    c[14] = _mm_set1_ps(pr->cy);
     int p = 0;
     /* p + 4 < n: the offset triple of the block's last point is not the
      * array's last, so its 16-byte load stays inside (fm__project_fn) */
@@ -284,19 +318,19 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
         __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
         _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
         (void)q3;
-#define FM_ROW(r0, r1, r2, tt)                                                                   \
-    _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(_mm_set1_ps(r0), q0), _mm_mul_ps(_mm_set1_ps(r1), q1)), \
-                          _mm_mul_ps(_mm_set1_ps(r2), q2)),                                      \
-               _mm_set1_ps(tt))
-        const __m128 X = FM_ROW(R[0], R[1], R[2], T[0]);
-        const __m128 Y = FM_ROW(R[3], R[4], R[5], T[1]);
-        const __m128 Z = FM_ROW(R[6], R[7], R[8], T[2]);
+#define FM_ROW(r)                                                                                 \
+    _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(c[3 * (r)], q0), _mm_mul_ps(c[3 * (r) + 1], q1)),    \
+                          _mm_mul_ps(c[3 * (r) + 2], q2)),                                        \
+               c[9 + (r)])
+        const __m128 X = FM_ROW(0);
+        const __m128 Y = FM_ROW(1);
+        const __m128 Z = FM_ROW(2);
 #undef FM_ROW
         const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
-        const __m128 inv = _mm_div_ps(_mm_set1_ps(pr->focal), _mm_xor_ps(Z, sign));
+        const __m128 inv = _mm_div_ps(c[12], _mm_xor_ps(Z, sign));
         const __m128 off_img = _mm_set1_ps(-1e9f);
-        __m128 u = _mm_add_ps(_mm_set1_ps(pr->cx), _mm_mul_ps(X, inv));
-        __m128 v = _mm_sub_ps(_mm_set1_ps(pr->cy), _mm_mul_ps(Y, inv));
+        __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
+        __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
         u = _mm_or_ps(_mm_and_ps(front, u), _mm_andnot_ps(front, off_img));
         v = _mm_or_ps(_mm_and_ps(front, v), _mm_andnot_ps(front, off_img));
         const __m128i iu = to_fixed4(u), iv = to_fixed4(v);

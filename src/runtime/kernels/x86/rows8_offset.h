@@ -37,9 +37,10 @@
 /* Where a lane's offset comes from (acc = off + y). */
 enum { FM__OFF_ACC = 0, FM__OFF_LO = 1, FM__OFF_HI = 2 };
 
-/* The lanes in the shifted form: y[d], the float bounds l[d], h[d] and
- * the offset's source from[d] for d < dim_pad. 0 when some reachable y
- * could leave the exact float integers (see above). */
+/* The lanes in the shifted form, negated: z[d] = -y and the float bounds
+ * l[d] = -(y's upper), h[d] = -(y's lower) in y[], l[], h[], and the
+ * offset's source from[d] for d < dim_pad. 0 when some reachable y could
+ * leave the exact float integers (see above). */
 static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshift, int n_rows,
                                          int dim_pad, int n_clamp, const int32_t *lo,
                                          const int32_t *hi, float *y, float *l, float *h,
@@ -78,78 +79,94 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
                     return 0;
             }
         }
-        y[d] = (float)y0;
-        l[d] = lb == -exact ? -INFINITY : (float)lb;
-        h[d] = hb == exact ? INFINITY : (float)hb;
+        /* negated (z = -y, bounds [-h, -l]): see FM_ROWS8_STEP */
+        y[d] = -(float)y0;
+        l[d] = hb == exact ? -INFINITY : -(float)hb;
+        h[d] = lb == -exact ? INFINITY : -(float)lb;
     }
     return 1;
 }
 
-#define FM_ROWS8_STEP(yv, rv, lv, hv) yv = _mm_min_ps(_mm_max_ps(_mm_add_ps(yv, _mm_cvtepi32_ps(rv)), lv), hv)
+/* z -= row (z = -y: the subtraction, unlike an addition, leaves its result
+ * in z's own register, where GCC otherwise computes in the row's and copies
+ * back every row), then the clamp to [l, h], the bounds straight from
+ * memory (a maxps / minps operand: no register holds them, so more lanes
+ * fit the 16 (x86-64) or 8 (i386) XMM registers). */
+#define FM_ROWS8_STEP(yv, rv, j)                                                                  \
+    do {                                                                                          \
+        yv = _mm_sub_ps(yv, _mm_cvtepi32_ps(rv));                                                 \
+        yv = _mm_max_ps(yv, _mm_load_ps(l + d + 4 * (j)));                                        \
+        yv = _mm_min_ps(yv, _mm_load_ps(h + d + 4 * (j)));                                        \
+    } while (0)
 
-/* 16 lanes d .. d+15 through all rows. */
-static inline void fm__rows8_group16(float *y, const float *l, const float *h,
-                                     const int8_t *const *rows, const uint8_t *lshift, int n_rows,
-                                     int d)
+/* 4 nb lanes d .. d + 4 nb - 1 through all rows, nb = 8, 4 or 2 a constant
+ * of each call (the loops over j unroll into nb chains in registers). 32
+ * lanes only on x86-64, whose 16 XMM registers hold the eight sums and the
+ * widening's temporaries: each row's loads and shift count then serve twice
+ * the lanes. */
+static inline __attribute__((always_inline)) void fm__rows8_group(
+    float *y, const float *l, const float *h, const int8_t *const *rows, const uint8_t *lshift,
+    int n_rows, int d, const int nb)
 {
-    __m128 y0 = _mm_load_ps(y + d), y1 = _mm_load_ps(y + d + 4);
-    __m128 y2 = _mm_load_ps(y + d + 8), y3 = _mm_load_ps(y + d + 12);
-    const __m128 l0 = _mm_load_ps(l + d), l1 = _mm_load_ps(l + d + 4);
-    const __m128 l2 = _mm_load_ps(l + d + 8), l3 = _mm_load_ps(l + d + 12);
-    const __m128 h0 = _mm_load_ps(h + d), h1 = _mm_load_ps(h + d + 4);
-    const __m128 h2 = _mm_load_ps(h + d + 8), h3 = _mm_load_ps(h + d + 12);
+    __m128 z[8];
+    FM__UNROLL8
+    for (int j = 0; j < nb; j++)
+        z[j] = _mm_load_ps(y + d + 4 * j);
     for (int k = 0; k < n_rows; k++) {
-        __m128i r[4];
-        FM_ROWS8_WIDEN(rows[k] + d, _mm_cvtsi32_si128(24 - lshift[k]), r);
-        FM_ROWS8_STEP(y0, r[0], l0, h0);
-        FM_ROWS8_STEP(y1, r[1], l1, h1);
-        FM_ROWS8_STEP(y2, r[2], l2, h2);
-        FM_ROWS8_STEP(y3, r[3], l3, h3);
+        __m128i r[8];
+        const __m128i sh = _mm_cvtsi32_si128(24 - lshift[k]);
+        if (nb >= 4)
+            FM_ROWS8_WIDEN(rows[k] + d, sh, r);
+        else
+            FM_ROWS8_WIDEN8(rows[k] + d, sh, r);
+        if (nb == 8)
+            FM_ROWS8_WIDEN(rows[k] + d + 16, sh, r + 4);
+        FM__UNROLL8
+        for (int j = 0; j < nb; j++)
+            FM_ROWS8_STEP(z[j], r[j], j);
     }
-    _mm_store_ps(y + d, y0);
-    _mm_store_ps(y + d + 4, y1);
-    _mm_store_ps(y + d + 8, y2);
-    _mm_store_ps(y + d + 12, y3);
-}
-
-/* The last 8 lanes (dim_pad = 16 m + 8). */
-static inline void fm__rows8_group8(float *y, const float *l, const float *h,
-                                    const int8_t *const *rows, const uint8_t *lshift, int n_rows,
-                                    int d)
-{
-    __m128 y0 = _mm_load_ps(y + d), y1 = _mm_load_ps(y + d + 4);
-    const __m128 l0 = _mm_load_ps(l + d), l1 = _mm_load_ps(l + d + 4);
-    const __m128 h0 = _mm_load_ps(h + d), h1 = _mm_load_ps(h + d + 4);
-    for (int k = 0; k < n_rows; k++) {
-        __m128i r[2];
-        FM_ROWS8_WIDEN8(rows[k] + d, _mm_cvtsi32_si128(24 - lshift[k]), r);
-        FM_ROWS8_STEP(y0, r[0], l0, h0);
-        FM_ROWS8_STEP(y1, r[1], l1, h1);
-    }
-    _mm_store_ps(y + d, y0);
-    _mm_store_ps(y + d + 4, y1);
+    FM__UNROLL8
+    for (int j = 0; j < nb; j++)
+        _mm_store_ps(y + d + 4 * j, z[j]);
 }
 #undef FM_ROWS8_STEP
 
-void FM_ROWS8_NAME(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift, int n_rows,
-                   int dim_pad, int n_clamp, const int32_t *lo, const int32_t *hi)
+/* The shifted-bound sums; 0 (acc untouched) when the shift would not be
+ * exact. Not inlined into FM_ROWS8_NAME, so that its arrays are off the
+ * stack when the fallback runs (FM_STACK_BYTES). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int fm__rows8_offset_run(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
+                                int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
+                                const int32_t *hi)
 {
     enum { N = FM_MAX_EXPR + 8 }; /* the tracker's dim_pad at most */
     float y[N] __attribute__((aligned(16))), l[N] __attribute__((aligned(16)));
     float h[N] __attribute__((aligned(16)));
     uint8_t from[N];
-    if (dim_pad > N || !fm__rows8_offset_setup(acc, lshift, n_rows, dim_pad, n_clamp, lo, hi, y, l, h, from)) {
-        fm__accumulate_rows8_sse2(acc, rows, lshift, n_rows, dim_pad, n_clamp, lo, hi);
-        return;
-    }
+    if (dim_pad > N || !fm__rows8_offset_setup(acc, lshift, n_rows, dim_pad, n_clamp, lo, hi, y, l, h, from))
+        return 0;
     int d = 0;
+#if defined(__x86_64__)
+    for (; d + 32 <= dim_pad; d += 32)
+        fm__rows8_group(y, l, h, rows, lshift, n_rows, d, 8);
+#endif
     for (; d + 16 <= dim_pad; d += 16)
-        fm__rows8_group16(y, l, h, rows, lshift, n_rows, d);
-    if (d < dim_pad)
-        fm__rows8_group8(y, l, h, rows, lshift, n_rows, d);
-    /* y is an integral float below 2^24: the truncation is exact */
+        fm__rows8_group(y, l, h, rows, lshift, n_rows, d, 4);
+    if (d < dim_pad) /* the last 8 lanes (dim_pad = 16 m + 8) */
+        fm__rows8_group(y, l, h, rows, lshift, n_rows, d, 2);
+    /* -y is an integral float below 2^24: the truncation is exact */
     for (d = 0; d < dim_pad; d++) {
         const int32_t off = from[d] == FM__OFF_LO ? lo[d] : (from[d] == FM__OFF_HI ? hi[d] : acc[d]);
-        acc[d] = (int32_t)((uint32_t)off + (uint32_t)(int32_t)y[d]);
+        acc[d] = (int32_t)((uint32_t)off - (uint32_t)(int32_t)y[d]);
     }
+    return 1;
+}
+
+void FM_ROWS8_NAME(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift, int n_rows,
+                   int dim_pad, int n_clamp, const int32_t *lo, const int32_t *hi)
+{
+    if (!fm__rows8_offset_run(acc, rows, lshift, n_rows, dim_pad, n_clamp, lo, hi))
+        fm__accumulate_rows8_sse2(acc, rows, lshift, n_rows, dim_pad, n_clamp, lo, hi);
 }
