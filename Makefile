@@ -13,6 +13,8 @@
 #   make WERROR=1        warnings are errors (CI does this)
 #   make CROSS=aarch64-linux-gnu-   cross-build the runtime and its tests (static)
 #   make FM_NO_SIMD=1    build the runtime with the scalar kernels only
+#   make FM_DLIB=0       build the tools without dlib's face detector even when
+#                        it is installed (default: 1 when pkg-config finds dlib-1)
 #
 # GNU conventions: CC, AR, CFLAGS, CPPFLAGS, LDFLAGS, LDLIBS, DESTDIR, PREFIX,
 # BINDIR, LIBDIR, INCLUDEDIR, MANDIR are taken from the command line or the
@@ -26,6 +28,8 @@
 #   src/trainer/*.c       -> libfmtrain.a  (fitting, regressor training, model writer)
 #   tools/io/*.c          -> libfmio.a     (images, video, V4L2, setup directories)
 #   tools/render/*.c      -> libfmrender.a (OSMesa rendering)
+#   tools/detect/         -> libfmdetect.a (face detector + 68 landmarks: dlib's when
+#                            pkg-config finds dlib-1, else a stand-in that says so)
 #   tools/NAME/*.c        -> $(BUILD)/bin/NAME
 #   tests/test_NAME.c     -> $(BUILD)/tests/test_NAME (one Check suite each)
 #   bench/bench_NAME.c    -> $(BUILD)/bench/bench_NAME (run by make bench)
@@ -90,7 +94,7 @@ FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
 # multiply-add in the scalar spec (GCC's C99 mode already does not contract;
 # clang, e.g. CC="clang --target=aarch64-linux-gnu" or the Android NDK,
 # contracts a * b + c by default, and the projections would then differ).
-CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render
+CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render -Itools/detect
 RT_CFLAGS = -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_RT)
 ifeq ($(FM_NO_SIMD),1)
 RT_CFLAGS += -DFM_NO_SIMD=1
@@ -133,6 +137,7 @@ LIBFACE := $(BUILD)/lib/libfmface.a
 LIBTRAIN := $(BUILD)/lib/libfmtrain.a
 LIBIO := $(BUILD)/lib/libfmio.a
 LIBRENDER := $(BUILD)/lib/libfmrender.a
+LIBDETECT := $(BUILD)/lib/libfmdetect.a
 FM_VERSION := $(shell sed -n 's/^\#define FM_VERSION_\(MAJOR\|MINOR\|PATCH\) \([0-9]*\)$$/\2/p' include/fm.h | paste -sd. -)
 LIBFM_SONAME := libfm.so.$(firstword $(subst ., ,$(FM_VERSION)))
 LIBFM_SO := $(BUILD)/lib/libfm.so
@@ -145,9 +150,24 @@ PKG_LIBS := $(shell $(PKG_CONFIG) --libs $(PKGS) 2>/dev/null)
 CHECK_CFLAGS := $(shell $(PKG_CONFIG) --cflags check 2>/dev/null)
 CHECK_LIBS := $(shell $(PKG_CONFIG) --libs check 2>/dev/null)
 LAPACK_LIBS = -llapack -lblas
+# The face detector of the offline tools (tools/detect/detect.h): dlib, a C++
+# library, behind a C interface, only when it is installed (libdlib-dev; the
+# predictor file is libdlib-data's). FM_DLIB=0 leaves it out; without it
+# detect_none.c answers every call with FM_E_UNSUPPORTED and the tools fall
+# back to hand labels and --init-pts/--init-box.
+FM_DLIB ?= $(shell $(PKG_CONFIG) --exists dlib-1 2>/dev/null && echo 1 || echo 0)
+ifeq ($(FM_DLIB),1)
+DETECT_SRC := tools/detect/detect_dlib.cpp
+DLIB_CFLAGS := $(shell $(PKG_CONFIG) --cflags dlib-1 2>/dev/null)
+DLIB_LIBS := -Wl,--as-needed $(shell $(PKG_CONFIG) --libs dlib-1 2>/dev/null) -lstdc++ -Wl,--no-as-needed
+else
+DETECT_SRC := tools/detect/detect_none.c
+DLIB_LIBS :=
+endif
+CXX_WARN = -Wall -Wextra $(if $(filter 1,$(WERROR)),-Werror)
 # A link group, so the offline libraries may call each other in any order.
-HOST_LIBS = -Wl,--start-group $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM) -Wl,--end-group \
-            $(PKG_LIBS) $(LAPACK_LIBS) -lpthread -lm $(SAN_LDFLAGS)
+HOST_LIBS = -Wl,--start-group $(LIBRENDER) $(LIBIO) $(LIBDETECT) $(LIBTRAIN) $(LIBFACE) $(LIBFM) -Wl,--end-group \
+            $(PKG_LIBS) $(DLIB_LIBS) $(LAPACK_LIBS) -lpthread -lm $(SAN_LDFLAGS)
 
 TOOLS := $(addprefix $(BUILD)/bin/,$(TOOL_NAMES))
 TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
@@ -186,7 +206,7 @@ check-cross-aarch64:
 	@test "$(TARGET_ARCH_NAME)" = aarch64 || { echo "check-cross-aarch64: CROSS=$(CROSS) targets $(TARGET_ARCH_NAME)"; exit 1; }
 	@$(MAKE) --no-print-directory check-cross
 else
-all: $(LIBFM) $(LIBFM_SO_REAL) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(TOOLS) $(TESTS) $(BENCHES)
+all: $(LIBFM) $(LIBFM_SO_REAL) $(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(LIBDETECT) $(TOOLS) $(TESTS) $(BENCHES)
 endif
 
 lib: $(LIBFM) $(LIBFM_SO_REAL)
@@ -238,7 +258,8 @@ $(LIBFACE): $(call obj,$(FACE_SRC))
 $(LIBTRAIN): $(call obj,$(TRAIN_SRC))
 $(LIBIO): $(call obj,$(IO_SRC))
 $(LIBRENDER): $(call obj,$(RENDER_SRC))
-$(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER):
+$(LIBDETECT): $(patsubst %.cpp,$(BUILD)/obj/%.o,$(call obj,$(DETECT_SRC)))
+$(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(LIBDETECT):
 	@mkdir -p $(dir $@)
 	@echo "  AR      $@"
 	$(Q)rm -f $@ && $(AR) rcs $@ $^ $(if $^,,$(BUILD)/obj/empty.o)
@@ -247,9 +268,16 @@ $(BUILD)/obj/empty.o:
 	@mkdir -p $(dir $@)
 	$(Q)echo 'typedef int fm_empty_unit_;' | $(CC) -x c -c -o $@ -
 
-$(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER): | $(BUILD)/obj/empty.o
+$(LIBFACE) $(LIBTRAIN) $(LIBIO) $(LIBRENDER) $(LIBDETECT): | $(BUILD)/obj/empty.o
 
-HOST_LIBDEPS = $(LIBRENDER) $(LIBIO) $(LIBTRAIN) $(LIBFACE) $(LIBFM)
+# The dlib wrapper: C++14 (dlib's headers need it), the tools' include paths.
+$(BUILD)/obj/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	@echo "  CXX     $<"
+	$(Q)$(CXX) $(CPPFLAGS_ALL) -D_DEFAULT_SOURCE $(CPPFLAGS) $(DLIB_CFLAGS) $(CFLAGS) $(SAN_CFLAGS) -std=c++14 \
+	    $(CXX_WARN) -pthread -MMD -MP -c -o $@ $<
+
+HOST_LIBDEPS = $(LIBRENDER) $(LIBIO) $(LIBDETECT) $(LIBTRAIN) $(LIBFACE) $(LIBFM)
 
 # --- tools, tests, benchmarks -------------------------------------------------
 .SECONDEXPANSION:

@@ -55,14 +55,19 @@ static void usage(FILE *f)
             "  --fps N             camera rate; time stamps of MJPEG/folders (default 30)\n"
             "  --max-frames N      stop after N input frames\n"
             "  --retry             camera lost or busy: wait and reopen instead of stopping\n"
-            "Starting (one of these):\n"
+            "Starting (one of these; none: the face detector, in builds with dlib):\n"
             "  --init-pts FILE     the first frame's landmarks (ibug .pts, model order)\n"
             "  --init-box X,Y,W,H  a box around the face in the first frame (pixels)\n"
             "  --search            experimental: find the face with the regressor itself\n"
             "                      (a grid of boxes, a few hundred ms per try; it can lock\n"
             "                      onto a wrong place with a weak model: check the overlay)\n"
             "  After a loss the tracker restarts by itself from the last tracked face\n"
-            "  (then the --init-box, or a new --search), without restarting fmtrack.\n"
+            "  (then the --init-box, a new detection or a new --search), without\n"
+            "  restarting fmtrack.\n"
+            "  --redetect N        automatic start: while the face is lost, run the\n"
+            "                      detector on at most every N-th frame (default %d)\n"
+            "  --predictor FILE    automatic start: a 68-point dlib shape predictor\n"
+            "                      (default " FMD_DEFAULT_PREDICTOR ")\n"
             "Outputs (any number):\n"
             "  --csv FILE|-        motion CSV (frame,time_s,status,confidence,tx,...)\n"
             "  --jsonl FILE|-      the same fields, one JSON object per frame\n"
@@ -95,7 +100,7 @@ static void usage(FILE *f)
             "  --version           the libfm version (as the first argument)\n"
             "\n"
             "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n",
-            (double)FM_SMOOTH_DEFAULT);
+            FMTK_REDETECT_DEFAULT, (double)FM_SMOOTH_DEFAULT);
 }
 
 static double now_s(void)
@@ -156,18 +161,20 @@ enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
     OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
-    OPT_PROGRESS, OPT_NO_VERIFY,
+    OPT_PROGRESS, OPT_NO_VERIFY, OPT_REDETECT, OPT_PREDICTOR,
     OPT_HELP
 };
 
 /* Everything the command line says. */
 typedef struct {
-    const char *model_path, *pts_path, *spec;
+    const char *model_path, *pts_path, *spec, *predictor;
     fmtk_output_opts oo;
     fmtk_view_opts vo;
     fmio_source_opts so;
     fm_tracker_config cfg;
     int have_box, retry, quiet, progress, search;
+    int detect;   /* no start option: the face detector starts the face */
+    int redetect; /* frames between detections while lost */
     float box[4];
     long max_frames;
 } options;
@@ -256,12 +263,20 @@ static int set_option(options *o, int c, const char *arg)
     case OPT_QUIET: o->quiet = 1; return 0;
     case OPT_SEARCH: o->search = 1; return 0;
     case OPT_PROGRESS: o->progress = 1; return 0;
+    case OPT_PREDICTOR: o->predictor = arg; return 0;
+    case OPT_REDETECT:
+        if (parse_long(arg, 1, 1000000, &v)) {
+            fprintf(stderr, "fmtrack: --redetect %s: expected frames >= 1\n", arg);
+            return 2;
+        }
+        o->redetect = (int)v;
+        return 0;
     default: usage(stderr); return 2;
     }
 }
 
 /* The options that only make sense together; 0, or 2 (message printed). */
-static int check_options(const options *o)
+static int check_options(options *o)
 {
     if (!o->model_path) {
         fprintf(stderr, "fmtrack: --model MODEL.bin is required\n");
@@ -272,10 +287,18 @@ static int check_options(const options *o)
         fprintf(stderr, "fmtrack: --csv - and --jsonl - cannot both go to stdout\n");
         return 2;
     }
-    if (!o->pts_path && !o->have_box && !o->search) {
-        fprintf(stderr, "fmtrack: how should the face be found on the first frame? Give "
+    o->detect = !o->pts_path && !o->have_box && !o->search;
+    if (o->detect && !fmd_available()) {
+        fprintf(stderr, "fmtrack: how should the face be found on the first frame? This build "
+                        "has no face detector for the automatic start (libfm was built without "
+                        "dlib: install libdlib-dev libdlib-data and rebuild). Give "
                         "--init-pts FILE (its landmarks), --init-box X,Y,W,H, or --search "
                         "(experimental automatic acquisition)\n");
+        return 2;
+    }
+    if (!o->detect && (o->predictor || o->redetect)) {
+        fprintf(stderr, "fmtrack: --predictor and --redetect are for the automatic start (no "
+                        "--init-pts, --init-box or --search)\n");
         return 2;
     }
     if (o->vo.avatar_path && !o->vo.avatar_model && !o->vo.face_path) {
@@ -316,6 +339,8 @@ static int parse_options(int argc, char **argv, options *o)
         {"quiet", no_argument, 0, OPT_QUIET},
         {"search", no_argument, 0, OPT_SEARCH},
         {"progress", no_argument, 0, OPT_PROGRESS},
+        {"redetect", required_argument, 0, OPT_REDETECT},
+        {"predictor", required_argument, 0, OPT_PREDICTOR},
         {"help", no_argument, 0, OPT_HELP},
         {0, 0, 0, 0}};
     memset(o, 0, sizeof *o);
@@ -345,7 +370,8 @@ static int parse_options(int argc, char **argv, options *o)
 }
 
 /* Loads the model into trk and sets how the first face is found (--init-pts,
- * --init-box, --search). 0, or 1 with a message (trk closed). */
+ * --init-box, --search, else the detector). 0, or 1 with a message (trk
+ * closed). */
 static int open_tracker(const options *o, fmtk_tracker *trk, char *err, size_t err_size)
 {
     if (fmtk_open(trk, o->model_path, &o->cfg, err, err_size)) {
@@ -367,6 +393,11 @@ static int open_tracker(const options *o, fmtk_tracker *trk, char *err, size_t e
     }
     /* The runtime's automatic acquisition, on the first frame and after a loss. */
     trk->auto_search = o->search;
+    if (o->detect && fmtk_open_detector(trk, o->predictor, o->redetect, err, err_size)) {
+        fprintf(stderr, "fmtrack: %s\n", err);
+        fmtk_close(trk);
+        return 1;
+    }
     if (o->have_box) {
         memcpy(trk->init_box, o->box, sizeof o->box);
         trk->have_init_box = 1;
@@ -448,7 +479,8 @@ typedef struct {
 } status_line;
 
 /* Returns 1 when it printed the line. */
-static int status_update(status_line *sl, const loop_counts *lc, long frame, int tracked, float conf)
+static int status_update(status_line *sl, const loop_counts *lc, long frame, int tracked,
+                         int searching, float conf)
 {
     sl->fps_frames++;
     double tn = now_s();
@@ -462,7 +494,8 @@ static int status_update(status_line *sl, const loop_counts *lc, long frame, int
     if (sl->on && tn - sl->t_status >= (sl->tty ? 0.25 : 1.0)) {
         sl->t_status = tn;
         fprintf(stderr, "%sframe %ld  %.1f fps  %s  confidence %.2f%s", sl->tty ? "\r\033[K" : "",
-                frame, sl->fps, tracked ? "tracked" : "lost   ", (double)conf, sl->tty ? "" : "\n");
+                frame, sl->fps, tracked ? "tracked  " : searching ? "searching" : "lost     ",
+                (double)conf, sl->tty ? "" : "\n");
         return 1;
     }
     return 0;
@@ -532,7 +565,8 @@ static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_sour
             fprintf(stderr, "fmtrack: %s\n", err);
             return 1;
         }
-        lc->status_shown |= status_update(&sl, lc, frame, tracked, res->confidence);
+        lc->status_shown |= status_update(&sl, lc, frame, tracked, fmtk_searching(trk),
+                                          res->confidence);
     }
     return 0;
 }
@@ -549,8 +583,9 @@ static void print_summary(const options *o, const fmtk_tracker *trk, const loop_
     double el = now_s() - lc->t0;
     fprintf(stderr,
             "fmtrack: %ld frames: %ld tracked, %ld lost, %ld skipped, %ld restarts after "
-            "loss, %ld face searches; %.1f fps\n",
+            "loss, %ld face searches, %ld detections; %.1f fps\n",
             lc->n_in, lc->n_tracked, lc->n_lost, lc->n_skipped, trk->n_reacquired, trk->n_searches,
+            trk->n_detections,
             el > 0 ? (double)(lc->n_tracked + lc->n_lost) / el : 0.0);
 }
 

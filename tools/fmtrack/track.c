@@ -54,8 +54,24 @@ fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_co
 
 const char *const *fmtk_expr_names(const fmtk_tracker *t) { return t->expr_names; }
 
+fm_status fmtk_open_detector(fmtk_tracker *t, const char *predictor, int redetect_every, char *err,
+                             size_t err_size)
+{
+    fm_status st = fmd_open(predictor, &t->detector, err, err_size);
+    if (st != FM_OK)
+        return st;
+    t->auto_detect = 1;
+    t->redetect_every = redetect_every > 0 ? redetect_every : FMTK_REDETECT_DEFAULT;
+    t->detect_wait = 0;
+    return FM_OK;
+}
+
+int fmtk_searching(const fmtk_tracker *t) { return t->auto_detect && !t->started; }
+
 void fmtk_close(fmtk_tracker *t)
 {
+    fmd_close(t->detector);
+    t->detector = NULL;
     free(t->tracker_mem);
     free(t->model_mem);
     t->tracker_mem = t->model_mem = NULL;
@@ -86,10 +102,35 @@ int fmtk_bbox(const float *xy, int n, float box[4])
     return box[2] > 0 && box[3] > 0;
 }
 
+/* The detector's start on image (candidate 4): FM_E_ARG when it does not
+ * run on this frame or finds no face; else the start's status, the face
+ * kept in t->det_face for candidate 5 (the box of its points). */
+static fm_status fmtk_start_detect(fmtk_tracker *t, const fm_image *image)
+{
+    fmd_face *face = &t->det_face;
+    t->have_det_face = 0;
+    if (!t->auto_detect || t->detect_wait > 0)
+        return FM_E_ARG;
+    t->detect_wait = t->redetect_every;
+    t->n_detections++;
+    char err[256];
+    int found = 0;
+    if (fmd_find(t->detector, image, FMTK_UPSAMPLE_BELOW, face, &found, err, sizeof err) != FM_OK ||
+        !found)
+        return FM_E_ARG;
+    t->have_det_face = 1;
+    /* The 68 points are the model's own landmarks only in iBUG's layout. */
+    if (fm_model_landmark_layout(t->model) != FM_LAYOUT_IBUG68 ||
+        t->info.n_landmarks != FMD_N_POINTS)
+        return FM_E_ARG;
+    return fm_tracker_start_landmarks(t->tracker, image, face->pts, FMD_N_POINTS);
+}
+
 /* Start candidate i (in the order of track.h) on image; FM_E_ARG when it
  * does not apply. */
 static fm_status fmtk_start_one(fmtk_tracker *t, const fm_image *image, int i)
 {
+    float box[4];
     int n = t->info.n_landmarks;
     switch (i) {
     case 0:
@@ -109,7 +150,16 @@ static fm_status fmtk_start_one(fmtk_tracker *t, const fm_image *image, int i)
                                                        t->init_box[1], t->init_box[2],
                                                        t->init_box[3])
                                 : FM_E_ARG;
-    case 4:
+    case 4: return fmtk_start_detect(t, image);
+    case 5:
+        /* The box of the detector's points spans brow to chin and ear to
+         * ear, as fm_tracker_start_box wants (the detector's own box is
+         * tighter and higher). */
+        if (!t->have_det_face || !fmtk_bbox(t->det_face.pts, FMD_N_POINTS, box))
+            return FM_E_ARG;
+        t->have_det_face = 0;
+        return fm_tracker_start_box(t->tracker, image, box[0], box[1], box[2], box[3]);
+    case 6:
         if (!t->auto_search || t->search_wait > 0)
             return FM_E_ARG;
         t->n_searches++;
@@ -143,13 +193,16 @@ int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res)
     int had_face = t->ever_started;
     if (t->search_wait > 0)
         t->search_wait--;
-    for (int i = 0; i < 5; i++) {
+    if (t->detect_wait > 0)
+        t->detect_wait--;
+    for (int i = 0; i < 7; i++) {
         if (fmtk_start_one(t, image, i) != FM_OK)
             continue;
         st = fm_track(t->tracker, image, res);
         if (st == FM_OK && res->state == FM_STATE_TRACKED) {
             t->started = t->ever_started = 1;
             t->search_wait = 0;
+            t->detect_wait = 0;
             t->n_reacquired += had_face;
             fmtk_keep(t, res);
             return 1;

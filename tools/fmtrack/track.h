@@ -13,15 +13,26 @@
  * (fm_tracker_start_search: the regressor run from a coarse grid of boxes)
  * finds the face on the first frame and after every loss; since a search
  * costs a few hundred ms, a failed one waits FMTK_SEARCH_EVERY frames.
+ * With no start option (auto_detect, builds with dlib: tools/detect), the
+ * face detector finds the face on the first frame and, after a loss, on at
+ * most every redetect_every-th frame (a detection costs tens of ms): the
+ * tracker starts from the detector's 68 points when the model's landmarks
+ * are iBUG's (fm_tracker_start_landmarks), else, or when that does not
+ * track, from their bounding box (fm_tracker_start_box).
  */
 #ifndef FM_TRACK_TRACK_H
 #define FM_TRACK_TRACK_H
 
 #include <stddef.h>
 
+#include "detect.h"
 #include "fm.h"
 
 #define FMTK_SEARCH_EVERY 10 /* frames between automatic searches while lost */
+#define FMTK_REDETECT_DEFAULT 5 /* frames between detections while lost (--redetect) */
+/* Frames with a longest side up to this are searched again at twice the size
+ * when the detector finds no face at theirs (dlib's HOG window is 80 px). */
+#define FMTK_UPSAMPLE_BELOW 800
 
 typedef struct fmtk_tracker {
     void *model_mem;
@@ -45,6 +56,13 @@ typedef struct fmtk_tracker {
     int auto_search;   /* 1: fm_tracker_start_search when nothing else starts */
     int search_wait;   /* frames until the next automatic search */
     long n_searches;
+    fmd_detector *detector; /* auto_detect: owned, closed by fmtk_close */
+    int auto_detect;        /* 1: the detector starts the face (no start option) */
+    int redetect_every;     /* frames between detections while lost, >= 1 */
+    int detect_wait;        /* frames until the next detection */
+    long n_detections;      /* detector runs */
+    fmd_face det_face;      /* the last detection, while its starts are tried */
+    int have_det_face;
     const char *expr_names[FM_MAX_EXPR];
 } fmtk_tracker;
 
@@ -53,6 +71,15 @@ typedef struct fmtk_tracker {
 fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_config *cfg,
                     char *err, size_t err_size);
 void fmtk_close(fmtk_tracker *t);
+
+/* Load the detector (predictor NULL: the default) for the automatic start.
+ * FM_OK, or an error with the message in err (FM_E_UNSUPPORTED: a build
+ * without dlib). */
+fm_status fmtk_open_detector(fmtk_tracker *t, const char *predictor, int redetect_every, char *err,
+                             size_t err_size);
+
+/* 1 while there is no face and the detector will look for it. */
+int fmtk_searching(const fmtk_tracker *t);
 
 /* Track one frame. Fills *res (state TRACKED or LOST; when lost, motion and
  * landmarks are the last estimate). Returns 1 when tracked, 0 when lost. */

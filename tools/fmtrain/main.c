@@ -20,6 +20,7 @@
 #include "fit.h"
 #include "image.h"
 #include "setup.h"
+#include "setup_fit.h"
 #include "train_cmd.h"
 #include "version.h"
 
@@ -96,32 +97,6 @@ static void job_free(fmtrain_job *job)
     fmio_setup_free(&job->setup);
 }
 
-/* The expression prior of each shot as the model's coefficient vector. */
-static int build_priors(const fmtrain_job *job, float *priors, fmt_fit_shot *shots)
-{
-    const fmio_setup *s = &job->setup;
-    const int ne = job->face.n_expr;
-    for (int i = 0; i < s->n_shots; i++) {
-        const fmio_shot *sh = &s->shots[i];
-        float *a = priors + (size_t)i * ne;
-        shots[i].landmarks = sh->landmarks;
-        shots[i].prior_known = sh->prior != FMIO_PRIOR_UNKNOWN;
-        shots[i].expr_prior = shots[i].prior_known ? a : NULL;
-        for (int w = 0; w < sh->n_weights; w++) {
-            int j = fmf_face_find_expr(&job->face, sh->weights[w].name);
-            if (j < 0) {
-                fprintf(stderr,
-                        "fmtrain: %s/manifest.tsv: shot %s: expression '%s' is not in the face "
-                        "model %s\n",
-                        s->dir, sh->image, sh->weights[w].name, s->model_path);
-                return 0;
-            }
-            a[j] = sh->weights[w].weight;
-        }
-    }
-    return 1;
-}
-
 static int load_images(fmtrain_job *job)
 {
     char err[512];
@@ -159,36 +134,7 @@ static void report(const fmtrain_job *job, double factor, double seconds)
         printf("%s %.3f\n", job->setup.shots[i].image, (double)r->shot_res[i]);
     printf("fit: %d shots, focal %.1f px, mean residual %.3f px, %d iterations, %.2f s\n",
            r->n_shots, (double)r->focal, (double)r->mean_res, r->iterations, seconds);
-    int *bad = malloc((size_t)r->n_shots * sizeof *bad);
-    if (!bad)
-        return;
-    int n = fmt_fit_outliers(r, (float)factor, 2.0f, bad);
-    if (n == 0) {
-        printf("no suspect labels (no shot above %.1f x the median residual and 2 px)\n", factor);
-    } else {
-        printf("suspect labels (residual > %.1f x the median and > 2 px):", factor);
-        for (int k = 0; k < n; k++)
-            printf(" %s (%.2f px)", job->setup.shots[bad[k]].image, (double)r->shot_res[bad[k]]);
-        printf("\n");
-        /* Where to look: each suspect shot's worst landmarks. */
-        for (int k = 0; k < n; k++) {
-            const float *pr = r->point_res + (size_t)bad[k] * r->n_landmarks;
-            int worst[3] = {-1, -1, -1};
-            for (int l = 0; l < r->n_landmarks; l++)
-                for (int m = 0; m < 3; m++)
-                    if (worst[m] < 0 || pr[l] > pr[worst[m]]) {
-                        for (int q = 2; q > m; q--)
-                            worst[q] = worst[q - 1];
-                        worst[m] = l;
-                        break;
-                    }
-            printf("  %s: worst landmarks", job->setup.shots[bad[k]].image);
-            for (int m = 0; m < 3 && worst[m] >= 0; m++)
-                printf(" %d (%.1f px)", worst[m], (double)pr[worst[m]]);
-            printf("\n");
-        }
-    }
-    free(bad);
+    fmio_setup_report_suspects(stdout, &job->setup, NULL, r, (float)factor, NULL);
 }
 
 /*
@@ -301,19 +247,6 @@ int main(int argc, char **argv)
         goto out;
     {
         const int ns = job.setup.n_shots, ne = job.face.n_expr;
-        float *priors = calloc((size_t)ns * (ne ? ne : 1), sizeof *priors);
-        fmt_fit_shot *shots = calloc((size_t)ns, sizeof *shots);
-        if (!priors || !shots) {
-            free(priors);
-            free(shots);
-            fprintf(stderr, "fmtrain: out of memory\n");
-            goto out;
-        }
-        if (!build_priors(&job, priors, shots)) {
-            free(priors);
-            free(shots);
-            goto out;
-        }
         fmt_fit_params p;
         fmt_fit_params_default(&p);
         p.verbose = job.verbose;
@@ -337,13 +270,14 @@ int main(int argc, char **argv)
                     (int)job.face.n_landmarks, ne, (int)job.face.n_id,
                     p.fit_focal ? "estimated" : "known");
         double t0 = now_s();
-        fm_status st = fmt_fit(&job.face, ns, shots, job.width, job.height, f0, &p, &job.fit, err,
-                               sizeof err);
+        fm_status st = fmio_setup_fit(&job.setup, &job.face, NULL, ns, job.width, job.height, f0,
+                                      &p, &job.fit, err, sizeof err);
         double t1 = now_s();
-        free(priors);
-        free(shots);
         if (st != FM_OK) {
-            fprintf(stderr, "fmtrain: %s: %s\n", job.setup_dir, err);
+            if (st == FM_E_PARSE) /* the message names manifest.tsv */
+                fprintf(stderr, "fmtrain: %s\n", err);
+            else
+                fprintf(stderr, "fmtrain: %s: %s\n", job.setup_dir, err);
             goto out;
         }
         report(&job, factor, t1 - t0);

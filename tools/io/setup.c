@@ -244,7 +244,8 @@ static int is_file(const char *path)
 }
 
 static fm_status read_row(fmio_setup *s, fmio_shot *sh, const char *dir, const char *mpath,
-                          int ln, char **f, const int col[3], char *err, size_t err_size)
+                          int ln, char **f, const int col[3], unsigned flags, char *err,
+                          size_t err_size)
 {
     char msg[512];
     char *image = fmio__trim(f[col[0]]);
@@ -268,6 +269,8 @@ static fm_status read_row(fmio_setup *s, fmio_shot *sh, const char *dir, const c
     if (!is_file(sh->image_path))
         return fmio__err(FM_E_IO, err, err_size, "%s:%d: image %s: %s", mpath, ln,
                          sh->image_path, errno ? strerror(errno) : "not a regular file");
+    if (flags & FMIO_SETUP_NO_LANDMARKS)
+        return FM_OK; /* fmsetup label writes them */
     if (!is_file(sh->pts_path))
         return fmio__err(FM_E_IO, err, err_size, "%s:%d: landmarks %s for image '%s': %s", mpath,
                          ln, sh->pts_path, image, errno ? strerror(errno) : "not a regular file");
@@ -280,7 +283,8 @@ static fm_status read_row(fmio_setup *s, fmio_shot *sh, const char *dir, const c
     return FM_OK;
 }
 
-static fm_status read_manifest(fmio_setup *s, const char *dir, char *err, size_t err_size)
+static fm_status read_manifest(fmio_setup *s, const char *dir, unsigned flags, char *err,
+                               size_t err_size)
 {
     char *path, *text;
     uint8_t *buf;
@@ -341,7 +345,7 @@ static fm_status read_manifest(fmio_setup *s, const char *dir, char *err, size_t
             break;
         }
         fmio_shot *sh = &s->shots[s->n_shots];
-        st = read_row(s, sh, dir, path, ln, fields, col, err, err_size);
+        st = read_row(s, sh, dir, path, ln, fields, col, flags, err, err_size);
         s->n_shots++; /* counted even on error, so fmio_setup_free frees it */
     }
     if (st == FM_OK && n_cols == 0)
@@ -355,6 +359,12 @@ static fm_status read_manifest(fmio_setup *s, const char *dir, char *err, size_t
 
 fm_status fmio_setup_read(const char *dir, fmio_setup *out, char *err, size_t err_size)
 {
+    return fmio_setup_read_flags(dir, 0, out, err, err_size);
+}
+
+fm_status fmio_setup_read_flags(const char *dir, unsigned flags, fmio_setup *out, char *err,
+                                size_t err_size)
+{
     memset(out, 0, sizeof *out);
     if (!dir || !*dir)
         return fmio__err(FM_E_ARG, err, err_size, "no setup directory given");
@@ -367,7 +377,7 @@ fm_status fmio_setup_read(const char *dir, fmio_setup *out, char *err, size_t er
         return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
     fm_status st = read_ini(out, dir, err, err_size);
     if (st == FM_OK)
-        st = read_manifest(out, dir, err, err_size);
+        st = read_manifest(out, dir, flags, err, err_size);
     if (st)
         fmio_setup_free(out);
     return st;

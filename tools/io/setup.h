@@ -64,6 +64,13 @@ typedef struct fmio_setup {
 fm_status fmio_setup_read(const char *dir, fmio_setup *out, char *err, size_t err_size);
 void fmio_setup_free(fmio_setup *s);
 
+/* fmio_setup_read with flags (0: the same). FMIO_SETUP_NO_LANDMARKS: the
+ * .pts files are neither required nor read (every shot's landmarks NULL,
+ * n_points 0; pts_path is set), for fmsetup label, which writes them. */
+#define FMIO_SETUP_NO_LANDMARKS 1u
+fm_status fmio_setup_read_flags(const char *dir, unsigned flags, fmio_setup *out, char *err,
+                                size_t err_size);
+
 /* Load shot i's image (want_channels as in image.h). */
 fm_status fmio_setup_load_image(const fmio_setup *s, int i, int want_channels, fmio_image *out,
                                 char *err, size_t err_size);

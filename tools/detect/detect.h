@@ -1,0 +1,63 @@
+/*
+ * detect.h - generic face detection and 68 iBUG landmarks for the offline
+ * tools (fmsetup label, fmtrack's automatic start), behind a plain C
+ * interface. The implementation is dlib's (detect_dlib.cpp: the HOG face
+ * detector and a shape predictor in dlib's format, by default Debian's
+ * libdlib-data /usr/share/dlib/shape_predictor_68_face_landmarks.dat, whose
+ * iBUG 300-W training data allows no commercial use). It is built only when
+ * `pkg-config dlib-1` finds dlib; otherwise detect_none.c answers every call
+ * with FM_E_UNSUPPORTED and a message saying so, so that the tools build and
+ * run (with hand labels, --init-pts, --init-box) without it.
+ *
+ * Never part of the runtime (libfm stays C99, libc and libm).
+ */
+#ifndef FMD_DETECT_H
+#define FMD_DETECT_H
+
+#include <stddef.h>
+
+#include "fm.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define FMD_N_POINTS 68 /* the iBUG 68-point layout the predictor places */
+
+/* Debian's 68-point predictor (libdlib-data). */
+#define FMD_DEFAULT_PREDICTOR "/usr/share/dlib/shape_predictor_68_face_landmarks.dat"
+
+typedef struct fmd_detector fmd_detector;
+
+/* One face: the detector's box and the predictor's points in it. */
+typedef struct fmd_face {
+    float box[4];                 /* x, y (top-left), w, h in pixels */
+    float score;                  /* the detector's score (higher: surer) */
+    float pts[2 * FMD_N_POINTS];  /* iBUG order, fm.h pixel convention */
+} fmd_face;
+
+/* 1 when this build has a detector (dlib), 0 when every call below fails. */
+int fmd_available(void);
+
+/* Load the detector and the shape predictor (predictor: a dlib .dat file of
+ * 68 points; NULL: FMD_DEFAULT_PREDICTOR). ensures: FM_OK and *out (free with
+ * fmd_close), or *out NULL and an error: FM_E_UNSUPPORTED (built without
+ * dlib), FM_E_IO (the file is missing or not a predictor), FM_E_PARSE (a
+ * predictor of another point count), FM_E_NOMEM; the message names the file. */
+fm_status fmd_open(const char *predictor, fmd_detector **out, char *err, size_t err_size);
+void fmd_close(fmd_detector *d);
+
+/* The most confident face in a gray image (any fm_image: stride and
+ * pixel_step as in fm.h). The detector first runs on the image as it is;
+ * when it finds nothing and max(width, height) <= upsample_below, once more
+ * on the image upsampled 2x (dlib's HOG window is 80 px: small frames need
+ * it; 0 never upsamples). ensures: FM_OK with *found 1 and *face filled, or
+ * *found 0 (no face); FM_E_ARG / FM_E_IMAGE for bad arguments, FM_E_NOMEM. */
+fm_status fmd_find(fmd_detector *d, const fm_image *image, int upsample_below, fmd_face *face,
+                   int *found, char *err, size_t err_size);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* FMD_DETECT_H */

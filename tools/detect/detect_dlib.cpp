@@ -1,0 +1,140 @@
+// detect_dlib.cpp - detect.h with dlib: the HOG frontal face detector
+// (dlib::get_frontal_face_detector) and a shape predictor in dlib's format
+// (dlib::shape_predictor). Compiled only when pkg-config finds dlib-1 (see
+// the Makefile's FM_DLIB); detect_none.c stands in otherwise. Every dlib
+// call is inside try/catch: no C++ exception crosses into the C tools.
+#include "detect.h"
+
+#include <dlib/image_processing.h>
+#include <dlib/image_processing/frontal_face_detector.h>
+#include <dlib/image_transforms.h>
+#include <dlib/serialize.h>
+
+#include <cstdarg>
+#include <cstdio>
+#include <new>
+#include <string>
+
+struct fmd_detector {
+    dlib::frontal_face_detector detector;
+    dlib::shape_predictor predictor;
+};
+
+static fm_status fmd_err(fm_status st, char *err, size_t err_size, const char *fmt, ...)
+{
+    if (err && err_size) {
+        va_list ap;
+        va_start(ap, fmt);
+        std::vsnprintf(err, err_size, fmt, ap);
+        va_end(ap);
+    }
+    return st;
+}
+
+extern "C" int fmd_available(void) { return 1; }
+
+extern "C" fm_status fmd_open(const char *predictor, fmd_detector **out, char *err, size_t err_size)
+{
+    if (!out)
+        return fmd_err(FM_E_ARG, err, err_size, "fmd_open: no output pointer");
+    *out = nullptr;
+    const char *path = predictor ? predictor : FMD_DEFAULT_PREDICTOR;
+    std::FILE *probe = std::fopen(path, "rb");
+    if (!probe)
+        return fmd_err(FM_E_IO, err, err_size,
+                       "%s: cannot open the landmark predictor (Debian: apt-get install "
+                       "libdlib-data, or --predictor FILE)",
+                       path);
+    std::fclose(probe);
+    fmd_detector *d = new (std::nothrow) fmd_detector;
+    if (!d)
+        return fmd_err(FM_E_NOMEM, err, err_size, "out of memory");
+    try {
+        d->detector = dlib::get_frontal_face_detector();
+        dlib::deserialize(path) >> d->predictor;
+    } catch (std::bad_alloc &) {
+        delete d;
+        return fmd_err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
+    } catch (std::exception &e) {
+        delete d;
+        return fmd_err(FM_E_IO, err, err_size, "%s: not a dlib shape predictor (%s)", path,
+                       e.what());
+    }
+    if (d->predictor.num_parts() != FMD_N_POINTS) {
+        unsigned long n = d->predictor.num_parts();
+        delete d;
+        return fmd_err(FM_E_PARSE, err, err_size,
+                       "%s: a predictor of %lu points; a %d-point (iBUG) one is needed", path, n,
+                       FMD_N_POINTS);
+    }
+    *out = d;
+    return FM_OK;
+}
+
+extern "C" void fmd_close(fmd_detector *d) { delete d; }
+
+// The best detection in img, false if none. img is the frame resized by
+// dlib::resize_image, which maps output pixel (x, y) to input (x sx, y sy):
+// the box and points are mapped back with sx, sy (1 at the frame's size).
+static bool best_face(fmd_detector *d, const dlib::array2d<unsigned char> &img, double sx,
+                      double sy, fmd_face *face)
+{
+    std::vector<dlib::rect_detection> dets;
+    d->detector(img, dets, 0.0);
+    if (dets.empty())
+        return false;
+    size_t best = 0;
+    for (size_t i = 1; i < dets.size(); i++)
+        if (dets[i].detection_confidence > dets[best].detection_confidence)
+            best = i;
+    const dlib::rectangle &r = dets[best].rect;
+    face->box[0] = (float)(r.left() * sx);
+    face->box[1] = (float)(r.top() * sy);
+    face->box[2] = (float)(r.width() * sx);
+    face->box[3] = (float)(r.height() * sy);
+    face->score = (float)dets[best].detection_confidence;
+    // dlib's pixel (x, y) is the centre of column x, row y: fm.h's convention.
+    // (Averaging with the prediction on the mirrored image, or on boxes 5%
+    // larger and smaller, moved the mean error on an fmsynth setup by less
+    // than 0.2 px: not worth their time.)
+    dlib::full_object_detection shape = d->predictor(img, r);
+    for (unsigned long k = 0; k < FMD_N_POINTS; k++) {
+        face->pts[2 * k] = (float)(shape.part(k).x() * sx);
+        face->pts[2 * k + 1] = (float)(shape.part(k).y() * sy);
+    }
+    return true;
+}
+
+extern "C" fm_status fmd_find(fmd_detector *d, const fm_image *image, int upsample_below,
+                              fmd_face *face, int *found, char *err, size_t err_size)
+{
+    if (!d || !face || !found)
+        return fmd_err(FM_E_ARG, err, err_size, "fmd_find: NULL argument");
+    *found = 0;
+    if (!image || fm_image_check(image) != FM_OK)
+        return fmd_err(FM_E_IMAGE, err, err_size, "fmd_find: invalid image");
+    try {
+        dlib::array2d<unsigned char> img(image->height, image->width);
+        for (int y = 0; y < image->height; y++) {
+            const uint8_t *row = image->data + (ptrdiff_t)y * image->stride;
+            for (int x = 0; x < image->width; x++)
+                img[y][x] = row[(ptrdiff_t)x * image->pixel_step];
+        }
+        if (best_face(d, img, 1.0, 1.0, face)) {
+            *found = 1;
+            return FM_OK;
+        }
+        int longest = image->width > image->height ? image->width : image->height;
+        if (longest <= upsample_below) {
+            dlib::array2d<unsigned char> up(2L * image->height, 2L * image->width);
+            dlib::resize_image(img, up);
+            *found = best_face(d, up, (image->width - 1) / (2.0 * image->width - 1),
+                               (image->height - 1) / (2.0 * image->height - 1), face);
+        }
+    } catch (std::bad_alloc &) {
+        return fmd_err(FM_E_NOMEM, err, err_size, "face detection: out of memory");
+    } catch (std::exception &e) {
+        return fmd_err(FM_E_ARG, err, err_size, "face detection failed: %s", e.what());
+    }
+    return FM_OK;
+}
