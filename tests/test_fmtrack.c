@@ -22,6 +22,7 @@
 #include <netinet/in.h>
 #include <poll.h>
 
+#include "detect.h"
 #include "face.h"
 #include "file.h"
 #include "format/model_format.h"
@@ -29,6 +30,7 @@
 #include "motion_csv.h"
 #include "procedural.h"
 #include "pts.h"
+#include "test_tool_util.h"
 #include "video.h"
 
 #define N_FRAMES 30
@@ -54,25 +56,6 @@ static int run(const char *cmd)
     return WEXITSTATUS(rc);
 }
 
-static char *slurp(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *s = malloc((size_t)n + 1);
-    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) {
-        free(s);
-        s = NULL;
-    }
-    if (s)
-        s[n] = 0;
-    fclose(f);
-    return s;
-}
-
 /* fmtrack with args; stdout/stderr to files in tmp named by tag. */
 static int fmtrack(const char *tag, const char *args)
 {
@@ -86,7 +69,7 @@ static char *tmp_text(const char *tag, const char *ext)
 {
     char p[640];
     snprintf(p, sizeof p, "%s/%s.%s", g_tmp, tag, ext);
-    return slurp(p);
+    return tt_slurp(p);
 }
 
 /* ---- building the chain ---------------------------------------------------- */
@@ -99,10 +82,27 @@ static int chain_step(const char *what, const char *cmd)
         return 0;
     char p[512];
     snprintf(p, sizeof p, "%s/chain.log", g_tmp);
-    char *log = slurp(p);
+    char *log = tt_slurp(p);
     snprintf(g_chain_err, sizeof g_chain_err, "%s failed: %s\n%s", what, cmd, log ? log : "");
     free(log);
     return -1;
+}
+
+/* The bounding box (x, y, w, h) of n points; 1 when it is not empty. */
+static int bbox(const float *xy, int n, float box[4])
+{
+    float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
+    for (int k = 0; k < n; k++) {
+        x0 = fminf(x0, xy[2 * k]);
+        x1 = fmaxf(x1, xy[2 * k]);
+        y0 = fminf(y0, xy[2 * k + 1]);
+        y1 = fmaxf(y1, xy[2 * k + 1]);
+    }
+    box[0] = x0;
+    box[1] = y0;
+    box[2] = x1 - x0;
+    box[3] = y1 - y0;
+    return box[2] > 0 && box[3] > 0;
 }
 
 /* The first ground-truth landmarks as an ibug .pts file. */
@@ -127,17 +127,7 @@ static int write_init_pts(void)
         xy[2 * n + 1] = (float)fmio_csv_get(&t, 0, cy);
     }
     fmio_csv_table_free(&t);
-    float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
-    for (int k = 0; k < n; k++) {
-        x0 = fminf(x0, xy[2 * k]);
-        x1 = fmaxf(x1, xy[2 * k]);
-        y0 = fminf(y0, xy[2 * k + 1]);
-        y1 = fmaxf(y1, xy[2 * k + 1]);
-    }
-    g_box[0] = x0;
-    g_box[1] = y0;
-    g_box[2] = x1 - x0;
-    g_box[3] = y1 - y0;
+    bbox(xy, n, g_box);
     return n > 0 && fmio_pts_write(g_pts, xy, n, err, sizeof err) == FM_OK ? 0 : -1;
 }
 
@@ -411,7 +401,7 @@ static void compare_jsonl_csv(const char *jsonl_path, const char *csv_path)
     fmio_csv_table t;
     char err[512];
     ck_assert_msg(fmio_csv_read(csv_path, &t, err, sizeof err) == FM_OK, "%s", err);
-    char *text = slurp(jsonl_path);
+    char *text = tt_slurp(jsonl_path);
     ck_assert_ptr_nonnull(text);
     jfield *f = malloc(sizeof(jfield) * 512);
     long row = 0;
@@ -473,7 +463,7 @@ START_TEST(test_track_y4m)
      * tracker), as accurate */
     char raw[512];
     track_checked("y4m_raw", "--smooth 0", g_y4m, raw, sizeof raw);
-    char *t0 = slurp(csv), *t1 = slurp(raw);
+    char *t0 = tt_slurp(csv), *t1 = tt_slurp(raw);
     ck_assert(t0 && t1);
     const char *r0 = strchr(strchr(t0, '\n') + 1, '\n'), *r1 = strchr(strchr(t1, '\n') + 1, '\n');
     ck_assert(r0 && r1 && r0 - t0 == r1 - t1 && memcmp(t0, t1, (size_t)(r0 - t0)) == 0);
@@ -736,7 +726,7 @@ START_TEST(test_retry_waits_and_stops)
     int said = 0;
     for (int i = 0; i < 400 && !said; i++) {
         usleep(50000);
-        char *t = slurp(errp);
+        char *t = tt_slurp(errp);
         said = t && strstr(t, "retrying") != NULL;
         free(t);
     }
@@ -746,7 +736,7 @@ START_TEST(test_retry_waits_and_stops)
     ck_assert_int_eq(waitpid(pid, &status, 0), pid);
     ck_assert(WIFEXITED(status));
     ck_assert_int_eq(WEXITSTATUS(status), 0);
-    char *e = slurp(errp);
+    char *e = tt_slurp(errp);
     ck_assert_ptr_nonnull(e);
     ck_assert_msg(strstr(e, "/dev/video99") && strstr(e, "retrying") &&
                       strstr(e, "stopped while waiting"),
@@ -777,9 +767,18 @@ START_TEST(test_bad_model_and_usage)
     e = tmp_text("usage1", "err");
     ck_assert_ptr_nonnull(strstr(e, "--model"));
     free(e);
-    ck_assert_int_eq(fmtrack("usage2", "--model m.bin x.y4m"), 2);
+    /* No start option: the face detector in builds with dlib (then the
+     * missing model is the error), else a message saying why not. */
+    int dlib = fmd_available();
+    ck_assert_int_eq(fmtrack("usage2", "--model m.bin x.y4m"), dlib ? 1 : 2);
     e = tmp_text("usage2", "err");
-    ck_assert_ptr_nonnull(strstr(e, "--init-pts"));
+    ck_assert_msg(strstr(e, dlib ? "m.bin" : "--init-pts") && (dlib || strstr(e, "without dlib")),
+                  "%s", e);
+    free(e);
+    ck_assert_int_eq(fmtrack("usage5", "--model m.bin --redetect 0 x.y4m"), 2);
+    ck_assert_int_eq(fmtrack("usage6", "--model m.bin --init-box 1,2,3,4 --redetect 3 x.y4m"), 2);
+    e = tmp_text("usage6", "err");
+    ck_assert_ptr_nonnull(strstr(e, "automatic start"));
     free(e);
     ck_assert_int_eq(fmtrack("usage3", "--model m.bin --init-box 1,2,0,4 x.y4m"), 2);
     ck_assert_int_eq(fmtrack("usage4", "--model m.bin --init-box 1,2,3,4 --smooth -1 x.y4m"), 2);
@@ -836,7 +835,7 @@ START_TEST(test_sigterm_flushes)
     long rows = 0;
     for (int i = 0; i < 400 && rows < 11; i++) {
         usleep(50000);
-        char *t = slurp(csv);
+        char *t = tt_slurp(csv);
         rows = 0;
         for (char *c = t; c && *c; c++)
             rows += *c == '\n';
@@ -1001,6 +1000,128 @@ START_TEST(test_overlay_lines_need_ibug_layout)
 }
 END_TEST
 
+/* ---- the automatic start (issue 14; builds with dlib) ------------------------ */
+
+
+/* No start option: the detector finds the face on frame 0. */
+START_TEST(test_auto_start)
+{
+    NEED_CHAIN();
+    if (!tt_have_detector("test_auto_start"))
+        return;
+    char args[8192], csv[512], err[512];
+    accuracy a;
+    snprintf(csv, sizeof csv, "%s/auto.csv", g_tmp);
+    snprintf(args, sizeof args, "--model %s --landmarks --csv %s %s", g_model, csv, g_y4m);
+    ck_assert_int_eq(fmtrack("auto", args), 0);
+    compare_gt(csv, &a);
+    check_accuracy("auto start", &a, N_FRAMES);
+    fmio_csv_table t;
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(fmio_csv_get(&t, 0, fmio_csv_col(&t, "status")), 1); /* frame 0 */
+    fmio_csv_table_free(&t);
+    char *e = tmp_text("auto", "err");
+    ck_assert_msg(e && strstr(e, " 1 detections"), "%s", e ? e : "(none)");
+    free(e);
+}
+END_TEST
+
+#define OCC_FRAMES 75 /* the occluder video: */
+#define OCC_FROM 15   /* frames OCC_FROM.. */
+#define OCC_LEN 30    /* ..OCC_FROM + OCC_LEN - 1 have the face hidden */
+#define OCC_BACK 10   /* frames allowed to find the face again */
+
+/* The face hidden for OCC_LEN frames: a flat gray card over the box of the
+ * frame's true landmarks, 40% larger, so no face is in the frame. */
+static void make_occluded(const char *in, const char *out, const fmio_csv_table *gt)
+{
+    char err[512];
+    fmio_source *src;
+    fmio_y4m_writer *w;
+    ck_assert_int_eq(fmio_source_open(in, NULL, &src, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmio_y4m_writer_open(out, W, H, 30, 1, 0, &w, err, sizeof err), FM_OK);
+    int c0 = fmio_csv_col(gt, "x0");
+    ck_assert_int_ge(c0, 0);
+    for (long i = 0; i < OCC_FRAMES; i++) {
+        fmio_frame fr;
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+        ck_assert(!fr.eof);
+        if (i >= OCC_FROM && i < OCC_FROM + OCC_LEN) {
+            float xy[2 * 68], box[4];
+            for (int k = 0; k < 2 * 68; k++)
+                xy[k] = (float)fmio_csv_get(gt, i, c0 + k);
+            ck_assert(bbox(xy, 68, box));
+            int x0 = (int)(box[0] - 0.2f * box[2]), x1 = (int)(box[0] + 1.2f * box[2]);
+            int y0 = (int)(box[1] - 0.2f * box[3]), y1 = (int)(box[1] + 1.2f * box[3]);
+            for (int y = y0 < 0 ? 0 : y0; y < H && y <= y1; y++)
+                for (int x = x0 < 0 ? 0 : x0; x < W && x <= x1; x++)
+                    fr.image.data[y * W + x] = 110;
+        }
+        ck_assert_int_eq(fmio_y4m_writer_frame(w, &fr.image, err, sizeof err), FM_OK);
+    }
+    ck_assert_int_eq(fmio_y4m_writer_close(w, err, sizeof err), FM_OK);
+    fmio_source_close(src);
+}
+
+/* No start option; the face hidden for 30 frames; found again within 10. */
+START_TEST(test_auto_start_reacquires)
+{
+    NEED_CHAIN();
+    if (!tt_have_detector("test_auto_start_reacquires"))
+        return;
+    char cmd[8192], video[512], gt_path[512], occ[512], csv[512], err[512];
+    snprintf(video, sizeof video, "%s/occ_src.y4m", g_tmp);
+    snprintf(gt_path, sizeof gt_path, "%s/occ_gt.csv", g_tmp);
+    snprintf(occ, sizeof occ, "%s/occ.y4m", g_tmp);
+    snprintf(csv, sizeof csv, "%s/occ.csv", g_tmp);
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth video --model %s --out %s --gt %s --frames %d --size %dx%d --seed 9 "
+             "--identity zero >%s/occ_synth.log 2>&1",
+             g_bin, g_face, video, gt_path, OCC_FRAMES, W, H, g_tmp);
+    ck_assert_int_eq(run(cmd), 0);
+    fmio_csv_table gt, t;
+    ck_assert_msg(fmio_csv_read(gt_path, &gt, err, sizeof err) == FM_OK, "%s", err);
+    make_occluded(video, occ, &gt);
+    snprintf(cmd, sizeof cmd, "--model %s --landmarks --csv %s %s", g_model, csv, occ);
+    ck_assert_int_eq(fmtrack("occ", cmd), 0);
+    ck_assert_msg(fmio_csv_read(csv, &t, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_int_eq(t.n_rows, OCC_FRAMES);
+    int sc = fmio_csv_col(&t, "status"), tx = fmio_csv_col(&t, "x0"), gx = fmio_csv_col(&gt, "x0");
+    ck_assert(sc >= 0 && tx >= 0 && gx >= 0);
+    /* Per frame: tracked and within 2 x the suite's landmark bound. */
+    int good[OCC_FRAMES], n_before = 0, n_hidden_tracked = 0;
+    for (long r = 0; r < OCC_FRAMES; r++) {
+        double se = 0;
+        for (int k = 0; k < 2 * 68; k++) {
+            double d = fmio_csv_get(&t, r, tx + k) - fmio_csv_get(&gt, r, gx + k);
+            se += d * d;
+        }
+        int tracked = fmio_csv_get(&t, r, sc) == 1;
+        good[r] = tracked && sqrt(se / 68) < 2 * MAX_LMK_PX;
+        n_before += r < OCC_FROM && good[r];
+        n_hidden_tracked += r >= OCC_FROM && r < OCC_FROM + OCC_LEN && tracked;
+    }
+    /* The first frame from which every frame is good again. */
+    int back = OCC_FRAMES;
+    while (back > 0 && good[back - 1])
+        back--;
+    fmio_csv_table_free(&t);
+    fmio_csv_table_free(&gt);
+    char *e = tmp_text("occ", "err");
+    fprintf(stderr,
+            "  occluder: %d/%d good before, %d of %d hidden frames reported tracked, good again "
+            "from frame %d (the face is back at %d); %s",
+            n_before, OCC_FROM, n_hidden_tracked, OCC_LEN, back, OCC_FROM + OCC_LEN,
+            e && strstr(e, "frames:") ? strstr(e, "frames:") : "\n");
+    ck_assert_int_eq(n_before, OCC_FROM);
+    ck_assert_msg(back <= OCC_FROM + OCC_LEN + OCC_BACK, "face found again only at frame %d",
+                  back);
+    ck_assert_msg(e && strstr(e, "restarts after loss") && !strstr(e, " 0 restarts after loss"),
+                  "no restart after the occlusion: %s", e ? e : "(none)");
+    free(e);
+}
+END_TEST
+
 int main(void)
 {
     const char *b = getenv("FM_BUILD"), *t = getenv("FM_TMP");
@@ -1031,6 +1152,8 @@ int main(void)
     tcase_add_test(tc, test_sigterm_flushes);
     tcase_add_test(tc, test_osc_output);
     tcase_add_test(tc, test_overlay_avatar_side_by_side);
+    tcase_add_test(tc, test_auto_start);
+    tcase_add_test(tc, test_auto_start_reacquires);
     suite_add_tcase(s, tc);
     SRunner *sr = srunner_create(s);
     srunner_run_all(sr, CK_NORMAL);

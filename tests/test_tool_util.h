@@ -1,6 +1,6 @@
 /* test_tool_util.h - for the suites that run the tools (fmsynth, fmtrain)
  * on fixtures under $FM_TMP and load what they wrote: test_model_e2e.c,
- * test_model_jaw.c, test_verify.c. */
+ * test_model_jaw.c, test_verify.c, test_fmsetup.c, test_fmtrack.c. */
 #ifndef TEST_TOOL_UTIL_H
 #define TEST_TOOL_UTIL_H
 
@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
+#include "detect.h"
 #include "fm.h"
 #include "face.h"
 #include "procedural.h"
@@ -35,6 +36,37 @@ static inline uint8_t *tt_read_file(const char *path, size_t *n)
     fclose(f);
     *n = (size_t)len;
     return b;
+}
+
+/* The whole text file, NUL-terminated, in malloc'd memory; NULL when it
+ * cannot be read (for outputs a test inspects, which may be missing). */
+static inline char *tt_slurp(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *s = n >= 0 ? malloc((size_t)n + 1) : NULL;
+    if (s && fread(s, 1, (size_t)n, f) != (size_t)n) {
+        free(s);
+        s = NULL;
+    }
+    if (s)
+        s[n] = 0;
+    fclose(f);
+    return s;
+}
+
+/* 1 when this build has the face detector (dlib, tools/detect); else prints
+ * that the named test is skipped, for the tests that need it. */
+static inline int tt_have_detector(const char *test)
+{
+    if (fmd_available())
+        return 1;
+    fprintf(stderr, "  %s: skipped: built without dlib (no face detector)\n", test);
+    return 0;
 }
 
 /* model.bin at path, initialized in malloc'd memory (*mem, the caller frees

@@ -8,7 +8,8 @@
 #include "check_main.h"
 #include "fm.h"
 
-static const char *const tools[] = {"fmtrain", "fmtrack", "fmface", "fmsynth", "fmeval", "fmbench"};
+static const char *const tools[] = {"fmtrain", "fmtrack", "fmface", "fmsynth", "fmeval", "fmbench",
+                                    "fmsetup"};
 
 START_TEST(test_tool_version)
 {

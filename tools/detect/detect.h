@@ -48,10 +48,12 @@ fm_status fmd_open(const char *predictor, fmd_detector **out, char *err, size_t 
 void fmd_close(fmd_detector *d);
 
 /* The most confident face in a gray image (any fm_image: stride and
- * pixel_step as in fm.h). The detector first runs on the image as it is;
- * when it finds nothing and max(width, height) <= upsample_below, once more
- * on the image upsampled 2x (dlib's HOG window is 80 px: small frames need
- * it; 0 never upsamples). ensures: FM_OK with *found 1 and *face filled, or
+ * pixel_step as in fm.h), down to a score of -0.5 (dlib's usual threshold
+ * is 0; strongly turned heads score between). The detector first runs on
+ * the image as it is; when it finds no face of score >= 0 there and
+ * max(width, height) <= upsample_below, once more on the image upsampled 2x
+ * (dlib's HOG window is 80 px: small frames need it; 0 never upsamples),
+ * and the better of the two is kept. ensures: FM_OK with *found 1 and *face filled, or
  * *found 0 (no face); FM_E_ARG / FM_E_IMAGE for bad arguments, FM_E_NOMEM. */
 fm_status fmd_find(fmd_detector *d, const fm_image *image, int upsample_below, fmd_face *face,
                    int *found, char *err, size_t err_size);

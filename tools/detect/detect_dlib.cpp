@@ -15,6 +15,12 @@
 #include <new>
 #include <string>
 
+// Detections down to this score are kept (dlib's own threshold is 0): the
+// frontal detector scores strongly turned heads of a setup's head-rotation
+// shots at -0.2..0 (two of 60 fmsynth shots of seed 7), and a wrong face is
+// what the suspect-label check and fmtrack's start verification catch.
+#define FMD_MIN_SCORE -0.5
+
 struct fmd_detector {
     dlib::frontal_face_detector detector;
     dlib::shape_predictor predictor;
@@ -80,7 +86,7 @@ static bool best_face(fmd_detector *d, const dlib::array2d<unsigned char> &img, 
                       double sy, fmd_face *face)
 {
     std::vector<dlib::rect_detection> dets;
-    d->detector(img, dets, 0.0);
+    d->detector(img, dets, FMD_MIN_SCORE);
     if (dets.empty())
         return false;
     size_t best = 0;
@@ -120,16 +126,20 @@ extern "C" fm_status fmd_find(fmd_detector *d, const fm_image *image, int upsamp
             for (int x = 0; x < image->width; x++)
                 img[y][x] = row[(ptrdiff_t)x * image->pixel_step];
         }
-        if (best_face(d, img, 1.0, 1.0, face)) {
-            *found = 1;
-            return FM_OK;
-        }
+        *found = best_face(d, img, 1.0, 1.0, face);
         int longest = image->width > image->height ? image->width : image->height;
-        if (longest <= upsample_below) {
+        // A small frame's face may be under the 80 px window: look again at
+        // twice the size unless a sure (score >= 0) face was found already.
+        if (longest <= upsample_below && !(*found && face->score >= 0)) {
             dlib::array2d<unsigned char> up(2L * image->height, 2L * image->width);
             dlib::resize_image(img, up);
-            *found = best_face(d, up, (image->width - 1) / (2.0 * image->width - 1),
-                               (image->height - 1) / (2.0 * image->height - 1), face);
+            fmd_face f2;
+            if (best_face(d, up, (image->width - 1) / (2.0 * image->width - 1),
+                          (image->height - 1) / (2.0 * image->height - 1), &f2) &&
+                (!*found || f2.score > face->score)) {
+                *face = f2;
+                *found = 1;
+            }
         }
     } catch (std::bad_alloc &) {
         return fmd_err(FM_E_NOMEM, err, err_size, "face detection: out of memory");
