@@ -16,7 +16,10 @@
  * are scored there, against the hand labels: the automatic labels of the
  * setup frames (mean distance per point group: eyes, brows, nose, mouth,
  * jaw) and each tracked frame (RMSE over the shared points, and per group),
- * every frame counted (lost ones with the landmarks they returned).
+ * every frame counted (lost ones with the landmarks they returned); and on
+ * the subset's "exact" points alone (eye and mouth corners, lip centres,
+ * subnasale, chin), where the two markups define the point alike, so that
+ * what remains is the automatic labels' error rather than the markups'.
  *
  * Environment: FM_DATA (default ../shared/data; absent: "skipped"),
  * FM_BUILD (default build: bin/fmface, fmsetup, fmtrain, fmtrack), FM_TMP
@@ -48,6 +51,7 @@ static const char *const g_group_name[N_GROUPS] = {"eyes", "brows", "nose", "mou
 
 /* The shared points: Talking Face index, iBUG a (and b >= 0: the midpoint). */
 static int g_n_common, g_tf[MAX_COMMON], g_ia[MAX_COMMON], g_ib[MAX_COMMON], g_grp[MAX_COMMON];
+static int g_exact[MAX_COMMON], g_n_exact; /* quality "exact": the same definition in both */
 static char g_root[1024], g_tfdir[1200];
 static const char *g_build;
 
@@ -80,7 +84,8 @@ static int read_common(const char *path)
     char line[512];
     while (fgets(line, sizeof line, f) && g_n_common < MAX_COMMON) {
         int tf, a, b;
-        if (line[0] == '#' || sscanf(line, "%d %d %d", &tf, &a, &b) != 3)
+        char quality[32] = "";
+        if (line[0] == '#' || sscanf(line, "%d %d %d %31s", &tf, &a, &b, quality) < 3)
             continue;
         if (tf < 0 || tf >= NL || a < 0 || a >= NL || b < -1 || b >= NL)
             continue;
@@ -88,6 +93,8 @@ static int read_common(const char *path)
         g_ia[g_n_common] = a;
         g_ib[g_n_common] = b;
         g_grp[g_n_common] = group_of_tf(tf);
+        g_exact[g_n_common] = strcmp(quality, "exact") == 0;
+        g_n_exact += g_exact[g_n_common];
         g_n_common++;
     }
     fclose(f);
@@ -160,8 +167,8 @@ static int make_setup(const char *dir, const char *face, int with_pts)
 /* Mean distance of the automatic labels from the hand labels per group. */
 static int score_labels(const char *dir)
 {
-    double sum[N_GROUPS] = {0}, all = 0;
-    long cnt[N_GROUPS] = {0}, n_all = 0;
+    double sum[N_GROUPS] = {0}, all = 0, ex = 0;
+    long cnt[N_GROUPS] = {0}, n_all = 0, n_ex = 0;
     for (int i = 0; i < N_SETUP; i++) {
         char path[1400], err[512];
         float *xy = NULL, *gt = truth_of(5 * i);
@@ -181,6 +188,8 @@ static int score_labels(const char *dir)
             cnt[g_grp[c]]++;
             all += d;
             n_all++;
+            ex += g_exact[c] ? d : 0;
+            n_ex += g_exact[c];
         }
         free(xy);
         free(gt);
@@ -190,7 +199,8 @@ static int score_labels(const char *dir)
            N_SETUP, g_n_common, all / (double)(n_all ? n_all : 1));
     for (int g = 0; g < N_GROUPS; g++)
         printf("  %s %.2f", g_group_name[g], sum[g] / (double)(cnt[g] ? cnt[g] : 1));
-    printf("\n");
+    printf("  exact %.2f (the %d points defined alike)\n", ex / (double)(n_ex ? n_ex : 1),
+           g_n_exact);
     return n_all ? 0 : -1;
 }
 
@@ -210,7 +220,7 @@ static int score_track(const char *label, const char *csv, int ibug)
         fmio_csv_table_free(&t);
         return -1;
     }
-    double rmse = 0, gsum[N_GROUPS] = {0}, under3 = 0;
+    double rmse = 0, gsum[N_GROUPS] = {0}, under3 = 0, ex_rmse = 0;
     long gcnt[N_GROUPS] = {0};
     int lost = 0, first_tracked = -1;
     for (long r = 0; r < t.n_rows; r++) {
@@ -225,7 +235,7 @@ static int score_track(const char *label, const char *csv, int ibug)
         lost += !tracked;
         if (tracked && first_tracked < 0)
             first_tracked = (int)r;
-        double se = 0;
+        double se = 0, se_ex = 0;
         for (int c = 0; c < g_n_common; c++) {
             double ax, ay, tx, ty;
             common_point(xy, ibug, c, &ax, &ay);
@@ -234,17 +244,20 @@ static int score_track(const char *label, const char *csv, int ibug)
             if (!(d2 == d2))
                 d2 = 1e4; /* a frame with no landmarks yet: 100 px */
             se += d2;
+            se_ex += g_exact[c] ? d2 : 0;
             gsum[g_grp[c]] += sqrt(d2);
             gcnt[g_grp[c]]++;
         }
         double e = sqrt(se / g_n_common);
         rmse += e;
+        ex_rmse += sqrt(se_ex / (g_n_exact ? g_n_exact : 1));
         under3 += e < 3;
         free(gt);
     }
     fmio_csv_table_free(&t);
-    printf("%-34s RMSE %.2f px, <3px %.1f%%, lost %d, first tracked frame %d;", label,
-           rmse / N_TEST, 100.0 * under3 / N_TEST, lost, TEST_FIRST + first_tracked);
+    printf("%-30s RMSE %.2f px (exact points %.2f), <3px %.1f%%, lost %d, first tracked %d;",
+           label, rmse / N_TEST, ex_rmse / N_TEST, 100.0 * under3 / N_TEST, lost,
+           TEST_FIRST + first_tracked);
     for (int g = 0; g < N_GROUPS; g++)
         printf(" %s %.2f", g_group_name[g], gsum[g] / (double)(gcnt[g] ? gcnt[g] : 1));
     printf("\n");
