@@ -59,6 +59,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "bench_model.h"
 #include "fm.h"
 #include "image.h"
 #include "machine.h"
@@ -66,8 +67,7 @@
 
 #define N_FRAMES 500
 #define FOLD_LEN 100
-#define N_SETUP 60
-#define MARGIN 10
+#define N_SETUP BENCH_CV_SETUP
 #define NL 68
 #define MAX_SEEDS 8
 #define N_JAW 15
@@ -152,19 +152,9 @@ static int make_setup(const char *dir, const char *face, const int *frames, int 
     return 0;
 }
 
-/* The fold's setup frames: 60 spread evenly over the frames at least MARGIN
- * away from the fold. */
-static int fold_setup(int fold, int *frames)
-{
-    int cand[N_FRAMES], nc = 0;
-    int a = fold * FOLD_LEN, b = a + FOLD_LEN - 1;
-    for (int i = 0; i < N_FRAMES; i++)
-        if (i < a - MARGIN || i > b + MARGIN)
-            cand[nc++] = i;
-    for (int j = 0; j < N_SETUP; j++)
-        frames[j] = cand[(int)((j + 0.5) * nc / N_SETUP)];
-    return N_SETUP;
-}
+/* The fold's setup frames (bench_model.h: the folds are shared with
+ * bench_autolabel_talking). */
+static int fold_setup(int fold, int *frames) { return bench_cv_fold_setup(fold, frames); }
 
 /* Yaw of every frame from the setup fit of all 500 frames' true landmarks. */
 static int reference_yaw(const char *face)

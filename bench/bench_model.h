@@ -56,4 +56,25 @@ static inline int bench_talking_data(char *tf, char *ict, size_t n)
     return 1;
 }
 
+/* The cross-validated Talking Face folds (issue 12, bench_cv_talking):
+ * frames 0..499 in five folds of 100 consecutive frames; fold f's setup is
+ * 60 frames spread evenly over the frames at least 10 away from it. */
+#define BENCH_CV_FRAMES 500
+#define BENCH_CV_FOLD_LEN 100
+#define BENCH_CV_SETUP 60
+#define BENCH_CV_MARGIN 10
+
+/* Fold f's BENCH_CV_SETUP setup frames into frames; returns their count. */
+static inline int bench_cv_fold_setup(int fold, int *frames)
+{
+    int cand[BENCH_CV_FRAMES], nc = 0;
+    int a = fold * BENCH_CV_FOLD_LEN, b = a + BENCH_CV_FOLD_LEN - 1;
+    for (int i = 0; i < BENCH_CV_FRAMES; i++)
+        if (i < a - BENCH_CV_MARGIN || i > b + BENCH_CV_MARGIN)
+            cand[nc++] = i;
+    for (int j = 0; j < BENCH_CV_SETUP; j++)
+        frames[j] = cand[(int)((j + 0.5) * nc / BENCH_CV_SETUP)];
+    return BENCH_CV_SETUP;
+}
+
 #endif /* BENCH_MODEL_H */

@@ -24,6 +24,11 @@ extern "C" {
 
 #define FMD_N_POINTS 68 /* the iBUG 68-point layout the predictor places */
 
+/* fmd_find's upsample_below of the tools: frames up to this size (longest
+ * side) are searched at twice their size too; a 320x240 frame's face is
+ * about dlib's 80 px window. */
+#define FMD_UPSAMPLE_BELOW 800
+
 /* Debian's 68-point predictor (libdlib-data). */
 #define FMD_DEFAULT_PREDICTOR "/usr/share/dlib/shape_predictor_68_face_landmarks.dat"
 

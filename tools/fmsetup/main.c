@@ -30,11 +30,6 @@
 #include "setup_fit.h"
 #include "version.h"
 
-/* Frames whose longest side is at most this are searched again at twice the
- * size when no face is found (dlib's HOG window is 80 px; a 320x240 frame's
- * face is about that). */
-#define FMSETUP_UPSAMPLE_BELOW 800
-
 /* How each model landmark is made from the predictor's iBUG points. */
 typedef struct lm_map {
     int n;        /* model landmarks */
@@ -198,7 +193,7 @@ static int place_all(const label_opts *o, fmio_setup *s, const lm_map *map, fmd_
         int found = 0;
         fm_status st = fmio_image_as_fm(&img, &fi);
         if (st == FM_OK)
-            st = fmd_find(det, &fi, FMSETUP_UPSAMPLE_BELOW, &face, &found, err, sizeof err);
+            st = fmd_find(det, &fi, FMD_UPSAMPLE_BELOW, &face, &found, err, sizeof err);
         fmio_image_free(&img);
         if (st != FM_OK) {
             fprintf(stderr, "fmsetup: %s: %s\n", sh->image_path, err);

@@ -115,7 +115,7 @@ static fm_status fmtk_start_detect(fmtk_tracker *t, const fm_image *image)
     t->n_detections++;
     char err[256];
     int found = 0;
-    if (fmd_find(t->detector, image, FMTK_UPSAMPLE_BELOW, face, &found, err, sizeof err) != FM_OK ||
+    if (fmd_find(t->detector, image, FMD_UPSAMPLE_BELOW, face, &found, err, sizeof err) != FM_OK ||
         !found)
         return FM_E_ARG;
     t->have_det_face = 1;

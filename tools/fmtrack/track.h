@@ -30,9 +30,6 @@
 
 #define FMTK_SEARCH_EVERY 10 /* frames between automatic searches while lost */
 #define FMTK_REDETECT_DEFAULT 5 /* frames between detections while lost (--redetect) */
-/* Frames with a longest side up to this are searched again at twice the size
- * when the detector finds no face at theirs (dlib's HOG window is 80 px). */
-#define FMTK_UPSAMPLE_BELOW 800
 
 typedef struct fmtk_tracker {
     void *model_mem;
