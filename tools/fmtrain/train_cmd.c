@@ -29,7 +29,7 @@ static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 /* re-expressed copies per shot and their gain range (docs/training.md,
  * "Re-expressed copies") */
-#define FMTRAIN_REEXPRESS_DEFAULT 0
+#define FMTRAIN_REEXPRESS_DEFAULT 4
 #define FMTRAIN_REEXPRESS_MIN 1.3
 #define FMTRAIN_REEXPRESS_MAX 2.2
 static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
