@@ -81,6 +81,13 @@ ifeq ($(SANITIZE),1)
 SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
 SAN_LDFLAGS := -fsanitize=address,undefined
 endif
+# FUZZ=1 (set by make fuzz for its own clang build): the same plus libFuzzer's
+# coverage instrumentation; the fuzz targets link with -fsanitize=fuzzer.
+ifeq ($(FUZZ),1)
+SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined \
+              -fno-sanitize-recover=undefined
+SAN_LDFLAGS := -fsanitize=address,undefined
+endif
 # What every compile gets after the user's CFLAGS: the user chooses the
 # optimisation, never the language or the floating-point contract.
 FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
@@ -154,6 +161,7 @@ TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
 .PHONY: all lib check bench eval install install-lib uninstall clean demo check-cross check-cross-aarch64 FORCE
+.PHONY: check-fuzz fuzz
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -319,6 +327,61 @@ uninstall:
 	    $(DESTDIR)$(LIBDIR)/pkgconfig/fm.pc \
 	    $(addprefix $(DESTDIR)$(BINDIR)/,$(TOOL_NAMES)) \
 	    $(addprefix $(DESTDIR)$(MANDIR)/man1/,$(notdir $(MAN_PAGES)))
+
+# --- fuzz targets (fuzz/README.md) ----------------------------------------
+# fuzz/fuzz_NAME.c is one target. It links with fuzz/replay.c into
+# $(BUILD)/fuzz/replay_NAME, which make check runs over fixtures/fuzz/NAME/
+# (seeds and crash reproducers), and under make fuzz with libFuzzer into
+# $(FUZZ_BUILD)/fuzz/fuzz_NAME, built by clang in a folder of its own.
+FUZZ_NAMES := $(patsubst fuzz/fuzz_%.c,%,$(wildcard fuzz/fuzz_*.c))
+FUZZ_REPLAYS := $(addprefix $(BUILD)/fuzz/replay_,$(FUZZ_NAMES))
+FUZZ_COMMON := $(call obj,fuzz/fuzz.c)
+# the parsers' libraries only (no trainer, no OSMesa renderer)
+FUZZ_LIBDEPS = $(LIBIO) $(LIBFACE) $(LIBFM)
+FUZZ_LIBS = -Wl,--start-group $(FUZZ_LIBDEPS) -Wl,--end-group $(PKG_LIBS) -lpthread -lm $(SAN_LDFLAGS)
+FUZZ_CC ?= clang
+FUZZ_BUILD ?= $(BUILD)-fuzz
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS ?= $(FUZZ_NAMES)
+# extra libFuzzer options, e.g. FUZZ_OPTS=-jobs=2
+FUZZ_OPTS ?=
+
+ifeq ($(CROSS),)
+all: $(FUZZ_REPLAYS)
+endif
+
+$(BUILD)/fuzz/replay_%: $(call obj,fuzz/fuzz_%.c) $(call obj,fuzz/replay.c) $(FUZZ_COMMON) $(FUZZ_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $(filter %.o,$^) $(FUZZ_LIBS) $(LDLIBS)
+
+$(BUILD)/fuzz/fuzz_%: $(call obj,fuzz/fuzz_%.c) $(FUZZ_COMMON) $(FUZZ_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@ (libFuzzer)"
+	$(Q)$(CC) $(HOST_LDFLAGS) -fsanitize=fuzzer -o $@ $(filter %.o,$^) $(FUZZ_LIBS) $(LDLIBS)
+
+# Every replay over its corpus (part of make check; ASan under SANITIZE=1).
+check-fuzz: $(FUZZ_REPLAYS)
+	@failed=0; for t in $(FUZZ_NAMES); do \
+	    TMPDIR=$(abspath $(BUILD)) $(BUILD)/fuzz/replay_$$t fixtures/fuzz/$$t || failed=$$((failed+1)); \
+	done; test $$failed -eq 0 || { echo "make check-fuzz: $$failed replay(s) failed"; exit 1; }
+check: check-fuzz
+
+# make fuzz FUZZ_SECONDS=N [FUZZ_TARGETS="model pts"]: each target for N
+# seconds with clang -fsanitize=fuzzer,address,undefined, one after another.
+# New inputs go to $(FUZZ_BUILD)/corpus/NAME, crashes to
+# $(FUZZ_BUILD)/crash/NAME-*: add a reproducer to fixtures/fuzz/NAME/ with
+# the fix. A slow input (-timeout, seconds) is a finding too.
+fuzz:
+	$(MAKE) --no-print-directory BUILD=$(FUZZ_BUILD) CC=$(FUZZ_CC) FUZZ=1 \
+	    $(addprefix $(FUZZ_BUILD)/fuzz/fuzz_,$(FUZZ_TARGETS))
+	@mkdir -p $(FUZZ_BUILD)/crash
+	@failed=0; for t in $(FUZZ_TARGETS); do \
+	    mkdir -p $(FUZZ_BUILD)/corpus/$$t; echo "== fuzz_$$t ($(FUZZ_SECONDS) s)"; \
+	    TMPDIR=$(abspath $(FUZZ_BUILD)) $(FUZZ_BUILD)/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) \
+	        -timeout=20 -print_final_stats=1 -artifact_prefix=$(FUZZ_BUILD)/crash/$$t- $(FUZZ_OPTS) \
+	        $(FUZZ_BUILD)/corpus/$$t fixtures/fuzz/$$t || failed=$$((failed+1)); \
+	done; test $$failed -eq 0 || { echo "make fuzz: $$failed target(s) found a problem"; exit 1; }
 
 clean:
 	rm -rf $(BUILD)

@@ -1,0 +1,72 @@
+#!/bin/sh
+# Regenerates the seed inputs of the fuzz targets, fixtures/fuzz/NAME/seed-*,
+# with the project's own tools (fmface, fmsynth, fmtrain of $FM_BUILD, default
+# build): tiny faces, images, videos, setup directories and models, a few
+# hundred KB in all. Crash reproducers (fixtures/fuzz/NAME/crash-*) are kept.
+#   sh fuzz/seeds.sh          (from the top of the tree, after make)
+set -eu
+B=${FM_BUILD:-build}/bin
+O=fixtures/fuzz
+T=$(mktemp -d "${TMPDIR:-/tmp}/fmseeds.XXXXXX")
+trap 'rm -rf "$T"' EXIT
+for d in model fmf image source pts setup; do
+    mkdir -p "$O/$d"
+    rm -f "$O/$d"/seed-*
+done
+
+# faces: the procedural head, and the two tiny OBJ / ICT fixtures imported
+"$B/fmface" synth "$T/head.fmf" >/dev/null 2>&1
+"$B/fmface" import obj fixtures/face/objdir "$O/fmf/seed-objdir.fmf" >/dev/null 2>&1
+"$B/fmface" import ict fixtures/face/ict "$O/fmf/seed-ict.fmf" >/dev/null 2>&1
+
+# setup shots and videos, a few pixels wide
+S="--size 32x24 --seed 3"
+"$B/fmsynth" setup --model "$T/head.fmf" --out "$T/png" $S --format png >/dev/null 2>&1
+"$B/fmsynth" setup --model "$T/head.fmf" --out "$T/jpg" $S --gray --format jpg >/dev/null 2>&1
+"$B/fmsynth" setup --model "$T/head.fmf" --out "$T/ppm" $S --format pnm >/dev/null 2>&1
+"$B/fmsynth" setup --model "$O/fmf/seed-ict.fmf" --out "$T/ict" --size 64x48 --gray --format pnm \
+    >/dev/null 2>&1
+"$B/fmsynth" video --model "$T/head.fmf" --out "$O/source/seed-gray.y4m" --gt "$T/v1.csv" \
+    --frames 3 $S >/dev/null 2>&1
+"$B/fmsynth" video --model "$T/head.fmf" --out "$O/source/seed-color.y4m" --gt "$T/v2.csv" \
+    --frames 2 $S --color >/dev/null 2>&1
+
+cp "$T/png/shot00_neutral_office.png" "$O/image/seed-rgb.png"
+cp "$T/jpg/shot00_neutral_office.jpg" "$O/image/seed-gray.jpg"
+cp "$T/ppm/shot00_neutral_office.ppm" "$O/image/seed-rgb.ppm"
+cp "$T/ict/shot00_neutral_office.pgm" "$O/image/seed-gray.pgm"
+# an MJPEG stream is JPEG frames back to back
+cat "$T/jpg/shot00_neutral_office.jpg" "$T/jpg/shot18_kiss_office.jpg" \
+    "$T/jpg/shot31_smile_office.jpg" > "$O/source/seed-three.mjpeg"
+cp "$T/png/shot18_kiss_office.png" "$O/source/seed-one.png"
+cp "$T/png/shot00_neutral_office.pts" "$O/pts/seed-68.pts"
+cp "$T/ict/shot32_laugh_office.pts" "$O/pts/seed-18.pts"
+
+# a setup folder packed as fuzz_setup.c reads it: "=== NAME" lines
+# (each file's bytes, then the newline that the next header line takes)
+pack() { # DIR SHOT...
+    dir=$1
+    shift
+    printf '=== setup.ini\n'
+    cat "$dir/setup.ini"
+    printf '\n=== manifest.tsv\n'
+    head -n 1 "$dir/manifest.tsv"
+    for s in "$@"; do grep "^$s" "$dir/manifest.tsv"; done
+    for s in "$@"; do
+        for f in "$dir/$s".*; do
+            printf '\n=== %s\n' "$(basename "$f")"
+            cat "$f"
+        done
+    done
+}
+pack "$T/ict" shot00_neutral_office shot18_kiss_office shot32_laugh_office > "$O/setup/seed-ict-pgm"
+pack "$T/jpg" shot00_neutral_office shot31_smile_office > "$O/setup/seed-head-jpg"
+
+# models: the hand-made one of the runtime tests, and two tiny trained ones
+# (8- and 16-bit bins, with the contour and verifier sections)
+cp fixtures/runtime/hand-model.bin "$O/model/seed-hand.bin"
+TINY="-q --threads 1 --stages 2 --points 8 --ferns 3 --aug-grid 1 --aug-rot 1 --aug-expr 1 --verify-ferns 4"
+"$B/fmtrain" $TINY --depth 3 --bits 16 --no-hist-norm "$T/ict" "$O/model/seed-ict16.bin" >/dev/null 2>&1
+"$B/fmsynth" setup --model "$T/head.fmf" --out "$T/head64" --size 64x48 --gray --format pnm >/dev/null 2>&1
+"$B/fmtrain" $TINY --depth 2 --contour-cand 3 "$T/head64" "$O/model/seed-head8.bin" >/dev/null 2>&1
+du -sh "$O"
