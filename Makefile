@@ -88,6 +88,11 @@ SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,u
               -fno-sanitize-recover=undefined
 SAN_LDFLAGS := -fsanitize=address,undefined
 endif
+# TSAN=1 (set by make check-tsan for its own build): ThreadSanitizer.
+ifeq ($(TSAN),1)
+SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=thread
+SAN_LDFLAGS := -fsanitize=thread
+endif
 # What every compile gets after the user's CFLAGS: the user chooses the
 # optimisation, never the language or the floating-point contract.
 FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
@@ -161,7 +166,7 @@ TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
 .PHONY: all lib check bench eval install install-lib uninstall clean demo check-cross check-cross-aarch64 FORCE
-.PHONY: check-fuzz fuzz
+.PHONY: check-fuzz fuzz check-tsan
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -382,6 +387,23 @@ fuzz:
 	        -timeout=20 -print_final_stats=1 -artifact_prefix=$(FUZZ_BUILD)/crash/$$t- $(FUZZ_OPTS) \
 	        $(FUZZ_BUILD)/corpus/$$t fixtures/fuzz/$$t || failed=$$((failed+1)); \
 	done; test $$failed -eq 0 || { echo "make fuzz: $$failed target(s) found a problem"; exit 1; }
+
+# --- threads: make check-tsan -------------------------------------------------
+# tests/tsan_trackers.c with a ThreadSanitizer build of libfm (its own folder,
+# TSAN_BUILD): two trackers sharing one model in two threads, no race, the
+# results of a serial run bit for bit, on the hand model and two tiny trained
+# ones (verifier, contour, 8- and 16-bit bins).
+TSAN_BUILD ?= $(BUILD)-tsan
+TSAN_MODELS = fixtures/runtime/hand-model.bin fixtures/fuzz/model/seed-ict16.bin \
+              fixtures/fuzz/model/seed-head8.bin
+$(BUILD)/tsan/tsan_trackers: tests/tsan_trackers.c tests/fm_result_eq.h $(LIBFM)
+	@mkdir -p $(dir $@)
+	@echo "  CCLD    $@"
+	$(Q)$(CC) -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_COMMON) -pthread $(LDFLAGS) \
+	    -o $@ $< $(LIBFM) $(SAN_LDFLAGS) $(LDLIBS) -lm
+check-tsan:
+	$(Q)$(MAKE) --no-print-directory BUILD=$(TSAN_BUILD) TSAN=1 $(TSAN_BUILD)/tsan/tsan_trackers
+	TSAN_OPTIONS="halt_on_error=1 exitcode=66" $(TSAN_BUILD)/tsan/tsan_trackers $(TSAN_MODELS)
 
 clean:
 	rm -rf $(BUILD)

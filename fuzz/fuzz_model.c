@@ -20,6 +20,7 @@
 #include "fm.h"
 #include "format/model_format.h"
 #include "fuzz.h"
+#include "../tests/fm_result_eq.h"
 
 #define FRAMES 3
 #define MAX_W 320
@@ -60,20 +61,6 @@ static void check_motion(const fm_motion *m, int n_expr, const char *what)
     for (int i = 0; i < 3; i++)
         if (!isfinite(m->trans[i]))
             fuzz_fail("%s: translation not finite", what);
-}
-
-/* The fields both trackers must agree on bit for bit (not the padding). */
-static int same_result(const fm_result *a, const fm_result *b)
-{
-    return a->state == b->state && memcmp(&a->confidence, &b->confidence, sizeof a->confidence) == 0 &&
-           memcmp(&a->spread_px, &b->spread_px, sizeof a->spread_px) == 0 &&
-           memcmp(&a->contrast, &b->contrast, sizeof a->contrast) == 0 &&
-           memcmp(&a->motion, &b->motion, sizeof a->motion) == 0 &&
-           a->n_landmarks == b->n_landmarks &&
-           memcmp(a->landmarks, b->landmarks, sizeof a->landmarks) == 0 &&
-           memcmp(&a->raw_motion, &b->raw_motion, sizeof a->raw_motion) == 0 &&
-           memcmp(&a->smooth_weight, &b->smooth_weight, sizeof a->smooth_weight) == 0 &&
-           memcmp(&a->verify, &b->verify, sizeof a->verify) == 0 && a->frame == b->frame;
 }
 
 static void track(const fm_model *m, const fm_model_info *info)
@@ -129,7 +116,7 @@ static void track(const fm_model *m, const fm_model_info *info)
         if (st[0] != st[1])
             fuzz_fail("frame %d: SIMD %s, scalar %s", f, fm_status_name(st[0]), fm_status_name(st[1]));
         fuzz_note("frame %d: %s (confidence %.3f)", f, fm_status_name(st[0]), (double)r[0].confidence);
-        if (f > 0 && !same_result(&r[0], &r[1]))
+        if (f > 0 && !fm_test_result_eq(&r[0], &r[1]))
             fuzz_fail("frame %d: the SIMD and scalar results differ (kernels %s)", f,
                       fm_tracker_kernels(t[0]));
     }
