@@ -26,6 +26,7 @@
  * the geodesic blend to first order; its speed is the rotation vector of
  * raw x^-1 (2 vec(raw x^-1), radians) times the landmarks' RMS radius.
  */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -72,11 +73,29 @@ static float weight(float strength, float speed)
     return 1.0f / (1.0f + tau);
 }
 
-/* One scalar parameter: step in parameter units, px its pixels per unit. */
+/* Whether |f| is a finite float (NaN fails). */
+static int finite_f(float f)
+{
+    return fabsf(f) <= FLT_MAX;
+}
+
+/* One scalar parameter: step in parameter units, px its pixels per unit.
+ * A model whose finite geometry overflows in pixels (px infinite: a fuzzed
+ * model, fixtures/fuzz/model/crash-smooth-*) would make the speed infinite
+ * or NaN (0 x inf) and then the filtered value NaN: a speed, step or
+ * average that is not finite counts as the fastest motion there is, so the
+ * parameter follows the raw result (weight 1) and its average speed
+ * restarts. Finite inputs take the same arithmetic as before, bit for bit. */
 static float filter_scalar(float strength, float px, float raw, float *x, float *v)
 {
     const float step = raw - *x;
-    *v += FM__SMOOTH_DW * (step * px - *v);
+    const float speed = step * px;
+    if (!finite_f(step) || !finite_f(speed) || !finite_f(*v)) {
+        *x = raw;
+        *v = 0.0f;
+        return 1.0f;
+    }
+    *v += FM__SMOOTH_DW * (speed - *v);
     const float w = weight(strength, fabsf(*v));
     *x += w * step;
     return w;
@@ -109,7 +128,12 @@ float fm__smooth_apply(fm__smooth *s, float strength, float focal, int n_expr, c
     const float rpx = s->rot_cm * px;
     for (int c = 0; c < 3; c++)
         vq[c] += FM__SMOOTH_DW * (2.0f * rel[1 + c] * rpx - vq[c]);
-    const float wr = weight(strength, sqrtf(vq[0] * vq[0] + vq[1] * vq[1] + vq[2] * vq[2]));
+    const float rspeed = sqrtf(vq[0] * vq[0] + vq[1] * vq[1] + vq[2] * vq[2]);
+    float wr = 1.0f; /* a speed that is not finite: as filter_scalar */
+    if (finite_f(rspeed))
+        wr = weight(strength, rspeed);
+    else
+        vq[0] = vq[1] = vq[2] = 0.0f;
     for (int c = 0; c < 4; c++)
         xq[c] += wr * (q[c] - xq[c]);
     fm__quat_normalize(xq);
