@@ -281,16 +281,37 @@ $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(HOST_LIBDEPS)
 	@echo "  LD      $@"
 	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $< $(HOST_LIBS) $(LDLIBS)
 
+# Under SANITIZE=1 make check runs SAN_SUITES (CHECK_SUITES=... chooses any):
+# the runtime, the model format, the parsers and io, the face-model importers
+# and the tools' suites (test_fmtrack trains a small model of its own, but
+# drives every input fmtrack reads: 53 s of CPU under ASan; the other 22
+# suites and the fuzz replays 22 s). Left out: the suites that fit, train or
+# render (test_fit 168 s, test_fit_synth 137, test_train 144, test_verify
+# 338, test_background 205, test_procedural 106, test_synth 124, test_render
+# 54, test_relight, test_train_tool; test_model_e2e and test_model_jaw time
+# out: wall times under ASan on 2 loaded cores): they test numerics on the
+# project's own renders rather than untrusted input, and the fuzz replays and
+# the io suites cover the input paths they share.
+SAN_SUITES = test_rt_core test_rt_kernels test_rt_sample test_rt_track test_model test_model_contour \
+             test_model_track test_model_smooth test_io_csv test_io_fuzz test_io_image test_io_setup \
+             test_io_video test_face test_face_import test_fit_tool test_osc test_fmeval \
+             test_fmeval_tools test_lib_shared test_readme test_tools_version test_fmtrack
+ifeq ($(SANITIZE),1)
+CHECK_SUITES ?= $(SAN_SUITES)
+else
+CHECK_SUITES ?= $(TEST_NAMES)
+endif
+
 # Tests run from the top of the tree. FM_BUILD points at the build folder (the
 # tools are in $FM_BUILD/bin); FM_TMP is a scratch folder emptied per run.
 check: all
 	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp
-	@failed=0; for t in $(TESTS); do \
+	@failed=0; for t in $(addprefix $(BUILD)/tests/,$(CHECK_SUITES)); do \
 	    echo "== $$t"; \
 	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
 	done; \
 	if [ $$failed -ne 0 ]; then echo "make check: $$failed suite(s) failed"; exit 1; fi; \
-	echo "make check: all $(words $(TESTS)) suites passed"
+	echo "make check: all $(words $(CHECK_SUITES)) suites passed"
 
 bench: all
 	@for b in $(BENCHES); do echo "== $$b"; FM_BUILD=$(BUILD) $$b || exit 1; done
