@@ -4,13 +4,18 @@
  * PGM/PPM, found by the magic bytes), as fmtrack reads a video.
  *
  * Inputs of odd length are read as gray, of even length as RGB, so both
- * conversions are reached. Checked: documented statuses only, with the path
+ * conversions are reached; inputs whose length is a multiple of 3 are read
+ * as "-", standard input (the file made fd 0: the stream kind is then found
+ * by the first bytes alone, a single image is not one). Checked: documented statuses only, with the path
  * in the message; frame indices increase and every frame is a valid image of
  * the asked channels (of the header's size for Y4M); the source ends within
  * one call per input byte (a corrupt frame is skipped, never repeated), and
  * FM_E_IO stays FM_E_IO.
  */
+#include <fcntl.h>
+#include <stdio.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fuzz.h"
 #include "image.h"
@@ -23,13 +28,23 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     fmio_source_opts opts;
     memset(&opts, 0, sizeof opts);
     opts.want_channels = size & 1 ? FMIO_GRAY : FMIO_RGB;
+    const char *spec = path, *name = path;
+    if (size % 3 == 0) {
+        int fd = open(path, O_RDONLY);
+        if (fd < 0 || dup2(fd, 0) < 0)
+            fuzz_fail("cannot make %s standard input", path);
+        close(fd);
+        clearerr(stdin);
+        spec = "-";
+        name = "(stdin)";
+    }
     fmio_source *s = NULL;
-    fm_status st = fmio_source_open(path, &opts, &s, err, sizeof err);
+    fm_status st = fmio_source_open(spec, &opts, &s, err, sizeof err);
     fuzz_note("fmio_source_open: %s %s", fm_status_name(st), st ? err : fmio_source_describe(s));
     if (st != FM_OK) {
         if (st != FM_E_PARSE && st != FM_E_UNSUPPORTED && st != FM_E_NOMEM)
             fuzz_fail("fmio_source_open: %s (%s)", fm_status_name(st), err);
-        fuzz_check_err(err, path);
+        fuzz_check_err(err, name);
         return 0;
     }
     fmio_source_kind kind = fmio_source_get_kind(s);
@@ -50,7 +65,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         st = fmio_source_next(s, &f, err, sizeof err);
         fuzz_note("frame %ld: %s%s", f.index, fm_status_name(st), f.eof ? " (end)" : "");
         if (st == FM_E_IO || st == FM_E_NOMEM) {
-            fuzz_check_err(err, path);
+            fuzz_check_err(err, name);
             if (st == FM_E_IO && fmio_source_next(s, &f, err, sizeof err) != FM_E_IO)
                 fuzz_fail("FM_E_IO (fatal) was followed by another status");
             break;
@@ -63,7 +78,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             fuzz_fail("frame index %ld after %ld", f.index, last);
         last = f.index;
         if (st == FM_E_PARSE) {
-            fuzz_check_err(err, path);
+            fuzz_check_err(err, name);
             continue;
         }
         const fmio_image *im = &f.image;

@@ -39,6 +39,20 @@ cp "$T/ict/shot00_neutral_office.pgm" "$O/image/seed-gray.pgm"
 cat "$T/jpg/shot00_neutral_office.jpg" "$T/jpg/shot18_kiss_office.jpg" \
     "$T/jpg/shot31_smile_office.jpg" > "$O/source/seed-three.mjpeg"
 cp "$T/png/shot18_kiss_office.png" "$O/source/seed-one.png"
+# fuzz_source reads an input whose size is a multiple of 3 from standard
+# input: an MJPEG stream of as many shots as that takes, and a Y4M whose
+# header and frame sizes are (102x100 gray: 57 + 10206 bytes)
+: > "$T/stdin.mjpeg"
+for s in 00 05 10 18 25 31 40 50; do
+    cat "$T/jpg/shot${s}_"*.jpg >> "$T/stdin.mjpeg"
+    [ $(( $(wc -c < "$T/stdin.mjpeg") % 3 )) -eq 0 ] && break
+done
+cp "$T/stdin.mjpeg" "$O/source/seed-stdin.mjpeg"
+"$B/fmsynth" video --model "$T/head.fmf" --out "$O/source/seed-stdin.y4m" --gt "$T/v3.csv" \
+    --frames 1 --size 102x100 --seed 3 >/dev/null 2>&1
+for f in "$O/source/seed-stdin".*; do
+    [ $(( $(wc -c < "$f") % 3 )) -eq 0 ] || { echo "seeds.sh: $f is not read from stdin" >&2; exit 1; }
+done
 cp "$T/png/shot00_neutral_office.pts" "$O/pts/seed-68.pts"
 cp "$T/ict/shot32_laugh_office.pts" "$O/pts/seed-18.pts"
 
