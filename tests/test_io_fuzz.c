@@ -2,7 +2,9 @@
  * fuzzer). Every decoder and parser must return one of its documented
  * statuses, hand out only valid images, and every frame source must reach
  * its end in a bounded number of calls. Under `make check SANITIZE=1` this
- * also proves the readers stay inside their buffers. */
+ * also proves the readers stay inside their buffers. The coverage-guided
+ * counterparts of these checks (libFuzzer, and their replays over
+ * fixtures/fuzz/) are fuzz/fuzz_image.c, fuzz_source.c and fuzz_pts.c. */
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
