@@ -85,6 +85,18 @@ ifeq ($(SANITIZE),1)
 SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
 SAN_LDFLAGS := -fsanitize=address,undefined
 endif
+# FUZZ=1 (set by make fuzz for its own clang build): the same plus libFuzzer's
+# coverage instrumentation; the fuzz targets link with -fsanitize=fuzzer.
+ifeq ($(FUZZ),1)
+SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined \
+              -fno-sanitize-recover=undefined
+SAN_LDFLAGS := -fsanitize=address,undefined
+endif
+# TSAN=1 (set by make check-tsan for its own build): ThreadSanitizer.
+ifeq ($(TSAN),1)
+SAN_CFLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=thread
+SAN_LDFLAGS := -fsanitize=thread
+endif
 # What every compile gets after the user's CFLAGS: the user chooses the
 # optimisation, never the language or the floating-point contract.
 FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
@@ -184,6 +196,7 @@ TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
 .PHONY: all lib check bench eval install install-lib uninstall clean demo check-cross check-cross-aarch64 FORCE
+.PHONY: check-fuzz fuzz check-tsan
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -319,16 +332,37 @@ $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(HOST_LIBDEPS)
 	@echo "  LD      $@"
 	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $< $(HOST_LIBS) $(LDLIBS)
 
+# Under SANITIZE=1 make check runs SAN_SUITES (CHECK_SUITES=... chooses any):
+# the runtime, the model format, the parsers and io, the face-model importers
+# and the tools' suites (test_fmtrack trains a small model of its own, but
+# drives every input fmtrack reads: 53 s of CPU under ASan; the other 22
+# suites and the fuzz replays 22 s). Left out: the suites that fit, train or
+# render (test_fit 168 s, test_fit_synth 137, test_train 144, test_verify
+# 338, test_background 205, test_procedural 106, test_synth 124, test_render
+# 54, test_relight, test_train_tool; test_model_e2e and test_model_jaw time
+# out: wall times under ASan on 2 loaded cores): they test numerics on the
+# project's own renders rather than untrusted input, and the fuzz replays and
+# the io suites cover the input paths they share.
+SAN_SUITES = test_rt_core test_rt_kernels test_rt_sample test_rt_track test_model test_model_contour \
+             test_model_track test_model_smooth test_io_csv test_io_fuzz test_io_image test_io_setup \
+             test_io_video test_face test_face_import test_fit_tool test_osc test_fmeval \
+             test_fmeval_tools test_lib_shared test_readme test_tools_version test_fmtrack
+ifeq ($(SANITIZE),1)
+CHECK_SUITES ?= $(SAN_SUITES)
+else
+CHECK_SUITES ?= $(TEST_NAMES)
+endif
+
 # Tests run from the top of the tree. FM_BUILD points at the build folder (the
 # tools are in $FM_BUILD/bin); FM_TMP is a scratch folder emptied per run.
 check: all
 	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp
-	@failed=0; for t in $(TESTS); do \
+	@failed=0; for t in $(addprefix $(BUILD)/tests/,$(CHECK_SUITES)); do \
 	    echo "== $$t"; \
 	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp FM_STACK_CI=$(FM_STACK_CI) FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
 	done; \
 	if [ $$failed -ne 0 ]; then echo "make check: $$failed suite(s) failed"; exit 1; fi; \
-	echo "make check: all $(words $(TESTS)) suites passed"
+	echo "make check: all $(words $(CHECK_SUITES)) suites passed"
 
 bench: all
 	@for b in $(BENCHES); do echo "== $$b"; FM_BUILD=$(BUILD) $$b || exit 1; done
@@ -370,6 +404,78 @@ uninstall:
 	    $(DESTDIR)$(LIBDIR)/pkgconfig/fm.pc \
 	    $(addprefix $(DESTDIR)$(BINDIR)/,$(TOOL_NAMES)) \
 	    $(addprefix $(DESTDIR)$(MANDIR)/man1/,$(notdir $(MAN_PAGES)))
+
+# --- fuzz targets (fuzz/README.md) ----------------------------------------
+# fuzz/fuzz_NAME.c is one target. It links with fuzz/replay.c into
+# $(BUILD)/fuzz/replay_NAME, which make check runs over fixtures/fuzz/NAME/
+# (seeds and crash reproducers), and under make fuzz with libFuzzer into
+# $(FUZZ_BUILD)/fuzz/fuzz_NAME, built by clang in a folder of its own.
+FUZZ_NAMES := $(patsubst fuzz/fuzz_%.c,%,$(wildcard fuzz/fuzz_*.c))
+FUZZ_REPLAYS := $(addprefix $(BUILD)/fuzz/replay_,$(FUZZ_NAMES))
+FUZZ_COMMON := $(call obj,fuzz/fuzz.c)
+# the parsers' libraries only (no trainer, no OSMesa renderer)
+FUZZ_LIBDEPS = $(LIBIO) $(LIBFACE) $(LIBFM)
+FUZZ_LIBS = -Wl,--start-group $(FUZZ_LIBDEPS) -Wl,--end-group $(PKG_LIBS) -lpthread -lm $(SAN_LDFLAGS)
+FUZZ_CC ?= clang
+FUZZ_BUILD ?= $(BUILD)-fuzz
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS ?= $(FUZZ_NAMES)
+# extra libFuzzer options, e.g. FUZZ_OPTS=-jobs=2
+FUZZ_OPTS ?=
+
+ifeq ($(CROSS),)
+all: $(FUZZ_REPLAYS)
+endif
+
+$(BUILD)/fuzz/replay_%: $(call obj,fuzz/fuzz_%.c) $(call obj,fuzz/replay.c) $(FUZZ_COMMON) $(FUZZ_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@"
+	$(Q)$(CC) $(HOST_LDFLAGS) -o $@ $(filter %.o,$^) $(FUZZ_LIBS) $(LDLIBS)
+
+$(BUILD)/fuzz/fuzz_%: $(call obj,fuzz/fuzz_%.c) $(FUZZ_COMMON) $(FUZZ_LIBDEPS)
+	@mkdir -p $(dir $@)
+	@echo "  LD      $@ (libFuzzer)"
+	$(Q)$(CC) $(HOST_LDFLAGS) -fsanitize=fuzzer -o $@ $(filter %.o,$^) $(FUZZ_LIBS) $(LDLIBS)
+
+# Every replay over its corpus (part of make check; ASan under SANITIZE=1).
+check-fuzz: $(FUZZ_REPLAYS)
+	@failed=0; for t in $(FUZZ_NAMES); do \
+	    TMPDIR=$(abspath $(BUILD)) $(BUILD)/fuzz/replay_$$t fixtures/fuzz/$$t || failed=$$((failed+1)); \
+	done; test $$failed -eq 0 || { echo "make check-fuzz: $$failed replay(s) failed"; exit 1; }
+check: check-fuzz
+
+# make fuzz FUZZ_SECONDS=N [FUZZ_TARGETS="model pts"]: each target for N
+# seconds with clang -fsanitize=fuzzer,address,undefined, one after another.
+# New inputs go to $(FUZZ_BUILD)/corpus/NAME, crashes to
+# $(FUZZ_BUILD)/crash/NAME-*: add a reproducer to fixtures/fuzz/NAME/ with
+# the fix. A slow input (-timeout, seconds) is a finding too.
+fuzz:
+	$(MAKE) --no-print-directory BUILD=$(FUZZ_BUILD) CC=$(FUZZ_CC) FUZZ=1 \
+	    $(addprefix $(FUZZ_BUILD)/fuzz/fuzz_,$(FUZZ_TARGETS))
+	@mkdir -p $(FUZZ_BUILD)/crash
+	@failed=0; for t in $(FUZZ_TARGETS); do \
+	    mkdir -p $(FUZZ_BUILD)/corpus/$$t; echo "== fuzz_$$t ($(FUZZ_SECONDS) s)"; \
+	    TMPDIR=$(abspath $(FUZZ_BUILD)) $(FUZZ_BUILD)/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) \
+	        -timeout=20 -print_final_stats=1 -artifact_prefix=$(FUZZ_BUILD)/crash/$$t- $(FUZZ_OPTS) \
+	        $(FUZZ_BUILD)/corpus/$$t fixtures/fuzz/$$t || failed=$$((failed+1)); \
+	done; test $$failed -eq 0 || { echo "make fuzz: $$failed target(s) found a problem"; exit 1; }
+
+# --- threads: make check-tsan -------------------------------------------------
+# tests/tsan_trackers.c with a ThreadSanitizer build of libfm (its own folder,
+# TSAN_BUILD): two trackers sharing one model in two threads, no race, the
+# results of a serial run bit for bit, on the hand model and two tiny trained
+# ones (verifier, contour, 8- and 16-bit bins).
+TSAN_BUILD ?= $(BUILD)-tsan
+TSAN_MODELS = fixtures/runtime/hand-model.bin fixtures/fuzz/model/seed-ict16.bin \
+              fixtures/fuzz/model/seed-head8.bin
+$(BUILD)/tsan/tsan_trackers: tests/tsan_trackers.c tests/fm_result_eq.h $(LIBFM)
+	@mkdir -p $(dir $@)
+	@echo "  CCLD    $@"
+	$(Q)$(CC) -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_COMMON) -pthread $(LDFLAGS) \
+	    -o $@ $< $(LIBFM) $(SAN_LDFLAGS) $(LDLIBS) -lm
+check-tsan:
+	$(Q)$(MAKE) --no-print-directory BUILD=$(TSAN_BUILD) TSAN=1 $(TSAN_BUILD)/tsan/tsan_trackers
+	TSAN_OPTIONS="halt_on_error=1 exitcode=66" $(TSAN_BUILD)/tsan/tsan_trackers $(TSAN_MODELS)
 
 clean:
 	rm -rf $(BUILD)
