@@ -354,12 +354,21 @@ CHECK_SUITES ?= $(TEST_NAMES)
 endif
 
 # Tests run from the top of the tree. FM_BUILD points at the build folder (the
-# tools are in $FM_BUILD/bin); FM_TMP is a scratch folder emptied per run.
+# tools are in $FM_BUILD/bin); FM_TMP is a scratch folder of the suite's own,
+# emptied per run. CHECK_JOBS suites run at once (default: the CPU count; most
+# suites are single-threaded), each into its log, printed in the list's order
+# when all are done; a line says when each one ends.
+CHECK_JOBS ?= $(shell nproc 2>/dev/null || echo 1)
 check: all
-	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp
-	@failed=0; for t in $(addprefix $(BUILD)/tests/,$(CHECK_SUITES)); do \
-	    echo "== $$t"; \
-	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp FM_STACK_CI=$(FM_STACK_CI) FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $$t || failed=$$((failed+1)); \
+	@rm -rf $(BUILD)/tmp && mkdir -p $(BUILD)/tmp/log
+	@printf '%s\n' $(CHECK_SUITES) | xargs -P $(CHECK_JOBS) -I @ sh -c ' \
+	    mkdir -p $(BUILD)/tmp/@; \
+	    FM_BUILD=$(BUILD) FM_TMP=$(BUILD)/tmp/@ FM_STACK_CI=$(FM_STACK_CI) FM_EXTRA_LDFLAGS="$(SAN_LDFLAGS)" \
+	        CK_DEFAULT_TIMEOUT=$${CK_DEFAULT_TIMEOUT:-600} $(BUILD)/tests/@ > $(BUILD)/tmp/log/@.log 2>&1; \
+	    rc=$$?; echo $$rc > $(BUILD)/tmp/log/@.rc; echo "  done    @ ($$( [ $$rc = 0 ] && echo ok || echo FAILED))"'
+	@failed=0; for t in $(CHECK_SUITES); do \
+	    echo "== $(BUILD)/tests/$$t"; cat $(BUILD)/tmp/log/$$t.log; \
+	    [ "$$(cat $(BUILD)/tmp/log/$$t.rc 2>/dev/null)" = 0 ] || failed=$$((failed+1)); \
 	done; \
 	if [ $$failed -ne 0 ]; then echo "make check: $$failed suite(s) failed"; exit 1; fi; \
 	echo "make check: all $(words $(CHECK_SUITES)) suites passed"
