@@ -106,8 +106,12 @@ FM_CFLAGS = $(CFLAGS) $(SAN_CFLAGS) -ffp-contract=off
 # multiply-add in the scalar spec (GCC's C99 mode already does not contract;
 # clang, e.g. CC="clang --target=aarch64-linux-gnu" or the Android NDK,
 # contracts a * b + c by default, and the projections would then differ).
-CPPFLAGS_ALL = -Iinclude -Isrc/runtime -Isrc/face -Isrc/trainer -Itools/io -Itools/render -Itools/detect
-RT_CFLAGS = -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_RT) $(RT_LIBM_FLAGS) $(RT_X86_32_FLAGS)
+# One root per tree: every include outside a file's own folder names its
+# layer ("runtime/geometry.h", "trainer/train.h", "io/image.h"; docs/architecture.md).
+CPPFLAGS_ALL = -Iinclude -Isrc -Itools
+# The runtime sees only the public header's root: its own headers are
+# included relative to the including file, and nothing else is reachable.
+RT_CFLAGS = -Iinclude $(CPPFLAGS) $(FM_CFLAGS) $(WARN_RT) $(RT_LIBM_FLAGS) $(RT_X86_32_FLAGS)
 # A strict C99 libm: GCC turns a sinf and a cosf of the same angle into
 # sincosf (a GNU extension, absent from other C libraries); as plain calls
 # they stay sinf and cosf (tests/test_model_track.c checks libfm.a's calls
@@ -196,7 +200,7 @@ TESTS := $(addprefix $(BUILD)/tests/,$(TEST_NAMES))
 BENCHES := $(addprefix $(BUILD)/bench/,$(BENCH_NAMES))
 
 .PHONY: all lib check bench eval install install-lib uninstall clean demo check-cross check-cross-aarch64 FORCE
-.PHONY: check-fuzz fuzz check-tsan
+.PHONY: check-fuzz fuzz check-tsan check-layers
 .SECONDARY:
 
 ifneq ($(CROSS),)
@@ -215,7 +219,7 @@ all: $(LIBFM) $(addprefix $(BUILD)/tests/,$(RT_TEST_NAMES))
 $(BUILD)/tests/test_rt_%: tests/test_rt_%.c $(LIBFM)
 	@mkdir -p $(dir $@)
 	@echo "  CCLD    $@"
-	$(Q)$(CC) -Iinclude -Isrc/runtime -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) $(CPPFLAGS) \
+	$(Q)$(CC) -Iinclude -Isrc -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE $(CROSS_CHECK_CFLAGS) $(CPPFLAGS) \
 	    $(FM_CFLAGS) $(WARN_COMMON) $(LDFLAGS) -static -o $@ $< $(LIBFM) $(CROSS_CHECK_LIBS) $(LDLIBS) -lm -lpthread
 # Run the cross-built runtime suites under qemu user emulation:
 #   make CROSS=aarch64-linux-gnu- BUILD=build-arm check-cross-aarch64
@@ -442,7 +446,11 @@ check-fuzz: $(FUZZ_REPLAYS)
 	@failed=0; for t in $(FUZZ_NAMES); do \
 	    TMPDIR=$(abspath $(BUILD)) $(BUILD)/fuzz/replay_$$t fixtures/fuzz/$$t || failed=$$((failed+1)); \
 	done; test $$failed -eq 0 || { echo "make check-fuzz: $$failed replay(s) failed"; exit 1; }
-check: check-fuzz
+check: check-fuzz check-layers
+
+# Which layer may include which (docs/architecture.md), on the sources.
+check-layers:
+	@sh scripts/check-layers.sh
 
 # make fuzz FUZZ_SECONDS=N [FUZZ_TARGETS="model pts"]: each target for N
 # seconds with clang -fsanitize=fuzzer,address,undefined, one after another.
@@ -471,7 +479,7 @@ TSAN_MODELS = fixtures/runtime/hand-model.bin fixtures/fuzz/model/seed-ict16.bin
 $(BUILD)/tsan/tsan_trackers: tests/tsan_trackers.c tests/fm_result_eq.h $(LIBFM)
 	@mkdir -p $(dir $@)
 	@echo "  CCLD    $@"
-	$(Q)$(CC) -Iinclude -Isrc/runtime $(CPPFLAGS) $(FM_CFLAGS) $(WARN_COMMON) -pthread $(LDFLAGS) \
+	$(Q)$(CC) -Iinclude -Isrc $(CPPFLAGS) $(FM_CFLAGS) $(WARN_COMMON) -pthread $(LDFLAGS) \
 	    -o $@ $< $(LIBFM) $(SAN_LDFLAGS) $(LDLIBS) -lm
 check-tsan:
 	$(Q)$(MAKE) --no-print-directory BUILD=$(TSAN_BUILD) TSAN=1 $(TSAN_BUILD)/tsan/tsan_trackers

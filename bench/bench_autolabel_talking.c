@@ -43,9 +43,9 @@
 #include <unistd.h>
 
 #include "bench_model.h"
-#include "machine.h"
-#include "motion_csv.h"
-#include "pts.h"
+#include "io/machine.h"
+#include "io/motion_csv.h"
+#include "io/pts.h"
 
 #define NL 68
 #define N_SETUP 60

@@ -61,9 +61,9 @@
 
 #include "bench_model.h"
 #include "fm.h"
-#include "image.h"
-#include "machine.h"
-#include "pts.h"
+#include "io/image.h"
+#include "io/machine.h"
+#include "io/pts.h"
 
 #define N_FRAMES 500
 #define FOLD_LEN 100

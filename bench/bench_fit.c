@@ -7,10 +7,10 @@
 #include <stdio.h>
 #include <time.h>
 
-#include "machine.h"
 #include "../tests/fit_testface.h"
-#include "fit.h"
-#include "procedural.h"
+#include "face/procedural.h"
+#include "io/machine.h"
+#include "trainer/fit.h"
 
 static double now_s(void)
 {

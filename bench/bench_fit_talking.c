@@ -21,12 +21,12 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "machine.h"
-#include "face_import.h"
-#include "fit.h"
-#include "geometry.h"
-#include "image.h"
-#include "pts.h"
+#include "face/face_import.h"
+#include "io/image.h"
+#include "io/machine.h"
+#include "io/pts.h"
+#include "runtime/geometry.h"
+#include "trainer/fit.h"
 
 #define N_FRAMES 60
 

@@ -15,20 +15,20 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "machine.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "face.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "procedural.h"
-#include "pts.h"
-#include "video.h"
+#include "io/image.h"
+#include "io/machine.h"
+#include "io/motion_csv.h"
+#include "io/pts.h"
+#include "io/video.h"
 
 /* fmtrack's own per-frame code (a tool, not a library: compiled in here). */
-#include "../tools/fmtrack/arkit.c"
-#include "../tools/fmtrack/osc.c"
-#include "../tools/fmtrack/output.c"
-#include "../tools/fmtrack/track.c"
+#include "fmtrack/arkit.c"
+#include "fmtrack/osc.c"
+#include "fmtrack/output.c"
+#include "fmtrack/track.c"
 
 static double now_s(void)
 {

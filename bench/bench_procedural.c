@@ -8,9 +8,9 @@
 #include <string.h>
 #include <time.h>
 
-#include "machine.h"
-#include "face.h"
-#include "procedural.h"
+#include "face/face.h"
+#include "face/procedural.h"
+#include "io/machine.h"
 
 static double now_s(void)
 {

@@ -14,11 +14,11 @@
 #include <string.h>
 #include <time.h>
 
-#include "machine.h"
-#include "fm.h"
-#include "kernels/kernels.h"
-#include "model.h"
 #include "../tests/test_model_fixture.h"
+#include "fm.h"
+#include "io/machine.h"
+#include "runtime/kernels/kernels.h"
+#include "trainer/model.h"
 
 static double now_ms(void)
 {

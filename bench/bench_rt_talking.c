@@ -25,10 +25,10 @@
 #include <unistd.h>
 
 #include "bench_model.h"
-#include "machine.h"
 #include "fm.h"
-#include "image.h"
-#include "pts.h"
+#include "io/image.h"
+#include "io/machine.h"
+#include "io/pts.h"
 
 static double now_ms(void)
 {

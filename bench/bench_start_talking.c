@@ -35,9 +35,9 @@
 
 #include "bench_model.h"
 #include "fm.h"
-#include "image.h"
-#include "machine.h"
-#include "pts.h"
+#include "io/image.h"
+#include "io/machine.h"
+#include "io/pts.h"
 
 #define NL 68
 #define FIRST 300

@@ -8,11 +8,11 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "machine.h"
-#include "face.h"
-#include "image.h"
-#include "procedural.h"
-#include "render.h"
+#include "face/face.h"
+#include "face/procedural.h"
+#include "io/image.h"
+#include "io/machine.h"
+#include "render/render.h"
 
 static double now_s(void)
 {

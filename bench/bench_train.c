@@ -14,12 +14,12 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "machine.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "geometry.h"
-#include "model.h"
-#include "procedural.h"
-#include "train.h"
+#include "io/machine.h"
+#include "runtime/geometry.h"
+#include "trainer/model.h"
+#include "trainer/train.h"
 
 #define W 640
 #define H 480

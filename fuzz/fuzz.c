@@ -7,9 +7,9 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "format/byteorder.h"
-#include "format/model_format.h"
 #include "fuzz.h"
+#include "runtime/format/byteorder.h"
+#include "runtime/format/model_format.h"
 
 static char g_dir[512];
 int fuzz_verbose;

@@ -14,7 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
+#include "face/face.h"
 #include "fuzz.h"
 
 #define HEADER 24 /* magic 8, version 4, flags 4, file size 8 */

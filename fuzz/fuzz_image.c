@@ -13,8 +13,8 @@
 #include <string.h>
 
 #include "fuzz.h"
-#include "image.h"
-#include "video.h"
+#include "io/image.h"
+#include "io/video.h"
 
 static void check_decoded(fm_status st, const fmio_image *im, int want, const char *err,
                           const char *what)

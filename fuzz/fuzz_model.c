@@ -17,10 +17,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fm.h"
-#include "format/model_format.h"
-#include "fuzz.h"
 #include "../tests/fm_result_eq.h"
+#include "fm.h"
+#include "fuzz.h"
+#include "runtime/format/model_format.h"
 
 #define FRAMES 3
 #define MAX_W 320

@@ -12,7 +12,7 @@
 #include <string.h>
 
 #include "fuzz.h"
-#include "pts.h"
+#include "io/pts.h"
 
 static fm_status read_pts(const char *path, int expected, float **xy, int *n)
 {

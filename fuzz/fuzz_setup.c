@@ -21,8 +21,8 @@
 #include <string.h>
 
 #include "fuzz.h"
-#include "image.h"
-#include "setup.h"
+#include "io/image.h"
+#include "io/setup.h"
 
 #define MAX_FILES 32
 #define NAME_MAX_LEN 40

@@ -18,8 +18,8 @@
 #include <unistd.h>
 
 #include "fuzz.h"
-#include "image.h"
-#include "video.h"
+#include "io/image.h"
+#include "io/video.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

@@ -10,8 +10,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
-#include "geometry.h"
+#include "face/face.h"
+#include "runtime/geometry.h"
 
 #define TF_NT 61 /* azimuth samples */
 #define TF_NP 41 /* elevation samples */

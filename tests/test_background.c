@@ -16,9 +16,9 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
-#include "face.h"
-#include "motion_csv.h"
-#include "procedural.h"
+#include "face/face.h"
+#include "face/procedural.h"
+#include "io/motion_csv.h"
 
 #define SIZE "320x240"
 #define FRAMES 40

@@ -6,9 +6,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
-#include "face_io.h"
-#include "format/model_format.h" /* fm__crc32 (its check values are in test_model.c) */
+#include "face/face.h"
+#include "face/face_io.h"
+#include "runtime/format/model_format.h" /* fm__crc32 (its check values are in test_model.c) */
 
 static char tmpdir[512];
 

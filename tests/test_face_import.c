@@ -9,9 +9,9 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
-#include "face.h"
-#include "face_import.h"
-#include "face_io.h"
+#include "face/face.h"
+#include "face/face_import.h"
+#include "face/face_io.h"
 
 #define FIX "fixtures/face"
 

@@ -6,10 +6,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fit.h"
-#include "fit_internal.h"
+#include "face/procedural.h"
 #include "fit_testface.h"
-#include "procedural.h"
+#include "trainer/fit.h"
+#include "trainer/fit_internal.h"
 
 typedef struct fit_eval {
     double focal_err;  /* relative */

@@ -11,8 +11,8 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "geometry.h"
-#include "procedural.h"
+#include "face/procedural.h"
+#include "runtime/geometry.h"
 
 #define MAXCOL 512
 

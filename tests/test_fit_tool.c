@@ -8,8 +8,8 @@
 #include <sys/stat.h>
 
 #include "fit_testface.h"
-#include "image.h"
-#include "setup.h"
+#include "io/image.h"
+#include "io/setup.h"
 
 static const char *tmpdir(void)
 {

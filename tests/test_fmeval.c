@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "motion_csv.h"
+#include "io/motion_csv.h"
 
 #define N_LM 68
 #define N_FRAMES 20

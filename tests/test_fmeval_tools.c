@@ -8,9 +8,9 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
-#include "face.h"
-#include "motion_csv.h"
-#include "pts.h"
+#include "face/face.h"
+#include "io/motion_csv.h"
+#include "io/pts.h"
 
 #define N_LM 68
 

@@ -27,13 +27,13 @@
 #include <sys/wait.h>
 
 #include "check_main.h"
-#include "detect.h"
-#include "face.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "procedural.h"
-#include "pts.h"
-#include "setup.h"
+#include "detect/detect.h"
+#include "face/face.h"
+#include "face/procedural.h"
+#include "io/image.h"
+#include "io/motion_csv.h"
+#include "io/pts.h"
+#include "io/setup.h"
 #include "test_tool_util.h"
 
 #define W 320

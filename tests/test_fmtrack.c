@@ -23,16 +23,16 @@
 #include <netinet/in.h>
 #include <poll.h>
 
-#include "detect.h"
-#include "face.h"
-#include "file.h"
-#include "format/model_format.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "procedural.h"
-#include "pts.h"
+#include "detect/detect.h"
+#include "face/face.h"
+#include "face/procedural.h"
+#include "io/file.h"
+#include "io/image.h"
+#include "io/motion_csv.h"
+#include "io/pts.h"
+#include "io/video.h"
+#include "runtime/format/model_format.h"
 #include "test_tool_util.h"
-#include "video.h"
 
 #define N_FRAMES 30
 #define GAP_FRAMES 12 /* N_FRAMES + GAP_FRAMES = 42 */

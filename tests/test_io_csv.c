@@ -8,9 +8,9 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "io/motion_csv.h"
+#include "runtime/geometry.h"
 #include "test_io_util.h"
-#include "geometry.h"
-#include "motion_csv.h"
 
 static const char *tmp_path(const char *name)
 {

@@ -11,11 +11,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "io/image.h"
+#include "io/motion_csv.h"
+#include "io/pts.h"
+#include "io/video.h"
 #include "test_io_util.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "pts.h"
-#include "video.h"
 
 #define ROUNDS 150
 

@@ -10,7 +10,7 @@
 #include "test_io_util.h"
 #include <png.h>
 
-#include "image.h"
+#include "io/image.h"
 
 static const char *tmp_path(const char *name)
 {

@@ -13,7 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "outfile.h"
+#include "io/outfile.h"
 #include "test_io_util.h"
 
 /* A fresh folder $FM_TMP/outfile_<name>, its path in dir. */

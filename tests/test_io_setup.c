@@ -8,9 +8,9 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "io/pts.h"
+#include "io/setup.h"
 #include "test_io_util.h"
-#include "pts.h"
-#include "setup.h"
 
 static const char *tmp_path(const char *name)
 {

@@ -17,8 +17,8 @@
 
 #include <linux/videodev2.h>
 
-#include "source_internal.h"
-#include "video.h"
+#include "io/source_internal.h"
+#include "io/video.h"
 
 static const char *tmp_path(const char *name)
 {

@@ -7,10 +7,10 @@
 #include <string.h>
 
 #include "fm.h"
-#include "format/model_format.h"
-#include "format/model_internal.h"
-#include "model.h"
+#include "runtime/format/model_format.h"
+#include "runtime/format/model_internal.h"
 #include "test_model_fixture.h"
+#include "trainer/model.h"
 
 static uint8_t *g_mem;
 

@@ -7,12 +7,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "contour.h"
 #include "fm.h"
-#include "format/model_format.h"
-#include "format/model_internal.h"
-#include "model.h"
+#include "runtime/format/model_format.h"
+#include "runtime/format/model_internal.h"
 #include "test_model_fixture.h"
+#include "trainer/contour.h"
+#include "trainer/model.h"
 
 static uint8_t *g_mem;
 

@@ -22,12 +22,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "motion_csv.h"
-#include "procedural.h"
+#include "io/motion_csv.h"
+#include "io/video.h"
 #include "test_tool_util.h"
-#include "video.h"
 
 static char g_dir[256], g_bin[256];
 

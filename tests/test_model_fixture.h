@@ -10,8 +10,8 @@
 
 #include <math.h>
 
-#include "geometry.h"
-#include "model.h"
+#include "runtime/geometry.h"
+#include "trainer/model.h"
 
 static unsigned fx_rng = 1;
 static inline float fx_rand(void) /* uniform [0, 1) */

@@ -17,12 +17,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "motion_csv.h"
-#include "procedural.h"
+#include "io/motion_csv.h"
+#include "io/video.h"
 #include "test_tool_util.h"
-#include "video.h"
 
 #define N_JAW 17
 #define N_FRAMES 120

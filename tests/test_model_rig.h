@@ -7,7 +7,7 @@
 #include <stdlib.h>
 
 #include "fm.h"
-#include "model.h"
+#include "trainer/model.h"
 
 typedef struct {
     void *model_mem, *tracker_mem;

@@ -13,11 +13,11 @@
 #include <string.h>
 
 #include "fm.h"
-#include "geometry.h"
-#include "model.h"
+#include "runtime/geometry.h"
+#include "runtime/track/smooth.h"
 #include "test_model_fixture.h"
 #include "test_model_rig.h"
-#include "track/smooth.h"
+#include "trainer/model.h"
 
 static uint8_t g_img[240][320];
 

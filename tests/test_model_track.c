@@ -11,11 +11,11 @@
 #include <unistd.h>
 
 #include "fm.h"
-#include "geometry.h"
-#include "model.h"
+#include "runtime/geometry.h"
 #include "test_model_fixture.h"
 #include "test_model_rig.h"
-#include "train.h"
+#include "trainer/model.h"
+#include "trainer/train.h"
 
 static uint8_t g_img[480][640];
 

@@ -12,10 +12,10 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
-#include "../tools/fmtrack/arkit.c"
-#include "../tools/fmtrack/osc.c"
-#include "../tools/fmtrack/track.c"
-#include "../tools/fmtrack/view.c" /* fmtk_match_expr only: nothing here renders */
+#include "fmtrack/arkit.c"
+#include "fmtrack/osc.c"
+#include "fmtrack/track.c"
+#include "fmtrack/view.c" /* fmtk_match_expr only: nothing here renders */
 
 START_TEST(test_padding_and_scalars)
 {

@@ -7,9 +7,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
-#include "face_io.h"
-#include "procedural.h"
+#include "face/face.h"
+#include "face/face_io.h"
+#include "face/procedural.h"
 
 static fmf_face g_face; /* made once per forked test by setup() */
 

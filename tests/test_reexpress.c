@@ -21,8 +21,8 @@
 #include <string.h>
 
 #include "check_main.h"
-#include "reexpress.h"
-#include "train.h"
+#include "trainer/reexpress.h"
+#include "trainer/train.h"
 
 #define W 160
 #define H 120

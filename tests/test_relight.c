@@ -16,8 +16,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "relight.h"
-#include "train.h"
+#include "trainer/relight.h"
+#include "trainer/train.h"
 
 #define W 160
 #define H 120

@@ -11,11 +11,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "geometry.h"
-#include "procedural.h"
-#include "render.h"
+#include "render/render.h"
+#include "runtime/geometry.h"
 
 static fmf_face face;
 

@@ -6,7 +6,7 @@
 #include <string.h>
 
 #include "fm.h"
-#include "geometry.h"
+#include "runtime/geometry.h"
 
 #define TOL 1e-5f
 

@@ -7,8 +7,8 @@
 #include <string.h>
 
 #include "fm.h"
-#include "kernels/kernels.h"
-#include "sample.h"
+#include "runtime/kernels/kernels.h"
+#include "runtime/sample.h"
 
 static unsigned rng = 99;
 static unsigned rnd(void)

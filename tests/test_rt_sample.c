@@ -6,7 +6,7 @@
 #include <string.h>
 
 #include "fm.h"
-#include "sample.h"
+#include "runtime/sample.h"
 
 START_TEST(test_to_fixed)
 {

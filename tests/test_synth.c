@@ -12,13 +12,13 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
-#include "face.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "procedural.h"
-#include "render.h"
-#include "setup.h"
-#include "video.h"
+#include "face/face.h"
+#include "face/procedural.h"
+#include "io/image.h"
+#include "io/motion_csv.h"
+#include "io/setup.h"
+#include "io/video.h"
+#include "render/render.h"
 
 static const char *tmpdir(void)
 {

@@ -9,10 +9,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "detect.h"
+#include "detect/detect.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "face.h"
-#include "procedural.h"
 
 /* Runs cmd with its output in dir/log.txt; fails the test if it fails. */
 static inline void tt_run(const char *dir, const char *cmd)

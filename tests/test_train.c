@@ -12,17 +12,17 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
-#include "face.h"
-#include "fit.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "procedural.h"
-#include "setup.h"
-#include "video.h"
-#include "geometry.h"
-#include "model.h"
-#include "train.h"
+#include "io/image.h"
+#include "io/motion_csv.h"
+#include "io/setup.h"
+#include "io/video.h"
+#include "runtime/geometry.h"
+#include "trainer/fit.h"
+#include "trainer/model.h"
+#include "trainer/train.h"
 
 #define W 160
 #define H 120

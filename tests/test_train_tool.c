@@ -12,13 +12,13 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
-#include "face.h"
+#include "face/face.h"
 #include "fm.h"
-#include "geometry.h"
-#include "image.h"
-#include "pts.h"
-#include "setup.h"
-#include "train.h"
+#include "io/image.h"
+#include "io/pts.h"
+#include "io/setup.h"
+#include "runtime/geometry.h"
+#include "trainer/train.h"
 
 #define W 160
 #define H 120

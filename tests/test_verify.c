@@ -22,15 +22,15 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fm.h"
-#include "format/model_format.h"
+#include "io/motion_csv.h"
+#include "io/video.h"
+#include "runtime/format/model_format.h"
 #include "test_model_fixture.h"
-#include "verify.h"
-#include "motion_csv.h"
-#include "procedural.h"
 #include "test_tool_util.h"
-#include "video.h"
+#include "trainer/verify.h"
 
 #define W 640
 #define H 480

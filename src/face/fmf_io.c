@@ -22,8 +22,8 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "format/byteorder.h"
-#include "format/model_format.h" /* fm__crc32, the CRC-32 of model.bin too */
+#include "runtime/format/byteorder.h"
+#include "runtime/format/model_format.h" /* fm__crc32, the CRC-32 of model.bin too */
 
 static const uint8_t fmf_magic[8] = {0x89, 'F', 'M', 'F', 0x0D, 0x0A, 0x1A, 0x0A};
 

@@ -10,8 +10,8 @@
 #include <string.h>
 
 #include "contour.h"
-#include "format/model_format.h"
-#include "geometry.h"
+#include "runtime/format/model_format.h"
+#include "runtime/geometry.h"
 
 /* One crossing of the section plane by a mesh edge: vertices a, b, weight of b. */
 typedef struct xing {

@@ -6,7 +6,7 @@
 #ifndef FM_TRAINER_CONTOUR_H
 #define FM_TRAINER_CONTOUR_H
 
-#include "face.h"
+#include "face/face.h"
 #include "fit.h"
 #include "model.h"
 

@@ -19,8 +19,8 @@
 #include <string.h>
 
 #include "fit_internal.h"
-#include "geometry.h"
 #include "lapack.h"
+#include "runtime/geometry.h"
 
 void fmt_fit_params_default(fmt_fit_params *p)
 {

@@ -32,7 +32,7 @@
 #include <stddef.h>
 #include <stdio.h>
 
-#include "face.h"
+#include "face/face.h"
 #include "fm.h"
 
 /* One setup shot: its landmarks and what expression it was asked to show. */

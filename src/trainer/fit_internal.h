@@ -5,7 +5,7 @@
 #ifndef FM_TRAINER_FIT_INTERNAL_H
 #define FM_TRAINER_FIT_INTERNAL_H
 
-#include "face.h"
+#include "face/face.h"
 #include "fm.h"
 
 #define FMT_MAX_EXPR_FIT FM_MAX_EXPR

@@ -15,9 +15,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "format/byteorder.h"
-#include "format/model_format.h"
 #include "model.h"
+#include "runtime/format/byteorder.h"
+#include "runtime/format/model_format.h"
 
 typedef struct {
     uint8_t *p;

@@ -33,9 +33,9 @@
 #include <sys/resource.h>
 #include <time.h>
 
-#include "geometry.h"
-#include "kernels/kernels.h"
-#include "sample.h"
+#include "runtime/geometry.h"
+#include "runtime/kernels/kernels.h"
+#include "runtime/sample.h"
 #include "train.h"
 
 /* The hot loops (row adds, axpys, clamps) need the loop vectorizer, which

@@ -11,7 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
+#include "runtime/geometry.h"
 #include "train.h"
 
 static uint32_t blob_lcg(uint32_t *s)

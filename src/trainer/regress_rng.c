@@ -4,7 +4,7 @@
  * count. */
 #include <math.h>
 
-#include "geometry.h"
+#include "runtime/geometry.h"
 #include "train.h"
 
 static uint64_t mix64(uint64_t z)

@@ -22,8 +22,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
 #include "relight.h"
+#include "runtime/geometry.h"
 #include "train.h"
 
 #define LIGHT_STREAM 0x6c697431u /* "lit1" */

@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
+#include "runtime/geometry.h"
 #include "verify.h"
 
 #define VERIFY_STREAM 0x7665726966ULL /* "verif": rng purpose of this file */

@@ -19,12 +19,12 @@
 #include <string.h>
 #include <time.h>
 
-#include "file.h"
-#include "machine.h"
 #include "fm.h"
-#include "pts.h"
-#include "version.h"
-#include "video.h"
+#include "io/file.h"
+#include "io/machine.h"
+#include "io/pts.h"
+#include "io/version.h"
+#include "io/video.h"
 
 /* ---- allocation counting hook ------------------------------------------- */
 /* glibc exports its allocator as __libc_*; defining malloc & co. here routes

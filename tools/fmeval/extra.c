@@ -15,11 +15,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "face.h"
+#include "face/face.h"
+#include "face/procedural.h"
 #include "fmeval.h"
-#include "outfile.h"
-#include "procedural.h"
-#include "pts.h"
+#include "io/outfile.h"
+#include "io/pts.h"
 
 int fmeval_face_main(int argc, char **argv)
 {

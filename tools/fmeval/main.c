@@ -27,9 +27,9 @@
 #include <string.h>
 
 #include "fmeval.h"
-#include "motion_csv.h"
-#include "outfile.h"
-#include "version.h"
+#include "io/motion_csv.h"
+#include "io/outfile.h"
+#include "io/version.h"
 
 #define MAX_POINTS 4096
 

@@ -15,8 +15,8 @@
 #include <string.h>
 
 #include "fmeval.h"
-#include "motion_csv.h"
-#include "outfile.h"
+#include "io/motion_csv.h"
+#include "io/outfile.h"
 
 #define MAX_SERIES 12
 #define PLOT_W 720

@@ -9,12 +9,12 @@
  *
  * The format is documented in docs/face-model-format.md.
  */
-#include "face.h"
-#include "face_import.h"
-#include "face_io.h"
-#include "outfile.h"
-#include "procedural.h"
-#include "version.h"
+#include "face/face.h"
+#include "face/face_import.h"
+#include "face/face_io.h"
+#include "face/procedural.h"
+#include "io/outfile.h"
+#include "io/version.h"
 
 #include <stdio.h>
 #include <stdlib.h>

@@ -21,14 +21,14 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "detect.h"
-#include "face.h"
-#include "fit.h"
-#include "image.h"
-#include "pts.h"
-#include "setup.h"
-#include "setup_fit.h"
-#include "version.h"
+#include "detect/detect.h"
+#include "face/face.h"
+#include "io/image.h"
+#include "io/pts.h"
+#include "io/setup.h"
+#include "io/setup_fit.h"
+#include "io/version.h"
+#include "trainer/fit.h"
 
 /* How each model landmark is made from the predictor's iBUG points. */
 typedef struct lm_map {

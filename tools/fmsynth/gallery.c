@@ -13,8 +13,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "image.h"
-#include "render.h"
+#include "io/image.h"
+#include "render/render.h"
 #include "synth.h"
 
 #define G_W 640

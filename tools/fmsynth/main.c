@@ -12,15 +12,15 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "face.h"
-#include "image.h"
-#include "motion_csv.h"
-#include "outfile.h"
-#include "render.h"
-#include "setup.h"
+#include "face/face.h"
+#include "io/image.h"
+#include "io/motion_csv.h"
+#include "io/outfile.h"
+#include "io/setup.h"
+#include "io/version.h"
+#include "io/video.h"
+#include "render/render.h"
 #include "synth.h"
-#include "version.h"
-#include "video.h"
 
 #define ERR_MAX 512
 #define MAX_LIGHTINGS 16

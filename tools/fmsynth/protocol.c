@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
+#include "runtime/geometry.h"
 #include "synth.h"
 
 #define T1(a, wa) 1, {a}, {wa}

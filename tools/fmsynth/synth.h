@@ -11,9 +11,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "face.h"
-#include "image.h"
-#include "render.h"
+#include "face/face.h"
+#include "io/image.h"
+#include "render/render.h"
 
 #define SYN_SETUP_SHOTS 60
 #define SYN_MAX_TERMS 6 /* expression names in one shot */

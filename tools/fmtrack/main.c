@@ -17,12 +17,12 @@
 #include <unistd.h>
 
 #include "fm.h"
-#include "image.h"
+#include "io/image.h"
+#include "io/pts.h"
+#include "io/version.h"
+#include "io/video.h"
 #include "output.h"
-#include "pts.h"
 #include "track.h"
-#include "version.h"
-#include "video.h"
 #include "view.h"
 
 static volatile sig_atomic_t g_stop = 0;

@@ -19,9 +19,9 @@
 
 #include "arkit.h"
 #include "fm.h"
-#include "motion_csv.h"
+#include "io/motion_csv.h"
+#include "io/outfile.h"
 #include "osc.h"
-#include "outfile.h"
 
 typedef struct fmtk_outputs {
     int n_expr;

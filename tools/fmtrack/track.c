@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "file.h"
+#include "io/file.h"
 
 #define FMTK_MAX_MODEL_BYTES ((size_t)1 << 31)
 

@@ -25,7 +25,7 @@
 
 #include <stddef.h>
 
-#include "detect.h"
+#include "detect/detect.h"
 #include "fm.h"
 
 #define FMTK_SEARCH_EVERY 10 /* frames between automatic searches while lost */

@@ -11,10 +11,10 @@
 #include <unistd.h>
 
 #include "arkit.h"
-#include "geometry.h"
-#include "outfile.h"
-#include "render.h"
-#include "video.h"
+#include "io/outfile.h"
+#include "io/video.h"
+#include "render/render.h"
+#include "runtime/geometry.h"
 
 struct fmtk_view {
     fmtk_view_opts opt;

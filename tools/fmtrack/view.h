@@ -18,9 +18,9 @@
 
 #include <stddef.h>
 
+#include "face/face.h"
 #include "fm.h"
-#include "face.h"
-#include "image.h"
+#include "io/image.h"
 #include "track.h"
 
 typedef struct fmtk_view_opts {

@@ -17,14 +17,14 @@
 #include <string.h>
 #include <time.h>
 
-#include "face.h"
-#include "fit.h"
-#include "image.h"
-#include "outfile.h"
-#include "setup.h"
-#include "setup_fit.h"
+#include "face/face.h"
+#include "io/image.h"
+#include "io/outfile.h"
+#include "io/setup.h"
+#include "io/setup_fit.h"
+#include "io/version.h"
 #include "train_cmd.h"
-#include "version.h"
+#include "trainer/fit.h"
 
 /* Everything the regressor trainer needs, as the fit leaves it. */
 typedef struct fmtrain_job {

@@ -9,13 +9,13 @@
 #include <string.h>
 #include <time.h>
 
-#include "contour.h"
-#include "model.h"
-#include "reexpress.h"
-#include "relight.h"
-#include "train.h"
 #include "train_cmd.h"
-#include "verify.h"
+#include "trainer/contour.h"
+#include "trainer/model.h"
+#include "trainer/reexpress.h"
+#include "trainer/relight.h"
+#include "trainer/train.h"
+#include "trainer/verify.h"
 
 static fmt_train_params g_params;
 static int g_params_set;

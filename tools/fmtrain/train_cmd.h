@@ -7,11 +7,11 @@
 
 #include <stdio.h>
 
-#include "face.h"
-#include "fit.h"
-#include "image.h"
-#include "outfile.h"
-#include "setup.h"
+#include "face/face.h"
+#include "io/image.h"
+#include "io/outfile.h"
+#include "io/setup.h"
+#include "trainer/fit.h"
 
 /* The regressor options for --help. */
 void fmtrain_train_usage(FILE *fp);

@@ -6,10 +6,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
 #include "io_internal.h"
 #include "motion_csv.h"
 #include "outfile.h"
+#include "runtime/geometry.h"
 
 #define RAD2DEG (180.0 / 3.14159265358979323846)
 

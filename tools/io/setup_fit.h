@@ -8,9 +8,9 @@
 
 #include <stdio.h>
 
-#include "face.h"
-#include "fit.h"
+#include "face/face.h"
 #include "setup.h"
+#include "trainer/fit.h"
 
 /* Fit the shots idx[0..n-1] of s (idx NULL: all s->n_shots, n ignored) to
  * face, with each shot's manifest expression as its prior. requires: every

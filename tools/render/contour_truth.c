@@ -7,8 +7,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
 #include "render.h"
+#include "runtime/geometry.h"
 
 typedef struct cedge {
     int a, b; /* vertices, a < b */

@@ -15,9 +15,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
 #include "render.h"
 #include "render_internal.h"
+#include "runtime/geometry.h"
 
 #define NEAR_CM 1.0
 #define FAR_CM 2000.0

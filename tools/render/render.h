@@ -21,7 +21,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "face.h"
+#include "face/face.h"
 #include "fm.h"
 
 #define FMR_MAX_LIGHTS 3

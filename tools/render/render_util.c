@@ -9,9 +9,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "geometry.h"
 #include "render.h"
 #include "render_internal.h"
+#include "runtime/geometry.h"
 
 /* --- PRNG: splitmix64 ------------------------------------------------------ */
 

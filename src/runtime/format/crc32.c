@@ -1,6 +1,6 @@
 /* crc32.c - CRC-32 of model.bin (IEEE 802.3, reflected 0xEDB88320, as
  * zlib's crc32), byte-wise with a 1 KB constant table; no init step, no state. */
-#include "format/model_format.h"
+#include "model_format.h"
 
 static const uint32_t fm_crc_table[256] = {
     0x00000000u, 0x77073096u, 0xEE0E612Cu, 0x990951BAu, 0x076DC419u, 0x706AF48Fu,

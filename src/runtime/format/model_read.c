@@ -10,10 +10,10 @@
 #include <math.h>
 #include <string.h>
 
-#include "format/byteorder.h"
-#include "format/model_format.h"
-#include "format/model_internal.h"
-#include "geometry.h"
+#include "../geometry.h"
+#include "byteorder.h"
+#include "model_format.h"
+#include "model_internal.h"
 
 typedef struct {
     const uint8_t *p;

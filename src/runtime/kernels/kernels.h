@@ -11,9 +11,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "../geometry.h"
+#include "../sample.h"
 #include "fm.h"
-#include "geometry.h"
-#include "sample.h"
 
 /* acc[d] += row[d] for d < dim_pad (a multiple of 8; row 16-byte aligned),
  * then acc[d] = min(max(acc[d], lo[d]), hi[d]) for d < n_clamp (the

@@ -1,7 +1,7 @@
 /* kernels_c.c - scalar reference kernels and the per-instance dispatcher. */
 #include <math.h>
 
-#include "kernels/kernels.h"
+#include "kernels.h"
 
 void fm__accumulate_c(int32_t *acc, const int16_t *row, int dim_pad, int n_clamp,
                       const int32_t *lo, const int32_t *hi)

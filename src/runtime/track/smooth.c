@@ -30,8 +30,8 @@
 #include <math.h>
 #include <string.h>
 
-#include "geometry.h"
-#include "track/smooth.h"
+#include "../geometry.h"
+#include "smooth.h"
 
 void fm__smooth_init(fm__smooth *s, const float *b0, const float *deltas, int n_expr, int n_landmarks)
 {

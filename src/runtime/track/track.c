@@ -19,11 +19,11 @@
 #include <math.h>
 #include <string.h>
 
-#include "format/model_format.h"
-#include "format/model_internal.h"
-#include "geometry.h"
-#include "kernels/kernels.h"
-#include "track/smooth.h"
+#include "../format/model_format.h"
+#include "../format/model_internal.h"
+#include "../geometry.h"
+#include "../kernels/kernels.h"
+#include "smooth.h"
 
 #define FM__DIM_MAX (FM_MAX_EXPR + 8)
 

@@ -7,7 +7,7 @@
 #include <math.h>
 #include <stdint.h>
 
-#include "kernels/kernels.h"
+#include "../kernels.h"
 
 void fm__sample_bilinear_neon(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
 {

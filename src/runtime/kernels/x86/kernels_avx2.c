@@ -8,9 +8,9 @@
 #include <math.h>
 #include <stdint.h>
 
-#include "kernels/kernels.h"
-#include "kernels/x86/bilinear.h"
-#include "kernels/x86/nearest.h"
+#include "../kernels.h"
+#include "bilinear.h"
+#include "nearest.h"
 
 static inline __m256i row8(const int8_t *p, __m128i sh)
 {

@@ -12,9 +12,9 @@
 #include <emmintrin.h>
 #include <stdint.h>
 
-#include "kernels/kernels.h"
-#include "kernels/x86/bilinear.h"
-#include "kernels/x86/nearest.h"
+#include "../kernels.h"
+#include "bilinear.h"
+#include "nearest.h"
 
 /* clamp of 4 int32 to [0, max] (0 <= max < 2^24: fm_image_check allows
  * sides up to 32767, so max < 2^23) through floats: minps and
@@ -361,7 +361,7 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
         (r)[1] = _mm_sra_epi32(_mm_unpackhi_epi16(z_, l_), sh);                                   \
     } while (0)
 #define FM_ROWS8_NAME fm__accumulate_rows8_shift_sse2
-#include "kernels/x86/rows8_offset.h"
+#include "rows8_offset.h"
 
 /* Histogram normalization (spec: fm__hist_normalize_c): the two 16-bit
  * histograms of kernels.h, the running count and the table 4 lanes at a

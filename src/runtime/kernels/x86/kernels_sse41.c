@@ -8,7 +8,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#include "kernels/kernels.h"
+#include "../kernels.h"
 
 static inline __m128i load4_i8(const int8_t *p)
 {

@@ -10,7 +10,7 @@
  */
 #include <tmmintrin.h>
 
-#include "kernels/kernels.h"
+#include "../kernels.h"
 
 /* byte 4 i + j of the 16 to the top byte of lane j of register i */
 #define FM_TOP(i)                                                                                 \
@@ -31,4 +31,4 @@
         (r)[1] = _mm_sra_epi32(_mm_shuffle_epi8(b_, FM_TOP(1)), sh);                              \
     } while (0)
 #define FM_ROWS8_NAME fm__accumulate_rows8_ssse3
-#include "kernels/x86/rows8_offset.h"
+#include "rows8_offset.h"

@@ -8,7 +8,7 @@
 
 #include <emmintrin.h>
 
-#include "kernels/kernels.h"
+#include "../kernels.h"
 
 /* (l0 + l1) + (l2 + l3) of the lanes of s (a + b == b + a exactly) */
 static inline float fm__sum4(__m128 s)

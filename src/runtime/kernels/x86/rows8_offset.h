@@ -32,7 +32,7 @@
 #include <math.h>
 #include <stdint.h>
 
-#include "kernels/kernels.h"
+#include "../kernels.h"
 
 /* Where a lane's offset comes from (acc = off + y). */
 enum { FM__OFF_ACC = 0, FM__OFF_LO = 1, FM__OFF_HI = 2 };
