@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 
 #include "io/motion_csv.h"
+#include "io/number.h"
 #include "runtime/geometry.h"
 #include "test_io_util.h"
 
@@ -218,6 +219,33 @@ START_TEST(test_csv_malformed)
 }
 END_TEST
 
+/* io/number.h: the readers' and the tools' options' one number parser. */
+START_TEST(test_number_parsing)
+{
+    double d = -1;
+    float f[4] = {0};
+    long l = -1;
+    ck_assert(fmio_parse_double(" 2.5\t", &d) && d == 2.5);
+    ck_assert(!fmio_parse_double("", &d) && !fmio_parse_double("2.5x", &d));
+    ck_assert(!fmio_parse_double("nan", &d) && !fmio_parse_double("1e999", &d));
+    ck_assert(!fmio_parse_double("inf", &d) && d == 2.5); /* untouched on failure */
+    ck_assert(fmio_parse_float("-3", &f[0]) && f[0] == -3.0f);
+    ck_assert(!fmio_parse_float("1e39", &f[0]));
+    ck_assert(fmio_parse_long("42", 1, 100, &l) && l == 42);
+    ck_assert(!fmio_parse_long("0", 1, 100, &l) && !fmio_parse_long("4.5", 1, 100, &l) && l == 42);
+    ck_assert(fmio_parse_floats("1,2.5,-3,4", 4, f, ','));
+    ck_assert(f[0] == 1.0f && f[1] == 2.5f && f[2] == -3.0f && f[3] == 4.0f);
+    ck_assert(!fmio_parse_floats("1,2,3", 4, f, ','));     /* too few */
+    ck_assert(!fmio_parse_floats("1,2,3,4,5", 4, f, ',')); /* too many */
+    ck_assert(!fmio_parse_floats("1,,3,4", 4, f, ','));    /* an empty field */
+    ck_assert(!fmio_parse_floats("1,2,3,nan", 4, f, ','));
+    ck_assert(fmio_parse_floats("7", 1, f, ',') && f[0] == 7.0f);
+    ck_assert(fmio_parse_option("test", "--x", "0.5", 0, 1, &d) && d == 0.5);
+    ck_assert(!fmio_parse_option("test", "--x", "1.5", 0, 1, &d) && d == 0.5);
+    ck_assert(!fmio_parse_option("test", "--x", "0.5s", 0, 1, &d));
+}
+END_TEST
+
 static Suite *csv_suite(void)
 {
     Suite *s = suite_create("io_csv");
@@ -227,6 +255,7 @@ static Suite *csv_suite(void)
     tcase_add_test(tc, test_gt_and_track_round_trip);
     tcase_add_test(tc, test_writer_rejects_bad_names);
     tcase_add_test(tc, test_csv_malformed);
+    tcase_add_test(tc, test_number_parsing);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -108,6 +108,34 @@ double fmt__shot_solve(const fmt__ctx *c, fmt__shot *s, const fmt__cam *cam, int
 void fmt__init_pose(const fmt__cam *cam, int L, const double *P, const float *lm, double q[4],
                     double T[3]);
 void fmt__quat_to_mat_d(const double q[4], double m[9]);
+/* The pose columns of one landmark's two Jacobian rows: j0[0..5], j1[0..5]
+ * = d(u, v) / d(omega, T) for the rotated point rp = R p (a rotation
+ * increment omega moves it by omega x rp; T moves it one for one) under the
+ * projection Jacobian Jp (fmt__project_d's J). */
+static inline void fmt__jac_pose(const double rp[3], const double Jp[6], double *j0, double *j1)
+{
+    /* d c / d omega_k = e_k x (R p) */
+    double col[3][3] = {{0, -rp[2], rp[1]}, {rp[2], 0, -rp[0]}, {-rp[1], rp[0], 0}};
+    for (int k = 0; k < 3; k++) {
+        j0[k] = Jp[0] * col[k][0] + Jp[1] * col[k][1] + Jp[2] * col[k][2];
+        j1[k] = Jp[3] * col[k][0] + Jp[4] * col[k][1] + Jp[5] * col[k][2];
+        j0[3 + k] = Jp[k];
+        j1[3 + k] = Jp[3 + k];
+    }
+}
+/* The image-space derivative (*du, *dv) of a camera point moved along the
+ * model-space direction d, under rotation R and the projection Jacobian Jp
+ * (fmt__project_d's J): Jp * (R d). Every basis column of every fit's
+ * Jacobian goes through here. */
+static inline void fmt__jac_dir(const double R[9], const double Jp[6], const double d[3], double *du,
+                                double *dv)
+{
+    double rd[3];
+    for (int k = 0; k < 3; k++)
+        rd[k] = R[3 * k] * d[0] + R[3 * k + 1] * d[1] + R[3 * k + 2] * d[2];
+    *du = Jp[0] * rd[0] + Jp[1] * rd[1] + Jp[2] * rd[2];
+    *dv = Jp[3] * rd[0] + Jp[4] * rd[1] + Jp[5] * rd[2];
+}
 void fmt__shot_points(const fmt__shot *s, int L, int ne, const double *a, double *P);
 void fmt__project_d(const fmt__cam *cam, const double c[3], double uv[2], double J[6]);
 void fmt__quat_rotate_by(double q[4], const double om[3]);

@@ -81,28 +81,14 @@ static int shot_schur(fmt__ctx *c, const fmt__cam *cam, int si, int fit_focal, d
         c->r[2 * l] = uv[0] - s->lm2d[2 * l];
         c->r[2 * l + 1] = uv[1] - s->lm2d[2 * l + 1];
         double *j0 = J + (size_t)(2 * l) * nc, *j1 = j0 + nc;
-        double col[3][3] = {{0, -rp[2], rp[1]}, {rp[2], 0, -rp[0]}, {-rp[1], rp[0], 0}};
-        for (int k = 0; k < 3; k++) {
-            j0[k] = Jp[0] * col[k][0] + Jp[1] * col[k][1] + Jp[2] * col[k][2];
-            j1[k] = Jp[3] * col[k][0] + Jp[4] * col[k][1] + Jp[5] * col[k][2];
-            j0[3 + k] = Jp[k];
-            j1[3 + k] = Jp[3 + k];
-        }
+        fmt__jac_pose(rp, Jp, j0, j1);
         for (int j = 0; j < ne; j++) {
             const double *d = s->gex + (size_t)j * L * 3 + 3 * l;
-            double rd[3];
-            for (int k = 0; k < 3; k++)
-                rd[k] = R[3 * k] * d[0] + R[3 * k + 1] * d[1] + R[3 * k + 2] * d[2];
-            j0[6 + j] = Jp[0] * rd[0] + Jp[1] * rd[1] + Jp[2] * rd[2];
-            j1[6 + j] = Jp[3] * rd[0] + Jp[4] * rd[1] + Jp[5] * rd[2];
+            fmt__jac_dir(R, Jp, d, &j0[6 + j], &j1[6 + j]);
         }
         for (int i = 0; i < nid; i++) {
             const double *d = s->gid + (size_t)i * L * 3 + 3 * l;
-            double rd[3];
-            for (int k = 0; k < 3; k++)
-                rd[k] = R[3 * k] * d[0] + R[3 * k + 1] * d[1] + R[3 * k + 2] * d[2];
-            j0[nl + i] = Jp[0] * rd[0] + Jp[1] * rd[1] + Jp[2] * rd[2];
-            j1[nl + i] = Jp[3] * rd[0] + Jp[4] * rd[1] + Jp[5] * rd[2];
+            fmt__jac_dir(R, Jp, d, &j0[nl + i], &j1[nl + i]);
         }
         if (fit_focal) {
             double zp = -cc[2] > 0.1 ? -cc[2] : 0.1;

@@ -22,6 +22,7 @@
 #include "fm.h"
 #include "io/file.h"
 #include "io/machine.h"
+#include "io/number.h"
 #include "io/pts.h"
 #include "io/version.h"
 #include "io/video.h"
@@ -179,6 +180,19 @@ static fm_image as_fm(const fmio_image *im)
     return f;
 }
 
+/* The tracker configuration of every run: the defaults and the options
+ * given (L, lost_spread, smooth: 0, 0, -1 when not given). */
+static void bench_config(fm_tracker_config *cfg, int L, float lost_spread, float smooth)
+{
+    fm_tracker_config_default(cfg);
+    if (L)
+        cfg->n_init = L;
+    if (lost_spread > 0)
+        cfg->lost_spread_px = lost_spread;
+    if (smooth >= 0)
+        cfg->smooth = smooth;
+}
+
 int main(int argc, char **argv)
 {
     const char *model_path = NULL, *video = NULL, *pts = NULL;
@@ -193,17 +207,19 @@ int main(int argc, char **argv)
             usage(stdout);
             return 0;
         } else if (!strcmp(argv[i], "--frames") && i + 1 < argc) {
-            frames = atoi(argv[++i]);
-            if (frames < 1 || frames > 100000) {
+            long v;
+            if (!fmio_parse_long(argv[++i], 1, 100000, &v)) {
                 fprintf(stderr, "fmbench: --frames must be 1..100000\n");
                 return 2;
             }
+            frames = (int)v;
         } else if (!strcmp(argv[i], "--L") && i + 1 < argc) {
-            L = atoi(argv[++i]);
-            if (L < 1 || L > FM_MAX_L) {
+            long v;
+            if (!fmio_parse_long(argv[++i], 1, FM_MAX_L, &v)) {
                 fprintf(stderr, "fmbench: --L must be 1..%d\n", FM_MAX_L);
                 return 2;
             }
+            L = (int)v;
         } else if (!strcmp(argv[i], "--only") && i + 1 < argc) {
             const char *o = argv[++i];
             only = !strcmp(o, "float") ? 0 : !strcmp(o, "scalar") ? 1 : !strcmp(o, "simd") ? 2 : -2;
@@ -212,20 +228,17 @@ int main(int argc, char **argv)
                 return 2;
             }
         } else if (!strcmp(argv[i], "--lost-spread") && i + 1 < argc) {
-            lost_spread = (float)atof(argv[++i]);
-            if (!(lost_spread > 0)) {
+            if (!fmio_parse_float(argv[++i], &lost_spread) || !(lost_spread > 0)) {
                 fprintf(stderr, "fmbench: --lost-spread must be > 0\n");
                 return 2;
             }
         } else if (!strcmp(argv[i], "--smooth") && i + 1 < argc) {
-            smooth = (float)atof(argv[++i]);
-            if (!(smooth >= 0 && smooth <= 1000)) {
+            if (!fmio_parse_float(argv[++i], &smooth) || !(smooth >= 0 && smooth <= 1000)) {
                 fprintf(stderr, "fmbench: --smooth must be in 0..1000\n");
                 return 2;
             }
         } else if (!strcmp(argv[i], "--box") && i + 1 < argc) {
-            if (sscanf(argv[++i], "%f,%f,%f,%f", &box[0], &box[1], &box[2], &box[3]) != 4 ||
-                !(box[2] > 1 && box[3] > 1)) {
+            if (!fmio_parse_floats(argv[++i], 4, box, ',') || !(box[2] > 1 && box[3] > 1)) {
                 fprintf(stderr, "fmbench: --box wants X,Y,W,H with W, H > 1\n");
                 return 2;
             }
@@ -331,13 +344,7 @@ int main(int argc, char **argv)
         if (only >= 0 && k != only)
             continue;
         fm_tracker_config cfg;
-        fm_tracker_config_default(&cfg);
-        if (L)
-            cfg.n_init = L;
-        if (lost_spread > 0)
-            cfg.lost_spread_px = lost_spread;
-        if (smooth >= 0)
-            cfg.smooth = smooth;
+        bench_config(&cfg, L, lost_spread, smooth);
         cfg.float_reference = k == 0;
         cfg.force_scalar = k == 1 || force;
         cfg.max_kernels = max_kernels;
@@ -413,13 +420,7 @@ int main(int argc, char **argv)
      * result, so they are not the same input after the first difference.) */
     if (only < 0) {
         fm_tracker_config cf, cx;
-        fm_tracker_config_default(&cf);
-        if (L)
-            cf.n_init = L;
-        if (lost_spread > 0)
-            cf.lost_spread_px = lost_spread;
-        if (smooth >= 0)
-            cf.smooth = smooth;
+        bench_config(&cf, L, lost_spread, smooth);
         cf.start_passes = 0;
         cx = cf;
         cf.float_reference = 1;

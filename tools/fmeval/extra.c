@@ -11,6 +11,7 @@
  *       that numbers a folder of images from 0.
  */
 #include <errno.h>
+#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -18,6 +19,7 @@
 #include "face/face.h"
 #include "face/procedural.h"
 #include "fmeval.h"
+#include "io/number.h"
 #include "io/outfile.h"
 #include "io/pts.h"
 
@@ -111,9 +113,7 @@ int fmeval_pts_csv_main(int argc, char **argv)
                 return 2;
             }
         } else if (!strcmp(argv[i], "--start") && i + 1 < argc) {
-            char *end;
-            start = strtol(argv[++i], &end, 10);
-            if (*end || !argv[i][0] || start < 0) {
+            if (!fmio_parse_long(argv[++i], 0, LONG_MAX, &start)) {
                 fprintf(stderr, "fmeval pts-csv: --start wants a frame number >= 0, got '%s'\n", argv[i]);
                 return 2;
             }

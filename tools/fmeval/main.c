@@ -28,6 +28,7 @@
 
 #include "fmeval.h"
 #include "io/motion_csv.h"
+#include "io/number.h"
 #include "io/outfile.h"
 #include "io/version.h"
 
@@ -504,9 +505,7 @@ int main(int argc, char **argv)
             }
             i++;
         } else if (strcmp(a, "--still") == 0 && v) {
-            char *end;
-            o.still_px = strtod(v, &end);
-            if (*end || !(o.still_px > 0)) {
+            if (!fmio_parse_double(v, &o.still_px) || !(o.still_px > 0)) {
                 fprintf(stderr, "fmeval: --still wants a positive number of pixels, got '%s'\n", v);
                 return 2;
             }

@@ -16,6 +16,7 @@
 
 #include "fmeval.h"
 #include "io/motion_csv.h"
+#include "io/number.h"
 #include "io/outfile.h"
 
 #define MAX_SERIES 12
@@ -162,9 +163,8 @@ int fmeval_plot_main(int argc, char **argv)
             xlabel = v;
             i++;
         } else if ((!strcmp(a, "--xmax") || !strcmp(a, "--ymax")) && v) {
-            char *end;
-            double d = strtod(v, &end);
-            if (*end || !(d > 0) || !isfinite(d)) {
+            double d;
+            if (!fmio_parse_double(v, &d) || !(d > 0)) {
                 fprintf(stderr, "fmeval plot: %s wants a positive number, got '%s'\n", a, v);
                 return 2;
             }

@@ -13,6 +13,7 @@
 #include "face/face_import.h"
 #include "face/face_io.h"
 #include "face/procedural.h"
+#include "io/number.h"
 #include "io/outfile.h"
 #include "io/version.h"
 
@@ -159,11 +160,9 @@ static int cmd_import(int argc, char **argv)
         } else if (!strcmp(a, "--names") && !strcmp(kind, "facewarehouse")) {
             dst = &o.names;
         } else if (!strcmp(a, "--scale")) {
-            char *end;
             if (i + 1 >= argc)
                 return usage_error("--scale needs a value", NULL, usage_import);
-            o.scale = strtof(argv[++i], &end);
-            if (*end || !(o.scale > 0.0f) || o.scale > 1e6f)
+            if (!fmio_parse_float(argv[++i], &o.scale) || !(o.scale > 0.0f) || o.scale > 1e6f)
                 return usage_error("--scale needs a positive number", argv[i], usage_import);
             continue;
         } else if (a[0] == '-' && a[1]) {

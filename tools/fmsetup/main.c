@@ -24,6 +24,7 @@
 #include "detect/detect.h"
 #include "face/face.h"
 #include "io/image.h"
+#include "io/number.h"
 #include "io/pts.h"
 #include "io/setup.h"
 #include "io/setup_fit.h"
@@ -390,10 +391,7 @@ int main(int argc, char **argv)
             } else if (!strcmp(a, "--predictor")) {
                 o.predictor = v;
             } else {
-                char *end;
-                errno = 0;
-                o.outlier = strtod(v, &end);
-                if (errno || end == v || *end || !(o.outlier > 0)) {
+                if (!fmio_parse_double(v, &o.outlier) || !(o.outlier > 0)) {
                     fprintf(stderr, "fmsetup: --outlier %s: expected a positive number\n", v);
                     return 2;
                 }

@@ -15,6 +15,7 @@
 #include "face/face.h"
 #include "io/image.h"
 #include "io/motion_csv.h"
+#include "io/number.h"
 #include "io/outfile.h"
 #include "io/setup.h"
 #include "io/version.h"
@@ -109,19 +110,6 @@ static void usage(FILE *f)
             "  backlight, warm_dim, sun_harsh (unseen lightings for tests).\n");
 }
 
-static int parse_num(const char *opt, const char *v, double lo, double hi, double *out)
-{
-    char *end;
-    errno = 0;
-    double d = strtod(v, &end);
-    if (errno || end == v || *end || !(d >= lo && d <= hi)) {
-        fprintf(stderr, "fmsynth: %s: bad value '%s' (want a number in [%g, %g])\n", opt, v, lo, hi);
-        return 0;
-    }
-    *out = d;
-    return 1;
-}
-
 static int parse_args(int argc, char **argv, options *o)
 {
     memset(o, 0, sizeof *o);
@@ -184,17 +172,17 @@ static int parse_args(int argc, char **argv, options *o)
         else if (!strcmp(a, "--visibility"))
             o->visibility = v;
         else if (!strcmp(a, "--landmark-noise")) {
-            if (!parse_num(a, v, 0, 100, &d))
+            if (!fmio_parse_option("fmsynth", a, v, 0, 100, &d))
                 return 0;
             o->landmark_noise = (float)d;
         } else if (!strcmp(a, "--seed")) {
-            if (!parse_num(a, v, 0, 4294967295.0, &d) || d != floor(d)) {
+            if (!fmio_parse_option("fmsynth", a, v, 0, 4294967295.0, &d) || d != floor(d)) {
                 fprintf(stderr, "fmsynth: --seed: want an integer in [0, 4294967295]\n");
                 return 0;
             }
             o->seed = (uint64_t)d;
         } else if (!strcmp(a, "--identity-seed")) {
-            if (!parse_num(a, v, 0, 4294967295.0, &d) || d != floor(d)) {
+            if (!fmio_parse_option("fmsynth", a, v, 0, 4294967295.0, &d) || d != floor(d)) {
                 fprintf(stderr, "fmsynth: --identity-seed: want an integer in [0, 4294967295]\n");
                 return 0;
             }
@@ -210,7 +198,7 @@ static int parse_args(int argc, char **argv, options *o)
             o->width = w;
             o->height = h;
         } else if (!strcmp(a, "--focal")) {
-            if (!parse_num(a, v, 1, 1e6, &d))
+            if (!fmio_parse_option("fmsynth", a, v, 1, 1e6, &d))
                 return 0;
             o->focal = (float)d;
         } else if (!strcmp(a, "--format")) {
@@ -223,11 +211,11 @@ static int parse_args(int argc, char **argv, options *o)
                 return 0;
             }
         } else if (!strcmp(a, "--threads")) {
-            if (!parse_num(a, v, 0, 8, &d) || d != floor(d))
+            if (!fmio_parse_option("fmsynth", a, v, 0, 8, &d) || d != floor(d))
                 return 0;
             o->threads = (int)d;
         } else if (!strcmp(a, "--distance")) {
-            if (!parse_num(a, v, 10, 1000, &d))
+            if (!fmio_parse_option("fmsynth", a, v, 10, 1000, &d))
                 return 0;
             o->distance = (float)d;
         } else if (!strcmp(a, "--identity")) {
@@ -240,13 +228,13 @@ static int parse_args(int argc, char **argv, options *o)
                 return 0;
             }
         } else if (!strcmp(a, "--frames")) {
-            if (!parse_num(a, v, 1, 1e7, &d) || d != floor(d)) {
+            if (!fmio_parse_option("fmsynth", a, v, 1, 1e7, &d) || d != floor(d)) {
                 fprintf(stderr, "fmsynth: --frames: want an integer >= 1\n");
                 return 0;
             }
             o->frames = (int)d;
         } else if (!strcmp(a, "--fps")) {
-            if (!parse_num(a, v, 1, 240, &d) || d != floor(d))
+            if (!fmio_parse_option("fmsynth", a, v, 1, 240, &d) || d != floor(d))
                 return 0;
             o->fps = d;
         } else if (!strcmp(a, "--motion")) {

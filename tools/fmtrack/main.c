@@ -18,6 +18,7 @@
 
 #include "fm.h"
 #include "io/image.h"
+#include "io/number.h"
 #include "io/pts.h"
 #include "io/version.h"
 #include "io/video.h"
@@ -113,37 +114,6 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static int parse_long(const char *s, long lo, long hi, long *out)
-{
-    char *end;
-    errno = 0;
-    long v = strtol(s, &end, 10);
-    if (errno || end == s || *end || v < lo || v > hi)
-        return -1;
-    *out = v;
-    return 0;
-}
-
-static int parse_floats(const char *s, int n, float *out, char sep)
-{
-    const char *p = s;
-    for (int i = 0; i < n; i++) {
-        char *end;
-        errno = 0;
-        double v = strtod(p, &end);
-        if (errno || end == p || !isfinite(v))
-            return -1;
-        out[i] = (float)v;
-        p = end;
-        if (i < n - 1) {
-            if (*p != sep)
-                return -1;
-            p++;
-        }
-    }
-    return *p ? -1 : 0;
-}
-
 static int is_camera_spec(const char *spec)
 {
     struct stat sb;
@@ -202,14 +172,14 @@ static int set_option(options *o, int c, const char *arg)
         return 0;
     }
     case OPT_FPS:
-        if (parse_floats(arg, 1, &f, ',') || f <= 0 || f > 1000) {
+        if (!fmio_parse_float(arg, &f) || f <= 0 || f > 1000) {
             fprintf(stderr, "fmtrack: --fps %s: expected a rate in (0, 1000]\n", arg);
             return 2;
         }
         o->so.fps = f;
         return 0;
     case OPT_MAX:
-        if (parse_long(arg, 1, 2000000000L, &o->max_frames)) {
+        if (!fmio_parse_long(arg, 1, 2000000000L, &o->max_frames)) {
             fprintf(stderr, "fmtrack: --max-frames %s: expected a positive count\n", arg);
             return 2;
         }
@@ -217,7 +187,7 @@ static int set_option(options *o, int c, const char *arg)
     case OPT_RETRY: o->retry = 1; return 0;
     case OPT_PTS: o->pts_path = arg; return 0;
     case OPT_BOX:
-        if (parse_floats(arg, 4, o->box, ',') || o->box[2] <= 0 || o->box[3] <= 0) {
+        if (!fmio_parse_floats(arg, 4, o->box, ',') || o->box[2] <= 0 || o->box[3] <= 0) {
             fprintf(stderr, "fmtrack: --init-box %s: expected X,Y,W,H with W, H > 0\n", arg);
             return 2;
         }
@@ -234,28 +204,28 @@ static int set_option(options *o, int c, const char *arg)
     case OPT_CREDIT: o->vo.credit = arg; return 0;
     case OPT_SNAP: o->vo.snapshot_dir = arg; return 0;
     case OPT_SNAP_EVERY:
-        if (parse_long(arg, 1, 1000000, &v)) {
+        if (!fmio_parse_long(arg, 1, 1000000, &v)) {
             fprintf(stderr, "fmtrack: --snapshot-every %s: expected a positive count\n", arg);
             return 2;
         }
         o->vo.snapshot_every = (int)v;
         return 0;
     case OPT_NINIT:
-        if (parse_long(arg, 1, FM_MAX_L, &v)) {
+        if (!fmio_parse_long(arg, 1, FM_MAX_L, &v)) {
             fprintf(stderr, "fmtrack: --n-init %s: expected 1..%d\n", arg, FM_MAX_L);
             return 2;
         }
         o->cfg.n_init = (int)v;
         return 0;
     case OPT_SPREAD:
-        if (parse_floats(arg, 1, &f, ',') || f <= 0) {
+        if (!fmio_parse_float(arg, &f) || f <= 0) {
             fprintf(stderr, "fmtrack: --lost-spread %s: expected pixels > 0\n", arg);
             return 2;
         }
         o->cfg.lost_spread_px = f;
         return 0;
     case OPT_SMOOTH:
-        if (parse_floats(arg, 1, &f, ',') || !(f >= 0 && f <= 1000)) {
+        if (!fmio_parse_float(arg, &f) || !(f >= 0 && f <= 1000)) {
             fprintf(stderr, "fmtrack: --smooth %s: expected frames in 0..1000\n", arg);
             return 2;
         }
@@ -275,7 +245,7 @@ static int set_option(options *o, int c, const char *arg)
     case OPT_PROGRESS: o->progress = 1; return 0;
     case OPT_PREDICTOR: o->predictor = arg; return 0;
     case OPT_REDETECT:
-        if (parse_long(arg, 1, 1000000, &v)) {
+        if (!fmio_parse_long(arg, 1, 1000000, &v)) {
             fprintf(stderr, "fmtrack: --redetect %s: expected frames >= 1\n", arg);
             return 2;
         }

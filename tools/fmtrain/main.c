@@ -19,6 +19,7 @@
 
 #include "face/face.h"
 #include "io/image.h"
+#include "io/number.h"
 #include "io/outfile.h"
 #include "io/setup.h"
 #include "io/setup_fit.h"
@@ -68,17 +69,6 @@ static void usage(FILE *fp)
             "  --version         the libfm version (as the first argument)\n"
             "\n");
     fmtrain_train_usage(fp);
-}
-
-static int parse_double(const char *s, double *out)
-{
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno || end == s || *end)
-        return 0;
-    *out = v;
-    return 1;
 }
 
 static double now_s(void)
@@ -255,7 +245,7 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--expr-ridge") || !strcmp(a, "--id-prior") ||
                    !strcmp(a, "--landmark-offsets")) {
             double v;
-            if (i + 1 >= argc || !parse_double(argv[i + 1], &v) || !(v >= 0) || v > 1e6) {
+            if (i + 1 >= argc || !fmio_parse_double(argv[i + 1], &v) || !(v >= 0) || v > 1e6) {
                 fprintf(stderr, "fmtrain: %s needs a number in [0, 1e6]\n", a);
                 return 2;
             }
@@ -269,7 +259,7 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--focal") || !strcmp(a, "--iterations") ||
                    !strcmp(a, "--outlier")) {
             double v;
-            if (i + 1 >= argc || !parse_double(argv[i + 1], &v) || !(v > 0)) {
+            if (i + 1 >= argc || !fmio_parse_double(argv[i + 1], &v) || !(v > 0)) {
                 fprintf(stderr, "fmtrain: %s needs a positive number\n", a);
                 return 2;
             }

@@ -7,6 +7,7 @@
 
 #include "file.h" /* fmio_read_file */
 #include "fm.h"
+#include "number.h" /* fmio_parse_double, ... */
 
 #if defined(__GNUC__)
 #define FMIO__PRINTF(a, b) __attribute__((format(printf, a, b)))
@@ -34,11 +35,6 @@ char *fmio__next_line(char **cursor);
  * holds NUL bytes; a UTF-8 BOM is skipped (*text points past it). */
 fm_status fmio__read_text(const char *path, size_t max, uint8_t **buf, char **text, char *err,
                           size_t err_size);
-/* Strict number parsing: the whole of s (surrounding spaces allowed) must be
- * a finite number / an int in [lo, hi]. Return 1 on success. */
-int fmio__parse_float(const char *s, float *out);
-int fmio__parse_double(const char *s, double *out);
-int fmio__parse_long(const char *s, long lo, long hi, long *out);
 /* Trim spaces and tabs at both ends, in place. */
 char *fmio__trim(char *s);
 

@@ -289,7 +289,7 @@ static fm_status parse_rows(fmio_csv_table *t, char *cur, const char *path, char
                 row[i] = 1.0;
             else if (strcmp(cell, "lost") == 0)
                 row[i] = 0.0;
-            else if (!fmio__parse_double(cell, &row[i]))
+            else if (!fmio_parse_double(cell, &row[i]))
                 return fmio__err(FM_E_PARSE, err, err_size,
                                  "%s:%d: column '%s': '%s' is not a number", path, ln,
                                  t->names[i], cell);

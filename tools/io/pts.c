@@ -42,13 +42,13 @@ static fm_status pts_parse(const char *path, char *text, int expected_n, float *
     ln++;
     char *v = line ? after_key(line, "version") : NULL;
     long ver;
-    if (!v || !fmio__parse_long(v, 1, 1, &ver))
+    if (!v || !fmio_parse_long(v, 1, 1, &ver))
         return BAD("%s:%d: expected 'version: 1'", path, ln);
     line = fmio__next_line(&cur);
     ln++;
     v = line ? after_key(line, "n_points") : NULL;
     long n;
-    if (!v || !fmio__parse_long(v, 1, FMIO_PTS_MAX, &n))
+    if (!v || !fmio_parse_long(v, 1, FMIO_PTS_MAX, &n))
         return BAD("%s:%d: expected 'n_points: N' with 1 <= N <= %d", path, ln, FMIO_PTS_MAX);
     if (expected_n > 0 && n != expected_n)
         return BAD("%s:%d: n_points is %ld, expected %d", path, ln, n, expected_n);
@@ -75,7 +75,7 @@ static fm_status pts_parse(const char *path, char *text, int expected_n, float *
         if (ok) {
             *sp = '\0';
             ys = sp + 1;
-            ok = fmio__parse_float(t, &xy[2 * i]) && fmio__parse_float(ys, &xy[2 * i + 1]);
+            ok = fmio_parse_float(t, &xy[2 * i]) && fmio_parse_float(ys, &xy[2 * i + 1]);
         }
         if (!ok) {
             free(xy);

@@ -97,7 +97,7 @@ fm_status fmio_parse_expression(const char *text, fmio_shot *shot, char *err, si
                 st = fmio__err(FM_E_PARSE, err, err_size, "bad expression name '%s'", name);
                 break;
             }
-            if (!fmio__parse_float(eq + 1, &w) || w < 0.0f || w > 1.0f) {
+            if (!fmio_parse_float(eq + 1, &w) || w < 0.0f || w > 1.0f) {
                 st = fmio__err(FM_E_PARSE, err, err_size,
                                "weight '%s' of '%s' is not a number in [0, 1]",
                                fmio__trim(eq + 1), name);
@@ -180,7 +180,7 @@ static fm_status read_ini(fmio_setup *s, const char *dir, char *err, size_t err_
         } else if (strcmp(key, "focal") == 0) {
             if (have_focal)
                 st = fmio__err(FM_E_PARSE, err, err_size, "%s:%d: 'focal' given twice", path, ln);
-            else if (!fmio__parse_double(val, &s->focal) || !(s->focal > 0.0) || s->focal > 1e7)
+            else if (!fmio_parse_double(val, &s->focal) || !(s->focal > 0.0) || s->focal > 1e7)
                 st = fmio__err(FM_E_PARSE, err, err_size,
                                "%s:%d: focal '%s' is not a positive number of pixels", path, ln,
                                val);

@@ -144,12 +144,12 @@ static fm_status y4m_open(fmio_source *s, char *err, size_t err_size)
         char *v = tok + 1;
         switch (tok[0]) {
         case 'W':
-            if (!fmio__parse_long(v, 1, 1000000, &w))
+            if (!fmio_parse_long(v, 1, 1000000, &w))
                 return fmio__err(FM_E_PARSE, err, err_size, "%s: Y4M: bad width '%s'", s->name,
                                  v);
             break;
         case 'H':
-            if (!fmio__parse_long(v, 1, 1000000, &h))
+            if (!fmio_parse_long(v, 1, 1000000, &h))
                 return fmio__err(FM_E_PARSE, err, err_size, "%s: Y4M: bad height '%s'", s->name,
                                  v);
             break;
@@ -159,8 +159,8 @@ static fm_status y4m_open(fmio_source *s, char *err, size_t err_size)
                 return fmio__err(FM_E_PARSE, err, err_size, "%s: Y4M: bad frame rate '%s'",
                                  s->name, v);
             *colon = '\0';
-            if (!fmio__parse_long(v, 0, 1000000000L, &fn) ||
-                !fmio__parse_long(colon + 1, 0, 1000000000L, &fd))
+            if (!fmio_parse_long(v, 0, 1000000000L, &fn) ||
+                !fmio_parse_long(colon + 1, 0, 1000000000L, &fd))
                 return fmio__err(FM_E_PARSE, err, err_size, "%s: Y4M: bad frame rate", s->name);
             break;
         }

@@ -1,0 +1,27 @@
+/*
+ * number.h - strict number parsing, the one implementation for libfmio's
+ * readers (CSV, .pts, setup files) and the tools' command-line options.
+ */
+#ifndef FMIO_NUMBER_H
+#define FMIO_NUMBER_H
+
+/* The whole of s (spaces and tabs around it allowed) must be one number:
+ * a finite double / a finite float / a decimal integer in [lo, hi]. Return 1
+ * and set *out on success; 0 (and *out untouched) for an empty string,
+ * trailing text, NaN, an infinity or an out-of-range value. */
+int fmio_parse_double(const char *s, double *out);
+int fmio_parse_float(const char *s, float *out);
+int fmio_parse_long(const char *s, long lo, long hi, long *out);
+
+/* Exactly n finite floats separated by the character sep (e.g. "x,y,w,h"
+ * for n = 4, sep ','), each as fmio_parse_float. Return 1 on success; 0
+ * for fewer or more fields or a bad one (out[] may then be partly written). */
+int fmio_parse_floats(const char *s, int n, float *out, char sep);
+
+/* A command-line option's number: fmio_parse_double and lo <= value <= hi.
+ * On failure prints "TOOL: OPT needs a number in [LO, HI], got 'S'" on
+ * stderr and returns 0; 1 and *out set on success. */
+int fmio_parse_option(const char *tool, const char *opt, const char *s, double lo, double hi,
+                      double *out);
+
+#endif /* FMIO_NUMBER_H */
