@@ -9,6 +9,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "io/number.h"
 #include "train_cmd.h"
 #include "trainer/contour.h"
 #include "trainer/model.h"
@@ -101,19 +102,6 @@ void fmtrain_train_usage(FILE *fp)
             FMT_CONTOUR_CAND);
 }
 
-static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
-{
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno || end == s || *end || !(v >= lo && v <= hi)) {
-        fprintf(stderr, "fmtrain: %s needs a number in [%g, %g], got '%s'\n", opt, lo, hi, s);
-        return 0;
-    }
-    *out = v;
-    return 1;
-}
-
 int fmtrain_train_option(int argc, char **argv, int *i)
 {
     static const struct {
@@ -176,7 +164,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
             fprintf(stderr, "fmtrain: %s needs a value\n", a);
             return -1;
         }
-        if (!parse_num(a, argv[*i + 1], opts[k].lo, opts[k].hi, &v))
+        if (!fmio_parse_option("fmtrain", a, argv[*i + 1], opts[k].lo, opts[k].hi, &v))
             return -1;
         if (opts[k].integer && v != (double)(long long)v) {
             fprintf(stderr, "fmtrain: %s needs an integer, got '%s'\n", a, argv[*i + 1]);
@@ -423,6 +411,9 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     }
     fwrite(buf, 1, size, fmio_out_file(out));
     free(buf);
+    /* out_path is out's own string, and the commit frees out. */
+    char shown[1024];
+    snprintf(shown, sizeof shown, "%s", out_path);
     st = fmio_out_commit(out, err, sizeof err);
     out = NULL;
     if (st != FM_OK) {
@@ -431,7 +422,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     }
     printf("train: %d samples, %d lighting tag(s), %.1f s, peak memory %.0f MB, model %s %.2f MB\n",
            sum.n_samples, sum.n_light_tags, sum.seconds, (double)sum.peak_rss_kb / 1024.0,
-           out_path, (double)size / (1024.0 * 1024.0));
+           shown, (double)size / (1024.0 * 1024.0));
     printf("train: error per stage (mean landmark px):");
     for (int t = 0; t <= sum.n_stages; t++)
         printf(" %.3f", (double)sum.err_px[t]);
