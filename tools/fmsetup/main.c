@@ -21,14 +21,15 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "detect.h"
-#include "face.h"
-#include "fit.h"
-#include "image.h"
-#include "pts.h"
-#include "setup.h"
-#include "setup_fit.h"
-#include "version.h"
+#include "detect/detect.h"
+#include "face/face.h"
+#include "io/image.h"
+#include "io/number.h"
+#include "io/pts.h"
+#include "io/setup.h"
+#include "io/setup_fit.h"
+#include "io/version.h"
+#include "trainer/fit.h"
 
 /* How each model landmark is made from the predictor's iBUG points. */
 typedef struct lm_map {
@@ -390,10 +391,7 @@ int main(int argc, char **argv)
             } else if (!strcmp(a, "--predictor")) {
                 o.predictor = v;
             } else {
-                char *end;
-                errno = 0;
-                o.outlier = strtod(v, &end);
-                if (errno || end == v || *end || !(o.outlier > 0)) {
+                if (!fmio_parse_double(v, &o.outlier) || !(o.outlier > 0)) {
                     fprintf(stderr, "fmsetup: --outlier %s: expected a positive number\n", v);
                     return 2;
                 }
