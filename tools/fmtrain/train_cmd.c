@@ -303,9 +303,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose)
 {
-    /* a copy: fmio_out_commit frees out, and the summary names the model after it */
-    char out_path[4096];
-    snprintf(out_path, sizeof out_path, "%s", fmio_out_path(out));
+    const char *out_path = fmio_out_path(out);
     const int ns = setup->n_shots, ne = fit->n_expr;
     fmt_train_params *p = params();
     p->verbose = verbose; /* progress (stage, fern, elapsed, ETA) every 2 s on stderr */
