@@ -137,38 +137,20 @@ static float *truth_of(int frame)
     return xy;
 }
 
-/* A setup directory of n frames: image links, manifest, setup.ini naming
- * face; with_pts: the hand labels too. */
+/* A setup directory of n frames (bench_model.h); with_pts: the hand labels
+ * too. */
 static int make_setup(const char *dir, const char *face, const int *frames, int n, int with_pts)
 {
-    char cmd[4096], path[2048];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", dir, dir);
-    if (sh(cmd) != 0)
-        return -1;
-    snprintf(path, sizeof path, "%s/setup.ini", dir);
-    FILE *f = fopen(path, "w");
-    if (!f)
-        return -1;
-    fprintf(f, "model = %s\n", face);
-    fclose(f);
-    snprintf(path, sizeof path, "%s/manifest.tsv", dir);
-    if (!(f = fopen(path, "w")))
-        return -1;
-    fprintf(f, "image\texpression\tlighting\n");
-    int rc = 0;
-    for (int i = 0; i < n && rc == 0; i++) {
-        char src[2048], dst[2048];
-        snprintf(src, sizeof src, "%s/images/franck_%05d.jpg", g_tfdir, frames[i]);
-        snprintf(dst, sizeof dst, "%s/franck_%05d.jpg", dir, frames[i]);
-        rc = symlink(src, dst);
-        if (rc == 0 && with_pts) {
-            snprintf(src, sizeof src, "%s/points/franck_%05d.pts", g_tfdir, frames[i]);
-            snprintf(cmd, sizeof cmd, "cp '%s' '%s'", src, dir);
-            rc = system(cmd);
-        }
-        fprintf(f, "franck_%05d.jpg\t-\ttf\n", frames[i]);
-    }
-    fclose(f);
+    float **labels = with_pts ? calloc((size_t)n, sizeof *labels) : NULL;
+    int rc = with_pts && !labels ? -1 : 0;
+    for (int i = 0; rc == 0 && with_pts && i < n; i++)
+        rc = (labels[i] = truth_of(frames[i])) ? 0 : -1;
+    if (rc == 0)
+        rc = bench_tf_setup("bench_autolabel_talking", dir, face, g_tfdir, frames, n,
+                            (const float *const *)labels, NL);
+    for (int i = 0; labels && i < n; i++)
+        free(labels[i]);
+    free(labels);
     return rc;
 }
 

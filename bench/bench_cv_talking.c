@@ -112,44 +112,18 @@ static int parse_list(const char *s, int *out, int max)
     return n;
 }
 
-/* A setup directory of the given frames: links to the images, copies of the
- * landmarks, setup.ini naming the face model. */
+/* A setup directory of the given frames with their true landmarks
+ * (bench_model.h). */
 static int make_setup(const char *dir, const char *face, const int *frames, int n)
 {
-    char cmd[4096], path[2048];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", dir, dir);
-    if (system(cmd) != 0)
+    const float **labels = malloc((size_t)n * sizeof *labels);
+    if (!labels)
         return -1;
-    snprintf(path, sizeof path, "%s/setup.ini", dir);
-    FILE *f = fopen(path, "w");
-    if (!f)
-        return -1;
-    fprintf(f, "model = %s\n", face);
-    fclose(f);
-    snprintf(path, sizeof path, "%s/manifest.tsv", dir);
-    f = fopen(path, "w");
-    if (!f)
-        return -1;
-    fprintf(f, "image\texpression\tlighting\n");
-    for (int i = 0; i < n; i++) {
-        char src[2048], dst[2048];
-        snprintf(src, sizeof src, "%s/images/franck_%05d.jpg", g_tf, frames[i]);
-        snprintf(dst, sizeof dst, "%s/franck_%05d.jpg", dir, frames[i]);
-        if (symlink(src, dst) != 0) {
-            fprintf(stderr, "bench_cv_talking: %s: %s\n", dst, strerror(errno));
-            fclose(f);
-            return -1;
-        }
-        snprintf(dst, sizeof dst, "%s/franck_%05d.pts", dir, frames[i]);
-        if (fmio_pts_write(dst, g_gt[frames[i]], NL, path, sizeof path) != FM_OK) {
-            fprintf(stderr, "bench_cv_talking: %s\n", path);
-            fclose(f);
-            return -1;
-        }
-        fprintf(f, "franck_%05d.jpg\t-\ttf\n", frames[i]);
-    }
-    fclose(f);
-    return 0;
+    for (int i = 0; i < n; i++)
+        labels[i] = g_gt[frames[i]];
+    int rc = bench_tf_setup("bench_cv_talking", dir, face, g_tf, frames, n, labels, NL);
+    free(labels);
+    return rc;
 }
 
 /* The fold's setup frames (bench_model.h: the folds are shared with

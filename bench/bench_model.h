@@ -3,11 +3,15 @@
 #ifndef BENCH_MODEL_H
 #define BENCH_MODEL_H
 
+#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "fm.h"
+#include "io/pts.h"
 
 /* Reads and initializes the model at path in malloc'd memory (*mem, freed by
  * the caller). Returns the model, or NULL (with a message) on any error. */
@@ -75,6 +79,52 @@ static inline int bench_cv_fold_setup(int fold, int *frames)
     for (int j = 0; j < BENCH_CV_SETUP; j++)
         frames[j] = cand[(int)((j + 0.5) * nc / BENCH_CV_SETUP)];
     return BENCH_CV_SETUP;
+}
+
+/* A setup directory of Talking Face frames (tf_dir: the data's talking-face
+ * folder): DIR emptied, a link per image, manifest.tsv (lighting "tf"),
+ * setup.ini naming face; with labels (labels[i]: the n_points landmarks of
+ * frames[i]; NULL: none) a .pts per image. Returns 0, or -1 with a message
+ * naming who. */
+static inline int bench_tf_setup(const char *who, const char *dir, const char *face, const char *tf_dir,
+                                 const int *frames, int n, const float *const *labels, int n_points)
+{
+    char cmd[4096], path[2048];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", dir, dir);
+    if (system(cmd) != 0) {
+        fprintf(stderr, "%s: cannot make %s\n", who, dir);
+        return -1;
+    }
+    snprintf(path, sizeof path, "%s/setup.ini", dir);
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return -1;
+    fprintf(f, "model = %s\n", face);
+    fclose(f);
+    snprintf(path, sizeof path, "%s/manifest.tsv", dir);
+    f = fopen(path, "w");
+    if (!f)
+        return -1;
+    fprintf(f, "image\texpression\tlighting\n");
+    for (int i = 0; i < n; i++) {
+        char src[2048], dst[2048];
+        snprintf(src, sizeof src, "%s/images/franck_%05d.jpg", tf_dir, frames[i]);
+        snprintf(dst, sizeof dst, "%s/franck_%05d.jpg", dir, frames[i]);
+        if (symlink(src, dst) != 0) {
+            fprintf(stderr, "%s: %s: %s\n", who, dst, strerror(errno));
+            fclose(f);
+            return -1;
+        }
+        snprintf(dst, sizeof dst, "%s/franck_%05d.pts", dir, frames[i]);
+        if (labels && fmio_pts_write(dst, labels[i], n_points, path, sizeof path) != FM_OK) {
+            fprintf(stderr, "%s: %s\n", who, path);
+            fclose(f);
+            return -1;
+        }
+        fprintf(f, "franck_%05d.jpg\t-\ttf\n", frames[i]);
+    }
+    fclose(f);
+    return 0;
 }
 
 #endif /* BENCH_MODEL_H */
