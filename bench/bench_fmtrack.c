@@ -130,7 +130,7 @@ int main(void)
     /* The video as colour JPEG frames in memory (MJPEG as a webcam sends it,
      * quality 90), decoded to gray as fmtrack does. */
     fmio_source *src;
-    fmio_source_opts so = {FMIO_RGB, 0, 0, 0};
+    fmio_source_opts so = {FMIO_RGB, 0, 0, 0, 0};
     if (fmio_source_open(y4m, &so, &src, err, sizeof err)) {
         fprintf(stderr, "bench_fmtrack: %s\n", err);
         return 1;

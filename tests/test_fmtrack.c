@@ -1100,19 +1100,15 @@ START_TEST(test_overlay_avatar_side_by_side)
 }
 END_TEST
 
-/* Frame 0 of the --overlay video fmtrack writes for model (RGB, malloc'd). */
-static uint8_t *overlay_frame0(const char *tag, const char *model)
+/* Frame 0 of video in RGB (malloc'd). */
+static uint8_t *rgb_frame0(const char *video)
 {
-    char args[4096], out[512], err[512];
-    snprintf(out, sizeof out, "%s/%s.y4m", g_tmp, tag);
-    snprintf(args, sizeof args, "--model %s --init-pts %s --max-frames 1 --overlay %s %s", model,
-             g_pts, out, g_y4m);
-    ck_assert_int_eq(fmtrack(tag, args), 0);
+    char err[512];
     fmio_source_opts so;
     memset(&so, 0, sizeof so);
     so.want_channels = FMIO_RGB;
     fmio_source *src;
-    ck_assert_msg(fmio_source_open(out, &so, &src, err, sizeof err) == FM_OK, "%s", err);
+    ck_assert_msg(fmio_source_open(video, &so, &src, err, sizeof err) == FM_OK, "%s", err);
     fmio_frame fr;
     ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
     ck_assert(!fr.eof && fr.image.width == W && fr.image.height == H && fr.image.channels == 3);
@@ -1121,6 +1117,82 @@ static uint8_t *overlay_frame0(const char *tag, const char *model)
     fmio_source_close(src);
     return rgb;
 }
+
+/* Frame 0 of the --overlay video fmtrack writes for model (RGB, malloc'd). */
+static uint8_t *overlay_frame0(const char *tag, const char *model)
+{
+    char args[4096], out[512];
+    snprintf(out, sizeof out, "%s/%s.y4m", g_tmp, tag);
+    snprintf(args, sizeof args, "--model %s --init-pts %s --max-frames 1 --overlay %s %s", model,
+             g_pts, out, g_y4m);
+    ck_assert_int_eq(fmtrack(tag, args), 0);
+    return rgb_frame0(out);
+}
+
+/* The test video tinted (strong chroma: fmsynth's skin is nearly gray), as
+ * a C420jpeg Y4M of n frames at path. */
+static void write_tinted(const char *path, int n)
+{
+    char err[512];
+    fmio_source_opts so;
+    memset(&so, 0, sizeof so);
+    so.want_channels = FMIO_RGB;
+    fmio_source *src;
+    ck_assert_msg(fmio_source_open(g_y4m, &so, &src, err, sizeof err) == FM_OK, "%s", err);
+    fmio_y4m_writer *w;
+    ck_assert_msg(fmio_y4m_writer_open(path, W, H, 30, 1, 1, &w, err, sizeof err) == FM_OK, "%s", err);
+    for (int k = 0; k < n; k++) {
+        fmio_frame fr;
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+        ck_assert(!fr.eof && fr.image.channels == 3);
+        for (size_t i = 0; i < (size_t)W * H; i++) {
+            uint8_t *px = fr.image.data + 3 * i;
+            px[1] = (uint8_t)(px[1] * 3 / 5);
+            px[2] = (uint8_t)(px[2] / 3);
+        }
+        ck_assert_int_eq(fmio_y4m_writer_frame(w, &fr.image, err, sizeof err), FM_OK);
+    }
+    ck_assert_int_eq(fmio_y4m_writer_close(w, err, sizeof err), FM_OK);
+    fmio_source_close(src);
+}
+
+/* A colour source is overlaid in colour (the drawing aside, the overlay is
+ * the input frame within Y4M's 4:2:0 re-encoding; drawn on the gray frame it
+ * would be off by the chroma), and the tracker reads the same gray frames as
+ * without --overlay: the same CSV, byte for byte. */
+START_TEST(test_overlay_keeps_colour)
+{
+    NEED_CHAIN();
+    char args[4096], tinted[600], out[600];
+    snprintf(tinted, sizeof tinted, "%s/tinted.y4m", g_tmp);
+    snprintf(out, sizeof out, "%s/ovc.y4m", g_tmp);
+    write_tinted(tinted, 6);
+    for (int k = 0; k < 2; k++) {
+        snprintf(args, sizeof args, "--model %s --init-pts %s --csv %s/ovc%d.csv %s%s %s", g_model,
+                 g_pts, g_tmp, k, k ? "--overlay " : "", k ? out : "", tinted);
+        ck_assert_int_eq(fmtrack(k ? "ovc1" : "ovc0", args), 0);
+    }
+    char *a = tmp_text("ovc0", "csv"), *b = tmp_text("ovc1", "csv");
+    ck_assert(a && b);
+    ck_assert_msg(strcmp(a, b) == 0, "the CSV changed with --overlay");
+    free(a);
+    free(b);
+    uint8_t *in = rgb_frame0(tinted), *ov = rgb_frame0(out);
+    double chroma = 0, diff = 0;
+    for (size_t i = 0; i < (size_t)W * H; i++) {
+        const uint8_t *p = in + 3 * i, *q = ov + 3 * i;
+        chroma += abs(p[0] - p[1]) + abs(p[1] - p[2]);
+        for (int c = 0; c < 3; c++)
+            diff += abs(p[c] - q[c]);
+    }
+    chroma /= (double)W * H;
+    diff /= 3.0 * W * H;
+    ck_assert_msg(chroma > 30.0, "input chroma %.2f", chroma);
+    ck_assert_msg(diff < 4.0, "overlay vs input: mean %.2f gray levels (chroma %.1f)", diff, chroma);
+    free(in);
+    free(ov);
+}
+END_TEST
 
 /* The overlay joins the landmarks with the iBUG contours only for a model
  * that says its landmarks are iBUG's (the procedural head's do); the same
@@ -1306,6 +1378,7 @@ int main(void)
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, test_bad_model_and_usage);
     tcase_add_test(tc, test_overlay_lines_need_ibug_layout);
+    tcase_add_test(tc, test_overlay_keeps_colour);
     tcase_add_test(tc, test_track_y4m);
     tcase_add_test(tc, test_track_mjpeg_and_folder);
     tcase_add_test(tc, test_init_box);

@@ -53,7 +53,7 @@ static void assert_same(const fmio_image *a, const fmio_image *b, int tol)
 static fmio_source *open_ok(const char *spec, int want)
 {
     char err[512];
-    fmio_source_opts o = {want, 0, 0, 0};
+    fmio_source_opts o = {want, 0, 0, 0, 0};
     fmio_source *s = NULL;
     fm_status st = fmio_source_open(spec, &o, &s, err, sizeof err);
     ck_assert_msg(st == FM_OK, "open %s: %s", spec, err);
@@ -274,7 +274,7 @@ static void check_mjpeg_skip(const uint8_t *bytes, size_t n, const size_t off[3]
     char err[512];
     const char *p = tmp_path("three.mjpeg");
     io_write_bytes(p, bytes, n);
-    fmio_source_opts o = {FMIO_GRAY, 0, 0, 10.0};
+    fmio_source_opts o = {FMIO_GRAY, 0, 0, 10.0, 0};
     fmio_source *s;
     ck_assert_int_eq(fmio_source_open(p, &o, &s, err, sizeof err), FM_OK);
     ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_MJPEG);
@@ -559,6 +559,59 @@ START_TEST(test_mjpeg_writer_and_colour)
 }
 END_TEST
 
+/* want_colour: every frame's gray image is byte for byte the one of a plain
+ * gray source (the tracker must read the same frames with or without an
+ * overlay), and the colour copy is byte for byte the RGB source's frame. */
+static void check_colour_copy(const char *p, int n_frames)
+{
+    char err[512];
+    fmio_source *g = open_ok(p, FMIO_GRAY), *c = open_ok(p, FMIO_RGB), *b;
+    fmio_source_opts o = {FMIO_GRAY, 0, 0, 0, 1};
+    ck_assert_int_eq(fmio_source_open(p, &o, &b, err, sizeof err), FM_OK);
+    for (int k = 0; k < n_frames; k++) {
+        fmio_frame fg, fc, fb;
+        ck_assert_int_eq(fmio_source_next(g, &fg, err, sizeof err), FM_OK);
+        ck_assert_int_eq(fmio_source_next(c, &fc, err, sizeof err), FM_OK);
+        ck_assert_int_eq(fmio_source_next(b, &fb, err, sizeof err), FM_OK);
+        ck_assert_ptr_null(fg.colour.data);
+        ck_assert_int_eq(fb.image.channels, 1);
+        assert_same(&fb.image, &fg.image, 0);
+        ck_assert_ptr_nonnull(fb.colour.data);
+        assert_same(&fb.colour, &fc.image, 0);
+    }
+    expect_eof(b, n_frames);
+    fmio_source_close(g);
+    fmio_source_close(c);
+    fmio_source_close(b);
+}
+
+START_TEST(test_colour_copy)
+{
+    char err[512];
+    fmio_image fr[2];
+    const char *y = tmp_path("colour.y4m");
+    fmio_y4m_writer *w;
+    ck_assert_int_eq(fmio_y4m_writer_open(y, 12, 8, 30, 1, 1, &w, err, sizeof err), FM_OK);
+    const char *m = tmp_path("colour.mjpeg");
+    fmio_mjpeg_writer *mw;
+    ck_assert_int_eq(fmio_mjpeg_writer_open(m, 90, &mw, err, sizeof err), FM_OK);
+    for (int k = 0; k < 2; k++) {
+        make_frame(&fr[k], 12, 8, 3, k);
+        ck_assert_int_eq(fmio_y4m_writer_frame(w, &fr[k], err, sizeof err), FM_OK);
+        ck_assert_int_eq(fmio_mjpeg_writer_frame(mw, &fr[k], err, sizeof err), FM_OK);
+    }
+    ck_assert_int_eq(fmio_y4m_writer_close(w, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmio_mjpeg_writer_close(mw, err, sizeof err), FM_OK);
+    const char *png = tmp_path("colour.png");
+    ck_assert_int_eq(fmio_image_save_png(png, &fr[0], err, sizeof err), FM_OK);
+    for (int k = 0; k < 2; k++)
+        fmio_image_free(&fr[k]);
+    check_colour_copy(y, 2);
+    check_colour_copy(m, 2);
+    check_colour_copy(png, 1);
+}
+END_TEST
+
 START_TEST(test_mjpeg_splitter)
 {
     /* SOI, APP0 whose payload holds FF D9, SOS, entropy data with stuffing
@@ -752,6 +805,7 @@ static Suite *video_suite(void)
     tcase_add_test(tc, test_live_pipe_mjpeg);
     tcase_add_test(tc, test_live_pipe_y4m);
     tcase_add_test(tc, test_mjpeg_writer_and_colour);
+    tcase_add_test(tc, test_colour_copy);
     tcase_add_test(tc, test_mjpeg_splitter);
     tcase_add_test(tc, test_folder_sorted);
     tcase_add_test(tc, test_v4l2_error_paths);

@@ -355,6 +355,9 @@ static int parse_options(int argc, char **argv, options *o)
         return 2;
     }
     o->spec = argv[optind];
+    /* the overlay and snapshots show a colour source in colour; the tracker
+     * reads the same gray frames either way */
+    o->so.want_colour = o->vo.overlay_path || o->vo.snapshot_dir;
     return check_options(o) ? 2 : -1;
 }
 
@@ -605,7 +608,7 @@ static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_sour
         lc->n_tracked += tracked;
         lc->n_lost += !tracked;
         if (fmtk_outputs_frame(out, frame, t, res, err, sizeof err) ||
-            (view && fmtk_view_frame(view, &fr.image, frame, res, err, sizeof err))) {
+            (view && fmtk_view_frame(view, &fr.image, &fr.colour, frame, res, err, sizeof err))) {
             fprintf(stderr, "fmtrack: %s\n", err);
             return 1;
         }

@@ -309,12 +309,16 @@ static const int fmtk_ibug_parts[][3] = {{0, 16, 0},  {17, 21, 0}, {22, 26, 0}, 
                                          {31, 35, 0}, {36, 41, 1}, {42, 47, 1}, {48, 59, 1},
                                          {60, 67, 1}};
 
-static void fmtk_draw_overlay(fmtk_view *v, const fmio_image *gray, const fm_result *res)
+static void fmtk_draw_overlay(fmtk_view *v, const fmio_image *gray, const fmio_image *colour,
+                              const fm_result *res)
 {
     int w = v->width, h = v->height;
     unsigned char *rgb = v->overlay.data;
-    for (size_t i = 0; i < (size_t)w * (size_t)h; i++)
-        rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = gray->data[i];
+    if (colour)
+        memcpy(rgb, colour->data, (size_t)w * (size_t)h * 3);
+    else
+        for (size_t i = 0; i < (size_t)w * (size_t)h; i++)
+            rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = gray->data[i];
     int tracked = res->state == FM_STATE_TRACKED;
     const fmtk_tracker *t = v->trk;
     fm__camera cam;
@@ -419,8 +423,8 @@ static fm_status fmtk_draw_avatar(fmtk_view *v, const fm_result *res)
     return FM_OK;
 }
 
-fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, long frame, const fm_result *res,
-                          char *err, size_t err_size)
+fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, const fmio_image *colour, long frame,
+                          const fm_result *res, char *err, size_t err_size)
 {
     char e[512];
     fm_status st;
@@ -434,8 +438,11 @@ fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, long frame, cons
         return FM_OK;
     }
     v->n_frames++;
+    if (colour && (!colour->data || colour->channels != 3 || colour->width != gray->width ||
+                   colour->height != gray->height))
+        colour = NULL; /* no colour copy of this frame: the gray one */
     if (v->overlay.data)
-        fmtk_draw_overlay(v, gray, res);
+        fmtk_draw_overlay(v, gray, colour, res);
     if (v->renderer && (st = fmtk_draw_avatar(v, res))) {
         snprintf(err, err_size, "avatar rendering failed: %s", fm_strerror(st));
         return st;

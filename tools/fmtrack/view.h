@@ -42,9 +42,10 @@ typedef struct fmtk_view fmtk_view;
  * the option and the file. */
 fm_status fmtk_view_open(fmtk_view **out, const fmtk_view_opts *opt, const fmtk_tracker *trk,
                          char *err, size_t err_size);
-/* gray: the input frame (1 channel). */
-fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, long frame, const fm_result *res,
-                          char *err, size_t err_size);
+/* gray: the input frame (1 channel) the tracker read; colour: the same frame
+ * in RGB for the overlay and snapshots, or NULL (or empty) to draw on gray. */
+fm_status fmtk_view_frame(fmtk_view *v, const fmio_image *gray, const fmio_image *colour, long frame,
+                          const fm_result *res, char *err, size_t err_size);
 /* Closes the videos (renamed into place, outfile.h) and frees v (NULL: FM_OK);
  * the first error. */
 fm_status fmtk_view_close(fmtk_view *v, char *err, size_t err_size);

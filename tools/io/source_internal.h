@@ -13,6 +13,7 @@ typedef struct fmio__v4l2 fmio__v4l2;
 struct fmio_source {
     fmio_source_kind kind;
     int want;       /* 1 or 3 */
+    int want_colour; /* also fill colour (opts.want_colour) */
     double fps;     /* for timestamps */
     char name[512]; /* the spec, for messages */
     char desc[768];
@@ -21,6 +22,7 @@ struct fmio_source {
     int ended;         /* no more frames: return eof */
     int fatal;         /* a fatal error happened: FM_E_IO again */
     fmio_image frame;  /* what next() hands out */
+    fmio_image colour; /* its RGB copy, with want_colour */
 
     /* buffered byte stream (Y4M, MJPEG, stdin) */
     FILE *f;

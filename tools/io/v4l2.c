@@ -249,6 +249,7 @@ fm_status fmio_v4l2_open(const char *device, const fmio_source_opts *opts, fmio_
     s->kind = FMIO_SOURCE_V4L2;
     s->cam = c;
     s->want = (opts && opts->want_channels == FMIO_RGB) ? 3 : 1;
+    s->want_colour = opts && opts->want_colour;
     s->fps = (opts && opts->fps > 0) ? opts->fps : 30.0;
     snprintf(s->name, sizeof s->name, "%s", device);
     c->fd = -1;
@@ -306,6 +307,8 @@ fm_status fmio__v4l2_convert(fmio_source *s, uint32_t pixfmt, int bytesperline,
         char nm[600];
         snprintf(nm, sizeof nm, "%s: frame %ld", s->name, index);
         fm_status st = fmio_jpeg_decode(data, used, s->want, nm, &s->frame, err, err_size);
+        if (st == FM_OK && s->want_colour) /* decoded again: the gray stays libjpeg's */
+            st = fmio_jpeg_decode(data, used, 3, nm, &s->colour, err, err_size);
         return (st && st != FM_E_NOMEM) ? FM_E_PARSE : st;
     }
     int step = pixfmt == V4L2_PIX_FMT_YUYV ? 2 : 1;
@@ -394,8 +397,12 @@ fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t e
         s->fatal = 1;
         return FM_E_IO;
     }
-    if (st == FM_OK)
+    if (st == FM_OK) {
         frame->image = s->frame;
+        /* raw formats (YUYV, YU12, GREY) have no colour copy: it stays empty */
+        if (s->want_colour && (c->pixfmt == V4L2_PIX_FMT_MJPEG || c->pixfmt == V4L2_PIX_FMT_JPEG))
+            frame->colour = s->colour;
+    }
     return st;
 }
 

@@ -219,6 +219,29 @@ static fm_status y4m_open(fmio_source *s, char *err, size_t err_size)
     return FM_OK;
 }
 
+/* The Y4M frame in RGB into out (width x height x 3): y the Y plane, the
+ * chroma in s->planes. */
+static void y4m_rgb(const fmio_source *s, const uint8_t *y, uint8_t *out)
+{
+    size_t nc = (size_t)s->chroma_w * (size_t)s->chroma_h;
+    const uint8_t *cb = s->planes, *cr = s->planes + nc;
+    int sx = s->n_chroma ? (s->chroma_w == s->width ? 0 : 1) : 0;
+    int sy = s->n_chroma ? (s->chroma_h == s->height ? 0 : 1) : 0;
+    for (int j = 0; j < s->height; j++)
+        for (int i = 0; i < s->width; i++) {
+            uint8_t *o = out + 3 * ((size_t)j * s->width + i);
+            int Y = y[(size_t)j * s->width + i];
+            size_t ci = (size_t)(j >> sy) * s->chroma_w + (size_t)(i >> sx);
+            int U = s->n_chroma ? cb[ci] : 128, V = s->n_chroma ? cr[ci] : 128;
+            if (s->limited) { /* expand 16..235 / 16..240 to full range */
+                Y = (Y - 16) * 255 / 219;
+                U = (U - 128) * 255 / 224 + 128;
+                V = (V - 128) * 255 / 224 + 128;
+            }
+            fmio_ycc_to_rgb(clamp255(Y), clamp255(U), clamp255(V), &o[0], &o[1], &o[2]);
+        }
+}
+
 static fm_status y4m_next(fmio_source *s, char *err, size_t err_size)
 {
     char line[Y4M_LINE_MAX];
@@ -250,23 +273,15 @@ static fm_status y4m_next(fmio_source *s, char *err, size_t err_size)
                          "%s: Y4M: frame %ld is truncated (%zu of %zu bytes)", s->name, s->index,
                          got, ny + extra);
     }
-    if (s->want == 3) {
-        const uint8_t *cb = s->planes, *cr = s->planes + nc;
-        int sx = s->n_chroma ? (s->chroma_w == s->width ? 0 : 1) : 0;
-        int sy = s->n_chroma ? (s->chroma_h == s->height ? 0 : 1) : 0;
-        for (int j = 0; j < s->height; j++)
-            for (int i = 0; i < s->width; i++) {
-                uint8_t *o = s->frame.data + 3 * ((size_t)j * s->width + i);
-                int Y = y[(size_t)j * s->width + i];
-                size_t ci = (size_t)(j >> sy) * s->chroma_w + (size_t)(i >> sx);
-                int U = s->n_chroma ? cb[ci] : 128, V = s->n_chroma ? cr[ci] : 128;
-                if (s->limited) { /* expand 16..235 / 16..240 to full range */
-                    Y = (Y - 16) * 255 / 219;
-                    U = (U - 128) * 255 / 224 + 128;
-                    V = (V - 128) * 255 / 224 + 128;
-                }
-                fmio_ycc_to_rgb(clamp255(Y), clamp255(U), clamp255(V), &o[0], &o[1], &o[2]);
-            }
+    if (s->want == 3)
+        y4m_rgb(s, y, s->frame.data);
+    if (s->want_colour && s->want == 1) {
+        if (!s->colour.data) {
+            fm_status st = fmio_image_alloc(&s->colour, s->width, s->height, 3, err, err_size);
+            if (st)
+                return st;
+        }
+        y4m_rgb(s, y, s->colour.data);
     }
     return FM_OK;
 }
@@ -352,7 +367,12 @@ static fm_status mjpeg_next(fmio_source *s, char *err, size_t err_size)
             s->buf_pos += end;
             char nm[600];
             snprintf(nm, sizeof nm, "%s: frame %ld", s->name, s->index);
-            return fmio_jpeg_decode(jp, end - start, s->want, nm, &s->frame, err, err_size);
+            fm_status st = fmio_jpeg_decode(jp, end - start, s->want, nm, &s->frame, err, err_size);
+            /* the colour copy decodes again: the gray image stays libjpeg's own
+             * gray output, exactly as without it */
+            if (st == FM_OK && s->want_colour)
+                st = fmio_jpeg_decode(jp, end - start, 3, nm, &s->colour, err, err_size);
+            return st;
         }
         if (r < 0) {
             s->buf_pos += end;
@@ -447,6 +467,10 @@ static fm_status file_frame(fmio_source *s, const char *path, char *err, size_t 
 {
     fmio_image_free(&s->frame);
     fm_status st = fmio_image_load(path, s->want, &s->frame, err, err_size);
+    if (st == FM_OK && s->want_colour) {
+        fmio_image_free(&s->colour);
+        st = fmio_image_load(path, 3, &s->colour, err, err_size);
+    }
     if (st == FM_E_NOMEM)
         return st;
     if (st) /* a bad image is a skippable frame */
@@ -462,6 +486,7 @@ static fmio_source *source_new(const char *spec, const fmio_source_opts *opts)
     if (!s)
         return NULL;
     s->want = (opts && opts->want_channels == FMIO_RGB) ? 3 : 1;
+    s->want_colour = opts && opts->want_colour;
     s->fps = (opts && opts->fps > 0) ? opts->fps : 30.0;
     snprintf(s->name, sizeof s->name, "%s", strcmp(spec, "-") == 0 ? "(stdin)" : spec);
     return s;
@@ -598,6 +623,8 @@ fm_status fmio_source_next(fmio_source *s, fmio_frame *frame, char *err, size_t 
     if (st)
         return st == FM_E_NOMEM ? FM_E_IO : (st == FM_E_UNSUPPORTED ? FM_E_PARSE : st);
     frame->image = s->frame;
+    if (s->want_colour)
+        frame->colour = s->colour;
     return FM_OK;
 }
 
@@ -615,6 +642,7 @@ void fmio_source_close(fmio_source *s)
         free(s->files[i]);
     free(s->files);
     fmio_image_free(&s->frame);
+    fmio_image_free(&s->colour);
     free(s);
 }
 

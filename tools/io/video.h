@@ -44,6 +44,10 @@ typedef struct fmio_source_opts {
     int width, height; /* camera: requested size (0 = driver default) */
     double fps;        /* camera: requested rate; MJPEG/folder: the timestamp
                           rate (0 = 30); Y4M uses its header's F */
+    int want_colour;   /* 1: also an RGB copy of every frame in fmio_frame.colour
+                          (Y4M, MJPEG, images, MJPEG cameras; raw camera formats
+                          leave it empty); image stays as want_channels says,
+                          byte for byte the same as without it */
 } fmio_source_opts;
 
 typedef enum {
@@ -60,6 +64,8 @@ typedef struct fmio_frame {
     double time_s;    /* index / fps for files; capture time (from the
                          first frame) for cameras */
     int eof;          /* 1: no more frames (image is empty) */
+    fmio_image colour; /* with opts.want_colour: the frame in RGB, borrowed
+                          like image; empty (data NULL) when the source has none */
 } fmio_frame;
 
 typedef struct fmio_source fmio_source;
