@@ -408,15 +408,8 @@ double fmt__shot_solve(const fmt__ctx *c, fmt__shot *s, const fmt__cam *cam, int
         /* Jacobian rows (2 per landmark) and residuals. */
         double *r = c->r;
         for (int l = 0; l < L; l++) {
-            const double *p = P + 3 * l;
-            double rp[3], cc[3], uv[2], Jp[6];
-            for (int k = 0; k < 3; k++)
-                rp[k] = R[3 * k] * p[0] + R[3 * k + 1] * p[1] + R[3 * k + 2] * p[2];
-            for (int k = 0; k < 3; k++)
-                cc[k] = rp[k] + s->T[k];
-            fmt__project_d(cam, cc, uv, Jp);
-            r[2 * l] = uv[0] - s->lm2d[2 * l];
-            r[2 * l + 1] = uv[1] - s->lm2d[2 * l + 1];
+            double rp[3], cc[3], Jp[6];
+            fmt__posed_residual(cam, R, s->T, P + 3 * l, s->lm2d + 2 * l, rp, cc, Jp, r + 2 * l);
             double *j0 = J + (size_t)(2 * l) * n, *j1 = j0 + n;
             if (do_pose)
                 fmt__jac_pose(rp, Jp, j0, j1);

@@ -138,6 +138,23 @@ static inline void fmt__jac_dir(const double R[9], const double Jp[6], const dou
 }
 void fmt__shot_points(const fmt__shot *s, int L, int ne, const double *a, double *P);
 void fmt__project_d(const fmt__cam *cam, const double c[3], double uv[2], double J[6]);
+/* Landmark point p of a shot under rotation R and translation T: the rotated
+ * point rp = R p, the camera point cc = rp + T, the projection Jacobian Jp
+ * (fmt__project_d's J) and the residual r[0..1] = projection - lm2d[0..1].
+ * The first step of every fit's Jacobian row pair. */
+static inline void fmt__posed_residual(const fmt__cam *cam, const double R[9], const double T[3],
+                                       const double p[3], const float lm2d[2], double rp[3],
+                                       double cc[3], double Jp[6], double r[2])
+{
+    double uv[2];
+    for (int k = 0; k < 3; k++)
+        rp[k] = R[3 * k] * p[0] + R[3 * k + 1] * p[1] + R[3 * k + 2] * p[2];
+    for (int k = 0; k < 3; k++)
+        cc[k] = rp[k] + T[k];
+    fmt__project_d(cam, cc, uv, Jp);
+    r[0] = uv[0] - lm2d[0];
+    r[1] = uv[1] - lm2d[1];
+}
 void fmt__quat_rotate_by(double q[4], const double om[3]);
 double fmt__shot_data_energy(const fmt__cam *cam, int L, const double *P, const double q[4],
                              const double T[3], const float *lm, double *res);

@@ -71,15 +71,8 @@ static int shot_schur(fmt__ctx *c, const fmt__cam *cam, int si, int fit_focal, d
     fmt__shot_points(s, L, ne, s->a, c->P);
     double *J = w->J;
     for (int l = 0; l < L; l++) {
-        const double *p = c->P + 3 * l;
-        double rp[3], cc[3], uv[2], Jp[6];
-        for (int k = 0; k < 3; k++)
-            rp[k] = R[3 * k] * p[0] + R[3 * k + 1] * p[1] + R[3 * k + 2] * p[2];
-        for (int k = 0; k < 3; k++)
-            cc[k] = rp[k] + s->T[k];
-        fmt__project_d(cam, cc, uv, Jp);
-        c->r[2 * l] = uv[0] - s->lm2d[2 * l];
-        c->r[2 * l + 1] = uv[1] - s->lm2d[2 * l + 1];
+        double rp[3], cc[3], Jp[6];
+        fmt__posed_residual(cam, R, s->T, c->P + 3 * l, s->lm2d + 2 * l, rp, cc, Jp, c->r + 2 * l);
         double *j0 = J + (size_t)(2 * l) * nc, *j1 = j0 + nc;
         fmt__jac_pose(rp, Jp, j0, j1);
         for (int j = 0; j < ne; j++) {

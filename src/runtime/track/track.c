@@ -106,6 +106,17 @@ static int config_ok(const fm_tracker_config *c)
            c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON;
 }
 
+/* cfg, or the defaults (into *def) when cfg is NULL; NULL when it is out of
+ * range. */
+static const fm_tracker_config *resolve_config(const fm_tracker_config *cfg, fm_tracker_config *def)
+{
+    if (!cfg) {
+        fm_tracker_config_default(def);
+        cfg = def;
+    }
+    return config_ok(cfg) ? cfg : NULL;
+}
+
 static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
 {
     size_t n = align16(sizeof(struct fm_tracker));
@@ -119,13 +130,7 @@ static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
 fm_status fm_tracker_size(const fm_model *m, const fm_tracker_config *cfg, size_t *needed)
 {
     fm_tracker_config def;
-    if (!m || !needed)
-        return FM_E_ARG;
-    if (!cfg) {
-        fm_tracker_config_default(&def);
-        cfg = &def;
-    }
-    if (!config_ok(cfg))
+    if (!m || !needed || !(cfg = resolve_config(cfg, &def)))
         return FM_E_ARG;
     *needed = tracker_bytes(m, cfg);
     return FM_OK;
@@ -140,13 +145,7 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     *out = NULL;
     if (version != FM_VERSION_NUMBER)
         return FM_E_VERSION;
-    if (!mem || !m)
-        return FM_E_ARG;
-    if (!cfg) {
-        fm_tracker_config_default(&def);
-        cfg = &def;
-    }
-    if (!config_ok(cfg))
+    if (!mem || !m || !(cfg = resolve_config(cfg, &def)))
         return FM_E_ARG;
     const int level = cfg->force_scalar ? 0 : fm__kernels_level_of(cfg->max_kernels);
     if (level < 0)
