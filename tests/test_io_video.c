@@ -574,7 +574,7 @@ static void check_colour_copy(const char *p, int n_frames)
         ck_assert_int_eq(fmio_source_next(c, &fc, err, sizeof err), FM_OK);
         ck_assert_int_eq(fmio_source_next(b, &fb, err, sizeof err), FM_OK);
         ck_assert_ptr_null(fg.colour.data);
-        ck_assert_int_eq(fb.image.channels, 1);
+        ck_assert_msg(fb.image.channels == 1, "%s frame %d: eof %d, %dx%d x %d", p, k, fb.eof, fb.image.width, fb.image.height, fb.image.channels);
         assert_same(&fb.image, &fg.image, 0);
         ck_assert_ptr_nonnull(fb.colour.data);
         assert_same(&fb.colour, &fc.image, 0);
@@ -589,10 +589,12 @@ START_TEST(test_colour_copy)
 {
     char err[512];
     fmio_image fr[2];
-    const char *y = tmp_path("colour.y4m");
+    char y[600], m[600], png[600]; /* tmp_path's buffer is reused */
+    snprintf(y, sizeof y, "%s", tmp_path("colour.y4m"));
+    snprintf(m, sizeof m, "%s", tmp_path("colour.mjpeg"));
+    snprintf(png, sizeof png, "%s", tmp_path("colour.png"));
     fmio_y4m_writer *w;
     ck_assert_int_eq(fmio_y4m_writer_open(y, 12, 8, 30, 1, 1, &w, err, sizeof err), FM_OK);
-    const char *m = tmp_path("colour.mjpeg");
     fmio_mjpeg_writer *mw;
     ck_assert_int_eq(fmio_mjpeg_writer_open(m, 90, &mw, err, sizeof err), FM_OK);
     for (int k = 0; k < 2; k++) {
@@ -602,7 +604,6 @@ START_TEST(test_colour_copy)
     }
     ck_assert_int_eq(fmio_y4m_writer_close(w, err, sizeof err), FM_OK);
     ck_assert_int_eq(fmio_mjpeg_writer_close(mw, err, sizeof err), FM_OK);
-    const char *png = tmp_path("colour.png");
     ck_assert_int_eq(fmio_image_save_png(png, &fr[0], err, sizeof err), FM_OK);
     for (int k = 0; k < 2; k++)
         fmio_image_free(&fr[k]);
