@@ -418,6 +418,26 @@ START_TEST(test_lmproj_equal)
 }
 END_TEST
 
+/* Points i = 0 .. n-1 at lm3[3 i] (lm[i] = i, offsets 0; the float read
+ * past the last triple set to 0): k's projection against the spec's,
+ * coordinate by coordinate. */
+static void project_identity_equal(const fm__kernels *k, const fm__proj *pr, float *lm3, int n)
+{
+    float off[3 * 64];
+    uint16_t lm[64];
+    for (int i = 0; i < n; i++)
+        lm[i] = (uint16_t)i;
+    lm3[3 * n] = 0.0f;
+    for (int i = 0; i < 3 * n; i++)
+        off[i] = 0.0f;
+    int32_t a[128], b[128];
+    fm__project_c(pr, lm3, lm, off, n, a);
+    k->project(pr, lm3, lm, off, n, b);
+    for (int i = 0; i < 2 * n; i++)
+        ck_assert_msg(a[i] == b[i], "n %d: project=%s, coordinate %d: %d, spec %d (x or y %.9g)", n,
+                      k->project_name, i, b[i], a[i], (double)lm3[3 * (i / 2) + i % 2]);
+}
+
 /* Depths at the camera's threshold Z < -1e-6 (and just either side of it),
  * signed zeros, denormals, infinities and NaN, through the identity motion
  * (Z is the landmark's z exactly): the projection and the landmark
@@ -428,8 +448,7 @@ START_TEST(test_camera_edge_equal)
                         1e-6f, -1e-30f, -1e-40f, -1.17549435e-38f, -1e30f, -INFINITY, NAN, -1.0f,
                         -60.0f, INFINITY, 1e-40f};
     const int nz = (int)(sizeof zs / sizeof zs[0]);
-    float lm3[3 * 64 + 1], off[3 * 64];
-    uint16_t lm[64];
+    float lm3[3 * 64 + 1];
     for (int level = 1; level <= fm__kernels_max_level(); level++) {
         fm__kernels k;
         fm__kernels_init_level(&k, level);
@@ -440,17 +459,9 @@ START_TEST(test_camera_edge_equal)
                 lm3[3 * i] = frand(-1, 1) * xy_big;
                 lm3[3 * i + 1] = (rnd() % 8 == 0) ? 1e-40f : frand(-10, 10);
                 lm3[3 * i + 2] = zs[(i + trial) % nz];
-                lm[i] = (uint16_t)i;
             }
-            lm3[3 * n] = 0.0f;
-            for (int i = 0; i < 3 * n; i++)
-                off[i] = 0.0f;
             fm__proj pr = {{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}, frand(100, 2000), 320, 240};
-            int32_t a[128], b[128];
-            fm__project_c(&pr, lm3, lm, off, n, a);
-            k.project(&pr, lm3, lm, off, n, b);
-            ck_assert_msg(memcmp(a, b, (size_t)(2 * n) * sizeof(int32_t)) == 0,
-                          "trial %d (n %d): project=%s differs", trial, n, k.project_name);
+            project_identity_equal(&k, &pr, lm3, n);
             fm__rigid r = {{1, 0, 0, 0}, {0, 0, 0}};
             fm__camera cam;
             fm__camera_init(&cam, pr.focal, 640, 480);
@@ -460,6 +471,50 @@ START_TEST(test_camera_edge_equal)
             ck_assert_msg(memcmp(u, v, (size_t)(2 * n) * sizeof(float)) == 0,
                           "trial %d (n %d): lmproj=%s differs", trial, n, k.lmproj_name);
         }
+    }
+}
+END_TEST
+
+/* The fixed-point rounding of the projection at its edges: with R = I,
+ * T = 0, focal 1, cx = cy = 0 and Z = -1, u = X and v = -Y exactly, so
+ * the points put chosen floats straight into fm__to_fixed: the ends of
+ * the round-half-up range (|256 u| near 2^23, where the spec stops adding
+ * 0.5: odd integers there would round to even), sums 256 u + 0.5 that
+ * round up to an integer, halves, the saturation at +-2^30, signed zeros,
+ * denormals, infinities and NaN. */
+START_TEST(test_project_fixed_edges)
+{
+    const float e23 = 8388608.0f / 256.0f, e30 = 1073741824.0f / 256.0f;
+    const float t[] = {
+        e23, -e23, nextafterf(e23, 0.0f), nextafterf(-e23, 0.0f), nextafterf(e23, 1e9f),
+        nextafterf(-e23, -1e9f), (8388608.0f + 1.0f) / 256.0f, -(8388608.0f + 1.0f) / 256.0f,
+        (8388608.0f + 3.0f) / 256.0f, -(8388608.0f + 3.0f) / 256.0f, 16777215.0f / 256.0f,
+        -16777215.0f / 256.0f, (4194304.0f + 0.5f) / 256.0f, -(4194304.0f + 0.5f) / 256.0f,
+        (0.5f - 1.0f / 1073741824.0f) / 256.0f, -(0.5f - 1.0f / 1073741824.0f) / 256.0f,
+        0.5f / 256.0f, -0.5f / 256.0f, 1.5f / 256.0f, -1.5f / 256.0f, -2.5f / 256.0f,
+        e30, -e30, nextafterf(e30, 0.0f), nextafterf(-e30, 0.0f), nextafterf(e30, 1e30f),
+        nextafterf(-e30, -1e30f), 0.0f, -0.0f, 1e-40f, -1e-40f, INFINITY, -INFINITY, NAN,
+        1e30f, -1e30f, 320.25f, -7.99609375f};
+    const int nt = (int)(sizeof t / sizeof t[0]);
+    float lm3[3 * 64 + 1];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 64; trial++) {
+            const int n = 1 + trial;
+            for (int i = 0; i < n; i++) {
+                lm3[3 * i] = t[(i + trial) % nt];
+                lm3[3 * i + 1] = -t[(3 * i + trial + 1) % nt];
+                lm3[3 * i + 2] = i % 13 == 5 ? 1.0f : -1.0f; /* a few behind the camera */
+            }
+            fm__proj pr = {{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}, 1.0f, 0.0f, 0.0f};
+            project_identity_equal(&k, &pr, lm3, n);
+        }
+        /* the spec itself at a few of them */
+        ck_assert_int_eq(fm__to_fixed_inline((8388608.0f + 1.0f) / 256.0f), 8388609);
+        ck_assert_int_eq(fm__to_fixed_inline((0.5f - 1.0f / 1073741824.0f) / 256.0f), 1);
+        ck_assert_int_eq(fm__to_fixed_inline(-2.5f / 256.0f), -2);
+        ck_assert_int_eq(fm__to_fixed_inline(NAN), -(1 << 30));
     }
 }
 END_TEST
@@ -479,6 +534,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_bounds_equal);
     tcase_add_test(tc, test_lmproj_equal);
     tcase_add_test(tc, test_camera_edge_equal);
+    tcase_add_test(tc, test_project_fixed_edges);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -270,24 +270,25 @@ int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n
     return cnt;
 }
 
-/* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
-static inline __m128i to_fixed4(__m128 v)
+/* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h),
+ * with hi = 2^30 in every lane; a lane of hi = -2^30 gives -2^30 whatever
+ * v (the projection's points behind the camera, whose -1e9 gives that).
+ * t = 256 v first goes to [-2^30, hi]: maxps gives its second operand when
+ * one is NaN, so NaN goes to -2^30 as in the spec, and so do t <= -2^30;
+ * t >= 2^30 goes to 2^30. Then floor(t + 0.5) where |t| < 2^23 and t itself
+ * beyond (an integer there, where adding 0.5 would round to even): the
+ * 0.5 is masked off, and the floor of an integer is itself. The floor is
+ * the truncation, one less where it went up (negative non-integers). Eleven
+ * operations, where the spec's four cases as selects took 22. */
+static inline __m128i to_fixed4(__m128 v, __m128 hi)
 {
     const __m128 t = _mm_mul_ps(v, _mm_set1_ps(256.0f));
-    const __m128 h = _mm_add_ps(t, _mm_set1_ps(0.5f));
-    __m128i i = _mm_cvttps_epi32(h);
-    /* floor: one less where the truncation went up (negative h) */
-    i = _mm_add_epi32(i, _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(i), h)));
+    const __m128 c = _mm_min_ps(_mm_max_ps(t, _mm_set1_ps(-1073741824.0f)), hi);
     const __m128 absmask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
-    const __m128 big = _mm_cmpge_ps(_mm_and_ps(t, absmask), _mm_set1_ps(8388608.0f));
-    __m128i r = _mm_or_si128(_mm_and_si128(_mm_castps_si128(big), _mm_cvttps_epi32(t)),
-                             _mm_andnot_si128(_mm_castps_si128(big), i));
-    const __m128i hi = _mm_castps_si128(_mm_cmpge_ps(t, _mm_set1_ps(1073741824.0f)));
-    const __m128i lo = _mm_castps_si128(_mm_or_ps(_mm_cmple_ps(t, _mm_set1_ps(-1073741824.0f)),
-                                                  _mm_cmpunord_ps(v, v)));
-    r = _mm_or_si128(_mm_and_si128(hi, _mm_set1_epi32(1 << 30)), _mm_andnot_si128(hi, r));
-    r = _mm_or_si128(_mm_and_si128(lo, _mm_set1_epi32(-(1 << 30))), _mm_andnot_si128(lo, r));
-    return r;
+    const __m128 small = _mm_cmplt_ps(_mm_and_ps(c, absmask), _mm_set1_ps(8388608.0f));
+    const __m128 h = _mm_add_ps(c, _mm_and_ps(small, _mm_set1_ps(0.5f)));
+    const __m128i i = _mm_cvttps_epi32(h);
+    return _mm_add_epi32(i, _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(i), h)));
 }
 
 void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
@@ -326,14 +327,15 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
         const __m128 Y = FM_ROW(1);
         const __m128 Z = FM_ROW(2);
 #undef FM_ROW
+        /* behind the camera (not Z < -1e-6) the spec's u = v = -1e9 give
+         * -2^30: there hi is -2^30 (2^30 with the sign bit), and u, v
+         * whatever the division gave */
         const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
+        const __m128 hi = _mm_or_ps(_mm_andnot_ps(front, sign), _mm_set1_ps(1073741824.0f));
         const __m128 inv = _mm_div_ps(c[12], _mm_xor_ps(Z, sign));
-        const __m128 off_img = _mm_set1_ps(-1e9f);
-        __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
-        __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
-        u = _mm_or_ps(_mm_and_ps(front, u), _mm_andnot_ps(front, off_img));
-        v = _mm_or_ps(_mm_and_ps(front, v), _mm_andnot_ps(front, off_img));
-        const __m128i iu = to_fixed4(u), iv = to_fixed4(v);
+        const __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
+        const __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
+        const __m128i iu = to_fixed4(u, hi), iv = to_fixed4(v, hi);
         _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p), _mm_unpacklo_epi32(iu, iv));
         _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p + 4), _mm_unpackhi_epi32(iu, iv));
     }
