@@ -137,12 +137,17 @@ START_TEST(test_rows8_equal)
     for (int trial = 0; trial < 600; trial++) {
         int dim_pad = 8 * (1 + (int)(rnd() % 9));
         int n_clamp = (int)(rnd() % (unsigned)(dim_pad + 1));
-        int n_rows = (int)(rnd() % 64);
-        const int8_t *rows[64];
-        uint8_t sh[64];
+        /* mostly a few rows; every 50th trial past 1023 rows, where
+         * rows8_offset.h sums the shifts (and falls back when the reach
+         * passes 2^24: shifts mostly 7 on odd ones, 0 on even ones) */
+        int n_rows = trial % 50 == 49 ? 1024 + (int)(rnd() % 200) : (int)(rnd() % 64);
+        static const int8_t *rows[1224];
+        static uint8_t sh[1224];
         for (int r = 0; r < n_rows; r++) {
             rows[r] = pool + rnd() % (sizeof pool - 80); /* any alignment */
             sh[r] = (uint8_t)(rnd() % 8);
+            if (n_rows >= 1024)
+                sh[r] = (uint8_t)(rnd() % 16 ? 7u * (unsigned)(trial / 50 % 2) : rnd() % 8);
         }
         int32_t a[72], b[72], lo[72], hi[72];
         /* the tracker's case (every other trial): acc inside its bounds, at

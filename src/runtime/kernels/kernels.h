@@ -22,7 +22,8 @@ typedef void (*fm__accumulate_fn)(int32_t *acc, const int16_t *row, int dim_pad,
                                   const int32_t *lo, const int32_t *hi);
 /* A whole stage of 8-bit rows: for k = 0 .. n_rows-1 in order,
  *   acc[d] += rows[k][d] << lshift[k] for d < dim_pad, then the clamp of
- *   d < n_clamp to [lo[d], hi[d]] (the update of fern k).
+ *   d < n_clamp to [lo[d], hi[d]] (the update of fern k); lshift[k] <= 7
+ *   (the model's, fm__stage).
  * Every dimension is independent, so the variants may run dimensions in the
  * outer loop (keeping acc in registers); the result is the same. Rows need
  * no alignment. */
@@ -142,8 +143,10 @@ void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out);
  * unrolls it completely only when told. */
 #if defined(__GNUC__) && !defined(__clang__)
 #define FM__UNROLL8 _Pragma("GCC unroll 8")
+#define FM__UNROLL16 _Pragma("GCC unroll 16")
 #else
 #define FM__UNROLL8
+#define FM__UNROLL16
 #endif
 
 /* Insertion of distance d of row i into the sorted list idx, dist of *cnt

@@ -202,39 +202,51 @@ static inline __attribute__((always_inline)) void blend_run(float *out, const fl
                                                             const int *idx, const float *coef,
                                                             int n_nz, int i, const int nb)
 {
-    __m128 a[8];
-    FM__UNROLL8
+    __m128 a[16];
+    FM__UNROLL16
     for (int j = 0; j < nb; j++)
         a[j] = _mm_load_ps(b0 + i + 4 * j);
     for (int k = 0; k < n_nz; k++) {
         const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
         const __m128 c = _mm_set1_ps(coef[k]);
-        FM__UNROLL8
-    for (int j = 0; j < nb; j++)
+        FM__UNROLL16
+        for (int j = 0; j < nb; j++)
             a[j] = _mm_add_ps(a[j], _mm_mul_ps(c, _mm_load_ps(d + 4 * j)));
     }
-    FM__UNROLL8
+    FM__UNROLL16
     for (int j = 0; j < nb; j++)
         _mm_store_ps(out + i + 4 * j, a[j]);
 }
 
+/* The most sums a pass keeps in registers, with the coefficient and a
+ * product beside them: 13 of the 16 XMM registers of x86-64, 6 of i386's 8. */
+#if defined(__x86_64__)
+enum { BLEND_MAX = 13 };
+#else
+enum { BLEND_MAX = 6 };
+#endif
+
 void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n)
 {
-    /* 32 elements at a time in eight registers, then the rest (under 32)
-     * as 16, then the last 12, 8 or 4 in one pass over the terms */
-    int i = 0;
-    for (; i + 32 <= n; i += 32)
-        blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 8);
-    if (i + 16 <= n) {
-        blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 4);
-        i += 16;
-    }
-    switch ((n - i) / 4) {
-    case 3: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 3); break;
-    case 2: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 2); break;
-    case 1: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 1); break;
-    default: break;
+    /* The n / 4 registers in as few passes over the terms as the registers
+     * allow, of sizes as even as they can be (each pass costs the terms'
+     * index, coefficient broadcast and loop per term: Talking Face's 51 go
+     * as 13 13 13 12, not 8 8 8 8 8 8 3) */
+    int left = n / 4, i = 0;
+    for (int passes = (left + BLEND_MAX - 1) / BLEND_MAX; passes > 0; passes--) {
+        const int nb = (left + passes - 1) / passes;
+#define FM_PASS(c)                                                                                    case c: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, c); break
+        switch (nb) {
+#if defined(__x86_64__)
+        FM_PASS(13); FM_PASS(12); FM_PASS(11); FM_PASS(10); FM_PASS(9); FM_PASS(8); FM_PASS(7);
+#endif
+        FM_PASS(6); FM_PASS(5); FM_PASS(4); FM_PASS(3); FM_PASS(2); FM_PASS(1);
+        default: break;
+        }
+#undef FM_PASS
+        i += 4 * nb;
+        left -= nb;
     }
 }
 

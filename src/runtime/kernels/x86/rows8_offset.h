@@ -10,7 +10,10 @@
  * a small integer, from 0:
  *  - R+ = 127 sum 2^lshift and R- = 128 sum 2^lshift bound how far the
  *    stage's rows can move a lane up and down: y stays in [-R-, R+] (a
- *    clamp to bounds around acc0 only pulls it back towards 0);
+ *    clamp to bounds around acc0 only pulls it back towards 0). Any larger
+ *    R does as well (below it is only what can be reached and what must be
+ *    exact); up to 1023 rows the kernel takes every lshift as 7 (R- = 2^14
+ *    n_rows < 2^24) instead of summing the shifts;
  *  - a lower bound the lane cannot reach (acc0 - lo >= R-) never binds,
  *    nor an upper one (hi - acc0 >= R+): such a bound becomes -inf / +inf
  *    (a clamp that cannot bind is the identity); one it can reach is
@@ -42,9 +45,12 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
                                          int dim_pad, int n_clamp, const int32_t *lo,
                                          const int32_t *hi, float *l, float *h)
 {
-    int64_t pow = 0;
-    for (int k = 0; k < n_rows; k++)
-        pow += (int64_t)1 << (lshift[k] & 7);
+    int64_t pow = 128 * (int64_t)n_rows; /* every lshift 7 (at most, fm__accumulate_rows8_fn) */
+    if (n_rows >= 1024) {
+        pow = 0;
+        for (int k = 0; k < n_rows; k++)
+            pow += (int64_t)1 << lshift[k];
+    }
     const int64_t rplus = 127 * pow, rminus = 128 * pow;
     if (rminus >= (int64_t)1 << 24)
         return 0;
@@ -77,6 +83,12 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
         yv = _mm_min_ps(yv, _mm_load_ps(h + d + 4 * (j)));                                        \
     } while (0)
 
+/* The widening's shift count 24 - lshift of each shift 0 .. 7, as psrad
+ * takes it (the low 64 bits of a register or a 16-byte operand): one load
+ * (or a memory operand) per row, not a subtraction and a move. */
+static const int64_t fm__rows8_sh[8][2] __attribute__((aligned(16))) = {
+    {24, 0}, {23, 0}, {22, 0}, {21, 0}, {20, 0}, {19, 0}, {18, 0}, {17, 0}};
+
 /* 4 nb lanes d .. d + 4 nb - 1 through all rows, nb = 8, 4 or 2 a constant
  * of each call (the loops over j unroll into nb chains in registers), z
  * from 0; then acc -= z (an integral float below 2^24: the truncation is
@@ -94,16 +106,22 @@ static inline __attribute__((always_inline)) void fm__rows8_group(
         z[j] = _mm_setzero_ps();
     for (int k = 0; k < n_rows; k++) {
         __m128i r[8];
-        const __m128i sh = _mm_cvtsi32_si128(24 - lshift[k]);
+        const __m128i sh = _mm_load_si128((const __m128i *)(const void *)fm__rows8_sh[lshift[k]]);
         if (nb >= 4)
             FM_ROWS8_WIDEN(rows[k] + d, sh, r);
         else
             FM_ROWS8_WIDEN8(rows[k] + d, sh, r);
-        if (nb == 8)
-            FM_ROWS8_WIDEN(rows[k] + d + 16, sh, r + 4);
+        /* the first 16 lanes' steps before the second 16 are widened: four
+         * temporaries live at a time, not eight (no sum leaves its register) */
         FM__UNROLL8
-        for (int j = 0; j < nb; j++)
+        for (int j = 0; j < (nb < 4 ? nb : 4); j++)
             FM_ROWS8_STEP(z[j], r[j], j);
+        if (nb == 8) {
+            FM_ROWS8_WIDEN(rows[k] + d + 16, sh, r + 4);
+            FM__UNROLL8
+            for (int j = 4; j < 8; j++)
+                FM_ROWS8_STEP(z[j], r[j], j);
+        }
     }
     FM__UNROLL8
     for (int j = 0; j < nb; j++) {
