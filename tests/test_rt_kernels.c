@@ -59,7 +59,7 @@ START_TEST(test_sample_equal)
     for (int level = 1; level <= fm__kernels_max_level(); level++) {
     fm__kernels k;
     fm__kernels_init_level(&k, level);
-    static uint8_t buf[64 * 1024];
+    static uint8_t buf[4 * 32769];
     for (size_t i = 0; i < sizeof buf; i++)
         buf[i] = (uint8_t)rnd();
     for (int trial = 0; trial < 600; trial++) {
@@ -68,6 +68,11 @@ START_TEST(test_sample_equal)
         im.height = 1 + (int)(rnd() % 60);
         im.pixel_step = 1 + (int)(rnd() % 3);
         im.stride = (ptrdiff_t)((im.width - 1) * im.pixel_step + 1 + (int)(rnd() % 5));
+        if (trial % 10 == 9) { /* a stride of 2^15 or more: the SSE2 pairs' 32-bit product */
+            im.height = 3 + (int)(rnd() % 2);
+            im.pixel_step = 1;
+            im.stride = 32766 + (ptrdiff_t)(rnd() % 4);
+        }
         /* the last pixel is the last byte of the buffer (SANITIZE=1 sees a
          * read past it) */
         im.data = buf + sizeof buf - ((size_t)im.stride * (size_t)(im.height - 1) +

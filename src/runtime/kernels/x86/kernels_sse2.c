@@ -42,8 +42,13 @@ static inline __m128i mul_lo4(__m128i a, __m128i b)
  * AVX2 sampler (kernels_avx2.c): x0 = min(x >> 8, W - 2), the fraction
  * x - (x0 << 8) (256 at the last column), likewise y; the clamps, the
  * integer parts and the byte offsets y0 stride + x0 of 4 points per
- * register (fm__pairs_ok: the offsets fit int32, the sides are >= 2). */
-static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
+ * register (fm__pairs_ok: the offsets fit int32, the sides are >= 2).
+ * narrow (a constant of each call): stride < 2^15, so y0 stride is one
+ * pmaddwd (y0 < 2^15 and stride in the low 16 bits of their lanes, zeros
+ * above: the products of the high halves are 0), not mul_lo4's six. */
+static inline __attribute__((always_inline)) void sample_pairs(const fm_image *img,
+                                                               const int32_t *xy, int n,
+                                                               uint8_t *out, const int narrow)
 {
     const uint8_t *data = img->data;
     const ptrdiff_t stride = img->stride;
@@ -67,7 +72,8 @@ static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t 
             y0 = _mm_add_epi32(y0, _mm_cmpgt_epi32(y0, y0max));
             fx[h] = _mm_sub_epi32(xv, _mm_slli_epi32(x0, FM_SAMPLE_FRAC_BITS));
             fy[h] = _mm_sub_epi32(yv, _mm_slli_epi32(y0, FM_SAMPLE_FRAC_BITS));
-            _mm_store_si128((__m128i *)(void *)(o + 4 * h), _mm_add_epi32(mul_lo4(y0, vstride), x0));
+            const __m128i row = narrow ? _mm_madd_epi16(y0, vstride) : mul_lo4(y0, vstride);
+            _mm_store_si128((__m128i *)(void *)(o + 4 * h), _mm_add_epi32(row, x0));
         }
         __m128i top, bot;
         fm__load_pairs8(data, o, stride, &top, &bot);
@@ -81,7 +87,10 @@ static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t 
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
 {
     if (fm__pairs_ok(img)) {
-        sample_pairs(img, xy, n, out);
+        if (img->stride < 32768)
+            sample_pairs(img, xy, n, out, 1);
+        else
+            sample_pairs(img, xy, n, out, 0);
         return;
     }
     /* any pixel step: the gather of kernels.h, the pixels paired as the
