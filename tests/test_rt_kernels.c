@@ -36,6 +36,7 @@ START_TEST(test_dispatch_names)
     fm__kernels_init_level(&k, 1);
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.project_name, "sse2");
+    ck_assert_str_eq(k.bins_name, "sse2");
 #elif defined(__aarch64__)
     /* every kernel has a NEON variant, dispatched (the tests below then
      * compare it with the spec); by name: an FM_NO_SIMD=1 build has no NEON
@@ -50,6 +51,7 @@ START_TEST(test_dispatch_names)
     ck_assert_str_eq(k.bounds_name, "neon");
     ck_assert_str_eq(k.lmproj_name, "neon");
     ck_assert_str_eq(k.hist_name, "neon");
+    ck_assert_str_eq(k.bins_name, "neon");
 #endif
 }
 END_TEST
@@ -181,6 +183,44 @@ START_TEST(test_rows8_equal)
                       "trial %d (dim_pad %d, n_clamp %d, rows %d): %s differs", trial, dim_pad,
                       n_clamp, n_rows, k.rows8_name);
     }
+    }
+}
+END_TEST
+
+START_TEST(test_fern_bins_equal)
+{
+    static uint8_t vbuf[1025];
+    static uint16_t pairs[2 * 8 * 70];
+    static int16_t th[8 * 70];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 400; trial++) {
+            const int np = 2 + (int)(rnd() % 1023), depth = 1 + (int)(rnd() % 8);
+            const int n = (int)(rnd() % 70);
+            /* the byte after the largest index is the buffer's last
+             * (SANITIZE=1 sees a read past it) */
+            uint8_t *v = vbuf + sizeof vbuf - 1 - np;
+            for (int i = 0; i <= np; i++)
+                v[i] = (uint8_t)rnd();
+            for (int i = 0; i < n * depth; i++) {
+                pairs[2 * i] = (uint16_t)(rnd() % (unsigned)np);
+                pairs[2 * i + 1] = (uint16_t)(rnd() % (unsigned)np);
+                if (rnd() % 8 == 0)
+                    pairs[2 * i] = (uint16_t)(np - 1);
+                const unsigned r = rnd() % 10;
+                th[i] = (int16_t)(r == 0 ? 32767 : r == 1 ? -32768 : (int)(rnd() % 521) - 260);
+                if (r == 2) /* at the difference itself */
+                    th[i] = (int16_t)((int)v[pairs[2 * i]] - (int)v[pairs[2 * i + 1]]);
+            }
+            uint16_t a[70], b[70];
+            memset(a, 0xAA, sizeof a);
+            memset(b, 0x55, sizeof b);
+            fm__fern_bins_c(v, pairs, th, n, depth, a);
+            k.fern_bins(v, pairs, th, n, depth, b);
+            ck_assert_msg(memcmp(a, b, (size_t)n * sizeof a[0]) == 0,
+                          "trial %d (n %d, depth %d): bins=%s differs", trial, n, depth, k.bins_name);
+        }
     }
 }
 END_TEST
@@ -538,6 +578,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_accumulate_equal);
     tcase_add_test(tc, test_rows8_equal);
     tcase_add_test(tc, test_hist_equal);
+    tcase_add_test(tc, test_fern_bins_equal);
     tcase_add_test(tc, test_float_kernels_equal);
     tcase_add_test(tc, test_project_equal);
     tcase_add_test(tc, test_nearest_equal);

@@ -60,6 +60,15 @@ typedef void (*fm__bounds_fn)(const float *x, const float *unit, int n, int32_t 
 typedef int (*fm__nearest_fn)(const float *a, const float *rows, int stride, int n, int n_rows,
                               int L, int *idx, float *dist);
 
+/* The bin index of each of n ferns (Algorithm 2, the fern evaluation):
+ * for k < n, with t = k depth + f,
+ *   bin[k] = sum over f < depth of (v[pairs[2 t]] - v[pairs[2 t + 1]] > th[t]) << f
+ * (depth 1 .. 8, FM_MAX_FERN_DEPTH). The SIMD variants read each sample
+ * with the byte after it (16-bit loads): v must have one readable byte past
+ * its largest index (the tracker's sample arrays do). */
+typedef void (*fm__fern_bins_fn)(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n,
+                                 int depth, uint16_t *bin);
+
 /* Eq. 6 for n points: p = R (lm3[3 lm[i]] + off[3 i]) + T, in that order of
  * float operations (X = R0 q0 + R1 q1 + R2 q2 + T0, left to right), then
  * u = cx + X * (f / -Z), v = cy - Y * (f / -Z) when Z < -1e-6, else
@@ -91,7 +100,8 @@ typedef struct fm__kernels {
     fm__nearest_fn nearest;
     fm__bounds_fn bounds;
     fm__lmproj_fn lmproj;
-    const char *project_name, *nearest_name, *bounds_name, *lmproj_name;
+    fm__fern_bins_fn fern_bins;
+    const char *project_name, *nearest_name, *bounds_name, *lmproj_name, *bins_name;
     const char *sample_name, *hist_name, *accumulate_name, *rows8_name, *blend_name, *sqdist_name;
 } fm__kernels;
 
@@ -132,6 +142,12 @@ int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_ro
                   float *dist);
 void fm__bounds_c(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
 void fm__lmproj_c(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
+void fm__fern_bins_c(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                     uint16_t *bin);
+void fm__fern_bins_sse2(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                        uint16_t *bin);
+void fm__fern_bins_neon(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                        uint16_t *bin);
 void fm__lmproj_avx2(const fm__rigid *r, const fm__camera *cam, const float *lm3, int n, float *xy);
 void fm__bounds_avx2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
 void fm__bounds_sse2(const float *x, const float *unit, int n, int32_t *lo, int32_t *hi);
@@ -148,6 +164,36 @@ void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out);
 #define FM__UNROLL8
 #define FM__UNROLL16
 #endif
+
+/* The chunk loop of the SIMD fern_bins variants: eight ferns at a time,
+ * whose 8 depth tests are depth groups of 8 in the flat order of pairs and
+ * th; tests8(v, p, t) gives the bits of the 8 tests at p, t (bit j: test
+ * j). Bit i of a chunk's mask is then test i, feature i % depth of fern
+ * i / depth, so each bin is depth bits of it. The last n % 8 ferns go to
+ * the spec. Inlined with its tests8 (a constant of each caller). */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline void fm__fern_bins_chunks(const uint8_t *v, const uint16_t *pairs, const int16_t *th,
+                                        int n, int depth, uint16_t *bin,
+                                        unsigned (*tests8)(const uint8_t *, const uint16_t *,
+                                                           const int16_t *))
+{
+    const uint64_t mask = ((uint64_t)1 << depth) - 1;
+    int k = 0;
+    for (; k + 8 <= n; k += 8) {
+        const uint16_t *p = pairs + (size_t)k * (size_t)depth * 2;
+        const int16_t *t = th + (size_t)k * (size_t)depth;
+        uint64_t bits = 0;
+        for (int j = 0; j < depth; j++)
+            bits |= (uint64_t)tests8(v, p + 16 * j, t + 8 * j) << (8 * j);
+        for (int i = 0; i < 8; i++)
+            bin[k + i] = (uint16_t)((bits >> (depth * i)) & mask);
+    }
+    if (k < n)
+        fm__fern_bins_c(v, pairs + (size_t)k * (size_t)depth * 2, th + (size_t)k * (size_t)depth,
+                        n - k, depth, bin + k);
+}
 
 /* Insertion of distance d of row i into the sorted list idx, dist of *cnt
  * entries (at most L): nothing when the list is full and !(d < dist[L - 1]);

@@ -115,6 +115,21 @@ void fm__lmproj_c(const fm__rigid *r, const fm__camera *cam, const float *lm3, i
     }
 }
 
+void fm__fern_bins_c(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                     uint16_t *bin)
+{
+    for (int k = 0; k < n; k++) {
+        const uint16_t *p = pairs + (size_t)k * (size_t)depth * 2;
+        const int16_t *t = th + (size_t)k * (size_t)depth;
+        int b = 0;
+        for (int f = 0; f < depth; f++) {
+            int diff = (int)v[p[2 * f]] - (int)v[p[2 * f + 1]];
+            b |= (diff > t[f]) << f;
+        }
+        bin[k] = (uint16_t)b;
+    }
+}
+
 /* The search with the early leave of kernels.h: four lanes, one check per
  * 16 elements (a cache line of the row). */
 int fm__nearest_c(const float *a, const float *rows, int stride, int n, int n_rows, int L, int *idx,
@@ -232,7 +247,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
     k->nearest = fm__nearest_c;
     k->bounds = fm__bounds_c;
     k->lmproj = fm__lmproj_c;
-    k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = "c";
+    k->fern_bins = fm__fern_bins_c;
+    k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = k->bins_name = "c";
     k->sample_name = k->hist_name = k->accumulate_name = k->rows8_name = "c";
     k->blend_name = k->sqdist_name = "c";
     if (level > fm__kernels_max_level())
@@ -250,7 +266,9 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->hist = fm__hist_normalize_sse2;
         k->bounds = fm__bounds_sse2;
         k->lmproj = fm__lmproj_sse2;
+        k->fern_bins = fm__fern_bins_sse2; /* every x86 level (AVX2 gathers were slower, docs/runtime.md) */
         k->project_name = k->nearest_name = k->hist_name = k->bounds_name = k->lmproj_name = "sse2";
+        k->bins_name = "sse2";
         k->sample_name = k->accumulate_name = k->rows8_name = "sse2";
         k->blend_name = k->sqdist_name = "sse2";
     }
@@ -286,7 +304,8 @@ void fm__kernels_init_level(fm__kernels *k, int level)
         k->bounds = fm__bounds_neon;
         k->lmproj = fm__lmproj_neon;
         k->hist = fm__hist_normalize_neon;
-        k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = "neon";
+        k->fern_bins = fm__fern_bins_neon;
+        k->project_name = k->nearest_name = k->bounds_name = k->lmproj_name = k->bins_name = "neon";
         k->hist_name = "neon";
         k->sample_name = k->accumulate_name = k->rows8_name = "neon";
         k->blend_name = k->sqdist_name = "neon";

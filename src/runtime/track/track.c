@@ -46,8 +46,10 @@ struct fm_tracker {
     /* work arrays, inside the tracker's memory */
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
-    uint8_t *v, *vn;               /* max_points samples, normalized samples */
+    uint8_t *v, *vn;               /* max_points samples, normalized samples (and a byte
+                                      more: the fern_bins kernels' 16-bit loads) */
     const int8_t **rows;           /* max_ferns: the bin row each fern selects (bytes) */
+    uint16_t *bins;                /* max_ferns (or verify_ferns): each fern's bin index */
     float lm3[FM_MAX_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     unsigned touch;                /* the sum of touch_face_region's loads */
@@ -106,13 +108,20 @@ static int config_ok(const fm_tracker_config *c)
            c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON;
 }
 
+/* The ferns of the largest fern loop: a stage's or the verifier's. */
+static int bins_len(const fm_model *m)
+{
+    return m->verify_ferns > m->max_ferns ? m->verify_ferns : m->max_ferns;
+}
+
 static size_t tracker_bytes(const fm_model *m, const fm_tracker_config *c)
 {
     size_t n = align16(sizeof(struct fm_tracker));
     n += align16((size_t)c->n_init * (size_t)m->dim_pad * sizeof(float));
     n += align16((size_t)m->max_points * 2 * sizeof(int32_t));
-    n += 2 * align16((size_t)m->max_points);
+    n += 2 * align16((size_t)m->max_points + 1);
     n += align16((size_t)m->max_ferns * sizeof(const int8_t *));
+    n += align16((size_t)bins_len(m) * sizeof(uint16_t));
     return n + 16;
 }
 
@@ -165,23 +174,26 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     t->xy = (int32_t *)(void *)p;
     p += align16((size_t)m->max_points * 2 * sizeof(int32_t));
     t->v = p;
-    p += align16((size_t)m->max_points);
+    p += align16((size_t)m->max_points + 1);
     t->vn = p;
-    p += align16((size_t)m->max_points);
+    p += align16((size_t)m->max_points + 1);
     t->rows = (const int8_t **)(void *)p;
+    p += align16((size_t)m->max_ferns * sizeof(const int8_t *));
+    t->bins = (uint16_t *)(void *)p;
     const int max = fm__kernels_max_level();
     fm__kernels_init_level(&t->k, level < max ? level : max);
     t->kernel_level = fm__kernels_public_level(level < max ? level : max);
     fm__smooth_init(&t->smooth, m->b0, m->deltas, m->n_expr, m->n_landmarks);
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
-    const char *parts[20] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
-                             " hist=", t->k.hist_name, " ferns8=", t->k.rows8_name,
+    const char *parts[22] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
+                             " hist=", t->k.hist_name, " bins=", t->k.bins_name,
+                             " ferns8=", t->k.rows8_name,
                              " ferns16=", t->k.accumulate_name, " blend=", t->k.blend_name,
                              " sqdist=", t->k.sqdist_name, " nearest=", t->k.nearest_name,
                              " bounds=", t->k.bounds_name, " lmproj=", t->k.lmproj_name};
     size_t len = 0;
-    for (int i = 0; i < 20; i++)
+    for (int i = 0; i < 22; i++)
         for (const char *c = parts[i]; *c && len + 1 < sizeof t->kernel_names; c++)
             s[len++] = *c;
     s[len] = 0;
@@ -499,16 +511,6 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
     t->k.project(&pr, t->lm3, st->point_lm, st->point_off, st->n_points, t->xy);
 }
 
-static int fern_bin(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int depth)
-{
-    int b = 0;
-    for (int f = 0; f < depth; f++) {
-        int diff = (int)v[pairs[2 * f]] - (int)v[pairs[2 * f + 1]];
-        b |= (diff > th[f]) << f;
-    }
-    return b;
-}
-
 /* One stage on one vector xl (Algorithm 2, lines 10-17). */
 static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, const fm__camera *cam,
                       float *xl)
@@ -524,14 +526,14 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
         t->k.hist(t->v, st->n_points, t->vn);
         v = t->vn;
     }
+    /* every bin index depends only on V (the fern_bins kernel) */
+    t->k.fern_bins(v, st->pairs, st->thresh, st->n_ferns, depth, t->bins);
     if (t->cfg.float_reference) {
         float *a = t->facc;
         for (int d = 0; d < dim; d++)
             a[d] = xl[d];
         for (int k = 0; k < st->n_ferns; k++) {
-            int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
-                             st->thresh + (size_t)k * (size_t)depth, depth);
-            size_t o = (size_t)k * fern_len + (size_t)b * row_len;
+            size_t o = (size_t)k * fern_len + (size_t)t->bins[k] * row_len;
             for (int d = 0; d < dim; d++)
                 a[d] += (float)fm__stage_bin_value(st, (size_t)k, o + (size_t)d) * st->unit[d];
             for (int d = 0; d < ne; d++)
@@ -545,16 +547,13 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
             acc[d] = 0;
         /* expression d stays in [0, 1]: acc in [-x/unit, (1 - x)/unit] */
         t->k.bounds(xl, st->unit, ne, t->lo, t->hi);
-        /* The bin rows are a random walk through megabytes, and every bin
-         * index depends only on V: find all K rows first, prefetching each,
-         * so the misses overlap; then add them up. */
+        /* The bin rows are a random walk through megabytes: find all K rows
+         * first, prefetching each, so the misses overlap; then add them up. */
         const int8_t **rows = t->rows;
         const size_t vbytes = st->bins8 ? 1 : 2, row_bytes = row_len * vbytes;
         const int8_t *base = st->bins8 ? st->bins8 : (const int8_t *)(const void *)st->bins16;
         for (int k = 0; k < st->n_ferns; k++) {
-            int b = fern_bin(v, st->pairs + (size_t)k * (size_t)depth * 2,
-                             st->thresh + (size_t)k * (size_t)depth, depth);
-            const int8_t *r = base + ((size_t)k * fern_len + (size_t)b * row_len) * vbytes;
+            const int8_t *r = base + ((size_t)k * fern_len + (size_t)t->bins[k] * row_len) * vbytes;
             rows[k] = r;
             FM_PREFETCH(r);
             FM_PREFETCH(r + row_bytes - 1);
@@ -642,11 +641,9 @@ static float verify_margin(fm_tracker *t, const float *x, const fm_image *img, c
     const int depth = m->verify_depth;
     const size_t nb = (size_t)1 << depth;
     int32_t sum = 0;
-    for (int k = 0; k < m->verify_ferns; k++) {
-        int b = fern_bin(v, m->verify_pairs + (size_t)k * (size_t)depth * 2,
-                         m->verify_thresh + (size_t)k * (size_t)depth, depth);
-        sum += m->verify_score[(size_t)k * nb + (size_t)b];
-    }
+    t->k.fern_bins(v, m->verify_pairs, m->verify_thresh, m->verify_ferns, depth, t->bins);
+    for (int k = 0; k < m->verify_ferns; k++)
+        sum += m->verify_score[(size_t)k * nb + (size_t)t->bins[k]];
     return (float)((double)sum - (double)m->verify_threshold) * m->verify_unit;
 }
 

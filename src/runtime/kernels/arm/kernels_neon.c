@@ -345,3 +345,34 @@ void fm__hist_normalize_neon(const uint8_t *in, int n, uint8_t *out)
     for (; i < n; i++)
         out[i] = lut[in[i]];
 }
+
+/* The samples of 8 tests in 16-bit lanes: lane j is v[idx[2 j]] (one byte
+ * load into the low byte of the lane; the high bytes stay 0). */
+static inline int16x8_t gather_tests8(const uint8_t *v, const uint16_t *idx)
+{
+    uint8x16_t r = vdupq_n_u8(0);
+    r = vld1q_lane_u8(v + idx[0], r, 0);
+    r = vld1q_lane_u8(v + idx[2], r, 2);
+    r = vld1q_lane_u8(v + idx[4], r, 4);
+    r = vld1q_lane_u8(v + idx[6], r, 6);
+    r = vld1q_lane_u8(v + idx[8], r, 8);
+    r = vld1q_lane_u8(v + idx[10], r, 10);
+    r = vld1q_lane_u8(v + idx[12], r, 12);
+    r = vld1q_lane_u8(v + idx[14], r, 14);
+    return vreinterpretq_s16_u8(r);
+}
+
+/* The bits of 8 tests (flat order): v[a] - v[b] > th in 16-bit lanes, the
+ * masks weighted 1, 2, .., 128 and summed across the lanes. */
+static inline unsigned tests8(const uint8_t *v, const uint16_t *pairs, const int16_t *th)
+{
+    static const uint16_t w[8] = {1, 2, 4, 8, 16, 32, 64, 128};
+    const int16x8_t d = vsubq_s16(gather_tests8(v, pairs), gather_tests8(v, pairs + 1));
+    return vaddvq_u16(vandq_u16(vcgtq_s16(d, vld1q_s16(th)), vld1q_u16(w)));
+}
+
+void fm__fern_bins_neon(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                        uint16_t *bin)
+{
+    fm__fern_bins_chunks(v, pairs, th, n, depth, bin, tests8);
+}

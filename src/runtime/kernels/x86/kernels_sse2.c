@@ -11,6 +11,7 @@
  */
 #include <emmintrin.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "../kernels.h"
 #include "bilinear.h"
@@ -289,6 +290,41 @@ int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n
         fm__nearest_finish(a, rows + (size_t)r * (size_t)stride, 0, n, _mm_setzero_ps(), r, L, &cnt,
                            idx, dist);
     return cnt;
+}
+
+/* The samples of 8 tests in 16-bit lanes: lane j is v[idx[2 j]], loaded
+ * with the byte after it (pinsrw straight from memory, no byte load and
+ * move per sample), that byte then masked off. */
+static inline __m128i gather_tests8(const uint8_t *v, const uint16_t *idx)
+{
+    __m128i r = _mm_setzero_si128();
+    uint16_t w;
+#define FM_LANE(j)                                                                                    do {                                                                                                  memcpy(&w, v + idx[2 * (j)], 2);                                                                  r = _mm_insert_epi16(r, w, j);                                                                } while (0)
+    FM_LANE(0);
+    FM_LANE(1);
+    FM_LANE(2);
+    FM_LANE(3);
+    FM_LANE(4);
+    FM_LANE(5);
+    FM_LANE(6);
+    FM_LANE(7);
+#undef FM_LANE
+    return _mm_and_si128(r, _mm_set1_epi16(255));
+}
+
+/* The bits of 8 tests from t (flat order, fern-major): v[a] - v[b] > th in
+ * 16-bit lanes (the differences are -255 .. 255), a byte of their masks. */
+static inline unsigned tests8(const uint8_t *v, const uint16_t *pairs, const int16_t *th)
+{
+    const __m128i d = _mm_sub_epi16(gather_tests8(v, pairs), gather_tests8(v, pairs + 1));
+    const __m128i gt = _mm_cmpgt_epi16(d, _mm_loadu_si128((const __m128i *)(const void *)th));
+    return (unsigned)_mm_movemask_epi8(_mm_packs_epi16(gt, gt)) & 255u;
+}
+
+void fm__fern_bins_sse2(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                        uint16_t *bin)
+{
+    fm__fern_bins_chunks(v, pairs, th, n, depth, bin, tests8);
 }
 
 /* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h),
