@@ -156,53 +156,17 @@ static inline __m128i row8_epi16(const int8_t *p, __m128i sh)
     return _mm_sll_epi16(_mm_srai_epi16(_mm_unpacklo_epi8(b, b), 8), sh);
 }
 
-static inline __m128i load4(const int32_t *p)
-{
-    return _mm_loadu_si128((const __m128i *)(const void *)p);
-}
-
-void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
-                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
-                               const int32_t *hi)
-{
-    /* dimensions outer with the accumulators in registers: 16 at a time
-     * (four clamp chains that overlap), then 8; lanes at or past n_clamp
-     * get bounds that never bind */
-    int32_t l8[16], h8[16];
-    int d = 0;
-    for (; d + 16 <= dim_pad; d += 16) {
-        __m128i a0 = load4(acc + d), a1 = load4(acc + d + 4);
-        __m128i a2 = load4(acc + d + 8), a3 = load4(acc + d + 12);
-        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
-        fm__bounds8(d + 8, n_clamp, lo, hi, l8 + 8, h8 + 8);
-        const __m128i l0 = load4(l8), l1 = load4(l8 + 4), l2 = load4(l8 + 8), l3 = load4(l8 + 12);
-        const __m128i h0 = load4(h8), h1 = load4(h8 + 4), h2 = load4(h8 + 8), h3 = load4(h8 + 12);
-        for (int k = 0; k < n_rows; k++) {
-            const __m128i sh = _mm_cvtsi32_si128(lshift[k]);
-            const __m128i r = row8_epi16(rows[k] + d, sh), q = row8_epi16(rows[k] + d + 8, sh);
-            a0 = clamp_epi32(_mm_add_epi32(a0, FM_WIDEN_LO(r)), l0, h0);
-            a1 = clamp_epi32(_mm_add_epi32(a1, FM_WIDEN_HI(r)), l1, h1);
-            a2 = clamp_epi32(_mm_add_epi32(a2, FM_WIDEN_LO(q)), l2, h2);
-            a3 = clamp_epi32(_mm_add_epi32(a3, FM_WIDEN_HI(q)), l3, h3);
-        }
-        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 8), a2);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 12), a3);
-    }
-    for (; d + 8 <= dim_pad; d += 8) {
-        __m128i a0 = load4(acc + d), a1 = load4(acc + d + 4);
-        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
-        const __m128i l0 = load4(l8), l1 = load4(l8 + 4), h0 = load4(h8), h1 = load4(h8 + 4);
-        for (int k = 0; k < n_rows; k++) {
-            const __m128i r = row8_epi16(rows[k] + d, _mm_cvtsi32_si128(lshift[k]));
-            a0 = clamp_epi32(_mm_add_epi32(a0, FM_WIDEN_LO(r)), l0, h0);
-            a1 = clamp_epi32(_mm_add_epi32(a1, FM_WIDEN_HI(r)), l1, h1);
-        }
-        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
-    }
-}
+/* The compare-and-select fern sums (rows8_clamp.h), also the fallback of
+ * the shifted-bound ones below. */
+#define FM_RC_NAME fm__accumulate_rows8_sse2
+#define FM_RC_CLAMP(a, l, h) clamp_epi32(a, l, h)
+#define FM_RC_ROW8(p, sh, r)                                                                      \
+    do {                                                                                          \
+        const __m128i q_ = row8_epi16(p, sh);                                                     \
+        (r)[0] = FM_WIDEN_LO(q_);                                                                 \
+        (r)[1] = FM_WIDEN_HI(q_);                                                                 \
+    } while (0)
+#include "rows8_clamp.h"
 
 /* Elements i .. i + 4 nb - 1 of the blend in nb registers (nb a constant
  * of each call: the loops over j unroll into nb add chains that overlap);
