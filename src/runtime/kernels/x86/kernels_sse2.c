@@ -168,9 +168,20 @@ static inline __m128i row8_epi16(const int8_t *p, __m128i sh)
     } while (0)
 #include "rows8_clamp.h"
 
+/* a[j] += c * d[4 j .. 4 j + 3] for j < nb: one term of a pass */
+static inline __attribute__((always_inline)) void blend_term(__m128 *a, const float *d, float c,
+                                                             const int nb)
+{
+    const __m128 cv = _mm_set1_ps(c);
+    FM__UNROLL16
+    for (int j = 0; j < nb; j++)
+        a[j] = _mm_add_ps(a[j], _mm_mul_ps(cv, _mm_load_ps(d + 4 * j)));
+}
+
 /* Elements i .. i + 4 nb - 1 of the blend in nb registers (nb a constant
  * of each call: the loops over j unroll into nb add chains that overlap);
- * the terms inner, in order. */
+ * the terms inner, in order, two per iteration (half the loop's count,
+ * compare and branch). */
 static inline __attribute__((always_inline)) void blend_run(float *out, const float *b0,
                                                             const float *deltas, int stride,
                                                             const int *idx, const float *coef,
@@ -180,13 +191,13 @@ static inline __attribute__((always_inline)) void blend_run(float *out, const fl
     FM__UNROLL16
     for (int j = 0; j < nb; j++)
         a[j] = _mm_load_ps(b0 + i + 4 * j);
-    for (int k = 0; k < n_nz; k++) {
-        const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
-        const __m128 c = _mm_set1_ps(coef[k]);
-        FM__UNROLL16
-        for (int j = 0; j < nb; j++)
-            a[j] = _mm_add_ps(a[j], _mm_mul_ps(c, _mm_load_ps(d + 4 * j)));
+    int k = 0;
+    for (; k + 2 <= n_nz; k += 2) {
+        blend_term(a, deltas + (size_t)idx[k] * (size_t)stride + i, coef[k], nb);
+        blend_term(a, deltas + (size_t)idx[k + 1] * (size_t)stride + i, coef[k + 1], nb);
     }
+    if (k < n_nz)
+        blend_term(a, deltas + (size_t)idx[k] * (size_t)stride + i, coef[k], nb);
     FM__UNROLL16
     for (int j = 0; j < nb; j++)
         _mm_store_ps(out + i + 4 * j, a[j]);
@@ -334,10 +345,10 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
         /* the gather: each point's xyz one 16-byte load, its offset's
          * another, added as in the spec (q = s + o; the fourth lanes are
          * never used), then transposed in registers */
-        __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p]), _mm_loadu_ps(off + 3 * p));
-        __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
-        __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
-        __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
+        __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p]), _mm_loadu_ps(off + 3 * p));
+        __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
+        __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
+        __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
         _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
         (void)q3;
 #define FM_ROW(r)                                                                                 \

@@ -76,11 +76,13 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
  * back every row), then the clamp to [l, h], the bounds straight from
  * memory (a maxps / minps operand: no register holds them, so more lanes
  * fit the 16 (x86-64) or 8 (i386) XMM registers). */
-#define FM_ROWS8_STEP(yv, rv, j)                                                                  \
+#define FM_ROWS8_STEP(yv, rv, j, nc)                                                              \
     do {                                                                                          \
         yv = _mm_sub_ps(yv, _mm_cvtepi32_ps(rv));                                                 \
-        yv = _mm_max_ps(yv, _mm_load_ps(l + d + 4 * (j)));                                        \
-        yv = _mm_min_ps(yv, _mm_load_ps(h + d + 4 * (j)));                                        \
+        if ((j) < (nc)) {                                                                         \
+            yv = _mm_max_ps(yv, _mm_load_ps(l + d + 4 * (j)));                                    \
+            yv = _mm_min_ps(yv, _mm_load_ps(h + d + 4 * (j)));                                    \
+        }                                                                                         \
     } while (0)
 
 /* The widening's shift count 24 - lshift of each shift 0 .. 7, as psrad
@@ -91,14 +93,15 @@ static const int64_t fm__rows8_sh[8][2] __attribute__((aligned(16))) = {
 
 /* 4 nb lanes d .. d + 4 nb - 1 through all rows, nb = 8, 4 or 2 a constant
  * of each call (the loops over j unroll into nb chains in registers), z
- * from 0; then acc -= z (an integral float below 2^24: the truncation is
+ * from 0; the registers from nc on (a constant too) hold only lanes at or
+ * past n_clamp, whose bounds are infinite: no max and min; then acc -= z (an integral float below 2^24: the truncation is
  * exact; the subtraction wraps as uint32 would, for unclamped lanes). 32
  * lanes only on x86-64, whose 16 XMM registers hold the eight sums and the
  * widening's temporaries: each row's loads and shift count then serve twice
  * the lanes. */
 static inline __attribute__((always_inline)) void fm__rows8_group(
     int32_t *acc, const float *l, const float *h, const int8_t *const *rows, const uint8_t *lshift,
-    int n_rows, int d, const int nb)
+    int n_rows, int d, const int nb, const int nc)
 {
     __m128 z[8];
     FM__UNROLL8
@@ -115,12 +118,12 @@ static inline __attribute__((always_inline)) void fm__rows8_group(
          * temporaries live at a time, not eight (no sum leaves its register) */
         FM__UNROLL8
         for (int j = 0; j < (nb < 4 ? nb : 4); j++)
-            FM_ROWS8_STEP(z[j], r[j], j);
+            FM_ROWS8_STEP(z[j], r[j], j, nc);
         if (nb == 8) {
             FM_ROWS8_WIDEN(rows[k] + d + 16, sh, r + 4);
             FM__UNROLL8
             for (int j = 4; j < 8; j++)
-                FM_ROWS8_STEP(z[j], r[j], j);
+                FM_ROWS8_STEP(z[j], r[j], j, nc);
         }
     }
     FM__UNROLL8
@@ -147,13 +150,25 @@ static int fm__rows8_offset_run(int32_t *acc, const int8_t *const *rows, const u
         return 0;
     int d = 0;
 #if defined(__x86_64__)
-    for (; d + 32 <= dim_pad; d += 32)
-        fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 8);
+    for (; d + 32 <= dim_pad; d += 32) {
+        /* the registers that hold a lane below n_clamp; a group that ends
+         * one to three registers past it skips their clamps (Talking Face's
+         * 53 expressions and 7 pose dimensions: lanes 56..63, nc = 6) */
+        const int nc = (n_clamp - d + 3) / 4;
+        if (nc == 7)
+            fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 8, 7);
+        else if (nc == 6)
+            fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 8, 6);
+        else if (nc == 5)
+            fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 8, 5);
+        else
+            fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 8, 8);
+    }
 #endif
     for (; d + 16 <= dim_pad; d += 16)
-        fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 4);
+        fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 4, 4);
     if (d < dim_pad) /* the last 8 lanes (dim_pad = 16 m + 8) */
-        fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 2);
+        fm__rows8_group(acc, l, h, rows, lshift, n_rows, d, 2, 2);
     return 1;
 }
 
