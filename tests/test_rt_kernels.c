@@ -36,6 +36,7 @@ START_TEST(test_dispatch_names)
     fm__kernels_init_level(&k, 1);
     ck_assert_str_eq(k.sample_name, "sse2");
     ck_assert_str_eq(k.project_name, "sse2");
+    ck_assert_str_eq(k.bins_name, "sse2");
 #elif defined(__aarch64__)
     /* every kernel has a NEON variant, dispatched (the tests below then
      * compare it with the spec); by name: an FM_NO_SIMD=1 build has no NEON
@@ -50,6 +51,7 @@ START_TEST(test_dispatch_names)
     ck_assert_str_eq(k.bounds_name, "neon");
     ck_assert_str_eq(k.lmproj_name, "neon");
     ck_assert_str_eq(k.hist_name, "neon");
+    ck_assert_str_eq(k.bins_name, "neon");
 #endif
 }
 END_TEST
@@ -59,7 +61,7 @@ START_TEST(test_sample_equal)
     for (int level = 1; level <= fm__kernels_max_level(); level++) {
     fm__kernels k;
     fm__kernels_init_level(&k, level);
-    static uint8_t buf[64 * 1024];
+    static uint8_t buf[4 * 32769];
     for (size_t i = 0; i < sizeof buf; i++)
         buf[i] = (uint8_t)rnd();
     for (int trial = 0; trial < 600; trial++) {
@@ -68,6 +70,11 @@ START_TEST(test_sample_equal)
         im.height = 1 + (int)(rnd() % 60);
         im.pixel_step = 1 + (int)(rnd() % 3);
         im.stride = (ptrdiff_t)((im.width - 1) * im.pixel_step + 1 + (int)(rnd() % 5));
+        if (trial % 10 == 9) { /* a stride of 2^15 or more: the SSE2 pairs' 32-bit product */
+            im.height = 3 + (int)(rnd() % 2);
+            im.pixel_step = 1;
+            im.stride = 32766 + (ptrdiff_t)(rnd() % 4);
+        }
         /* the last pixel is the last byte of the buffer (SANITIZE=1 sees a
          * read past it) */
         im.data = buf + sizeof buf - ((size_t)im.stride * (size_t)(im.height - 1) +
@@ -137,12 +144,17 @@ START_TEST(test_rows8_equal)
     for (int trial = 0; trial < 600; trial++) {
         int dim_pad = 8 * (1 + (int)(rnd() % 9));
         int n_clamp = (int)(rnd() % (unsigned)(dim_pad + 1));
-        int n_rows = (int)(rnd() % 64);
-        const int8_t *rows[64];
-        uint8_t sh[64];
+        /* mostly a few rows; every 50th trial past 1023 rows, where
+         * rows8_offset.h sums the shifts (and falls back when the reach
+         * passes 2^24: shifts mostly 7 on odd ones, 0 on even ones) */
+        int n_rows = trial % 50 == 49 ? 1024 + (int)(rnd() % 200) : (int)(rnd() % 64);
+        static const int8_t *rows[1224];
+        static uint8_t sh[1224];
         for (int r = 0; r < n_rows; r++) {
             rows[r] = pool + rnd() % (sizeof pool - 80); /* any alignment */
             sh[r] = (uint8_t)(rnd() % 8);
+            if (n_rows >= 1024)
+                sh[r] = (uint8_t)(rnd() % 16 ? 7u * (unsigned)(trial / 50 % 2) : rnd() % 8);
         }
         int32_t a[72], b[72], lo[72], hi[72];
         /* the tracker's case (every other trial): acc inside its bounds, at
@@ -171,6 +183,44 @@ START_TEST(test_rows8_equal)
                       "trial %d (dim_pad %d, n_clamp %d, rows %d): %s differs", trial, dim_pad,
                       n_clamp, n_rows, k.rows8_name);
     }
+    }
+}
+END_TEST
+
+START_TEST(test_fern_bins_equal)
+{
+    static uint8_t vbuf[1025];
+    static uint16_t pairs[2 * 8 * 70];
+    static int16_t th[8 * 70];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 400; trial++) {
+            const int np = 2 + (int)(rnd() % 1023), depth = 1 + (int)(rnd() % 8);
+            const int n = (int)(rnd() % 70);
+            /* the byte after the largest index is the buffer's last
+             * (SANITIZE=1 sees a read past it) */
+            uint8_t *v = vbuf + sizeof vbuf - 1 - np;
+            for (int i = 0; i <= np; i++)
+                v[i] = (uint8_t)rnd();
+            for (int i = 0; i < n * depth; i++) {
+                pairs[2 * i] = (uint16_t)(rnd() % (unsigned)np);
+                pairs[2 * i + 1] = (uint16_t)(rnd() % (unsigned)np);
+                if (rnd() % 8 == 0)
+                    pairs[2 * i] = (uint16_t)(np - 1);
+                const unsigned r = rnd() % 10;
+                th[i] = (int16_t)(r == 0 ? 32767 : r == 1 ? -32768 : (int)(rnd() % 521) - 260);
+                if (r == 2) /* at the difference itself */
+                    th[i] = (int16_t)((int)v[pairs[2 * i]] - (int)v[pairs[2 * i + 1]]);
+            }
+            uint16_t a[70], b[70];
+            memset(a, 0xAA, sizeof a);
+            memset(b, 0x55, sizeof b);
+            fm__fern_bins_c(v, pairs, th, n, depth, a);
+            k.fern_bins(v, pairs, th, n, depth, b);
+            ck_assert_msg(memcmp(a, b, (size_t)n * sizeof a[0]) == 0,
+                          "trial %d (n %d, depth %d): bins=%s differs", trial, n, depth, k.bins_name);
+        }
     }
 }
 END_TEST
@@ -418,6 +468,26 @@ START_TEST(test_lmproj_equal)
 }
 END_TEST
 
+/* Points i = 0 .. n-1 at lm3[3 i] (lm[i] = i, offsets 0; the float read
+ * past the last triple set to 0): k's projection against the spec's,
+ * coordinate by coordinate. */
+static void project_identity_equal(const fm__kernels *k, const fm__proj *pr, float *lm3, int n)
+{
+    float off[3 * 64];
+    uint16_t lm[64];
+    for (int i = 0; i < n; i++)
+        lm[i] = (uint16_t)i;
+    lm3[3 * n] = 0.0f;
+    for (int i = 0; i < 3 * n; i++)
+        off[i] = 0.0f;
+    int32_t a[128], b[128];
+    fm__project_c(pr, lm3, lm, off, n, a);
+    k->project(pr, lm3, lm, off, n, b);
+    for (int i = 0; i < 2 * n; i++)
+        ck_assert_msg(a[i] == b[i], "n %d: project=%s, coordinate %d: %d, spec %d (x or y %.9g)", n,
+                      k->project_name, i, b[i], a[i], (double)lm3[3 * (i / 2) + i % 2]);
+}
+
 /* Depths at the camera's threshold Z < -1e-6 (and just either side of it),
  * signed zeros, denormals, infinities and NaN, through the identity motion
  * (Z is the landmark's z exactly): the projection and the landmark
@@ -428,8 +498,7 @@ START_TEST(test_camera_edge_equal)
                         1e-6f, -1e-30f, -1e-40f, -1.17549435e-38f, -1e30f, -INFINITY, NAN, -1.0f,
                         -60.0f, INFINITY, 1e-40f};
     const int nz = (int)(sizeof zs / sizeof zs[0]);
-    float lm3[3 * 64 + 1], off[3 * 64];
-    uint16_t lm[64];
+    float lm3[3 * 64 + 1];
     for (int level = 1; level <= fm__kernels_max_level(); level++) {
         fm__kernels k;
         fm__kernels_init_level(&k, level);
@@ -440,17 +509,9 @@ START_TEST(test_camera_edge_equal)
                 lm3[3 * i] = frand(-1, 1) * xy_big;
                 lm3[3 * i + 1] = (rnd() % 8 == 0) ? 1e-40f : frand(-10, 10);
                 lm3[3 * i + 2] = zs[(i + trial) % nz];
-                lm[i] = (uint16_t)i;
             }
-            lm3[3 * n] = 0.0f;
-            for (int i = 0; i < 3 * n; i++)
-                off[i] = 0.0f;
             fm__proj pr = {{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}, frand(100, 2000), 320, 240};
-            int32_t a[128], b[128];
-            fm__project_c(&pr, lm3, lm, off, n, a);
-            k.project(&pr, lm3, lm, off, n, b);
-            ck_assert_msg(memcmp(a, b, (size_t)(2 * n) * sizeof(int32_t)) == 0,
-                          "trial %d (n %d): project=%s differs", trial, n, k.project_name);
+            project_identity_equal(&k, &pr, lm3, n);
             fm__rigid r = {{1, 0, 0, 0}, {0, 0, 0}};
             fm__camera cam;
             fm__camera_init(&cam, pr.focal, 640, 480);
@@ -464,6 +525,50 @@ START_TEST(test_camera_edge_equal)
 }
 END_TEST
 
+/* The fixed-point rounding of the projection at its edges: with R = I,
+ * T = 0, focal 1, cx = cy = 0 and Z = -1, u = X and v = -Y exactly, so
+ * the points put chosen floats straight into fm__to_fixed: the ends of
+ * the round-half-up range (|256 u| near 2^23, where the spec stops adding
+ * 0.5: odd integers there would round to even), sums 256 u + 0.5 that
+ * round up to an integer, halves, the saturation at +-2^30, signed zeros,
+ * denormals, infinities and NaN. */
+START_TEST(test_project_fixed_edges)
+{
+    const float e23 = 8388608.0f / 256.0f, e30 = 1073741824.0f / 256.0f;
+    const float t[] = {
+        e23, -e23, nextafterf(e23, 0.0f), nextafterf(-e23, 0.0f), nextafterf(e23, 1e9f),
+        nextafterf(-e23, -1e9f), (8388608.0f + 1.0f) / 256.0f, -(8388608.0f + 1.0f) / 256.0f,
+        (8388608.0f + 3.0f) / 256.0f, -(8388608.0f + 3.0f) / 256.0f, 16777215.0f / 256.0f,
+        -16777215.0f / 256.0f, (4194304.0f + 0.5f) / 256.0f, -(4194304.0f + 0.5f) / 256.0f,
+        (0.5f - 1.0f / 1073741824.0f) / 256.0f, -(0.5f - 1.0f / 1073741824.0f) / 256.0f,
+        0.5f / 256.0f, -0.5f / 256.0f, 1.5f / 256.0f, -1.5f / 256.0f, -2.5f / 256.0f,
+        e30, -e30, nextafterf(e30, 0.0f), nextafterf(-e30, 0.0f), nextafterf(e30, 1e30f),
+        nextafterf(-e30, -1e30f), 0.0f, -0.0f, 1e-40f, -1e-40f, INFINITY, -INFINITY, NAN,
+        1e30f, -1e30f, 320.25f, -7.99609375f};
+    const int nt = (int)(sizeof t / sizeof t[0]);
+    float lm3[3 * 64 + 1];
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 64; trial++) {
+            const int n = 1 + trial;
+            for (int i = 0; i < n; i++) {
+                lm3[3 * i] = t[(i + trial) % nt];
+                lm3[3 * i + 1] = -t[(3 * i + trial + 1) % nt];
+                lm3[3 * i + 2] = i % 13 == 5 ? 1.0f : -1.0f; /* a few behind the camera */
+            }
+            fm__proj pr = {{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}, 1.0f, 0.0f, 0.0f};
+            project_identity_equal(&k, &pr, lm3, n);
+        }
+        /* the spec itself at a few of them */
+        ck_assert_int_eq(fm__to_fixed_inline((8388608.0f + 1.0f) / 256.0f), 8388609);
+        ck_assert_int_eq(fm__to_fixed_inline((0.5f - 1.0f / 1073741824.0f) / 256.0f), 1);
+        ck_assert_int_eq(fm__to_fixed_inline(-2.5f / 256.0f), -2);
+        ck_assert_int_eq(fm__to_fixed_inline(NAN), -(1 << 30));
+    }
+}
+END_TEST
+
 static Suite *kernels_suite(void)
 {
     Suite *s = suite_create("rt_kernels");
@@ -473,12 +578,14 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_accumulate_equal);
     tcase_add_test(tc, test_rows8_equal);
     tcase_add_test(tc, test_hist_equal);
+    tcase_add_test(tc, test_fern_bins_equal);
     tcase_add_test(tc, test_float_kernels_equal);
     tcase_add_test(tc, test_project_equal);
     tcase_add_test(tc, test_nearest_equal);
     tcase_add_test(tc, test_bounds_equal);
     tcase_add_test(tc, test_lmproj_equal);
     tcase_add_test(tc, test_camera_edge_equal);
+    tcase_add_test(tc, test_project_fixed_edges);
     suite_add_tcase(s, tc);
     return s;
 }

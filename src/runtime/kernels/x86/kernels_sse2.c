@@ -11,6 +11,7 @@
  */
 #include <emmintrin.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "../kernels.h"
 #include "bilinear.h"
@@ -42,8 +43,13 @@ static inline __m128i mul_lo4(__m128i a, __m128i b)
  * AVX2 sampler (kernels_avx2.c): x0 = min(x >> 8, W - 2), the fraction
  * x - (x0 << 8) (256 at the last column), likewise y; the clamps, the
  * integer parts and the byte offsets y0 stride + x0 of 4 points per
- * register (fm__pairs_ok: the offsets fit int32, the sides are >= 2). */
-static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
+ * register (fm__pairs_ok: the offsets fit int32, the sides are >= 2).
+ * narrow (a constant of each call): stride < 2^15, so y0 stride is one
+ * pmaddwd (y0 < 2^15 and stride in the low 16 bits of their lanes, zeros
+ * above: the products of the high halves are 0), not mul_lo4's six. */
+static inline __attribute__((always_inline)) void sample_pairs(const fm_image *img,
+                                                               const int32_t *xy, int n,
+                                                               uint8_t *out, const int narrow)
 {
     const uint8_t *data = img->data;
     const ptrdiff_t stride = img->stride;
@@ -67,7 +73,8 @@ static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t 
             y0 = _mm_add_epi32(y0, _mm_cmpgt_epi32(y0, y0max));
             fx[h] = _mm_sub_epi32(xv, _mm_slli_epi32(x0, FM_SAMPLE_FRAC_BITS));
             fy[h] = _mm_sub_epi32(yv, _mm_slli_epi32(y0, FM_SAMPLE_FRAC_BITS));
-            _mm_store_si128((__m128i *)(void *)(o + 4 * h), _mm_add_epi32(mul_lo4(y0, vstride), x0));
+            const __m128i row = narrow ? _mm_madd_epi16(y0, vstride) : mul_lo4(y0, vstride);
+            _mm_store_si128((__m128i *)(void *)(o + 4 * h), _mm_add_epi32(row, x0));
         }
         __m128i top, bot;
         fm__load_pairs8(data, o, stride, &top, &bot);
@@ -81,7 +88,10 @@ static void sample_pairs(const fm_image *img, const int32_t *xy, int n, uint8_t 
 void fm__sample_bilinear_sse2(const fm_image *img, const int32_t *xy, int n, uint8_t *out)
 {
     if (fm__pairs_ok(img)) {
-        sample_pairs(img, xy, n, out);
+        if (img->stride < 32768)
+            sample_pairs(img, xy, n, out, 1);
+        else
+            sample_pairs(img, xy, n, out, 0);
         return;
     }
     /* any pixel step: the gather of kernels.h, the pixels paired as the
@@ -146,95 +156,82 @@ static inline __m128i row8_epi16(const int8_t *p, __m128i sh)
     return _mm_sll_epi16(_mm_srai_epi16(_mm_unpacklo_epi8(b, b), 8), sh);
 }
 
-static inline __m128i load4(const int32_t *p)
-{
-    return _mm_loadu_si128((const __m128i *)(const void *)p);
-}
+/* The compare-and-select fern sums (rows8_clamp.h), also the fallback of
+ * the shifted-bound ones below. */
+#define FM_RC_NAME fm__accumulate_rows8_sse2
+#define FM_RC_CLAMP(a, l, h) clamp_epi32(a, l, h)
+#define FM_RC_ROW8(p, sh, r)                                                                      \
+    do {                                                                                          \
+        const __m128i q_ = row8_epi16(p, sh);                                                     \
+        (r)[0] = FM_WIDEN_LO(q_);                                                                 \
+        (r)[1] = FM_WIDEN_HI(q_);                                                                 \
+    } while (0)
+#include "rows8_clamp.h"
 
-void fm__accumulate_rows8_sse2(int32_t *acc, const int8_t *const *rows, const uint8_t *lshift,
-                               int n_rows, int dim_pad, int n_clamp, const int32_t *lo,
-                               const int32_t *hi)
+/* a[j] += c * d[4 j .. 4 j + 3] for j < nb: one term of a pass */
+static inline __attribute__((always_inline)) void blend_term(__m128 *a, const float *d, float c,
+                                                             const int nb)
 {
-    /* dimensions outer with the accumulators in registers: 16 at a time
-     * (four clamp chains that overlap), then 8; lanes at or past n_clamp
-     * get bounds that never bind */
-    int32_t l8[16], h8[16];
-    int d = 0;
-    for (; d + 16 <= dim_pad; d += 16) {
-        __m128i a0 = load4(acc + d), a1 = load4(acc + d + 4);
-        __m128i a2 = load4(acc + d + 8), a3 = load4(acc + d + 12);
-        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
-        fm__bounds8(d + 8, n_clamp, lo, hi, l8 + 8, h8 + 8);
-        const __m128i l0 = load4(l8), l1 = load4(l8 + 4), l2 = load4(l8 + 8), l3 = load4(l8 + 12);
-        const __m128i h0 = load4(h8), h1 = load4(h8 + 4), h2 = load4(h8 + 8), h3 = load4(h8 + 12);
-        for (int k = 0; k < n_rows; k++) {
-            const __m128i sh = _mm_cvtsi32_si128(lshift[k]);
-            const __m128i r = row8_epi16(rows[k] + d, sh), q = row8_epi16(rows[k] + d + 8, sh);
-            a0 = clamp_epi32(_mm_add_epi32(a0, FM_WIDEN_LO(r)), l0, h0);
-            a1 = clamp_epi32(_mm_add_epi32(a1, FM_WIDEN_HI(r)), l1, h1);
-            a2 = clamp_epi32(_mm_add_epi32(a2, FM_WIDEN_LO(q)), l2, h2);
-            a3 = clamp_epi32(_mm_add_epi32(a3, FM_WIDEN_HI(q)), l3, h3);
-        }
-        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 8), a2);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 12), a3);
-    }
-    for (; d + 8 <= dim_pad; d += 8) {
-        __m128i a0 = load4(acc + d), a1 = load4(acc + d + 4);
-        fm__bounds8(d, n_clamp, lo, hi, l8, h8);
-        const __m128i l0 = load4(l8), l1 = load4(l8 + 4), h0 = load4(h8), h1 = load4(h8 + 4);
-        for (int k = 0; k < n_rows; k++) {
-            const __m128i r = row8_epi16(rows[k] + d, _mm_cvtsi32_si128(lshift[k]));
-            a0 = clamp_epi32(_mm_add_epi32(a0, FM_WIDEN_LO(r)), l0, h0);
-            a1 = clamp_epi32(_mm_add_epi32(a1, FM_WIDEN_HI(r)), l1, h1);
-        }
-        _mm_storeu_si128((__m128i *)(void *)(acc + d), a0);
-        _mm_storeu_si128((__m128i *)(void *)(acc + d + 4), a1);
-    }
+    const __m128 cv = _mm_set1_ps(c);
+    FM__UNROLL16
+    for (int j = 0; j < nb; j++)
+        a[j] = _mm_add_ps(a[j], _mm_mul_ps(cv, _mm_load_ps(d + 4 * j)));
 }
 
 /* Elements i .. i + 4 nb - 1 of the blend in nb registers (nb a constant
  * of each call: the loops over j unroll into nb add chains that overlap);
- * the terms inner, in order. */
+ * the terms inner, in order, two per iteration (half the loop's count,
+ * compare and branch). */
 static inline __attribute__((always_inline)) void blend_run(float *out, const float *b0,
                                                             const float *deltas, int stride,
                                                             const int *idx, const float *coef,
                                                             int n_nz, int i, const int nb)
 {
-    __m128 a[8];
-    FM__UNROLL8
+    __m128 a[16];
+    FM__UNROLL16
     for (int j = 0; j < nb; j++)
         a[j] = _mm_load_ps(b0 + i + 4 * j);
-    for (int k = 0; k < n_nz; k++) {
-        const float *d = deltas + (size_t)idx[k] * (size_t)stride + i;
-        const __m128 c = _mm_set1_ps(coef[k]);
-        FM__UNROLL8
-    for (int j = 0; j < nb; j++)
-            a[j] = _mm_add_ps(a[j], _mm_mul_ps(c, _mm_load_ps(d + 4 * j)));
+    int k = 0;
+    for (; k + 2 <= n_nz; k += 2) {
+        blend_term(a, deltas + (size_t)idx[k] * (size_t)stride + i, coef[k], nb);
+        blend_term(a, deltas + (size_t)idx[k + 1] * (size_t)stride + i, coef[k + 1], nb);
     }
-    FM__UNROLL8
+    if (k < n_nz)
+        blend_term(a, deltas + (size_t)idx[k] * (size_t)stride + i, coef[k], nb);
+    FM__UNROLL16
     for (int j = 0; j < nb; j++)
         _mm_store_ps(out + i + 4 * j, a[j]);
 }
 
+/* The most sums a pass keeps in registers, with the coefficient and a
+ * product beside them: 13 of the 16 XMM registers of x86-64, 6 of i386's 8. */
+#if defined(__x86_64__)
+enum { BLEND_MAX = 13 };
+#else
+enum { BLEND_MAX = 6 };
+#endif
+
 void fm__blend_sse2(float *out, const float *b0, const float *deltas, int stride, const int *idx,
                     const float *coef, int n_nz, int n)
 {
-    /* 32 elements at a time in eight registers, then the rest (under 32)
-     * as 16, then the last 12, 8 or 4 in one pass over the terms */
-    int i = 0;
-    for (; i + 32 <= n; i += 32)
-        blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 8);
-    if (i + 16 <= n) {
-        blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 4);
-        i += 16;
-    }
-    switch ((n - i) / 4) {
-    case 3: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 3); break;
-    case 2: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 2); break;
-    case 1: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, 1); break;
-    default: break;
+    /* The n / 4 registers in as few passes over the terms as the registers
+     * allow, of sizes as even as they can be (each pass costs the terms'
+     * index, coefficient broadcast and loop per term: Talking Face's 51 go
+     * as 13 13 13 12, not 8 8 8 8 8 8 3) */
+    int left = n / 4, i = 0;
+    for (int passes = (left + BLEND_MAX - 1) / BLEND_MAX; passes > 0; passes--) {
+        const int nb = (left + passes - 1) / passes;
+#define FM_PASS(c)                                                                                    case c: blend_run(out, b0, deltas, stride, idx, coef, n_nz, i, c); break
+        switch (nb) {
+#if defined(__x86_64__)
+        FM_PASS(13); FM_PASS(12); FM_PASS(11); FM_PASS(10); FM_PASS(9); FM_PASS(8); FM_PASS(7);
+#endif
+        FM_PASS(6); FM_PASS(5); FM_PASS(4); FM_PASS(3); FM_PASS(2); FM_PASS(1);
+        default: break;
+        }
+#undef FM_PASS
+        i += 4 * nb;
+        left -= nb;
     }
 }
 
@@ -270,24 +267,60 @@ int fm__nearest_sse2(const float *a, const float *rows, int stride, int n, int n
     return cnt;
 }
 
-/* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h). */
-static inline __m128i to_fixed4(__m128 v)
+/* The samples of 8 tests in 16-bit lanes: lane j is v[idx[2 j]], loaded
+ * with the byte after it (pinsrw straight from memory, no byte load and
+ * move per sample), that byte then masked off. */
+static inline __m128i gather_tests8(const uint8_t *v, const uint16_t *idx)
+{
+    __m128i r = _mm_setzero_si128();
+    uint16_t w;
+#define FM_LANE(j)                                                                                    do {                                                                                                  memcpy(&w, v + idx[2 * (j)], 2);                                                                  r = _mm_insert_epi16(r, w, j);                                                                } while (0)
+    FM_LANE(0);
+    FM_LANE(1);
+    FM_LANE(2);
+    FM_LANE(3);
+    FM_LANE(4);
+    FM_LANE(5);
+    FM_LANE(6);
+    FM_LANE(7);
+#undef FM_LANE
+    return _mm_and_si128(r, _mm_set1_epi16(255));
+}
+
+/* The bits of 8 tests from t (flat order, fern-major): v[a] - v[b] > th in
+ * 16-bit lanes (the differences are -255 .. 255), a byte of their masks. */
+static inline unsigned tests8(const uint8_t *v, const uint16_t *pairs, const int16_t *th)
+{
+    const __m128i d = _mm_sub_epi16(gather_tests8(v, pairs), gather_tests8(v, pairs + 1));
+    const __m128i gt = _mm_cmpgt_epi16(d, _mm_loadu_si128((const __m128i *)(const void *)th));
+    return (unsigned)_mm_movemask_epi8(_mm_packs_epi16(gt, gt)) & 255u;
+}
+
+void fm__fern_bins_sse2(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int n, int depth,
+                        uint16_t *bin)
+{
+    fm__fern_bins_chunks(v, pairs, th, n, depth, bin, tests8);
+}
+
+/* fm__to_fixed of 4 floats, exactly as fm__to_fixed_inline (sample.h),
+ * with hi = 2^30 in every lane; a lane of hi = -2^30 gives -2^30 whatever
+ * v (the projection's points behind the camera, whose -1e9 gives that).
+ * t = 256 v first goes to [-2^30, hi]: maxps gives its second operand when
+ * one is NaN, so NaN goes to -2^30 as in the spec, and so do t <= -2^30;
+ * t >= 2^30 goes to 2^30. Then floor(t + 0.5) where |t| < 2^23 and t itself
+ * beyond (an integer there, where adding 0.5 would round to even): the
+ * 0.5 is masked off, and the floor of an integer is itself. The floor is
+ * the truncation, one less where it went up (negative non-integers). Eleven
+ * operations, where the spec's four cases as selects took 22. */
+static inline __m128i to_fixed4(__m128 v, __m128 hi)
 {
     const __m128 t = _mm_mul_ps(v, _mm_set1_ps(256.0f));
-    const __m128 h = _mm_add_ps(t, _mm_set1_ps(0.5f));
-    __m128i i = _mm_cvttps_epi32(h);
-    /* floor: one less where the truncation went up (negative h) */
-    i = _mm_add_epi32(i, _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(i), h)));
+    const __m128 c = _mm_min_ps(_mm_max_ps(t, _mm_set1_ps(-1073741824.0f)), hi);
     const __m128 absmask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
-    const __m128 big = _mm_cmpge_ps(_mm_and_ps(t, absmask), _mm_set1_ps(8388608.0f));
-    __m128i r = _mm_or_si128(_mm_and_si128(_mm_castps_si128(big), _mm_cvttps_epi32(t)),
-                             _mm_andnot_si128(_mm_castps_si128(big), i));
-    const __m128i hi = _mm_castps_si128(_mm_cmpge_ps(t, _mm_set1_ps(1073741824.0f)));
-    const __m128i lo = _mm_castps_si128(_mm_or_ps(_mm_cmple_ps(t, _mm_set1_ps(-1073741824.0f)),
-                                                  _mm_cmpunord_ps(v, v)));
-    r = _mm_or_si128(_mm_and_si128(hi, _mm_set1_epi32(1 << 30)), _mm_andnot_si128(hi, r));
-    r = _mm_or_si128(_mm_and_si128(lo, _mm_set1_epi32(-(1 << 30))), _mm_andnot_si128(lo, r));
-    return r;
+    const __m128 small = _mm_cmplt_ps(_mm_and_ps(c, absmask), _mm_set1_ps(8388608.0f));
+    const __m128 h = _mm_add_ps(c, _mm_and_ps(small, _mm_set1_ps(0.5f)));
+    const __m128i i = _mm_cvttps_epi32(h);
+    return _mm_add_epi32(i, _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(i), h)));
 }
 
 void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
@@ -312,10 +345,10 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
         /* the gather: each point's xyz one 16-byte load, its offset's
          * another, added as in the spec (q = s + o; the fourth lanes are
          * never used), then transposed in registers */
-        __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p]), _mm_loadu_ps(off + 3 * p));
-        __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
-        __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
-        __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
+        __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p]), _mm_loadu_ps(off + 3 * p));
+        __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
+        __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
+        __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
         _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
         (void)q3;
 #define FM_ROW(r)                                                                                 \
@@ -326,14 +359,15 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
         const __m128 Y = FM_ROW(1);
         const __m128 Z = FM_ROW(2);
 #undef FM_ROW
+        /* behind the camera (not Z < -1e-6) the spec's u = v = -1e9 give
+         * -2^30: there hi is -2^30 (2^30 with the sign bit), and u, v
+         * whatever the division gave */
         const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
+        const __m128 hi = _mm_or_ps(_mm_andnot_ps(front, sign), _mm_set1_ps(1073741824.0f));
         const __m128 inv = _mm_div_ps(c[12], _mm_xor_ps(Z, sign));
-        const __m128 off_img = _mm_set1_ps(-1e9f);
-        __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
-        __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
-        u = _mm_or_ps(_mm_and_ps(front, u), _mm_andnot_ps(front, off_img));
-        v = _mm_or_ps(_mm_and_ps(front, v), _mm_andnot_ps(front, off_img));
-        const __m128i iu = to_fixed4(u), iv = to_fixed4(v);
+        const __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
+        const __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
+        const __m128i iu = to_fixed4(u, hi), iv = to_fixed4(v, hi);
         _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p), _mm_unpacklo_epi32(iu, iv));
         _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p + 4), _mm_unpackhi_epi32(iu, iv));
     }
