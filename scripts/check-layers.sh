@@ -47,6 +47,7 @@ verdict() { # FILE NAME
     src/face/*) allowed='runtime/format/' ;;
     src/trainer/*) allowed='runtime/ face/' ;;
     tools/io/setup_fit.[ch]) allowed='runtime/geometry.h face/ trainer/' ;;
+    tools/io/protocol.[ch]) allowed='runtime/geometry.h face/' ;;
     tools/io/*) allowed='runtime/geometry.h' ;;
     tools/detect/*) allowed='' ;;
     tools/render/*) allowed='runtime/geometry.h face/' ;;

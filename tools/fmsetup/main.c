@@ -1,357 +1,33 @@
 /*
- * fmsetup - prepare a setup directory for fmtrain.
+ * fmsetup - make a setup directory for fmtrain (docs/setup-directory.md).
  *
- *   fmsetup label [options] DIR    place every shot's landmarks automatically
+ *   fmsetup capture DIR --source SRC ...   the protocol's shots from a camera (capture.c)
+ *   fmsetup label [options] DIR            every shot's landmarks automatically (label.c)
+ *   fmsetup studio DIR [--source SRC] ...  both, and fmtrain, in a local web page (studio.c)
  *   fmsetup --version
- *
- * label: the generic 2D face alignment of the paper's §2.1 (Figure 2) in
- * place of hours of hand labelling. Every setup image of DIR is given to the
- * face detector and 68-point predictor of tools/detect (dlib's), the 68 iBUG
- * points are mapped to the face model's landmark layout (itself when the
- * face model's landmarks are iBUG's 68, else a --map file) and written as
- * the shot's .pts. Existing .pts files are hand labels and are kept (used as
- * they are in the check) unless --force. Then the whole setup is fitted as
- * fmtrain fits it and fmtrain's suspect-label check (tools/io/setup_fit.h)
- * names the shots whose landmarks the fit disagrees with; those and the
- * shots where no face was found are listed for correction.
  */
-#include <errno.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
-#include "detect/detect.h"
-#include "face/face.h"
-#include "io/image.h"
-#include "io/number.h"
-#include "io/pts.h"
-#include "io/setup.h"
-#include "io/setup_fit.h"
+#include "fmsetup.h"
 #include "io/version.h"
-#include "trainer/fit.h"
-
-/* How each model landmark is made from the predictor's iBUG points. */
-typedef struct lm_map {
-    int n;        /* model landmarks */
-    int a[FM_MAX_LANDMARKS], b[FM_MAX_LANDMARKS]; /* iBUG a, or the midpoint of a and b (b >= 0) */
-} lm_map;
-
-/* What happened to one shot. */
-enum { SHOT_PLACED, SHOT_KEPT, SHOT_NO_FACE };
 
 static void usage(FILE *fp)
 {
-    fprintf(fp,
-            "usage: fmsetup label [options] DIR\n"
-            "       fmsetup --version\n"
-            "\n"
-            "label: find the face in every setup image of DIR (docs/setup-directory.md) with\n"
-            "  dlib's face detector, place its 68 iBUG landmarks with a shape predictor, map\n"
-            "  them to the face model's landmarks and write each shot's .pts. Then fit the\n"
-            "  setup as fmtrain does and list the shots to correct: where no face was found\n"
-            "  (no .pts written) and where the fit disagrees with the landmarks (fmtrain's\n"
-            "  suspect-label check). Existing .pts files are kept (and checked) unless --force.\n"
-            "\n"
-            "options:\n"
-            "  --force           replace existing .pts files too\n"
-            "  --map FILE        the face model's landmarks from the 68 iBUG points, one line\n"
-            "                    per model landmark: 'MODEL IBUG' or 'MODEL IBUG_A IBUG_B' (the\n"
-            "                    midpoint; IBUG_B -1: IBUG_A alone), further columns ignored,\n"
-            "                    # comments; needed when the face model's landmarks are not\n"
-            "                    iBUG's 68 (default: the identity)\n"
-            "  --predictor FILE  a 68-point shape predictor in dlib's format (default\n"
-            "                    " FMD_DEFAULT_PREDICTOR ",\n"
-            "                    Debian's libdlib-data, trained on iBUG 300-W: no commercial use)\n"
-            "  --outlier X       suspect shots: residual > X times the median (default 3, as fmtrain)\n"
-            "  --no-check        do not fit the setup afterwards\n"
-            "  -q, --quiet       only the list of shots to correct\n"
-            "  -h, --help        this help\n"
-            "\n"
-            "Exit status: 0 every shot has landmarks (suspect shots are listed, not errors),\n"
-            "1 error (message on stderr), 2 bad usage, 3 no face found in some shots (listed;\n"
-            "label them by hand or remove them from manifest.tsv before fmtrain).\n");
-}
-
-/* The --map file into *m for a model of n landmarks. 0, or -1 with a
- * message naming FILE:LINE. */
-static int read_map(const char *path, int n, lm_map *m)
-{
-    FILE *f = fopen(path, "r");
-    if (!f) {
-        fprintf(stderr, "fmsetup: --map %s: %s\n", path, strerror(errno));
-        return -1;
-    }
-    m->n = n;
-    for (int k = 0; k < n; k++)
-        m->a[k] = m->b[k] = -1;
-    char line[1024];
-    int ln = 0, rc = 0;
-    while (rc == 0 && fgets(line, sizeof line, f)) {
-        ln++;
-        char *p = line;
-        while (*p == ' ' || *p == '\t')
-            p++;
-        if (*p == '#' || *p == '\n' || *p == '\r' || *p == '\0')
-            continue;
-        int k, a, b = -1, used = 0;
-        int got = sscanf(p, "%d %d%n %d%n", &k, &a, &used, &b, &used);
-        if (got < 2) {
-            fprintf(stderr, "fmsetup: %s:%d: expected 'MODEL IBUG [IBUG_B]'\n", path, ln);
-            rc = -1;
-        } else if (k < 0 || k >= n) {
-            fprintf(stderr, "fmsetup: %s:%d: model landmark %d: the face model has %d (0-%d)\n",
-                    path, ln, k, n, n - 1);
-            rc = -1;
-        } else if (a < 0 || a >= FMD_N_POINTS || b < -1 || b >= FMD_N_POINTS) {
-            fprintf(stderr, "fmsetup: %s:%d: iBUG points are 0-%d\n", path, ln,
-                    FMD_N_POINTS - 1);
-            rc = -1;
-        } else if (m->a[k] >= 0) {
-            fprintf(stderr, "fmsetup: %s:%d: model landmark %d is mapped twice\n", path, ln, k);
-            rc = -1;
-        } else {
-            m->a[k] = a;
-            m->b[k] = b;
-        }
-    }
-    if (ferror(f)) {
-        fprintf(stderr, "fmsetup: --map %s: read error\n", path);
-        rc = -1;
-    }
-    fclose(f);
-    for (int k = 0; rc == 0 && k < n; k++)
-        if (m->a[k] < 0) {
-            fprintf(stderr, "fmsetup: %s: model landmark %d is not mapped (every one of the face "
-                            "model's %d landmarks needs a line)\n",
-                    path, k, n);
-            rc = -1;
-        }
-    return rc;
-}
-
-static void apply_map(const lm_map *m, const float *ibug, float *out)
-{
-    for (int k = 0; k < m->n; k++) {
-        int a = m->a[k], b = m->b[k];
-        out[2 * k] = b < 0 ? ibug[2 * a] : 0.5f * (ibug[2 * a] + ibug[2 * b]);
-        out[2 * k + 1] = b < 0 ? ibug[2 * a + 1] : 0.5f * (ibug[2 * a + 1] + ibug[2 * b + 1]);
-    }
-}
-
-static int file_exists(const char *path)
-{
-    struct stat sb;
-    return stat(path, &sb) == 0;
-}
-
-typedef struct label_opts {
-    const char *dir, *map_path, *predictor;
-    int force, check, quiet;
-    double outlier;
-} label_opts;
-
-/* Detect and place (or keep) every shot's landmarks: kind[i] per shot, the
- * landmarks in s->shots[i].landmarks. 0, or 1 with a message. */
-static int place_all(const label_opts *o, fmio_setup *s, const lm_map *map, fmd_detector *det,
-                     int *kind, int *width, int *height)
-{
-    char err[1024];
-    for (int i = 0; i < s->n_shots; i++) {
-        fmio_shot *sh = &s->shots[i];
-        fmio_image img;
-        if (fmio_setup_load_image(s, i, FMIO_GRAY, &img, err, sizeof err) != FM_OK) {
-            fprintf(stderr, "fmsetup: %s\n", err);
-            return 1;
-        }
-        if (i == 0) {
-            *width = img.width;
-            *height = img.height;
-        } else if (img.width != *width || img.height != *height) {
-            fprintf(stderr, "fmsetup: %s: %dx%d, but %s is %dx%d (all setup images must have one "
-                            "size)\n",
-                    sh->image_path, img.width, img.height, s->shots[0].image_path, *width,
-                    *height);
-            fmio_image_free(&img);
-            return 1;
-        }
-        if (!o->force && file_exists(sh->pts_path)) {
-            int n = 0;
-            fmio_image_free(&img);
-            if (fmio_pts_read(sh->pts_path, map->n, &sh->landmarks, &n, err, sizeof err) != FM_OK) {
-                fprintf(stderr, "fmsetup: %s (an existing .pts: fix it, or --force to replace "
-                                "it)\n",
-                        err);
-                return 1;
-            }
-            kind[i] = SHOT_KEPT;
-            if (!o->quiet)
-                printf("%s: kept %s\n", sh->image, sh->pts_path);
-            continue;
-        }
-        fm_image fi;
-        fmd_face face;
-        int found = 0;
-        fm_status st = fmio_image_as_fm(&img, &fi);
-        if (st == FM_OK)
-            st = fmd_find(det, &fi, FMD_UPSAMPLE_BELOW, &face, &found, err, sizeof err);
-        fmio_image_free(&img);
-        if (st != FM_OK) {
-            fprintf(stderr, "fmsetup: %s: %s\n", sh->image_path, err);
-            return 1;
-        }
-        if (!found) {
-            kind[i] = SHOT_NO_FACE;
-            if (!o->quiet)
-                printf("%s: no face found\n", sh->image);
-            continue;
-        }
-        if (!(sh->landmarks = malloc(sizeof(float) * 2 * (size_t)map->n))) {
-            fprintf(stderr, "fmsetup: out of memory\n");
-            return 1;
-        }
-        apply_map(map, face.pts, sh->landmarks);
-        if (fmio_pts_write(sh->pts_path, sh->landmarks, map->n, err, sizeof err) != FM_OK) {
-            fprintf(stderr, "fmsetup: %s\n", err);
-            return 1;
-        }
-        kind[i] = SHOT_PLACED;
-        if (!o->quiet)
-            printf("%s: placed %d landmarks (face box %.0f,%.0f %.0fx%.0f, detector score "
-                   "%.2f)\n",
-                   sh->image, map->n, (double)face.box[0], (double)face.box[1],
-                   (double)face.box[2], (double)face.box[3], (double)face.score);
-    }
-    s->n_points = map->n;
-    return 0;
-}
-
-/* fmtrain's fit and suspect-label check on the shots that have landmarks;
- * marks the suspects in *suspect. 0, or 1 with a message. */
-static int check_fit(const label_opts *o, const fmio_setup *s, const fmf_face *face,
-                     const int *kind, int width, int height, int *suspect)
-{
-    char err[1024];
-    int *idx = malloc(sizeof(int) * (size_t)s->n_shots);
-    int *bad = malloc(sizeof(int) * (size_t)s->n_shots);
-    if (!idx || !bad) {
-        free(idx);
-        free(bad);
-        fprintf(stderr, "fmsetup: out of memory\n");
-        return 1;
-    }
-    int n = 0;
-    for (int i = 0; i < s->n_shots; i++)
-        if (kind[i] != SHOT_NO_FACE)
-            idx[n++] = i;
-    int rc = 0;
-    if (n > 0) {
-        fmt_fit_params p;
-        fmt_fit_params_default(&p);
-        p.fit_focal = !(s->focal > 0); /* as fmtrain: setup.ini's focal is known */
-        fmt_fit_result r;
-        fmt_fit_result_init(&r);
-        fm_status st = fmio_setup_fit(s, face, idx, n, width, height, (float)s->focal, &p, &r,
-                                      err, sizeof err);
-        if (st != FM_OK) {
-            fprintf(stderr, "fmsetup: %s\n", err);
-            rc = 1;
-        } else {
-            if (!o->quiet)
-                printf("fit: %d shots, focal %.1f px, mean residual %.3f px\n", n,
-                       (double)r.focal, (double)r.mean_res);
-            int nb = fmio_setup_report_suspects(o->quiet ? stderr : stdout, s, idx, &r,
-                                                (float)o->outlier, bad);
-            for (int k = 0; k < nb; k++)
-                suspect[bad[k]] = 1;
-        }
-        fmt_fit_result_free(&r);
-    }
-    free(idx);
-    free(bad);
-    return rc;
-}
-
-static int label(const label_opts *o)
-{
-    char err[1024];
-    fmio_setup s;
-    fmf_face face;
-    fmf_face_init(&face);
-    if (fmio_setup_read_flags(o->dir, FMIO_SETUP_NO_LANDMARKS, &s, err, sizeof err) != FM_OK) {
-        fprintf(stderr, "fmsetup: %s\n", err);
-        return 1;
-    }
-    int rc = 1;
-    fmd_detector *det = NULL;
-    int *kind = calloc((size_t)s.n_shots, sizeof *kind);
-    int *suspect = calloc((size_t)s.n_shots, sizeof *suspect);
-    static lm_map map;
-    if (!kind || !suspect) {
-        fprintf(stderr, "fmsetup: out of memory\n");
-        goto out;
-    }
-    if (fmf_face_read(&face, s.model_path, err, sizeof err) != FM_OK) {
-        fprintf(stderr, "fmsetup: %s\n", err);
-        goto out;
-    }
-    if (face.n_landmarks < 1 || face.n_landmarks > FM_MAX_LANDMARKS) {
-        fprintf(stderr, "fmsetup: %s: %d landmarks (1-%d supported)\n", s.model_path,
-                (int)face.n_landmarks, FM_MAX_LANDMARKS);
-        goto out;
-    }
-    if (o->map_path) {
-        if (read_map(o->map_path, (int)face.n_landmarks, &map))
-            goto out;
-    } else if (face.ibug68 && face.n_landmarks == FMD_N_POINTS) {
-        map.n = FMD_N_POINTS;
-        for (int k = 0; k < FMD_N_POINTS; k++) {
-            map.a[k] = k;
-            map.b[k] = -1;
-        }
-    } else {
-        fprintf(stderr, "fmsetup: %s: its %d landmarks are not iBUG's 68 (the points the "
-                        "predictor places): give --map FILE\n",
-                s.model_path, (int)face.n_landmarks);
-        goto out;
-    }
-    if (fmd_open(o->predictor, &det, err, sizeof err) != FM_OK) {
-        fprintf(stderr, "fmsetup: %s\n", err);
-        goto out;
-    }
-    int width = 0, height = 0;
-    if (place_all(o, &s, &map, det, kind, &width, &height))
-        goto out;
-    if (o->check && check_fit(o, &s, &face, kind, width, height, suspect))
-        goto out;
-    int n_placed = 0, n_kept = 0, n_none = 0, n_fix = 0;
-    for (int i = 0; i < s.n_shots; i++) {
-        n_placed += kind[i] == SHOT_PLACED;
-        n_kept += kind[i] == SHOT_KEPT;
-        n_none += kind[i] == SHOT_NO_FACE;
-        n_fix += kind[i] == SHOT_NO_FACE || suspect[i];
-    }
-    if (!o->quiet)
-        printf("%d shots: %d placed, %d kept, %d without a face\n", s.n_shots, n_placed, n_kept,
-               n_none);
-    if (n_fix == 0) {
-        printf("to correct: none\n");
-    } else {
-        printf("to correct:");
-        for (int i = 0; i < s.n_shots; i++)
-            if (kind[i] == SHOT_NO_FACE || suspect[i])
-                printf(" %s (%s)", s.shots[i].image,
-                       kind[i] == SHOT_NO_FACE ? "no face found" : "suspect");
-        printf("\n");
-    }
-    rc = n_none ? 3 : 0;
-out:
-    fmd_close(det);
-    free(kind);
-    free(suspect);
-    fmf_face_free(&face);
-    fmio_setup_free(&s);
-    return rc;
+    fprintf(fp, "usage: fmsetup capture DIR --source SRC [options]\n"
+                "       fmsetup label [options] DIR\n"
+                "       fmsetup studio DIR [--source SRC] [options]\n"
+                "       fmsetup --version\n"
+                "\n"
+                "A user's setup directory for fmtrain: capture the 60 setup shots of the\n"
+                "protocol (instructions and a countdown per shot), place their landmarks\n"
+                "automatically and list the ones to correct, or do both (and train) in a\n"
+                "local web page. 'fmsetup COMMAND --help' for each command's options.\n\n");
+    fmsetup_capture_usage(fp);
+    fprintf(fp, "\n");
+    fmsetup_label_usage(fp);
+    fprintf(fp, "\n");
+    fmsetup_studio_usage(fp);
 }
 
 int main(int argc, char **argv)
@@ -362,53 +38,14 @@ int main(int argc, char **argv)
         usage(stdout);
         return 0;
     }
-    if (argc < 2 || strcmp(argv[1], "label") != 0) {
-        if (argc >= 2)
-            fprintf(stderr, "fmsetup: unknown command '%s'\n", argv[1]);
-        usage(stderr);
-        return 2;
-    }
-    label_opts o = {NULL, NULL, NULL, 0, 1, 0, 3.0};
-    for (int i = 2; i < argc; i++) {
-        const char *a = argv[i];
-        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
-            usage(stdout);
-            return 0;
-        } else if (!strcmp(a, "--force")) {
-            o.force = 1;
-        } else if (!strcmp(a, "--no-check")) {
-            o.check = 0;
-        } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
-            o.quiet = 1;
-        } else if (!strcmp(a, "--map") || !strcmp(a, "--predictor") || !strcmp(a, "--outlier")) {
-            if (i + 1 >= argc) {
-                fprintf(stderr, "fmsetup: %s needs a value (see --help)\n", a);
-                return 2;
-            }
-            const char *v = argv[++i];
-            if (!strcmp(a, "--map")) {
-                o.map_path = v;
-            } else if (!strcmp(a, "--predictor")) {
-                o.predictor = v;
-            } else {
-                if (!fmio_parse_double(v, &o.outlier) || !(o.outlier > 0)) {
-                    fprintf(stderr, "fmsetup: --outlier %s: expected a positive number\n", v);
-                    return 2;
-                }
-            }
-        } else if (a[0] == '-' && a[1]) {
-            fprintf(stderr, "fmsetup: unknown option %s (see --help)\n", a);
-            return 2;
-        } else if (!o.dir) {
-            o.dir = a;
-        } else {
-            fprintf(stderr, "fmsetup: too many arguments (see --help)\n");
-            return 2;
-        }
-    }
-    if (!o.dir) {
-        usage(stderr);
-        return 2;
-    }
-    return label(&o);
+    if (argc >= 2 && !strcmp(argv[1], "label"))
+        return fmsetup_label_main(argc, argv);
+    if (argc >= 2 && !strcmp(argv[1], "capture"))
+        return fmsetup_capture_main(argc, argv);
+    if (argc >= 2 && !strcmp(argv[1], "studio"))
+        return fmsetup_studio_main(argc, argv, argv[0]);
+    if (argc >= 2)
+        fprintf(stderr, "fmsetup: unknown command '%s'\n", argv[1]);
+    usage(stderr);
+    return 2;
 }

@@ -88,7 +88,7 @@ static void set_expr(const fmf_face *face, float *w_ex, const char *const *names
 {
     memset(w_ex, 0, (size_t)face->n_expr * sizeof *w_ex);
     for (int t = 0; t < n; t++) {
-        int idx[2], m = syn_find_expr(face, names[t], idx);
+        int idx[2], m = fmio_protocol_find_expr(face, names[t], idx);
         for (int i = 0; i < m; i++)
             w_ex[idx[i]] = w[t];
     }

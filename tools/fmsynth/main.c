@@ -383,8 +383,8 @@ static void shot_motion(const fmf_face *face, const syn_shot_def *d, int shot, u
     for (int i = 0; i < 6; i++)
         j[i] = (float)(2 * fmr_rng_uniform(&g) - 1);
     /* Spread the fallbacks of one expression's three head angles. */
-    int fb = shot < 15 ? shot : 7 * ((shot - 15) / 15) + (shot - 15) % 15;
-    syn_shot_weights(face, d, fb, x);
+    int fb = fmio_protocol_fallback(shot);
+    fmio_protocol_weights(face, d, fb, x);
     syn_ypr_to_quat(d->yaw + 2 * j[0], d->pitch + 2 * j[1], d->roll + 2 * j[2], x + face->n_expr);
     x[face->n_expr + 4] = j[3];
     x[face->n_expr + 5] = 1.5f + j[4]; /* the camera a little below the eyes */
@@ -503,7 +503,7 @@ static int cmd_setup(const options *o, const fmf_face *face)
     }
     int dim = face->n_expr + 7, nl = face->n_landmarks;
     int n_rows = SYN_SETUP_SHOTS * n_light;
-    const syn_shot_def *proto = syn_setup_protocol();
+    const syn_shot_def *proto = fmio_protocol();
     float *w_id = calloc((size_t)face->n_id + 1, sizeof *w_id);
     float *x = calloc((size_t)SYN_SETUP_SHOTS * (size_t)dim, sizeof *x);
     float *uv = calloc((size_t)n_rows * (size_t)nl * 2 + 1, sizeof *uv);

@@ -162,7 +162,7 @@ void syn_video_motion(const fmf_face *face, syn_motion_kind kind, uint64_t seed,
     int ne = face->n_expr, dim = ne + 7;
     int ch[N_CHANNELS][2], n_ch[N_CHANNELS];
     for (int c = 0; c < N_CHANNELS; c++)
-        n_ch[c] = syn_find_expr(face, channel_names[c], ch[c]);
+        n_ch[c] = fmio_protocol_find_expr(face, channel_names[c], ch[c]);
     fmr_rng g;
     fmr_rng_seed(&g, seed ^ 0x5EED0F1Cull);
     double t_end = n_frames / fps + 1;

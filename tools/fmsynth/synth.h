@@ -13,10 +13,10 @@
 
 #include "face/face.h"
 #include "io/image.h"
+#include "io/protocol.h"
 #include "render/render.h"
 
-#define SYN_SETUP_SHOTS 60
-#define SYN_MAX_TERMS 6 /* expression names in one shot */
+#define SYN_SETUP_SHOTS FMIO_PROTOCOL_SHOTS
 
 /* --background mixed (fmsynth setup's default): every setup shot on its own
  * background, so no fern feature that reads the background correlates with
@@ -29,38 +29,8 @@
  * video rendered with a --seed below 2^31. */
 fmr_background_kind syn_mixed_background(uint64_t seed, int row, uint32_t *bg_seed);
 
-/* One predefined setup shot: head angles (degrees, the yaw/pitch/roll
- * convention of tools/io/motion_csv.h) and the requested expression. */
-typedef struct syn_shot_def {
-    const char *label;       /* short description, e.g. "smile" */
-    float yaw, pitch, roll;  /* degrees */
-    int n_terms;
-    const char *names[SYN_MAX_TERMS];
-    float weights[SYN_MAX_TERMS];
-    /* Used instead when the model has none of names[] (0 terms: none). */
-    int n_alt;
-    const char *alt_names[SYN_MAX_TERMS];
-    float alt_weights[SYN_MAX_TERMS];
-} syn_shot_def;
-
-/* The protocol: SYN_SETUP_SHOTS entries (15 neutral rotations, then 15
- * expressions at 3 head angles). */
-const syn_shot_def *syn_setup_protocol(void);
-
-/* Expression weights of a shot for this model: names missing from the model
- * are dropped (syn_find_expr); when none of the shot's names exist, the
- * alternative terms are tried; when none of those exist either, one of the
- * model's expressions that no protocol shot names is used at weight 1
- * (the fallback_index-th of them, cyclically; expression fallback_index mod
- * n_expr if every expression is named). w_ex: n_expr floats. Returns the
- * number of non-zero weights. */
-int syn_shot_weights(const fmf_face *face, const syn_shot_def *d, int fallback_index, float *w_ex);
-
-/* The model's expressions for a name: the name itself, else name_L and
- * name_R (ICT splits browInnerUp and cheekPuff into sides). Returns how many
- * indices went into idx (0, 1 or 2). */
-int syn_find_expr(const fmf_face *face, const char *name, int idx[2]);
-
+/* One predefined setup shot: the shared protocol's (tools/io/protocol.h). */
+typedef fmio_protocol_shot syn_shot_def;
 /* R = Ry(yaw) Rx(pitch) Rz(roll), degrees -> unit quaternion (w, x, y, z). */
 void syn_ypr_to_quat(float yaw, float pitch, float roll, float q[4]);
 

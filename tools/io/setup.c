@@ -449,7 +449,7 @@ static fm_status write_files(const char *dir, const fmio_setup *s, char *err, si
         fprintf(f, "\t%s\n", sh->lighting ? sh->lighting : "");
     }
     st = fmio_out_commit(o, err, err_size);
-    for (int i = 0; i < s->n_shots && st == FM_OK; i++) {
+    for (int i = 0; i < s->n_shots && st == FM_OK && s->n_points > 0; i++) {
         char *pp = pts_path_for(dir, s->shots[i].image);
         if (!pp)
             return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
@@ -462,13 +462,13 @@ static fm_status write_files(const char *dir, const fmio_setup *s, char *err, si
 fm_status fmio_setup_write(const char *dir, const fmio_setup *s, char *err, size_t err_size)
 {
     if (!dir || !s || !s->model || !*s->model || !clean_field(s->model) ||
-        strchr(s->model, '\n') || s->n_shots < 1 || s->n_points < 1 || !s->shots)
+        strchr(s->model, '\n') || s->n_shots < 1 || s->n_points < 0 || !s->shots)
         return fmio__err(FM_E_ARG, err, err_size, "%s: bad setup (model, shots or points)",
                          dir ? dir : "(null)");
     for (int i = 0; i < s->n_shots; i++) {
         const fmio_shot *sh = &s->shots[i];
         if (!sh->image || !*sh->image || !clean_field(sh->image) || !clean_field(sh->lighting) ||
-            !sh->landmarks)
+            (s->n_points > 0 && !sh->landmarks))
             return fmio__err(FM_E_ARG, err, err_size, "%s: shot %d: bad image name, lighting "
                              "tag or landmarks", dir, i);
         if (sh->prior == FMIO_PRIOR_WEIGHTS && sh->n_weights < 1)

@@ -77,7 +77,8 @@ fm_status fmio_setup_load_image(const fmio_setup *s, int i, int want_channels, f
 
 /* Write a setup directory (created if missing): setup.ini from s->model and
  * s->focal (written when > 0), manifest.tsv and each shot's .pts (named from
- * shots[i].image). Uses only: model, focal, n_points, n_shots and per shot
+ * shots[i].image); n_points 0 writes no .pts and needs no landmarks (a
+ * capture before its labels, fmsetup capture). Uses only: model, focal, n_points, n_shots and per shot
  * image, landmarks, prior, n_weights, weights, lighting (NULL = ""); the
  * images themselves are NOT written: save them with fmio_image_save to
  * DIR/shots[i].image. Weights are written with %.9g. */

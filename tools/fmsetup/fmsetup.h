@@ -1,0 +1,95 @@
+/*
+ * fmsetup.h - the parts of fmsetup (internal to the tool): the automatic
+ * landmarks (label.c), the guided capture (capture.c) and the studio
+ * (studio.c), which uses both of the others as the terminal commands do.
+ */
+#ifndef FMSETUP_FMSETUP_H
+#define FMSETUP_FMSETUP_H
+
+#include <stddef.h>
+#include <stdio.h>
+
+#include "face/face.h"
+#include "fm.h"
+#include "io/image.h"
+#include "io/protocol.h"
+
+/* --- label (label.c) ---------------------------------------------------- */
+
+typedef struct fmsetup_label_opts {
+    const char *dir, *map_path, *predictor;
+    int force, check, quiet;
+    double outlier;
+} fmsetup_label_opts;
+
+/* What happened to one shot. */
+enum { FMSETUP_SHOT_PLACED, FMSETUP_SHOT_KEPT, FMSETUP_SHOT_NO_FACE };
+
+/* The outcome of fmsetup_label per shot, in manifest order. */
+typedef struct fmsetup_label_report {
+    int n_shots;
+    char **images;   /* the manifest's image names */
+    int *kind;       /* FMSETUP_SHOT_* */
+    int *suspect;    /* 1: the fit disagrees with the landmarks */
+    float *residual; /* the shot's mean fit residual in px, -1 when not fitted */
+    float mean_res;  /* over the fitted shots, px; -1 when not fitted */
+} fmsetup_label_report;
+
+/* `fmsetup label`: place (or keep) every shot's landmarks of o->dir, then
+ * (o->check) fit them and name the suspects. Messages go to out (progress,
+ * the list) and errs (errors; with o->quiet the suspects too). rep may be NULL; else it is filled (free
+ * with fmsetup_label_report_free) when the return is 0 or 3. Returns the
+ * exit status: 0 every shot has landmarks, 1 error, 3 some shot without a
+ * face. */
+int fmsetup_label(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmsetup_label_report *rep);
+void fmsetup_label_report_free(fmsetup_label_report *rep);
+void fmsetup_label_usage(FILE *fp);
+/* The command line after "label"; the exit status. */
+int fmsetup_label_main(int argc, char **argv);
+
+/* --- capture (capture.c) ------------------------------------------------ */
+
+/* A lighting tag: 1-32 of [A-Za-z0-9_-] (it goes into file names and the
+ * manifest). */
+#define FMSETUP_TAG_MAX 32
+int fmsetup_valid_tag(const char *tag);
+
+/* A setup directory being captured: its face model and the manifest rows
+ * so far (those of an earlier pass are kept). */
+typedef struct fmsetup_capture fmsetup_capture;
+
+/* Open dir for capture (created if missing). model: the face model's path
+ * (written into setup.ini as an absolute path); NULL takes setup.ini's of a
+ * directory captured before. FM_OK, or an error with the message in err:
+ * FM_E_ARG (no model, a bad earlier setup), FM_E_IO, FM_E_PARSE, FM_E_NOMEM. */
+fm_status fmsetup_capture_open(const char *dir, const char *model, fmsetup_capture **out,
+                               char *err, size_t err_size);
+void fmsetup_capture_close(fmsetup_capture *c);
+
+/* The image name of protocol shot `shot` (0-based) under lighting tag:
+ * "shotNN_LABEL_TAG.png". buf of at least 96 bytes. */
+void fmsetup_shot_name(int shot, const char *tag, char *buf, size_t n);
+
+/* Save im as protocol shot `shot` under lighting `tag` into the directory:
+ * the PNG, then setup.ini and manifest.tsv rewritten (the shot's row added,
+ * or replaced when it was captured before; the requested expression in the
+ * face model's names, fmio_protocol_weights) and a stale .pts of the same
+ * name removed (it labelled another image). FM_OK, FM_E_ARG (shot out of
+ * range, a bad tag), FM_E_IO, FM_E_NOMEM with the message in err. Not
+ * thread-safe: one caller at a time. */
+fm_status fmsetup_capture_save(fmsetup_capture *c, int shot, const char *tag,
+                               const fmio_image *im, char *err, size_t err_size);
+
+/* 1 when the manifest has protocol shot `shot` under tag. */
+int fmsetup_capture_has(const fmsetup_capture *c, int shot, const char *tag);
+
+void fmsetup_capture_usage(FILE *fp);
+int fmsetup_capture_main(int argc, char **argv);
+
+/* --- studio (studio.c) -------------------------------------------------- */
+
+void fmsetup_studio_usage(FILE *fp);
+/* Exit status 4 when built without libmicrohttpd (the message says so). */
+int fmsetup_studio_main(int argc, char **argv, const char *argv0);
+
+#endif /* FMSETUP_FMSETUP_H */
