@@ -285,6 +285,28 @@ fm_status fmsetup_capture_save(fmsetup_capture *c, int shot, const char *tag,
 
 /* --- the terminal command --------------------------------------------------- */
 
+int fmsetup_tag_option(const char *v)
+{
+    if (fmsetup_valid_tag(v))
+        return 1;
+    fprintf(stderr, "fmsetup: --lighting '%s': 1-%d letters, digits, '_' or '-'\n", v,
+            FMSETUP_TAG_MAX);
+    return 0;
+}
+
+int fmsetup_size_option(const char *v, fmio_source_opts *so)
+{
+    float wh[2];
+    if (!fmio_parse_floats(v, 2, wh, 'x') || wh[0] < 16 || wh[1] < 16 || wh[0] > FMIO_MAX_DIM ||
+        wh[1] > FMIO_MAX_DIM || wh[0] != floorf(wh[0]) || wh[1] != floorf(wh[1])) {
+        fprintf(stderr, "fmsetup: --size %s: expected WxH (16-%d)\n", v, FMIO_MAX_DIM);
+        return 0;
+    }
+    so->width = (int)wh[0];
+    so->height = (int)wh[1];
+    return 1;
+}
+
 void fmsetup_capture_usage(FILE *fp)
 {
     fprintf(fp,
@@ -364,16 +386,8 @@ int fmsetup_capture_main(int argc, char **argv)
             } else if (!strcmp(a, "--countdown")) {
                 if (!fmio_parse_option("fmsetup", a, v, 0, 60, &countdown))
                     return 2;
-            } else {
-                float wh[2];
-                if (!fmio_parse_floats(v, 2, wh, 'x') || wh[0] < 16 || wh[1] < 16 ||
-                    wh[0] > FMIO_MAX_DIM || wh[1] > FMIO_MAX_DIM || wh[0] != floorf(wh[0]) ||
-                    wh[1] != floorf(wh[1])) {
-                    fprintf(stderr, "fmsetup: --size %s: expected WxH (16-%d)\n", v, FMIO_MAX_DIM);
-                    return 2;
-                }
-                so.width = (int)wh[0];
-                so.height = (int)wh[1];
+            } else if (!fmsetup_size_option(v, &so)) {
+                return 2;
             }
         } else if (a[0] == '-' && a[1]) {
             fprintf(stderr, "fmsetup: unknown option %s (see --help)\n", a);
@@ -389,11 +403,8 @@ int fmsetup_capture_main(int argc, char **argv)
         fprintf(stderr, "fmsetup capture: needs DIR and --source SRC (see --help)\n");
         return 2;
     }
-    if (!fmsetup_valid_tag(tag)) {
-        fprintf(stderr, "fmsetup: --lighting '%s': 1-%d letters, digits, '_' or '-'\n", tag,
-                FMSETUP_TAG_MAX);
+    if (!fmsetup_tag_option(tag))
         return 2;
-    }
     char err[1024];
     fmsetup_capture *cap;
     if (fmsetup_capture_open(dir, model, &cap, err, sizeof err) != FM_OK) {

@@ -13,6 +13,7 @@
 #include "fm.h"
 #include "io/image.h"
 #include "io/protocol.h"
+#include "io/video.h"
 
 /* --- label (label.c) ---------------------------------------------------- */
 
@@ -84,6 +85,11 @@ fm_status fmsetup_capture_save(fmsetup_capture *c, int shot, const char *tag,
 int fmsetup_capture_has(const fmsetup_capture *c, int shot, const char *tag);
 
 void fmsetup_capture_usage(FILE *fp);
+/* The options capture and studio share: --lighting TAG and --size WxH
+ * (16-FMIO_MAX_DIM, into so's width and height). 1, or 0 after printing
+ * the problem. */
+int fmsetup_tag_option(const char *v);
+int fmsetup_size_option(const char *v, fmio_source_opts *so);
 int fmsetup_capture_main(int argc, char **argv);
 
 /* --- studio (studio.c) -------------------------------------------------- */
