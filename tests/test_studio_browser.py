@@ -7,7 +7,8 @@ procedural head at 320x240, with its .pts) and an fmsynth video as the camera:
   1. load the page (with the session token) and see the camera preview;
   2. Review: open a shot, drag one landmark with the mouse, save, and check that
      the shot's .pts moved that point by the drag (divided by the page's zoom)
-     and no other;
+     and no other; then the check (fmsetup label's fit) puts a residual on
+     every shot;
   3. Train and try: start a small training and see fmtrain's progress on the
      page; when it ends in time, the tracked landmarks of the live preview.
 Screenshots of the three parts go to $FM_TMP/studio_browser/ (STUDIO_SHOTS=DIR
@@ -29,6 +30,9 @@ BUILD = os.environ.get("FM_BUILD", "build")
 TMP = os.path.join(os.environ.get("FM_TMP", "/tmp"), "studio_browser")
 BIN = os.path.join(BUILD, "bin")
 T0 = time.time()
+# When the screenshots are for the docs (STUDIO_SHOTS), wait for the training
+# and the tracking however long they take; in make check, within the budget.
+LONG = 100 if os.environ.get("STUDIO_SHOTS") else 0
 
 
 def skip(why):
@@ -77,13 +81,15 @@ def main():
     video = os.path.join(TMP, "camera.y4m")
     run([os.path.join(BIN, "fmface"), "synth", face])
     # the setup (JPEG: a third of PNG's time) and the camera video render while
-    # the browser starts
+    # the browser starts; plain backgrounds keep the screenshots small
     fixtures = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                 for cmd in ([os.path.join(BIN, "fmsynth"), "setup", "--model", face, "--out", setup,
-                             "--size", "320x240", "--seed", "3", "--identity", "zero", "--format", "jpg"],
+                             "--size", "320x240", "--seed", "3", "--identity", "zero", "--format", "jpg",
+                             "--background", "plain"],
                             [os.path.join(BIN, "fmsynth"), "video", "--model", face, "--out", video,
                              "--gt", os.path.join(TMP, "camera.csv"), "--frames", "45", "--size",
-                             "320x240", "--seed", "4", "--identity", "zero", "--color"])]
+                             "320x240", "--seed", "4", "--identity", "zero", "--color",
+                             "--background", "plain"])]
     opts = webdriver.ChromeOptions()
     opts.binary_location = chromium
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
@@ -180,13 +186,27 @@ def main():
             fail("the save changed landmarks %s, expected only %d" % (moved, k))
         if abs(got[0] - want[0]) > 1e-3 or abs(got[1] - want[1]) > 1e-3:
             fail("landmark %d moved by %s, expected %s" % (k, got, want))
+        # the check (fmsetup label's code: every shot has its .pts, so it fits them
+        # and lists the suspects): a residual on every shot
+        drv.find_element(By.ID, "labelBtn").click()
+        WebDriverWait(drv, 30, poll_frequency=0.2).until(
+            lambda d: js("const j = window.studio.job; return j && j.kind === 'label' && !j.running"))
+        if js("return window.studio.job.rc") != 0:
+            fail("the check failed: %s" % js("return window.studio.job.log")[-1500:])
+        wait.until(lambda d: js("return window.studio.shots.every(s => typeof s.residual === 'number')"))
+        n_sus = js("return window.studio.shots.filter(s => s.suspect).length")
+        print("test_studio_browser: checked: mean residual %.3f px, %d suspect shots (%.1f s)"
+              % (js("return window.studio.meanResidual"), n_sus, time.time() - T0))
+        if "residual" not in drv.find_element(By.ID, "suspects").text:
+            fail("no residuals on the page: %r" % drv.find_element(By.ID, "suspects").text)
         drv.save_screenshot(os.path.join(shots_dir, "studio-review.png"))
 
         # 3. a small training: its progress on the page, then the model on the preview
         drv.find_element(By.ID, "tabTrain").click()
         Select(drv.find_element(By.ID, "preset")).select_by_value("quick")
-        drv.find_element(By.ID, "stages").send_keys("2")
-        drv.find_element(By.ID, "ferns").send_keys("20")
+        if not LONG:  # in make check a smaller model still (the docs show the preset's)
+            drv.find_element(By.ID, "stages").send_keys("2")
+            drv.find_element(By.ID, "ferns").send_keys("20")
         drv.find_element(By.ID, "trainBtn").click()
         WebDriverWait(drv, 45, poll_frequency=0.2).until(
             lambda d: js("const j = window.studio.job; return j && j.kind === 'train' && "
@@ -199,12 +219,12 @@ def main():
             fail("no training progress on the page: %r, bar %s" % (status, bar))
         # the end, and the tracked landmarks, while the budget lasts
         try:
-            WebDriverWait(drv, max(1, 50 - (time.time() - T0)), poll_frequency=0.3).until(
+            WebDriverWait(drv, max(1, LONG + 45 - (time.time() - T0)), poll_frequency=0.3).until(
                 lambda d: js("const j = window.studio.job; return !j.running"))
             rc = js("return window.studio.job.rc")
             if rc != 0:
                 fail("fmtrain failed (exit status %s): %s" % (rc, js("return window.studio.job.log")[-1500:]))
-            WebDriverWait(drv, max(1, 56 - (time.time() - T0)), poll_frequency=0.2).until(
+            WebDriverWait(drv, max(1, LONG + 50 - (time.time() - T0)), poll_frequency=0.2).until(
                 lambda d: js("const t = window.studio.track; return t && t.state === 'tracked'"))
             time.sleep(0.4)
             print("test_studio_browser: the new model tracks the preview (%.1f s)" % (time.time() - T0))

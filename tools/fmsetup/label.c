@@ -142,7 +142,7 @@ static int file_exists(const char *path)
 /* Detect and place (or keep) every shot's landmarks: kind[i] per shot, the
  * landmarks in s->shots[i].landmarks. 0, or 1 with a message. */
 static int place_all(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmio_setup *s, const lm_map *map,
-                     fmd_detector *det, int *kind, int *width, int *height)
+                     fmd_detector **det, int *kind, int *width, int *height)
 {
     char err[1024];
     for (int i = 0; i < s->n_shots; i++) {
@@ -177,12 +177,19 @@ static int place_all(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmio_se
                 fprintf(out, "%s: kept %s\n", sh->image, sh->pts_path);
             continue;
         }
+        /* The detector is loaded for the first shot that needs it: a setup
+         * whose shots all have .pts is only checked (builds without dlib too). */
+        if (!*det && fmd_open(o->predictor, det, err, sizeof err) != FM_OK) {
+            fmio_image_free(&img);
+            fprintf(errs, "fmsetup: %s\n", err);
+            return 1;
+        }
         fm_image fi;
         fmd_face face;
         int found = 0;
         fm_status st = fmio_image_as_fm(&img, &fi);
         if (st == FM_OK)
-            st = fmd_find(det, &fi, FMD_UPSAMPLE_BELOW, &face, &found, err, sizeof err);
+            st = fmd_find(*det, &fi, FMD_UPSAMPLE_BELOW, &face, &found, err, sizeof err);
         fmio_image_free(&img);
         if (st != FM_OK) {
             fprintf(errs, "fmsetup: %s: %s\n", sh->image_path, err);
@@ -345,12 +352,8 @@ int fmsetup_label(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmsetup_la
                 s.model_path, (int)face.n_landmarks);
         goto out;
     }
-    if (fmd_open(o->predictor, &det, err, sizeof err) != FM_OK) {
-        fprintf(errs, "fmsetup: %s\n", err);
-        goto out;
-    }
     int width = 0, height = 0;
-    if (place_all(o, out, errs, &s, &map, det, kind, &width, &height))
+    if (place_all(o, out, errs, &s, &map, &det, kind, &width, &height))
         goto out;
     if (o->check && check_fit(o, out, errs, &s, &face, kind, width, height, suspect, residual, &mean_res))
         goto out;
