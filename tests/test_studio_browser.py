@@ -73,6 +73,11 @@ def main():
     except ImportError:
         skip("no selenium for %s (Debian: apt-get install python3-selenium)" % sys.executable)
 
+    # a build without the studio answers every 'fmsetup studio' with exit status 4
+    probe = subprocess.run([os.path.join(BIN, "fmsetup"), "studio", TMP, "--port", "-1"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if probe.returncode == 4:
+        skip("fmsetup was built without its studio (libmicrohttpd-dev)")
     shutil.rmtree(TMP, ignore_errors=True)
     os.makedirs(TMP)
     shots_dir = os.environ.get("STUDIO_SHOTS") or TMP

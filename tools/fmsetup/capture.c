@@ -109,11 +109,6 @@ fm_status fmsetup_capture_open(const char *dir, const char *model, fmsetup_captu
     struct stat sb;
     snprintf(ini, sizeof ini, "%s/setup.ini", dir);
     int have_old = stat(ini, &sb) == 0;
-    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
-        snprintf(err, err_size, "%s: cannot create directory: %s", dir, strerror(errno));
-        st = FM_E_IO;
-        goto fail;
-    }
     if (have_old) {
         /* An earlier pass (another lighting, or an interrupted capture): its
          * rows are kept, and its model unless another is given. */
@@ -129,6 +124,11 @@ fm_status fmsetup_capture_open(const char *dir, const char *model, fmsetup_captu
     if (!m) {
         snprintf(err, err_size, "%s: a new setup directory needs the face model (--model FILE)", dir);
         st = FM_E_ARG;
+        goto fail;
+    }
+    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+        snprintf(err, err_size, "%s: cannot create directory: %s", dir, strerror(errno));
+        st = FM_E_IO;
         goto fail;
     }
     char abs[PATH_MAX];

@@ -120,7 +120,7 @@ typedef struct studio {
     char token[33];
     const char *source_spec;
     fmio_source_opts source_opts;
-    char fmtrain[PATH_MAX];
+    char fmtrain[PATH_MAX + 16];
     char lighting[FMSETUP_TAG_MAX + 1];
     volatile sig_atomic_t running;
 
@@ -790,7 +790,7 @@ static void train_line(const char *line)
     } else if (sscanf(line, "fmtrain: stage %d/%d done", &a, &b) == 2) {
         g.stages_done = a;
         g.n_stages = b;
-        if (g.stage < a) {
+        if (g.stage <= a) { /* the stage's last ferns came after the last progress line */
             g.stage = a;
             g.fern = g.n_ferns;
         }
