@@ -10,7 +10,9 @@ procedural head at 320x240, with its .pts) and an fmsynth video as the camera:
      and no other; then the check (fmsetup label's fit) puts a residual on
      every shot;
   3. Train and try: start a small training and see fmtrain's progress on the
-     page; when it ends in time, the tracked landmarks of the live preview.
+     page; when it ends in time, the tracked landmarks of the live preview;
+  4. Capture: the first shot under another lighting tag with a countdown of 0:
+     the image, its manifest row, the tick in the shot list, the next shot.
 Screenshots of the three parts go to $FM_TMP/studio_browser/ (STUDIO_SHOTS=DIR
 puts them there instead: docs/img/ for docs/setup-studio.md).
 
@@ -150,7 +152,6 @@ def main():
         r = js("return fetch('/api/label', {method: 'POST'}).then(r => r.status)")
         if r != 403:
             fail("POST without the token answered %s, not 403" % r)
-        drv.save_screenshot(os.path.join(shots_dir, "studio-capture.png"))
 
         # 2. drag a landmark of shot 15 (mouth open) and save it
         drv.find_element(By.ID, "tabReview").click()
@@ -224,12 +225,12 @@ def main():
             fail("no training progress on the page: %r, bar %s" % (status, bar))
         # the end, and the tracked landmarks, while the budget lasts
         try:
-            WebDriverWait(drv, max(1, LONG + 45 - (time.time() - T0)), poll_frequency=0.3).until(
+            WebDriverWait(drv, max(1, LONG + 40 - (time.time() - T0)), poll_frequency=0.3).until(
                 lambda d: js("const j = window.studio.job; return !j.running"))
             rc = js("return window.studio.job.rc")
             if rc != 0:
                 fail("fmtrain failed (exit status %s): %s" % (rc, js("return window.studio.job.log")[-1500:]))
-            WebDriverWait(drv, max(1, LONG + 50 - (time.time() - T0)), poll_frequency=0.2).until(
+            WebDriverWait(drv, max(1, LONG + 45 - (time.time() - T0)), poll_frequency=0.2).until(
                 lambda d: js("const t = window.studio.track; return t && t.state === 'tracked'"))
             time.sleep(0.4)
             print("test_studio_browser: the new model tracks the preview (%.1f s)" % (time.time() - T0))
@@ -239,6 +240,28 @@ def main():
             print("test_studio_browser: training or tracking did not finish within the budget "
                   "(%.1f s); progress was seen" % (time.time() - T0))
         drv.save_screenshot(os.path.join(shots_dir, "studio-train.png"))
+
+        # 4. capture (last: a new shot has no .pts, which fmtrain would refuse):
+        # the first shot under another lighting tag, countdown 0, from the page
+        drv.find_element(By.ID, "tabCapture").click()
+        js("window.studio.cur = 0;")
+        for field, value in (("lighting", "window"), ("countdownS", "0")):
+            el = drv.find_element(By.ID, field)
+            el.clear()
+            el.send_keys(value)
+        drv.find_element(By.ID, "captureOne").click()
+        shot = os.path.join(setup, "shot00_neutral_window.png")
+        WebDriverWait(drv, 10, poll_frequency=0.1).until(
+            lambda d: os.path.exists(shot) and js(
+                "return document.querySelector('#shotTable tbody tr').cells[3].textContent") == "\u2713")
+        with open(os.path.join(setup, "manifest.tsv")) as f:
+            if "shot00_neutral_window.png\tneutral\twindow\n" not in f.read():
+                fail("the captured shot is not in manifest.tsv")
+        if js("return window.studio.cur") != 1:
+            fail("the page did not move on to the next shot")
+        print("test_studio_browser: captured %s from the page (%.1f s)" % (os.path.basename(shot),
+                                                                          time.time() - T0))
+        drv.save_screenshot(os.path.join(shots_dir, "studio-capture.png"))
     finally:
         drv.quit()
         studio.send_signal(signal.SIGTERM)
