@@ -88,6 +88,7 @@ int fmsetup_studio_main(int argc, char **argv, const char *argv0)
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <strings.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/types.h>
@@ -1065,8 +1066,11 @@ static enum MHD_Result api_pts_post(struct MHD_Connection *c, request *r)
     }
     float *xy = malloc(sizeof(float) * 2 * (size_t)want);
     int n = 0, bad = !xy;
-    char *text = r->body.p ? r->body.p : (char *)"";
-    for (char *tok = strtok(text, " \t\r\n,"); tok && !bad; tok = strtok(NULL, " \t\r\n,")) {
+    char empty[1] = "", *save = NULL;
+    char *text = r->body.p ? r->body.p : empty;
+    /* strtok_r: connections are served by threads of their own */
+    for (char *tok = strtok_r(text, " \t\r\n,", &save); tok && !bad;
+         tok = strtok_r(NULL, " \t\r\n,", &save)) {
         float v;
         if (n >= 2 * want || !fmio_parse_float(tok, &v) || fabsf(v) > 1e6f)
             bad = 1;
