@@ -13,7 +13,9 @@
  *    and changes nothing; with it a capture and a .pts save happen; GET
  *    needs none and changes nothing; other methods 405; bodies are bounded;
  *  - loopback: by default the server answers on 127.0.0.1 and refuses
- *    127.0.0.2 (another loopback address: it is bound to 127.0.0.1 alone);
+ *    127.0.0.2 (another loopback address: it is bound to 127.0.0.1 alone),
+ *    and answers requests for loopback host names only (421 for another
+ *    name: DNS rebinding);
  *    --listen 127.0.0.2 the other way round, without a warning; --listen
  *    0.0.0.0 warns and answers on both; a bad address is a usage error.
  * In a build without libmicrohttpd `fmsetup studio` exits 4 and the tests
@@ -156,8 +158,11 @@ static int http(const char *addr, int port, const char *method, const char *path
         return -1;
     }
     char head[4096];
-    int hn = snprintf(head, sizeof head, "%s %s HTTP/1.0\r\nHost: %s:%d\r\n%sContent-Length: %zu\r\n\r\n",
-                      method, path, addr, port, headers ? headers : "", data_len);
+    char host[80] = "";
+    if (!headers || !strstr(headers, "Host:")) /* a test's own Host replaces this one */
+        snprintf(host, sizeof host, "Host: %s:%d\r\n", addr, port);
+    int hn = snprintf(head, sizeof head, "%s %s HTTP/1.0\r\n%s%sContent-Length: %zu\r\n\r\n",
+                      method, path, host, headers ? headers : "", data_len);
     ck_assert_int_eq(write(fd, head, (size_t)hn), hn);
     size_t off = 0;
     while (off < data_len) {
@@ -359,6 +364,25 @@ START_TEST(test_loopback)
     e = tt_slurp(s.err);
     ck_assert_msg(e && !strstr(e, "warning"), "%s", e ? e : "");
     free(e);
+
+    /* a loopback studio answers loopback names only (no DNS rebinding) */
+    ck_assert(start(&s, "host", &rc, def));
+    static const char *const hosts_ok[] = {"localhost", "LOCALHOST:1", "127.0.0.1", "127.1.2.3:80",
+                                           "[::1]", "[::1]:8765"};
+    static const char *const hosts_bad[] = {"evil.example", "evil.example:8765", "127.0.0.1.evil.example",
+                                            "localhost.evil.example", "[::2]", "10.0.0.1", ""};
+    for (int pass = 0; pass < 2; pass++) {
+        const char *const *list = pass ? hosts_bad : hosts_ok;
+        int n = pass ? (int)(sizeof hosts_bad / sizeof hosts_bad[0]) : (int)(sizeof hosts_ok / sizeof hosts_ok[0]);
+        for (int i = 0; i < n; i++) {
+            char h[200];
+            snprintf(h, sizeof h, "Host: %s\r\n", list[i]);
+            int st = http("127.0.0.1", s.port, "GET", "/files/setup.ini", h, NULL, 0, body, sizeof body);
+            ck_assert_msg(pass ? st == 421 && !strstr(body, "model =") : st == 200, "Host %s: %d",
+                          list[i], st);
+        }
+    }
+    stop(&s);
 
     static const char *const any[] = {"--port", "0", "--listen", "0.0.0.0", NULL};
     ck_assert(start(&s, "any", &rc, any));

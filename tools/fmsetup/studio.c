@@ -16,7 +16,9 @@
  *
  * Safety, because a web server on a workstation with a camera is reachable
  * by every web page the user opens and, unless loopback, by the network:
- *  - it listens on 127.0.0.1 only, unless --listen ADDR (which warns);
+ *  - it listens on 127.0.0.1 only, unless --listen ADDR (which warns), and
+ *    then answers only requests whose Host is a loopback name (a page of
+ *    another site whose name was rebound to 127.0.0.1 gets 421);
  *  - a random per-session token, printed on the terminal (and in the
  *    address to open, after '#', which the browser never sends), must come
  *    in the X-Studio-Token header of every request that changes anything
@@ -119,6 +121,7 @@ typedef struct studio {
     char *dir;                       /* as given */
     char dir_real[PATH_MAX];         /* resolved, for the containment check */
     char token[33];
+    int loopback;                    /* listening on a loopback address only */
     const char *source_spec;
     fmio_source_opts source_opts;
     char fmtrain[PATH_MAX + 16];
@@ -1320,6 +1323,31 @@ static enum MHD_Result api_track(struct MHD_Connection *c, request *req)
 
 /* What each GET (post 0) and POST (post 1, the token checked before) does;
  * GET /files/NAME serves DIR's files (safe_path). */
+/* A Host header naming the loopback machine: "localhost", "127.x.y.z" or
+ * "[::1]", with any port. A loopback studio refuses other names, so that a
+ * web page whose own name was made to resolve to 127.0.0.1 (DNS rebinding)
+ * cannot read the camera or the shots as if it were the studio's own page. */
+static int loopback_host(const char *host)
+{
+    if (!host)
+        return 0;
+    char h[256];
+    snprintf(h, sizeof h, "%s", host);
+    char *colon = h[0] == '[' ? strchr(h, ']') : strrchr(h, ':');
+    if (h[0] == '[') {
+        if (!colon || (colon[1] && colon[1] != ':'))
+            return 0;
+        colon[1] = 0;
+        return !strcmp(h, "[::1]");
+    }
+    if (colon)
+        *colon = 0;
+    if (!strcasecmp(h, "localhost"))
+        return 1;
+    struct in_addr a;
+    return inet_pton(AF_INET, h, &a) == 1 && ((const uint8_t *)&a)[0] == 127;
+}
+
 static const struct {
     int post;
     const char *path;
@@ -1357,6 +1385,9 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
     int post = !strcmp(method, "POST");
     if (!get && !post)
         return send_error(c, 405, "method %s not allowed", method);
+    if (g.loopback && !loopback_host(MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Host")))
+        return send_error(c, 421, "this studio answers requests for 127.0.0.1, localhost or "
+                                  "[::1] only");
     if (post) {
         const char *tok = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "X-Studio-Token");
         if (!tok || !token_equal(tok, g.token))
@@ -1494,8 +1525,9 @@ int fmsetup_studio_main(int argc, char **argv, const char *argv0)
         fprintf(stderr, "fmsetup: --listen %s: expected an IPv4 or IPv6 address\n", listen_addr);
         return 2;
     }
-    if (!is_loopback(v6 ? AF_INET6 : AF_INET, v6 ? (const void *)&sa6.sin6_addr
-                                                 : (const void *)&sa4.sin_addr))
+    g.loopback = is_loopback(v6 ? AF_INET6 : AF_INET,
+                             v6 ? (const void *)&sa6.sin6_addr : (const void *)&sa4.sin_addr);
+    if (!g.loopback)
         fprintf(stderr, "fmsetup: warning: listening on %s, not loopback: other machines that "
                         "can reach it see the camera preview and the shots (changes still need "
                         "the token)\n",
