@@ -289,6 +289,13 @@ START_TEST(test_bad_header)
     fix_crc(buf, n);
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
     buf[22] = 8;
+    buf[23] = 3; /* hist_norm: no appearance mode 3 */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
+    buf[23] = 2; /* the log mode loads */
+    fix_crc(buf, n);
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
+    buf[23] = 1;
     buf[12] = 200; /* n_expr > FM_MAX_EXPR */
     fix_crc(buf, n);
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_LIMIT);

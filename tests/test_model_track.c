@@ -12,6 +12,7 @@
 
 #include "fm.h"
 #include "runtime/geometry.h"
+#include "runtime/sample.h"
 #include "test_model_fixture.h"
 #include "test_model_rig.h"
 #include "trainer/model.h"
@@ -190,73 +191,87 @@ END_TEST
 /* The runtime evaluates the regressor the trainer trained: with one setup
  * shot, x_l = (a_s, R', T'), and the result must match the trainer's float
  * cascade fmt_regress_apply from that x (16-bit bins: quantization far below
- * the tolerance). */
+ * the tolerance), in each appearance mode (rank, log, raw: the same ferns and
+ * motions); the modes must also give different results, or the mode would
+ * not reach the ferns. */
 START_TEST(test_matches_trainer_cascade)
 {
-    fmt_model fm;
-    fx_params p;
-    fx_default(&p);
-    p.n_expr = 4;
-    p.n_landmarks = 16;
-    p.n_setup = 1;
-    p.n_stages = 4;
-    p.n_points = 60;
-    p.n_ferns = 30;
-    p.depth = 4;
-    p.bin_amp = 0.2f;
-    fx_build(&fm, &p, 99);
-    textured_image(8);
-    fm_image im = image_of(320, 240);
-    int worst_frame = -1;
-    float worst = 0;
-    for (int trial = 0; trial < 10; trial++) {
-        fm_tracker_config cfg;
-        fm_tracker_config_default(&cfg);
-        cfg.n_init = 1;
-        cfg.start_passes = 0;
-        cfg.lost_spread_px = 1e9f;
-        cfg.float_reference = trial & 1;
-        rig r;
-        rig_open_bits(&r, &fm, &cfg, 16);
-        fm_motion mo;
-        memset(&mo, 0, sizeof mo);
-        mo.n_expr = p.n_expr;
-        float ax[3] = {fx_rand() - 0.5f, fx_rand() - 0.5f, fx_rand() - 0.5f};
-        fm__quat_from_axis_angle(ax, 0.3f * fx_rand(), mo.rot);
-        mo.trans[0] = 3 * (fx_rand() - 0.5f);
-        mo.trans[1] = 3 * (fx_rand() - 0.5f);
-        mo.trans[2] = -60 + 5 * (fx_rand() - 0.5f);
-        ck_assert_int_eq(fm_tracker_start_motion(r.tracker, &im, &mo), FM_OK);
-        fm_result res;
-        ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
-        /* the trainer's cascade from x_l = (a_s, R', T') */
-        float x[16];
-        memcpy(x, fm.setup_x, (size_t)p.n_expr * sizeof(float));
-        fm__quat_normalize(mo.rot);
-        memcpy(x + p.n_expr, mo.rot, 4 * sizeof(float));
-        memcpy(x + p.n_expr + 4, mo.trans, 3 * sizeof(float));
-        ck_assert_int_eq(fmt_regress_apply(&fm, &im, x), FM_OK);
-        fm_motion want;
-        memset(&want, 0, sizeof want);
-        want.n_expr = p.n_expr;
-        memcpy(want.expr, x, (size_t)p.n_expr * sizeof(float));
-        memcpy(want.rot, x + p.n_expr, 4 * sizeof(float));
-        memcpy(want.trans, x + p.n_expr + 4, 3 * sizeof(float));
-        float xy[2 * FM_MAX_LANDMARKS];
-        fm_model_project(r.model, &want, 320, 240, xy, 2 * FM_MAX_LANDMARKS);
-        for (int k = 0; k < 2 * p.n_landmarks; k++) {
-            float d = fabsf(xy[k] - res.landmarks[k]);
-            if (d > worst) {
-                worst = d;
-                worst_frame = trial;
+    static const int modes[3] = {FM_APPEARANCE_RANK, FM_APPEARANCE_LOG, FM_APPEARANCE_RAW};
+    float first_xy[3][2];
+    for (int mi = 0; mi < 3; mi++) {
+        fmt_model fm;
+        fx_params p;
+        fx_default(&p);
+        p.n_expr = 4;
+        p.n_landmarks = 16;
+        p.n_setup = 1;
+        p.n_stages = 4;
+        p.n_points = 60;
+        p.n_ferns = 30;
+        p.depth = 4;
+        p.bin_amp = 0.2f;
+        fx_build(&fm, &p, 99); /* reseeds fx_rand: every mode sees the same trials */
+        fm.hist_norm = modes[mi];
+        textured_image(8);
+        fm_image im = image_of(320, 240);
+        int worst_frame = -1;
+        float worst = 0;
+        for (int trial = 0; trial < 10; trial++) {
+            fm_tracker_config cfg;
+            fm_tracker_config_default(&cfg);
+            cfg.n_init = 1;
+            cfg.start_passes = 0;
+            cfg.lost_spread_px = 1e9f;
+            cfg.float_reference = trial & 1;
+            rig r;
+            rig_open_bits(&r, &fm, &cfg, 16);
+            fm_motion mo;
+            memset(&mo, 0, sizeof mo);
+            mo.n_expr = p.n_expr;
+            float ax[3] = {fx_rand() - 0.5f, fx_rand() - 0.5f, fx_rand() - 0.5f};
+            fm__quat_from_axis_angle(ax, 0.3f * fx_rand(), mo.rot);
+            mo.trans[0] = 3 * (fx_rand() - 0.5f);
+            mo.trans[1] = 3 * (fx_rand() - 0.5f);
+            mo.trans[2] = -60 + 5 * (fx_rand() - 0.5f);
+            ck_assert_int_eq(fm_tracker_start_motion(r.tracker, &im, &mo), FM_OK);
+            fm_result res;
+            ck_assert_int_eq(fm_track(r.tracker, &im, &res), FM_OK);
+            /* the trainer's cascade from x_l = (a_s, R', T') */
+            float x[16];
+            memcpy(x, fm.setup_x, (size_t)p.n_expr * sizeof(float));
+            fm__quat_normalize(mo.rot);
+            memcpy(x + p.n_expr, mo.rot, 4 * sizeof(float));
+            memcpy(x + p.n_expr + 4, mo.trans, 3 * sizeof(float));
+            ck_assert_int_eq(fmt_regress_apply(&fm, &im, x), FM_OK);
+            fm_motion want;
+            memset(&want, 0, sizeof want);
+            want.n_expr = p.n_expr;
+            memcpy(want.expr, x, (size_t)p.n_expr * sizeof(float));
+            memcpy(want.rot, x + p.n_expr, 4 * sizeof(float));
+            memcpy(want.trans, x + p.n_expr + 4, 3 * sizeof(float));
+            float xy[2 * FM_MAX_LANDMARKS];
+            fm_model_project(r.model, &want, 320, 240, xy, 2 * FM_MAX_LANDMARKS);
+            for (int k = 0; k < 2 * p.n_landmarks; k++) {
+                float d = fabsf(xy[k] - res.landmarks[k]);
+                if (d > worst) {
+                    worst = d;
+                    worst_frame = trial;
+                }
             }
+            if (trial == 0)
+                memcpy(first_xy[mi], res.landmarks, sizeof first_xy[mi]);
+            rig_close(&r);
         }
-        rig_close(&r);
+        fprintf(stderr,
+                "runtime vs trainer cascade, appearance mode %d: max landmark difference %.4f px "
+                "(trial %d)\n",
+                modes[mi], (double)worst, worst_frame);
+        ck_assert(worst <= 0.05f);
+        for (int j = 0; j < mi; j++) /* the mode changes what the ferns see */
+            ck_assert(fabsf(first_xy[j][0] - first_xy[mi][0]) +
+                          fabsf(first_xy[j][1] - first_xy[mi][1]) > 1e-3f);
+        fmt_model_free(&fm);
     }
-    fprintf(stderr, "runtime vs trainer cascade: max landmark difference %.4f px (trial %d)\n",
-            (double)worst, worst_frame);
-    ck_assert(worst <= 0.05f);
-    fmt_model_free(&fm);
 }
 END_TEST
 

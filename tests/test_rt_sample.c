@@ -124,6 +124,42 @@ START_TEST(test_hist_invariance)
 }
 END_TEST
 
+/* The log table is the formula of sample.c (recomputed in double precision:
+ * no entry is near a rounding boundary), runs 0..255 without decreasing, works
+ * in place, and a gain common to two bright pixels barely changes their
+ * difference, where the raw difference scales with the gain. */
+START_TEST(test_log_table)
+{
+    uint8_t in[256], out[256];
+    for (int v = 0; v < 256; v++)
+        in[v] = (uint8_t)v;
+    fm__log_normalize_c(in, 256, out);
+    for (int v = 0; v < 256; v++) {
+        double want = floor(255.0 * log((v + 16.0) / 16.0) / log(271.0 / 16.0) + 0.5);
+        ck_assert_msg(out[v] == (int)want, "lut[%d] = %d, formula %g", v, out[v], want);
+        if (v > 0)
+            ck_assert(out[v] >= out[v - 1]);
+    }
+    ck_assert_int_eq(out[0], 0);
+    ck_assert_int_eq(out[255], 255);
+    fm__log_normalize_c(in, 256, in); /* in place */
+    ck_assert_mem_eq(in, out, 256);
+    fm__log_normalize_c(in, 0, in); /* n = 0: nothing */
+    ck_assert_mem_eq(in, out, 256);
+    /* pairs (a, b) of bright pixels under gain 0.6: the log difference moves
+     * by at most 6 levels; the raw difference by 0.4 x |a - b| */
+    int worst = 0;
+    for (int a = 120; a < 256; a += 7)
+        for (int b = 120; b < 256; b += 11) {
+            int ga = (int)(0.6 * a + 0.5), gb = (int)(0.6 * b + 0.5);
+            int d0 = out[a] - out[b], d1 = out[ga] - out[gb];
+            int e = d1 > d0 ? d1 - d0 : d0 - d1;
+            worst = e > worst ? e : worst;
+        }
+    ck_assert_msg(worst <= 6, "log difference moved by %d levels under gain 0.6", worst);
+}
+END_TEST
+
 static Suite *sample_suite(void)
 {
     Suite *s = suite_create("rt_sample");
@@ -133,6 +169,7 @@ static Suite *sample_suite(void)
     tcase_add_test(tc, test_bilinear_step_stride);
     tcase_add_test(tc, test_hist_hand);
     tcase_add_test(tc, test_hist_invariance);
+    tcase_add_test(tc, test_log_table);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -149,6 +149,23 @@ static void write_blob_setup(void)
     fmt__blob_face_free(&bf);
 }
 
+/* The info of model.bin bytes, which must load in the runtime; with expr1,
+ * expression 1 must have that name. */
+static fm_model_info loaded_info(const char *buf, size_t n, const char *expr1)
+{
+    size_t need;
+    ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
+    void *mem = malloc(need);
+    fm_model *m;
+    ck_assert_int_eq(fm_model_init(mem, need, buf, n, &m), FM_OK);
+    fm_model_info info;
+    ck_assert_int_eq(fm_model_info_get(m, &info), FM_OK);
+    if (expr1)
+        ck_assert_str_eq(fm_model_expr_name(m, 1), expr1);
+    free(mem);
+    return info;
+}
+
 #define SMALL "--stages 2 --points 40 --ferns 20 --depth 4 --beta 40 --aug-rot 3 --aug-expr 2"
 
 START_TEST(test_tool_trains_and_writes)
@@ -183,13 +200,7 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert_uint_eq(n1, n2);
     ck_assert_msg(memcmp(b1, b2, n1) == 0, "1 and 2 threads wrote different models");
     /* The runtime loads it. */
-    size_t need;
-    ck_assert_int_eq(fm_model_measure(b1, n1, &need), FM_OK);
-    void *mem = malloc(need);
-    fm_model *m;
-    ck_assert_int_eq(fm_model_init(mem, need, b1, n1, &m), FM_OK);
-    fm_model_info info;
-    ck_assert_int_eq(fm_model_info_get(m, &info), FM_OK);
+    fm_model_info info = loaded_info(b1, n1, "blob1");
     ck_assert_int_eq(info.n_stages, 2);
     ck_assert_int_eq(info.n_points, 40);
     ck_assert_int_eq(info.n_ferns, 20);
@@ -197,21 +208,26 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert_int_eq(info.hist_norm, 1);
     ck_assert_int_eq(info.n_setup, NS);
     ck_assert_int_eq(info.image_width, W);
-    ck_assert_str_eq(fm_model_expr_name(m, 1), "blob1");
-    free(mem);
     free(b1);
     free(b2);
     /* --no-hist-norm and --bits 16 reach the model. */
     snprintf(args, sizeof args, SMALL " --no-hist-norm --bits 16 -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_nohn"), 0);
     b2 = slurp(out2, &n2);
-    ck_assert_int_eq(fm_model_measure(b2, n2, &need), FM_OK);
-    mem = malloc(need);
-    ck_assert_int_eq(fm_model_init(mem, need, b2, n2, &m), FM_OK);
-    ck_assert_int_eq(fm_model_info_get(m, &info), FM_OK);
+    info = loaded_info(b2, n2, NULL);
     ck_assert_int_eq(info.hist_norm, 0);
     ck_assert_int_eq(info.bin_bits, 16);
-    free(mem);
+    free(b2);
+    /* --appearance log reaches the model; --pair-dist changes the ferns */
+    snprintf(args, sizeof args, SMALL " --appearance log -q %s %s", g_dir, out2);
+    ck_assert_int_eq(run(args, "train_log"), 0);
+    b2 = slurp(out2, &n2);
+    ck_assert_int_eq(loaded_info(b2, n2, NULL).hist_norm, 2);
+    snprintf(args, sizeof args, SMALL " --appearance log --pair-dist 0.2 -q %s %s", g_dir, out1);
+    ck_assert_int_eq(run(args, "train_log_close"), 0);
+    b1 = slurp(out1, &n1);
+    ck_assert(n1 != n2 || memcmp(b1, b2, n1) != 0);
+    free(b1);
     free(b2);
     /* An output that cannot be written: a clear error naming it, exit 1. */
     snprintf(out2, sizeof out2, "%s/no-such-dir/m.bin", tmpdir());
@@ -235,6 +251,11 @@ START_TEST(test_tool_bad_options)
     ck_assert_msg(strstr(se, "integer") != NULL, "%s", se);
     free(se);
     ck_assert_int_eq(run("--bits 12 a b", "bad_bits"), 2);
+    ck_assert_int_eq(run("--appearance gamma a b", "bad_appearance"), 2);
+    se = output("bad_appearance", "err");
+    ck_assert_msg(strstr(se, "raw, rank or log") != NULL, "%s", se);
+    free(se);
+    ck_assert_int_eq(run("--pair-dist -1 a b", "bad_pair_dist"), 2);
     ck_assert_int_eq(run("--threads", "bad_threads"), 2);
     ck_assert_int_eq(run("--help", "help"), 0);
     char *so = output("help", "out");

@@ -1,6 +1,7 @@
 /*
  * sample.c - the scalar specification of appearance sampling (paper Eq. 6)
- * and histogram normalization (§3). The trainer calls these very functions,
+ * and the appearance normalizations: histogram normalization (§3) and the
+ * log table (docs/training.md, "Log-intensity features"). The trainer calls these very functions,
  * so training and run-time features are bit-identical; SIMD kernels in
  * kernels/ must reproduce them byte for byte.
  */
@@ -74,4 +75,40 @@ void fm__hist_normalize_c(const uint8_t *in, int n, uint8_t *out)
     }
     for (int i = 0; i < n; i++)
         out[i] = lut[in[i]];
+}
+
+/*
+ * The log table: lut[v] = round(255 * ln((v + 16) / 16) / ln(271 / 16)),
+ * 0..255, non-decreasing (computed in double precision once; no entry
+ * lies within 0.003 of a rounding boundary, tests/test_rt_sample.c recomputes
+ * it). A pair difference lut[a] - lut[b] is then about 90 ln((a + 16) /
+ * (b + 16)): a gain common to both pixels cancels (exactly for bright pixels,
+ * less as the offset 16 matters in the dark), which is what a smooth light
+ * field does to two nearby samples. The offset keeps sensor noise in dark
+ * pixels from being blown up (the slope is 5.6 levels per gray level at 0,
+ * 0.33 at 255). A literal table, not libm, so every platform agrees.
+ */
+static const uint8_t fm__log_lut[256] = {
+      0,   5,  11,  15,  20,  25,  29,  33,  37,  40,  44,  47,  50,  54,  57,  60,
+     62,  65,  68,  71,  73,  76,  78,  80,  83,  85,  87,  89,  91,  93,  95,  97,
+     99, 101, 103, 104, 106, 108, 110, 111, 113, 114, 116, 118, 119, 121, 122, 124,
+    125, 126, 128, 129, 130, 132, 133, 134, 136, 137, 138, 139, 140, 142, 143, 144,
+    145, 146, 147, 148, 149, 151, 152, 153, 154, 155, 156, 157, 158, 159, 160, 161,
+    161, 162, 163, 164, 165, 166, 167, 168, 169, 170, 170, 171, 172, 173, 174, 175,
+    175, 176, 177, 178, 179, 179, 180, 181, 182, 182, 183, 184, 185, 185, 186, 187,
+    187, 188, 189, 189, 190, 191, 192, 192, 193, 194, 194, 195, 195, 196, 197, 197,
+    198, 199, 199, 200, 200, 201, 202, 202, 203, 203, 204, 205, 205, 206, 206, 207,
+    208, 208, 209, 209, 210, 210, 211, 211, 212, 212, 213, 214, 214, 215, 215, 216,
+    216, 217, 217, 218, 218, 219, 219, 220, 220, 221, 221, 222, 222, 223, 223, 223,
+    224, 224, 225, 225, 226, 226, 227, 227, 228, 228, 229, 229, 229, 230, 230, 231,
+    231, 232, 232, 232, 233, 233, 234, 234, 235, 235, 235, 236, 236, 237, 237, 237,
+    238, 238, 239, 239, 239, 240, 240, 241, 241, 241, 242, 242, 243, 243, 243, 244,
+    244, 244, 245, 245, 246, 246, 246, 247, 247, 247, 248, 248, 248, 249, 249, 250,
+    250, 250, 251, 251, 251, 252, 252, 252, 253, 253, 253, 254, 254, 254, 255, 255,
+};
+
+void fm__log_normalize_c(const uint8_t *in, int n, uint8_t *out)
+{
+    for (int i = 0; i < n; i++)
+        out[i] = fm__log_lut[in[i]];
 }

@@ -52,4 +52,17 @@ void fm__sample_bilinear_c(const fm_image *img, const int32_t *xy, int n, uint8_
  * formula is documented in sample.c. */
 void fm__hist_normalize_c(const uint8_t *in, int n, uint8_t *out);
 
+/* The appearance modes of model.bin's hist_norm byte: what the fern features
+ * compare. RAW: the bilinear samples; RANK: fm__hist_normalize_c over the
+ * stage's samples (paper §3); LOG: fm__log_normalize_c, each sample on its
+ * own. */
+enum { FM_APPEARANCE_RAW = 0, FM_APPEARANCE_RANK = 1, FM_APPEARANCE_LOG = 2 };
+
+/* Log-intensity features: each of the n samples (n >= 0) replaced by a fixed
+ * 256-entry table of its logarithm scaled to 0..255 (the formula in
+ * sample.c), so the difference of two outputs is a scaled log ratio and does
+ * not change with a gain common to both pixels. in and out may alias. Scalar
+ * only: a table lookup per sample is a few hundred nanoseconds a frame. */
+void fm__log_normalize_c(const uint8_t *in, int n, uint8_t *out);
+
 #endif /* FM_SAMPLE_H */

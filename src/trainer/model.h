@@ -93,7 +93,7 @@ typedef struct fmt_model {
     int32_t fern_depth; /* F */
     int32_t n_stages;   /* T */
     fmt_stage *stages;
-    int32_t hist_norm;  /* 1: appearance vectors are histogram-normalized (§3) */
+    int32_t hist_norm;  /* appearance mode, FM_APPEARANCE_* of runtime/sample.h */
     int32_t ibug68;     /* 1: the 68 landmarks are iBUG's (header flag bit 2; needs n_landmarks 68) */
 
     /* Optional silhouette (contour) landmarks (docs/model-format.md, flag

@@ -229,7 +229,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     put_u8(&b, (unsigned)depth);
     put_u8(&b, (unsigned)m->n_stages);
     put_u8(&b, (unsigned)bin_bits);
-    put_u8(&b, m->hist_norm ? 1u : 0u);
+    put_u8(&b, (uint8_t)m->hist_norm);
     put_u16(&b, (unsigned)m->image_w);
     put_u16(&b, (unsigned)m->image_h);
     put_f32(&b, m->focal);

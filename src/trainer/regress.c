@@ -108,10 +108,16 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
             lm16[i] = (uint16_t)st->point_landmark[p0 + i];
         fm__project_c(&pr, work, lm16, st->point_offset + 3 * p0, n, xy + 2 * p0);
     }
-    if (m->hist_norm) {
+    switch (m->hist_norm) {
+    case FM_APPEARANCE_RANK:
         fm__sample_bilinear_c(img, xy, st->n_points, raw);
         fm__hist_normalize_c(raw, st->n_points, out);
-    } else {
+        break;
+    case FM_APPEARANCE_LOG:
+        fm__sample_bilinear_c(img, xy, st->n_points, out);
+        fm__log_normalize_c(out, st->n_points, out);
+        break;
+    default:
         fm__sample_bilinear_c(img, xy, st->n_points, out);
     }
 }
@@ -704,6 +710,32 @@ static void draw_points(trainer *tr, fmt_stage *st, int t, float radius, const f
     }
 }
 
+/* Close pairs (fmt_train_params.pair_dist): the weight of every pair of the
+ * stage's points farther apart than pair_dist x the face size on the mean
+ * face (landmark plus offset at the rest shape) is set to 0, so it scores 0 in
+ * best_pair and is chosen only if no pair scores more (a stage whose points
+ * have no close pair at all). */
+static void drop_far_pairs(trainer *tr)
+{
+    const int P = tr->P, Pp = tr->Pp;
+    const float *b0 = tr->in->b0;
+    const fmt_stage *st = tr->st;
+    const double lim = (double)tr->prm->pair_dist * fmt__face_size(b0, tr->L);
+    for (int a = 0; a < P; a++) {
+        const float *pa = b0 + 3 * st->point_landmark[a], *oa = st->point_offset + 3 * a;
+        for (int b = a + 1; b < P; b++) {
+            const float *pb = b0 + 3 * st->point_landmark[b], *ob = st->point_offset + 3 * b;
+            double d2 = 0;
+            for (int k = 0; k < 3; k++) {
+                double d = ((double)pa[k] + oa[k]) - ((double)pb[k] + ob[k]);
+                d2 += d * d;
+            }
+            if (d2 > lim * lim)
+                tr->w[(size_t)a * Pp + b] = tr->w[(size_t)b * Pp + a] = 0;
+        }
+    }
+}
+
 static void stage_statistics(trainer *tr, pool *pl)
 {
     const int Pp = tr->Pp, P = tr->P, dim = tr->dim;
@@ -739,6 +771,8 @@ static void stage_statistics(trainer *tr, pool *pl)
             tr->w[(size_t)a * Pp + b] = tr->w[(size_t)b * Pp + a] = w;
         }
     }
+    if (tr->prm->pair_dist > 0)
+        drop_far_pairs(tr);
     pool_run(pl, job_C, tr, tr->n_chunks);
     for (int d = 0; d < dim; d++) {
         double sd = 0;
@@ -961,6 +995,7 @@ static fm_status check_input(const fmt_train_input *in, const fmt_train_params *
         p->fern_depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || p->threads < 1 ||
         p->threads > 256 || p->aug_grid < 0 || p->aug_rot < 0 || p->aug_expr < 0 ||
         !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0) ||
+        p->hist_norm < FM_APPEARANCE_RAW || p->hist_norm > FM_APPEARANCE_LOG || !(p->pair_dist >= 0) ||
         !(p->relight_share >= 0 && p->relight_share <= 1) || !(p->reexpr_share >= 0 && p->reexpr_share <= 1))
         return set_err(err, n, "train: parameter out of range");
     return FM_OK;
@@ -993,7 +1028,7 @@ static fm_status fill_model_header(const fmt_train_input *in, const fmt_train_pa
     m->aug_trans = malloc((size_t)ts->n * 3 * sizeof *m->aug_trans);
     m->fern_depth = p->fern_depth;
     m->n_stages = p->n_stages;
-    m->hist_norm = p->hist_norm ? 1 : 0;
+    m->hist_norm = p->hist_norm;
     m->stages = calloc((size_t)p->n_stages, sizeof *m->stages);
     if (!m->expr_names || !m->b0 || !m->deltas || !m->setup_x || !m->aug_expr_src ||
         !m->aug_rot_src || !m->aug_trans || !m->stages)
@@ -1204,9 +1239,13 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     if (prm->verbose)
         fprintf(stderr,
                 "fmtrain: %d shots, %d samples, T=%d P=%d K=%d F=%d beta=%g, %d thread(s), "
-                "hist-norm %s, sigma %.3f cm\nfmtrain: initial error %.3f px, |dx'| %.4f\n",
+                "appearance %s, pair distance %g, sigma %.3f cm\nfmtrain: initial error %.3f px, |dx'| %.4f\n",
                 in->n_shots, tr.N, prm->n_stages, tr.P, prm->n_ferns, tr.F, (double)prm->beta,
-                pl.n, prm->hist_norm ? "on" : "off", (double)out->translation_sigma,
+                pl.n,
+                prm->hist_norm == FM_APPEARANCE_LOG    ? "log"
+                : prm->hist_norm == FM_APPEARANCE_RANK ? "rank"
+                                                       : "raw",
+                (double)prm->pair_dist, (double)out->translation_sigma,
                 (double)sum->err_px[0], (double)sum->err_dx[0]);
 
     if (prm->verbose && tr.N > 500000)

@@ -105,7 +105,15 @@ typedef struct fmt_train_params {
      * "Re-expressed copies"). */
     float reexpr_share;
 
-    int hist_norm;   /* 1: histogram-normalize appearance vectors (§3, default 1) */
+    /* The appearance features (runtime/sample.h): FM_APPEARANCE_RAW (0),
+     * FM_APPEARANCE_RANK (1: histogram normalization, §3, the default) or
+     * FM_APPEARANCE_LOG (2: log intensities, docs/training.md). */
+    int hist_norm;
+    /* Close pairs: a fern feature may only pair two sample points at most
+     * pair_dist x the face size apart on the mean face (the rest shape plus
+     * the points' offsets), so that a smooth light field changes both alike.
+     * 0: any pair (the paper; default). */
+    float pair_dist;
     /* How Algorithm 1's random directions are drawn for choosing fern features:
      * FMT_SELECT_MOTION: Gaussian in the motion space scaled as in Table 1 (the
      * paper); FMT_SELECT_LANDMARKS: Gaussian in the space of the 2D landmark
@@ -151,9 +159,10 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *p, fmt_mo
  * runtime's project_points does): blend the landmarks with x's coefficients
  * (fm__blend_points), p = R (s_k + d) + T with R = fm__quat_to_mat(q),
  * u = cx + X * (f / -Z), v = cy - Y * (f / -Z) (u = v = -1e9 when Z >= -1e-6),
- * fm__to_fixed, fm__sample_bilinear_c, then fm__hist_normalize_c when
- * m->hist_norm. work: n_landmarks * 3 floats; xy: 2 * n_points int32;
- * raw, out: n_points bytes (raw unused if !hist_norm, may be NULL then).
+ * fm__to_fixed, fm__sample_bilinear_c, then fm__hist_normalize_c or
+ * fm__log_normalize_c as m->hist_norm says. work: n_landmarks * 3 floats; xy:
+ * 2 * n_points int32; raw, out: n_points bytes (raw used only with the rank
+ * mode, may be NULL otherwise).
  */
 void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
                     float *work, int32_t *xy, uint8_t *raw, uint8_t *out);

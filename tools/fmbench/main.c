@@ -310,10 +310,10 @@ int main(int argc, char **argv)
     fmio_cpu_model(cpu, sizeof cpu);
     printf("machine: %s, libfm %s\n", cpu, fm_version());
     printf("model: %s: %zu bytes (memory %zu): T=%d P=%d K=%d F=%d, %d expressions, %d landmarks, "
-           "%d setup, %d initial shapes, %d-bit bins, hist-norm %s\n",
+           "%d setup, %d initial shapes, %d-bit bins, appearance %s\n",
            model_path, info.file_bytes, info.memory_bytes, info.n_stages, info.n_points, info.n_ferns,
            info.fern_depth, info.n_expr, info.n_landmarks, info.n_setup, info.n_init, info.bin_bits,
-           info.hist_norm ? "on" : "off");
+           info.hist_norm == 2 ? "log" : info.hist_norm == 1 ? "rank" : "raw");
     printf("video: %s: %d frames of %dx%d (decoding made %lu heap allocations: the counting hook %s)\n",
            video, c.n, c.frames[0].width, c.frames[0].height, hook_load,
            FMB_COUNTING ? (hook_load ? "works" : "SEES NOTHING") : "is off");

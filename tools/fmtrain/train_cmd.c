@@ -10,6 +10,7 @@
 #include <time.h>
 
 #include "io/number.h"
+#include "runtime/sample.h"
 #include "train_cmd.h"
 #include "trainer/contour.h"
 #include "trainer/model.h"
@@ -81,7 +82,13 @@ void fmtrain_train_usage(FILE *fp)
             "  --reexpress-min G, --reexpress-max G  the gain range: the expression's distance\n"
             "                    from the setup's mean face times G (default %g..%g)\n"
             "  --reexpress-dump DIR  also write the re-expressed copies to DIR as PGM\n"
-            "  --no-hist-norm    no histogram normalization of appearance vectors\n"
+            "  --appearance rank|log|raw  what the fern features compare: the samples\n"
+            "                    histogram-normalized (rank, the paper's, default), their\n"
+            "                    logarithms (log: a pair difference is a log ratio, blind to a\n"
+            "                    gain common to both pixels) or as they are (raw)\n"
+            "  --no-hist-norm    the same as --appearance raw\n"
+            "  --pair-dist D     fern features pair only sample points at most D x face size\n"
+            "                    apart on the mean face (default 0: any pair)\n"
             "  --select motion|landmarks  random directions for choosing fern features: in\n"
             "                    the Table 1-scaled motion space (the paper) or in the space\n"
             "                    of the landmark displacements (default %s)\n"
@@ -121,6 +128,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--relight", 0, 255, 1},                 {"--relight-share", 0, 1, 0},
         {"--reexpress", 0, 255, 1},               {"--reexpress-share", 0, 1, 0},
         {"--reexpress-min", 0, 16, 0},            {"--reexpress-max", 0, 16, 0},
+        {"--pair-dist", 0, 10, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -137,8 +145,20 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         return 1;
     }
     if (!strcmp(a, "--no-hist-norm")) {
-        p->hist_norm = 0;
+        p->hist_norm = FM_APPEARANCE_RAW;
         return 1;
+    }
+    if (!strcmp(a, "--appearance")) {
+        static const char *const modes[] = {"raw", "rank", "log"}; /* FM_APPEARANCE_* order */
+        const char *v = *i + 1 < argc ? argv[*i + 1] : NULL;
+        for (int k = 0; v && k < 3; k++)
+            if (!strcmp(v, modes[k])) {
+                p->hist_norm = k;
+                (*i)++;
+                return 1;
+            }
+        fprintf(stderr, "fmtrain: --appearance needs raw, rank or log, got '%s'\n", v ? v : "");
+        return -1;
     }
     if (!strcmp(a, "--select") || !strcmp(a, "--offsets")) {
         int sel = !strcmp(a, "--select");
@@ -195,6 +215,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 21: p->reexpr_share = (float)v; break;
         case 22: g_reexpress_min = v; break;
         case 23: g_reexpress_max = v; break;
+        case 24: p->pair_dist = (float)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");

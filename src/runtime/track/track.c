@@ -499,6 +499,23 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
     t->k.project(&pr, t->lm3, st->point_lm, st->point_off, st->n_points, t->xy);
 }
 
+/* The n samples in t->v as the fern features read them, in the model's
+ * appearance mode (sample.h): t->v itself, or t->vn normalized from it. The
+ * log table is scalar: 300 lookups a stage are not worth a kernel. */
+static const uint8_t *normalize_samples(fm_tracker *t, int n)
+{
+    switch (t->m->hist_norm) {
+    case FM_APPEARANCE_RANK:
+        t->k.hist(t->v, n, t->vn);
+        return t->vn;
+    case FM_APPEARANCE_LOG:
+        fm__log_normalize_c(t->v, n, t->vn);
+        return t->vn;
+    default:
+        return t->v;
+    }
+}
+
 static int fern_bin(const uint8_t *v, const uint16_t *pairs, const int16_t *th, int depth)
 {
     int b = 0;
@@ -517,13 +534,9 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
     const int ne = m->n_expr, dim = m->dim, dim_pad = m->dim_pad, depth = m->depth;
     const size_t row_len = (size_t)dim_pad, fern_len = ((size_t)1 << depth) * row_len;
     project_points(t, st, xl, cam);
-    const uint8_t *v = t->v;
     /* Both paths sample with the integer specification the trainer used. */
     t->k.sample(img, t->xy, st->n_points, t->v);
-    if (m->hist_norm) {
-        t->k.hist(t->v, st->n_points, t->vn);
-        v = t->vn;
-    }
+    const uint8_t *v = normalize_samples(t, st->n_points);
     if (t->cfg.float_reference) {
         float *a = t->facc;
         for (int d = 0; d < dim; d++)
@@ -634,11 +647,7 @@ static float verify_margin(fm_tracker *t, const float *x, const fm_image *img, c
     const fm__stage *st = &m->verify_points;
     project_points(t, st, x, cam);
     t->k.sample(img, t->xy, st->n_points, t->v);
-    const uint8_t *v = t->v;
-    if (m->hist_norm) {
-        t->k.hist(t->v, st->n_points, t->vn);
-        v = t->vn;
-    }
+    const uint8_t *v = normalize_samples(t, st->n_points);
     const int depth = m->verify_depth;
     const size_t nb = (size_t)1 << depth;
     int32_t sum = 0;
