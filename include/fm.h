@@ -168,7 +168,8 @@ typedef struct fm_model_info {
     int fern_depth;      /* F */
     int bin_bits;        /* 8 or 16: bin-output quantization in the file */
     int hist_norm;       /* appearance features: 0 raw samples, 1 histogram-normalized
-                          * (rank), 2 log intensities (fmtrain --appearance) */
+                          * (rank), 2 log intensities, 3 log intensities standardized
+                          * (fmtrain --appearance) */
     int image_width;     /* training image size */
     int image_height;
     float focal;         /* focal length in pixels at the training size */

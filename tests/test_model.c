@@ -289,10 +289,10 @@ START_TEST(test_bad_header)
     fix_crc(buf, n);
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
     buf[22] = 8;
-    buf[23] = 3; /* hist_norm: no appearance mode 3 */
+    buf[23] = 4; /* hist_norm: no appearance mode 4 */
     fix_crc(buf, n);
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_E_MODEL_CORRUPT);
-    buf[23] = 2; /* the log mode loads */
+    buf[23] = 3; /* the standardized log mode loads */
     fix_crc(buf, n);
     ck_assert_int_eq(fm_model_measure(buf, n, &need), FM_OK);
     buf[23] = 1;

@@ -191,14 +191,15 @@ END_TEST
 /* The runtime evaluates the regressor the trainer trained: with one setup
  * shot, x_l = (a_s, R', T'), and the result must match the trainer's float
  * cascade fmt_regress_apply from that x (16-bit bins: quantization far below
- * the tolerance), in each appearance mode (rank, log, raw: the same ferns and
+ * the tolerance), in each appearance mode (rank, log, logz, raw: the same ferns and
  * motions); the modes must also give different results, or the mode would
  * not reach the ferns. */
 START_TEST(test_matches_trainer_cascade)
 {
-    static const int modes[3] = {FM_APPEARANCE_RANK, FM_APPEARANCE_LOG, FM_APPEARANCE_RAW};
-    float first_xy[3][2];
-    for (int mi = 0; mi < 3; mi++) {
+    static const int modes[4] = {FM_APPEARANCE_RANK, FM_APPEARANCE_LOG, FM_APPEARANCE_LOGZ,
+                                 FM_APPEARANCE_RAW};
+    float first_xy[4][2];
+    for (int mi = 0; mi < 4; mi++) {
         fmt_model fm;
         fx_params p;
         fx_default(&p);

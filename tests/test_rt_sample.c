@@ -160,6 +160,47 @@ START_TEST(test_log_table)
 }
 END_TEST
 
+/* The standardized log: a hand case, the flat vector, and the invariances:
+ * gain 0.5 on bright pixels and a gamma move outputs by a few levels only. */
+START_TEST(test_log_standardize)
+{
+    /* lut: 0 -> 0, 84 -> 165 (255 ln(100/16)/ln(271/16) = 164.6), 255 -> 255;
+     * n = 3: S = 420, n L - S = -420, 75, 345; D = 840;
+     * 48 * 3 * (-420) / 840 = -72, 48 * 3 * 75 / 840 = 12.86, 48 * 3 * 345 / 840 = 59.14 */
+    static const uint8_t hand[3] = {0, 84, 255};
+    uint8_t in[300], g[300], a[300], b[300];
+    fm__log_normalize_c(hand, 3, a);
+    ck_assert_int_eq(a[1], 165);
+    fm__log_standardize_c(hand, 3, a);
+    ck_assert_int_eq(a[0], 56);
+    ck_assert_int_eq(a[1], 141);
+    ck_assert_int_eq(a[2], 187);
+    static const uint8_t flat[4] = {9, 9, 9, 9};
+    fm__log_standardize_c(flat, 4, a);
+    for (int i = 0; i < 4; i++)
+        ck_assert_int_eq(a[i], 128);
+    unsigned s = 777;
+    for (int i = 0; i < 300; i++) {
+        s = s * 1103515245u + 12345u;
+        in[i] = (uint8_t)(100 + (s >> 16) % 156);
+    }
+    for (int pass = 0; pass < 2; pass++) {
+        for (int i = 0; i < 300; i++)
+            g[i] = (uint8_t)(pass == 0 ? (int)(0.5 * in[i] + 0.5)
+                                       : (int)(255.0 * pow(in[i] / 255.0, 1.25) + 0.5));
+        fm__log_standardize_c(in, 300, a);
+        fm__log_standardize_c(g, 300, b);
+        double e = 0, r = 0;
+        for (int i = 0; i < 300; i++) {
+            e += fabs((double)a[i] - b[i]);
+            r += fabs((double)in[i] - g[i]);
+        }
+        ck_assert_msg(e / 300 < 4.0 && e < 0.25 * r, "pass %d: outputs moved %.2f levels (raw %.2f)",
+                      pass, e / 300, r / 300);
+    }
+}
+END_TEST
+
 static Suite *sample_suite(void)
 {
     Suite *s = suite_create("rt_sample");
@@ -170,6 +211,7 @@ static Suite *sample_suite(void)
     tcase_add_test(tc, test_hist_hand);
     tcase_add_test(tc, test_hist_invariance);
     tcase_add_test(tc, test_log_table);
+    tcase_add_test(tc, test_log_standardize);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -297,18 +297,26 @@ START_TEST(test_threads_identical)
 }
 END_TEST
 
-START_TEST(test_seed_changes_model)
+/* A model of the small setup with the small parameters but for these;
+ * training must succeed. */
+static void train_variant(uint64_t seed, int n_stages, int n_ferns, float pair_dist, fmt_model *m)
 {
     fmt_train_input in;
     fmt_train_params p;
     small_input(&in);
     small_params(&p, 2);
-    p.seed = 43;
-    p.n_stages = 1;
-    p.n_ferns = 2;
+    p.seed = seed;
+    p.n_stages = n_stages;
+    p.n_ferns = n_ferns;
+    p.pair_dist = pair_dist;
+    fmt_model_init(m);
+    ck_assert_int_eq(fmt_train(&in, &p, m, NULL, NULL, 0), FM_OK);
+}
+
+START_TEST(test_seed_changes_model)
+{
     fmt_model m;
-    fmt_model_init(&m);
-    ck_assert_int_eq(fmt_train(&in, &p, &m, NULL, NULL, 0), FM_OK);
+    train_variant(43, 1, 2, 0.0f, &m);
     ck_assert(memcmp(m.stages[0].point_offset, g_model.stages[0].point_offset, 60 * 12) != 0);
     fmt_model_free(&m);
 }
@@ -369,6 +377,50 @@ START_TEST(test_offsets_hull)
     ck_assert_int_le(n_zero, 2); /* the fallback is rare */
     fmt_model_free(&ball);
     fmt_model_free(&hull);
+}
+END_TEST
+
+/* The distance on the mean face between the two points of a fern feature. */
+static float pair_distance(const fmt_stage *st, int a, int b)
+{
+    double d2 = 0;
+    for (int k = 0; k < 3; k++) {
+        double d = ((double)g_face.b0[3 * st->point_landmark[a] + k] + st->point_offset[3 * a + k]) -
+                   ((double)g_face.b0[3 * st->point_landmark[b] + k] + st->point_offset[3 * b + k]);
+        d2 += d * d;
+    }
+    return (float)sqrt(d2);
+}
+
+/* Close pairs: with pair_dist every feature pairs two points at most that far
+ * apart on the mean face; without it (the same points: the point draw does
+ * not depend on it) many features pair points farther apart. */
+START_TEST(test_pair_dist)
+{
+    fmt_model close;
+    train_variant(42, 2, 10, 0.25f, &close); /* g_model's seed */
+    const float lim = 0.25f * fmt__face_size(g_face.b0, NL);
+    int far_any = 0, n = 0;
+    for (int t = 0; t < 2; t++)
+        for (int k = 0; k < 10; k++)
+            for (int f = 0; f < close.fern_depth; f++, n++) {
+                const fmt_fern *fe = &close.stages[t].ferns[k];
+                ck_assert_float_le(pair_distance(&close.stages[t], fe->pair_a[f], fe->pair_b[f]),
+                                   lim * 1.0001f);
+                const fmt_fern *fa = &g_model.stages[t].ferns[k];
+                far_any += pair_distance(&g_model.stages[t], fa->pair_a[f], fa->pair_b[f]) > lim;
+            }
+    ck_assert_msg(far_any >= n / 4, "only %d of %d features of the default model pair far points",
+                  far_any, n);
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    small_params(&p, 2);
+    p.pair_dist = -1;
+    fmt_model bad;
+    fmt_model_init(&bad);
+    ck_assert_int_eq(fmt_train(&in, &p, &bad, NULL, NULL, 0), FM_E_ARG);
+    fmt_model_free(&close);
 }
 END_TEST
 
@@ -895,6 +947,7 @@ static Suite *train_suite(void)
     tcase_add_test(tc, test_reference_tracks_video);
     tcase_add_test(tc, test_runtime_tracks_video);
     tcase_add_test(tc, test_hist_norm_unseen_lighting);
+    tcase_add_test(tc, test_pair_dist);
     tcase_add_test(tc, test_bad_input);
     suite_add_tcase(s, tc);
     TCase *e2e = tcase_create("fmsynth");

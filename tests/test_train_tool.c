@@ -253,7 +253,7 @@ START_TEST(test_tool_bad_options)
     ck_assert_int_eq(run("--bits 12 a b", "bad_bits"), 2);
     ck_assert_int_eq(run("--appearance gamma a b", "bad_appearance"), 2);
     se = output("bad_appearance", "err");
-    ck_assert_msg(strstr(se, "raw, rank or log") != NULL, "%s", se);
+    ck_assert_msg(strstr(se, "raw, rank, log or logz") != NULL, "%s", se);
     free(se);
     ck_assert_int_eq(run("--pair-dist -1 a b", "bad_pair_dist"), 2);
     ck_assert_int_eq(run("--threads", "bad_threads"), 2);

@@ -112,3 +112,34 @@ void fm__log_normalize_c(const uint8_t *in, int n, uint8_t *out)
     for (int i = 0; i < n; i++)
         out[i] = fm__log_lut[in[i]];
 }
+
+/*
+ * The log samples standardized over the vector: with L_i = lut[in_i],
+ * S = sum L_i and D = sum |n L_i - S| (n^2 times the mean absolute deviation
+ * of the L_i),
+ *   out_i = clamp(128 + round(48 n (n L_i - S) / D), 0, 255)   (128 if D = 0)
+ * rounding half away from zero, in 64-bit integers (|48 n (n L_i - S)| <
+ * 48 * 65535^2 * 255 < 2^46). The mean goes (a global gain, in the log), and
+ * the spread is scaled to a mean absolute deviation of 48 levels: a gamma,
+ * which multiplies the logs, goes too (up to the table's offset 16), and the
+ * fern thresholds see the spread of the rank mode (uniform 0..255: 64).
+ */
+void fm__log_standardize_c(const uint8_t *in, int n, uint8_t *out)
+{
+    int64_t s = 0, d = 0;
+    for (int i = 0; i < n; i++)
+        s += fm__log_lut[in[i]];
+    for (int i = 0; i < n; i++) {
+        int64_t e = (int64_t)n * fm__log_lut[in[i]] - s;
+        d += e < 0 ? -e : e;
+    }
+    for (int i = 0; i < n; i++) {
+        int64_t v = 128;
+        if (d > 0) {
+            int64_t num = 48 * (int64_t)n * ((int64_t)n * fm__log_lut[in[i]] - s);
+            int64_t q = num >= 0 ? (num + d / 2) / d : -((-num + d / 2) / d);
+            v = 128 + q;
+        }
+        out[i] = (uint8_t)(v < 0 ? 0 : v > 255 ? 255 : v);
+    }
+}

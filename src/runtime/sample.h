@@ -55,8 +55,8 @@ void fm__hist_normalize_c(const uint8_t *in, int n, uint8_t *out);
 /* The appearance modes of model.bin's hist_norm byte: what the fern features
  * compare. RAW: the bilinear samples; RANK: fm__hist_normalize_c over the
  * stage's samples (paper §3); LOG: fm__log_normalize_c, each sample on its
- * own. */
-enum { FM_APPEARANCE_RAW = 0, FM_APPEARANCE_RANK = 1, FM_APPEARANCE_LOG = 2 };
+ * own; LOGZ: fm__log_standardize_c over the stage's samples. */
+enum { FM_APPEARANCE_RAW = 0, FM_APPEARANCE_RANK = 1, FM_APPEARANCE_LOG = 2, FM_APPEARANCE_LOGZ = 3 };
 
 /* Log-intensity features: each of the n samples (n >= 0) replaced by a fixed
  * 256-entry table of its logarithm scaled to 0..255 (the formula in
@@ -64,5 +64,12 @@ enum { FM_APPEARANCE_RAW = 0, FM_APPEARANCE_RANK = 1, FM_APPEARANCE_LOG = 2 };
  * not change with a gain common to both pixels. in and out may alias. Scalar
  * only: a table lookup per sample is a few hundred nanoseconds a frame. */
 void fm__log_normalize_c(const uint8_t *in, int n, uint8_t *out);
+
+/* The log samples of fm__log_normalize_c standardized over the n samples
+ * (1 <= n <= 65535): their mean to 128 and their mean absolute deviation to
+ * 48 levels, clamped to 0..255 (the exact integer formula in sample.c). A
+ * global gain and (nearly) a gamma then change nothing; a pair difference is
+ * still a scaled log ratio. in and out may not alias. */
+void fm__log_standardize_c(const uint8_t *in, int n, uint8_t *out);
 
 #endif /* FM_SAMPLE_H */

@@ -117,6 +117,10 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
         fm__sample_bilinear_c(img, xy, st->n_points, out);
         fm__log_normalize_c(out, st->n_points, out);
         break;
+    case FM_APPEARANCE_LOGZ:
+        fm__sample_bilinear_c(img, xy, st->n_points, raw);
+        fm__log_standardize_c(raw, st->n_points, out);
+        break;
     default:
         fm__sample_bilinear_c(img, xy, st->n_points, out);
     }
@@ -995,7 +999,7 @@ static fm_status check_input(const fmt_train_input *in, const fmt_train_params *
         p->fern_depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || p->threads < 1 ||
         p->threads > 256 || p->aug_grid < 0 || p->aug_rot < 0 || p->aug_expr < 0 ||
         !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0) ||
-        p->hist_norm < FM_APPEARANCE_RAW || p->hist_norm > FM_APPEARANCE_LOG || !(p->pair_dist >= 0) ||
+        p->hist_norm < FM_APPEARANCE_RAW || p->hist_norm > FM_APPEARANCE_LOGZ || !(p->pair_dist >= 0) ||
         !(p->relight_share >= 0 && p->relight_share <= 1) || !(p->reexpr_share >= 0 && p->reexpr_share <= 1))
         return set_err(err, n, "train: parameter out of range");
     return FM_OK;
@@ -1242,7 +1246,8 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 "appearance %s, pair distance %g, sigma %.3f cm\nfmtrain: initial error %.3f px, |dx'| %.4f\n",
                 in->n_shots, tr.N, prm->n_stages, tr.P, prm->n_ferns, tr.F, (double)prm->beta,
                 pl.n,
-                prm->hist_norm == FM_APPEARANCE_LOG    ? "log"
+                prm->hist_norm == FM_APPEARANCE_LOGZ   ? "logz"
+                : prm->hist_norm == FM_APPEARANCE_LOG  ? "log"
                 : prm->hist_norm == FM_APPEARANCE_RANK ? "rank"
                                                        : "raw",
                 (double)prm->pair_dist, (double)out->translation_sigma,

@@ -313,7 +313,10 @@ int main(int argc, char **argv)
            "%d setup, %d initial shapes, %d-bit bins, appearance %s\n",
            model_path, info.file_bytes, info.memory_bytes, info.n_stages, info.n_points, info.n_ferns,
            info.fern_depth, info.n_expr, info.n_landmarks, info.n_setup, info.n_init, info.bin_bits,
-           info.hist_norm == 2 ? "log" : info.hist_norm == 1 ? "rank" : "raw");
+           info.hist_norm == 3   ? "logz"
+           : info.hist_norm == 2 ? "log"
+           : info.hist_norm == 1 ? "rank"
+                                 : "raw");
     printf("video: %s: %d frames of %dx%d (decoding made %lu heap allocations: the counting hook %s)\n",
            video, c.n, c.frames[0].width, c.frames[0].height, hook_load,
            FMB_COUNTING ? (hook_load ? "works" : "SEES NOTHING") : "is off");

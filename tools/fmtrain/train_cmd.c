@@ -82,10 +82,12 @@ void fmtrain_train_usage(FILE *fp)
             "  --reexpress-min G, --reexpress-max G  the gain range: the expression's distance\n"
             "                    from the setup's mean face times G (default %g..%g)\n"
             "  --reexpress-dump DIR  also write the re-expressed copies to DIR as PGM\n"
-            "  --appearance rank|log|raw  what the fern features compare: the samples\n"
+            "  --appearance rank|log|logz|raw  what the fern features compare: the samples\n"
             "                    histogram-normalized (rank, the paper's, default), their\n"
             "                    logarithms (log: a pair difference is a log ratio, blind to a\n"
-            "                    gain common to both pixels) or as they are (raw)\n"
+            "                    gain common to both pixels), the logarithms standardized over\n"
+            "                    the stage's samples (logz: also blind to a global gamma) or\n"
+            "                    as they are (raw)\n"
             "  --no-hist-norm    the same as --appearance raw\n"
             "  --pair-dist D     fern features pair only sample points at most D x face size\n"
             "                    apart on the mean face (default 0: any pair)\n"
@@ -149,15 +151,15 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         return 1;
     }
     if (!strcmp(a, "--appearance")) {
-        static const char *const modes[] = {"raw", "rank", "log"}; /* FM_APPEARANCE_* order */
+        static const char *const modes[] = {"raw", "rank", "log", "logz"}; /* FM_APPEARANCE_* order */
         const char *v = *i + 1 < argc ? argv[*i + 1] : NULL;
-        for (int k = 0; v && k < 3; k++)
+        for (int k = 0; v && k < 4; k++)
             if (!strcmp(v, modes[k])) {
                 p->hist_norm = k;
                 (*i)++;
                 return 1;
             }
-        fprintf(stderr, "fmtrain: --appearance needs raw, rank or log, got '%s'\n", v ? v : "");
+        fprintf(stderr, "fmtrain: --appearance needs raw, rank, log or logz, got '%s'\n", v ? v : "");
         return -1;
     }
     if (!strcmp(a, "--select") || !strcmp(a, "--offsets")) {

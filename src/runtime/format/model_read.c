@@ -226,7 +226,7 @@ static fm_status read_header(reader *r)
         r->n_stages > FM_MAX_STAGES || r->depth > FM_MAX_FERN_DEPTH)
         return FM_E_MODEL_LIMIT;
     if (r->nl < 1 || r->n_setup < 1 || r->n_init < 1 || r->depth < 1 ||
-        (r->bin_bits != 8 && r->bin_bits != 16) || r->hist_norm > FM_APPEARANCE_LOG || r->image_w < 1 ||
+        (r->bin_bits != 8 && r->bin_bits != 16) || r->hist_norm > FM_APPEARANCE_LOGZ || r->image_w < 1 ||
         r->image_h < 1 || !finite_f(r->focal) || !(r->focal > 0))
         return FM_E_MODEL_CORRUPT;
     r->dim = r->n_expr + 7;

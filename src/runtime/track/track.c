@@ -501,7 +501,7 @@ static void project_points(fm_tracker *t, const fm__stage *st, const float *x, c
 
 /* The n samples in t->v as the fern features read them, in the model's
  * appearance mode (sample.h): t->v itself, or t->vn normalized from it. The
- * log table is scalar: 300 lookups a stage are not worth a kernel. */
+ * log modes are scalar: 300 lookups a stage are not worth a kernel. */
 static const uint8_t *normalize_samples(fm_tracker *t, int n)
 {
     switch (t->m->hist_norm) {
@@ -510,6 +510,9 @@ static const uint8_t *normalize_samples(fm_tracker *t, int n)
         return t->vn;
     case FM_APPEARANCE_LOG:
         fm__log_normalize_c(t->v, n, t->vn);
+        return t->vn;
+    case FM_APPEARANCE_LOGZ:
+        fm__log_standardize_c(t->v, n, t->vn);
         return t->vn;
     default:
         return t->v;
