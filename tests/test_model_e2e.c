@@ -200,7 +200,7 @@ START_TEST(test_unseen_lighting)
     char cmd[4096], path[1024];
     user_and_setup(0); /* the setup of test_end_to_end when it ran first */
     snprintf(cmd, sizeof cmd,
-             "%s/fmtrain -q --stages 4 --ferns 60 --aug-rot 8 --aug-expr 4 --relight 8 %s/setup "
+             "%s/fmtrain -q --stages 4 --ferns 60 --aug-rot 8 --aug-expr 4 --relight 8 --pair-dist 0.3 %s/setup "
              "%s/model_rl.bin", g_bin, g_dir, g_dir);
     run(cmd);
     void *mm, *tm;
@@ -215,12 +215,13 @@ START_TEST(test_unseen_lighting)
     double side = track_lighting(t, "side", &lost_side);
     ck_assert_int_eq(lost_seen, 0);
     ck_assert_int_eq(lost_side, 0);
-    /* a regression guard, not the issue's target (1.5 x): measured 10.02 px
-     * under side against 3.19 px under office (3.1 x) after the merges of
-     * 2026-12-21 (6.66 px before them); a model without relighting loses
-     * this video (about 50 px) */
-    ck_assert_msg(side <= 3.5 * seen && side <= 12.0,
-                  "under side %.3f px, office %.3f px: more than 3.5 x or 12 px", side, seen);
+    /* a regression guard, not the issue's target (1.5 x): with close pairs
+     * (--pair-dist 0.3, docs/training.md "Log-intensity features and close
+     * pairs") measured 6.29 px under side against 2.65 px under office
+     * (2.4 x); relighting alone gave 10.02 against 3.19 px (3.1 x), and a
+     * model without relighting loses this video (about 50 px) */
+    ck_assert_msg(side <= 3.0 * seen && side <= 8.0,
+                  "under side %.3f px, office %.3f px: more than 3 x or 8 px", side, seen);
     free(tm);
     free(mm);
 }
