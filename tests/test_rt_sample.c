@@ -124,6 +124,83 @@ START_TEST(test_hist_invariance)
 }
 END_TEST
 
+/* The log table is the formula of sample.c (recomputed in double precision:
+ * no entry is near a rounding boundary), runs 0..255 without decreasing, works
+ * in place, and a gain common to two bright pixels barely changes their
+ * difference, where the raw difference scales with the gain. */
+START_TEST(test_log_table)
+{
+    uint8_t in[256], out[256];
+    for (int v = 0; v < 256; v++)
+        in[v] = (uint8_t)v;
+    fm__log_normalize_c(in, 256, out);
+    for (int v = 0; v < 256; v++) {
+        double want = floor(255.0 * log((v + 16.0) / 16.0) / log(271.0 / 16.0) + 0.5);
+        ck_assert_msg(out[v] == (int)want, "lut[%d] = %d, formula %g", v, out[v], want);
+        if (v > 0)
+            ck_assert(out[v] >= out[v - 1]);
+    }
+    ck_assert_int_eq(out[0], 0);
+    ck_assert_int_eq(out[255], 255);
+    fm__log_normalize_c(in, 256, in); /* in place */
+    ck_assert_mem_eq(in, out, 256);
+    fm__log_normalize_c(in, 0, in); /* n = 0: nothing */
+    ck_assert_mem_eq(in, out, 256);
+    /* pairs (a, b) of bright pixels under gain 0.6: the log difference moves
+     * by at most 6 levels; the raw difference by 0.4 x |a - b| */
+    int worst = 0;
+    for (int a = 120; a < 256; a += 7)
+        for (int b = 120; b < 256; b += 11) {
+            int ga = (int)(0.6 * a + 0.5), gb = (int)(0.6 * b + 0.5);
+            int d0 = out[a] - out[b], d1 = out[ga] - out[gb];
+            int e = d1 > d0 ? d1 - d0 : d0 - d1;
+            worst = e > worst ? e : worst;
+        }
+    ck_assert_msg(worst <= 6, "log difference moved by %d levels under gain 0.6", worst);
+}
+END_TEST
+
+/* The standardized log: a hand case, the flat vector, and the invariances:
+ * gain 0.5 on bright pixels and a gamma move outputs by a few levels only. */
+START_TEST(test_log_standardize)
+{
+    /* lut: 0 -> 0, 84 -> 165 (255 ln(100/16)/ln(271/16) = 164.6), 255 -> 255;
+     * n = 3: S = 420, n L - S = -420, 75, 345; D = 840;
+     * 48 * 3 * (-420) / 840 = -72, 48 * 3 * 75 / 840 = 12.86, 48 * 3 * 345 / 840 = 59.14 */
+    static const uint8_t hand[3] = {0, 84, 255};
+    uint8_t in[300], g[300], a[300], b[300];
+    fm__log_normalize_c(hand, 3, a);
+    ck_assert_int_eq(a[1], 165);
+    fm__log_standardize_c(hand, 3, a);
+    ck_assert_int_eq(a[0], 56);
+    ck_assert_int_eq(a[1], 141);
+    ck_assert_int_eq(a[2], 187);
+    static const uint8_t flat[4] = {9, 9, 9, 9};
+    fm__log_standardize_c(flat, 4, a);
+    for (int i = 0; i < 4; i++)
+        ck_assert_int_eq(a[i], 128);
+    unsigned s = 777;
+    for (int i = 0; i < 300; i++) {
+        s = s * 1103515245u + 12345u;
+        in[i] = (uint8_t)(100 + (s >> 16) % 156);
+    }
+    for (int pass = 0; pass < 2; pass++) {
+        for (int i = 0; i < 300; i++)
+            g[i] = (uint8_t)(pass == 0 ? (int)(0.5 * in[i] + 0.5)
+                                       : (int)(255.0 * pow(in[i] / 255.0, 1.25) + 0.5));
+        fm__log_standardize_c(in, 300, a);
+        fm__log_standardize_c(g, 300, b);
+        double e = 0, r = 0;
+        for (int i = 0; i < 300; i++) {
+            e += fabs((double)a[i] - b[i]);
+            r += fabs((double)in[i] - g[i]);
+        }
+        ck_assert_msg(e / 300 < 4.0 && e < 0.25 * r, "pass %d: outputs moved %.2f levels (raw %.2f)",
+                      pass, e / 300, r / 300);
+    }
+}
+END_TEST
+
 static Suite *sample_suite(void)
 {
     Suite *s = suite_create("rt_sample");
@@ -133,6 +210,8 @@ static Suite *sample_suite(void)
     tcase_add_test(tc, test_bilinear_step_stride);
     tcase_add_test(tc, test_hist_hand);
     tcase_add_test(tc, test_hist_invariance);
+    tcase_add_test(tc, test_log_table);
+    tcase_add_test(tc, test_log_standardize);
     suite_add_tcase(s, tc);
     return s;
 }
