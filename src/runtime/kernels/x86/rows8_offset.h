@@ -38,9 +38,10 @@
 #include "../kernels.h"
 
 /* The float bounds of the negated lanes z = -y (see FM_ROWS8_STEP):
- * l[d] = -(y's upper bound), h[d] = -(y's lower bound) for d < dim_pad.
- * 0 when some reachable y could leave the exact float integers or a
- * clamped acc is outside its bounds (see above). */
+ * l[d] = -(y's upper bound), h[d] = -(y's lower bound) for d < dim_pad
+ * (16-byte aligned). 0 when some reachable y could leave the exact float
+ * integers or a clamped acc is outside its bounds (see above). Reads lo
+ * and hi below n_clamp only. */
 static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshift, int n_rows,
                                          int dim_pad, int n_clamp, const int32_t *lo,
                                          const int32_t *hi, float *l, float *h)
@@ -54,7 +55,36 @@ static inline int fm__rows8_offset_setup(const int32_t *acc, const uint8_t *lshi
     const int64_t rplus = 127 * pow, rminus = 128 * pow;
     if (rminus >= (int64_t)1 << 24)
         return 0;
-    for (int d = 0; d < dim_pad; d++) {
+    /* 4 clamped lanes at a time in 32-bit lanes (the scalar loop below is
+     * its spec): outside its bounds when lo > acc or acc > hi; then
+     * dl = acc - lo and dh = hi - acc are exact as uint32 (0 .. 2^32 - 1),
+     * compared with rminus, rplus (< 2^24) unsigned (both sides' sign bit
+     * flipped, then a signed compare); below them they are exact floats */
+    const __m128i sign = _mm_set1_epi32(INT32_MIN);
+    const __m128i rm = _mm_xor_si128(_mm_set1_epi32((int32_t)rminus), sign);
+    const __m128i rp = _mm_xor_si128(_mm_set1_epi32((int32_t)rplus), sign);
+    const __m128 inf = _mm_set1_ps(INFINITY), fsign = _mm_castsi128_ps(sign);
+    __m128i out = _mm_setzero_si128();
+    int d = 0;
+    for (; d + 4 <= n_clamp && d + 4 <= dim_pad; d += 4) {
+        const __m128i a = _mm_loadu_si128((const __m128i *)(const void *)(acc + d));
+        const __m128i lv = _mm_loadu_si128((const __m128i *)(const void *)(lo + d));
+        const __m128i hv = _mm_loadu_si128((const __m128i *)(const void *)(hi + d));
+        out = _mm_or_si128(out, _mm_or_si128(_mm_cmpgt_epi32(lv, a), _mm_cmpgt_epi32(a, hv)));
+        const __m128i dl = _mm_sub_epi32(a, lv), dh = _mm_sub_epi32(hv, a);
+        const __m128 nearl = _mm_castsi128_ps(_mm_cmpgt_epi32(rm, _mm_xor_si128(dl, sign)));
+        const __m128 nearh = _mm_castsi128_ps(_mm_cmpgt_epi32(rp, _mm_xor_si128(dh, sign)));
+        /* y <= dh: z >= -dh; y >= -dl: z <= dl; else -inf, +inf */
+        const __m128 zl = _mm_xor_ps(_mm_or_ps(_mm_and_ps(nearh, _mm_cvtepi32_ps(dh)),
+                                               _mm_andnot_ps(nearh, inf)),
+                                     fsign);
+        const __m128 zh = _mm_or_ps(_mm_and_ps(nearl, _mm_cvtepi32_ps(dl)), _mm_andnot_ps(nearl, inf));
+        _mm_store_ps(l + d, zl);
+        _mm_store_ps(h + d, zh);
+    }
+    if (_mm_movemask_epi8(out))
+        return 0;
+    for (; d < dim_pad; d++) {
         float zl = -INFINITY, zh = INFINITY;
         if (d < n_clamp) {
             const int64_t dl = (int64_t)acc[d] - lo[d], dh = (int64_t)hi[d] - acc[d];
