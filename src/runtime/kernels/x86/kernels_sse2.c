@@ -323,11 +323,54 @@ static inline __m128i to_fixed4(__m128 v, __m128 hi)
     return _mm_add_epi32(i, _mm_castps_si128(_mm_cmpgt_ps(_mm_cvtepi32_ps(i), h)));
 }
 
+/* Points p .. p + 3 of the projection (fm__project_sse2; c its constants).
+ * last (a constant of each call): the block ends the array, so the last
+ * point's offset triple is read as 8 + 4 bytes (the fourth lane 0, never
+ * used), not 16 past off[3 n - 1]. */
+static inline __attribute__((always_inline)) void project_block4(const __m128 *c, const float *lm3,
+                                                                 const uint16_t *lm,
+                                                                 const float *off, int p,
+                                                                 int32_t *xy, const int last)
+{
+    const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
+    /* the gather: each point's xyz one 16-byte load, its offset's
+     * another, added as in the spec (q = s + o; the fourth lanes are
+     * never used), then transposed in registers */
+    const float *o3 = off + 3 * p + 9;
+    const __m128 off3 = last ? _mm_movelh_ps(_mm_castpd_ps(_mm_load_sd((const double *)(const void *)o3)),
+                                             _mm_load_ss(o3 + 2))
+                             : _mm_loadu_ps(o3);
+    __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p]), _mm_loadu_ps(off + 3 * p));
+    __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
+    __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
+    __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 3]), off3);
+    _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
+    (void)q3;
+#define FM_ROW(r)                                                                                 \
+    _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(c[3 * (r)], q0), _mm_mul_ps(c[3 * (r) + 1], q1)),    \
+                          _mm_mul_ps(c[3 * (r) + 2], q2)),                                        \
+               c[9 + (r)])
+    const __m128 X = FM_ROW(0);
+    const __m128 Y = FM_ROW(1);
+    const __m128 Z = FM_ROW(2);
+#undef FM_ROW
+    /* behind the camera (not Z < -1e-6) the spec's u = v = -1e9 give
+     * -2^30: there hi is -2^30 (2^30 with the sign bit), and u, v
+     * whatever the division gave */
+    const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
+    const __m128 hi = _mm_or_ps(_mm_andnot_ps(front, sign), _mm_set1_ps(1073741824.0f));
+    const __m128 inv = _mm_div_ps(c[12], _mm_xor_ps(Z, sign));
+    const __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
+    const __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
+    const __m128i iu = to_fixed4(u, hi), iv = to_fixed4(v, hi);
+    _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p), _mm_unpacklo_epi32(iu, iv));
+    _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p + 4), _mm_unpackhi_epi32(iu, iv));
+}
+
 void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, const float *off,
                       int n, int32_t *xy)
 {
     const float *R = pr->R, *T = pr->T;
-    const __m128 sign = _mm_castsi128_ps(_mm_set1_epi32((int)0x80000000u));
     /* the camera's constants broadcast once, not per block (an SSE2
      * broadcast is a load and a shuffle; these are then memory operands) */
     __m128 c[15];
@@ -339,37 +382,11 @@ void fm__project_sse2(const fm__proj *pr, const float *lm3, const uint16_t *lm, 
     c[13] = _mm_set1_ps(pr->cx);
     c[14] = _mm_set1_ps(pr->cy);
     int p = 0;
-    /* p + 4 < n: the offset triple of the block's last point is not the
-     * array's last, so its 16-byte load stays inside (fm__project_fn) */
-    for (; p + 4 < n; p += 4) {
-        /* the gather: each point's xyz one 16-byte load, its offset's
-         * another, added as in the spec (q = s + o; the fourth lanes are
-         * never used), then transposed in registers */
-        __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p]), _mm_loadu_ps(off + 3 * p));
-        __m128 q1 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 1]), _mm_loadu_ps(off + 3 * p + 3));
-        __m128 q2 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 2]), _mm_loadu_ps(off + 3 * p + 6));
-        __m128 q3 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p + 3]), _mm_loadu_ps(off + 3 * p + 9));
-        _MM_TRANSPOSE4_PS(q0, q1, q2, q3);
-        (void)q3;
-#define FM_ROW(r)                                                                                 \
-    _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(c[3 * (r)], q0), _mm_mul_ps(c[3 * (r) + 1], q1)),    \
-                          _mm_mul_ps(c[3 * (r) + 2], q2)),                                        \
-               c[9 + (r)])
-        const __m128 X = FM_ROW(0);
-        const __m128 Y = FM_ROW(1);
-        const __m128 Z = FM_ROW(2);
-#undef FM_ROW
-        /* behind the camera (not Z < -1e-6) the spec's u = v = -1e9 give
-         * -2^30: there hi is -2^30 (2^30 with the sign bit), and u, v
-         * whatever the division gave */
-        const __m128 front = _mm_cmplt_ps(Z, _mm_set1_ps(-1e-6f));
-        const __m128 hi = _mm_or_ps(_mm_andnot_ps(front, sign), _mm_set1_ps(1073741824.0f));
-        const __m128 inv = _mm_div_ps(c[12], _mm_xor_ps(Z, sign));
-        const __m128 u = _mm_add_ps(c[13], _mm_mul_ps(X, inv));
-        const __m128 v = _mm_sub_ps(c[14], _mm_mul_ps(Y, inv));
-        const __m128i iu = to_fixed4(u, hi), iv = to_fixed4(v, hi);
-        _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p), _mm_unpacklo_epi32(iu, iv));
-        _mm_storeu_si128((__m128i *)(void *)(xy + 2 * p + 4), _mm_unpackhi_epi32(iu, iv));
+    for (; p + 4 < n; p += 4)
+        project_block4(c, lm3, lm, off, p, xy, 0);
+    if (p + 4 == n) { /* the last four (Talking Face's 300 points), not the spec */
+        project_block4(c, lm3, lm, off, p, xy, 1);
+        p += 4;
     }
     if (p < n)
         fm__project_c(pr, lm3, lm + p, off + 3 * p, n - p, xy + 2 * p);
