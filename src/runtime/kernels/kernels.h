@@ -158,9 +158,11 @@ void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out);
  * become separate registers (the SIMD variants' accumulator arrays): GCC -O2
  * unrolls it completely only when told. */
 #if defined(__GNUC__) && !defined(__clang__)
+#define FM__UNROLL2 _Pragma("GCC unroll 2")
 #define FM__UNROLL8 _Pragma("GCC unroll 8")
 #define FM__UNROLL16 _Pragma("GCC unroll 16")
 #else
+#define FM__UNROLL2
 #define FM__UNROLL8
 #define FM__UNROLL16
 #endif

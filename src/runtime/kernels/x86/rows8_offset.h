@@ -137,6 +137,9 @@ static inline __attribute__((always_inline)) void fm__rows8_group(
     FM__UNROLL8
     for (int j = 0; j < nb; j++)
         z[j] = _mm_setzero_ps();
+    /* two rows per iteration: the loop's count, compare and branch once
+     * per two rows */
+    FM__UNROLL2
     for (int k = 0; k < n_rows; k++) {
         __m128i r[8];
         const __m128i sh = _mm_load_si128((const __m128i *)(const void *)fm__rows8_sh[lshift[k]]);
