@@ -151,7 +151,12 @@ START_TEST(test_rows8_equal)
         static const int8_t *rows[1224];
         static uint8_t sh[1224];
         for (int r = 0; r < n_rows; r++) {
-            rows[r] = pool + rnd() % (sizeof pool - 80); /* any alignment */
+            /* any alignment, the 2 bytes before a row readable (the SSSE3
+             * loads, fm__accumulate_rows8_fn); now and then a row at
+             * either end of the pool */
+            rows[r] = pool + 2 + rnd() % (sizeof pool - 82);
+            if (rnd() % 20 == 0)
+                rows[r] = rnd() & 1 ? pool + 2 : pool + sizeof pool - 72;
             sh[r] = (uint8_t)(rnd() % 8);
             if (n_rows >= 1024)
                 sh[r] = (uint8_t)(rnd() % 16 ? 7u * (unsigned)(trial / 50 % 2) : rnd() % 8);

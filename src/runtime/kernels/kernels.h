@@ -26,7 +26,10 @@ typedef void (*fm__accumulate_fn)(int32_t *acc, const int16_t *row, int dim_pad,
  *   (the model's, fm__stage).
  * Every dimension is independent, so the variants may run dimensions in the
  * outer loop (keeping acc in registers); the result is the same. Rows need
- * no alignment. */
+ * no alignment; the SSSE3 variant reads the 2 bytes before each row
+ * (kernels_ssse3.c), which must be readable: in the tracker a row follows
+ * another row or, a stage's first, the stage's thresholds in the model's
+ * arena (each array 16-byte aligned after a non-empty one). */
 typedef void (*fm__accumulate_rows8_fn)(int32_t *acc, const int8_t *const *rows,
                                         const uint8_t *lshift, int n_rows, int dim_pad,
                                         int n_clamp, const int32_t *lo, const int32_t *hi);
