@@ -240,10 +240,12 @@ START_TEST(test_hist_equal)
             /* mostly small n, some up to the limit 65535 (a 16-bit count) */
             int n = trial % 40 == 0 ? 65535 - (int)(rnd() % 3) * (int)(rnd() % 30000)
                                     : 1 + (int)(rnd() % 400);
+            if (trial % 40 == 10 || trial % 40 == 30) /* the SSE2 16-bit table's limit */
+                n = 32765 + (int)(rnd() % 5);
             int range = 1 + (int)(rnd() % 256), base = (int)(rnd() % (unsigned)(257 - range));
             for (int i = 0; i < n; i++)
                 in[i] = (uint8_t)(base + (int)(rnd() % (unsigned)range));
-            if (trial % 40 == 20) /* one value: a count of n */
+            if (trial % 40 == 20 || trial % 40 == 30) /* one value: a count of n */
                 memset(in, 255, (size_t)n);
             fm__hist_normalize_c(in, n, a);
             k.hist(in, n, b);

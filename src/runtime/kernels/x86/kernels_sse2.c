@@ -425,7 +425,39 @@ void fm__hist_normalize_sse2(const uint8_t *in, int n, uint8_t *out)
     uint8_t lut[256];
     fm__hist_count2(in, n, h);
     const uint32_t un = (uint32_t)n;
-    const __m128i m = _mm_set1_epi32((int32_t)((255u * (1u << 24) + un) / (2u * un)));
+    const uint32_t mm = (255u * (1u << 24) + un) / (2u * un);
+    if (n <= 32767) {
+        /* 8 entries per register in 16-bit lanes: the counts c <= n and
+         * r = 2 c - hist <= 2 n - 1 fit, and with m = mh 2^16 + ml,
+         * (r m + 2^23) >> 24 = (r mh + 128 + ((r ml) >> 16)) >> 8 (the
+         * low 16 bits of r m + 2^23 only carry through r ml; r mh and the
+         * sum are below 2^16 since the entry is below 256): pmullw,
+         * pmulhuw, two adds and a shift per 8 entries */
+        const __m128i mh = _mm_set1_epi16((int16_t)(mm >> 16)), ml = _mm_set1_epi16((int16_t)(mm & 0xffffu));
+        const __m128i r128 = _mm_set1_epi16(128);
+        __m128i carry = _mm_setzero_si128(); /* the count so far, every lane */
+        for (int v = 0; v < 256; v += 16) {
+            __m128i q[2];
+            for (int j = 0; j < 2; j++) {
+                const __m128i hv = _mm_add_epi16(_mm_load_si128((const __m128i *)(const void *)(h[0] + v + 8 * j)),
+                                                 _mm_load_si128((const __m128i *)(const void *)(h[1] + v + 8 * j)));
+                __m128i c = _mm_add_epi16(hv, _mm_slli_si128(hv, 2));
+                c = _mm_add_epi16(c, _mm_slli_si128(c, 4));
+                c = _mm_add_epi16(_mm_add_epi16(c, _mm_slli_si128(c, 8)), carry);
+                carry = _mm_unpackhi_epi64(_mm_shufflehi_epi16(c, _MM_SHUFFLE(3, 3, 3, 3)),
+                                           _mm_shufflehi_epi16(c, _MM_SHUFFLE(3, 3, 3, 3)));
+                const __m128i r = _mm_sub_epi16(_mm_add_epi16(c, c), hv);
+                const __m128i sum = _mm_add_epi16(_mm_add_epi16(_mm_mullo_epi16(r, mh), r128),
+                                                  _mm_mulhi_epu16(r, ml));
+                q[j] = _mm_srli_epi16(sum, 8);
+            }
+            _mm_storeu_si128((__m128i *)(void *)(lut + v), _mm_packus_epi16(q[0], q[1]));
+        }
+        for (int i = 0; i < n; i++)
+            out[i] = lut[in[i]];
+        return;
+    }
+    const __m128i m = _mm_set1_epi32((int32_t)mm);
     const __m128i round = _mm_set1_epi32(1 << 23), z = _mm_setzero_si128();
     const __m128i even = _mm_set_epi32(0, -1, 0, -1);
     __m128i carry = z;
