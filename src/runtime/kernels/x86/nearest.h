@@ -17,9 +17,12 @@ static inline float fm__sum4(__m128 s)
     return _mm_cvtss_f32(_mm_add_ss(t, _mm_movehl_ps(t, t)));
 }
 
-/* Lanes s += (a - b)^2 of the 16 elements from i. */
+/* Lanes s += (a - b)^2 of the 16 elements from i; unrolled (GCC -O2
+ * kept the four steps a loop: its counter, compare and branch per step
+ * were a third of the search's instructions). */
 static inline __m128 fm__sqdist16(const float *a, const float *b, int i, __m128 s)
 {
+    FM__UNROLL8
     for (int j = i; j < i + 16; j += 4) {
         const __m128 e = _mm_sub_ps(_mm_load_ps(a + j), _mm_load_ps(b + j));
         s = _mm_add_ps(s, _mm_mul_ps(e, e));
