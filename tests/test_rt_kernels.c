@@ -151,7 +151,12 @@ START_TEST(test_rows8_equal)
         static const int8_t *rows[1224];
         static uint8_t sh[1224];
         for (int r = 0; r < n_rows; r++) {
-            rows[r] = pool + rnd() % (sizeof pool - 80); /* any alignment */
+            /* any alignment, the 2 bytes before a row readable (the SSSE3
+             * loads, fm__accumulate_rows8_fn); now and then a row at
+             * either end of the pool */
+            rows[r] = pool + 2 + rnd() % (sizeof pool - 82);
+            if (rnd() % 20 == 0)
+                rows[r] = rnd() & 1 ? pool + 2 : pool + sizeof pool - 72;
             sh[r] = (uint8_t)(rnd() % 8);
             if (n_rows >= 1024)
                 sh[r] = (uint8_t)(rnd() % 16 ? 7u * (unsigned)(trial / 50 % 2) : rnd() % 8);
@@ -235,10 +240,12 @@ START_TEST(test_hist_equal)
             /* mostly small n, some up to the limit 65535 (a 16-bit count) */
             int n = trial % 40 == 0 ? 65535 - (int)(rnd() % 3) * (int)(rnd() % 30000)
                                     : 1 + (int)(rnd() % 400);
+            if (trial % 40 == 10 || trial % 40 == 30) /* the SSE2 16-bit table's limit */
+                n = 32765 + (int)(rnd() % 5);
             int range = 1 + (int)(rnd() % 256), base = (int)(rnd() % (unsigned)(257 - range));
             for (int i = 0; i < n; i++)
                 in[i] = (uint8_t)(base + (int)(rnd() % (unsigned)range));
-            if (trial % 40 == 20) /* one value: a count of n */
+            if (trial % 40 == 20 || trial % 40 == 30) /* one value: a count of n */
                 memset(in, 255, (size_t)n);
             fm__hist_normalize_c(in, n, a);
             k.hist(in, n, b);
