@@ -28,7 +28,9 @@
  * Environment: FM_DATA (default ../shared/data; absent: "skipped"),
  * FM_BUILD (default build: bin/fmface, fmsetup, fmtrain, fmtrack), FM_TMP
  * (default /tmp; work in $FM_TMP/autolabel_talking), AL_TRAIN_OPTS (extra
- * fmtrain options), AL_REUSE=1 (keep the models already trained there),
+ * fmtrain options), AL_LABEL_OPTS (extra fmsetup label options, e.g.
+ * --calibration CAL.txt of `fmsetup calibrate ict_ibug.fmf`: the ICT model
+ * as imported here, $FM_TMP/autolabel_talking/ict_ibug.fmf), AL_REUSE=1 (keep the models already trained there),
  * AL_FOLDS (above), AL_HAND_MODELS=DIR (the folds' hand-label models:
  * DIR/foldF/model_s1.bin of bench_cv_talking, e.g. /tmp/cv_talking/ship,
  * used read-only; default: trained here).
@@ -290,7 +292,7 @@ static int exists(const char *path)
     return stat(path, &sb) == 0;
 }
 
-static const char *g_face_i, *g_face_t, *g_topts;
+static const char *g_face_i, *g_face_t, *g_topts, *g_lopts;
 static int g_reuse;
 
 /* A folder of links to frames first..first + n - 1 (fmtrack's source). */
@@ -350,8 +352,8 @@ static int split(const char *tag, const int *frames, int n_setup, int first, int
     if (make_setup(auto_dir, g_face_i, frames, n_setup, 0) ||
         make_setup(hand_dir, g_face_t, frames, n_setup, 1))
         return -1;
-    snprintf(cmd, sizeof cmd, "%s/bin/fmsetup label '%s' > '%s/label.txt'", g_build, auto_dir,
-             dir);
+    snprintf(cmd, sizeof cmd, "%s/bin/fmsetup label %s '%s' > '%s/label.txt'", g_build,
+             g_lopts, auto_dir, dir);
     int rc = sh(cmd);
     if (rc != 0 && !(WIFEXITED(rc) && WEXITSTATUS(rc) == 3)) {
         fprintf(stderr, "bench_autolabel_talking: fmsetup failed (a build without dlib?)\n");
@@ -393,6 +395,7 @@ int main(void)
     const char *folds = getenv("AL_FOLDS");
     const char *ship = getenv("AL_HAND_MODELS");
     g_topts = getenv("AL_TRAIN_OPTS") ? getenv("AL_TRAIN_OPTS") : "";
+    g_lopts = getenv("AL_LABEL_OPTS") ? getenv("AL_LABEL_OPTS") : "";
     g_reuse = getenv("AL_REUSE") && atoi(getenv("AL_REUSE"));
     g_build = getenv("FM_BUILD") ? getenv("FM_BUILD") : "build";
     snprintf(g_tfdir, sizeof g_tfdir, "%s/talking-face", data);

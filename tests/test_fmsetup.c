@@ -44,6 +44,7 @@
 #define TRAIN_OPTS "-q --stages 5 --ferns 60 --points 120 --aug-grid 8 --aug-rot 4 --aug-expr 2"
 
 static char g_bin[256], g_tmp[256], g_truth[512], g_auto[512], g_video[512], g_gt[512];
+static char g_calface[512], g_cal[512];
 static char g_chain_err[2048];
 static int g_ready;
 
@@ -52,18 +53,28 @@ static const struct {
     const char *name;
     int first, last; /* inclusive */
     double max_px;   /* the asserted bound on the group's mean error */
+    double max_cal_px; /* the same after fmsetup calibrate's calibration */
 } g_groups[] = {
     /* Bounds: about 1.4x the means measured on another seed (3) of this
      * setup (jaw 6.6, brows 3.6, nose 1.8, eyes 2.6, mouth 2.8 px): the
      * predictor's own error on this rendered head, at 320x240 where the
-     * face is about 100 px tall. */
-    {"jaw", 0, 16, 9.5},
-    {"brows", 17, 26, 5.0},
-    {"nose", 27, 35, 3.0},
-    {"eyes", 36, 47, 4.0},
-    {"mouth", 48, 67, 4.0},
+     * face is about 100 px tall. Calibrated: about 1.4x the larger mean
+     * of setup seeds 31 and 41 (jaw 3.41 / 3.30, brows 1.38 / 1.33, nose
+     * 0.92 / 0.88, eyes 1.35 / 1.29, mouth 1.65 / 1.58 px). */
+    {"jaw", 0, 16, 9.5, 4.8},
+    {"brows", 17, 26, 5.0, 2.0},
+    {"nose", 27, 35, 3.0, 1.3},
+    {"eyes", 36, 47, 4.0, 1.9},
+    {"mouth", 48, 67, 4.0, 2.3},
 };
 #define N_GROUPS (int)(sizeof g_groups / sizeof g_groups[0])
+/* Calibrated labels are at most this fraction of the uncalibrated ones'
+ * mean error (0.51 and 0.48 on setup seeds 31 and 41). */
+#define CAL_GAIN 0.7
+/* The bound on the tracked error of the model on calibrated automatic
+ * labels over the one on true labels (test_model_on_auto_labels, which
+ * says where it comes from; the issue's goal is 1.3). */
+#define MAX_RATIO 1.6
 
 static int sh(const char *cmd)
 {
@@ -111,15 +122,23 @@ static void build_chain(void)
     snprintf(g_auto, sizeof g_auto, "%s/auto", g_tmp);
     snprintf(g_video, sizeof g_video, "%s/video.y4m", g_tmp);
     snprintf(g_gt, sizeof g_gt, "%s/gt.csv", g_tmp);
-    fmf_face head;
-    fmf_face_init(&head);
-    fm_status st = fmf_face_synth(&head, 3, err, sizeof err);
-    if (st == FM_OK)
-        st = fmf_face_write(&head, face, err, sizeof err);
-    fmf_face_free(&head);
-    if (st) {
-        snprintf(g_chain_err, sizeof g_chain_err, "procedural head: %s", err);
-        return;
+    snprintf(g_calface, sizeof g_calface, "%s/calface.fmf", g_tmp);
+    snprintf(g_cal, sizeof g_cal, "%s/cal.txt", g_tmp);
+    remove(g_cal); /* made by the first test that needs it (need_calibration) */
+    /* The user's head (seed 3) and the one the calibration is rendered from
+     * (seed 5: another texture; the calibration's identities are random,
+     * the user's is zero): never the user's own face. */
+    for (int pass = 0; pass < 2; pass++) {
+        fmf_face head;
+        fmf_face_init(&head);
+        fm_status st = fmf_face_synth(&head, pass ? 5 : 3, err, sizeof err);
+        if (st == FM_OK)
+            st = fmf_face_write(&head, pass ? g_calface : face, err, sizeof err);
+        fmf_face_free(&head);
+        if (st) {
+            snprintf(g_chain_err, sizeof g_chain_err, "procedural head: %s", err);
+            return;
+        }
     }
     /* Seeds 11 and 12: not seed 3, on which the bounds above were measured,
      * nor seed 7, on which the detector's threshold was chosen. */
@@ -139,6 +158,26 @@ static void build_chain(void)
 }
 
 #define NEED_CHAIN() ck_assert_msg(g_ready, "setup chain: %s", g_chain_err)
+
+/* The detector-to-face-model calibration (fmsetup calibrate) of the
+ * procedural head, learned on renders of the seed-5 head with random
+ * identities, poses and expressions under the setup's lighting (office),
+ * made once by the first test that needs it (the tests run one after the
+ * other). --mirror: the points averaged with the mirror image's. */
+static void need_calibration(void)
+{
+    struct stat sb;
+    if (stat(g_cal, &sb) == 0)
+        return;
+    char cmd[4096];
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsetup calibrate -q --size %dx%d --lighting office --mirror %s -o %s", g_bin,
+             W, H, g_calface, g_cal);
+    ck_assert_msg(run_tagged("calibrate", cmd) == 0, "%s", cmd);
+    char *o = slurp_tagged("calibrate", "out");
+    fprintf(stderr, "  %s", o ? o : "(no output)\n");
+    free(o);
+}
 
 
 /* A copy of the truth setup at dir (images, setup.ini, manifest, model),
@@ -195,6 +234,46 @@ START_TEST(test_usage_and_errors)
         free(e);
     }
 
+    /* A corrupt --calibration file: exit 1 and a message naming the file
+     * (and line), before the detector is loaded (every build). */
+    static const struct {
+        const char *text, *want;
+    } bad_cal[] = {
+        {"hello\n", "not a calibration file"},
+        {"fmsetup-calibration 1\nlandmarks 5\ncomponents 0\nquadratic 0\nrefine 0 1\n",
+         "a calibration of 5 landmarks, but the face model has 68"},
+        {"fmsetup-calibration 1\nlandmarks 68\ncomponents 1\nquadratic 0\nrefine 0 1\n"
+         "0 0.1 0.2 nan 0 0 0 0 0\n",
+         "bad.cal:6: landmark 0: expected 8 finite numbers"},
+        {"fmsetup-calibration 1\nlandmarks 68\ncomponents 0\nquadratic 0\nrefine 0 1\n"
+         "0 0.1 0.2 0 0\n",
+         "landmark 1 is missing"},
+        {"fmsetup-calibration 1\nlandmarks 68\ncomponents 1\nquadratic 2\n",
+         "bad.cal:4: expected 'quadratic Q'"},
+        {"fmsetup-calibration 1\nlandmarks 68\ncomponents 0\nquadratic 0\nrefine 2 1\n",
+         "bad.cal:5: expected 'refine MIRROR BOXES'"},
+    };
+    char cal[600];
+    snprintf(cal, sizeof cal, "%s/bad.cal", g_tmp);
+    for (size_t i = 0; i < sizeof bad_cal / sizeof bad_cal[0]; i++) {
+        FILE *f = fopen(cal, "w");
+        ck_assert_ptr_nonnull(f);
+        fputs(bad_cal[i].text, f);
+        fclose(f);
+        snprintf(cmd, sizeof cmd, "%s/fmsetup label --calibration %s %s", g_bin, cal, dir);
+        ck_assert_int_eq(run_tagged("badcal", cmd), 1);
+        e = slurp_tagged("badcal", "err");
+        ck_assert_msg(e && strstr(e, bad_cal[i].want), "case %d: %s", (int)i, tail(e));
+        free(e);
+    }
+    snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate %s", g_bin, g_calface);
+    ck_assert_int_eq(run_tagged("calnoout", cmd), 2); /* no -o */
+    snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --renders 2 %s -o %s", g_bin, g_calface, cal);
+    ck_assert_int_eq(run_tagged("calfew", cmd), 2); /* under 8 renders */
+    snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --lighting nowhere %s -o %s", g_bin,
+             g_calface, cal);
+    ck_assert_int_eq(run_tagged("callight", cmd), 2);
+
     /* Without dlib the command says why it cannot label. */
     if (!fmd_available()) {
         snprintf(cmd, sizeof cmd, "%s/fmsetup label %s", g_bin, dir);
@@ -237,28 +316,54 @@ static void label_errors(const char *dir, double group_mean[N_GROUPS], double *a
     fmio_setup_free(&lab);
 }
 
+/* Label a copy of the truth setup at dir (fmsetup label OPTS) and check
+ * that every shot got its landmarks. */
+static void label_copy(const char *dir, const char *opts, const char *tag)
+{
+    char cmd[4096];
+    copy_without_pts(dir);
+    snprintf(cmd, sizeof cmd, "%s/fmsetup label %s %s", g_bin, opts, dir);
+    ck_assert_msg(run_tagged(tag, cmd) == 0, "%s", cmd);
+    char *o = slurp_tagged(tag, "out");
+    ck_assert_msg(o && strstr(o, "60 shots: 60 placed, 0 kept, 0 without a face"), "%s",
+                  tail(o));
+    free(o);
+}
+
+static void print_errors(const char *what, const double gm[N_GROUPS], double all)
+{
+    fprintf(stderr, "  %s, mean error against the truth: all %.2f px;", what, all);
+    for (int g = 0; g < N_GROUPS; g++)
+        fprintf(stderr, " %s %.2f", g_groups[g].name, gm[g]);
+    fprintf(stderr, " px\n");
+}
+
 START_TEST(test_auto_labels)
 {
     NEED_CHAIN();
     if (!tt_have_detector("test_auto_labels"))
         return;
-    char cmd[4096];
-    copy_without_pts(g_auto);
-    snprintf(cmd, sizeof cmd, "%s/fmsetup label %s", g_bin, g_auto);
-    ck_assert_int_eq(run_tagged("label", cmd), 0);
-    char *o = slurp_tagged("label", "out");
-    ck_assert_msg(o && strstr(o, "60 shots: 60 placed, 0 kept, 0 without a face"), "%s",
-                  tail(o));
-    free(o);
-    double gm[N_GROUPS], all;
+    char dir[600], opts[700];
+    double gm[N_GROUPS], all, cm[N_GROUPS], call;
+    label_copy(g_auto, "", "label");
     label_errors(g_auto, gm, &all);
-    fprintf(stderr, "  automatic labels, mean error against the truth: all %.2f px;", all);
-    for (int g = 0; g < N_GROUPS; g++)
-        fprintf(stderr, " %s %.2f", g_groups[g].name, gm[g]);
-    fprintf(stderr, " px\n");
+    print_errors("automatic labels", gm, all);
     for (int g = 0; g < N_GROUPS; g++)
         ck_assert_msg(gm[g] < g_groups[g].max_px, "%s: mean %.2f px (bound %.1f)",
                       g_groups[g].name, gm[g], g_groups[g].max_px);
+    /* Calibrated: the predictor's constant and shape-dependent offsets from
+     * the head's own landmark definitions removed. */
+    need_calibration();
+    snprintf(dir, sizeof dir, "%s/autocal", g_tmp);
+    snprintf(opts, sizeof opts, "--calibration %s", g_cal);
+    label_copy(dir, opts, "labelcal");
+    label_errors(dir, cm, &call);
+    print_errors("calibrated", cm, call);
+    for (int g = 0; g < N_GROUPS; g++)
+        ck_assert_msg(cm[g] < g_groups[g].max_cal_px, "calibrated %s: mean %.2f px (bound %.1f)",
+                      g_groups[g].name, cm[g], g_groups[g].max_cal_px);
+    ck_assert_msg(call < CAL_GAIN * all, "calibrated labels %.2f px, uncalibrated %.2f px", call,
+                  all);
 }
 END_TEST
 
@@ -301,9 +406,11 @@ START_TEST(test_model_on_auto_labels)
     if (!tt_have_detector("test_model_on_auto_labels"))
         return;
     char cmd[8192], pts[600], err[512];
-    /* test_auto_labels may have run in another process: label again. */
+    /* test_auto_labels may have run in another process: label again, with
+     * the calibration. */
+    need_calibration();
     copy_without_pts(g_auto);
-    snprintf(cmd, sizeof cmd, "%s/fmsetup label -q %s", g_bin, g_auto);
+    snprintf(cmd, sizeof cmd, "%s/fmsetup label -q --calibration %s %s", g_bin, g_cal, g_auto);
     ck_assert_int_eq(run_tagged("label2", cmd), 0);
     fmio_csv_table gt;
     ck_assert_msg(fmio_csv_read(g_gt, &gt, err, sizeof err) == FM_OK, "%s", err);
@@ -328,12 +435,16 @@ START_TEST(test_model_on_auto_labels)
             "  tracking the video: model on true landmarks %.2f px, on automatic ones %.2f px "
             "(%.2f x)\n",
             rms[0], rms[1], ratio);
-    /* The issue's goal is 1.3 x. It is not met on this rendered head: the
-     * predictor's points sit 1-4 px from the head's own landmark
-     * definitions on average (test_auto_labels), and a model trained on
-     * them tracks those points (measured 3.1 x on seed 3; 1.8 x once each
-     * point's mean offset is removed). The bound keeps what is reached. */
-    ck_assert_msg(ratio < 4.0, "automatic labels: %.2f x the true labels' error", ratio);
+    /* The issue's goal: 1.3 x. Uncalibrated labels are 2.5-2.8 x (setup
+     * seeds 11, 31, 41): the predictor's points sit 1-7 px from the head's
+     * own landmark definitions and a model trained on them tracks those
+     * points. Calibrated (fmsetup calibrate on another head's renders,
+     * --mirror): 1.23, 1.35, 1.47 x on setup seeds 11, 31, 41 with
+     * calibration seed 1 (the test's), 1.39, 2.48 (a drift on the jaw),
+     * 1.31 x with seed 2, 1.31, 1.54, 1.23 x without --mirror
+     * (docs/results.md). The bound: the mean of the eight runs without a
+     * drift, 1.35 x, plus twice their standard deviation (0.11). */
+    ck_assert_msg(ratio < MAX_RATIO, "automatic labels: %.2f x the true labels' error", ratio);
     ck_assert_msg(rms[1] < 6.0, "automatic labels: %.2f px", rms[1]);
 }
 END_TEST
@@ -416,7 +527,7 @@ int main(void)
         fprintf(stderr, "test_fmsetup: %s\n", g_chain_err);
     Suite *s = suite_create("fmsetup");
     TCase *tc = tcase_create("core");
-    tcase_set_timeout(tc, 300);
+    tcase_set_timeout(tc, 600); /* the calibration renders 600 views: ~40 s alone, minutes on a loaded machine */
     tcase_add_test(tc, test_usage_and_errors);
     tcase_add_test(tc, test_auto_labels);
     tcase_add_test(tc, test_model_on_auto_labels);

@@ -20,4 +20,9 @@ void dpotrf_(const char *uplo, const int *n, double *a, const int *lda, int *inf
 void dpotrs_(const char *uplo, const int *n, const int *nrhs, const double *a, const int *lda, double *b,
              const int *ldb, int *info);
 
+/* Eigenvalues (ascending, into w) and, with jobz "V", the orthonormal
+ * eigenvectors (the columns of a) of symmetric A (n x n). lwork >= 3n - 1. */
+void dsyev_(const char *jobz, const char *uplo, const int *n, double *a, const int *lda, double *w,
+            double *work, const int *lwork, int *info);
+
 #endif /* FM_TRAINER_LAPACK_H */

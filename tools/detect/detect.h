@@ -52,6 +52,17 @@ int fmd_available(void);
 fm_status fmd_open(const char *predictor, fmd_detector **out, char *err, size_t err_size);
 void fmd_close(fmd_detector *d);
 
+/* How many predictions fmd_find averages into its points (every one on
+ * the same detected face), for less label noise: boxes 1..FMD_MAX_BOXES
+ * predictions from the detector's box and from boxes around it (scaled by
+ * 0.95 and 1.05, shifted by 4 % of its size left, right, up, down, scaled by
+ * 0.9 and 1.1, in this order), each also on the mirrored image when mirror
+ * is 1 (its points unflipped and renumbered by iBUG's left-right map).
+ * Default: mirror 0, boxes 1 (the predictor's own points). ensures: FM_OK,
+ * or FM_E_ARG (NULL, or out of range) / FM_E_UNSUPPORTED (no dlib). */
+#define FMD_MAX_BOXES 9
+fm_status fmd_set_refine(fmd_detector *d, int mirror, int boxes);
+
 /* The most confident face in a gray image (any fm_image: stride and
  * pixel_step as in fm.h), down to a score of -0.5 (dlib's usual threshold
  * is 0; strongly turned heads score between). The detector first runs on

@@ -11,6 +11,7 @@
 #include <dlib/serialize.h>
 
 #include <cstdarg>
+#include <cmath>
 #include <cstdio>
 #include <new>
 #include <string>
@@ -24,7 +25,90 @@
 struct fmd_detector {
     dlib::frontal_face_detector detector;
     dlib::shape_predictor predictor;
+    int mirror, boxes; // fmd_set_refine
 };
+
+// iBUG's left-right map: point k of a face is point ibug_mirror(k) of its
+// mirror image (the jaw, brows, nostrils, eyes and lips swap sides; the
+// nose bridge, nose tip, lip and chin centres map to themselves).
+static int ibug_mirror(int k)
+{
+    static const signed char eye[12] = {45, 44, 43, 42, 47, 46, 39, 38, 37, 36, 41, 40};
+    static const signed char mouth[20] = {54, 53, 52, 51, 50, 49, 48, 59, 58, 57, 56, 55,
+                                          64, 63, 62, 61, 60, 67, 66, 65};
+    if (k <= 16)
+        return 16 - k;
+    if (k <= 26)
+        return 43 - k; // 17 <-> 26
+    if (k <= 30)
+        return k;
+    if (k <= 35)
+        return 66 - k; // 31 <-> 35
+    if (k <= 47)
+        return eye[k - 36];
+    return mouth[k - 48];
+}
+
+// Box j of fmd_set_refine's list around r (j = 0: r itself, exactly: the
+// predictor's own points are the default).
+static dlib::rectangle refine_box(const dlib::rectangle &r, int j)
+{
+    static const double scale[FMD_MAX_BOXES] = {1, 0.95, 1.05, 1, 1, 1, 1, 0.9, 1.1};
+    static const double dx[FMD_MAX_BOXES] = {0, 0, 0, -0.04, 0.04, 0, 0, 0, 0};
+    static const double dy[FMD_MAX_BOXES] = {0, 0, 0, 0, 0, -0.04, 0.04, 0, 0};
+    if (j == 0)
+        return r;
+    double w = (double)(r.right() - r.left()), h = (double)(r.bottom() - r.top());
+    double cx = 0.5 * (r.left() + r.right()) + dx[j] * w;
+    double cy = 0.5 * (r.top() + r.bottom()) + dy[j] * h;
+    double hw = 0.5 * scale[j] * w, hh = 0.5 * scale[j] * h;
+    return dlib::rectangle((long)std::lround(cx - hw), (long)std::lround(cy - hh),
+                           (long)std::lround(cx + hw), (long)std::lround(cy + hh));
+}
+
+// The mean of the predictions of fmd_set_refine's boxes (and mirrors)
+// around r, in img's pixels, into pts.
+static void predict_points(fmd_detector *d, const dlib::array2d<unsigned char> &img,
+                           const dlib::rectangle &r, double *pts)
+{
+    for (int k = 0; k < 2 * FMD_N_POINTS; k++)
+        pts[k] = 0;
+    dlib::array2d<unsigned char> flipped;
+    if (d->mirror)
+        dlib::flip_image_left_right(img, flipped);
+    const long w1 = img.nc() - 1; // x -> w1 - x mirrors a column
+    int n = 0;
+    for (int j = 0; j < d->boxes; j++) {
+        dlib::rectangle b = refine_box(r, j);
+        dlib::full_object_detection s = d->predictor(img, b);
+        for (int k = 0; k < FMD_N_POINTS; k++) {
+            pts[2 * k] += s.part(k).x();
+            pts[2 * k + 1] += s.part(k).y();
+        }
+        n++;
+        if (!d->mirror)
+            continue;
+        dlib::rectangle fb(w1 - b.right(), b.top(), w1 - b.left(), b.bottom());
+        dlib::full_object_detection m = d->predictor(flipped, fb);
+        for (int k = 0; k < FMD_N_POINTS; k++) {
+            int q = ibug_mirror(k);
+            pts[2 * k] += w1 - m.part(q).x();
+            pts[2 * k + 1] += m.part(q).y();
+        }
+        n++;
+    }
+    for (int k = 0; k < 2 * FMD_N_POINTS; k++)
+        pts[k] /= n;
+}
+
+extern "C" fm_status fmd_set_refine(fmd_detector *d, int mirror, int boxes)
+{
+    if (!d || (mirror != 0 && mirror != 1) || boxes < 1 || boxes > FMD_MAX_BOXES)
+        return FM_E_ARG;
+    d->mirror = mirror;
+    d->boxes = boxes;
+    return FM_OK;
+}
 
 static fm_status fmd_err(fm_status st, char *err, size_t err_size, const char *fmt, ...)
 {
@@ -56,6 +140,8 @@ extern "C" fm_status fmd_open(const char *predictor, fmd_detector **out, char *e
     if (!d)
         return fmd_err(FM_E_NOMEM, err, err_size, "out of memory");
     try {
+        d->mirror = 0;
+        d->boxes = 1;
         d->detector = dlib::get_frontal_face_detector();
         dlib::deserialize(path) >> d->predictor;
     } catch (std::bad_alloc &) {
@@ -100,13 +186,11 @@ static bool best_face(fmd_detector *d, const dlib::array2d<unsigned char> &img, 
     face->box[3] = (float)(r.height() * sy);
     face->score = (float)dets[best].detection_confidence;
     // dlib's pixel (x, y) is the centre of column x, row y: fm.h's convention.
-    // (Averaging with the prediction on the mirrored image, or on boxes 5%
-    // larger and smaller, moved the mean error on an fmsynth setup by less
-    // than 0.2 px: not worth their time.)
-    dlib::full_object_detection shape = d->predictor(img, r);
-    for (unsigned long k = 0; k < FMD_N_POINTS; k++) {
-        face->pts[2 * k] = (float)(shape.part(k).x() * sx);
-        face->pts[2 * k + 1] = (float)(shape.part(k).y() * sy);
+    double pts[2 * FMD_N_POINTS];
+    predict_points(d, img, r, pts);
+    for (int k = 0; k < FMD_N_POINTS; k++) {
+        face->pts[2 * k] = (float)(pts[2 * k] * sx);
+        face->pts[2 * k + 1] = (float)(pts[2 * k + 1] * sy);
     }
     return true;
 }

@@ -36,3 +36,11 @@ fm_status fmd_find(fmd_detector *d, const fm_image *image, int upsample_below, f
         *found = 0;
     return no_dlib(err, err_size);
 }
+
+fm_status fmd_set_refine(fmd_detector *d, int mirror, int boxes)
+{
+    (void)d;
+    (void)mirror;
+    (void)boxes;
+    return FM_E_UNSUPPORTED;
+}

@@ -2,6 +2,9 @@
  * fmsetup - prepare a setup directory for fmtrain.
  *
  *   fmsetup label [options] DIR    place every shot's landmarks automatically
+ *   fmsetup calibrate [options] FACE.fmf -o CAL.txt
+ *                                  learn the predictor's offsets from the face
+ *                                  model's landmark definitions (calibrate.h)
  *   fmsetup --version
  *
  * label: the generic 2D face alignment of the paper's §2.1 (Figure 2) in
@@ -13,7 +16,10 @@
  * they are in the check) unless --force. Then the whole setup is fitted as
  * fmtrain fits it and fmtrain's suspect-label check (tools/io/setup_fit.h)
  * names the shots whose landmarks the fit disagrees with; those and the
- * shots where no face was found are listed for correction.
+ * shots where no face was found are listed for correction. With
+ * --calibration the placed points are first moved from the predictor's
+ * point definitions to the face model's (calibrate.h), which a model
+ * trained on them would otherwise track instead.
  */
 #include <errno.h>
 #include <stdio.h>
@@ -21,6 +27,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "calibrate.h"
 #include "detect/detect.h"
 #include "face/face.h"
 #include "io/image.h"
@@ -31,12 +38,6 @@
 #include "io/version.h"
 #include "trainer/fit.h"
 
-/* How each model landmark is made from the predictor's iBUG points. */
-typedef struct lm_map {
-    int n;        /* model landmarks */
-    int a[FM_MAX_LANDMARKS], b[FM_MAX_LANDMARKS]; /* iBUG a, or the midpoint of a and b (b >= 0) */
-} lm_map;
-
 /* What happened to one shot. */
 enum { SHOT_PLACED, SHOT_KEPT, SHOT_NO_FACE };
 
@@ -44,6 +45,7 @@ static void usage(FILE *fp)
 {
     fprintf(fp,
             "usage: fmsetup label [options] DIR\n"
+            "       fmsetup calibrate [options] FACE.fmf -o CAL.txt\n"
             "       fmsetup --version\n"
             "\n"
             "label: find the face in every setup image of DIR (docs/setup-directory.md) with\n"
@@ -53,8 +55,21 @@ static void usage(FILE *fp)
             "  (no .pts written) and where the fit disagrees with the landmarks (fmtrain's\n"
             "  suspect-label check). Existing .pts files are kept (and checked) unless --force.\n"
             "\n"
-            "options:\n"
+            "calibrate: learn where the predictor's points lie from the face model's own\n"
+            "  landmark definitions: render FACE.fmf (random identities, poses, expressions,\n"
+            "  backgrounds), detect, and fit the offset per landmark in a face-normalized\n"
+            "  frame, as a function of the predicted shape (tools/fmsetup/calibrate.h); write\n"
+            "  it to CAL.txt for label --calibration. Never rendered from the user's images.\n"
+            "\n"
+            "label options:\n"
+            "  --calibration CAL move the predictor's points to the face model's landmark\n"
+            "                    definitions with a file of fmsetup calibrate (made with the\n"
+            "                    same --map, and its --mirror/--boxes are used)\n"
             "  --force           replace existing .pts files too\n"
+            "  --outlier X       suspect shots: residual > X times the median (default 3, as fmtrain)\n"
+            "  --no-check        do not fit the setup afterwards\n"
+            "  -q, --quiet       only the list of shots to correct\n"
+            "options of both:\n"
             "  --map FILE        the face model's landmarks from the 68 iBUG points, one line\n"
             "                    per model landmark: 'MODEL IBUG' or 'MODEL IBUG_A IBUG_B' (the\n"
             "                    midpoint; IBUG_B -1: IBUG_A alone), further columns ignored,\n"
@@ -63,19 +78,30 @@ static void usage(FILE *fp)
             "  --predictor FILE  a 68-point shape predictor in dlib's format (default\n"
             "                    " FMD_DEFAULT_PREDICTOR ",\n"
             "                    Debian's libdlib-data, trained on iBUG 300-W: no commercial use)\n"
-            "  --outlier X       suspect shots: residual > X times the median (default 3, as fmtrain)\n"
-            "  --no-check        do not fit the setup afterwards\n"
-            "  -q, --quiet       only the list of shots to correct\n"
+            "  --mirror          average the points with the predictor's on the mirror image\n"
+            "  --boxes N         average the predictions of N boxes around the detector's\n"
+            "                    (1-%d; default 1)\n"
+            "calibrate options:\n"
+            "  -o CAL.txt        the calibration file (required)\n"
+            "  --size WxH        render size: the setup images' (default 320x240)\n"
+            "  --focal F         focal length in pixels (default 0.95 * width, as fmsynth)\n"
+            "  --distance CM     head distance (default 55, as fmsynth setup)\n"
+            "  --lighting L,L..  fmsynth lighting presets, one per view at random (default\n"
+            "                    office,outdoor,dim; give the setup's if it is known)\n"
+            "  --renders N       views rendered (default 600)\n"
+            "  --components P    at most P shape components (default 32, up to 32)\n"
+            "  --seed S          the views' random seed (default 1)\n"
             "  -h, --help        this help\n"
             "\n"
             "Exit status: 0 every shot has landmarks (suspect shots are listed, not errors),\n"
             "1 error (message on stderr), 2 bad usage, 3 no face found in some shots (listed;\n"
-            "label them by hand or remove them from manifest.tsv before fmtrain).\n");
+            "label them by hand or remove them from manifest.tsv before fmtrain).\n",
+            FMD_MAX_BOXES);
 }
 
 /* The --map file into *m for a model of n landmarks. 0, or -1 with a
  * message naming FILE:LINE. */
-static int read_map(const char *path, int n, lm_map *m)
+static int read_map(const char *path, int n, fmc_map *m)
 {
     FILE *f = fopen(path, "r");
     if (!f) {
@@ -130,15 +156,6 @@ static int read_map(const char *path, int n, lm_map *m)
     return rc;
 }
 
-static void apply_map(const lm_map *m, const float *ibug, float *out)
-{
-    for (int k = 0; k < m->n; k++) {
-        int a = m->a[k], b = m->b[k];
-        out[2 * k] = b < 0 ? ibug[2 * a] : 0.5f * (ibug[2 * a] + ibug[2 * b]);
-        out[2 * k + 1] = b < 0 ? ibug[2 * a + 1] : 0.5f * (ibug[2 * a + 1] + ibug[2 * b + 1]);
-    }
-}
-
 static int file_exists(const char *path)
 {
     struct stat sb;
@@ -146,15 +163,18 @@ static int file_exists(const char *path)
 }
 
 typedef struct label_opts {
-    const char *dir, *map_path, *predictor;
+    const char *dir, *map_path, *predictor, *calibration;
     int force, check, quiet;
+    int mirror, boxes; /* fmd_set_refine's; -1: not given (the calibration's, else 0 and 1) */
     double outlier;
 } label_opts;
 
 /* Detect and place (or keep) every shot's landmarks: kind[i] per shot, the
- * landmarks in s->shots[i].landmarks. 0, or 1 with a message. */
-static int place_all(const label_opts *o, fmio_setup *s, const lm_map *map, fmd_detector *det,
-                     int *kind, int *width, int *height)
+ * landmarks in s->shots[i].landmarks (through cal when not NULL). 0, or 1
+ * with a message. */
+static int place_all(const label_opts *o, fmio_setup *s, const fmc_map *map,
+                     const fmc_calibration *cal, fmd_detector *det, int *kind, int *width,
+                     int *height)
 {
     char err[1024];
     for (int i = 0; i < s->n_shots; i++) {
@@ -210,7 +230,10 @@ static int place_all(const label_opts *o, fmio_setup *s, const lm_map *map, fmd_
             fprintf(stderr, "fmsetup: out of memory\n");
             return 1;
         }
-        apply_map(map, face.pts, sh->landmarks);
+        fmc_map_apply(map, face.pts, sh->landmarks);
+        /* A shape the calibration cannot align (degenerate) keeps its points. */
+        if (cal)
+            fmc_apply(cal, sh->landmarks, sh->landmarks);
         if (fmio_pts_write(sh->pts_path, sh->landmarks, map->n, err, sizeof err) != FM_OK) {
             fprintf(stderr, "fmsetup: %s\n", err);
             return 1;
@@ -272,6 +295,48 @@ static int check_fit(const label_opts *o, const fmio_setup *s, const fmf_face *f
     return rc;
 }
 
+/* The model's landmarks from the predictor's points: the --map file, or
+ * the identity for a model whose landmarks are iBUG's 68. 0, or -1 with a
+ * message. */
+static int face_map(const char *model_path, const fmf_face *face, const char *map_path,
+                    fmc_map *map)
+{
+    if (face->n_landmarks < 1 || face->n_landmarks > FM_MAX_LANDMARKS) {
+        fprintf(stderr, "fmsetup: %s: %d landmarks (1-%d supported)\n", model_path,
+                (int)face->n_landmarks, FM_MAX_LANDMARKS);
+        return -1;
+    }
+    if (map_path)
+        return read_map(map_path, (int)face->n_landmarks, map);
+    if (face->ibug68 && face->n_landmarks == FMD_N_POINTS) {
+        map->n = FMD_N_POINTS;
+        for (int k = 0; k < FMD_N_POINTS; k++) {
+            map->a[k] = k;
+            map->b[k] = -1;
+        }
+        return 0;
+    }
+    fprintf(stderr, "fmsetup: %s: its %d landmarks are not iBUG's 68 (the points the "
+                    "predictor places): give --map FILE\n",
+            model_path, (int)face->n_landmarks);
+    return -1;
+}
+
+/* The detector with its point averaging. 0, or -1 with a message. */
+static int open_detector(const char *predictor, int mirror, int boxes, fmd_detector **det)
+{
+    char err[1024];
+    if (fmd_open(predictor, det, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsetup: %s\n", err);
+        return -1;
+    }
+    if (fmd_set_refine(*det, mirror, boxes) != FM_OK) {
+        fprintf(stderr, "fmsetup: --mirror %d --boxes %d: not supported\n", mirror, boxes);
+        return -1;
+    }
+    return 0;
+}
+
 static int label(const label_opts *o)
 {
     char err[1024];
@@ -286,7 +351,9 @@ static int label(const label_opts *o)
     fmd_detector *det = NULL;
     int *kind = calloc((size_t)s.n_shots, sizeof *kind);
     int *suspect = calloc((size_t)s.n_shots, sizeof *suspect);
-    static lm_map map;
+    static fmc_map map;
+    fmc_calibration cal;
+    fmc_init(&cal);
     if (!kind || !suspect) {
         fprintf(stderr, "fmsetup: out of memory\n");
         goto out;
@@ -295,32 +362,24 @@ static int label(const label_opts *o)
         fprintf(stderr, "fmsetup: %s\n", err);
         goto out;
     }
-    if (face.n_landmarks < 1 || face.n_landmarks > FM_MAX_LANDMARKS) {
-        fprintf(stderr, "fmsetup: %s: %d landmarks (1-%d supported)\n", s.model_path,
-                (int)face.n_landmarks, FM_MAX_LANDMARKS);
+    if (face_map(s.model_path, &face, o->map_path, &map))
+        goto out;
+    if (o->calibration && fmc_read(o->calibration, map.n, &cal, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsetup: --calibration %s\n", err);
         goto out;
     }
-    if (o->map_path) {
-        if (read_map(o->map_path, (int)face.n_landmarks, &map))
-            goto out;
-    } else if (face.ibug68 && face.n_landmarks == FMD_N_POINTS) {
-        map.n = FMD_N_POINTS;
-        for (int k = 0; k < FMD_N_POINTS; k++) {
-            map.a[k] = k;
-            map.b[k] = -1;
-        }
-    } else {
-        fprintf(stderr, "fmsetup: %s: its %d landmarks are not iBUG's 68 (the points the "
-                        "predictor places): give --map FILE\n",
-                s.model_path, (int)face.n_landmarks);
+    int mirror = o->mirror >= 0 ? o->mirror : o->calibration ? cal.mirror : 0;
+    int boxes = o->boxes >= 0 ? o->boxes : o->calibration ? cal.boxes : 1;
+    if (o->calibration && (mirror != cal.mirror || boxes != cal.boxes)) {
+        fprintf(stderr, "fmsetup: --calibration %s was learned with --mirror %d --boxes %d: "
+                        "label with those (or calibrate again)\n",
+                o->calibration, cal.mirror, cal.boxes);
         goto out;
     }
-    if (fmd_open(o->predictor, &det, err, sizeof err) != FM_OK) {
-        fprintf(stderr, "fmsetup: %s\n", err);
+    if (open_detector(o->predictor, mirror, boxes, &det))
         goto out;
-    }
     int width = 0, height = 0;
-    if (place_all(o, &s, &map, det, kind, &width, &height))
+    if (place_all(o, &s, &map, o->calibration ? &cal : NULL, det, kind, &width, &height))
         goto out;
     if (o->check && check_fit(o, &s, &face, kind, width, height, suspect))
         goto out;
@@ -347,11 +406,235 @@ static int label(const label_opts *o)
     rc = n_none ? 3 : 0;
 out:
     fmd_close(det);
+    fmc_free(&cal);
     free(kind);
     free(suspect);
     fmf_face_free(&face);
     fmio_setup_free(&s);
     return rc;
+}
+
+typedef struct calib_opts {
+    const char *face_path, *out, *map_path, *predictor;
+    fmc_render_opts r;
+    int max_comp, quiet, mirror, boxes;
+} calib_opts;
+
+/* fmsetup calibrate: renders, detection, the fit of the calibration, the
+ * file. 0 or 1 (message on stderr). */
+static int calibrate(const calib_opts *o)
+{
+    char err[1024];
+    fmf_face face;
+    fmf_face_init(&face);
+    static fmc_map map;
+    fmd_detector *det = NULL;
+    fmc_calibration cal;
+    fmc_init(&cal);
+    float *dets = NULL, *truth = NULL;
+    int rc = 1;
+    if (fmf_face_read(&face, o->face_path, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsetup: %s\n", err);
+        goto out;
+    }
+    if (face_map(o->face_path, &face, o->map_path, &map))
+        goto out;
+    if (face.n_tris <= 0) {
+        fprintf(stderr, "fmsetup: %s: the face model has no mesh to render\n", o->face_path);
+        goto out;
+    }
+    if (open_detector(o->predictor, o->mirror, o->boxes, &det))
+        goto out;
+    size_t per = (size_t)o->r.n_renders * 2 * (size_t)map.n;
+    dets = malloc(sizeof *dets * per);
+    truth = malloc(sizeof *truth * per);
+    if (!dets || !truth) {
+        fprintf(stderr, "fmsetup: out of memory\n");
+        goto out;
+    }
+    int kept = 0;
+    if (fmc_render_samples(&face, &map, det, &o->r, o->quiet, dets, truth, &kept, err,
+                           sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsetup: %s\n", err);
+        goto out;
+    }
+    double held[FMC_MAX_COMPONENTS + 1], raw = 0;
+    if (kept < 8) {
+        fprintf(stderr, "fmsetup: the face was found in %d of %d views (8 needed)\n", kept,
+                o->r.n_renders);
+        goto out;
+    }
+    int max_comp = o->max_comp < kept / 8 ? o->max_comp : kept / 8;
+    if (fmc_learn(dets, truth, kept, map.n, max_comp, &cal, held, &raw, err, sizeof err) !=
+        FM_OK) {
+        fprintf(stderr, "fmsetup: %s\n", err);
+        goto out;
+    }
+    cal.mirror = o->mirror;
+    cal.boxes = o->boxes;
+    char note[512];
+    snprintf(note, sizeof note,
+             "%s, %d of %d views (%dx%d, seed %llu): %.2f px raw, %.2f px held out "
+             "calibrated",
+             o->face_path, kept, o->r.n_renders, o->r.width, o->r.height, o->r.seed, raw,
+             cal.held_px);
+    if (fmc_write(o->out, &cal, note, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsetup: %s\n", err);
+        goto out;
+    }
+    if (!o->quiet) {
+        printf("held-out mean point error by shape components:");
+        for (int p = 0; p <= max_comp; p++)
+            printf(" %d: %.3f", p, held[p]);
+        printf(" px\n");
+    }
+    printf("calibration: %d of %d views, predictor %.2f px from the model's landmarks, "
+           "calibrated %.2f px (held out, %d components, products of %d); wrote %s\n",
+           kept, o->r.n_renders, raw, cal.held_px, cal.n_comp, cal.n_quad, o->out);
+    rc = 0;
+out:
+    free(dets);
+    free(truth);
+    fmc_free(&cal);
+    fmd_close(det);
+    fmf_face_free(&face);
+    return rc;
+}
+
+/* A command line's operand a (not an option) into *slot, which takes one.
+ * 0, or 2 (bad usage) with a message. */
+static int operand(const char *a, const char **slot)
+{
+    if (a[0] == '-' && a[1]) {
+        fprintf(stderr, "fmsetup: unknown option %s (see --help)\n", a);
+        return 2;
+    }
+    if (*slot) {
+        fprintf(stderr, "fmsetup: too many arguments (see --help)\n");
+        return 2;
+    }
+    *slot = a;
+    return 0;
+}
+
+/* --lighting NAME,NAME,...: fmsynth's presets into r. 0, or -1 with a
+ * message. */
+static int parse_lightings(const char *list, fmc_render_opts *r)
+{
+    r->n_lightings = 0;
+    const char *p = list;
+    for (;;) {
+        size_t len = strcspn(p, ",");
+        char name[FMR_NAME_MAX];
+        if (len == 0 || len >= sizeof name || r->n_lightings == FMC_MAX_LIGHTINGS) {
+            fprintf(stderr, "fmsetup: --lighting %s: expected up to %d preset names, comma "
+                            "separated\n",
+                    list, FMC_MAX_LIGHTINGS);
+            return -1;
+        }
+        memcpy(name, p, len);
+        name[len] = '\0';
+        if (fmr_lighting_preset(name, &r->lightings[r->n_lightings]) != FM_OK) {
+            fprintf(stderr, "fmsetup: --lighting: unknown lighting '%s' (fmsynth's presets:",
+                    name);
+            for (int i = 0; fmr_lighting_names[i]; i++)
+                fprintf(stderr, " %s", fmr_lighting_names[i]);
+            fprintf(stderr, ")\n");
+            return -1;
+        }
+        r->n_lightings++;
+        if (!p[len])
+            return 0;
+        p += len + 1;
+    }
+}
+
+/* fmsetup calibrate's command line. */
+static int calibrate_main(int argc, char **argv)
+{
+    calib_opts o;
+    memset(&o, 0, sizeof o);
+    o.r.width = 320;
+    o.r.height = 240;
+    o.r.distance = 55;
+    o.r.n_renders = 600;
+    o.r.seed = 1;
+    o.max_comp = FMC_MAX_COMPONENTS;
+    o.boxes = 1;
+    const char *lightings = "office,outdoor,dim";
+    for (int i = 2; i < argc; i++) {
+        const char *a = argv[i];
+        double v;
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            usage(stdout);
+            return 0;
+        } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
+            o.quiet = 1;
+        } else if (!strcmp(a, "--mirror")) {
+            o.mirror = 1;
+        } else if (!strcmp(a, "-o") || !strcmp(a, "--map") || !strcmp(a, "--predictor") ||
+                   !strcmp(a, "--renders") || !strcmp(a, "--size") || !strcmp(a, "--focal") ||
+                   !strcmp(a, "--distance") || !strcmp(a, "--seed") ||
+                   !strcmp(a, "--components") || !strcmp(a, "--lighting") ||
+                   !strcmp(a, "--boxes")) {
+            if (i + 1 >= argc) {
+                fprintf(stderr, "fmsetup: %s needs a value (see --help)\n", a);
+                return 2;
+            }
+            const char *s = argv[++i];
+            float wh[2];
+            if (!strcmp(a, "-o")) {
+                o.out = s;
+            } else if (!strcmp(a, "--map")) {
+                o.map_path = s;
+            } else if (!strcmp(a, "--predictor")) {
+                o.predictor = s;
+            } else if (!strcmp(a, "--lighting")) {
+                lightings = s;
+            } else if (!strcmp(a, "--boxes")) {
+                if (!fmio_parse_option("fmsetup", a, s, 1, FMD_MAX_BOXES, &v))
+                    return 2;
+                o.boxes = (int)v;
+            } else if (!strcmp(a, "--size")) {
+                if (!fmio_parse_floats(s, 2, wh, 'x') || wh[0] < 16 || wh[1] < 16 ||
+                    wh[0] > 4096 || wh[1] > 4096 || wh[0] != (int)wh[0] || wh[1] != (int)wh[1]) {
+                    fprintf(stderr, "fmsetup: --size %s: expected WxH, 16-4096 each\n", s);
+                    return 2;
+                }
+                o.r.width = (int)wh[0];
+                o.r.height = (int)wh[1];
+            } else if (!strcmp(a, "--renders")) {
+                if (!fmio_parse_option("fmsetup", a, s, 8, 100000, &v))
+                    return 2;
+                o.r.n_renders = (int)v;
+            } else if (!strcmp(a, "--focal")) {
+                if (!fmio_parse_option("fmsetup", a, s, 1, 1e6, &v))
+                    return 2;
+                o.r.focal = (float)v;
+            } else if (!strcmp(a, "--distance")) {
+                if (!fmio_parse_option("fmsetup", a, s, 5, 1000, &v))
+                    return 2;
+                o.r.distance = (float)v;
+            } else if (!strcmp(a, "--seed")) {
+                if (!fmio_parse_option("fmsetup", a, s, 0, 4294967295.0, &v))
+                    return 2;
+                o.r.seed = (unsigned long long)v;
+            } else {
+                if (!fmio_parse_option("fmsetup", a, s, 0, FMC_MAX_COMPONENTS, &v))
+                    return 2;
+                o.max_comp = (int)v;
+            }
+        } else if (operand(a, &o.face_path)) {
+            return 2;
+        }
+    }
+    if (!o.face_path || !o.out) {
+        fprintf(stderr, "fmsetup: calibrate needs FACE.fmf and -o CAL.txt (see --help)\n");
+        return 2;
+    }
+    if (parse_lightings(lightings, &o.r))
+        return 2;
+    return calibrate(&o);
 }
 
 int main(int argc, char **argv)
@@ -362,13 +645,15 @@ int main(int argc, char **argv)
         usage(stdout);
         return 0;
     }
+    if (argc >= 2 && !strcmp(argv[1], "calibrate"))
+        return calibrate_main(argc, argv);
     if (argc < 2 || strcmp(argv[1], "label") != 0) {
         if (argc >= 2)
             fprintf(stderr, "fmsetup: unknown command '%s'\n", argv[1]);
         usage(stderr);
         return 2;
     }
-    label_opts o = {NULL, NULL, NULL, 0, 1, 0, 3.0};
+    label_opts o = {NULL, NULL, NULL, NULL, 0, 1, 0, -1, -1, 3.0};
     for (int i = 2; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -378,9 +663,12 @@ int main(int argc, char **argv)
             o.force = 1;
         } else if (!strcmp(a, "--no-check")) {
             o.check = 0;
+        } else if (!strcmp(a, "--mirror")) {
+            o.mirror = 1;
         } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
             o.quiet = 1;
-        } else if (!strcmp(a, "--map") || !strcmp(a, "--predictor") || !strcmp(a, "--outlier")) {
+        } else if (!strcmp(a, "--map") || !strcmp(a, "--predictor") || !strcmp(a, "--outlier") ||
+                   !strcmp(a, "--calibration") || !strcmp(a, "--boxes")) {
             if (i + 1 >= argc) {
                 fprintf(stderr, "fmsetup: %s needs a value (see --help)\n", a);
                 return 2;
@@ -390,19 +678,20 @@ int main(int argc, char **argv)
                 o.map_path = v;
             } else if (!strcmp(a, "--predictor")) {
                 o.predictor = v;
+            } else if (!strcmp(a, "--calibration")) {
+                o.calibration = v;
+            } else if (!strcmp(a, "--boxes")) {
+                double b;
+                if (!fmio_parse_option("fmsetup", a, v, 1, FMD_MAX_BOXES, &b))
+                    return 2;
+                o.boxes = (int)b;
             } else {
                 if (!fmio_parse_double(v, &o.outlier) || !(o.outlier > 0)) {
                     fprintf(stderr, "fmsetup: --outlier %s: expected a positive number\n", v);
                     return 2;
                 }
             }
-        } else if (a[0] == '-' && a[1]) {
-            fprintf(stderr, "fmsetup: unknown option %s (see --help)\n", a);
-            return 2;
-        } else if (!o.dir) {
-            o.dir = a;
-        } else {
-            fprintf(stderr, "fmsetup: too many arguments (see --help)\n");
+        } else if (operand(a, &o.dir)) {
             return 2;
         }
     }
