@@ -59,22 +59,22 @@ static const struct {
      * setup (jaw 6.6, brows 3.6, nose 1.8, eyes 2.6, mouth 2.8 px): the
      * predictor's own error on this rendered head, at 320x240 where the
      * face is about 100 px tall. Calibrated: about 1.4x the larger mean
-     * of setup seeds 31 and 41 (jaw 3.41 / 3.30, brows 1.38 / 1.33, nose
-     * 0.92 / 0.88, eyes 1.35 / 1.29, mouth 1.65 / 1.58 px). */
-    {"jaw", 0, 16, 9.5, 4.8},
-    {"brows", 17, 26, 5.0, 2.0},
+     * of setup seeds 31 and 41 (jaw 3.24 / 3.12, brows 1.35 / 1.27, nose
+     * 0.88 / 0.88, eyes 1.26 / 1.20, mouth 1.60 / 1.63 px). */
+    {"jaw", 0, 16, 9.5, 4.6},
+    {"brows", 17, 26, 5.0, 1.9},
     {"nose", 27, 35, 3.0, 1.3},
-    {"eyes", 36, 47, 4.0, 1.9},
+    {"eyes", 36, 47, 4.0, 1.8},
     {"mouth", 48, 67, 4.0, 2.3},
 };
 #define N_GROUPS (int)(sizeof g_groups / sizeof g_groups[0])
 /* Calibrated labels are at most this fraction of the uncalibrated ones'
- * mean error (0.51 and 0.48 on setup seeds 31 and 41). */
+ * mean error (0.49 and 0.47 on setup seeds 31 and 41). */
 #define CAL_GAIN 0.7
 /* The bound on the tracked error of the model on calibrated automatic
  * labels over the one on true labels (test_model_on_auto_labels, which
  * says where it comes from; the issue's goal is 1.3). */
-#define MAX_RATIO 1.6
+#define MAX_RATIO 1.5
 
 static int sh(const char *cmd)
 {
@@ -163,7 +163,8 @@ static void build_chain(void)
  * procedural head, learned on renders of the seed-5 head with random
  * identities, poses and expressions under the setup's lighting (office),
  * made once by the first test that needs it (the tests run one after the
- * other). --mirror: the points averaged with the mirror image's. */
+ * other). --mirror --boxes 5: the points averaged over the mirror image
+ * and 5 boxes (label uses the calibration's). */
 static void need_calibration(void)
 {
     struct stat sb;
@@ -171,7 +172,8 @@ static void need_calibration(void)
         return;
     char cmd[4096];
     snprintf(cmd, sizeof cmd,
-             "%s/fmsetup calibrate -q --size %dx%d --lighting office --mirror %s -o %s", g_bin,
+             "%s/fmsetup calibrate -q --size %dx%d --lighting office --mirror --boxes 5 %s -o %s",
+             g_bin,
              W, H, g_calface, g_cal);
     ck_assert_msg(run_tagged("calibrate", cmd) == 0, "%s", cmd);
     char *o = slurp_tagged("calibrate", "out");
@@ -439,11 +441,10 @@ START_TEST(test_model_on_auto_labels)
      * seeds 11, 31, 41): the predictor's points sit 1-7 px from the head's
      * own landmark definitions and a model trained on them tracks those
      * points. Calibrated (fmsetup calibrate on another head's renders,
-     * --mirror): 1.23, 1.35, 1.47 x on setup seeds 11, 31, 41 with
-     * calibration seed 1 (the test's), 1.39, 2.48 (a drift on the jaw),
-     * 1.31 x with seed 2, 1.31, 1.54, 1.23 x without --mirror
-     * (docs/results.md). The bound: the mean of the eight runs without a
-     * drift, 1.35 x, plus twice their standard deviation (0.11). */
+     * --mirror --boxes 5): 1.38, 1.23, 1.12 x on setup seeds 11, 31, 41
+     * with calibration seed 1 (the test's), 1.21, 1.32, 1.00 x with seed 2:
+     * mean 1.21 x (docs/results.md). The bound: that mean plus twice the
+     * six runs' standard deviation (0.14). */
     ck_assert_msg(ratio < MAX_RATIO, "automatic labels: %.2f x the true labels' error", ratio);
     ck_assert_msg(rms[1] < 6.0, "automatic labels: %.2f px", rms[1]);
 }
