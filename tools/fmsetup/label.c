@@ -10,8 +10,11 @@
  * they are in the check) unless --force. Then the whole setup is fitted as
  * fmtrain fits it and fmtrain's suspect-label check (tools/io/setup_fit.h)
  * names the shots whose landmarks the fit disagrees with; those and the
- * shots where no face was found are listed for correction. The studio runs
- * the same function (fmsetup_label) from its Review page.
+ * shots where no face was found are listed for correction. With
+ * --calibration the placed points are first moved from the predictor's
+ * point definitions to the face model's (calibrate.h), which a model
+ * trained on them would otherwise track instead. The studio runs the same
+ * function (fmsetup_label) from its Review page.
  */
 #include <errno.h>
 #include <stdio.h>
@@ -19,6 +22,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "calibrate.h"
 #include "detect/detect.h"
 #include "face/face.h"
 #include "io/image.h"
@@ -28,12 +32,6 @@
 #include "io/setup_fit.h"
 #include "trainer/fit.h"
 #include "fmsetup.h"
-
-/* How each model landmark is made from the predictor's iBUG points. */
-typedef struct lm_map {
-    int n;        /* model landmarks */
-    int a[FM_MAX_LANDMARKS], b[FM_MAX_LANDMARKS]; /* iBUG a, or the midpoint of a and b (b >= 0) */
-} lm_map;
 
 void fmsetup_label_usage(FILE *fp)
 {
@@ -48,15 +46,12 @@ void fmsetup_label_usage(FILE *fp)
             "  suspect-label check). Existing .pts files are kept (and checked) unless --force.\n"
             "\n"
             "options:\n"
-            "  --force           replace existing .pts files too\n"
-            "  --map FILE        the face model's landmarks from the 68 iBUG points, one line\n"
-            "                    per model landmark: 'MODEL IBUG' or 'MODEL IBUG_A IBUG_B' (the\n"
-            "                    midpoint; IBUG_B -1: IBUG_A alone), further columns ignored,\n"
-            "                    # comments; needed when the face model's landmarks are not\n"
-            "                    iBUG's 68 (default: the identity)\n"
-            "  --predictor FILE  a 68-point shape predictor in dlib's format (default\n"
-            "                    " FMD_DEFAULT_PREDICTOR ",\n"
-            "                    Debian's libdlib-data, trained on iBUG 300-W: no commercial use)\n"
+            "  --calibration CAL move the predictor's points to the face model's landmark\n"
+            "                    definitions with a file of fmsetup calibrate (made with the\n"
+            "                    same --map, and its --mirror/--boxes are used)\n"
+            "  --force           replace existing .pts files too\n");
+    fmsetup_detector_usage(fp);
+    fprintf(fp,
             "  --outlier X       suspect shots: residual > X times the median (default 3, as fmtrain)\n"
             "  --no-check        do not fit the setup afterwards\n"
             "  -q, --quiet       only the list of shots to correct\n"
@@ -67,9 +62,26 @@ void fmsetup_label_usage(FILE *fp)
             "label them by hand or remove them from manifest.tsv before fmtrain).\n");
 }
 
+void fmsetup_detector_usage(FILE *fp)
+{
+    fprintf(fp,
+            "  --map FILE        the face model's landmarks from the 68 iBUG points, one line\n"
+            "                    per model landmark: 'MODEL IBUG' or 'MODEL IBUG_A IBUG_B' (the\n"
+            "                    midpoint; IBUG_B -1: IBUG_A alone), further columns ignored,\n"
+            "                    # comments; needed when the face model's landmarks are not\n"
+            "                    iBUG's 68 (default: the identity)\n"
+            "  --predictor FILE  a 68-point shape predictor in dlib's format (default\n"
+            "                    " FMD_DEFAULT_PREDICTOR ",\n"
+            "                    Debian's libdlib-data, trained on iBUG 300-W: no commercial use)\n"
+            "  --mirror          average the points with the predictor's on the mirror image\n"
+            "  --boxes N         average the predictions of N boxes around the detector's\n"
+            "                    (1-%d; default 1)\n",
+            FMD_MAX_BOXES);
+}
+
 /* The --map file into *m for a model of n landmarks. 0, or -1 with a
  * message naming FILE:LINE. */
-static int read_map(FILE *errs, const char *path, int n, lm_map *m)
+static int read_map(FILE *errs, const char *path, int n, fmc_map *m)
 {
     FILE *f = fopen(path, "r");
     if (!f) {
@@ -124,13 +136,43 @@ static int read_map(FILE *errs, const char *path, int n, lm_map *m)
     return rc;
 }
 
-static void apply_map(const lm_map *m, const float *ibug, float *out)
+int fmsetup_face_map(FILE *errs, const char *model_path, const fmf_face *face,
+                     const char *map_path, fmc_map *map)
 {
-    for (int k = 0; k < m->n; k++) {
-        int a = m->a[k], b = m->b[k];
-        out[2 * k] = b < 0 ? ibug[2 * a] : 0.5f * (ibug[2 * a] + ibug[2 * b]);
-        out[2 * k + 1] = b < 0 ? ibug[2 * a + 1] : 0.5f * (ibug[2 * a + 1] + ibug[2 * b + 1]);
+    if (face->n_landmarks < 1 || face->n_landmarks > FM_MAX_LANDMARKS) {
+        fprintf(errs, "fmsetup: %s: %d landmarks (1-%d supported)\n", model_path,
+                (int)face->n_landmarks, FM_MAX_LANDMARKS);
+        return -1;
     }
+    if (map_path)
+        return read_map(errs, map_path, (int)face->n_landmarks, map);
+    if (face->ibug68 && face->n_landmarks == FMD_N_POINTS) {
+        map->n = FMD_N_POINTS;
+        for (int k = 0; k < FMD_N_POINTS; k++) {
+            map->a[k] = k;
+            map->b[k] = -1;
+        }
+        return 0;
+    }
+    fprintf(errs, "fmsetup: %s: its %d landmarks are not iBUG's 68 (the points the "
+                  "predictor places): give --map FILE\n",
+            model_path, (int)face->n_landmarks);
+    return -1;
+}
+
+int fmsetup_open_detector(FILE *errs, const char *predictor, int mirror, int boxes,
+                          fmd_detector **det)
+{
+    char err[1024];
+    if (fmd_open(predictor, det, err, sizeof err) != FM_OK) {
+        fprintf(errs, "fmsetup: %s\n", err);
+        return -1;
+    }
+    if (fmd_set_refine(*det, mirror, boxes) != FM_OK) {
+        fprintf(errs, "fmsetup: --mirror %d --boxes %d: not supported\n", mirror, boxes);
+        return -1;
+    }
+    return 0;
 }
 
 static int file_exists(const char *path)
@@ -140,8 +182,11 @@ static int file_exists(const char *path)
 }
 
 /* Detect and place (or keep) every shot's landmarks: kind[i] per shot, the
- * landmarks in s->shots[i].landmarks. 0, or 1 with a message. */
-static int place_all(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmio_setup *s, const lm_map *map,
+ * landmarks in s->shots[i].landmarks (through cal when not NULL). The
+ * detector is opened into *det with fmd_set_refine's mirror and boxes. 0,
+ * or 1 with a message. */
+static int place_all(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmio_setup *s,
+                     const fmc_map *map, const fmc_calibration *cal, int mirror, int boxes,
                      fmd_detector **det, int *kind, int *width, int *height)
 {
     char err[1024];
@@ -179,9 +224,8 @@ static int place_all(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmio_se
         }
         /* The detector is loaded for the first shot that needs it: a setup
          * whose shots all have .pts is only checked (builds without dlib too). */
-        if (!*det && fmd_open(o->predictor, det, err, sizeof err) != FM_OK) {
+        if (!*det && fmsetup_open_detector(errs, o->predictor, mirror, boxes, det)) {
             fmio_image_free(&img);
-            fprintf(errs, "fmsetup: %s\n", err);
             return 1;
         }
         fm_image fi;
@@ -205,7 +249,10 @@ static int place_all(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmio_se
             fprintf(errs, "fmsetup: out of memory\n");
             return 1;
         }
-        apply_map(map, face.pts, sh->landmarks);
+        fmc_map_apply(map, face.pts, sh->landmarks);
+        /* A shape the calibration cannot align (degenerate) keeps its points. */
+        if (cal)
+            fmc_apply(cal, sh->landmarks, sh->landmarks);
         if (fmio_pts_write(sh->pts_path, sh->landmarks, map->n, err, sizeof err) != FM_OK) {
             fprintf(errs, "fmsetup: %s\n", err);
             return 1;
@@ -321,7 +368,9 @@ int fmsetup_label(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmsetup_la
     int *suspect = calloc((size_t)s.n_shots, sizeof *suspect);
     float *residual = malloc(sizeof *residual * (size_t)(s.n_shots > 0 ? s.n_shots : 1));
     float mean_res = -1;
-    static lm_map map;
+    static fmc_map map;
+    fmc_calibration cal;
+    fmc_init(&cal);
     if (!kind || !suspect || !residual) {
         fprintf(errs, "fmsetup: out of memory\n");
         goto out;
@@ -332,28 +381,25 @@ int fmsetup_label(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmsetup_la
         fprintf(errs, "fmsetup: %s\n", err);
         goto out;
     }
-    if (face.n_landmarks < 1 || face.n_landmarks > FM_MAX_LANDMARKS) {
-        fprintf(errs, "fmsetup: %s: %d landmarks (1-%d supported)\n", s.model_path,
-                (int)face.n_landmarks, FM_MAX_LANDMARKS);
+    if (fmsetup_face_map(errs, s.model_path, &face, o->map_path, &map))
+        goto out;
+    /* The calibration is read (and its averaging checked) before any
+     * detection, so that a bad file is an error in builds without dlib too. */
+    if (o->calibration && fmc_read(o->calibration, map.n, &cal, err, sizeof err) != FM_OK) {
+        fprintf(errs, "fmsetup: --calibration %s\n", err);
         goto out;
     }
-    if (o->map_path) {
-        if (read_map(errs, o->map_path, (int)face.n_landmarks, &map))
-            goto out;
-    } else if (face.ibug68 && face.n_landmarks == FMD_N_POINTS) {
-        map.n = FMD_N_POINTS;
-        for (int k = 0; k < FMD_N_POINTS; k++) {
-            map.a[k] = k;
-            map.b[k] = -1;
-        }
-    } else {
-        fprintf(errs, "fmsetup: %s: its %d landmarks are not iBUG's 68 (the points the "
-                        "predictor places): give --map FILE\n",
-                s.model_path, (int)face.n_landmarks);
+    int mirror = o->mirror ? 1 : o->calibration ? cal.mirror : 0;
+    int boxes = o->boxes > 0 ? o->boxes : o->calibration ? cal.boxes : 1;
+    if (o->calibration && (mirror != cal.mirror || boxes != cal.boxes)) {
+        fprintf(errs, "fmsetup: --calibration %s was learned with --mirror %d --boxes %d: "
+                      "label with those (or calibrate again)\n",
+                o->calibration, cal.mirror, cal.boxes);
         goto out;
     }
     int width = 0, height = 0;
-    if (place_all(o, out, errs, &s, &map, &det, kind, &width, &height))
+    if (place_all(o, out, errs, &s, &map, o->calibration ? &cal : NULL, mirror, boxes, &det,
+                  kind, &width, &height))
         goto out;
     if (o->check && check_fit(o, out, errs, &s, &face, kind, width, height, suspect, residual, &mean_res))
         goto out;
@@ -385,6 +431,7 @@ int fmsetup_label(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmsetup_la
     }
 out:
     fmd_close(det);
+    fmc_free(&cal);
     free(kind);
     free(suspect);
     free(residual);
@@ -395,7 +442,7 @@ out:
 
 int fmsetup_label_main(int argc, char **argv)
 {
-    fmsetup_label_opts o = {NULL, NULL, NULL, 0, 1, 0, 3.0};
+    fmsetup_label_opts o = {NULL, NULL, NULL, 0, 1, 0, 3.0, NULL, 0, 0};
     for (int i = 2; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -405,9 +452,12 @@ int fmsetup_label_main(int argc, char **argv)
             o.force = 1;
         } else if (!strcmp(a, "--no-check")) {
             o.check = 0;
+        } else if (!strcmp(a, "--mirror")) {
+            o.mirror = 1;
         } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
             o.quiet = 1;
-        } else if (!strcmp(a, "--map") || !strcmp(a, "--predictor") || !strcmp(a, "--outlier")) {
+        } else if (!strcmp(a, "--map") || !strcmp(a, "--predictor") || !strcmp(a, "--outlier") ||
+                   !strcmp(a, "--calibration") || !strcmp(a, "--boxes")) {
             if (i + 1 >= argc) {
                 fprintf(stderr, "fmsetup: %s needs a value (see --help)\n", a);
                 return 2;
@@ -417,19 +467,20 @@ int fmsetup_label_main(int argc, char **argv)
                 o.map_path = v;
             } else if (!strcmp(a, "--predictor")) {
                 o.predictor = v;
+            } else if (!strcmp(a, "--calibration")) {
+                o.calibration = v;
+            } else if (!strcmp(a, "--boxes")) {
+                double b;
+                if (!fmio_parse_option("fmsetup", a, v, 1, FMD_MAX_BOXES, &b))
+                    return 2;
+                o.boxes = (int)b;
             } else {
                 if (!fmio_parse_double(v, &o.outlier) || !(o.outlier > 0)) {
                     fprintf(stderr, "fmsetup: --outlier %s: expected a positive number\n", v);
                     return 2;
                 }
             }
-        } else if (a[0] == '-' && a[1]) {
-            fprintf(stderr, "fmsetup: unknown option %s (see --help)\n", a);
-            return 2;
-        } else if (!o.dir) {
-            o.dir = a;
-        } else {
-            fprintf(stderr, "fmsetup: too many arguments (see --help)\n");
+        } else if (fmsetup_operand(a, &o.dir)) {
             return 2;
         }
     }
@@ -438,4 +489,18 @@ int fmsetup_label_main(int argc, char **argv)
         return 2;
     }
     return fmsetup_label(&o, stdout, stderr, NULL);
+}
+
+int fmsetup_operand(const char *a, const char **slot)
+{
+    if (a[0] == '-' && a[1]) {
+        fprintf(stderr, "fmsetup: unknown option %s (see --help)\n", a);
+        return 2;
+    }
+    if (*slot) {
+        fprintf(stderr, "fmsetup: too many arguments (see --help)\n");
+        return 2;
+    }
+    *slot = a;
+    return 0;
 }

@@ -755,7 +755,9 @@ static void *label_main(void *arg)
     memset(&rep, 0, sizeof rep);
     int rc = 1;
     if (out) {
-        fmsetup_label_opts o = {g.dir, NULL, NULL, 0, 1, 0, 3.0};
+        /* The terminal's defaults: no calibration, the predictor's points
+         * unaveraged. */
+        fmsetup_label_opts o = {g.dir, NULL, NULL, 0, 1, 0, 3.0, NULL, 0, 0};
         rc = fmsetup_label(&o, out, out, &rep);
         fclose(out);
     }
