@@ -1,7 +1,8 @@
 /*
  * fmsetup.h - the parts of fmsetup (internal to the tool): the automatic
- * landmarks (label.c), the guided capture (capture.c) and the studio
- * (studio.c), which uses both of the others as the terminal commands do.
+ * landmarks (label.c), the detector-to-face-model calibration of those
+ * landmarks (calibrate.c), the guided capture (capture.c) and the studio
+ * (studio.c), which uses label and capture as the terminal commands do.
  */
 #ifndef FMSETUP_FMSETUP_H
 #define FMSETUP_FMSETUP_H
@@ -9,6 +10,8 @@
 #include <stddef.h>
 #include <stdio.h>
 
+#include "calibrate.h"
+#include "detect/detect.h"
 #include "face/face.h"
 #include "fm.h"
 #include "io/image.h"
@@ -21,6 +24,11 @@ typedef struct fmsetup_label_opts {
     const char *dir, *map_path, *predictor;
     int force, check, quiet;
     double outlier;
+    /* Zero (as the studio leaves them) is the default: no calibration, and
+     * fmd_set_refine's averaging of the calibration, else none. */
+    const char *calibration; /* a file of fmsetup calibrate, or NULL */
+    int mirror;              /* 1: --mirror; 0: not given */
+    int boxes;               /* 1..FMD_MAX_BOXES: --boxes; 0: not given */
 } fmsetup_label_opts;
 
 /* What happened to one shot. */
@@ -47,6 +55,29 @@ void fmsetup_label_report_free(fmsetup_label_report *rep);
 void fmsetup_label_usage(FILE *fp);
 /* The command line after "label"; the exit status. */
 int fmsetup_label_main(int argc, char **argv);
+
+/* What label and calibrate share (label.c). */
+/* The help lines of --map, --predictor, --mirror and --boxes. */
+void fmsetup_detector_usage(FILE *fp);
+/* The model's landmarks from the predictor's points: the --map file
+ * map_path, or (NULL) the identity for a model whose landmarks are iBUG's
+ * 68. 0, or -1 with a message on errs naming the file (and line). */
+int fmsetup_face_map(FILE *errs, const char *model_path, const fmf_face *face,
+                     const char *map_path, fmc_map *map);
+/* fmd_open(predictor) into *det with fmd_set_refine(mirror, boxes). 0, or
+ * -1 with a message on errs (*det may then need fmd_close). */
+int fmsetup_open_detector(FILE *errs, const char *predictor, int mirror, int boxes,
+                          fmd_detector **det);
+/* A command line's operand a (not an option) into *slot, which takes one.
+ * 0, or 2 (bad usage) with a message on stderr. */
+int fmsetup_operand(const char *a, const char **slot);
+
+/* --- calibrate (calibrate.c; the calibration itself in calibrate.h) ----- */
+
+void fmsetup_calibrate_usage(FILE *fp);
+/* The command line after "calibrate"; the exit status: 0, 1 error (also
+ * fewer than 8 views with a face), 2 bad usage. */
+int fmsetup_calibrate_main(int argc, char **argv);
 
 /* --- capture (capture.c) ------------------------------------------------ */
 
