@@ -337,7 +337,9 @@ static inline __attribute__((always_inline)) void project_block4(const __m128 *c
      * another, added as in the spec (q = s + o; the fourth lanes are
      * never used), then transposed in registers */
     const float *o3 = off + 3 * p + 9;
-    const __m128 off3 = last ? _mm_movelh_ps(_mm_castpd_ps(_mm_load_sd((const double *)(const void *)o3)),
+    /* movq (an 8-byte load with no alignment: o3 is only float-aligned,
+     * which _mm_load_sd's double would not be) and the third float */
+    const __m128 off3 = last ? _mm_movelh_ps(_mm_castsi128_ps(_mm_loadl_epi64((const __m128i *)(const void *)o3)),
                                              _mm_load_ss(o3 + 2))
                              : _mm_loadu_ps(o3);
     __m128 q0 = _mm_add_ps(_mm_loadu_ps(lm3 + 3 * (size_t)lm[p]), _mm_loadu_ps(off + 3 * p));
