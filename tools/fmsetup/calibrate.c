@@ -935,7 +935,6 @@ int fmsetup_calibrate_main(int argc, char **argv)
                 return 2;
             }
             const char *s = argv[++i];
-            float wh[2];
             if (!strcmp(a, "-o")) {
                 o.out = s;
             } else if (!strcmp(a, "--map")) {
@@ -949,13 +948,9 @@ int fmsetup_calibrate_main(int argc, char **argv)
                     return 2;
                 o.boxes = (int)v;
             } else if (!strcmp(a, "--size")) {
-                if (!fmio_parse_floats(s, 2, wh, 'x') || wh[0] < 16 || wh[1] < 16 ||
-                    wh[0] > 4096 || wh[1] > 4096 || wh[0] != (int)wh[0] || wh[1] != (int)wh[1]) {
-                    fprintf(stderr, "fmsetup: --size %s: expected WxH, 16-4096 each\n", s);
+                /* the renderer's buffer: at most 4096 a side */
+                if (!fmsetup_parse_size(s, 4096, &o.r.width, &o.r.height))
                     return 2;
-                }
-                o.r.width = (int)wh[0];
-                o.r.height = (int)wh[1];
             } else if (!strcmp(a, "--renders")) {
                 if (!fmio_parse_option("fmsetup", a, s, 8, 100000, &v))
                     return 2;

@@ -294,17 +294,22 @@ int fmsetup_tag_option(const char *v)
     return 0;
 }
 
-int fmsetup_size_option(const char *v, fmio_source_opts *so)
+int fmsetup_parse_size(const char *v, int max, int *width, int *height)
 {
     float wh[2];
-    if (!fmio_parse_floats(v, 2, wh, 'x') || wh[0] < 16 || wh[1] < 16 || wh[0] > FMIO_MAX_DIM ||
-        wh[1] > FMIO_MAX_DIM || wh[0] != floorf(wh[0]) || wh[1] != floorf(wh[1])) {
-        fprintf(stderr, "fmsetup: --size %s: expected WxH (16-%d)\n", v, FMIO_MAX_DIM);
+    if (!fmio_parse_floats(v, 2, wh, 'x') || wh[0] < 16 || wh[1] < 16 || wh[0] > (float)max ||
+        wh[1] > (float)max || wh[0] != floorf(wh[0]) || wh[1] != floorf(wh[1])) {
+        fprintf(stderr, "fmsetup: --size %s: expected WxH (16-%d)\n", v, max);
         return 0;
     }
-    so->width = (int)wh[0];
-    so->height = (int)wh[1];
+    *width = (int)wh[0];
+    *height = (int)wh[1];
     return 1;
+}
+
+int fmsetup_size_option(const char *v, fmio_source_opts *so)
+{
+    return fmsetup_parse_size(v, FMIO_MAX_DIM, &so->width, &so->height);
 }
 
 void fmsetup_capture_usage(FILE *fp)

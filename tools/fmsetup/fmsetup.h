@@ -121,6 +121,9 @@ void fmsetup_capture_usage(FILE *fp);
  * the problem. */
 int fmsetup_tag_option(const char *v);
 int fmsetup_size_option(const char *v, fmio_source_opts *so);
+/* --size WxH, each a whole number in 16..max, into *width, *height: 1, or 0
+ * after a message. fmsetup_size_option is it with the image limit. */
+int fmsetup_parse_size(const char *v, int max, int *width, int *height);
 int fmsetup_capture_main(int argc, char **argv);
 
 /* --- studio (studio.c) -------------------------------------------------- */
