@@ -45,6 +45,8 @@
  *   CV_SMOOTH=x    the tracker's temporal filter strength
  *                  (fm_tracker_config.smooth; default: the library's; 0: off)
  *   CV_REFINE=px   the tracker's second-pass threshold (cfg.refine_px; 0: off)
+ *   CV_R2D=0|1     the model's 2D landmark refinement applied or not (cfg.refine2d)
+ *   CV_R2D_SMOOTH=x  the refinement's temporal filter (cfg.refine2d_smooth; 0: off)
  *   CV_VERIFY=0|1  the face verifier decides or only reports (cfg.verify)
  * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv, the per-fold and
  * mean rows (libfm over its seeds, and the peer) to summary.tsv beside it.
@@ -320,6 +322,10 @@ static int track_fold(const char *model_path, int fold, float *tr, int *lost_fla
         cfg.n_init = atoi(getenv("BENCH_RT_L"));
     if (getenv("CV_SMOOTH"))
         cfg.smooth = (float)atof(getenv("CV_SMOOTH"));
+    if (getenv("CV_R2D_SMOOTH"))
+        cfg.refine2d_smooth = (float)atof(getenv("CV_R2D_SMOOTH"));
+    if (getenv("CV_R2D"))
+        cfg.refine2d = atoi(getenv("CV_R2D"));
     if (getenv("CV_REFINE"))
         cfg.refine_px = (float)atof(getenv("CV_REFINE"));
     if (getenv("CV_VERIFY"))

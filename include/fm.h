@@ -177,6 +177,7 @@ typedef struct fm_model_info {
     size_t memory_bytes; /* what fm_model_measure asked for */
     int n_contour;       /* silhouette (contour) landmarks that slide with the pose; 0: none */
     int n_verify_ferns;  /* ferns of the face verifier (docs/runtime.md); 0: the model has none */
+    int n_refine2d;      /* stages of the 2D landmark refinement (docs/runtime.md); 0: none */
 } fm_model_info;
 
 /* Fills *info. Requires an initialized model. */
@@ -265,6 +266,15 @@ typedef struct fm_tracker_config {
                               A level of another architecture (FM_KERNELS_NEON on x86) gives
                               FM_E_UNSUPPORTED. force_scalar = 1 still means scalar. Every
                               level gives the same results bit for bit. */
+    int refine2d;          /* 1: fm_result.landmarks are moved by the model's 2D landmark
+                              refinement, a regression on pixels around each landmark that
+                              corrects what the user's blendshapes cannot shape (default 1;
+                              0: the projection of the motion; nothing for a model without
+                              that section). The motion, and so tracking, does not change. */
+    float refine2d_smooth; /* temporal filter of the refinement's landmark moves, 0..1000: its
+                              time constant at rest in frames, adaptive as cfg.smooth's (0:
+                              off; default FM_REFINE2D_SMOOTH_DEFAULT). It restarts with the
+                              motion's filter. */
 } fm_tracker_config;
 
 /* The kernel levels of fm_tracker_config.max_kernels, in the order of their
@@ -296,6 +306,9 @@ int fm_kernels_best(void);
 
 /* The default of fm_tracker_config.smooth. */
 #define FM_SMOOTH_DEFAULT 2.0f
+
+/* The default of fm_tracker_config.refine2d_smooth. */
+#define FM_REFINE2D_SMOOTH_DEFAULT 2.0f
 
 /* The most start boxes fm_tracker_start_box tries (cfg.start_hypotheses). */
 #define FM_START_HYPOTHESES 27
@@ -366,7 +379,10 @@ typedef struct fm_result {
     int n_landmarks;
     float landmarks[2 * FM_MAX_LANDMARKS]; /* x, y: the model's landmarks projected for motion
                                               (contour landmarks on the silhouette, as
-                                              fm_model_project) */
+                                              fm_model_project), then moved by the model's
+                                              2D refinement when it has one and
+                                              cfg.refine2d (fm_model_project(motion) gives
+                                              the unrefined points) */
     unsigned long frame; /* frames tracked since init or reset */
     fm_motion raw_motion; /* the unfiltered median motion of this frame; equal to motion
                              when cfg.smooth is 0 and on the first frame after a start */

@@ -10,20 +10,8 @@
 #include "runtime/format/model_format.h"
 #include "runtime/format/model_internal.h"
 #include "test_model_fixture.h"
+#include "test_model_load.h"
 #include "trainer/model.h"
-
-static uint8_t *g_mem;
-
-static fm_status load(const uint8_t *buf, size_t n, fm_model **m)
-{
-    size_t need = 0;
-    fm_status st = fm_model_measure(buf, n, &need);
-    if (st != FM_OK)
-        return st;
-    free(g_mem);
-    g_mem = malloc(need);
-    return fm_model_init(g_mem, need, buf, n, m);
-}
 
 static void serialize(const fmt_model *m, int bits, uint8_t **buf, size_t *n)
 {
@@ -213,13 +201,6 @@ START_TEST(test_flipped_bytes)
     free(buf);
 }
 END_TEST
-
-static void fix_crc(uint8_t *buf, size_t n)
-{
-    uint32_t c = fm__crc32(0, buf, n - 4);
-    for (int i = 0; i < 4; i++)
-        buf[n - 4 + (size_t)i] = (uint8_t)(c >> (8 * i));
-}
 
 static void put16(uint8_t *p, unsigned v)
 {

@@ -11,21 +11,9 @@
 #include "runtime/format/model_format.h"
 #include "runtime/format/model_internal.h"
 #include "test_model_fixture.h"
+#include "test_model_load.h"
 #include "trainer/contour.h"
 #include "trainer/model.h"
-
-static uint8_t *g_mem;
-
-static fm_status load(const uint8_t *buf, size_t n, fm_model **m)
-{
-    size_t need = 0;
-    fm_status st = fm_model_measure(buf, n, &need);
-    if (st != FM_OK)
-        return st;
-    free(g_mem);
-    g_mem = malloc(need);
-    return fm_model_init(g_mem, need, buf, n, m);
-}
 
 /* Adds a contour section with n_cand random candidates for landmarks lm[]. */
 static void add_contour(fmt_model *m, int nc, const int *lm, int n_cand)
@@ -62,13 +50,6 @@ static uint8_t *contour_model(size_t *n, fmt_model *keep)
     else
         fmt_model_free(&fm);
     return buf;
-}
-
-static void fix_crc(uint8_t *buf, size_t n)
-{
-    uint32_t c = fm__crc32(0, buf, n - 4);
-    for (int i = 0; i < 4; i++)
-        buf[n - 4 + (size_t)i] = (uint8_t)(c >> (8 * i));
 }
 
 START_TEST(test_round_trip)

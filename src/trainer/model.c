@@ -9,6 +9,22 @@ void fmt_model_init(fmt_model *m)
     memset(m, 0, sizeof *m);
 }
 
+void fmt_stages_free(fmt_stage *stages, int n)
+{
+    if (!stages)
+        return;
+    for (int t = 0; t < n; t++) {
+        fmt_stage *s = &stages[t];
+        free(s->point_landmark);
+        free(s->point_offset);
+        if (s->ferns)
+            for (int k = 0; k < s->n_ferns; k++)
+                free(s->ferns[k].bins);
+        free(s->ferns);
+    }
+    free(stages);
+}
+
 void fmt_model_free(fmt_model *m)
 {
     if (!m)
@@ -29,17 +45,7 @@ void fmt_model_free(fmt_model *m)
     free(m->verify.pair);
     free(m->verify.thresh);
     free(m->verify.score);
-    if (m->stages) {
-        for (int t = 0; t < m->n_stages; t++) {
-            fmt_stage *s = &m->stages[t];
-            free(s->point_landmark);
-            free(s->point_offset);
-            if (s->ferns)
-                for (int k = 0; k < s->n_ferns; k++)
-                    free(s->ferns[k].bins);
-            free(s->ferns);
-        }
-    }
-    free(m->stages);
+    fmt_stages_free(m->stages, m->n_stages);
+    fmt_stages_free(m->refine2d, m->n_refine2d);
     memset(m, 0, sizeof *m);
 }

@@ -121,12 +121,23 @@ typedef struct fmt_model {
      * n_ferns == 0: none. */
     fmt_verifier verify;
 
+    /* Optional 2D landmark refinement (docs/model-format.md, flag bit 3;
+     * refine2d.h): n_refine2d stages whose points are anchored on 2D
+     * landmarks (offsets in the head frame, cm) and whose ferns, of
+     * refine2d_depth features, output 2 * n_landmarks frame displacements
+     * (cm; runtime/refine2d.h). n_refine2d == 0: none. */
+    int32_t n_refine2d;
+    int32_t refine2d_depth;
+    fmt_stage *refine2d;
+
     /* Training statistics kept for reporting (not needed by the runtime). */
     float translation_sigma;
 } fmt_model;
 
 /* All zero. */
 void fmt_model_init(fmt_model *m);
+/* Free n stages (their points, ferns and bins) and the array. NULL is fine. */
+void fmt_stages_free(fmt_stage *stages, int n);
 /* Free every array and reset. Safe on a zeroed model. */
 void fmt_model_free(fmt_model *m);
 

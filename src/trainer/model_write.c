@@ -50,6 +50,33 @@ static int finite_all(const float *a, size_t n)
     return 1;
 }
 
+/* n stages of depth-feature ferns over dim outputs, as the reader checks
+ * them (min_ferns: the least ferns a stage may have). */
+static int stages_ok(const fmt_stage *stages, int n, int min_ferns, int n_landmarks, int depth, int dim)
+{
+    for (int t = 0; t < n; t++) {
+        const fmt_stage *s = &stages[t];
+        if (s->n_points < 2 || s->n_points > FM_MAX_POINTS || s->n_ferns < min_ferns ||
+            s->n_ferns > FM_MAX_FERNS || !s->point_landmark || !s->point_offset ||
+            (s->n_ferns > 0 && !s->ferns))
+            return 0;
+        if (!finite_all(s->point_offset, (size_t)s->n_points * 3))
+            return 0;
+        for (int p = 0; p < s->n_points; p++)
+            if (s->point_landmark[p] < 0 || s->point_landmark[p] >= n_landmarks)
+                return 0;
+        for (int k = 0; k < s->n_ferns; k++) {
+            const fmt_fern *f = &s->ferns[k];
+            if (!f->bins || !finite_all(f->bins, ((size_t)1 << depth) * (size_t)dim))
+                return 0;
+            for (int j = 0; j < depth; j++)
+                if (f->pair_a[j] >= s->n_points || f->pair_b[j] >= s->n_points)
+                    return 0;
+        }
+    }
+    return 1;
+}
+
 /* Sanity of the in-memory model; the writer never emits a file the reader rejects. */
 static fm_status check_model(const fmt_model *m)
 {
@@ -105,27 +132,83 @@ static fm_status check_model(const fmt_model *m)
     }
     if (m->n_stages > 0 && !m->stages)
         return FM_E_ARG;
-    for (int t = 0; t < m->n_stages; t++) {
-        const fmt_stage *s = &m->stages[t];
-        if (s->n_points < 2 || s->n_points > FM_MAX_POINTS || s->n_ferns < 0 ||
-            s->n_ferns > FM_MAX_FERNS || !s->point_landmark || !s->point_offset ||
-            (s->n_ferns > 0 && !s->ferns))
-            return FM_E_ARG;
-        if (!finite_all(s->point_offset, (size_t)s->n_points * 3))
-            return FM_E_ARG;
-        for (int p = 0; p < s->n_points; p++)
-            if (s->point_landmark[p] < 0 || s->point_landmark[p] >= m->n_landmarks)
-                return FM_E_ARG;
-        for (int k = 0; k < s->n_ferns; k++) {
-            const fmt_fern *f = &s->ferns[k];
-            if (!f->bins || !finite_all(f->bins, ((size_t)1 << m->fern_depth) * (size_t)dim))
-                return FM_E_ARG;
-            for (int j = 0; j < m->fern_depth; j++)
-                if (f->pair_a[j] >= s->n_points || f->pair_b[j] >= s->n_points)
-                    return FM_E_ARG;
+    if (!stages_ok(m->stages, m->n_stages, 0, m->n_landmarks, m->fern_depth, dim))
+        return FM_E_ARG;
+    if (m->n_refine2d < 0 || m->n_refine2d > FM_MODEL_MAX_REFINE2D ||
+        (m->n_refine2d > 0 && (!m->refine2d || m->refine2d_depth < 1 ||
+                               m->refine2d_depth > FM_MAX_FERN_DEPTH)))
+        return FM_E_ARG;
+    if (!stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth,
+                   2 * m->n_landmarks))
+        return FM_E_ARG;
+    return FM_OK;
+}
+
+/* Bytes of n stage records (docs/model-format.md). */
+static size_t stages_bytes(const fmt_stage *stages, int n, int depth, int dim, int bin_bits)
+{
+    size_t size = 0;
+    for (int t = 0; t < n; t++)
+        size += 4 + (size_t)stages[t].n_points * 14 + (size_t)dim * 4 +
+                (size_t)stages[t].n_ferns * fm__model_fern_bytes(depth, dim, bin_bits);
+    return size;
+}
+
+/* One stage record: points, the per-dimension scales, then the ferns with
+ * their quantized bins (the scheme at the top of this file). scale: dim
+ * floats of scratch. */
+static void put_stage(wbuf *b, const fmt_stage *s, int depth, int dim, int bin_bits, float *scale)
+{
+    const int nbins = 1 << depth;
+    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
+    put_u16(b, (unsigned)s->n_points);
+    put_u16(b, (unsigned)s->n_ferns);
+    for (int p = 0; p < s->n_points; p++) {
+        put_u16(b, (unsigned)s->point_landmark[p]);
+        for (int c = 0; c < 3; c++)
+            put_f32(b, s->point_offset[3 * p + c]);
+    }
+    for (int d = 0; d < dim; d++) {
+        float mx = 0;
+        for (int k = 0; k < s->n_ferns; k++)
+            for (int i = 0; i < nbins; i++) {
+                float v = fabsf(s->ferns[k].bins[(size_t)i * (size_t)dim + (size_t)d]);
+                mx = v > mx ? v : mx;
+            }
+        /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
+        scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
+        put_f32(b, scale[d]);
+    }
+    for (int k = 0; k < s->n_ferns; k++) {
+        const fmt_fern *f = &s->ferns[k];
+        for (int j = 0; j < depth; j++) {
+            put_u16(b, f->pair_a[j]);
+            put_u16(b, f->pair_b[j]);
+            put_u16(b, (unsigned)(uint16_t)f->thresh[j]);
+        }
+        int shift = 0;
+        if (bin_bits == 8) {
+            float r = 0;
+            for (int i = 0; i < nbins * dim; i++) {
+                float v = fabsf(f->bins[i]) / scale[i % dim];
+                r = v > r ? v : r;
+            }
+            while (shift < 7 && r * (float)(2 << shift) <= qmax)
+                shift++;
+        }
+        put_u8(b, (unsigned)shift);
+        put_u8(b, 0); /* reserved */
+        float mul = (float)(1 << shift);
+        for (int i = 0; i < nbins * dim; i++) {
+            float q = roundf(f->bins[i] / scale[i % dim] * mul);
+            q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
+            int qi = (int)q;
+            if (bin_bits == 8)
+                put_u8(b, (unsigned)(uint8_t)(int8_t)qi);
+            else
+                put_u16(b, (unsigned)(uint16_t)(int16_t)qi);
         }
     }
-    return FM_OK;
 }
 
 /* The distinct (expression source, rotation source) pairs in (expr, rot)
@@ -183,16 +266,15 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     if ((st = init_pairs(m, &pairs, &n_pairs)) != FM_OK)
         return st;
 
-    const int dim = fmt_dim(m->n_expr), depth = m->fern_depth, nbins = 1 << depth;
+    const int dim = fmt_dim(m->n_expr), depth = m->fern_depth;
     const size_t nl3 = (size_t)m->n_landmarks * 3;
     size_t size = FM_MODEL_HEADER_BYTES + (size_t)m->n_expr * FM_MODEL_NAME_BYTES +
                   nl3 * 4 * (1 + (size_t)m->n_expr) + (size_t)m->n_setup * (size_t)dim * 4 +
                   (size_t)n_pairs * 4;
-    for (int t = 0; t < m->n_stages; t++) {
-        const fmt_stage *s = &m->stages[t];
-        size += 4 + (size_t)s->n_points * 14 + (size_t)dim * 4 +
-                (size_t)s->n_ferns * fm__model_fern_bytes(depth, dim, bin_bits);
-    }
+    size += stages_bytes(m->stages, m->n_stages, depth, dim, bin_bits);
+    const int rdim = 2 * m->n_landmarks;
+    if (m->n_refine2d > 0)
+        size += 4 + stages_bytes(m->refine2d, m->n_refine2d, m->refine2d_depth, rdim, bin_bits);
     const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3;
     if (m->n_contour > 0)
         size += 8 + (size_t)m->n_contour * 10 + nc3 * 4 * (1 + (size_t)m->n_expr);
@@ -206,7 +288,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
         return FM_E_MODEL_LIMIT;
     }
     wbuf b = {malloc(size), 0, size};
-    float *scale = malloc((size_t)dim * sizeof *scale);
+    float *scale = malloc((size_t)(dim > rdim ? dim : rdim) * sizeof *scale);
     if (!b.p || !scale) {
         free(b.p);
         free(scale);
@@ -220,7 +302,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     put_u16(&b, FM_MODEL_FORMAT_VERSION);
     put_u16(&b, (m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u) |
                     (vf->n_ferns > 0 ? FM_MODEL_FLAG_VERIFY : 0u) |
-                    (m->ibug68 && m->n_landmarks == 68 ? FM_MODEL_FLAG_IBUG68 : 0u)); /* flags */
+                    (m->ibug68 && m->n_landmarks == 68 ? FM_MODEL_FLAG_IBUG68 : 0u) |
+                    (m->n_refine2d > 0 ? FM_MODEL_FLAG_REFINE2D : 0u)); /* flags */
     put_u32(&b, (uint32_t)size);
     put_u16(&b, (unsigned)m->n_expr);
     put_u16(&b, (unsigned)m->n_landmarks);
@@ -253,58 +336,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     for (int i = 0; i < 2 * n_pairs; i++)
         put_u16(&b, pairs[i]);
 
-    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
-    for (int t = 0; t < m->n_stages; t++) {
-        const fmt_stage *s = &m->stages[t];
-        put_u16(&b, (unsigned)s->n_points);
-        put_u16(&b, (unsigned)s->n_ferns);
-        for (int p = 0; p < s->n_points; p++) {
-            put_u16(&b, (unsigned)s->point_landmark[p]);
-            for (int c = 0; c < 3; c++)
-                put_f32(&b, s->point_offset[3 * p + c]);
-        }
-        for (int d = 0; d < dim; d++) {
-            float mx = 0;
-            for (int k = 0; k < s->n_ferns; k++)
-                for (int i = 0; i < nbins; i++) {
-                    float v = fabsf(s->ferns[k].bins[(size_t)i * (size_t)dim + (size_t)d]);
-                    mx = v > mx ? v : mx;
-                }
-            /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
-            scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
-            put_f32(&b, scale[d]);
-        }
-        for (int k = 0; k < s->n_ferns; k++) {
-            const fmt_fern *f = &s->ferns[k];
-            for (int j = 0; j < depth; j++) {
-                put_u16(&b, f->pair_a[j]);
-                put_u16(&b, f->pair_b[j]);
-                put_u16(&b, (unsigned)(uint16_t)f->thresh[j]);
-            }
-            int shift = 0;
-            if (bin_bits == 8) {
-                float r = 0;
-                for (int i = 0; i < nbins * dim; i++) {
-                    float v = fabsf(f->bins[i]) / scale[i % dim];
-                    r = v > r ? v : r;
-                }
-                while (shift < 7 && r * (float)(2 << shift) <= qmax)
-                    shift++;
-            }
-            put_u8(&b, (unsigned)shift);
-            put_u8(&b, 0); /* reserved */
-            float mul = (float)(1 << shift);
-            for (int i = 0; i < nbins * dim; i++) {
-                float q = roundf(f->bins[i] / scale[i % dim] * mul);
-                q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
-                int qi = (int)q;
-                if (bin_bits == 8)
-                    put_u8(&b, (unsigned)(uint8_t)(int8_t)qi);
-                else
-                    put_u16(&b, (unsigned)(uint16_t)(int16_t)qi);
-            }
-        }
-    }
+    for (int t = 0; t < m->n_stages; t++)
+        put_stage(&b, &m->stages[t], depth, dim, bin_bits, scale);
     if (m->n_contour > 0) { /* the optional contour section */
         put_u16(&b, (unsigned)m->n_contour);
         put_u16(&b, (unsigned)m->n_cand);
@@ -343,6 +376,13 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
             for (int i = 0; i < nbv; i++)
                 put_u16(&b, (unsigned)(uint16_t)vf->score[(size_t)k * (size_t)nbv + (size_t)i]);
         }
+    }
+    if (m->n_refine2d > 0) { /* the optional 2D landmark refinement section */
+        put_u8(&b, (unsigned)m->n_refine2d);
+        put_u8(&b, (unsigned)m->refine2d_depth);
+        put_u16(&b, 0); /* reserved */
+        for (int t = 0; t < m->n_refine2d; t++)
+            put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, scale);
     }
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);

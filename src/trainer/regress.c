@@ -108,21 +108,27 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
             lm16[i] = (uint16_t)st->point_landmark[p0 + i];
         fm__project_c(&pr, work, lm16, st->point_offset + 3 * p0, n, xy + 2 * p0);
     }
-    switch (m->hist_norm) {
+    fmt__sample_normalized(img, xy, st->n_points, m->hist_norm, raw, out);
+}
+
+void fmt__sample_normalized(const fm_image *img, const int32_t *xy, int n, int mode, uint8_t *raw,
+                            uint8_t *out)
+{
+    switch (mode) {
     case FM_APPEARANCE_RANK:
-        fm__sample_bilinear_c(img, xy, st->n_points, raw);
-        fm__hist_normalize_c(raw, st->n_points, out);
+        fm__sample_bilinear_c(img, xy, n, raw);
+        fm__hist_normalize_c(raw, n, out);
         break;
     case FM_APPEARANCE_LOG:
-        fm__sample_bilinear_c(img, xy, st->n_points, out);
-        fm__log_normalize_c(out, st->n_points, out);
+        fm__sample_bilinear_c(img, xy, n, out);
+        fm__log_normalize_c(out, n, out);
         break;
     case FM_APPEARANCE_LOGZ:
-        fm__sample_bilinear_c(img, xy, st->n_points, raw);
-        fm__log_standardize_c(raw, st->n_points, out);
+        fm__sample_bilinear_c(img, xy, n, raw);
+        fm__log_standardize_c(raw, n, out);
         break;
     default:
-        fm__sample_bilinear_c(img, xy, st->n_points, out);
+        fm__sample_bilinear_c(img, xy, n, out);
     }
 }
 

@@ -230,6 +230,11 @@ void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_
  * training and of the reference cascade alike (and of the runtime). The
  * quaternion is renormalized (fm__quat_normalize) at the end of each stage. */
 void fmt__apply_delta(float *x, const float *d, int n_expr);
+/* n bilinear samples at xy (fixed point) in appearance mode (runtime/sample.h
+ * FM_APPEARANCE_*) into out, as the runtime's stages read them; raw: n bytes
+ * of scratch for the modes that need it. */
+void fmt__sample_normalized(const fm_image *img, const int32_t *xy, int n, int mode, uint8_t *raw,
+                            uint8_t *out);
 
 /* Blob faces (regress_blob.c): synthetic test images with exact ground
  * truth, for the trainer's tests and benchmark. */

@@ -17,6 +17,7 @@
 #include "trainer/reexpress.h"
 #include "trainer/relight.h"
 #include "trainer/train.h"
+#include "trainer/refine2d.h"
 #include "trainer/verify.h"
 
 static fmt_train_params g_params;
@@ -37,6 +38,20 @@ static const char *g_relight_dump; /* a folder for the relit copies as PGM, or N
 static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
 static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
 static const char *g_reexpress_dump;
+/* the 2D landmark refinement (docs/training.md, "2D landmark refinement") */
+#define FMTRAIN_REFINE2D_DEFAULT 0
+static int g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
+static fmt_refine2d_params g_r2;
+static int g_r2_set;
+
+static fmt_refine2d_params *r2_params(void)
+{
+    if (!g_r2_set) {
+        fmt_refine2d_params_default(&g_r2);
+        g_r2_set = 1;
+    }
+    return &g_r2;
+}
 
 static fmt_train_params *params(void)
 {
@@ -51,6 +66,8 @@ void fmtrain_train_usage(FILE *fp)
 {
     fmt_train_params d;
     fmt_train_params_default(&d);
+    fmt_refine2d_params r2d;
+    fmt_refine2d_params_default(&r2d);
     fprintf(fp,
             "regressor options (docs/training.md):\n"
             "  --stages T        first-level stages (default %d)\n"
@@ -109,6 +126,19 @@ void fmtrain_train_usage(FILE *fp)
             (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
             FMT_CONTOUR_CAND);
+    fprintf(fp,
+            "  --refine2d N      stages of the 2D landmark refinement in model.bin (default %d;\n"
+            "                    0: none): ferns on pixels around each landmark that move the\n"
+            "                    reported landmarks toward the setup's labels\n"
+            "  --refine2d-ferns K, --refine2d-points P, --refine2d-depth F  its ferns and\n"
+            "                    sample points per stage, features per fern (default %d, %d, %d)\n"
+            "  --refine2d-samples N  tracked starts per shot it trains on (default %d)\n"
+            "  --refine2d-radius R  its point offsets within R x face size (default %g)\n"
+            "  --refine2d-beta B, --refine2d-rate R  its shrinkage and learning rate\n"
+            "                    (default %g, %g)\n"
+            "  --refine2d-noise S  pixel noise on its training samples (default %g)\n",
+            FMTRAIN_REFINE2D_DEFAULT, r2d.n_ferns, r2d.n_points, r2d.depth, r2d.per_shot, (double)r2d.radius,
+            (double)r2d.beta, (double)r2d.learning_rate, (double)r2d.pixel_noise);
 }
 
 int fmtrain_train_option(int argc, char **argv, int *i)
@@ -130,7 +160,11 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--relight", 0, 255, 1},                 {"--relight-share", 0, 1, 0},
         {"--reexpress", 0, 255, 1},               {"--reexpress-share", 0, 1, 0},
         {"--reexpress-min", 0, 16, 0},            {"--reexpress-max", 0, 16, 0},
-        {"--pair-dist", 0, 10, 0},
+        {"--pair-dist", 0, 10, 0},                {"--refine2d", 0, FMT_REFINE2D_MAX_STAGES, 1},
+        {"--refine2d-ferns", 1, 4096, 1},         {"--refine2d-points", 2, 1024, 1},
+        {"--refine2d-depth", 1, FMT_MAX_FERN_DEPTH, 1}, {"--refine2d-samples", 1, 10000, 1},
+        {"--refine2d-radius", 0.001, 10, 0},      {"--refine2d-beta", 0, 1e9, 0},
+        {"--refine2d-rate", 0.001, 1, 0},         {"--refine2d-noise", 0, 64, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -218,6 +252,15 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 22: g_reexpress_min = v; break;
         case 23: g_reexpress_max = v; break;
         case 24: p->pair_dist = (float)v; break;
+        case 25: g_refine2d = (int)v; break;
+        case 26: r2_params()->n_ferns = (int)v; break;
+        case 27: r2_params()->n_points = (int)v; break;
+        case 28: r2_params()->depth = (int)v; break;
+        case 29: r2_params()->per_shot = (int)v; break;
+        case 30: r2_params()->radius = (float)v; break;
+        case 31: r2_params()->beta = (float)v; break;
+        case 32: r2_params()->learning_rate = (float)v; break;
+        case 33: r2_params()->pixel_noise = (float)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -319,6 +362,52 @@ static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_
                         "other samples on them\n",
                 g_reexpress, g_reexpress_min, g_reexpress_max,
                 (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec), 100.0 * p->reexpr_share);
+    return 1;
+}
+
+/* The 2D landmark refinement (optional section): trained on the model so
+ * far, serialized, as the runtime will load it. 0 after a message. */
+static int refine2d(const fmio_setup *setup, const fm_image *im, const fmt_train_input *in,
+                    const fmt_train_params *p, fmt_model *m, int verbose)
+{
+    const int ns = setup->n_shots, nl = m->n_landmarks;
+    if (setup->n_points != nl) {
+        fprintf(stderr, "fmtrain: %s: 2D refinement: %d labels per shot, the model has %d landmarks\n",
+                setup->dir ? setup->dir : "setup", setup->n_points, nl);
+        return 0;
+    }
+    uint8_t *buf = NULL;
+    size_t size = 0;
+    float *labels = malloc((size_t)ns * 2 * (size_t)nl * sizeof *labels);
+    fm_status st = labels ? fmt_model_serialize_ex(m, g_bin_bits, &buf, &size) : FM_E_NOMEM;
+    char err[512] = "";
+    if (st == FM_OK) {
+        for (int i = 0; i < ns; i++)
+            memcpy(labels + (size_t)i * 2 * (size_t)nl, setup->shots[i].landmarks,
+                   (size_t)(2 * nl) * sizeof *labels);
+        fmt_refine2d_params *rp = r2_params();
+        rp->n_stages = g_refine2d;
+        rp->threads = p->threads;
+        rp->seed = p->seed;
+        rp->verbose = verbose;
+        const fmt_refine2d_input rin = {ns, im, labels, in->n_relit, in->relit, buf, size};
+        fmt_refine2d_report rep;
+        st = fmt_refine2d_train(&rin, rp, m, &rep, err, sizeof err);
+        if (st == FM_OK) {
+            printf("train: 2D refinement %d stages x %d ferns on %d tracked starts: training landmark error "
+                   "%.3f px as tracked,",
+                   g_refine2d, rp->n_ferns, rep.n_samples, (double)rep.err_start_px);
+            for (int t = 0; t < g_refine2d; t++)
+                printf(" %.3f", (double)rep.err_px[t]);
+            printf(" after each stage (%.1f s)\n", rep.seconds);
+        }
+    }
+    free(buf);
+    free(labels);
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err[0] ? err : fm_strerror(st));
+        return 0;
+    }
     return 1;
 }
 
@@ -424,6 +513,8 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     }
     /* the face model's landmark layout, for viewers (fm_model_landmark_layout) */
     m.ibug68 = face->ibug68 && m.n_landmarks == 68;
+    if (g_refine2d > 0 && !refine2d(setup, im, &in, p, &m, verbose))
+        goto out;
     uint8_t *buf = NULL;
     size_t size = 0;
     fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);

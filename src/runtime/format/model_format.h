@@ -19,7 +19,9 @@
 #define FM_MODEL_FLAG_CONTOUR 1u  /* a contour section follows the stages */
 #define FM_MODEL_FLAG_VERIFY 2u   /* a verifier section follows (after the contour section) */
 #define FM_MODEL_FLAG_IBUG68 4u   /* the 68 landmarks are iBUG's, in iBUG order (no section) */
-#define FM_MODEL_FLAGS_KNOWN 7u
+#define FM_MODEL_FLAG_REFINE2D 8u /* a 2D landmark refinement section follows (after the verifier) */
+#define FM_MODEL_FLAGS_KNOWN 15u
+#define FM_MODEL_MAX_REFINE2D 8   /* stages of the 2D landmark refinement */
 #define FM_MODEL_MAX_CAND 32      /* candidates per contour landmark */
 #define FM_CONTOUR_OUTERMOST 0    /* contour rule: the candidate projected outermost */
 #define FM_CONTOUR_YAW_MAP 1      /* contour rule: candidate index linear in the view yaw */

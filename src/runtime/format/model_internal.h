@@ -80,6 +80,13 @@ struct fm_model {
     const int16_t *verify_score;   /* verify_ferns << depth */
     float verify_unit;
     int32_t verify_threshold;
+    /* Optional 2D landmark refinement (flag FM_MODEL_FLAG_REFINE2D; n_refine2d
+     * 0: none; refine2d.h): n_refine2d stages like the regression's, over
+     * refine2d_dim = 2 n_landmarks outputs (rows padded to refine2d_dim_pad)
+     * with ferns of refine2d_depth features; each point's offset is in the
+     * head frame, anchored on a 2D landmark. */
+    int n_refine2d, refine2d_depth, refine2d_dim, refine2d_dim_pad;
+    const fm__stage *refine2d;
     int ibug68; /* 1: header flag FM_MODEL_FLAG_IBUG68 (the landmarks are iBUG 68's) */
 };
 

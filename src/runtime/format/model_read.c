@@ -496,6 +496,54 @@ static fm_status read_verifier(reader *r)
     return FM_OK;
 }
 
+/* The optional 2D landmark refinement section (flag FM_MODEL_FLAG_REFINE2D):
+ * a stage count (1..FM_MODEL_MAX_REFINE2D), a fern depth (1..8) and 2
+ * reserved zero bytes, then that many stage records of the regression's
+ * form (read_stage, with all its checks) whose bins have 2 n_landmarks
+ * dimensions and whose ferns have the section's depth. */
+static fm_status read_refine2d(reader *r)
+{
+    cursor *c = &r->c;
+    int n = (int)rd_u8(c), depth = (int)rd_u8(c);
+    unsigned res = rd_u16(c);
+    if (c->bad || res != 0 || n < 1 || depth < 1)
+        return FM_E_MODEL_CORRUPT;
+    if (n > FM_MODEL_MAX_REFINE2D || depth > FM_MAX_FERN_DEPTH)
+        return FM_E_MODEL_LIMIT;
+    fm__stage *stages = arena_take(&r->a, (size_t)n * sizeof(fm__stage));
+    /* read_stage reads with the reader's dimensions: the section's, then back */
+    const int dim = r->dim, dim_pad = r->dim_pad, rdepth = r->depth, nbins = r->nbins;
+    r->dim = 2 * r->nl;
+    r->dim_pad = (r->dim + 7) & ~7;
+    r->depth = depth;
+    r->nbins = 1 << depth;
+    const int rdim = r->dim, rdim_pad = r->dim_pad;
+    fm_status st = FM_OK;
+    for (int t = 0; t < n && st == FM_OK; t++) {
+        fm__stage one; /* its counts, also when measuring (arrays NULL then) */
+        st = read_stage(r, &one);
+        if (st == FM_OK && one.n_ferns < 1)
+            st = FM_E_MODEL_CORRUPT;
+        if (st == FM_OK && stages)
+            stages[t] = one;
+    }
+    r->dim = dim;
+    r->dim_pad = dim_pad;
+    r->depth = rdepth;
+    r->nbins = nbins;
+    if (st != FM_OK)
+        return st;
+    fm_model *m = r->m;
+    if (m) {
+        m->n_refine2d = n;
+        m->refine2d_depth = depth;
+        m->refine2d_dim = rdim;
+        m->refine2d_dim_pad = rdim_pad;
+        m->refine2d = stages;
+    }
+    return FM_OK;
+}
+
 /* Merge initial shapes that are the same shape: setup shots with equal
  * expressions (the neutral head rotations, say) or equal rotations name
  * their first such shot, then repeated pairs go. Otherwise the L nearest
@@ -621,6 +669,8 @@ static fm_status parse(const uint8_t *data, size_t size, uint8_t *base, size_t *
         return st;
     if ((r.flags & FM_MODEL_FLAG_VERIFY) && (st = read_verifier(&r)) != FM_OK)
         return st;
+    if ((r.flags & FM_MODEL_FLAG_REFINE2D) && (st = read_refine2d(&r)) != FM_OK)
+        return st;
     if (r.c.bad || r.c.pos != r.body)
         return FM_E_MODEL_CORRUPT;
     precompute_shapes(&r);
@@ -687,6 +737,7 @@ fm_status fm_model_info_get(const fm_model *m, fm_model_info *info)
     info->memory_bytes = m->mem_bytes;
     info->n_contour = m->n_contour;
     info->n_verify_ferns = m->verify_ferns;
+    info->n_refine2d = m->n_refine2d;
     return FM_OK;
 }
 

@@ -65,6 +65,7 @@ void fm__smooth_init(fm__smooth *s, const float *b0, const float *deltas, int n_
 void fm__smooth_reset(fm__smooth *s)
 {
     s->have = 0;
+    s->have2d = 0;
 }
 
 static float weight(float strength, float speed)
@@ -145,4 +146,20 @@ float fm__smooth_apply(fm__smooth *s, float strength, float focal, int n_expr, c
         wsum += filter_scalar(strength, tpx[c], raw[ne + 4 + c], s->x + ne + 4 + c, s->v + ne + 3 + c);
     memcpy(out, s->x, (size_t)dim * sizeof(float));
     return wsum / (float)(ne + 4);
+}
+
+void fm__smooth_moves(fm__smooth *s, float strength, float px, int n, const float *raw, float *out)
+{
+    if (!s->have2d) {
+        memcpy(s->x2d, raw, (size_t)n * sizeof(float));
+        memset(s->v2d, 0, (size_t)n * sizeof(float));
+        s->have2d = 1;
+        if (out != raw)
+            memcpy(out, raw, (size_t)n * sizeof(float));
+        return;
+    }
+    for (int i = 0; i < n; i++) {
+        filter_scalar(strength, px, raw[i], s->x2d + i, s->v2d + i);
+        out[i] = s->x2d[i];
+    }
 }

@@ -38,6 +38,11 @@ typedef struct fm__smooth {
     float x[FM__SMOOTH_DIM];    /* the filtered motion, tracker layout (a, q, T) */
     float v[FM__SMOOTH_DIM];    /* filtered speeds, px/frame: n_expr coefficients, the
                                    rotation vector (3), the translation (3) */
+    /* the 2D refinement's landmark moves (frame units, refine2d.h), filtered
+     * the same way: their own state, restarted with the motion's */
+    int have2d;
+    float x2d[2 * FM_MAX_LANDMARKS];
+    float v2d[2 * FM_MAX_LANDMARKS];
 } fm__smooth;
 
 /* Precomputes the pixel scales from the model's neutral landmarks b0
@@ -56,5 +61,11 @@ void fm__smooth_reset(fm__smooth *s);
  * is raw, as on the first frame after a reset). */
 float fm__smooth_apply(fm__smooth *s, float strength, float focal, int n_expr, const float *raw,
                        float *out);
+
+/* Filters the 2D refinement's moves raw (n values, frame units; px: pixels
+ * per unit, the frame's scale s) of one frame into out (may alias raw), each
+ * value as a coefficient is: an adaptive low-pass with time constant
+ * strength at rest. The first frame after a reset passes unfiltered. */
+void fm__smooth_moves(fm__smooth *s, float strength, float px, int n, const float *raw, float *out);
 
 #endif /* FM_SMOOTH_H */

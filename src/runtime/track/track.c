@@ -23,6 +23,7 @@
 #include "../format/model_internal.h"
 #include "../geometry.h"
 #include "../kernels/kernels.h"
+#include "../refine2d.h"
 #include "smooth.h"
 
 #define FM__DIM_MAX (FM_MAX_EXPR + 8)
@@ -54,6 +55,9 @@ struct fm_tracker {
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     unsigned touch;                /* the sum of touch_face_region's loads */
     float facc[FM__DIM_MAX];
+    int32_t racc[2 * FM_MAX_LANDMARKS] __attribute__((aligned(16))); /* refine2d's sums */
+    float r2d_base[2 * FM_MAX_LANDMARKS]; /* refine2d: the landmarks before it */
+    float r2d_move[2 * FM_MAX_LANDMARKS]; /* refine2d: the moves of all its stages, frame units */
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
     int verify_phase;              /* FM__VERIFY_*: when the verifier decides (track_pass) */
     /* scratch kept here rather than on the stack (the bound of fm.h,
@@ -94,6 +98,8 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->verify_confidence = 0.5f;
     cfg->start_hypotheses = 27;
     cfg->max_kernels = FM_KERNELS_BEST;
+    cfg->refine2d = 1;
+    cfg->refine2d_smooth = FM_REFINE2D_SMOOTH_DEFAULT;
 }
 
 static int config_ok(const fm_tracker_config *c)
@@ -105,7 +111,9 @@ static int config_ok(const fm_tracker_config *c)
            (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
            c->verify_confidence >= 0 && c->verify_confidence <= 1.0f &&
            c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES &&
-           c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON;
+           c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON &&
+           (c->refine2d == 0 || c->refine2d == 1) && c->refine2d_smooth >= 0 &&
+           c->refine2d_smooth <= 1000;
 }
 
 /* cfg, or the defaults (into *def) when cfg is NULL; NULL when it is out of
@@ -796,6 +804,64 @@ static void smooth_result(fm_tracker *t, const fm_image *img, fm_result *r)
     to_motion(m, xf, &r->motion);
 }
 
+/* The model's 2D landmark refinement (refine2d.h) of a tracked result's
+ * landmarks, in the frame of its (reported) motion: per stage, the points
+ * around the current landmarks sampled and normalized as a regression
+ * stage's, its ferns' bin rows summed as integers, the sums (one native step
+ * is unit[d]) moving the landmarks. With cfg.refine2d_smooth, the reported landmarks
+ * take the moves of all stages filtered over time (the stages themselves
+ * work on this frame's). The float reference path sums the same integers:
+ * they are exact. */
+static void refine2d_landmarks(fm_tracker *t, const fm_image *img, fm_result *r)
+{
+    const fm_model *m = t->m;
+    fm__camera cam;
+    frame_camera(m, img->width, img->height, &cam);
+    fm__refine2d_frame fr;
+    if (!fm__refine2d_frame_init(&fr, r->motion.rot, r->motion.trans, cam.focal))
+        return;
+    const int nl = m->n_landmarks, depth = m->refine2d_depth, dim_pad = m->refine2d_dim_pad;
+    const size_t row_len = (size_t)dim_pad, fern_len = ((size_t)1 << depth) * row_len;
+    float *move = t->r2d_move;
+    memcpy(t->r2d_base, r->landmarks, (size_t)(2 * nl) * sizeof(float));
+    for (int i = 0; i < 2 * nl; i++)
+        move[i] = 0.0f;
+    for (int s = 0; s < m->n_refine2d; s++) {
+        const fm__stage *st = &m->refine2d[s];
+        fm__refine2d_points(&fr, r->landmarks, st->point_lm, st->point_off, st->n_points, t->xy);
+        t->k.sample(img, t->xy, st->n_points, t->v);
+        const uint8_t *v = normalize_samples(t, st->n_points);
+        t->k.fern_bins(v, st->pairs, st->thresh, st->n_ferns, depth, t->bins);
+        int32_t *acc = t->racc;
+        for (int i = 0; i < dim_pad; i++)
+            acc[i] = 0;
+        const size_t vbytes = st->bins8 ? 1 : 2;
+        const int8_t *base = st->bins8 ? st->bins8 : (const int8_t *)(const void *)st->bins16;
+        const int8_t **rows = t->rows;
+        for (int k = 0; k < st->n_ferns; k++)
+            rows[k] = base + ((size_t)k * fern_len + (size_t)t->bins[k] * row_len) * vbytes;
+        if (st->bins8)
+            t->k.accumulate_rows8(acc, rows, st->lshift, st->n_ferns, dim_pad, 0, t->lo, t->hi);
+        else
+            for (int k = 0; k < st->n_ferns; k++)
+                t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], dim_pad, 0, t->lo, t->hi);
+        for (int k = 0; k < nl; k++) {
+            const float d[2] = {(float)acc[2 * k] * st->unit[2 * k],
+                                (float)acc[2 * k + 1] * st->unit[2 * k + 1]};
+            fm__refine2d_move(&fr, d, 1, r->landmarks + 2 * k);
+            move[2 * k] += d[0];
+            move[2 * k + 1] += d[1];
+        }
+        /* these points span the face too: touch_face_region's box */
+        t->xy_points = st->n_points;
+    }
+    if (t->cfg.refine2d_smooth > 0) {
+        fm__smooth_moves(&t->smooth, t->cfg.refine2d_smooth, fr.s, 2 * nl, move, move);
+        memcpy(r->landmarks, t->r2d_base, (size_t)(2 * nl) * sizeof(float));
+        fm__refine2d_move(&fr, move, nl, r->landmarks);
+    }
+}
+
 fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 {
     if (!t)
@@ -836,6 +902,8 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
     }
     if (t->cfg.smooth > 0)
         smooth_result(t, img, r);
+    if (t->cfg.refine2d && m->n_refine2d > 0)
+        refine2d_landmarks(t, img, r);
     return st;
 }
 
