@@ -308,7 +308,7 @@ int fm_kernels_best(void);
 #define FM_SMOOTH_DEFAULT 2.0f
 
 /* The default of fm_tracker_config.refine2d_smooth. */
-#define FM_REFINE2D_SMOOTH_DEFAULT 2.0f
+#define FM_REFINE2D_SMOOTH_DEFAULT 32.0f
 
 /* The most start boxes fm_tracker_start_box tries (cfg.start_hypotheses). */
 #define FM_START_HYPOTHESES 27

@@ -8,7 +8,12 @@
  * is at most 1.5 times the frontal one (|yaw| < 5 degrees): the contour
  * section must carry the fit's slides to the turned poses. Prints the jaw
  * error of the model's fixed points too (fm_model_project_fixed, same
- * motion), which is what the bound is about. TEST_JAW_TRAIN_OPTS adds fmtrain
+ * motion), which is what the bound is about. The bound is on the 3D result (the
+ * model's projection of the motion, fm_model_project: what the contour
+ * section does); the reported landmarks, moved by the model's 2D refinement,
+ * must be better frontally by 8 % at least and not worse turned (they are
+ * better on both, by more when frontal: their own ratio is printed, not
+ * bounded). TEST_JAW_TRAIN_OPTS adds fmtrain
  * options (to compare settings by hand). Needs $FM_BUILD/bin/fmsynth and
  * fmtrain; writes only under $FM_TMP. */
 #include <check.h>
@@ -100,8 +105,9 @@ START_TEST(test_jaw_yaw_sweep)
     snprintf(path, sizeof path, "%s/video.y4m", g_dir);
     fmio_source *src;
     ck_assert_int_eq(fmio_source_open(path, NULL, &src, err, sizeof err), FM_OK);
-    /* [0] frontal (|yaw| < 5 deg), [1] turned (15..25 deg); contour, fixed points */
-    double sum[2][2] = {{0, 0}, {0, 0}}, max_yaw = 0;
+    /* [0] frontal (|yaw| < 5 deg), [1] turned (15..25 deg); the 3D result
+     * (contour), its fixed points, the reported (refined) landmarks */
+    double sum[2][3] = {{0, 0, 0}, {0, 0, 0}}, max_yaw = 0;
     int cnt[2] = {0, 0}, lost = 0;
     for (long i = 0; i < gt.n_rows; i++) {
         fmio_frame fr;
@@ -109,7 +115,7 @@ START_TEST(test_jaw_yaw_sweep)
         ck_assert(!fr.eof);
         fm_image im;
         ck_assert_int_eq(fmio_image_as_fm(&fr.image, &im), FM_OK);
-        float xy[2 * 68], fixed[2 * 68];
+        float xy[2 * 68], fixed[2 * 68], proj[2 * 68];
         for (int k = 0; k < 2 * 68; k++)
             xy[k] = (float)fmio_csv_get(&gt, i, cx0 + k);
         if (i == 0)
@@ -120,6 +126,7 @@ START_TEST(test_jaw_yaw_sweep)
             continue;
         }
         ck_assert_int_eq(fm_model_project_fixed(m, &r.motion, im.width, im.height, fixed, 2 * 68), FM_OK);
+        ck_assert_int_eq(fm_model_project(m, &r.motion, im.width, im.height, proj, 2 * 68), FM_OK);
         /* the head's yaw: the rotated forward axis about the vertical */
         double w = fmio_csv_get(&gt, i, cqw), x = fmio_csv_get(&gt, i, cqw + 1), y = fmio_csv_get(&gt, i, cqw + 2),
                z = fmio_csv_get(&gt, i, cqw + 3);
@@ -128,8 +135,9 @@ START_TEST(test_jaw_yaw_sweep)
         int b = yaw < 5 ? 0 : yaw >= 15 && yaw <= 25 ? 1 : -1;
         if (b < 0)
             continue;
-        sum[b][0] += jaw_rmse(r.landmarks, xy);
+        sum[b][0] += jaw_rmse(proj, xy);
         sum[b][1] += jaw_rmse(fixed, xy);
+        sum[b][2] += jaw_rmse(r.landmarks, xy);
         cnt[b]++;
     }
     fmio_source_close(src);
@@ -138,11 +146,20 @@ START_TEST(test_jaw_yaw_sweep)
     ck_assert_int_ge(cnt[0], 10);
     ck_assert_int_ge(cnt[1], 10);
     double front = sum[0][0] / cnt[0], side = sum[1][0] / cnt[1];
+    double rfront = sum[0][2] / cnt[0], rside = sum[1][2] / cnt[1];
     fprintf(stderr,
             "jaw yaw sweep: jaw RMSE |yaw| < 5: %.3f px (%d frames), 15-25 deg: %.3f px (%d frames), ratio %.2f; "
-            "fixed points %.3f / %.3f px\n",
-            front, cnt[0], side, cnt[1], side / front, sum[0][1] / cnt[0], sum[1][1] / cnt[1]);
+            "fixed points %.3f / %.3f px; reported (2D refinement %d stages) %.3f / %.3f px, ratio %.2f\n",
+            front, cnt[0], side, cnt[1], side / front, sum[0][1] / cnt[0], sum[1][1] / cnt[1], info.n_refine2d,
+            rfront, rside, rside / rfront);
     ck_assert_msg(side <= 1.5 * front, "jaw RMSE at 15-25 deg %.3f px > 1.5 x the frontal %.3f px", side, front);
+    /* the labels on the outline are a floor for the 3D model (its jaw points
+     * are surface points): the refinement must take a visible part of it */
+    ck_assert_msg(info.n_refine2d > 0 && rfront <= 0.92 * front,
+                  "the 2D refinement did not improve the frontal jaw: %.3f px against %.3f", rfront, front);
+    ck_assert_msg(rfront <= front + 0.1 && rside <= side + 0.1,
+                  "the 2D refinement made the jaw worse: %.3f / %.3f px against %.3f / %.3f", rfront, rside, front,
+                  side);
     fmio_csv_table_free(&gt);
     free(tm);
     free(mm);

@@ -91,7 +91,8 @@ typedef struct {
     const fmt_refine2d_input *in;
     const fmt_refine2d_params *p;
     const fm_model *model;
-    const fmt_model *m;
+    int nl;
+    float focal;
     sample *smp;
     float *lm_all;
     int n_samples, tid, n_threads;
@@ -103,35 +104,38 @@ static float clamp01(float v)
     return v < 0 ? 0 : (v > 1 ? 1 : v);
 }
 
-/* The perturbed start of sample j of shot i (from the fitted motion x_i^s). */
-static void start_motion(const fmt_model *m, const fmt_refine2d_params *p, int i, int j, fm_motion *mo)
+/* The perturbed start of sample j of shot i: its labels moved as a whole
+ * (about 3 px across, 3 % in scale and 3 degrees of roll about their
+ * centroid), as a face detector or the previous frame would leave them. */
+static void start_labels(const fmt_refine2d_params *p, const float *lab, int nl, int i, int j, float *out)
 {
-    const int ne = m->n_expr, dim = fmt_dim(ne);
-    const float *x = m->setup_x + (size_t)i * (size_t)dim;
     fmt__rng r;
     fmt__rng_seed(&r, p->seed, STREAM_START, (uint64_t)i * (uint64_t)p->per_shot + (uint64_t)j);
-    mo->n_expr = ne;
-    for (int e = 0; e < ne; e++)
-        mo->expr[e] = clamp01(x[e] + 0.1f * (float)fmt__rng_normal(&r));
-    /* a rotation of about 3 degrees about a random axis, then the translation
-     * moved by about 3 px across and 3 % in depth */
-    float ax[3] = {(float)fmt__rng_normal(&r), (float)fmt__rng_normal(&r), (float)fmt__rng_normal(&r)};
-    float dq[4];
-    fm__quat_from_axis_angle(ax, (float)(fmt__rng_normal(&r) * 3.0 * M_PI / 180.0), dq);
-    fm__quat_mul(dq, x + ne, mo->rot);
-    fm__quat_normalize(mo->rot);
-    const float depth = -x[ne + 6], cm_per_px = depth / m->focal;
-    mo->trans[0] = x[ne + 4] + 3.0f * cm_per_px * (float)fmt__rng_normal(&r);
-    mo->trans[1] = x[ne + 5] + 3.0f * cm_per_px * (float)fmt__rng_normal(&r);
-    mo->trans[2] = x[ne + 6] + 0.03f * depth * (float)fmt__rng_normal(&r);
+    const float dx = 3.0f * (float)fmt__rng_normal(&r), dy = 3.0f * (float)fmt__rng_normal(&r);
+    const float sc = 1.0f + 0.03f * (float)fmt__rng_normal(&r);
+    const float a = (float)(3.0 * M_PI / 180.0 * fmt__rng_normal(&r)), ca = cosf(a), sa = sinf(a);
+    double cx = 0, cy = 0;
+    int n = 0;
+    for (int k = 0; k < nl; k++)
+        if (isfinite(lab[2 * k]) && isfinite(lab[2 * k + 1])) {
+            cx += lab[2 * k];
+            cy += lab[2 * k + 1];
+            n++;
+        }
+    cx /= n > 0 ? n : 1;
+    cy /= n > 0 ? n : 1;
+    for (int k = 0; k < nl; k++) {
+        const float u = lab[2 * k] - (float)cx, v = lab[2 * k + 1] - (float)cy;
+        out[2 * k] = (float)cx + dx + sc * (ca * u - sa * v);
+        out[2 * k + 1] = (float)cy + dy + sc * (sa * u + ca * v);
+    }
 }
 
 /* Track sample k (shot k / per_shot) and store where its landmarks ended. */
 static void gen_one(gen_job *g, fm_tracker *tr, int k)
 {
     const fmt_refine2d_params *p = g->p;
-    const fmt_model *m = g->m;
-    const int nl = m->n_landmarks, ns = g->in->n_shots;
+    const int nl = g->nl, ns = g->in->n_shots;
     const int i = k / p->per_shot, j = k % p->per_shot;
     sample *s = &g->smp[k];
     s->lm = g->lm_all + (size_t)k * 2 * (size_t)nl;
@@ -140,14 +144,14 @@ static void gen_one(gen_job *g, fm_tracker *tr, int k)
     fmt__rng_seed(&r, p->seed, STREAM_NOISE, (uint64_t)k);
     const int copy = g->in->n_relit > 0 ? fmt__rng_int(&r, g->in->n_relit + 1) : 0;
     s->img = copy == 0 ? &g->in->images[i] : &g->in->relit[(size_t)(copy - 1) * (size_t)ns + (size_t)i];
-    fm_motion mo;
-    start_motion(m, p, i, j, &mo);
+    /* the start's landmarks go in s->lm until the result replaces them */
+    start_labels(p, g->in->labels + (size_t)i * 2 * (size_t)nl, nl, i, j, s->lm);
     fm_result res;
-    if (fm_tracker_start_motion(tr, s->img, &mo) != FM_OK || fm_track(tr, s->img, &res) != FM_OK)
+    if (fm_tracker_start_landmarks(tr, s->img, s->lm, nl) != FM_OK || fm_track(tr, s->img, &res) != FM_OK)
         return;
     fm_motion out = res.motion;
     if (j % 2 == 1) { /* half the samples a little off the tracked result */
-        const float cm_per_px = -out.trans[2] / m->focal;
+        const float cm_per_px = -out.trans[2] / g->focal;
         for (int e = 0; e < out.n_expr; e++)
             out.expr[e] = clamp01(out.expr[e] + p->noise_expr * (float)fmt__rng_normal(&r));
         out.trans[0] += p->noise_px * cm_per_px * (float)fmt__rng_normal(&r);
@@ -197,7 +201,7 @@ static void *gen_main(void *arg)
 
 /* Track every sample, p->threads trackers in parallel (each sample in its
  * own slot: the result does not depend on the thread count). */
-static fm_status generate(const fmt_refine2d_input *in, const fmt_refine2d_params *p, const fmt_model *m,
+static fm_status generate(const fmt_refine2d_input *in, const fmt_refine2d_params *p, const fm_model_info *info,
                           const fm_model *model, sample *smp, float *lm_all, int n_samples)
 {
     enum { MAX_THREADS = 16 };
@@ -206,7 +210,7 @@ static fm_status generate(const fmt_refine2d_input *in, const fmt_refine2d_param
     pthread_t th[MAX_THREADS];
     int started[MAX_THREADS] = {0};
     for (int t = 0; t < nt; t++) {
-        jobs[t] = (gen_job){in, p, model, m, smp, lm_all, n_samples, t, nt, FM_OK};
+        jobs[t] = (gen_job){in, p, model, info->n_landmarks, info->focal, smp, lm_all, n_samples, t, nt, FM_OK};
         if (t > 0)
             started[t] = pthread_create(&th[t], NULL, gen_main, &jobs[t]) == 0;
     }
@@ -408,7 +412,7 @@ static int draw_points(fmt_stage *st, const fmt_refine2d_params *p, int t, int n
 
 /* The samples' normalized pixels at the stage's points around their current
  * landmarks (unusable samples: zeros), plus the optional pixel noise. */
-static void sample_stage(const fmt_stage *st, const fmt_model *m, const fmt_refine2d_params *p, int t,
+static void sample_stage(const fmt_stage *st, const fm_model_info *info, const fmt_refine2d_params *p, int t,
                          const sample *smp, int N, uint8_t *V, int32_t *xy, uint16_t *plm, uint8_t *raw)
 {
     const int P = st->n_points;
@@ -417,12 +421,12 @@ static void sample_stage(const fmt_stage *st, const fmt_model *m, const fmt_refi
     for (int n = 0; n < N; n++) {
         uint8_t *v = V + (size_t)n * P;
         fm__refine2d_frame fr;
-        if (!smp[n].ok || !fm__refine2d_frame_init(&fr, smp[n].rot, smp[n].trans, m->focal)) {
+        if (!smp[n].ok || !fm__refine2d_frame_init(&fr, smp[n].rot, smp[n].trans, info->focal)) {
             memset(v, 0, (size_t)P);
             continue;
         }
         fm__refine2d_points(&fr, smp[n].lm, plm, st->point_offset, P, xy);
-        fmt__sample_normalized(smp[n].img, xy, P, m->hist_norm, raw, v);
+        fmt__sample_normalized(smp[n].img, xy, P, info->hist_norm, raw, v);
         if (p->pixel_noise > 0) {
             fmt__rng r;
             fmt__rng_seed(&r, p->seed, STREAM_NOISE, ((uint64_t)t << 32) + (uint64_t)n + 0x100000000ull);
@@ -434,12 +438,11 @@ static void sample_stage(const fmt_stage *st, const fmt_model *m, const fmt_refi
     }
 }
 
-static fm_status check_args(const fmt_refine2d_input *in, const fmt_refine2d_params *p, const fmt_model *m,
+static fm_status check_args(const fmt_refine2d_input *in, const fmt_refine2d_params *p, const fm_model_info *info,
                             char *err, size_t err_size)
 {
-    if (!in || !m || !in->images || !in->labels || !in->model || in->n_shots != m->n_setup ||
-        in->n_shots < 1 || (in->n_relit > 0 && !in->relit) || in->n_relit < 0)
-        return set_err(err, err_size, "2D refinement: bad arguments"), FM_E_ARG;
+    if (in->n_shots < 1 || in->n_shots != info->n_setup || (in->n_relit > 0 && !in->relit) || in->n_relit < 0)
+        return set_err(err, err_size, "2D refinement: the shots are not the model's setup shots"), FM_E_ARG;
     if (p->n_stages < 1 || p->n_stages > FM_MODEL_MAX_REFINE2D || p->n_points < 2 ||
         p->n_points > FM_MAX_POINTS || p->n_ferns < 1 || p->n_ferns > FM_MAX_FERNS || p->depth < 1 ||
         p->depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || !(p->learning_rate > 0) ||
@@ -447,9 +450,32 @@ static fm_status check_args(const fmt_refine2d_input *in, const fmt_refine2d_par
         !(p->noise_expr >= 0) || !(p->pixel_noise >= 0))
         return set_err(err, err_size, "2D refinement: parameters out of range"), FM_E_ARG;
     for (int i = 0; i < in->n_shots; i++)
-        if (in->images[i].width != m->image_w || in->images[i].height != m->image_h)
+        if (in->images[i].width != info->image_width || in->images[i].height != info->image_height)
             return set_err(err, err_size, "2D refinement: a shot is not of the model's image size"), FM_E_ARG;
     return FM_OK;
+}
+
+/* The face size in cm (the larger extent of the neutral landmarks, seen
+ * frontally 60 cm away), for the points' ball. */
+static float face_size_cm(const fm_model *model, const fm_model_info *info)
+{
+    fm_motion mo;
+    memset(&mo, 0, sizeof mo);
+    mo.n_expr = info->n_expr;
+    mo.rot[0] = 1;
+    mo.trans[2] = -60;
+    float xy[2 * FM_MAX_LANDMARKS];
+    if (fm_model_project(model, &mo, info->image_width, info->image_height, xy, 2 * FM_MAX_LANDMARKS) != FM_OK)
+        return 14.0f;
+    float lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+    for (int k = 0; k < info->n_landmarks; k++)
+        for (int c = 0; c < 2; c++) {
+            const float v = xy[2 * k + c];
+            lo[c] = v < lo[c] ? v : lo[c];
+            hi[c] = v > hi[c] ? v : hi[c];
+        }
+    const float ext = hi[0] - lo[0] > hi[1] - lo[1] ? hi[0] - lo[0] : hi[1] - lo[1];
+    return ext > 0 && isfinite(ext) ? ext * 60.0f / info->focal : 14.0f;
 }
 
 fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_params *prm, fmt_model *m,
@@ -462,26 +488,34 @@ fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_pa
     }
     if (err && err_size)
         err[0] = 0;
-    fm_status st = check_args(in, prm, m, err, err_size);
-    if (st != FM_OK)
-        return st;
+    if (!in || !m || !in->images || !in->labels || !in->model)
+        return set_err(err, err_size, "2D refinement: bad arguments"), FM_E_ARG;
     const double t0 = now_s();
+    size_t need = 0;
+    void *model_mem = NULL;
+    fm_model *model = NULL;
+    fm_model_info info;
+    if (fm_model_measure(in->model, in->model_size, &need) != FM_OK || !(model_mem = malloc(need)) ||
+        fm_model_init(model_mem, need, in->model, in->model_size, &model) != FM_OK ||
+        fm_model_info_get(model, &info) != FM_OK) {
+        free(model_mem);
+        set_err(err, err_size, "2D refinement: the model so far does not load");
+        return model_mem ? FM_E_ARG : FM_E_NOMEM;
+    }
+    fm_status st = info.n_landmarks == m->n_landmarks ? check_args(in, prm, &info, err, err_size) : FM_E_ARG;
+    if (st != FM_OK) {
+        if (info.n_landmarks != m->n_landmarks)
+            set_err(err, err_size, "2D refinement: bad arguments");
+        free(model_mem);
+        return st;
+    }
     fmt_stages_free(m->refine2d, m->n_refine2d);
     m->refine2d = NULL;
     m->n_refine2d = 0;
     m->refine2d_depth = 0;
 
-    const int nl = m->n_landmarks, D = 2 * nl, P = prm->n_points, F = prm->depth, nb = 1 << F;
+    const int nl = info.n_landmarks, D = 2 * nl, P = prm->n_points, F = prm->depth, nb = 1 << F;
     const int N = in->n_shots * prm->per_shot;
-    size_t need = 0;
-    void *model_mem = NULL;
-    fm_model *model = NULL;
-    if (fm_model_measure(in->model, in->model_size, &need) != FM_OK || !(model_mem = malloc(need)) ||
-        fm_model_init(model_mem, need, in->model, in->model_size, &model) != FM_OK) {
-        free(model_mem);
-        set_err(err, err_size, "2D refinement: the model so far does not load");
-        return model_mem ? FM_E_ARG : FM_E_NOMEM;
-    }
     sample *smp = calloc((size_t)N, sizeof *smp);
     float *lm_all = malloc((size_t)N * D * sizeof *lm_all);
     stage_work s = {N, P, D, F, nb, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
@@ -507,7 +541,7 @@ fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_pa
         set_err(err, err_size, "2D refinement: out of memory");
         goto done;
     }
-    if ((st = generate(in, prm, m, model, smp, lm_all, N)) != FM_OK) {
+    if ((st = generate(in, prm, &info, model, smp, lm_all, N)) != FM_OK) {
         set_err(err, err_size, "2D refinement: cannot run the tracker on the model so far");
         goto done;
     }
@@ -522,7 +556,7 @@ fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_pa
         goto done;
     }
     s.N = n_ok;
-    const double e0 = residuals(in, smp, n_ok, nl, m->focal, s.Y, pix);
+    const double e0 = residuals(in, smp, n_ok, nl, info.focal, s.Y, pix);
     if (prm->verbose)
         fprintf(stderr, "fmtrain: 2D refinement: %d of %d starts tracked (%.1f s), mean landmark error %.3f px\n",
                 n_ok, N, now_s() - t0, e0);
@@ -531,7 +565,7 @@ fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_pa
         rep->n_samples = n_ok;
         rep->err_start_px = (float)e0;
     }
-    const float radius = prm->radius * fmt__face_size(m->b0, nl);
+    const float radius = prm->radius * face_size_cm(model, &info);
     st = FM_E_NOMEM;
     for (int t = 0; t < prm->n_stages; t++) {
         fmt_stage *sg = &stages[t];
@@ -540,7 +574,7 @@ fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_pa
             goto done;
         }
         sg->n_ferns = prm->n_ferns;
-        sample_stage(sg, m, prm, t, smp, n_ok, V, xy, plm, raw);
+        sample_stage(sg, &info, prm, t, smp, n_ok, V, xy, plm, raw);
         pair_weights(&s);
         memset(s.out, 0, (size_t)n_ok * D * sizeof *s.out);
         for (int k = 0; k < prm->n_ferns; k++) {
@@ -556,10 +590,10 @@ fm_status fmt_refine2d_train(const fmt_refine2d_input *in, const fmt_refine2d_pa
         /* the samples' landmarks move by the stage's output */
         for (int n = 0; n < n_ok; n++) {
             fm__refine2d_frame fr;
-            if (smp[n].ok && fm__refine2d_frame_init(&fr, smp[n].rot, smp[n].trans, m->focal))
+            if (smp[n].ok && fm__refine2d_frame_init(&fr, smp[n].rot, smp[n].trans, info.focal))
                 fm__refine2d_move(&fr, s.out + (size_t)n * D, nl, smp[n].lm);
         }
-        const double e = residuals(in, smp, n_ok, nl, m->focal, s.Y, pix);
+        const double e = residuals(in, smp, n_ok, nl, info.focal, s.Y, pix);
         if (rep)
             rep->err_px[t] = (float)e;
         if (prm->verbose)

@@ -52,6 +52,10 @@ static void usage(FILE *fp)
             "\n"
             "options:\n"
             "  --fit-only        stop after the fit and write it as text to OUT.txt\n"
+            "  --add-refine2d IN.bin  no fit and no regressor: write MODEL.bin as IN.bin (a\n"
+            "                    model trained on SETUP_DIR, without a 2D refinement) plus a 2D\n"
+            "                    landmark refinement trained on SETUP_DIR (--refine2d N stages,\n"
+            "                    default 2, and the --refine2d-* options)\n"
             "  --focal F         the focal length in pixels is known: F (default: setup.ini's\n"
             "                    focal if given, else estimated)\n"
             "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"
@@ -219,7 +223,7 @@ int main(int argc, char **argv)
 {
     int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
     double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1, lm_offsets = -1;
-    const char *pos[2];
+    const char *pos[2], *add_refine2d = NULL;
     int npos = 0;
     if (fmio_version_option(argc, argv, "fmtrain"))
         return 0;
@@ -230,6 +234,12 @@ int main(int argc, char **argv)
             return 0;
         } else if (!strcmp(a, "--fit-only")) {
             fit_only = 1;
+        } else if (!strcmp(a, "--add-refine2d")) {
+            if (i + 1 >= argc) {
+                fprintf(stderr, "fmtrain: --add-refine2d needs a model.bin\n");
+                return 2;
+            }
+            add_refine2d = argv[++i];
         } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
             quiet = 1;
         } else if (!strcmp(a, "--ridge-centre")) {
@@ -321,6 +331,11 @@ int main(int argc, char **argv)
     }
     if (!load_images(&job) || !check_setup(&job))
         goto out;
+    if (add_refine2d) { /* no fit, no regressor: the model given gets a refinement */
+        rc = fmtrain_add_refine2d(add_refine2d, &job.setup, job.images, out, job.verbose);
+        out = NULL; /* committed or discarded */
+        goto out;
+    }
     {
         const int ns = job.setup.n_shots, ne = job.face.n_expr;
         fmt_fit_params p;

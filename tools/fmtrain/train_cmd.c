@@ -39,7 +39,7 @@ static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
 static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
 static const char *g_reexpress_dump;
 /* the 2D landmark refinement (docs/training.md, "2D landmark refinement") */
-#define FMTRAIN_REFINE2D_DEFAULT 0
+#define FMTRAIN_REFINE2D_DEFAULT 2
 static int g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
 static fmt_refine2d_params g_r2;
 static int g_r2_set;
@@ -365,50 +365,174 @@ static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_
     return 1;
 }
 
-/* The 2D landmark refinement (optional section): trained on the model so
- * far, serialized, as the runtime will load it. 0 after a message. */
-static int refine2d(const fmio_setup *setup, const fm_image *im, const fmt_train_input *in,
-                    const fmt_train_params *p, fmt_model *m, int verbose)
+/* The setup's labels in one array (n_shots * 2 n_points), or NULL. */
+static float *setup_labels(const fmio_setup *setup)
+{
+    const size_t per = 2 * (size_t)setup->n_points;
+    float *labels = malloc((size_t)setup->n_shots * per * sizeof *labels + 1);
+    for (int i = 0; labels && i < setup->n_shots; i++)
+        memcpy(labels + (size_t)i * per, setup->shots[i].landmarks, per * sizeof *labels);
+    return labels;
+}
+
+/* Trains the 2D refinement of m (g_refine2d stages, at least 1) on the model
+ * so far, serialized in buf, as the runtime will load it. 0 after a message. */
+static int train_refine2d(const char *what, const fmio_setup *setup, const fm_image *im, int n_relit,
+                          const fm_image *relit, const uint8_t *buf, size_t size, int threads, uint64_t seed,
+                          fmt_model *m, int verbose)
 {
     const int ns = setup->n_shots, nl = m->n_landmarks;
     if (setup->n_points != nl) {
-        fprintf(stderr, "fmtrain: %s: 2D refinement: %d labels per shot, the model has %d landmarks\n",
-                setup->dir ? setup->dir : "setup", setup->n_points, nl);
+        fprintf(stderr, "fmtrain: %s: 2D refinement: %d labels per shot, the model has %d landmarks\n", what,
+                setup->n_points, nl);
         return 0;
     }
-    uint8_t *buf = NULL;
-    size_t size = 0;
-    float *labels = malloc((size_t)ns * 2 * (size_t)nl * sizeof *labels);
-    fm_status st = labels ? fmt_model_serialize_ex(m, g_bin_bits, &buf, &size) : FM_E_NOMEM;
-    char err[512] = "";
-    if (st == FM_OK) {
-        for (int i = 0; i < ns; i++)
-            memcpy(labels + (size_t)i * 2 * (size_t)nl, setup->shots[i].landmarks,
-                   (size_t)(2 * nl) * sizeof *labels);
-        fmt_refine2d_params *rp = r2_params();
-        rp->n_stages = g_refine2d;
-        rp->threads = p->threads;
-        rp->seed = p->seed;
-        rp->verbose = verbose;
-        const fmt_refine2d_input rin = {ns, im, labels, in->n_relit, in->relit, buf, size};
-        fmt_refine2d_report rep;
-        st = fmt_refine2d_train(&rin, rp, m, &rep, err, sizeof err);
-        if (st == FM_OK) {
-            printf("train: 2D refinement %d stages x %d ferns on %d tracked starts: training landmark error "
-                   "%.3f px as tracked,",
-                   g_refine2d, rp->n_ferns, rep.n_samples, (double)rep.err_start_px);
-            for (int t = 0; t < g_refine2d; t++)
-                printf(" %.3f", (double)rep.err_px[t]);
-            printf(" after each stage (%.1f s)\n", rep.seconds);
-        }
+    float *labels = setup_labels(setup);
+    if (!labels) {
+        fprintf(stderr, "fmtrain: out of memory\n");
+        return 0;
     }
-    free(buf);
+    fmt_refine2d_params *rp = r2_params();
+    rp->n_stages = g_refine2d;
+    rp->threads = threads;
+    rp->seed = seed;
+    rp->verbose = verbose;
+    const fmt_refine2d_input rin = {ns, im, labels, n_relit, relit, buf, size};
+    fmt_refine2d_report rep;
+    char err[512] = "";
+    fm_status st = fmt_refine2d_train(&rin, rp, m, &rep, err, sizeof err);
     free(labels);
     if (st != FM_OK) {
-        fprintf(stderr, "fmtrain: %s\n", err[0] ? err : fm_strerror(st));
+        fprintf(stderr, "fmtrain: %s: %s\n", what, err[0] ? err : fm_strerror(st));
         return 0;
     }
+    printf("train: 2D refinement %d stages x %d ferns on %d tracked starts: training landmark error "
+           "%.3f px as tracked,",
+           g_refine2d, rp->n_ferns, rep.n_samples, (double)rep.err_start_px);
+    for (int t = 0; t < g_refine2d; t++)
+        printf(" %.3f", (double)rep.err_px[t]);
+    printf(" after each stage (%.1f s)\n", rep.seconds);
     return 1;
+}
+
+/* The 2D refinement of a model being trained (m, filled but for it). */
+static int refine2d(const fmio_setup *setup, const fm_image *im, const fmt_train_input *in,
+                    const fmt_train_params *p, fmt_model *m, int verbose)
+{
+    uint8_t *buf = NULL;
+    size_t size = 0;
+    fm_status st = fmt_model_serialize_ex(m, g_bin_bits, &buf, &size);
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot serialize the model: %s\n", setup->dir, fm_strerror(st));
+        return 0;
+    }
+    int ok = train_refine2d(setup->dir, setup, im, in->n_relit, in->relit, buf, size, p->threads, p->seed, m,
+                            verbose);
+    free(buf);
+    return ok;
+}
+
+/* The whole of a file in a malloc'd buffer, or NULL after a message. */
+static uint8_t *read_file(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "fmtrain: %s: cannot open\n", path);
+        return NULL;
+    }
+    uint8_t *buf = NULL;
+    size_t cap = 0, len = 0;
+    for (;;) {
+        if (len == cap) {
+            size_t nc = cap ? 2 * cap : 1u << 20;
+            uint8_t *nb = nc > cap ? realloc(buf, nc) : NULL;
+            if (!nb) {
+                fprintf(stderr, "fmtrain: %s: out of memory\n", path);
+                free(buf);
+                fclose(f);
+                return NULL;
+            }
+            buf = nb;
+            cap = nc;
+        }
+        size_t r = fread(buf + len, 1, cap - len, f);
+        len += r;
+        if (r == 0)
+            break;
+    }
+    int bad = ferror(f);
+    fclose(f);
+    if (bad) {
+        fprintf(stderr, "fmtrain: %s: read error\n", path);
+        free(buf);
+        return NULL;
+    }
+    *n = len;
+    return buf;
+}
+
+int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const fmio_image *images,
+                         fmio_out *out, int verbose)
+{
+    const int ns = setup->n_shots;
+    size_t n = 0, need = 0, out_n = 0;
+    uint8_t *buf = read_file(model_path, &n), *res = NULL;
+    fm_image *im = malloc((size_t)ns * sizeof *im);
+    int rc = 1;
+    fmt_model m;
+    fmt_model_init(&m);
+    if (!buf || !im)
+        goto done;
+    fm_status st = fm_model_measure(buf, n, &need);
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: not a usable model: %s\n", model_path, fm_strerror(st));
+        goto done;
+    }
+    void *mem = malloc(need);
+    fm_model *model = NULL;
+    fm_model_info info;
+    st = mem ? fm_model_init(mem, need, buf, n, &model) : FM_E_NOMEM;
+    if (st == FM_OK)
+        st = fm_model_info_get(model, &info);
+    free(mem);
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: %s\n", model_path, fm_strerror(st));
+        goto done;
+    }
+    if (info.n_refine2d > 0 || info.n_setup != ns) {
+        fprintf(stderr, "fmtrain: %s: %s\n", model_path,
+                info.n_refine2d > 0 ? "has a 2D refinement already"
+                                    : "was not trained on this setup (another shot count)");
+        goto done;
+    }
+    for (int i = 0; i < ns; i++)
+        im[i] = (fm_image){images[i].data, images[i].width, images[i].height, images[i].width, 1};
+    m.n_landmarks = info.n_landmarks;
+    if (g_refine2d < 1)
+        g_refine2d = 2;
+    fmt_train_params *p = params();
+    if (!train_refine2d(model_path, setup, im, 0, NULL, buf, n, p->threads, p->seed, &m, verbose))
+        goto done;
+    if ((st = fmt_model_append_refine2d(buf, n, &m, &res, &out_n)) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot add the refinement: %s\n", model_path, fm_strerror(st));
+        goto done;
+    }
+    fwrite(res, 1, out_n, fmio_out_file(out));
+    char err[512];
+    st = fmio_out_commit(out, err, sizeof err);
+    out = NULL;
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        goto done;
+    }
+    rc = 0;
+done:
+    fmio_out_discard(out);
+    fmt_model_free(&m);
+    free(buf);
+    free(res);
+    free(im);
+    return rc;
 }
 
 int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *setup,

@@ -25,6 +25,12 @@ int fmtrain_train_option(int argc, char **argv, int *i);
  * before the fit, outfile.h), committed on success and discarded on error
  * (out is consumed either way). Returns the exit code (0 on success); errors
  * are printed naming the file. */
+/* fmtrain --add-refine2d: model_path's model (trained on setup, no 2D
+ * refinement yet) with a 2D refinement trained on setup's shots, written to
+ * out (committed, or discarded on error). 0, or 1 after a message. */
+int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const fmio_image *images,
+                         fmio_out *out, int verbose);
+
 int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *setup,
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose);
