@@ -77,10 +77,14 @@ pack "$T/ict" shot00_neutral_office shot18_kiss_office shot32_laugh_office > "$O
 pack "$T/jpg" shot00_neutral_office shot31_smile_office > "$O/setup/seed-head-jpg"
 
 # models: the hand-made one of the runtime tests, and two tiny trained ones
-# (8- and 16-bit bins, with the contour and verifier sections)
+# (8- and 16-bit bins, with the contour and verifier sections; TINY leaves
+# the 2D refinement out, which the last seed has)
 cp fixtures/runtime/hand-model.bin "$O/model/seed-hand.bin"
-TINY="-q --threads 1 --stages 2 --points 8 --ferns 3 --aug-grid 1 --aug-rot 1 --aug-expr 1 --verify-ferns 4"
+TINY="-q --threads 1 --stages 2 --points 8 --ferns 3 --aug-grid 1 --aug-rot 1 --aug-expr 1 --verify-ferns 4 --refine2d 0"
 "$B/fmtrain" $TINY --depth 3 --bits 16 --no-hist-norm "$T/ict" "$O/model/seed-ict16.bin" >/dev/null 2>&1
 "$B/fmsynth" setup --model "$T/head.fmf" --out "$T/head64" --size 64x48 --gray --format pnm >/dev/null 2>&1
 "$B/fmtrain" $TINY --depth 2 --contour-cand 3 "$T/head64" "$O/model/seed-head8.bin" >/dev/null 2>&1
+# and one with a small 2D refinement section (after the verifier)
+"$B/fmtrain" $TINY --depth 2 --contour-cand 3 --refine2d 1 --refine2d-ferns 2 --refine2d-points 6 \
+    --refine2d-depth 2 --refine2d-samples 2 "$T/head64" "$O/model/seed-head8-r2d.bin" >/dev/null 2>&1
 du -sh "$O"

@@ -91,6 +91,10 @@ static void usage(FILE *f)
             "  --smooth FRAMES     temporal filter of the motion: time constant at rest,\n"
             "                      in frames; adaptive, fast motion is not held back\n"
             "                      (default %g; 0: off, the raw regression result)\n"
+            "  --no-refine2d       report the projection of the motion, not the landmarks of\n"
+            "                      the model's 2D refinement (docs/runtime.md)\n"
+            "  --refine2d-smooth FRAMES  temporal filter of the refinement's landmark moves\n"
+            "                      (default %g; 0: off)\n"
             "  --no-verify         the model's face verifier reports but does not decide\n"
             "                      (docs/runtime.md)\n"
             "  --scalar            scalar kernels only\n"
@@ -104,7 +108,7 @@ static void usage(FILE *f)
             "  --version           the libfm version (as the first argument)\n"
             "\n"
             "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n",
-            FMTK_REDETECT_DEFAULT, (double)FM_SMOOTH_DEFAULT);
+            FMTK_REDETECT_DEFAULT, (double)FM_SMOOTH_DEFAULT, (double)FM_REFINE2D_SMOOTH_DEFAULT);
 }
 
 static double now_s(void)
@@ -133,7 +137,7 @@ static void nap(double s)
 enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
-    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
+    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_R2D_OFF, OPT_R2D_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
     OPT_PROGRESS, OPT_NO_VERIFY, OPT_KERNELS, OPT_REDETECT, OPT_PREDICTOR,
     OPT_HELP
 };
@@ -231,6 +235,14 @@ static int set_option(options *o, int c, const char *arg)
         }
         o->cfg.smooth = f;
         return 0;
+    case OPT_R2D_OFF: o->cfg.refine2d = 0; return 0;
+    case OPT_R2D_SMOOTH:
+        if (!fmio_parse_float(arg, &f) || !(f >= 0 && f <= 1000)) {
+            fprintf(stderr, "fmtrack: --refine2d-smooth %s: expected frames in 0..1000\n", arg);
+            return 2;
+        }
+        o->cfg.refine2d_smooth = f;
+        return 0;
     case OPT_SCALAR: o->cfg.force_scalar = 1; return 0;
     case OPT_KERNELS:
         if (fm_kernels_parse(arg, &o->cfg.max_kernels) != FM_OK) {
@@ -314,6 +326,8 @@ static int parse_options(int argc, char **argv, options *o)
         {"n-init", required_argument, 0, OPT_NINIT},
         {"lost-spread", required_argument, 0, OPT_SPREAD},
         {"smooth", required_argument, 0, OPT_SMOOTH},
+        {"no-refine2d", no_argument, 0, OPT_R2D_OFF},
+        {"refine2d-smooth", required_argument, 0, OPT_R2D_SMOOTH},
         {"no-verify", no_argument, 0, OPT_NO_VERIFY},
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"kernels", required_argument, 0, OPT_KERNELS},
