@@ -840,11 +840,21 @@ static void refine2d_landmarks(fm_tracker *t, const fm_image *img, fm_result *r)
         const int8_t **rows = t->rows;
         for (int k = 0; k < st->n_ferns; k++)
             rows[k] = base + ((size_t)k * fern_len + (size_t)t->bins[k] * row_len) * vbytes;
-        if (st->bins8)
-            t->k.accumulate_rows8(acc, rows, st->lshift, st->n_ferns, dim_pad, 0, t->lo, t->hi);
-        else
+        if (st->bins8) {
+            /* in slices of at most 64 outputs, the width the SIMD row kernels
+             * keep in registers (wider rows take their slower fallback);
+             * every output is independent, so the sums are the same */
+            for (int d0 = 0; d0 < dim_pad; d0 += 64) {
+                if (d0 > 0)
+                    for (int k = 0; k < st->n_ferns; k++)
+                        rows[k] += 64;
+                const int w = dim_pad - d0 < 64 ? dim_pad - d0 : 64;
+                t->k.accumulate_rows8(acc + d0, rows, st->lshift, st->n_ferns, w, 0, t->lo, t->hi);
+            }
+        } else {
             for (int k = 0; k < st->n_ferns; k++)
                 t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], dim_pad, 0, t->lo, t->hi);
+        }
         for (int k = 0; k < nl; k++) {
             const float d[2] = {(float)acc[2 * k] * st->unit[2 * k],
                                 (float)acc[2 * k + 1] * st->unit[2 * k + 1]};
