@@ -418,25 +418,29 @@ START_TEST(test_model_on_auto_labels)
     ck_assert_msg(fmio_csv_read(g_gt, &gt, err, sizeof err) == FM_OK, "%s", err);
     snprintf(pts, sizeof pts, "%s/first.pts", g_tmp);
     write_first_pts(&gt, pts);
-    double rms[2];
+    /* [model][0]: the 3D result (--no-refine2d, the projection of the
+     * motion); [model][1]: the reported landmarks, 2D refinement included */
+    double rms[2][2];
     static const char *const which[2] = {"truth", "auto"};
     for (int m = 0; m < 2; m++) {
         snprintf(cmd, sizeof cmd, "%s/fmtrain " TRAIN_OPTS " %s %s/%s.bin", g_bin,
                  m ? g_auto : g_truth, g_tmp, which[m]);
         ck_assert_msg(run_tagged("train", cmd) == 0, "%s", cmd);
-        snprintf(cmd, sizeof cmd,
-                 "%s/fmtrack --model %s/%s.bin --init-pts %s --landmarks --csv %s/%s.csv %s",
-                 g_bin, g_tmp, which[m], pts, g_tmp, which[m], g_video);
-        ck_assert_msg(run_tagged("track", cmd) == 0, "%s", cmd);
-        snprintf(cmd, sizeof cmd, "%s/%s.csv", g_tmp, which[m]);
-        rms[m] = track_rms(cmd, &gt);
+        for (int r = 0; r < 2; r++) {
+            snprintf(cmd, sizeof cmd,
+                     "%s/fmtrack --model %s/%s.bin --init-pts %s --landmarks --csv %s/%s%d.csv %s %s",
+                     g_bin, g_tmp, which[m], pts, g_tmp, which[m], r, r ? "" : "--no-refine2d", g_video);
+            ck_assert_msg(run_tagged("track", cmd) == 0, "%s", cmd);
+            snprintf(cmd, sizeof cmd, "%s/%s%d.csv", g_tmp, which[m], r);
+            rms[m][r] = track_rms(cmd, &gt);
+        }
     }
     fmio_csv_table_free(&gt);
-    double ratio = rms[1] / rms[0];
+    double ratio = rms[1][0] / rms[0][0];
     fprintf(stderr,
             "  tracking the video: model on true landmarks %.2f px, on automatic ones %.2f px "
-            "(%.2f x)\n",
-            rms[0], rms[1], ratio);
+            "(%.2f x); with the 2D refinement %.2f and %.2f px (%.2f x)\n",
+            rms[0][0], rms[1][0], ratio, rms[0][1], rms[1][1], rms[1][1] / rms[0][1]);
     /* The issue's goal: 1.3 x. Uncalibrated labels are 2.5-2.8 x (setup
      * seeds 11, 31, 41): the predictor's points sit 1-7 px from the head's
      * own landmark definitions and a model trained on them tracks those
@@ -444,9 +448,14 @@ START_TEST(test_model_on_auto_labels)
      * --mirror --boxes 5): 1.38, 1.23, 1.12 x on setup seeds 11, 31, 41
      * with calibration seed 1 (the test's), 1.21, 1.32, 1.00 x with seed 2:
      * mean 1.21 x (docs/results.md). The bound: that mean plus twice the
-     * six runs' standard deviation (0.14). */
+     * six runs' standard deviation (0.14). The bound is on the 3D result
+     * (what the labels do to the user's blendshapes and the regressor, as
+     * measured before the 2D refinement existed): the refinement learns the
+     * labels' own definition of each point, the detector's bias included,
+     * so it helps the true-label model more (its ratio is printed). */
     ck_assert_msg(ratio < MAX_RATIO, "automatic labels: %.2f x the true labels' error", ratio);
-    ck_assert_msg(rms[1] < 6.0, "automatic labels: %.2f px", rms[1]);
+    ck_assert_msg(rms[1][0] < 6.0 && rms[1][1] < 6.0, "automatic labels: %.2f / %.2f px", rms[1][0],
+                  rms[1][1]);
 }
 END_TEST
 

@@ -171,7 +171,7 @@ static fm_model_info loaded_info(const char *buf, size_t n, const char *expr1)
 START_TEST(test_tool_trains_and_writes)
 {
     write_blob_setup();
-    char args[1600], out1[600], out2[600];
+    char args[3200], out1[600], out2[600];
     snprintf(out1, sizeof out1, "%s/t2.bin", tmpdir());
     snprintf(out2, sizeof out2, "%s/t1.bin", tmpdir());
     snprintf(args, sizeof args, SMALL " --threads 2 %s %s", g_dir, out1);
@@ -208,8 +208,37 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert_int_eq(info.hist_norm, 1);
     ck_assert_int_eq(info.n_setup, NS);
     ck_assert_int_eq(info.image_width, W);
-    free(b1);
+    ck_assert_int_eq(info.n_refine2d, 3); /* the default 2D refinement */
     free(b2);
+    /* --refine2d 0 leaves it out, and --add-refine2d puts the same one back:
+     * the file is byte for byte the full training's */
+    char out3[600];
+    snprintf(out3, sizeof out3, "%s/t3.bin", tmpdir());
+    snprintf(args, sizeof args, SMALL " --refine2d 0 -q %s %s", g_dir, out2);
+    ck_assert_int_eq(run(args, "train_r2d0"), 0);
+    b2 = slurp(out2, &n2);
+    ck_assert_int_eq(loaded_info(b2, n2, NULL).n_refine2d, 0);
+    ck_assert_uint_lt(n2, n1);
+    free(b2);
+    snprintf(args, sizeof args, SMALL " -q --add-refine2d %s %s %s", out2, g_dir, out3);
+    ck_assert_int_eq(run(args, "add_r2d"), 0);
+    size_t n3;
+    char *b3 = slurp(out3, &n3);
+    ck_assert_ptr_nonnull(b3);
+    ck_assert_msg(n3 == n1 && memcmp(b1, b3, n1) == 0, "--add-refine2d wrote another model than training");
+    free(b3);
+    free(b1);
+    /* a model that has one already, or no model: a clear error, exit 1 */
+    snprintf(args, sizeof args, SMALL " -q --add-refine2d %s %s %s/t4.bin", out3, g_dir, tmpdir());
+    ck_assert_int_eq(run(args, "add_r2d_twice"), 1);
+    se = output("add_r2d_twice", "err");
+    ck_assert_msg(strstr(se, "t3.bin") && strstr(se, "has a 2D refinement already"), "%s", se);
+    free(se);
+    snprintf(args, sizeof args, SMALL " -q --add-refine2d %s/none.bin %s %s/t4.bin", tmpdir(), g_dir, tmpdir());
+    ck_assert_int_eq(run(args, "add_r2d_none"), 1);
+    se = output("add_r2d_none", "err");
+    ck_assert_msg(strstr(se, "none.bin: cannot open"), "%s", se);
+    free(se);
     /* --no-hist-norm and --bits 16 reach the model. */
     snprintf(args, sizeof args, SMALL " --no-hist-norm --bits 16 -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_nohn"), 0);

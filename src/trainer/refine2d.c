@@ -49,14 +49,14 @@ typedef char refine2d_limit_matches[FMT_REFINE2D_MAX_STAGES == FM_MODEL_MAX_REFI
 void fmt_refine2d_params_default(fmt_refine2d_params *p)
 {
     memset(p, 0, sizeof *p);
-    p->n_stages = 2;
+    p->n_stages = 3;
     p->n_points = 200;
     p->n_ferns = 100;
     p->depth = 4;
     p->beta = 20.0f;
     p->learning_rate = 0.5f;
-    p->radius = 0.06f;
-    p->per_shot = 40;
+    p->radius = 0.04f;
+    p->per_shot = 80;
     p->noise_px = 1.5f;
     p->noise_expr = 0.05f;
     p->pixel_noise = 0.0f;

@@ -26,14 +26,14 @@
 #define FMT_REFINE2D_MAX_STAGES 8
 
 typedef struct fmt_refine2d_params {
-    int n_stages;        /* stages, each re-sampling at the moved landmarks (default 2) */
+    int n_stages;        /* stages, each re-sampling at the moved landmarks (default 3) */
     int n_points;        /* sample points per stage (default 200) */
     int n_ferns;         /* ferns per stage (default 100) */
     int depth;           /* features per fern (default 4) */
     float beta;          /* shrinkage of Eq. 7, in samples (default 20) */
     float learning_rate; /* every bin output times this (default 0.5) */
-    float radius;        /* point offsets uniform in a ball of radius * face size (default 0.06) */
-    int per_shot;        /* training samples per setup shot (default 40) */
+    float radius;        /* point offsets uniform in a ball of radius * face size (default 0.04) */
+    int per_shot;        /* training samples per setup shot (default 80) */
     float noise_px;      /* half the samples: the tracked motion moved by Gaussian noise of
                             this many pixels (translation; default 1.5) */
     float noise_expr;    /* ... and its coefficients by this (default 0.05) */

@@ -410,6 +410,15 @@ int fmsetup_label(const fmsetup_label_opts *o, FILE *out, FILE *errs, fmsetup_la
         n_none += kind[i] == FMSETUP_SHOT_NO_FACE;
         n_fix += kind[i] == FMSETUP_SHOT_NO_FACE || suspect[i];
     }
+    /* fmtrain then leaves out the 2D refinement, which would learn the
+     * detector's definition of every point (docs/training.md) */
+    if (n_placed > 0 && !s.auto_labels) {
+        s.auto_labels = 1;
+        if (fmio_setup_write_ini(o->dir, &s, err, sizeof err) != FM_OK) {
+            fprintf(errs, "fmsetup: %s\n", err);
+            goto out;
+        }
+    }
     if (!o->quiet)
         fprintf(out, "%d shots: %d placed, %d kept, %d without a face\n", s.n_shots, n_placed, n_kept,
                n_none);

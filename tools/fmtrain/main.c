@@ -55,7 +55,7 @@ static void usage(FILE *fp)
             "  --add-refine2d IN.bin  no fit and no regressor: write MODEL.bin as IN.bin (a\n"
             "                    model trained on SETUP_DIR, without a 2D refinement) plus a 2D\n"
             "                    landmark refinement trained on SETUP_DIR (--refine2d N stages,\n"
-            "                    default 2, and the --refine2d-* options)\n"
+            "                    default 3, and the --refine2d-* options)\n"
             "  --focal F         the focal length in pixels is known: F (default: setup.ini's\n"
             "                    focal if given, else estimated)\n"
             "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"

@@ -39,8 +39,9 @@ static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
 static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
 static const char *g_reexpress_dump;
 /* the 2D landmark refinement (docs/training.md, "2D landmark refinement") */
-#define FMTRAIN_REFINE2D_DEFAULT 2
+#define FMTRAIN_REFINE2D_DEFAULT 3
 static int g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
+static int g_refine2d_given; /* --refine2d on the command line */
 static fmt_refine2d_params g_r2;
 static int g_r2_set;
 
@@ -252,7 +253,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 22: g_reexpress_min = v; break;
         case 23: g_reexpress_max = v; break;
         case 24: p->pair_dist = (float)v; break;
-        case 25: g_refine2d = (int)v; break;
+        case 25: g_refine2d = (int)v; g_refine2d_given = 1; break;
         case 26: r2_params()->n_ferns = (int)v; break;
         case 27: r2_params()->n_points = (int)v; break;
         case 28: r2_params()->depth = (int)v; break;
@@ -509,7 +510,7 @@ int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const 
         im[i] = (fm_image){images[i].data, images[i].width, images[i].height, images[i].width, 1};
     m.n_landmarks = info.n_landmarks;
     if (g_refine2d < 1)
-        g_refine2d = 2;
+        g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
     fmt_train_params *p = params();
     if (!train_refine2d(model_path, setup, im, 0, NULL, buf, n, p->threads, p->seed, &m, verbose))
         goto done;
@@ -637,8 +638,16 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     }
     /* the face model's landmark layout, for viewers (fm_model_landmark_layout) */
     m.ibug68 = face->ibug68 && m.n_landmarks == 68;
-    if (g_refine2d > 0 && !refine2d(setup, im, &in, p, &m, verbose))
+    if (g_refine2d > 0 && setup->auto_labels && !g_refine2d_given) {
+        /* It learns the labels' own definition of each point: with a
+         * detector's labels, its bias (on fmsynth it made the tracked error
+         * larger, tests/test_fmsetup.c). */
+        printf("train: no 2D refinement: the labels are automatic (%s/setup.ini: labels = automatic; "
+               "--refine2d N trains one anyway)\n",
+               setup->dir);
+    } else if (g_refine2d > 0 && !refine2d(setup, im, &in, p, &m, verbose)) {
         goto out;
+    }
     uint8_t *buf = NULL;
     size_t size = 0;
     fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);

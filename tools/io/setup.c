@@ -185,9 +185,14 @@ static fm_status read_ini(fmio_setup *s, const char *dir, char *err, size_t err_
                                "%s:%d: focal '%s' is not a positive number of pixels", path, ln,
                                val);
             have_focal = 1;
+        } else if (strcmp(key, "labels") == 0) {
+            if (strcmp(val, "hand") && strcmp(val, "automatic"))
+                st = fmio__err(FM_E_PARSE, err, err_size,
+                               "%s:%d: labels '%s': expected hand or automatic", path, ln, val);
+            s->auto_labels = !strcmp(val, "automatic");
         } else {
             st = fmio__err(FM_E_PARSE, err, err_size,
-                           "%s:%d: unknown key '%s' (known: model, focal)", path, ln, key);
+                           "%s:%d: unknown key '%s' (known: model, focal, labels)", path, ln, key);
         }
     }
     if (st == FM_OK && !s->model)
@@ -408,9 +413,11 @@ static int clean_field(const char *s)
     return 1;
 }
 
-static fm_status write_files(const char *dir, const fmio_setup *s, char *err, size_t err_size)
+fm_status fmio_setup_write_ini(const char *dir, const fmio_setup *s, char *err, size_t err_size)
 {
-    /* setup.ini and manifest.tsv each through a temporary (outfile.h). */
+    if (!dir || !s || !s->model || !*s->model || strchr(s->model, '\n'))
+        return fmio__err(FM_E_ARG, err, err_size, "%s: bad setup (model)", dir ? dir : "(null)");
+    /* through a temporary (outfile.h) */
     char *path = fmio__join(dir, "setup.ini");
     if (!path)
         return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
@@ -423,10 +430,20 @@ static fm_status write_files(const char *dir, const fmio_setup *s, char *err, si
     fprintf(f, "# libfm setup directory (docs/setup-directory.md)\nmodel = %s\n", s->model);
     if (s->focal > 0)
         fprintf(f, "focal = %.9g\n", s->focal);
-    if ((st = fmio_out_commit(o, err, err_size)) != FM_OK)
-        return st;
+    if (s->auto_labels)
+        fprintf(f, "labels = automatic\n");
+    return fmio_out_commit(o, err, err_size);
+}
 
-    path = fmio__join(dir, "manifest.tsv");
+static fm_status write_files(const char *dir, const fmio_setup *s, char *err, size_t err_size)
+{
+    /* setup.ini and manifest.tsv each through a temporary (outfile.h). */
+    fm_status st = fmio_setup_write_ini(dir, s, err, err_size);
+    if (st)
+        return st;
+    fmio_out *o;
+    FILE *f;
+    char *path = fmio__join(dir, "manifest.tsv");
     if (!path)
         return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
     st = fmio_out_open(path, 0, &o, err, err_size);

@@ -47,6 +47,7 @@ typedef struct fmio_setup {
     char *model;      /* model = value as written in setup.ini */
     char *model_path; /* resolved: dir/model (or model itself when absolute) */
     double focal;     /* pixels; 0 = absent (estimate it) */
+    int auto_labels;  /* setup.ini "labels = automatic" (fmsetup label placed them); 0: hand */
     int n_points;     /* landmarks per shot, the same for every shot */
     int n_shots;
     fmio_shot *shots;
@@ -78,11 +79,15 @@ fm_status fmio_setup_load_image(const fmio_setup *s, int i, int want_channels, f
 /* Write a setup directory (created if missing): setup.ini from s->model and
  * s->focal (written when > 0), manifest.tsv and each shot's .pts (named from
  * shots[i].image); n_points 0 writes no .pts and needs no landmarks (a
- * capture before its labels, fmsetup capture). Uses only: model, focal, n_points, n_shots and per shot
+ * capture before its labels, fmsetup capture). Uses only: model, focal, auto_labels, n_points, n_shots and per shot
  * image, landmarks, prior, n_weights, weights, lighting (NULL = ""); the
  * images themselves are NOT written: save them with fmio_image_save to
  * DIR/shots[i].image. Weights are written with %.9g. */
 fm_status fmio_setup_write(const char *dir, const fmio_setup *s, char *err, size_t err_size);
+
+/* Rewrite only DIR/setup.ini from s->model, s->focal and s->auto_labels
+ * (through a temporary). */
+fm_status fmio_setup_write_ini(const char *dir, const fmio_setup *s, char *err, size_t err_size);
 
 /* Parse one manifest expression field ("-", "neutral", "a=0.5,b=1") into
  * shot's prior, n_weights and weights (malloc'd). FM_E_PARSE with the
