@@ -277,7 +277,10 @@ START_TEST(test_threads_identical)
     fmt_model m1, m3;
     fmt_model_init(&m1);
     fmt_model_init(&m3);
+    /* one thread, and the runtime's scalar kernels (the spec) for the
+     * appearance vectors instead of the SIMD ones: the same model */
     small_params(&p, 1);
+    p.scalar_kernels = 1;
     ck_assert_int_eq(fmt_train(&in, &p, &m1, NULL, NULL, 0), FM_OK);
     small_params(&p, 3);
     ck_assert_int_eq(fmt_train(&in, &p, &m3, NULL, NULL, 0), FM_OK);

@@ -56,6 +56,10 @@ int fmt__workers_init(fmt__ctx *c, int n_threads)
     fmt__workers_free(c);
     if (n_threads > c->n_shots)
         n_threads = c->n_shots;
+    /* fmt__par_for runs at most this many (fmtrain --threads goes to 256):
+     * more workers would leave the shots of the others undone */
+    if (n_threads > FMT_FIT_MAX_THREADS)
+        n_threads = FMT_FIT_MAX_THREADS;
     if (n_threads <= 1)
         return 0;
     const int L = c->L, n = 6 + c->ne, nmax = n > c->nid ? n : c->nid;

@@ -285,7 +285,7 @@ static void pool_stop(pool *p)
 
 /* Scratch of one worker thread. */
 typedef struct thread_buf {
-    float *work;   /* n_landmarks * 3 */
+    float *work;   /* nl3p + 4 (the project kernel may read a float past a triple), 16-byte aligned */
     int32_t *xy;   /* 2 * Pp */
     uint8_t *raw;  /* Pp */
     int16_t *blk;  /* Pp * COV_BLOCK */
@@ -333,6 +333,17 @@ typedef struct trainer {
     double *ch_err;   /* n_chunks * 3: sum |dx'|^2, sum px error, count */
     float *gt_uv;     /* n_targets * L * 2 */
     int err_stride;
+    /* The appearance vectors are sampled with the runtime's SIMD kernels
+     * (kernels.h: the same bytes as fmt_appearance's scalar spec), on the
+     * padded copies of the blendshapes they take. */
+    fm__kernels kern;
+    fm__camera cam;
+    int nl3p;         /* 3 * n_landmarks rounded up to 4 */
+    float *b0_pad;    /* nl3p, 16-byte aligned, padding zero */
+    float *deltas_pad; /* n_expr * nl3p, likewise */
+    uint16_t *lm16;   /* P: the stage's point landmarks as the project kernel takes them */
+    /* wall seconds of the stage's parts, for the verbose log */
+    double t_sample, t_stats, t_select, t_passes, t_reduce;
 } trainer;
 
 static const float *gt_x(const trainer *tr, int i)
@@ -346,6 +357,60 @@ static void chunk_range(const trainer *tr, int item, int *i0, int *i1)
     *i1 = *i0 + CHUNK < tr->N ? *i0 + CHUNK : tr->N;
 }
 
+/* lround(x) clamped to [0, 255], without the call: below 0.5 lround gives
+ * at most 0, from 255.5 at least 256; in between, truncation is the floor
+ * and x minus it is exact, so a fraction >= 0.5 rounds up (half away from
+ * zero, as lround). */
+static uint8_t round_gray(double x)
+{
+    if (!(x >= 0.5))
+        return 0;
+    if (x >= 255.5)
+        return 255;
+    const int t = (int)x;
+    return (uint8_t)(t + (x - (double)t >= 0.5));
+}
+
+/* fmt_appearance of sample x into v, with the kernel table: the blend of the
+ * non-zero coefficients (what fm__blend_points skips, the tracker's blend()
+ * skips too), the project kernel, the sampler and the histogram kernel. */
+static void sample_appearance(const trainer *tr, const fm_image *img, const float *x, thread_buf *b,
+                              uint8_t *v)
+{
+    const int ne = tr->ne, P = tr->P;
+    int idx[FM_MAX_EXPR], n_nz = 0;
+    float coef[FM_MAX_EXPR];
+    for (int e = 0; e < ne; e++)
+        if (x[e] != 0.0f) {
+            idx[n_nz] = e;
+            coef[n_nz++] = x[e];
+        }
+    tr->kern.blend(b->work, tr->b0_pad, tr->deltas_pad, tr->nl3p, idx, coef, n_nz, tr->nl3p);
+    fm__proj pr;
+    fm__quat_to_mat(x + ne, pr.R);
+    memcpy(pr.T, x + ne + 4, sizeof pr.T);
+    pr.focal = tr->cam.focal;
+    pr.cx = tr->cam.cx;
+    pr.cy = tr->cam.cy;
+    tr->kern.project(&pr, b->work, tr->lm16, tr->st->point_offset, P, b->xy);
+    switch (tr->m->hist_norm) {
+    case FM_APPEARANCE_RANK:
+        tr->kern.sample(img, b->xy, P, b->raw);
+        tr->kern.hist(b->raw, P, v);
+        break;
+    case FM_APPEARANCE_LOG:
+        tr->kern.sample(img, b->xy, P, v);
+        fm__log_normalize_c(v, P, v);
+        break;
+    case FM_APPEARANCE_LOGZ:
+        tr->kern.sample(img, b->xy, P, b->raw);
+        fm__log_standardize_c(b->raw, P, v);
+        break;
+    default:
+        tr->kern.sample(img, b->xy, P, v);
+    }
+}
+
 static void job_appearance(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
@@ -354,18 +419,15 @@ static void job_appearance(void *ctx, int item, int tid)
     const double sigma = tr->prm->pixel_noise;
     for (int i = i0; i < i1; i++) {
         uint8_t *v = tr->V + (size_t)i * tr->Pp;
-        fmt_appearance(tr->m, tr->st, fmt__train_set_image(tr->in, tr->ts, i), tr->xc + (size_t)i * tr->dp,
-                       tr->tb[tid].work, tr->tb[tid].xy, tr->tb[tid].raw, v);
+        sample_appearance(tr, fmt__train_set_image(tr->in, tr->ts, i), tr->xc + (size_t)i * tr->dp, &tr->tb[tid], v);
         if (sigma > 0) {
             /* training-time noise on the appearance vector (a regularizer: the 60
              * images' exact gray levels cannot be memorized); one stream per
              * stage and sample, so the thread partition cannot change it */
             fmt__rng r;
             fmt__rng_seed(&r, tr->prm->seed, STREAM_NOISE, (uint64_t)tr->stage * (uint64_t)tr->N + (uint64_t)i);
-            for (int p = 0; p < tr->P; p++) {
-                long q = lround(v[p] + sigma * fmt__rng_normal(&r));
-                v[p] = (uint8_t)(q < 0 ? 0 : q > 255 ? 255 : q);
-            }
+            for (int p = 0; p < tr->P; p++)
+                v[p] = round_gray(v[p] + sigma * fmt__rng_normal(&r));
         }
     }
 }
@@ -863,9 +925,12 @@ static void best_pair(const trainer *tr, const double *Y, double *c, int *pa, in
     *pb = bb;
 }
 
+static double now_s(void);
+
 static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double *c)
 {
     const int dim = tr->dim, Pp = tr->Pp, P = tr->P, nb = tr->nb;
+    double t0 = now_s();
     fmt__rng r;
     fmt__rng_seed(&r, tr->prm->seed, STREAM_FERN, (uint64_t)t * (uint64_t)tr->prm->n_ferns + (uint64_t)k);
     double Y[FM_MAX_EXPR + 7];
@@ -892,6 +957,8 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
         fe->pair_b[f] = (uint16_t)b;
     }
     tr->fern = fe;
+    double t1 = now_s();
+    tr->t_select += t1 - t0;
     pool_run(pl, job_minmax, tr, tr->n_chunks);
     for (int f = 0; f < tr->F; f++) {
         int lo = 256, hi = -256;
@@ -903,6 +970,8 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
         fe->thresh[f] = (int16_t)(hi > lo ? lo + fmt__rng_int(&r, hi - lo) : lo);
     }
     pool_run(pl, job_bins, tr, tr->n_chunks);
+    double t2 = now_s();
+    tr->t_passes += t2 - t1;
     /* Eq. 7: sum / (|Omega_b| + beta) = 1 / (1 + beta/|Omega|) * mean. */
     double beta = tr->prm->beta, nu = tr->prm->learning_rate > 0 ? tr->prm->learning_rate : 1.0;
     for (int b = 0; b < nb; b++) {
@@ -940,6 +1009,7 @@ static void train_fern(trainer *tr, pool *pl, fmt_fern *fe, int t, int k, double
     tr->upd = tr->bins_p;
     tr->bins_p = tmp;
     tr->pending = 1;
+    tr->t_reduce += now_s() - t2;
 }
 
 /* ---- setup and the main loop ------------------------------------------- */
@@ -1110,6 +1180,16 @@ static float translation_sigma(const fmt_train_input *in, const fmt__train_set *
     return sigma > 1e-6 ? (float)sigma : 1.0f;
 }
 
+/* n zeroed floats, 16-byte aligned as the SIMD kernels require (free()d). */
+static float *aligned_floats(size_t n)
+{
+    void *p = NULL;
+    if (posix_memalign(&p, 64, n * sizeof(float)) != 0)
+        return NULL;
+    memset(p, 0, n * sizeof(float));
+    return p;
+}
+
 #define T_ALLOC_(arr, count)                                                                      \
     do {                                                                                         \
         (arr) = calloc((size_t)(count), sizeof *(arr));                                          \
@@ -1197,8 +1277,20 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     T_ALLOC_(tr.V, (size_t)tr.N * Pp);
     T_ALLOC_(tr.bin, tr.N);
     T_ALLOC_(tr.tb, tr.nt);
+    fm__kernels_init(&tr.kern, prm->scalar_kernels);
+    fm__camera_init(&tr.cam, out->focal, out->image_w, out->image_h);
+    tr.nl3p = (3 * tr.L + 3) / 4 * 4;
+    if (!(tr.b0_pad = aligned_floats((size_t)tr.nl3p)) ||
+        !(tr.deltas_pad = aligned_floats((size_t)(tr.ne > 0 ? tr.ne : 1) * tr.nl3p)))
+        goto nomem;
+    memcpy(tr.b0_pad, in->b0, (size_t)tr.L * 3 * sizeof *tr.b0_pad);
+    for (int e = 0; e < tr.ne; e++)
+        memcpy(tr.deltas_pad + (size_t)e * tr.nl3p, in->deltas + (size_t)e * tr.L * 3,
+               (size_t)tr.L * 3 * sizeof *tr.deltas_pad);
+    T_ALLOC_(tr.lm16, tr.P);
     for (int t = 0; t < tr.nt; t++) {
-        T_ALLOC_(tr.tb[t].work, (size_t)tr.L * 3);
+        if (!(tr.tb[t].work = aligned_floats((size_t)tr.nl3p + 4)))
+            goto nomem;
         T_ALLOC_(tr.tb[t].xy, 2 * Pp);
         T_ALLOC_(tr.tb[t].raw, Pp);
         T_ALLOC_(tr.tb[t].blk, Pp * COV_BLOCK);
@@ -1243,7 +1335,8 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
     if (prm->verbose)
         fprintf(stderr,
                 "fmtrain: %d shots, %d samples, T=%d P=%d K=%d F=%d beta=%g, %d thread(s), "
-                "appearance %s, pair distance %g, sigma %.3f cm\nfmtrain: initial error %.3f px, |dx'| %.4f\n",
+                "appearance %s, pair distance %g, sigma %.3f cm\nfmtrain: initial error %.3f px, |dx'| %.4f "
+                "(augmentation and set-up %.2f s)\n",
                 in->n_shots, tr.N, prm->n_stages, tr.P, prm->n_ferns, tr.F, (double)prm->beta,
                 pl.n,
                 prm->hist_norm == FM_APPEARANCE_LOGZ   ? "logz"
@@ -1251,7 +1344,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 : prm->hist_norm == FM_APPEARANCE_RANK ? "rank"
                                                        : "raw",
                 (double)prm->pair_dist, (double)out->translation_sigma,
-                (double)sum->err_px[0], (double)sum->err_dx[0]);
+                (double)sum->err_px[0], (double)sum->err_dx[0], now_s() - t_start);
 
     if (prm->verbose && tr.N > 500000)
         fprintf(stderr,
@@ -1284,11 +1377,17 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         fmt_stage *stg = &out->stages[t];
         const double stage_t0 = now_s();
         draw_points(&tr, stg, t, radius, hull, n_hull);
+        for (int p = 0; p < tr.P; p++)
+            tr.lm16[p] = (uint16_t)stg->point_landmark[p];
         tr.st = stg;
         tr.stage = t;
+        tr.t_select = tr.t_passes = tr.t_reduce = 0;
         pool_run(&pl, job_appearance, &tr, tr.n_chunks);
         pool_run(&pl, job_transpose, &tr, tr.n_chunks);
+        const double stats_t0 = now_s();
+        tr.t_sample = stats_t0 - stage_t0;
         stage_statistics(&tr, &pl);
+        tr.t_stats = now_s() - stats_t0;
         stage_setup_s += now_s() - stage_t0;
         for (int k = 0; k < prm->n_ferns; k++) {
             const double fern_t0 = now_s();
@@ -1311,9 +1410,10 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
         tr.pending = 0;
         measure_error(&tr, &pl, &sum->err_px[t + 1], &sum->err_dx[t + 1]);
         if (prm->verbose)
-            fprintf(stderr, "fmtrain: stage %d/%d done: error %.3f px, |dx'| %.4f, %.1f s\n",
+            fprintf(stderr, "fmtrain: stage %d/%d done: error %.3f px, |dx'| %.4f, %.1f s (appearance %.2f s, "
+                            "statistics %.2f s, ferns: select %.2f s, sample passes %.2f s, bin sums %.2f s)\n",
                     t + 1, prm->n_stages, (double)sum->err_px[t + 1], (double)sum->err_dx[t + 1],
-                    now_s() - t_start);
+                    now_s() - t_start, tr.t_sample, tr.t_stats, tr.t_select, tr.t_passes, tr.t_reduce);
     }
     free(hull);
     st = FM_OK;
@@ -1340,6 +1440,9 @@ done:
         free(b->v16);
     }
     free(tr.tb);
+    free(tr.b0_pad);
+    free(tr.deltas_pad);
+    free(tr.lm16);
     free(tr.xc);
     free(tr.gtp);
     free(tr.bins_p);

@@ -122,6 +122,11 @@ typedef struct fmt_train_params {
      * moves the landmarks in the image (docs/training.md). */
     int select;
     int threads;     /* worker threads, >= 1 (default 2) */
+    /* 1: sample the training appearance vectors with the runtime's scalar
+     * kernels (the spec) instead of the best SIMD ones this CPU runs; both
+     * give the same bytes, so the model does not depend on it (tests check
+     * that). Default 0. */
+    int scalar_kernels;
     uint64_t seed;   /* default 1 */
     int verbose;     /* 1: progress and summary on stderr (default 0) */
     fmt_train_progress_fn progress; /* NULL = none */

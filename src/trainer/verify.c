@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "relight.h" /* fmt__parallel */
 #include "runtime/geometry.h"
 #include "verify.h"
 
@@ -34,6 +35,7 @@ void fmt_verify_params_default(fmt_verify_params *p)
     p->reject_rate = 0.01f;
     p->folds = 4;
     p->seed = 1;
+    p->threads = 2;
 }
 
 /* One training sample: an image, a motion, its class and fold. */
@@ -53,10 +55,13 @@ typedef struct {
     vsample *s;
     float *x;     /* n * dim motions */
     uint8_t *v;   /* n * np appearance vectors */
+    uint8_t *vc;  /* the same by point (np * n): a candidate pair reads two rows */
     uint8_t *synth; /* N_SYNTH images */
-    double *w;    /* n weights */
-    int *bin;     /* n bin indices of the fern in progress */
+    double *w;    /* (folds + 1) * n weights, a block per boost */
+    int *bin;     /* (folds + 1) * n bin indices of the fern in progress, likewise */
     float *score; /* n held-out scores */
+    int per_shot; /* samples per shot, the shots' first */
+    fmt_verifier *fold_vf; /* folds verifiers, fold f trained without it */
 } vtrainer;
 
 static float urand(fmt__rng *r, float a, float b)
@@ -277,17 +282,18 @@ float fmt_verify_margin(const fmt_model *m, const fm_image *img, const float *x)
     return (float)(score_sum(vf, v, vf->n_ferns) - vf->threshold) * vf->unit;
 }
 
-/* Boost n_ferns ferns on the samples whose fold != hold (hold < 0: all). */
-static void boost(vtrainer *vt, fmt_verifier *vf, int hold, uint64_t seed)
+/* Boost n_ferns ferns on the samples whose fold != hold (hold < 0: all),
+ * with the weights w and bins bin (n each) of this boost's own. */
+static void boost(const vtrainer *vt, fmt_verifier *vf, int hold, uint64_t seed, double *w, int *bin)
 {
-    const int n = vt->n, np = vt->np, depth = vf->depth, nb = 1 << depth;
-    const int nc = vt->p->candidates;
+    const int n = vt->n, depth = vf->depth, nb = 1 << depth;
+    const int np = vt->np, nc = vt->p->candidates;
     int cp = 0, cn = 0;
     for (int j = 0; j < n; j++)
         if (vt->s[j].fold != hold && vt->s[j].fold >= 0)
             vt->s[j].pos ? cp++ : cn++;
     for (int j = 0; j < n; j++) {
-        vt->w[j] = vt->s[j].fold == hold || vt->s[j].fold < 0 ? 0 : (vt->s[j].pos ? 0.5 / cp : 0.5 / cn);
+        w[j] = vt->s[j].fold == hold || vt->s[j].fold < 0 ? 0 : (vt->s[j].pos ? 0.5 / cp : 0.5 / cn);
     }
     const double eps = 1.0 / (double)(cp + cn);
     for (int k = 0; k < vf->n_ferns; k++) {
@@ -296,7 +302,7 @@ static void boost(vtrainer *vt, fmt_verifier *vf, int hold, uint64_t seed)
         uint16_t *pair = vf->pair + (size_t)k * (size_t)depth * 2;
         int16_t *th = vf->thresh + (size_t)k * (size_t)depth;
         for (int j = 0; j < n; j++)
-            vt->bin[j] = 0;
+            bin[j] = 0;
         for (int f = 0; f < depth; f++) {
             double best = INFINITY;
             int ba = 0, bb = 1, bt = 0;
@@ -304,17 +310,17 @@ static void boost(vtrainer *vt, fmt_verifier *vf, int hold, uint64_t seed)
                 int a = fmt__rng_int(&r, np), b = fmt__rng_int(&r, np - 1);
                 b += b >= a;
                 /* a threshold where the data are: the difference in a random sample */
-                const uint8_t *vr = vt->v + (size_t)fmt__rng_int(&r, n) * (size_t)np;
-                int t = ((int)vr[a] - (int)vr[b]) / 2;
+                const uint8_t *ca = vt->vc + (size_t)a * (size_t)n, *cb = vt->vc + (size_t)b * (size_t)n;
+                const int qs = fmt__rng_int(&r, n);
+                int t = ((int)ca[qs] - (int)cb[qs]) / 2;
                 double W[2][32]; /* depth <= 5 */
                 const int nb2 = 2 << f;
                 memset(W, 0, sizeof W);
                 for (int j = 0; j < n; j++) {
-                    if (vt->w[j] == 0)
+                    if (w[j] == 0)
                         continue;
-                    const uint8_t *v = vt->v + (size_t)j * (size_t)np;
-                    int bit = (int)v[a] - (int)v[b] > t;
-                    W[vt->s[j].pos][vt->bin[j] | (bit << f)] += vt->w[j];
+                    int bit = (int)ca[j] - (int)cb[j] > t;
+                    W[vt->s[j].pos][bin[j] | (bit << f)] += w[j];
                 }
                 double z = 0;
                 for (int q = 0; q < nb2; q++)
@@ -329,16 +335,15 @@ static void boost(vtrainer *vt, fmt_verifier *vf, int hold, uint64_t seed)
             pair[2 * f] = (uint16_t)ba;
             pair[2 * f + 1] = (uint16_t)bb;
             th[f] = (int16_t)bt;
-            for (int j = 0; j < n; j++) {
-                const uint8_t *v = vt->v + (size_t)j * (size_t)np;
-                vt->bin[j] |= ((int)v[ba] - (int)v[bb] > bt) << f;
-            }
+            const uint8_t *ca = vt->vc + (size_t)ba * (size_t)n, *cb = vt->vc + (size_t)bb * (size_t)n;
+            for (int j = 0; j < n; j++)
+                bin[j] |= ((int)ca[j] - (int)cb[j] > bt) << f;
         }
         double Wp[1 << FMT_MAX_FERN_DEPTH], Wn[1 << FMT_MAX_FERN_DEPTH];
         memset(Wp, 0, sizeof Wp);
         memset(Wn, 0, sizeof Wn);
         for (int j = 0; j < n; j++)
-            (vt->s[j].pos ? Wp : Wn)[vt->bin[j]] += vt->w[j];
+            (vt->s[j].pos ? Wp : Wn)[bin[j]] += w[j];
         int16_t *sc = vf->score + (size_t)k * (size_t)nb;
         for (int q = 0; q < nb; q++) {
             double h = 0.5 * log((Wp[q] + eps) / (Wn[q] + eps));
@@ -347,14 +352,14 @@ static void boost(vtrainer *vt, fmt_verifier *vf, int hold, uint64_t seed)
         }
         double tot = 0;
         for (int j = 0; j < n; j++) {
-            if (vt->w[j] == 0)
+            if (w[j] == 0)
                 continue;
-            const double h = (double)sc[vt->bin[j]] / SCORE_STEPS;
-            vt->w[j] *= exp(vt->s[j].pos ? -h : h);
-            tot += vt->w[j];
+            const double h = (double)sc[bin[j]] / SCORE_STEPS;
+            w[j] *= exp(vt->s[j].pos ? -h : h);
+            tot += w[j];
         }
         for (int j = 0; j < n && tot > 0; j++)
-            vt->w[j] /= tot;
+            w[j] /= tot;
     }
 }
 
@@ -396,6 +401,68 @@ static void free_verifier(fmt_verifier *vf)
     memset(vf, 0, sizeof *vf);
 }
 
+/* The samples of shot i (fmt__parallel item): the fitted motion, the
+ * perturbed positives, the negatives and the regressed starts, from the
+ * shot's own stream into its own rows. */
+static fm_status shot_samples(void *ctx, int i)
+{
+    vtrainer *vt = ctx;
+    const fmt_verify_params *prm = vt->p;
+    const float s = fmt__face_size(vt->in->b0, vt->in->n_landmarks);
+    fmt__rng r;
+    fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 3, (uint64_t)i);
+    for (int k = 0, j = i * vt->per_shot; k < vt->per_shot; k++, j++) {
+        float *x = vt->x + (size_t)j * (size_t)vt->dim;
+        memcpy(x, vt->in->setup_x + (size_t)i * (size_t)vt->dim, (size_t)vt->dim * sizeof(float));
+        vt->s[j].img = i;
+        vt->s[j].fold = i % prm->folds;
+        vt->s[j].pos = k <= prm->n_pos;
+        if (k == 0)
+            continue;
+        if (k <= prm->n_pos) {
+            vt->s[j].kind = 1;
+            perturb(vt, &r, x, s);
+            continue;
+        }
+        if (k > prm->n_pos + prm->n_neg) {
+            fm_status st = regressed(vt, &r, i, x, s, &vt->s[j]);
+            if (st != FM_OK)
+                return st;
+            continue;
+        }
+        /* 40 % shifted, 20 % scaled, 40 % elsewhere in the shot */
+        const int q = (k - prm->n_pos - 1) % 5;
+        vt->s[j].kind = q < 2 ? 0 : (q == 2 ? 1 : 2);
+        negative(vt, &r, vt->s[j].kind, x, s);
+    }
+    return FM_OK;
+}
+
+/* Boost item (fmt__parallel): 1 the final verifier on every shot (into
+ * m->verify), the others the verifiers of the folds f = 0, 2, 3, ... in
+ * order, each then scoring the held-out samples of its fold. The boosts are
+ * independent, each with its own weights and bins. The final one (on all
+ * shots, the longest) is item 1 so that with two threads, which take the
+ * even and the odd items, the work splits about evenly. */
+static fm_status boost_item(void *ctx, int item)
+{
+    vtrainer *vt = ctx;
+    const fmt_verify_params *prm = vt->p;
+    double *w = vt->w + (size_t)item * (size_t)vt->n;
+    int *bin = vt->bin + (size_t)item * (size_t)vt->n;
+    if (item == 1) {
+        boost(vt, &vt->m->verify, -1, prm->seed, w, bin);
+        return FM_OK;
+    }
+    const int f = item == 0 ? 0 : item - 1;
+    fmt_verifier *vf = &vt->fold_vf[f];
+    boost(vt, vf, f, prm->seed + (uint64_t)f + 1, w, bin);
+    for (int j = 0; j < vt->n; j++)
+        if (vt->s[j].fold == f)
+            vt->score[j] = (float)score_sum(vf, vt->v + (size_t)j * (size_t)vt->np, vf->n_ferns) * vf->unit;
+    return FM_OK;
+}
+
 fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *prm, fmt_model *m,
                            fmt_verify_report *rep, char *err, size_t err_size)
 {
@@ -411,8 +478,8 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     if (!in || !m || in->n_shots < 2 || in->n_landmarks != m->n_landmarks || in->n_expr != m->n_expr ||
         prm->n_points < 2 || prm->n_points > FM_MAX_POINTS || prm->n_ferns < 1 ||
         prm->n_ferns > FM_MAX_FERNS || prm->depth < 1 || prm->depth > 5 || prm->candidates < 1 ||
-        prm->n_pos < 0 || prm->n_neg < 1 || prm->folds < 2 || !(prm->reject_rate >= 0) ||
-        !(prm->reject_rate < 0.5f))
+        prm->n_pos < 0 || prm->n_neg < 1 || prm->folds < 2 || prm->folds > 64 || prm->threads < 1 ||
+        !(prm->reject_rate >= 0) || !(prm->reject_rate < 0.5f))
         return set_err(err, err_size, "verify: bad arguments", FM_E_ARG);
     free_verifier(&m->verify);
 
@@ -426,20 +493,25 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     const int ns = in->n_shots, per_shot = 1 + prm->n_pos + prm->n_neg + prm->n_regressed;
     const int n_syn = ns * prm->n_neg / 8 + 1;
     vt.n = ns * per_shot + n_syn;
+    vt.per_shot = per_shot;
     const size_t npix = (size_t)in->image_w * (size_t)in->image_h;
-    fmt_verifier fold_vf;
-    memset(&fold_vf, 0, sizeof fold_vf);
+    const size_t n_boosts = (size_t)prm->folds + 1;
     fm_status st = FM_E_NOMEM;
+    vt.fold_vf = calloc((size_t)prm->folds, sizeof *vt.fold_vf);
     vt.s = calloc((size_t)vt.n, sizeof *vt.s);
     vt.x = malloc((size_t)vt.n * (size_t)vt.dim * sizeof *vt.x);
     vt.v = malloc((size_t)vt.n * (size_t)vt.np);
+    vt.vc = malloc((size_t)vt.n * (size_t)vt.np);
     vt.synth = malloc(N_SYNTH * npix);
-    vt.w = malloc((size_t)vt.n * sizeof *vt.w);
-    vt.bin = malloc((size_t)vt.n * sizeof *vt.bin);
+    vt.w = malloc(n_boosts * (size_t)vt.n * sizeof *vt.w);
+    vt.bin = malloc(n_boosts * (size_t)vt.n * sizeof *vt.bin);
     vt.score = malloc((size_t)vt.n * sizeof *vt.score);
-    if (!vt.s || !vt.x || !vt.v || !vt.synth || !vt.w || !vt.bin || !vt.score ||
-        !alloc_verifier(&m->verify, prm) || !alloc_verifier(&fold_vf, prm))
+    if (!vt.fold_vf || !vt.s || !vt.x || !vt.v || !vt.vc || !vt.synth || !vt.w || !vt.bin || !vt.score ||
+        !alloc_verifier(&m->verify, prm))
         goto out;
+    for (int f = 0; f < prm->folds; f++)
+        if (!alloc_verifier(&vt.fold_vf[f], prm))
+            goto out;
     make_synth(vt.synth, in->image_w, in->image_h, prm->seed);
 
     /* the sample points: as the regressor's (a landmark, an offset in a ball
@@ -499,38 +571,17 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
             m->verify.point_offset[3 * q + c] = 0.1f * s * d[c];
     }
     free(still);
-    memcpy(fold_vf.point_landmark, m->verify.point_landmark, (size_t)vt.np * sizeof(int32_t));
-    memcpy(fold_vf.point_offset, m->verify.point_offset, (size_t)vt.np * 3 * sizeof(float));
-
-    /* the samples */
-    int j = 0;
-    for (int i = 0; i < ns; i++) {
-        fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 3, (uint64_t)i);
-        for (int k = 0; k < per_shot; k++, j++) {
-            float *x = vt.x + (size_t)j * (size_t)vt.dim;
-            memcpy(x, in->setup_x + (size_t)i * (size_t)vt.dim, (size_t)vt.dim * sizeof(float));
-            vt.s[j].img = i;
-            vt.s[j].fold = i % prm->folds;
-            vt.s[j].pos = k <= prm->n_pos;
-            if (k == 0)
-                continue;
-            if (k <= prm->n_pos) {
-                vt.s[j].kind = 1;
-                perturb(&vt, &r, x, s);
-                continue;
-            }
-            if (k > prm->n_pos + prm->n_neg) {
-                st = regressed(&vt, &r, i, x, s, &vt.s[j]);
-                if (st != FM_OK)
-                    goto out;
-                continue;
-            }
-            /* 40 % shifted, 20 % scaled, 40 % elsewhere in the shot */
-            const int q = (k - prm->n_pos - 1) % 5;
-            vt.s[j].kind = q < 2 ? 0 : (q == 2 ? 1 : 2);
-            negative(&vt, &r, vt.s[j].kind, x, s);
-        }
+    for (int f = 0; f < prm->folds; f++) {
+        memcpy(vt.fold_vf[f].point_landmark, m->verify.point_landmark, (size_t)vt.np * sizeof(int32_t));
+        memcpy(vt.fold_vf[f].point_offset, m->verify.point_offset, (size_t)vt.np * 3 * sizeof(float));
     }
+
+    /* the samples: per shot (each from its own stream, so on threads), then
+     * the synthetic negatives */
+    st = fmt__parallel(ns, prm->threads, shot_samples, &vt);
+    if (st != FM_OK)
+        goto out;
+    int j = ns * per_shot;
     fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 4, 0);
     for (int k = 0; k < n_syn; k++, j++) {
         float *x = vt.x + (size_t)j * (size_t)vt.dim;
@@ -573,15 +624,15 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
         }
         verify_appearance(m, &im, vt.x + (size_t)j * (size_t)vt.dim, vt.v + (size_t)j * (size_t)vt.np);
     }
+    for (j = 0; j < vt.n; j++)
+        for (int q = 0; q < vt.np; q++)
+            vt.vc[(size_t)q * (size_t)vt.n + (size_t)j] = vt.v[(size_t)j * (size_t)vt.np + (size_t)q];
 
-    /* held-out scores: fold f scored by a verifier trained on the others */
-    for (int f = 0; f < prm->folds; f++) {
-        boost(&vt, &fold_vf, f, prm->seed + (uint64_t)f + 1);
-        for (j = 0; j < vt.n; j++)
-            if (vt.s[j].fold == f)
-                vt.score[j] = (float)score_sum(&fold_vf, vt.v + (size_t)j * (size_t)vt.np, fold_vf.n_ferns) *
-                              fold_vf.unit;
-    }
+    /* the boosts, on threads: the final verifier on every shot, and for the
+     * held-out scores fold f's, trained on the other folds, scoring fold f */
+    st = fmt__parallel(prm->folds + 1, prm->threads, boost_item, &vt);
+    if (st != FM_OK)
+        goto out;
     int npos = 0, nneg = 0, nk[5] = {0, 0, 0, 0, 0};
     float *ps = malloc((size_t)vt.n * sizeof *ps), *ng = malloc((size_t)vt.n * sizeof *ng);
     if (!ps || !ng) {
@@ -644,8 +695,7 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
         rep->false_accept_kind[k] = nk[k] ? (float)fak[k] / (float)nk[k] : 0.0f;
     rep->auc = (float)(pairs / ((double)npos * (double)nneg));
 
-    /* the final verifier, on every shot */
-    boost(&vt, &m->verify, -1, prm->seed);
+    /* the final verifier was boosted with the folds' */
     m->verify.threshold = (int32_t)floorf(thr * SCORE_STEPS);
     if (prm->verbose)
         fprintf(stderr,
@@ -664,7 +714,10 @@ out:
         free_verifier(&m->verify);
         set_err(err, err_size, "verify: out of memory", st);
     }
-    free_verifier(&fold_vf);
+    for (int f = 0; vt.fold_vf && f < prm->folds; f++)
+        free_verifier(&vt.fold_vf[f]);
+    free(vt.fold_vf);
+    free(vt.vc);
     free(vt.s);
     free(vt.x);
     free(vt.v);

@@ -29,6 +29,7 @@ typedef struct fmt_verify_params {
                           regressed positives (default 0.01) */
     int folds;         /* shot folds for the held-out scores (default 4, >= 2) */
     uint64_t seed;     /* default 1 */
+    int threads;       /* worker threads, >= 1 (default 2; the verifier does not depend on it) */
     int verbose;       /* 1: the held-out figures on stderr */
 } fmt_verify_params;
 

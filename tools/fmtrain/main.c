@@ -78,6 +78,14 @@ static double now_s(void)
     return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
+/* CPU seconds of the process, all threads (the verbose log's time per phase). */
+static double cpu_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
 static void job_free(fmtrain_job *job)
 {
     if (job->images)
@@ -326,6 +334,7 @@ int main(int argc, char **argv)
         fmt_fit_params p;
         fmt_fit_params_default(&p);
         p.verbose = job.verbose;
+        p.threads = fmtrain_train_threads();
         p.silhouette = silhouette;
         if (iterations > 0)
             p.max_iter = iterations;
@@ -345,7 +354,7 @@ int main(int argc, char **argv)
                     job.setup_dir, ns, job.width, job.height, job.setup.model_path,
                     (int)job.face.n_landmarks, ne, (int)job.face.n_id,
                     p.fit_focal ? "estimated" : "known");
-        double t0 = now_s();
+        double t0 = now_s(), c0 = cpu_s();
         fm_status st = fmio_setup_fit(&job.setup, &job.face, NULL, ns, job.width, job.height, f0,
                                       &p, &job.fit, err, sizeof err);
         double t1 = now_s();
@@ -357,6 +366,8 @@ int main(int argc, char **argv)
             goto out;
         }
         report(&job, factor, t1 - t0);
+        if (job.verbose)
+            fprintf(stderr, "fmtrain: time: fit %.2f s wall, %.2f s CPU\n", t1 - t0, cpu_s() - c0);
     }
     if (fit_only) {
         const char **names = calloc((size_t)job.setup.n_shots, sizeof *names);

@@ -38,6 +38,31 @@ static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
 static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
 static const char *g_reexpress_dump;
 
+/* Wall and process CPU seconds (all threads), for the verbose log's time per
+ * phase: on a shared machine the CPU time is the figure the load does not
+ * change, and wall / CPU shows how parallel a phase is. */
+typedef struct phase_clock {
+    double wall, cpu;
+} phase_clock;
+
+static phase_clock clock_now(void)
+{
+    struct timespec w, c;
+    clock_gettime(CLOCK_MONOTONIC, &w);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c);
+    return (phase_clock){(double)w.tv_sec + 1e-9 * (double)w.tv_nsec,
+                         (double)c.tv_sec + 1e-9 * (double)c.tv_nsec};
+}
+
+/* "NAME W s wall, C s CPU" since *t, then *t = now. */
+static void phase_report(int verbose, const char *name, phase_clock *t)
+{
+    phase_clock n = clock_now();
+    if (verbose)
+        fprintf(stderr, "fmtrain: time: %s %.2f s wall, %.2f s CPU\n", name, n.wall - t->wall, n.cpu - t->cpu);
+    *t = n;
+}
+
 static fmt_train_params *params(void)
 {
     if (!g_params_set) {
@@ -45,6 +70,11 @@ static fmt_train_params *params(void)
         g_params_set = 1;
     }
     return &g_params;
+}
+
+int fmtrain_train_threads(void)
+{
+    return params()->threads;
 }
 
 void fmtrain_train_usage(FILE *fp)
@@ -94,7 +124,8 @@ void fmtrain_train_usage(FILE *fp)
             "  --select motion|landmarks  random directions for choosing fern features: in\n"
             "                    the Table 1-scaled motion space (the paper) or in the space\n"
             "                    of the landmark displacements (default %s)\n"
-            "  --threads N       worker threads (default %d; the model does not depend on it)\n"
+            "  --threads N       worker threads of the fit, the regressor and the verifier\n"
+            "                    (default %d; the model does not depend on it)\n"
             "  --seed S          random seed (default %llu)\n"
             "  --bits 8|16       bin quantization in model.bin (default 8)\n"
             "  --contour-cand N  silhouette candidates per contour landmark in model.bin, 0: none\n"
@@ -362,6 +393,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     in.image_w = width;
     in.image_h = height;
     char err[512];
+    phase_clock pc = clock_now();
     if (g_relight > 0 && face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts) {
         const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris};
         struct timespec t0, t1;
@@ -389,13 +421,16 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
         fprintf(stderr, "fmtrain: no relighting: the face model %s\n",
                 face->n_tris > 0 ? "does not match the fit" : "has no triangles");
     }
+    phase_report(verbose && in.n_relit > 0, "relit copies", &pc);
     if (g_reexpress > 0 && !reexpress(setup_dir, face, fit, ns, width, height, im, p, verbose, &in, &rx))
         goto out;
+    phase_report(verbose && in.n_reexpr > 0, "re-expressed copies", &pc);
     fmt_train_summary sum;
     if (fmt_train(&in, p, &m, &sum, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
         goto out;
     }
+    phase_report(verbose, "regressor", &pc);
     /* the silhouette candidates of the contour landmarks (optional section) */
     if (g_contour_cand > 0 &&
         fmt_contour_build(face, fit, g_contour_cand, FMT_CONTOUR_FRONT_DEG, FMT_CONTOUR_BACK_DEG,
@@ -406,6 +441,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     if (verbose && m.n_contour > 0)
         fprintf(stderr, "fmtrain: %d contour landmarks, %d silhouette candidates each\n",
                 m.n_contour, m.n_cand);
+    phase_report(verbose && m.n_contour > 0, "contour candidates", &pc);
     /* the face verifier (optional section; after the contour section, whose
      * silhouette landmarks it leaves out) */
     fmt_verify_report vrep;
@@ -414,6 +450,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
         fmt_verify_params vp;
         fmt_verify_params_default(&vp);
         vp.seed = p->seed;
+        vp.threads = p->threads;
         vp.verbose = verbose;
         if (g_verify_ferns > 0)
             vp.n_ferns = g_verify_ferns;
@@ -421,6 +458,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
             fprintf(stderr, "fmtrain: %s: %s\n", setup_dir, err);
             goto out;
         }
+        phase_report(verbose, "verifier", &pc);
     }
     /* the face model's landmark layout, for viewers (fm_model_landmark_layout) */
     m.ibug68 = face->ibug68 && m.n_landmarks == 68;
@@ -443,6 +481,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
         fprintf(stderr, "fmtrain: %s\n", err);
         goto out;
     }
+    phase_report(verbose, "writing", &pc);
     printf("train: %d samples, %d lighting tag(s), %.1f s, peak memory %.0f MB, model %s %.2f MB\n",
            sum.n_samples, sum.n_light_tags, sum.seconds, (double)sum.peak_rss_kb / 1024.0,
            shown, (double)size / (1024.0 * 1024.0));

@@ -21,6 +21,10 @@ void fmtrain_train_usage(FILE *fp);
  * on a bad value. */
 int fmtrain_train_option(int argc, char **argv, int *i);
 
+/* The --threads count (default 2): the fit's per-shot loops run on as many
+ * threads as the regressor and the verifier (none of them depends on it). */
+int fmtrain_train_threads(void);
+
 /* Train on the fitted setup and write model.bin to out (opened by the caller
  * before the fit, outfile.h), committed on success and discarded on error
  * (out is consumed either way). Returns the exit code (0 on success); errors
