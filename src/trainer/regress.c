@@ -45,6 +45,17 @@
 #pragma GCC optimize("O3")
 #endif
 
+/* The passes over all samples (bin sums, covariance blocks, C) also in an
+ * AVX2 build, chosen at load time by the CPU (GCC's function clones on
+ * glibc): they are element-wise float and exact integer operations, which
+ * give the same results in any vector width, so the model does not depend
+ * on the clone. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define PASS_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define PASS_CLONES
+#endif
+
 #define CHUNK 2048     /* samples per work item */
 #define COV_BLOCK 256  /* samples per covariance block (int16 dot products fit int32) */
 #define ERR_SUBSET 16384
@@ -435,7 +446,7 @@ static void job_appearance(void *ctx, int item, int tid)
 /* Sums of V_p and V_a V_b over a block of samples, transposed to int16 so the
  * dot products vectorize (pmaddwd-style), accumulated per thread in exact
  * 64-bit integers (so the thread partition cannot change them). */
-static void job_cov(void *ctx, int item, int tid)
+PASS_CLONES static void job_cov(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
     const int Pp = tr->Pp, P = tr->P;
@@ -482,7 +493,7 @@ static void scaled_delta(const trainer *tr, int i, float *d)
 }
 
 /* Per chunk: sum_i d'_id V_ip (float within the chunk) and sum_i d'_id. */
-static void job_C(void *ctx, int item, int tid)
+PASS_CLONES static void job_C(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
     const int Pp = tr->Pp, dim = tr->dim;
@@ -563,7 +574,7 @@ static void apply_update(const trainer *tr, float *restrict x, const float *rest
         }
 }
 
-static void job_bins(void *ctx, int item, int tid)
+PASS_CLONES static void job_bins(void *ctx, int item, int tid)
 {
     trainer *tr = ctx;
     const int dp = tr->dp, Pp = tr->Pp, nb = tr->nb;
