@@ -308,6 +308,11 @@ $(BUILD)/obj/%.o: %.c
 	@echo "  CC      $<"
 	$(Q)$(CC) $(HOST_CFLAGS) $(PKG_CFLAGS) $(CHECK_CFLAGS) -MMD -MP -c -o $@ $<
 
+# The training-time pixel noise vectorizes only without errno after sqrt and
+# with branch-free selects; neither flag changes an IEEE result
+# (src/trainer/regress_noise.c says why its model is still exact).
+$(BUILD)/obj/src/trainer/regress_noise.o: HOST_CFLAGS += -fno-math-errno -fno-trapping-math
+
 $(LIBFACE): $(call obj,$(FACE_SRC))
 $(LIBTRAIN): $(call obj,$(TRAIN_SRC))
 $(LIBIO): $(call obj,$(IO_SRC))

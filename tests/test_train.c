@@ -269,6 +269,48 @@ static void assert_models_equal(const fmt_model *a, const fmt_model *b)
     }
 }
 
+/* The pixel noise's fast path (regress_noise.c): its approximation of the
+ * Box-Muller normal stays far inside the margin it assumes (1e-13), and the
+ * bytes it writes are those of the plain formula, at several noise levels. */
+START_TEST(test_noise_exact)
+{
+    fmt__rng r;
+    fmt__rng_seed(&r, 9, 1, 2);
+    double worst = 0;
+    for (int k = 0; k < 1000000; k++) {
+        const uint64_t a = fmt__rng_u64(&r), b = fmt__rng_u64(&r);
+        const double d = fabs(fmt__noise_normal_approx(a, b) - fmt__rng_normal_of(a, b));
+        worst = d > worst ? d : worst;
+    }
+    /* the ends: u = 1 and the smallest u, every quarter turn of v */
+    const uint64_t ends_a[] = {0, 1, 2047, 2048, ~0ULL, ~0ULL - 4096, 1ULL << 63};
+    for (size_t i = 0; i < sizeof ends_a / sizeof ends_a[0]; i++)
+        for (uint64_t q = 0; q < 16; q++) {
+            const uint64_t b = q << 60;
+            const double d = fabs(fmt__noise_normal_approx(ends_a[i], b) - fmt__rng_normal_of(ends_a[i], b));
+            worst = d > worst ? d : worst;
+        }
+    ck_assert_msg(worst < 3e-14, "approximation off by %g", worst);
+    const double sigmas[] = {10, 0.5, 64, 255};
+    uint8_t v[300], ref[300];
+    for (int si = 0; si < 4; si++)
+        for (int rep = 0; rep < 500; rep++) {
+            fmt__rng g, g2;
+            fmt__rng_seed(&g, 5, 7, (uint64_t)(si * 1000 + rep));
+            for (int p = 0; p < 300; p++)
+                v[p] = ref[p] = (uint8_t)fmt__rng_int(&g, 256);
+            const int n = 1 + rep % 300; /* partial blocks too */
+            fmt__rng_seed(&g, 11, 3, (uint64_t)rep);
+            g2 = g;
+            fmt__noise_add(&g, sigmas[si], v, n);
+            for (int p = 0; p < n; p++)
+                ref[p] = fmt__round_gray(ref[p] + sigmas[si] * fmt__rng_normal(&g2));
+            ck_assert_msg(memcmp(v, ref, 300) == 0, "sigma %g, vector %d differs", sigmas[si], rep);
+            ck_assert_uint_eq(g.s, g2.s); /* the same draws consumed */
+        }
+}
+END_TEST
+
 START_TEST(test_threads_identical)
 {
     fmt_train_input in;
@@ -943,6 +985,7 @@ static Suite *train_suite(void)
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, test_augment_counts);
     tcase_add_test(tc, test_error_decreases);
+    tcase_add_test(tc, test_noise_exact);
     tcase_add_test(tc, test_threads_identical);
     tcase_add_test(tc, test_seed_changes_model);
     tcase_add_test(tc, test_offsets_hull);

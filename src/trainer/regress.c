@@ -368,20 +368,6 @@ static void chunk_range(const trainer *tr, int item, int *i0, int *i1)
     *i1 = *i0 + CHUNK < tr->N ? *i0 + CHUNK : tr->N;
 }
 
-/* lround(x) clamped to [0, 255], without the call: below 0.5 lround gives
- * at most 0, from 255.5 at least 256; in between, truncation is the floor
- * and x minus it is exact, so a fraction >= 0.5 rounds up (half away from
- * zero, as lround). */
-static uint8_t round_gray(double x)
-{
-    if (!(x >= 0.5))
-        return 0;
-    if (x >= 255.5)
-        return 255;
-    const int t = (int)x;
-    return (uint8_t)(t + (x - (double)t >= 0.5));
-}
-
 /* fmt_appearance of sample x into v, with the kernel table: the blend of the
  * non-zero coefficients (what fm__blend_points skips, the tracker's blend()
  * skips too), the project kernel, the sampler and the histogram kernel. */
@@ -437,8 +423,7 @@ static void job_appearance(void *ctx, int item, int tid)
              * stage and sample, so the thread partition cannot change it */
             fmt__rng r;
             fmt__rng_seed(&r, tr->prm->seed, STREAM_NOISE, (uint64_t)tr->stage * (uint64_t)tr->N + (uint64_t)i);
-            for (int p = 0; p < tr->P; p++)
-                v[p] = round_gray(v[p] + sigma * fmt__rng_normal(&r));
+            fmt__noise_add(&r, sigma, v, tr->P);
         }
     }
 }
@@ -1081,6 +1066,7 @@ static fm_status check_input(const fmt_train_input *in, const fmt_train_params *
         p->threads > 256 || p->aug_grid < 0 || p->aug_rot < 0 || p->aug_expr < 0 ||
         !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0) ||
         p->hist_norm < FM_APPEARANCE_RAW || p->hist_norm > FM_APPEARANCE_LOGZ || !(p->pair_dist >= 0) ||
+        !(p->pixel_noise >= 0 && p->pixel_noise <= 255) ||
         !(p->relight_share >= 0 && p->relight_share <= 1) || !(p->reexpr_share >= 0 && p->reexpr_share <= 1))
         return set_err(err, n, "train: parameter out of range");
     return FM_OK;

@@ -30,11 +30,28 @@ double fmt__rng_uniform(fmt__rng *r)
     return (double)(fmt__rng_u64(r) >> 11) * (1.0 / 9007199254740992.0);
 }
 
-double fmt__rng_normal(fmt__rng *r)
+double fmt__rng_normal_of(uint64_t a, uint64_t b)
 {
     /* Box-Muller; 1 - u is in (0, 1], so the log is finite. */
-    double u = 1.0 - fmt__rng_uniform(r), v = fmt__rng_uniform(r);
+    double u = 1.0 - (double)(a >> 11) * (1.0 / 9007199254740992.0);
+    double v = (double)(b >> 11) * (1.0 / 9007199254740992.0);
     return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v);
+}
+
+double fmt__rng_normal(fmt__rng *r)
+{
+    const uint64_t a = fmt__rng_u64(r);
+    return fmt__rng_normal_of(a, fmt__rng_u64(r));
+}
+
+uint8_t fmt__round_gray(double x)
+{
+    if (!(x >= 0.5))
+        return 0;
+    if (x >= 255.5)
+        return 255;
+    const int t = (int)x;
+    return (uint8_t)(t + (x - (double)t >= 0.5));
 }
 
 int fmt__rng_int(fmt__rng *r, int n)

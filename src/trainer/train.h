@@ -196,6 +196,19 @@ void fmt__rng_seed(fmt__rng *r, uint64_t seed, uint64_t purpose, uint64_t index)
 uint64_t fmt__rng_u64(fmt__rng *r);
 double fmt__rng_uniform(fmt__rng *r); /* [0, 1) */
 double fmt__rng_normal(fmt__rng *r);  /* N(0, 1) */
+/* The normal fmt__rng_normal draws from its next two outputs a, b (Box-Muller). */
+double fmt__rng_normal_of(uint64_t a, uint64_t b);
+/* lround(x) clamped to [0, 255]: below 0.5 lround gives at most 0, from
+ * 255.5 at least 256; in between truncation is the floor and x minus it is
+ * exact, so a fraction >= 0.5 rounds up (half away from zero, as lround). */
+uint8_t fmt__round_gray(double x);
+/* The pixel noise of training (regress_noise.c): for p < n in order,
+ * v[p] = fmt__round_gray(v[p] + sigma * fmt__rng_normal(r)), exactly, for
+ * finite sigma >= 0; fast (a vectorized approximation decides every rounding
+ * it can prove, the exact formula the rest). */
+void fmt__noise_add(fmt__rng *r, double sigma, uint8_t *v, int n);
+/* The approximation of fmt__rng_normal_of that fmt__noise_add uses (tests). */
+double fmt__noise_normal_approx(uint64_t a, uint64_t b);
 int fmt__rng_int(fmt__rng *r, int n); /* [0, n), n >= 1 */
 
 /* The face size s: the largest axis extent of n points (xyz triples). */
