@@ -94,15 +94,20 @@ void fmt__pose_mesh(const fmt_relight_mesh *mesh, const float *x, float focal, i
     const float *T = x + ne + 4;
     fm__camera cam;
     fm__camera_init(&cam, focal, W, H);
+    /* The blend into P, one expression after the other over all vertices:
+     * each coordinate still sums B0 then x[0] d_0, x[1] d_1, ... in that
+     * order (the same floats as a per-vertex loop over j), but the deltas
+     * are read as they lie in memory instead of one cache line per term. */
+    const size_t n3 = (size_t)nv * 3;
+    memcpy(P, mesh->B0, n3 * sizeof *P);
+    for (int j = 0; j < ne; j++) {
+        const float c = x[j], *d = mesh->deltas + (size_t)j * n3;
+        for (size_t k = 0; k < n3; k++)
+            P[k] += c * d[k];
+    }
     for (int v = 0; v < nv; v++) {
-        float m[3];
-        for (int a = 0; a < 3; a++) {
-            float s = mesh->B0[3 * (size_t)v + a];
-            for (int j = 0; j < ne; j++)
-                s += x[j] * mesh->deltas[((size_t)j * nv + v) * 3 + a];
-            m[a] = s;
-        }
         float *p = P + 3 * (size_t)v;
+        const float m[3] = {p[0], p[1], p[2]};
         for (int a = 0; a < 3; a++)
             p[a] = R[3 * a] * m[0] + R[3 * a + 1] * m[1] + R[3 * a + 2] * m[2] + T[a];
         if (p[2] < -1e-3f) {
