@@ -265,6 +265,9 @@ typedef struct fm_tracker_config {
                               A level of another architecture (FM_KERNELS_NEON on x86) gives
                               FM_E_UNSUPPORTED. force_scalar = 1 still means scalar. Every
                               level gives the same results bit for bit. */
+    int footprint;         /* 1: keep the box of the pixels each call reads, for
+                              fm_tracker_footprint (default 0: about 4 % more instructions in
+                              fm_track when on) */
 } fm_tracker_config;
 
 /* The kernel levels of fm_tracker_config.max_kernels, in the order of their
@@ -390,6 +393,28 @@ typedef struct fm_result {
  * on every result (about 0.01-0.02 ms). result
  * may be NULL. Never allocates, no I/O. */
 fm_status fm_track(fm_tracker *tracker, const fm_image *image, fm_result *result);
+
+/* The pixels the last call read (cfg.footprint = 1): the smallest box
+ * x0 = box[0] <= x <= box[2] = x1, y0 = box[1] <= y <= box[3] = y1 (inclusive,
+ * inside that call's frame) holding every pixel whose value the last
+ * fm_track or fm_tracker_start_* call used (for every kernel level: the
+ * scalar sampler's pixels, sample.c). Its result would have been the same
+ * bit for bit on any frame that agrees with that one inside the box. So a
+ * caller that decodes only part of a frame (tools/io's cropped JPEG decode)
+ * can check, after the call, that the box lies inside what it decoded, and
+ * otherwise undo the call (below) and track the whole frame; and the box
+ * plus the face's motion predicts what the next frame will read.
+ * requires: tracker from fm_tracker_init; box holds 4 ints.
+ * FM_OK; FM_E_ARG (NULL); FM_E_UNSUPPORTED (cfg.footprint is 0);
+ * FM_E_NOT_STARTED when the last call read no pixel (none since init or
+ * fm_reset, fm_track without a face, or a call that failed before sampling):
+ * box untouched.
+ *
+ * Undo: a tracker's whole state is the first fm_tracker_size bytes of the
+ * mem given to fm_tracker_init, with pointers only into itself and to the
+ * model. Copying those bytes aside and back to the same address restores it
+ * exactly as it was (a copy at another address is not a tracker). */
+fm_status fm_tracker_footprint(const fm_tracker *tracker, int box[4]);
 
 /* Forget the face (back to FM_STATE_NONE); the frame count restarts. */
 fm_status fm_reset(fm_tracker *tracker);

@@ -503,6 +503,82 @@ START_TEST(test_track_mjpeg_and_folder)
 }
 END_TEST
 
+/* A Y4M as MJPEG (quality 90), for the cropped-decode tests. */
+static void y4m_to_mjpeg(const char *in, const char *out)
+{
+    char err[512];
+    fmio_source *src;
+    ck_assert_msg(fmio_source_open(in, NULL, &src, err, sizeof err) == FM_OK, "%s", err);
+    FILE *f = fopen(out, "wb");
+    ck_assert_ptr_nonnull(f);
+    for (;;) {
+        fmio_frame fr;
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+        if (fr.eof)
+            break;
+        uint8_t *jpg;
+        size_t len;
+        ck_assert_int_eq(fmio_jpeg_encode(&fr.image, 90, &jpg, &len, err, sizeof err), FM_OK);
+        ck_assert_uint_eq(fwrite(jpg, 1, len, f), len);
+        free(jpg);
+    }
+    fclose(f);
+    fmio_source_close(src);
+}
+
+/* Decoding only the face (the default) gives the CSV of whole decodes byte
+ * for byte (fmtrack --no-crop): on the MJPEG video, on one with a corrupt
+ * frame, and on the gap video (the face slides off the right edge, is lost,
+ * and the frames after a loss decode whole); the summary shows that frames
+ * were tracked on cropped decodes. */
+START_TEST(test_crop_same_csv)
+{
+    NEED_CHAIN();
+    char gap_mjpeg[600];
+    snprintf(gap_mjpeg, sizeof gap_mjpeg, "%s/gap.mjpeg", g_tmp);
+    y4m_to_mjpeg(g_gap, gap_mjpeg);
+    const char *videos[3] = {g_mjpeg, g_mjpeg_bad, gap_mjpeg};
+    for (int v = 0; v < 3; v++) {
+        char args[8192], csv[2][600], tag[2][32];
+        char *text[2];
+        for (int k = 0; k < 2; k++) {
+            snprintf(tag[k], sizeof tag[k], "crop%d_%d", v, k);
+            snprintf(csv[k], sizeof csv[k], "%s/%s.csv", g_tmp, tag[k]);
+            snprintf(args, sizeof args, "--model %s --init-pts %s %s --landmarks --csv %s %s %s",
+                     g_model, g_pts, v == 2 ? "--lost-spread 5" : "", csv[k],
+                     k ? "--no-crop" : "", videos[v]);
+            ck_assert_int_eq(fmtrack(tag[k], args), 0);
+            text[k] = tt_slurp(csv[k]);
+            ck_assert_ptr_nonnull(text[k]);
+        }
+        ck_assert_msg(strcmp(text[0], text[1]) == 0, "%s: the CSVs with and without --no-crop differ",
+                      videos[v]);
+        char *e = tmp_text(tag[0], "err");
+        ck_assert_ptr_nonnull(e);
+        const char *m = strstr(e, "tracked on a cropped decode");
+        ck_assert_msg(m, "%s", e);
+        long n_crop = 0, n_again = 0;
+        const char *line = m;
+        while (line > e && line[-1] != '\n')
+            line--;
+        ck_assert_int_eq(sscanf(line, "fmtrack: %ld frames tracked on a cropped decode, %ld", &n_crop,
+                                &n_again),
+                         2);
+        fprintf(stderr, "  crop %d: %ld frames on a cropped decode, %ld decoded again whole\n", v,
+                n_crop, n_again);
+        ck_assert_int_ge(n_crop, 15);
+        char *e1 = tmp_text(tag[1], "err");
+        ck_assert_ptr_null(strstr(e1, "cropped decode")); /* --no-crop: none */
+        if (v == 2) /* the gap: lost frames, each then tracked on a whole decode */
+            ck_assert_ptr_nonnull(strstr(text[0], ",lost,"));
+        free(e);
+        free(e1);
+        free(text[0]);
+        free(text[1]);
+    }
+}
+END_TEST
+
 START_TEST(test_init_box)
 {
     NEED_CHAIN();
@@ -1381,6 +1457,7 @@ int main(void)
     tcase_add_test(tc, test_overlay_keeps_colour);
     tcase_add_test(tc, test_track_y4m);
     tcase_add_test(tc, test_track_mjpeg_and_folder);
+    tcase_add_test(tc, test_crop_same_csv);
     tcase_add_test(tc, test_init_box);
     tcase_add_test(tc, test_search_runs);
     tcase_add_test(tc, test_start_falls_through);

@@ -53,7 +53,7 @@ static void assert_same(const fmio_image *a, const fmio_image *b, int tol)
 static fmio_source *open_ok(const char *spec, int want)
 {
     char err[512];
-    fmio_source_opts o = {want, 0, 0, 0, 0};
+    fmio_source_opts o = {want, 0, 0, 0, 0, 0};
     fmio_source *s = NULL;
     fm_status st = fmio_source_open(spec, &o, &s, err, sizeof err);
     ck_assert_msg(st == FM_OK, "open %s: %s", spec, err);
@@ -274,7 +274,7 @@ static void check_mjpeg_skip(const uint8_t *bytes, size_t n, const size_t off[3]
     char err[512];
     const char *p = tmp_path("three.mjpeg");
     io_write_bytes(p, bytes, n);
-    fmio_source_opts o = {FMIO_GRAY, 0, 0, 10.0, 0};
+    fmio_source_opts o = {FMIO_GRAY, 0, 0, 10.0, 0, 0};
     fmio_source *s;
     ck_assert_int_eq(fmio_source_open(p, &o, &s, err, sizeof err), FM_OK);
     ck_assert_int_eq(fmio_source_get_kind(s), FMIO_SOURCE_MJPEG);
@@ -566,7 +566,7 @@ static void check_colour_copy(const char *p, int n_frames)
 {
     char err[512];
     fmio_source *g = open_ok(p, FMIO_GRAY), *c = open_ok(p, FMIO_RGB), *b;
-    fmio_source_opts o = {FMIO_GRAY, 0, 0, 0, 1};
+    fmio_source_opts o = {FMIO_GRAY, 0, 0, 0, 1, 0};
     ck_assert_int_eq(fmio_source_open(p, &o, &b, err, sizeof err), FM_OK);
     for (int k = 0; k < n_frames; k++) {
         fmio_frame fg, fc, fb;
@@ -737,6 +737,161 @@ START_TEST(test_v4l2_error_paths)
 }
 END_TEST
 
+/* A textured colour frame (4:2:0 JPEG at quality 90, as webcams send):
+ * every 8x8 block differs, so a block from the wrong place shows. */
+static void textured_jpeg(int w, int h, int k, uint8_t **jpg, size_t *len)
+{
+    fmio_image im;
+    char err[256];
+    ck_assert_int_eq(fmio_image_alloc(&im, w, h, 3, NULL, 0), FM_OK);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++)
+            for (int c = 0; c < 3; c++)
+                im.data[((size_t)y * w + x) * 3 + c] =
+                    (uint8_t)((x * 37 + y * 101 + (x / 8) * (y / 8) * 13 + k * 29 + c * 60) & 255);
+    ck_assert_int_eq(fmio_jpeg_encode(&im, 90, jpg, len, err, sizeof err), FM_OK);
+    fmio_image_free(&im);
+}
+
+/* The cropped decode: the box's pixels (widened to whole iMCU columns)
+ * equal the full decode's; the rest keeps the earlier frame's; the first
+ * decode, a box with nothing inside and a box of the whole frame decode it
+ * all; boxes at every edge; a frame damaged below the box fails as its full
+ * decode does. */
+START_TEST(test_crop_decode)
+{
+    const int W = 200, H = 150; /* not a multiple of 16: partial iMCUs at the right and bottom */
+    char err[512];
+    uint8_t *jpg;
+    size_t len;
+    textured_jpeg(W, H, 1, &jpg, &len);
+    fmio_image full, out;
+    memset(&full, 0, sizeof full);
+    memset(&out, 0, sizeof out);
+    ck_assert_int_eq(fmio_jpeg_decode(jpg, len, FMIO_GRAY, "f", &full, err, sizeof err), FM_OK);
+    int got[4];
+    const int mid[4] = {60, 40, 120, 90};
+    /* out empty: the first frame decodes whole */
+    ck_assert_int_eq(fmio_jpeg_decode_crop(jpg, len, mid, "f", &out, got, err, sizeof err), FM_OK);
+    ck_assert(got[0] == 0 && got[1] == 0 && got[2] == W - 1 && got[3] == H - 1);
+    assert_same(&full, &out, 0);
+    const int boxes[][4] = {
+        {60, 40, 120, 90},      /* the middle */
+        {0, 0, 30, 20},         /* top-left corner */
+        {170, 120, 199, 149},   /* bottom-right corner, the partial iMCUs */
+        {-50, 60, 17, 400},     /* reaching past the left and bottom edges */
+        {190, -9, 500, 5},      /* past the right and top */
+        {100, 70, 100, 70},     /* one pixel */
+        {0, 0, 199, 149},       /* the whole frame */
+        {300, 10, 400, 20},     /* nothing inside: whole */
+    };
+    for (size_t b = 0; b < sizeof boxes / sizeof boxes[0]; b++) {
+        memset(out.data, 0xab, (size_t)W * H); /* "the earlier frame" */
+        ck_assert_int_eq(fmio_jpeg_decode_crop(jpg, len, boxes[b], "f", &out, got, err, sizeof err),
+                         FM_OK);
+        int c[4] = {boxes[b][0] < 0 ? 0 : boxes[b][0], boxes[b][1] < 0 ? 0 : boxes[b][1],
+                    boxes[b][2] > W - 1 ? W - 1 : boxes[b][2], boxes[b][3] > H - 1 ? H - 1 : boxes[b][3]};
+        if (c[0] > c[2] || c[1] > c[3]) {
+            c[0] = c[1] = 0;
+            c[2] = W - 1;
+            c[3] = H - 1;
+        }
+        ck_assert_msg(got[0] <= c[0] && got[1] <= c[1] && got[2] >= c[2] && got[3] >= c[3] &&
+                          got[0] >= 0 && got[1] >= 0 && got[2] <= W - 1 && got[3] <= H - 1,
+                      "box %zu: got %d,%d..%d,%d", b, got[0], got[1], got[2], got[3]);
+        ck_assert_int_eq(got[0] % 16, 0); /* iMCU columns of 4:2:0 */
+        ck_assert(got[1] == c[1] && got[3] == c[3]); /* rows exactly */
+        long fresh = 0;
+        for (int y = 0; y < H; y++)
+            for (int x = 0; x < W; x++) {
+                const uint8_t v = out.data[(size_t)y * W + x], f = full.data[(size_t)y * W + x];
+                if (x >= got[0] && x <= got[2] && y >= got[1] && y <= got[3])
+                    ck_assert_msg(v == f, "box %zu: pixel %d,%d: %d, full decode %d", b, x, y, v, f);
+                else if (y < H - 1) /* the last row is read for the damage check */
+                    ck_assert_msg(v == 0xab, "box %zu: pixel %d,%d outside rewritten", b, x, y);
+                fresh += v != 0xab;
+            }
+        if (b == 0)
+            ck_assert_int_lt(fresh, (long)W * H / 2);
+    }
+    /* damage below the box: the data cut at 80 % and an EOI appended */
+    size_t cut = len * 8 / 10;
+    uint8_t *bad = malloc(cut + 2);
+    memcpy(bad, jpg, cut);
+    bad[cut] = 0xff;
+    bad[cut + 1] = 0xd9;
+    fmio_image tmp;
+    memset(&tmp, 0, sizeof tmp);
+    ck_assert_int_eq(fmio_jpeg_decode(bad, cut + 2, FMIO_GRAY, "bad", &tmp, err, sizeof err),
+                     FM_E_PARSE);
+    ck_assert_int_eq(fmio_image_alloc(&tmp, W, H, 1, NULL, 0), FM_OK);
+    const int top[4] = {20, 0, 80, 30};
+    ck_assert_int_eq(fmio_jpeg_decode_crop(bad, cut + 2, top, "bad", &tmp, got, err, sizeof err),
+                     FM_E_PARSE);
+    ck_assert_ptr_null(tmp.data); /* freed, as fmio_jpeg_decode does */
+    free(bad);
+    fmio_image_free(&full);
+    fmio_image_free(&out);
+    free(jpg);
+}
+END_TEST
+
+/* The source side: fmio_source_set_crop, frame.valid, fmio_source_refill;
+ * a colour copy or a Y4M source ignores the crop. */
+START_TEST(test_source_crop_and_refill)
+{
+    char err[512], path[600];
+    snprintf(path, sizeof path, "%s", tmp_path("crop.mjpeg"));
+    FILE *f = fopen(path, "wb");
+    ck_assert_ptr_nonnull(f);
+    uint8_t *jpg[3];
+    size_t len[3];
+    for (int k = 0; k < 3; k++) {
+        textured_jpeg(160, 120, k, &jpg[k], &len[k]);
+        fwrite(jpg[k], 1, len[k], f);
+    }
+    fclose(f);
+    fmio_source *src = open_ok(path, FMIO_GRAY);
+    fmio_frame fr;
+    const int box[4] = {40, 30, 90, 70};
+    fmio_source_set_crop(src, box); /* the first frame is whole all the same */
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(fr.valid[0] == 0 && fr.valid[1] == 0 && fr.valid[2] == 159 && fr.valid[3] == 119);
+    ck_assert_ptr_eq(fr.luma.data, fr.image.data);
+    ck_assert(fr.luma.pixel_step == 1 && fr.luma.stride == 160);
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(fr.valid[0] == 32 && fr.valid[1] == 30 && fr.valid[2] >= 90 && fr.valid[3] == 70);
+    fmio_image full;
+    memset(&full, 0, sizeof full);
+    ck_assert_int_eq(fmio_jpeg_decode(jpg[1], len[1], FMIO_GRAY, "f", &full, err, sizeof err), FM_OK);
+    for (int y = fr.valid[1]; y <= fr.valid[3]; y++)
+        ck_assert_mem_eq(fr.image.data + y * 160 + fr.valid[0], full.data + y * 160 + fr.valid[0],
+                         (size_t)(fr.valid[2] - fr.valid[0] + 1));
+    /* the whole frame again, in place */
+    ck_assert_int_eq(fmio_source_refill(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(fr.valid[0] == 0 && fr.valid[1] == 0 && fr.valid[2] == 159 && fr.valid[3] == 119);
+    assert_same(&fr.image, &full, 0);
+    fmio_source_set_crop(src, NULL);
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(fr.valid[0] == 0 && fr.valid[2] == 159 && fr.valid[3] == 119);
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(fr.eof);
+    ck_assert_int_eq(fmio_source_refill(src, &fr, err, sizeof err), FM_E_ARG); /* nothing to redo */
+    fmio_source_close(src);
+    /* with a colour copy: whole frames */
+    fmio_source_opts o = {FMIO_GRAY, 0, 0, 0, 1, 0};
+    ck_assert_int_eq(fmio_source_open(path, &o, &src, err, sizeof err), FM_OK);
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    fmio_source_set_crop(src, box);
+    ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+    ck_assert(fr.valid[0] == 0 && fr.valid[1] == 0 && fr.valid[2] == 159 && fr.valid[3] == 119);
+    fmio_source_close(src);
+    fmio_image_free(&full);
+    for (int k = 0; k < 3; k++)
+        free(jpg[k]);
+}
+END_TEST
+
 /* The camera's buffer conversion, without a camera. */
 START_TEST(test_v4l2_convert)
 {
@@ -764,6 +919,25 @@ START_TEST(test_v4l2_convert)
             fmio__v4l2_convert(s, V4L2_PIX_FMT_YUYV, 8, yuyv, 13, 4, err, sizeof err),
             FM_E_PARSE);
         ck_assert_ptr_nonnull(strstr(err, "/dev/fake: frame 4"));
+        /* YUYV read in place (opts.luma_in_place): the runtime's image is
+         * the buffer itself, 2 bytes per pixel, and no copy is made */
+        if (want == 1) {
+            s->want_luma = 1;
+            ck_assert_int_eq(fmio__v4l2_convert(s, V4L2_PIX_FMT_YUYV, 8, yuyv, 14, 0, err,
+                                                sizeof err),
+                             FM_OK);
+            fmio_frame fr;
+            memset(&fr, 0, sizeof fr);
+            fmio__frame_finish(s, &fr);
+            ck_assert_ptr_eq(fr.luma.data, yuyv);
+            ck_assert(fr.luma.pixel_step == 2 && fr.luma.stride == 8 && fr.luma.width == 3 &&
+                      fr.luma.height == 2);
+            ck_assert_int_eq(fm_image_check(&fr.luma), FM_OK);
+            ck_assert_ptr_null(s->frame.data);
+            ck_assert(fr.valid[0] == 0 && fr.valid[2] == 2 && fr.valid[3] == 1);
+            ck_assert_int_eq(fr.luma.data[1 * 8 + 2 * 2], 22); /* pixel (2, 1) */
+            s->want_luma = 0;
+        }
         /* GREY and the Y plane of YU12 */
         uint8_t grey[8] = {1, 2, 3, 9, 4, 5, 6, 9};
         ck_assert_int_eq(
@@ -811,6 +985,8 @@ static Suite *video_suite(void)
     tcase_add_test(tc, test_folder_sorted);
     tcase_add_test(tc, test_v4l2_error_paths);
     tcase_add_test(tc, test_v4l2_convert);
+    tcase_add_test(tc, test_crop_decode);
+    tcase_add_test(tc, test_source_crop_and_refill);
     suite_add_tcase(s, tc);
     return s;
 }

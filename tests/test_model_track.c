@@ -458,6 +458,88 @@ START_TEST(test_off_frame_reads_stay_inside)
 }
 END_TEST
 
+/* fm_tracker_footprint: a frame that agrees with another only inside the
+ * box the call read gives the same result bit for bit (whatever lies
+ * outside), with the tracker's state undone by copying its memory back;
+ * on the scalar and the best kernels, with the face in the middle and
+ * partly off the frame's left edge (the box then clamped to it). */
+START_TEST(test_footprint_decides_nothing_outside)
+{
+    fmt_model fm;
+    fx_tracking_model(&fm, 77);
+    static uint8_t other[480][640];
+    for (int level = 0; level < 2; level++) {
+        fm_tracker_config cfg;
+        fm_tracker_config_default(&cfg);
+        cfg.lost_spread_px = 1000;
+        cfg.force_scalar = level == 0;
+        rig off;
+        rig_open(&off, &fm, &cfg); /* footprint 0 */
+        int box[4] = {-7, -7, -7, -7};
+        ck_assert_int_eq(fm_tracker_footprint(off.tracker, box), FM_E_UNSUPPORTED);
+        ck_assert_int_eq(fm_tracker_footprint(NULL, box), FM_E_ARG);
+        rig_close(&off);
+        cfg.footprint = 1;
+        rig r;
+        rig_open(&r, &fm, &cfg);
+        ck_assert_int_eq(fm_tracker_footprint(r.tracker, NULL), FM_E_ARG);
+        ck_assert_int_eq(fm_tracker_footprint(r.tracker, box), FM_E_NOT_STARTED);
+        ck_assert_int_eq(box[0], -7); /* untouched */
+        size_t need;
+        ck_assert_int_eq(fm_tracker_size(r.model, &cfg, &need), FM_OK);
+        void *undo = malloc(need);
+        fm_image im = image_of(640, 480);
+        const float start_x[2] = {220, -60};
+        for (int b = 0; b < 2; b++) {
+            fx_texture(&g_img[0][0], 640, 480, 640, 3, 0, 0);
+            ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, start_x[b], 140, 200, 200), FM_OK);
+            ck_assert_int_eq(fm_tracker_footprint(r.tracker, box), FM_OK);
+            int at_edge = 0, tracked = 0;
+            for (int frame = 0; frame < 6; frame++) {
+                fx_texture(&g_img[0][0], 640, 480, 640, 3, 2.5f * (float)frame, 1.5f * (float)frame);
+                memcpy(undo, r.tracker_mem, need);
+                fm_result a, c;
+                memset(&a, 0, sizeof a); /* fm_track sets fields, not padding */
+                memset(&c, 0, sizeof c);
+                const fm_status sa = fm_track(r.tracker, &im, &a);
+                if (fm_tracker_footprint(r.tracker, box) != FM_OK)
+                    break; /* lost before sampling: nothing to compare */
+                ck_assert(0 <= box[0] && box[0] <= box[2] && box[2] <= 639);
+                ck_assert(0 <= box[1] && box[1] <= box[3] && box[3] <= 479);
+                ck_assert_msg(box[2] - box[0] < 600 || b == 1, "box %d..%d", box[0], box[2]);
+                at_edge |= box[0] == 0;
+                /* the same pixels inside the box, noise outside */
+                for (int y = 0; y < 480; y++)
+                    for (int x = 0; x < 640; x++)
+                        other[y][x] = x >= box[0] && x <= box[2] && y >= box[1] && y <= box[3]
+                                          ? g_img[y][x]
+                                          : (uint8_t)((x * 131u + y * 71u + (unsigned)frame * 7u) ^ 0x5a);
+                memcpy(r.tracker_mem, undo, need);
+                fm_image io = {&other[0][0], 640, 480, 640, 1};
+                const fm_status sc = fm_track(r.tracker, &io, &c);
+                ck_assert_int_eq(sa, sc);
+                ck_assert_mem_eq(&a, &c, sizeof a);
+                int box2[4];
+                ck_assert_int_eq(fm_tracker_footprint(r.tracker, box2), FM_OK);
+                ck_assert_mem_eq(box, box2, sizeof box);
+                tracked += sa == FM_OK;
+                if (sa != FM_OK)
+                    break;
+            }
+            ck_assert_int_ge(tracked, 1);
+            if (b == 1)
+                ck_assert_msg(at_edge, "the face off the left edge: the box starts at 0");
+        }
+        /* fm_reset forgets it */
+        ck_assert_int_eq(fm_reset(r.tracker), FM_OK);
+        ck_assert_int_eq(fm_tracker_footprint(r.tracker, box), FM_E_NOT_STARTED);
+        free(undo);
+        rig_close(&r);
+    }
+    fmt_model_free(&fm);
+}
+END_TEST
+
 /* What libfm.a may call: an allowlist of ISO C99 <string.h> and <math.h>
  * functions (no GNU extensions: sincosf, which GCC makes of a sinf and a
  * cosf of the same angle, is not C99, and a strict libm has none; the
@@ -558,6 +640,7 @@ static Suite *track_suite(void)
     tcase_add_test(tc, test_start_landmarks);
     tcase_add_test(tc, test_lost_and_args);
     tcase_add_test(tc, test_off_frame_reads_stay_inside);
+    tcase_add_test(tc, test_footprint_decides_nothing_outside);
     tcase_add_test(tc, test_libfm_calls_only_c99);
     suite_add_tcase(s, tc);
     return s;

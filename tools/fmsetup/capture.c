@@ -367,7 +367,7 @@ int fmsetup_capture_main(int argc, char **argv)
     const char *dir = NULL, *source = NULL, *model = NULL, *tag = "room";
     double countdown = 3;
     int quiet = 0;
-    fmio_source_opts so = {FMIO_RGB, 0, 0, 0, 0};
+    fmio_source_opts so = {FMIO_RGB, 0, 0, 0, 0, 0};
     for (int i = 2; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {

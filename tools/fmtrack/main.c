@@ -97,6 +97,9 @@ static void usage(FILE *f)
             "  --kernels LEVEL     the best kernel level to use: best, scalar, sse2, ssse3,\n"
             "                      sse4.1, avx2 (x86), neon (ARM); default $FM_KERNELS,\n"
             "                      else best (a cap: a CPU without LEVEL runs its best below)\n"
+            "  --no-crop           decode every frame whole (by default only the face's\n"
+            "                      pixels are, when no --overlay/--snapshot shows the\n"
+            "                      frame: the same results, less decoding)\n"
             "Terminal:\n"
             "  --quiet             no status line or summary\n"
             "  --progress          status line even when stderr is not a terminal\n"
@@ -134,7 +137,7 @@ enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
     OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_SCALAR, OPT_QUIET, OPT_SEARCH,
-    OPT_PROGRESS, OPT_NO_VERIFY, OPT_KERNELS, OPT_REDETECT, OPT_PREDICTOR,
+    OPT_PROGRESS, OPT_NO_VERIFY, OPT_KERNELS, OPT_REDETECT, OPT_PREDICTOR, OPT_NO_CROP,
     OPT_HELP
 };
 
@@ -146,6 +149,8 @@ typedef struct {
     fmio_source_opts so;
     fm_tracker_config cfg;
     int have_box, retry, quiet, progress, search;
+    int no_crop;  /* --no-crop: decode and copy every frame whole */
+    int crop;     /* cropped decodes to the tracker's footprint (no view needs the image) */
     int detect;   /* no start option: the face detector starts the face */
     int redetect; /* frames between detections while lost */
     float box[4];
@@ -241,6 +246,7 @@ static int set_option(options *o, int c, const char *arg)
         return 0;
     case OPT_NO_VERIFY: o->cfg.verify = 0; return 0;
     case OPT_QUIET: o->quiet = 1; return 0;
+    case OPT_NO_CROP: o->no_crop = 1; return 0;
     case OPT_SEARCH: o->search = 1; return 0;
     case OPT_PROGRESS: o->progress = 1; return 0;
     case OPT_PREDICTOR: o->predictor = arg; return 0;
@@ -318,6 +324,7 @@ static int parse_options(int argc, char **argv, options *o)
         {"scalar", no_argument, 0, OPT_SCALAR},
         {"kernels", required_argument, 0, OPT_KERNELS},
         {"quiet", no_argument, 0, OPT_QUIET},
+        {"no-crop", no_argument, 0, OPT_NO_CROP},
         {"search", no_argument, 0, OPT_SEARCH},
         {"progress", no_argument, 0, OPT_PROGRESS},
         {"redetect", required_argument, 0, OPT_REDETECT},
@@ -358,6 +365,12 @@ static int parse_options(int argc, char **argv, options *o)
     /* the overlay and snapshots show a colour source in colour; the tracker
      * reads the same gray frames either way */
     o->so.want_colour = o->vo.overlay_path || o->vo.snapshot_dir;
+    /* Only the face's pixels are decoded when nothing shows the frame
+     * (docs/fmtrack.md, "Decoding only the face"), and a YUYV camera's Y is
+     * read in place when nothing draws from the frame at all. */
+    o->crop = !o->no_crop && !o->vo.overlay_path && !o->vo.snapshot_dir;
+    o->cfg.footprint = o->crop;
+    o->so.luma_in_place = o->crop && !o->vo.avatar_path;
     return check_options(o) ? 2 : -1;
 }
 
@@ -543,6 +556,25 @@ static int status_update(status_line *sl, const loop_counts *lc, long frame, int
     return 0;
 }
 
+/* One frame: on its cropped decode when it is one and the tracker's reads
+ * stay inside it, else on its whole decode (fmtk_frame_crop); *im is then
+ * the whole frame. 1 tracked, 0 lost, -1 when the whole decode failed (err). */
+static int fmtk_track_frame(fmio_source *src, fmio_frame *fr, fm_image *im, fmtk_tracker *trk,
+                            fm_result *res, char *err, size_t err_size)
+{
+    const int whole = fr->valid[0] == 0 && fr->valid[1] == 0 && fr->valid[2] == im->width - 1 &&
+                      fr->valid[3] == im->height - 1;
+    if (!whole) {
+        int r = fmtk_frame_crop(trk, im, fr->valid, res);
+        if (r >= 0)
+            return r;
+        if (fmio_source_refill(src, fr, err, err_size) != FM_OK)
+            return -1;
+        *im = fr->luma;
+    }
+    return fmtk_frame(trk, im, res);
+}
+
 /* Every frame of the source until its end, a stop signal or --max-frames:
  * track, write, draw. Returns 0, or 1 after an error (message printed). */
 static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_source **srcp,
@@ -588,14 +620,14 @@ static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_sour
         if (fr.eof)
             break;
         if (!lc->start_checked) {
-            if (check_start(o, trk, fr.image.width, fr.image.height))
+            if (check_start(o, trk, fr.luma.width, fr.luma.height))
                 return 1;
             lc->start_checked = 1;
         }
         lc->n_in++;
         last_index = fr.index;
-        fm_image im;
-        if (fmio_image_as_fm(&fr.image, &im) != FM_OK) {
+        fm_image im = fr.luma;
+        if (fm_image_check(&im) != FM_OK) {
             fprintf(stderr, "fmtrack: warning: %s: frame %ld: not a gray image, skipped\n", spec,
                     index_base + fr.index);
             lc->n_skipped++;
@@ -604,7 +636,16 @@ static int track_loop(const options *o, int camera, fmtk_tracker *trk, fmio_sour
         long frame = index_base + fr.index;
         double t = time_base + fr.time_s;
         last_time = t;
-        int tracked = fmtk_frame(trk, &im, res);
+        int tracked = fmtk_track_frame(*srcp, &fr, &im, trk, res, err, sizeof err);
+        if (tracked < 0) {
+            fprintf(stderr, "fmtrack: warning: %s: frame %ld skipped: %s\n", spec, frame, err);
+            lc->n_skipped++;
+            continue;
+        }
+        if (o->crop) {
+            int box[4];
+            fmio_source_set_crop(*srcp, fmtk_next_crop(trk, im.width, im.height, box) ? box : NULL);
+        }
         lc->n_tracked += tracked;
         lc->n_lost += !tracked;
         if (fmtk_outputs_frame(out, frame, t, res, err, sizeof err) ||
@@ -634,6 +675,9 @@ static void print_summary(const options *o, const fmtk_tracker *trk, const loop_
             lc->n_in, lc->n_tracked, lc->n_lost, lc->n_skipped, trk->n_reacquired, trk->n_searches,
             trk->n_detections,
             el > 0 ? (double)(lc->n_tracked + lc->n_lost) / el : 0.0);
+    if (o->crop && trk->n_cropped + trk->n_refills > 0) /* a source that crops */
+        fprintf(stderr, "fmtrack: %ld frames tracked on a cropped decode, %ld decoded again whole\n",
+                trk->n_cropped, trk->n_refills);
 }
 
 int main(int argc, char **argv)

@@ -37,6 +37,9 @@ fm_status fmtk_open(fmtk_tracker *t, const char *model_path, const fm_tracker_co
     st = fm_tracker_size(t->model, cfg, &need);
     if (st == FM_OK && !(t->tracker_mem = malloc(need)))
         st = FM_E_NOMEM;
+    if (st == FM_OK && cfg && cfg->footprint && !(t->undo_mem = malloc(need)))
+        st = FM_E_NOMEM;
+    t->tracker_bytes = need;
     if (st == FM_OK)
         st = fm_tracker_init(t->tracker_mem, need, t->model, cfg, FM_VERSION_NUMBER, &t->tracker);
     if (st) {
@@ -74,7 +77,8 @@ void fmtk_close(fmtk_tracker *t)
     t->detector = NULL;
     free(t->tracker_mem);
     free(t->model_mem);
-    t->tracker_mem = t->model_mem = NULL;
+    free(t->undo_mem);
+    t->tracker_mem = t->model_mem = t->undo_mem = NULL;
     t->tracker = NULL;
     t->model = NULL;
 }
@@ -220,4 +224,38 @@ int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res)
             res->landmarks[i] = NAN;
     res->state = FM_STATE_LOST;
     return 0;
+}
+
+int fmtk_next_crop(const fmtk_tracker *t, int w, int h, int box[4])
+{
+    int fp[4];
+    if (!t->undo_mem || !t->started || fm_tracker_footprint(t->tracker, fp) != FM_OK)
+        return 0;
+    const int side = fp[2] - fp[0] > fp[3] - fp[1] ? fp[2] - fp[0] : fp[3] - fp[1];
+    const int m = FMTK_CROP_MARGIN_PX + (int)(FMTK_CROP_MARGIN_FRAC * (float)side);
+    box[0] = fp[0] - m > 0 ? fp[0] - m : 0;
+    box[1] = fp[1] - m > 0 ? fp[1] - m : 0;
+    box[2] = fp[2] + m < w - 1 ? fp[2] + m : w - 1;
+    box[3] = fp[3] + m < h - 1 ? fp[3] + m : h - 1;
+    return 1;
+}
+
+int fmtk_frame_crop(fmtk_tracker *t, const fm_image *image, const int valid[4], fm_result *res)
+{
+    if (!t->undo_mem || !t->started)
+        return -1;
+    memcpy(t->undo_mem, t->tracker_mem, t->tracker_bytes);
+    int fp[4];
+    fm_status st = fm_track(t->tracker, image, res);
+    if (st == FM_OK && res->state == FM_STATE_TRACKED &&
+        fm_tracker_footprint(t->tracker, fp) == FM_OK && fp[0] >= valid[0] &&
+        fp[1] >= valid[1] && fp[2] <= valid[2] && fp[3] <= valid[3]) {
+        fmtk_keep(t, res);
+        t->n_cropped++;
+        return 1;
+    }
+    /* a loss too: the starts that follow read anywhere */
+    memcpy(t->tracker_mem, t->undo_mem, t->tracker_bytes);
+    t->n_refills++;
+    return -1;
 }

@@ -61,7 +61,21 @@ typedef struct fmtk_tracker {
     fmd_face det_face;      /* the last detection, while its starts are tried */
     int have_det_face;
     const char *expr_names[FM_MAX_EXPR];
+    /* cropped decodes (cfg.footprint): the tracker's bytes before the last
+     * fmtk_frame_crop, to undo it */
+    void *undo_mem;
+    size_t tracker_bytes;
+    long n_cropped; /* frames tracked on a cropped decode */
+    long n_refills; /* cropped frames tracked again on the whole frame */
 } fmtk_tracker;
+
+/* The margin fmtk_next_crop adds around the last footprint on each side:
+ * FMTK_CROP_MARGIN_PX plus FMTK_CROP_MARGIN_FRAC of the box's larger side
+ * (the face's motion between two frames; a frame that reads beyond it is
+ * tracked again on its whole decode, so the margin decides speed, not
+ * results: chosen on the fmsynth video of bench/bench_fmtrack.c) */
+#define FMTK_CROP_MARGIN_PX 8
+#define FMTK_CROP_MARGIN_FRAC 0.125f
 
 /* Read and validate model.bin and build a tracker (cfg NULL: defaults).
  * FM_OK, or an error with "PATH: problem" in err. */
@@ -81,6 +95,19 @@ int fmtk_searching(const fmtk_tracker *t);
 /* Track one frame. Fills *res (state TRACKED or LOST; when lost, motion and
  * landmarks are the last estimate). Returns 1 when tracked, 0 when lost. */
 int fmtk_frame(fmtk_tracker *t, const fm_image *image, fm_result *res);
+
+/* Cropped decodes (the tracker opened with cfg.footprint = 1).
+ * fmtk_next_crop: the box (x0, y0, x1, y1) of a w x h frame the next frame
+ * needs decoded: the last call's footprint plus the margin above. 0 when the
+ * next frame must be whole: no face (a start reads anywhere), or no
+ * footprint. fmtk_frame_crop: fmtk_frame on a frame of which only the box
+ * valid holds this frame's pixels; returns 1 when the face tracked and
+ * every pixel the tracker read lies inside valid (so the result is the one
+ * the whole frame gives, bit for bit: fm_tracker_footprint). Otherwise -1:
+ * the tracker is back to its state before the call (its memory copied
+ * back); decode the frame whole and call fmtk_frame. */
+int fmtk_next_crop(const fmtk_tracker *t, int w, int h, int box[4]);
+int fmtk_frame_crop(fmtk_tracker *t, const fm_image *image, const int valid[4], fm_result *res);
 
 /* The model's expression names (n_expr pointers into the model). */
 const char *const *fmtk_expr_names(const fmtk_tracker *t);

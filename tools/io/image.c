@@ -140,9 +140,38 @@ typedef struct jdec_ctx {
     int created;
 } jdec_ctx;
 
+/* Clamp box (x0, y0, x1, y1, inclusive) to a w x h frame; 0 when nothing of
+ * it is inside. */
+static int box_clamp(const int *box, int w, int h, int out[4])
+{
+    out[0] = box[0] < 0 ? 0 : box[0];
+    out[1] = box[1] < 0 ? 0 : box[1];
+    out[2] = box[2] > w - 1 ? w - 1 : box[2];
+    out[3] = box[3] > h - 1 ? h - 1 : box[3];
+    return out[0] <= out[2] && out[1] <= out[3];
+}
+
+/* The rows of the current output pass from the scanline it stands at up to
+ * and including row last into out (crop: output_width pixels from column
+ * x0 of each row). */
+static int jpeg_read_rows(struct jpeg_decompress_struct *ci, fmio_image *out, int x0, int ch,
+                          JDIMENSION last)
+{
+    while (ci->output_scanline <= last) {
+        JSAMPROW row = out->data + ((size_t)ci->output_scanline * (size_t)out->width + (size_t)x0) *
+                                       (size_t)ch;
+        if (jpeg_read_scanlines(ci, &row, 1) != 1)
+            return 0;
+    }
+    return 1;
+}
+
+/* One JPEG into out; with crop (gray output only, out already an image of
+ * the frame's size) only the rows crop[1]..crop[3] and the iMCU columns
+ * over crop[0]..crop[2], the box decoded into got. */
 static fm_status jpeg_decode_inner(jdec_ctx *c, const uint8_t *buf, size_t len, int want,
-                                   const char *name, fmio_image *out, char *err,
-                                   size_t err_size)
+                                   const char *name, const int *crop, fmio_image *out, int got[4],
+                                   char *err, size_t err_size)
 {
     c->cinfo.err = jpeg_std_error(&c->jerr.pub);
     c->jerr.pub.error_exit = jpeg_on_error;
@@ -166,23 +195,57 @@ static fm_status jpeg_decode_inner(jdec_ctx *c, const uint8_t *buf, size_t len, 
     if ((int)c->cinfo.output_components != ch)
         return fmio__err(FM_E_PARSE, err, err_size, "%s: JPEG: unexpected component count",
                          NAME(name));
-    fm_status st = image_reshape(out, (int)c->cinfo.output_width, (int)c->cinfo.output_height,
-                                 ch, err, err_size);
+    const int w = (int)c->cinfo.output_width, h = (int)c->cinfo.output_height;
+    int box[4] = {0, 0, w - 1, h - 1};
+    /* a crop needs the earlier frame's image of the same size around it;
+     * a box with nothing inside the frame decodes it all */
+    const int cropped = crop && ch == 1 && out->data && out->width == w && out->height == h &&
+                        out->channels == 1 && box_clamp(crop, w, h, box) &&
+                        (box[0] > 0 || box[1] > 0 || box[2] < w - 1 || box[3] < h - 1);
+    if (!cropped) {
+        box[0] = box[1] = 0;
+        box[2] = w - 1;
+        box[3] = h - 1;
+    }
+    fm_status st = image_reshape(out, w, h, ch, err, err_size);
     if (st)
         return st;
-    size_t stride = (size_t)out->width * (size_t)ch;
-    while (c->cinfo.output_scanline < c->cinfo.output_height) {
-        JSAMPROW row = out->data + (size_t)c->cinfo.output_scanline * stride;
-        if (jpeg_read_scanlines(&c->cinfo, &row, 1) != 1)
-            return fmio__err(FM_E_PARSE, err, err_size, "%s: JPEG: truncated data",
-                             NAME(name));
+    int x0 = 0;
+    if (cropped && (box[0] > 0 || box[2] < w - 1)) {
+        /* widened by libjpeg to whole iMCU columns */
+        JDIMENSION xo = (JDIMENSION)box[0], cw = (JDIMENSION)(box[2] - box[0] + 1);
+        jpeg_crop_scanline(&c->cinfo, &xo, &cw);
+        box[0] = x0 = (int)xo;
+        box[2] = (int)(xo + cw) - 1;
     }
+    /* Rows above the box are skipped (their entropy-coded data is still
+     * read: it is sequential), so damage there is found as in a full
+     * decode. Below the box, libjpeg would stop at once when asked to skip
+     * to the end; skipping to the last row and reading that one instead
+     * reads the rest of the data too, so a frame damaged below the face
+     * fails as its full decode does (bench/bench_fmtrack.c: 0.12 M of the
+     * crop path's 6.6 M instructions per frame; the rows above the box cost
+     * far more, and cannot be avoided: docs/fmtrack.md) */
+    if (box[1] > 0 && jpeg_skip_scanlines(&c->cinfo, (JDIMENSION)box[1]) != (JDIMENSION)box[1])
+        return fmio__err(FM_E_PARSE, err, err_size, "%s: JPEG: truncated data", NAME(name));
+    int ok = jpeg_read_rows(&c->cinfo, out, x0, ch, (JDIMENSION)box[3]);
+    if (ok && box[3] < h - 2) {
+        JDIMENSION n = (JDIMENSION)(h - 2 - box[3]);
+        ok = jpeg_skip_scanlines(&c->cinfo, n) == n;
+    }
+    if (ok)
+        ok = jpeg_read_rows(&c->cinfo, out, x0, ch, (JDIMENSION)(h - 1));
+    if (!ok)
+        return fmio__err(FM_E_PARSE, err, err_size, "%s: JPEG: truncated data", NAME(name));
     jpeg_finish_decompress(&c->cinfo);
+    if (got)
+        memcpy(got, box, sizeof box);
     return FM_OK;
 }
 
-fm_status fmio_jpeg_decode(const uint8_t *buf, size_t len, int want_channels, const char *name,
-                           fmio_image *out, char *err, size_t err_size)
+static fm_status jpeg_decode_any(const uint8_t *buf, size_t len, int want_channels,
+                                 const char *name, const int *crop, fmio_image *out, int got[4],
+                                 char *err, size_t err_size)
 {
     if (!buf || len < 4 || len > ULONG_MAX) {
         fmio_image_free(out);
@@ -191,13 +254,27 @@ fm_status fmio_jpeg_decode(const uint8_t *buf, size_t len, int want_channels, co
     jdec_ctx *c = calloc(1, sizeof *c);
     if (!c)
         return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", NAME(name));
-    fm_status st = jpeg_decode_inner(c, buf, len, want_channels, name, out, err, err_size);
+    fm_status st =
+        jpeg_decode_inner(c, buf, len, want_channels, name, crop, out, got, err, err_size);
     if (c->created)
         jpeg_destroy_decompress(&c->cinfo);
     free(c);
     if (st)
         fmio_image_free(out);
     return st;
+}
+
+fm_status fmio_jpeg_decode(const uint8_t *buf, size_t len, int want_channels, const char *name,
+                           fmio_image *out, char *err, size_t err_size)
+{
+    return jpeg_decode_any(buf, len, want_channels, name, NULL, out, NULL, err, err_size);
+}
+
+fm_status fmio_jpeg_decode_crop(const uint8_t *buf, size_t len, const int crop[4],
+                                const char *name, fmio_image *out, int got[4], char *err,
+                                size_t err_size)
+{
+    return jpeg_decode_any(buf, len, FMIO_GRAY, name, crop, out, got, err, err_size);
 }
 
 typedef struct jenc_ctx {

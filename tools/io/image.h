@@ -63,6 +63,26 @@ fm_status fmio_image_decode(const uint8_t *buf, size_t len, int want_channels, c
 fm_status fmio_jpeg_decode(const uint8_t *buf, size_t len, int want_channels, const char *name,
                            fmio_image *out, char *err, size_t err_size);
 
+/* A gray decode of part of a frame, for video whose next frame's pixels of
+ * interest are known (the tracker's footprint plus a margin).
+ * requires: crop = x0, y0, x1, y1 (inclusive pixel box, any values: it is
+ * clamped to the frame); out empty or a valid image.
+ * ensures on FM_OK: when out already was a 1-channel image of this JPEG's
+ * size and the clamped box is neither empty nor the whole frame, only the
+ * box is decoded, widened to whole iMCU columns (16 pixels in 4:2:0) by
+ * libjpeg-turbo's jpeg_crop_scanline, rows skipped with
+ * jpeg_skip_scanlines; the pixels outside keep what out held (an earlier
+ * frame). Else the whole frame is decoded (out reallocated as
+ * fmio_jpeg_decode does). got = the box holding this frame's pixels, the
+ * whole frame when not cropped. Every pixel inside got equals the full
+ * decode's (Y's blocks do not depend on each other; tests/test_io_video.c).
+ * The entropy-coded data of the whole frame is still read, so a damaged
+ * frame fails as fmio_jpeg_decode fails on it. Errors as fmio_jpeg_decode
+ * (out freed). */
+fm_status fmio_jpeg_decode_crop(const uint8_t *buf, size_t len, const int crop[4],
+                                const char *name, fmio_image *out, int got[4], char *err,
+                                size_t err_size);
+
 /* Save. PNG and PGM/PPM keep the channels (PGM for 1 channel, PPM for 3);
  * quality 1..100 for JPEG. fmio_image_save picks the format from the
  * extension (.png, .pgm, .ppm, .pnm, .jpg, .jpeg; case-insensitive) with

@@ -23,6 +23,16 @@ struct fmio_source {
     int fatal;         /* a fatal error happened: FM_E_IO again */
     fmio_image frame;  /* what next() hands out */
     fmio_image colour; /* its RGB copy, with want_colour */
+    int valid[4];      /* the box of frame holding the last frame's pixels */
+    int want_luma;     /* opts.luma_in_place */
+    int luma_in_place; /* the last frame is in luma, not in frame */
+    fm_image luma;     /* then: the camera's buffer, read in place */
+    int crop_on;       /* fmio_source_set_crop: decode JPEG frames in crop only */
+    int crop[4];
+    const uint8_t *jpeg; /* the last JPEG frame's bytes (valid until the next
+                            call), for fmio_source_refill; NULL: none */
+    size_t jpeg_len;
+    char jpeg_name[600];
 
     /* buffered byte stream (Y4M, MJPEG, stdin) */
     FILE *f;
@@ -43,6 +53,16 @@ struct fmio_source {
 
     fmio__v4l2 *cam;
 };
+
+/* video.c: the JPEG frame data[0..used) into src->frame (and src->colour
+ * with want_colour), cropped when src->crop_on allows it; src->valid gets
+ * the box decoded; the bytes are kept for fmio_source_refill. */
+fm_status fmio__jpeg_frame(fmio_source *src, const uint8_t *data, size_t used, const char *name,
+                           char *err, size_t err_size);
+
+/* frame->luma (the gray image, or the camera's buffer in place) and
+ * frame->valid (src->valid, or the whole frame when that is empty) */
+void fmio__frame_finish(const fmio_source *src, fmio_frame *frame);
 
 /* v4l2.c */
 fm_status fmio__v4l2_next(fmio_source *src, fmio_frame *frame, char *err, size_t err_size);

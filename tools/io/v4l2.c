@@ -36,6 +36,11 @@ struct fmio__v4l2 {
     size_t length[N_BUFFERS];
     int have_t0;
     double t0;
+    /* the last dequeued buffer, given back to the driver at the next call:
+     * its bytes stay valid for the frame handed out (the YUYV luma read in
+     * place, fmio_source_refill's second decode) */
+    int held;
+    struct v4l2_buffer held_buf;
 };
 
 static int xioctl(int fd, unsigned long req, void *arg)
@@ -250,6 +255,7 @@ fm_status fmio_v4l2_open(const char *device, const fmio_source_opts *opts, fmio_
     s->cam = c;
     s->want = (opts && opts->want_channels == FMIO_RGB) ? 3 : 1;
     s->want_colour = opts && opts->want_colour;
+    s->want_luma = opts && opts->luma_in_place;
     s->fps = (opts && opts->fps > 0) ? opts->fps : 30.0;
     snprintf(s->name, sizeof s->name, "%s", device);
     c->fd = -1;
@@ -303,12 +309,14 @@ fm_status fmio__v4l2_convert(fmio_source *s, uint32_t pixfmt, int bytesperline,
                              const uint8_t *data, size_t used, long index, char *err,
                              size_t err_size)
 {
+    s->jpeg = NULL;
+    s->luma_in_place = 0;
+    s->valid[0] = s->valid[1] = 0;
+    s->valid[2] = s->valid[3] = -1; /* the whole frame */
     if (pixfmt == V4L2_PIX_FMT_MJPEG || pixfmt == V4L2_PIX_FMT_JPEG) {
         char nm[600];
         snprintf(nm, sizeof nm, "%s: frame %ld", s->name, index);
-        fm_status st = fmio_jpeg_decode(data, used, s->want, nm, &s->frame, err, err_size);
-        if (st == FM_OK && s->want_colour) /* decoded again: the gray stays libjpeg's */
-            st = fmio_jpeg_decode(data, used, 3, nm, &s->colour, err, err_size);
+        fm_status st = fmio__jpeg_frame(s, data, used, nm, err, err_size);
         return (st && st != FM_E_NOMEM) ? FM_E_PARSE : st;
     }
     int step = pixfmt == V4L2_PIX_FMT_YUYV ? 2 : 1;
@@ -325,6 +333,18 @@ fm_status fmio__v4l2_convert(fmio_source *s, uint32_t pixfmt, int bytesperline,
         return fmio__err(FM_E_PARSE, err, err_size,
                          "%s: frame %ld: short frame (%zu bytes, need %zu)", s->name, index, used,
                          need);
+    if (s->want_luma && s->want == FMIO_GRAY && !s->want_colour) {
+        /* the tracker reads Y where the driver put it (fm_image's pixel
+         * step): no copy at all; image stays empty */
+        fmio_image_free(&s->frame);
+        s->luma.data = data;
+        s->luma.width = s->width;
+        s->luma.height = s->height;
+        s->luma.stride = bytesperline;
+        s->luma.pixel_step = step;
+        s->luma_in_place = 1;
+        return FM_OK;
+    }
     if (!s->frame.data || s->frame.width != s->width || s->frame.height != s->height ||
         s->frame.channels != s->want) {
         fmio_image_free(&s->frame);
@@ -351,6 +371,13 @@ fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t e
 {
     fmio__v4l2 *c = s->cam;
     struct v4l2_buffer b;
+    s->jpeg = NULL;
+    s->luma_in_place = 0;
+    if (c->held) {
+        c->held = 0;
+        if (xioctl(c->fd, VIDIOC_QBUF, &c->held_buf) == -1)
+            return lost(s, "VIDIOC_QBUF", errno, err, err_size);
+    }
     for (;;) {
         fd_set fds;
         FD_ZERO(&fds);
@@ -391,13 +418,19 @@ fm_status fmio__v4l2_next(fmio_source *s, fmio_frame *frame, char *err, size_t e
         st = fmio__v4l2_convert(s, c->pixfmt, c->bytesperline, c->start[b.index], used, index,
                                 err, err_size);
     }
-    if (xioctl(c->fd, VIDIOC_QBUF, &b) == -1 && st == FM_OK)
+    /* a good frame's buffer goes back at the next call (held above) */
+    if (st == FM_OK && b.index < (uint32_t)c->n_bufs) {
+        c->held = 1;
+        c->held_buf = b;
+    } else if (xioctl(c->fd, VIDIOC_QBUF, &b) == -1 && st == FM_OK) {
         st = lost(s, "VIDIOC_QBUF", errno, err, err_size);
+    }
     if (st == FM_E_NOMEM) {
         s->fatal = 1;
         return FM_E_IO;
     }
     if (st == FM_OK) {
+        fmio__frame_finish(s, frame);
         frame->image = s->frame;
         /* raw formats (YUYV, YU12, GREY) have no colour copy: it stays empty */
         if (s->want_colour && (c->pixfmt == V4L2_PIX_FMT_MJPEG || c->pixfmt == V4L2_PIX_FMT_JPEG))

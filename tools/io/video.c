@@ -357,6 +357,53 @@ int fmio_mjpeg_find_frame(const uint8_t *buf, size_t len, size_t *start, size_t 
     }
 }
 
+fm_status fmio__jpeg_frame(fmio_source *s, const uint8_t *data, size_t used, const char *name,
+                           char *err, size_t err_size)
+{
+    s->jpeg = data;
+    s->jpeg_len = used;
+    snprintf(s->jpeg_name, sizeof s->jpeg_name, "%s", name);
+    s->valid[0] = s->valid[1] = 0;
+    s->valid[2] = s->valid[3] = -1; /* whole, unless the crop says otherwise */
+    /* the crop needs gray output; the colour copy is a whole frame anyway */
+    fm_status st = s->crop_on && s->want == FMIO_GRAY && !s->want_colour
+                       ? fmio_jpeg_decode_crop(data, used, s->crop, name, &s->frame, s->valid,
+                                               err, err_size)
+                       : fmio_jpeg_decode(data, used, s->want, name, &s->frame, err, err_size);
+    /* the colour copy decodes again: the gray image stays libjpeg's own
+     * gray output, exactly as without it */
+    if (st == FM_OK && s->want_colour)
+        st = fmio_jpeg_decode(data, used, 3, name, &s->colour, err, err_size);
+    if (st)
+        s->jpeg = NULL;
+    return st;
+}
+
+void fmio_source_set_crop(fmio_source *s, const int box[4])
+{
+    if (!s)
+        return;
+    s->crop_on = box != NULL;
+    if (box)
+        memcpy(s->crop, box, sizeof s->crop);
+}
+
+fm_status fmio_source_refill(fmio_source *s, fmio_frame *frame, char *err, size_t err_size)
+{
+    if (!s || !frame || !s->jpeg || s->fatal)
+        return fmio__err(FM_E_ARG, err, err_size, "%s: no frame to decode again",
+                         s ? s->name : "source");
+    const int on = s->crop_on;
+    s->crop_on = 0;
+    fm_status st = fmio__jpeg_frame(s, s->jpeg, s->jpeg_len, s->jpeg_name, err, err_size);
+    s->crop_on = on;
+    if (st)
+        return st == FM_E_NOMEM ? FM_E_IO : FM_E_PARSE;
+    frame->image = s->frame;
+    fmio__frame_finish(s, frame);
+    return FM_OK;
+}
+
 static fm_status mjpeg_next(fmio_source *s, char *err, size_t err_size)
 {
     for (;;) {
@@ -367,12 +414,7 @@ static fm_status mjpeg_next(fmio_source *s, char *err, size_t err_size)
             s->buf_pos += end;
             char nm[600];
             snprintf(nm, sizeof nm, "%s: frame %ld", s->name, s->index);
-            fm_status st = fmio_jpeg_decode(jp, end - start, s->want, nm, &s->frame, err, err_size);
-            /* the colour copy decodes again: the gray image stays libjpeg's own
-             * gray output, exactly as without it */
-            if (st == FM_OK && s->want_colour)
-                st = fmio_jpeg_decode(jp, end - start, 3, nm, &s->colour, err, err_size);
-            return st;
+            return fmio__jpeg_frame(s, jp, end - start, nm, err, err_size);
         }
         if (r < 0) {
             s->buf_pos += end;
@@ -487,6 +529,7 @@ static fmio_source *source_new(const char *spec, const fmio_source_opts *opts)
         return NULL;
     s->want = (opts && opts->want_channels == FMIO_RGB) ? 3 : 1;
     s->want_colour = opts && opts->want_colour;
+    s->want_luma = opts && opts->luma_in_place;
     s->fps = (opts && opts->fps > 0) ? opts->fps : 30.0;
     snprintf(s->name, sizeof s->name, "%s", strcmp(spec, "-") == 0 ? "(stdin)" : spec);
     return s;
@@ -587,6 +630,9 @@ fm_status fmio_source_next(fmio_source *s, fmio_frame *frame, char *err, size_t 
     }
     long index = s->index;
     fm_status st = FM_OK;
+    s->jpeg = NULL; /* the last frame's bytes go with the next read */
+    s->valid[0] = s->valid[1] = 0;
+    s->valid[2] = s->valid[3] = -1; /* the whole frame, set below */
     switch (s->kind) {
     case FMIO_SOURCE_Y4M:
         st = y4m_next(s, err, err_size);
@@ -625,7 +671,23 @@ fm_status fmio_source_next(fmio_source *s, fmio_frame *frame, char *err, size_t 
     frame->image = s->frame;
     if (s->want_colour)
         frame->colour = s->colour;
+    fmio__frame_finish(s, frame);
     return FM_OK;
+}
+
+void fmio__frame_finish(const fmio_source *s, fmio_frame *frame)
+{
+    if (s->luma_in_place)
+        frame->luma = s->luma;
+    else
+        fmio_image_as_fm(&s->frame, &frame->luma); /* zeroed unless gray */
+    if (s->valid[2] >= s->valid[0] && s->valid[3] >= s->valid[1]) {
+        memcpy(frame->valid, s->valid, sizeof frame->valid);
+        return;
+    }
+    frame->valid[0] = frame->valid[1] = 0;
+    frame->valid[2] = (s->luma_in_place ? s->luma.width : s->frame.width) - 1;
+    frame->valid[3] = (s->luma_in_place ? s->luma.height : s->frame.height) - 1;
 }
 
 void fmio_source_close(fmio_source *s)

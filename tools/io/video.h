@@ -48,6 +48,9 @@ typedef struct fmio_source_opts {
                           (Y4M, MJPEG, images, MJPEG cameras; raw camera formats
                           leave it empty); image stays as want_channels says,
                           byte for byte the same as without it */
+    int luma_in_place; /* 1: the caller reads frame.luma only (tracking, no view):
+                          a YUYV camera's Y bytes are then read where the driver
+                          put them (pixel_step 2, no copy) and image stays empty */
 } fmio_source_opts;
 
 typedef enum {
@@ -66,6 +69,12 @@ typedef struct fmio_frame {
     int eof;          /* 1: no more frames (image is empty) */
     fmio_image colour; /* with opts.want_colour: the frame in RGB, borrowed
                           like image; empty (data NULL) when the source has none */
+    fm_image luma;     /* the frame as the runtime reads it: image (gray) wrapped, or
+                          with opts.luma_in_place a YUYV camera's buffer (valid until
+                          the next call); data NULL for RGB output */
+    int valid[4];      /* x0, y0, x1, y1 (inclusive): the pixels of image that are
+                          this frame's; the whole frame unless fmio_source_set_crop
+                          cropped its decode (outside: an earlier frame's pixels) */
 } fmio_frame;
 
 typedef struct fmio_source fmio_source;
@@ -82,6 +91,21 @@ fm_status fmio_v4l2_open(const char *device, const fmio_source_opts *opts, fmio_
                          char *err, size_t err_size);
 fm_status fmio_source_next(fmio_source *src, fmio_frame *frame, char *err, size_t err_size);
 void fmio_source_close(fmio_source *src);
+
+/* Decode only part of the next frames (tracking, which reads only the
+ * face: fm_tracker_footprint). box = x0, y0, x1, y1, inclusive (clamped to
+ * the frame, widened to the codec's blocks: fmio_jpeg_decode_crop); NULL:
+ * whole frames again. Only JPEG frames (MJPEG files and streams, MJPEG
+ * cameras) with gray output and no colour copy crop; the first frame, a
+ * frame of a new size and every other source decode whole. Each frame's
+ * valid box says what it holds. src may be NULL. */
+void fmio_source_set_crop(fmio_source *src, const int box[4]);
+/* Decode the frame the last fmio_source_next returned again, whole (a crop
+ * turned out too small): *frame is refreshed, valid the whole frame.
+ * FM_OK; FM_E_ARG when there is no such frame to decode (the last call gave
+ * no JPEG frame: other sources' frames are whole already); errors of the
+ * decode as next() gives them. */
+fm_status fmio_source_refill(fmio_source *src, fmio_frame *frame, char *err, size_t err_size);
 
 fmio_source_kind fmio_source_get_kind(const fmio_source *src);
 /* Frame rate: Y4M header, camera's granted rate, else opts->fps or 30. */

@@ -56,6 +56,12 @@ struct fm_tracker {
     float facc[FM__DIM_MAX];
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
     int verify_phase;              /* FM__VERIFY_*: when the verifier decides (track_pass) */
+    /* cfg.footprint: the fixed-point extremes of every coordinate handed to
+     * the sampler since the last public call began (fp_n: how many), and
+     * that call's frame size (fm_tracker_footprint) */
+    int32_t fp_x0, fp_y0, fp_x1, fp_y1;
+    long fp_n;
+    int fp_w, fp_h;
     /* scratch kept here rather than on the stack (the bound of fm.h,
      * FM_STACK_BYTES): track_pass's landmarks of each of the L results, and
      * the result of the passes of a start (or of fm_track without one) */
@@ -94,6 +100,7 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->verify_confidence = 0.5f;
     cfg->start_hypotheses = 27;
     cfg->max_kernels = FM_KERNELS_BEST;
+    cfg->footprint = 0;
 }
 
 static int config_ok(const fm_tracker_config *c)
@@ -105,7 +112,8 @@ static int config_ok(const fm_tracker_config *c)
            (c->verify == 0 || c->verify == 1) && c->verify_bias > -1e6f && c->verify_bias < 1e6f &&
            c->verify_confidence >= 0 && c->verify_confidence <= 1.0f &&
            c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES &&
-           c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON;
+           c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON &&
+           (c->footprint == 0 || c->footprint == 1);
 }
 
 /* cfg, or the defaults (into *def) when cfg is NULL; NULL when it is out of
@@ -224,6 +232,7 @@ fm_status fm_reset(fm_tracker *t)
     t->state = FM_STATE_NONE;
     t->frame = 0;
     t->xy_points = 0; /* the last frame's sample points belong to another face */
+    t->fp_n = 0;
     fm__smooth_reset(&t->smooth);
     return FM_OK;
 }
@@ -493,6 +502,76 @@ static void initial_vectors(fm_tracker *t, const float *x, int L)
     }
 }
 
+/* The start of a public call on img: its footprint begins empty. */
+static void footprint_reset(fm_tracker *t, const fm_image *img)
+{
+    t->fp_n = 0;
+    t->fp_x0 = t->fp_y0 = INT32_MAX;
+    t->fp_x1 = t->fp_y1 = INT32_MIN;
+    t->fp_w = img->width;
+    t->fp_h = img->height;
+}
+
+/* The sampler on the n points in t->xy into t->v, and with cfg.footprint
+ * their extremes into the footprint. The raw coordinates suffice: the
+ * sampler's clamp to the frame is monotonic, so the clamped extremes are
+ * the extremes clamped (fm_tracker_footprint). Off by default: a compare
+ * pair per coordinate is about 4 % of fm_track's instructions. */
+static void sample_points(fm_tracker *t, const fm_image *img, int n)
+{
+    t->k.sample(img, t->xy, n, t->v);
+    if (!t->cfg.footprint)
+        return;
+    /* two points per step in four independent lanes (x, y, x, y): the
+     * compiler's SLP vectorizer turns them into vector compares */
+    int32_t lo[4] = {t->fp_x0, t->fp_y0, t->fp_x0, t->fp_y0};
+    int32_t hi[4] = {t->fp_x1, t->fp_y1, t->fp_x1, t->fp_y1};
+    const int32_t *xy = t->xy;
+    int p = 0;
+    for (; p + 2 <= n; p += 2)
+        for (int j = 0; j < 4; j++) {
+            const int32_t v = xy[2 * p + j];
+            lo[j] = v < lo[j] ? v : lo[j];
+            hi[j] = v > hi[j] ? v : hi[j];
+        }
+    for (; p < n; p++)
+        for (int j = 0; j < 2; j++) {
+            const int32_t v = xy[2 * p + j];
+            lo[j] = v < lo[j] ? v : lo[j];
+            hi[j] = v > hi[j] ? v : hi[j];
+        }
+    t->fp_x0 = lo[0] < lo[2] ? lo[0] : lo[2];
+    t->fp_y0 = lo[1] < lo[3] ? lo[1] : lo[3];
+    t->fp_x1 = hi[0] > hi[2] ? hi[0] : hi[2];
+    t->fp_y1 = hi[1] > hi[3] ? hi[1] : hi[3];
+    t->fp_n += n;
+}
+
+/* The pixel of the extremes lo..hi (fixed point) on an axis of size len:
+ * the sampler's clamp, its integer part, and the next pixel it blends. */
+static void footprint_axis(int32_t lo, int32_t hi, int len, int *a, int *b)
+{
+    const int32_t max = (int32_t)(len - 1) << FM_SAMPLE_FRAC_BITS;
+    lo = lo < 0 ? 0 : (lo > max ? max : lo);
+    hi = hi < 0 ? 0 : (hi > max ? max : hi);
+    *a = (int)(lo >> FM_SAMPLE_FRAC_BITS);
+    const int e = (int)(hi >> FM_SAMPLE_FRAC_BITS) + 1;
+    *b = e < len - 1 ? e : len - 1;
+}
+
+fm_status fm_tracker_footprint(const fm_tracker *t, int box[4])
+{
+    if (!t || !box)
+        return FM_E_ARG;
+    if (!t->cfg.footprint)
+        return FM_E_UNSUPPORTED;
+    if (t->fp_n <= 0)
+        return FM_E_NOT_STARTED;
+    footprint_axis(t->fp_x0, t->fp_x1, t->fp_w, &box[0], &box[2]);
+    footprint_axis(t->fp_y0, t->fp_y1, t->fp_h, &box[1], &box[3]);
+    return FM_OK;
+}
+
 /* Eq. 6: the stage's P points for motion x, as fixed-point pixel
  * coordinates (the project kernel); points behind the camera go far off the
  * image (clamped to the border by the sampler). */
@@ -539,7 +618,7 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
     const size_t row_len = (size_t)dim_pad, fern_len = ((size_t)1 << depth) * row_len;
     project_points(t, st, xl, cam);
     /* Both paths sample with the integer specification the trainer used. */
-    t->k.sample(img, t->xy, st->n_points, t->v);
+    sample_points(t, img, st->n_points);
     const uint8_t *v = normalize_samples(t, st->n_points);
     /* every bin index depends only on V (the fern_bins kernel) */
     t->k.fern_bins(v, st->pairs, st->thresh, st->n_ferns, depth, t->bins);
@@ -627,7 +706,7 @@ static float result_contrast(fm_tracker *t, const fm__stage *st, const float *x,
 {
     project_points(t, st, x, cam);
     t->xy_points = st->n_points;
-    t->k.sample(img, t->xy, st->n_points, t->v);
+    sample_points(t, img, st->n_points);
     uint32_t s1 = 0, s2 = 0;
     for (int p = 0; p < st->n_points; p++) {
         s1 += t->v[p];
@@ -647,7 +726,7 @@ static float verify_margin(fm_tracker *t, const float *x, const fm_image *img, c
     const fm_model *m = t->m;
     const fm__stage *st = &m->verify_points;
     project_points(t, st, x, cam);
-    t->k.sample(img, t->xy, st->n_points, t->v);
+    sample_points(t, img, st->n_points);
     const uint8_t *v = normalize_samples(t, st->n_points);
     const int depth = m->verify_depth;
     const size_t nb = (size_t)1 << depth;
@@ -803,6 +882,7 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
     fm_result *r = result ? result : &t->scratch;
     if (fm_image_check(img) != FM_OK)
         return FM_E_IMAGE;
+    footprint_reset(t, img);
     if (t->state != FM_STATE_TRACKED) {
         memset(r, 0, sizeof *r);
         r->state = t->state;
@@ -957,6 +1037,7 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
         return FM_E_ARG;
     if (fm_image_check(img) != FM_OK)
         return FM_E_IMAGE;
+    footprint_reset(t, img);
     int valid = 0;
     double cu = 0, cv = 0, cx3 = 0, cy3 = 0;
     for (int k = 0; k < n; k++)
@@ -1108,6 +1189,7 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
         return FM_E_ARG;
     if (fm_image_check(img) != FM_OK)
         return FM_E_IMAGE;
+    footprint_reset(t, img);
     if (!(w > 1 && h > 1 && w < 1e6f && h < 1e6f && fabsf(x) < 1e6f && fabsf(y) < 1e6f))
         return FM_E_ARG;
     const int n_hyp = t->m->verify_ferns > 0 && t->cfg.verify ? t->cfg.start_hypotheses : 1;
@@ -1149,6 +1231,7 @@ fm_status fm_tracker_start_search(fm_tracker *t, const fm_image *img)
         return FM_E_ARG;
     if (fm_image_check(img) != FM_OK)
         return FM_E_IMAGE;
+    footprint_reset(t, img);
     const int dim = t->m->dim, passes = (t->cfg.start_passes > 0 ? t->cfg.start_passes : 1) + 1;
     float best_x[FM__DIM_MAX], best = INFINITY;
     fm__smooth_reset(&t->smooth);
@@ -1195,6 +1278,7 @@ fm_status fm_tracker_start_motion(fm_tracker *t, const fm_image *img, const fm_m
         return FM_E_ARG;
     if (fm_image_check(img) != FM_OK)
         return FM_E_IMAGE;
+    footprint_reset(t, img);
     const int ne = t->m->n_expr;
     float x[FM__DIM_MAX];
     memcpy(x, mo->expr, (size_t)ne * sizeof(float));
