@@ -38,6 +38,8 @@
 #include "io/machine.h"
 #include "io/motion_csv.h"
 #include "io/pts.h"
+#include "io/source_internal.h"
+#include <linux/videodev2.h>
 #include "io/video.h"
 
 /* fmtrack's own per-frame code (a tool, not a library: compiled in here). */
@@ -225,7 +227,7 @@ static void callgrind_rows(const char *dir)
         snprintf(out, sizeof out, "%s/callgrind.%s.out", dir, name);
         snprintf(cmd, sizeof cmd,
                  "BENCH_FMTRACK_ONLY=%s valgrind --tool=callgrind --callgrind-out-file=%s "
-                 "--collect-atstart=no --toggle-collect=bench_frame_work %s 2>/dev/null",
+                 "--collect-atstart=no '--toggle-collect=bench_frame_work*' %s 2>/dev/null",
                  name, out, self);
         FILE *p = popen(cmd, "r");
         int frames = 0;
@@ -245,6 +247,89 @@ static void callgrind_rows(const char *dir)
     printf("bench_fmtrack: callgrind: instructions per frame (decode + track + CSV): full %.2f M, "
            "crop %.2f M (%.0f %% of full)\n",
            ir[0] / 1e6, ir[1] / 1e6, ir[0] > 0 ? 100.0 * ir[1] / ir[0] : 0.0);
+}
+
+/* A YUYV camera (no camera here: the frames as YUYV buffers, Y = the gray
+ * decode, neutral chroma, through the V4L2 source's own conversion,
+ * fmio__v4l2_convert): per frame, the Y bytes copied to a gray image then
+ * tracked, against the buffer tracked in place (opts.luma_in_place, pixel
+ * step 2); interleaved; the results must be equal. */
+static int yuyv_rows(uint8_t **jpg, const size_t *jlen, int nf, const char *model, const char *pts,
+                     char *err, size_t err_size)
+{
+    static fmtk_tracker trk[2];
+    fmio_source *s[2];
+    double *tt[2];
+    int n_t[2] = {0, 0}, w = 0, h = 0, differ = 0;
+    fmio_image gray;
+    memset(&gray, 0, sizeof gray);
+    uint8_t *buf = NULL;
+    for (int k = 0; k < 2; k++) {
+        float *xy = NULL;
+        int npts = 0;
+        if (fmtk_open(&trk[k], model, NULL, err, err_size) ||
+            fmio_pts_read(pts, trk[k].info.n_landmarks, &xy, &npts, err, err_size))
+            return 1;
+        memcpy(trk[k].init_pts, xy, sizeof(float) * 2 * (size_t)npts);
+        trk[k].have_init_pts = 1;
+        free(xy);
+        s[k] = calloc(1, sizeof *s[k]);
+        tt[k] = calloc((size_t)nf, sizeof *tt[k]);
+        if (!s[k] || !tt[k])
+            return 1;
+        s[k]->kind = FMIO_SOURCE_IMAGE; /* closes as a plain source */
+        s[k]->want = FMIO_GRAY;
+        s[k]->want_luma = k == 1;
+        snprintf(s[k]->name, sizeof s[k]->name, "yuyv");
+    }
+    for (int i = 0; i < nf; i++) {
+        if (fmio_jpeg_decode(jpg[i], jlen[i], FMIO_GRAY, "bench", &gray, err, err_size))
+            return 1;
+        if (!buf) {
+            w = gray.width;
+            h = gray.height;
+            if (!(buf = malloc((size_t)w * h * 2)))
+                return 1;
+            for (int k = 0; k < 2; k++) {
+                s[k]->width = w;
+                s[k]->height = h;
+            }
+        }
+        for (size_t p = 0; p < (size_t)w * h; p++) {
+            buf[2 * p] = gray.data[p];
+            buf[2 * p + 1] = 128;
+        }
+        fm_result res[2];
+        for (int k = 0; k < 2; k++) {
+            const int was_started = trk[k].started;
+            double t0 = now_s();
+            if (fmio__v4l2_convert(s[k], V4L2_PIX_FMT_YUYV, 2 * w, buf, (size_t)w * h * 2, i, err,
+                                   err_size))
+                return 1;
+            fmio_frame fr;
+            memset(&fr, 0, sizeof fr);
+            fmio__frame_finish(s[k], &fr);
+            fmtk_frame(&trk[k], &fr.luma, &res[k]);
+            double t1 = now_s();
+            if (was_started)
+                tt[k][n_t[k]++] = t1 - t0;
+        }
+        differ |= memcmp(&res[0].raw_motion, &res[1].raw_motion, sizeof res[0].raw_motion) != 0;
+    }
+    for (int k = 0; k < 2; k++)
+        qsort(tt[k], (size_t)n_t[k], sizeof *tt[k], cmp_d);
+    printf("bench_fmtrack: yuyv %dx%d (no camera: the frames as YUYV buffers): Y copied + track "
+           "median %.3f ms, tracked in place (pixel step 2) %.3f ms; results %s\n",
+           w, h, 1e3 * tt[0][n_t[0] / 2], 1e3 * tt[1][n_t[1] / 2],
+           differ ? "DIFFERENT" : "identical");
+    for (int k = 0; k < 2; k++) {
+        fmtk_close(&trk[k]);
+        fmio_source_close(s[k]);
+        free(tt[k]);
+    }
+    fmio_image_free(&gray);
+    free(buf);
+    return differ;
 }
 
 int main(void)
@@ -393,6 +478,9 @@ int main(void)
     if (only) { /* the callgrind child: the parent reads this line */
         int k = strcmp(only, "crop") == 0;
         printf("frames %d\n", m[k].n_t);
+        if (k)
+            printf("decoded again whole %ld, mean decoded area %.1f %%\n", m[k].trk.n_refills,
+                   100.0 * m[k].area / m[k].n_t);
         return 0;
     }
     fm_model_info info = m[0].trk.info;
@@ -430,6 +518,10 @@ int main(void)
            same ? "identical byte for byte" : "DIFFERENT");
     if (!same)
         return 1;
+    if (yuyv_rows(jpg, jlen, nf, model, pts, err, sizeof err)) {
+        fprintf(stderr, "bench_fmtrack: yuyv: %s\n", err);
+        return 1;
+    }
     callgrind_rows(dir);
     for (int k = 0; k < 2; k++)
         fmtk_close(&m[k].trk);

@@ -266,8 +266,8 @@ typedef struct fm_tracker_config {
                               FM_E_UNSUPPORTED. force_scalar = 1 still means scalar. Every
                               level gives the same results bit for bit. */
     int footprint;         /* 1: keep the box of the pixels each call reads, for
-                              fm_tracker_footprint (default 0: about 4 % more instructions in
-                              fm_track when on) */
+                              fm_tracker_footprint (default 0: about 6 % more instructions in
+                              fm_track when on, bench/bench_fmtrack.c) */
 } fm_tracker_config;
 
 /* The kernel levels of fm_tracker_config.max_kernels, in the order of their

@@ -73,9 +73,13 @@ typedef struct fmtk_tracker {
  * FMTK_CROP_MARGIN_PX plus FMTK_CROP_MARGIN_FRAC of the box's larger side
  * (the face's motion between two frames; a frame that reads beyond it is
  * tracked again on its whole decode, so the margin decides speed, not
- * results: chosen on the fmsynth video of bench/bench_fmtrack.c) */
-#define FMTK_CROP_MARGIN_PX 8
-#define FMTK_CROP_MARGIN_FRAC 0.125f
+ * results). Chosen on the Talking Face frames 0-99 as MJPEG (720x576, the
+ * cross-validation's fold-0 model, seed 1), fmtrack's instructions under
+ * callgrind: 0 px: 75 of 99 frames decoded twice, 1.43 G in all; 4 px +
+ * 1/16: none, 0.96 G; 8 px + 1/8: 0.98 G; 16 px + 1/4: 1.02 G; --no-crop
+ * 1.08 G. docs/fmtrack.md */
+#define FMTK_CROP_MARGIN_PX 4
+#define FMTK_CROP_MARGIN_FRAC 0.0625f
 
 /* Read and validate model.bin and build a tracker (cfg NULL: defaults).
  * FM_OK, or an error with "PATH: problem" in err. */

@@ -72,7 +72,8 @@ fm_status fmio_jpeg_decode(const uint8_t *buf, size_t len, int want_channels, co
  * box is decoded, widened to whole iMCU columns (16 pixels in 4:2:0) by
  * libjpeg-turbo's jpeg_crop_scanline, rows skipped with
  * jpeg_skip_scanlines; the pixels outside keep what out held (an earlier
- * frame). Else the whole frame is decoded (out reallocated as
+ * frame), but for the last row's within the box's columns, decoded too (the
+ * damage check below). Else the whole frame is decoded (out reallocated as
  * fmio_jpeg_decode does). got = the box holding this frame's pixels, the
  * whole frame when not cropped. Every pixel inside got equals the full
  * decode's (Y's blocks do not depend on each other; tests/test_io_video.c).

@@ -516,7 +516,8 @@ static void footprint_reset(fm_tracker *t, const fm_image *img)
  * their extremes into the footprint. The raw coordinates suffice: the
  * sampler's clamp to the frame is monotonic, so the clamped extremes are
  * the extremes clamped (fm_tracker_footprint). Off by default: a compare
- * pair per coordinate is about 4 % of fm_track's instructions. */
+ * pair per coordinate is about 6 % of fm_track's instructions (85 k of
+ * 1.55 M a frame in bench/bench_fmtrack.c). */
 static void sample_points(fm_tracker *t, const fm_image *img, int n)
 {
     t->k.sample(img, t->xy, n, t->v);
