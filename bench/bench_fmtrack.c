@@ -38,8 +38,6 @@
 #include "io/machine.h"
 #include "io/motion_csv.h"
 #include "io/pts.h"
-#include "io/source_internal.h"
-#include <linux/videodev2.h>
 #include "io/video.h"
 
 /* fmtrack's own per-frame code (a tool, not a library: compiled in here). */
@@ -249,77 +247,76 @@ static void callgrind_rows(const char *dir)
            ir[0] / 1e6, ir[1] / 1e6, ir[0] > 0 ? 100.0 * ir[1] / ir[0] : 0.0);
 }
 
-/* A YUYV camera (no camera here: the frames as YUYV buffers, Y = the gray
- * decode, neutral chroma, through the V4L2 source's own conversion,
- * fmio__v4l2_convert): per frame, the Y bytes copied to a gray image then
- * tracked, against the buffer tracked in place (opts.luma_in_place, pixel
- * step 2); interleaved; the results must be equal. */
-static int yuyv_rows(uint8_t **jpg, const size_t *jlen, int nf, const char *model, const char *pts,
-                     char *err, size_t err_size)
+/* A YUYV camera (no camera here: the frames as a raw YUYV file, Y = the
+ * gray decode, neutral chroma, read by the "yuyv:" source through the V4L2
+ * source's own conversion): per frame, the Y bytes copied to a gray image
+ * then tracked, against the buffer tracked in place (opts.luma_in_place,
+ * pixel step 2); interleaved; the results must be equal. */
+static int yuyv_rows(const char *dir, uint8_t **jpg, const size_t *jlen, int nf, const char *model,
+                     const char *pts, char *err, size_t err_size)
 {
     static fmtk_tracker trk[2];
-    fmio_source *s[2];
+    fmio_source *s[2] = {NULL, NULL};
     double *tt[2];
     int n_t[2] = {0, 0}, w = 0, h = 0, differ = 0;
+    char path[1200], spec[1300];
+    snprintf(path, sizeof path, "%s/video.yuyv", dir);
+    FILE *f = fopen(path, "wb");
     fmio_image gray;
     memset(&gray, 0, sizeof gray);
-    uint8_t *buf = NULL;
+    for (int i = 0; f && i < nf; i++) {
+        if (fmio_jpeg_decode(jpg[i], jlen[i], FMIO_GRAY, "bench", &gray, err, err_size))
+            return 1;
+        w = gray.width;
+        h = gray.height;
+        for (size_t p = 0; p < (size_t)w * h; p++) {
+            fputc(gray.data[p], f);
+            fputc(128, f);
+        }
+    }
+    fmio_image_free(&gray);
+    if (!f || fclose(f) != 0)
+        return 1;
+    snprintf(spec, sizeof spec, "yuyv:%dx%d:%s", w, h, path);
     for (int k = 0; k < 2; k++) {
         float *xy = NULL;
         int npts = 0;
+        fmio_source_opts so = {FMIO_GRAY, 0, 0, 0, 0, k};
         if (fmtk_open(&trk[k], model, NULL, err, err_size) ||
-            fmio_pts_read(pts, trk[k].info.n_landmarks, &xy, &npts, err, err_size))
+            fmio_pts_read(pts, trk[k].info.n_landmarks, &xy, &npts, err, err_size) ||
+            fmio_source_open(spec, &so, &s[k], err, err_size))
             return 1;
         memcpy(trk[k].init_pts, xy, sizeof(float) * 2 * (size_t)npts);
         trk[k].have_init_pts = 1;
         free(xy);
-        s[k] = calloc(1, sizeof *s[k]);
-        tt[k] = calloc((size_t)nf, sizeof *tt[k]);
-        if (!s[k] || !tt[k])
+        if (!(tt[k] = calloc((size_t)nf, sizeof *tt[k])))
             return 1;
-        s[k]->kind = FMIO_SOURCE_IMAGE; /* closes as a plain source */
-        s[k]->want = FMIO_GRAY;
-        s[k]->want_luma = k == 1;
-        snprintf(s[k]->name, sizeof s[k]->name, "yuyv");
     }
     for (int i = 0; i < nf; i++) {
-        if (fmio_jpeg_decode(jpg[i], jlen[i], FMIO_GRAY, "bench", &gray, err, err_size))
-            return 1;
-        if (!buf) {
-            w = gray.width;
-            h = gray.height;
-            if (!(buf = malloc((size_t)w * h * 2)))
-                return 1;
-            for (int k = 0; k < 2; k++) {
-                s[k]->width = w;
-                s[k]->height = h;
-            }
-        }
-        for (size_t p = 0; p < (size_t)w * h; p++) {
-            buf[2 * p] = gray.data[p];
-            buf[2 * p + 1] = 128;
-        }
         fm_result res[2];
         for (int k = 0; k < 2; k++) {
             const int was_started = trk[k].started;
-            double t0 = now_s();
-            if (fmio__v4l2_convert(s[k], V4L2_PIX_FMT_YUYV, 2 * w, buf, (size_t)w * h * 2, i, err,
-                                   err_size))
-                return 1;
             fmio_frame fr;
-            memset(&fr, 0, sizeof fr);
-            fmio__frame_finish(s[k], &fr);
+            double t0 = now_s();
+            if (fmio_source_next(s[k], &fr, err, err_size) || fr.eof)
+                return 1;
             fmtk_frame(&trk[k], &fr.luma, &res[k]);
             double t1 = now_s();
             if (was_started)
                 tt[k][n_t[k]++] = t1 - t0;
+            if (k == 1 && fr.luma.pixel_step != 2) {
+                snprintf(err, err_size, "the in-place frame has pixel step %d", fr.luma.pixel_step);
+                return 1;
+            }
         }
         differ |= memcmp(&res[0].raw_motion, &res[1].raw_motion, sizeof res[0].raw_motion) != 0;
     }
     for (int k = 0; k < 2; k++)
         qsort(tt[k], (size_t)n_t[k], sizeof *tt[k], cmp_d);
-    printf("bench_fmtrack: yuyv %dx%d (no camera: the frames as YUYV buffers): Y copied + track "
-           "median %.3f ms, tracked in place (pixel step 2) %.3f ms; results %s\n",
+    printf("bench_fmtrack: yuyv %dx%d (no camera: a raw YUYV file, read + converted as a camera's "
+           "buffer; both read 0.6 MB a frame): Y copied + track median %.3f ms, tracked in place "
+           "(pixel step 2) %.3f ms; "
+           "results %s\n",
            w, h, 1e3 * tt[0][n_t[0] / 2], 1e3 * tt[1][n_t[1] / 2],
            differ ? "DIFFERENT" : "identical");
     for (int k = 0; k < 2; k++) {
@@ -327,8 +324,7 @@ static int yuyv_rows(uint8_t **jpg, const size_t *jlen, int nf, const char *mode
         fmio_source_close(s[k]);
         free(tt[k]);
     }
-    fmio_image_free(&gray);
-    free(buf);
+    remove(path);
     return differ;
 }
 
@@ -518,7 +514,7 @@ int main(void)
            same ? "identical byte for byte" : "DIFFERENT");
     if (!same)
         return 1;
-    if (yuyv_rows(jpg, jlen, nf, model, pts, err, sizeof err)) {
+    if (yuyv_rows(dir, jpg, jlen, nf, model, pts, err, sizeof err)) {
         fprintf(stderr, "bench_fmtrack: yuyv: %s\n", err);
         return 1;
     }

@@ -503,8 +503,10 @@ START_TEST(test_track_mjpeg_and_folder)
 }
 END_TEST
 
-/* A Y4M as MJPEG (quality 90), for the cropped-decode tests. */
-static void y4m_to_mjpeg(const char *in, const char *out)
+/* A Y4M rewritten as MJPEG (quality 90) or, with yuyv, as raw YUYV frames
+ * (the "yuyv:" source; chroma bytes the tracker must not read), for the
+ * cropped-decode and in-place tests. */
+static void y4m_rewrite(const char *in, const char *out, int yuyv)
 {
     char err[512];
     fmio_source *src;
@@ -516,6 +518,13 @@ static void y4m_to_mjpeg(const char *in, const char *out)
         ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
         if (fr.eof)
             break;
+        const size_t n = (size_t)fr.image.width * (size_t)fr.image.height;
+        for (size_t p = 0; yuyv && p < n; p++) {
+            fputc(fr.image.data[p], f);
+            fputc((int)(p * 7 & 255), f);
+        }
+        if (yuyv)
+            continue;
         uint8_t *jpg;
         size_t len;
         ck_assert_int_eq(fmio_jpeg_encode(&fr.image, 90, &jpg, &len, err, sizeof err), FM_OK);
@@ -536,7 +545,7 @@ START_TEST(test_crop_same_csv)
     NEED_CHAIN();
     char gap_mjpeg[600];
     snprintf(gap_mjpeg, sizeof gap_mjpeg, "%s/gap.mjpeg", g_tmp);
-    y4m_to_mjpeg(g_gap, gap_mjpeg);
+    y4m_rewrite(g_gap, gap_mjpeg, 0);
     const char *videos[3] = {g_mjpeg, g_mjpeg_bad, gap_mjpeg};
     for (int v = 0; v < 3; v++) {
         char args[8192], csv[2][600], tag[2][32];
@@ -576,6 +585,36 @@ START_TEST(test_crop_same_csv)
         free(text[0]);
         free(text[1]);
     }
+}
+END_TEST
+
+/* A YUYV camera's frames (a raw yuyv: file made from the Y4M): tracked on
+ * the buffer in place (the default) or on a copy of its Y (--no-crop): the
+ * same CSV. */
+START_TEST(test_yuyv_in_place_same_csv)
+{
+    NEED_CHAIN();
+    char raw[600], spec[700];
+    snprintf(raw, sizeof raw, "%s/video.yuyv", g_tmp);
+    y4m_rewrite(g_y4m, raw, 1);
+    snprintf(spec, sizeof spec, "yuyv:%dx%d:%s", W, H, raw);
+    char csv[2][600], *text[2];
+    for (int k = 0; k < 2; k++) {
+        char args[8192], tag[32];
+        snprintf(tag, sizeof tag, "yuyv%d", k);
+        snprintf(csv[k], sizeof csv[k], "%s/%s.csv", g_tmp, tag);
+        snprintf(args, sizeof args, "--model %s --init-pts %s --landmarks --csv %s %s %s", g_model,
+                 g_pts, csv[k], k ? "--no-crop" : "", spec);
+        ck_assert_int_eq(fmtrack(tag, args), 0);
+        text[k] = tt_slurp(csv[k]);
+        ck_assert_ptr_nonnull(text[k]);
+    }
+    ck_assert_str_eq(text[0], text[1]);
+    accuracy a;
+    compare_gt(csv[0], &a);
+    check_accuracy("yuyv", &a, N_FRAMES);
+    free(text[0]);
+    free(text[1]);
 }
 END_TEST
 
@@ -1458,6 +1497,7 @@ int main(void)
     tcase_add_test(tc, test_track_y4m);
     tcase_add_test(tc, test_track_mjpeg_and_folder);
     tcase_add_test(tc, test_crop_same_csv);
+    tcase_add_test(tc, test_yuyv_in_place_same_csv);
     tcase_add_test(tc, test_init_box);
     tcase_add_test(tc, test_search_runs);
     tcase_add_test(tc, test_start_falls_through);

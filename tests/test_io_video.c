@@ -892,6 +892,59 @@ START_TEST(test_source_crop_and_refill)
 }
 END_TEST
 
+/* "yuyv:WxH:FILE": raw YUYV frames through the camera's conversion; the Y
+ * bytes copied, or read in place (luma_in_place: pixel step 2, no image); a
+ * cut last frame is a parse error that ends the stream; bad specs. */
+START_TEST(test_yuyv_file_source)
+{
+    char err[512], path[600], spec[700];
+    snprintf(path, sizeof path, "%s", tmp_path("raw.yuyv"));
+    uint8_t raw[2 * 4 * 3 * 2 + 5]; /* two 4x3 frames and 5 bytes of a third */
+    for (size_t i = 0; i < sizeof raw; i++)
+        raw[i] = (uint8_t)(i & 1 ? 128 : i * 3);
+    io_write_bytes(path, raw, sizeof raw);
+    snprintf(spec, sizeof spec, "yuyv:4x3:%s", path);
+    for (int in_place = 0; in_place < 2; in_place++) {
+        fmio_source_opts o = {FMIO_GRAY, 0, 0, 0, 0, in_place};
+        fmio_source *src;
+        ck_assert_int_eq(fmio_source_open(spec, &o, &src, err, sizeof err), FM_OK);
+        ck_assert_int_eq(fmio_source_get_kind(src), FMIO_SOURCE_YUYV);
+        int w, h;
+        fmio_source_size(src, &w, &h);
+        ck_assert(w == 4 && h == 3);
+        for (int k = 0; k < 2; k++) {
+            fmio_frame fr;
+            ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+            ck_assert(!fr.eof && fr.index == k);
+            ck_assert(fr.luma.width == 4 && fr.luma.height == 3 && fm_image_check(&fr.luma) == FM_OK);
+            ck_assert_int_eq(fr.luma.pixel_step, in_place ? 2 : 1);
+            ck_assert_int_eq(fr.luma.stride, in_place ? 8 : 4);
+            ck_assert(in_place ? fr.image.data == NULL : fr.image.data == fr.luma.data);
+            ck_assert(fr.valid[0] == 0 && fr.valid[1] == 0 && fr.valid[2] == 3 && fr.valid[3] == 2);
+            for (int y = 0; y < 3; y++)
+                for (int x = 0; x < 4; x++)
+                    ck_assert_int_eq(fr.luma.data[y * fr.luma.stride + x * fr.luma.pixel_step],
+                                     raw[(size_t)k * 24 + (size_t)y * 8 + (size_t)x * 2]);
+        }
+        fmio_frame fr;
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_E_PARSE);
+        ck_assert_ptr_nonnull(strstr(err, "truncated"));
+        ck_assert_int_eq(fmio_source_next(src, &fr, err, sizeof err), FM_OK);
+        ck_assert(fr.eof);
+        fmio_source_close(src);
+    }
+    const char *bad[] = {"yuyv:4x3", "yuyv:0x3:f", "yuyv:4:f", "yuyv:4x3:", "yuyv:99999x3:f"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        fmio_source *src = NULL;
+        ck_assert_int_eq(fmio_source_open(bad[i], NULL, &src, err, sizeof err), FM_E_ARG);
+        ck_assert_ptr_null(src);
+    }
+    fmio_source *src = NULL;
+    ck_assert_int_eq(fmio_source_open("yuyv:4x3:/nonexistent/x", NULL, &src, err, sizeof err),
+                     FM_E_IO);
+}
+END_TEST
+
 /* The camera's buffer conversion, without a camera. */
 START_TEST(test_v4l2_convert)
 {
@@ -986,6 +1039,7 @@ static Suite *video_suite(void)
     tcase_add_test(tc, test_v4l2_error_paths);
     tcase_add_test(tc, test_v4l2_convert);
     tcase_add_test(tc, test_crop_decode);
+    tcase_add_test(tc, test_yuyv_file_source);
     tcase_add_test(tc, test_source_crop_and_refill);
     suite_add_tcase(s, tc);
     return s;

@@ -13,6 +13,8 @@
 #include "io_internal.h"
 #include "outfile.h"
 #include "source_internal.h"
+
+#include <linux/videodev2.h>
 #include "video.h"
 
 #define CHUNK ((size_t)1 << 16)
@@ -535,6 +537,63 @@ static fmio_source *source_new(const char *spec, const fmio_source_opts *opts)
     return s;
 }
 
+/* "yuyv:WxH:PATH": raw YUYV frames, as a YUYV camera delivers them, one
+ * after another (PATH "-": stdin). Each goes through the camera's own
+ * conversion (fmio__v4l2_convert), so the in-place luma is testable
+ * without a camera. */
+static fm_status yuyv_open(const char *spec, const fmio_source_opts *opts, fmio_source **out,
+                           char *err, size_t err_size)
+{
+    int w = 0, h = 0, n = 0;
+    if (sscanf(spec + 5, "%dx%d:%n", &w, &h, &n) != 2 || n == 0 || !spec[5 + n] || w < 1 ||
+        h < 1 || w > FMIO_MAX_DIM || h > FMIO_MAX_DIM || (size_t)w * (size_t)h > FMIO_MAX_PIXELS)
+        return fmio__err(FM_E_ARG, err, err_size, "%s: expected yuyv:WxH:FILE", spec);
+    const char *path = spec + 5 + n;
+    fmio_source *s = source_new(path, opts);
+    if (!s)
+        return fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+    s->kind = FMIO_SOURCE_YUYV;
+    s->width = w;
+    s->height = h;
+    snprintf(s->desc, sizeof s->desc, "yuyv %dx%d %s", w, h, s->name);
+    fm_status st = FM_OK;
+    if (strcmp(path, "-") == 0) {
+        s->f = stdin;
+    } else if (!(s->f = fopen(path, "rb"))) {
+        st = fmio__err(FM_E_IO, err, err_size, "%s: cannot open: %s", path, strerror(errno));
+    } else {
+        s->own_f = 1;
+    }
+    if (st == FM_OK && !(s->planes = malloc((size_t)w * (size_t)h * 2)))
+        st = fmio__err(FM_E_NOMEM, err, err_size, "out of memory");
+    if (st) {
+        fmio_source_close(s);
+        return st;
+    }
+    *out = s;
+    return FM_OK;
+}
+
+/* One raw YUYV frame into s->planes, then converted as a camera's. */
+static fm_status yuyv_next(fmio_source *s, char *err, size_t err_size)
+{
+    const size_t need = (size_t)s->width * (size_t)s->height * 2;
+    size_t got = fread(s->planes, 1, need, s->f);
+    if (got == 0 && feof(s->f)) {
+        s->ended = 1;
+        return FM_OK;
+    }
+    if (got < need) {
+        s->ended = 1; /* a cut frame ends the stream: nothing follows it */
+        if (ferror(s->f))
+            return fmio__err(FM_E_IO, err, err_size, "%s: read error", s->name);
+        return fmio__err(FM_E_PARSE, err, err_size, "%s: frame %ld: truncated (%zu of %zu bytes)",
+                         s->name, s->index, got, need);
+    }
+    return fmio__v4l2_convert(s, V4L2_PIX_FMT_YUYV, 2 * s->width, s->planes, need, s->index,
+                              err, err_size);
+}
+
 /* Sniff a byte stream: Y4M or MJPEG. */
 static fm_status stream_open(fmio_source *s, char *err, size_t err_size)
 {
@@ -572,6 +631,8 @@ fm_status fmio_source_open(const char *spec, const fmio_source_opts *opts, fmio_
         return fmio__err(FM_E_ARG, err, err_size, "no input given");
     if (strncmp(spec, "v4l2:", 5) == 0)
         return fmio_v4l2_open(spec + 5, opts, out, err, err_size);
+    if (strncmp(spec, "yuyv:", 5) == 0)
+        return yuyv_open(spec, opts, out, err, err_size);
     struct stat sb;
     int is_stdin = strcmp(spec, "-") == 0;
     if (!is_stdin) {
@@ -653,6 +714,9 @@ fm_status fmio_source_next(fmio_source *s, fmio_frame *frame, char *err, size_t 
             break;
         }
         st = file_frame(s, s->name, err, err_size);
+        break;
+    case FMIO_SOURCE_YUYV:
+        st = yuyv_next(s, err, err_size);
         break;
     case FMIO_SOURCE_V4L2:
         return fmio__v4l2_next(s, frame, err, err_size);

@@ -11,6 +11,8 @@
  *   DIR                  an image folder: *.jpg, *.jpeg, *.png, *.pgm, *.ppm
  *                        (case-insensitive), sorted by name (strcmp)
  *   /dev/videoN, any character device, or "v4l2:PATH"   a V4L2 camera
+ *   "yuyv:WxH:FILE"      raw YUYV frames (a camera's buffers recorded; FILE
+ *                        "-": stdin), converted as a YUYV camera's
  * The kind of a file is found by its magic bytes, not its extension.
  *
  * Frames come out as 8-bit gray (the Y plane for Y4M / YUYV, decoded
@@ -49,8 +51,9 @@ typedef struct fmio_source_opts {
                           leave it empty); image stays as want_channels says,
                           byte for byte the same as without it */
     int luma_in_place; /* 1: the caller reads frame.luma only (tracking, no view):
-                          a YUYV camera's Y bytes are then read where the driver
-                          put them (pixel_step 2, no copy) and image stays empty */
+                          a YUYV camera's (or yuyv: file's) Y bytes are then read
+                          where the driver put them (pixel_step 2, no copy) and
+                          image stays empty */
 } fmio_source_opts;
 
 typedef enum {
@@ -58,7 +61,8 @@ typedef enum {
     FMIO_SOURCE_MJPEG = 2,
     FMIO_SOURCE_FOLDER = 3,
     FMIO_SOURCE_IMAGE = 4,
-    FMIO_SOURCE_V4L2 = 5
+    FMIO_SOURCE_V4L2 = 5,
+    FMIO_SOURCE_YUYV = 6
 } fmio_source_kind;
 
 typedef struct fmio_frame {
