@@ -275,6 +275,9 @@ START_TEST(test_usage_and_errors)
     snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --lighting nowhere %s -o %s", g_bin,
              g_calface, cal);
     ck_assert_int_eq(run_tagged("callight", cmd), 2);
+    snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --protocol 1.5 %s -o %s", g_bin, g_calface,
+             cal);
+    ck_assert_int_eq(run_tagged("calproto", cmd), 2); /* a share is 0-1 */
 
     /* Without dlib the command says why it cannot label. */
     if (!fmd_available()) {

@@ -15,6 +15,7 @@
 #include "io/image.h"
 #include "io/motion_csv.h"
 #include "io/number.h"
+#include "io/protocol.h"
 #include "render/render.h"
 #include "trainer/lapack.h"
 
@@ -652,6 +653,25 @@ static float uniform(fmr_rng *g, float lo, float hi)
     return lo + (hi - lo) * (float)fmr_rng_uniform(g);
 }
 
+/* A protocol view's expression and head angles (o->protocol_share): one of
+ * the setup protocol's shots (protocol.h) as a person imitates it, at 0.6-1
+ * of the requested intensity and within +-6 degrees of the requested
+ * yaw and pitch (+-4 of the roll). */
+static void protocol_view(const fmf_face *face, fmr_rng *g, float *w_ex, float ypr[3])
+{
+    int shot = (int)(fmr_rng_u64(g) % (uint64_t)FMIO_PROTOCOL_SHOTS);
+    const fmio_protocol_shot *d = &fmio_protocol()[shot];
+    if (face->n_expr > 0) {
+        fmio_protocol_weights(face, d, fmio_protocol_fallback(shot), w_ex);
+        float scale = uniform(g, 0.6f, 1.0f);
+        for (int j = 0; j < face->n_expr; j++)
+            w_ex[j] *= scale;
+    }
+    ypr[0] = d->yaw + uniform(g, -6, 6);
+    ypr[1] = d->pitch + uniform(g, -6, 6);
+    ypr[2] = d->roll + uniform(g, -4, 4);
+}
+
 /* Render i's identity, expression and pose. */
 static void random_view(const fmf_face *face, const fmc_render_opts *o, fmr_rng *g, float *w_id,
                         float *w_ex, fmr_view *v)
@@ -662,10 +682,19 @@ static void random_view(const fmf_face *face, const fmc_render_opts *o, fmr_rng 
         w_id[i] = z * (face->id_sigma ? face->id_sigma[i] : 1.0f);
     }
     memset(w_ex, 0, sizeof *w_ex * (size_t)(face->n_expr ? face->n_expr : 1));
-    int terms = face->n_expr ? (int)(fmr_rng_u64(g) % 4u) : 0;
-    for (int t = 0; t < terms; t++)
-        w_ex[fmr_rng_u64(g) % (uint64_t)face->n_expr] = uniform(g, 0.3f, 1.0f);
-    float ypr[3] = {uniform(g, -35, 35), uniform(g, -20, 20), uniform(g, -15, 15)};
+    float ypr[3];
+    /* No draw at share 0: the views of a calibration without protocol views
+     * stay the ones they were. */
+    if (o->protocol_share > 0 && fmr_rng_uniform(g) < o->protocol_share) {
+        protocol_view(face, g, w_ex, ypr);
+    } else {
+        int terms = face->n_expr ? (int)(fmr_rng_u64(g) % 4u) : 0;
+        for (int t = 0; t < terms; t++)
+            w_ex[fmr_rng_u64(g) % (uint64_t)face->n_expr] = uniform(g, 0.3f, 1.0f);
+        ypr[0] = uniform(g, -35, 35);
+        ypr[1] = uniform(g, -20, 20);
+        ypr[2] = uniform(g, -15, 15);
+    }
     fmio_ypr_deg_to_quat(ypr, v->rot);
     v->focal = o->focal > 0 ? o->focal : 0.95f * (float)o->width;
     v->w_id = w_id;
@@ -775,6 +804,9 @@ void fmsetup_calibrate_usage(FILE *fp)
             "  --lighting L,L..  fmsynth lighting presets, one per view at random (default\n"
             "                    office,outdoor,dim; give the setup's if it is known)\n"
             "  --renders N       views rendered (default 600)\n"
+            "  --protocol S      this share of the views (0-1) imitate the setup protocol's\n"
+            "                    shots (head angles +-6 degrees, 0.6-1 of each expression)\n"
+            "                    instead of random ones (default 0)\n"
             "  --components P    at most P shape components (default 32, up to 32)\n"
             "  --seed S          the views' random seed (default 1)\n"
             "  -q, --quiet       no progress, only the last line\n"
@@ -929,7 +961,7 @@ int fmsetup_calibrate_main(int argc, char **argv)
                    !strcmp(a, "--renders") || !strcmp(a, "--size") || !strcmp(a, "--focal") ||
                    !strcmp(a, "--distance") || !strcmp(a, "--seed") ||
                    !strcmp(a, "--components") || !strcmp(a, "--lighting") ||
-                   !strcmp(a, "--boxes")) {
+                   !strcmp(a, "--boxes") || !strcmp(a, "--protocol")) {
             if (i + 1 >= argc) {
                 fprintf(stderr, "fmsetup: %s needs a value (see --help)\n", a);
                 return 2;
@@ -943,6 +975,10 @@ int fmsetup_calibrate_main(int argc, char **argv)
                 o.predictor = s;
             } else if (!strcmp(a, "--lighting")) {
                 lightings = s;
+            } else if (!strcmp(a, "--protocol")) {
+                if (!fmio_parse_option("fmsetup", a, s, 0, 1, &v))
+                    return 2;
+                o.r.protocol_share = (float)v;
             } else if (!strcmp(a, "--boxes")) {
                 if (!fmio_parse_option("fmsetup", a, s, 1, FMD_MAX_BOXES, &v))
                     return 2;

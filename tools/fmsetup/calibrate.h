@@ -103,6 +103,8 @@ typedef struct fmc_render_opts {
     int n_renders;
     unsigned long long seed;
     int n_lightings; /* 1..FMC_MAX_LIGHTINGS: each view under one of them, at random */
+    float protocol_share; /* 0..1: this share of the views imitate the setup protocol's
+                             shots (protocol.h) instead of random poses and expressions */
     fmr_lighting lightings[FMC_MAX_LIGHTINGS];
 } fmc_render_opts;
 
