@@ -59,22 +59,22 @@ static const struct {
      * setup (jaw 6.6, brows 3.6, nose 1.8, eyes 2.6, mouth 2.8 px): the
      * predictor's own error on this rendered head, at 320x240 where the
      * face is about 100 px tall. Calibrated: about 1.4x the larger mean
-     * of setup seeds 31 and 41 (jaw 3.24 / 3.12, brows 1.35 / 1.27, nose
-     * 0.88 / 0.88, eyes 1.26 / 1.20, mouth 1.60 / 1.63 px). */
-    {"jaw", 0, 16, 9.5, 4.6},
-    {"brows", 17, 26, 5.0, 1.9},
-    {"nose", 27, 35, 3.0, 1.3},
+     * of setup seeds 31 and 41 (jaw 2.77 / 2.43, brows 1.45 / 1.26, nose
+     * 0.89 / 0.80, eyes 1.29 / 1.18, mouth 1.28 / 1.18 px). */
+    {"jaw", 0, 16, 9.5, 3.9},
+    {"brows", 17, 26, 5.0, 2.0},
+    {"nose", 27, 35, 3.0, 1.25},
     {"eyes", 36, 47, 4.0, 1.8},
-    {"mouth", 48, 67, 4.0, 2.3},
+    {"mouth", 48, 67, 4.0, 1.8},
 };
 #define N_GROUPS (int)(sizeof g_groups / sizeof g_groups[0])
 /* Calibrated labels are at most this fraction of the uncalibrated ones'
- * mean error (0.49 and 0.47 on setup seeds 31 and 41). */
+ * mean error (0.44 and 0.38 on setup seeds 31 and 41). */
 #define CAL_GAIN 0.7
 /* The bound on the tracked error of the model on calibrated automatic
  * labels over the one on true labels (test_model_on_auto_labels, which
  * says where it comes from; the issue's goal is 1.3). */
-#define MAX_RATIO 1.5
+#define MAX_RATIO 1.3
 
 static int sh(const char *cmd)
 {
@@ -164,7 +164,8 @@ static void build_chain(void)
  * identities, poses and expressions under the setup's lighting (office),
  * made once by the first test that needs it (the tests run one after the
  * other). --mirror --boxes 5: the points averaged over the mirror image
- * and 5 boxes (label uses the calibration's). */
+ * and 5 boxes (label uses the calibration's); half the views near the
+ * protocol's shots (calibrate's default --protocol 0.5). */
 static void need_calibration(void)
 {
     struct stat sb;
@@ -365,7 +366,7 @@ START_TEST(test_auto_labels)
     label_errors(dir, cm, &call);
     print_errors("calibrated", cm, call);
     for (int g = 0; g < N_GROUPS; g++)
-        ck_assert_msg(cm[g] < g_groups[g].max_cal_px, "calibrated %s: mean %.2f px (bound %.1f)",
+        ck_assert_msg(cm[g] < g_groups[g].max_cal_px, "calibrated %s: mean %.2f px (bound %.2f)",
                       g_groups[g].name, cm[g], g_groups[g].max_cal_px);
     ck_assert_msg(call < CAL_GAIN * all, "calibrated labels %.2f px, uncalibrated %.2f px", call,
                   all);
@@ -444,10 +445,13 @@ START_TEST(test_model_on_auto_labels)
      * seeds 11, 31, 41): the predictor's points sit 1-7 px from the head's
      * own landmark definitions and a model trained on them tracks those
      * points. Calibrated (fmsetup calibrate on another head's renders,
-     * --mirror --boxes 5): 1.38, 1.23, 1.12 x on setup seeds 11, 31, 41
-     * with calibration seed 1 (the test's), 1.21, 1.32, 1.00 x with seed 2:
-     * mean 1.21 x (docs/results.md). The bound: that mean plus twice the
-     * six runs' standard deviation (0.14). */
+     * --mirror --boxes 5) on random views alone (--protocol 0): 1.38,
+     * 1.23, 1.12, 1.13, 1.23, 0.98 x on setup seeds 11 (the test's), 31,
+     * 41, 51, 61, 71 (mean 1.18). With half the views near the protocol's
+     * shots (the default, which halves the labels' constant offsets): 1.10,
+     * 0.92, 1.07, 0.89, 0.96, 0.96 x, and 1.16, 1.08, 0.86 x on seeds 11,
+     * 31, 41 with fmtrain --seed 2 (mean of the nine 1.00, worst 1.16;
+     * docs/results.md). The bound is the issue's goal. */
     ck_assert_msg(ratio < MAX_RATIO, "automatic labels: %.2f x the true labels' error", ratio);
     ck_assert_msg(rms[1] < 6.0, "automatic labels: %.2f px", rms[1]);
 }

@@ -806,7 +806,7 @@ void fmsetup_calibrate_usage(FILE *fp)
             "  --renders N       views rendered (default 600)\n"
             "  --protocol S      this share of the views (0-1) imitate the setup protocol's\n"
             "                    shots (head angles +-6 degrees, 0.6-1 of each expression)\n"
-            "                    instead of random ones (default 0)\n"
+            "                    instead of random ones (default 0.5)\n"
             "  --components P    at most P shape components (default 32, up to 32)\n"
             "  --seed S          the views' random seed (default 1)\n"
             "  -q, --quiet       no progress, only the last line\n"
@@ -944,6 +944,12 @@ int fmsetup_calibrate_main(int argc, char **argv)
     o.r.distance = 55;
     o.r.n_renders = 600;
     o.r.seed = 1;
+    /* Half the views near the protocol's shots, which is what label is
+     * given: on fmsynth setups the labels' constant offsets halve against
+     * random views alone, and all of them (1) leave the mouth's larger
+     * (docs/results.md); the other half keeps the poses and expressions a
+     * user gets wrong covered. */
+    o.r.protocol_share = 0.5f;
     o.max_comp = FMC_MAX_COMPONENTS;
     o.boxes = 1;
     const char *lightings = "office,outdoor,dim";

@@ -8,8 +8,10 @@
  * landmark offsets absorb such a constant difference, so a model trained on
  * raw predictor labels tracks the predictor's point definitions, not the
  * model's. The calibration is that difference, learned on renders of the
- * face model itself (random identities, poses, expressions, lightings:
- * never the user's images) and removed from the labels.
+ * face model itself (random identities, poses, expressions, lightings,
+ * and half the views near the setup protocol's shots, which are what the
+ * labels are placed on: never the user's images) and removed from the
+ * labels.
  *
  * It is expressed in a face-normalized frame, so that it carries over to
  * any face size, position and in-plane rotation: every predicted shape D
@@ -119,8 +121,10 @@ void fmc_map_apply(const fmc_map *m, const float *ibug, float *out);
 
 /* Render o->n_renders views of face (identity weights N(0, id_sigma)
  * clamped at 2.5 sigma, yaw +-35, pitch +-20, roll +-15 degrees, none, one,
- * two or three random expressions at 0.3-1, one of o's lightings, a plain,
- * textured or cluttered background), find the face
+ * two or three random expressions at 0.3-1; or, for a share
+ * o->protocol_share of them, one of the setup protocol's shots at 0.6-1 of
+ * its expression and within 6 degrees of its head angles; one of o's
+ * lightings, a plain, textured or cluttered background), find the face
  * with det and keep the views where it is found near the truth (the mean
  * point error under a third of the face's size). det_out and truth_out:
  * room for n_renders x 2 map->n floats; the truth of silhouette landmarks is
