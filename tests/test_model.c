@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "fm.h"
+#include "runtime/format/byteorder.h"
 #include "runtime/format/model_format.h"
 #include "runtime/format/model_internal.h"
 #include "test_model_fixture.h"
@@ -160,7 +161,8 @@ START_TEST(test_model_measure_init_contract)
 }
 END_TEST
 
-static uint8_t *small_model(size_t *n)
+/* A small 8-bit model; rank > 0: its bins in a basis of that rank. */
+static uint8_t *small_model_rank(size_t *n, int rank)
 {
     fmt_model fm;
     fx_params p;
@@ -171,16 +173,23 @@ static uint8_t *small_model(size_t *n)
     p.n_landmarks = 6;
     p.n_setup = 2;
     fx_build(&fm, &p, 11);
+    if (rank > 0)
+        ck_assert_int_eq(fmt_model_factor_bins(&fm, rank, 1.0, NULL), FM_OK);
     uint8_t *buf;
     serialize(&fm, 8, &buf, n);
     fmt_model_free(&fm);
     return buf;
 }
 
+static uint8_t *small_model(size_t *n)
+{
+    return small_model_rank(n, 0);
+}
+
 START_TEST(test_truncation)
 {
     size_t n;
-    uint8_t *buf = small_model(&n);
+    uint8_t *buf = small_model_rank(&n, _i);
     fm_model *m;
     ck_assert_int_eq(load(buf, n, &m), FM_OK);
     for (size_t len = 0; len < n; len++) {
@@ -379,7 +388,7 @@ END_TEST
 START_TEST(test_mutations_recrc)
 {
     size_t n;
-    uint8_t *buf = small_model(&n);
+    uint8_t *buf = small_model_rank(&n, _i); /* _i: the basis rank of the loop test (0: none) */
     uint8_t *b = malloc(n);
     unsigned s = 4242;
     int ok = 0, bad = 0, tracked = 0;
@@ -444,6 +453,127 @@ START_TEST(test_mutations_recrc)
      * the tracking path above must have run, not only the loader. */
     ck_assert(ok > 0 && bad > 0 && tracked > 0);
     free(b);
+    free(buf);
+}
+END_TEST
+
+/* A model whose bins are in a per-stage basis (flag bit 4): the basis is
+ * stored exactly, each coefficient within half a quantization step (its
+ * own per-component scale), the native expansion basis_n = basis * unit,
+ * rows padded to a multiple of 8; at full rank the expansion gives the
+ * original bins back; fmt_model_load gives the runtime's values back. */
+START_TEST(test_basis_round_trip)
+{
+    for (int bits = 8; bits <= 16; bits += 8)
+        for (int rank = 1; rank <= 10; rank += 3) { /* dim is 10: 10 is full rank */
+            fmt_model fm;
+            fx_params p;
+            fx_default(&p);
+            fx_build(&fm, &p, 5);
+            const int dim = fmt_dim(p.n_expr), nb = 1 << p.depth;
+            float *orig = malloc((size_t)p.n_stages * p.n_ferns * nb * dim * sizeof *orig);
+            for (int t = 0; t < p.n_stages; t++)
+                for (int k = 0; k < p.n_ferns; k++)
+                    memcpy(orig + ((size_t)t * p.n_ferns + k) * nb * dim, fm.stages[t].ferns[k].bins,
+                           (size_t)nb * dim * sizeof *orig);
+            double kept[2];
+            ck_assert_int_eq(fmt_model_factor_bins(&fm, rank, 1.0, kept), FM_OK);
+            ck_assert_int_eq(fmt_model_factor_bins(&fm, rank, 1.0, kept), FM_E_ARG); /* twice */
+            uint8_t *buf;
+            size_t n;
+            serialize(&fm, bits, &buf, &n);
+            ck_assert_uint_eq(buf[6] & FM_MODEL_FLAG_BASIS, FM_MODEL_FLAG_BASIS);
+            fm_model *m;
+            ck_assert_int_eq(load(buf, n, &m), FM_OK);
+            const float qmax = bits == 8 ? 127.0f : 32767.0f;
+            for (int t = 0; t < p.n_stages; t++) {
+                const fm__stage *s = &m->stages[t];
+                const fmt_stage *fs = &fm.stages[t];
+                ck_assert(kept[t] > 0 && kept[t] <= 1.0 + 1e-9);
+                ck_assert_int_eq(s->rank, rank);
+                ck_assert_int_eq(fs->rank, rank);
+                ck_assert_int_eq(s->row_len, (rank + 7) & ~7);
+                for (int j = 0; j < rank; j++)
+                    for (int d = 0; d < m->dim_pad; d++) {
+                        float want = d < dim ? fs->basis[j * dim + d] : 0.0f;
+                        ck_assert_float_eq(s->basis[j * m->dim_pad + d], want);
+                        ck_assert_float_eq(s->basis_n[j * m->dim_pad + d], want * s->unit[j]);
+                    }
+                for (int j = 0; j < rank; j++) {
+                    float mx = 0;
+                    for (int k = 0; k < p.n_ferns; k++)
+                        for (int b = 0; b < nb; b++)
+                            mx = fmaxf(mx, fabsf(fs->ferns[k].coef[b * rank + j]));
+                    for (int k = 0; k < p.n_ferns; k++)
+                        for (int b = 0; b < nb; b++) {
+                            size_t o = ((size_t)k * nb + (size_t)b) * (size_t)s->row_len;
+                            float got = (float)fm__stage_bin_value(s, (size_t)k, o + (size_t)j) * s->unit[j];
+                            ck_assert_msg(fabsf(got - fs->ferns[k].coef[b * rank + j]) <=
+                                              0.5f * mx / qmax + 1e-7f,
+                                          "stage %d fern %d bin %d coefficient %d", t, k, b, j);
+                            for (int d = rank; d < s->row_len; d++) /* padding */
+                                ck_assert_int_eq(fm__stage_bin_value(s, (size_t)k, o + (size_t)d), 0);
+                        }
+                }
+                for (int k = 0; rank == dim && k < p.n_ferns; k++)
+                    for (int i = 0; i < nb * dim; i++)
+                        ck_assert_float_eq_tol(fs->ferns[k].bins[i],
+                                               orig[((size_t)t * p.n_ferns + k) * nb * dim + i], 1e-5f);
+            }
+            fmt_model back;
+            ck_assert_int_eq(fmt_model_load(buf, n, &back), FM_OK);
+            for (int t = 0; t < p.n_stages; t++) {
+                const fm__stage *s = &m->stages[t];
+                ck_assert_int_eq(back.stages[t].rank, rank);
+                for (int k = 0; k < p.n_ferns; k++)
+                    for (int b = 0; b < nb; b++)
+                        for (int j = 0; j < rank; j++) {
+                            size_t o = ((size_t)k * nb + (size_t)b) * (size_t)s->row_len + (size_t)j;
+                            ck_assert_float_eq(back.stages[t].ferns[k].coef[b * rank + j],
+                                               (float)fm__stage_bin_value(s, (size_t)k, o) * s->unit[j]);
+                        }
+            }
+            fmt_model_free(&back);
+            free(orig);
+            free(buf);
+            fmt_model_free(&fm);
+        }
+}
+END_TEST
+
+/* A basis stage's rank field: a rank above dim, a reserved field not 0, or
+ * the flag on a file without the field are FM_E_MODEL_CORRUPT. */
+START_TEST(test_basis_bad)
+{
+    size_t n;
+    uint8_t *buf = small_model_rank(&n, 2);
+    /* stage 0's rank field: after the header, names, b0, deltas, setup
+     * vectors, initial pairs, then P, K and P points */
+    fm_model *m;
+    ck_assert_int_eq(load(buf, n, &m), FM_OK);
+    const size_t at = FM_MODEL_HEADER_BYTES + (size_t)m->n_expr * 32 +
+                      (size_t)m->n_landmarks * 12 * (1 + (size_t)m->n_expr) +
+                      (size_t)m->n_setup * (size_t)m->dim * 4 + (size_t)fm__get_le16(buf + 18) * 4 +
+                      4 + (size_t)m->stages[0].n_points * 14;
+    ck_assert_uint_eq(fm__get_le16(buf + at), 2);
+    uint8_t *b = malloc(n);
+    const unsigned bad_rank[] = {(unsigned)m->dim + 1, 65535};
+    for (int i = 0; i < 2; i++) {
+        memcpy(b, buf, n);
+        put16(b + at, bad_rank[i]);
+        fix_crc(b, n);
+        ck_assert_int_eq(load(b, n, &m), FM_E_MODEL_CORRUPT);
+    }
+    memcpy(b, buf, n);
+    put16(b + at + 2, 1); /* reserved */
+    fix_crc(b, n);
+    ck_assert_int_eq(load(b, n, &m), FM_E_MODEL_CORRUPT);
+    free(b);
+    free(buf);
+    buf = small_model_rank(&n, 0);
+    buf[6] = (uint8_t)(buf[6] | FM_MODEL_FLAG_BASIS);
+    fix_crc(buf, n);
+    ck_assert_int_eq(load(buf, n, &m), FM_E_MODEL_CORRUPT);
     free(buf);
 }
 END_TEST
@@ -545,11 +675,13 @@ static Suite *model_suite(void)
     tcase_add_test(tc, test_round_trip_16);
     tcase_add_test(tc, test_landmark_layout);
     tcase_add_test(tc, test_model_measure_init_contract);
-    tcase_add_test(tc, test_truncation);
+    tcase_add_loop_test(tc, test_truncation, 0, 4); /* 0: plain bins; 1-3: a basis of that rank */
     tcase_add_test(tc, test_flipped_bytes);
     tcase_add_test(tc, test_bad_header);
     tcase_add_test(tc, test_bad_indices);
-    tcase_add_test(tc, test_mutations_recrc);
+    tcase_add_loop_test(tc, test_mutations_recrc, 0, 4);
+    tcase_add_test(tc, test_basis_round_trip);
+    tcase_add_test(tc, test_basis_bad);
     tcase_add_test(tc, test_writer_rejects);
     tcase_add_test(tc, test_write_file);
     tcase_add_test(tc, test_hand_fixture_current);

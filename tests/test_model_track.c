@@ -136,10 +136,13 @@ static void textured_image(unsigned seed)
 
 /* The same frames through three trackers: SIMD fixed point, scalar fixed
  * point (must be identical) and the float reference (within 0.1 px). */
+/* _i 1: the same model with its bins in a basis of rank 6 (of 11). */
 START_TEST(test_fixed_vs_float_vs_scalar)
 {
     fmt_model fm;
     fx_tracking_model(&fm, 77);
+    if (_i)
+        ck_assert_int_eq(fmt_model_factor_bins(&fm, 6, 1.0, NULL), FM_OK);
     fm_tracker_config cfg[4];
     rig r[4];
     for (int i = 0; i < 4; i++) {
@@ -170,9 +173,9 @@ START_TEST(test_fixed_vs_float_vs_scalar)
                 first16 = worst16;
         }
     }
-    fprintf(stderr, "fixed vs float reference: max landmark difference %.4f px; "
+    fprintf(stderr, "%sfixed vs float reference: max landmark difference %.4f px; "
                     "8-bit vs 16-bit bins (float): %.4f px on the first frame, %.4f px over 8\n",
-            (double)worst, (double)first16, (double)worst16);
+            _i ? "basis: " : "", (double)worst, (double)first16, (double)worst16);
     ck_assert(worst <= 0.1f);
     /* 8-bit bins keep each fern's largest output to 1/127 (the per-fern shift
      * of model_write.c), so on the first frame, where both trackers come from
@@ -193,7 +196,9 @@ END_TEST
  * cascade fmt_regress_apply from that x (16-bit bins: quantization far below
  * the tolerance), in each appearance mode (rank, log, logz, raw: the same ferns and
  * motions); the modes must also give different results, or the mode would
- * not reach the ferns. */
+ * not reach the ferns. _i 1: the bins in a basis of rank 5 (of 11), whose
+ * stage update (coefficients summed, expanded, clamped once) the cascade
+ * evaluates the same way. */
 START_TEST(test_matches_trainer_cascade)
 {
     static const int modes[4] = {FM_APPEARANCE_RANK, FM_APPEARANCE_LOG, FM_APPEARANCE_LOGZ,
@@ -213,6 +218,8 @@ START_TEST(test_matches_trainer_cascade)
         p.bin_amp = 0.2f;
         fx_build(&fm, &p, 99); /* reseeds fx_rand: every mode sees the same trials */
         fm.hist_norm = modes[mi];
+        if (_i)
+            ck_assert_int_eq(fmt_model_factor_bins(&fm, 5, 1.0, NULL), FM_OK);
         textured_image(8);
         fm_image im = image_of(320, 240);
         int worst_frame = -1;
@@ -264,9 +271,9 @@ START_TEST(test_matches_trainer_cascade)
             rig_close(&r);
         }
         fprintf(stderr,
-                "runtime vs trainer cascade, appearance mode %d: max landmark difference %.4f px "
+                "runtime vs trainer cascade%s, appearance mode %d: max landmark difference %.4f px "
                 "(trial %d)\n",
-                modes[mi], (double)worst, worst_frame);
+                _i ? " (basis)" : "", modes[mi], (double)worst, worst_frame);
         ck_assert(worst <= 0.05f);
         for (int j = 0; j < mi; j++) /* the mode changes what the ferns see */
             ck_assert(fabsf(first_xy[j][0] - first_xy[mi][0]) +
@@ -553,8 +560,8 @@ static Suite *track_suite(void)
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, test_known_update);
     tcase_add_test(tc, test_image_decides);
-    tcase_add_test(tc, test_fixed_vs_float_vs_scalar);
-    tcase_add_test(tc, test_matches_trainer_cascade);
+    tcase_add_loop_test(tc, test_fixed_vs_float_vs_scalar, 0, 2);
+    tcase_add_loop_test(tc, test_matches_trainer_cascade, 0, 2);
     tcase_add_test(tc, test_start_landmarks);
     tcase_add_test(tc, test_lost_and_args);
     tcase_add_test(tc, test_off_frame_reads_stay_inside);

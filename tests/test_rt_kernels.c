@@ -192,6 +192,65 @@ START_TEST(test_rows8_equal)
 }
 END_TEST
 
+/* A basis stage's update (track.c basis_update): the K ferns' coefficient
+ * rows (rank entries padded to a multiple of 8) summed by accumulate_rows8
+ * without a clamp (n_clamp 0), converted to float, then expanded by the
+ * blend kernel over dim_pad floats (out = x + sum_j basis[j] c[j], in
+ * order). Every level gives the scalar bytes. */
+START_TEST(test_basis_stage_equal)
+{
+    static int8_t pool[8 * 1024];
+    static float basis[72 * 72] __attribute__((aligned(16)));
+    for (size_t i = 0; i < sizeof pool; i++)
+        pool[i] = (int8_t)((int)(rnd() & 0xff) - 128);
+    for (int level = 1; level <= fm__kernels_max_level(); level++) {
+        fm__kernels k;
+        fm__kernels_init_level(&k, level);
+        for (int trial = 0; trial < 300; trial++) {
+            const int dim = 1 + (int)(rnd() % 71), dim_pad = (dim + 7) & ~7;
+            const int rank = 1 + (int)(rnd() % (unsigned)dim), row_len = (rank + 7) & ~7;
+            /* the paper's 200 ferns mostly; now and then past 1023 rows */
+            const int n_rows = trial % 40 == 39 ? 1024 + (int)(rnd() % 100) : (int)(rnd() % 260);
+            static const int8_t *rows[1124];
+            static uint8_t sh[1124];
+            for (int r = 0; r < n_rows; r++) {
+                rows[r] = pool + 2 + rnd() % (sizeof pool - 2 - 72);
+                sh[r] = (uint8_t)(rnd() % 8);
+            }
+            for (int j = 0; j < rank; j++)
+                for (int d = 0; d < dim_pad; d++)
+                    basis[(size_t)j * dim_pad + d] =
+                        d < dim ? ((float)(int)(rnd() % 20001) - 10000.0f) * 1e-9f : 0.0f;
+            float x[72] __attribute__((aligned(16)));
+            for (int d = 0; d < dim_pad; d++)
+                x[d] = d < dim ? ((float)(int)(rnd() % 2001) - 1000.0f) * 1e-3f : 0.0f;
+            int32_t acc[2][72], unused[72] = {0};
+            float out[2][72] __attribute__((aligned(16)));
+            int idx[72];
+            for (int v = 0; v < 2; v++) { /* 0: the spec, 1: the level's kernels */
+                float coef[72];
+                memset(acc[v], 0, sizeof acc[v]);
+                if (v == 0)
+                    fm__accumulate_rows8_c(acc[v], rows, sh, n_rows, row_len, 0, unused, unused);
+                else
+                    k.accumulate_rows8(acc[v], rows, sh, n_rows, row_len, 0, unused, unused);
+                for (int j = 0; j < rank; j++) {
+                    idx[j] = j;
+                    coef[j] = (float)acc[v][j];
+                }
+                (v == 0 ? fm__blend_c : k.blend)(out[v], x, basis, dim_pad, idx, coef, rank, dim_pad);
+            }
+            ck_assert_msg(memcmp(acc[0], acc[1], (size_t)row_len * sizeof(int32_t)) == 0,
+                          "trial %d (rank %d, rows %d): %s sums differ", trial, rank, n_rows,
+                          k.rows8_name);
+            ck_assert_msg(memcmp(out[0], out[1], (size_t)dim_pad * sizeof(float)) == 0,
+                          "trial %d (dim %d, rank %d): %s expansion differs", trial, dim, rank,
+                          k.blend_name);
+        }
+    }
+}
+END_TEST
+
 START_TEST(test_fern_bins_equal)
 {
     static uint8_t vbuf[1025];
@@ -584,6 +643,7 @@ static Suite *kernels_suite(void)
     tcase_add_test(tc, test_sample_equal);
     tcase_add_test(tc, test_accumulate_equal);
     tcase_add_test(tc, test_rows8_equal);
+    tcase_add_test(tc, test_basis_stage_equal);
     tcase_add_test(tc, test_hist_equal);
     tcase_add_test(tc, test_fern_bins_equal);
     tcase_add_test(tc, test_float_kernels_equal);

@@ -35,9 +35,12 @@ void fmt_model_free(fmt_model *m)
             free(s->point_landmark);
             free(s->point_offset);
             if (s->ferns)
-                for (int k = 0; k < s->n_ferns; k++)
+                for (int k = 0; k < s->n_ferns; k++) {
                     free(s->ferns[k].bins);
+                    free(s->ferns[k].coef);
+                }
             free(s->ferns);
+            free(s->basis);
         }
     }
     free(m->stages);

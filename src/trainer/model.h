@@ -31,6 +31,8 @@ typedef struct fmt_fern {
     uint16_t pair_b[FMT_MAX_FERN_DEPTH];
     int16_t thresh[FMT_MAX_FERN_DEPTH]; /* integer: features are integer differences */
     float *bins;                         /* (1 << depth) * dim motion deltas (Eq. 7) */
+    float *coef;  /* in a stage with a basis: (1 << depth) * rank coefficients, bins their
+                     expansion (fmt_model_factor_bins); else NULL */
 } fmt_fern;
 
 /* One first-level stage: P index-offset sample points (Eq. 5-6) and K ferns. */
@@ -40,6 +42,13 @@ typedef struct fmt_stage {
     float *point_offset;     /* n_points * 3: d_p, cm, at the rest pose */
     int32_t n_ferns;
     fmt_fern *ferns;
+    /* Optional basis of the bin outputs (docs/model-format.md, flag bit 4):
+     * rank 0: none (bins are written as they are); rank r: basis holds r
+     * components of dim values each (component-major), every fern's coef
+     * its bins' coordinates, and the stage's update is the expansion of the
+     * K ferns' coefficient sum (clamped once, at the end of the stage). */
+    int32_t rank;
+    float *basis;
 } fmt_stage;
 
 /* A user-specific face verifier: boosted ferns over vpoints index-offset
@@ -129,6 +138,21 @@ typedef struct fmt_model {
 void fmt_model_init(fmt_model *m);
 /* Free every array and reset. Safe on a zeroed model. */
 void fmt_model_free(fmt_model *m);
+
+/* The bins of every stage in a per-stage basis of the landmark metric
+ * (src/trainer/basis.c, docs/training.md "Bin basis"): rank > 0 keeps that
+ * many components (at most dim), rank 0 the fewest that keep the fraction
+ * energy (0 < energy <= 1) of each stage's bin outputs; each fern's bins are
+ * replaced by their expansion. kept (n_stages, may be NULL) gets each
+ * stage's kept energy fraction. FM_E_ARG, FM_E_NOMEM or FM_OK. */
+fm_status fmt_model_factor_bins(fmt_model *m, int rank, double energy, double *kept);
+
+/* A model.bin (data, size bytes) back into m (fmt_model_init'ed here; free
+ * it with fmt_model_free), checked by the runtime's parser: its status on a
+ * bad file, FM_E_NOMEM, or FM_OK. Bins are the runtime's values; a stage
+ * with a basis comes back with it, its coefficients and their expansion.
+ * The initial pairs come back merged as fm_model_init merges them. */
+fm_status fmt_model_load(const void *data, size_t size, fmt_model *m);
 
 /* Write model.bin (quantizing the bins); FM_OK or an error with a one-line
  * message naming the file in err. */

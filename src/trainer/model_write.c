@@ -8,7 +8,10 @@
  *           q = round(bin[d] / scale[d] * 2^s_k), value = q * scale[d] * 2^-s_k
  *   16-bit: s_k = 0, q = round(bin[d] / scale[d]), value = q * scale[d]
  * with qmax = 127 or 32767. The per-fern shift keeps the late, small ferns
- * of a stage at full 8-bit precision.
+ * of a stage at full 8-bit precision. A stage with a basis (fmt_stage.rank
+ * > 0, fmt_model_factor_bins) quantizes its ferns' r coefficients the same
+ * way (d then runs over the r components), after the factorization, and
+ * stores the basis as floats.
  */
 #include <math.h>
 #include <stdio.h>
@@ -116,9 +119,15 @@ static fm_status check_model(const fmt_model *m)
         for (int p = 0; p < s->n_points; p++)
             if (s->point_landmark[p] < 0 || s->point_landmark[p] >= m->n_landmarks)
                 return FM_E_ARG;
+        if (s->rank < 0 || s->rank > dim || (s->rank > 0 && !s->basis) ||
+            (s->rank > 0 && !finite_all(s->basis, (size_t)s->rank * (size_t)dim)))
+            return FM_E_ARG;
         for (int k = 0; k < s->n_ferns; k++) {
             const fmt_fern *f = &s->ferns[k];
             if (!f->bins || !finite_all(f->bins, ((size_t)1 << m->fern_depth) * (size_t)dim))
+                return FM_E_ARG;
+            if (s->rank > 0 &&
+                (!f->coef || !finite_all(f->coef, ((size_t)1 << m->fern_depth) * (size_t)s->rank)))
                 return FM_E_ARG;
             for (int j = 0; j < m->fern_depth; j++)
                 if (f->pair_a[j] >= s->n_points || f->pair_b[j] >= s->n_points)
@@ -169,6 +178,59 @@ static fm_status init_pairs(const fmt_model *m, uint16_t **pairs, int *n_pairs)
     return FM_OK;
 }
 
+/* A stage's scales and fern records: width values per bin, the fern's
+ * coefficients in a stage with a basis, else its bins (the quantization of
+ * the file comment). scale: width floats of scratch. */
+static void put_bins(wbuf *b, const fmt_stage *s, int depth, int width, int bin_bits, float *scale)
+{
+    const int nbins = 1 << depth;
+    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
+    for (int d = 0; d < width; d++) {
+        float mx = 0;
+        for (int k = 0; k < s->n_ferns; k++) {
+            const float *v = s->rank > 0 ? s->ferns[k].coef : s->ferns[k].bins;
+            for (int i = 0; i < nbins; i++) {
+                float a = fabsf(v[(size_t)i * (size_t)width + (size_t)d]);
+                mx = a > mx ? a : mx;
+            }
+        }
+        /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
+        scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
+        put_f32(b, scale[d]);
+    }
+    for (int k = 0; k < s->n_ferns; k++) {
+        const fmt_fern *f = &s->ferns[k];
+        const float *v = s->rank > 0 ? f->coef : f->bins;
+        for (int j = 0; j < depth; j++) {
+            put_u16(b, f->pair_a[j]);
+            put_u16(b, f->pair_b[j]);
+            put_u16(b, (unsigned)(uint16_t)f->thresh[j]);
+        }
+        int shift = 0;
+        if (bin_bits == 8) {
+            float r = 0;
+            for (int i = 0; i < nbins * width; i++) {
+                float a = fabsf(v[i]) / scale[i % width];
+                r = a > r ? a : r;
+            }
+            while (shift < 7 && r * (float)(2 << shift) <= qmax)
+                shift++;
+        }
+        put_u8(b, (unsigned)shift);
+        put_u8(b, 0); /* reserved */
+        float mul = (float)(1 << shift);
+        for (int i = 0; i < nbins * width; i++) {
+            float q = roundf(v[i] / scale[i % width] * mul);
+            q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
+            int qi = (int)q;
+            if (bin_bits == 8)
+                put_u8(b, (unsigned)(uint8_t)(int8_t)qi);
+            else
+                put_u16(b, (unsigned)(uint16_t)(int16_t)qi);
+        }
+    }
+}
+
 fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out, size_t *out_size)
 {
     if (!out || !out_size || (bin_bits != 8 && bin_bits != 16))
@@ -183,15 +245,21 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     if ((st = init_pairs(m, &pairs, &n_pairs)) != FM_OK)
         return st;
 
-    const int dim = fmt_dim(m->n_expr), depth = m->fern_depth, nbins = 1 << depth;
+    const int dim = fmt_dim(m->n_expr), depth = m->fern_depth;
     const size_t nl3 = (size_t)m->n_landmarks * 3;
     size_t size = FM_MODEL_HEADER_BYTES + (size_t)m->n_expr * FM_MODEL_NAME_BYTES +
                   nl3 * 4 * (1 + (size_t)m->n_expr) + (size_t)m->n_setup * (size_t)dim * 4 +
                   (size_t)n_pairs * 4;
+    int has_basis = 0;
+    for (int t = 0; t < m->n_stages; t++)
+        has_basis |= m->stages[t].rank > 0;
     for (int t = 0; t < m->n_stages; t++) {
         const fmt_stage *s = &m->stages[t];
-        size += 4 + (size_t)s->n_points * 14 + (size_t)dim * 4 +
-                (size_t)s->n_ferns * fm__model_fern_bytes(depth, dim, bin_bits);
+        const int width = s->rank > 0 ? s->rank : dim;
+        size += 4 + (size_t)s->n_points * 14 + (size_t)width * 4 +
+                (size_t)s->n_ferns * fm__model_fern_bytes(depth, width, bin_bits);
+        if (has_basis)
+            size += 4 + (size_t)s->rank * (size_t)dim * 4;
     }
     const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3;
     if (m->n_contour > 0)
@@ -206,7 +274,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
         return FM_E_MODEL_LIMIT;
     }
     wbuf b = {malloc(size), 0, size};
-    float *scale = malloc((size_t)dim * sizeof *scale);
+    float *scale = malloc((size_t)dim * sizeof *scale); /* rank <= dim */
     if (!b.p || !scale) {
         free(b.p);
         free(scale);
@@ -220,7 +288,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     put_u16(&b, FM_MODEL_FORMAT_VERSION);
     put_u16(&b, (m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u) |
                     (vf->n_ferns > 0 ? FM_MODEL_FLAG_VERIFY : 0u) |
-                    (m->ibug68 && m->n_landmarks == 68 ? FM_MODEL_FLAG_IBUG68 : 0u)); /* flags */
+                    (m->ibug68 && m->n_landmarks == 68 ? FM_MODEL_FLAG_IBUG68 : 0u) |
+                    (has_basis ? FM_MODEL_FLAG_BASIS : 0u)); /* flags */
     put_u32(&b, (uint32_t)size);
     put_u16(&b, (unsigned)m->n_expr);
     put_u16(&b, (unsigned)m->n_landmarks);
@@ -253,7 +322,6 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     for (int i = 0; i < 2 * n_pairs; i++)
         put_u16(&b, pairs[i]);
 
-    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
     for (int t = 0; t < m->n_stages; t++) {
         const fmt_stage *s = &m->stages[t];
         put_u16(&b, (unsigned)s->n_points);
@@ -263,47 +331,13 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
             for (int c = 0; c < 3; c++)
                 put_f32(&b, s->point_offset[3 * p + c]);
         }
-        for (int d = 0; d < dim; d++) {
-            float mx = 0;
-            for (int k = 0; k < s->n_ferns; k++)
-                for (int i = 0; i < nbins; i++) {
-                    float v = fabsf(s->ferns[k].bins[(size_t)i * (size_t)dim + (size_t)d]);
-                    mx = v > mx ? v : mx;
-                }
-            /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
-            scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
-            put_f32(&b, scale[d]);
+        if (has_basis) {
+            put_u16(&b, (unsigned)s->rank);
+            put_u16(&b, 0); /* reserved */
+            for (size_t i = 0; i < (size_t)s->rank * (size_t)dim; i++)
+                put_f32(&b, s->basis[i]);
         }
-        for (int k = 0; k < s->n_ferns; k++) {
-            const fmt_fern *f = &s->ferns[k];
-            for (int j = 0; j < depth; j++) {
-                put_u16(&b, f->pair_a[j]);
-                put_u16(&b, f->pair_b[j]);
-                put_u16(&b, (unsigned)(uint16_t)f->thresh[j]);
-            }
-            int shift = 0;
-            if (bin_bits == 8) {
-                float r = 0;
-                for (int i = 0; i < nbins * dim; i++) {
-                    float v = fabsf(f->bins[i]) / scale[i % dim];
-                    r = v > r ? v : r;
-                }
-                while (shift < 7 && r * (float)(2 << shift) <= qmax)
-                    shift++;
-            }
-            put_u8(&b, (unsigned)shift);
-            put_u8(&b, 0); /* reserved */
-            float mul = (float)(1 << shift);
-            for (int i = 0; i < nbins * dim; i++) {
-                float q = roundf(f->bins[i] / scale[i % dim] * mul);
-                q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
-                int qi = (int)q;
-                if (bin_bits == 8)
-                    put_u8(&b, (unsigned)(uint8_t)(int8_t)qi);
-                else
-                    put_u16(&b, (unsigned)(uint16_t)(int16_t)qi);
-            }
-        }
+        put_bins(&b, s, depth, s->rank > 0 ? s->rank : dim, bin_bits, scale);
     }
     if (m->n_contour > 0) { /* the optional contour section */
         put_u16(&b, (unsigned)m->n_contour);

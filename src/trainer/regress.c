@@ -155,11 +155,25 @@ fm_status fmt_regress_apply(const fmt_model *m, const fm_image *img, float *x)
         const fmt_stage *st = &m->stages[t];
         uint8_t *v = raw + maxp;
         fmt_appearance(m, st, img, x, work, xy, raw, v);
-        for (int k = 0; k < st->n_ferns; k++) {
-            const fmt_fern *fe = &st->ferns[k];
-            fmt__apply_delta(x, fe->bins + (size_t)fern_bin(fe, m->fern_depth, v) * dim,
-                             m->n_expr);
-        }
+        if (st->rank > 0) { /* the coefficients summed, expanded once, clamped once */
+            float c[FM_MAX_EXPR + 7] = {0};
+            for (int k = 0; k < st->n_ferns; k++) {
+                const fmt_fern *fe = &st->ferns[k];
+                const float *q = fe->coef + (size_t)fern_bin(fe, m->fern_depth, v) * st->rank;
+                for (int j = 0; j < st->rank; j++)
+                    c[j] += q[j];
+            }
+            for (int j = 0; j < st->rank; j++)
+                for (int d = 0; d < dim; d++)
+                    x[d] += c[j] * st->basis[(size_t)j * dim + d];
+            for (int d = 0; d < m->n_expr; d++)
+                x[d] = x[d] < 0.0f ? 0.0f : (x[d] > 1.0f ? 1.0f : x[d]);
+        } else
+            for (int k = 0; k < st->n_ferns; k++) {
+                const fmt_fern *fe = &st->ferns[k];
+                fmt__apply_delta(x, fe->bins + (size_t)fern_bin(fe, m->fern_depth, v) * dim,
+                                 m->n_expr);
+            }
         fm__quat_normalize(x + m->n_expr);
     }
     free(work);
@@ -791,47 +805,55 @@ static void stage_statistics(trainer *tr, pool *pl)
     }
 }
 
-/* jac (2L x dim) = the mean over the setup shots of the Jacobian of the
- * projected landmarks (px) with respect to the motion vector at the shot's
- * fitted motion, by central differences (quaternion steps renormalized, as
- * the stage end does). Landmarks that do not project get 0 rows. Returns 0
- * when out of memory. */
-static int landmark_jacobian(const fmt_model *m, const fmt_train_input *in, float *jac)
+int fmt__landmark_jacobian_at(const fmt_model *m, const float *x0, double *jac)
 {
     const int ne = m->n_expr, dim = ne + 7, L = m->n_landmarks;
     float *work = malloc((size_t)L * 3 * sizeof *work);
     float *up = malloc((size_t)L * 2 * sizeof *up), *um = malloc((size_t)L * 2 * sizeof *um);
-    double *acc = calloc((size_t)2 * L * dim, sizeof *acc);
-    int ok = work && up && um && acc;
-    for (int i = 0; ok && i < in->n_shots; i++) {
-        const float *x0 = in->setup_x + (size_t)i * dim;
-        for (int d = 0; d < dim; d++) {
-            /* coefficients 0.02, quaternion 0.002 (~0.2 deg), translation 0.05 cm */
-            float h = d < ne ? 0.02f : d < ne + 4 ? 0.002f : 0.05f;
-            float xp[FM_MAX_EXPR + 7], xm[FM_MAX_EXPR + 7];
-            memcpy(xp, x0, (size_t)dim * sizeof *xp);
-            memcpy(xm, x0, (size_t)dim * sizeof *xm);
-            xp[d] += h;
-            xm[d] -= h;
-            if (d >= ne && d < ne + 4) {
-                fm__quat_normalize(xp + ne);
-                fm__quat_normalize(xm + ne);
-            }
-            fmt_project_landmarks(m, xp, work, up);
-            fmt_project_landmarks(m, xm, work, um);
-            for (int k = 0; k < 2 * L; k++) {
-                double g = ((double)up[k] - um[k]) / (2.0 * h);
-                if (g == g)
-                    acc[(size_t)k * dim + d] += g / in->n_shots;
-            }
+    int ok = work && up && um;
+    for (int d = 0; ok && d < dim; d++) {
+        /* coefficients 0.02, quaternion 0.002 (~0.2 deg), translation 0.05 cm */
+        float h = d < ne ? 0.02f : d < ne + 4 ? 0.002f : 0.05f;
+        float xp[FM_MAX_EXPR + 7], xm[FM_MAX_EXPR + 7];
+        memcpy(xp, x0, (size_t)dim * sizeof *xp);
+        memcpy(xm, x0, (size_t)dim * sizeof *xm);
+        xp[d] += h;
+        xm[d] -= h;
+        if (d >= ne && d < ne + 4) {
+            fm__quat_normalize(xp + ne);
+            fm__quat_normalize(xm + ne);
+        }
+        fmt_project_landmarks(m, xp, work, up);
+        fmt_project_landmarks(m, xm, work, um);
+        for (int k = 0; k < 2 * L; k++) {
+            double g = ((double)up[k] - um[k]) / (2.0 * h);
+            jac[(size_t)k * dim + d] = g == g ? g : 0.0;
         }
     }
-    for (size_t k = 0; ok && k < (size_t)2 * L * dim; k++)
-        jac[k] = (float)acc[k];
     free(work);
     free(up);
     free(um);
+    return ok;
+}
+
+/* jac (2L x dim) = the mean over the setup shots of the Jacobian of the
+ * projected landmarks (px) with respect to the motion vector at the shot's
+ * fitted motion (fmt__landmark_jacobian_at). Returns 0 when out of memory. */
+static int landmark_jacobian(const fmt_model *m, const fmt_train_input *in, float *jac)
+{
+    const int dim = m->n_expr + 7, L = m->n_landmarks;
+    double *acc = calloc((size_t)2 * L * dim, sizeof *acc);
+    double *one = malloc((size_t)2 * L * dim * sizeof *one);
+    int ok = acc && one;
+    for (int i = 0; ok && i < in->n_shots; i++) {
+        ok = fmt__landmark_jacobian_at(m, in->setup_x + (size_t)i * dim, one);
+        for (size_t k = 0; ok && k < (size_t)2 * L * dim; k++)
+            acc[k] += one[k] / in->n_shots;
+    }
+    for (size_t k = 0; ok && k < (size_t)2 * L * dim; k++)
+        jac[k] = (float)acc[k];
     free(acc);
+    free(one);
     return ok;
 }
 

@@ -170,6 +170,11 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
 /* The model's landmarks projected for motion x (uv: 2 * n_landmarks pixels at
  * the training image size; NaN behind the camera). work: n_landmarks * 3. */
 void fmt_project_landmarks(const fmt_model *m, const float *x, float *work, float *uv);
+/* jac (2 n_landmarks x dim, row-major) = d(projected landmark px) / d(x_d)
+ * at motion x0, by central differences (coefficients 0.02, quaternion 0.002
+ * renormalized, translation 0.05 cm); a landmark that does not project
+ * gives 0. Returns 0 when out of memory. */
+int fmt__landmark_jacobian_at(const fmt_model *m, const float *x0, double *jac);
 
 /*
  * The float reference cascade (the inner loop of Algorithm 2 for one initial

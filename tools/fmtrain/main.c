@@ -3,6 +3,7 @@
  *
  *   fmtrain [options] SETUP_DIR MODEL.bin      fit, then train the regressor
  *   fmtrain --fit-only [options] SETUP_DIR OUT.txt   fit only, dump it as text
+ *   fmtrain --rebasis [options] IN.bin OUT.bin       IN's bins in a basis
  *
  * Part 1 (this file): read the setup directory (tools/io/setup.h) and its face
  * model (fmf_face_read), fit the user's blendshapes, focal length and every
@@ -44,6 +45,7 @@ static void usage(FILE *fp)
     fprintf(fp,
             "usage: fmtrain [options] SETUP_DIR MODEL.bin\n"
             "       fmtrain --fit-only [options] SETUP_DIR OUT.txt\n"
+            "       fmtrain --rebasis [--bin-rank R|auto] [--bin-energy X] IN.bin OUT.bin\n"
             "\n"
             "Fit the user's blendshapes, the camera focal length and every setup shot's\n"
             "motion to the landmarks of SETUP_DIR (docs/setup-directory.md, docs/fitting.md),\n"
@@ -52,6 +54,8 @@ static void usage(FILE *fp)
             "\n"
             "options:\n"
             "  --fit-only        stop after the fit and write it as text to OUT.txt\n"
+            "  --rebasis         re-write the model IN.bin with its bins in a per-stage basis\n"
+            "                    (the same ferns; docs/training.md \"Bin basis\")\n"
             "  --focal F         the focal length in pixels is known: F (default: setup.ini's\n"
             "                    focal if given, else estimated)\n"
             "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"
@@ -217,7 +221,7 @@ static int train_model(fmtrain_job *job, fmio_out *out)
 
 int main(int argc, char **argv)
 {
-    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
+    int fit_only = 0, rebasis = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
     double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1, lm_offsets = -1;
     const char *pos[2];
     int npos = 0;
@@ -230,6 +234,8 @@ int main(int argc, char **argv)
             return 0;
         } else if (!strcmp(a, "--fit-only")) {
             fit_only = 1;
+        } else if (!strcmp(a, "--rebasis")) {
+            rebasis = 1;
         } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
             quiet = 1;
         } else if (!strcmp(a, "--ridge-centre")) {
@@ -287,6 +293,8 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    if (rebasis) /* an existing model.bin, not a setup directory */
+        return fmtrain_rebasis(pos[0], pos[1], !quiet);
     fmtrain_job job;
     memset(&job, 0, sizeof job);
     fmf_face_init(&job.face);

@@ -9,6 +9,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "io/file.h"
 #include "io/number.h"
 #include "runtime/sample.h"
 #include "train_cmd.h"
@@ -37,6 +38,12 @@ static const char *g_relight_dump; /* a folder for the relit copies as PGM, or N
 static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
 static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
 static const char *g_reexpress_dump;
+/* the bins in a per-stage basis (docs/training.md "Bin basis"): rank -1 off,
+ * 0 auto (the fewest components keeping g_bin_energy of each stage's
+ * landmark-space energy), else that many */
+#define FMTRAIN_BIN_ENERGY 0.99
+static int g_bin_rank = 0;
+static double g_bin_energy = FMTRAIN_BIN_ENERGY;
 
 static fmt_train_params *params(void)
 {
@@ -101,14 +108,18 @@ void fmtrain_train_usage(FILE *fp)
             "                    (default %d; docs/runtime.md)\n"
             "  --verify-ferns N  ferns of the face verifier (default 128; docs/training.md)\n"
             "  --no-verify       no face verifier in model.bin (the tracker then behaves as\n"
-            "                    before it existed)\n",
+            "                    before it existed)\n"
+            "  --bin-rank R      the bins of each stage in a basis of R components (1..dim),\n"
+            "                    auto (default: the fewest keeping --bin-energy of each\n"
+            "                    stage's landmark-space energy) or off (bins as motion deltas)\n"
+            "  --bin-energy X    the energy fraction of --bin-rank auto, (0, 1] (default %g)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
             (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
             FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share, FMTRAIN_REEXPRESS_DEFAULT,
             (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
-            FMT_CONTOUR_CAND);
+            FMT_CONTOUR_CAND, FMTRAIN_BIN_ENERGY);
 }
 
 int fmtrain_train_option(int argc, char **argv, int *i)
@@ -134,6 +145,32 @@ int fmtrain_train_option(int argc, char **argv, int *i)
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
+    if (!strcmp(a, "--bin-rank")) {
+        const char *v = *i + 1 < argc ? argv[*i + 1] : NULL;
+        double r = 0;
+        if (v && !strcmp(v, "auto"))
+            g_bin_rank = 0;
+        else if (v && !strcmp(v, "off"))
+            g_bin_rank = -1;
+        else if (v && fmio_parse_double(v, &r) && r >= 1 && r <= FM_MAX_EXPR + 7 && r == (int)r)
+            g_bin_rank = (int)r;
+        else {
+            fprintf(stderr, "fmtrain: --bin-rank needs auto, off or 1..%d\n", FM_MAX_EXPR + 7);
+            return -1;
+        }
+        (*i)++;
+        return 1;
+    }
+    if (!strcmp(a, "--bin-energy")) {
+        double v;
+        if (*i + 1 >= argc || !fmio_parse_double(argv[*i + 1], &v) || !(v > 0 && v <= 1)) {
+            fprintf(stderr, "fmtrain: --bin-energy needs a number in (0, 1]\n");
+            return -1;
+        }
+        g_bin_energy = v;
+        (*i)++;
+        return 1;
+    }
     if (!strcmp(a, "--relight-dump") || !strcmp(a, "--reexpress-dump")) {
         if (*i + 1 >= argc) {
             fprintf(stderr, "fmtrain: %s needs a folder\n", a);
@@ -322,6 +359,77 @@ static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_
     return 1;
 }
 
+fm_status fmtrain_factor_bins(fmt_model *m, int verbose)
+{
+    if (g_bin_rank < 0)
+        return FM_OK;
+    double kept[FM_MAX_STAGES];
+    fm_status st = fmt_model_factor_bins(m, g_bin_rank, g_bin_energy, kept);
+    if (st == FM_OK && verbose) {
+        fprintf(stderr, "fmtrain: bin basis, rank (kept energy) per stage:");
+        for (int t = 0; t < m->n_stages; t++)
+            fprintf(stderr, " %d (%.4f)", m->stages[t].rank, kept[t]);
+        fprintf(stderr, "\n");
+    }
+    return st;
+}
+
+int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose)
+{
+    char err[512];
+    size_t n = 0;
+    uint8_t *data = NULL;
+    if (fmio_read_file(in_path, (size_t)1 << 30, &data, &n, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        return 1;
+    }
+    fmt_model m;
+    fm_status st = fmt_model_load(data, n, &m);
+    const int bits = n > 22 ? data[22] : 8; /* the header's bin_bits (checked by the load) */
+    free(data);
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: %s\n", in_path, fm_strerror(st));
+        return 1;
+    }
+    int rc = 1;
+    for (int t = 0; t < m.n_stages; t++)
+        if (m.stages[t].rank > 0) {
+            fprintf(stderr, "fmtrain: %s: its bins are in a basis already\n", in_path);
+            goto out;
+        }
+    if (g_bin_rank < 0) {
+        fprintf(stderr, "fmtrain: --rebasis with --bin-rank off would copy the model\n");
+        goto out;
+    }
+    if (fmtrain_factor_bins(&m, verbose) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot factor the bins (out of memory?)\n", in_path);
+        goto out;
+    }
+    uint8_t *buf = NULL;
+    size_t size = 0;
+    if ((st = fmt_model_serialize_ex(&m, bits, &buf, &size)) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot serialize the model: %s\n", out_path, fm_strerror(st));
+        goto out;
+    }
+    fmio_out *out = NULL;
+    if (fmio_out_open(out_path, 0, &out, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        free(buf);
+        goto out;
+    }
+    fwrite(buf, 1, size, fmio_out_file(out));
+    free(buf);
+    if (fmio_out_commit(out, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        goto out;
+    }
+    printf("rebasis: %s %zu bytes -> %s %zu bytes\n", in_path, n, out_path, size);
+    rc = 0;
+out:
+    fmt_model_free(&m);
+    return rc;
+}
+
 int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *setup,
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose)
@@ -424,6 +532,10 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     }
     /* the face model's landmark layout, for viewers (fm_model_landmark_layout) */
     m.ibug68 = face->ibug68 && m.n_landmarks == 68;
+    if (fmtrain_factor_bins(&m, verbose) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot factor the bins (out of memory?)\n", out_path);
+        goto out;
+    }
     uint8_t *buf = NULL;
     size_t size = 0;
     fm_status st = fmt_model_serialize_ex(&m, g_bin_bits, &buf, &size);

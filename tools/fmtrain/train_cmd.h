@@ -12,6 +12,7 @@
 #include "io/outfile.h"
 #include "io/setup.h"
 #include "trainer/fit.h"
+#include "trainer/model.h"
 
 /* The regressor options for --help. */
 void fmtrain_train_usage(FILE *fp);
@@ -28,5 +29,14 @@ int fmtrain_train_option(int argc, char **argv, int *i);
 int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *setup,
                       const fmio_image *images, int width, int height, const fmf_face *face,
                       const fmt_fit_result *fit, int verbose);
+
+/* The bins of m in a per-stage basis as --bin-rank / --bin-energy say
+ * (nothing with --bin-rank off), the ranks printed when verbose. */
+fm_status fmtrain_factor_bins(fmt_model *m, int verbose);
+
+/* fmtrain --rebasis IN OUT: IN's ferns unchanged, their bins factored as
+ * --bin-rank / --bin-energy say, written to OUT at IN's bin depth. Returns
+ * the exit code; errors are printed naming the file. */
+int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose);
 
 #endif /* FMTRAIN_TRAIN_CMD_H */

@@ -19,7 +19,9 @@
 #define FM_MODEL_FLAG_CONTOUR 1u  /* a contour section follows the stages */
 #define FM_MODEL_FLAG_VERIFY 2u   /* a verifier section follows (after the contour section) */
 #define FM_MODEL_FLAG_IBUG68 4u   /* the 68 landmarks are iBUG's, in iBUG order (no section) */
-#define FM_MODEL_FLAGS_KNOWN 7u
+/* Bit 3 is kept for the lead's section after the verifier (docs/model-format.md). */
+#define FM_MODEL_FLAG_BASIS 16u   /* stage records carry a rank: bins as coefficients in a basis */
+#define FM_MODEL_FLAGS_KNOWN 23u
 #define FM_MODEL_MAX_CAND 32      /* candidates per contour landmark */
 #define FM_CONTOUR_OUTERMOST 0    /* contour rule: the candidate projected outermost */
 #define FM_CONTOUR_YAW_MAP 1      /* contour rule: candidate index linear in the view yaw */

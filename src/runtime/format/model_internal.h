@@ -18,7 +18,17 @@ typedef struct fm__stage {
     int n_ferns;
     const uint16_t *point_lm;  /* n_points landmark indices, < n_landmarks */
     const float *point_off;    /* n_points * 3, cm at the rest pose */
-    const float *unit;         /* dim_pad: the value of one native bin step per dimension */
+    /* rank 0: the bins are motion deltas, row_len = dim_pad entries per row,
+     * and unit (dim_pad) is the value of one native step per dimension.
+     * rank r >= 1 (flag FM_MODEL_FLAG_BASIS): the bins are r coefficients
+     * in the stage's basis, row_len = r rounded up to 8 (padding 0), unit
+     * (row_len) the value of one native step per coefficient, and the
+     * stage's update of a vector is delta[d] = sum_j basis[j][d] c[j] with
+     * c[j] the K ferns' coefficient sum (no clamp within the stage). */
+    int rank, row_len;
+    const float *unit;
+    const float *basis;        /* rank rows of dim_pad floats (padding 0): the file's basis */
+    const float *basis_n;      /* the same rows times unit[j]: per native coefficient step */
     const uint16_t *pairs;     /* n_ferns * depth * 2: a, b (< n_points) */
     const int16_t *thresh;     /* n_ferns * depth */
     /* Bin rows, n_ferns * 2^depth of dim_pad values each (padding 0):
@@ -29,7 +39,7 @@ typedef struct fm__stage {
     const int16_t *bins16;
 } fm__stage;
 
-/* The native value of bin row entry i (row-major over ferns, bins, dim_pad)
+/* The native value of bin row entry i (row-major over ferns, bins, row_len)
  * of fern k, whatever the storage. For tests and the reference path. */
 static inline int32_t fm__stage_bin_value(const fm__stage *s, size_t k, size_t i)
 {

@@ -293,13 +293,14 @@ static fm_status read_user(reader *r)
 }
 
 /* The ferns of one stage (their byte count was checked by read_stage):
- * tests, the shift of 8-bit bins (<= 7) and the bin rows, padded to dim_pad
- * with zeros. s->pairs == NULL when measuring. */
-static fm_status read_ferns(reader *r, fm__stage *s, uint16_t *fp, int16_t *th, int8_t *bins8,
-                            uint8_t *lshift, int16_t *bins16)
+ * tests, the shift of 8-bit bins (<= 7) and the bin rows of width stored
+ * entries (dim, or the stage's rank), padded to s->row_len with zeros.
+ * fp == NULL when measuring. */
+static fm_status read_ferns(reader *r, fm__stage *s, int width, uint16_t *fp, int16_t *th,
+                            int8_t *bins8, uint8_t *lshift, int16_t *bins16)
 {
     cursor *c = &r->c;
-    const int dim = r->dim, dim_pad = r->dim_pad, nbins = r->nbins, bits = r->bin_bits;
+    const int row_len = s->row_len, nbins = r->nbins, bits = r->bin_bits;
     const int build = fp != NULL;
     for (int k = 0; k < s->n_ferns; k++) {
         if (!rd_tests(c, r->depth, s->n_points, (size_t)k, fp, th))
@@ -310,13 +311,13 @@ static fm_status read_ferns(reader *r, fm__stage *s, uint16_t *fp, int16_t *th, 
         if (build && lshift)
             lshift[k] = (uint8_t)(7u - shift);
         for (int i = 0; i < nbins; i++) {
-            size_t o = ((size_t)k * (size_t)nbins + (size_t)i) * (size_t)dim_pad;
-            for (int d = 0; d < dim_pad; d++) {
+            size_t o = ((size_t)k * (size_t)nbins + (size_t)i) * (size_t)row_len;
+            for (int d = 0; d < row_len; d++) {
                 int v = 0;
-                if (d < dim && bits == 8) {
+                if (d < width && bits == 8) {
                     unsigned u = rd_u8(c);
                     v = u >= 128u ? (int)u - 256 : (int)u;
-                } else if (d < dim) {
+                } else if (d < width) {
                     v = as_s16(rd_u16(c));
                 }
                 if (build && bins8)
@@ -329,14 +330,52 @@ static fm_status read_ferns(reader *r, fm__stage *s, uint16_t *fp, int16_t *th, 
     return c->bad ? FM_E_MODEL_CORRUPT : FM_OK;
 }
 
+/* n scales (finite, > 0) into unit (row_len entries, NULL when measuring)
+ * as the value of one native step: scale / 128 for 8-bit bins (the native
+ * value is q << (7 - shift)), scale for 16-bit; padding 0. */
+static int rd_units(reader *r, int n, int row_len, float *unit)
+{
+    for (int d = 0; d < row_len; d++) {
+        float sc = d < n ? rd_f32(&r->c) : 1.0f;
+        if (!finite_f(sc) || !(sc > 0))
+            return 0;
+        if (unit)
+            unit[d] = d < n ? (r->bin_bits == 8 ? sc / 128.0f : sc) : 0.0f;
+    }
+    return 1;
+}
+
+/* A basis stage's rank r (0: none, the stage is stored as without the
+ * flag; else 1..dim, then a reserved u16 0) and its r components of dim
+ * finite floats, into basis (r rows of dim_pad, padding 0; NULL when
+ * measuring). */
+static fm_status read_basis(reader *r, int *rank, float *basis)
+{
+    cursor *c = &r->c;
+    unsigned rk = rd_u16(c), res = rd_u16(c);
+    if (c->bad || res != 0 || (int)rk > r->dim)
+        return FM_E_MODEL_CORRUPT;
+    *rank = (int)rk;
+    for (int j = 0; j < (int)rk; j++) {
+        float *row = basis ? basis + (size_t)j * (size_t)r->dim_pad : NULL;
+        if (!rd_floats(c, row, (size_t)r->dim))
+            return FM_E_MODEL_CORRUPT;
+        for (int d = r->dim; row && d < r->dim_pad; d++)
+            row[d] = 0.0f;
+    }
+    return FM_OK;
+}
+
 /* One regression stage: point and fern counts (within the runtime's
  * limits, and the stage's bytes present), its sample points (landmark
- * indices < n_landmarks), the per-dimension bin scales (finite, > 0), then
- * its ferns. s == NULL when measuring. */
+ * indices < n_landmarks), in a file with the basis flag the stage's rank
+ * and basis, the per-dimension (or per-coefficient) bin scales (finite,
+ * > 0), then its ferns. s == NULL when measuring. */
 static fm_status read_stage(reader *r, fm__stage *s)
 {
     cursor *c = &r->c;
     const int dim = r->dim, dim_pad = r->dim_pad, bits = r->bin_bits;
+    const int has_basis = (r->flags & FM_MODEL_FLAG_BASIS) != 0;
     int np = (int)rd_u16(c), nf = (int)rd_u16(c);
     if (c->bad)
         return FM_E_MODEL_CORRUPT;
@@ -344,8 +383,8 @@ static fm_status read_stage(reader *r, fm__stage *s)
         return FM_E_MODEL_LIMIT;
     if (np < 2)
         return FM_E_MODEL_CORRUPT;
-    size_t need = (size_t)np * 14 + (size_t)dim * 4 + (size_t)nf * fm__model_fern_bytes(r->depth, dim, bits);
-    if (need > r->body - c->pos)
+    /* the points and (with the flag) the rank field come first */
+    if ((size_t)np * 14 + (has_basis ? 4u : 0u) > r->body - c->pos)
         return FM_E_MODEL_CORRUPT;
     r->max_points = np > r->max_points ? np : r->max_points;
     r->max_ferns = nf > r->max_ferns ? nf : r->max_ferns;
@@ -353,22 +392,39 @@ static fm_status read_stage(reader *r, fm__stage *s)
     float *poff = arena_take(&r->a, (size_t)np * 3 * sizeof(float));
     if (!rd_points(c, np, r->nl, plm, poff))
         return FM_E_MODEL_CORRUPT;
-    float *unit = arena_take(&r->a, (size_t)dim_pad * sizeof(float));
-    for (int d = 0; d < dim_pad; d++) {
-        float sc = d < dim ? rd_f32(c) : 1.0f;
-        if (!finite_f(sc) || !(sc > 0))
+    int rank = 0;
+    float *basis = NULL;
+    if (has_basis) {
+        /* the rank (checked against the bytes left before the basis is read) */
+        size_t rk = fm__get_le16(c->p + c->pos);
+        if (rk > (size_t)dim || rk * (size_t)dim * 4 > r->body - c->pos - 4)
             return FM_E_MODEL_CORRUPT;
-        if (unit)
-            unit[d] = d < dim ? (bits == 8 ? sc / 128.0f : sc) : 0.0f;
+        basis = arena_take(&r->a, rk * (size_t)dim_pad * sizeof(float));
+        fm_status st = read_basis(r, &rank, basis);
+        if (st != FM_OK)
+            return st;
     }
+    const int width = rank ? rank : dim, row_len = rank ? (rank + 7) & ~7 : dim_pad;
+    size_t need = (size_t)width * 4 + (size_t)nf * fm__model_fern_bytes(r->depth, width, bits);
+    if (need > r->body - c->pos)
+        return FM_E_MODEL_CORRUPT;
+    float *unit = arena_take(&r->a, (size_t)row_len * sizeof(float));
+    if (!rd_units(r, width, row_len, unit))
+        return FM_E_MODEL_CORRUPT;
+    float *basis_n = rank ? arena_take(&r->a, (size_t)rank * (size_t)dim_pad * sizeof(float)) : NULL;
+    for (size_t i = 0; basis_n && i < (size_t)rank * (size_t)dim_pad; i++)
+        basis_n[i] = basis[i] * unit[i / (size_t)dim_pad];
     uint16_t *fp = arena_take(&r->a, (size_t)nf * (size_t)r->depth * 2 * sizeof(uint16_t));
     int16_t *th = arena_take(&r->a, (size_t)nf * (size_t)r->depth * sizeof(int16_t));
-    const size_t n_vals = (size_t)nf * (size_t)r->nbins * (size_t)dim_pad;
+    const size_t n_vals = (size_t)nf * (size_t)r->nbins * (size_t)row_len;
+    /* the bins right after the thresholds: the SSSE3 row kernel reads the
+     * 2 bytes before a stage's first row (kernels.h) */
     int8_t *bins8 = bits == 8 ? arena_take(&r->a, n_vals) : NULL;
     uint8_t *lshift = bits == 8 ? arena_take(&r->a, (size_t)nf) : NULL;
     int16_t *bins16 = bits == 16 ? arena_take(&r->a, n_vals * sizeof(int16_t)) : NULL;
-    fm__stage tmp = {np, nf, plm, poff, unit, fp, th, bins8, lshift, bins16};
-    fm_status st = read_ferns(r, &tmp, fp, th, bins8, lshift, bins16);
+    fm__stage tmp = {np, nf, plm, poff, rank, row_len, unit, basis, basis_n,
+                     fp, th, bins8, lshift, bins16};
+    fm_status st = read_ferns(r, &tmp, width, fp, th, bins8, lshift, bins16);
     if (st == FM_OK && s)
         *s = tmp;
     return st;

@@ -53,7 +53,7 @@ struct fm_tracker {
     float lm3[FM_MAX_LANDMARKS * 3 + 4] __attribute__((aligned(16)));
     int32_t acc[FM__DIM_MAX], lo[FM__DIM_MAX], hi[FM__DIM_MAX];
     unsigned touch;                /* the sum of touch_face_region's loads */
-    float facc[FM__DIM_MAX];
+    float facc[FM__DIM_MAX] __attribute__((aligned(16))); /* float sums; a basis stage's update */
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
     int verify_phase;              /* FM__VERIFY_*: when the verifier decides (track_pass) */
     /* scratch kept here rather than on the stack (the bound of fm.h,
@@ -530,6 +530,71 @@ static const uint8_t *normalize_samples(fm_tracker *t, int n)
     }
 }
 
+/* The bin row each fern selects (t->bins), into t->rows. The bin rows are a
+ * random walk through the model's megabytes: find all K rows first,
+ * prefetching each, so the misses overlap; then add them up. */
+static const int8_t *const *find_rows(fm_tracker *t, const fm__stage *st)
+{
+    const size_t row_len = (size_t)st->row_len, fern_len = ((size_t)1 << t->m->depth) * row_len;
+    const size_t vbytes = st->bins8 ? 1 : 2, row_bytes = row_len * vbytes;
+    const int8_t *base = st->bins8 ? st->bins8 : (const int8_t *)(const void *)st->bins16;
+    const int8_t **rows = t->rows;
+    for (int k = 0; k < st->n_ferns; k++) {
+        const int8_t *r = base + ((size_t)k * fern_len + (size_t)t->bins[k] * row_len) * vbytes;
+        rows[k] = r;
+        FM_PREFETCH(r);
+        FM_PREFETCH(r + row_bytes - 1);
+    }
+    return rows;
+}
+
+/* The update of a basis stage (st->rank > 0) on xl: the K ferns'
+ * coefficients summed (int32, no clamp: a clamp in motion space has no
+ * counterpart among the coefficients), then expanded once,
+ *   xl[d] + sum over j < rank, in order, of basis_n[j][d] * (float)c[j]
+ * (the blend kernel: a multiply then an add per term), the expression
+ * coefficients clamped to [0, 1] afterwards. The float reference sums the
+ * coefficients' values (q unit[j]) in float and expands them on the file's
+ * basis, in the same order. */
+static void basis_update(fm_tracker *t, const fm__stage *st, float *xl)
+{
+    const fm_model *m = t->m;
+    const int rank = st->rank, row_len = st->row_len, dim = m->dim, dim_pad = m->dim_pad;
+    int idx[FM__DIM_MAX];
+    float coef[FM__DIM_MAX];
+    for (int j = 0; j < rank; j++)
+        idx[j] = j;
+    if (t->cfg.float_reference) {
+        const size_t fern_len = ((size_t)1 << m->depth) * (size_t)row_len;
+        for (int j = 0; j < rank; j++)
+            coef[j] = 0.0f;
+        for (int k = 0; k < st->n_ferns; k++) {
+            size_t o = (size_t)k * fern_len + (size_t)t->bins[k] * (size_t)row_len;
+            for (int j = 0; j < rank; j++)
+                coef[j] += (float)fm__stage_bin_value(st, (size_t)k, o + (size_t)j) * st->unit[j];
+        }
+        t->k.blend(t->facc, xl, st->basis, dim_pad, idx, coef, rank, dim_pad);
+    } else {
+        int32_t *acc = t->acc;
+        for (int j = 0; j < row_len; j++)
+            acc[j] = 0;
+        const int8_t *const *rows = find_rows(t, st);
+        if (st->bins8)
+            t->k.accumulate_rows8(acc, rows, st->lshift, st->n_ferns, row_len, 0, t->lo, t->hi);
+        else
+            for (int k = 0; k < st->n_ferns; k++)
+                t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], row_len, 0, t->lo,
+                                t->hi);
+        for (int j = 0; j < rank; j++)
+            coef[j] = (float)acc[j];
+        t->k.blend(t->facc, xl, st->basis_n, dim_pad, idx, coef, rank, dim_pad);
+    }
+    for (int d = 0; d < dim; d++)
+        xl[d] = t->facc[d];
+    for (int d = 0; d < m->n_expr; d++)
+        xl[d] = xl[d] < 0 ? 0 : (xl[d] > 1 ? 1 : xl[d]);
+}
+
 /* One stage on one vector xl (Algorithm 2, lines 10-17). */
 static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, const fm__camera *cam,
                       float *xl)
@@ -543,7 +608,9 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
     const uint8_t *v = normalize_samples(t, st->n_points);
     /* every bin index depends only on V (the fern_bins kernel) */
     t->k.fern_bins(v, st->pairs, st->thresh, st->n_ferns, depth, t->bins);
-    if (t->cfg.float_reference) {
+    if (st->rank)
+        basis_update(t, st, xl);
+    else if (t->cfg.float_reference) {
         float *a = t->facc;
         for (int d = 0; d < dim; d++)
             a[d] = xl[d];
@@ -562,17 +629,7 @@ static void run_stage(fm_tracker *t, const fm__stage *st, const fm_image *img, c
             acc[d] = 0;
         /* expression d stays in [0, 1]: acc in [-x/unit, (1 - x)/unit] */
         t->k.bounds(xl, st->unit, ne, t->lo, t->hi);
-        /* The bin rows are a random walk through megabytes: find all K rows
-         * first, prefetching each, so the misses overlap; then add them up. */
-        const int8_t **rows = t->rows;
-        const size_t vbytes = st->bins8 ? 1 : 2, row_bytes = row_len * vbytes;
-        const int8_t *base = st->bins8 ? st->bins8 : (const int8_t *)(const void *)st->bins16;
-        for (int k = 0; k < st->n_ferns; k++) {
-            const int8_t *r = base + ((size_t)k * fern_len + (size_t)t->bins[k] * row_len) * vbytes;
-            rows[k] = r;
-            FM_PREFETCH(r);
-            FM_PREFETCH(r + row_bytes - 1);
-        }
+        const int8_t *const *rows = find_rows(t, st);
         if (st->bins8)
             t->k.accumulate_rows8(acc, rows, st->lshift, st->n_ferns, dim_pad, ne, t->lo, t->hi);
         else
