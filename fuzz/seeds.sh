@@ -76,11 +76,15 @@ pack() { # DIR SHOT...
 pack "$T/ict" shot00_neutral_office shot18_kiss_office shot32_laugh_office > "$O/setup/seed-ict-pgm"
 pack "$T/jpg" shot00_neutral_office shot31_smile_office > "$O/setup/seed-head-jpg"
 
-# models: the hand-made one of the runtime tests, and two tiny trained ones
-# (8- and 16-bit bins, with the contour and verifier sections)
+# models: the hand-made one of the runtime tests, and tiny trained ones
+# (8- and 16-bit bins, with the contour and verifier sections; plain bins,
+# and bins in a basis of rank 3: docs/model-format.md "Bin basis")
 cp fixtures/runtime/hand-model.bin "$O/model/seed-hand.bin"
 TINY="-q --threads 1 --stages 2 --points 8 --ferns 3 --aug-grid 1 --aug-rot 1 --aug-expr 1 --verify-ferns 4"
-"$B/fmtrain" $TINY --depth 3 --bits 16 --no-hist-norm "$T/ict" "$O/model/seed-ict16.bin" >/dev/null 2>&1
+"$B/fmtrain" $TINY --depth 3 --bits 16 --no-hist-norm --bin-rank off "$T/ict" "$O/model/seed-ict16.bin" >/dev/null 2>&1
 "$B/fmsynth" setup --model "$T/head.fmf" --out "$T/head64" --size 64x48 --gray --format pnm >/dev/null 2>&1
-"$B/fmtrain" $TINY --depth 2 --contour-cand 3 "$T/head64" "$O/model/seed-head8.bin" >/dev/null 2>&1
+"$B/fmtrain" $TINY --depth 2 --contour-cand 3 --bin-rank off "$T/head64" "$O/model/seed-head8.bin" >/dev/null 2>&1
+for m in ict16 head8; do # the same ferns, their bins in a basis
+    "$B/fmtrain" --rebasis -q --bin-rank 3 "$O/model/seed-$m.bin" "$O/model/seed-${m}b.bin" >/dev/null 2>&1
+done
 du -sh "$O"

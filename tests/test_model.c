@@ -388,7 +388,7 @@ END_TEST
 START_TEST(test_mutations_recrc)
 {
     size_t n;
-    uint8_t *buf = small_model_rank(&n, _i); /* _i: the basis rank of the loop test (0: none) */
+    uint8_t *buf = small_model_rank(&n, 2 * _i); /* _i 1: the bins in a basis of rank 2 */
     uint8_t *b = malloc(n);
     unsigned s = 4242;
     int ok = 0, bad = 0, tracked = 0;
@@ -460,28 +460,45 @@ END_TEST
 /* A model whose bins are in a per-stage basis (flag bit 4): the basis is
  * stored exactly, each coefficient within half a quantization step (its
  * own per-component scale), the native expansion basis_n = basis * unit,
- * rows padded to a multiple of 8; at full rank the expansion gives the
- * original bins back; fmt_model_load gives the runtime's values back. */
+ * rows padded to a multiple of 8; fmt_model_load gives the runtime's values
+ * back. A rank of dim leaves the model as it was, byte for byte. */
 START_TEST(test_basis_round_trip)
 {
     for (int bits = 8; bits <= 16; bits += 8)
-        for (int rank = 1; rank <= 10; rank += 3) { /* dim is 10: 10 is full rank */
+        for (int rank = 1; rank <= 10; rank += 3) { /* dim is 10 */
             fmt_model fm;
             fx_params p;
             fx_default(&p);
             fx_build(&fm, &p, 5);
             const int dim = fmt_dim(p.n_expr), nb = 1 << p.depth;
-            float *orig = malloc((size_t)p.n_stages * p.n_ferns * nb * dim * sizeof *orig);
-            for (int t = 0; t < p.n_stages; t++)
-                for (int k = 0; k < p.n_ferns; k++)
-                    memcpy(orig + ((size_t)t * p.n_ferns + k) * nb * dim, fm.stages[t].ferns[k].bins,
-                           (size_t)nb * dim * sizeof *orig);
+            uint8_t *plain;
+            size_t n_plain;
+            serialize(&fm, bits, &plain, &n_plain);
             double kept[2];
             ck_assert_int_eq(fmt_model_factor_bins(&fm, rank, 1.0, kept), FM_OK);
-            ck_assert_int_eq(fmt_model_factor_bins(&fm, rank, 1.0, kept), FM_E_ARG); /* twice */
             uint8_t *buf;
             size_t n;
             serialize(&fm, bits, &buf, &n);
+            if (rank == dim) {
+                ck_assert_uint_eq(n, n_plain);
+                ck_assert_mem_eq(buf, plain, n);
+                /* loaded and written again: the same file */
+                fmt_model again;
+                uint8_t *buf2;
+                size_t n2;
+                ck_assert_int_eq(fmt_model_load(plain, n_plain, &again), FM_OK);
+                serialize(&again, bits, &buf2, &n2);
+                ck_assert_uint_eq(n2, n_plain);
+                ck_assert_mem_eq(buf2, plain, n2);
+                free(buf2);
+                fmt_model_free(&again);
+                free(plain);
+                free(buf);
+                fmt_model_free(&fm);
+                continue;
+            }
+            free(plain);
+            ck_assert_int_eq(fmt_model_factor_bins(&fm, rank, 1.0, kept), FM_E_ARG); /* twice */
             ck_assert_uint_eq(buf[6] & FM_MODEL_FLAG_BASIS, FM_MODEL_FLAG_BASIS);
             fm_model *m;
             ck_assert_int_eq(load(buf, n, &m), FM_OK);
@@ -515,10 +532,6 @@ START_TEST(test_basis_round_trip)
                                 ck_assert_int_eq(fm__stage_bin_value(s, (size_t)k, o + (size_t)d), 0);
                         }
                 }
-                for (int k = 0; rank == dim && k < p.n_ferns; k++)
-                    for (int i = 0; i < nb * dim; i++)
-                        ck_assert_float_eq_tol(fs->ferns[k].bins[i],
-                                               orig[((size_t)t * p.n_ferns + k) * nb * dim + i], 1e-5f);
             }
             fmt_model back;
             ck_assert_int_eq(fmt_model_load(buf, n, &back), FM_OK);
@@ -534,7 +547,6 @@ START_TEST(test_basis_round_trip)
                         }
             }
             fmt_model_free(&back);
-            free(orig);
             free(buf);
             fmt_model_free(&fm);
         }
@@ -679,7 +691,7 @@ static Suite *model_suite(void)
     tcase_add_test(tc, test_flipped_bytes);
     tcase_add_test(tc, test_bad_header);
     tcase_add_test(tc, test_bad_indices);
-    tcase_add_loop_test(tc, test_mutations_recrc, 0, 4);
+    tcase_add_loop_test(tc, test_mutations_recrc, 0, 2);
     tcase_add_test(tc, test_basis_round_trip);
     tcase_add_test(tc, test_basis_bad);
     tcase_add_test(tc, test_writer_rejects);

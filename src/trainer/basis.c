@@ -16,6 +16,8 @@
  * error for that rank. Without the ridge a motion component the landmarks
  * do not see (a quaternion's w at the rest pose, an expression no landmark
  * follows) would get an arbitrary, possibly huge, share of S^-1 u_j.
+ * A stage whose rank would be dim stays as it is: a basis of full rank
+ * saves nothing and gives up the clamp at every fern.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -142,6 +144,9 @@ static fm_status factor_stage(fmt_model *m, fmt_stage *st, const double *S, cons
     for (int j = 0; j < r; j++)
         run += lam[j] > 0 ? lam[j] : 0;
     *kept = total > 0 ? run / total : 1.0;
+    st_ = FM_OK;
+    if (r >= dim) /* no smaller: the stage stays as it is (and clamps at every fern) */
+        goto out;
     st_ = FM_E_NOMEM;
     float *basis = malloc((size_t)r * dim * sizeof *basis);
     if (!basis)

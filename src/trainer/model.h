@@ -141,17 +141,19 @@ void fmt_model_free(fmt_model *m);
 
 /* The bins of every stage in a per-stage basis of the landmark metric
  * (src/trainer/basis.c, docs/training.md "Bin basis"): rank > 0 keeps that
- * many components (at most dim), rank 0 the fewest that keep the fraction
- * energy (0 < energy <= 1) of each stage's bin outputs; each fern's bins are
- * replaced by their expansion. kept (n_stages, may be NULL) gets each
- * stage's kept energy fraction. FM_E_ARG, FM_E_NOMEM or FM_OK. */
+ * many components, rank 0 the fewest that keep the fraction energy (0 <
+ * energy <= 1) of each stage's bin outputs (landmark metric); a stage that
+ * would keep dim or more stays as it is (rank 0). Each factored fern's bins
+ * are replaced by their expansion. kept (n_stages, may be NULL) gets each
+ * stage's kept energy fraction. FM_E_ARG (also on a model factored
+ * already), FM_E_NOMEM or FM_OK. */
 fm_status fmt_model_factor_bins(fmt_model *m, int rank, double energy, double *kept);
 
 /* A model.bin (data, size bytes) back into m (fmt_model_init'ed here; free
  * it with fmt_model_free), checked by the runtime's parser: its status on a
- * bad file, FM_E_NOMEM, or FM_OK. Bins are the runtime's values; a stage
- * with a basis comes back with it, its coefficients and their expansion.
- * The initial pairs come back merged as fm_model_init merges them. */
+ * bad file, FM_E_NOMEM, or FM_OK. Bins are the runtime's values (q scale
+ * 2^-shift); a stage with a basis comes back with it, its coefficients and
+ * their expansion. */
 fm_status fmt_model_load(const void *data, size_t size, fmt_model *m);
 
 /* Write model.bin (quantizing the bins); FM_OK or an error with a one-line

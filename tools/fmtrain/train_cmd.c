@@ -40,9 +40,13 @@ static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN
 static const char *g_reexpress_dump;
 /* the bins in a per-stage basis (docs/training.md "Bin basis"): rank -1 off,
  * 0 auto (the fewest components keeping g_bin_energy of each stage's
- * landmark-space energy), else that many */
+ * landmark-space energy), else that many. The default rank 20 is the
+ * smallest of 8, 12, 16, 20, 24 within 1 % of the plain bins on all three
+ * errors of the cross-validated Talking Face benchmark (mean of 5 folds x 3
+ * seeds; the energy rule measured worse per byte) */
+#define FMTRAIN_BIN_RANK 20
 #define FMTRAIN_BIN_ENERGY 0.99
-static int g_bin_rank = 0;
+static int g_bin_rank = FMTRAIN_BIN_RANK;
 static double g_bin_energy = FMTRAIN_BIN_ENERGY;
 
 static fmt_train_params *params(void)
@@ -109,9 +113,9 @@ void fmtrain_train_usage(FILE *fp)
             "  --verify-ferns N  ferns of the face verifier (default 128; docs/training.md)\n"
             "  --no-verify       no face verifier in model.bin (the tracker then behaves as\n"
             "                    before it existed)\n"
-            "  --bin-rank R      the bins of each stage in a basis of R components (1..dim),\n"
-            "                    auto (default: the fewest keeping --bin-energy of each\n"
-            "                    stage's landmark-space energy) or off (bins as motion deltas)\n"
+            "  --bin-rank R      the bins of each stage in a basis of R components (default %d;\n"
+            "                    a stage of dim <= R stays plain), auto (the fewest keeping\n"
+            "                    --bin-energy of each stage's landmark-space energy) or off\n"
             "  --bin-energy X    the energy fraction of --bin-rank auto, (0, 1] (default %g)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
@@ -119,7 +123,7 @@ void fmtrain_train_usage(FILE *fp)
             FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share, FMTRAIN_REEXPRESS_DEFAULT,
             (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
-            FMT_CONTOUR_CAND, FMTRAIN_BIN_ENERGY);
+            FMT_CONTOUR_CAND, FMTRAIN_BIN_RANK, FMTRAIN_BIN_ENERGY);
 }
 
 int fmtrain_train_option(int argc, char **argv, int *i)

@@ -61,6 +61,10 @@ struct fm_tracker {
      * the result of the passes of a start (or of fm_track without one) */
     float lm_l[2 * FM_MAX_LANDMARKS];
     fm_result scratch;
+    /* a basis stage's expansion (basis_update): the component indices
+     * 0, 1, ... (set at init) and the coefficient sums as floats */
+    int basis_idx[FM__DIM_MAX];
+    float basis_coef[FM__DIM_MAX];
 };
 
 /* When the face verifier decides in track_pass (with cfg.verify and a model
@@ -183,6 +187,8 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init_level(&t->k, level < max ? level : max);
     t->kernel_level = fm__kernels_public_level(level < max ? level : max);
     fm__smooth_init(&t->smooth, m->b0, m->deltas, m->n_expr, m->n_landmarks);
+    for (int j = 0; j < FM__DIM_MAX; j++)
+        t->basis_idx[j] = j;
     /* "sample=... hist=... accumulate=..." */
     char *s = t->kernel_names;
     const char *parts[22] = {"project=", t->k.project_name, " sample=", t->k.sample_name,
@@ -560,10 +566,8 @@ static void basis_update(fm_tracker *t, const fm__stage *st, float *xl)
 {
     const fm_model *m = t->m;
     const int rank = st->rank, row_len = st->row_len, dim = m->dim, dim_pad = m->dim_pad;
-    int idx[FM__DIM_MAX];
-    float coef[FM__DIM_MAX];
-    for (int j = 0; j < rank; j++)
-        idx[j] = j;
+    const int *idx = t->basis_idx;
+    float *coef = t->basis_coef;
     if (t->cfg.float_reference) {
         const size_t fern_len = ((size_t)1 << m->depth) * (size_t)row_len;
         for (int j = 0; j < rank; j++)
