@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "fm.h"
+#include "runtime/format/model_format.h"
 
 static uint8_t *read_all(const char *path, size_t *n)
 {
@@ -132,6 +133,9 @@ END_TEST
  * architecture's ladder runs (a cap above the CPU's best gives its best),
  * gives the same motion as the scalar spec bit for bit, and another
  * architecture's level is refused. */
+/* _i 1: the hand model with its bins in a basis of rank 4
+ * (fixtures/runtime/hand-model-basis.bin): every level gives the scalar
+ * motion through the basis stage too. */
 START_TEST(test_kernel_cap)
 {
     for (int l = FM_KERNELS_BEST; l <= FM_KERNELS_NEON; l++) {
@@ -150,8 +154,10 @@ START_TEST(test_kernel_cap)
     ck_assert_int_eq(fm_tracker_kernel_level(NULL), 0);
 
     size_t n, need;
-    uint8_t *blob = read_all("fixtures/runtime/hand-model.bin", &n);
+    uint8_t *blob = read_all(_i ? "fixtures/runtime/hand-model-basis.bin" : "fixtures/runtime/hand-model.bin",
+                             &n);
     ck_assert_int_eq(fm_model_measure(blob, n, &need), FM_OK);
+    ck_assert_int_eq((blob[6] & FM_MODEL_FLAG_BASIS) != 0, _i);
     void *mm = malloc(need);
     fm_model *m;
     ck_assert_int_eq(fm_model_init(mm, need, blob, n, &m), FM_OK);
@@ -219,7 +225,7 @@ static Suite *track_suite(void)
     TCase *tc = tcase_create("track");
     tcase_add_test(tc, test_bad_fixtures);
     tcase_add_test(tc, test_hand_model_paths);
-    tcase_add_test(tc, test_kernel_cap);
+    tcase_add_loop_test(tc, test_kernel_cap, 0, 2);
     suite_add_tcase(s, tc);
     return s;
 }

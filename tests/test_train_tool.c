@@ -229,6 +229,36 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert(n1 != n2 || memcmp(b1, b2, n1) != 0);
     free(b1);
     free(b2);
+    /* --bin-rank 4 writes the bins in a basis (model.bin flag bit 4); the
+     * default 20 leaves this dim-10 model plain; --rebasis gives the plain
+     * model's ferns the same basis, and refuses a model that has one */
+    snprintf(args, sizeof args, SMALL " --bin-rank 4 -q %s %s", g_dir, out1);
+    ck_assert_int_eq(run(args, "train_rank4"), 0);
+    b1 = slurp(out1, &n1);
+    ck_assert_uint_eq((unsigned char)b1[6] & 16u, 16u);
+    ck_assert_int_eq(loaded_info(b1, n1, NULL).n_stages, 2);
+    snprintf(args, sizeof args, SMALL " -q %s %s", g_dir, out2);
+    ck_assert_int_eq(run(args, "train_default"), 0);
+    b2 = slurp(out2, &n2);
+    ck_assert_uint_eq((unsigned char)b2[6] & 16u, 0u);
+    free(b2);
+    char out3[600];
+    snprintf(out3, sizeof out3, "%s/t3.bin", tmpdir());
+    snprintf(args, sizeof args, "--rebasis -q --bin-rank 4 %s %s", out2, out3);
+    ck_assert_int_eq(run(args, "rebasis"), 0);
+    size_t n3;
+    char *b3 = slurp(out3, &n3);
+    ck_assert_uint_eq((unsigned char)b3[6] & 16u, 16u);
+    ck_assert(n3 < n2);
+    ck_assert_uint_eq(n3, n1); /* the same shapes as trained with --bin-rank 4 */
+    ck_assert_int_eq(loaded_info(b3, n3, NULL).n_ferns, 20);
+    free(b1);
+    free(b3);
+    snprintf(args, sizeof args, "--rebasis -q --bin-rank 4 %s %s", out3, out1);
+    ck_assert_int_eq(run(args, "rebasis_twice"), 1);
+    se = output("rebasis_twice", "err");
+    ck_assert_msg(strstr(se, "in a basis already") != NULL, "%s", se);
+    free(se);
     /* An output that cannot be written: a clear error naming it, exit 1. */
     snprintf(out2, sizeof out2, "%s/no-such-dir/m.bin", tmpdir());
     snprintf(args, sizeof args, SMALL " %s %s", g_dir, out2);
@@ -240,22 +270,28 @@ START_TEST(test_tool_trains_and_writes)
 }
 END_TEST
 
+/* fmtrain ARGS exits 2 (a bad option) and, with msg, says msg on stderr. */
+static void refused(const char *args, const char *tag, const char *msg)
+{
+    ck_assert_int_eq(run(args, tag), 2);
+    if (!msg)
+        return;
+    char *se = output(tag, "err");
+    ck_assert_msg(strstr(se, msg) != NULL, "%s: %s", args, se);
+    free(se);
+}
+
 START_TEST(test_tool_bad_options)
 {
-    ck_assert_int_eq(run("--depth 9 a b", "bad_depth"), 2);
-    char *se = output("bad_depth", "err");
-    ck_assert_msg(strstr(se, "--depth") != NULL, "%s", se);
-    free(se);
-    ck_assert_int_eq(run("--points 2.5 a b", "bad_points"), 2);
-    se = output("bad_points", "err");
-    ck_assert_msg(strstr(se, "integer") != NULL, "%s", se);
-    free(se);
-    ck_assert_int_eq(run("--bits 12 a b", "bad_bits"), 2);
-    ck_assert_int_eq(run("--appearance gamma a b", "bad_appearance"), 2);
-    se = output("bad_appearance", "err");
-    ck_assert_msg(strstr(se, "raw, rank, log or logz") != NULL, "%s", se);
-    free(se);
-    ck_assert_int_eq(run("--pair-dist -1 a b", "bad_pair_dist"), 2);
+    refused("--depth 9 a b", "bad_depth", "--depth");
+    refused("--points 2.5 a b", "bad_points", "integer");
+    refused("--bits 12 a b", "bad_bits", NULL);
+    refused("--appearance gamma a b", "bad_appearance", "raw, rank, log or logz");
+    refused("--pair-dist -1 a b", "bad_pair_dist", NULL);
+    refused("--bin-rank 0 a b", "bad_rank0", NULL);
+    refused("--bin-rank some a b", "bad_rank", "--bin-rank needs auto, off or");
+    refused("--bin-energy 1.5 a b", "bad_energy", "--bin-energy");
+    ck_assert_int_eq(run("--rebasis no-such.bin out.bin", "rebasis_missing"), 1);
     ck_assert_int_eq(run("--threads", "bad_threads"), 2);
     ck_assert_int_eq(run("--help", "help"), 0);
     char *so = output("help", "out");
