@@ -230,13 +230,19 @@ START_TEST(test_tool_trains_and_writes)
     free(b1);
     free(b2);
     /* --bin-rank 4 writes the bins in a basis (model.bin flag bit 4); the
-     * default 20 leaves this dim-10 model plain; --rebasis gives the plain
-     * model's ferns the same basis, and refuses a model that has one */
+     * default (off) and --bin-rank 20 (at least this model's dim 10) leave
+     * it plain; --rebasis gives the plain model's ferns the same basis, and
+     * refuses a model that has one */
     snprintf(args, sizeof args, SMALL " --bin-rank 4 -q %s %s", g_dir, out1);
     ck_assert_int_eq(run(args, "train_rank4"), 0);
     b1 = slurp(out1, &n1);
     ck_assert_uint_eq((unsigned char)b1[6] & 16u, 16u);
     ck_assert_int_eq(loaded_info(b1, n1, NULL).n_stages, 2);
+    snprintf(args, sizeof args, SMALL " --bin-rank 20 -q %s %s", g_dir, out2);
+    ck_assert_int_eq(run(args, "train_rank20"), 0);
+    b2 = slurp(out2, &n2);
+    ck_assert_uint_eq((unsigned char)b2[6] & 16u, 0u);
+    free(b2);
     snprintf(args, sizeof args, SMALL " -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_default"), 0);
     b2 = slurp(out2, &n2);

@@ -55,7 +55,7 @@ static void usage(FILE *fp)
             "options:\n"
             "  --fit-only        stop after the fit and write it as text to OUT.txt\n"
             "  --rebasis         re-write the model IN.bin with its bins in a per-stage basis\n"
-            "                    (the same ferns; docs/training.md \"Bin basis\")\n"
+            "                    (the same ferns; rank 20 without --bin-rank; docs/training.md)\n"
             "  --focal F         the focal length in pixels is known: F (default: setup.ini's\n"
             "                    focal if given, else estimated)\n"
             "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"

@@ -38,15 +38,18 @@ static const char *g_relight_dump; /* a folder for the relit copies as PGM, or N
 static int g_reexpress = FMTRAIN_REEXPRESS_DEFAULT;
 static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN_REEXPRESS_MAX;
 static const char *g_reexpress_dump;
-/* the bins in a per-stage basis (docs/training.md "Bin basis"): rank -1 off,
- * 0 auto (the fewest components keeping g_bin_energy of each stage's
- * landmark-space energy), else that many. The default rank 20 is the
- * smallest of 8, 12, 16, 20, 24 within 1 % of the plain bins on all three
+/* the bins in a per-stage basis (docs/training.md "Bin basis"): rank -1 off
+ * (the default), 0 auto (the fewest components keeping g_bin_energy of each
+ * stage's landmark-space energy), else that many. The rank to use, 20, is
+ * the smallest of 8, 12, 16, 20, 24 within 1 % of the plain bins on all three
  * errors of the cross-validated Talking Face benchmark (mean of 5 folds x 3
- * seeds; the energy rule measured worse per byte) */
+ * seeds; the energy rule measured worse per byte). It is not the default:
+ * the clamp once per stage loses starts from rough boxes (test_verify's
+ * start-box grid: 160 of 162 at rank 20, 159 at rank 33 of 34, 162 plain) */
 #define FMTRAIN_BIN_RANK 20
 #define FMTRAIN_BIN_ENERGY 0.99
-static int g_bin_rank = FMTRAIN_BIN_RANK;
+static int g_bin_rank = -1;
+static int g_bin_rank_given; /* --bin-rank on the command line (--rebasis defaults to 20) */
 static double g_bin_energy = FMTRAIN_BIN_ENERGY;
 
 static fmt_train_params *params(void)
@@ -113,9 +116,10 @@ void fmtrain_train_usage(FILE *fp)
             "  --verify-ferns N  ferns of the face verifier (default 128; docs/training.md)\n"
             "  --no-verify       no face verifier in model.bin (the tracker then behaves as\n"
             "                    before it existed)\n"
-            "  --bin-rank R      the bins of each stage in a basis of R components (default %d;\n"
-            "                    a stage of dim <= R stays plain), auto (the fewest keeping\n"
+            "  --bin-rank R      the bins of each stage in a basis of R components (%d measured\n"
+            "                    best; a stage of dim <= R stays plain), auto (the fewest keeping\n"
             "                    --bin-energy of each stage's landmark-space energy) or off\n"
+            "                    (default: bins as motion deltas)\n"
             "  --bin-energy X    the energy fraction of --bin-rank auto, (0, 1] (default %g)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
@@ -162,6 +166,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
             fprintf(stderr, "fmtrain: --bin-rank needs auto, off or 1..%d\n", FM_MAX_EXPR + 7);
             return -1;
         }
+        g_bin_rank_given = 1;
         (*i)++;
         return 1;
     }
@@ -401,6 +406,8 @@ int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose)
             fprintf(stderr, "fmtrain: %s: its bins are in a basis already\n", in_path);
             goto out;
         }
+    if (!g_bin_rank_given)
+        g_bin_rank = FMTRAIN_BIN_RANK;
     if (g_bin_rank < 0) {
         fprintf(stderr, "fmtrain: --rebasis with --bin-rank off would copy the model\n");
         goto out;

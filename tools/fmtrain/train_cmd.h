@@ -35,7 +35,8 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
 fm_status fmtrain_factor_bins(fmt_model *m, int verbose);
 
 /* fmtrain --rebasis IN OUT: IN's ferns unchanged, their bins factored as
- * --bin-rank / --bin-energy say, written to OUT at IN's bin depth. Returns
+ * --bin-rank / --bin-energy say (rank 20 without --bin-rank), written to
+ * OUT at IN's bin depth. Returns
  * the exit code; errors are printed naming the file. */
 int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose);
 
