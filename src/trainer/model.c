@@ -18,9 +18,12 @@ void fmt_stages_free(fmt_stage *stages, int n)
         free(s->point_landmark);
         free(s->point_offset);
         if (s->ferns)
-            for (int k = 0; k < s->n_ferns; k++)
+            for (int k = 0; k < s->n_ferns; k++) {
                 free(s->ferns[k].bins);
+                free(s->ferns[k].coef);
+            }
         free(s->ferns);
+        free(s->basis);
     }
     free(stages);
 }

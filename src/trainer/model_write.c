@@ -8,7 +8,10 @@
  *           q = round(bin[d] / scale[d] * 2^s_k), value = q * scale[d] * 2^-s_k
  *   16-bit: s_k = 0, q = round(bin[d] / scale[d]), value = q * scale[d]
  * with qmax = 127 or 32767. The per-fern shift keeps the late, small ferns
- * of a stage at full 8-bit precision.
+ * of a stage at full 8-bit precision. A stage with a basis (fmt_stage.rank
+ * > 0, fmt_model_factor_bins) quantizes its ferns' r coefficients the same
+ * way (d then runs over the r components), after the factorization, and
+ * stores the basis as floats.
  */
 #include <math.h>
 #include <stdio.h>
@@ -52,7 +55,8 @@ static int finite_all(const float *a, size_t n)
 
 /* n stages of depth-feature ferns over dim outputs, as the reader checks
  * them (min_ferns: the least ferns a stage may have). */
-static int stages_ok(const fmt_stage *stages, int n, int min_ferns, int n_landmarks, int depth, int dim)
+static int stages_ok(const fmt_stage *stages, int n, int min_ferns, int n_landmarks, int depth, int dim,
+                     int allow_rank)
 {
     for (int t = 0; t < n; t++) {
         const fmt_stage *s = &stages[t];
@@ -65,9 +69,14 @@ static int stages_ok(const fmt_stage *stages, int n, int min_ferns, int n_landma
         for (int p = 0; p < s->n_points; p++)
             if (s->point_landmark[p] < 0 || s->point_landmark[p] >= n_landmarks)
                 return 0;
+        if (s->rank < 0 || s->rank > dim || (s->rank > 0 && (!allow_rank || !s->basis)) ||
+            (s->rank > 0 && !finite_all(s->basis, (size_t)s->rank * (size_t)dim)))
+            return 0;
         for (int k = 0; k < s->n_ferns; k++) {
             const fmt_fern *f = &s->ferns[k];
             if (!f->bins || !finite_all(f->bins, ((size_t)1 << depth) * (size_t)dim))
+                return 0;
+            if (s->rank > 0 && (!f->coef || !finite_all(f->coef, ((size_t)1 << depth) * (size_t)s->rank)))
                 return 0;
             for (int j = 0; j < depth; j++)
                 if (f->pair_a[j] >= s->n_points || f->pair_b[j] >= s->n_points)
@@ -132,83 +141,17 @@ static fm_status check_model(const fmt_model *m)
     }
     if (m->n_stages > 0 && !m->stages)
         return FM_E_ARG;
-    if (!stages_ok(m->stages, m->n_stages, 0, m->n_landmarks, m->fern_depth, dim))
+    if (!stages_ok(m->stages, m->n_stages, 0, m->n_landmarks, m->fern_depth, dim, 1))
         return FM_E_ARG;
     if (m->n_refine2d < 0 || m->n_refine2d > FM_MODEL_MAX_REFINE2D ||
         (m->n_refine2d > 0 && (!m->refine2d || m->refine2d_depth < 1 ||
                                m->refine2d_depth > FM_MAX_FERN_DEPTH)))
         return FM_E_ARG;
+    /* the refinement's stages are never factored (rank 0) */
     if (!stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth,
-                   2 * m->n_landmarks))
+                   2 * m->n_landmarks, 0))
         return FM_E_ARG;
     return FM_OK;
-}
-
-/* Bytes of n stage records (docs/model-format.md). */
-static size_t stages_bytes(const fmt_stage *stages, int n, int depth, int dim, int bin_bits)
-{
-    size_t size = 0;
-    for (int t = 0; t < n; t++)
-        size += 4 + (size_t)stages[t].n_points * 14 + (size_t)dim * 4 +
-                (size_t)stages[t].n_ferns * fm__model_fern_bytes(depth, dim, bin_bits);
-    return size;
-}
-
-/* One stage record: points, the per-dimension scales, then the ferns with
- * their quantized bins (the scheme at the top of this file). scale: dim
- * floats of scratch. */
-static void put_stage(wbuf *b, const fmt_stage *s, int depth, int dim, int bin_bits, float *scale)
-{
-    const int nbins = 1 << depth;
-    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
-    put_u16(b, (unsigned)s->n_points);
-    put_u16(b, (unsigned)s->n_ferns);
-    for (int p = 0; p < s->n_points; p++) {
-        put_u16(b, (unsigned)s->point_landmark[p]);
-        for (int c = 0; c < 3; c++)
-            put_f32(b, s->point_offset[3 * p + c]);
-    }
-    for (int d = 0; d < dim; d++) {
-        float mx = 0;
-        for (int k = 0; k < s->n_ferns; k++)
-            for (int i = 0; i < nbins; i++) {
-                float v = fabsf(s->ferns[k].bins[(size_t)i * (size_t)dim + (size_t)d]);
-                mx = v > mx ? v : mx;
-            }
-        /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
-        scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
-        put_f32(b, scale[d]);
-    }
-    for (int k = 0; k < s->n_ferns; k++) {
-        const fmt_fern *f = &s->ferns[k];
-        for (int j = 0; j < depth; j++) {
-            put_u16(b, f->pair_a[j]);
-            put_u16(b, f->pair_b[j]);
-            put_u16(b, (unsigned)(uint16_t)f->thresh[j]);
-        }
-        int shift = 0;
-        if (bin_bits == 8) {
-            float r = 0;
-            for (int i = 0; i < nbins * dim; i++) {
-                float v = fabsf(f->bins[i]) / scale[i % dim];
-                r = v > r ? v : r;
-            }
-            while (shift < 7 && r * (float)(2 << shift) <= qmax)
-                shift++;
-        }
-        put_u8(b, (unsigned)shift);
-        put_u8(b, 0); /* reserved */
-        float mul = (float)(1 << shift);
-        for (int i = 0; i < nbins * dim; i++) {
-            float q = roundf(f->bins[i] / scale[i % dim] * mul);
-            q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
-            int qi = (int)q;
-            if (bin_bits == 8)
-                put_u8(b, (unsigned)(uint8_t)(int8_t)qi);
-            else
-                put_u16(b, (unsigned)(uint16_t)(int16_t)qi);
-        }
-    }
 }
 
 /* The distinct (expression source, rotation source) pairs in (expr, rot)
@@ -252,6 +195,95 @@ static fm_status init_pairs(const fmt_model *m, uint16_t **pairs, int *n_pairs)
     return FM_OK;
 }
 
+/* A stage's scales and fern records: width values per bin, the fern's
+ * coefficients in a stage with a basis, else its bins (the quantization of
+ * the file comment). scale: width floats of scratch. */
+static void put_bins(wbuf *b, const fmt_stage *s, int depth, int width, int bin_bits, float *scale)
+{
+    const int nbins = 1 << depth;
+    const float qmax = bin_bits == 8 ? 127.0f : 32767.0f;
+    for (int d = 0; d < width; d++) {
+        float mx = 0;
+        for (int k = 0; k < s->n_ferns; k++) {
+            const float *v = s->rank > 0 ? s->ferns[k].coef : s->ferns[k].bins;
+            for (int i = 0; i < nbins; i++) {
+                float a = fabsf(v[(size_t)i * (size_t)width + (size_t)d]);
+                mx = a > mx ? a : mx;
+            }
+        }
+        /* A floor keeps the runtime's integer clamp bounds (1 / unit) in range. */
+        scale[d] = mx / qmax > 1e-7f ? mx / qmax : 1e-7f;
+        put_f32(b, scale[d]);
+    }
+    for (int k = 0; k < s->n_ferns; k++) {
+        const fmt_fern *f = &s->ferns[k];
+        const float *v = s->rank > 0 ? f->coef : f->bins;
+        for (int j = 0; j < depth; j++) {
+            put_u16(b, f->pair_a[j]);
+            put_u16(b, f->pair_b[j]);
+            put_u16(b, (unsigned)(uint16_t)f->thresh[j]);
+        }
+        int shift = 0;
+        if (bin_bits == 8) {
+            float r = 0;
+            for (int i = 0; i < nbins * width; i++) {
+                float a = fabsf(v[i]) / scale[i % width];
+                r = a > r ? a : r;
+            }
+            while (shift < 7 && r * (float)(2 << shift) <= qmax)
+                shift++;
+        }
+        put_u8(b, (unsigned)shift);
+        put_u8(b, 0); /* reserved */
+        float mul = (float)(1 << shift);
+        for (int i = 0; i < nbins * width; i++) {
+            float q = roundf(v[i] / scale[i % width] * mul);
+            q = q > qmax ? qmax : (q < -qmax ? -qmax : q);
+            int qi = (int)q;
+            if (bin_bits == 8)
+                put_u8(b, (unsigned)(uint8_t)(int8_t)qi);
+            else
+                put_u16(b, (unsigned)(uint16_t)(int16_t)qi);
+        }
+    }
+}
+
+/* Bytes of n stage records (docs/model-format.md); has_basis: the file's
+ * flag, with which every record carries a rank field. */
+static size_t stages_bytes(const fmt_stage *stages, int n, int depth, int dim, int bin_bits, int has_basis)
+{
+    size_t size = 0;
+    for (int t = 0; t < n; t++) {
+        const fmt_stage *s = &stages[t];
+        const int width = s->rank > 0 ? s->rank : dim;
+        size += 4 + (size_t)s->n_points * 14 + (size_t)width * 4 +
+                (size_t)s->n_ferns * fm__model_fern_bytes(depth, width, bin_bits);
+        if (has_basis)
+            size += 4 + (size_t)s->rank * (size_t)dim * 4;
+    }
+    return size;
+}
+
+/* One stage record: points, with the basis flag the rank and basis, then
+ * the scales and ferns (put_bins). scale: dim floats of scratch. */
+static void put_stage(wbuf *b, const fmt_stage *s, int depth, int dim, int bin_bits, int has_basis, float *scale)
+{
+    put_u16(b, (unsigned)s->n_points);
+    put_u16(b, (unsigned)s->n_ferns);
+    for (int p = 0; p < s->n_points; p++) {
+        put_u16(b, (unsigned)s->point_landmark[p]);
+        for (int c = 0; c < 3; c++)
+            put_f32(b, s->point_offset[3 * p + c]);
+    }
+    if (has_basis) {
+        put_u16(b, (unsigned)s->rank);
+        put_u16(b, 0); /* reserved */
+        for (size_t i = 0; i < (size_t)s->rank * (size_t)dim; i++)
+            put_f32(b, s->basis[i]);
+    }
+    put_bins(b, s, depth, s->rank > 0 ? s->rank : dim, bin_bits, scale);
+}
+
 fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out, size_t *out_size)
 {
     if (!out || !out_size || (bin_bits != 8 && bin_bits != 16))
@@ -271,10 +303,13 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     size_t size = FM_MODEL_HEADER_BYTES + (size_t)m->n_expr * FM_MODEL_NAME_BYTES +
                   nl3 * 4 * (1 + (size_t)m->n_expr) + (size_t)m->n_setup * (size_t)dim * 4 +
                   (size_t)n_pairs * 4;
-    size += stages_bytes(m->stages, m->n_stages, depth, dim, bin_bits);
+    int has_basis = 0;
+    for (int t = 0; t < m->n_stages; t++)
+        has_basis |= m->stages[t].rank > 0;
+    size += stages_bytes(m->stages, m->n_stages, depth, dim, bin_bits, has_basis);
     const int rdim = 2 * m->n_landmarks;
     if (m->n_refine2d > 0)
-        size += 4 + stages_bytes(m->refine2d, m->n_refine2d, m->refine2d_depth, rdim, bin_bits);
+        size += 4 + stages_bytes(m->refine2d, m->n_refine2d, m->refine2d_depth, rdim, bin_bits, has_basis);
     const size_t nc3 = (size_t)m->n_contour * (size_t)m->n_cand * 3;
     if (m->n_contour > 0)
         size += 8 + (size_t)m->n_contour * 10 + nc3 * 4 * (1 + (size_t)m->n_expr);
@@ -288,7 +323,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
         return FM_E_MODEL_LIMIT;
     }
     wbuf b = {malloc(size), 0, size};
-    float *scale = malloc((size_t)(dim > rdim ? dim : rdim) * sizeof *scale);
+    float *scale = malloc((size_t)(dim > rdim ? dim : rdim) * sizeof *scale); /* rank <= dim */
     if (!b.p || !scale) {
         free(b.p);
         free(scale);
@@ -303,7 +338,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     put_u16(&b, (m->n_contour > 0 ? FM_MODEL_FLAG_CONTOUR : 0u) |
                     (vf->n_ferns > 0 ? FM_MODEL_FLAG_VERIFY : 0u) |
                     (m->ibug68 && m->n_landmarks == 68 ? FM_MODEL_FLAG_IBUG68 : 0u) |
-                    (m->n_refine2d > 0 ? FM_MODEL_FLAG_REFINE2D : 0u)); /* flags */
+                    (m->n_refine2d > 0 ? FM_MODEL_FLAG_REFINE2D : 0u) |
+                    (has_basis ? FM_MODEL_FLAG_BASIS : 0u)); /* flags */
     put_u32(&b, (uint32_t)size);
     put_u16(&b, (unsigned)m->n_expr);
     put_u16(&b, (unsigned)m->n_landmarks);
@@ -337,7 +373,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
         put_u16(&b, pairs[i]);
 
     for (int t = 0; t < m->n_stages; t++)
-        put_stage(&b, &m->stages[t], depth, dim, bin_bits, scale);
+        put_stage(&b, &m->stages[t], depth, dim, bin_bits, has_basis, scale);
     if (m->n_contour > 0) { /* the optional contour section */
         put_u16(&b, (unsigned)m->n_contour);
         put_u16(&b, (unsigned)m->n_cand);
@@ -382,7 +418,7 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
         put_u8(&b, (unsigned)m->refine2d_depth);
         put_u16(&b, 0); /* reserved */
         for (int t = 0; t < m->n_refine2d; t++)
-            put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, scale);
+            put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, has_basis, scale);
     }
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);
@@ -404,12 +440,14 @@ fm_status fmt_model_append_refine2d(const uint8_t *in, size_t n, const fmt_model
         m->n_refine2d > FM_MODEL_MAX_REFINE2D || m->refine2d_depth < 1 ||
         m->refine2d_depth > FM_MAX_FERN_DEPTH || fm__get_le32(in + 8) != n ||
         (fm__get_le16(in + 6) & FM_MODEL_FLAG_REFINE2D) || fm__get_le16(in + 14) != m->n_landmarks ||
-        !stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth, 2 * m->n_landmarks))
+        !stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth, 2 * m->n_landmarks, 0))
         return FM_E_ARG;
     const int bin_bits = in[22], rdim = 2 * m->n_landmarks;
     if (bin_bits != 8 && bin_bits != 16)
         return FM_E_ARG;
-    const size_t size = n + 4 + stages_bytes(m->refine2d, m->n_refine2d, m->refine2d_depth, rdim, bin_bits);
+    const int has_basis = (fm__get_le16(in + 6) & FM_MODEL_FLAG_BASIS) != 0;
+    const size_t size =
+        n + 4 + stages_bytes(m->refine2d, m->n_refine2d, m->refine2d_depth, rdim, bin_bits, has_basis);
     if (size > 0xffffffffu)
         return FM_E_MODEL_LIMIT;
     wbuf b = {malloc(size), 0, size};
@@ -427,7 +465,7 @@ fm_status fmt_model_append_refine2d(const uint8_t *in, size_t n, const fmt_model
     put_u8(&b, (unsigned)m->refine2d_depth);
     put_u16(&b, 0); /* reserved */
     for (int t = 0; t < m->n_refine2d; t++)
-        put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, scale);
+        put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, has_basis, scale);
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);
     *out = b.p;

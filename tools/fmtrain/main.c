@@ -3,6 +3,7 @@
  *
  *   fmtrain [options] SETUP_DIR MODEL.bin      fit, then train the regressor
  *   fmtrain --fit-only [options] SETUP_DIR OUT.txt   fit only, dump it as text
+ *   fmtrain --rebasis [options] IN.bin OUT.bin       IN's bins in a basis
  *
  * Part 1 (this file): read the setup directory (tools/io/setup.h) and its face
  * model (fmf_face_read), fit the user's blendshapes, focal length and every
@@ -44,6 +45,7 @@ static void usage(FILE *fp)
     fprintf(fp,
             "usage: fmtrain [options] SETUP_DIR MODEL.bin\n"
             "       fmtrain --fit-only [options] SETUP_DIR OUT.txt\n"
+            "       fmtrain --rebasis [--bin-rank R|auto] [--bin-energy X] IN.bin OUT.bin\n"
             "\n"
             "Fit the user's blendshapes, the camera focal length and every setup shot's\n"
             "motion to the landmarks of SETUP_DIR (docs/setup-directory.md, docs/fitting.md),\n"
@@ -56,6 +58,8 @@ static void usage(FILE *fp)
             "                    model trained on SETUP_DIR, without a 2D refinement) plus a 2D\n"
             "                    landmark refinement trained on SETUP_DIR (--refine2d N stages,\n"
             "                    default 3, and the --refine2d-* options)\n"
+            "  --rebasis         re-write the model IN.bin with its bins in a per-stage basis\n"
+            "                    (the same ferns; rank 20 without --bin-rank; docs/training.md)\n"
             "  --focal F         the focal length in pixels is known: F (default: setup.ini's\n"
             "                    focal if given, else estimated)\n"
             "  --no-silhouette   keep the jaw-contour landmarks on fixed surface points\n"
@@ -229,7 +233,7 @@ static int train_model(fmtrain_job *job, fmio_out *out)
 
 int main(int argc, char **argv)
 {
-    int fit_only = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
+    int fit_only = 0, rebasis = 0, quiet = 0, silhouette = 1, iterations = -1, topt, ridge_to_mean = -1;
     double focal = 0, factor = 3.0, expr_ridge = -1, id_prior = -1, lm_offsets = -1;
     const char *pos[2], *add_refine2d = NULL;
     int npos = 0;
@@ -248,6 +252,8 @@ int main(int argc, char **argv)
                 return 2;
             }
             add_refine2d = argv[++i];
+        } else if (!strcmp(a, "--rebasis")) {
+            rebasis = 1;
         } else if (!strcmp(a, "-q") || !strcmp(a, "--quiet")) {
             quiet = 1;
         } else if (!strcmp(a, "--ridge-centre")) {
@@ -305,6 +311,8 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    if (rebasis) /* an existing model.bin, not a setup directory */
+        return fmtrain_rebasis(pos[0], pos[1], !quiet);
     fmtrain_job job;
     memset(&job, 0, sizeof job);
     fmf_face_init(&job.face);
