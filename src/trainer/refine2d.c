@@ -1,10 +1,11 @@
 /*
  * refine2d.c - training the 2D landmark refinement (refine2d.h).
  *
- * 1. Samples. The runtime loads the model being built and tracks every setup
- *    shot (or one of its relit copies) from per_shot perturbed versions of its
- *    fitted motion: a start (fm_tracker_start_motion) and one fm_track, as a
- *    video frame would be. The reported landmarks are the sample's start;
+ * 1. Samples. The runtime loads the model being built (only through fm.h)
+ *    and tracks every setup shot (or one of its relit copies) from per_shot
+ *    perturbed versions of its labels: a start (fm_tracker_start_landmarks)
+ *    and one fm_track, as a video frame would be. The reported landmarks are
+ *    the sample's start;
  *    for half the samples the reported motion is moved a little further
  *    (noise_px, noise_expr) and projected again, because on its own training
  *    shots the tracker is better than on new frames. The target of a sample
