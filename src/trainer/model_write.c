@@ -284,6 +284,17 @@ static void put_stage(wbuf *b, const fmt_stage *s, int depth, int dim, int bin_b
     put_bins(b, s, depth, s->rank > 0 ? s->rank : dim, bin_bits, scale);
 }
 
+/* The 2D landmark refinement section of m (n_refine2d >= 1): its counts,
+ * then its stage records of 2 n_landmarks outputs. */
+static void put_refine2d(wbuf *b, const fmt_model *m, int bin_bits, int has_basis, float *scale)
+{
+    put_u8(b, (unsigned)m->n_refine2d);
+    put_u8(b, (unsigned)m->refine2d_depth);
+    put_u16(b, 0); /* reserved */
+    for (int t = 0; t < m->n_refine2d; t++)
+        put_stage(b, &m->refine2d[t], m->refine2d_depth, 2 * m->n_landmarks, bin_bits, has_basis, scale);
+}
+
 fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out, size_t *out_size)
 {
     if (!out || !out_size || (bin_bits != 8 && bin_bits != 16))
@@ -413,13 +424,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
                 put_u16(&b, (unsigned)(uint16_t)vf->score[(size_t)k * (size_t)nbv + (size_t)i]);
         }
     }
-    if (m->n_refine2d > 0) { /* the optional 2D landmark refinement section */
-        put_u8(&b, (unsigned)m->n_refine2d);
-        put_u8(&b, (unsigned)m->refine2d_depth);
-        put_u16(&b, 0); /* reserved */
-        for (int t = 0; t < m->n_refine2d; t++)
-            put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, has_basis, scale);
-    }
+    if (m->n_refine2d > 0) /* the optional 2D landmark refinement section */
+        put_refine2d(&b, m, bin_bits, has_basis, scale);
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);
     free(pairs);
@@ -461,11 +467,7 @@ fm_status fmt_model_append_refine2d(const uint8_t *in, size_t n, const fmt_model
     b.n = n - FM_MODEL_CRC_BYTES;
     fm__put_le16(b.p + 6, (uint16_t)(fm__get_le16(in + 6) | FM_MODEL_FLAG_REFINE2D));
     fm__put_le32(b.p + 8, (uint32_t)size);
-    put_u8(&b, (unsigned)m->n_refine2d);
-    put_u8(&b, (unsigned)m->refine2d_depth);
-    put_u16(&b, 0); /* reserved */
-    for (int t = 0; t < m->n_refine2d; t++)
-        put_stage(&b, &m->refine2d[t], m->refine2d_depth, rdim, bin_bits, has_basis, scale);
+    put_refine2d(&b, m, bin_bits, has_basis, scale);
     put_u32(&b, fm__crc32(0, b.p, b.n));
     free(scale);
     *out = b.p;

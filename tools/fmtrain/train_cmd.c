@@ -510,58 +510,23 @@ static int refine2d(const fmio_setup *setup, const fm_image *im, const fmt_train
     return ok;
 }
 
-/* The whole of a file in a malloc'd buffer, or NULL after a message. */
-static uint8_t *read_file(const char *path, size_t *n)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "fmtrain: %s: cannot open\n", path);
-        return NULL;
-    }
-    uint8_t *buf = NULL;
-    size_t cap = 0, len = 0;
-    for (;;) {
-        if (len == cap) {
-            size_t nc = cap ? 2 * cap : 1u << 20;
-            uint8_t *nb = nc > cap ? realloc(buf, nc) : NULL;
-            if (!nb) {
-                fprintf(stderr, "fmtrain: %s: out of memory\n", path);
-                free(buf);
-                fclose(f);
-                return NULL;
-            }
-            buf = nb;
-            cap = nc;
-        }
-        size_t r = fread(buf + len, 1, cap - len, f);
-        len += r;
-        if (r == 0)
-            break;
-    }
-    int bad = ferror(f);
-    fclose(f);
-    if (bad) {
-        fprintf(stderr, "fmtrain: %s: read error\n", path);
-        free(buf);
-        return NULL;
-    }
-    *n = len;
-    return buf;
-}
-
 int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const fmio_image *images,
                          fmio_out *out, int verbose)
 {
     const int ns = setup->n_shots;
     size_t n = 0, need = 0, out_n = 0;
-    uint8_t *buf = read_file(model_path, &n), *res = NULL;
+    uint8_t *buf = NULL, *res = NULL;
     fm_image *im = malloc((size_t)ns * sizeof *im);
     int rc = 1;
     fmt_model m;
     fmt_model_init(&m);
-    if (!buf || !im)
+    char err[512];
+    fm_status st = fmio_read_file(model_path, (size_t)1 << 30, &buf, &n, err, sizeof err);
+    if (st != FM_OK || !im) {
+        fprintf(stderr, "fmtrain: %s\n", st != FM_OK ? err : "out of memory");
         goto done;
-    fm_status st = fm_model_measure(buf, n, &need);
+    }
+    st = fm_model_measure(buf, n, &need);
     if (st != FM_OK) {
         fprintf(stderr, "fmtrain: %s: not a usable model: %s\n", model_path, fm_strerror(st));
         goto done;
@@ -596,7 +561,6 @@ int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const 
         goto done;
     }
     fwrite(res, 1, out_n, fmio_out_file(out));
-    char err[512];
     st = fmio_out_commit(out, err, sizeof err);
     out = NULL;
     if (st != FM_OK) {
