@@ -278,7 +278,20 @@ typedef struct fm_tracker_config {
     int footprint;         /* 1: keep the box of the pixels each call reads, for
                               fm_tracker_footprint (default 0: about 6 % more instructions in
                               fm_track when on, bench/bench_fmtrack.c) */
+    float lost_jump;       /* J: fm_track's result is lost when the head moved more than J face
+                              sizes (the largest extent of the model's neutral landmarks, about
+                              14 cm) across the view from the previous frame's result, or more
+                              than J / 2 of its distance in depth (default FM_LOST_JUMP_DEFAULT;
+                              0: off); so is a start from landmarks or a motion whose passes
+                              moved that far from it. No head moves so far between two frames,
+                              and the regression, trained on moves of a tenth of that, cannot
+                              follow one that does: a result that jumped has left the face for
+                              something else, however sure of it the L results are. */
 } fm_tracker_config;
+
+/* cfg.lost_jump's default: half a face size (7 cm), ten times the fastest
+ * head move of fmsynth's free-motion videos at 30 fps (docs/runtime.md). */
+#define FM_LOST_JUMP_DEFAULT 0.5f
 
 /* The kernel levels of fm_tracker_config.max_kernels, in the order of their
  * architecture's ladder (x86: scalar < SSE2 < SSSE3 < SSE4.1 < AVX2; ARM:

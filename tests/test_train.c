@@ -20,6 +20,7 @@
 #include "io/setup.h"
 #include "io/video.h"
 #include "runtime/geometry.h"
+#include "runtime/sample.h"
 #include "trainer/fit.h"
 #include "trainer/model.h"
 #include "trainer/train.h"
@@ -201,6 +202,120 @@ START_TEST(test_augment_counts)
     ck_assert_int_eq(fmt__augment(&in, &p, &ts), FM_OK);
     ck_assert_int_eq(ts.n, NS * (8 + (NS - 1) * 2));
     fmt__train_set_free(&ts);
+}
+END_TEST
+
+/* The frame-border windows (crop_share, docs/training.md "Faces at the frame
+ * border"): where they cut, how often, that they draw from a stream of their
+ * own, and that sampling a window is exactly sampling an image whose pixels
+ * beyond the window repeat its border (what a camera frame's edge does to
+ * the sampler). */
+START_TEST(test_crop_windows)
+{
+    const float box[4] = {40, 30, 120, 100};
+    fmt__rng r, r0;
+    fmt__rng_seed(&r, 5, 77, 0);
+    fmt__rng_seed(&r0, 5, 77, 0);
+    int cut[4] = {0, 0, 0, 0}, two = 0;
+    for (int k = 0; k < 2000; k++) {
+        int16_t c[4], c0[4];
+        fmt__draw_crop(&r, 1.0, box, W, H, c);
+        fmt__draw_crop(&r0, 0.0, box, W, H, c0);
+        ck_assert(c0[0] == 0 && c0[1] == 0 && c0[2] == W && c0[3] == H);
+        ck_assert(r.s == r0.s); /* the same draws whatever the share */
+        ck_assert(c[0] >= 0 && c[1] >= 0 && c[2] <= W && c[3] <= H && c[2] - c[0] >= 2 && c[3] - c[1] >= 2);
+        const int sides = (c[0] > 0) + (c[1] > 0) + (c[2] < W) + (c[3] < H);
+        ck_assert(sides == 1 || sides == 2);
+        two += sides == 2;
+        /* each cut lies between the box's outer edge and 45 % of the way in */
+        if (c[0] > 0) {
+            ck_assert(c[0] >= 40 && c[0] <= 40 + 36 + 1);
+            cut[0]++;
+        }
+        if (c[1] > 0) {
+            ck_assert(c[1] >= 30 && c[1] <= 30 + 32 + 1);
+            cut[1]++;
+        }
+        if (c[2] < W) {
+            ck_assert(c[2] <= 120 && c[2] >= 120 - 36 - 1);
+            cut[2]++;
+        }
+        if (c[3] < H) {
+            ck_assert(c[3] <= 100 && c[3] >= 100 - 32 - 1);
+            cut[3]++;
+        }
+        if (sides == 2) /* adjacent sides, never opposite ones */
+            ck_assert(!((c[0] > 0 && c[2] < W) || (c[1] > 0 && c[3] < H)));
+    }
+    for (int q = 0; q < 4; q++)
+        ck_assert_msg(cut[q] > 500 * 1.25 * 0.85 && cut[q] < 500 * 1.25 * 1.15, "side %d cut %d times", q, cut[q]);
+    ck_assert_msg(two > 2000 * 0.25 * 0.8 && two < 2000 * 0.25 * 1.2, "two sides %d times", two);
+
+    /* a window samples as the border-repeated image does, bit for bit */
+    static uint8_t px[W * H], rep[W * H];
+    uint32_t seed = 9;
+    for (int i = 0; i < W * H; i++)
+        px[i] = (uint8_t)(lcg(&seed) & 255);
+    const fm_image img = {px, W, H, W, 1};
+    const int16_t c[4] = {23, 11, 97, 70};
+    for (int y = 0; y < H; y++)
+        for (int x = 0; x < W; x++) {
+            int sx = x < c[0] ? c[0] : x >= c[2] ? c[2] - 1 : x, sy = y < c[1] ? c[1] : y >= c[3] ? c[3] - 1 : y;
+            rep[y * W + x] = px[sy * W + sx];
+        }
+    const fm_image rimg = {rep, W, H, W, 1};
+    fm_image view;
+    int32_t off[2];
+    fmt__crop_view(&img, c, &view, off);
+    ck_assert(view.width == 74 && view.height == 59 && off[0] == 23 * 256 && off[1] == 11 * 256);
+    enum { NP = 4000 };
+    static int32_t xy[2 * NP], xyv[2 * NP];
+    for (int i = 0; i < NP; i++) {
+        xy[2 * i] = (int32_t)(lcg(&seed) % (unsigned)((W + 40) * 256)) - 20 * 256;
+        xy[2 * i + 1] = (int32_t)(lcg(&seed) % (unsigned)((H + 40) * 256)) - 20 * 256;
+        xyv[2 * i] = xy[2 * i] - off[0];
+        xyv[2 * i + 1] = xy[2 * i + 1] - off[1];
+    }
+    static uint8_t a[NP], b[NP];
+    fm__sample_bilinear_c(&view, xyv, NP, a);
+    fm__sample_bilinear_c(&rimg, xy, NP, b);
+    ck_assert(memcmp(a, b, NP) == 0);
+
+    /* the train set: about crop_share of the samples cut, inside their shot's
+     * landmark box's reach; the rest of the set as without crops */
+    fmt_train_input in;
+    fmt_train_params p;
+    small_input(&in);
+    fmt_train_params_default(&p);
+    p.crop_share = 0;
+    fmt__train_set t0, t1;
+    ck_assert_int_eq(fmt__augment(&in, &p, &t0), FM_OK);
+    ck_assert_ptr_null(t0.crop);
+    p.crop_share = 0.3f;
+    ck_assert_int_eq(fmt__augment(&in, &p, &t1), FM_OK);
+    ck_assert_ptr_nonnull(t1.crop);
+    ck_assert_int_eq(t0.n, t1.n);
+    ck_assert(memcmp(t0.trans, t1.trans, (size_t)t0.n * 3 * sizeof(float)) == 0);
+    ck_assert(memcmp(t0.rot_src, t1.rot_src, (size_t)t0.n * sizeof(uint16_t)) == 0);
+    float work[3 * NL];
+    int n_cut = 0;
+    for (int j = 0; j < t1.n; j++) {
+        const int16_t *cj = t1.crop + 4 * j;
+        if (cj[0] == 0 && cj[1] == 0 && cj[2] == W && cj[3] == H)
+            continue;
+        n_cut++;
+        float bx[4];
+        ck_assert(fmt__shot_box(&in, t1.shot[j], work, bx));
+        /* every cut is within the shot's landmark box (the face is cut) */
+        if (cj[0] > 0)
+            ck_assert(cj[0] >= floorf(bx[0]) && cj[0] <= ceilf(bx[2]));
+        if (cj[3] < H)
+            ck_assert(cj[3] >= floorf(bx[1]) && cj[3] <= ceilf(bx[3]));
+    }
+    const double share = (double)n_cut / t1.n;
+    ck_assert_msg(fabs(share - 0.3) < 0.03, "share cut %.3f", share);
+    fmt__train_set_free(&t0);
+    fmt__train_set_free(&t1);
 }
 END_TEST
 
@@ -984,6 +1099,7 @@ static Suite *train_suite(void)
     tcase_add_unchecked_fixture(tc, train_once, train_free);
     tcase_set_timeout(tc, 120);
     tcase_add_test(tc, test_augment_counts);
+    tcase_add_test(tc, test_crop_windows);
     tcase_add_test(tc, test_error_decreases);
     tcase_add_test(tc, test_noise_exact);
     tcase_add_test(tc, test_threads_identical);

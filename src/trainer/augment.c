@@ -8,14 +8,19 @@
  * each node is jittered uniformly by up to a quarter of the grid step; random
  * D are uniform in the same box. Each image draws from its own random stream.
  */
+#include <math.h>
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "runtime/geometry.h"
+#include "runtime/sample.h"
 #include "train.h"
 
 #define AUG_STREAM 0x61756731u /* "aug1" */
 #define LIGHT_STREAM 0x6c696731u /* "lig1": which image (own or relit) a sample uses */
 #define REEXPR_STREAM 0x72787331u /* "rxs1": which samples train on a re-expressed copy */
+#define CROP_STREAM 0x63727031u /* "crp1": which samples see a frame border through the face */
 
 static void random_delta(fmt__rng *r, const float half[3], float d[3])
 {
@@ -38,7 +43,115 @@ void fmt__train_set_free(fmt__train_set *s)
     free(s->rot_src);
     free(s->trans);
     free(s->light);
+    free(s->crop);
     memset(s, 0, sizeof *s);
+}
+
+int fmt__shot_box(const fmt_train_input *in, int i, float *work, float box[4])
+{
+    const int ne = in->n_expr, nl = in->n_landmarks;
+    const float *x = in->setup_x + (size_t)i * (size_t)fmt_dim(ne);
+    fm__blend_points(in->b0, in->deltas, ne, nl, x, work);
+    fm__camera cam;
+    fm__camera_init(&cam, in->focal, in->image_w, in->image_h);
+    int n = 0;
+    for (int k = 0; k < nl; k++) {
+        float p[3], uv[2];
+        fm__quat_rotate(x + ne, work + 3 * k, p);
+        for (int a = 0; a < 3; a++)
+            p[a] += x[ne + 4 + a];
+        if (!fm__project(&cam, p, uv) || !(uv[0] == uv[0]) || !(uv[1] == uv[1]))
+            continue;
+        if (n++ == 0) {
+            box[0] = box[2] = uv[0];
+            box[1] = box[3] = uv[1];
+        }
+        box[0] = uv[0] < box[0] ? uv[0] : box[0];
+        box[1] = uv[1] < box[1] ? uv[1] : box[1];
+        box[2] = uv[0] > box[2] ? uv[0] : box[2];
+        box[3] = uv[1] > box[3] ? uv[1] : box[3];
+    }
+    if (n == 0) {
+        box[0] = box[1] = 0;
+        box[2] = (float)in->image_w;
+        box[3] = (float)in->image_h;
+    }
+    return n > 0;
+}
+
+static int16_t clamp_px(float v, int lo, int hi)
+{
+    int q = v == v ? (int)floorf(v + 0.5f) : lo;
+    return (int16_t)(q < lo ? lo : q > hi ? hi : q);
+}
+
+/* One or two sides of the image cut (three in four: one), each at a line a
+ * uniform 0-45 % of the way across the face box from its outer edge: the
+ * face leaves the frame by up to almost half, as a user leaning in or
+ * walking past a webcam's edge does. Five draws whatever the outcome. */
+void fmt__draw_crop(fmt__rng *r, double share, const float box[4], int W, int H, int16_t c[4])
+{
+    c[0] = c[1] = 0;
+    c[2] = (int16_t)W;
+    c[3] = (int16_t)H;
+    const int pick = fmt__rng_uniform(r) < share;
+    const int side = fmt__rng_int(r, 4); /* 0 left, 1 top, 2 right, 3 bottom */
+    const int two = fmt__rng_uniform(r) < 0.25;
+    const float u0 = (float)(0.45 * fmt__rng_uniform(r)), u1 = (float)(0.45 * fmt__rng_uniform(r));
+    if (!pick)
+        return;
+    const float bw = box[2] - box[0], bh = box[3] - box[1];
+    for (int q = 0; q < 1 + two; q++) {
+        const float u = q ? u1 : u0;
+        switch ((side + q) & 3) { /* the second side is the next one round */
+        case 0: c[0] = clamp_px(box[0] + u * bw, 0, W - 2); break;
+        case 1: c[1] = clamp_px(box[1] + u * bh, 0, H - 2); break;
+        case 2: c[2] = clamp_px(box[2] - u * bw, 2, W); break;
+        default: c[3] = clamp_px(box[3] - u * bh, 2, H); break;
+        }
+    }
+    /* at least 2 x 2 pixels */
+    if (c[2] - c[0] < 2)
+        c[2] = (int16_t)(c[0] + 2);
+    if (c[3] - c[1] < 2)
+        c[3] = (int16_t)(c[1] + 2);
+}
+
+void fmt__crop_view(const fm_image *img, const int16_t c[4], fm_image *view, int32_t off[2])
+{
+    *view = *img;
+    off[0] = off[1] = 0;
+    if (c[0] == 0 && c[1] == 0 && c[2] == img->width && c[3] == img->height)
+        return;
+    view->data += (ptrdiff_t)c[1] * img->stride + (ptrdiff_t)c[0] * img->pixel_step;
+    view->width = c[2] - c[0];
+    view->height = c[3] - c[1];
+    off[0] = (int32_t)c[0] << FM_SAMPLE_FRAC_BITS;
+    off[1] = (int32_t)c[1] << FM_SAMPLE_FRAC_BITS;
+}
+
+/* The frame-border windows (fmt_train_params crop_share), from a stream of
+ * their own drawn for every sample, so that no other draw changes. */
+static fm_status draw_crops(const fmt_train_input *in, const fmt_train_params *p, fmt__train_set *out)
+{
+    out->crop = malloc((size_t)out->n * 4 * sizeof *out->crop);
+    float *boxes = malloc((size_t)in->n_shots * 4 * sizeof *boxes);
+    float *work = malloc((size_t)in->n_landmarks * 3 * sizeof *work);
+    if (!out->crop || !boxes || !work) {
+        free(boxes);
+        free(work);
+        return FM_E_NOMEM;
+    }
+    for (int i = 0; i < in->n_shots; i++)
+        fmt__shot_box(in, i, work, boxes + 4 * i);
+    fmt__rng r;
+    fmt__rng_seed(&r, p->seed, CROP_STREAM, 0);
+    for (int k = 0; k < out->n; k++)
+        fmt__draw_crop(&r, p->crop_share, boxes + 4 * (size_t)out->shot[k], in->image_w, in->image_h,
+                       out->crop + 4 * (size_t)k);
+    free(boxes);
+    free(work);
+    return FM_OK;
 }
 
 fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt__train_set *out)
@@ -122,6 +235,13 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
                 out->light[k] = (uint8_t)(1 + nr + copy);
         }
     }
+    if (p->crop_share > 0) {
+        fm_status st = draw_crops(in, p, out);
+        if (st != FM_OK) {
+            fmt__train_set_free(out);
+            return st;
+        }
+    }
     return FM_OK;
 }
 
@@ -139,6 +259,14 @@ const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train
     if (l <= s->n_relit)
         return &in->relit[(size_t)(l - 1) * in->n_shots + s->shot[j]];
     return &in->reexpr[(size_t)(l - 1 - s->n_relit) * in->n_shots + s->shot[j]];
+}
+
+void fmt__train_set_view(const fmt_train_input *in, const fmt__train_set *s, int j, fm_image *view,
+                         int32_t off[2])
+{
+    const fm_image *img = fmt__train_set_image(in, s, j);
+    const int16_t full[4] = {0, 0, (int16_t)img->width, (int16_t)img->height};
+    fmt__crop_view(img, s->crop ? s->crop + 4 * (size_t)j : full, view, off);
 }
 
 void fmt__train_set_init_x(const fmt__train_set *s, const float *setup_x, int n_expr, int j,

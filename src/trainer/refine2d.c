@@ -46,6 +46,7 @@ typedef char refine2d_limit_matches[FMT_REFINE2D_MAX_STAGES == FM_MODEL_MAX_REFI
 #define STREAM_POINTS 0x72327074u /* "r2pt" */
 #define STREAM_FERN 0x72326672u   /* "r2fr" */
 #define STREAM_NOISE 0x72326e6fu  /* "r2no" */
+#define STREAM_CROP 0x72326370u   /* "r2cp" */
 
 void fmt_refine2d_params_default(fmt_refine2d_params *p)
 {
@@ -84,6 +85,7 @@ typedef struct {
     int ok;             /* 0: the start or the frame was lost (not used) */
     int shot;
     const fm_image *img;
+    int16_t crop[4];    /* the part of img it sees (fmt__draw_crop) */
     float rot[4], trans[3];
     float *lm;          /* 2 nl, moved stage by stage */
 } sample;
@@ -98,6 +100,7 @@ typedef struct {
     float *lm_all;
     int n_samples, tid, n_threads;
     fm_status status;
+    uint8_t *cut;       /* a shot's size: a cropped sample's image, its border replicated */
 } gen_job;
 
 static float clamp01(float v)
@@ -132,6 +135,48 @@ static void start_labels(const fmt_refine2d_params *p, const float *lab, int nl,
     }
 }
 
+/* The frame-border window of sample k (fmt_refine2d_params crop_share),
+ * around the finite labels lab of its shot. */
+static void draw_window(const fmt_refine2d_params *p, const float *lab, int nl, int k, int W, int H, int16_t c[4])
+{
+    float box[4] = {0, 0, (float)W, (float)H};
+    int n = 0;
+    for (int l = 0; l < nl; l++) {
+        const float u = lab[2 * l], v = lab[2 * l + 1];
+        if (!isfinite(u) || !isfinite(v))
+            continue;
+        if (n++ == 0) {
+            box[0] = box[2] = u;
+            box[1] = box[3] = v;
+        }
+        box[0] = fminf(box[0], u);
+        box[1] = fminf(box[1], v);
+        box[2] = fmaxf(box[2], u);
+        box[3] = fmaxf(box[3], v);
+    }
+    fmt__rng r;
+    fmt__rng_seed(&r, p->seed, STREAM_CROP, (uint64_t)k);
+    fmt__draw_crop(&r, p->crop_share, box, W, H, c);
+}
+
+/* img outside the window c replaced by the window's border pixels, into
+ * out (img's size, stride its width): what the sampler's clamp to the
+ * window reads, so that fm_track sees the frame border there. */
+static fm_image replicate_border(const fm_image *img, const int16_t c[4], uint8_t *out)
+{
+    const int W = img->width, H = img->height;
+    for (int y = 0; y < H; y++) {
+        const int sy = y < c[1] ? c[1] : (y >= c[3] ? c[3] - 1 : y);
+        const uint8_t *row = img->data + (ptrdiff_t)sy * img->stride;
+        for (int x = 0; x < W; x++) {
+            const int sx = x < c[0] ? c[0] : (x >= c[2] ? c[2] - 1 : x);
+            out[(size_t)y * (size_t)W + (size_t)x] = row[(ptrdiff_t)sx * img->pixel_step];
+        }
+    }
+    fm_image im = {out, W, H, W, 1};
+    return im;
+}
+
 /* Track sample k (shot k / per_shot) and store where its landmarks ended. */
 static void gen_one(gen_job *g, fm_tracker *tr, int k)
 {
@@ -145,10 +190,14 @@ static void gen_one(gen_job *g, fm_tracker *tr, int k)
     fmt__rng_seed(&r, p->seed, STREAM_NOISE, (uint64_t)k);
     const int copy = g->in->n_relit > 0 ? fmt__rng_int(&r, g->in->n_relit + 1) : 0;
     s->img = copy == 0 ? &g->in->images[i] : &g->in->relit[(size_t)(copy - 1) * (size_t)ns + (size_t)i];
+    const float *lab = g->in->labels + (size_t)i * 2 * (size_t)nl;
+    draw_window(p, lab, nl, k, s->img->width, s->img->height, s->crop);
+    const int cut = s->crop[0] > 0 || s->crop[1] > 0 || s->crop[2] < s->img->width || s->crop[3] < s->img->height;
+    const fm_image seen = cut ? replicate_border(s->img, s->crop, g->cut) : *s->img;
     /* the start's landmarks go in s->lm until the result replaces them */
-    start_labels(p, g->in->labels + (size_t)i * 2 * (size_t)nl, nl, i, j, s->lm);
+    start_labels(p, lab, nl, i, j, s->lm);
     fm_result res;
-    if (fm_tracker_start_landmarks(tr, s->img, s->lm, nl) != FM_OK || fm_track(tr, s->img, &res) != FM_OK)
+    if (fm_tracker_start_landmarks(tr, &seen, s->lm, nl) != FM_OK || fm_track(tr, &seen, &res) != FM_OK)
         return;
     fm_motion out = res.motion;
     if (j % 2 == 1) { /* half the samples a little off the tracked result */
@@ -188,15 +237,18 @@ static void *gen_main(void *arg)
         return NULL;
     }
     void *mem = malloc(need);
+    g->cut = malloc((size_t)g->in->images[0].width * (size_t)g->in->images[0].height);
     fm_tracker *tr = NULL;
-    if (!mem || fm_tracker_init(mem, need, g->model, &cfg, FM_VERSION_NUMBER, &tr) != FM_OK) {
+    if (!mem || !g->cut || fm_tracker_init(mem, need, g->model, &cfg, FM_VERSION_NUMBER, &tr) != FM_OK) {
+        g->status = mem && g->cut ? FM_E_ARG : FM_E_NOMEM;
         free(mem);
-        g->status = mem ? FM_E_ARG : FM_E_NOMEM;
+        free(g->cut);
         return NULL;
     }
     for (int k = g->tid; k < g->n_samples; k += g->n_threads)
         gen_one(g, tr, k);
     free(mem);
+    free(g->cut);
     return NULL;
 }
 
@@ -211,7 +263,7 @@ static fm_status generate(const fmt_refine2d_input *in, const fmt_refine2d_param
     pthread_t th[MAX_THREADS];
     int started[MAX_THREADS] = {0};
     for (int t = 0; t < nt; t++) {
-        jobs[t] = (gen_job){in, p, model, info->n_landmarks, info->focal, smp, lm_all, n_samples, t, nt, FM_OK};
+        jobs[t] = (gen_job){in, p, model, info->n_landmarks, info->focal, smp, lm_all, n_samples, t, nt, FM_OK, NULL};
         if (t > 0)
             started[t] = pthread_create(&th[t], NULL, gen_main, &jobs[t]) == 0;
     }
@@ -427,7 +479,14 @@ static void sample_stage(const fmt_stage *st, const fm_model_info *info, const f
             continue;
         }
         fm__refine2d_points(&fr, smp[n].lm, plm, st->point_offset, P, xy);
-        fmt__sample_normalized(smp[n].img, xy, P, info->hist_norm, raw, v);
+        fm_image view;
+        int32_t off[2];
+        fmt__crop_view(smp[n].img, smp[n].crop, &view, off);
+        for (int i = 0; i < P; i++) {
+            xy[2 * i] -= off[0];
+            xy[2 * i + 1] -= off[1];
+        }
+        fmt__sample_normalized(&view, xy, P, info->hist_norm, raw, v);
         if (p->pixel_noise > 0) {
             fmt__rng r;
             fmt__rng_seed(&r, p->seed, STREAM_NOISE, ((uint64_t)t << 32) + (uint64_t)n + 0x100000000ull);
@@ -448,7 +507,7 @@ static fm_status check_args(const fmt_refine2d_input *in, const fmt_refine2d_par
         p->n_points > FM_MAX_POINTS || p->n_ferns < 1 || p->n_ferns > FM_MAX_FERNS || p->depth < 1 ||
         p->depth > FMT_MAX_FERN_DEPTH || !(p->beta >= 0) || !(p->learning_rate > 0) ||
         !(p->learning_rate <= 1) || !(p->radius > 0) || p->per_shot < 1 || !(p->noise_px >= 0) ||
-        !(p->noise_expr >= 0) || !(p->pixel_noise >= 0))
+        !(p->noise_expr >= 0) || !(p->pixel_noise >= 0) || !(p->crop_share >= 0 && p->crop_share <= 1))
         return set_err(err, err_size, "2D refinement: parameters out of range"), FM_E_ARG;
     for (int i = 0; i < in->n_shots; i++)
         if (in->images[i].width != info->image_width || in->images[i].height != info->image_height)

@@ -39,6 +39,8 @@ typedef struct fmt_refine2d_params {
     float noise_expr;    /* ... and its coefficients by this (default 0.05) */
     float pixel_noise;   /* Gaussian noise (gray levels) on the training samples after
                             normalization, against memorizing the shots (default 0) */
+    float crop_share;    /* share of the samples on a shot cut by a frame border through
+                            the face (fmt_train_params crop_share; default 0) */
     int threads;         /* trackers run in parallel for the samples (default 2) */
     uint64_t seed;       /* default 1 */
     int verbose;         /* 1: progress and figures on stderr */

@@ -86,6 +86,7 @@ void fmt_train_params_default(fmt_train_params *p)
     p->offsets = FMT_OFFSETS_BALL;
     p->relight_share = 0.75f;
     p->reexpr_share = 0.3f;
+    p->crop_share = FMT_CROP_SHARE_DEFAULT;
     p->hist_norm = 1;
     p->select = FMT_SELECT_LANDMARKS;
     p->threads = 2;
@@ -96,6 +97,13 @@ void fmt_train_params_default(fmt_train_params *p)
 
 void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
                     float *work, int32_t *xy, uint8_t *raw, uint8_t *out)
+{
+    static const int32_t none[2] = {0, 0};
+    fmt__appearance_off(m, st, img, none, x, work, xy, raw, out);
+}
+
+void fmt__appearance_off(const fmt_model *m, const fmt_stage *st, const fm_image *img, const int32_t off[2],
+                         const float *x, float *work, int32_t *xy, uint8_t *raw, uint8_t *out)
 {
     /* The runtime's own projection kernel (the scalar spec, fm__project_c),
      * so training and run-time sample coordinates are identical by
@@ -119,6 +127,11 @@ void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img
             lm16[i] = (uint16_t)st->point_landmark[p0 + i];
         fm__project_c(&pr, work, lm16, st->point_offset + 3 * p0, n, xy + 2 * p0);
     }
+    if (off[0] | off[1])
+        for (int p = 0; p < st->n_points; p++) {
+            xy[2 * p] -= off[0];
+            xy[2 * p + 1] -= off[1];
+        }
     fmt__sample_normalized(img, xy, st->n_points, m->hist_norm, raw, out);
 }
 
@@ -391,8 +404,8 @@ static void chunk_range(const trainer *tr, int item, int *i0, int *i1)
 /* fmt_appearance of sample x into v, with the kernel table: the blend of the
  * non-zero coefficients (what fm__blend_points skips, the tracker's blend()
  * skips too), the project kernel, the sampler and the histogram kernel. */
-static void sample_appearance(const trainer *tr, const fm_image *img, const float *x, thread_buf *b,
-                              uint8_t *v)
+static void sample_appearance(const trainer *tr, const fm_image *img, const int32_t off[2], const float *x,
+                              thread_buf *b, uint8_t *v)
 {
     const int ne = tr->ne, P = tr->P;
     int idx[FM_MAX_EXPR], n_nz = 0;
@@ -410,6 +423,11 @@ static void sample_appearance(const trainer *tr, const fm_image *img, const floa
     pr.cx = tr->cam.cx;
     pr.cy = tr->cam.cy;
     tr->kern.project(&pr, b->work, tr->lm16, tr->st->point_offset, P, b->xy);
+    if (off[0] | off[1])
+        for (int p = 0; p < P; p++) { /* into the window's coordinates (no overflow: |xy| <= 2^30) */
+            b->xy[2 * p] -= off[0];
+            b->xy[2 * p + 1] -= off[1];
+        }
     switch (tr->m->hist_norm) {
     case FM_APPEARANCE_RANK:
         tr->kern.sample(img, b->xy, P, b->raw);
@@ -436,7 +454,10 @@ static void job_appearance(void *ctx, int item, int tid)
     const double sigma = tr->prm->pixel_noise;
     for (int i = i0; i < i1; i++) {
         uint8_t *v = tr->V + (size_t)i * tr->Pp;
-        sample_appearance(tr, fmt__train_set_image(tr->in, tr->ts, i), tr->xc + (size_t)i * tr->dp, &tr->tb[tid], v);
+        fm_image view;
+        int32_t off[2];
+        fmt__train_set_view(tr->in, tr->ts, i, &view, off);
+        sample_appearance(tr, &view, off, tr->xc + (size_t)i * tr->dp, &tr->tb[tid], v);
         if (sigma > 0) {
             /* training-time noise on the appearance vector (a regularizer: the 60
              * images' exact gray levels cannot be memorized); one stream per
@@ -1095,7 +1116,8 @@ static fm_status check_input(const fmt_train_input *in, const fmt_train_params *
         !(p->grid_xy >= 0) || !(p->grid_z >= 0) || !(p->offset_radius >= 0) ||
         p->hist_norm < FM_APPEARANCE_RAW || p->hist_norm > FM_APPEARANCE_LOGZ || !(p->pair_dist >= 0) ||
         !(p->pixel_noise >= 0 && p->pixel_noise <= 255) ||
-        !(p->relight_share >= 0 && p->relight_share <= 1) || !(p->reexpr_share >= 0 && p->reexpr_share <= 1))
+        !(p->relight_share >= 0 && p->relight_share <= 1) || !(p->reexpr_share >= 0 && p->reexpr_share <= 1) ||
+        !(p->crop_share >= 0 && p->crop_share <= 1))
         return set_err(err, n, "train: parameter out of range");
     return FM_OK;
 }

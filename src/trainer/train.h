@@ -18,6 +18,7 @@
 #include "model.h"
 
 #define FMT_TRAIN_MAX_STAGES 32
+#define FMT_CROP_SHARE_DEFAULT 0.0f
 
 /* What the trainer learns from: the setup shots and the setup fit. */
 typedef struct fmt_train_input {
@@ -104,6 +105,14 @@ typedef struct fmt_train_params {
      * (drawn uniformly), in [0, 1] (default 0.3; docs/training.md,
      * "Re-expressed copies"). */
     float reexpr_share;
+    /* The probability that a sample sees its image cut by a frame border
+     * through the face, in [0, 1] (default FMT_CROP_SHARE_DEFAULT): one or
+     * two sides of the image moved inwards to a random line 0-45 % of the
+     * way across the shot's projected landmarks, the sampler clamping to the
+     * new border as it does at the camera's own (docs/training.md, "Faces at
+     * the frame border"). A face that leaves the frame in part then still
+     * regresses from what is inside. */
+    float crop_share;
 
     /* The appearance features (runtime/sample.h): FM_APPEARANCE_RAW (0),
      * FM_APPEARANCE_RANK (1: histogram normalization, §3, the default) or
@@ -172,6 +181,11 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *p, fmt_mo
 void fmt_appearance(const fmt_model *m, const fmt_stage *st, const fm_image *img, const float *x,
                     float *work, int32_t *xy, uint8_t *raw, uint8_t *out);
 
+/* fmt_appearance on a window of the image (fmt__crop_view): img is the
+ * window, off the offset its sample coordinates are moved by. */
+void fmt__appearance_off(const fmt_model *m, const fmt_stage *st, const fm_image *img, const int32_t off[2],
+                         const float *x, float *work, int32_t *xy, uint8_t *raw, uint8_t *out);
+
 /* The model's landmarks projected for motion x (uv: 2 * n_landmarks pixels at
  * the training image size; NaN behind the camera). work: n_landmarks * 3. */
 void fmt_project_landmarks(const fmt_model *m, const float *x, float *work, float *uv);
@@ -233,6 +247,11 @@ typedef struct fmt__train_set {
      * k - 1 - n_relit (whose motion is the target) */
     uint8_t *light;
     int n_relit;    /* of the input, as the set was built */
+    /* NULL, or n * 4: the window x0, y0, x1, y1 (pixels, x1 and y1
+     * exclusive) of the image sample j sees, the rest cut off
+     * (fmt_train_params crop_share); the whole image when x0 = y0 = 0,
+     * x1 = image_w, y1 = image_h */
+    int16_t *crop;
 } fmt__train_set;
 
 /* Build the augmented set (per image: grid, then the other rotations, then
@@ -241,6 +260,25 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
 void fmt__train_set_free(fmt__train_set *s);
 /* The image sample j of s trains on. */
 const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train_set *s, int j);
+/* The part of sample j's image it sees (fmt__train_set crop): *view is
+ * fmt__train_set_image cut to the window, and a point at fixed-point
+ * coordinates (x, y) of the whole image is at (x - off[0], y - off[1]) in
+ * the view, so the sampler clamps to the window's border as it does to the
+ * camera's. */
+void fmt__train_set_view(const fmt_train_input *in, const fmt__train_set *s, int j, fm_image *view,
+                         int32_t off[2]);
+/* The bounding box (x0, y0, x1, y1, px) of shot i's landmarks at its fitted
+ * motion; the whole image, returning 0, when none projects. work:
+ * n_landmarks * 3 floats. */
+int fmt__shot_box(const fmt_train_input *in, int i, float *work, float box[4]);
+/* A frame-border window for a face in box on a W x H image (W, H >= 2) into
+ * c (x0, y0, x1, y1; x1, y1 exclusive): with probability share one side, or
+ * two adjacent ones, cut at a line 0-45 % of the way across the box; else
+ * the whole image. Always the same number of draws from r. */
+void fmt__draw_crop(fmt__rng *r, double share, const float box[4], int W, int H, int16_t c[4]);
+/* img cut to the window c (inside img): *view, and off, the fixed-point
+ * offset to subtract from whole-image sample coordinates. */
+void fmt__crop_view(const fm_image *img, const int16_t c[4], fm_image *view, int32_t off[2]);
 /* The target row of sample j in a table of (1 + n_reexpr) * n_shots motions:
  * rows 0 .. n_shots - 1 the setup motions, then the re-expressed copies'
  * motions in the input's order. */

@@ -34,6 +34,7 @@ void fmt_verify_params_default(fmt_verify_params *p)
     p->n_regressed = 24;
     p->reject_rate = 0.01f;
     p->folds = 4;
+    p->crop_share = FMT_CROP_SHARE_DEFAULT;
     p->seed = 1;
     p->threads = 2;
 }
@@ -238,7 +239,8 @@ static fm_image sample_image(const vtrainer *vt, int img)
 }
 
 /* The samples of the verifier's points at motion x (runtime spec). */
-static void verify_appearance(const fmt_model *m, const fm_image *img, const float *x, uint8_t *out)
+static void verify_appearance_off(const fmt_model *m, const fm_image *img, const int32_t off[2], const float *x,
+                                  uint8_t *out)
 {
     const fmt_verifier *vf = &m->verify;
     fmt_stage st;
@@ -249,7 +251,13 @@ static void verify_appearance(const fmt_model *m, const fm_image *img, const flo
     float work[3 * FM_MAX_LANDMARKS];
     int32_t xy[2 * FM_MAX_POINTS];
     uint8_t raw[FM_MAX_POINTS];
-    fmt_appearance(m, &st, img, x, work, xy, raw, out);
+    fmt__appearance_off(m, &st, img, off, x, work, xy, raw, out);
+}
+
+static void verify_appearance(const fmt_model *m, const fm_image *img, const float *x, uint8_t *out)
+{
+    static const int32_t none[2] = {0, 0};
+    verify_appearance_off(m, img, none, x, out);
 }
 
 static int bin_of(const uint8_t *v, const uint16_t *pair, const int16_t *th, int depth)
@@ -479,7 +487,7 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
         prm->n_points < 2 || prm->n_points > FM_MAX_POINTS || prm->n_ferns < 1 ||
         prm->n_ferns > FM_MAX_FERNS || prm->depth < 1 || prm->depth > 5 || prm->candidates < 1 ||
         prm->n_pos < 0 || prm->n_neg < 1 || prm->folds < 2 || prm->folds > 64 || prm->threads < 1 ||
-        !(prm->reject_rate >= 0) || !(prm->reject_rate < 0.5f))
+        !(prm->reject_rate >= 0) || !(prm->reject_rate < 0.5f) || !(prm->crop_share >= 0 && prm->crop_share <= 1))
         return set_err(err, err_size, "verify: bad arguments", FM_E_ARG);
     free_verifier(&m->verify);
 
@@ -497,6 +505,9 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     const size_t npix = (size_t)in->image_w * (size_t)in->image_h;
     const size_t n_boosts = (size_t)prm->folds + 1;
     fm_status st = FM_E_NOMEM;
+    /* each shot's landmark box, for the frame-border windows */
+    float *boxes = malloc((size_t)ns * 4 * sizeof *boxes);
+    float *box_work = malloc((size_t)in->n_landmarks * 3 * sizeof *box_work);
     vt.fold_vf = calloc((size_t)prm->folds, sizeof *vt.fold_vf);
     vt.s = calloc((size_t)vt.n, sizeof *vt.s);
     vt.x = malloc((size_t)vt.n * (size_t)vt.dim * sizeof *vt.x);
@@ -506,9 +517,11 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     vt.w = malloc(n_boosts * (size_t)vt.n * sizeof *vt.w);
     vt.bin = malloc(n_boosts * (size_t)vt.n * sizeof *vt.bin);
     vt.score = malloc((size_t)vt.n * sizeof *vt.score);
-    if (!vt.fold_vf || !vt.s || !vt.x || !vt.v || !vt.vc || !vt.synth || !vt.w || !vt.bin || !vt.score ||
-        !alloc_verifier(&m->verify, prm))
+    if (!boxes || !box_work || !vt.fold_vf || !vt.s || !vt.x || !vt.v || !vt.vc || !vt.synth || !vt.w ||
+        !vt.bin || !vt.score || !alloc_verifier(&m->verify, prm))
         goto out;
+    for (int i = 0; i < ns; i++)
+        fmt__shot_box(in, i, box_work, boxes + 4 * (size_t)i);
     for (int f = 0; f < prm->folds; f++)
         if (!alloc_verifier(&vt.fold_vf[f], prm))
             goto out;
@@ -622,7 +635,18 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
                        (size_t)in->n_expr * sizeof(float));
             }
         }
-        verify_appearance(m, &im, vt.x + (size_t)j * (size_t)vt.dim, vt.v + (size_t)j * (size_t)vt.np);
+        /* the frame border through the face (crop_share), faces and
+         * non-faces alike: the border alone must not decide */
+        int16_t c[4] = {0, 0, (int16_t)in->image_w, (int16_t)in->image_h};
+        if (prm->crop_share > 0 && vt.s[j].img < ns) {
+            fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 7, (uint64_t)j);
+            fmt__draw_crop(&r, prm->crop_share, boxes + 4 * (size_t)vt.s[j].img, in->image_w, in->image_h, c);
+        }
+        fm_image view;
+        int32_t off[2];
+        fmt__crop_view(&im, c, &view, off);
+        verify_appearance_off(m, &view, off, vt.x + (size_t)j * (size_t)vt.dim,
+                              vt.v + (size_t)j * (size_t)vt.np);
     }
     for (j = 0; j < vt.n; j++)
         for (int q = 0; q < vt.np; q++)
@@ -725,5 +749,7 @@ out:
     free(vt.w);
     free(vt.bin);
     free(vt.score);
+    free(boxes);
+    free(box_work);
     return st;
 }

@@ -28,6 +28,10 @@ typedef struct fmt_verify_params {
     float reject_rate; /* threshold: this quantile of the held-out scores of the fitted and
                           regressed positives (default 0.01) */
     int folds;         /* shot folds for the held-out scores (default 4, >= 2) */
+    float crop_share;  /* share of a shot's samples that see a frame border cut through
+                          the face (fmt_train_params crop_share; default
+                          FMT_CROP_SHARE_DEFAULT), so that a face leaving the frame in
+                          part is still a face */
     uint64_t seed;     /* default 1 */
     int threads;       /* worker threads, >= 1 (default 2; the verifier does not depend on it) */
     int verbose;       /* 1: the held-out figures on stderr */

@@ -83,11 +83,15 @@ static void usage(FILE *f)
             "                      file: \"model by Face Cap\")\n"
             "                      --overlay and --avatar with the same FILE: side by side\n"
             "  --snapshot DIR      PNG of the rendered view every --snapshot-every N frames\n"
-            "  --snapshot-every N  (default 30)\n"
+            "  --snapshot-every N  (default 30)\n",
+            FMTK_REDETECT_DEFAULT);
+    fprintf(f,
             "Tracker:\n"
             "  --n-init L          initial shapes per frame (default 5)\n"
             "  --lost-spread PX    lost when the L results spread more than PX pixels\n"
             "                      (default 12; lower it for small frames)\n"
+            "  --lost-jump S       lost when the head moved more than S face sizes from the\n"
+            "                      previous frame (default %g; 0: off)\n"
             "  --smooth FRAMES     temporal filter of the motion: time constant at rest,\n"
             "                      in frames; adaptive, fast motion is not held back\n"
             "                      (default %g; 0: off, the raw regression result)\n"
@@ -111,7 +115,7 @@ static void usage(FILE *f)
             "  --version           the libfm version (as the first argument)\n"
             "\n"
             "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n",
-            FMTK_REDETECT_DEFAULT, (double)FM_SMOOTH_DEFAULT, (double)FM_REFINE2D_SMOOTH_DEFAULT);
+            (double)FM_LOST_JUMP_DEFAULT, (double)FM_SMOOTH_DEFAULT, (double)FM_REFINE2D_SMOOTH_DEFAULT);
 }
 
 static double now_s(void)
@@ -140,7 +144,7 @@ static void nap(double s)
 enum {
     OPT_MODEL = 256, OPT_SIZE, OPT_FPS, OPT_MAX, OPT_RETRY, OPT_PTS, OPT_BOX, OPT_CSV,
     OPT_JSONL, OPT_LMK, OPT_OSC, OPT_OVERLAY, OPT_FACE, OPT_AVATAR, OPT_AVATAR_MODEL,
-    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_SMOOTH, OPT_R2D_OFF, OPT_R2D_SMOOTH, OPT_SCALAR,
+    OPT_CREDIT, OPT_SNAP, OPT_SNAP_EVERY, OPT_NINIT, OPT_SPREAD, OPT_JUMP, OPT_SMOOTH, OPT_R2D_OFF, OPT_R2D_SMOOTH, OPT_SCALAR,
     OPT_QUIET, OPT_SEARCH, OPT_PROGRESS, OPT_NO_VERIFY, OPT_KERNELS, OPT_REDETECT, OPT_PREDICTOR, OPT_NO_CROP,
     OPT_HELP
 };
@@ -232,6 +236,13 @@ static int set_option(options *o, int c, const char *arg)
             return 2;
         }
         o->cfg.lost_spread_px = f;
+        return 0;
+    case OPT_JUMP:
+        if (!fmio_parse_float(arg, &f) || !(f >= 0 && f < 1e6f)) {
+            fprintf(stderr, "fmtrack: --lost-jump %s: expected face sizes >= 0\n", arg);
+            return 2;
+        }
+        o->cfg.lost_jump = f;
         return 0;
     case OPT_SMOOTH:
         if (!fmio_parse_float(arg, &f) || !(f >= 0 && f <= 1000)) {
@@ -331,6 +342,7 @@ static int parse_options(int argc, char **argv, options *o)
         {"snapshot-every", required_argument, 0, OPT_SNAP_EVERY},
         {"n-init", required_argument, 0, OPT_NINIT},
         {"lost-spread", required_argument, 0, OPT_SPREAD},
+        {"lost-jump", required_argument, 0, OPT_JUMP},
         {"smooth", required_argument, 0, OPT_SMOOTH},
         {"no-refine2d", no_argument, 0, OPT_R2D_OFF},
         {"refine2d-smooth", required_argument, 0, OPT_R2D_SMOOTH},

@@ -144,6 +144,8 @@ void fmtrain_train_usage(FILE *fp)
             "  --reexpress-min G, --reexpress-max G  the gain range: the expression's distance\n"
             "                    from the setup's mean face times G (default %g..%g)\n"
             "  --reexpress-dump DIR  also write the re-expressed copies to DIR as PGM\n"
+            "  --crop-share S    share of the samples that see a frame border cut through the\n"
+            "                    face, for faces leaving the frame in part (default %g)\n"
             "  --appearance rank|log|logz|raw  what the fern features compare: the samples\n"
             "                    histogram-normalized (rank, the paper's, default), their\n"
             "                    logarithms (log: a pair difference is a log ratio, blind to a\n"
@@ -174,7 +176,7 @@ void fmtrain_train_usage(FILE *fp)
             d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
             (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
             FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share, FMTRAIN_REEXPRESS_DEFAULT,
-            (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX,
+            (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX, (double)d.crop_share,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
             FMT_CONTOUR_CAND, FMTRAIN_BIN_RANK, FMTRAIN_BIN_ENERGY);
     fprintf(fp,
@@ -216,6 +218,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--refine2d-depth", 1, FMT_MAX_FERN_DEPTH, 1}, {"--refine2d-samples", 1, 10000, 1},
         {"--refine2d-radius", 0.001, 10, 0},      {"--refine2d-beta", 0, 1e9, 0},
         {"--refine2d-rate", 0.001, 1, 0},         {"--refine2d-noise", 0, 64, 0},
+        {"--crop-share", 0, 1, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -251,7 +254,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
             fprintf(stderr, "fmtrain: %s needs a folder\n", a);
             return -1;
         }
-        *(a[3] == 'r' && a[4] == 'e' && a[5] == 'l' ? &g_relight_dump : &g_reexpress_dump) = argv[++*i];
+        *(!strcmp(a, "--relight-dump") ? &g_relight_dump : &g_reexpress_dump) = argv[++*i];
         return 1;
     }
     if (!strcmp(a, "--no-verify")) {
@@ -339,6 +342,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 31: r2_params()->beta = (float)v; break;
         case 32: r2_params()->learning_rate = (float)v; break;
         case 33: r2_params()->pixel_noise = (float)v; break;
+        case 34: p->crop_share = (float)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -472,6 +476,7 @@ static int train_refine2d(const char *what, const fmio_setup *setup, const fm_im
     }
     fmt_refine2d_params *rp = r2_params();
     rp->n_stages = g_refine2d;
+    rp->crop_share = params()->crop_share;
     rp->threads = threads;
     rp->seed = seed;
     rp->verbose = verbose;
@@ -748,6 +753,7 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
         fmt_verify_params_default(&vp);
         vp.seed = p->seed;
         vp.threads = p->threads;
+        vp.crop_share = p->crop_share;
         vp.verbose = verbose;
         if (g_verify_ferns > 0)
             vp.n_ferns = g_verify_ferns;

@@ -44,6 +44,7 @@ struct fm_tracker {
     unsigned long frame;
     int xy_points;                 /* points in xy from the last result_contrast (0: none) */
     float x[FM__DIM_MAX];          /* the previous frame's motion x' */
+    float face_cm;                 /* the largest axis extent of the neutral landmarks (cfg.lost_jump) */
     /* work arrays, inside the tracker's memory */
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
@@ -111,6 +112,7 @@ void fm_tracker_config_default(fm_tracker_config *cfg)
     cfg->refine2d = 1;
     cfg->refine2d_smooth = FM_REFINE2D_SMOOTH_DEFAULT;
     cfg->footprint = 0;
+    cfg->lost_jump = FM_LOST_JUMP_DEFAULT;
 }
 
 static int config_ok(const fm_tracker_config *c)
@@ -124,7 +126,7 @@ static int config_ok(const fm_tracker_config *c)
            c->start_hypotheses >= 1 && c->start_hypotheses <= FM_START_HYPOTHESES &&
            c->max_kernels >= FM_KERNELS_BEST && c->max_kernels <= FM_KERNELS_NEON &&
            (c->refine2d == 0 || c->refine2d == 1) && c->refine2d_smooth >= 0 &&
-           c->refine2d_smooth <= 1000 && (c->footprint == 0 || c->footprint == 1);
+           c->refine2d_smooth <= 1000 && (c->footprint == 0 || c->footprint == 1) && c->lost_jump >= 0 && c->lost_jump < 1e6f;
 }
 
 /* cfg, or the defaults (into *def) when cfg is NULL; NULL when it is out of
@@ -202,6 +204,14 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init_level(&t->k, level < max ? level : max);
     t->kernel_level = fm__kernels_public_level(level < max ? level : max);
     fm__smooth_init(&t->smooth, m->b0, m->deltas, m->n_expr, m->n_landmarks);
+    for (int a = 0; a < 3; a++) {
+        float lo = m->b0[a], hi = m->b0[a];
+        for (int k = 1; k < m->n_landmarks; k++) {
+            lo = m->b0[3 * k + a] < lo ? m->b0[3 * k + a] : lo;
+            hi = m->b0[3 * k + a] > hi ? m->b0[3 * k + a] : hi;
+        }
+        t->face_cm = hi - lo > t->face_cm ? hi - lo : t->face_cm;
+    }
     for (int j = 0; j < FM__DIM_MAX; j++)
         t->basis_idx[j] = j;
     /* "sample=... hist=... accumulate=..." */
@@ -1013,6 +1023,18 @@ static void refine2d_landmarks(fm_tracker *t, const fm_image *img, fm_result *r)
     }
 }
 
+/* 1 when the motion t->x jumped from the translation T0 (cfg.lost_jump =
+ * J > 0): across the view by more than J face sizes, or in depth by more
+ * than J / 2 of the distance (the face's image grew or shrank by that share:
+ * 25 % at the default, where an absolute depth would be too tight far from
+ * the camera and too loose near it). */
+static int jumped(const fm_tracker *t, const float T0[3])
+{
+    const float J = t->cfg.lost_jump, *T = t->x + t->m->n_expr + 4;
+    const float dx = T[0] - T0[0], dy = T[1] - T0[1], dz = T[2] - T0[2];
+    return J > 0 && !(sqrtf(dx * dx + dy * dy) <= J * t->face_cm && fabsf(dz) <= 0.5f * J * fabsf(T0[2]));
+}
+
 fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 {
     if (!t)
@@ -1035,7 +1057,7 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
      * second pass decides. */
     const fm_model *m = t->m;
     const int ne = m->n_expr;
-    const float t0x = t->x[ne + 4], t0y = t->x[ne + 5];
+    const float t0x = t->x[ne + 4], t0y = t->x[ne + 5], t0z = t->x[ne + 6];
     fm_status st = track_pass(t, img, r);
     if (st == FM_OK && t->cfg.refine_px > 0) {
         fm__camera cam;
@@ -1044,6 +1066,12 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
         const float moved_px = cam.focal * sqrtf(dx * dx + dy * dy) / depth;
         if (moved_px > t->cfg.refine_px)
             st = track_pass(t, img, r);
+    }
+    const float T0[3] = {t0x, t0y, t0z};
+    if (st == FM_OK && jumped(t, T0)) { /* cfg.lost_jump: the regression left the face */
+        r->state = FM_STATE_LOST;
+        t->state = FM_STATE_LOST;
+        st = FM_E_LOST;
     }
     r->frame = ++t->frame;
     r->raw_motion = r->motion;
@@ -1063,9 +1091,14 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
 
 /* The regression passes of a start, the verifier deciding (phase
  * FM__VERIFY_START) or only scoring (FM__VERIFY_SCORING); *margin gets its
- * margin of the last pass (0 without passes or a verifier). */
-static fm_status start_passes(fm_tracker *t, const fm_image *img, int phase, float *margin)
+ * margin of the last pass (0 without passes or a verifier). A start from
+ * landmarks or a motion (near: 1) knows where the face is, so a result that
+ * jumped from it (cfg.lost_jump) is lost, as in fm_track; a box or a search
+ * may be far off. */
+static fm_status start_passes(fm_tracker *t, const fm_image *img, int phase, float *margin, int near)
 {
+    float T0[3];
+    memcpy(T0, t->x + t->m->n_expr + 4, sizeof T0);
     fm__smooth_reset(&t->smooth);
     t->state = FM_STATE_TRACKED;
     t->xy_points = 0; /* a new start: the old sample points may lie off this frame */
@@ -1075,6 +1108,11 @@ static fm_status start_passes(fm_tracker *t, const fm_image *img, int phase, flo
     t->verify_phase = phase;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
         st = track_pass(t, img, r);
+    if (st == FM_OK && near && jumped(t, T0)) {
+        r->state = FM_STATE_LOST;
+        t->state = FM_STATE_LOST;
+        st = FM_E_LOST;
+    }
     t->verify_phase = FM__VERIFY_TRACKING;
     t->frame = 0;
     if (margin)
@@ -1216,7 +1254,7 @@ fm_status fm_tracker_start_landmarks(fm_tracker *t, const fm_image *img, const f
     memset(t->x, 0, sizeof t->x);
     memcpy(t->x + m->n_expr, pose.rot, sizeof pose.rot);
     memcpy(t->x + m->n_expr + 4, pose.trans, sizeof pose.trans);
-    return start_passes(t, img, FM__VERIFY_START, NULL);
+    return start_passes(t, img, FM__VERIFY_START, NULL, 1);
 }
 
 /* Gauss-Newton / Levenberg-Marquardt on the 6 rigid parameters of *pose
@@ -1292,7 +1330,7 @@ static fm_status refine_best(fm_tracker *t, const fm_image *img, const float *be
         return FM_E_LOST;
     }
     memcpy(t->x, best_x, (size_t)t->m->dim * sizeof(float));
-    return start_passes(t, img, FM__VERIFY_START, NULL);
+    return start_passes(t, img, FM__VERIFY_START, NULL, 0);
 }
 
 /* t->x = a frontal neutral face filling the box (the model's landmark width
@@ -1335,7 +1373,7 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
     const int n_hyp = t->m->verify_ferns > 0 && t->cfg.verify ? t->cfg.start_hypotheses : 1;
     if (n_hyp == 1) {
         fm_status st = box_motion(t, img, x, y, w, h);
-        return st != FM_OK ? st : start_passes(t, img, FM__VERIFY_START, NULL);
+        return st != FM_OK ? st : start_passes(t, img, FM__VERIFY_START, NULL, 0);
     }
     /* Hypotheses around a rough box: sizes 1, 0.7, 1.4 times the box, each
      * at the box centre and shifted by 0.22 of that size in x, y or both;
@@ -1357,7 +1395,7 @@ fm_status fm_tracker_start_box(fm_tracker *t, const fm_image *img, float x, floa
         if (st != FM_OK)
             return st;
         float margin;
-        if (start_passes(t, img, FM__VERIFY_SCORING, &margin) == FM_OK && margin > best) {
+        if (start_passes(t, img, FM__VERIFY_SCORING, &margin, 0) == FM_OK && margin > best) {
             best = margin;
             memcpy(best_x, t->x, (size_t)dim * sizeof(float));
         }
@@ -1431,5 +1469,5 @@ fm_status fm_tracker_start_motion(fm_tracker *t, const fm_image *img, const fm_m
     fm__quat_normalize(x + ne);
     memset(t->x, 0, sizeof t->x);
     memcpy(t->x, x, (size_t)(ne + 7) * sizeof(float));
-    return start_passes(t, img, FM__VERIFY_START, NULL);
+    return start_passes(t, img, FM__VERIFY_START, NULL, 1);
 }
