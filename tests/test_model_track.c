@@ -76,6 +76,71 @@ START_TEST(test_known_update)
 }
 END_TEST
 
+/* cfg.lost_jump: the hand model moves the head 6 x 0.2 = 1.2 cm across the
+ * view every frame, a twelfth of its 14 cm face; a bound 7 % below that move
+ * loses the frame, one 7 % above keeps it, 0 turns the test off. */
+START_TEST(test_lost_jump)
+{
+    fmt_model fm;
+    fx_hand_model(&fm);
+    float face = 0;
+    for (int a = 0; a < 3; a++) {
+        float lo = fm.b0[a], hi = fm.b0[a];
+        for (int k = 1; k < fm.n_landmarks; k++) {
+            lo = fminf(lo, fm.b0[3 * k + a]);
+            hi = fmaxf(hi, fm.b0[3 * k + a]);
+        }
+        face = fmaxf(face, hi - lo);
+    }
+    ck_assert_float_eq_tol(face, 14.0f, 1e-4f);
+    const float bounds[4] = {1.07f * 1.2f / face, 0.93f * 1.2f / face, 0.0f, FM_LOST_JUMP_DEFAULT};
+    const fm_status want[4] = {FM_OK, FM_E_LOST, FM_OK, FM_OK};
+    fm_motion mo; /* a tracked motion (the first case's), to start from */
+    memset(g_img, 128, sizeof g_img);
+    fm_image im = image_of(320, 240);
+    for (int c = 0; c < 4; c++) {
+        fm_tracker_config cfg;
+        fm_tracker_config_default(&cfg);
+        cfg.n_init = 1;
+        cfg.start_passes = 0;
+        cfg.lost_contrast = 0;
+        cfg.refine_px = 0;
+        cfg.lost_jump = bounds[c];
+        rig r;
+        rig_open(&r, &fm, &cfg);
+        fm_result res;
+        ck_assert_int_eq(fm_tracker_start_box(r.tracker, &im, 100, 60, 120, 120), FM_OK);
+        for (int f = 0; f < 3; f++) {
+            fm_status st = fm_track(r.tracker, &im, &res);
+            ck_assert_msg(st == (f == 0 ? want[c] : want[c] == FM_OK ? FM_OK : FM_E_LOST),
+                          "lost_jump %g frame %d: %s", (double)bounds[c], f, fm_strerror(st));
+            ck_assert_int_eq(res.state, st == FM_OK ? FM_STATE_TRACKED : FM_STATE_LOST);
+        }
+        /* a start from a motion whose passes move the head 1.2 cm each */
+        cfg.start_passes = 1;
+        rig_close(&r);
+        rig_open(&r, &fm, &cfg);
+        if (c == 0)
+            mo = res.motion;
+        ck_assert_int_eq(fm_tracker_start_motion(r.tracker, &im, &mo), want[c]);
+        rig_close(&r);
+    }
+    /* out of range */
+    fm_tracker_config cfg;
+    fm_tracker_config_default(&cfg);
+    rig r;
+    rig_open(&r, &fm, &cfg);
+    size_t need;
+    ck_assert_int_eq(fm_tracker_size(r.model, &cfg, &need), FM_OK);
+    cfg.lost_jump = -1;
+    ck_assert_int_eq(fm_tracker_size(r.model, &cfg, &need), FM_E_ARG);
+    cfg.lost_jump = NAN;
+    ck_assert_int_eq(fm_tracker_size(r.model, &cfg, &need), FM_E_ARG);
+    rig_close(&r);
+    fmt_model_free(&fm);
+}
+END_TEST
+
 /* One fern comparing a point on the face's right (image right) with one on
  * its left: the brighter side decides the translation update. */
 START_TEST(test_image_decides)
@@ -641,6 +706,7 @@ static Suite *track_suite(void)
     TCase *tc = tcase_create("track");
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, test_known_update);
+    tcase_add_test(tc, test_lost_jump);
     tcase_add_test(tc, test_image_decides);
     tcase_add_loop_test(tc, test_fixed_vs_float_vs_scalar, 0, 2);
     tcase_add_loop_test(tc, test_matches_trainer_cascade, 0, 2);
