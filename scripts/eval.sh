@@ -153,13 +153,17 @@ done <"$OUT/regressors.txt"
 # ---------------------------------------------------------------------------
 step "4/8 test videos ($FRAMES frames; office (seen) and unseen $UNSEEN)"
 # name motion lighting seed: talk and free motion under office (the seen
-# lighting) and under every unseen one
-vseed=107
+# lighting) and under every unseen one. One seed per motion, so that every
+# lighting shows the same head motion and expressions: Table 4's ratio to the
+# seen lighting then measures the light, not a harder motion (with a seed per
+# video the backlight free-motion video turned to yaw -36 deg, the office one
+# to 19 deg; docs/results.md)
 : >"$OUT/videos.txt"
 for light in office $(echo "$UNSEEN" | tr ',' ' '); do
     for motion in talk free; do
+        vseed=107
+        [ "$motion" = talk ] || vseed=108
         echo "${motion}_$light $motion $light $vseed" >>"$OUT/videos.txt"
-        vseed=$((vseed + 1))
     done
 done
 while read -r v motion light seed; do
