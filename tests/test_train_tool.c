@@ -247,6 +247,16 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert_int_eq(info.hist_norm, 0);
     ck_assert_int_eq(info.bin_bits, 16);
     free(b2);
+    /* --crop-share reaches the trainer: other ferns (and other bytes) */
+    snprintf(args, sizeof args, SMALL " --crop-share 0.5 -q %s %s", g_dir, out1);
+    ck_assert_int_eq(run(args, "train_crop"), 0);
+    b1 = slurp(out1, &n1);
+    b2 = slurp(out3, &n2); /* the default training of above */
+    ck_assert_ptr_nonnull(b1);
+    ck_assert_ptr_nonnull(b2);
+    ck_assert(n1 != n2 || memcmp(b1, b2, n1) != 0);
+    free(b1);
+    free(b2);
     /* --appearance log reaches the model; --pair-dist changes the ferns */
     snprintf(args, sizeof args, SMALL " --appearance log -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_log"), 0);
@@ -323,6 +333,7 @@ START_TEST(test_tool_bad_options)
     refused("--bits 12 a b", "bad_bits", NULL);
     refused("--appearance gamma a b", "bad_appearance", "raw, rank, log or logz");
     refused("--pair-dist -1 a b", "bad_pair_dist", NULL);
+    refused("--crop-share 1.5 a b", "bad_crop_share", "--crop-share");
     refused("--bin-rank 0 a b", "bad_rank0", NULL);
     refused("--bin-rank some a b", "bad_rank", "--bin-rank needs auto, off or");
     refused("--bin-energy 1.5 a b", "bad_energy", "--bin-energy");
