@@ -20,7 +20,7 @@ static void assert_vec(const float *a, const float *b, int n, float tol)
 START_TEST(test_version_and_status)
 {
     ck_assert_uint_eq(fm_version_number(), FM_VERSION_NUMBER);
-    ck_assert_str_eq(fm_version(), "0.3.0");
+    ck_assert_str_eq(fm_version(), "0.4.0");
     ck_assert_str_eq(fm_strerror(FM_OK), "success");
     ck_assert_str_eq(fm_strerror(FM_E_MODEL_MAGIC), "not a libfm model (bad magic)");
     ck_assert_str_eq(fm_strerror(-7), "unknown error");
