@@ -165,7 +165,7 @@ START_TEST(test_augment_counts)
     /* 27 grid + 9 * 32 rotations + 9 * 10 expressions per image */
     ck_assert_int_eq(ts.n, NS * (27 + (NS - 1) * (32 + 10)));
     const int per = 27 + (NS - 1) * 42;
-    const float s = fmt__face_size(g_face.b0, NL);
+    const float s = fm__face_size(g_face.b0, NL);
     for (int j = 0; j < ts.n; j++) {
         int i = j / per, r = j % per;
         ck_assert_int_eq(ts.shot[j], i);
@@ -251,6 +251,14 @@ START_TEST(test_crop_windows)
         ck_assert_msg(cut[q] > 500 * 1.25 * 0.85 && cut[q] < 500 * 1.25 * 1.15, "side %d cut %d times", q, cut[q]);
     ck_assert_msg(two > 2000 * 0.25 * 0.8 && two < 2000 * 0.25 * 1.2, "two sides %d times", two);
 
+    /* the box of the finite points only; none: the box stays */
+    const float pts[8] = {3, 4, NAN, 1, -2, 9, 5, INFINITY};
+    float pb[4] = {7, 7, 7, 7};
+    ck_assert_int_eq(fmt__box_of_points(pts, 4, pb), 2);
+    ck_assert(pb[0] == -2 && pb[1] == 4 && pb[2] == 3 && pb[3] == 9);
+    ck_assert_int_eq(fmt__box_of_points(pts + 2, 1, pb), 0);
+    ck_assert(pb[0] == -2 && pb[3] == 9);
+
     /* a window samples as the border-repeated image does, bit for bit */
     static uint8_t px[W * H], rep[W * H];
     uint32_t seed = 9;
@@ -297,15 +305,16 @@ START_TEST(test_crop_windows)
     ck_assert_int_eq(t0.n, t1.n);
     ck_assert(memcmp(t0.trans, t1.trans, (size_t)t0.n * 3 * sizeof(float)) == 0);
     ck_assert(memcmp(t0.rot_src, t1.rot_src, (size_t)t0.n * sizeof(uint16_t)) == 0);
-    float work[3 * NL];
+    float *boxes = fmt__shot_boxes(&in);
+    ck_assert_ptr_nonnull(boxes);
     int n_cut = 0;
     for (int j = 0; j < t1.n; j++) {
         const int16_t *cj = t1.crop + 4 * j;
         if (cj[0] == 0 && cj[1] == 0 && cj[2] == W && cj[3] == H)
             continue;
         n_cut++;
-        float bx[4];
-        ck_assert(fmt__shot_box(&in, t1.shot[j], work, bx));
+        const float *bx = boxes + 4 * t1.shot[j];
+        ck_assert(!(bx[0] == 0 && bx[1] == 0 && bx[2] == W && bx[3] == H)); /* its landmarks project */
         /* every cut is within the shot's landmark box (the face is cut) */
         if (cj[0] > 0)
             ck_assert(cj[0] >= floorf(bx[0]) && cj[0] <= ceilf(bx[2]));
@@ -314,6 +323,7 @@ START_TEST(test_crop_windows)
     }
     const double share = (double)n_cut / t1.n;
     ck_assert_msg(fabs(share - 0.3) < 0.03, "share cut %.3f", share);
+    free(boxes);
     fmt__train_set_free(&t0);
     fmt__train_set_free(&t1);
 }
@@ -521,7 +531,7 @@ START_TEST(test_offsets_hull)
     ck_assert_int_eq(fmt_train(&in, &p, &ball, NULL, NULL, 0), FM_OK);
     p.offsets = FMT_OFFSETS_HULL;
     ck_assert_int_eq(fmt_train(&in, &p, &hull, NULL, NULL, 0), FM_OK);
-    float radius = 0.2f * fmt__face_size(g_face.b0, NL);
+    float radius = 0.2f * fm__face_size(g_face.b0, NL);
     int out_ball = 0, n_zero = 0;
     for (int t = 0; t < 2; t++) {
         out_ball += points_outside_hull(&ball.stages[t], g_face.b0, NL);
@@ -559,7 +569,7 @@ START_TEST(test_pair_dist)
 {
     fmt_model close;
     train_variant(42, 2, 10, 0.25f, &close); /* g_model's seed */
-    const float lim = 0.25f * fmt__face_size(g_face.b0, NL);
+    const float lim = 0.25f * fm__face_size(g_face.b0, NL);
     int far_any = 0, n = 0;
     for (int t = 0; t < 2; t++)
         for (int k = 0; k < 10; k++)

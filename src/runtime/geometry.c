@@ -203,3 +203,18 @@ void fm__reconstruct_rotated(const float *b0, const float *deltas, int n_expr, i
         p[2] = m[6] * x + m[7] * y + m[8] * z;
     }
 }
+
+float fm__face_size(const float *pts, int n)
+{
+    float s = 0;
+    for (int a = 0; a < 3; a++) {
+        float lo = pts[a], hi = pts[a];
+        for (int k = 1; k < n; k++) {
+            const float v = pts[3 * k + a];
+            lo = v < lo ? v : lo;
+            hi = v > hi ? v : hi;
+        }
+        s = hi - lo > s ? hi - lo : s;
+    }
+    return s;
+}

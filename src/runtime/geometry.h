@@ -63,6 +63,10 @@ int fm__project(const fm__camera *cam, const float p[3], float uv[2]);
  * b0 holds n_points xyz triples and deltas holds n_expr consecutive blocks of
  * n_points xyz triples (D_j = B_j - B0). out must not alias the inputs.
  */
+/* The face size: the largest axis extent of n >= 1 points (xyz triples),
+ * e.g. the neutral landmarks (about 14 cm for an adult). */
+float fm__face_size(const float *pts, int n);
+
 void fm__blend_points(const float *b0, const float *deltas, int n_expr, int n_points,
                       const float *coef, float *out);
 /* Eq. 8, the reconstruction RC(x): rotate the blended points by R, without

@@ -47,36 +47,58 @@ void fmt__train_set_free(fmt__train_set *s)
     memset(s, 0, sizeof *s);
 }
 
-int fmt__shot_box(const fmt_train_input *in, int i, float *work, float box[4])
+int fmt__box_of_points(const float *uv, int n, float box[4])
+{
+    int used = 0;
+    for (int k = 0; k < n; k++) {
+        const float u = uv[2 * k], v = uv[2 * k + 1];
+        if (!(u == u) || !(v == v) || fabsf(u) > 1e30f || fabsf(v) > 1e30f)
+            continue;
+        if (used++ == 0) {
+            box[0] = box[2] = u;
+            box[1] = box[3] = v;
+        }
+        box[0] = u < box[0] ? u : box[0];
+        box[1] = v < box[1] ? v : box[1];
+        box[2] = u > box[2] ? u : box[2];
+        box[3] = v > box[3] ? v : box[3];
+    }
+    return used;
+}
+
+float *fmt__shot_boxes(const fmt_train_input *in)
 {
     const int ne = in->n_expr, nl = in->n_landmarks;
-    const float *x = in->setup_x + (size_t)i * (size_t)fmt_dim(ne);
-    fm__blend_points(in->b0, in->deltas, ne, nl, x, work);
+    float *boxes = malloc((size_t)in->n_shots * 4 * sizeof *boxes);
+    float *work = malloc((size_t)nl * 5 * sizeof *work); /* the blend (3 nl), then the pixels (2 nl) */
+    if (!boxes || !work) {
+        free(boxes);
+        free(work);
+        return NULL;
+    }
+    float *uv = work + 3 * (size_t)nl;
     fm__camera cam;
     fm__camera_init(&cam, in->focal, in->image_w, in->image_h);
-    int n = 0;
-    for (int k = 0; k < nl; k++) {
-        float p[3], uv[2];
-        fm__quat_rotate(x + ne, work + 3 * k, p);
-        for (int a = 0; a < 3; a++)
-            p[a] += x[ne + 4 + a];
-        if (!fm__project(&cam, p, uv) || !(uv[0] == uv[0]) || !(uv[1] == uv[1]))
-            continue;
-        if (n++ == 0) {
-            box[0] = box[2] = uv[0];
-            box[1] = box[3] = uv[1];
+    for (int i = 0; i < in->n_shots; i++) {
+        const float *x = in->setup_x + (size_t)i * (size_t)fmt_dim(ne);
+        fm__blend_points(in->b0, in->deltas, ne, nl, x, work);
+        for (int k = 0; k < nl; k++) {
+            float p[3];
+            fm__quat_rotate(x + ne, work + 3 * k, p);
+            for (int a = 0; a < 3; a++)
+                p[a] += x[ne + 4 + a];
+            if (!fm__project(&cam, p, uv + 2 * k))
+                uv[2 * k] = uv[2 * k + 1] = NAN;
         }
-        box[0] = uv[0] < box[0] ? uv[0] : box[0];
-        box[1] = uv[1] < box[1] ? uv[1] : box[1];
-        box[2] = uv[0] > box[2] ? uv[0] : box[2];
-        box[3] = uv[1] > box[3] ? uv[1] : box[3];
+        float *box = boxes + 4 * (size_t)i;
+        if (!fmt__box_of_points(uv, nl, box)) {
+            box[0] = box[1] = 0;
+            box[2] = (float)in->image_w;
+            box[3] = (float)in->image_h;
+        }
     }
-    if (n == 0) {
-        box[0] = box[1] = 0;
-        box[2] = (float)in->image_w;
-        box[3] = (float)in->image_h;
-    }
-    return n > 0;
+    free(work);
+    return boxes;
 }
 
 static int16_t clamp_px(float v, int lo, int hi)
@@ -135,22 +157,17 @@ void fmt__crop_view(const fm_image *img, const int16_t c[4], fm_image *view, int
 static fm_status draw_crops(const fmt_train_input *in, const fmt_train_params *p, fmt__train_set *out)
 {
     out->crop = malloc((size_t)out->n * 4 * sizeof *out->crop);
-    float *boxes = malloc((size_t)in->n_shots * 4 * sizeof *boxes);
-    float *work = malloc((size_t)in->n_landmarks * 3 * sizeof *work);
-    if (!out->crop || !boxes || !work) {
+    float *boxes = fmt__shot_boxes(in);
+    if (!out->crop || !boxes) {
         free(boxes);
-        free(work);
         return FM_E_NOMEM;
     }
-    for (int i = 0; i < in->n_shots; i++)
-        fmt__shot_box(in, i, work, boxes + 4 * i);
     fmt__rng r;
     fmt__rng_seed(&r, p->seed, CROP_STREAM, 0);
     for (int k = 0; k < out->n; k++)
         fmt__draw_crop(&r, p->crop_share, boxes + 4 * (size_t)out->shot[k], in->image_w, in->image_h,
                        out->crop + 4 * (size_t)k);
     free(boxes);
-    free(work);
     return FM_OK;
 }
 
@@ -173,7 +190,7 @@ fm_status fmt__augment(const fmt_train_input *in, const fmt_train_params *p, fmt
         fmt__train_set_free(out);
         return FM_E_NOMEM;
     }
-    const float s = fmt__face_size(in->b0, in->n_landmarks);
+    const float s = fm__face_size(in->b0, in->n_landmarks);
     const float half[3] = {p->grid_xy * s, p->grid_xy * s, p->grid_z * s};
     int j = 0;
     for (int i = 0; i < ns; i++) {
@@ -259,6 +276,15 @@ const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train
     if (l <= s->n_relit)
         return &in->relit[(size_t)(l - 1) * in->n_shots + s->shot[j]];
     return &in->reexpr[(size_t)(l - 1 - s->n_relit) * in->n_shots + s->shot[j]];
+}
+
+void fmt__to_window(int32_t *xy, int n, const int32_t off[2])
+{
+    if (off[0] | off[1])
+        for (int p = 0; p < n; p++) { /* no overflow: |xy| <= 2^30, the offset < 2^23 */
+            xy[2 * p] -= off[0];
+            xy[2 * p + 1] -= off[1];
+        }
 }
 
 void fmt__train_set_view(const fmt_train_input *in, const fmt__train_set *s, int j, fm_image *view,

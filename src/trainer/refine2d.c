@@ -140,20 +140,7 @@ static void start_labels(const fmt_refine2d_params *p, const float *lab, int nl,
 static void draw_window(const fmt_refine2d_params *p, const float *lab, int nl, int k, int W, int H, int16_t c[4])
 {
     float box[4] = {0, 0, (float)W, (float)H};
-    int n = 0;
-    for (int l = 0; l < nl; l++) {
-        const float u = lab[2 * l], v = lab[2 * l + 1];
-        if (!isfinite(u) || !isfinite(v))
-            continue;
-        if (n++ == 0) {
-            box[0] = box[2] = u;
-            box[1] = box[3] = v;
-        }
-        box[0] = fminf(box[0], u);
-        box[1] = fminf(box[1], v);
-        box[2] = fmaxf(box[2], u);
-        box[3] = fmaxf(box[3], v);
-    }
+    fmt__box_of_points(lab, nl, box);
     fmt__rng r;
     fmt__rng_seed(&r, p->seed, STREAM_CROP, (uint64_t)k);
     fmt__draw_crop(&r, p->crop_share, box, W, H, c);
@@ -482,10 +469,7 @@ static void sample_stage(const fmt_stage *st, const fm_model_info *info, const f
         fm_image view;
         int32_t off[2];
         fmt__crop_view(smp[n].img, smp[n].crop, &view, off);
-        for (int i = 0; i < P; i++) {
-            xy[2 * i] -= off[0];
-            xy[2 * i + 1] -= off[1];
-        }
+        fmt__to_window(xy, P, off);
         fmt__sample_normalized(&view, xy, P, info->hist_norm, raw, v);
         if (p->pixel_noise > 0) {
             fmt__rng r;

@@ -127,11 +127,7 @@ void fmt__appearance_off(const fmt_model *m, const fmt_stage *st, const fm_image
             lm16[i] = (uint16_t)st->point_landmark[p0 + i];
         fm__project_c(&pr, work, lm16, st->point_offset + 3 * p0, n, xy + 2 * p0);
     }
-    if (off[0] | off[1])
-        for (int p = 0; p < st->n_points; p++) {
-            xy[2 * p] -= off[0];
-            xy[2 * p + 1] -= off[1];
-        }
+    fmt__to_window(xy, st->n_points, off);
     fmt__sample_normalized(img, xy, st->n_points, m->hist_norm, raw, out);
 }
 
@@ -423,11 +419,7 @@ static void sample_appearance(const trainer *tr, const fm_image *img, const int3
     pr.cx = tr->cam.cx;
     pr.cy = tr->cam.cy;
     tr->kern.project(&pr, b->work, tr->lm16, tr->st->point_offset, P, b->xy);
-    if (off[0] | off[1])
-        for (int p = 0; p < P; p++) { /* into the window's coordinates (no overflow: |xy| <= 2^30) */
-            b->xy[2 * p] -= off[0];
-            b->xy[2 * p + 1] -= off[1];
-        }
+    fmt__to_window(b->xy, P, off);
     switch (tr->m->hist_norm) {
     case FM_APPEARANCE_RANK:
         tr->kern.sample(img, b->xy, P, b->raw);
@@ -823,7 +815,7 @@ static void drop_far_pairs(trainer *tr)
     const int P = tr->P, Pp = tr->Pp;
     const float *b0 = tr->in->b0;
     const fmt_stage *st = tr->st;
-    const double lim = (double)tr->prm->pair_dist * fmt__face_size(b0, tr->L);
+    const double lim = (double)tr->prm->pair_dist * fm__face_size(b0, tr->L);
     for (int a = 0; a < P; a++) {
         const float *pa = b0 + 3 * st->point_landmark[a], *oa = st->point_offset + 3 * a;
         for (int b = a + 1; b < P; b++) {
@@ -1399,7 +1391,7 @@ fm_status fmt_train(const fmt_train_input *in, const fmt_train_params *prm, fmt_
                 "with the square of the shot count; the paper uses about 60 shots in all, or "
                 "lower --aug-rot / --aug-expr\n",
                 tr.N, in->n_shots, (double)tr.N * (2.0 * tr.P + 4.0 * tr.dp + 1) / 1048576.0);
-    const float radius = prm->offset_radius * fmt__face_size(in->b0, in->n_landmarks);
+    const float radius = prm->offset_radius * fm__face_size(in->b0, in->n_landmarks);
     int n_hull = 0;
     float *hull = NULL;
     if (prm->offsets == FMT_OFFSETS_HULL) {

@@ -59,20 +59,6 @@ int fmt__rng_int(fmt__rng *r, int n)
     return (int)(fmt__rng_uniform(r) * (double)n);
 }
 
-float fmt__face_size(const float *pts, int n)
-{
-    float s = 0;
-    for (int a = 0; a < 3; a++) {
-        float lo = pts[a], hi = pts[a];
-        for (int k = 1; k < n; k++) {
-            float v = pts[3 * k + a];
-            lo = v < lo ? v : lo;
-            hi = v > hi ? v : hi;
-        }
-        s = hi - lo > s ? hi - lo : s;
-    }
-    return s;
-}
 
 void fmt__apply_delta(float *x, const float *d, int n_expr)
 {

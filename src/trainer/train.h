@@ -230,8 +230,6 @@ void fmt__noise_add(fmt__rng *r, double sigma, uint8_t *v, int n);
 double fmt__noise_normal_approx(uint64_t a, uint64_t b);
 int fmt__rng_int(fmt__rng *r, int n); /* [0, n), n >= 1 */
 
-/* The face size s: the largest axis extent of n points (xyz triples). */
-float fmt__face_size(const float *pts, int n);
 
 /* The training tuples of §2.2: sample j trains on image shot[j] toward
  * setup_x[shot[j]] from the initial guess (expression of setup shot
@@ -267,10 +265,13 @@ const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train
  * camera's. */
 void fmt__train_set_view(const fmt_train_input *in, const fmt__train_set *s, int j, fm_image *view,
                          int32_t off[2]);
-/* The bounding box (x0, y0, x1, y1, px) of shot i's landmarks at its fitted
- * motion; the whole image, returning 0, when none projects. work:
- * n_landmarks * 3 floats. */
-int fmt__shot_box(const fmt_train_input *in, int i, float *work, float box[4]);
+/* The bounding box (x0, y0, x1, y1) of the finite ones of n 2D points uv
+ * (x, y pairs); returns how many there are (0: box left as it was). */
+int fmt__box_of_points(const float *uv, int n, float box[4]);
+/* Every shot's landmark box at its fitted motion (fmt__box_of_points of the
+ * projected landmarks; the whole image for a shot none of them projects
+ * in): n_shots * 4 floats, malloc'd (the caller frees), NULL out of memory. */
+float *fmt__shot_boxes(const fmt_train_input *in);
 /* A frame-border window for a face in box on a W x H image (W, H >= 2) into
  * c (x0, y0, x1, y1; x1, y1 exclusive): with probability share one side, or
  * two adjacent ones, cut at a line 0-45 % of the way across the box; else
@@ -279,6 +280,9 @@ void fmt__draw_crop(fmt__rng *r, double share, const float box[4], int W, int H,
 /* img cut to the window c (inside img): *view, and off, the fixed-point
  * offset to subtract from whole-image sample coordinates. */
 void fmt__crop_view(const fm_image *img, const int16_t c[4], fm_image *view, int32_t off[2]);
+/* Fixed-point sample coordinates xy (n points) of the whole image into the
+ * window's: minus off. */
+void fmt__to_window(int32_t *xy, int n, const int32_t off[2]);
 /* The target row of sample j in a table of (1 + n_reexpr) * n_shots motions:
  * rows 0 .. n_shots - 1 the setup motions, then the re-expressed copies'
  * motions in the input's order. */

@@ -416,7 +416,7 @@ static fm_status shot_samples(void *ctx, int i)
 {
     vtrainer *vt = ctx;
     const fmt_verify_params *prm = vt->p;
-    const float s = fmt__face_size(vt->in->b0, vt->in->n_landmarks);
+    const float s = fm__face_size(vt->in->b0, vt->in->n_landmarks);
     fmt__rng r;
     fmt__rng_seed(&r, prm->seed, VERIFY_STREAM + 3, (uint64_t)i);
     for (int k = 0, j = i * vt->per_shot; k < vt->per_shot; k++, j++) {
@@ -505,9 +505,7 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     const size_t npix = (size_t)in->image_w * (size_t)in->image_h;
     const size_t n_boosts = (size_t)prm->folds + 1;
     fm_status st = FM_E_NOMEM;
-    /* each shot's landmark box, for the frame-border windows */
-    float *boxes = malloc((size_t)ns * 4 * sizeof *boxes);
-    float *box_work = malloc((size_t)in->n_landmarks * 3 * sizeof *box_work);
+    float *boxes = fmt__shot_boxes(in); /* for the frame-border windows */
     vt.fold_vf = calloc((size_t)prm->folds, sizeof *vt.fold_vf);
     vt.s = calloc((size_t)vt.n, sizeof *vt.s);
     vt.x = malloc((size_t)vt.n * (size_t)vt.dim * sizeof *vt.x);
@@ -517,11 +515,9 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
     vt.w = malloc(n_boosts * (size_t)vt.n * sizeof *vt.w);
     vt.bin = malloc(n_boosts * (size_t)vt.n * sizeof *vt.bin);
     vt.score = malloc((size_t)vt.n * sizeof *vt.score);
-    if (!boxes || !box_work || !vt.fold_vf || !vt.s || !vt.x || !vt.v || !vt.vc || !vt.synth || !vt.w ||
+    if (!boxes || !vt.fold_vf || !vt.s || !vt.x || !vt.v || !vt.vc || !vt.synth || !vt.w ||
         !vt.bin || !vt.score || !alloc_verifier(&m->verify, prm))
         goto out;
-    for (int i = 0; i < ns; i++)
-        fmt__shot_box(in, i, box_work, boxes + 4 * (size_t)i);
     for (int f = 0; f < prm->folds; f++)
         if (!alloc_verifier(&vt.fold_vf[f], prm))
             goto out;
@@ -529,7 +525,7 @@ fm_status fmt_verify_train(const fmt_train_input *in, const fmt_verify_params *p
 
     /* the sample points: as the regressor's (a landmark, an offset in a ball
      * of a tenth of the face size), shared by the fold models */
-    const float s = fmt__face_size(in->b0, in->n_landmarks);
+    const float s = fm__face_size(in->b0, in->n_landmarks);
     /* The points hang on the landmarks that expressions move least (at most
      * the median of every landmark's largest blendshape displacement): the
      * verifier tells the user's face from what is not, and must not reject
@@ -750,6 +746,5 @@ out:
     free(vt.bin);
     free(vt.score);
     free(boxes);
-    free(box_work);
     return st;
 }

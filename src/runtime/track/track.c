@@ -44,7 +44,7 @@ struct fm_tracker {
     unsigned long frame;
     int xy_points;                 /* points in xy from the last result_contrast (0: none) */
     float x[FM__DIM_MAX];          /* the previous frame's motion x' */
-    float face_cm;                 /* the largest axis extent of the neutral landmarks (cfg.lost_jump) */
+    float face_cm;                 /* fm__face_size of the neutral landmarks (cfg.lost_jump) */
     /* work arrays, inside the tracker's memory */
     float *xl;                     /* L * dim_pad: the L regressed vectors */
     int32_t *xy;                   /* 2 * max_points fixed-point coordinates */
@@ -204,14 +204,7 @@ fm_status fm_tracker_init(void *mem, size_t mem_size, const fm_model *m,
     fm__kernels_init_level(&t->k, level < max ? level : max);
     t->kernel_level = fm__kernels_public_level(level < max ? level : max);
     fm__smooth_init(&t->smooth, m->b0, m->deltas, m->n_expr, m->n_landmarks);
-    for (int a = 0; a < 3; a++) {
-        float lo = m->b0[a], hi = m->b0[a];
-        for (int k = 1; k < m->n_landmarks; k++) {
-            lo = m->b0[3 * k + a] < lo ? m->b0[3 * k + a] : lo;
-            hi = m->b0[3 * k + a] > hi ? m->b0[3 * k + a] : hi;
-        }
-        t->face_cm = hi - lo > t->face_cm ? hi - lo : t->face_cm;
-    }
+    t->face_cm = fm__face_size(m->b0, m->n_landmarks);
     for (int j = 0; j < FM__DIM_MAX; j++)
         t->basis_idx[j] = j;
     /* "sample=... hist=... accumulate=..." */
@@ -1023,16 +1016,22 @@ static void refine2d_landmarks(fm_tracker *t, const fm_image *img, fm_result *r)
     }
 }
 
-/* 1 when the motion t->x jumped from the translation T0 (cfg.lost_jump =
- * J > 0): across the view by more than J face sizes, or in depth by more
- * than J / 2 of the distance (the face's image grew or shrank by that share:
- * 25 % at the default, where an absolute depth would be too tight far from
- * the camera and too loose near it). */
-static int jumped(const fm_tracker *t, const float T0[3])
+/* st, or FM_E_LOST (r and the tracker then lost) when st is FM_OK and the
+ * motion t->x jumped from the translation T0 (cfg.lost_jump = J > 0):
+ * across the view by more than J face sizes, or in depth by more than J / 2
+ * of the distance (the face's image grew or shrank by that share: 25 % at
+ * the default, where an absolute depth would be too tight far from the
+ * camera and too loose near it). */
+static fm_status lost_if_jumped(fm_tracker *t, fm_result *r, const float T0[3], fm_status st)
 {
     const float J = t->cfg.lost_jump, *T = t->x + t->m->n_expr + 4;
     const float dx = T[0] - T0[0], dy = T[1] - T0[1], dz = T[2] - T0[2];
-    return J > 0 && !(sqrtf(dx * dx + dy * dy) <= J * t->face_cm && fabsf(dz) <= 0.5f * J * fabsf(T0[2]));
+    if (st != FM_OK || !(J > 0) ||
+        (sqrtf(dx * dx + dy * dy) <= J * t->face_cm && fabsf(dz) <= 0.5f * J * fabsf(T0[2])))
+        return st;
+    r->state = FM_STATE_LOST;
+    t->state = FM_STATE_LOST;
+    return FM_E_LOST;
 }
 
 fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
@@ -1057,22 +1056,18 @@ fm_status fm_track(fm_tracker *t, const fm_image *img, fm_result *result)
      * second pass decides. */
     const fm_model *m = t->m;
     const int ne = m->n_expr;
-    const float t0x = t->x[ne + 4], t0y = t->x[ne + 5], t0z = t->x[ne + 6];
+    float T0[3]; /* the previous frame's translation */
+    memcpy(T0, t->x + ne + 4, sizeof T0);
     fm_status st = track_pass(t, img, r);
     if (st == FM_OK && t->cfg.refine_px > 0) {
         fm__camera cam;
         frame_camera(m, img->width, img->height, &cam);
-        const float dx = t->x[ne + 4] - t0x, dy = t->x[ne + 5] - t0y, depth = -t->x[ne + 6];
+        const float dx = t->x[ne + 4] - T0[0], dy = t->x[ne + 5] - T0[1], depth = -t->x[ne + 6];
         const float moved_px = cam.focal * sqrtf(dx * dx + dy * dy) / depth;
         if (moved_px > t->cfg.refine_px)
             st = track_pass(t, img, r);
     }
-    const float T0[3] = {t0x, t0y, t0z};
-    if (st == FM_OK && jumped(t, T0)) { /* cfg.lost_jump: the regression left the face */
-        r->state = FM_STATE_LOST;
-        t->state = FM_STATE_LOST;
-        st = FM_E_LOST;
-    }
+    st = lost_if_jumped(t, r, T0, st); /* the regression left the face */
     r->frame = ++t->frame;
     r->raw_motion = r->motion;
     r->smooth_weight = 1.0f;
@@ -1108,11 +1103,8 @@ static fm_status start_passes(fm_tracker *t, const fm_image *img, int phase, flo
     t->verify_phase = phase;
     for (int i = 0; i < t->cfg.start_passes && st == FM_OK; i++)
         st = track_pass(t, img, r);
-    if (st == FM_OK && near && jumped(t, T0)) {
-        r->state = FM_STATE_LOST;
-        t->state = FM_STATE_LOST;
-        st = FM_E_LOST;
-    }
+    if (near)
+        st = lost_if_jumped(t, r, T0, st);
     t->verify_phase = FM__VERIFY_TRACKING;
     t->frame = 0;
     if (margin)
