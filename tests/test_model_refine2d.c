@@ -278,16 +278,11 @@ START_TEST(test_tracker_applies_it)
 }
 END_TEST
 
-START_TEST(test_random_refine_kernels_agree)
+/* Every SIMD level the machine has tracks the fixture to the scalar
+ * specification's landmarks, byte for byte. */
+static void levels_agree(const fm_model *m, const fm_tracker_config *base)
 {
-    /* random bins and thresholds: every kernel level, the same landmarks */
-    fx_texture(&g_img[0][0], 320, 240, 320, 9, 0, 0);
-    size_t n = 0;
-    uint8_t *buf = refine_model(&n, 3, NAN, NAN);
-    fm_model *m;
-    ck_assert_int_eq(load(buf, n, &m), FM_OK);
-    fm_tracker_config cfg;
-    lenient_config(&cfg);
+    fm_tracker_config cfg = *base;
     cfg.force_scalar = 1;
     fm_result ref;
     track_once(m, &cfg, &ref);
@@ -299,7 +294,96 @@ START_TEST(test_random_refine_kernels_agree)
         ck_assert_msg(!memcmp(r.landmarks, ref.landmarks, sizeof(float) * 32), "level %s differs",
                       fm_kernels_name(level));
     }
+}
+
+START_TEST(test_random_refine_kernels_agree)
+{
+    /* random bins and thresholds: every kernel level, the same landmarks */
+    fx_texture(&g_img[0][0], 320, 240, 320, 9, 0, 0);
+    size_t n = 0;
+    uint8_t *buf = refine_model(&n, 3, NAN, NAN);
+    fm_model *m;
+    ck_assert_int_eq(load(buf, n, &m), FM_OK);
+    fm_tracker_config cfg;
+    lenient_config(&cfg);
+    levels_agree(m, &cfg);
     free(buf);
+}
+END_TEST
+
+/* The refinement's moves in a basis (fmtrain --refine2d-rank): a stage of
+ * full rank stays plain; a constant move (rank 1) survives a rank-2 basis
+ * exactly; the file's layout is the spec's; every kernel level gives the
+ * same landmarks; a rank over the runtime's limit or over the dimension is
+ * rejected at load. */
+START_TEST(test_factored_refinement)
+{
+    fx_texture(&g_img[0][0], 320, 240, 320, 3, 0, 0);
+    fm_tracker_config cfg;
+    lenient_config(&cfg);
+    /* the constant move: plain, then factored */
+    fmt_model fm;
+    fx_tracking_model(&fm, 5);
+    add_refine2d(&fm, 2, 4, 0.3f, -0.2f);
+    uint8_t *b0;
+    size_t n0 = 0;
+    ck_assert_int_eq(fmt_model_serialize(&fm, &b0, &n0), FM_OK);
+    double kept[2];
+    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 32, 0, kept), FM_OK);
+    ck_assert_int_eq(fm.refine2d[0].rank, 0); /* full rank saves nothing */
+    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 2, 0, kept), FM_OK);
+    ck_assert_int_eq(fm.refine2d[0].rank, 2);
+    ck_assert_int_eq(fm.refine2d[1].rank, 2);
+    ck_assert(kept[0] > 0.999999 && kept[1] > 0.999999);
+    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 2, 0, kept), FM_E_ARG); /* factored already */
+    uint8_t *b1;
+    size_t n1 = 0;
+    ck_assert_int_eq(fmt_model_serialize(&fm, &b1, &n1), FM_OK);
+    fmt_model_free(&fm);
+    ck_assert_uint_eq(b1[6] & FM_MODEL_FLAG_BASIS, FM_MODEL_FLAG_BASIS);
+    fm_model *m0, *m1;
+    ck_assert_int_eq(load(b0, n0, &m0), FM_OK);
+    fm_result plain, fact;
+    track_once(m0, &cfg, &plain);
+    uint8_t *keep = malloc(n1);
+    memcpy(keep, b1, n1);
+    ck_assert_int_eq(load(keep, n1, &m1), FM_OK);
+    track_once(m1, &cfg, &fact);
+    ck_assert_mem_eq(&plain.motion, &fact.motion, sizeof plain.motion);
+    for (int k = 0; k < 32; k++)
+        ck_assert_float_eq_tol(fact.landmarks[k], plain.landmarks[k], 5e-3f);
+    free(keep);
+    free(b0);
+    free(b1);
+
+    /* random bins at rank 6: the layout, the kernel levels, the rejects */
+    fx_tracking_model(&fm, 5);
+    add_refine2d(&fm, 3, 4, NAN, NAN);
+    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 6, 0, NULL), FM_OK);
+    ck_assert_int_eq(fmt_model_serialize(&fm, &b1, &n1), FM_OK);
+    fmt_model_free(&fm);
+    /* each stage: counts, 10 points, rank and reserved, 6 x 32 basis floats,
+     * 6 scales, 4 ferns of 6-wide bins */
+    const size_t stage = 4 + 10 * 14 + 4 + 6 * 32 * 4 + 6 * 4 + 4 * fm__model_fern_bytes(2, 6, 8);
+    const size_t sec = n1 - 4 - (4 + 3 * stage); /* before the CRC: the section last */
+    ck_assert_uint_eq(b1[sec], 3);
+    ck_assert_uint_eq(b1[sec + 4 + 4 + 140], 6); /* stage 0's rank, little-endian u16 */
+    ck_assert_int_eq(load(b1, n1, &m1), FM_OK);
+    ck_assert_int_eq(m1->refine2d[0].rank, 6);
+    levels_agree(m1, &cfg);
+    uint8_t *c = malloc(n1);
+    const struct {
+        unsigned rank;
+        fm_status want;
+    } bad[] = {{FM_MODEL_MAX_REFINE2D_RANK + 1, FM_E_MODEL_CORRUPT}, {33, FM_E_MODEL_CORRUPT}};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        memcpy(c, b1, n1);
+        c[sec + 4 + 4 + 140] = (uint8_t)bad[i].rank;
+        fix_crc(c, n1);
+        ck_assert_int_eq(load(c, n1, &m1), bad[i].want);
+    }
+    free(c);
+    free(b1);
 }
 END_TEST
 
@@ -313,6 +397,7 @@ static Suite *refine2d_suite(void)
     tcase_add_test(tc, test_writer_rejects);
     tcase_add_test(tc, test_tracker_applies_it);
     tcase_add_test(tc, test_random_refine_kernels_agree);
+    tcase_add_test(tc, test_factored_refinement);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -297,6 +297,17 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert(n5 < n2);
     ck_assert_uint_eq(n5, n1); /* the same shapes as trained with --bin-rank 4 */
     ck_assert_int_eq(loaded_info(b5, n5, NULL).n_ferns, 20);
+    /* --refine2d-rank with --rebasis factors the refinement too: the same
+     * model but for the refinement's bins, fewer bytes, and it loads */
+    const int n_r2d = loaded_info(b5, n5, NULL).n_refine2d;
+    ck_assert_int_ge(n_r2d, 1);
+    snprintf(args, sizeof args, "--rebasis -q --bin-rank 4 --refine2d-rank 3 %s %s", out2, out1);
+    ck_assert_int_eq(run(args, "rebasis_r2d"), 0);
+    size_t n6;
+    char *b6 = slurp(out1, &n6);
+    ck_assert_uint_lt(n6, n5);
+    ck_assert_int_eq(loaded_info(b6, n6, NULL).n_refine2d, n_r2d);
+    free(b6);
     free(b1);
     free(b5);
     snprintf(args, sizeof args, "--rebasis -q --bin-rank 4 %s %s", out5, out1);
@@ -337,6 +348,7 @@ START_TEST(test_tool_bad_options)
     refused("--bin-rank 0 a b", "bad_rank0", NULL);
     refused("--bin-rank some a b", "bad_rank", "--bin-rank needs auto, off or");
     refused("--bin-energy 1.5 a b", "bad_energy", "--bin-energy");
+    refused("--refine2d-rank 65 a b", "bad_r2d_rank", "--refine2d-rank needs auto, off or 1..64");
     ck_assert_int_eq(run("--rebasis no-such.bin out.bin", "rebasis_missing"), 1);
     ck_assert_int_eq(run("--threads", "bad_threads"), 2);
     ck_assert_int_eq(run("--help", "help"), 0);

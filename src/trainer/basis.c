@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "lapack.h"
+#include "runtime/format/model_format.h"
 #include "model.h"
 #include "train.h"
 
@@ -102,10 +103,10 @@ static int metric_root(const fmt_model *m, double *S, double *Si)
 
 /* One stage: the Gram matrix of its bins in the metric, the rank, the basis
  * and every fern's coefficients and expanded bins. */
-static fm_status factor_stage(fmt_model *m, fmt_stage *st, const double *S, const double *Si,
+static fm_status factor_stage(fmt_stage *st, int dim, int depth, const double *S, const double *Si,
                               int rank, double energy, double *kept)
 {
-    const int dim = fmt_dim(m->n_expr), nb = 1 << m->fern_depth;
+    const int nb = 1 << depth;
     double *G = calloc((size_t)dim * dim, sizeof *G), *lam = malloc((size_t)dim * sizeof *lam);
     double *U = malloc((size_t)dim * dim * sizeof *U), *y = malloc((size_t)dim * sizeof *y);
     double *P = malloc((size_t)dim * dim * sizeof *P); /* row j: u_j^T S, the coefficient map */
@@ -215,11 +216,44 @@ fm_status fmt_model_factor_bins(fmt_model *m, int rank, double energy, double *k
     for (int t = 0; st == FM_OK && t < m->n_stages; t++) {
         double k = 1.0;
         if (m->stages[t].n_ferns > 0)
-            st = factor_stage(m, &m->stages[t], S, Si, rank, energy, &k);
+            st = factor_stage(&m->stages[t], dim, m->fern_depth, S, Si, rank, energy, &k);
         if (kept)
             kept[t] = k;
     }
     free(S);
     free(Si);
+    return st;
+}
+
+fm_status fmt_model_factor_refine2d(fmt_model *m, int rank, double energy, double *kept)
+{
+    if (!m || m->n_refine2d < 0 || (m->n_refine2d > 0 && !m->refine2d) ||
+        (rank <= 0 && !(energy > 0 && energy <= 1)))
+        return FM_E_ARG;
+    const int dim = 2 * m->n_landmarks;
+    if (rank > FM_MODEL_MAX_REFINE2D_RANK)
+        rank = FM_MODEL_MAX_REFINE2D_RANK;
+    for (int t = 0; t < m->n_refine2d; t++)
+        if (m->refine2d[t].rank != 0 || (m->refine2d[t].n_ferns > 0 && !m->refine2d[t].ferns))
+            return FM_E_ARG;
+    /* The moves are landmark pixels in the frame of the motion already: the
+     * plain Euclidean metric is the landmark error. */
+    double *S = calloc((size_t)dim * dim, sizeof *S);
+    if (!S)
+        return FM_E_NOMEM;
+    for (int a = 0; a < dim; a++)
+        S[(size_t)a * dim + a] = 1.0;
+    fm_status st = FM_OK;
+    for (int t = 0; st == FM_OK && t < m->n_refine2d; t++) {
+        double k = 1.0;
+        if (m->refine2d[t].n_ferns > 0)
+            st = factor_stage(&m->refine2d[t], dim, m->refine2d_depth, S, S, rank, energy, &k);
+        /* an energy rule may want more than the runtime's limit */
+        if (st == FM_OK && m->refine2d[t].rank > FM_MODEL_MAX_REFINE2D_RANK)
+            st = FM_E_ARG;
+        if (kept)
+            kept[t] = k;
+    }
+    free(S);
     return st;
 }

@@ -147,10 +147,12 @@ static fm_status check_model(const fmt_model *m)
         (m->n_refine2d > 0 && (!m->refine2d || m->refine2d_depth < 1 ||
                                m->refine2d_depth > FM_MAX_FERN_DEPTH)))
         return FM_E_ARG;
-    /* the refinement's stages are never factored (rank 0) */
     if (!stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth,
-                   2 * m->n_landmarks, 0))
+                   2 * m->n_landmarks, 1))
         return FM_E_ARG;
+    for (int t = 0; t < m->n_refine2d; t++)
+        if (m->refine2d[t].rank > FM_MODEL_MAX_REFINE2D_RANK)
+            return FM_E_ARG;
     return FM_OK;
 }
 
@@ -317,6 +319,8 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     int has_basis = 0;
     for (int t = 0; t < m->n_stages; t++)
         has_basis |= m->stages[t].rank > 0;
+    for (int t = 0; t < m->n_refine2d; t++)
+        has_basis |= m->refine2d[t].rank > 0;
     size += stages_bytes(m->stages, m->n_stages, depth, dim, bin_bits, has_basis);
     const int rdim = 2 * m->n_landmarks;
     if (m->n_refine2d > 0)
@@ -446,7 +450,8 @@ fm_status fmt_model_append_refine2d(const uint8_t *in, size_t n, const fmt_model
         m->n_refine2d > FM_MODEL_MAX_REFINE2D || m->refine2d_depth < 1 ||
         m->refine2d_depth > FM_MAX_FERN_DEPTH || fm__get_le32(in + 8) != n ||
         (fm__get_le16(in + 6) & FM_MODEL_FLAG_REFINE2D) || fm__get_le16(in + 14) != m->n_landmarks ||
-        !stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth, 2 * m->n_landmarks, 0))
+        !stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth, 2 * m->n_landmarks,
+                   (fm__get_le16(in + 6) & FM_MODEL_FLAG_BASIS) != 0)) /* ranks need the file's flag */
         return FM_E_ARG;
     const int bin_bits = in[22], rdim = 2 * m->n_landmarks;
     if (bin_bits != 8 && bin_bits != 16)

@@ -11,6 +11,8 @@
 
 #include "io/file.h"
 #include "io/number.h"
+#include "runtime/format/byteorder.h"
+#include "runtime/format/model_format.h"
 #include "runtime/sample.h"
 #include "train_cmd.h"
 #include "trainer/contour.h"
@@ -92,6 +94,8 @@ static void phase_report(int verbose, const char *name, phase_clock *t)
 static int g_bin_rank = -1;
 static int g_bin_rank_given; /* --bin-rank on the command line (--rebasis defaults to 20) */
 static double g_bin_energy = FMTRAIN_BIN_ENERGY;
+static int g_r2d_rank = -1; /* --refine2d-rank: -1 off, 0 auto, else the rank */
+static fm_status factor_refine2d(fmt_model *m, int verbose);
 
 static fmt_train_params *params(void)
 {
@@ -189,7 +193,9 @@ void fmtrain_train_usage(FILE *fp)
             "  --refine2d-radius R  its point offsets within R x face size (default %g)\n"
             "  --refine2d-beta B, --refine2d-rate R  its shrinkage and learning rate\n"
             "                    (default %g, %g)\n"
-            "  --refine2d-noise S  pixel noise on its training samples (default %g)\n",
+            "  --refine2d-noise S  pixel noise on its training samples (default %g)\n"
+            "  --refine2d-rank R its moves in a basis of R components per stage, 1..64, auto\n"
+            "                    (--bin-energy) or off (default: off)\n",
             FMTRAIN_REFINE2D_DEFAULT, r2d.n_ferns, r2d.n_points, r2d.depth, r2d.per_shot, (double)r2d.radius,
             (double)r2d.beta, (double)r2d.learning_rate, (double)r2d.pixel_noise);
 }
@@ -222,20 +228,24 @@ int fmtrain_train_option(int argc, char **argv, int *i)
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
-    if (!strcmp(a, "--bin-rank")) {
+    const int is_bin_rank = !strcmp(a, "--bin-rank");
+    if (is_bin_rank || !strcmp(a, "--refine2d-rank")) {
+        /* auto (0), off (-1) or a rank up to the format's limit */
         const char *v = *i + 1 < argc ? argv[*i + 1] : NULL;
+        const int max = is_bin_rank ? FM_MAX_EXPR + 7 : FM_MODEL_MAX_REFINE2D_RANK;
+        int *out = is_bin_rank ? &g_bin_rank : &g_r2d_rank;
         double r = 0;
         if (v && !strcmp(v, "auto"))
-            g_bin_rank = 0;
+            *out = 0;
         else if (v && !strcmp(v, "off"))
-            g_bin_rank = -1;
-        else if (v && fmio_parse_double(v, &r) && r >= 1 && r <= FM_MAX_EXPR + 7 && r == (int)r)
-            g_bin_rank = (int)r;
+            *out = -1;
+        else if (v && fmio_parse_double(v, &r) && r >= 1 && r <= max && r == (int)r)
+            *out = (int)r;
         else {
-            fprintf(stderr, "fmtrain: --bin-rank needs auto, off or 1..%d\n", FM_MAX_EXPR + 7);
+            fprintf(stderr, "fmtrain: %s needs auto, off or 1..%d\n", a, max);
             return -1;
         }
-        g_bin_rank_given = 1;
+        g_bin_rank_given |= is_bin_rank;
         (*i)++;
         return 1;
     }
@@ -559,8 +569,18 @@ int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const 
     if (g_refine2d < 1)
         g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
     fmt_train_params *p = params();
+    if (g_r2d_rank >= 0 && !(fm__get_le16(buf + 6) & FM_MODEL_FLAG_BASIS)) {
+        fprintf(stderr, "fmtrain: %s: --refine2d-rank needs a model whose bins are in a basis (fmtrain "
+                        "--rebasis, then --add-refine2d)\n",
+                model_path);
+        goto done;
+    }
     if (!train_refine2d(model_path, setup, im, 0, NULL, buf, n, p->threads, p->seed, &m, verbose))
         goto done;
+    if (factor_refine2d(&m, verbose) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot factor the 2D refinement\n", model_path);
+        goto done;
+    }
     if ((st = fmt_model_append_refine2d(buf, n, &m, &res, &out_n)) != FM_OK) {
         fprintf(stderr, "fmtrain: %s: cannot add the refinement: %s\n", model_path, fm_strerror(st));
         goto done;
@@ -582,18 +602,36 @@ done:
     return rc;
 }
 
+/* "fmtrain: WHAT, rank (kept energy) per stage: ..." on stderr. */
+static void print_ranks(const char *what, const fmt_stage *st, int n, const double *kept)
+{
+    fprintf(stderr, "fmtrain: %s, rank (kept energy) per stage:", what);
+    for (int t = 0; t < n; t++)
+        fprintf(stderr, " %d (%.4f)", st[t].rank, kept[t]);
+    fprintf(stderr, "\n");
+}
+
 fm_status fmtrain_factor_bins(fmt_model *m, int verbose)
 {
     if (g_bin_rank < 0)
         return FM_OK;
     double kept[FM_MAX_STAGES];
     fm_status st = fmt_model_factor_bins(m, g_bin_rank, g_bin_energy, kept);
-    if (st == FM_OK && verbose) {
-        fprintf(stderr, "fmtrain: bin basis, rank (kept energy) per stage:");
-        for (int t = 0; t < m->n_stages; t++)
-            fprintf(stderr, " %d (%.4f)", m->stages[t].rank, kept[t]);
-        fprintf(stderr, "\n");
-    }
+    if (st == FM_OK && verbose)
+        print_ranks("bin basis", m->stages, m->n_stages, kept);
+    return st;
+}
+
+/* The refinement's stages in a basis (--refine2d-rank); FM_OK when off or
+ * the model has none. */
+static fm_status factor_refine2d(fmt_model *m, int verbose)
+{
+    if (g_r2d_rank < 0 || m->n_refine2d < 1)
+        return FM_OK;
+    double kept[FM_MODEL_MAX_REFINE2D];
+    fm_status st = fmt_model_factor_refine2d(m, g_r2d_rank, g_bin_energy, kept);
+    if (st == FM_OK && verbose)
+        print_ranks("2D refinement basis", m->refine2d, m->n_refine2d, kept);
     return st;
 }
 
@@ -628,6 +666,15 @@ int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose)
     }
     if (fmtrain_factor_bins(&m, verbose) != FM_OK) {
         fprintf(stderr, "fmtrain: %s: cannot factor the bins (out of memory?)\n", in_path);
+        goto out;
+    }
+    for (int t = 0; g_r2d_rank >= 0 && t < m.n_refine2d; t++)
+        if (m.refine2d[t].rank > 0) {
+            fprintf(stderr, "fmtrain: %s: its 2D refinement is in a basis already\n", in_path);
+            goto out;
+        }
+    if (factor_refine2d(&m, verbose) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot factor the 2D refinement\n", in_path);
         goto out;
     }
     uint8_t *buf = NULL;
@@ -777,6 +824,10 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
                "--refine2d N trains one anyway)\n",
                setup->dir);
     } else if (g_refine2d > 0 && !refine2d(setup, im, &in, p, &m, verbose)) {
+        goto out;
+    }
+    if (factor_refine2d(&m, verbose) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot factor the 2D refinement\n", out_path);
         goto out;
     }
     uint8_t *buf = NULL;

@@ -23,6 +23,7 @@
 #define FM_MODEL_FLAG_BASIS 16u   /* stage records carry a rank: bins as coefficients in a basis */
 #define FM_MODEL_FLAGS_KNOWN 31u
 #define FM_MODEL_MAX_REFINE2D 8   /* stages of the 2D landmark refinement */
+#define FM_MODEL_MAX_REFINE2D_RANK 64 /* a refinement stage's basis rank (the tracker's coefficient sums) */
 #define FM_MODEL_MAX_CAND 32      /* candidates per contour landmark */
 #define FM_CONTOUR_OUTERMOST 0    /* contour rule: the candidate projected outermost */
 #define FM_CONTOUR_YAW_MAP 1      /* contour rule: candidate index linear in the view yaw */

@@ -578,8 +578,10 @@ static fm_status read_refine2d(reader *r)
     for (int t = 0; t < n && st == FM_OK; t++) {
         fm__stage one; /* its counts, also when measuring (arrays NULL then) */
         st = read_stage(r, &one);
-        if (st == FM_OK && (one.n_ferns < 1 || one.rank != 0)) /* never factored */
+        if (st == FM_OK && one.n_ferns < 1)
             st = FM_E_MODEL_CORRUPT;
+        if (st == FM_OK && one.rank > FM_MODEL_MAX_REFINE2D_RANK)
+            st = FM_E_MODEL_LIMIT;
         if (st == FM_OK && stages)
             stages[t] = one;
     }
