@@ -356,20 +356,27 @@ START_TEST(test_factored_refinement)
     free(b0);
     free(b1);
 
-    /* random bins at rank 6: the layout, the kernel levels, the rejects */
+    /* a basis that would not save bytes is not made: 6 coefficients of 4
+     * bins of 4 ferns and 6 rows of 32 floats outweigh 4 x 4 x 32 bytes */
+    fx_tracking_model(&fm, 5);
+    add_refine2d(&fm, 1, 4, NAN, NAN);
+    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 6, 0, NULL), FM_OK);
+    ck_assert_int_eq(fm.refine2d[0].rank, 0);
+    fmt_model_free(&fm);
+    /* random bins at rank 3: the layout, the kernel levels, the rejects */
     fx_tracking_model(&fm, 5);
     add_refine2d(&fm, 3, 4, NAN, NAN);
-    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 6, 0, NULL), FM_OK);
+    ck_assert_int_eq(fmt_model_factor_refine2d(&fm, 3, 0, NULL), FM_OK);
     ck_assert_int_eq(fmt_model_serialize(&fm, &b1, &n1), FM_OK);
     fmt_model_free(&fm);
-    /* each stage: counts, 10 points, rank and reserved, 6 x 32 basis floats,
-     * 6 scales, 4 ferns of 6-wide bins */
-    const size_t stage = 4 + 10 * 14 + 4 + 6 * 32 * 4 + 6 * 4 + 4 * fm__model_fern_bytes(2, 6, 8);
+    /* each stage: counts, 10 points, rank and reserved, 3 x 32 basis floats,
+     * 3 scales, 4 ferns of 3-wide bins */
+    const size_t stage = 4 + 10 * 14 + 4 + 3 * 32 * 4 + 3 * 4 + 4 * fm__model_fern_bytes(2, 3, 8);
     const size_t sec = n1 - 4 - (4 + 3 * stage); /* before the CRC: the section last */
     ck_assert_uint_eq(b1[sec], 3);
-    ck_assert_uint_eq(b1[sec + 4 + 4 + 140], 6); /* stage 0's rank, little-endian u16 */
+    ck_assert_uint_eq(b1[sec + 4 + 4 + 140], 3); /* stage 0's rank, little-endian u16 */
     ck_assert_int_eq(load(b1, n1, &m1), FM_OK);
-    ck_assert_int_eq(m1->refine2d[0].rank, 6);
+    ck_assert_int_eq(m1->refine2d[0].rank, 3);
     levels_agree(m1, &cfg);
     uint8_t *c = malloc(n1);
     const struct {

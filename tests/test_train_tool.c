@@ -277,13 +277,21 @@ START_TEST(test_tool_trains_and_writes)
     b1 = slurp(out1, &n1);
     ck_assert_uint_eq((unsigned char)b1[6] & 16u, 16u);
     ck_assert_int_eq(loaded_info(b1, n1, NULL).n_stages, 2);
-    snprintf(args, sizeof args, SMALL " --bin-rank 20 -q %s %s", g_dir, out2);
+    snprintf(args, sizeof args, SMALL " --bin-rank 20 --refine2d-rank off -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_rank20"), 0);
     b2 = slurp(out2, &n2);
     ck_assert_uint_eq((unsigned char)b2[6] & 16u, 0u);
     free(b2);
+    /* the default: plain regressor bins, the refinement's moves in a
+     * basis (--refine2d-rank 32), which sets the flag */
     snprintf(args, sizeof args, SMALL " -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_default"), 0);
+    b2 = slurp(out2, &n2);
+    ck_assert_uint_eq((unsigned char)b2[6] & 16u, 16u);
+    ck_assert_int_ge(loaded_info(b2, n2, NULL).n_refine2d, 1);
+    free(b2);
+    snprintf(args, sizeof args, SMALL " --refine2d-rank off -q %s %s", g_dir, out2);
+    ck_assert_int_eq(run(args, "train_r2d_plain"), 0);
     b2 = slurp(out2, &n2);
     ck_assert_uint_eq((unsigned char)b2[6] & 16u, 0u);
     free(b2);

@@ -244,9 +244,18 @@ fm_status fmt_model_factor_refine2d(fmt_model *m, int rank, double energy, doubl
     for (int a = 0; a < dim; a++)
         S[(size_t)a * dim + a] = 1.0;
     fm_status st = FM_OK;
+    const size_t nb = (size_t)1 << m->refine2d_depth;
     for (int t = 0; st == FM_OK && t < m->n_refine2d; t++) {
         double k = 1.0;
-        if (m->refine2d[t].n_ferns > 0)
+        const size_t nf = (size_t)m->refine2d[t].n_ferns;
+        /* A basis must save bytes: r coefficients per bin plus r rows of dim
+         * floats against dim values per bin (a small refinement of a few
+         * ferns stays plain). An energy rule's rank is not known before:
+         * its stage is left plain only when even one component would not
+         * save bytes. */
+        const int r_max = rank > 0 ? rank : 1;
+        const int worth = nf > 0 && nf * nb * (size_t)r_max + (size_t)r_max * dim * 4 < nf * nb * (size_t)dim;
+        if (worth)
             st = factor_stage(&m->refine2d[t], dim, m->refine2d_depth, S, S, rank, energy, &k);
         /* an energy rule may want more than the runtime's limit */
         if (st == FM_OK && m->refine2d[t].rank > FM_MODEL_MAX_REFINE2D_RANK)

@@ -161,8 +161,10 @@ void fmt_model_free(fmt_model *m);
 fm_status fmt_model_factor_bins(fmt_model *m, int rank, double energy, double *kept);
 /* The same for the 2D refinement's stages (their moves in landmark pixels,
  * the Euclidean metric), rank capped at FM_MODEL_MAX_REFINE2D_RANK; kept
- * (may be NULL) gets n_refine2d kept-energy shares. FM_E_ARG when a stage
- * is factored already or an energy rule needs more than the cap. */
+ * (may be NULL) gets n_refine2d kept-energy shares. A stage whose basis
+ * would not save bytes (a few ferns: the basis rows outweigh the bins) stays
+ * plain. FM_E_ARG when a stage is factored already or an energy rule needs
+ * more than the cap. */
 fm_status fmt_model_factor_refine2d(fmt_model *m, int rank, double energy, double *kept);
 
 /* A model.bin (data, size bytes) back into m (fmt_model_init'ed here; free

@@ -43,6 +43,8 @@ static double g_reexpress_min = FMTRAIN_REEXPRESS_MIN, g_reexpress_max = FMTRAIN
 static const char *g_reexpress_dump;
 /* the 2D landmark refinement (docs/training.md, "2D landmark refinement") */
 #define FMTRAIN_REFINE2D_DEFAULT 3
+/* the refinement's moves in a basis of 32 per stage (docs/training.md "Bin basis") */
+#define FMTRAIN_REFINE2D_RANK 32
 static int g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
 static int g_refine2d_given; /* --refine2d on the command line */
 static fmt_refine2d_params g_r2;
@@ -94,7 +96,7 @@ static void phase_report(int verbose, const char *name, phase_clock *t)
 static int g_bin_rank = -1;
 static int g_bin_rank_given; /* --bin-rank on the command line (--rebasis defaults to 20) */
 static double g_bin_energy = FMTRAIN_BIN_ENERGY;
-static int g_r2d_rank = -1; /* --refine2d-rank: -1 off, 0 auto, else the rank */
+static int g_r2d_rank = FMTRAIN_REFINE2D_RANK; /* --refine2d-rank: -1 off, 0 auto, else the rank */
 static fm_status factor_refine2d(fmt_model *m, int verbose);
 
 static fmt_train_params *params(void)
@@ -195,9 +197,9 @@ void fmtrain_train_usage(FILE *fp)
             "                    (default %g, %g)\n"
             "  --refine2d-noise S  pixel noise on its training samples (default %g)\n"
             "  --refine2d-rank R its moves in a basis of R components per stage, 1..64, auto\n"
-            "                    (--bin-energy) or off (default: off)\n",
+            "                    (--bin-energy) or off (default %d)\n",
             FMTRAIN_REFINE2D_DEFAULT, r2d.n_ferns, r2d.n_points, r2d.depth, r2d.per_shot, (double)r2d.radius,
-            (double)r2d.beta, (double)r2d.learning_rate, (double)r2d.pixel_noise);
+            (double)r2d.beta, (double)r2d.learning_rate, (double)r2d.pixel_noise, FMTRAIN_REFINE2D_RANK);
 }
 
 int fmtrain_train_option(int argc, char **argv, int *i)
@@ -569,19 +571,31 @@ int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const 
     if (g_refine2d < 1)
         g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
     fmt_train_params *p = params();
-    if (g_r2d_rank >= 0 && !(fm__get_le16(buf + 6) & FM_MODEL_FLAG_BASIS)) {
-        fprintf(stderr, "fmtrain: %s: --refine2d-rank needs a model whose bins are in a basis (fmtrain "
-                        "--rebasis, then --add-refine2d)\n",
-                model_path);
-        goto done;
-    }
     if (!train_refine2d(model_path, setup, im, 0, NULL, buf, n, p->threads, p->seed, &m, verbose))
         goto done;
     if (factor_refine2d(&m, verbose) != FM_OK) {
         fprintf(stderr, "fmtrain: %s: cannot factor the 2D refinement\n", model_path);
         goto done;
     }
-    if ((st = fmt_model_append_refine2d(buf, n, &m, &res, &out_n)) != FM_OK) {
+    int factored = 0;
+    for (int t = 0; t < m.n_refine2d; t++)
+        factored |= m.refine2d[t].rank > 0;
+    if (factored && !(fm__get_le16(buf + 6) & FM_MODEL_FLAG_BASIS)) {
+        /* the basis flag gives every stage record a rank field: the whole
+         * file is written again (as the full training writes it) */
+        fmt_model full;
+        if ((st = fmt_model_load(buf, n, &full)) == FM_OK) {
+            full.n_refine2d = m.n_refine2d;
+            full.refine2d_depth = m.refine2d_depth;
+            full.refine2d = m.refine2d;
+            m.refine2d = NULL;
+            m.n_refine2d = 0;
+            st = fmt_model_serialize_ex(&full, buf[22], &res, &out_n);
+            fmt_model_free(&full);
+        }
+    } else
+        st = fmt_model_append_refine2d(buf, n, &m, &res, &out_n);
+    if (st != FM_OK) {
         fprintf(stderr, "fmtrain: %s: cannot add the refinement: %s\n", model_path, fm_strerror(st));
         goto done;
     }
@@ -653,15 +667,15 @@ int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose)
         return 1;
     }
     int rc = 1;
-    for (int t = 0; t < m.n_stages; t++)
+    if (!g_bin_rank_given)
+        g_bin_rank = FMTRAIN_BIN_RANK;
+    for (int t = 0; g_bin_rank >= 0 && t < m.n_stages; t++)
         if (m.stages[t].rank > 0) {
             fprintf(stderr, "fmtrain: %s: its bins are in a basis already\n", in_path);
             goto out;
         }
-    if (!g_bin_rank_given)
-        g_bin_rank = FMTRAIN_BIN_RANK;
-    if (g_bin_rank < 0) {
-        fprintf(stderr, "fmtrain: --rebasis with --bin-rank off would copy the model\n");
+    if (g_bin_rank < 0 && g_r2d_rank < 0) {
+        fprintf(stderr, "fmtrain: --rebasis with --bin-rank off (and no --refine2d-rank) would copy the model\n");
         goto out;
     }
     if (fmtrain_factor_bins(&m, verbose) != FM_OK) {
