@@ -67,8 +67,11 @@ static void sphere_free(sphere *s)
 
 /* The analytic image: albedo * (amb + (1 - amb) max(0, n . d)) on the sphere,
  * a horizontal ramp behind it; mask[o] = 1 on the sphere, 2 within 3 px of its
- * outline (left out of the comparisons), 0 off it. */
-static void render(const float d[3], float amb, float albedo, uint8_t *img, uint8_t *mask)
+ * outline (left out of the comparisons), 0 off it. hair: the sphere's top
+ * (n_y > HAIR_NY) has a third of the albedo, mask 3 (a dark cap, as hair is
+ * on a head). */
+#define HAIR_NY 0.45f
+static void render(const float d[3], float amb, float albedo, int hair, uint8_t *img, uint8_t *mask)
 {
     const float cx = 0.5f * (W - 1), cy = 0.5f * (H - 1);
     const float r_px = FOCAL * RAD / sqrtf(DIST * DIST - RAD * RAD);
@@ -84,9 +87,10 @@ static void render(const float d[3], float amb, float albedo, uint8_t *img, uint
                 float t = (b - sqrtf(disc)) / n2;
                 float n[3] = {t * dir[0] / RAD, t * dir[1] / RAD, (t * dir[2] + DIST) / RAD};
                 float lam = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
-                float v = albedo * (amb + (1 - amb) * (lam > 0 ? lam : 0));
+                const int cap = hair && n[1] > HAIR_NY;
+                float v = (cap ? albedo / 3 : albedo) * (amb + (1 - amb) * (lam > 0 ? lam : 0));
                 img[o] = (uint8_t)lroundf(v > 255 ? 255 : v);
-                mask[o] = fabsf(rr - r_px) < 3 ? 2 : 1;
+                mask[o] = fabsf(rr - r_px) < 3 ? 2 : cap ? 3 : 1;
             } else {
                 img[o] = (uint8_t)(40 + x / 2);
                 mask[o] = fabsf(rr - r_px) < 3 ? 2 : 0;
@@ -107,11 +111,11 @@ START_TEST(test_relight_sphere)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
     static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
     const float front[3] = {0, 0, 1}, side[3] = {1, 0, 0};
-    render(front, 0.1f, 220, src, mask);
-    render(side, 0.2f, 220, want, m2);
+    render(front, 0.1f, 220, 0, src, mask);
+    render(side, 0.2f, 220, 0, want, m2);
     float x[7];
     pose(x);
     fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 0.5f, 1.0f, 0.0f, 1};
@@ -172,29 +176,104 @@ START_TEST(test_relight_sphere)
 }
 END_TEST
 
+/* Mean |k got - want| over the mask-1 pixels, k the best gain. */
+static double gain_matched_error(const uint8_t *got, const uint8_t *want, const uint8_t *mask)
+{
+    double sw = 0, sg = 0, err = 0;
+    int n = 0;
+    for (int o = 0; o < W * H; o++)
+        if (mask[o] == 1) {
+            sw += want[o];
+            sg += got[o];
+            n++;
+        }
+    ck_assert(sg > 0 && n > 0);
+    for (int o = 0; o < W * H; o++)
+        if (mask[o] == 1)
+            err += fabs(sw / sg * got[o] - want[o]);
+    return err / n;
+}
+
+START_TEST(test_relight_landmark_hull)
+{
+    /* A sphere with a dark cap (hair): fitted over the whole mesh, the
+     * original shading takes the cap's albedo for light from below; fitted
+     * inside the landmarks (a ring of points below the cap) it does not, and
+     * the relit skin matches the side-lit rendering better. */
+    sphere s;
+    sphere_make(&s);
+    enum { NL = 12 };
+    float lm[NL * 3];
+    for (int k = 0; k < NL; k++) {
+        const float a = 2 * 3.14159265f * (float)k / NL;
+        float n[3] = {0.55f * cosf(a), 0.5f * sinf(a) - 0.15f, 0};
+        n[2] = sqrtf(1 - n[0] * n[0] - n[1] * n[1]);
+        for (int c = 0; c < 3; c++)
+            lm[3 * k + c] = RAD * n[c];
+    }
+    const fmt_relight_mesh whole = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    const fmt_relight_mesh inner = {s.nv, s.nt, 0, s.v, NULL, s.t, NL, lm, NULL};
+    static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
+    const float front[3] = {0, 0.6f, 0.8f}, side[3] = {1, 0, 0};
+    render(front, 0.15f, 220, 1, src, mask);
+    render(side, 0.2f, 220, 1, want, m2);
+    float x[7];
+    pose(x);
+    fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 1.0f, 1.0f, 0.0f, 1};
+    fm_image im = {src, W, H, W, 1};
+    ck_assert_int_eq(fmt_relight_image(&whole, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
+    const double e_whole = gain_matched_error(got, want, mask);
+    ck_assert_int_eq(fmt_relight_image(&inner, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
+    const double e_inner = gain_matched_error(got, want, mask);
+    fprintf(stderr, "relight hull: mean |error| on the skin %.2f gray levels inside the landmarks, %.2f over the "
+                    "whole mesh\n", e_inner, e_whole);
+    ck_assert_msg(e_inner < 0.7 * e_whole, "inside the landmarks %.2f, whole mesh %.2f", e_inner, e_whole);
+    /* landmarks behind the camera or too few of them: the whole mesh */
+    const fmt_relight_mesh two = {s.nv, s.nt, 0, s.v, NULL, s.t, 2, lm, NULL};
+    uint8_t *a = malloc((size_t)W * H);
+    ck_assert_ptr_nonnull(a);
+    ck_assert_int_eq(fmt_relight_image(&two, &im, x, FOCAL, &L, 1, a, NULL), FM_OK);
+    ck_assert_int_eq(fmt_relight_image(&whole, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
+    ck_assert(memcmp(a, got, (size_t)W * H) == 0);
+    /* landmarks without their expression deltas are refused */
+    const fmt_relight_mesh bad = {s.nv, s.nt, 1, s.v, s.v, s.t, NL, lm, NULL};
+    ck_assert_int_eq(fmt_relight_image(&bad, &im, x, FOCAL, &L, 1, a, NULL), FM_E_ARG);
+    free(a);
+    sphere_free(&s);
+}
+END_TEST
+
+/* One mesh of two copies of s: the first moved by big, the second scaled by
+ * k and moved by small (model coordinates); *v and *t are malloc'd. */
+static void two_spheres(const sphere *s, const float big[3], const float small[3], float k, float **v,
+                        int32_t **t)
+{
+    const int nv = s->nv, nt = s->nt;
+    *v = malloc((size_t)2 * nv * 3 * sizeof **v);
+    *t = malloc((size_t)2 * nt * 3 * sizeof **t);
+    ck_assert(*v && *t);
+    for (int i = 0; i < nv; i++)
+        for (int a = 0; a < 3; a++) {
+            (*v)[3 * i + a] = s->v[3 * i + a] + big[a];
+            (*v)[3 * (nv + i) + a] = k * s->v[3 * i + a] + small[a];
+        }
+    for (int i = 0; i < 3 * nt; i++) {
+        (*t)[i] = s->t[i];
+        (*t)[3 * nt + i] = s->t[i] + nv;
+    }
+}
+
 START_TEST(test_relight_shadow)
 {
     /* two spheres: the front one (nearer the camera, to the image right)
      * shades the one behind it from a light on the right */
     sphere s;
     sphere_make(&s);
-    const int nv = s.nv, nt = s.nt;
-    float *v = malloc((size_t)2 * nv * 3 * sizeof *v);
-    int32_t *t = malloc((size_t)2 * nt * 3 * sizeof *t);
-    ck_assert(v && t);
-    for (int i = 0; i < nv; i++) {
-        v[3 * i] = s.v[3 * i] - 5;
-        v[3 * i + 1] = s.v[3 * i + 1];
-        v[3 * i + 2] = s.v[3 * i + 2];
-        v[3 * (nv + i)] = 0.5f * s.v[3 * i] + 2;
-        v[3 * (nv + i) + 1] = 0.5f * s.v[3 * i + 1];
-        v[3 * (nv + i) + 2] = 0.5f * s.v[3 * i + 2] + 1;
-    }
-    for (int i = 0; i < 3 * nt; i++) {
-        t[i] = s.t[i];
-        t[3 * nt + i] = s.t[i] + nv;
-    }
-    const fmt_relight_mesh mesh = {2 * nv, 2 * nt, 0, v, NULL, t};
+    float *v;
+    int32_t *t;
+    const float big[3] = {-5, 0, 0}, small[3] = {2, 0, 1};
+    two_spheres(&s, big, small, 0.5f, &v, &t);
+    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL};
     static uint8_t src[W * H], a[W * H], b[W * H];
     memset(src, 150, sizeof src);
     float x[7];
@@ -219,15 +298,124 @@ START_TEST(test_relight_shadow)
 }
 END_TEST
 
+/* The first t > 1e-4 where the ray o + t u meets the sphere (c, r), or -1. */
+static float ray_sphere(const float o[3], const float u[3], const float c[3], float r)
+{
+    float oc[3] = {o[0] - c[0], o[1] - c[1], o[2] - c[2]};
+    float b = oc[0] * u[0] + oc[1] * u[1] + oc[2] * u[2], uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+    float cc = oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2] - r * r, disc = b * b - uu * cc;
+    if (disc < 0)
+        return -1;
+    float t = (-b - sqrtf(disc)) / uu;
+    if (t <= 1e-4f)
+        t = (-b + sqrtf(disc)) / uu;
+    return t > 1e-4f ? t : -1;
+}
+
+/* The sphere and a small one above and in front of it (PAIR_C, PAIR_R),
+ * ray-traced under the light d with cast shadows: 200 (amb + (1 - amb)
+ * max(0, n . d) vis); shadow[o] = 1 where the big sphere is in the small
+ * one's shadow, 2 on the spheres' other pixels (0 within 3 px of an outline,
+ * where the mesh and the spheres may differ), 0 off them. */
+static const float PAIR_C[2][3] = {{0, 0, -DIST}, {0, 3.5f, -DIST + 5.5f}}, PAIR_R[2] = {RAD, 0.25f * RAD};
+static void render_pair(const float d[3], float amb, uint8_t *img, uint8_t *shadow)
+{
+    const float(*C)[3] = PAIR_C, *R = PAIR_R;
+    const float cx = 0.5f * (W - 1), cy = 0.5f * (H - 1), o0[3] = {0, 0, 0};
+    for (int y = 0; y < H; y++)
+        for (int x = 0; x < W; x++) {
+            const int o = y * W + x;
+            const float u[3] = {((float)x - cx) / FOCAL, -((float)y - cy) / FOCAL, -1};
+            float t0 = ray_sphere(o0, u, C[0], R[0]), t1 = ray_sphere(o0, u, C[1], R[1]);
+            int k = t1 > 0 && (t0 < 0 || t1 < t0) ? 1 : t0 > 0 ? 0 : -1;
+            img[o] = 30;
+            shadow[o] = 0;
+            if (k < 0)
+                continue;
+            const float t = k ? t1 : t0, p[3] = {t * u[0], t * u[1], t * u[2]};
+            const float n[3] = {(p[0] - C[k][0]) / R[k], (p[1] - C[k][1]) / R[k], (p[2] - C[k][2]) / R[k]};
+            float lam = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+            const int shaded = lam > 0 && ray_sphere(p, d, C[1 - k], R[1 - k]) > 0;
+            lam = lam > 0 && !shaded ? lam : 0;
+            img[o] = (uint8_t)lroundf(200 * (amb + (1 - amb) * lam));
+            int edge = 0;
+            for (int q = 0; q < 2; q++) {
+                /* the outline: the rays 3 px either side of this one meet sphere q or not */
+                int in = 0;
+                for (int e = -1; e <= 1; e += 2) {
+                    const float ux[3] = {u[0] + 3.0f * e / FOCAL, u[1], u[2]}, uy[3] = {u[0], u[1] + 3.0f * e / FOCAL, u[2]};
+                    in += (ray_sphere(o0, ux, C[q], R[q]) > 0) + (ray_sphere(o0, uy, C[q], R[q]) > 0);
+                }
+                edge |= in > 0 && in < 4;
+            }
+            shadow[o] = edge ? 0 : shaded && k == 0 ? 1 : 2;
+        }
+}
+
+START_TEST(test_relight_source_shadow)
+{
+    /* The shot lit from above and in front, the small sphere casting its
+     * shadow on the big one's face; relit from the camera, where nothing
+     * visible shades the big sphere, the shadowed patch must come out as
+     * bright as the analytic rendering says (the shot's shadow is not kept),
+     * up to the gain. */
+    sphere s;
+    sphere_make(&s);
+    float *v;
+    int32_t *t;
+    /* model coordinates: pose() moves them by -DIST in z */
+    const float big[3] = {PAIR_C[0][0], PAIR_C[0][1], PAIR_C[0][2] + DIST};
+    const float small[3] = {PAIR_C[1][0], PAIR_C[1][1], PAIR_C[1][2] + DIST};
+    two_spheres(&s, big, small, PAIR_R[1] / RAD, &v, &t);
+    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL};
+    static uint8_t src[W * H], want[W * H], got[W * H], sh_src[W * H], sh_new[W * H];
+    const float d_src[3] = {0.0f, 0.6f, 0.8f}, d_new[3] = {0, 0, 1};
+    render_pair(d_src, 0.2f, src, sh_src);
+    render_pair(d_new, 0.2f, want, sh_new);
+    float x[7];
+    pose(x);
+    fm_image im = {src, W, H, W, 1};
+    fmt_light L = {{0, 0, 1}, 0.2f, 1.0f, 1.0f, 1.0f, 0.0f, 1};
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
+    /* the gain from the pixels lit in both, then got / want in the patch the
+     * shot has in shadow: 0.20 when the estimate ignores the shot's shadows
+     * (measured), 0.64 with them (not 1: the fit's constant c0, which is all
+     * that lights the patch, is above the true ambient) */
+    double sw = 0, sg = 0, rs = 0;
+    int n_lit = 0, n_sh = 0;
+    for (int o = 0; o < W * H; o++) {
+        if (sh_src[o] == 2 && sh_new[o] == 2) {
+            sw += want[o];
+            sg += got[o];
+            n_lit++;
+        }
+    }
+    ck_assert(n_lit > 500 && sg > 0);
+    const double k = sw / sg;
+    for (int o = 0; o < W * H; o++)
+        if (sh_src[o] == 1 && sh_new[o] == 2 && want[o] > 0) {
+            rs += k * got[o] / want[o];
+            n_sh++;
+        }
+    ck_assert_int_gt(n_sh, 50);
+    rs /= n_sh;
+    fprintf(stderr, "relight source shadow: %d px in the shot's shadow, relit / true %.3f there\n", n_sh, rs);
+    ck_assert_msg(rs > 0.5 && rs < 1.3, "relit / true in the shot's shadow %.3f", rs);
+    free(v);
+    free(t);
+    sphere_free(&s);
+}
+END_TEST
+
 START_TEST(test_relight_threads_and_args)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
     static uint8_t p0[W * H], p1[W * H], mask[W * H];
     const float front[3] = {0, 0, 1};
-    render(front, 0.3f, 200, p0, mask);
-    render(front, 0.5f, 180, p1, mask);
+    render(front, 0.3f, 200, 0, p0, mask);
+    render(front, 0.5f, 180, 0, p1, mask);
     fm_image im[2] = {{p0, W, H, W, 1}, {p1, W, H, W, 1}};
     float x[14];
     pose(x);
@@ -334,7 +522,9 @@ static Suite *relight_suite(void)
     TCase *tc = tcase_create("relight");
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, test_relight_sphere);
+    tcase_add_test(tc, test_relight_landmark_hull);
     tcase_add_test(tc, test_relight_shadow);
+    tcase_add_test(tc, test_relight_source_shadow);
     tcase_add_test(tc, test_relight_threads_and_args);
     tcase_add_test(tc, test_train_set_relit);
     suite_add_tcase(s, tc);

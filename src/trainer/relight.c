@@ -8,7 +8,11 @@
  *   3. the original shading, estimated as the least-squares first-order
  *      spherical-harmonic fit I ~ c0 + c . n over the face pixels (constant
  *      albedo; a second fit without the pixels the first one explains worst:
- *      eyes, cast shadows, highlights);
+ *      eyes, cast shadows, highlights); when the mesh has landmarks, over the
+ *      pixels inside their convex hull only, so that hair, ears and neck,
+ *      whose albedo is not the skin's, do not bend the fit; then lowered
+ *      where the mesh shades itself along the fit's dominant light (the
+ *      shot's own cast shadows, which the ratio would otherwise keep);
  *   4. the new shading ambient + (1 - ambient) max(0, n . d) vis, vis from a
  *      shadow map of the mesh along d (orthographic, 3x3 cells);
  *   5. the ratio new / original on the face (scaled to the light's face gain),
@@ -31,6 +35,7 @@
 #define SHADOW_N 192             /* shadow-map cells per side */
 #define FEATHER 2                /* box-blur radius of the ratio image, px */
 #define PI_F 3.14159265f
+#define MIN_HULL_SAMPLES 200     /* fewer face pixels inside the landmarks: fit the whole mesh */
 
 static float dot3(const float *a, const float *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
@@ -78,6 +83,9 @@ int fmt__mesh_image_ok(const fmt_relight_mesh *mesh, const fm_image *src, float 
     if (!mesh || !src || fm_image_check(src) != FM_OK || src->pixel_step != 1 || mesh->n_verts < 3 ||
         mesh->n_tris < 1 || mesh->n_expr < 0 || !mesh->B0 || !mesh->tris || (mesh->n_expr > 0 && !mesh->deltas) ||
         !(focal > 0))
+        return 0;
+    if (mesh->n_landmarks < 0 ||
+        (mesh->n_landmarks > 0 && (!mesh->lm_b0 || (mesh->n_expr > 0 && !mesh->lm_deltas))))
         return 0;
     for (size_t i = 0; i < 3 * (size_t)mesh->n_tris; i++)
         if (mesh->tris[i] < 0 || mesh->tris[i] >= mesh->n_verts)
@@ -332,6 +340,82 @@ static float shadow_vis(const shadow_map *sm, const float *p)
     return (float)lit / 9.0f;
 }
 
+/* The camera-space point of face pixel o (tid[o] >= 0) on the posed mesh P. */
+static void pixel_point(const fmt_relight_mesh *mesh, const float *P, const int32_t *tid, const float *bary,
+                        size_t o, float p[3])
+{
+    const int32_t *tv = mesh->tris + 3 * (size_t)tid[o];
+    const float l1 = bary[2 * o], l2 = bary[2 * o + 1], l0 = 1 - l1 - l2;
+    for (int a = 0; a < 3; a++)
+        p[a] = l0 * P[3 * (size_t)tv[0] + a] + l1 * P[3 * (size_t)tv[1] + a] + l2 * P[3 * (size_t)tv[2] + a];
+}
+
+static int cmp_xy(const void *a, const void *b)
+{
+    const float *p = a, *q = b;
+    return p[0] < q[0] ? -1 : p[0] > q[0] ? 1 : p[1] < q[1] ? -1 : p[1] > q[1];
+}
+
+static float turn(const float *o, const float *a, const float *b)
+{
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+}
+
+/* The convex hull of the n >= 1 points pt (x, y pairs; sorted in place) by
+ * the monotone chain: its corners into hull (room for 2 n points), each turn
+ * from one to the next positive (turn() > 0), without repeats. Returns the
+ * corner count. */
+static int convex_hull(float *pt, int n, float *hull)
+{
+    qsort(pt, (size_t)n, 2 * sizeof *pt, cmp_xy);
+    int k = 0;
+    for (int i = 0; i < n; i++) { /* one chain left to right */
+        while (k >= 2 && turn(hull + 2 * (k - 2), hull + 2 * (k - 1), pt + 2 * i) <= 0)
+            k--;
+        memcpy(hull + 2 * k++, pt + 2 * i, 2 * sizeof *pt);
+    }
+    for (int i = n - 2, t = k + 1; i >= 0; i--) { /* the other right to left */
+        while (k >= t && turn(hull + 2 * (k - 2), hull + 2 * (k - 1), pt + 2 * i) <= 0)
+            k--;
+        memcpy(hull + 2 * k++, pt + 2 * i, 2 * sizeof *pt);
+    }
+    return k > 1 ? k - 1 : k; /* the last corner is the first one again */
+}
+
+/* 1 when (x, y) is inside or on the convex polygon hull (n >= 3 corners of
+ * one turning direction, as convex_hull gives them). */
+static int in_hull(const float *hull, int n, float x, float y)
+{
+    const float p[2] = {x, y};
+    for (int k = 0; k < n; k++)
+        if (turn(hull + 2 * k, hull + 2 * ((k + 1) % n), p) < 0)
+            return 0;
+    return 1;
+}
+
+/* The convex hull of the shot's landmarks under x in image pixels (of the
+ * landmarks in front of the camera); its corner count, 0 when it has fewer
+ * than 3. lm: room for 6 n_landmarks floats, hull for 4 n_landmarks. */
+static int landmark_hull(const fmt_relight_mesh *mesh, const float *x, float focal, int W, int H, float *lm,
+                         float *hull)
+{
+    const int nl = mesh->n_landmarks;
+    const fmt_relight_mesh lmesh = {nl, 0, mesh->n_expr, mesh->lm_b0, mesh->lm_deltas, NULL, 0, NULL, NULL};
+    float *P = lm + 3 * (size_t)nl; /* after the pixels (2 nl) and the depths (nl) */
+    fmt__pose_mesh(&lmesh, x, focal, W, H, P, lm, lm + 2 * (size_t)nl);
+    int n = 0;
+    for (int k = 0; k < nl; k++)
+        if (lm[2 * k] > -1e8f) {
+            lm[2 * n] = lm[2 * k];
+            lm[2 * n + 1] = lm[2 * k + 1];
+            n++;
+        }
+    if (n < 3)
+        return 0;
+    const int nh = convex_hull(lm, n, hull);
+    return nh >= 3 ? nh : 0;
+}
+
 fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, const float *x,
                             float focal, const fmt_light *L, uint64_t noise_seed, uint8_t *dst,
                             int *face_px)
@@ -349,12 +433,17 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
     float *tmp = malloc(npx * sizeof *tmp), *sam = malloc(npx * 4 * sizeof *sam);
     int32_t *tid = malloc(npx * sizeof *tid);
     uint8_t *keep = malloc((size_t)nt);
+    const size_t nl = (size_t)mesh->n_landmarks;
+    float *lm = malloc(6 * nl * sizeof *lm + 1), *hull = malloc(4 * nl * sizeof *hull + 1);
+    float *shf = malloc(npx * sizeof *shf);
     shadow_map sm;
     sm.key = malloc((size_t)SHADOW_N * SHADOW_N * sizeof *sm.key);
     fm_status st = FM_E_NOMEM;
-    if (!P || !N || !xy || !vkey || !zbuf || !bary || !pn || !ratio || !tmp || !tid || !keep || !sm.key || !sam)
+    if (!P || !N || !xy || !vkey || !zbuf || !bary || !pn || !ratio || !tmp || !tid || !keep || !sm.key || !sam ||
+        !lm || !hull || !shf)
         goto out;
     st = FM_OK;
+    const int n_hull = nl > 0 ? landmark_hull(mesh, x, focal, W, H, lm, hull) : 0;
 
     /* 1. the posed mesh and its normals in camera space */
     fmt__pose_mesh(mesh, x, focal, W, H, P, xy, vkey);
@@ -398,7 +487,8 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
             const int g = src->data[(size_t)y * src->stride + xx];
             mean_i += g;
             count++;
-            if (g >= 3 && g <= 250) { /* clipped pixels say nothing of the shading */
+            /* clipped pixels say nothing of the shading */
+            if (g >= 3 && g <= 250 && (!n_hull || in_hull(hull, n_hull, (float)xx, (float)y))) {
                 float *q = sam + 4 * n_sam++;
                 q[0] = (float)g;
                 memcpy(q + 1, n, 3 * sizeof *q);
@@ -406,6 +496,19 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
         }
     if (face_px)
         *face_px = count;
+    if (n_hull && n_sam < MIN_HULL_SAMPLES) { /* a face too small or hidden: the whole mesh */
+        n_sam = 0;
+        for (int y = by0; y <= by1; y++)
+            for (int xx = bx0; xx <= bx1; xx++) {
+                size_t o = (size_t)y * W + xx;
+                const int g = src->data[(size_t)y * src->stride + xx];
+                if (tid[o] >= 0 && g >= 3 && g <= 250) {
+                    float *q = sam + 4 * n_sam++;
+                    q[0] = (float)g;
+                    memcpy(q + 1, pn + 3 * o, 3 * sizeof *q);
+                }
+            }
+    }
 
     /* 3. the original shading */
     float c[4] = {0, 0, 0, 0};
@@ -413,6 +516,27 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
     if (sd >= 0)
         sd = fit_shading(sam, n_sam, 2.0f * sd + 1.0f, c) >= 0 ? sd : -1.0f;
     mean_i = count > 0 ? mean_i / count : 0;
+    /* The shot's own cast shadows. Read as one light and an ambient, the fit
+     * is c0 + |c| (n . l) with l = c / |c|: where the fitted mesh shades
+     * itself along l (the nose on the cheek, the jaw on the neck) only c0
+     * lights it, so the estimate there is lowered by |c| max(0, n . l) times
+     * the occluded share; else the ratio would keep the shot's shadows under
+     * every new light. shf: that term per face pixel. */
+    float ls[3] = {c[1], c[2], c[3]};
+    const float c_len = sqrtf(dot3(ls, ls));
+    normalize3(ls);
+    const int src_shadows = sd >= 0 && c_len > 0 && shadow_build(&sm, P, nv, mesh->tris, nt, ls, xy, vkey);
+    if (src_shadows)
+        for (int y = by0; y <= by1; y++)
+            for (int xx = bx0; xx <= bx1; xx++) {
+                const size_t o = (size_t)y * W + xx;
+                if (tid[o] < 0)
+                    continue;
+                const float ld = dot3(pn + 3 * o, ls);
+                float p[3];
+                pixel_point(mesh, P, tid, bary, o, p);
+                shf[o] = ld > 0 ? c_len * ld * (1.0f - shadow_vis(&sm, p)) : 0.0f;
+            }
 
     /* 4.-5. the ratio image */
     for (size_t o = 0; o < npx; o++)
@@ -427,15 +551,14 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
                 if (tid[o] < 0)
                     continue;
                 const float *n = pn + 3 * o;
-                float so = fmaxf(c[0] + c[1] * n[0] + c[2] * n[1] + c[3] * n[2], floor_o);
+                float so = c[0] + c[1] * n[0] + c[2] * n[1] + c[3] * n[2];
+                if (src_shadows)
+                    so -= shf[o];
+                so = fmaxf(so, floor_o);
                 float lam = fmaxf(0.0f, dot3(n, L->dir));
                 if (shadows && lam > 0) {
-                    const int32_t *tv = mesh->tris + 3 * (size_t)tid[o];
-                    const float l1 = bary[2 * o], l2 = bary[2 * o + 1], l0 = 1 - l1 - l2;
                     float p[3];
-                    for (int a = 0; a < 3; a++)
-                        p[a] = l0 * P[3 * (size_t)tv[0] + a] + l1 * P[3 * (size_t)tv[1] + a] +
-                               l2 * P[3 * (size_t)tv[2] + a];
+                    pixel_point(mesh, P, tid, bary, o, p);
                     lam *= shadow_vis(&sm, p);
                 }
                 float sn = L->ambient + (1.0f - L->ambient) * lam;
@@ -485,6 +608,9 @@ out:
     free(sam);
     free(tid);
     free(keep);
+    free(lm);
+    free(hull);
+    free(shf);
     free(sm.key);
     return st;
 }

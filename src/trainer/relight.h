@@ -4,7 +4,9 @@
  * a setup image can be re-shaded under a light it was not taken in: the
  * fitted mesh's normals are rasterized per pixel, the original shading is
  * estimated from the image (first-order spherical harmonics over the face,
- * constant albedo), and the image is multiplied by the ratio
+ * constant albedo, inside the landmarks when the mesh has them, without the
+ * mesh's own cast shadows along the fitted light), and the image is
+ * multiplied by the ratio
  * shading(new light) / shading(estimated original light). The new lights are
  * random directional lights (hard side light, light from below or behind,
  * dim faces) with cast shadows of the fitted mesh, face and background gains,
@@ -29,6 +31,13 @@ typedef struct fmt_relight_mesh {
     const float *B0;     /* n_verts * 3, cm */
     const float *deltas; /* n_expr blocks of n_verts * 3 */
     const int32_t *tris; /* n_tris * 3 vertex indices */
+    /* Optional (n_landmarks 0: none): the landmarks' blendshapes in the layout
+     * of B0 / deltas (fmt_fit_result lm_b0 / lm_deltas). With them the
+     * original shading of a shot is fitted on the face inside the convex hull
+     * of its projected landmarks only (docs/training.md, "Relighting"). */
+    int n_landmarks;
+    const float *lm_b0;     /* n_landmarks * 3, cm */
+    const float *lm_deltas; /* n_expr blocks of n_landmarks * 3 */
 } fmt_relight_mesh;
 
 /* One new lighting. Directions are camera coordinates towards the light

@@ -420,7 +420,7 @@ static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_
                         "--reexpress at most 255\n");
         return 0;
     }
-    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris};
+    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris, 0, NULL, NULL};
     struct timespec t0, t1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     fm_status rs = fmt_reexpress_shots(&mesh, ns, im, fit->x, fit->focal, g_reexpress, (float)g_reexpress_min,
@@ -697,7 +697,8 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     char err[512];
     phase_clock pc = clock_now();
     if (g_relight > 0 && face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts) {
-        const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris};
+        const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris,
+                                       fit->n_landmarks, fit->lm_b0, fit->lm_deltas};
         struct timespec t0, t1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
         fm_status rs = fmt_relight_shots(&mesh, ns, im, fit->x, fit->focal, g_relight, p->seed,
