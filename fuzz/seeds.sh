@@ -85,9 +85,10 @@ TINY="-q --threads 1 --stages 2 --points 8 --ferns 3 --aug-grid 1 --aug-rot 1 --
 "$B/fmsynth" setup --model "$T/head.fmf" --out "$T/head64" --size 64x48 --gray --format pnm >/dev/null 2>&1
 "$B/fmtrain" $TINY --depth 2 --contour-cand 3 "$T/head64" "$O/model/seed-head8.bin" >/dev/null 2>&1
 # and one with a small 2D refinement section (after the verifier), its
-# moves in a basis (the default --refine2d-rank) and plain
+# moves in a basis (rank 1: the most a basis of 2 ferns saves bytes at) and plain
 "$B/fmtrain" $TINY --depth 2 --contour-cand 3 --refine2d 1 --refine2d-ferns 2 --refine2d-points 6 \
-    --refine2d-depth 2 --refine2d-samples 2 "$T/head64" "$O/model/seed-head8-r2d.bin" >/dev/null 2>&1
+    --refine2d-depth 2 --refine2d-samples 2 --refine2d-rank 1 "$T/head64" "$O/model/seed-head8-r2d.bin" \
+    >/dev/null 2>&1
 "$B/fmtrain" $TINY --depth 2 --contour-cand 3 --refine2d 1 --refine2d-ferns 2 --refine2d-points 6 \
     --refine2d-depth 2 --refine2d-samples 2 --refine2d-rank off "$T/head64" "$O/model/seed-head8-r2dp.bin" \
     >/dev/null 2>&1
