@@ -47,6 +47,47 @@ void fmt__train_set_free(fmt__train_set *s)
     memset(s, 0, sizeof *s);
 }
 
+static int cmp_xy(const void *a, const void *b)
+{
+    const float *p = a, *q = b;
+    if (p[0] != q[0])
+        return p[0] < q[0] ? -1 : 1;
+    return (p[1] > q[1]) - (p[1] < q[1]);
+}
+
+static double cross_xy(const float *o, const float *a, const float *b)
+{
+    return ((double)a[0] - o[0]) * ((double)b[1] - o[1]) -
+           ((double)a[1] - o[1]) * ((double)b[0] - o[0]);
+}
+
+int fmt__convex_hull(float *pts, int n, float *hull)
+{
+    qsort(pts, (size_t)n, 2 * sizeof *pts, cmp_xy);
+    int k = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        const int base = k;
+        for (int i = 0; i < n; i++) {
+            const float *q = pts + 2 * (pass ? n - 1 - i : i);
+            while (k >= base + 2 && cross_xy(hull + 2 * (k - 2), hull + 2 * (k - 1), q) <= 0)
+                k--;
+            hull[2 * k] = q[0], hull[2 * k + 1] = q[1];
+            k++;
+        }
+        k--; /* the last point starts the other chain */
+    }
+    return k < 3 ? 0 : k;
+}
+
+int fmt__inside_hull(const float *hull, int n, float x, float y)
+{
+    const float q[2] = {x, y};
+    for (int i = 0; i < n; i++)
+        if (cross_xy(hull + 2 * i, hull + 2 * ((i + 1) % n), q) < -1e-9)
+            return 0;
+    return 1;
+}
+
 int fmt__box_of_points(const float *uv, int n, float box[4])
 {
     int used = 0;

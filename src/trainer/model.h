@@ -180,13 +180,6 @@ fm_status fmt_model_write(const fmt_model *m, const char *path, char *err, size_
 /* Serialize into a malloc'd buffer (*out, *out_size); the caller frees it.
  * Bins are quantized to 8 bits (per-dimension scale and per-fern shift). */
 fm_status fmt_model_serialize(const fmt_model *m, uint8_t **out, size_t *out_size);
-/* A serialized model (in, n bytes: a whole file without a 2D refinement
- * section, as fmt_model_serialize writes) with m's refinement stages
- * (n_refine2d >= 1; m's other fields unused but n_landmarks, which must be
- * the file's) appended as that section, quantized with the file's bin_bits:
- * a malloc'd copy in *out. FM_OK, FM_E_ARG, FM_E_NOMEM or FM_E_MODEL_LIMIT. */
-fm_status fmt_model_append_refine2d(const uint8_t *in, size_t n, const fmt_model *m, uint8_t **out,
-                                    size_t *out_size);
 /* The same with bin_bits 8 or 16 (int16 with per-dimension scales). */
 fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out, size_t *out_size);
 

@@ -442,44 +442,6 @@ fm_status fmt_model_serialize_ex(const fmt_model *m, int bin_bits, uint8_t **out
     return FM_OK;
 }
 
-fm_status fmt_model_append_refine2d(const uint8_t *in, size_t n, const fmt_model *m, uint8_t **out,
-                                    size_t *out_size)
-{
-    if (!in || !m || !out || !out_size || n < FM_MODEL_HEADER_BYTES + FM_MODEL_CRC_BYTES ||
-        memcmp(in, FM_MODEL_MAGIC, 4) != 0 || m->n_refine2d < 1 ||
-        m->n_refine2d > FM_MODEL_MAX_REFINE2D || m->refine2d_depth < 1 ||
-        m->refine2d_depth > FM_MAX_FERN_DEPTH || fm__get_le32(in + 8) != n ||
-        (fm__get_le16(in + 6) & FM_MODEL_FLAG_REFINE2D) || fm__get_le16(in + 14) != m->n_landmarks ||
-        !stages_ok(m->refine2d, m->n_refine2d, 1, m->n_landmarks, m->refine2d_depth, 2 * m->n_landmarks,
-                   (fm__get_le16(in + 6) & FM_MODEL_FLAG_BASIS) != 0)) /* ranks need the file's flag */
-        return FM_E_ARG;
-    const int bin_bits = in[22], rdim = 2 * m->n_landmarks;
-    if (bin_bits != 8 && bin_bits != 16)
-        return FM_E_ARG;
-    const int has_basis = (fm__get_le16(in + 6) & FM_MODEL_FLAG_BASIS) != 0;
-    const size_t size =
-        n + 4 + stages_bytes(m->refine2d, m->n_refine2d, m->refine2d_depth, rdim, bin_bits, has_basis);
-    if (size > 0xffffffffu)
-        return FM_E_MODEL_LIMIT;
-    wbuf b = {malloc(size), 0, size};
-    float *scale = malloc((size_t)rdim * sizeof *scale);
-    if (!b.p || !scale) {
-        free(b.p);
-        free(scale);
-        return FM_E_NOMEM;
-    }
-    memcpy(b.p, in, n - FM_MODEL_CRC_BYTES);
-    b.n = n - FM_MODEL_CRC_BYTES;
-    fm__put_le16(b.p + 6, (uint16_t)(fm__get_le16(in + 6) | FM_MODEL_FLAG_REFINE2D));
-    fm__put_le32(b.p + 8, (uint32_t)size);
-    put_refine2d(&b, m, bin_bits, has_basis, scale);
-    put_u32(&b, fm__crc32(0, b.p, b.n));
-    free(scale);
-    *out = b.p;
-    *out_size = b.n;
-    return FM_OK;
-}
-
 fm_status fmt_model_serialize(const fmt_model *m, uint8_t **out, size_t *out_size)
 {
     return fmt_model_serialize_ex(m, 8, out, out_size);

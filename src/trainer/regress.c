@@ -724,50 +724,13 @@ static void measure_error(trainer *tr, pool *pl, float *err_px, float *err_dx)
 
 /* ---- one stage ------------------------------------------------------------ */
 
-/* The convex hull (x, y, counter-clockwise) of the neutral landmarks b0, by
- * the monotone chain; n_hull points in hull[2 * n_hull], at most L + 1. */
-static int cmp_xy(const void *a, const void *b)
-{
-    const float *p = a, *q = b;
-    if (p[0] != q[0])
-        return p[0] < q[0] ? -1 : 1;
-    return (p[1] > q[1]) - (p[1] < q[1]);
-}
-
-static double cross_xy(const float *o, const float *a, const float *b)
-{
-    return ((double)a[0] - o[0]) * ((double)b[1] - o[1]) -
-           ((double)a[1] - o[1]) * ((double)b[0] - o[0]);
-}
-
+/* The convex hull (x, y) of the neutral landmarks b0 (fmt__convex_hull);
+ * n_hull corners in hull[2 * n_hull], pts room for 2 L floats. */
 static int landmark_hull(const float *b0, int L, float *pts, float *hull)
 {
     for (int k = 0; k < L; k++)
         pts[2 * k] = b0[3 * k], pts[2 * k + 1] = b0[3 * k + 1];
-    qsort(pts, (size_t)L, 2 * sizeof *pts, cmp_xy);
-    int n = 0;
-    for (int pass = 0; pass < 2; pass++) {
-        int base = n;
-        for (int i = 0; i < L; i++) {
-            const float *q = pts + 2 * (pass ? L - 1 - i : i);
-            while (n >= base + 2 && cross_xy(hull + 2 * (n - 2), hull + 2 * (n - 1), q) <= 0)
-                n--;
-            hull[2 * n] = q[0], hull[2 * n + 1] = q[1];
-            n++;
-        }
-        n--; /* the last point starts the other chain */
-    }
-    return n < 3 ? 0 : n;
-}
-
-/* 1 when (x, y) is inside the counter-clockwise hull or on its boundary. */
-static int inside_hull(const float *hull, int n, float x, float y)
-{
-    const float q[2] = {x, y};
-    for (int i = 0; i < n; i++)
-        if (cross_xy(hull + 2 * i, hull + 2 * ((i + 1) % n), q) < -1e-9)
-            return 0;
-    return 1;
+    return fmt__convex_hull(pts, L, hull);
 }
 
 /* Eq. 5: P (landmark, offset) pairs. FMT_OFFSETS_BALL: offsets uniform in the
@@ -792,7 +755,7 @@ static void draw_points(trainer *tr, fmt_stage *st, int t, float radius, const f
                 n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             } while (n2 > 1.0);
             if (n_hull == 0 ||
-                inside_hull(hull, n_hull, b0[3 * k] + (float)(d[0] * radius),
+                fmt__inside_hull(hull, n_hull, b0[3 * k] + (float)(d[0] * radius),
                             b0[3 * k + 1] + (float)(d[1] * radius)))
                 break;
             if (tries == 63) {

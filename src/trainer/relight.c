@@ -350,49 +350,6 @@ static void pixel_point(const fmt_relight_mesh *mesh, const float *P, const int3
         p[a] = l0 * P[3 * (size_t)tv[0] + a] + l1 * P[3 * (size_t)tv[1] + a] + l2 * P[3 * (size_t)tv[2] + a];
 }
 
-static int cmp_xy(const void *a, const void *b)
-{
-    const float *p = a, *q = b;
-    return p[0] < q[0] ? -1 : p[0] > q[0] ? 1 : p[1] < q[1] ? -1 : p[1] > q[1];
-}
-
-static float turn(const float *o, const float *a, const float *b)
-{
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-}
-
-/* The convex hull of the n >= 1 points pt (x, y pairs; sorted in place) by
- * the monotone chain: its corners into hull (room for 2 n points), each turn
- * from one to the next positive (turn() > 0), without repeats. Returns the
- * corner count. */
-static int convex_hull(float *pt, int n, float *hull)
-{
-    qsort(pt, (size_t)n, 2 * sizeof *pt, cmp_xy);
-    int k = 0;
-    for (int i = 0; i < n; i++) { /* one chain left to right */
-        while (k >= 2 && turn(hull + 2 * (k - 2), hull + 2 * (k - 1), pt + 2 * i) <= 0)
-            k--;
-        memcpy(hull + 2 * k++, pt + 2 * i, 2 * sizeof *pt);
-    }
-    for (int i = n - 2, t = k + 1; i >= 0; i--) { /* the other right to left */
-        while (k >= t && turn(hull + 2 * (k - 2), hull + 2 * (k - 1), pt + 2 * i) <= 0)
-            k--;
-        memcpy(hull + 2 * k++, pt + 2 * i, 2 * sizeof *pt);
-    }
-    return k > 1 ? k - 1 : k; /* the last corner is the first one again */
-}
-
-/* 1 when (x, y) is inside or on the convex polygon hull (n >= 3 corners of
- * one turning direction, as convex_hull gives them). */
-static int in_hull(const float *hull, int n, float x, float y)
-{
-    const float p[2] = {x, y};
-    for (int k = 0; k < n; k++)
-        if (turn(hull + 2 * k, hull + 2 * ((k + 1) % n), p) < 0)
-            return 0;
-    return 1;
-}
-
 /* The convex hull of the shot's landmarks under x in image pixels (of the
  * landmarks in front of the camera); its corner count, 0 when it has fewer
  * than 3. lm: room for 6 n_landmarks floats, hull for 4 n_landmarks. */
@@ -410,10 +367,7 @@ static int landmark_hull(const fmt_relight_mesh *mesh, const float *x, float foc
             lm[2 * n + 1] = lm[2 * k + 1];
             n++;
         }
-    if (n < 3)
-        return 0;
-    const int nh = convex_hull(lm, n, hull);
-    return nh >= 3 ? nh : 0;
+    return n < 3 ? 0 : fmt__convex_hull(lm, n, hull);
 }
 
 fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, const float *x,
@@ -488,7 +442,7 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
             mean_i += g;
             count++;
             /* clipped pixels say nothing of the shading */
-            if (g >= 3 && g <= 250 && (!n_hull || in_hull(hull, n_hull, (float)xx, (float)y))) {
+            if (g >= 3 && g <= 250 && (!n_hull || fmt__inside_hull(hull, n_hull, (float)xx, (float)y))) {
                 float *q = sam + 4 * n_sam++;
                 q[0] = (float)g;
                 memcpy(q + 1, n, 3 * sizeof *q);

@@ -265,6 +265,13 @@ const fm_image *fmt__train_set_image(const fmt_train_input *in, const fmt__train
  * camera's. */
 void fmt__train_set_view(const fmt_train_input *in, const fmt__train_set *s, int j, fm_image *view,
                          int32_t off[2]);
+/* The convex hull of n points (x, y pairs, sorted in place) by the monotone
+ * chain: its corners into hull (room for 2 n points), each turn from one to
+ * the next positive; the corner count, 0 for fewer than 3. */
+int fmt__convex_hull(float *pts, int n, float *hull);
+/* 1 when (x, y) is inside fmt__convex_hull's hull of n corners or on its
+ * boundary. */
+int fmt__inside_hull(const float *hull, int n, float x, float y);
 /* The bounding box (x0, y0, x1, y1) of the finite ones of n 2D points uv
  * (x, y pairs); returns how many there are (0: box left as it was). */
 int fmt__box_of_points(const float *uv, int n, float box[4]);

@@ -11,7 +11,6 @@
 
 #include "io/file.h"
 #include "io/number.h"
-#include "runtime/format/byteorder.h"
 #include "runtime/format/model_format.h"
 #include "runtime/sample.h"
 #include "train_cmd.h"
@@ -97,7 +96,6 @@ static int g_bin_rank = -1;
 static int g_bin_rank_given; /* --bin-rank on the command line (--rebasis defaults to 20) */
 static double g_bin_energy = FMTRAIN_BIN_ENERGY;
 static int g_r2d_rank = FMTRAIN_REFINE2D_RANK; /* --refine2d-rank: -1 off, 0 auto, else the rank */
-static fm_status factor_refine2d(fmt_model *m, int verbose);
 
 static fmt_train_params *params(void)
 {
@@ -527,95 +525,6 @@ static int refine2d(const fmio_setup *setup, const fm_image *im, const fmt_train
     return ok;
 }
 
-int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const fmio_image *images,
-                         fmio_out *out, int verbose)
-{
-    const int ns = setup->n_shots;
-    size_t n = 0, need = 0, out_n = 0;
-    uint8_t *buf = NULL, *res = NULL;
-    fm_image *im = malloc((size_t)ns * sizeof *im);
-    int rc = 1;
-    fmt_model m;
-    fmt_model_init(&m);
-    char err[512];
-    fm_status st = fmio_read_file(model_path, (size_t)1 << 30, &buf, &n, err, sizeof err);
-    if (st != FM_OK || !im) {
-        fprintf(stderr, "fmtrain: %s\n", st != FM_OK ? err : "out of memory");
-        goto done;
-    }
-    st = fm_model_measure(buf, n, &need);
-    if (st != FM_OK) {
-        fprintf(stderr, "fmtrain: %s: not a usable model: %s\n", model_path, fm_strerror(st));
-        goto done;
-    }
-    void *mem = malloc(need);
-    fm_model *model = NULL;
-    fm_model_info info;
-    st = mem ? fm_model_init(mem, need, buf, n, &model) : FM_E_NOMEM;
-    if (st == FM_OK)
-        st = fm_model_info_get(model, &info);
-    free(mem);
-    if (st != FM_OK) {
-        fprintf(stderr, "fmtrain: %s: %s\n", model_path, fm_strerror(st));
-        goto done;
-    }
-    if (info.n_refine2d > 0 || info.n_setup != ns) {
-        fprintf(stderr, "fmtrain: %s: %s\n", model_path,
-                info.n_refine2d > 0 ? "has a 2D refinement already"
-                                    : "was not trained on this setup (another shot count)");
-        goto done;
-    }
-    for (int i = 0; i < ns; i++)
-        im[i] = (fm_image){images[i].data, images[i].width, images[i].height, images[i].width, 1};
-    m.n_landmarks = info.n_landmarks;
-    if (g_refine2d < 1)
-        g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
-    fmt_train_params *p = params();
-    if (!train_refine2d(model_path, setup, im, 0, NULL, buf, n, p->threads, p->seed, &m, verbose))
-        goto done;
-    if (factor_refine2d(&m, verbose) != FM_OK) {
-        fprintf(stderr, "fmtrain: %s: cannot factor the 2D refinement\n", model_path);
-        goto done;
-    }
-    int factored = 0;
-    for (int t = 0; t < m.n_refine2d; t++)
-        factored |= m.refine2d[t].rank > 0;
-    if (factored && !(fm__get_le16(buf + 6) & FM_MODEL_FLAG_BASIS)) {
-        /* the basis flag gives every stage record a rank field: the whole
-         * file is written again (as the full training writes it) */
-        fmt_model full;
-        if ((st = fmt_model_load(buf, n, &full)) == FM_OK) {
-            full.n_refine2d = m.n_refine2d;
-            full.refine2d_depth = m.refine2d_depth;
-            full.refine2d = m.refine2d;
-            m.refine2d = NULL;
-            m.n_refine2d = 0;
-            st = fmt_model_serialize_ex(&full, buf[22], &res, &out_n);
-            fmt_model_free(&full);
-        }
-    } else
-        st = fmt_model_append_refine2d(buf, n, &m, &res, &out_n);
-    if (st != FM_OK) {
-        fprintf(stderr, "fmtrain: %s: cannot add the refinement: %s\n", model_path, fm_strerror(st));
-        goto done;
-    }
-    fwrite(res, 1, out_n, fmio_out_file(out));
-    st = fmio_out_commit(out, err, sizeof err);
-    out = NULL;
-    if (st != FM_OK) {
-        fprintf(stderr, "fmtrain: %s\n", err);
-        goto done;
-    }
-    rc = 0;
-done:
-    fmio_out_discard(out);
-    fmt_model_free(&m);
-    free(buf);
-    free(res);
-    free(im);
-    return rc;
-}
-
 /* "fmtrain: WHAT, rank (kept energy) per stage: ..." on stderr. */
 static void print_ranks(const char *what, const fmt_stage *st, int n, const double *kept)
 {
@@ -647,6 +556,66 @@ static fm_status factor_refine2d(fmt_model *m, int verbose)
     if (st == FM_OK && verbose)
         print_ranks("2D refinement basis", m->refine2d, m->n_refine2d, kept);
     return st;
+}
+
+int fmtrain_add_refine2d(const char *model_path, const fmio_setup *setup, const fmio_image *images,
+                         fmio_out *out, int verbose)
+{
+    const int ns = setup->n_shots;
+    size_t n = 0, out_n = 0;
+    uint8_t *buf = NULL, *res = NULL;
+    fm_image *im = malloc((size_t)ns * sizeof *im);
+    int rc = 1;
+    fmt_model full; /* the model as read (checked by the runtime's parser), then with the refinement */
+    fmt_model_init(&full);
+    char err[512];
+    fm_status st = fmio_read_file(model_path, (size_t)1 << 30, &buf, &n, err, sizeof err);
+    if (st != FM_OK || !im) {
+        fprintf(stderr, "fmtrain: %s\n", st != FM_OK ? err : "out of memory");
+        goto done;
+    }
+    if ((st = fmt_model_load(buf, n, &full)) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: not a usable model: %s\n", model_path, fm_strerror(st));
+        goto done;
+    }
+    if (full.n_refine2d > 0 || full.n_setup != ns) {
+        fprintf(stderr, "fmtrain: %s: %s\n", model_path,
+                full.n_refine2d > 0 ? "has a 2D refinement already"
+                                    : "was not trained on this setup (another shot count)");
+        goto done;
+    }
+    for (int i = 0; i < ns; i++)
+        im[i] = (fm_image){images[i].data, images[i].width, images[i].height, images[i].width, 1};
+    if (g_refine2d < 1)
+        g_refine2d = FMTRAIN_REFINE2D_DEFAULT;
+    fmt_train_params *p = params();
+    if (!train_refine2d(model_path, setup, im, 0, NULL, buf, n, p->threads, p->seed, &full, verbose))
+        goto done;
+    if (factor_refine2d(&full, verbose) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot factor the 2D refinement\n", model_path);
+        goto done;
+    }
+    /* written whole, as the full training writes it: a factored refinement
+     * gives every stage record the basis flag's rank field */
+    if ((st = fmt_model_serialize_ex(&full, buf[22], &res, &out_n)) != FM_OK) {
+        fprintf(stderr, "fmtrain: %s: cannot add the refinement: %s\n", model_path, fm_strerror(st));
+        goto done;
+    }
+    fwrite(res, 1, out_n, fmio_out_file(out));
+    st = fmio_out_commit(out, err, sizeof err);
+    out = NULL;
+    if (st != FM_OK) {
+        fprintf(stderr, "fmtrain: %s\n", err);
+        goto done;
+    }
+    rc = 0;
+done:
+    fmio_out_discard(out);
+    fmt_model_free(&full);
+    free(buf);
+    free(res);
+    free(im);
+    return rc;
 }
 
 int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose)

@@ -29,6 +29,8 @@
 #define FM__DIM_MAX (FM_MAX_EXPR + 8)
 /* a refinement basis stage's coefficients go through basis_coef and basis_idx */
 typedef char fm__refine2d_rank_fits[FM_MODEL_MAX_REFINE2D_RANK <= FM__DIM_MAX ? 1 : -1];
+/* the blend's base for a refinement basis stage's moves (constant data) */
+static const float zero_moves[2 * FM_MAX_LANDMARKS] __attribute__((aligned(16)));
 
 #if defined(__GNUC__)
 #define FM_PREFETCH(p) __builtin_prefetch((const void *)(p))
@@ -61,7 +63,7 @@ struct fm_tracker {
     int32_t racc[2 * FM_MAX_LANDMARKS] __attribute__((aligned(16))); /* refine2d's sums */
     float r2d_base[2 * FM_MAX_LANDMARKS]; /* refine2d: the landmarks before it */
     float r2d_move[2 * FM_MAX_LANDMARKS]; /* refine2d: the moves of all its stages, frame units */
-    float r2d_step[2 * FM_MAX_LANDMARKS] __attribute__((aligned(16))); /* a basis stage's expanded moves */
+    float r2d_step[2 * FM_MAX_LANDMARKS] __attribute__((aligned(16))); /* refine2d: a stage's moves, frame units */
     fm__smooth smooth;             /* the temporal filter (cfg.smooth) */
     int verify_phase;              /* FM__VERIFY_*: when the verifier decides (track_pass) */
     /* cfg.footprint: the fixed-point extremes of every coordinate handed to
@@ -968,8 +970,7 @@ static void refine2d_landmarks(fm_tracker *t, const fm_image *img, fm_result *r)
     if (!fm__refine2d_frame_init(&fr, r->motion.rot, r->motion.trans, cam.focal))
         return;
     const int nl = m->n_landmarks, depth = m->refine2d_depth, dim_pad = m->refine2d_dim_pad;
-    const size_t row_len = (size_t)dim_pad, fern_len = ((size_t)1 << depth) * row_len;
-    float *move = t->r2d_move;
+    float *move = t->r2d_move, *step = t->r2d_step;
     memcpy(t->r2d_base, r->landmarks, (size_t)(2 * nl) * sizeof(float));
     for (int i = 0; i < 2 * nl; i++)
         move[i] = 0.0f;
@@ -979,52 +980,48 @@ static void refine2d_landmarks(fm_tracker *t, const fm_image *img, fm_result *r)
         sample_points(t, img, st->n_points);
         const uint8_t *v = normalize_samples(t, st->n_points);
         t->k.fern_bins(v, st->pairs, st->thresh, st->n_ferns, depth, t->bins);
+        /* a row is the stage's 2N moves, or in a basis stage its rank
+         * coefficients (row_len of either) */
+        const int row_len = st->row_len;
+        const size_t fern_len = ((size_t)1 << depth) * (size_t)row_len;
         int32_t *acc = t->racc;
-        /* a basis stage's rows are its rank coefficients (row_len of them) */
-        const size_t rlen = st->rank ? (size_t)st->row_len : row_len;
-        const size_t flen = st->rank ? ((size_t)1 << depth) * rlen : fern_len;
-        for (int i = 0; i < dim_pad; i++)
+        for (int i = 0; i < row_len; i++)
             acc[i] = 0;
         const size_t vbytes = st->bins8 ? 1 : 2;
         const int8_t *base = st->bins8 ? st->bins8 : (const int8_t *)(const void *)st->bins16;
         const int8_t **rows = t->rows;
         for (int k = 0; k < st->n_ferns; k++)
-            rows[k] = base + ((size_t)k * flen + (size_t)t->bins[k] * rlen) * vbytes;
-        if (st->rank) {
-            /* the coefficients summed as integers (exact), then expanded
-             * once on the basis scaled by their units: the moves */
-            if (st->bins8)
-                t->k.accumulate_rows8(acc, rows, st->lshift, st->n_ferns, (int)rlen, 0, t->lo, t->hi);
-            else
-                for (int k = 0; k < st->n_ferns; k++)
-                    t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], (int)rlen, 0, t->lo, t->hi);
-            float *coef = t->basis_coef;
-            for (int j = 0; j < st->rank; j++)
-                coef[j] = (float)acc[j];
-            for (int i = 0; i < dim_pad; i++)
-                t->r2d_step[i] = 0.0f;
-            t->k.blend(t->r2d_step, t->r2d_step, st->basis_n, dim_pad, t->basis_idx, coef, st->rank, dim_pad);
-        } else if (st->bins8) {
+            rows[k] = base + ((size_t)k * fern_len + (size_t)t->bins[k] * (size_t)row_len) * vbytes;
+        if (st->bins8) {
             /* in slices of at most 64 outputs, the width the SIMD row kernels
              * keep in registers (wider rows take their slower fallback);
              * every output is independent, so the sums are the same */
-            for (int d0 = 0; d0 < dim_pad; d0 += 64) {
+            for (int d0 = 0; d0 < row_len; d0 += 64) {
                 if (d0 > 0)
                     for (int k = 0; k < st->n_ferns; k++)
                         rows[k] += 64;
-                const int w = dim_pad - d0 < 64 ? dim_pad - d0 : 64;
+                const int w = row_len - d0 < 64 ? row_len - d0 : 64;
                 t->k.accumulate_rows8(acc + d0, rows, st->lshift, st->n_ferns, w, 0, t->lo, t->hi);
             }
         } else {
             for (int k = 0; k < st->n_ferns; k++)
-                t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], dim_pad, 0, t->lo, t->hi);
+                t->k.accumulate(acc, (const int16_t *)(const void *)rows[k], row_len, 0, t->lo, t->hi);
+        }
+        /* the integer sums are exact; the moves are their values, or the
+         * coefficients expanded once on the basis scaled by their units */
+        if (st->rank) {
+            float *coef = t->basis_coef;
+            for (int j = 0; j < st->rank; j++)
+                coef[j] = (float)acc[j];
+            t->k.blend(step, zero_moves, st->basis_n, dim_pad, t->basis_idx, coef, st->rank, dim_pad);
+        } else {
+            for (int i = 0; i < 2 * nl; i++)
+                step[i] = (float)acc[i] * st->unit[i];
         }
         for (int k = 0; k < nl; k++) {
-            const float d[2] = {st->rank ? t->r2d_step[2 * k] : (float)acc[2 * k] * st->unit[2 * k],
-                                st->rank ? t->r2d_step[2 * k + 1] : (float)acc[2 * k + 1] * st->unit[2 * k + 1]};
-            fm__refine2d_move(&fr, d, 1, r->landmarks + 2 * k);
-            move[2 * k] += d[0];
-            move[2 * k + 1] += d[1];
+            fm__refine2d_move(&fr, step + 2 * k, 1, r->landmarks + 2 * k);
+            move[2 * k] += step[2 * k];
+            move[2 * k + 1] += step[2 * k + 1];
         }
         /* these points span the face too: touch_face_region's box */
         t->xy_points = st->n_points;
