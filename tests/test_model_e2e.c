@@ -26,6 +26,7 @@
 #include "face/procedural.h"
 #include "fm.h"
 #include "io/motion_csv.h"
+#include "io/pts.h"
 #include "io/video.h"
 #include "test_tool_util.h"
 
@@ -195,13 +196,15 @@ static double track_lighting(fm_tracker *t, const char *light, int *lost)
     return mean;
 }
 
+/* the small relighting model of test_unseen_lighting and test_room_lighting */
+#define E2E_RELIGHT "--stages 4 --ferns 60 --aug-rot 8 --aug-expr 4 --relight 8 --pair-dist 0.3"
+
 START_TEST(test_unseen_lighting)
 {
     char cmd[4096], path[1024];
     user_and_setup(0); /* the setup of test_end_to_end when it ran first */
     snprintf(cmd, sizeof cmd,
-             "%s/fmtrain -q --stages 4 --ferns 60 --aug-rot 8 --aug-expr 4 --relight 8 --pair-dist 0.3 %s/setup "
-             "%s/model_rl.bin", g_bin, g_dir, g_dir);
+             "%s/fmtrain -q " E2E_RELIGHT " %s/setup %s/model_rl.bin", g_bin, g_dir, g_dir);
     run(cmd);
     void *mm, *tm;
     snprintf(path, sizeof path, "%s/model_rl.bin", g_dir);
@@ -227,6 +230,91 @@ START_TEST(test_unseen_lighting)
 }
 END_TEST
 
+/* fmtrain --room-video: the room's light read from a clip filmed under it
+ * (side light, another clip than the scored video) and tracked by the
+ * relighting model; a quarter of the copies near that light. The talk video
+ * under side must then track better than with the relighting model alone,
+ * and office not much worse. */
+START_TEST(test_room_lighting)
+{
+    char cmd[4096], path[1024], err[512];
+    user_and_setup(0);
+    snprintf(path, sizeof path, "%s/model_rl.bin", g_dir);
+    FILE *f = fopen(path, "rb");
+    if (f)
+        fclose(f);
+    else {
+        snprintf(cmd, sizeof cmd, "%s/fmtrain -q " E2E_RELIGHT " %s/setup %s/model_rl.bin", g_bin, g_dir, g_dir);
+        run(cmd);
+    }
+    /* the room clip: 60 frames of talk under side (another motion seed than
+     * the scored video), started from its first frame's true landmarks */
+    snprintf(cmd, sizeof cmd,
+             "%s/fmsynth video --model %s/face.fmf --out %s/room.y4m --gt %s/room_gt.csv --frames 60 "
+             "--motion talk --lighting side --background plain --seed 4 --identity zero",
+             g_bin, g_dir, g_dir, g_dir);
+    run(cmd);
+    fmio_csv_table gt;
+    snprintf(path, sizeof path, "%s/room_gt.csv", g_dir);
+    ck_assert_int_eq(fmio_csv_read(path, &gt, err, sizeof err), FM_OK);
+    float first[2 * 68];
+    for (int k = 0; k < 68; k++) {
+        char cx[16], cy[16];
+        snprintf(cx, sizeof cx, "x%d", k);
+        snprintf(cy, sizeof cy, "y%d", k);
+        first[2 * k] = (float)fmio_csv_get(&gt, 0, fmio_csv_col(&gt, cx));
+        first[2 * k + 1] = (float)fmio_csv_get(&gt, 0, fmio_csv_col(&gt, cy));
+    }
+    snprintf(path, sizeof path, "%s/room_first.pts", g_dir);
+    ck_assert_msg(fmio_pts_write(path, first, 68, err, sizeof err) == FM_OK, "%s", err);
+    fmio_csv_table_free(&gt);
+    snprintf(cmd, sizeof cmd,
+             "%s/fmtrack --model %s/model_rl.bin --init-pts %s/room_first.pts --csv %s/room_track.csv --quiet "
+             "%s/room.y4m",
+             g_bin, g_dir, g_dir, g_dir, g_dir);
+    run(cmd);
+    snprintf(cmd, sizeof cmd,
+             "%s/fmtrain -q " E2E_RELIGHT " --room-video %s/room.y4m --room-track %s/room_track.csv %s/setup "
+             "%s/model_room.bin",
+             g_bin, g_dir, g_dir, g_dir, g_dir);
+    run(cmd);
+    /* a CSV that is not a track (the clip's truth has no status column) is
+     * refused, naming it, and no model is written */
+    snprintf(cmd, sizeof cmd,
+             "%s/fmtrain -q " E2E_RELIGHT " --room-video %s/room.y4m --room-track %s/room_gt.csv %s/setup "
+             "%s/model_bad.bin > %s/room_bad.txt 2>&1",
+             g_bin, g_dir, g_dir, g_dir, g_dir, g_dir);
+    ck_assert_int_ne(system(cmd), 0);
+    snprintf(path, sizeof path, "%s/room_bad.txt", g_dir);
+    char *msg = tt_slurp(path);
+    ck_assert_msg(strstr(msg, "room_gt.csv") && strstr(msg, "no 'frame' or 'status' column"), "%s", msg);
+    free(msg);
+    snprintf(path, sizeof path, "%s/model_bad.bin", g_dir);
+    ck_assert_ptr_null(fopen(path, "rb"));
+    void *mm, *tm, *mm2, *tm2;
+    snprintf(path, sizeof path, "%s/model_rl.bin", g_dir);
+    fm_tracker *rl = load_tracker(path, 0, &mm, &tm, NULL);
+    snprintf(path, sizeof path, "%s/model_room.bin", g_dir);
+    fm_tracker *room = load_tracker(path, 0, &mm2, &tm2, NULL);
+    int lost[4];
+    const double side_rl = track_lighting(rl, "side", &lost[0]), side_room = track_lighting(room, "side", &lost[1]);
+    const double office_rl = track_lighting(rl, "office", &lost[2]);
+    const double office_room = track_lighting(room, "office", &lost[3]);
+    fprintf(stderr, "room lighting: talk under side %.3f px (relighting alone %.3f), office %.3f (%.3f)\n", side_room,
+            side_rl, office_room, office_rl);
+    ck_assert_int_eq(lost[1], 0);
+    ck_assert_int_eq(lost[3], 0);
+    ck_assert_msg(side_room <= 0.8 * side_rl, "under side %.3f px with the room's light, %.3f without", side_room,
+                  side_rl);
+    ck_assert_msg(office_room <= 1.25 * office_rl, "office %.3f px with the room's light, %.3f without", office_room,
+                  office_rl);
+    free(tm);
+    free(mm);
+    free(tm2);
+    free(mm2);
+}
+END_TEST
+
 static Suite *e2e_suite(void)
 {
     Suite *s = suite_create("model_e2e");
@@ -234,6 +322,7 @@ static Suite *e2e_suite(void)
     tcase_set_timeout(tc, 300);
     tcase_add_test(tc, test_end_to_end);
     tcase_add_test(tc, test_unseen_lighting);
+    tcase_add_test(tc, test_room_lighting);
     suite_add_tcase(s, tc);
     return s;
 }

@@ -458,6 +458,93 @@ START_TEST(test_relight_threads_and_args)
 }
 END_TEST
 
+static float angle_deg(const float a[3], const float b[3])
+{
+    float d = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) /
+              sqrtf((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]));
+    return acosf(d > 1 ? 1 : (d < -1 ? -1 : d)) * (180.0f / 3.14159265f);
+}
+
+/* The light read back from a shot (fmtrain --room-video): the sphere rendered
+ * under a hard side light, a light from above-left and a soft near-frontal
+ * one, each read to within 4 degrees and 0.04 of its ambient share. Then
+ * the lights near a light stay in its cap and ambient range,
+ * n_near_copies 0 is fmt_relight_shots byte for byte, and bad counts are
+ * refused. */
+START_TEST(test_relight_estimate)
+{
+    sphere s;
+    sphere_make(&s);
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    static uint8_t img[W * H], mask[W * H];
+    const float dirs[3][3] = {{-0.95f, 0.15f, 0.25f}, {-0.45f, 0.85f, 0.3f}, {0.3f, 0.2f, 0.93f}};
+    const float amb[3] = {0.1f, 0.08f, 0.3f};
+    float x[7];
+    pose(x);
+    fm_image im = {img, W, H, W, 1};
+    for (int k = 0; k < 3; k++) {
+        render(dirs[k], amb[k], 220, 0, img, mask);
+        fmt_light L;
+        ck_assert_int_eq(fmt_relight_estimate(&mesh, &im, x, FOCAL, &L), FM_OK);
+        const float err = angle_deg(L.dir, dirs[k]);
+        fprintf(stderr, "relight estimate: light %d read %.1f deg off, ambient %.3f (true %.2f)\n", k,
+                (double)err, (double)L.ambient, (double)amb[k]);
+        ck_assert_msg(err < 4.0f, "light %d: %.1f deg off", k, (double)err);
+        ck_assert_msg(fabsf(L.ambient - amb[k]) < 0.04f, "light %d: ambient %.3f, true %.2f", k,
+                      (double)L.ambient, (double)amb[k]);
+    }
+    ck_assert_int_eq(fmt_relight_estimate(&mesh, &im, x, FOCAL, NULL), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_estimate(&mesh, &im, x, -1.0f, &(fmt_light){{0, 0, 1}, 0, 1, 1, 1, 0, 1}),
+                     FM_E_ARG);
+    /* near lights */
+    const fmt_light centre = {{-0.95f, 0.15f, 0.25f}, 0.1f, 1, 1, 1, 0, 1};
+    float max_err = 0, sum_err = 0;
+    for (int i = 0; i < 500; i++) {
+        fmt_light L;
+        fmt_light_near(7, (uint64_t)i, &centre, &L);
+        const float e = angle_deg(L.dir, centre.dir);
+        max_err = e > max_err ? e : max_err;
+        sum_err += e;
+        ck_assert(fabsf(L.dir[0] * L.dir[0] + L.dir[1] * L.dir[1] + L.dir[2] * L.dir[2] - 1) < 1e-4f);
+        ck_assert(L.ambient >= 0.1f * FMT_NEAR_AMBIENT_LO - 1e-6f && L.ambient <= 0.1f * FMT_NEAR_AMBIENT_HI + 1e-6f);
+    }
+    ck_assert_msg(max_err <= FMT_NEAR_CAP_DEG + 0.1f, "a near light %.1f deg off", (double)max_err);
+    ck_assert_msg(sum_err / 500 > 0.4f * FMT_NEAR_CAP_DEG, "near lights %.1f deg off on average",
+                  (double)(sum_err / 500));
+    /* the copies */
+    static uint8_t p1[W * H];
+    render(dirs[2], 0.3f, 200, 0, p1, mask);
+    fm_image shots[2] = {{img, W, H, W, 1}, {p1, W, H, W, 1}};
+    float x2[14];
+    pose(x2);
+    pose(x2 + 7);
+    uint8_t *o1 = NULL, *o2 = NULL, *o3 = NULL;
+    ck_assert_int_eq(fmt_relight_shots(&mesh, 2, shots, x2, FOCAL, 3, 5, 1, &o1), FM_OK);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 0, 5, 2, &o2), FM_OK);
+    ck_assert(memcmp(o1, o2, (size_t)6 * W * H) == 0);
+    free(o2);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, 1, 5, 2, &o2), FM_OK);
+    /* copy 0 of each shot is near the centre, copies 1-2 as before */
+    ck_assert(memcmp(o1, o2, (size_t)2 * W * H) != 0);
+    ck_assert(memcmp(o1 + (size_t)2 * W * H, o2 + (size_t)2 * W * H, (size_t)4 * W * H) == 0);
+    /* the near copy of the frontally lit shot is lit from the image left
+     * (the centre's light), so its left half is the brighter */
+    double left = 0, right = 0;
+    for (int y = 0; y < H; y++)
+        for (int xx = 0; xx < W; xx++)
+            if (mask[y * W + xx] == 1)
+                *(xx < W / 2 ? &left : &right) += o2[y * W + xx];
+    ck_assert_msg(left > 1.5 * right, "near copy: left %.0f, right %.0f", left, right);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 1, 5, 2, &o3), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, 4, 5, 2, &o3), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, -1, 5, 2, &o3), FM_E_ARG);
+    ck_assert_ptr_null(o3);
+    free(o1);
+    free(o2);
+    sphere_free(&s);
+}
+END_TEST
+
 START_TEST(test_train_set_relit)
 {
     enum { NS = 6, NL = 4, NE = 1 };
@@ -526,6 +613,7 @@ static Suite *relight_suite(void)
     tcase_add_test(tc, test_relight_shadow);
     tcase_add_test(tc, test_relight_source_shadow);
     tcase_add_test(tc, test_relight_threads_and_args);
+    tcase_add_test(tc, test_relight_estimate);
     tcase_add_test(tc, test_train_set_relit);
     suite_add_tcase(s, tc);
     return s;

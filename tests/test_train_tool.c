@@ -357,6 +357,10 @@ START_TEST(test_tool_bad_options)
     refused("--bin-rank some a b", "bad_rank", "--bin-rank needs auto, off or");
     refused("--bin-energy 1.5 a b", "bad_energy", "--bin-energy");
     refused("--refine2d-rank 65 a b", "bad_r2d_rank", "--refine2d-rank needs auto, off or 1..64");
+    refused("--relight 8 --room-video v.y4m a b", "bad_room_pair", "--room-video and --room-track go together");
+    refused("--room-video v.y4m --room-track t.csv a b", "bad_room_relight", "--room-video needs relit copies");
+    refused("--relight 8 --room-copies 2 a b", "bad_room_copies", "--room-copies needs --room-video");
+    refused("--relight 8 --room-copies 256 a b", "bad_room_copies_range", "--room-copies");
     ck_assert_int_eq(run("--rebasis no-such.bin out.bin", "rebasis_missing"), 1);
     ck_assert_int_eq(run("--threads", "bad_threads"), 2);
     ck_assert_int_eq(run("--help", "help"), 0);

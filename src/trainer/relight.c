@@ -32,6 +32,7 @@
 
 #define LIGHT_STREAM 0x6c697431u /* "lit1" */
 #define NOISE_STREAM 0x6c6e7331u /* "lns1" */
+#define NEAR_STREAM 0x6c6e7231u  /* "lnr1" */
 #define SHADOW_N 192             /* shadow-map cells per side */
 #define FEATHER 2                /* box-blur radius of the ratio image, px */
 #define PI_F 3.14159265f
@@ -370,13 +371,91 @@ static int landmark_hull(const fmt_relight_mesh *mesh, const float *x, float foc
     return n < 3 ? 0 : fmt__convex_hull(lm, n, hull);
 }
 
-fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, const float *x,
-                            float focal, const fmt_light *L, uint64_t noise_seed, uint8_t *dst,
-                            int *face_px)
+/* Two unit vectors u, w that make (c, u, w) a right-handed frame, c unit:
+ * the directions around c are then cos(t) c + sin(t) (cos(p) u + sin(p) w). */
+static void cap_basis(const float c[3], float u[3], float w[3])
+{
+    float t[3] = {0, 0, 1};
+    if (fabsf(c[2]) > 0.9f) {
+        t[0] = 1;
+        t[2] = 0;
+    }
+    cross3(c, t, u);
+    normalize3(u);
+    cross3(c, u, w);
+}
+
+/* The light of the samples (gray, nx, ny, nz) as gray = alpha + beta
+ * max(0, n . l), alpha, beta >= 0: for each direction l of a Fibonacci
+ * sphere, then of a finer one around the best, (alpha, beta) by least
+ * squares; out = {alpha, beta, l}. The first-order fit of fit_shading cannot
+ * give the direction: over a face, whose normals point mostly at the camera,
+ * its constant and its n_z term are nearly the same function, and a light
+ * that leaves half the face dark is not linear in n. 0 when nothing fits. */
+static int fit_light(const float *sam, long n, float out[5])
+{
+    enum { COARSE = 2000, FINE = 400 };
+    double best = INFINITY;
+    float bl[3] = {0, 0, 1};
+    for (int pass = 0; pass < 2; pass++) {
+        const float c0[3] = {bl[0], bl[1], bl[2]};
+        const int nd = pass ? FINE : COARSE;
+        /* pass 1: directions within 8 deg of the coarse best */
+        const float zmin = pass ? cosf(8.0f * (PI_F / 180.0f)) : -1.0f;
+        float u[3], w[3];
+        cap_basis(c0, u, w);
+        for (int d = 0; d < nd; d++) {
+            const float z = 1.0f - (1.0f - zmin) * ((float)d + 0.5f) / (float)nd;
+            const float r = sqrtf(fmaxf(0.0f, 1.0f - z * z)), ph = (float)d * 2.39996323f;
+            float l[3];
+            for (int k = 0; k < 3; k++)
+                l[k] = pass ? z * c0[k] + r * (cosf(ph) * u[k] + sinf(ph) * w[k])
+                            : (k == 0 ? r * cosf(ph) : k == 1 ? r * sinf(ph) : z);
+            double s1 = 0, s2 = 0, sy = 0, sxy = 0, syy = 0;
+            for (long i = 0; i < n; i++) {
+                const float *q = sam + 4 * i;
+                const double v = fmaxf(0.0f, q[1] * l[0] + q[2] * l[1] + q[3] * l[2]);
+                s1 += v;
+                s2 += v * v;
+                sy += q[0];
+                sxy += v * q[0];
+                syy += (double)q[0] * q[0];
+            }
+            const double nn = (double)n, det = nn * s2 - s1 * s1;
+            if (!(det > 1e-9 * nn * (s2 + 1e-12)))
+                continue;
+            double beta = (nn * sxy - s1 * sy) / det, alpha = (sy - beta * s1) / nn;
+            if (alpha < 0) { /* the constrained optimum is on an edge */
+                alpha = 0;
+                beta = s2 > 0 ? sxy / s2 : 0;
+            }
+            if (beta < 0) {
+                beta = 0;
+                alpha = sy / nn;
+            }
+            const double sse = syy - 2 * alpha * sy - 2 * beta * sxy + alpha * alpha * nn +
+                               2 * alpha * beta * s1 + beta * beta * s2;
+            if (sse < best) {
+                best = sse;
+                out[0] = (float)alpha;
+                out[1] = (float)beta;
+                memcpy(out + 2, l, sizeof l);
+            }
+        }
+        memcpy(bl, out + 2, sizeof bl);
+    }
+    return best < INFINITY;
+}
+
+/* fmt_relight_image, or with L NULL only its steps 1-3 and the light of the
+ * shot's face pixels (fit_light) into est (FM_E_NUMERIC when it cannot be
+ * fitted). */
+static fm_status relight_core(const fmt_relight_mesh *mesh, const fm_image *src, const float *x, float focal,
+                              const fmt_light *L, uint64_t noise_seed, uint8_t *dst, int *face_px, float est[5])
 {
     if (face_px)
         *face_px = 0;
-    if (!x || !L || !dst || !fmt__mesh_image_ok(mesh, src, focal))
+    if (!x || (L ? !dst : !est) || !fmt__mesh_image_ok(mesh, src, focal))
         return FM_E_ARG;
     const int nv = mesh->n_verts, nt = mesh->n_tris, W = src->width, H = src->height;
     const size_t npx = (size_t)W * H;
@@ -470,6 +549,10 @@ fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, c
     if (sd >= 0)
         sd = fit_shading(sam, n_sam, 2.0f * sd + 1.0f, c) >= 0 ? sd : -1.0f;
     mean_i = count > 0 ? mean_i / count : 0;
+    if (!L) {
+        st = sd >= 0 && fit_light(sam, n_sam, est) ? FM_OK : FM_E_NUMERIC;
+        goto out;
+    }
     /* The shot's own cast shadows. Read as one light and an ambient, the fit
      * is c0 + |c| (n . l) with l = c / |c|: where the fitted mesh shades
      * itself along l (the nose on the cheek, the jaw on the neck) only c0
@@ -569,6 +652,57 @@ out:
     return st;
 }
 
+fm_status fmt_relight_image(const fmt_relight_mesh *mesh, const fm_image *src, const float *x,
+                            float focal, const fmt_light *L, uint64_t noise_seed, uint8_t *dst,
+                            int *face_px)
+{
+    if (!L) {
+        if (face_px)
+            *face_px = 0;
+        return FM_E_ARG;
+    }
+    return relight_core(mesh, src, x, focal, L, noise_seed, dst, face_px, NULL);
+}
+
+fm_status fmt_relight_estimate(const fmt_relight_mesh *mesh, const fm_image *src, const float *x, float focal,
+                               fmt_light *est)
+{
+    if (!est)
+        return FM_E_ARG;
+    float f[5];
+    fm_status st = relight_core(mesh, src, x, focal, NULL, 0, NULL, NULL, f);
+    if (st != FM_OK)
+        return st;
+    /* alpha + beta max(0, n . l) = gain (a + (1 - a) max(0, n . l)) */
+    if (!(f[0] + f[1] > 1e-3f))
+        return FM_E_NUMERIC;
+    memset(est, 0, sizeof *est);
+    memcpy(est->dir, f + 2, sizeof est->dir);
+    const float a = f[0] / (f[0] + f[1]);
+    est->ambient = a < 0.02f ? 0.02f : (a > 0.95f ? 0.95f : a);
+    est->face_gain = est->bg_gain = est->gamma = 1.0f;
+    est->shadows = 1;
+    return FM_OK;
+}
+
+void fmt_light_near(uint64_t seed, uint64_t index, const fmt_light *centre, fmt_light *L)
+{
+    fmt_light_random(seed, index, L);
+    fmt__rng r;
+    fmt__rng_seed(&r, seed, NEAR_STREAM, index);
+    /* a direction uniform in the cap of FMT_NEAR_CAP_DEG around the centre's */
+    const float cz = 1.0f - (1.0f - cosf(FMT_NEAR_CAP_DEG * (PI_F / 180.0f))) * (float)fmt__rng_uniform(&r);
+    const float ph = uniform(&r, 0.0f, 2.0f * PI_F), sz = sqrtf(fmaxf(0.0f, 1.0f - cz * cz));
+    float d[3] = {centre->dir[0], centre->dir[1], centre->dir[2]}, u[3], w[3];
+    normalize3(d);
+    cap_basis(d, u, w);
+    for (int k = 0; k < 3; k++)
+        L->dir[k] = cz * d[k] + sz * (cosf(ph) * u[k] + sinf(ph) * w[k]);
+    normalize3(L->dir);
+    const float a = centre->ambient * expf(uniform(&r, logf(FMT_NEAR_AMBIENT_LO), logf(FMT_NEAR_AMBIENT_HI)));
+    L->ambient = a < 0.02f ? 0.02f : (a > 0.95f ? 0.95f : a);
+}
+
 typedef struct par_job {
     int n_items, threads;
     fm_status (*fn)(void *ctx, int item);
@@ -631,6 +765,8 @@ typedef struct relight_job {
     float focal;
     uint64_t seed;
     uint8_t *out;
+    const fmt_light *near;
+    int n_near, n_near_copies;
 } relight_job;
 
 static fm_status relight_item(void *ctx, int item)
@@ -640,7 +776,10 @@ static fm_status relight_item(void *ctx, int item)
     const size_t npx = (size_t)j->images[0].width * j->images[0].height;
     const int i = item % j->n_shots;
     fmt_light L;
-    fmt_light_random(j->seed, (uint64_t)item, &L);
+    if (item / j->n_shots < j->n_near_copies)
+        fmt_light_near(j->seed, (uint64_t)item, &j->near[item % j->n_near], &L);
+    else
+        fmt_light_random(j->seed, (uint64_t)item, &L);
     return fmt_relight_image(j->mesh, &j->images[i], j->x + (size_t)i * dim, j->focal, &L,
                              j->seed ^ (0x9e3779b97f4a7c15ULL * (uint64_t)(item + 1)),
                              j->out + (size_t)item * npx, NULL);
@@ -650,10 +789,18 @@ fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_
                             const float *x, float focal, int n_light, uint64_t seed, int threads,
                             uint8_t **out)
 {
+    return fmt_relight_shots_near(mesh, n_shots, images, x, focal, n_light, NULL, 0, 0, seed, threads, out);
+}
+
+fm_status fmt_relight_shots_near(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
+                                 const float *x, float focal, int n_light, const fmt_light *near, int n_near,
+                                 int n_near_copies, uint64_t seed, int threads, uint8_t **out)
+{
     if (!out)
         return FM_E_ARG;
     *out = NULL;
-    if (!mesh || !images || !x || n_shots < 1 || n_light < 1 || n_light > 255 || threads < 1)
+    if (!mesh || !images || !x || n_shots < 1 || n_light < 1 || n_light > 255 || threads < 1 ||
+        n_near_copies < 0 || n_near_copies > n_light || (n_near_copies > 0 && (!near || n_near < 1)))
         return FM_E_ARG;
     const int W = images[0].width, H = images[0].height;
     for (int i = 0; i < n_shots; i++)
@@ -663,7 +810,7 @@ fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_
     uint8_t *buf = malloc((size_t)n_light * n_shots * W * H);
     if (!buf)
         return FM_E_NOMEM;
-    relight_job job = {mesh, n_shots, images, x, focal, seed, buf};
+    relight_job job = {mesh, n_shots, images, x, focal, seed, buf, near, n_near, n_near_copies};
     fm_status st = fmt__parallel(n_light * n_shots, threads, relight_item, &job);
     if (st != FM_OK) {
         free(buf);

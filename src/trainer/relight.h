@@ -55,6 +55,32 @@ typedef struct fmt_light {
 /* A random light of the augmentation's distribution, from (seed, index). */
 void fmt_light_random(uint64_t seed, uint64_t index, fmt_light *L);
 
+/* Copies near a light seen in the user's room (fmtrain --room-video): the
+ * direction uniform in a cap of this many degrees around it, the ambient
+ * times a log-uniform factor in [LO, HI]. Chosen on fmsynth's development
+ * videos with the true light (docs/training.md, "Copies near the room's
+ * light"). */
+#define FMT_NEAR_CAP_DEG 20.0f
+#define FMT_NEAR_AMBIENT_LO 0.7f
+#define FMT_NEAR_AMBIENT_HI 1.4f
+
+/* fmt_light_random(seed, index) with the direction and the ambient drawn
+ * near centre's instead (FMT_NEAR_*); the gains, gamma and noise stay the
+ * random draw's. */
+void fmt_light_near(uint64_t seed, uint64_t index, const fmt_light *centre, fmt_light *L);
+
+/*
+ * The light of a shot as the relighting reads it: the first-order fit of its
+ * face pixels' gray levels, c0 + c . n over the fitted mesh's normals inside
+ * its landmarks' hull (as fmt_relight_image fits the original shading), read
+ * as a gain times (a + (1 - a) max(0, n . l)): est->dir = c / |c|, ambient
+ * a = c0 / (c0 + |c|) clamped to [0.02, 0.95]; gains and gamma 1, shadows 1.
+ * x: the shot's motion; focal in px. Returns FM_OK, FM_E_ARG, FM_E_NOMEM or
+ * FM_E_NUMERIC (too few face pixels, or no shading to read).
+ */
+fm_status fmt_relight_estimate(const fmt_relight_mesh *mesh, const fm_image *src, const float *x, float focal,
+                               fmt_light *est);
+
 /*
  * n_light relit copies of every shot: out receives n_light * n_shots * w * h
  * bytes (a malloc'd buffer the caller frees), copy k of shot i at
@@ -67,6 +93,14 @@ void fmt_light_random(uint64_t seed, uint64_t index, fmt_light *L);
 fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
                             const float *x, float focal, int n_light, uint64_t seed, int threads,
                             uint8_t **out);
+
+/* The same, with the first n_near_copies copies of every shot (0..n_light)
+ * under lights near the n_near lights of near (copy k of shot i: near
+ * light (k * n_shots + i) mod n_near, fmt_light_near). n_near_copies 0 is
+ * fmt_relight_shots. */
+fm_status fmt_relight_shots_near(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
+                                 const float *x, float focal, int n_light, const fmt_light *near, int n_near,
+                                 int n_near_copies, uint64_t seed, int threads, uint8_t **out);
 
 /*
  * One shot under one light (what fmt_relight_shots does per copy): dst is

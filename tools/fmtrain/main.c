@@ -311,6 +311,8 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    if (!fmtrain_train_options_ok())
+        return 2;
     if (rebasis) /* an existing model.bin, not a setup directory */
         return fmtrain_rebasis(pos[0], pos[1], !quiet);
     fmtrain_job job;

@@ -13,6 +13,7 @@
 #include "io/number.h"
 #include "runtime/format/model_format.h"
 #include "runtime/sample.h"
+#include "room.h"
 #include "train_cmd.h"
 #include "trainer/contour.h"
 #include "trainer/model.h"
@@ -32,6 +33,8 @@ static int g_verify_ferns = -1; /* -1: the verifier's default */
 #define FMTRAIN_RELIGHT_DEFAULT 0
 static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
+static const char *g_room_video, *g_room_track; /* --room-video, --room-track, or NULL */
+static int g_room_copies = -1;                  /* --room-copies; -1: a quarter of --relight */
 /* re-expressed copies per shot and their gain range (docs/training.md,
  * "Re-expressed copies") */
 #define FMTRAIN_REEXPRESS_DEFAULT 4
@@ -140,6 +143,7 @@ void fmtrain_train_usage(FILE *fp)
             "                    a face model with triangles)\n"
             "  --relight-share S share of the samples trained on a relit copy (default %g)\n"
             "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n"
+
             "  --reexpress N     N re-expressed copies of every shot: the shot warped to a\n"
             "                    stronger version of its own expression, for expressions\n"
             "                    beyond the setup's (default %d; 0: off; needs a face model\n"
@@ -183,6 +187,13 @@ void fmtrain_train_usage(FILE *fp)
             (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX, (double)d.crop_share,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
             FMT_CONTOUR_CAND, FMTRAIN_BIN_RANK, FMTRAIN_BIN_ENERGY);
+    fputs(            "  --room-video V --room-track CSV  the room the tracker will run in: a clip V\n"
+            "                    filmed there and fmtrack --csv's track of it (a first model);\n"
+            "                    the light read from 8 of its frames, and --room-copies of\n"
+            "                    the --relight copies made near it\n"
+            "  --room-copies K   relit copies of each shot near the room's light (default a\n"
+            "                    quarter of --relight)\n",
+          fp);
     fprintf(fp,
             "  --refine2d N      stages of the 2D landmark refinement in model.bin (default %d;\n"
             "                    0: none): ferns on pixels around each landmark that move the\n"
@@ -198,6 +209,23 @@ void fmtrain_train_usage(FILE *fp)
             "                    (--bin-energy) or off (default %d)\n",
             FMTRAIN_REFINE2D_DEFAULT, r2d.n_ferns, r2d.n_points, r2d.depth, r2d.per_shot, (double)r2d.radius,
             (double)r2d.beta, (double)r2d.learning_rate, (double)r2d.pixel_noise, FMTRAIN_REFINE2D_RANK);
+}
+
+int fmtrain_train_options_ok(void)
+{
+    if (!g_room_video != !g_room_track) {
+        fprintf(stderr, "fmtrain: --room-video and --room-track go together (the clip and fmtrack's CSV of it)\n");
+        return 0;
+    }
+    if (g_room_video && g_relight < 1) {
+        fprintf(stderr, "fmtrain: --room-video needs relit copies (--relight N, N >= 1)\n");
+        return 0;
+    }
+    if (!g_room_video && g_room_copies >= 0) {
+        fprintf(stderr, "fmtrain: --room-copies needs --room-video and --room-track\n");
+        return 0;
+    }
+    return 1;
 }
 
 int fmtrain_train_option(int argc, char **argv, int *i)
@@ -224,7 +252,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--refine2d-depth", 1, FMT_MAX_FERN_DEPTH, 1}, {"--refine2d-samples", 1, 10000, 1},
         {"--refine2d-radius", 0.001, 10, 0},      {"--refine2d-beta", 0, 1e9, 0},
         {"--refine2d-rate", 0.001, 1, 0},         {"--refine2d-noise", 0, 64, 0},
-        {"--crop-share", 0, 1, 0},
+        {"--crop-share", 0, 1, 0},                {"--room-copies", 0, 255, 1},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -257,6 +285,14 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         }
         g_bin_energy = v;
         (*i)++;
+        return 1;
+    }
+    if (!strcmp(a, "--room-video") || !strcmp(a, "--room-track")) {
+        if (*i + 1 >= argc) {
+            fprintf(stderr, "fmtrain: %s needs a %s\n", a, !strcmp(a, "--room-video") ? "video" : "CSV file");
+            return -1;
+        }
+        *(!strcmp(a, "--room-video") ? &g_room_video : &g_room_track) = argv[++*i];
         return 1;
     }
     if (!strcmp(a, "--relight-dump") || !strcmp(a, "--reexpress-dump")) {
@@ -353,6 +389,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 32: r2_params()->learning_rate = (float)v; break;
         case 33: r2_params()->pixel_noise = (float)v; break;
         case 34: p->crop_share = (float)v; break;
+        case 35: g_room_copies = (int)v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -731,8 +768,20 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
                                        fit->n_landmarks, fit->lm_b0, fit->lm_deltas};
         struct timespec t0, t1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
-        fm_status rs = fmt_relight_shots(&mesh, ns, im, fit->x, fit->focal, g_relight, p->seed,
-                                         p->threads, &relit_px);
+        fmt_light room[FMTRAIN_ROOM_FRAMES];
+        int n_room = 0, room_copies = 0;
+        if (g_room_video) {
+            if (!fmtrain_room_lights(g_room_video, g_room_track, &mesh, (const char(*)[FMT_NAME_MAX])names,
+                                     fit->focal, verbose, room, &n_room))
+                goto out;
+            room_copies = g_room_copies >= 0 ? g_room_copies : (g_relight + 2) / 4 > 1 ? (g_relight + 2) / 4 : 1;
+            room_copies = room_copies > g_relight ? g_relight : room_copies;
+            if (verbose)
+                fprintf(stderr, "fmtrain: %d of the %d relit copies of each shot near the light of %d frame(s) of %s\n",
+                        room_copies, g_relight, n_room, g_room_video);
+        }
+        fm_status rs = fmt_relight_shots_near(&mesh, ns, im, fit->x, fit->focal, g_relight, room, n_room,
+                                              room_copies, p->seed, p->threads, &relit_px);
         relit = rs == FM_OK ? malloc((size_t)g_relight * ns * sizeof *relit) : NULL;
         if (!relit) {
             fprintf(stderr, "fmtrain: %s: relighting the shots: %s\n", setup_dir,
@@ -750,6 +799,10 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
             fprintf(stderr, "fmtrain: %d relit copies of each shot (%.1f s), %.0f %% of the samples on them\n",
                     g_relight, (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec),
                     100.0 * p->relight_share);
+    } else if (g_room_video) {
+        fprintf(stderr, "fmtrain: %s: --room-video: no relighting, the face model %s\n", setup_dir,
+                face->n_tris > 0 ? "does not match the fit" : "has no triangles");
+        goto out;
     } else if (g_relight > 0 && verbose) {
         fprintf(stderr, "fmtrain: no relighting: the face model %s\n",
                 face->n_tris > 0 ? "does not match the fit" : "has no triangles");

@@ -22,6 +22,10 @@ void fmtrain_train_usage(FILE *fp);
  * on a bad value. */
 int fmtrain_train_option(int argc, char **argv, int *i);
 
+/* The regressor options together: 0 after a message when they contradict
+ * each other (--room-video without --room-track or without --relight). */
+int fmtrain_train_options_ok(void);
+
 /* The --threads count (default 2): the fit's per-shot loops run on as many
  * threads as the regressor and the verifier (none of them depends on it). */
 int fmtrain_train_threads(void);
