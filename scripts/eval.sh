@@ -187,10 +187,45 @@ score() { # video track.csv label [extra fmeval options] -> markdown row on stdo
 while read -r name setup hn label; do
     while read -r v motion light seed; do
         track "$OUT/model_$name.bin" "$v" "$OUT/track_${name}_$v.csv"
+        # a model that never starts on a video (every frame lost) has nothing
+        # to score: its cell is '-' and its frames count as lost
         "$BIN/fmeval" compare "$OUT/${v}_gt.csv" "$OUT/track_${name}_$v.csv" \
-            --per-frame "$OUT/err_${name}_$v.csv" >"$LOG/score_${name}_$v.txt"
+            --per-frame "$OUT/err_${name}_$v.csv" >"$LOG/score_${name}_$v.txt" 2>&1 ||
+            note "note: $label on $v: no frame scored ($(tail -1 "$LOG/score_${name}_$v.txt"))"
     done <"$OUT/videos.txt"
 done <"$OUT/regressors.txt"
+
+# The room-calibrated runs (fmtrain --room-video; docs/training.md, "Copies near
+# the room's light"): for each seed and lighting, the clip of one motion as
+# the setup_1l relighting model tracked it calibrates a room model, which then
+# tracks the other motion's clip of that lighting (no clip is both).
+ROOM_RUNS=
+if [ -n "$RELIGHT" ] && [ "$RELIGHT" -gt 0 ]; then
+    step "5b/8 room-calibrated relighting models (fmtrain --room-video)"
+    for sd in $(echo "$SEEDS" | tr ',' ' '); do
+        ROOM_RUNS="$ROOM_RUNS room1l_s$sd"
+        for light in office $(echo "$UNSEEN" | tr ',' ' '); do
+            for cal in talk free; do
+                sc=free
+                [ $cal = talk ] || sc=talk
+                m=$OUT/model_room_${cal}_${light}_s$sd.bin
+                # shellcheck disable=SC2086
+                if ! "$BIN/fmtrain" -q --relight "$RELIGHT" --seed "$sd" $TRAIN_OPTS \
+                    --room-video "$OUT/${cal}_$light.y4m" --room-track "$OUT/track_rl1l_s${sd}_${cal}_$light.csv" \
+                    "$OUT/setup_1l" "$m" >"$LOG/train_room_${cal}_${light}_s$sd.txt" 2>&1; then
+                    note "note: the room-calibrated row is left out: fmtrain --room-video failed on ${cal}_$light, seed $sd ($(tail -1 "$LOG/train_room_${cal}_${light}_s$sd.txt"))"
+                    ROOM_RUNS=
+                    break 3
+                fi
+                track "$m" "${sc}_$light" "$OUT/track_room1l_s${sd}_${sc}_$light.csv"
+                "$BIN/fmeval" compare "$OUT/${sc}_${light}_gt.csv" "$OUT/track_room1l_s${sd}_${sc}_$light.csv" \
+                    --per-frame "$OUT/err_room1l_s${sd}_${sc}_$light.csv" \
+                    >"$LOG/score_room1l_s${sd}_${sc}_$light.txt" 2>&1 ||
+                    note "note: the room model of seed $sd on ${sc}_$light: no frame scored"
+            done
+        done
+    done
+fi
 
 step "fmbench (per-frame time, memory)"
 "$BIN/fmbench" "$OUT/model_adhn.bin" "$OUT/talk_office.y4m" --pts "$OUT/talk_office_first.pts" \
@@ -324,7 +359,7 @@ vlost() { # name video -> frames fmtrack reported lost + restarts after a loss
 vmean_runs() { # video run... -> the mean over the runs of vmean
     v=$1
     shift
-    for n in "$@"; do vmean "$n" "$v"; done | awk '{ s += $1 } END { printf "%.2f", s / NR }'
+    for n in "$@"; do vmean "$n" "$v"; done | awk '{ s += $1 } END { if (NR) printf "%.2f", s / NR; else printf "-" }'
 }
 # Table 4 row: label, then the runs (seeds) averaged into it. Mean px per
 # video (mean over the runs), the worst unseen / seen ratio per motion, lost.
@@ -359,7 +394,7 @@ worst_video() {
 }
 plot_args() { # prefix video -> NAME=FILE list of the regressors (and dlib)
     while read -r name setup hn label; do
-        printf '%s=%s ' "$label" "$OUT/err_${name}_$1.csv"
+        [ ! -f "$OUT/err_${name}_$1.csv" ] || printf '%s=%s ' "$label" "$OUT/err_${name}_$1.csv"
     done <"$OUT/regressors.txt"
     [ $PEER = 0 ] || printf 'dlib-ERT-1l=%s dlib-ERT-3l=%s ' "$OUT/err_dlib1l_$1.csv" "$OUT/err_dlib3l_$1.csv"
 }
@@ -463,6 +498,8 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
     [ -z "$rl1" ] || t4_row "Basic+HN+RL (setup_1l, mean of seeds $SEEDS)" $rl1
     # shellcheck disable=SC2086
     [ -z "$rl3" ] || t4_row "Basic+AD+HN+RL (setup_3l, mean of seeds $SEEDS)" $rl3
+    # shellcheck disable=SC2086
+    [ -z "$ROOM_RUNS" ] || t4_row "Basic+HN+RL, room-calibrated (setup_1l; each clip by the model calibrated on the other motion's clip; mean of seeds $SEEDS)" $ROOM_RUNS
     echo
     echo "Targets (issue 13): trained on office only plus relighting, every unseen preset at most 1.5 x"
     echo "the seen error on talk and on free motion and no frame lost; with the three-lighting setup 1.2 x."
@@ -470,6 +507,11 @@ cpu=$(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //')
         # shellcheck disable=SC2086
         set -- $(t4_row x $rl1 | awk -F'|' '{ print $(NF-3), $(NF-2), $(NF-1) }')
         echo "Basic+HN+RL: worst / seen $1 (talk), $2 (free), lost $3: $(awk -v a="$1" -v b="$2" -v l="$3" 'BEGIN { print (a <= 1.5 && b <= 1.5 && l == 0) ? "met" : "not met" }')."
+    fi
+    if [ -n "$ROOM_RUNS" ]; then
+        # shellcheck disable=SC2086
+        set -- $(t4_row x $ROOM_RUNS | awk -F'|' '{ print $(NF-3), $(NF-2), $(NF-1) }')
+        echo "Basic+HN+RL, room-calibrated (an adaptation to the room with an unlabelled clip): worst / seen $1 (talk), $2 (free), lost $3: $(awk -v a="$1" -v b="$2" -v l="$3" 'BEGIN { print (a <= 1.5 && b <= 1.5 && l == 0) ? "met" : "not met" }')."
     fi
     if [ -n "$rl3" ]; then
         # shellcheck disable=SC2086
