@@ -774,7 +774,9 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
             if (!fmtrain_room_lights(g_room_video, g_room_track, &mesh, (const char(*)[FMT_NAME_MAX])names,
                                      fit->focal, verbose, room, &n_room))
                 goto out;
-            room_copies = g_room_copies >= 0 ? g_room_copies : (g_relight + 2) / 4 > 1 ? (g_relight + 2) / 4 : 1;
+            /* default: a quarter of the copies, rounded, at least one */
+            const int quarter = (g_relight + 2) / 4;
+            room_copies = g_room_copies >= 0 ? g_room_copies : (quarter > 1 ? quarter : 1);
             room_copies = room_copies > g_relight ? g_relight : room_copies;
             if (verbose)
                 fprintf(stderr, "fmtrain: %d of the %d relit copies of each shot near the light of %d frame(s) of %s\n",
