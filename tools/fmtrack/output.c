@@ -5,6 +5,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "io/number.h"
+
 fm_status fmtk_outputs_open(fmtk_outputs *o, const fmtk_output_opts *opt, int n_expr,
                             const char *const *expr_names, int n_landmarks, char *err,
                             size_t err_size)
@@ -32,12 +34,25 @@ fm_status fmtk_outputs_open(fmtk_outputs *o, const fmtk_output_opts *opt, int n_
     return st;
 }
 
-static void fmtk_json_num(FILE *f, const char *key, double v)
+/* A number as the CSV writes it (fmio_format_g9: "%.9g"); JSON has no NaN
+ * nor infinity: null. */
+static void fmtk_json_value(FILE *f, float v)
 {
-    if (isfinite(v))
-        fprintf(f, ",\"%s\":%.9g", key, v);
-    else
-        fprintf(f, ",\"%s\":null", key);
+    char buf[FMIO_G9_SIZE];
+    if (isfinite(v)) {
+        fmio_format_g9(buf, v);
+        fputs(buf, f);
+    } else {
+        fputs("null", f);
+    }
+}
+
+static void fmtk_json_num(FILE *f, const char *key, float v)
+{
+    fputs(",\"", f);
+    fputs(key, f);
+    fputs("\":", f);
+    fmtk_json_value(f, v);
 }
 
 static void fmtk_json_key(FILE *f, const char *s)
@@ -72,11 +87,7 @@ int fmtk_jsonl_row(FILE *f, int n_expr, const char *const *names, int n_landmark
         fmtk_json_num(f, pose[i], pv[i]);
     for (int i = 0; i < n_expr; i++) {
         fmtk_json_key(f, names[i]);
-        float v = i < m->n_expr ? m->expr[i] : NAN;
-        if (isfinite(v))
-            fprintf(f, "%.9g", (double)v);
-        else
-            fputs("null", f);
+        fmtk_json_value(f, i < m->n_expr ? m->expr[i] : NAN);
     }
     for (int k = 0; k < n_landmarks; k++) {
         char kx[16], ky[16];

@@ -8,6 +8,7 @@
 
 #include "io_internal.h"
 #include "motion_csv.h"
+#include "number.h"
 #include "outfile.h"
 #include "runtime/geometry.h"
 
@@ -52,12 +53,18 @@ void fmio_ypr_deg_to_quat(const float ypr_deg[3], float q[4])
 
 /* --- writer ------------------------------------------------------------------ */
 
+/* A row's frame, time and status: "%ld,%.6f" of any long and double (a
+ * double's %.6f has at most 309 integer digits) and ",tracked". */
+#define CSV_ROW_HEAD_SIZE 352
+
 struct fmio_csv_writer {
     fmio_out *out; /* a temporary renamed at the close (outfile.h), or stdout */
     FILE *f;
     fmio_csv_kind kind;
     int n_expr, n_landmarks;
     char path[512];
+    size_t row_size; /* row[]'s bytes: the longest row, its newline and a NUL */
+    char row[];      /* the row being written, one fwrite per row */
 };
 
 static const char *const k_gt_cols[] = {"frame", "time_s", "tx", "ty", "tz",
@@ -108,7 +115,11 @@ fm_status fmio_csv_writer_open(const char *path, fmio_csv_kind kind, int n_expr,
             return fmio__err(FM_E_ARG, err, err_size,
                              "%s: expression name '%s' looks like a landmark column", path, e);
     }
-    fmio_csv_writer *w = calloc(1, sizeof *w);
+    /* each number with its comma in FMIO_G9_SIZE bytes, the NUL after the
+     * last in the next FMIO_G9_SIZE */
+    size_t n_num = 1 + 7 + 3 + (size_t)n_expr + 2 * (size_t)n_landmarks;
+    size_t row_size = CSV_ROW_HEAD_SIZE + (n_num + 1) * FMIO_G9_SIZE;
+    fmio_csv_writer *w = calloc(1, sizeof *w + row_size);
     if (!w)
         return fmio__err(FM_E_NOMEM, err, err_size, "%s: out of memory", path);
     snprintf(w->path, sizeof w->path, "%s", path);
@@ -118,6 +129,7 @@ fm_status fmio_csv_writer_open(const char *path, fmio_csv_kind kind, int n_expr,
         return st;
     }
     w->f = fmio_out_file(w->out);
+    w->row_size = row_size;
     w->kind = kind;
     w->n_expr = n_expr;
     w->n_landmarks = n_landmarks;
@@ -136,6 +148,13 @@ fm_status fmio_csv_writer_open(const char *path, fmio_csv_kind kind, int n_expr,
     return FM_OK;
 }
 
+/* ",%.9g" of v at p; returns the end (FMIO_G9_SIZE bytes may be written). */
+static char *csv_put_g9(char *p, float v)
+{
+    *p++ = ',';
+    return p + fmio_format_g9(p, v);
+}
+
 fm_status fmio_csv_writer_row(fmio_csv_writer *w, long frame, double time_s, int tracked,
                               float confidence, const fm_motion *m, const float *landmarks,
                               char *err, size_t err_size)
@@ -143,27 +162,46 @@ fm_status fmio_csv_writer_row(fmio_csv_writer *w, long frame, double time_s, int
     if (!w || !m || m->n_expr != w->n_expr)
         return fmio__err(FM_E_ARG, err, err_size, "%s: motion has %d expressions, header %d",
                          w ? w->path : "(null)", m ? m->n_expr : -1, w ? w->n_expr : -1);
-    FILE *f = w->f;
-    fprintf(f, "%ld,%.6f", frame, time_s);
-    if (w->kind == FMIO_CSV_TRACK)
-        fprintf(f, ",%s,%.9g", tracked ? "tracked" : "lost", (double)confidence);
-    fprintf(f, ",%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g", (double)m->trans[0], (double)m->trans[1],
-            (double)m->trans[2], (double)m->rot[0], (double)m->rot[1], (double)m->rot[2],
-            (double)m->rot[3]);
+    /* The row is built whole in row[] with fmio_format_g9 (the bytes of
+     * "%.9g", a tenth of printf's instructions: docs/results.md, "Full
+     * frame") and written with one fwrite. */
+    char *p = w->row;
+    int n_head = snprintf(p, CSV_ROW_HEAD_SIZE - 8, "%ld,%.6f", frame, time_s);
+    if (n_head < 0 || n_head >= CSV_ROW_HEAD_SIZE - 8)
+        return fmio__err(FM_E_ARG, err, err_size, "%s: time %g does not fit a row", w->path,
+                         time_s);
+    p += n_head;
+    if (w->kind == FMIO_CSV_TRACK) {
+        const char *status = tracked ? ",tracked" : ",lost";
+        size_t n_status = strlen(status);
+        memcpy(p, status, n_status);
+        p += n_status;
+        p = csv_put_g9(p, confidence);
+    }
+    for (int i = 0; i < 3; i++)
+        p = csv_put_g9(p, m->trans[i]);
+    for (int i = 0; i < 4; i++)
+        p = csv_put_g9(p, m->rot[i]);
     if (w->kind == FMIO_CSV_TRACK) {
         float ypr[3];
         fmio_quat_to_ypr_deg(m->rot, ypr);
-        fprintf(f, ",%.9g,%.9g,%.9g", (double)ypr[0], (double)ypr[1], (double)ypr[2]);
+        for (int i = 0; i < 3; i++)
+            p = csv_put_g9(p, ypr[i]);
     }
     for (int i = 0; i < m->n_expr; i++)
-        fprintf(f, ",%.9g", (double)m->expr[i]);
+        p = csv_put_g9(p, m->expr[i]);
     for (int i = 0; i < w->n_landmarks; i++) {
-        if (landmarks)
-            fprintf(f, ",%.9g,%.9g", (double)landmarks[2 * i], (double)landmarks[2 * i + 1]);
-        else
-            fputs(",,", f);
+        if (landmarks) {
+            p = csv_put_g9(p, landmarks[2 * i]);
+            p = csv_put_g9(p, landmarks[2 * i + 1]);
+        } else {
+            *p++ = ',';
+            *p++ = ',';
+        }
     }
-    fputc('\n', f);
+    *p++ = '\n';
+    FILE *f = w->f;
+    fwrite(w->row, 1, (size_t)(p - w->row), f);
     if (ferror(f))
         return fmio__err(FM_E_IO, err, err_size, "%s: write error", w->path);
     return FM_OK;

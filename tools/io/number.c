@@ -1,5 +1,6 @@
-/* number.c - strict number parsing (number.h). */
+/* number.c - strict number parsing and the exact "%.9g" of a float (number.h). */
 #include <errno.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -86,4 +87,113 @@ int fmio_parse_option(const char *tool, const char *opt, const char *s, double l
     }
     *out = v;
     return 1;
+}
+
+/* --- "%.9g" of a float ----------------------------------------------------------
+ *
+ * printf rounds the exact binary value of its double (here an exact float) to
+ * 9 significant digits, round half to even, then chooses the fixed form when
+ * the decimal exponent X of the ROUNDED value is in [-4, 9). With v = m 2^e
+ * (m the 24-bit significand) and d = floor(log10 |v|), the 9 digits are the
+ * integer N = m 10^(8-d) 2^e rounded, exact in 64 bits: m < 2^24 and
+ * 10^(8-d) <= 10^12 for d >= -4, and 2^24 10^12 < 2^64. */
+
+/* The doubles 10^-4 .. 10^9, k_p10[j + 4] = 10^j: a float compares with them
+ * as with the true powers (no float lies between 10^j and its double, which
+ * is within 2^-53 of it; tests/test_io_number.c reads every float near each). */
+static const double k_p10[14] = {1e-4, 1e-3, 1e-2, 1e-1, 1e0, 1e1, 1e2,
+                                 1e3,  1e4,  1e5,  1e6,  1e7, 1e8, 1e9};
+static const uint64_t k_p10_int[13] = {1ull,
+                                       10ull,
+                                       100ull,
+                                       1000ull,
+                                       10000ull,
+                                       100000ull,
+                                       1000000ull,
+                                       10000000ull,
+                                       100000000ull,
+                                       1000000000ull,
+                                       10000000000ull,
+                                       100000000000ull,
+                                       1000000000000ull};
+
+/* What the fast path does not cover: printf itself. */
+static int format_g9_printf(char *buf, float v)
+{
+    return snprintf(buf, FMIO_G9_SIZE, "%.9g", (double)v);
+}
+
+int fmio_format_g9(char *buf, float v)
+{
+    uint32_t bits;
+    memcpy(&bits, &v, sizeof bits);
+    uint32_t mag = bits & 0x7fffffffu;
+    char *p = buf;
+    if (bits >> 31)
+        *p++ = '-'; /* "%.9g" of -0 is "-0" */
+    if (mag == 0) {
+        *p++ = '0';
+        *p = '\0';
+        return (int)(p - buf);
+    }
+    /* NaN, infinities, subnormals (|v| < 1e-38) and |v| >= 2^30 fail this. */
+    int e2 = (int)(mag >> 23) - 127; /* 2^e2 <= |v| < 2^(e2 + 1) */
+    if (e2 < -14 || e2 > 29)
+        return format_g9_printf(buf, v);
+    double a = (double)v < 0 ? -(double)v : (double)v;
+    if (a < 1e-4 || a >= 1e9)
+        return format_g9_printf(buf, v);
+    /* d is floor(e2 log10 2) or one more (1233 / 4096 is log10 2 to 5e-6,
+     * exact enough for |e2| < 30); the division floors for negative e2. */
+    int t = e2 * 1233;
+    int d = t >= 0 ? t / 4096 : -((-t + 4095) / 4096);
+    if (a >= k_p10[d + 5])
+        d++;
+    uint64_t m = (mag & 0x7fffffu) | 0x800000u;
+    int e = e2 - 23; /* |v| = m 2^e */
+    uint64_t x = m * k_p10_int[8 - d];
+    uint64_t n;
+    if (e >= 0) {
+        n = x << e; /* |v| >= 2^23: an integer, nothing to round */
+    } else {
+        int s = -e; /* at most 37 */
+        uint64_t rem = x & ((1ull << s) - 1), half = 1ull << (s - 1);
+        n = x >> s;
+        if (rem > half || (rem == half && (n & 1)))
+            n++;
+    }
+    if (n >= 1000000000ull) { /* rounded up to 10^(d+1): X = d + 1 */
+        n /= 10;
+        d++;
+        if (d > 8) /* 10^9 has the exponent form */
+            return format_g9_printf(buf, v);
+    }
+    char dig[9];
+    uint32_t q = (uint32_t)n;
+    for (int i = 8; i >= 0; i--) {
+        dig[i] = (char)('0' + q % 10);
+        q /= 10;
+    }
+    /* %g drops the fraction's trailing zeros, and the point with them. */
+    int nd = 9, n_int = d >= 0 ? d + 1 : 0;
+    while (nd > n_int && nd > 1 && dig[nd - 1] == '0')
+        nd--;
+    if (d >= 0) {
+        memcpy(p, dig, (size_t)n_int);
+        p += n_int;
+        if (nd > n_int) {
+            *p++ = '.';
+            memcpy(p, dig + n_int, (size_t)(nd - n_int));
+            p += nd - n_int;
+        }
+    } else {
+        *p++ = '0';
+        *p++ = '.';
+        for (int i = -1; i > d; i--)
+            *p++ = '0';
+        memcpy(p, dig, (size_t)nd);
+        p += nd;
+    }
+    *p = '\0';
+    return (int)(p - buf);
 }

@@ -1,6 +1,8 @@
 /*
  * number.h - strict number parsing, the one implementation for libfmio's
- * readers (CSV, .pts, setup files) and the tools' command-line options.
+ * readers (CSV, .pts, setup files) and the tools' command-line options;
+ * and the exact fast "%.9g" of a float that the motion CSV and fmtrack's
+ * JSONL write (the 9 digits read back to the same float).
  */
 #ifndef FMIO_NUMBER_H
 #define FMIO_NUMBER_H
@@ -23,5 +25,18 @@ int fmio_parse_floats(const char *s, int n, float *out, char sep);
  * stderr and returns 0; 1 and *out set on success. */
 int fmio_parse_option(const char *tool, const char *opt, const char *s, double lo, double hi,
                       double *out);
+
+/* The bytes fmio_format_g9 may write, its NUL included: the longest "%.9g"
+ * of a float is 15 characters ("-1.17549435e-38"). */
+#define FMIO_G9_SIZE 16
+
+/* Requires buf to hold FMIO_G9_SIZE bytes. Writes v as
+ * snprintf(buf, FMIO_G9_SIZE, "%.9g", (double)v) does with glibc in the
+ * default rounding mode (round half to even), byte for byte, NUL-terminated;
+ * returns the length (without the NUL). Finite values with 1e-4 <= |v| < 1e9
+ * (every number of a tracking CSV) and zeros are formatted here, in integer
+ * arithmetic; the others (NaN, infinities, tiny, huge) by snprintf itself.
+ * tests/test_io_number.c compares the two. */
+int fmio_format_g9(char *buf, float v);
 
 #endif /* FMIO_NUMBER_H */
