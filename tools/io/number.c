@@ -117,6 +117,13 @@ static const uint64_t k_p10_int[13] = {1ull,
                                        100000000000ull,
                                        1000000000000ull};
 
+/* "00" .. "99": two digits per division. */
+static const char k_digit_pairs[201] = "0001020304050607080910111213141516171819"
+                                      "2021222324252627282930313233343536373839"
+                                      "4041424344454647484950515253545556575859"
+                                      "6061626364656667686970717273747576777879"
+                                      "8081828384858687888990919293949596979899";
+
 /* What the fast path does not cover: printf itself. */
 static int format_g9_printf(char *buf, float v)
 {
@@ -128,10 +135,10 @@ int fmio_format_g9(char *buf, float v)
     uint32_t bits;
     memcpy(&bits, &v, sizeof bits);
     uint32_t mag = bits & 0x7fffffffu;
-    char *p = buf;
-    if (bits >> 31)
-        *p++ = '-'; /* "%.9g" of -0 is "-0" */
-    if (mag == 0) {
+    if (mag == 0) { /* "%.9g" of -0 is "-0" */
+        char *p = buf;
+        if (bits >> 31)
+            *p++ = '-';
         *p++ = '0';
         *p = '\0';
         return (int)(p - buf);
@@ -145,8 +152,8 @@ int fmio_format_g9(char *buf, float v)
         return format_g9_printf(buf, v);
     /* d is floor(e2 log10 2) or one more (1233 / 4096 is log10 2 to 5e-6,
      * exact enough for |e2| < 30); the division floors for negative e2. */
-    int t = e2 * 1233;
-    int d = t >= 0 ? t / 4096 : -((-t + 4095) / 4096);
+    int l2 = e2 * 1233;
+    int d = l2 >= 0 ? l2 / 4096 : -((-l2 + 4095) / 4096);
     if (a >= k_p10[d + 5])
         d++;
     uint64_t m = (mag & 0x7fffffu) | 0x800000u;
@@ -168,32 +175,36 @@ int fmio_format_g9(char *buf, float v)
         if (d > 8) /* 10^9 has the exponent form */
             return format_g9_printf(buf, v);
     }
-    char dig[9];
+    /* The 9 digits two at a time; dig[9..16] pad the fixed-size copy below. */
+    char dig[17] = {0};
     uint32_t q = (uint32_t)n;
-    for (int i = 8; i >= 0; i--) {
-        dig[i] = (char)('0' + q % 10);
-        q /= 10;
+    for (int i = 7; i > 0; i -= 2) {
+        memcpy(dig + i, k_digit_pairs + 2 * (q % 100), 2);
+        q /= 100;
     }
+    dig[0] = (char)('0' + q);
     /* %g drops the fraction's trailing zeros, and the point with them. */
     int nd = 9, n_int = d >= 0 ? d + 1 : 0;
     while (nd > n_int && nd > 1 && dig[nd - 1] == '0')
         nd--;
+    /* Built in tmp with fixed-size copies (no call per number), then the
+     * FMIO_G9_SIZE bytes copied out: 19 bytes at most are written in tmp. */
+    char tmp[24];
+    char *t = tmp;
+    if (bits >> 31)
+        *t++ = '-';
     if (d >= 0) {
-        memcpy(p, dig, (size_t)n_int);
-        p += n_int;
-        if (nd > n_int) {
-            *p++ = '.';
-            memcpy(p, dig + n_int, (size_t)(nd - n_int));
-            p += nd - n_int;
-        }
+        memcpy(t, dig, 9);
+        memcpy(t + n_int + 1, dig + n_int, 8); /* the fraction, after the point */
+        t[n_int] = '.';
+        t += nd > n_int ? nd + 1 : n_int;
     } else {
-        *p++ = '0';
-        *p++ = '.';
-        for (int i = -1; i > d; i--)
-            *p++ = '0';
-        memcpy(p, dig, (size_t)nd);
-        p += nd;
+        memcpy(t, "0.000", 5); /* "0." and -d - 1 zeros */
+        t += 1 - d;
+        memcpy(t, dig, 9);
+        t += nd;
     }
-    *p = '\0';
-    return (int)(p - buf);
+    *t = '\0';
+    memcpy(buf, tmp, FMIO_G9_SIZE);
+    return (int)(t - tmp);
 }
