@@ -381,7 +381,8 @@ $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(HOST_LIBDEPS)
 # the runtime, the model format, the parsers and io, the face-model importers
 # and the tools' suites (test_fmtrack trains a small model of its own, but
 # drives every input fmtrack reads: 53 s of CPU under ASan; the other 22
-# suites and the fuzz replays 22 s; test_fmsetup_studio sends the studio's
+# suites and the fuzz replays 22 s, test_io_number (the CSV's number
+# formatter, its fixed-size copies) 2.5 s; test_fmsetup_studio sends the studio's
 # HTTP server the requests it must refuse). Left out: the suites that fit, train or
 # render (test_fit 168 s, test_fit_synth 137, test_train 144, test_verify
 # 338, test_background 205, test_procedural 106, test_synth 124, test_render
@@ -390,8 +391,8 @@ $(BUILD)/bench/%: $(BUILD)/obj/bench/%.o $(HOST_LIBDEPS)
 # project's own renders rather than untrusted input, and the fuzz replays and
 # the io suites cover the input paths they share.
 SAN_SUITES = test_rt_core test_rt_kernels test_rt_sample test_rt_track test_model test_model_contour \
-             test_model_track test_model_smooth test_io_csv test_io_fuzz test_io_image test_io_setup \
-             test_io_video test_face test_face_import test_fit_tool test_osc test_fmeval \
+             test_model_track test_model_smooth test_io_csv test_io_fuzz test_io_image test_io_number \
+             test_io_setup test_io_video test_face test_face_import test_fit_tool test_osc test_fmeval \
              test_fmeval_tools test_lib_shared test_readme test_tools_version test_fmtrack \
              test_fmsetup_studio
 ifeq ($(SANITIZE),1)

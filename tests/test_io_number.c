@@ -206,7 +206,8 @@ static Suite *number_suite(void)
     Suite *s = suite_create("io_number");
     TCase *tc = tcase_create("format_g9");
     const char *ex = getenv("FM_G9_EXHAUSTIVE");
-    tcase_set_timeout(tc, ex && strcmp(ex, "1") == 0 ? 7200 : 60);
+    if (ex && strcmp(ex, "1") == 0)
+        tcase_set_timeout(tc, 7200); /* minutes of snprintf (2.5 min on the CI's machine) */
     tcase_add_test(tc, test_g9_random_bits);
     tcase_add_test(tc, test_g9_decision_points);
     tcase_add_test(tc, test_g9_ties);

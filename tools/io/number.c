@@ -143,7 +143,7 @@ int fmio_format_g9(char *buf, float v)
         *p = '\0';
         return (int)(p - buf);
     }
-    /* NaN, infinities, subnormals (|v| < 1e-38) and |v| >= 2^30 fail this. */
+    /* |v| < 2^-14 (subnormals too) and |v| >= 2^30 (NaN, infinities too) fail this. */
     int e2 = (int)(mag >> 23) - 127; /* 2^e2 <= |v| < 2^(e2 + 1) */
     if (e2 < -14 || e2 > 29)
         return format_g9_printf(buf, v);

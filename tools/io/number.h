@@ -33,10 +33,10 @@ int fmio_parse_option(const char *tool, const char *opt, const char *s, double l
 /* Requires buf to hold FMIO_G9_SIZE bytes. Writes v as
  * snprintf(buf, FMIO_G9_SIZE, "%.9g", (double)v) does with glibc in the
  * default rounding mode (round half to even), byte for byte, NUL-terminated;
- * returns the length (without the NUL). Finite values with 1e-4 <= |v| < 1e9
- * (every number of a tracking CSV) and zeros are formatted here, in integer
- * arithmetic; the others (NaN, infinities, tiny, huge) by snprintf itself.
- * tests/test_io_number.c compares the two. */
+ * returns the length (without the NUL). Zeros and finite values with
+ * 1e-4 <= |v| < 1e9 (nearly every number of a tracking CSV) are formatted
+ * here, in integer arithmetic; the others (NaN, infinities, tiny, huge) by
+ * snprintf itself. tests/test_io_number.c compares the two. */
 int fmio_format_g9(char *buf, float v);
 
 #endif /* FMIO_NUMBER_H */
