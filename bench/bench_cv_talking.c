@@ -48,6 +48,18 @@
  *   CV_R2D=0|1     the model's 2D landmark refinement applied or not (cfg.refine2d)
  *   CV_R2D_SMOOTH=x  the refinement's temporal filter (cfg.refine2d_smooth; 0: off)
  *   CV_VERIFY=0|1  the face verifier decides or only reports (cfg.verify)
+ *   CV_LIGHT=name  the tracked frames (not the setup's) under a photometric
+ *                  change of light before tracking (light_frame below): side
+ *                  (the face's right half darkened to a fifth, a ramp across
+ *                  it), top (the lower face darkened to 0.3, from above),
+ *                  dim (0.35 x the gray levels), harsh (1.8 x - 40,
+ *                  clipped); each adds noise (sigma 2.5 gray levels, a seed
+ *                  per frame). Not a physical light: a real face's own
+ *                  texture under a change no setup frame shows, the check of
+ *                  the lighting issue's relighting on a real face.
+ *   CV_LIGHT_DUMP=dir  also write each fold's first changed frame there (PGM)
+ *   CV_LIGHT_CLIPS=dir  and every changed frame (LIGHT_FRAME.pgm): unlabelled
+ *                  clips under the light, e.g. for fmtrain --room-video
  * Per-frame rows go to $FM_TMP/cv_talking/TAG/frames.tsv, the per-fold and
  * mean rows (libfm over its seeds, and the peer) to summary.tsv beside it.
  */
@@ -80,6 +92,66 @@ static float *g_gt[N_FRAMES];    /* true landmarks, 136 floats per frame */
 static double g_yaw[N_FRAMES];   /* fitted yaw of the true landmarks, degrees */
 static fmio_image g_img[N_FRAMES];
 static int g_fixed; /* CV_FIXED=1: score fm_model_project_fixed instead of the contour */
+static const char *const g_light_names[] = {"none", "side", "top", "dim", "harsh", NULL};
+static int g_light; /* CV_LIGHT: index in g_light_names */
+
+static double smooth01(double t)
+{
+    t = t < 0 ? 0 : t > 1 ? 1 : t;
+    return t * t * (3 - 2 * t);
+}
+
+static void light_dump(const char *dir, int frame, const fm_image *fi)
+{
+    char path[1200];
+    snprintf(path, sizeof path, "%s/%s_%05d.pgm", dir, g_light_names[g_light], frame);
+    FILE *f = fopen(path, "wb");
+    if (!f) {
+        fprintf(stderr, "bench_cv_talking: CV_LIGHT_DUMP: %s: %s\n", path, strerror(errno));
+        return;
+    }
+    fprintf(f, "P5\n%d %d\n255\n", fi->width, fi->height);
+    fwrite(fi->data, 1, (size_t)fi->width * fi->height, f);
+    fclose(f);
+}
+
+/* A standard normal draw from a 64-bit LCG state (Box-Muller). */
+static double light_noise(uint64_t *st)
+{
+    double u[2];
+    for (int k = 0; k < 2; k++) {
+        *st = *st * 6364136223846793005ULL + 1442695040888963407ULL;
+        u[k] = ((double)(*st >> 11) + 0.5) / 9007199254740992.0;
+    }
+    return sqrt(-2 * log(u[0])) * cos(6.283185307179586 * u[1]);
+}
+
+/* Frame `frame` of the fold under CV_LIGHT into dst (the frame's size).
+ * The ramps span the fold's first true landmarks (box), so the change
+ * stays on the face as it moves a little, as a fixed lamp would. */
+static void light_frame(const fmio_image *src, const float *box_gt, int frame, uint8_t *dst)
+{
+    float x0 = box_gt[0], x1 = box_gt[0], y0 = box_gt[1], y1 = box_gt[1];
+    for (int k = 1; k < NL; k++) {
+        x0 = fminf(x0, box_gt[2 * k]);
+        x1 = fmaxf(x1, box_gt[2 * k]);
+        y0 = fminf(y0, box_gt[2 * k + 1]);
+        y1 = fmaxf(y1, box_gt[2 * k + 1]);
+    }
+    uint64_t st = 0x9e3779b97f4a7c15ULL ^ (uint64_t)frame * 0x100000001b3ULL;
+    for (int y = 0; y < src->height; y++)
+        for (int x = 0; x < src->width; x++) {
+            double v = src->data[(size_t)y * src->width + x];
+            switch (g_light) {
+            case 1: v *= 1 - 0.8 * smooth01((x - x0) / (x1 - x0)); break;
+            case 2: v *= 1 - 0.7 * smooth01((y - y0) / (y1 - y0)); break;
+            case 3: v *= 0.35; break;
+            default: v = 1.8 * v - 40; break;
+            }
+            v += 2.5 * light_noise(&st);
+            dst[(size_t)y * src->width + x] = (uint8_t)(v < 0 ? 0 : v > 255 ? 255 : lrint(v));
+        }
+}
 
 static int is_core(int k)
 {
@@ -302,7 +374,8 @@ static void *read_file(const char *path, long *n)
 }
 
 /* Tracks fold from its first frame's truth with model_path; fills tr. */
-static int track_fold(const char *model_path, int fold, float *tr, int *lost_flag, double *ms_median)
+static int track_fold(const char *model_path, int fold, float *tr, int *lost_flag, double *ms_median,
+                      int *no_result)
 {
     long n;
     uint8_t *blob = read_file(model_path, &n);
@@ -337,32 +410,56 @@ static int track_fold(const char *model_path, int fold, float *tr, int *lost_fla
         return -1;
     int a = fold * FOLD_LEN;
     double ms[FOLD_LEN];
+    int n_ms = 0, started = 0;
+    *no_result = 0;
+    uint8_t *lit = g_light ? malloc((size_t)g_img[a].width * g_img[a].height) : NULL;
+    if (g_light && !lit)
+        return -1;
     for (int i = 0; i < FOLD_LEN; i++) {
         fm_image fi;
         fmio_image_as_fm(&g_img[a + i], &fi);
-        if (i == 0 && fm_tracker_start_landmarks(t, &fi, g_gt[a], NL) != FM_OK) {
-            fprintf(stderr, "bench_cv_talking: start failed on frame %d\n", a);
-            return -1;
+        if (lit) {
+            light_frame(&g_img[a + i], g_gt[a], a + i, lit);
+            fi.data = lit;
+            if (i == 0 && getenv("CV_LIGHT_DUMP")) /* the fold's first frame, to look at */
+                light_dump(getenv("CV_LIGHT_DUMP"), a, &fi);
+            if (getenv("CV_LIGHT_CLIPS")) /* every frame: a clip of the fold under this light */
+                light_dump(getenv("CV_LIGHT_CLIPS"), a + i, &fi);
         }
+        /* Frame 0 starts on its truth; after a failed start (a light that
+         * the model cannot follow: the verifier or the lost test refuses the
+         * regressed start) every frame tries again on its own truth. A frame
+         * with no result keeps the last result (the first frame's truth
+         * before any), counted lost and in *no_result. */
+        if (i == 0 || !started)
+            started = fm_tracker_start_landmarks(t, &fi, g_gt[a + i], NL) == FM_OK;
         fm_result r;
-        double t0 = now_s();
-        fm_status st = fm_track(t, &fi, &r);
-        ms[i] = (now_s() - t0) * 1e3;
+        fm_status st = FM_E_LOST;
+        if (started) {
+            double t0 = now_s();
+            st = fm_track(t, &fi, &r);
+            ms[n_ms++] = (now_s() - t0) * 1e3;
+            if (g_fixed) /* the model's fixed landmark points for the same motion */
+                fm_model_project_fixed(m, &r.motion, fi.width, fi.height, r.landmarks, 2 * NL);
+            for (int k = 0; k < 2 * NL; k++)
+                tr[(size_t)i * 2 * NL + k] = r.landmarks[k];
+            if (st != FM_OK) /* restart on the truth, counted */
+                started = fm_tracker_start_landmarks(t, &fi, g_gt[a + i], NL) == FM_OK;
+        } else {
+            const float *held = i > 0 ? tr + (size_t)(i - 1) * 2 * NL : g_gt[a];
+            memmove(tr + (size_t)i * 2 * NL, held, sizeof(float) * 2 * NL);
+            (*no_result)++;
+        }
         lost_flag[i] = st != FM_OK;
-        if (g_fixed) /* the model's fixed landmark points for the same motion */
-            fm_model_project_fixed(m, &r.motion, fi.width, fi.height, r.landmarks, 2 * NL);
-        for (int k = 0; k < 2 * NL; k++)
-            tr[(size_t)i * 2 * NL + k] = r.landmarks[k];
-        if (st != FM_OK)
-            fm_tracker_start_landmarks(t, &fi, g_gt[a + i], NL); /* restart on the truth, counted */
     }
-    for (int i = 1; i < FOLD_LEN; i++) /* insertion sort for the median */
+    for (int i = 1; i < n_ms; i++) /* insertion sort for the median */
         for (int j = i; j > 0 && ms[j] < ms[j - 1]; j--) {
             double x = ms[j];
             ms[j] = ms[j - 1];
             ms[j - 1] = x;
         }
-    *ms_median = ms[FOLD_LEN / 2];
+    *ms_median = n_ms > 0 ? ms[n_ms / 2] : 0;
+    free(lit);
     free(tm);
     free(mm);
     return 0;
@@ -482,6 +579,19 @@ int main(void)
     const char *dlib = getenv("CV_DLIB");
     int reuse = getenv("CV_REUSE") && atoi(getenv("CV_REUSE"));
     g_fixed = getenv("CV_FIXED") && atoi(getenv("CV_FIXED"));
+    if (getenv("CV_LIGHT")) {
+        for (g_light = 0; g_light_names[g_light] && strcmp(g_light_names[g_light], getenv("CV_LIGHT")); g_light++)
+            ;
+        if (!g_light_names[g_light]) {
+            fprintf(stderr, "bench_cv_talking: CV_LIGHT: '%s' is not none, side, top, dim or harsh\n",
+                    getenv("CV_LIGHT"));
+            return 1;
+        }
+        if (g_light && dlib) {
+            fprintf(stderr, "bench_cv_talking: CV_LIGHT with CV_DLIB: the peer reads the frames unchanged\n");
+            return 1;
+        }
+    }
     int seeds[MAX_SEEDS], folds[5];
     int n_seeds = parse_list(getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3", seeds, MAX_SEEDS);
     int n_folds = parse_list(getenv("CV_FOLDS") ? getenv("CV_FOLDS") : "0,1,2,3,4", folds, 5);
@@ -523,8 +633,8 @@ int main(void)
     printf("machine: %s, load %.2f %.2f %.2f\n", cpu, load[0], load[1], load[2]);
     fm_tracker_config dcfg;
     fm_tracker_config_default(&dcfg);
-    printf("config %s: fmtrain options '%s', fmface options '%s', seeds %s, folds %s, smooth %g\n", tag,
-           train_opts, face_opts, getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3",
+    printf("config %s: fmtrain options '%s', fmface options '%s', light %s, seeds %s, folds %s, smooth %g\n", tag,
+           train_opts, face_opts, g_light_names[g_light], getenv("CV_SEEDS") ? getenv("CV_SEEDS") : "1,2,3",
            getenv("CV_FOLDS") ? getenv("CV_FOLDS") : "0,1,2,3,4",
            getenv("CV_SMOOTH") ? atof(getenv("CV_SMOOTH")) : (double)dcfg.smooth);
 
@@ -593,7 +703,7 @@ int main(void)
     score total = {0}, per_fold[5], fold_acc[5];
     memset(fold_acc, 0, sizeof fold_acc);
     double train_s = 0, ms_sum = 0;
-    int runs = 0;
+    int runs = 0, total_no_result = 0;
     for (int fi = 0; fi < n_folds; fi++) {
         int fold = folds[fi], setup[N_SETUP];
         fold_setup(fold, setup);
@@ -616,7 +726,8 @@ int main(void)
                 train_s += now_s() - t0;
             }
             double ms;
-            if (track_fold(model, fold, tr, lost_flag, &ms) != 0) {
+            int no_result;
+            if (track_fold(model, fold, tr, lost_flag, &ms, &no_result) != 0) {
                 fprintf(stderr, "bench_cv_talking: tracking fold %d with %s failed\n", fold, model);
                 return 1;
             }
@@ -627,6 +738,10 @@ int main(void)
             char label[64];
             snprintf(label, sizeof label, "fold %d seed %d", fold, seeds[si]);
             print_row(label, &s);
+            if (no_result > 0)
+                printf("  fold %d seed %d: %d frames with no result (no start succeeded)\n", fold, seeds[si],
+                       no_result);
+            total_no_result += no_result;
             fflush(stdout);
             add(&fold_acc[fold], &s);
             add(&total, &s);
@@ -645,6 +760,9 @@ int main(void)
     print_row("mean", &total);
     summary_row(summary, "libfm", "mean", &total);
     print_bias(&total);
+    if (g_light)
+        printf("light %s: %d frames with no result in all (counted lost, scored at the last result)\n",
+               g_light_names[g_light], total_no_result);
     printf("fmtrain %.1f s per model (%s), fm_track median %.3f ms\n", runs ? train_s / runs : 0.0,
            reuse ? "reused models not counted" : "wall", ms_sum / runs);
 

@@ -34,7 +34,7 @@ static int g_verify_ferns = -1; /* -1: the verifier's default */
 static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 static const char *g_room_video, *g_room_track; /* --room-video, --room-track, or NULL */
-static int g_room_copies = -1;                  /* --room-copies; -1: a quarter of --relight */
+static int g_room_copies = -1;                  /* --room-copies; -1: half of --relight */
 /* re-expressed copies per shot and their gain range (docs/training.md,
  * "Re-expressed copies") */
 #define FMTRAIN_REEXPRESS_DEFAULT 4
@@ -191,8 +191,8 @@ void fmtrain_train_usage(FILE *fp)
             "                    filmed there and fmtrack --csv's track of it (a first model);\n"
             "                    the light read from 8 of its frames, and --room-copies of\n"
             "                    the --relight copies made near it\n"
-            "  --room-copies K   relit copies of each shot near the room's light (default a\n"
-            "                    quarter of --relight)\n",
+            "  --room-copies K   relit copies of each shot near the room's light (default\n"
+            "                    half of --relight, at least 1)\n",
           fp);
     fprintf(fp,
             "  --refine2d N      stages of the 2D landmark refinement in model.bin (default %d;\n"
@@ -774,9 +774,10 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
             if (!fmtrain_room_lights(g_room_video, g_room_track, &mesh, (const char(*)[FMT_NAME_MAX])names,
                                      fit->focal, verbose, room, &n_room))
                 goto out;
-            /* default: a quarter of the copies, rounded, at least one */
-            const int quarter = (g_relight + 2) / 4;
-            room_copies = g_room_copies >= 0 ? g_room_copies : (quarter > 1 ? quarter : 1);
+            /* default: half of the copies, rounded, at least one (chosen on
+             * the development videos: docs/training.md, "How many copies") */
+            const int half = (g_relight + 1) / 2;
+            room_copies = g_room_copies >= 0 ? g_room_copies : (half > 1 ? half : 1);
             room_copies = room_copies > g_relight ? g_relight : room_copies;
             if (verbose)
                 fprintf(stderr, "fmtrain: %d of the %d relit copies of each shot near the light of %d frame(s) of %s\n",
