@@ -290,13 +290,22 @@ START_TEST(test_tool_trains_and_writes)
     ck_assert_uint_eq((unsigned char)b2[6] & 16u, 16u);
     ck_assert_int_ge(loaded_info(b2, n2, NULL).n_refine2d, 1);
     free(b2);
+    char out5[600];
+    snprintf(out5, sizeof out5, "%s/t5.bin", tmpdir());
+    /* --rebasis of such a model: its refinement is factored already, and the
+     * error says how to keep it (docs/training.md "Bin basis") */
+    snprintf(args, sizeof args, "--rebasis -q %s %s", out2, out5);
+    ck_assert_int_eq(run(args, "rebasis_default"), 1);
+    se = output("rebasis_default", "err");
+    ck_assert_msg(strstr(se, "in a basis already") && strstr(se, "--refine2d-rank off"), "%s", se);
+    free(se);
+    snprintf(args, sizeof args, "--rebasis -q --refine2d-rank off %s %s", out2, out5);
+    ck_assert_int_eq(run(args, "rebasis_default_keep"), 0);
     snprintf(args, sizeof args, SMALL " --refine2d-rank off -q %s %s", g_dir, out2);
     ck_assert_int_eq(run(args, "train_r2d_plain"), 0);
     b2 = slurp(out2, &n2);
     ck_assert_uint_eq((unsigned char)b2[6] & 16u, 0u);
     free(b2);
-    char out5[600];
-    snprintf(out5, sizeof out5, "%s/t5.bin", tmpdir());
     snprintf(args, sizeof args, "--rebasis -q --bin-rank 4 %s %s", out2, out5);
     ck_assert_int_eq(run(args, "rebasis"), 0);
     size_t n5;

@@ -142,13 +142,19 @@ void fmtrain_train_usage(FILE *fp)
             "                    with the fitted mesh's normals (default %d; 0: off; needs\n"
             "                    a face model with triangles)\n"
             "  --relight-share S share of the samples trained on a relit copy (default %g)\n"
-            "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n"
-
+            "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n",
+            d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
+            d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
+            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
+            FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share);
+    /* two calls: C99 compilers need support only 4095 characters a string */
+    fprintf(fp,
             "  --reexpress N     N re-expressed copies of every shot: the shot warped to a\n"
             "                    stronger version of its own expression, for expressions\n"
             "                    beyond the setup's (default %d; 0: off; needs a face model\n"
             "                    with triangles)\n"
-            "  --reexpress-share S  share of the samples trained on one (default %g)\n"
+            "  --reexpress-share S  share of the samples not on a relit copy trained on one\n"
+            "                    (default %g)\n"
             "  --reexpress-min G, --reexpress-max G  the gain range: the expression's distance\n"
             "                    from the setup's mean face times G (default %g..%g)\n"
             "  --reexpress-dump DIR  also write the re-expressed copies to DIR as PGM\n"
@@ -180,10 +186,7 @@ void fmtrain_train_usage(FILE *fp)
             "                    --bin-energy of each stage's landmark-space energy) or off\n"
             "                    (default: bins as motion deltas)\n"
             "  --bin-energy X    the energy fraction of --bin-rank auto, (0, 1] (default %g)\n",
-            d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
-            d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
-            (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
-            FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share, FMTRAIN_REEXPRESS_DEFAULT,
+            FMTRAIN_REEXPRESS_DEFAULT,
             (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX, (double)d.crop_share,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
             FMT_CONTOUR_CAND, FMTRAIN_BIN_RANK, FMTRAIN_BIN_ENERGY);
@@ -690,7 +693,8 @@ int fmtrain_rebasis(const char *in_path, const char *out_path, int verbose)
     }
     for (int t = 0; g_r2d_rank >= 0 && t < m.n_refine2d; t++)
         if (m.refine2d[t].rank > 0) {
-            fprintf(stderr, "fmtrain: %s: its 2D refinement is in a basis already\n", in_path);
+            fprintf(stderr, "fmtrain: %s: its 2D refinement is in a basis already (--refine2d-rank off "
+                            "keeps it as it is)\n", in_path);
             goto out;
         }
     if (factor_refine2d(&m, verbose) != FM_OK) {
