@@ -84,7 +84,7 @@ static void usage(FILE *f)
             "                       yaw 0, +25, 0, -25, 0 degrees over the video)\n"
             "  --lighting NAME      one lighting preset (default office)\n"
 
-            "  --fps F              25 or 30 (default 30)\n"
+            "  --fps F              frames per second, an integer 1..240 (default 30)\n"
             "  --color              C420jpeg colour Y4M (default gray Cmono)\n"
             "  --visibility FILE    also write which landmarks each frame shows (CSV:\n"
             "                       frame,v0,v1,...; 1 visible, 0 hidden or outside)\n"
@@ -119,7 +119,7 @@ static int parse_args(int argc, char **argv, options *o)
     o->identity_random = 1;
     o->fps = 30;
     o->motion = SYN_MOTION_TALK;
-    o->background = -1; /* setup: plain, video: textured */
+    o->background = -1; /* setup: mixed, video: textured */
     o->distance = 55;
     o->lighting = "office";
     o->format = "png";
