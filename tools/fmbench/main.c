@@ -125,7 +125,9 @@ static void usage(FILE *f)
             "  --smooth FRAMES   temporal filter strength, 0 off (default: the library's)\n"
             "  --help            this text\n"
             "  --version         the libfm version (as the first argument)\n"
-            "Env FM_FORCE_SCALAR=1: the SIMD run uses the scalar kernels too.\n");
+            "Env FM_FORCE_SCALAR=1: the SIMD run uses the scalar kernels too;\n"
+            "    FM_KERNELS=LEVEL: the SIMD run uses kernels up to LEVEL (best, scalar, sse2,\n"
+            "    ssse3, sse4.1, avx2, neon).\n");
 }
 
 typedef struct {
@@ -246,7 +248,14 @@ int main(int argc, char **argv)
         } else if (!strcmp(argv[i], "--pts") && i + 1 < argc) {
             pts = argv[++i];
         } else if (argv[i][0] == '-' && argv[i][1]) {
-            fprintf(stderr, "fmbench: unknown option %s (see --help)\n", argv[i]);
+            /* the options above that take a value end up here when it is missing */
+            static const char *const valued[] = {"--frames", "--L", "--only", "--lost-spread",
+                                                 "--smooth", "--box", "--pts"};
+            const char *why = "unknown option";
+            for (size_t k = 0; k < sizeof valued / sizeof valued[0]; k++)
+                if (!strcmp(argv[i], valued[k]))
+                    why = "a value is missing after";
+            fprintf(stderr, "fmbench: %s %s (see --help)\n", why, argv[i]);
             return 2;
         } else if (!model_path) {
             model_path = argv[i];
