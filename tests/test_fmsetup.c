@@ -279,6 +279,19 @@ START_TEST(test_usage_and_errors)
     snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --protocol 1.5 %s -o %s", g_bin, g_calface,
              cal);
     ck_assert_int_eq(run_tagged("calproto", cmd), 2); /* a share is 0-1 */
+    /* An output that cannot be written is refused before the renders
+     * (docs/bad-inputs.md), naming it */
+    snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --renders 8 %s -o %s/no-such-dir/cal.txt", g_bin,
+             g_calface, dir);
+    ck_assert_int_eq(run_tagged("calbadout", cmd), 1);
+    e = slurp_tagged("calbadout", "err");
+    ck_assert_msg(e && strstr(e, "no-such-dir/cal.txt: cannot write") && !strstr(e, "views"), "%s", tail(e));
+    free(e);
+    snprintf(cmd, sizeof cmd, "%s/fmsetup calibrate --renders 8 %s -o %s", g_bin, g_calface, dir);
+    ck_assert_int_eq(run_tagged("calbaddir", cmd), 1);
+    e = slurp_tagged("calbaddir", "err");
+    ck_assert_msg(e && strstr(e, "is a directory"), "%s", tail(e));
+    free(e);
 
     /* Without dlib the command says why it cannot label. */
     if (!fmd_available()) {

@@ -15,6 +15,7 @@
 #include "io/image.h"
 #include "io/motion_csv.h"
 #include "io/number.h"
+#include "io/outfile.h"
 #include "io/protocol.h"
 #include "render/render.h"
 #include "trainer/lapack.h"
@@ -452,9 +453,13 @@ fm_status fmc_apply(const fmc_calibration *c, const float *det, float *out)
 fm_status fmc_write(const char *path, const fmc_calibration *c, const char *comment, char *err,
                     size_t err_size)
 {
-    FILE *f = fopen(path, "w");
-    if (!f)
-        return fmc_err(FM_E_IO, err, err_size, "%s: %s", path, strerror(errno));
+    /* through a temporary renamed into place (tools/io/outfile.h): a device
+     * or a directory is refused, an old file kept when anything fails */
+    fmio_out *o;
+    fm_status st = fmio_out_open(path, 0, &o, err, err_size);
+    if (st != FM_OK)
+        return st;
+    FILE *f = fmio_out_file(o);
     const int d = 2 * c->n, p = c->n_comp, nf = n_features(p, c->n_quad);
     fprintf(f, "fmsetup-calibration 1\n");
     if (comment)
@@ -475,10 +480,7 @@ fm_status fmc_write(const char *path, const fmc_calibration *c, const char *comm
                     c->coef[(size_t)j * (size_t)d + 2 * (size_t)k + 1]);
         fprintf(f, "\n");
     }
-    int bad = ferror(f);
-    if (fclose(f) != 0 || bad)
-        return fmc_err(FM_E_IO, err, err_size, "%s: write error", path);
-    return FM_OK;
+    return fmio_out_commit(o, err, err_size);
 }
 
 /* The next line that is not blank nor a comment into line; 0 at the end. */
@@ -835,7 +837,9 @@ static int calibrate(const calib_opts *o)
     fmc_init(&cal);
     float *dets = NULL, *truth = NULL;
     int rc = 1;
-    if (fmf_face_read(&face, o->face_path, err, sizeof err) != FM_OK) {
+    /* the output before the renders, which take a minute */
+    if (fmio_out_check(o->out, 0, err, sizeof err) != FM_OK ||
+        fmf_face_read(&face, o->face_path, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsetup: %s\n", err);
         goto out;
     }

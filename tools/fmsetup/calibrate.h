@@ -90,7 +90,11 @@ fm_status fmc_apply(const fmc_calibration *c, const float *det, float *out);
 /* The text file above. fmc_read: expect_n landmarks (the face model's);
  * FM_OK, or FM_E_IO (cannot open), FM_E_PARSE (not a calibration file, a
  * bad or missing line, a non-finite number, another landmark count) with a
- * message naming FILE:LINE; *c is then empty. fmc_write: FM_OK or FM_E_IO. */
+ * message naming FILE:LINE; *c is then empty. fmc_write writes a temporary
+ * renamed over path when complete (tools/io/outfile.h): FM_OK, or
+ * fmio_out_open's and fmio_out_commit's errors (FM_E_ARG: a directory or a
+ * device; FM_E_IO: no such folder, a write error) with "PATH: problem", an
+ * old file kept. */
 fm_status fmc_read(const char *path, int expect_n, fmc_calibration *c, char *err,
                    size_t err_size);
 fm_status fmc_write(const char *path, const fmc_calibration *c, const char *comment, char *err,
