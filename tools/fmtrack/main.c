@@ -42,6 +42,8 @@ static void on_signal(int sig)
 
 static void usage(FILE *f)
 {
+    fm_tracker_config d; /* the defaults shown are the library's */
+    fm_tracker_config_default(&d);
     fprintf(f,
             "usage: fmtrack --model MODEL.bin [options] SOURCE\n"
             "\n"
@@ -87,9 +89,9 @@ static void usage(FILE *f)
             FMTK_REDETECT_DEFAULT);
     fprintf(f,
             "Tracker:\n"
-            "  --n-init L          initial shapes per frame (default 5)\n"
+            "  --n-init L          initial shapes per frame (default %d)\n"
             "  --lost-spread PX    lost when the L results spread more than PX pixels\n"
-            "                      (default 12; lower it for small frames)\n"
+            "                      (default %g; lower it for small frames)\n"
             "  --lost-jump S       lost when the head moved more than S face sizes from the\n"
             "                      previous frame (default %g; 0: off)\n"
             "  --smooth FRAMES     temporal filter of the motion: time constant at rest,\n"
@@ -115,7 +117,8 @@ static void usage(FILE *f)
             "  --version           the libfm version (as the first argument)\n"
             "\n"
             "Exit status: 0 done, 1 error (message on stderr), 2 bad usage.\n",
-            (double)FM_LOST_JUMP_DEFAULT, (double)FM_SMOOTH_DEFAULT, (double)FM_REFINE2D_SMOOTH_DEFAULT);
+            d.n_init, (double)d.lost_spread_px, (double)d.lost_jump, (double)d.smooth,
+            (double)d.refine2d_smooth);
 }
 
 static double now_s(void)

@@ -120,6 +120,8 @@ void fmtrain_train_usage(FILE *fp)
     fmt_train_params_default(&d);
     fmt_refine2d_params r2d;
     fmt_refine2d_params_default(&r2d);
+    fmt_verify_params vd;
+    fmt_verify_params_default(&vd);
     fprintf(fp,
             "regressor options (docs/training.md):\n"
             "  --stages T        first-level stages (default %d)\n"
@@ -127,9 +129,9 @@ void fmtrain_train_usage(FILE *fp)
             "  --ferns K         ferns per stage (default %d)\n"
             "  --depth F         features per fern, 1..%d (default %d)\n"
             "  --beta B          bin shrinkage of Eq. 7 (default %g)\n"
-            "  --learning-rate R each fern's outputs times R, in (0, 1] (default 0.5; 1: the paper)\n"
+            "  --learning-rate R each fern's outputs times R, in (0, 1] (default %g; 1: the paper)\n"
             "  --pixel-noise S   Gaussian noise of S gray levels on the training appearance\n"
-            "                    vectors (default 10; 0: the paper)\n"
+            "                    vectors (default %g; 0: the paper)\n"
             "  --aug-grid N      jittered grid translations per shot, a cube (default %d)\n"
             "  --aug-rot N       random translations per other shot's rotation (default %d)\n"
             "  --aug-expr N      random translations per other shot's expression (default %d)\n"
@@ -144,7 +146,7 @@ void fmtrain_train_usage(FILE *fp)
             "  --relight-share S share of the samples trained on a relit copy (default %g)\n"
             "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
-            d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
+            (double)d.learning_rate, (double)d.pixel_noise, d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
             (double)d.offset_radius, d.offsets == FMT_OFFSETS_HULL ? "hull" : "ball",
             FMTRAIN_RELIGHT_DEFAULT, (double)d.relight_share);
     /* two calls: C99 compilers need support only 4095 characters a string */
@@ -178,7 +180,7 @@ void fmtrain_train_usage(FILE *fp)
             "  --bits 8|16       bin quantization in model.bin (default 8)\n"
             "  --contour-cand N  silhouette candidates per contour landmark in model.bin, 0: none\n"
             "                    (default %d; docs/runtime.md)\n"
-            "  --verify-ferns N  ferns of the face verifier (default 128; docs/training.md)\n"
+            "  --verify-ferns N  ferns of the face verifier (default %d; docs/training.md)\n"
             "  --no-verify       no face verifier in model.bin (the tracker then behaves as\n"
             "                    before it existed)\n"
             "  --bin-rank R      the bins of each stage in a basis of R components (%d measured\n"
@@ -189,7 +191,7 @@ void fmtrain_train_usage(FILE *fp)
             FMTRAIN_REEXPRESS_DEFAULT,
             (double)d.reexpr_share, FMTRAIN_REEXPRESS_MIN, FMTRAIN_REEXPRESS_MAX, (double)d.crop_share,
             d.select == FMT_SELECT_LANDMARKS ? "landmarks" : "motion", d.threads, (unsigned long long)d.seed,
-            FMT_CONTOUR_CAND, FMTRAIN_BIN_RANK, FMTRAIN_BIN_ENERGY);
+            FMT_CONTOUR_CAND, vd.n_ferns, FMTRAIN_BIN_RANK, FMTRAIN_BIN_ENERGY);
     fputs(            "  --room-video V --room-track CSV  the room the tracker will run in: a clip V\n"
             "                    filmed there and fmtrack --csv's track of it (a first model);\n"
             "                    the light read from 8 of its frames, and --room-copies of\n"
