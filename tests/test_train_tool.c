@@ -370,6 +370,9 @@ START_TEST(test_tool_bad_options)
     refused("--room-video v.y4m --room-track t.csv a b", "bad_room_relight", "--room-video needs relit copies");
     refused("--relight 8 --room-copies 2 a b", "bad_room_copies", "--room-copies needs --room-video");
     refused("--relight 8 --room-copies 256 a b", "bad_room_copies_range", "--room-copies");
+    /* a clip or track that cannot be read is named before the fit */
+    refused("--relight 8 --room-video /nonexistent/v.y4m --room-track t.csv a b", "bad_room_file",
+            "--room-video /nonexistent/v.y4m: No such file");
     ck_assert_int_eq(run("--rebasis no-such.bin out.bin", "rebasis_missing"), 1);
     ck_assert_int_eq(run("--threads", "bad_threads"), 2);
     ck_assert_int_eq(run("--help", "help"), 0);

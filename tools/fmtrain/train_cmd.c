@@ -230,6 +230,18 @@ int fmtrain_train_options_ok(void)
         fprintf(stderr, "fmtrain: --room-copies needs --room-video and --room-track\n");
         return 0;
     }
+    /* before the fit, not after it: a mistyped clip would otherwise cost
+     * the fit and the copies first (a folder opens too: a folder source) */
+    const char *room_files[2] = {g_room_video, g_room_track};
+    for (int k = 0; k < 2 && g_room_video; k++) {
+        FILE *f = fopen(room_files[k], "rb");
+        if (!f) {
+            fprintf(stderr, "fmtrain: %s %s: %s\n", k ? "--room-track" : "--room-video", room_files[k],
+                    strerror(errno));
+            return 0;
+        }
+        fclose(f);
+    }
     return 1;
 }
 
