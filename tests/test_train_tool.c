@@ -357,6 +357,7 @@ static void refused(const char *args, const char *tag, const char *msg)
 START_TEST(test_tool_bad_options)
 {
     refused("--depth 9 a b", "bad_depth", "--depth");
+    refused("--iterations 0.5 a b", "bad_iterations", "--iterations needs an integer");
     refused("--points 2.5 a b", "bad_points", "integer");
     refused("--bits 12 a b", "bad_bits", NULL);
     refused("--appearance gamma a b", "bad_appearance", "raw, rank, log or logz");

@@ -284,8 +284,16 @@ int main(int argc, char **argv)
                 id_prior = v;
             else
                 lm_offsets = v;
-        } else if (!strcmp(a, "--focal") || !strcmp(a, "--iterations") ||
-                   !strcmp(a, "--outlier")) {
+        } else if (!strcmp(a, "--iterations")) {
+            /* an integer: 0.5 used to be read as 0, i.e. silently the default */
+            long n;
+            if (i + 1 >= argc || !fmio_parse_long(argv[i + 1], 1, 10000, &n)) {
+                fprintf(stderr, "fmtrain: --iterations needs an integer in [1, 10000]\n");
+                return 2;
+            }
+            i++;
+            iterations = (int)n;
+        } else if (!strcmp(a, "--focal") || !strcmp(a, "--outlier")) {
             double v;
             if (i + 1 >= argc || !fmio_parse_double(argv[i + 1], &v) || !(v > 0)) {
                 fprintf(stderr, "fmtrain: %s needs a positive number\n", a);
@@ -294,10 +302,8 @@ int main(int argc, char **argv)
             i++;
             if (!strcmp(a, "--focal"))
                 focal = v;
-            else if (!strcmp(a, "--outlier"))
-                factor = v;
             else
-                iterations = (int)v;
+                factor = v;
         } else if ((topt = fmtrain_train_option(argc, argv, &i)) != 0) {
             if (topt < 0)
                 return 2;
