@@ -431,7 +431,7 @@ static int track_fold(const char *model_path, int fold, float *tr, int *lost_fla
          * regressed start) every frame tries again on its own truth. A frame
          * with no result keeps the last result (the first frame's truth
          * before any), counted lost and in *no_result. */
-        if (i == 0 || !started)
+        if (!started)
             started = fm_tracker_start_landmarks(t, &fi, g_gt[a + i], NL) == FM_OK;
         fm_result r;
         fm_status st = FM_E_LOST;
