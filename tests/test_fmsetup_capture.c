@@ -13,6 +13,7 @@
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
+#include <sys/stat.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
@@ -175,6 +176,20 @@ START_TEST(test_capture_bad_inputs)
     e = slurp("nofile", "err");
     ck_assert_msg(e && strstr(e, "none.y4m"), "%s", e ? e : "");
     free(e);
+    /* a source that cannot be opened leaves no directory behind, and neither
+     * does a face model that cannot be read */
+    char path[2048];
+    struct stat sb;
+    snprintf(path, sizeof path, "%s/b3", g_tmp);
+    ck_assert_msg(stat(path, &sb) != 0, "%s was left behind by a failed capture", path);
+    snprintf(cmd, sizeof cmd, "%s/fmsetup capture %s/b4 --source %s --model %s/none.fmf", g_bin, g_tmp,
+             g_video, g_tmp);
+    ck_assert_int_eq(run("nofmf", cmd), 1);
+    e = slurp("nofmf", "err");
+    ck_assert_msg(e && strstr(e, "none.fmf"), "%s", e ? e : "");
+    free(e);
+    snprintf(path, sizeof path, "%s/b4", g_tmp);
+    ck_assert_msg(stat(path, &sb) != 0, "%s was left behind by a failed capture", path);
 }
 END_TEST
 

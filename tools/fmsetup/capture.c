@@ -126,7 +126,10 @@ fm_status fmsetup_capture_open(const char *dir, const char *model, fmsetup_captu
         st = FM_E_ARG;
         goto fail;
     }
-    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+    /* created: this call made the directory, so a failure below removes it
+     * again (rmdir: it is still empty) rather than leave an empty setup */
+    const int created = mkdir(dir, 0777) == 0;
+    if (!created && errno != EEXIST) {
         snprintf(err, err_size, "%s: cannot create directory: %s", dir, strerror(errno));
         st = FM_E_IO;
         goto fail;
@@ -135,20 +138,20 @@ fm_status fmsetup_capture_open(const char *dir, const char *model, fmsetup_captu
     if (!realpath(m, abs)) {
         snprintf(err, err_size, "%s: %s", m, strerror(errno));
         st = FM_E_IO;
-        goto fail;
+        goto fail_created;
     }
     if (!(c->model = strdup(abs)) || !(c->dir = strdup(dir))) {
         snprintf(err, err_size, "out of memory");
         st = FM_E_NOMEM;
-        goto fail;
+        goto fail_created;
     }
     if ((st = fmf_face_read(&c->face, c->model, err, err_size)) != FM_OK)
-        goto fail;
+        goto fail_created;
     if (old.n_shots > 0) {
         if (!(c->rows = calloc((size_t)old.n_shots, sizeof *c->rows))) {
             snprintf(err, err_size, "out of memory");
             st = FM_E_NOMEM;
-            goto fail;
+            goto fail_created;
         }
         c->cap = old.n_shots;
         for (int i = 0; i < old.n_shots; i++, c->n_rows++)
@@ -156,12 +159,15 @@ fm_status fmsetup_capture_open(const char *dir, const char *model, fmsetup_captu
                 c->n_rows++;
                 snprintf(err, err_size, "out of memory");
                 st = FM_E_NOMEM;
-                goto fail;
+                goto fail_created;
             }
     }
     fmio_setup_free(&old);
     *out = c;
     return FM_OK;
+fail_created:
+    if (created)
+        rmdir(dir);
 fail:
     fmio_setup_free(&old);
     fmsetup_capture_close(c);
@@ -411,15 +417,17 @@ int fmsetup_capture_main(int argc, char **argv)
     if (!fmsetup_tag_option(tag))
         return 2;
     char err[1024];
-    fmsetup_capture *cap;
-    if (fmsetup_capture_open(dir, model, &cap, err, sizeof err) != FM_OK) {
-        fprintf(stderr, "fmsetup: %s\n", err);
-        return 1;
-    }
+    /* the source first: a camera or file that cannot be opened leaves no
+     * directory behind */
     fmio_source *src;
     if (fmio_source_open(source, &so, &src, err, sizeof err) != FM_OK) {
         fprintf(stderr, "fmsetup: %s\n", err);
-        fmsetup_capture_close(cap);
+        return 1;
+    }
+    fmsetup_capture *cap;
+    if (fmsetup_capture_open(dir, model, &cap, err, sizeof err) != FM_OK) {
+        fprintf(stderr, "fmsetup: %s\n", err);
+        fmio_source_close(src);
         return 1;
     }
     const int live = fmio_source_get_kind(src) == FMIO_SOURCE_V4L2;

@@ -85,7 +85,7 @@ static void usage(FILE *f)
             "  --lighting NAME      one lighting preset (default office)\n"
 
             "  --fps F              frames per second, an integer 1..240 (default 30)\n"
-            "  --color              C420jpeg colour Y4M (default gray Cmono)\n"
+            "  --color, --colour    C420jpeg colour Y4M (default gray Cmono)\n"
             "  --visibility FILE    also write which landmarks each frame shows (CSV:\n"
             "                       frame,v0,v1,...; 1 visible, 0 hidden or outside)\n"
             "\n"
