@@ -111,7 +111,7 @@ START_TEST(test_relight_sphere)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
     static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
     const float front[3] = {0, 0, 1}, side[3] = {1, 0, 0};
     render(front, 0.1f, 220, 0, src, mask);
@@ -194,6 +194,71 @@ static double gain_matched_error(const uint8_t *got, const uint8_t *want, const 
     return err / n;
 }
 
+/* The ratio got / src over the pixels lo..hi px outside the sphere's
+ * outline on its left (side_sign -1) or right (+1). */
+static void band_ratio(const uint8_t *src, const uint8_t *got, int side_sign, float lo, float hi, double *ratio)
+{
+    const float cx = 0.5f * (W - 1), cy = 0.5f * (H - 1);
+    const float r_px = FOCAL * RAD / sqrtf(DIST * DIST - RAD * RAD);
+    double sg = 0, ss = 0;
+    for (int y = 0; y < H; y++)
+        for (int x = 0; x < W; x++) {
+            const float dx = (float)x - cx, dy = (float)y - cy, rr = sqrtf(dx * dx + dy * dy);
+            if (rr < r_px + lo || rr > r_px + hi || (float)side_sign * dx < 0.8f * rr)
+                continue;
+            sg += got[y * W + x];
+            ss += src[y * W + x];
+        }
+    ck_assert(ss > 0);
+    *ratio = sg / ss;
+}
+
+/* The falloff (fmt_relight_mesh.falloff): under a light from the image
+ * right the background far right of the sphere brightens against the far
+ * left, by at most exp(falloff x their distance / the disc's width), and a
+ * light on the camera axis has none. */
+START_TEST(test_relight_falloff)
+{
+    sphere s;
+    sphere_make(&s);
+    static uint8_t src[W * H], mask[W * H], a[W * H], b[W * H];
+    const float front[3] = {0, 0, 1};
+    render(front, 0.3f, 200, 0, src, mask);
+    float x[7];
+    pose(x);
+    const fm_image im = {src, W, H, W, 1};
+    const fmt_relight_mesh m0 = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh m1 = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 1.5f};
+    const fmt_light side = {{1, 0, 0}, 0.2f, 1.0f, 0.8f, 1.0f, 0.0f, 0};
+    const fmt_light axis = {{0, 0, 1}, 0.2f, 1.0f, 0.8f, 1.0f, 0.0f, 0};
+    double left, right;
+    ck_assert_int_eq(fmt_relight_image(&m0, &im, x, FOCAL, &side, 7, a, NULL), FM_OK);
+    band_ratio(src, a, -1, 40, 60, &left);
+    band_ratio(src, a, 1, 40, 60, &right);
+    ck_assert_msg(fabs(right / left - 1) < 0.03, "no falloff: left %.3f right %.3f", left, right);
+    /* the draw k is the same for every call with this noise seed; search a
+     * seed whose k is at least half the maximum, so the effect is visible */
+    int seed = 7, found = 0;
+    for (; seed < 40 && !found; seed++) {
+        ck_assert_int_eq(fmt_relight_image(&m1, &im, x, FOCAL, &side, (uint64_t)seed, b, NULL), FM_OK);
+        band_ratio(src, b, -1, 40, 60, &left);
+        band_ratio(src, b, 1, 40, 60, &right);
+        found = right / left > 2.0;
+    }
+    ck_assert_msg(found, "falloff 1.5: the right never 2 x the left (last %.3f / %.3f)", right, left);
+    /* the bands' centres are about 2 (r + 50) px apart, the disc 2 r + 1 wide */
+    const float r_px = FOCAL * RAD / sqrtf(DIST * DIST - RAD * RAD);
+    const double bound = exp(1.5 * (2.0 * (r_px + 60)) / (2.0 * r_px + 1.0));
+    ck_assert_msg(right / left < bound, "right / left %.3f over the bound %.3f", right / left, bound);
+    /* a light on the camera axis falls off nowhere across the image */
+    ck_assert_int_eq(fmt_relight_image(&m1, &im, x, FOCAL, &axis, (uint64_t)(seed - 1), b, NULL), FM_OK);
+    band_ratio(src, b, -1, 40, 60, &left);
+    band_ratio(src, b, 1, 40, 60, &right);
+    ck_assert_msg(fabs(right / left - 1) < 0.03, "light on the axis: left %.3f right %.3f", left, right);
+    sphere_free(&s);
+}
+END_TEST
+
 START_TEST(test_relight_landmark_hull)
 {
     /* A sphere with a dark cap (hair): fitted over the whole mesh, the
@@ -211,8 +276,8 @@ START_TEST(test_relight_landmark_hull)
         for (int c = 0; c < 3; c++)
             lm[3 * k + c] = RAD * n[c];
     }
-    const fmt_relight_mesh whole = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
-    const fmt_relight_mesh inner = {s.nv, s.nt, 0, s.v, NULL, s.t, NL, lm, NULL};
+    const fmt_relight_mesh whole = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh inner = {s.nv, s.nt, 0, s.v, NULL, s.t, NL, lm, NULL, 0};
     static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
     const float front[3] = {0, 0.6f, 0.8f}, side[3] = {1, 0, 0};
     render(front, 0.15f, 220, 1, src, mask);
@@ -229,14 +294,14 @@ START_TEST(test_relight_landmark_hull)
                     "whole mesh\n", e_inner, e_whole);
     ck_assert_msg(e_inner < 0.7 * e_whole, "inside the landmarks %.2f, whole mesh %.2f", e_inner, e_whole);
     /* landmarks behind the camera or too few of them: the whole mesh */
-    const fmt_relight_mesh two = {s.nv, s.nt, 0, s.v, NULL, s.t, 2, lm, NULL};
+    const fmt_relight_mesh two = {s.nv, s.nt, 0, s.v, NULL, s.t, 2, lm, NULL, 0};
     uint8_t *a = malloc((size_t)W * H);
     ck_assert_ptr_nonnull(a);
     ck_assert_int_eq(fmt_relight_image(&two, &im, x, FOCAL, &L, 1, a, NULL), FM_OK);
     ck_assert_int_eq(fmt_relight_image(&whole, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
     ck_assert(memcmp(a, got, (size_t)W * H) == 0);
     /* landmarks without their expression deltas are refused */
-    const fmt_relight_mesh bad = {s.nv, s.nt, 1, s.v, s.v, s.t, NL, lm, NULL};
+    const fmt_relight_mesh bad = {s.nv, s.nt, 1, s.v, s.v, s.t, NL, lm, NULL, 0};
     ck_assert_int_eq(fmt_relight_image(&bad, &im, x, FOCAL, &L, 1, a, NULL), FM_E_ARG);
     free(a);
     sphere_free(&s);
@@ -273,7 +338,7 @@ START_TEST(test_relight_shadow)
     int32_t *t;
     const float big[3] = {-5, 0, 0}, small[3] = {2, 0, 1};
     two_spheres(&s, big, small, 0.5f, &v, &t);
-    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL};
+    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL, 0};
     static uint8_t src[W * H], a[W * H], b[W * H];
     memset(src, 150, sizeof src);
     float x[7];
@@ -367,7 +432,7 @@ START_TEST(test_relight_source_shadow)
     const float big[3] = {PAIR_C[0][0], PAIR_C[0][1], PAIR_C[0][2] + DIST};
     const float small[3] = {PAIR_C[1][0], PAIR_C[1][1], PAIR_C[1][2] + DIST};
     two_spheres(&s, big, small, PAIR_R[1] / RAD, &v, &t);
-    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL};
+    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL, 0};
     static uint8_t src[W * H], want[W * H], got[W * H], sh_src[W * H], sh_new[W * H];
     const float d_src[3] = {0.0f, 0.6f, 0.8f}, d_new[3] = {0, 0, 1};
     render_pair(d_src, 0.2f, src, sh_src);
@@ -411,7 +476,7 @@ START_TEST(test_relight_threads_and_args)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
     static uint8_t p0[W * H], p1[W * H], mask[W * H];
     const float front[3] = {0, 0, 1};
     render(front, 0.3f, 200, 0, p0, mask);
@@ -475,7 +540,7 @@ START_TEST(test_relight_estimate)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
     static uint8_t img[W * H], mask[W * H];
     const float dirs[3][3] = {{-0.95f, 0.15f, 0.25f}, {-0.45f, 0.85f, 0.3f}, {0.3f, 0.2f, 0.93f}};
     const float amb[3] = {0.1f, 0.08f, 0.3f};
@@ -609,6 +674,7 @@ static Suite *relight_suite(void)
     TCase *tc = tcase_create("relight");
     tcase_set_timeout(tc, 60);
     tcase_add_test(tc, test_relight_sphere);
+    tcase_add_test(tc, test_relight_falloff);
     tcase_add_test(tc, test_relight_landmark_hull);
     tcase_add_test(tc, test_relight_shadow);
     tcase_add_test(tc, test_relight_source_shadow);

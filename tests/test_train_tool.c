@@ -363,6 +363,8 @@ START_TEST(test_tool_bad_options)
     refused("--appearance gamma a b", "bad_appearance", "raw, rank, log or logz");
     refused("--pair-dist -1 a b", "bad_pair_dist", NULL);
     refused("--crop-share 1.5 a b", "bad_crop_share", "--crop-share");
+    refused("--relight-falloff 5 a b", "bad_falloff", "--relight-falloff");
+    refused("--relight-falloff -1 a b", "bad_falloff_neg", "--relight-falloff");
     refused("--bin-rank 0 a b", "bad_rank0", NULL);
     refused("--bin-rank some a b", "bad_rank", "--bin-rank needs auto, off or");
     refused("--bin-energy 1.5 a b", "bad_energy", "--bin-energy");

@@ -17,7 +17,9 @@
  *      shadow map of the mesh along d (orthographic, 3x3 cells);
  *   5. the ratio new / original on the face (scaled to the light's face gain),
  *      bg_gain off it, box-blurred over 5 px so the seam where the fitted mesh
- *      and the real silhouette disagree is soft; then the gamma and noise.
+ *      and the real silhouette disagree is soft; with a falloff
+ *      (fmt_relight_mesh.falloff), times a smooth gain towards the light
+ *      over the whole image; then the gamma and noise.
  * The estimated original shading is clamped from below (a fifth of the mean
  * face brightness) so that dark pixels are not amplified into noise.
  */
@@ -33,6 +35,7 @@
 #define LIGHT_STREAM 0x6c697431u /* "lit1" */
 #define NOISE_STREAM 0x6c6e7331u /* "lns1" */
 #define NEAR_STREAM 0x6c6e7231u  /* "lnr1" */
+#define FALLOFF_STREAM 0x6c666f31u /* "lfo1" */
 #define SHADOW_N 192             /* shadow-map cells per side */
 #define FEATHER 2                /* box-blur radius of the ratio image, px */
 #define PI_F 3.14159265f
@@ -358,7 +361,7 @@ static int landmark_hull(const fmt_relight_mesh *mesh, const float *x, float foc
                          float *hull)
 {
     const int nl = mesh->n_landmarks;
-    const fmt_relight_mesh lmesh = {nl, 0, mesh->n_expr, mesh->lm_b0, mesh->lm_deltas, NULL, 0, NULL, NULL};
+    const fmt_relight_mesh lmesh = {nl, 0, mesh->n_expr, mesh->lm_b0, mesh->lm_deltas, NULL, 0, NULL, NULL, 0};
     float *P = lm + 3 * (size_t)nl; /* after the pixels (2 nl) and the depths (nl) */
     fmt__pose_mesh(&lmesh, x, focal, W, H, P, lm, lm + 2 * (size_t)nl);
     int n = 0;
@@ -615,6 +618,19 @@ static fm_status relight_core(const fmt_relight_mesh *mesh, const fm_image *src,
         int y0 = by0 - 2 * FEATHER < 0 ? 0 : by0 - 2 * FEATHER;
         int y1 = by1 + 2 * FEATHER > H - 1 ? H - 1 : by1 + 2 * FEATHER;
         box_blur(ratio, tmp, W, x0, x1, y0, y1);
+        if (mesh->falloff > 0) {
+            fmt__rng fr;
+            fmt__rng_seed(&fr, noise_seed, FALLOFF_STREAM, 0);
+            const float k = mesh->falloff * (float)fmt__rng_uniform(&fr) / (float)(bx1 - bx0 + 1);
+            const float gx = k * L->dir[0], gy = -k * L->dir[1]; /* image y runs down */
+            const float cx = 0.5f * (float)(bx0 + bx1), cy = 0.5f * (float)(by0 + by1), cap = logf(8.0f);
+            for (int y = 0; y < H; y++)
+                for (int xx = 0; xx < W; xx++) {
+                    float e = gx * ((float)xx - cx) + gy * ((float)y - cy);
+                    e = e > cap ? cap : e < -cap ? -cap : e;
+                    ratio[(size_t)y * W + xx] *= expf(e);
+                }
+        }
     }
     float lut[1024];
     for (int i = 0; i < 1024; i++)

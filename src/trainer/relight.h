@@ -38,6 +38,16 @@ typedef struct fmt_relight_mesh {
     int n_landmarks;
     const float *lm_b0;     /* n_landmarks * 3, cm */
     const float *lm_deltas; /* n_expr blocks of n_landmarks * 3 */
+    /* The largest light falloff across the face (0: none): each copy's whole
+     * image times exp(k (p - c) . l / w), k uniform in [0, falloff] from the
+     * copy's noise seed, p a pixel, c the centre and w the width of the
+     * projected mesh, l the light's direction in the image plane (not
+     * normalized: a light near the camera axis falls off little), the
+     * exponent clamped to +-ln 8. A lamp near the head, an area light or a
+     * window lights the side towards it more, smoothly across face, hair and
+     * background alike, which the directional shading does not model
+     * (docs/training.md, "Light falloff"). */
+    float falloff;
 } fmt_relight_mesh;
 
 /* One new lighting. Directions are camera coordinates towards the light

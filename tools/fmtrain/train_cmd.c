@@ -35,6 +35,7 @@ static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 static const char *g_room_video, *g_room_track; /* --room-video, --room-track, or NULL */
 static int g_room_copies = -1;                  /* --room-copies; -1: half of --relight */
+static double g_relight_falloff; /* --relight-falloff: fmt_relight_mesh.falloff (default 0) */
 /* re-expressed copies per shot and their gain range (docs/training.md,
  * "Re-expressed copies") */
 #define FMTRAIN_REEXPRESS_DEFAULT 4
@@ -144,6 +145,9 @@ void fmtrain_train_usage(FILE *fp)
             "                    with the fitted mesh's normals (default %d; 0: off; needs\n"
             "                    a face model with triangles)\n"
             "  --relight-share S share of the samples trained on a relit copy (default %g)\n"
+            "  --relight-falloff K  each copy also lit more on the light's side, smoothly\n"
+            "                    across the whole image: a gain of up to exp(K) per face\n"
+            "                    width (a lamp near the head; default 0: none)\n"
             "  --relight-dump DIR  also write the relit copies to DIR as PGM (to look at)\n",
             d.n_stages, d.n_points, d.n_ferns, FMT_MAX_FERN_DEPTH, d.fern_depth, (double)d.beta,
             (double)d.learning_rate, (double)d.pixel_noise, d.aug_grid, d.aug_rot, d.aug_expr, (double)d.grid_xy, (double)d.grid_z,
@@ -270,6 +274,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         {"--refine2d-radius", 0.001, 10, 0},      {"--refine2d-beta", 0, 1e9, 0},
         {"--refine2d-rate", 0.001, 1, 0},         {"--refine2d-noise", 0, 64, 0},
         {"--crop-share", 0, 1, 0},                {"--room-copies", 0, 255, 1},
+        {"--relight-falloff", 0, 4, 0},
     };
     const char *a = argv[*i];
     fmt_train_params *p = params();
@@ -407,6 +412,7 @@ int fmtrain_train_option(int argc, char **argv, int *i)
         case 33: r2_params()->pixel_noise = (float)v; break;
         case 34: p->crop_share = (float)v; break;
         case 35: g_room_copies = (int)v; break;
+        case 36: g_relight_falloff = v; break;
         default:
             if (v != 8 && v != 16) {
                 fprintf(stderr, "fmtrain: --bits must be 8 or 16\n");
@@ -484,7 +490,7 @@ static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_
                         "--reexpress at most 255\n");
         return 0;
     }
-    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris, 0, NULL, NULL};
+    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris, 0, NULL, NULL, 0};
     struct timespec t0, t1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     fm_status rs = fmt_reexpress_shots(&mesh, ns, im, fit->x, fit->focal, g_reexpress, (float)g_reexpress_min,
@@ -782,8 +788,9 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     char err[512];
     phase_clock pc = clock_now();
     if (g_relight > 0 && face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts) {
-        const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris,
-                                       fit->n_landmarks, fit->lm_b0, fit->lm_deltas};
+        const fmt_relight_mesh mesh = {fit->n_verts,     face->n_tris, ne,          fit->B0,
+                                       fit->deltas,      face->tris,   fit->n_landmarks, fit->lm_b0,
+                                       fit->lm_deltas,   (float)g_relight_falloff};
         struct timespec t0, t1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
         fmt_light room[FMTRAIN_ROOM_FRAMES];
