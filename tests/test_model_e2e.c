@@ -14,7 +14,9 @@
  * face in the dark), which a model without relighting loses (about 50 px):
  * no frame lost, within 3.5 x its own error under office and within 12 px
  * (measured: 3.19 px office, 10.02 px side; 6.66 px before the merges of
- * 2026-12-21). Needs
+ * 2026-12-21). Then fmtrain --room-video (test_room_lighting) and
+ * --relight-falloff (test_falloff_lighting: the office video under a ramp
+ * across the face). Needs
  * $FM_BUILD/bin/fmsynth and fmtrain; writes only under $FM_TMP. */
 #include <check.h>
 #include <math.h>
@@ -32,14 +34,45 @@
 
 static char g_dir[256], g_bin[256];
 
+/* test_falloff_lighting: the falloff's error under the ramp at most this
+ * times the relighting model's without it (measured 2026-12-22: 5.378
+ * against 8.639 px, 0.62; office 2.512 against 2.912 px) */
+#define RAMP_GAIN 0.8
+
 static void run(const char *cmd) { tt_run(g_dir, cmd); }
 
 /* Tracks the whole video with t, started on frame 0 from the truth's
  * landmarks (search 0) or by fm_tracker_start_search (search 1); returns the
  * mean landmark RMSE over the tracked frames. */
+static double track_video_ramp(fm_tracker *t, const char *path, const fmio_csv_table *gt, int search, int ramp,
+                               int *lost, double *worst);
+
 static double track_video(fm_tracker *t, const char *path, const fmio_csv_table *gt, int search,
                           int *lost, double *worst)
 {
+    return track_video_ramp(t, path, gt, search, 0, lost, worst);
+}
+
+/* Frame im times a gain falling from 1 to 0.2 across the box [x0, x1] of
+ * frame 0's true landmarks, smoothly (1 left of it, 0.2 right of it), into
+ * dst: a lamp on the image left, as bench_cv_talking's CV_LIGHT=side. */
+static void apply_ramp(const fm_image *im, float x0, float x1, uint8_t *dst)
+{
+    for (int y = 0; y < im->height; y++)
+        for (int x = 0; x < im->width; x++) {
+            float u = ((float)x - x0) / (x1 - x0);
+            u = u < 0 ? 0 : u > 1 ? 1 : u;
+            const float g = 1.0f - 0.8f * u * u * (3 - 2 * u);
+            dst[(size_t)y * im->width + x] = (uint8_t)lrintf(g * (float)im->data[(size_t)y * im->stride + x]);
+        }
+}
+
+/* track_video, with ramp != 0 every frame under apply_ramp first */
+static double track_video_ramp(fm_tracker *t, const char *path, const fmio_csv_table *gt, int search, int ramp,
+                               int *lost, double *worst)
+{
+    static uint8_t lit[640 * 480];
+    float rx0 = 0, rx1 = 0;
     char err[512];
     int cx0 = fmio_csv_col(gt, "x0");
     ck_assert_int_ge(cx0, 0);
@@ -59,6 +92,20 @@ static double track_video(fm_tracker *t, const char *path, const fmio_csv_table 
         float xy[2 * 68];
         for (int k = 0; k < 2 * 68; k++)
             xy[k] = (float)fmio_csv_get(gt, i, cx0 + k);
+        if (ramp) {
+            if (i == 0) {
+                rx0 = rx1 = xy[0];
+                for (int k = 1; k < 68; k++) {
+                    rx0 = fminf(rx0, xy[2 * k]);
+                    rx1 = fmaxf(rx1, xy[2 * k]);
+                }
+            }
+            ck_assert_int_eq(im.height, 480);
+            apply_ramp(&im, rx0, rx1, lit);
+            im.data = lit;
+            im.stride = im.width;
+            im.pixel_step = 1;
+        }
         if (i == 0 && search)
             ck_assert_int_eq(fm_tracker_start_search(t, &im), FM_OK);
         else if (i == 0)
@@ -176,7 +223,7 @@ END_TEST
 
 /* Renders a 100-frame talk video under the lighting preset (the same motion
  * seed for every preset) and tracks it: the mean landmark RMSE. */
-static double track_lighting(fm_tracker *t, const char *light, int *lost)
+static void render_talk(const char *light, fmio_csv_table *gt, char *video, size_t video_size)
 {
     char cmd[4096], path[1024], err[512];
     snprintf(cmd, sizeof cmd,
@@ -184,10 +231,16 @@ static double track_lighting(fm_tracker *t, const char *light, int *lost)
              "--frames 100 --lighting %s --background plain --seed 3 --identity zero",
              g_bin, g_dir, g_dir, light, g_dir, light, light);
     run(cmd);
-    fmio_csv_table gt;
     snprintf(path, sizeof path, "%s/talk_%s.csv", g_dir, light);
-    ck_assert_int_eq(fmio_csv_read(path, &gt, err, sizeof err), FM_OK);
-    snprintf(path, sizeof path, "%s/talk_%s.y4m", g_dir, light);
+    ck_assert_int_eq(fmio_csv_read(path, gt, err, sizeof err), FM_OK);
+    snprintf(video, video_size, "%s/talk_%s.y4m", g_dir, light);
+}
+
+static double track_lighting(fm_tracker *t, const char *light, int *lost)
+{
+    char path[1024];
+    fmio_csv_table gt;
+    render_talk(light, &gt, path, sizeof path);
     double worst;
     double mean = track_video(t, path, &gt, 0, lost, &worst);
     fprintf(stderr, "unseen lighting: talk under %s: %d lost, landmark RMSE mean %.3f px, worst frame %.3f px\n",
@@ -230,14 +283,11 @@ START_TEST(test_unseen_lighting)
 }
 END_TEST
 
-/* fmtrain --room-video: the room's light read from a clip filmed under it
- * (side light, another clip than the scored video) and tracked by the
- * relighting model; a quarter of the copies near that light. The talk video
- * under side must then track better than with the relighting model alone,
- * and office not much worse. */
-START_TEST(test_room_lighting)
+/* The setup and model_rl.bin of test_unseen_lighting (made here when that
+ * test has not run first). */
+static void relight_setup_and_model(void)
 {
-    char cmd[4096], path[1024], err[512];
+    char cmd[4096], path[1024];
     user_and_setup(0);
     snprintf(path, sizeof path, "%s/model_rl.bin", g_dir);
     FILE *f = fopen(path, "rb");
@@ -247,6 +297,29 @@ START_TEST(test_room_lighting)
         snprintf(cmd, sizeof cmd, "%s/fmtrain -q " E2E_RELIGHT " %s/setup %s/model_rl.bin", g_bin, g_dir, g_dir);
         run(cmd);
     }
+}
+
+/* A model with an option against the relighting model without it: no frame
+ * lost by the new one (lost[1] under the light, lost[3] under office), its
+ * error under the light at most gain times the old one's, under office at
+ * most 1.25 times. */
+static void check_gain(const char *what, const int lost[4], double light_new, double light_old, double gain,
+                       double office_new, double office_old)
+{
+    ck_assert_msg(lost[1] == 0 && lost[3] == 0, "%s: %d and %d frames lost", what, lost[1], lost[3]);
+    ck_assert_msg(light_new <= gain * light_old, "%s: %.3f px, %.3f without", what, light_new, light_old);
+    ck_assert_msg(office_new <= 1.25 * office_old, "%s: office %.3f px, %.3f without", what, office_new, office_old);
+}
+
+/* fmtrain --room-video: the room's light read from a clip filmed under it
+ * (side light, another clip than the scored video) and tracked by the
+ * relighting model; a quarter of the copies near that light. The talk video
+ * under side must then track better than with the relighting model alone,
+ * and office not much worse. */
+START_TEST(test_room_lighting)
+{
+    char cmd[4096], path[1024], err[512];
+    relight_setup_and_model();
     /* the room clip: 60 frames of talk under side (another motion seed than
      * the scored video), started from its first frame's true landmarks */
     snprintf(cmd, sizeof cmd,
@@ -302,12 +375,45 @@ START_TEST(test_room_lighting)
     const double office_room = track_lighting(room, "office", &lost[3]);
     fprintf(stderr, "room lighting: talk under side %.3f px (relighting alone %.3f), office %.3f (%.3f)\n", side_room,
             side_rl, office_room, office_rl);
-    ck_assert_int_eq(lost[1], 0);
-    ck_assert_int_eq(lost[3], 0);
-    ck_assert_msg(side_room <= 0.8 * side_rl, "under side %.3f px with the room's light, %.3f without", side_room,
-                  side_rl);
-    ck_assert_msg(office_room <= 1.25 * office_rl, "office %.3f px with the room's light, %.3f without", office_room,
-                  office_rl);
+    check_gain("under side with the room's light", lost, side_room, side_rl, 0.8, office_room, office_rl);
+    free(tm);
+    free(mm);
+    free(tm2);
+    free(mm2);
+}
+END_TEST
+
+/* fmtrain --relight-falloff (docs/training.md, "Light falloff"): the talk
+ * video under office light, darkened across the face by a ramp (a lamp on
+ * one side: a smooth gain, which the directional relighting does not make).
+ * The relighting model with the falloff must track it much better than
+ * without, and office about as well. */
+START_TEST(test_falloff_lighting)
+{
+    char cmd[4096], path[1024];
+    relight_setup_and_model();
+    snprintf(cmd, sizeof cmd, "%s/fmtrain -q " E2E_RELIGHT " --relight-falloff 1.5 %s/setup %s/model_rlf.bin", g_bin,
+             g_dir, g_dir);
+    run(cmd);
+    fmio_csv_table gt;
+    render_talk("office", &gt, path, sizeof path); /* the ramp is applied per frame below */
+    void *mm, *tm, *mm2, *tm2;
+    char mp[1024];
+    snprintf(mp, sizeof mp, "%s/model_rl.bin", g_dir);
+    fm_tracker *rl = load_tracker(mp, 0, &mm, &tm, NULL);
+    snprintf(mp, sizeof mp, "%s/model_rlf.bin", g_dir);
+    fm_tracker *rlf = load_tracker(mp, 0, &mm2, &tm2, NULL);
+    int lost[4];
+    double worst[4];
+    const double ramp_rl = track_video_ramp(rl, path, &gt, 0, 1, &lost[0], &worst[0]);
+    const double ramp_rlf = track_video_ramp(rlf, path, &gt, 0, 1, &lost[1], &worst[1]);
+    const double office_rl = track_video_ramp(rl, path, &gt, 0, 0, &lost[2], &worst[2]);
+    const double office_rlf = track_video_ramp(rlf, path, &gt, 0, 0, &lost[3], &worst[3]);
+    fprintf(stderr,
+            "falloff: talk under the ramp %.3f px, %d lost (without the falloff %.3f, %d lost); office %.3f (%.3f)\n",
+            ramp_rlf, lost[1], ramp_rl, lost[0], office_rlf, office_rl);
+    fmio_csv_table_free(&gt);
+    check_gain("under the ramp with the falloff", lost, ramp_rlf, ramp_rl, RAMP_GAIN, office_rlf, office_rl);
     free(tm);
     free(mm);
     free(tm2);
@@ -323,6 +429,7 @@ static Suite *e2e_suite(void)
     tcase_add_test(tc, test_end_to_end);
     tcase_add_test(tc, test_unseen_lighting);
     tcase_add_test(tc, test_room_lighting);
+    tcase_add_test(tc, test_falloff_lighting);
     suite_add_tcase(s, tc);
     return s;
 }
