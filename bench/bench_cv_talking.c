@@ -103,16 +103,11 @@ static double smooth01(double t)
 
 static void light_dump(const char *dir, int frame, const fm_image *fi)
 {
-    char path[1200];
+    char path[1200], err[512];
     snprintf(path, sizeof path, "%s/%s_%05d.pgm", dir, g_light_names[g_light], frame);
-    FILE *f = fopen(path, "wb");
-    if (!f) {
-        fprintf(stderr, "bench_cv_talking: CV_LIGHT_DUMP: %s: %s\n", path, strerror(errno));
-        return;
-    }
-    fprintf(f, "P5\n%d %d\n255\n", fi->width, fi->height);
-    fwrite(fi->data, 1, (size_t)fi->width * fi->height, f);
-    fclose(f);
+    const fmio_image view = {fi->width, fi->height, 1, (uint8_t *)fi->data};
+    if (fmio_image_save_pnm(path, &view, err, sizeof err) != FM_OK)
+        fprintf(stderr, "bench_cv_talking: writing the changed frames: %s\n", err);
 }
 
 /* A standard normal draw from a 64-bit LCG state (Box-Muller). */

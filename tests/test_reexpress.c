@@ -89,7 +89,7 @@ static void sheet_free(sheet *s)
 
 static fmt_relight_mesh mesh_of(const sheet *s)
 {
-    return (fmt_relight_mesh){s->nv, s->nt, 1, s->b0, s->delta, s->tris, 0, NULL, NULL, 0};
+    return (fmt_relight_mesh){s->nv, s->nt, 1, s->b0, s->delta, s->tris, 0, NULL, NULL};
 }
 
 /* The painted surface: smooth stripes in the sheet's own coordinates (so

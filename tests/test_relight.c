@@ -111,14 +111,14 @@ START_TEST(test_relight_sphere)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
     static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
     const float front[3] = {0, 0, 1}, side[3] = {1, 0, 0};
     render(front, 0.1f, 220, 0, src, mask);
     render(side, 0.2f, 220, 0, want, m2);
     float x[7];
     pose(x);
-    fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 0.5f, 1.0f, 0.0f, 1};
+    fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 0.5f, 1.0f, 0.0f, 1, 0};
     fm_image im = {src, W, H, W, 1};
     int face_px = 0;
     ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, got, &face_px), FM_OK);
@@ -213,10 +213,10 @@ static void band_ratio(const uint8_t *src, const uint8_t *got, int side_sign, fl
     *ratio = sg / ss;
 }
 
-/* The falloff (fmt_relight_mesh.falloff): under a light from the image
- * right the background far right of the sphere brightens against the far
- * left, by at most exp(falloff x their distance / the disc's width), and a
- * light on the camera axis has none. */
+/* The falloff (fmt_light.falloff): under a light from the image right the
+ * background far right of the sphere brightens against the far left, by at
+ * least 2 x and at most exp(falloff x their distance / the disc's width),
+ * and a light on the camera axis has none. */
 START_TEST(test_relight_falloff)
 {
     sphere s;
@@ -227,31 +227,25 @@ START_TEST(test_relight_falloff)
     float x[7];
     pose(x);
     const fm_image im = {src, W, H, W, 1};
-    const fmt_relight_mesh m0 = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
-    const fmt_relight_mesh m1 = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 1.5f};
-    const fmt_light side = {{1, 0, 0}, 0.2f, 1.0f, 0.8f, 1.0f, 0.0f, 0};
-    const fmt_light axis = {{0, 0, 1}, 0.2f, 1.0f, 0.8f, 1.0f, 0.0f, 0};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    fmt_light side = {{1, 0, 0}, 0.2f, 1.0f, 0.8f, 1.0f, 0.0f, 0, 0};
+    fmt_light axis = {{0, 0, 1}, 0.2f, 1.0f, 0.8f, 1.0f, 0.0f, 0, 1.5f};
     double left, right;
-    ck_assert_int_eq(fmt_relight_image(&m0, &im, x, FOCAL, &side, 7, a, NULL), FM_OK);
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &side, 7, a, NULL), FM_OK);
     band_ratio(src, a, -1, 40, 60, &left);
     band_ratio(src, a, 1, 40, 60, &right);
     ck_assert_msg(fabs(right / left - 1) < 0.03, "no falloff: left %.3f right %.3f", left, right);
-    /* the draw k is the same for every call with this noise seed; search a
-     * seed whose k is at least half the maximum, so the effect is visible */
-    int seed = 7, found = 0;
-    for (; seed < 40 && !found; seed++) {
-        ck_assert_int_eq(fmt_relight_image(&m1, &im, x, FOCAL, &side, (uint64_t)seed, b, NULL), FM_OK);
-        band_ratio(src, b, -1, 40, 60, &left);
-        band_ratio(src, b, 1, 40, 60, &right);
-        found = right / left > 2.0;
-    }
-    ck_assert_msg(found, "falloff 1.5: the right never 2 x the left (last %.3f / %.3f)", right, left);
+    side.falloff = 1.5f;
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &side, 7, b, NULL), FM_OK);
+    band_ratio(src, b, -1, 40, 60, &left);
+    band_ratio(src, b, 1, 40, 60, &right);
+    ck_assert_msg(right / left > 2.0, "falloff 1.5: the right %.3f, the left %.3f", right, left);
     /* the bands' centres are about 2 (r + 50) px apart, the disc 2 r + 1 wide */
     const float r_px = FOCAL * RAD / sqrtf(DIST * DIST - RAD * RAD);
     const double bound = exp(1.5 * (2.0 * (r_px + 60)) / (2.0 * r_px + 1.0));
     ck_assert_msg(right / left < bound, "right / left %.3f over the bound %.3f", right / left, bound);
     /* a light on the camera axis falls off nowhere across the image */
-    ck_assert_int_eq(fmt_relight_image(&m1, &im, x, FOCAL, &axis, (uint64_t)(seed - 1), b, NULL), FM_OK);
+    ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &axis, 7, b, NULL), FM_OK);
     band_ratio(src, b, -1, 40, 60, &left);
     band_ratio(src, b, 1, 40, 60, &right);
     ck_assert_msg(fabs(right / left - 1) < 0.03, "light on the axis: left %.3f right %.3f", left, right);
@@ -276,15 +270,15 @@ START_TEST(test_relight_landmark_hull)
         for (int c = 0; c < 3; c++)
             lm[3 * k + c] = RAD * n[c];
     }
-    const fmt_relight_mesh whole = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
-    const fmt_relight_mesh inner = {s.nv, s.nt, 0, s.v, NULL, s.t, NL, lm, NULL, 0};
+    const fmt_relight_mesh whole = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
+    const fmt_relight_mesh inner = {s.nv, s.nt, 0, s.v, NULL, s.t, NL, lm, NULL};
     static uint8_t src[W * H], want[W * H], got[W * H], mask[W * H], m2[W * H];
     const float front[3] = {0, 0.6f, 0.8f}, side[3] = {1, 0, 0};
     render(front, 0.15f, 220, 1, src, mask);
     render(side, 0.2f, 220, 1, want, m2);
     float x[7];
     pose(x);
-    fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 1.0f, 1.0f, 0.0f, 1};
+    fmt_light L = {{1, 0, 0}, 0.2f, 1.0f, 1.0f, 1.0f, 0.0f, 1, 0};
     fm_image im = {src, W, H, W, 1};
     ck_assert_int_eq(fmt_relight_image(&whole, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
     const double e_whole = gain_matched_error(got, want, mask);
@@ -294,14 +288,14 @@ START_TEST(test_relight_landmark_hull)
                     "whole mesh\n", e_inner, e_whole);
     ck_assert_msg(e_inner < 0.7 * e_whole, "inside the landmarks %.2f, whole mesh %.2f", e_inner, e_whole);
     /* landmarks behind the camera or too few of them: the whole mesh */
-    const fmt_relight_mesh two = {s.nv, s.nt, 0, s.v, NULL, s.t, 2, lm, NULL, 0};
+    const fmt_relight_mesh two = {s.nv, s.nt, 0, s.v, NULL, s.t, 2, lm, NULL};
     uint8_t *a = malloc((size_t)W * H);
     ck_assert_ptr_nonnull(a);
     ck_assert_int_eq(fmt_relight_image(&two, &im, x, FOCAL, &L, 1, a, NULL), FM_OK);
     ck_assert_int_eq(fmt_relight_image(&whole, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
     ck_assert(memcmp(a, got, (size_t)W * H) == 0);
     /* landmarks without their expression deltas are refused */
-    const fmt_relight_mesh bad = {s.nv, s.nt, 1, s.v, s.v, s.t, NL, lm, NULL, 0};
+    const fmt_relight_mesh bad = {s.nv, s.nt, 1, s.v, s.v, s.t, NL, lm, NULL};
     ck_assert_int_eq(fmt_relight_image(&bad, &im, x, FOCAL, &L, 1, a, NULL), FM_E_ARG);
     free(a);
     sphere_free(&s);
@@ -338,13 +332,13 @@ START_TEST(test_relight_shadow)
     int32_t *t;
     const float big[3] = {-5, 0, 0}, small[3] = {2, 0, 1};
     two_spheres(&s, big, small, 0.5f, &v, &t);
-    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL};
     static uint8_t src[W * H], a[W * H], b[W * H];
     memset(src, 150, sizeof src);
     float x[7];
     pose(x);
     fm_image im = {src, W, H, W, 1};
-    fmt_light L = {{1, 0, 0}, 0.1f, 1.0f, 1.0f, 1.0f, 0.0f, 1};
+    fmt_light L = {{1, 0, 0}, 0.1f, 1.0f, 1.0f, 1.0f, 0.0f, 1, 0};
     ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, a, NULL), FM_OK);
     L.shadows = 0;
     ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, b, NULL), FM_OK);
@@ -432,7 +426,7 @@ START_TEST(test_relight_source_shadow)
     const float big[3] = {PAIR_C[0][0], PAIR_C[0][1], PAIR_C[0][2] + DIST};
     const float small[3] = {PAIR_C[1][0], PAIR_C[1][1], PAIR_C[1][2] + DIST};
     two_spheres(&s, big, small, PAIR_R[1] / RAD, &v, &t);
-    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh mesh = {2 * s.nv, 2 * s.nt, 0, v, NULL, t, 0, NULL, NULL};
     static uint8_t src[W * H], want[W * H], got[W * H], sh_src[W * H], sh_new[W * H];
     const float d_src[3] = {0.0f, 0.6f, 0.8f}, d_new[3] = {0, 0, 1};
     render_pair(d_src, 0.2f, src, sh_src);
@@ -440,7 +434,7 @@ START_TEST(test_relight_source_shadow)
     float x[7];
     pose(x);
     fm_image im = {src, W, H, W, 1};
-    fmt_light L = {{0, 0, 1}, 0.2f, 1.0f, 1.0f, 1.0f, 0.0f, 1};
+    fmt_light L = {{0, 0, 1}, 0.2f, 1.0f, 1.0f, 1.0f, 0.0f, 1, 0};
     ck_assert_int_eq(fmt_relight_image(&mesh, &im, x, FOCAL, &L, 1, got, NULL), FM_OK);
     /* the gain from the pixels lit in both, then got / want in the patch the
      * shot has in shadow: 0.20 when the estimate ignores the shot's shadows
@@ -476,7 +470,7 @@ START_TEST(test_relight_threads_and_args)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
     static uint8_t p0[W * H], p1[W * H], mask[W * H];
     const float front[3] = {0, 0, 1};
     render(front, 0.3f, 200, 0, p0, mask);
@@ -540,7 +534,7 @@ START_TEST(test_relight_estimate)
 {
     sphere s;
     sphere_make(&s);
-    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL, 0};
+    const fmt_relight_mesh mesh = {s.nv, s.nt, 0, s.v, NULL, s.t, 0, NULL, NULL};
     static uint8_t img[W * H], mask[W * H];
     const float dirs[3][3] = {{-0.95f, 0.15f, 0.25f}, {-0.45f, 0.85f, 0.3f}, {0.3f, 0.2f, 0.93f}};
     const float amb[3] = {0.1f, 0.08f, 0.3f};
@@ -559,10 +553,10 @@ START_TEST(test_relight_estimate)
                       (double)L.ambient, (double)amb[k]);
     }
     ck_assert_int_eq(fmt_relight_estimate(&mesh, &im, x, FOCAL, NULL), FM_E_ARG);
-    ck_assert_int_eq(fmt_relight_estimate(&mesh, &im, x, -1.0f, &(fmt_light){{0, 0, 1}, 0, 1, 1, 1, 0, 1}),
+    ck_assert_int_eq(fmt_relight_estimate(&mesh, &im, x, -1.0f, &(fmt_light){{0, 0, 1}, 0, 1, 1, 1, 0, 1, 0}),
                      FM_E_ARG);
     /* near lights */
-    const fmt_light centre = {{-0.95f, 0.15f, 0.25f}, 0.1f, 1, 1, 1, 0, 1};
+    const fmt_light centre = {{-0.95f, 0.15f, 0.25f}, 0.1f, 1, 1, 1, 0, 1, 0};
     float max_err = 0, sum_err = 0;
     for (int i = 0; i < 500; i++) {
         fmt_light L;
@@ -585,10 +579,10 @@ START_TEST(test_relight_estimate)
     pose(x2 + 7);
     uint8_t *o1 = NULL, *o2 = NULL, *o3 = NULL;
     ck_assert_int_eq(fmt_relight_shots(&mesh, 2, shots, x2, FOCAL, 3, 5, 1, &o1), FM_OK);
-    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 0, 5, 2, &o2), FM_OK);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 0, 0.0f, 5, 2, &o2), FM_OK);
     ck_assert(memcmp(o1, o2, (size_t)6 * W * H) == 0);
     free(o2);
-    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, 1, 5, 2, &o2), FM_OK);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, 1, 0.0f, 5, 2, &o2), FM_OK);
     /* copy 0 of each shot is near the centre, copies 1-2 as before */
     ck_assert(memcmp(o1, o2, (size_t)2 * W * H) != 0);
     ck_assert(memcmp(o1 + (size_t)2 * W * H, o2 + (size_t)2 * W * H, (size_t)4 * W * H) == 0);
@@ -600,9 +594,16 @@ START_TEST(test_relight_estimate)
             if (mask[y * W + xx] == 1)
                 *(xx < W / 2 ? &left : &right) += o2[y * W + xx];
     ck_assert_msg(left > 1.5 * right, "near copy: left %.0f, right %.0f", left, right);
-    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 1, 5, 2, &o3), FM_E_ARG);
-    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, 4, 5, 2, &o3), FM_E_ARG);
-    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, -1, 5, 2, &o3), FM_E_ARG);
+    /* a falloff (drawn per copy up to the bound) changes every copy */
+    uint8_t *o4 = NULL;
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 0, 1.5f, 5, 2, &o4), FM_OK);
+    for (int k = 0; k < 6; k++)
+        ck_assert(memcmp(o1 + (size_t)k * W * H, o4 + (size_t)k * W * H, (size_t)W * H) != 0);
+    free(o4);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 0, -1.0f, 5, 2, &o3), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, NULL, 0, 1, 0.0f, 5, 2, &o3), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, 4, 0.0f, 5, 2, &o3), FM_E_ARG);
+    ck_assert_int_eq(fmt_relight_shots_near(&mesh, 2, shots, x2, FOCAL, 3, &centre, 1, -1, 0.0f, 5, 2, &o3), FM_E_ARG);
     ck_assert_ptr_null(o3);
     free(o1);
     free(o2);

@@ -18,8 +18,8 @@
  *   5. the ratio new / original on the face (scaled to the light's face gain),
  *      bg_gain off it, box-blurred over 5 px so the seam where the fitted mesh
  *      and the real silhouette disagree is soft; with a falloff
- *      (fmt_relight_mesh.falloff), times a smooth gain towards the light
- *      over the whole image; then the gamma and noise.
+ *      (fmt_light.falloff), times a smooth gain towards the light over the
+ *      whole image; then the gamma and noise.
  * The estimated original shading is clamped from below (a fifth of the mean
  * face brightness) so that dark pixels are not amplified into noise.
  */
@@ -80,6 +80,7 @@ void fmt_light_random(uint64_t seed, uint64_t index, fmt_light *L)
     L->gamma = expf(uniform(&r, logf(0.8f), logf(1.25f)));
     L->noise = uniform(&r, 0.0f, 5.0f);
     L->shadows = 1;
+    L->falloff = 0.0f;
 }
 
 int fmt__mesh_image_ok(const fmt_relight_mesh *mesh, const fm_image *src, float focal)
@@ -361,7 +362,7 @@ static int landmark_hull(const fmt_relight_mesh *mesh, const float *x, float foc
                          float *hull)
 {
     const int nl = mesh->n_landmarks;
-    const fmt_relight_mesh lmesh = {nl, 0, mesh->n_expr, mesh->lm_b0, mesh->lm_deltas, NULL, 0, NULL, NULL, 0};
+    const fmt_relight_mesh lmesh = {nl, 0, mesh->n_expr, mesh->lm_b0, mesh->lm_deltas, NULL, 0, NULL, NULL};
     float *P = lm + 3 * (size_t)nl; /* after the pixels (2 nl) and the depths (nl) */
     fmt__pose_mesh(&lmesh, x, focal, W, H, P, lm, lm + 2 * (size_t)nl);
     int n = 0;
@@ -618,10 +619,8 @@ static fm_status relight_core(const fmt_relight_mesh *mesh, const fm_image *src,
         int y0 = by0 - 2 * FEATHER < 0 ? 0 : by0 - 2 * FEATHER;
         int y1 = by1 + 2 * FEATHER > H - 1 ? H - 1 : by1 + 2 * FEATHER;
         box_blur(ratio, tmp, W, x0, x1, y0, y1);
-        if (mesh->falloff > 0) {
-            fmt__rng fr;
-            fmt__rng_seed(&fr, noise_seed, FALLOFF_STREAM, 0);
-            const float k = mesh->falloff * (float)fmt__rng_uniform(&fr) / (float)(bx1 - bx0 + 1);
+        if (L->falloff > 0) {
+            const float k = L->falloff / (float)(bx1 - bx0 + 1);
             const float gx = k * L->dir[0], gy = -k * L->dir[1]; /* image y runs down */
             const float cx = 0.5f * (float)(bx0 + bx1), cy = 0.5f * (float)(by0 + by1), cap = logf(8.0f);
             for (int y = 0; y < H; y++)
@@ -698,6 +697,7 @@ fm_status fmt_relight_estimate(const fmt_relight_mesh *mesh, const fm_image *src
     est->ambient = a < 0.02f ? 0.02f : (a > 0.95f ? 0.95f : a);
     est->face_gain = est->bg_gain = est->gamma = 1.0f;
     est->shadows = 1;
+    est->falloff = 0.0f;
     return FM_OK;
 }
 
@@ -783,6 +783,7 @@ typedef struct relight_job {
     uint8_t *out;
     const fmt_light *near;
     int n_near, n_near_copies;
+    float max_falloff;
 } relight_job;
 
 static fm_status relight_item(void *ctx, int item)
@@ -796,8 +797,13 @@ static fm_status relight_item(void *ctx, int item)
         fmt_light_near(j->seed, (uint64_t)item, &j->near[item % j->n_near], &L);
     else
         fmt_light_random(j->seed, (uint64_t)item, &L);
-    return fmt_relight_image(j->mesh, &j->images[i], j->x + (size_t)i * dim, j->focal, &L,
-                             j->seed ^ (0x9e3779b97f4a7c15ULL * (uint64_t)(item + 1)),
+    const uint64_t noise_seed = j->seed ^ (0x9e3779b97f4a7c15ULL * (uint64_t)(item + 1));
+    if (j->max_falloff > 0) {
+        fmt__rng r;
+        fmt__rng_seed(&r, noise_seed, FALLOFF_STREAM, 0);
+        L.falloff = j->max_falloff * (float)fmt__rng_uniform(&r);
+    }
+    return fmt_relight_image(j->mesh, &j->images[i], j->x + (size_t)i * dim, j->focal, &L, noise_seed,
                              j->out + (size_t)item * npx, NULL);
 }
 
@@ -805,18 +811,19 @@ fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_
                             const float *x, float focal, int n_light, uint64_t seed, int threads,
                             uint8_t **out)
 {
-    return fmt_relight_shots_near(mesh, n_shots, images, x, focal, n_light, NULL, 0, 0, seed, threads, out);
+    return fmt_relight_shots_near(mesh, n_shots, images, x, focal, n_light, NULL, 0, 0, 0.0f, seed, threads, out);
 }
 
 fm_status fmt_relight_shots_near(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
                                  const float *x, float focal, int n_light, const fmt_light *near, int n_near,
-                                 int n_near_copies, uint64_t seed, int threads, uint8_t **out)
+                                 int n_near_copies, float max_falloff, uint64_t seed, int threads, uint8_t **out)
 {
     if (!out)
         return FM_E_ARG;
     *out = NULL;
     if (!mesh || !images || !x || n_shots < 1 || n_light < 1 || n_light > 255 || threads < 1 ||
-        n_near_copies < 0 || n_near_copies > n_light || (n_near_copies > 0 && (!near || n_near < 1)))
+        n_near_copies < 0 || n_near_copies > n_light || (n_near_copies > 0 && (!near || n_near < 1)) ||
+        !(max_falloff >= 0))
         return FM_E_ARG;
     const int W = images[0].width, H = images[0].height;
     for (int i = 0; i < n_shots; i++)
@@ -826,7 +833,7 @@ fm_status fmt_relight_shots_near(const fmt_relight_mesh *mesh, int n_shots, cons
     uint8_t *buf = malloc((size_t)n_light * n_shots * W * H);
     if (!buf)
         return FM_E_NOMEM;
-    relight_job job = {mesh, n_shots, images, x, focal, seed, buf, near, n_near, n_near_copies};
+    relight_job job = {mesh, n_shots, images, x, focal, seed, buf, near, n_near, n_near_copies, max_falloff};
     fm_status st = fmt__parallel(n_light * n_shots, threads, relight_item, &job);
     if (st != FM_OK) {
         free(buf);

@@ -38,16 +38,6 @@ typedef struct fmt_relight_mesh {
     int n_landmarks;
     const float *lm_b0;     /* n_landmarks * 3, cm */
     const float *lm_deltas; /* n_expr blocks of n_landmarks * 3 */
-    /* The largest light falloff across the face (0: none): each copy's whole
-     * image times exp(k (p - c) . l / w), k uniform in [0, falloff] from the
-     * copy's noise seed, p a pixel, c the centre and w the width of the
-     * projected mesh, l the light's direction in the image plane (not
-     * normalized: a light near the camera axis falls off little), the
-     * exponent clamped to +-ln 8. A lamp near the head, an area light or a
-     * window lights the side towards it more, smoothly across face, hair and
-     * background alike, which the directional shading does not model
-     * (docs/training.md, "Light falloff"). */
-    float falloff;
 } fmt_relight_mesh;
 
 /* One new lighting. Directions are camera coordinates towards the light
@@ -60,9 +50,19 @@ typedef struct fmt_light {
     float gamma;     /* out = 255 (in / 255)^gamma after the gains */
     float noise;     /* Gaussian sensor noise, gray levels */
     int shadows;     /* 1: cast shadows of the mesh along dir */
+    /* Falloff k >= 0 (0: none): the whole image also times
+     * exp(k (p - c) . l / w), p a pixel, c the centre and w the width of the
+     * projected mesh, l = (dir x, -dir y) the light's direction in the image
+     * (not normalized: a light near the camera axis falls off little), the
+     * exponent clamped to +-ln 8. A lamp near the head, an area light or a
+     * window lights the side towards it more, smoothly across face, hair and
+     * background alike, which the directional shading does not model
+     * (docs/training.md, "Light falloff"). */
+    float falloff;
 } fmt_light;
 
-/* A random light of the augmentation's distribution, from (seed, index). */
+/* A random light of the augmentation's distribution, from (seed, index);
+ * falloff 0 (fmt_relight_shots_near draws it). */
 void fmt_light_random(uint64_t seed, uint64_t index, fmt_light *L);
 
 /* Copies near a light seen in the user's room (fmtrain --room-video): the
@@ -106,11 +106,12 @@ fm_status fmt_relight_shots(const fmt_relight_mesh *mesh, int n_shots, const fm_
 
 /* The same, with the first n_near_copies copies of every shot (0..n_light)
  * under lights near the n_near lights of near (copy k of shot i: near
- * light (k * n_shots + i) mod n_near, fmt_light_near). n_near_copies 0 is
- * fmt_relight_shots. */
+ * light (k * n_shots + i) mod n_near, fmt_light_near), and every copy's
+ * falloff uniform in [0, max_falloff] (a stream of its own: 0 changes no
+ * other draw). n_near_copies 0 and max_falloff 0 is fmt_relight_shots. */
 fm_status fmt_relight_shots_near(const fmt_relight_mesh *mesh, int n_shots, const fm_image *images,
                                  const float *x, float focal, int n_light, const fmt_light *near, int n_near,
-                                 int n_near_copies, uint64_t seed, int threads, uint8_t **out);
+                                 int n_near_copies, float max_falloff, uint64_t seed, int threads, uint8_t **out);
 
 /*
  * One shot under one light (what fmt_relight_shots does per copy): dst is

@@ -35,7 +35,7 @@ static int g_relight = FMTRAIN_RELIGHT_DEFAULT;
 static const char *g_relight_dump; /* a folder for the relit copies as PGM, or NULL */
 static const char *g_room_video, *g_room_track; /* --room-video, --room-track, or NULL */
 static int g_room_copies = -1;                  /* --room-copies; -1: half of --relight */
-static double g_relight_falloff; /* --relight-falloff: fmt_relight_mesh.falloff (default 0) */
+static double g_relight_falloff; /* --relight-falloff: the copies' largest fmt_light.falloff (default 0) */
 /* re-expressed copies per shot and their gain range (docs/training.md,
  * "Re-expressed copies") */
 #define FMTRAIN_REEXPRESS_DEFAULT 4
@@ -490,7 +490,7 @@ static int reexpress(const char *setup_dir, const fmf_face *face, const fmt_fit_
                         "--reexpress at most 255\n");
         return 0;
     }
-    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris, 0, NULL, NULL, 0};
+    const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, fit->n_expr, fit->B0, fit->deltas, face->tris, 0, NULL, NULL};
     struct timespec t0, t1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     fm_status rs = fmt_reexpress_shots(&mesh, ns, im, fit->x, fit->focal, g_reexpress, (float)g_reexpress_min,
@@ -788,9 +788,8 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
     char err[512];
     phase_clock pc = clock_now();
     if (g_relight > 0 && face->n_tris > 0 && fit->B0 && fit->n_verts == face->n_verts) {
-        const fmt_relight_mesh mesh = {fit->n_verts,     face->n_tris, ne,          fit->B0,
-                                       fit->deltas,      face->tris,   fit->n_landmarks, fit->lm_b0,
-                                       fit->lm_deltas,   (float)g_relight_falloff};
+        const fmt_relight_mesh mesh = {fit->n_verts, face->n_tris, ne, fit->B0, fit->deltas, face->tris,
+                                       fit->n_landmarks, fit->lm_b0, fit->lm_deltas};
         struct timespec t0, t1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
         fmt_light room[FMTRAIN_ROOM_FRAMES];
@@ -809,7 +808,8 @@ int fmtrain_train_run(const char *setup_dir, fmio_out *out, const fmio_setup *se
                         room_copies, g_relight, n_room, g_room_video);
         }
         fm_status rs = fmt_relight_shots_near(&mesh, ns, im, fit->x, fit->focal, g_relight, room, n_room,
-                                              room_copies, p->seed, p->threads, &relit_px);
+                                              room_copies, (float)g_relight_falloff, p->seed, p->threads,
+                                              &relit_px);
         relit = rs == FM_OK ? malloc((size_t)g_relight * ns * sizeof *relit) : NULL;
         if (!relit) {
             fprintf(stderr, "fmtrain: %s: relighting the shots: %s\n", setup_dir,
